@@ -1,0 +1,508 @@
+/* bricktool - make, inspect, check and unpack brick files.
+ *
+ *   bricktool gen SHAPE --dims XxYxZ --type T -o out.raw
+ *   bricktool build IN.raw --dims XxYxZ --type T [...] -o OUT.bv
+ *   bricktool info FILE [--json]
+ *   bricktool verify FILE
+ *   bricktool extract FILE -o out.raw
+ *
+ * Exit status: 0 success; 1 verify found a damaged file; 2 any other error
+ * (bad arguments, unreadable or malformed input, unwritable output).
+ */
+#define _GNU_SOURCE
+#include <cjson/cJSON.h>
+#include <errno.h>
+#include <getopt.h>
+#include <inttypes.h>
+#include <limits.h>
+#include <math.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "bv_codec.h"
+#include "bv_error.h"
+#include "bv_file.h"
+#include "bv_format.h"
+#include "bv_gen.h"
+#include "bv_io.h"
+#include "bv_raw.h"
+#include "bv_writer.h"
+
+#define EXIT_DAMAGED 1
+#define EXIT_USAGE 2
+
+static const char *cmd_name = "bricktool";
+
+static int fail(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+static int fail(const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  fprintf(stderr, "%s: ", cmd_name);
+  vfprintf(stderr, fmt, ap);
+  fputc('\n', stderr);
+  va_end(ap);
+  return EXIT_USAGE;
+}
+
+static void on_signal(int sig) {
+  const char *tmp = bv_outfile_current_tmp();
+  if (tmp != NULL) unlink(tmp);
+  signal(sig, SIG_DFL);
+  raise(sig);
+}
+
+/* Reports getopt's complaint about argv[optind - 1]. */
+static int bad_option(int c, char **argv) {
+  const char *opt = argv[optind - 1];
+  if (c == ':') return fail("option '%s' needs a value", opt);
+  return fail("unknown option '%s' (see --help)", opt);
+}
+
+static int parse_u64(const char *flag, const char *s, uint64_t *v) {
+  char *end;
+  errno = 0;
+  if (*s == '-' || *s == '\0') return fail("%s '%s': expected a non-negative integer", flag, s);
+  unsigned long long x = strtoull(s, &end, 10);
+  if (errno || *end) return fail("%s '%s': expected a non-negative integer", flag, s);
+  *v = x;
+  return 0;
+}
+
+static int parse_double(const char *flag, const char *s, double *v) {
+  char *end;
+  errno = 0;
+  double x = strtod(s, &end);
+  if (errno || *end || end == s || !isfinite(x)) return fail("%s '%s': expected a number", flag, s);
+  *v = x;
+  return 0;
+}
+
+static int parse_vec3(const char *flag, const char *s, double v[3]) {
+  char buf[256];
+  if (strlen(s) >= sizeof buf) return fail("%s: value too long", flag);
+  strcpy(buf, s);
+  char *save = NULL, *tok = strtok_r(buf, ",", &save);
+  for (int a = 0; a < 3; a++) {
+    if (tok == NULL) return fail("%s '%s': expected three comma-separated numbers", flag, s);
+    if (parse_double(flag, tok, &v[a])) return EXIT_USAGE;
+    tok = strtok_r(NULL, ",", &save);
+  }
+  if (tok != NULL) return fail("%s '%s': expected three comma-separated numbers", flag, s);
+  return 0;
+}
+
+/* ---- progress bar ---- */
+typedef struct {
+  int on;
+  int last;
+  const char *what;
+} progress;
+
+static void progress_cb(void *ctx, double done) {
+  progress *p = ctx;
+  if (!p->on) return;
+  int pct = (int)(done * 100.0 + 0.5);
+  if (pct == p->last) return;
+  p->last = pct;
+  int w = 40, fill = (int)(done * w);
+  fprintf(stderr, "\r%s [%.*s%*s] %3d%%", p->what, fill, "########################################",
+          w - fill, "", pct);
+  if (pct >= 100) fputc('\n', stderr);
+  fflush(stderr);
+}
+
+/* ---- gen ---- */
+static const char gen_help[] =
+    "usage: bricktool gen SHAPE --dims XxYxZ --type T -o OUT.raw [--seed N] [--value V]\n"
+    "Writes a synthetic little-endian raw volume, streaming (bounded memory).\n"
+    "  SHAPE       marschner-lobb | sphere | blobs | ramp | constant\n"
+    "  --dims      volume size, e.g. 256x256x256\n"
+    "  --type      u8 | u16 | i16 | f32 (default u8)\n"
+    "  --seed      seed of the blobs shape (default 1)\n"
+    "  --value     value of the constant shape, in voxel units (default 0)\n"
+    "  -o, --output  output file\n";
+
+static int cmd_gen(int argc, char **argv) {
+  static const struct option opts[] = {{"dims", required_argument, 0, 'd'},
+                                       {"type", required_argument, 0, 't'},
+                                       {"seed", required_argument, 0, 's'},
+                                       {"value", required_argument, 0, 'v'},
+                                       {"output", required_argument, 0, 'o'},
+                                       {"help", no_argument, 0, 'h'},
+                                       {0, 0, 0, 0}};
+  const char *dims_s = NULL, *type_s = "u8", *out = NULL;
+  uint64_t seed = 1;
+  double value = 0;
+  int c;
+  while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1) {
+    switch (c) {
+    case 'd': dims_s = optarg; break;
+    case 't': type_s = optarg; break;
+    case 's': if (parse_u64("--seed", optarg, &seed)) return EXIT_USAGE; break;
+    case 'v': if (parse_double("--value", optarg, &value)) return EXIT_USAGE; break;
+    case 'o': out = optarg; break;
+    case 'h': fputs(gen_help, stdout); return 0;
+    default: return bad_option(c, argv);
+    }
+  }
+  if (optind != argc - 1) return fail("gen: expected one SHAPE (see --help)");
+  bv_gen_shape shape;
+  if (bv_gen_shape_parse(argv[optind], &shape) != 0)
+    return fail("gen: unknown shape '%s' (marschner-lobb, sphere, blobs, ramp, constant)",
+                argv[optind]);
+  bv_type type;
+  if (bv_type_parse(type_s, &type) != 0) return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
+  if (dims_s == NULL) return fail("gen: --dims is required");
+  if (out == NULL) return fail("gen: -o OUT.raw is required");
+  bv_diag d = {0};
+  uint64_t dims[3];
+  if (bv_parse_dims(dims_s, bv_type_size(type), dims, &d) != 0) return fail("%s", d.msg);
+  bv_gen *g;
+  if (bv_gen_new(shape, dims, type, value, seed, &g, &d) != 0) return fail("%s", d.msg);
+  size_t slice = (size_t)(dims[0] * dims[1] * bv_type_size(type));
+  uint64_t chunk = (64u << 20) / slice;
+  if (chunk < 1) chunk = 1;
+  if (chunk > dims[2]) chunk = dims[2];
+  void *buf = malloc(slice * chunk);
+  if (buf == NULL) {
+    bv_gen_free(g);
+    return fail("out of memory for %" PRIu64 " slices", chunk);
+  }
+  bv_outfile of;
+  int rc = bv_outfile_open(&of, out, &d);
+  for (uint64_t z = 0; rc == 0 && z < dims[2]; z += chunk) {
+    uint64_t n = dims[2] - z < chunk ? dims[2] - z : chunk;
+    rc = bv_gen_slices(g, z, n, buf, &d);
+    if (rc == 0 && bv_pwrite_full(of.fd, buf, slice * n, z * slice) != 0)
+      rc = bv_diag_set(&d, BV_EIO, "%s: write failed: %s", out, strerror(errno));
+  }
+  if (rc == 0) rc = bv_outfile_commit(&of, &d);
+  else bv_outfile_abort(&of);
+  free(buf);
+  bv_gen_free(g);
+  return rc == 0 ? 0 : fail("%s", d.msg);
+}
+
+/* ---- build ---- */
+static const char build_help[] =
+    "usage: bricktool build IN.raw --dims XxYxZ --type T [options] -o OUT.bv\n"
+    "Cuts a raw volume into ghost-padded bricks and writes a brick file atomically.\n"
+    "  --dims XxYxZ        volume size in voxels (required)\n"
+    "  --type T            u8 | u16 | i16 | f32 (required)\n"
+    "  --endian E          little (default) | big\n"
+    "  --offset BYTES      bytes to skip at the start of IN (a header)\n"
+    "  --spacing sx,sy,sz  voxel size (default 1,1,1)\n"
+    "  --origin ox,oy,oz   world position of voxel (0,0,0) (default 0,0,0)\n"
+    "  --brick B           interior voxels per brick axis: 16, 32 (default), 64, 128\n"
+    "  --codec C           none (default) | zstd | blosc-lz4 | blosc-zstd\n"
+    "  --level N           compression level (default: the codec's)\n"
+    "  --threads N         worker threads (default: one per CPU)\n"
+    "  --quiet             no progress bar\n"
+    "  -o, --output FILE   output brick file\n";
+
+static int cmd_build(int argc, char **argv) {
+  static const struct option opts[] = {
+      {"dims", required_argument, 0, 'd'},    {"type", required_argument, 0, 't'},
+      {"endian", required_argument, 0, 'e'},  {"offset", required_argument, 0, 'O'},
+      {"spacing", required_argument, 0, 'S'}, {"origin", required_argument, 0, 'G'},
+      {"brick", required_argument, 0, 'b'},   {"codec", required_argument, 0, 'c'},
+      {"level", required_argument, 0, 'l'},   {"threads", required_argument, 0, 'T'},
+      {"quiet", no_argument, 0, 'q'},         {"output", required_argument, 0, 'o'},
+      {"help", no_argument, 0, 'h'},          {0, 0, 0, 0}};
+  bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
+  const char *dims_s = NULL, *type_s = NULL, *out = NULL;
+  int big = 0, quiet = 0;
+  uint64_t offset = 0, v;
+  int c;
+  while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1) {
+    switch (c) {
+    case 'd': dims_s = optarg; break;
+    case 't': type_s = optarg; break;
+    case 'e':
+      if (strcmp(optarg, "little") == 0) big = 0;
+      else if (strcmp(optarg, "big") == 0) big = 1;
+      else return fail("--endian '%s': expected little or big", optarg);
+      break;
+    case 'O': if (parse_u64("--offset", optarg, &offset)) return EXIT_USAGE; break;
+    case 'S':
+      if (parse_vec3("--spacing", optarg, p.spacing)) return EXIT_USAGE;
+      for (int a = 0; a < 3; a++)
+        if (!(p.spacing[a] > 0)) return fail("--spacing '%s': must be positive", optarg);
+      break;
+    case 'G': if (parse_vec3("--origin", optarg, p.origin)) return EXIT_USAGE; break;
+    case 'b':
+      if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
+      if (v != 16 && v != 32 && v != 64 && v != 128)
+        return fail("--brick %s: expected 16, 32, 64 or 128", optarg);
+      p.brick = (uint32_t)v;
+      break;
+    case 'c':
+      if (bv_codec_parse(optarg, &p.codec) != 0)
+        return fail("--codec '%s': expected none, zstd, blosc-lz4 or blosc-zstd", optarg);
+      if (!bv_codec_available(p.codec))
+        return fail("--codec %s: not available in this build", optarg);
+      break;
+    case 'l':
+      if (parse_u64("--level", optarg, &v)) return EXIT_USAGE;
+      if (v < 1 || v > 22) return fail("--level %s: expected 1..22", optarg);
+      p.level = (int)v;
+      break;
+    case 'T':
+      if (parse_u64("--threads", optarg, &v)) return EXIT_USAGE;
+      if (v < 1 || v > 64) return fail("--threads %s: expected 1..64", optarg);
+      p.threads = (int)v;
+      break;
+    case 'q': quiet = 1; break;
+    case 'o': out = optarg; break;
+    case 'h': fputs(build_help, stdout); return 0;
+    default: return bad_option(c, argv);
+    }
+  }
+  if (optind != argc - 1) return fail("build: expected one input file (see --help)");
+  const char *in = argv[optind];
+  if (out == NULL) return fail("build: -o OUT.bv is required");
+  if (dims_s == NULL) return fail("build: --dims is required for raw input %s", in);
+  if (type_s == NULL) return fail("build: --type is required for raw input %s", in);
+  if (bv_type_parse(type_s, &p.type) != 0)
+    return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
+  if (strcmp(in, out) == 0) return fail("build: output %s is the input", out);
+  bv_diag d = {0};
+  if (bv_parse_dims(dims_s, bv_type_size(p.type), p.dims, &d) != 0) return fail("%s", d.msg);
+  bv_raw *raw;
+  if (bv_raw_open(in, p.dims, p.type, big, offset, &raw, &d) != 0) return fail("%s", d.msg);
+  char src[BV_SOURCE_MAX];
+  const char *base = strrchr(in, '/') ? strrchr(in, '/') + 1 : in;
+  snprintf(src, sizeof src, "raw %s %" PRIu64 "x%" PRIu64 "x%" PRIu64 " %s %s-endian offset %" PRIu64,
+           base, p.dims[0], p.dims[1], p.dims[2], type_s, big ? "big" : "little", offset);
+  p.source = src;
+  progress pr = {!quiet && isatty(2), -1, "build"};
+  p.progress = progress_cb;
+  p.progress_ctx = &pr;
+  bv_build_stats st;
+  int rc = bv_build(&p, bv_raw_read_slices, raw, out, &st, &d);
+  bv_raw_close(raw);
+  if (rc != 0) {
+    if (pr.on) fputc('\n', stderr);
+    return fail("%s", d.msg);
+  }
+  if (!quiet)
+    fprintf(stderr, "%s: %" PRIu64 " bricks (%" PRIu64 " empty, %" PRIu64 " homogeneous, %" PRIu64
+            " stored), %" PRIu64 " bytes\n", out, st.nbricks, st.empty, st.homogeneous, st.stored,
+            st.file_bytes);
+  return 0;
+}
+
+/* ---- info ---- */
+static int cmd_info(int argc, char **argv) {
+  static const struct option opts[] = {
+      {"json", no_argument, 0, 'j'}, {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
+  int json = 0, c;
+  while ((c = getopt_long(argc, argv, ":h", opts, NULL)) != -1) {
+    switch (c) {
+    case 'j': json = 1; break;
+    case 'h': puts("usage: bricktool info FILE [--json]\nPrints the header, brick counts, sizes, "
+                   "compression ratio and value range."); return 0;
+    default: return bad_option(c, argv);
+    }
+  }
+  if (optind != argc - 1) return fail("info: expected one FILE (see --help)");
+  bv_diag d = {0};
+  bv_file *f;
+  if (bv_file_open(argv[optind], &f, &d) != 0) return fail("%s", d.msg);
+  const bv_header *h = bv_file_header(f);
+  uint64_t empty = 0, homog = 0, stored = 0, sbytes = 0;
+  for (uint64_t i = 0; i < h->nbricks; i++) {
+    const bv_brick_entry *e = bv_file_entry(f, i);
+    if (e->flags & BV_BRICK_EMPTY) empty++;
+    else if (e->flags & BV_BRICK_HOMOGENEOUS) homog++;
+    else {
+      stored++;
+      sbytes += e->stored_size;
+    }
+  }
+  uint64_t rawp = stored * bv_file_brick_bytes(f);
+  uint64_t vol = h->dims[0] * h->dims[1] * h->dims[2] * bv_type_size(h->type);
+  double ratio = sbytes ? (double)rawp / (double)sbytes : 1.0;
+  if (json) {
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "file", argv[optind]);
+    cJSON_AddNumberToObject(o, "version", h->version);
+    cJSON_AddItemToObject(o, "dims", cJSON_CreateDoubleArray((double[]){(double)h->dims[0], (double)h->dims[1], (double)h->dims[2]}, 3));
+    cJSON_AddStringToObject(o, "type", bv_type_name(h->type));
+    cJSON_AddItemToObject(o, "spacing", cJSON_CreateDoubleArray(h->spacing, 3));
+    cJSON_AddItemToObject(o, "origin", cJSON_CreateDoubleArray(h->origin, 3));
+    cJSON_AddNumberToObject(o, "brick", h->brick);
+    cJSON_AddNumberToObject(o, "ghost", h->ghost);
+    cJSON_AddItemToObject(o, "grid", cJSON_CreateDoubleArray((double[]){h->grid[0], h->grid[1], h->grid[2]}, 3));
+    cJSON_AddStringToObject(o, "codec", bv_codec_name(h->codec));
+    cJSON_AddBoolToObject(o, "level_set", (h->flags & BV_HDR_LEVEL_SET) != 0);
+    cJSON_AddNumberToObject(o, "bricks", (double)h->nbricks);
+    cJSON_AddNumberToObject(o, "empty", (double)empty);
+    cJSON_AddNumberToObject(o, "homogeneous", (double)homog);
+    cJSON_AddNumberToObject(o, "stored", (double)stored);
+    cJSON_AddNumberToObject(o, "file_bytes", (double)h->file_size);
+    cJSON_AddNumberToObject(o, "volume_bytes", (double)vol);
+    cJSON_AddNumberToObject(o, "payload_bytes", (double)sbytes);
+    cJSON_AddNumberToObject(o, "payload_raw_bytes", (double)rawp);
+    cJSON_AddNumberToObject(o, "compression_ratio", ratio);
+    cJSON_AddNumberToObject(o, "min", h->vmin);
+    cJSON_AddNumberToObject(o, "max", h->vmax);
+    cJSON_AddNumberToObject(o, "background", h->background);
+    cJSON_AddNumberToObject(o, "pyramid_levels", h->pyramid_levels);
+    cJSON *hist = cJSON_AddArrayToObject(o, "histogram");
+    for (unsigned i = 0; i < BV_HIST_BINS; i++) cJSON_AddItemToArray(hist, cJSON_CreateNumber((double)h->hist[i]));
+    cJSON_AddStringToObject(o, "source", h->source);
+    char *s = cJSON_Print(o);
+    puts(s);
+    free(s);
+    cJSON_Delete(o);
+  } else {
+    printf("file         %s (%" PRIu64 " bytes, brick file v%u)\n", argv[optind], h->file_size, h->version);
+    printf("volume       %" PRIu64 " x %" PRIu64 " x %" PRIu64 " %s (%" PRIu64 " bytes raw)%s\n",
+           h->dims[0], h->dims[1], h->dims[2], bv_type_name(h->type), vol,
+           (h->flags & BV_HDR_LEVEL_SET) ? ", level set" : "");
+    printf("spacing      %g %g %g\norigin       %g %g %g\n", h->spacing[0], h->spacing[1],
+           h->spacing[2], h->origin[0], h->origin[1], h->origin[2]);
+    printf("bricks       %u^3 + %u ghost, grid %u x %u x %u = %" PRIu64 "\n", h->brick, h->ghost,
+           h->grid[0], h->grid[1], h->grid[2], h->nbricks);
+    printf("             %" PRIu64 " empty, %" PRIu64 " homogeneous, %" PRIu64 " stored\n", empty,
+           homog, stored);
+    printf("payload      %s: %" PRIu64 " bytes stored for %" PRIu64 " raw (ratio %.2f)\n",
+           bv_codec_name(h->codec), sbytes, rawp, ratio);
+    printf("file/volume  %.3f\n", vol ? (double)h->file_size / (double)vol : 0.0);
+    printf("values       min %g, max %g, background %g\n", h->vmin, h->vmax, h->background);
+    printf("pyramid      %u levels\n", h->pyramid_levels);
+    printf("source       %s\n", h->source);
+  }
+  bv_file_close(f);
+  return 0;
+}
+
+/* ---- verify ---- */
+static int cmd_verify(int argc, char **argv) {
+  static const struct option opts[] = {{"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
+  int c;
+  while ((c = getopt_long(argc, argv, ":h", opts, NULL)) != -1) {
+    if (c == 'h') {
+      puts("usage: bricktool verify FILE\nChecks the structure and every checksum; exit 0 when "
+           "intact, 1 naming the first bad part otherwise.");
+      return 0;
+    }
+    return bad_option(c, argv);
+  }
+  if (optind != argc - 1) return fail("verify: expected one FILE (see --help)");
+  bv_diag d = {0};
+  bv_file *f;
+  int rc = bv_file_open(argv[optind], &f, &d);
+  if (rc != 0) {
+    fail("%s", d.msg);
+    return rc == BV_EIO ? EXIT_USAGE : EXIT_DAMAGED;
+  }
+  rc = bv_file_verify(f, &d);
+  uint64_t n = bv_file_header(f)->nbricks;
+  bv_file_close(f);
+  if (rc != 0) {
+    fail("%s", d.msg);
+    return EXIT_DAMAGED;
+  }
+  printf("%s: OK (%" PRIu64 " bricks)\n", argv[optind], n);
+  return 0;
+}
+
+/* ---- extract ---- */
+static int cmd_extract(int argc, char **argv) {
+  static const struct option opts[] = {
+      {"output", required_argument, 0, 'o'}, {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
+  const char *out = NULL;
+  int c;
+  while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1) {
+    switch (c) {
+    case 'o': out = optarg; break;
+    case 'h': puts("usage: bricktool extract FILE -o OUT.raw\nWrites the volume back as a "
+                   "little-endian raw file (x fastest)."); return 0;
+    default: return bad_option(c, argv);
+    }
+  }
+  if (optind != argc - 1) return fail("extract: expected one FILE (see --help)");
+  if (out == NULL) return fail("extract: -o OUT.raw is required");
+  bv_diag d = {0};
+  bv_file *f;
+  if (bv_file_open(argv[optind], &f, &d) != 0) return fail("%s", d.msg);
+  const bv_header *h = bv_file_header(f);
+  const unsigned ts = bv_type_size(h->type);
+  const uint64_t nx = h->dims[0], ny = h->dims[1], nz = h->dims[2], B = h->brick, E = B + 4;
+  size_t slice = (size_t)(nx * ny * ts);
+  unsigned char *slab = malloc(slice * B);
+  unsigned char *brick = malloc(bv_file_brick_bytes(f));
+  void *scratch = malloc(bv_codec_bound(BV_CODEC_ZSTD, bv_file_brick_bytes(f)) + 64);
+  bv_outfile of = {.fd = -1};
+  int rc = 0;
+  if (slab == NULL || brick == NULL || scratch == NULL) {
+    rc = bv_diag_set(&d, BV_ENOMEM, "out of memory for a slab of %" PRIu64 " slices", B);
+    goto done;
+  }
+  if ((rc = bv_outfile_open(&of, out, &d)) != 0) goto done;
+  for (uint32_t bz = 0; bz < h->grid[2] && rc == 0; bz++) {
+    uint64_t vz = nz - bz * B < B ? nz - bz * B : B;
+    for (uint32_t by = 0; by < h->grid[1] && rc == 0; by++)
+      for (uint32_t bx = 0; bx < h->grid[0] && rc == 0; bx++) {
+        uint64_t id = bx + (uint64_t)h->grid[0] * (by + (uint64_t)h->grid[1] * bz);
+        if ((rc = bv_file_read_brick(f, id, brick, scratch, 1, &d)) != 0) break;
+        uint64_t vx = nx - bx * B < B ? nx - bx * B : B, vy = ny - by * B < B ? ny - by * B : B;
+        for (uint64_t k = 0; k < vz; k++)
+          for (uint64_t j = 0; j < vy; j++)
+            memcpy(slab + ((k * ny + by * B + j) * nx + bx * B) * ts,
+                   brick + (((k + 2) * E + j + 2) * E + 2) * ts, vx * ts);
+      }
+    if (rc == 0 && bv_pwrite_full(of.fd, slab, slice * vz, (uint64_t)bz * B * slice) != 0)
+      rc = bv_diag_set(&d, BV_EIO, "%s: write failed: %s", out, strerror(errno));
+  }
+  if (rc == 0) rc = bv_outfile_commit(&of, &d);
+done:
+  if (rc != 0) bv_outfile_abort(&of);
+  free(slab);
+  free(brick);
+  free(scratch);
+  bv_file_close(f);
+  return rc == 0 ? 0 : fail("%s", d.msg);
+}
+
+static const char main_help[] =
+    "usage: bricktool COMMAND [options]\n"
+    "  gen      write a synthetic raw volume\n"
+    "  build    turn a raw volume into a brick file\n"
+    "  info     describe a brick file\n"
+    "  verify   check a brick file's structure and checksums\n"
+    "  extract  write a brick file's volume back as raw\n"
+    "'bricktool COMMAND --help' describes each command.\n";
+
+int main(int argc, char **argv) {
+  signal(SIGINT, on_signal);
+  signal(SIGTERM, on_signal);
+  if (argc < 2) {
+    fputs(main_help, stderr);
+    return EXIT_USAGE;
+  }
+  const char *cmd = argv[1];
+  if (strcmp(cmd, "--help") == 0 || strcmp(cmd, "-h") == 0 || strcmp(cmd, "help") == 0) {
+    fputs(main_help, stdout);
+    return 0;
+  }
+  static char name[64];
+  snprintf(name, sizeof name, "bricktool %s", cmd);
+  cmd_name = name;
+  opterr = 0;
+  argc--;
+  argv++;
+  if (strcmp(cmd, "gen") == 0) return cmd_gen(argc, argv);
+  if (strcmp(cmd, "build") == 0) return cmd_build(argc, argv);
+  if (strcmp(cmd, "info") == 0) return cmd_info(argc, argv);
+  if (strcmp(cmd, "verify") == 0) return cmd_verify(argc, argv);
+  if (strcmp(cmd, "extract") == 0) return cmd_extract(argc, argv);
+  cmd_name = "bricktool";
+  return fail("unknown command '%s' (see --help)", cmd);
+}

@@ -1,0 +1,137 @@
+/* bv_raw.c - raw volume reader. */
+#define _GNU_SOURCE
+#include "bv_raw.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "bv_io.h"
+
+struct bv_raw {
+  int fd;
+  char *path;
+  uint64_t dims[3];
+  bv_type type;
+  unsigned ts;
+  int swap;
+  uint64_t offset;
+};
+
+static int host_is_big_endian(void) {
+  const uint16_t one = 1;
+  return *(const unsigned char *)&one == 0;
+}
+
+void bv_raw_swap(void *p, uint64_t n, unsigned ts) {
+  unsigned char *b = p;
+  if (ts == 2) {
+    for (uint64_t i = 0; i < n; i++) {
+      unsigned char t = b[2 * i];
+      b[2 * i] = b[2 * i + 1];
+      b[2 * i + 1] = t;
+    }
+  } else if (ts == 4) {
+    uint32_t *w = p;
+    for (uint64_t i = 0; i < n; i++) w[i] = __builtin_bswap32(w[i]);
+  }
+}
+
+int bv_parse_dims(const char *s, unsigned ts, uint64_t dims[3], bv_diag *d) {
+  const char *p = s;
+  uint64_t prod = ts ? ts : 1;
+  for (int a = 0; a < 3; a++) {
+    char *end;
+    if (*p < '0' || *p > '9')
+      return bv_diag_set(d, BV_EINVAL, "--dims '%s': expected XxYxZ, e.g. 256x256x128", s);
+    errno = 0;
+    unsigned long long v = strtoull(p, &end, 10);
+    if (errno == ERANGE || v > ((uint64_t)1 << 40))
+      return bv_diag_set(d, BV_EOVERFLOW, "--dims '%s': dimension too large", s);
+    if (v == 0) return bv_diag_set(d, BV_EINVAL, "--dims '%s': a dimension is zero", s);
+    if (prod > UINT64_MAX / v)
+      return bv_diag_set(d, BV_EOVERFLOW, "--dims '%s': voxel count overflows 64 bits", s);
+    prod *= v;
+    dims[a] = v;
+    if (a < 2) {
+      if (*end != 'x' && *end != 'X')
+        return bv_diag_set(d, BV_EINVAL, "--dims '%s': expected XxYxZ, e.g. 256x256x128", s);
+      p = end + 1;
+    } else if (*end != '\0') {
+      return bv_diag_set(d, BV_EINVAL, "--dims '%s': trailing characters", s);
+    }
+  }
+  return 0;
+}
+
+int bv_raw_open(const char *path, const uint64_t dims[3], bv_type t, int big_endian,
+                uint64_t offset, bv_raw **out, bv_diag *d) {
+  *out = NULL;
+  unsigned ts = bv_type_size(t);
+  if (ts == 0) return bv_diag_set(d, BV_EINVAL, "%s: unknown voxel type", path);
+  uint64_t bytes = ts;
+  for (int a = 0; a < 3; a++) {
+    if (dims[a] == 0 || bytes > UINT64_MAX / dims[a])
+      return bv_diag_set(d, BV_EOVERFLOW, "%s: dims give an invalid size", path);
+    bytes *= dims[a];
+  }
+  if (offset > UINT64_MAX - bytes)
+    return bv_diag_set(d, BV_EOVERFLOW, "%s: offset + volume size overflows", path);
+  int fd = open(path, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return bv_diag_set(d, BV_EIO, "%s: cannot open: %s", path, strerror(errno));
+  struct stat st;
+  if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    close(fd);
+    return bv_diag_set(d, BV_EIO, "%s: not a regular file", path);
+  }
+  if ((uint64_t)st.st_size != offset + bytes) {
+    close(fd);
+    return bv_diag_set(d, BV_EINVAL,
+                       "%s: file is %llu bytes, but %llux%llux%llu %s voxels%s need %llu", path,
+                       (unsigned long long)st.st_size, (unsigned long long)dims[0],
+                       (unsigned long long)dims[1], (unsigned long long)dims[2], bv_type_name(t),
+                       offset ? " plus the offset" : "", (unsigned long long)(offset + bytes));
+  }
+  bv_raw *r = calloc(1, sizeof *r);
+  if (r == NULL || (r->path = strdup(path)) == NULL) {
+    free(r);
+    close(fd);
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
+  }
+  r->fd = fd;
+  memcpy(r->dims, dims, sizeof r->dims);
+  r->type = t;
+  r->ts = ts;
+  r->swap = ts > 1 && big_endian != host_is_big_endian();
+  r->offset = offset;
+  posix_fadvise(fd, 0, 0, POSIX_FADV_SEQUENTIAL);
+  *out = r;
+  return 0;
+}
+
+void bv_raw_close(bv_raw *r) {
+  if (r == NULL) return;
+  close(r->fd);
+  free(r->path);
+  free(r);
+}
+
+int bv_raw_read_slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
+  bv_raw *r = ctx;
+  uint64_t slice = r->dims[0] * r->dims[1];
+  if (z0 > r->dims[2] || nz > r->dims[2] - z0)
+    return bv_diag_set(d, BV_EINVAL, "%s: slices [%llu, %llu) out of range", r->path,
+                       (unsigned long long)z0, (unsigned long long)(z0 + nz));
+  int rc = bv_pread_full(r->fd, dst, (size_t)(slice * nz * r->ts),
+                         r->offset + z0 * slice * r->ts);
+  if (rc != 0)
+    return bv_diag_set(d, rc, "%s: read of slices [%llu, %llu) failed%s", r->path,
+                       (unsigned long long)z0, (unsigned long long)(z0 + nz),
+                       rc == BV_ETRUNCATED ? ": file shrank while reading" : "");
+  if (r->swap) bv_raw_swap(dst, slice * nz, r->ts);
+  return 0;
+}

@@ -1,0 +1,12 @@
+add_library(bv_store STATIC
+  bv_error.c bv_format.c bv_io.c bv_codec.c bv_file.c bv_writer.c)
+target_include_directories(bv_store PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(bv_store PUBLIC Threads::Threads m PRIVATE bv_warnings PkgConfig::XXHASH)
+if(BV_WITH_ZSTD)
+  target_compile_definitions(bv_store PRIVATE BV_HAVE_ZSTD)
+  target_link_libraries(bv_store PRIVATE PkgConfig::ZSTD)
+endif()
+if(BV_WITH_BLOSC)
+  target_compile_definitions(bv_store PRIVATE BV_HAVE_BLOSC)
+  target_link_libraries(bv_store PRIVATE PkgConfig::BLOSC)
+endif()

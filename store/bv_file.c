@@ -1,0 +1,403 @@
+/* bv_file.c - opening and validating brick files. */
+#define _GNU_SOURCE
+#include "bv_file.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "bv_codec.h"
+#include "bv_format_internal.h"
+#include "bv_io.h"
+
+struct bv_file {
+  int fd;
+  char *path;
+  bv_header h;
+  bv_brick_entry *entries;
+  uint64_t *morton;
+  bv_range *pyramid;
+  uint64_t *level_start; /* node index of each pyramid level */
+  size_t brick_bytes;
+};
+
+const bv_header *bv_file_header(const bv_file *f) { return &f->h; }
+const char *bv_file_path(const bv_file *f) { return f->path; }
+int bv_file_fd(const bv_file *f) { return f->fd; }
+const bv_brick_entry *bv_file_entry(const bv_file *f, uint64_t id) { return &f->entries[id]; }
+const uint64_t *bv_file_morton_order(const bv_file *f) { return f->morton; }
+size_t bv_file_brick_bytes(const bv_file *f) { return f->brick_bytes; }
+
+void bv_file_brick_coords(const bv_file *f, uint64_t id, uint32_t c[3]) {
+  c[0] = (uint32_t)(id % f->h.grid[0]);
+  c[1] = (uint32_t)(id / f->h.grid[0] % f->h.grid[1]);
+  c[2] = (uint32_t)(id / f->h.grid[0] / f->h.grid[1]);
+}
+
+const bv_range *bv_file_pyramid(const bv_file *f, uint32_t level, uint32_t dims[3]) {
+  if (level >= f->h.pyramid_levels) return NULL;
+  if (dims != NULL) bv_pyramid_dims(f->h.grid, level, dims);
+  return f->pyramid + f->level_start[level];
+}
+
+void bv_file_close(bv_file *f) {
+  if (f == NULL) return;
+  if (f->fd >= 0) close(f->fd);
+  free(f->path);
+  free(f->entries);
+  free(f->morton);
+  free(f->pyramid);
+  free(f->level_start);
+  free(f);
+}
+
+typedef struct {
+  uint64_t code, id;
+} morton_pair;
+
+static int cmp_pair(const void *a, const void *b) {
+  const morton_pair *x = a, *y = b;
+  return x->code < y->code ? -1 : x->code > y->code;
+}
+
+static uint64_t align_up(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
+
+/* Checks the decoded header against itself and the file size. */
+static int check_header(const bv_file *f, uint64_t fsize, bv_diag *d) {
+  const bv_header *h = &f->h;
+  const char *p = f->path;
+  if (h->version != BV_FORMAT_VERSION)
+    return bv_diag_set(d, BV_EVERSION, "%s: format version %u, this build reads version %u", p,
+                       h->version, BV_FORMAT_VERSION);
+  unsigned ts = bv_type_size(h->type);
+  if (ts == 0) return bv_diag_set(d, BV_EFORMAT, "%s: unknown voxel type %d", p, (int)h->type);
+  if (h->brick != 16 && h->brick != 32 && h->brick != 64 && h->brick != 128)
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick size %u is not 16, 32, 64 or 128", p, h->brick);
+  if (h->ghost != BV_GHOST)
+    return bv_diag_set(d, BV_EFORMAT, "%s: ghost width %u, expected %u", p, h->ghost, BV_GHOST);
+  if (bv_codec_name(h->codec) == NULL)
+    return bv_diag_set(d, BV_EFORMAT, "%s: unknown codec %d in header", p, (int)h->codec);
+  if (h->page_align != BV_PAGE_ALIGN)
+    return bv_diag_set(d, BV_EFORMAT, "%s: page alignment %u, expected %u", p, h->page_align,
+                       BV_PAGE_ALIGN);
+  uint64_t n = 1;
+  for (int a = 0; a < 3; a++) {
+    /* Morton codes hold 21 bits per axis; dims are capped so that every
+     * product below fits in 64 bits. */
+    if (h->dims[a] == 0 || h->dims[a] > ((uint64_t)1 << 40))
+      return bv_diag_set(d, BV_EFORMAT, "%s: volume dimension %c = %llu out of range", p, "xyz"[a],
+                         (unsigned long long)h->dims[a]);
+    uint64_t g = (h->dims[a] + h->brick - 1) / h->brick;
+    if (g != h->grid[a] || g > ((uint64_t)1 << 21))
+      return bv_diag_set(d, BV_EFORMAT, "%s: brick grid %c = %u does not match dims %llu / B %u",
+                         p, "xyz"[a], h->grid[a], (unsigned long long)h->dims[a], h->brick);
+    n *= g; /* <= 2^63 by the cap above */
+  }
+  if (h->nbricks != n)
+    return bv_diag_set(d, BV_EFORMAT, "%s: header says %llu bricks, grid has %llu", p,
+                       (unsigned long long)h->nbricks, (unsigned long long)n);
+  if (h->file_size != fsize)
+    return bv_diag_set(d, fsize < h->file_size ? BV_ETRUNCATED : BV_EFORMAT,
+                       "%s: file is %llu bytes, header says %llu%s", p, (unsigned long long)fsize,
+                       (unsigned long long)h->file_size,
+                       fsize < h->file_size ? " (truncated)" : "");
+  if (h->table_offset != BV_HEADER_SIZE)
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick table at %llu, expected %u", p,
+                       (unsigned long long)h->table_offset, BV_HEADER_SIZE);
+  /* n <= fsize / 64 keeps every size below in range before multiplying. */
+  if (n > fsize / BV_ENTRY_SIZE || h->table_size != n * BV_ENTRY_SIZE)
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick table of %llu bytes for %llu bricks does not fit",
+                       p, (unsigned long long)h->table_size, (unsigned long long)n);
+  uint64_t nodes = bv_pyramid_nodes(h->grid);
+  if (h->pyramid_levels != bv_pyramid_levels(h->grid) ||
+      h->pyramid_offset != h->table_offset + h->table_size ||
+      h->pyramid_size != nodes * BV_NODE_SIZE)
+    return bv_diag_set(d, BV_EFORMAT, "%s: min/max pyramid layout is inconsistent", p);
+  if (h->pyramid_offset > fsize || h->pyramid_size > fsize - h->pyramid_offset)
+    return bv_diag_set(d, BV_ETRUNCATED, "%s: min/max pyramid extends past the end of the file",
+                       p);
+  if (h->data_offset != align_up(h->pyramid_offset + h->pyramid_size, BV_PAGE_ALIGN))
+    return bv_diag_set(d, BV_EFORMAT, "%s: payload area at %llu, expected page after pyramid", p,
+                       (unsigned long long)h->data_offset);
+  if (!(h->vmin <= h->vmax) || !isfinite(h->vmin) || !isfinite(h->vmax))
+    return bv_diag_set(d, BV_EFORMAT, "%s: bad global value range", p);
+  for (int a = 0; a < 3; a++)
+    if (!(h->spacing[a] > 0) || !isfinite(h->spacing[a]) || !isfinite(h->origin[a]))
+      return bv_diag_set(d, BV_EFORMAT, "%s: bad spacing or origin along %c", p, "xyz"[a]);
+  return 0;
+}
+
+static int check_entry(const bv_file *f, uint64_t id, const bv_brick_entry *e, bv_diag *d) {
+  const bv_header *h = &f->h;
+  const char *p = f->path;
+  uint32_t c[3];
+  bv_file_brick_coords(f, id, c);
+  if (e->raw_size != f->brick_bytes)
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: raw size %llu, expected %zu", p,
+                       (unsigned long long)id, (unsigned long long)e->raw_size, f->brick_bytes);
+  uint32_t known = BV_BRICK_NO_PAYLOAD | BV_BRICK_PARTIAL_X | BV_BRICK_PARTIAL_Y |
+                   BV_BRICK_PARTIAL_Z;
+  if ((e->flags & ~known) != 0 || (e->flags & BV_BRICK_NO_PAYLOAD) == BV_BRICK_NO_PAYLOAD)
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: bad flags 0x%x", p, (unsigned long long)id,
+                       e->flags);
+  for (int a = 0; a < 3; a++) {
+    int partial = (uint64_t)(c[a] + 1) * h->brick > h->dims[a];
+    if (partial != !!(e->flags & (BV_BRICK_PARTIAL_X << a)))
+      return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: partial flag along %c is wrong", p,
+                         (unsigned long long)id, "xyz"[a]);
+  }
+  if (!(e->vmin <= e->vmax) || !isfinite(e->vmin) || !isfinite(e->vmax))
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: bad value range", p, (unsigned long long)id);
+  if (e->flags & BV_BRICK_NO_PAYLOAD) {
+    if (e->offset != 0 || e->stored_size != 0 || e->vmin != e->value || e->vmax != e->value)
+      return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: constant brick with a payload or range",
+                         p, (unsigned long long)id);
+    return 0;
+  }
+  if (bv_codec_name((int)e->codec) == NULL)
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: unknown codec %u", p,
+                       (unsigned long long)id, e->codec);
+  if (!bv_codec_available((int)e->codec))
+    return bv_diag_set(d, BV_ECODEC, "%s: brick %llu uses codec %s, which this build lacks", p,
+                       (unsigned long long)id, bv_codec_name((int)e->codec));
+  if (e->offset % BV_PAGE_ALIGN != 0 || e->offset < h->data_offset)
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload offset %llu is misplaced", p,
+                       (unsigned long long)id, (unsigned long long)e->offset);
+  /* offset < file_size is checked first so the subtraction cannot wrap. */
+  if (e->stored_size == 0 || e->offset >= h->file_size ||
+      e->stored_size > h->file_size - e->offset)
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload [%llu, +%llu) points past the end "
+                       "of the file (%llu bytes)", p, (unsigned long long)id,
+                       (unsigned long long)e->offset, (unsigned long long)e->stored_size,
+                       (unsigned long long)h->file_size);
+  if (e->codec == BV_CODEC_NONE && e->stored_size != e->raw_size)
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: uncompressed payload of %llu bytes", p,
+                       (unsigned long long)id, (unsigned long long)e->stored_size);
+  if (e->stored_size > bv_codec_bound((int)e->codec, e->raw_size))
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: stored size %llu exceeds codec bound", p,
+                       (unsigned long long)id, (unsigned long long)e->stored_size);
+  return 0;
+}
+
+int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
+  *out = NULL;
+  bv_file *f = calloc(1, sizeof *f);
+  if (f == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
+  f->fd = -1;
+  int rc = 0;
+  unsigned char *buf = NULL;
+  f->path = strdup(path);
+  if (f->path == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
+    goto fail;
+  }
+  f->fd = open(path, O_RDONLY | O_CLOEXEC);
+  if (f->fd < 0) {
+    rc = bv_diag_set(d, BV_EIO, "%s: cannot open: %s", path, strerror(errno));
+    goto fail;
+  }
+  struct stat st;
+  if (fstat(f->fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    rc = bv_diag_set(d, BV_EIO, "%s: not a regular file", path);
+    goto fail;
+  }
+  uint64_t fsize = (uint64_t)st.st_size;
+  unsigned char hb[BV_HEADER_SIZE];
+  if (fsize < BV_HEADER_SIZE) {
+    rc = bv_diag_set(d, fsize >= 8 && bv_pread_full(f->fd, hb, 8, 0) == 0 &&
+                                memcmp(hb, BV_MAGIC, 8) == 0
+                            ? BV_ETRUNCATED
+                            : BV_EFORMAT,
+                     "%s: %llu bytes is shorter than the %u-byte header: not a brick file or "
+                     "truncated", path, (unsigned long long)fsize, BV_HEADER_SIZE);
+    goto fail;
+  }
+  if ((rc = bv_pread_full(f->fd, hb, BV_HEADER_SIZE, 0)) != 0) {
+    rc = bv_diag_set(d, rc, "%s: cannot read header", path);
+    goto fail;
+  }
+  if (memcmp(hb, BV_MAGIC, 8) != 0) {
+    rc = bv_diag_set(d, BV_EFORMAT, "%s: not a brick file (bad magic)", path);
+    goto fail;
+  }
+  if (bv_get_u64(hb + BV_H_CHECKSUM) != bv_hash(hb, BV_H_CHECKSUM)) {
+    rc = bv_diag_set(d, BV_ECHECKSUM, "%s: header checksum mismatch (header damaged)", path);
+    goto fail;
+  }
+  if (bv_get_u32(hb + BV_H_HEADER_SIZE) != BV_HEADER_SIZE) {
+    rc = bv_diag_set(d, BV_EFORMAT, "%s: header size %u, expected %u", path,
+                     bv_get_u32(hb + BV_H_HEADER_SIZE), BV_HEADER_SIZE);
+    goto fail;
+  }
+  bv_header_decode(hb, &f->h);
+  if ((rc = check_header(f, fsize, d)) != 0) goto fail;
+  const bv_header *h = &f->h;
+  uint64_t e3 = (uint64_t)(h->brick + 2 * BV_GHOST);
+  f->brick_bytes = (size_t)(e3 * e3 * e3 * bv_type_size(h->type));
+
+  /* Table and pyramid are contiguous; both fit in the file (checked). */
+  size_t tbytes = (size_t)(h->table_size + h->pyramid_size);
+  buf = malloc(tbytes);
+  uint64_t nodes = bv_pyramid_nodes(h->grid);
+  f->entries = malloc(sizeof *f->entries * h->nbricks);
+  f->pyramid = malloc(sizeof *f->pyramid * nodes);
+  f->level_start = malloc(sizeof *f->level_start * h->pyramid_levels);
+  if (buf == NULL || f->entries == NULL || f->pyramid == NULL || f->level_start == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a table of %llu bricks", path,
+                     (unsigned long long)h->nbricks);
+    goto fail;
+  }
+  if ((rc = bv_pread_full(f->fd, buf, tbytes, h->table_offset)) != 0) {
+    rc = bv_diag_set(d, rc, "%s: cannot read brick table", path);
+    goto fail;
+  }
+  if (bv_hash(buf, tbytes) != h->table_checksum) {
+    rc = bv_diag_set(d, BV_ECHECKSUM, "%s: brick table checksum mismatch (table damaged)", path);
+    goto fail;
+  }
+  for (uint64_t i = 0; i < h->nbricks; i++) {
+    bv_entry_decode(buf + i * BV_ENTRY_SIZE, &f->entries[i]);
+    if ((rc = check_entry(f, i, &f->entries[i], d)) != 0) goto fail;
+  }
+  const unsigned char *pb = buf + h->table_size;
+  for (uint64_t i = 0; i < nodes; i++) {
+    f->pyramid[i].vmin = bv_get_f64(pb + i * BV_NODE_SIZE);
+    f->pyramid[i].vmax = bv_get_f64(pb + i * BV_NODE_SIZE + 8);
+  }
+  for (uint32_t l = 0, s = 0; l < h->pyramid_levels; l++) {
+    uint32_t dd[3];
+    bv_pyramid_dims(h->grid, l, dd);
+    f->level_start[l] = s;
+    s += dd[0] * dd[1] * dd[2];
+  }
+  for (uint64_t i = 0; i < h->nbricks; i++) {
+    if (f->pyramid[i].vmin != f->entries[i].vmin || f->pyramid[i].vmax != f->entries[i].vmax) {
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: pyramid level 0 disagrees with brick %llu", path,
+                       (unsigned long long)i);
+      goto fail;
+    }
+  }
+
+  /* Payloads must lie in Morton order without overlap. */
+  morton_pair *mp = malloc(sizeof *mp * h->nbricks);
+  f->morton = malloc(sizeof *f->morton * h->nbricks);
+  if (mp == NULL || f->morton == NULL) {
+    free(mp);
+    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
+    goto fail;
+  }
+  for (uint64_t i = 0; i < h->nbricks; i++) {
+    uint32_t c[3];
+    bv_file_brick_coords(f, i, c);
+    mp[i].code = bv_morton3(c[0], c[1], c[2]);
+    mp[i].id = i;
+  }
+  qsort(mp, h->nbricks, sizeof *mp, cmp_pair);
+  uint64_t end = h->data_offset;
+  for (uint64_t i = 0; i < h->nbricks; i++) {
+    f->morton[i] = mp[i].id;
+    const bv_brick_entry *e = &f->entries[mp[i].id];
+    if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
+    if (e->offset < end) {
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload overlaps or is out of Morton order",
+                       path, (unsigned long long)mp[i].id);
+      free(mp);
+      goto fail;
+    }
+    end = e->offset + e->stored_size;
+  }
+  free(mp);
+  free(buf);
+  *out = f;
+  return 0;
+fail:
+  free(buf);
+  bv_file_close(f);
+  return rc;
+}
+
+void bv_file_fill_constant(const bv_file *f, uint64_t id, void *dst) {
+  double v = f->entries[id].value;
+  size_t n = f->brick_bytes / bv_type_size(f->h.type);
+  switch (f->h.type) {
+  case BV_TYPE_U8: memset(dst, (int)(uint8_t)v, n); break;
+  case BV_TYPE_U16:
+    for (size_t i = 0; i < n; i++) ((uint16_t *)dst)[i] = (uint16_t)v;
+    break;
+  case BV_TYPE_I16:
+    for (size_t i = 0; i < n; i++) ((int16_t *)dst)[i] = (int16_t)v;
+    break;
+  default:
+    for (size_t i = 0; i < n; i++) ((float *)dst)[i] = (float)v;
+    break;
+  }
+}
+
+int bv_file_decode_payload(const bv_file *f, uint64_t id, const void *src, void *dst, int verify,
+                           bv_diag *d) {
+  const bv_brick_entry *e = &f->entries[id];
+  if (e->flags & BV_BRICK_NO_PAYLOAD) {
+    bv_file_fill_constant(f, id, dst);
+    return 0;
+  }
+  int rc = bv_codec_decompress((int)e->codec, src, (size_t)e->stored_size, dst, f->brick_bytes);
+  if (rc != 0)
+    return bv_diag_set(d, rc, "%s: brick %llu: %s payload does not decode (%llu bytes at %llu)",
+                       f->path, (unsigned long long)id, bv_codec_name((int)e->codec),
+                       (unsigned long long)e->stored_size, (unsigned long long)e->offset);
+  if (verify && bv_hash(dst, f->brick_bytes) != e->checksum)
+    return bv_diag_set(d, BV_ECHECKSUM, "%s: brick %llu: checksum mismatch (payload at byte %llu "
+                       "damaged)", f->path, (unsigned long long)id,
+                       (unsigned long long)e->offset);
+  return 0;
+}
+
+int bv_file_read_brick(const bv_file *f, uint64_t id, void *dst, void *scratch, int verify,
+                       bv_diag *d) {
+  const bv_brick_entry *e = &f->entries[id];
+  if (e->flags & BV_BRICK_NO_PAYLOAD) {
+    bv_file_fill_constant(f, id, dst);
+    return 0;
+  }
+  int rc;
+  if (e->codec == BV_CODEC_NONE) {
+    if ((rc = bv_pread_full(f->fd, dst, (size_t)e->stored_size, e->offset)) != 0)
+      return bv_diag_set(d, rc, "%s: brick %llu: cannot read payload", f->path,
+                         (unsigned long long)id);
+    if (verify && bv_hash(dst, f->brick_bytes) != e->checksum)
+      return bv_diag_set(d, BV_ECHECKSUM, "%s: brick %llu: checksum mismatch (payload at byte "
+                         "%llu damaged)", f->path, (unsigned long long)id,
+                         (unsigned long long)e->offset);
+    return 0;
+  }
+  void *tmp = scratch;
+  if (tmp == NULL && (tmp = malloc((size_t)e->stored_size)) == NULL)
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", f->path);
+  rc = bv_pread_full(f->fd, tmp, (size_t)e->stored_size, e->offset);
+  if (rc != 0)
+    rc = bv_diag_set(d, rc, "%s: brick %llu: cannot read payload", f->path, (unsigned long long)id);
+  else
+    rc = bv_file_decode_payload(f, id, tmp, dst, verify, d);
+  if (tmp != scratch) free(tmp);
+  return rc;
+}
+
+int bv_file_verify(const bv_file *f, bv_diag *d) {
+  void *dst = malloc(f->brick_bytes);
+  void *scratch = malloc(bv_codec_bound(BV_CODEC_ZSTD, f->brick_bytes) +
+                         bv_codec_bound(BV_CODEC_BLOSC_ZSTD, f->brick_bytes));
+  int rc = 0;
+  if (dst == NULL || scratch == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", f->path);
+  } else {
+    for (uint64_t k = 0; k < f->h.nbricks && rc == 0; k++)
+      rc = bv_file_read_brick(f, f->morton[k], dst, scratch, 1, d);
+  }
+  free(dst);
+  free(scratch);
+  return rc;
+}

@@ -1,0 +1,67 @@
+/* bv_file.h - validated, read-only access to a brick file.
+ *
+ * bv_file_open checks the header, the brick table and the pyramid (structure
+ * and checksums) before returning, so every entry a bv_file hands out points
+ * inside the file and has sizes that fit. Payloads are checked against their
+ * checksum when read with verify set.
+ *
+ * A bv_file is immutable after open; reads use pread, so several threads may
+ * read bricks of one bv_file at once.
+ */
+#ifndef BV_FILE_H
+#define BV_FILE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "bv_error.h"
+#include "bv_format.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct bv_file bv_file;
+
+/* Opens and validates path. On success *out owns an open descriptor. */
+int bv_file_open(const char *path, bv_file **out, bv_diag *d);
+/* Closes f; NULL does nothing. */
+void bv_file_close(bv_file *f);
+
+const bv_header *bv_file_header(const bv_file *f);
+const char *bv_file_path(const bv_file *f);
+int bv_file_fd(const bv_file *f);
+/* Entry of brick id (0 <= id < nbricks; id = x + gx*(y + gy*z)). */
+const bv_brick_entry *bv_file_entry(const bv_file *f, uint64_t id);
+/* Brick ids in file (Morton) order: nbricks entries. */
+const uint64_t *bv_file_morton_order(const bv_file *f);
+/* Level l of the min/max pyramid; dims receives its size (may be NULL). */
+const bv_range *bv_file_pyramid(const bv_file *f, uint32_t level, uint32_t dims[3]);
+/* Bytes of one decoded brick: (B+4)^3 * voxel size. */
+size_t bv_file_brick_bytes(const bv_file *f);
+/* Brick coordinates of id. */
+void bv_file_brick_coords(const bv_file *f, uint64_t id, uint32_t c[3]);
+
+/* Reads brick id into dst (bv_file_brick_bytes bytes): decompresses, fills
+ * EMPTY/HOMOGENEOUS bricks from the table, and, if verify, checks the
+ * checksum. scratch may be NULL or hold at least the entry's stored size. */
+int bv_file_read_brick(const bv_file *f, uint64_t id, void *dst, void *scratch, int verify,
+                       bv_diag *d);
+
+/* Decodes a stored payload of brick id (stored_size bytes at src, from a
+ * mapping or a remote fetch) into dst, checking the checksum if verify. */
+int bv_file_decode_payload(const bv_file *f, uint64_t id, const void *src, void *dst,
+                           int verify, bv_diag *d);
+
+/* Fills dst with the constant value of an EMPTY or HOMOGENEOUS brick. */
+void bv_file_fill_constant(const bv_file *f, uint64_t id, void *dst);
+
+/* Reads and checks every brick; on the first bad one returns its error with
+ * d naming the brick. */
+int bv_file_verify(const bv_file *f, bv_diag *d);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BV_FILE_H */

@@ -1,0 +1,100 @@
+/* bv_format_internal.h - little-endian encoding of brick file records.
+ * Internal to the store library and bricktool; not installed. */
+#ifndef BV_FORMAT_INTERNAL_H
+#define BV_FORMAT_INTERNAL_H
+
+#include <stdint.h>
+#include <string.h>
+
+#include "bv_format.h"
+
+/* Byte offsets of header fields (store/FORMAT.md, "Header"). */
+enum {
+  BV_H_MAGIC = 0,
+  BV_H_VERSION = 8,
+  BV_H_HEADER_SIZE = 12,
+  BV_H_DIMS = 16,
+  BV_H_TYPE = 40,
+  BV_H_BRICK = 44,
+  BV_H_GHOST = 48,
+  BV_H_CODEC = 52,
+  BV_H_GRID = 56,
+  BV_H_FLAGS = 68,
+  BV_H_SPACING = 72,
+  BV_H_ORIGIN = 96,
+  BV_H_VMIN = 120,
+  BV_H_VMAX = 128,
+  BV_H_BACKGROUND = 136,
+  BV_H_NBRICKS = 144,
+  BV_H_TABLE_OFFSET = 152,
+  BV_H_TABLE_SIZE = 160,
+  BV_H_PYRAMID_OFFSET = 168,
+  BV_H_PYRAMID_SIZE = 176,
+  BV_H_PYRAMID_LEVELS = 184,
+  BV_H_PAGE_ALIGN = 188,
+  BV_H_DATA_OFFSET = 192,
+  BV_H_FILE_SIZE = 200,
+  BV_H_TABLE_CHECKSUM = 208,
+  BV_H_HIST = 224,
+  BV_H_SOURCE = 2272,
+  BV_H_CHECKSUM = 4088
+};
+
+static inline void bv_put_u32(unsigned char *p, uint32_t v) {
+  for (int i = 0; i < 4; i++) p[i] = (unsigned char)(v >> (8 * i));
+}
+static inline void bv_put_u64(unsigned char *p, uint64_t v) {
+  for (int i = 0; i < 8; i++) p[i] = (unsigned char)(v >> (8 * i));
+}
+static inline void bv_put_f64(unsigned char *p, double d) {
+  uint64_t v;
+  memcpy(&v, &d, 8);
+  bv_put_u64(p, v);
+}
+static inline uint32_t bv_get_u32(const unsigned char *p) {
+  uint32_t v = 0;
+  for (int i = 0; i < 4; i++) v |= (uint32_t)p[i] << (8 * i);
+  return v;
+}
+static inline uint64_t bv_get_u64(const unsigned char *p) {
+  uint64_t v = 0;
+  for (int i = 0; i < 8; i++) v |= (uint64_t)p[i] << (8 * i);
+  return v;
+}
+static inline double bv_get_f64(const unsigned char *p) {
+  uint64_t v = bv_get_u64(p);
+  double d;
+  memcpy(&d, &v, 8);
+  return d;
+}
+
+/* Encodes h into buf[BV_HEADER_SIZE], including the header checksum. */
+void bv_header_encode(const bv_header *h, unsigned char *buf);
+/* Decodes buf into h without validating anything but the layout. */
+void bv_header_decode(const unsigned char *buf, bv_header *h);
+void bv_entry_encode(const bv_brick_entry *e, unsigned char *buf);
+void bv_entry_decode(const unsigned char *buf, bv_brick_entry *e);
+
+/* XXH3-64 of n bytes. */
+uint64_t bv_hash(const void *p, size_t n);
+
+/* Reads a voxel of type t at index i of p as a double. */
+static inline double bv_voxel_get(const void *p, int t, uint64_t i) {
+  switch (t) {
+  case BV_TYPE_U8: return ((const uint8_t *)p)[i];
+  case BV_TYPE_U16: return ((const uint16_t *)p)[i];
+  case BV_TYPE_I16: return ((const int16_t *)p)[i];
+  default: return ((const float *)p)[i];
+  }
+}
+
+/* Bin of value v in the header histogram over [lo, hi]. */
+static inline unsigned bv_hist_bin(double v, double lo, double hi) {
+  if (!(hi > lo)) return 0;
+  double f = (v - lo) / (hi - lo) * (double)BV_HIST_BINS;
+  if (!(f > 0.0)) return 0;
+  if (f >= (double)(BV_HIST_BINS - 1)) return BV_HIST_BINS - 1;
+  return (unsigned)f;
+}
+
+#endif /* BV_FORMAT_INTERNAL_H */

@@ -1,0 +1,120 @@
+/* bv_io.c - positional I/O helpers and atomic output files. */
+#define _GNU_SOURCE
+#include "bv_io.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <libgen.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+int bv_pread_full(int fd, void *buf, size_t n, uint64_t off) {
+  unsigned char *p = buf;
+  while (n > 0) {
+    ssize_t r = pread(fd, p, n, (off_t)off);
+    if (r < 0) {
+      if (errno == EINTR) continue;
+      return BV_EIO;
+    }
+    if (r == 0) return BV_ETRUNCATED;
+    p += r;
+    n -= (size_t)r;
+    off += (uint64_t)r;
+  }
+  return 0;
+}
+
+int bv_pwrite_full(int fd, const void *buf, size_t n, uint64_t off) {
+  const unsigned char *p = buf;
+  while (n > 0) {
+    ssize_t r = pwrite(fd, p, n, (off_t)off);
+    if (r < 0) {
+      if (errno == EINTR) continue;
+      return BV_EIO;
+    }
+    p += r;
+    n -= (size_t)r;
+    off += (uint64_t)r;
+  }
+  return 0;
+}
+
+/* Only one output file is written at a time by the command-line tools; the
+ * name is kept so a SIGINT handler can remove it. */
+static char current_tmp[4096];
+
+const char *bv_outfile_current_tmp(void) { return current_tmp[0] ? current_tmp : NULL; }
+
+int bv_outfile_open(bv_outfile *o, const char *path, bv_diag *d) {
+  memset(o, 0, sizeof *o);
+  o->fd = -1;
+  size_t n = strlen(path);
+  o->path = strdup(path);
+  o->tmp_path = malloc(n + 16);
+  if (o->path == NULL || o->tmp_path == NULL) {
+    bv_outfile_abort(o);
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
+  }
+  snprintf(o->tmp_path, n + 16, "%s.tmp.XXXXXX", path);
+  o->fd = mkostemp(o->tmp_path, O_CLOEXEC);
+  if (o->fd < 0) {
+    int e = errno;
+    free(o->tmp_path);
+    o->tmp_path = NULL;
+    bv_outfile_abort(o);
+    return bv_diag_set(d, BV_EIO, "%s: cannot create output: %s", path, strerror(e));
+  }
+  fchmod(o->fd, 0644);
+  if (strlen(o->tmp_path) < sizeof current_tmp) strcpy(current_tmp, o->tmp_path);
+  return 0;
+}
+
+int bv_outfile_commit(bv_outfile *o, bv_diag *d) {
+  if (fsync(o->fd) != 0) {
+    int e = errno;
+    bv_outfile_abort(o);
+    return bv_diag_set(d, BV_EIO, "%s: fsync failed: %s", o->path, strerror(e));
+  }
+  if (close(o->fd) != 0) {
+    int e = errno;
+    o->fd = -1;
+    bv_outfile_abort(o);
+    return bv_diag_set(d, BV_EIO, "%s: close failed: %s", o->path, strerror(e));
+  }
+  o->fd = -1;
+  if (rename(o->tmp_path, o->path) != 0) {
+    int e = errno;
+    bv_outfile_abort(o);
+    return bv_diag_set(d, BV_EIO, "%s: rename failed: %s", o->path, strerror(e));
+  }
+  current_tmp[0] = '\0';
+  /* Make the rename durable. */
+  char *dirc = strdup(o->path);
+  if (dirc != NULL) {
+    int dfd = open(dirname(dirc), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (dfd >= 0) {
+      fsync(dfd);
+      close(dfd);
+    }
+    free(dirc);
+  }
+  free(o->tmp_path);
+  free(o->path);
+  o->tmp_path = o->path = NULL;
+  return 0;
+}
+
+void bv_outfile_abort(bv_outfile *o) {
+  if (o->fd >= 0) close(o->fd);
+  o->fd = -1;
+  if (o->tmp_path != NULL) {
+    unlink(o->tmp_path);
+    current_tmp[0] = '\0';
+  }
+  free(o->tmp_path);
+  free(o->path);
+  o->tmp_path = o->path = NULL;
+}

@@ -1,0 +1,45 @@
+/* bv_io.h - whole-buffer positional I/O and atomically published output files. */
+#ifndef BV_IO_H
+#define BV_IO_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <sys/types.h>
+
+#include "bv_error.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* pread/pwrite that retry on EINTR and short transfers. Return 0, BV_EIO, or
+ * (pread only) BV_ETRUNCATED when the file ends first. */
+int bv_pread_full(int fd, void *buf, size_t n, uint64_t off);
+int bv_pwrite_full(int fd, const void *buf, size_t n, uint64_t off);
+
+/* An output file that appears under its final name only when complete:
+ * written to a temporary file in the same directory, fsync'd, renamed.
+ * Until bv_outfile_commit succeeds nothing exists under the final name. */
+typedef struct bv_outfile {
+  int fd;
+  char *path;     /* final name */
+  char *tmp_path; /* temporary name */
+} bv_outfile;
+
+/* Creates the temporary file. On failure nothing is left behind. */
+int bv_outfile_open(bv_outfile *o, const char *path, bv_diag *d);
+/* fsyncs, renames over path and fsyncs the directory; closes the file. */
+int bv_outfile_commit(bv_outfile *o, bv_diag *d);
+/* Closes and removes the temporary file; safe after a failed commit and on a
+ * zeroed or already finished bv_outfile. */
+void bv_outfile_abort(bv_outfile *o);
+
+/* Name of the temporary file currently being written by this process, or
+ * NULL; for signal handlers that clean up (async-signal-safe to read). */
+const char *bv_outfile_current_tmp(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BV_IO_H */

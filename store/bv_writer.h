@@ -1,0 +1,66 @@
+/* bv_writer.h - building a brick file from a stream of z-slices.
+ *
+ * The writer pulls the volume slab by slab (B+4 slices at most are held), so
+ * its memory is bounded by the slab and the brick table, not the volume. It
+ * computes ghosts, flags, min/max, the pyramid, the histogram and checksums,
+ * compresses per brick on several threads, and publishes the file atomically.
+ */
+#ifndef BV_WRITER_H
+#define BV_WRITER_H
+
+#include <stdint.h>
+
+#include "bv_error.h"
+#include "bv_format.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Fills dst with nz whole XY slices starting at slice z0, as native-endian
+ * voxels of the build's type (x fastest). May be called more than once for
+ * the same slices. Returns 0 or a negative BV_E* code with d filled. */
+typedef int (*bv_slice_fn)(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d);
+
+/* Receives progress in [0, 1]. */
+typedef void (*bv_progress_fn)(void *ctx, double done);
+
+typedef struct bv_build_params {
+  uint64_t dims[3];
+  bv_type type;
+  uint32_t brick;   /* 16, 32, 64 or 128 */
+  bv_codec codec;
+  int level;        /* codec level; <= 0 picks the codec's default */
+  double spacing[3];
+  double origin[3];
+  double background; /* value of EMPTY bricks */
+  uint32_t flags;    /* BV_HDR_* */
+  const char *source; /* free text, truncated to BV_SOURCE_MAX - 1 bytes */
+  int threads;       /* 0: one per online CPU */
+  bv_progress_fn progress;
+  void *progress_ctx;
+} bv_build_params;
+
+#define BV_BUILD_PARAMS_DEFAULTS                                                        \
+  {                                                                                     \
+    {0, 0, 0}, BV_TYPE_U8, 32, BV_CODEC_NONE, 0, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}, 0.0, \
+        0, "", 0, NULL, NULL                                                            \
+  }
+
+/* Summary of a finished build. */
+typedef struct bv_build_stats {
+  uint64_t nbricks, empty, homogeneous, stored;
+  uint64_t payload_bytes, file_bytes;
+} bv_build_stats;
+
+/* Builds out_path from the slices read through fn. A f32 volume holding a NaN
+ * or an infinity is refused with its first coordinate. On any error nothing
+ * is left under out_path. stats may be NULL. */
+int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out_path,
+             bv_build_stats *stats, bv_diag *d);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BV_WRITER_H */
