@@ -401,3 +401,56 @@ int bv_file_verify(const bv_file *f, bv_diag *d) {
   free(scratch);
   return rc;
 }
+
+static int host_big_endian(void) {
+  const uint16_t one = 1;
+  return *(const unsigned char *)&one == 0;
+}
+
+int bv_file_extract(const bv_file *f, const char *out, bv_diag *d) {
+  const bv_header *h = &f->h;
+  const unsigned ts = bv_type_size(h->type);
+  const uint64_t nx = h->dims[0], ny = h->dims[1], nz = h->dims[2], B = h->brick, E = B + 4;
+  size_t slice = (size_t)(nx * ny * ts);
+  unsigned char *slab = malloc(slice * B);
+  unsigned char *brick = malloc(f->brick_bytes);
+  void *scratch = malloc(bv_codec_bound(BV_CODEC_ZSTD, f->brick_bytes) + 64);
+  bv_outfile of = {.fd = -1};
+  int rc = 0;
+  if (slab == NULL || brick == NULL || scratch == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a slab of %u slices", out, h->brick);
+    goto done;
+  }
+  if ((rc = bv_outfile_open(&of, out, d)) != 0) goto done;
+  for (uint32_t bz = 0; bz < h->grid[2] && rc == 0; bz++) {
+    uint64_t vz = nz - bz * B < B ? nz - bz * B : B;
+    for (uint32_t by = 0; by < h->grid[1] && rc == 0; by++)
+      for (uint32_t bx = 0; bx < h->grid[0] && rc == 0; bx++) {
+        uint64_t id = bx + (uint64_t)h->grid[0] * (by + (uint64_t)h->grid[1] * bz);
+        if ((rc = bv_file_read_brick(f, id, brick, scratch, 1, d)) != 0) break;
+        uint64_t vx = nx - bx * B < B ? nx - bx * B : B, vy = ny - by * B < B ? ny - by * B : B;
+        for (uint64_t k = 0; k < vz; k++)
+          for (uint64_t j = 0; j < vy; j++)
+            memcpy(slab + ((k * ny + by * B + j) * nx + bx * B) * ts,
+                   brick + (((k + 2) * E + j + 2) * E + 2) * ts, vx * ts);
+      }
+    if (rc != 0) break;
+    if (host_big_endian() && ts > 1) {
+      for (uint64_t i = 0; i < slice * vz; i += ts)
+        for (unsigned q = 0; q < ts / 2; q++) {
+          unsigned char t = slab[i + q];
+          slab[i + q] = slab[i + ts - 1 - q];
+          slab[i + ts - 1 - q] = t;
+        }
+    }
+    if (bv_pwrite_full(of.fd, slab, slice * vz, (uint64_t)bz * B * slice) != 0)
+      rc = bv_diag_set(d, BV_EIO, "%s: write failed: %s", out, strerror(errno));
+  }
+  if (rc == 0) rc = bv_outfile_commit(&of, d);
+done:
+  if (rc != 0) bv_outfile_abort(&of);
+  free(slab);
+  free(brick);
+  free(scratch);
+  return rc;
+}

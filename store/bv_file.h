@@ -60,6 +60,10 @@ void bv_file_fill_constant(const bv_file *f, uint64_t id, void *dst);
  * d naming the brick. */
 int bv_file_verify(const bv_file *f, bv_diag *d);
 
+/* Writes the volume as a little-endian raw file (x fastest) to out,
+ * atomically, checking every brick's checksum. Memory: one brick layer. */
+int bv_file_extract(const bv_file *f, const char *out, bv_diag *d);
+
 #ifdef __cplusplus
 }
 #endif
