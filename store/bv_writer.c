@@ -1,13 +1,22 @@
 /* bv_writer.c - slab-streaming brick file builder.
  *
- * Pipeline: the volume is read one brick layer at a time into a slab of
- * B+4 slices (the layer's interior plus two ghost slices on each side,
- * clamped at the volume border). Worker threads take the layer's bricks,
- * assemble each (B+4)^3 payload, compute flags, min/max, histogram counts and
- * the checksum, compress it and append it to an unlinked spill file. When all
- * layers are done the payloads are copied from the spill file into the output
- * in Morton order (copy_file_range, in the kernel), behind the header, the
- * table and the pyramid.
+ * The volume is read one brick layer at a time into a slab of B+4 slices
+ * (the layer's interior plus two ghost slices on each side, clamped at the
+ * volume border). Worker threads take the layer's bricks, assemble each
+ * (B+4)^3 payload, compute flags, min/max, histogram counts and the checksum,
+ * and compress it.
+ *
+ * Payloads must end up in Morton order, which a z-ordered stream does not
+ * produce. Two paths place them:
+ *  - codec none: a scan pass first finds every constant (EMPTY/HOMOGENEOUS)
+ *    brick from per-brick bit-pattern min/max, so each stored payload's final
+ *    offset is known before the main pass, which writes it there directly
+ *    into blocks reserved with fallocate.
+ *  - compressed codecs: sizes are known only after compression, so payloads
+ *    go to an unlinked spill file beside the output and are copied into
+ *    Morton order at the end (compressed data is the smaller part).
+ * The scan pass also gives f32 volumes their value range (for the histogram)
+ * and refuses NaN and infinities with the first offending coordinate.
  */
 #define _GNU_SOURCE
 #include "bv_writer.h"
@@ -45,6 +54,10 @@ typedef struct build {
   brick_rec *recs;
   int spill_fd;
   _Atomic uint64_t spill_end;
+  int direct;          /* codec none: payloads written at their final offset */
+  int out_fd;
+  uint32_t *kmin, *kmax; /* scan pass: per-brick bit-pattern range */
+  uint32_t bgkey;
   double fmin, fmax; /* f32: global range from the scan pass */
   unsigned char bg[4]; /* background in voxel encoding */
   size_t fine_bins;    /* histogram bins per worker */
@@ -164,6 +177,7 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
   bv_brick_entry *e = &r->e;
   const uint64_t c[3] = {bx, by, bz}, n[3] = {b->nx, b->ny, b->nz};
   uint64_t valid[3];
+  const uint64_t planned = e->offset; /* direct mode: set from the scan pass */
   memset(e, 0, sizeof *e);
   e->raw_size = b->brick_bytes;
   for (int a = 0; a < 3; a++) {
@@ -173,7 +187,15 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
   }
   assemble(b, bx, by, w->buf);
   const unsigned ts = b->ts;
-  if (memcmp(w->buf, w->buf + ts, b->brick_bytes - ts) == 0) {
+  int constant = memcmp(w->buf, w->buf + ts, b->brick_bytes - ts) == 0;
+  if (b->direct && constant != (b->kmin[id] == b->kmax[id])) {
+    bv_diag d;
+    bv_diag_set(&d, BV_EIO, "%s: brick %llu: input changed between the scan and the build pass",
+                b->out_path, (unsigned long long)id);
+    set_error(b, &d);
+    return;
+  }
+  if (constant) {
     double v = bv_voxel_get(w->buf, b->p->type, 0);
     e->flags |= memcmp(w->buf, b->bg, ts) == 0 ? BV_BRICK_EMPTY : BV_BRICK_HOMOGENEOUS;
     e->value = e->vmin = e->vmax = v;
@@ -204,6 +226,15 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
     }
   }
   e->stored_size = stored;
+  if (b->direct) {
+    e->offset = planned;
+    if (bv_pwrite_full(b->out_fd, out, stored, planned) != 0) {
+      bv_diag d;
+      bv_diag_set(&d, BV_EIO, "%s: write failed: %s", b->out_path, strerror(errno));
+      set_error(b, &d);
+    }
+    return;
+  }
   r->spill_off = atomic_fetch_add(&b->spill_end, (uint64_t)stored);
   if (bv_pwrite_full(b->spill_fd, out, stored, r->spill_off) != 0) {
     bv_diag d;
@@ -225,29 +256,154 @@ static void *worker_run(void *arg) {
   return NULL;
 }
 
-/* Scan pass for f32: global range, and NaN/Inf refused with a coordinate. */
-static int scan_f32(build *b, bv_slice_fn fn, void *ctx, bv_diag *d) {
-  const uint64_t slice = b->nx * b->ny;
+/* First and last brick (along one axis, n bricks) whose ghost-extended range
+ * [c B - 2, c B + B + 2) holds coordinate v. */
+static void covering(uint64_t v, uint32_t B, uint32_t n, uint32_t *lo, uint32_t *hi) {
+  uint64_t l = v < (uint64_t)B + BV_GHOST ? 0 : (v - B - BV_GHOST) / B + 1;
+  uint64_t h = (v + BV_GHOST) / B;
+  *lo = (uint32_t)l;
+  *hi = (uint32_t)(h < n ? h : n - 1);
+}
+
+/* One scan thread's share: brick rows [by0, by1) of the slices in the slab. */
+typedef struct scan_job {
+  build *b;
+  uint64_t z0, nz;
+  uint32_t by0, by1;
+  uint32_t *amin, *amax; /* per (bx, by) of one slice */
+} scan_job;
+
+/* Merges the bit-pattern range of each slice into the bricks whose extended
+ * region holds it (keys are the voxels' unsigned bit patterns, so equal keys
+ * mean equal bytes). Clamped ghosts repeat border voxels, so the range over
+ * the clamped region is the range over its part inside the volume. */
+#define DEFINE_SCAN(NAME, KT)                                                              \
+  static void NAME(scan_job *j) {                                                          \
+    build *b = j->b;                                                                       \
+    const uint64_t nx = b->nx, ny = b->ny, B = b->B, gx = b->grid[0], gy = b->grid[1];      \
+    const uint64_t y0 = j->by0 * B < BV_GHOST ? 0 : j->by0 * B - BV_GHOST;                 \
+    const uint64_t y1 = j->by1 * B + BV_GHOST < ny ? j->by1 * B + BV_GHOST : ny;           \
+    for (uint64_t s = 0; s < j->nz; s++) {                                                 \
+      for (uint64_t i = j->by0 * gx; i < j->by1 * gx; i++) {                               \
+        j->amin[i] = UINT32_MAX;                                                           \
+        j->amax[i] = 0;                                                                    \
+      }                                                                                    \
+      for (uint64_t y = y0; y < y1; y++) {                                                 \
+        const KT *row = (const KT *)(const void *)b->slab + (s * ny + y) * nx;             \
+        uint32_t ylo, yhi;                                                                 \
+        covering(y, b->B, b->grid[1], &ylo, &yhi);                                         \
+        ylo = ylo < j->by0 ? j->by0 : ylo;                                                 \
+        yhi = yhi >= j->by1 ? j->by1 - 1 : yhi;                                            \
+        for (uint64_t bx = 0; bx < gx; bx++) {                                             \
+          uint64_t x0 = bx * B < BV_GHOST ? 0 : bx * B - BV_GHOST;                         \
+          uint64_t x1 = bx * B + B + BV_GHOST < nx ? bx * B + B + BV_GHOST : nx;           \
+          KT mn = row[x0], mx = row[x0];                                                   \
+          for (uint64_t x = x0 + 1; x < x1; x++) {                                         \
+            mn = row[x] < mn ? row[x] : mn;                                                \
+            mx = row[x] > mx ? row[x] : mx;                                                \
+          }                                                                                \
+          for (uint32_t by = ylo; by <= yhi; by++) {                                       \
+            uint64_t a = by * gx + bx;                                                     \
+            j->amin[a] = mn < j->amin[a] ? mn : j->amin[a];                                \
+            j->amax[a] = mx > j->amax[a] ? mx : j->amax[a];                                \
+          }                                                                                \
+        }                                                                                  \
+      }                                                                                    \
+      uint32_t zlo, zhi;                                                                   \
+      covering(j->z0 + s, b->B, b->grid[2], &zlo, &zhi);                                   \
+      for (uint32_t bz = zlo; bz <= zhi; bz++) {                                           \
+        uint32_t *kmn = b->kmin + bz * gx * gy, *kmx = b->kmax + bz * gx * gy;             \
+        for (uint64_t a = j->by0 * gx; a < j->by1 * gx; a++) {                             \
+          kmn[a] = j->amin[a] < kmn[a] ? j->amin[a] : kmn[a];                              \
+          kmx[a] = j->amax[a] > kmx[a] ? j->amax[a] : kmx[a];                              \
+        }                                                                                  \
+      }                                                                                    \
+    }                                                                                      \
+  }
+DEFINE_SCAN(scan_k8, uint8_t)
+DEFINE_SCAN(scan_k16, uint16_t)
+DEFINE_SCAN(scan_k32, uint32_t)
+
+static void *scan_run(void *arg) {
+  scan_job *j = arg;
+  switch (j->b->ts) {
+  case 1: scan_k8(j); break;
+  case 2: scan_k16(j); break;
+  default: scan_k32(j); break;
+  }
+  return NULL;
+}
+
+/* Scan pass: per-brick bit-pattern ranges (constant bricks) and, for f32,
+ * the value range with NaN/Inf refused at the first coordinate. */
+static int scan(build *b, int nthreads, bv_slice_fn fn, void *ctx, bv_diag *d) {
+  const uint64_t slice = b->nx * b->ny, per_layer = (uint64_t)b->grid[0] * b->grid[1];
+  if ((uint32_t)nthreads > b->grid[1]) nthreads = (int)b->grid[1];
+  scan_job jobs[64];
+  pthread_t tids[64];
+  int rc = 0;
+  b->kmin = malloc(sizeof(uint32_t) * b->nbricks);
+  b->kmax = malloc(sizeof(uint32_t) * b->nbricks);
+  for (int t = 0; t < nthreads; t++) {
+    jobs[t].b = b;
+    jobs[t].by0 = (uint32_t)((uint64_t)b->grid[1] * t / nthreads);
+    jobs[t].by1 = (uint32_t)((uint64_t)b->grid[1] * (t + 1) / nthreads);
+    jobs[t].amin = malloc(sizeof(uint32_t) * per_layer);
+    jobs[t].amax = malloc(sizeof(uint32_t) * per_layer);
+    if (jobs[t].amin == NULL || jobs[t].amax == NULL) rc = BV_ENOMEM;
+  }
+  if (rc != 0 || b->kmin == NULL || b->kmax == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the scan pass", b->out_path);
+    goto out;
+  }
+  for (uint64_t i = 0; i < b->nbricks; i++) {
+    b->kmin[i] = UINT32_MAX;
+    b->kmax[i] = 0;
+  }
   double mn = INFINITY, mx = -INFINITY;
-  for (uint64_t z0 = 0; z0 < b->nz; z0 += b->E) {
+  for (uint64_t z0 = 0; z0 < b->nz && rc == 0; z0 += b->E) {
     uint64_t cnt = b->nz - z0 < b->E ? b->nz - z0 : b->E;
-    int rc = fn(ctx, z0, cnt, b->slab, d);
-    if (rc != 0) return rc;
-    const float *v = (const float *)b->slab;
-    for (uint64_t i = 0; i < cnt * slice; i++) {
-      if (!isfinite(v[i])) {
-        uint64_t x = i % b->nx, y = i / b->nx % b->ny, z = z0 + i / slice;
-        return bv_diag_set(d, BV_ERANGE, "voxel (%llu, %llu, %llu) is %s: NaN and infinite "
+    if ((rc = fn(ctx, z0, cnt, b->slab, d)) != 0) break;
+    if (b->p->type == BV_TYPE_F32) {
+      const float *v = (const float *)(const void *)b->slab;
+      for (uint64_t i = 0; i < cnt * slice; i++) {
+        if (!isfinite(v[i])) {
+          uint64_t x = i % b->nx, y = i / b->nx % b->ny, z = z0 + i / slice;
+          rc = bv_diag_set(d, BV_ERANGE, "voxel (%llu, %llu, %llu) is %s: NaN and infinite "
                            "values are refused", (unsigned long long)x, (unsigned long long)y,
                            (unsigned long long)z, isnan(v[i]) ? "NaN" : "infinite");
+          break;
+        }
+        mn = v[i] < mn ? v[i] : mn;
+        mx = v[i] > mx ? v[i] : mx;
       }
-      mn = v[i] < mn ? v[i] : mn;
-      mx = v[i] > mx ? v[i] : mx;
+      if (rc != 0) break;
     }
+    int started = 0;
+    for (int t = 0; t < nthreads; t++) {
+      jobs[t].z0 = z0;
+      jobs[t].nz = cnt;
+      if (t > 0) {
+        if (pthread_create(&tids[t], NULL, scan_run, &jobs[t]) != 0) {
+          scan_run(&jobs[t]);
+          continue;
+        }
+        started |= 1 << (t & 31);
+      }
+    }
+    scan_run(&jobs[0]);
+    for (int t = 1; t < nthreads; t++)
+      if (started & (1 << (t & 31))) pthread_join(tids[t], NULL);
+    if (b->p->progress) b->p->progress(b->p->progress_ctx, 0.2 * (double)(z0 + cnt) / (double)b->nz);
   }
   b->fmin = mn;
   b->fmax = mx;
-  return 0;
+out:
+  for (int t = 0; t < nthreads; t++) {
+    free(jobs[t].amin);
+    free(jobs[t].amax);
+  }
+  return rc;
 }
 
 /* Reads the slab of brick layer bz, reusing the 4 slices shared with the
@@ -291,29 +447,46 @@ static int cmp_mpair(const void *x, const void *y) {
   return a->code < b->code ? -1 : a->code > b->code;
 }
 
-static int copy_range(int in, uint64_t in_off, int out, uint64_t out_off, uint64_t n) {
-  while (n > 0) {
-    loff_t io = (loff_t)in_off, oo = (loff_t)out_off;
-    ssize_t r = copy_file_range(in, &io, out, &oo, n, 0);
-    if (r < 0 && errno == EINTR) continue;
-    if (r <= 0) {
-      /* No in-kernel copy here (old kernel, cross-device): copy by hand. */
-      unsigned char tmp[1 << 16];
-      while (n > 0) {
-        size_t c = n < sizeof tmp ? (size_t)n : sizeof tmp;
-        if (bv_pread_full(in, tmp, c, in_off) != 0 || bv_pwrite_full(out, tmp, c, out_off) != 0)
-          return BV_EIO;
-        n -= c;
-        in_off += c;
-        out_off += c;
-      }
-      return 0;
+/* Copies the spilled payloads into their Morton-ordered places, gathering
+ * neighbouring payloads into one large write. */
+static int copy_spill(build *b, const mpair *mp, int out_fd) {
+  size_t cap = (size_t)8 << 20;
+  if (cap < 2 * b->brick_bytes + BV_PAGE_ALIGN) cap = 2 * b->brick_bytes + BV_PAGE_ALIGN;
+  unsigned char *win = malloc(cap);
+  if (win == NULL) return BV_ENOMEM;
+  uint64_t start = 0, len = 0;
+  int rc = 0;
+  for (uint64_t k = 0; k < b->nbricks && rc == 0; k++) {
+    const brick_rec *r = &b->recs[mp[k].id];
+    if (r->e.flags & BV_BRICK_NO_PAYLOAD) continue;
+    if (len > 0 && r->e.offset + r->e.stored_size - start > cap) {
+      rc = bv_pwrite_full(out_fd, win, (size_t)len, start);
+      len = 0;
     }
-    n -= (uint64_t)r;
-    in_off += (uint64_t)r;
-    out_off += (uint64_t)r;
+    if (len == 0) start = r->e.offset;
+    uint64_t at = r->e.offset - start;
+    memset(win + len, 0, (size_t)(at - len)); /* alignment padding */
+    if (rc == 0) rc = bv_pread_full(b->spill_fd, win + at, (size_t)r->e.stored_size, r->spill_off);
+    len = at + r->e.stored_size;
   }
-  return 0;
+  if (rc == 0 && len > 0) rc = bv_pwrite_full(out_fd, win, (size_t)len, start);
+  free(win);
+  return rc;
+}
+
+/* Assigns page-aligned offsets in Morton order to bricks with a payload;
+ * returns the file size. stored(id) says whether id has a payload and its
+ * size is recs[id].e.stored_size. */
+static uint64_t place_payloads(build *b, const mpair *mp, uint64_t data_offset) {
+  uint64_t cur = data_offset;
+  for (uint64_t k = 0; k < b->nbricks; k++) {
+    bv_brick_entry *e = &b->recs[mp[k].id].e;
+    if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
+    cur = (cur + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
+    e->offset = cur;
+    cur += e->stored_size;
+  }
+  return cur;
 }
 
 static int check_params(const bv_build_params *p, const char *out, bv_diag *d) {
@@ -364,6 +537,8 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   b.brick_bytes = (size_t)b.E * b.E * b.E * b.ts;
   b.level = p->level > 0 ? p->level : bv_codec_default_level(p->codec);
   b.spill_fd = -1;
+  b.out_fd = -1;
+  b.direct = p->codec == BV_CODEC_NONE;
   pthread_mutex_init(&b.err_lock, NULL);
   switch (p->type) {
   case BV_TYPE_U8: b.bg[0] = (uint8_t)p->background; b.fine_bins = 256; break;
@@ -376,12 +551,16 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   if (nthreads > 64) nthreads = 64;
 
   bv_outfile out = {.fd = -1};
+  mpair *mp = NULL;
+  bv_range *pyr = NULL;
+  unsigned char *tbuf = NULL;
   worker *ws = calloc((size_t)nthreads, sizeof *ws);
   pthread_t *tids = calloc((size_t)nthreads, sizeof *tids);
   size_t slab_bytes = (size_t)(b.nx * b.ny * b.E * b.ts);
   b.slab = malloc(slab_bytes);
   b.recs = calloc(b.nbricks, sizeof *b.recs);
-  if (ws == NULL || tids == NULL || b.slab == NULL || b.recs == NULL) {
+  mp = malloc(sizeof *mp * b.nbricks);
+  if (ws == NULL || tids == NULL || b.slab == NULL || b.recs == NULL || mp == NULL) {
     rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory (slab of %zu bytes)", out_path, slab_bytes);
     goto done;
   }
@@ -389,56 +568,22 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   for (int t = 0; t < nthreads; t++) {
     ws[t].b = &b;
     ws[t].buf = malloc(b.brick_bytes);
-    ws[t].cbuf = malloc(cap);
+    ws[t].cbuf = b.direct ? NULL : malloc(cap);
     ws[t].cap = cap;
     ws[t].hist = calloc(b.fine_bins, sizeof(uint64_t));
-    if (ws[t].buf == NULL || ws[t].cbuf == NULL || ws[t].hist == NULL) {
+    if (ws[t].buf == NULL || (!b.direct && ws[t].cbuf == NULL) || ws[t].hist == NULL) {
       rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", out_path);
       goto done;
     }
   }
-  if (p->type == BV_TYPE_F32 && (rc = scan_f32(&b, fn, ctx, d)) != 0) goto done;
-
-  if ((rc = bv_outfile_open(&out, out_path, d)) != 0) goto done;
-  {
-    /* The spill file lives beside the output and is unlinked at once. */
-    size_t n = strlen(out.tmp_path) + 8;
-    char *sp = malloc(n);
-    if (sp == NULL) {
-      rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", out_path);
-      goto done;
-    }
-    snprintf(sp, n, "%s.spill", out.tmp_path);
-    b.spill_fd = open(sp, O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
-    int e = errno;
-    if (b.spill_fd >= 0) unlink(sp);
-    free(sp);
-    if (b.spill_fd < 0) {
-      rc = bv_diag_set(d, BV_EIO, "%s: cannot create spill file: %s", out_path, strerror(e));
-      goto done;
-    }
+  for (uint64_t i = 0; i < b.nbricks; i++) {
+    mp[i].id = i;
+    mp[i].code = bv_morton3((uint32_t)(i % b.grid[0]), (uint32_t)(i / b.grid[0] % b.grid[1]),
+                            (uint32_t)(i / b.grid[0] / b.grid[1]));
   }
+  qsort(mp, b.nbricks, sizeof *mp, cmp_mpair);
 
-  for (uint32_t bz = 0; bz < b.grid[2]; bz++) {
-    if ((rc = load_layer(&b, bz, fn, ctx, d)) != 0) goto done;
-    b.bz = bz;
-    atomic_store(&b.next, 0);
-    int started = 0;
-    for (int t = 1; t < nthreads; t++) {
-      if (pthread_create(&tids[t], NULL, worker_run, &ws[t]) != 0) break;
-      started = t;
-    }
-    worker_run(&ws[0]);
-    for (int t = 1; t <= started; t++) pthread_join(tids[t], NULL);
-    if (b.err != 0) {
-      rc = b.err;
-      *d = b.err_diag;
-      goto done;
-    }
-    if (p->progress) p->progress(p->progress_ctx, 0.95 * (bz + 1) / b.grid[2]);
-  }
-
-  /* Header, table, pyramid. */
+  /* Layout of everything before the payloads. */
   bv_header h;
   memset(&h, 0, sizeof h);
   h.version = BV_FORMAT_VERSION;
@@ -466,6 +611,63 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
                   BV_PAGE_ALIGN;
   if (p->source) snprintf(h.source, sizeof h.source, "%s", p->source);
 
+  if ((b.direct || p->type == BV_TYPE_F32) && (rc = scan(&b, nthreads, fn, ctx, d)) != 0) goto done;
+  if ((rc = bv_outfile_open(&out, out_path, d)) != 0) goto done;
+  b.out_fd = out.fd;
+  if (b.direct) {
+    /* Every non-constant brick is stored raw: offsets are known now. */
+    for (uint64_t i = 0; i < b.nbricks; i++) {
+      b.recs[i].e.flags = b.kmin[i] == b.kmax[i] ? BV_BRICK_HOMOGENEOUS : 0;
+      b.recs[i].e.stored_size = b.brick_bytes;
+    }
+    h.file_size = place_payloads(&b, mp, h.data_offset);
+    /* Reserving the blocks up front makes the scattered writes much cheaper
+     * on extent-based file systems; where unsupported it is only slower. */
+    if (fallocate(out.fd, 0, 0, (off_t)h.file_size) != 0 && errno == ENOSPC) {
+      rc = bv_diag_set(d, BV_EIO, "%s: no space for %llu bytes", out_path,
+                       (unsigned long long)h.file_size);
+      goto done;
+    }
+  } else {
+    size_t n = strlen(out.tmp_path) + 8;
+    char *sp = malloc(n);
+    if (sp == NULL) {
+      rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", out_path);
+      goto done;
+    }
+    /* The spill file lives beside the output and is unlinked at once. */
+    snprintf(sp, n, "%s.spill", out.tmp_path);
+    b.spill_fd = open(sp, O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+    int e = errno;
+    if (b.spill_fd >= 0) unlink(sp);
+    free(sp);
+    if (b.spill_fd < 0) {
+      rc = bv_diag_set(d, BV_EIO, "%s: cannot create spill file: %s", out_path, strerror(e));
+      goto done;
+    }
+  }
+
+  double p0 = b.direct || p->type == BV_TYPE_F32 ? 0.2 : 0.0;
+  for (uint32_t bz = 0; bz < b.grid[2]; bz++) {
+    if ((rc = load_layer(&b, bz, fn, ctx, d)) != 0) goto done;
+    b.bz = bz;
+    atomic_store(&b.next, 0);
+    int started = 0;
+    for (int t = 1; t < nthreads; t++) {
+      if (pthread_create(&tids[t], NULL, worker_run, &ws[t]) != 0) break;
+      started = t;
+    }
+    worker_run(&ws[0]);
+    for (int t = 1; t <= started; t++) pthread_join(tids[t], NULL);
+    if (b.err != 0) {
+      rc = b.err;
+      *d = b.err_diag;
+      goto done;
+    }
+    /* Start writeback of this layer now, so the final fsync is short. */
+    if (p->progress) p->progress(p->progress_ctx, p0 + (0.95 - p0) * (bz + 1) / b.grid[2]);
+  }
+
   h.vmin = b.recs[0].e.vmin;
   h.vmax = b.recs[0].e.vmax;
   for (uint64_t i = 0; i < b.nbricks; i++) {
@@ -481,40 +683,25 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
     for (size_t i = 0; i < b.fine_bins; i++)
       if (ws[0].hist[i]) h.hist[bv_hist_bin((double)i + off, h.vmin, h.vmax)] += ws[0].hist[i];
   }
-
-  /* Morton order and final offsets. */
-  mpair *mp = malloc(sizeof *mp * b.nbricks);
-  bv_range *pyr = malloc(sizeof *pyr * nodes);
-  size_t tbytes = (size_t)(h.table_size + h.pyramid_size);
-  unsigned char *tbuf = malloc(tbytes);
-  if (mp == NULL || pyr == NULL || tbuf == NULL) {
-    free(mp);
-    free(pyr);
-    free(tbuf);
-    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", out_path);
-    goto done;
-  }
+  if (!b.direct) h.file_size = place_payloads(&b, mp, h.data_offset);
+  uint64_t empty = 0, homog = 0, stored = 0, payload = 0;
   for (uint64_t i = 0; i < b.nbricks; i++) {
-    mp[i].id = i;
-    mp[i].code = bv_morton3((uint32_t)(i % b.grid[0]), (uint32_t)(i / b.grid[0] % b.grid[1]),
-                            (uint32_t)(i / b.grid[0] / b.grid[1]));
-  }
-  qsort(mp, b.nbricks, sizeof *mp, cmp_mpair);
-  uint64_t cur = h.data_offset, empty = 0, homog = 0, stored = 0, payload = 0;
-  for (uint64_t k = 0; k < b.nbricks; k++) {
-    bv_brick_entry *e = &b.recs[mp[k].id].e;
+    const bv_brick_entry *e = &b.recs[i].e;
     if (e->flags & BV_BRICK_EMPTY) empty++;
     if (e->flags & BV_BRICK_HOMOGENEOUS) homog++;
     if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
-    cur = (cur + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
-    e->offset = cur;
-    cur += e->stored_size;
     stored++;
     payload += e->stored_size;
   }
-  h.file_size = cur;
 
   /* Pyramid: level 0 per brick, then 2x2x2 reductions. */
+  pyr = malloc(sizeof *pyr * nodes);
+  size_t tbytes = (size_t)(h.table_size + h.pyramid_size);
+  tbuf = malloc(tbytes);
+  if (pyr == NULL || tbuf == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", out_path);
+    goto done;
+  }
   for (uint64_t i = 0; i < b.nbricks; i++) {
     pyr[i].vmin = b.recs[i].e.vmin;
     pyr[i].vmax = b.recs[i].e.vmax;
@@ -550,28 +737,18 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   h.table_checksum = bv_hash(tbuf, tbytes);
   unsigned char hb[BV_HEADER_SIZE];
   bv_header_encode(&h, hb);
-  free(pyr);
+  if (!b.direct && fallocate(out.fd, 0, 0, (off_t)h.file_size) != 0 && errno == ENOSPC) {
+    rc = bv_diag_set(d, BV_EIO, "%s: no space for %llu bytes", out_path,
+                     (unsigned long long)h.file_size);
+    goto done;
+  }
   if (ftruncate(out.fd, (off_t)h.file_size) != 0 ||
       bv_pwrite_full(out.fd, hb, BV_HEADER_SIZE, 0) != 0 ||
-      bv_pwrite_full(out.fd, tbuf, tbytes, h.table_offset) != 0) {
-    free(mp);
-    free(tbuf);
+      bv_pwrite_full(out.fd, tbuf, tbytes, h.table_offset) != 0 ||
+      (!b.direct && copy_spill(&b, mp, out.fd) != 0)) {
     rc = bv_diag_set(d, BV_EIO, "%s: write failed: %s", out_path, strerror(errno));
     goto done;
   }
-  free(tbuf);
-  for (uint64_t k = 0; k < b.nbricks; k++) {
-    const brick_rec *r = &b.recs[mp[k].id];
-    if (r->e.flags & BV_BRICK_NO_PAYLOAD) continue;
-    if (copy_range(b.spill_fd, r->spill_off, out.fd, r->e.offset, r->e.stored_size) != 0) {
-      free(mp);
-      rc = bv_diag_set(d, BV_EIO, "%s: write failed: %s", out_path, strerror(errno));
-      goto done;
-    }
-  }
-  free(mp);
-  close(b.spill_fd);
-  b.spill_fd = -1;
   if ((rc = bv_outfile_commit(&out, d)) != 0) goto done;
   if (p->progress) p->progress(p->progress_ctx, 1.0);
   if (stats) {
@@ -596,6 +773,11 @@ done:
   free(tids);
   free(b.slab);
   free(b.recs);
+  free(b.kmin);
+  free(b.kmax);
+  free(mp);
+  free(pyr);
+  free(tbuf);
   pthread_mutex_destroy(&b.err_lock);
   return rc;
 }

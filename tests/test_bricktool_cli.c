@@ -65,6 +65,7 @@ static void test_gen_build_verify_extract(void **state) {
   assert_int_equal(na, nb);
   assert_memory_equal(a, b, na);
   free(a);
+  free(b);
 
   /* A damaged payload: verify exits 1 naming the brick. */
   b = tu_read_file(P("ml.bv"), &nb);
