@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# deps.sh - installs the Debian packages brickvol needs, skipping the
+# install when every package is already present (idempotent).
+set -euo pipefail
+PKGS=(cmake make gcc g++ pkg-config bc time
+      libopenmpi-dev openmpi-bin libcmocka-dev libblosc-dev libzstd-dev libxxhash-dev
+      libcjson-dev libpng-dev
+      libopenvdb-dev libtbb-dev libboost-iostreams-dev libimath-dev)
+missing=()
+for p in "${PKGS[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO=sudo
+  $SUDO apt-get update
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -o DPkg::Lock::Timeout=600 "${missing[@]}"
+fi
