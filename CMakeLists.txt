@@ -17,6 +17,7 @@ option(BV_WITH_BLOSC "Compile the c-blosc codecs" ON)
 
 find_package(PkgConfig REQUIRED)
 find_package(Threads REQUIRED)
+find_package(MPI REQUIRED COMPONENTS C)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 pkg_check_modules(CJSON REQUIRED IMPORTED_TARGET libcjson)
 if(BV_WITH_ZSTD)

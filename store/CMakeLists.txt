@@ -1,7 +1,9 @@
 add_library(bv_store STATIC
-  bv_error.c bv_format.c bv_io.c bv_codec.c bv_file.c bv_writer.c)
+  bv_error.c bv_format.c bv_io.c bv_codec.c bv_file.c bv_writer.c
+  bv_store.c bv_fetch_rma.c bv_fetch_rr.c)
 target_include_directories(bv_store PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(bv_store PUBLIC Threads::Threads m PRIVATE bv_warnings PkgConfig::XXHASH)
+target_link_libraries(bv_store PUBLIC Threads::Threads m MPI::MPI_C
+  PRIVATE bv_warnings PkgConfig::XXHASH PkgConfig::CJSON)
 if(BV_WITH_ZSTD)
   target_compile_definitions(bv_store PRIVATE BV_HAVE_ZSTD)
   target_link_libraries(bv_store PRIVATE PkgConfig::ZSTD)

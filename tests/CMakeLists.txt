@@ -16,3 +16,31 @@ bv_add_test(test_file_malformed)
 bv_add_test(test_bricktool_cli)
 target_compile_definitions(test_bricktool_cli PRIVATE BRICKTOOL_PATH="$<TARGET_FILE:bricktool>")
 add_dependencies(test_bricktool_cli bricktool)
+
+# The distributed store under 1, 2, 3 and 4 ranks (4 oversubscribes 2 cores).
+add_executable(test_store_mpi test_store_mpi.c)
+target_link_libraries(test_store_mpi PRIVATE bv_test_util bv_warnings)
+foreach(np 1 2 3 4)
+  add_test(NAME test_store_mpi_np${np}
+           COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} --oversubscribe
+                   ${MPIEXEC_PREFLAGS} $<TARGET_FILE:test_store_mpi> ${MPIEXEC_POSTFLAGS})
+  set_tests_properties(test_store_mpi_np${np} PROPERTIES TIMEOUT 180 PROCESSORS 2
+    ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1")
+endforeach()
+
+# A store library built without c-blosc, to check that files claiming a
+# codec the build lacks are refused.
+get_target_property(BV_STORE_SOURCES bv_store SOURCES)
+list(TRANSFORM BV_STORE_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/store/)
+add_library(bv_store_noblosc STATIC ${BV_STORE_SOURCES})
+target_include_directories(bv_store_noblosc PUBLIC ${PROJECT_SOURCE_DIR}/store)
+target_compile_definitions(bv_store_noblosc PRIVATE BV_HAVE_ZSTD)
+target_link_libraries(bv_store_noblosc PUBLIC Threads::Threads m MPI::MPI_C
+  PRIVATE bv_warnings PkgConfig::XXHASH PkgConfig::CJSON PkgConfig::ZSTD)
+add_executable(test_store_codec_missing test_store_codec_missing.c)
+target_link_libraries(test_store_codec_missing PRIVATE bv_store_noblosc PkgConfig::CMOCKA bv_warnings)
+add_test(NAME test_store_codec_missing
+         COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 2 --oversubscribe
+                 $<TARGET_FILE:test_store_codec_missing>)
+set_tests_properties(test_store_codec_missing PROPERTIES TIMEOUT 120 PROCESSORS 2
+  ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")

@@ -1,0 +1,84 @@
+/* bv_fetch_rr.c - request/reply fetch transport for networks where MPI does
+ * not progress one-sided operations passively.
+ *
+ * Every rank runs a helper thread blocked in MPI_Recv on a private
+ * communicator. A fetch sends (displacement, length, reply tag) to the owner
+ * and receives the bytes with that tag; the helper checks the range against
+ * its mapping and answers with an empty message if it is out of range. */
+#include <limits.h>
+#include <stdatomic.h>
+
+#include "bv_store_internal.h"
+
+enum { TAG_REQ = 1, TAG_FIRST_REPLY = 16, TAG_SPAN = 30000 };
+
+static void *rr_helper(void *arg) {
+  bv_store *s = arg;
+  for (;;) {
+    uint64_t msg[3];
+    MPI_Status st;
+    if (MPI_Recv(msg, 3, MPI_UINT64_T, MPI_ANY_SOURCE, TAG_REQ, s->rr_comm, &st) != MPI_SUCCESS)
+      break;
+    if (msg[0] == UINT64_MAX && st.MPI_SOURCE == s->rank) break; /* stop */
+    uint64_t disp = msg[0], n = msg[1], len = s->map_len[s->rank];
+    int ok = disp <= len && n <= len - disp && n <= INT_MAX;
+    MPI_Send(ok ? s->map + disp : NULL, ok ? (int)n : 0, MPI_BYTE, st.MPI_SOURCE, (int)msg[2],
+             s->rr_comm);
+  }
+  return NULL;
+}
+
+static int rr_init(bv_store *s, bv_diag *d) {
+  int level;
+  MPI_Query_thread(&level);
+  if (level < MPI_THREAD_MULTIPLE)
+    return bv_diag_set(d, BV_EMPI, "%s: the request/reply transport needs MPI_THREAD_MULTIPLE",
+                       bv_file_path(s->f));
+  if (MPI_Comm_dup(s->comm, &s->rr_comm) != MPI_SUCCESS)
+    return bv_diag_set(d, BV_EMPI, "MPI_Comm_dup failed");
+  if (pthread_create(&s->rr_thread, NULL, rr_helper, s) != 0) {
+    MPI_Comm_free(&s->rr_comm);
+    return bv_diag_set(d, BV_EMPI, "cannot start the request/reply helper thread");
+  }
+  s->rr_on = 1;
+  return 0;
+}
+
+static int rr_start(bv_store *s, int owner, uint64_t disp, size_t n, void *dst, bv_fetch_req *req) {
+  if (n > INT_MAX) return BV_EOVERFLOW;
+  int tag = TAG_FIRST_REPLY + (int)(atomic_fetch_add(&s->rr_tag, 1u) % TAG_SPAN);
+  req->msg[0] = disp;
+  req->msg[1] = n;
+  req->msg[2] = (uint64_t)tag;
+  req->bytes = n;
+  req->n = 2;
+  if (MPI_Irecv(dst, (int)n, MPI_BYTE, owner, tag, s->rr_comm, &req->r[1]) != MPI_SUCCESS)
+    return BV_EMPI;
+  if (MPI_Isend(req->msg, 3, MPI_UINT64_T, owner, TAG_REQ, s->rr_comm, &req->r[0]) != MPI_SUCCESS)
+    return BV_EMPI;
+  return 0;
+}
+
+static int rr_wait(bv_store *s, bv_fetch_req *req) {
+  (void)s;
+  MPI_Status st[2];
+  int rc = MPI_Waitall(req->n, req->r, st);
+  req->n = 0;
+  if (rc != MPI_SUCCESS) return BV_EMPI;
+  int got = 0;
+  MPI_Get_count(&st[1], MPI_BYTE, &got);
+  return (size_t)got == req->bytes ? 0 : BV_ERANGE;
+}
+
+static void rr_fini(bv_store *s) {
+  if (!s->rr_on) return;
+  /* Nobody sends requests after the barrier; then each rank stops its own helper. */
+  MPI_Barrier(s->comm);
+  uint64_t stop[3] = {UINT64_MAX, 0, 0};
+  MPI_Send(stop, 3, MPI_UINT64_T, s->rank, TAG_REQ, s->rr_comm);
+  pthread_join(s->rr_thread, NULL);
+  MPI_Comm_free(&s->rr_comm);
+  s->rr_on = 0;
+}
+
+const bv_fetch_ops bv_fetch_rr_ops = {"request-reply", rr_init, rr_start, rr_wait, rr_fini};

@@ -1,0 +1,496 @@
+/* bv_store.c - ownership, mapping and the brick cache of the distributed store. */
+#define _GNU_SOURCE
+#include "bv_store.h"
+
+#include <cjson/cJSON.h>
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <time.h>
+
+#include "bv_format_internal.h"
+#include "bv_store_internal.h"
+
+double bv_now(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+const bv_file *bv_store_file(const bv_store *s) { return s->f; }
+int bv_store_rank(const bv_store *s) { return s->rank; }
+int bv_store_size(const bv_store *s) { return s->size; }
+int bv_store_owner(const bv_store *s, uint64_t id) { return s->owner[id]; }
+
+void bv_store_local(const bv_store *s, uint64_t *first, uint64_t *last, uint64_t *map_off,
+                    uint64_t *map_len) {
+  if (first) *first = s->first[s->rank];
+  if (last) *last = s->first[s->rank + 1];
+  if (map_off) *map_off = s->map_start[s->rank];
+  if (map_len) *map_len = s->map_len[s->rank];
+}
+
+static uint64_t stored_cost(const bv_brick_entry *e) {
+  if (e->flags & BV_BRICK_NO_PAYLOAD) return 0;
+  return (e->stored_size + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
+}
+
+/* Contiguous Morton ranges balanced by stored bytes. Every rank computes the
+ * same assignment from the same table, so no communication is needed. */
+static int assign_owners(bv_store *s) {
+  const bv_header *h = bv_file_header(s->f);
+  const uint64_t *order = bv_file_morton_order(s->f);
+  const uint64_t n = h->nbricks, P = (uint64_t)s->size;
+  s->owner = malloc(sizeof *s->owner * n);
+  s->first = calloc(P + 1, sizeof *s->first);
+  s->map_start = calloc(P, sizeof *s->map_start);
+  s->map_len = calloc(P, sizeof *s->map_len);
+  if (!s->owner || !s->first || !s->map_start || !s->map_len) return BV_ENOMEM;
+  unsigned __int128 total = 0, before = 0;
+  for (uint64_t k = 0; k < n; k++) total += stored_cost(bv_file_entry(s->f, order[k]));
+  uint64_t cur = 0;
+  for (uint64_t k = 0; k < n; k++) {
+    const bv_brick_entry *e = bv_file_entry(s->f, order[k]);
+    uint64_t c = stored_cost(e), r;
+    if (total == 0) r = k * P / n;
+    else r = (uint64_t)((2 * before + c) * P / (2 * total)); /* by the brick's midpoint */
+    if (r >= P) r = P - 1;
+    if (r < cur) r = cur; /* monotone, so ranges stay contiguous */
+    while (cur < r) s->first[++cur] = k;
+    s->owner[order[k]] = (int32_t)r;
+    before += c;
+  }
+  while (cur < P) s->first[++cur] = n;
+  for (uint64_t r = 0; r < P; r++) {
+    uint64_t lo = UINT64_MAX, hi = 0;
+    for (uint64_t k = s->first[r]; k < s->first[r + 1]; k++) {
+      const bv_brick_entry *e = bv_file_entry(s->f, order[k]);
+      if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
+      if (lo == UINT64_MAX) lo = e->offset;
+      hi = e->offset + e->stored_size;
+    }
+    s->map_start[r] = lo == UINT64_MAX ? 0 : lo;
+    s->map_len[r] = lo == UINT64_MAX ? 0 : hi - lo;
+  }
+  return 0;
+}
+
+static void free_store(bv_store *s) {
+  if (s->map) munmap(s->map, s->map_bytes);
+  if (s->slots) {
+    for (int i = 0; i < s->cap; i++) {
+      free(s->slots[i].data);
+      free(s->slots[i].stored);
+    }
+  }
+  free(s->slots);
+  free(s->slot_of);
+  free(s->owner);
+  free(s->first);
+  free(s->map_start);
+  free(s->map_len);
+  bv_file_close(s->f);
+  pthread_mutex_destroy(&s->lock);
+  pthread_cond_destroy(&s->cond);
+  MPI_Comm_free(&s->comm);
+  free(s);
+}
+
+/* Agrees on success: returns 0 on every rank if rc == 0 on every rank,
+ * otherwise an error on every rank, naming the first failing rank. */
+static int agree(bv_store *s, int rc, bv_diag *d, const char *path) {
+  int mine = rc != 0 ? s->rank : s->size, first = s->size;
+  if (MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, s->comm) != MPI_SUCCESS)
+    return bv_diag_set(d, BV_EMPI, "%s: MPI_Allreduce failed", path);
+  if (first == s->size) return 0;
+  if (rc != 0) return rc;
+  return bv_diag_set(d, BV_EMPI, "%s: rank %d failed to open the store", path, first);
+}
+
+int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, bv_store **out,
+                  bv_diag *d) {
+  *out = NULL;
+  bv_store *s = calloc(1, sizeof *s);
+  if (s == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
+  bv_store_options defaults = BV_STORE_OPTIONS_DEFAULTS;
+  s->opt = opt ? *opt : defaults;
+  pthread_mutex_init(&s->lock, NULL);
+  pthread_cond_init(&s->cond, NULL);
+  /* A private communicator whose errors return instead of aborting. */
+  if (MPI_Comm_dup(comm, &s->comm) != MPI_SUCCESS) {
+    free(s);
+    return bv_diag_set(d, BV_EMPI, "%s: MPI_Comm_dup failed", path);
+  }
+  MPI_Comm_set_errhandler(s->comm, MPI_ERRORS_RETURN);
+  MPI_Comm_rank(s->comm, &s->rank);
+  MPI_Comm_size(s->comm, &s->size);
+  s->ops = s->opt.transport == BV_TRANSPORT_RR ? &bv_fetch_rr_ops : &bv_fetch_rma_ops;
+
+  int rc = bv_file_open(path, &s->f, d);
+  if (rc == 0 && s->opt.transport != BV_TRANSPORT_RMA && s->opt.transport != BV_TRANSPORT_RR)
+    rc = bv_diag_set(d, BV_EINVAL, "%s: unknown transport %d", path, (int)s->opt.transport);
+  if (rc == 0 && assign_owners(s) != 0) rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
+  if (rc == 0) {
+    const bv_header *h = bv_file_header(s->f);
+    s->brick_bytes = bv_file_brick_bytes(s->f);
+    for (uint64_t i = 0; i < h->nbricks; i++) {
+      const bv_brick_entry *e = bv_file_entry(s->f, i);
+      if (!(e->flags & BV_BRICK_NO_PAYLOAD) && e->stored_size > s->max_stored)
+        s->max_stored = (size_t)e->stored_size;
+    }
+    uint64_t len = s->map_len[s->rank];
+    if (len > 0) {
+      s->map_bytes = (size_t)len;
+      s->map = mmap(NULL, s->map_bytes, PROT_READ, MAP_SHARED, bv_file_fd(s->f),
+                    (off_t)s->map_start[s->rank]);
+      if (s->map == MAP_FAILED) {
+        s->map = NULL;
+        rc = bv_diag_set(d, BV_EIO, "%s: rank %d: cannot map bytes [%llu, +%llu): %s", path,
+                         s->rank, (unsigned long long)s->map_start[s->rank],
+                         (unsigned long long)len, strerror(errno));
+      }
+    }
+    size_t budget = s->opt.cache_bytes;
+    uint64_t want = budget / (s->brick_bytes ? s->brick_bytes : 1);
+    if (want < 1) want = 1;
+    if (want > h->nbricks) want = h->nbricks;
+    s->nslots = s->cap = (int)want;
+    s->slots = calloc((size_t)s->cap, sizeof *s->slots);
+    s->slot_of = malloc(sizeof *s->slot_of * h->nbricks);
+    if (rc == 0 && (s->slots == NULL || s->slot_of == NULL))
+      rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the cache", path);
+    if (rc == 0) {
+      for (uint64_t i = 0; i < h->nbricks; i++) s->slot_of[i] = -1;
+      for (int i = 0; i < s->cap; i++) s->slots[i].id = -1;
+    }
+  }
+  if ((rc = agree(s, rc, d, path)) != 0) {
+    free_store(s);
+    return rc;
+  }
+  rc = s->ops->init(s, d);
+  if ((rc = agree(s, rc, d, path)) != 0) {
+    s->ops->fini(s);
+    free_store(s);
+    return rc;
+  }
+  *out = s;
+  return 0;
+}
+
+void bv_store_close(bv_store *s) {
+  if (s == NULL) return;
+  /* Complete prefetches nobody consumed, so no transfer outlives the window. */
+  for (int i = 0; i < s->cap; i++)
+    if (s->slots[i].pending) {
+      s->ops->wait(s, &s->slots[i].req);
+      s->slots[i].pending = 0;
+    }
+  MPI_Barrier(s->comm);
+  s->ops->fini(s);
+  free_store(s);
+}
+
+/* Finds a slot for a new brick, lock held. Evicts the next unpinned READY
+ * slot in CLOCK order; completes and drops an unused prefetch if that is all
+ * there is; otherwise, if allow_overflow, adds a slot beyond the budget.
+ * Returns -1 if none. */
+static int get_slot(bv_store *s, int allow_overflow) {
+  for (int pass = 0; pass < 2 * s->nslots + 1; pass++) {
+    int i = s->hand;
+    s->hand = (s->hand + 1) % s->nslots;
+    bv_slot *sl = &s->slots[i];
+    if (sl->state == SLOT_FREE) return i;
+    if (sl->pins > 0 || sl->state == SLOT_LOADING) continue;
+    if (sl->ref) {
+      sl->ref = 0;
+      continue;
+    }
+    s->slot_of[sl->id] = -1;
+    sl->id = -1;
+    sl->state = SLOT_FREE;
+    s->c.evictions++;
+    return i;
+  }
+  for (int i = 0; i < s->nslots; i++) {
+    bv_slot *sl = &s->slots[i];
+    if (sl->pending && sl->pins == 0) {
+      s->ops->wait(s, &sl->req);
+      sl->pending = 0;
+      s->slot_of[sl->id] = -1;
+      sl->id = -1;
+      sl->state = SLOT_FREE;
+      s->c.evictions++;
+      return i;
+    }
+  }
+  if (!allow_overflow) return -1;
+  for (int i = s->nslots; i < s->cap; i++)
+    if (s->slots[i].state == SLOT_FREE) return i;
+  bv_slot *ns = realloc(s->slots, sizeof *ns * (size_t)(s->cap + 1));
+  if (ns == NULL) return -1;
+  s->slots = ns;
+  memset(&s->slots[s->cap], 0, sizeof *ns);
+  s->slots[s->cap].id = -1;
+  s->slots[s->cap].overflow = 1;
+  return s->cap++;
+}
+
+static int ensure_buffers(bv_store *s, bv_slot *sl, int need_stored) {
+  if (sl->data == NULL && (sl->data = malloc(s->brick_bytes)) == NULL) return BV_ENOMEM;
+  if (need_stored && sl->stored == NULL && (sl->stored = malloc(s->max_stored)) == NULL)
+    return BV_ENOMEM;
+  return 0;
+}
+
+/* Starts the remote transfer of brick id into slot sl (lock held). */
+static int start_fetch(bv_store *s, uint64_t id, bv_slot *sl) {
+  const bv_brick_entry *e = bv_file_entry(s->f, id);
+  int owner = s->owner[id];
+  int compressed = e->codec != BV_CODEC_NONE;
+  int rc = ensure_buffers(s, sl, compressed);
+  if (rc != 0) return rc;
+  uint64_t disp = e->offset - s->map_start[owner];
+  rc = s->ops->start(s, owner, disp, (size_t)e->stored_size, compressed ? sl->stored : sl->data,
+                     &sl->req);
+  if (rc == 0) {
+    s->c.remote_fetches++;
+    s->c.bytes_fetched += e->stored_size;
+  }
+  return rc;
+}
+
+/* Completes loading brick id into sl without the lock: waits for a started
+ * transfer (started != 0) or fetches, decompresses, checks. */
+static int finish_load(bv_store *s, uint64_t id, bv_slot *sl, int started, bv_diag *d) {
+  const bv_brick_entry *e = bv_file_entry(s->f, id);
+  const char *path = bv_file_path(s->f);
+  int owner = s->owner[id], rc;
+  double t0 = bv_now(), tw = 0, tz = 0;
+  if (owner == s->rank) {
+    /* Owned but compressed: decompress from the mapping. */
+    if ((rc = ensure_buffers(s, sl, 0)) != 0)
+      return bv_diag_set(d, rc, "%s: out of memory for brick %llu", path, (unsigned long long)id);
+    rc = bv_file_decode_payload(s->f, id, s->map + (e->offset - s->map_start[owner]), sl->data,
+                                s->opt.verify, d);
+    tz = bv_now() - t0;
+  } else {
+    if (!started) {
+      pthread_mutex_lock(&s->lock);
+      rc = start_fetch(s, id, sl);
+      pthread_mutex_unlock(&s->lock);
+      if (rc != 0)
+        return bv_diag_set(d, rc, "%s: brick %llu: fetch from rank %d failed to start", path,
+                           (unsigned long long)id, owner);
+    }
+    rc = s->ops->wait(s, &sl->req);
+    tw = bv_now() - t0;
+    if (rc != 0)
+      return bv_diag_set(d, rc, "%s: brick %llu: fetch from rank %d failed", path,
+                         (unsigned long long)id, owner);
+    if (e->codec != BV_CODEC_NONE) {
+      double t1 = bv_now();
+      rc = bv_file_decode_payload(s->f, id, sl->stored, sl->data, s->opt.verify, d);
+      tz = bv_now() - t1;
+    } else if (s->opt.verify && bv_hash(sl->data, s->brick_bytes) != e->checksum) {
+      rc = BV_ECHECKSUM;
+    }
+    if (rc == BV_ECHECKSUM || rc == BV_ECODEC)
+      rc = bv_diag_set(d, rc, "%s: brick %llu (owner rank %d): %s after fetch", path,
+                       (unsigned long long)id, owner,
+                       rc == BV_ECHECKSUM ? "checksum mismatch" : "payload does not decode");
+  }
+  if (rc == BV_ECHECKSUM && owner == s->rank)
+    rc = bv_diag_set(d, rc, "%s: brick %llu (owner rank %d): checksum mismatch", path,
+                     (unsigned long long)id, owner);
+  pthread_mutex_lock(&s->lock);
+  s->c.fetch_wait_s += tw;
+  if (e->codec != BV_CODEC_NONE) {
+    s->c.decompressions++;
+    s->c.decompress_s += tz;
+  }
+  pthread_mutex_unlock(&s->lock);
+  return rc;
+}
+
+static void free_slot_locked(bv_store *s, int si) {
+  bv_slot *sl = &s->slots[si];
+  if (sl->id >= 0 && s->slot_of[sl->id] == si) s->slot_of[sl->id] = -1;
+  sl->id = -1;
+  sl->state = SLOT_FREE;
+  sl->err = 0;
+  if (sl->overflow) {
+    free(sl->data);
+    free(sl->stored);
+    sl->data = sl->stored = NULL;
+  }
+}
+
+int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
+  const bv_header *h = bv_file_header(s->f);
+  if (id >= h->nbricks)
+    return bv_diag_set(d, BV_EINVAL, "%s: brick %llu out of range (%llu bricks)",
+                       bv_file_path(s->f), (unsigned long long)id,
+                       (unsigned long long)h->nbricks);
+  const bv_brick_entry *e = bv_file_entry(s->f, id);
+  v->id = id;
+  v->flags = e->flags;
+  v->value = e->value;
+  v->slot = -1;
+  v->data = NULL;
+  if (e->flags & BV_BRICK_NO_PAYLOAD) {
+    pthread_mutex_lock(&s->lock);
+    s->c.constant_hits++;
+    pthread_mutex_unlock(&s->lock);
+    return 0;
+  }
+  if (s->owner[id] == s->rank && e->codec == BV_CODEC_NONE) {
+    v->data = s->map + (e->offset - s->map_start[s->rank]);
+    pthread_mutex_lock(&s->lock);
+    s->c.local_hits++;
+    pthread_mutex_unlock(&s->lock);
+    return 0;
+  }
+  pthread_mutex_lock(&s->lock);
+  int si = s->slot_of[id];
+  if (si >= 0) {
+    bv_slot *sl = &s->slots[si];
+    sl->pins++;
+    sl->ref = 1;
+    if (sl->state == SLOT_LOADING && sl->pending) {
+      /* A prefetch is in flight and nobody completes it: this thread does. */
+      sl->pending = 0;
+      bv_slot tmp = *sl; /* slots may move (realloc) while unlocked */
+      pthread_mutex_unlock(&s->lock);
+      int rc = finish_load(s, id, &tmp, 1, d);
+      pthread_mutex_lock(&s->lock);
+      sl = &s->slots[si];
+      sl->data = tmp.data;
+      sl->stored = tmp.stored;
+      sl->state = rc == 0 ? SLOT_READY : SLOT_FAILED;
+      sl->err = rc;
+      pthread_cond_broadcast(&s->cond);
+    }
+    while (s->slots[si].state == SLOT_LOADING) pthread_cond_wait(&s->cond, &s->lock);
+    sl = &s->slots[si];
+    if (sl->state == SLOT_FAILED) {
+      int rc = sl->err;
+      if (--sl->pins == 0) free_slot_locked(s, si);
+      pthread_mutex_unlock(&s->lock);
+      return bv_diag_set(d, rc, "%s: brick %llu (owner rank %d): load failed: %s",
+                         bv_file_path(s->f), (unsigned long long)id, s->owner[id],
+                         bv_strerror(rc));
+    }
+    s->c.cache_hits++;
+    v->data = sl->data;
+    v->slot = si;
+    pthread_mutex_unlock(&s->lock);
+    return 0;
+  }
+  si = get_slot(s, 1);
+  if (si < 0) {
+    pthread_mutex_unlock(&s->lock);
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a cache slot", bv_file_path(s->f));
+  }
+  if (si >= s->nslots) s->c.overflow++;
+  bv_slot *sl = &s->slots[si];
+  sl->id = (int64_t)id;
+  sl->state = SLOT_LOADING;
+  sl->pins = 1;
+  sl->ref = 1;
+  sl->pending = 0;
+  s->slot_of[id] = si;
+  bv_slot tmp = *sl; /* slots may move (realloc) while unlocked: work on a copy */
+  pthread_mutex_unlock(&s->lock);
+  int rc = finish_load(s, id, &tmp, 0, d);
+  pthread_mutex_lock(&s->lock);
+  sl = &s->slots[si];
+  sl->data = tmp.data;
+  sl->stored = tmp.stored;
+  sl->state = rc == 0 ? SLOT_READY : SLOT_FAILED;
+  sl->err = rc;
+  pthread_cond_broadcast(&s->cond);
+  if (rc != 0) {
+    if (--sl->pins == 0) free_slot_locked(s, si);
+    pthread_mutex_unlock(&s->lock);
+    return rc;
+  }
+  v->data = sl->data;
+  v->slot = si;
+  pthread_mutex_unlock(&s->lock);
+  return 0;
+}
+
+void bv_store_release(bv_store *s, bv_brick_view *v) {
+  if (v->slot < 0) return;
+  pthread_mutex_lock(&s->lock);
+  bv_slot *sl = &s->slots[v->slot];
+  if (--sl->pins == 0 && sl->overflow) free_slot_locked(s, v->slot);
+  pthread_mutex_unlock(&s->lock);
+  v->slot = -1;
+  v->data = NULL;
+}
+
+int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n) {
+  int started = 0;
+  const uint64_t nb = bv_file_header(s->f)->nbricks;
+  pthread_mutex_lock(&s->lock);
+  for (size_t k = 0; k < n; k++) {
+    uint64_t id = ids[k];
+    if (id >= nb) continue;
+    const bv_brick_entry *e = bv_file_entry(s->f, id);
+    if ((e->flags & BV_BRICK_NO_PAYLOAD) || s->owner[id] == s->rank || s->slot_of[id] >= 0)
+      continue;
+    int si = get_slot(s, 0);
+    if (si < 0) break;
+    bv_slot *sl = &s->slots[si];
+    if (start_fetch(s, id, sl) != 0) {
+      sl->state = SLOT_FREE;
+      break;
+    }
+    sl->id = (int64_t)id;
+    sl->state = SLOT_LOADING;
+    sl->pins = 0;
+    sl->ref = 1;
+    sl->pending = 1;
+    s->slot_of[id] = si;
+    s->c.prefetches++;
+    started++;
+  }
+  pthread_mutex_unlock(&s->lock);
+  return started;
+}
+
+void bv_store_get_counters(bv_store *s, bv_store_counters *c) {
+  pthread_mutex_lock(&s->lock);
+  *c = s->c;
+  pthread_mutex_unlock(&s->lock);
+}
+
+void bv_store_reset_counters(bv_store *s) {
+  pthread_mutex_lock(&s->lock);
+  memset(&s->c, 0, sizeof s->c);
+  pthread_mutex_unlock(&s->lock);
+}
+
+char *bv_store_counters_json(const bv_store_counters *c, int rank) {
+  cJSON *o = cJSON_CreateObject();
+  if (o == NULL) return NULL;
+  cJSON_AddNumberToObject(o, "rank", rank);
+  cJSON_AddNumberToObject(o, "local_hits", (double)c->local_hits);
+  cJSON_AddNumberToObject(o, "constant_hits", (double)c->constant_hits);
+  cJSON_AddNumberToObject(o, "cache_hits", (double)c->cache_hits);
+  cJSON_AddNumberToObject(o, "remote_fetches", (double)c->remote_fetches);
+  cJSON_AddNumberToObject(o, "bytes_fetched", (double)c->bytes_fetched);
+  cJSON_AddNumberToObject(o, "decompressions", (double)c->decompressions);
+  cJSON_AddNumberToObject(o, "evictions", (double)c->evictions);
+  cJSON_AddNumberToObject(o, "prefetches", (double)c->prefetches);
+  cJSON_AddNumberToObject(o, "overflow", (double)c->overflow);
+  cJSON_AddNumberToObject(o, "fetch_wait_s", c->fetch_wait_s);
+  cJSON_AddNumberToObject(o, "decompress_s", c->decompress_s);
+  char *s = cJSON_PrintUnformatted(o);
+  cJSON_Delete(o);
+  return s;
+}

@@ -1,0 +1,117 @@
+/* bv_store.h - the distributed brick store.
+ *
+ * Every rank of a communicator opens the same brick file. Bricks are assigned
+ * to ranks as contiguous Morton ranges balanced by stored bytes, so each
+ * rank's share is one contiguous file range, and each rank memory-maps only
+ * that range. Other bricks are fetched on demand from their owner through a
+ * bounded cache. A process started without mpirun is a one-rank run that owns
+ * everything.
+ *
+ * MPI must be initialised with MPI_THREAD_MULTIPLE if several threads use a
+ * store (bv_store_open checks the provided level and says so).
+ *
+ * Pin/release contract (as in SQLite's page cache):
+ *  - Each successful bv_store_acquire pins one brick and must be matched by
+ *    exactly one bv_store_release of the same view, from any thread.
+ *  - A pinned brick's data stays valid and unchanged until its release; it is
+ *    never evicted while pinned.
+ *  - Unpinned bricks may be evicted at any time (CLOCK order).
+ *  - The cache holds at most its byte budget of unpinned bricks. When every
+ *    slot is pinned, an acquire still succeeds: the brick gets a slot beyond
+ *    the budget that is freed on release, so memory is bounded by the budget
+ *    plus the bricks pinned at one time, and a budget of one brick works with
+ *    any number of threads.
+ *  - Views of EMPTY/HOMOGENEOUS bricks carry no data (view.data == NULL): the
+ *    value is view.value. Views of owned uncompressed bricks point into the
+ *    rank's mapping (zero copy).
+ *  - All bricks must be released before bv_store_close.
+ */
+#ifndef BV_STORE_H
+#define BV_STORE_H
+
+#include <mpi.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "bv_error.h"
+#include "bv_file.h"
+#include "bv_format.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum bv_transport {
+  BV_TRANSPORT_RMA = 0, /* MPI-3 one-sided: MPI_Rget under MPI_Win_lock_all (default) */
+  BV_TRANSPORT_RR = 1   /* request/reply messages answered by a helper thread */
+} bv_transport;
+
+typedef struct bv_store_options {
+  size_t cache_bytes;     /* budget of the brick cache; at least one brick is kept */
+  bv_transport transport;
+  int verify;             /* check fetched/decompressed bricks against their checksum */
+} bv_store_options;
+
+#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_RMA, 1}
+
+typedef struct bv_store bv_store;
+
+typedef struct bv_brick_view {
+  uint64_t id;
+  const void *data; /* (B+4)^3 voxels, or NULL for a constant brick */
+  uint32_t flags;   /* the brick's table flags */
+  double value;     /* value of a constant brick */
+  int slot;         /* internal: cache slot, or -1 */
+} bv_brick_view;
+
+typedef struct bv_store_counters {
+  uint64_t local_hits;     /* owned uncompressed bricks served from the mapping */
+  uint64_t constant_hits;  /* EMPTY/HOMOGENEOUS bricks served from the table */
+  uint64_t cache_hits;     /* bricks found in the cache (prefetched ones included) */
+  uint64_t remote_fetches; /* bricks transferred from another rank */
+  uint64_t bytes_fetched;
+  uint64_t decompressions;
+  uint64_t evictions;
+  uint64_t prefetches;     /* fetches started by bv_store_prefetch */
+  uint64_t overflow;       /* acquires that needed a slot beyond the budget */
+  double fetch_wait_s;     /* time spent waiting for remote data */
+  double decompress_s;
+} bv_store_counters;
+
+/* Collective over comm. Every rank reads and validates the header and the
+ * table; if any rank fails, every rank returns an error (its own message, or
+ * one saying which rank failed). */
+int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, bv_store **out,
+                  bv_diag *d);
+/* Collective. NULL does nothing. */
+void bv_store_close(bv_store *s);
+
+const bv_file *bv_store_file(const bv_store *s);
+int bv_store_rank(const bv_store *s);
+int bv_store_size(const bv_store *s);
+/* Rank that owns brick id. */
+int bv_store_owner(const bv_store *s, uint64_t id);
+/* This rank's Morton range [first, last) of positions in bv_file_morton_order,
+ * and the file range it maps (len 0 when it maps nothing). */
+void bv_store_local(const bv_store *s, uint64_t *first, uint64_t *last, uint64_t *map_off,
+                    uint64_t *map_len);
+
+/* Pins brick id and fills view. Thread-safe. */
+int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *view, bv_diag *d);
+/* Unpins a view from bv_store_acquire. Thread-safe. */
+void bv_store_release(bv_store *s, bv_brick_view *view);
+/* Starts fetching the listed bricks without waiting (a hint: bricks that are
+ * local, constant, cached, or for which no free slot exists are skipped).
+ * Returns the number of fetches started. Thread-safe. */
+int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n);
+
+void bv_store_get_counters(bv_store *s, bv_store_counters *c);
+void bv_store_reset_counters(bv_store *s);
+/* The counters as a JSON object (malloc'd string; NULL when out of memory). */
+char *bv_store_counters_json(const bv_store_counters *c, int rank);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BV_STORE_H */

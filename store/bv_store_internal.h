@@ -1,0 +1,84 @@
+/* bv_store_internal.h - the store's state, shared with the fetch transports. */
+#ifndef BV_STORE_INTERNAL_H
+#define BV_STORE_INTERNAL_H
+
+#include <pthread.h>
+
+#include "bv_store.h"
+
+/* One outstanding transfer. */
+typedef struct bv_fetch_req {
+  MPI_Request r[2];
+  int n;
+  uint64_t msg[3]; /* request/reply transport: the request message */
+  size_t bytes;
+} bv_fetch_req;
+
+/* A fetch transport (see bv_fetch_rma.c, bv_fetch_rr.c). */
+typedef struct bv_fetch_ops {
+  const char *name;
+  /* Collective; after every rank has mapped its range. */
+  int (*init)(bv_store *s, bv_diag *d);
+  /* Starts copying n bytes at displacement disp of owner's range into dst. */
+  int (*start)(bv_store *s, int owner, uint64_t disp, size_t n, void *dst, bv_fetch_req *req);
+  /* Waits for req; returns 0 or a negative code. */
+  int (*wait)(bv_store *s, bv_fetch_req *req);
+  /* Collective. */
+  void (*fini)(bv_store *s);
+} bv_fetch_ops;
+
+extern const bv_fetch_ops bv_fetch_rma_ops;
+extern const bv_fetch_ops bv_fetch_rr_ops;
+
+enum { SLOT_FREE = 0, SLOT_LOADING, SLOT_READY, SLOT_FAILED };
+
+typedef struct bv_slot {
+  int64_t id;      /* -1 when free */
+  int state;
+  int pins;
+  int ref;         /* CLOCK reference bit */
+  int overflow;    /* beyond the budget: freed when unpinned */
+  int pending;     /* a prefetch request is in flight, nobody completes it yet */
+  int err;
+  bv_fetch_req req;
+  unsigned char *data;   /* decoded brick */
+  unsigned char *stored; /* compressed payload fetched from a remote owner */
+} bv_slot;
+
+struct bv_store {
+  bv_file *f;
+  MPI_Comm comm;
+  int rank, size;
+  bv_store_options opt;
+  const bv_fetch_ops *ops;
+  size_t brick_bytes, max_stored;
+
+  int32_t *owner;        /* per brick id */
+  uint64_t *first;       /* per rank: first Morton position; first[size] = nbricks */
+  uint64_t *map_start;   /* per rank: file offset of its range */
+  uint64_t *map_len;     /* per rank */
+  unsigned char *map;    /* this rank's mapping (NULL when map_len is 0) */
+  size_t map_bytes;      /* length of the mmap call (page rounded) */
+
+  /* cache */
+  pthread_mutex_t lock;
+  pthread_cond_t cond;
+  bv_slot *slots;
+  int nslots;            /* within budget */
+  int cap;               /* allocated (budget + overflow) */
+  int hand;              /* CLOCK hand */
+  int32_t *slot_of;      /* per brick id, -1 if not cached */
+  bv_store_counters c;
+
+  /* transport state */
+  MPI_Win win;
+  int win_on;
+  MPI_Comm rr_comm;
+  pthread_t rr_thread;
+  int rr_on;
+  _Atomic unsigned rr_tag;
+};
+
+double bv_now(void);
+
+#endif
