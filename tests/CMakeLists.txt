@@ -17,15 +17,25 @@ bv_add_test(test_bricktool_cli)
 target_compile_definitions(test_bricktool_cli PRIVATE BRICKTOOL_PATH="$<TARGET_FILE:bricktool>")
 add_dependencies(test_bricktool_cli bricktool)
 
+# MPI tests run under mpirun as root (CI runs as root) with oversubscription;
+# sanitizer options are forwarded to the ranks, with Open MPI's own
+# allocations that live until exit suppressed.
+set(BV_MPI_ENV "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1")
+set(BV_MPI_FLAGS --oversubscribe)
+if(BV_ENABLE_ASAN)
+  list(APPEND BV_MPI_ENV "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp:fast_unwind_on_malloc=0")
+  list(APPEND BV_MPI_FLAGS -x LSAN_OPTIONS)
+endif()
+
 # The distributed store under 1, 2, 3 and 4 ranks (4 oversubscribes 2 cores).
 add_executable(test_store_mpi test_store_mpi.c)
 target_link_libraries(test_store_mpi PRIVATE bv_test_util bv_warnings)
 foreach(np 1 2 3 4)
   add_test(NAME test_store_mpi_np${np}
-           COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} --oversubscribe
+           COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${BV_MPI_FLAGS}
                    ${MPIEXEC_PREFLAGS} $<TARGET_FILE:test_store_mpi> ${MPIEXEC_POSTFLAGS})
   set_tests_properties(test_store_mpi_np${np} PROPERTIES TIMEOUT 180 PROCESSORS 2
-    ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1;OMPI_MCA_rmaps_base_oversubscribe=1")
+    ENVIRONMENT "${BV_MPI_ENV}")
 endforeach()
 
 # A store library built without c-blosc, to check that files claiming a
@@ -40,7 +50,7 @@ target_link_libraries(bv_store_noblosc PUBLIC Threads::Threads m MPI::MPI_C
 add_executable(test_store_codec_missing test_store_codec_missing.c)
 target_link_libraries(test_store_codec_missing PRIVATE bv_store_noblosc PkgConfig::CMOCKA bv_warnings)
 add_test(NAME test_store_codec_missing
-         COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 2 --oversubscribe
+         COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 2 ${BV_MPI_FLAGS}
                  $<TARGET_FILE:test_store_codec_missing>)
 set_tests_properties(test_store_codec_missing PROPERTIES TIMEOUT 120 PROCESSORS 2
-  ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
+  ENVIRONMENT "${BV_MPI_ENV}")
