@@ -143,7 +143,7 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
     uint64_t len = s->map_len[s->rank];
     if (len > 0) {
       s->map_bytes = (size_t)len;
-      s->map = mmap(NULL, s->map_bytes, PROT_READ, MAP_SHARED, bv_file_fd(s->f),
+      s->map = mmap(NULL, s->map_bytes, PROT_READ, MAP_SHARED | (getenv("POP") ? MAP_POPULATE : 0), bv_file_fd(s->f),
                     (off_t)s->map_start[s->rank]);
       if (s->map == MAP_FAILED) {
         s->map = NULL;
