@@ -21,6 +21,7 @@ double bv_now(void) {
 
 const bv_file *bv_store_file(const bv_store *s) { return s->f; }
 int bv_store_rank(const bv_store *s) { return s->rank; }
+MPI_Comm bv_store_comm(const bv_store *s) { return s->comm; }
 int bv_store_size(const bv_store *s) { return s->size; }
 int bv_store_owner(const bv_store *s, uint64_t id) { return s->owner[id]; }
 
@@ -143,7 +144,7 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
     uint64_t len = s->map_len[s->rank];
     if (len > 0) {
       s->map_bytes = (size_t)len;
-      s->map = mmap(NULL, s->map_bytes, PROT_READ, MAP_SHARED | (getenv("POP") ? MAP_POPULATE : 0), bv_file_fd(s->f),
+      s->map = mmap(NULL, s->map_bytes, PROT_READ, MAP_SHARED, bv_file_fd(s->f),
                     (off_t)s->map_start[s->rank]);
       if (s->map == MAP_FAILED) {
         s->map = NULL;

@@ -88,6 +88,9 @@ void bv_store_close(bv_store *s);
 
 const bv_file *bv_store_file(const bv_store *s);
 int bv_store_rank(const bv_store *s);
+/* The store's private communicator (a duplicate of the one it was opened on,
+ * with errors returned rather than fatal). */
+MPI_Comm bv_store_comm(const bv_store *s);
 int bv_store_size(const bv_store *s);
 /* Rank that owns brick id. */
 int bv_store_owner(const bv_store *s, uint64_t id);

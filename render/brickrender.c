@@ -1,0 +1,363 @@
+/* brickrender - ray-cast a brick file, on one rank or many (mpirun).
+ *
+ *   brickrender STORE.bv -o out.png [options]      (see --help)
+ *
+ * Exit status 0 on success, 2 on any error (bad arguments, bad input, a
+ * failure on any rank). */
+#define _GNU_SOURCE
+#include <cjson/cJSON.h>
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <mpi.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bv_image.h"
+#include "bv_render.h"
+#include "bv_store.h"
+#include "bv_tf.h"
+
+static int rank = 0;
+
+static int fail(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+static int fail(const char *fmt, ...) {
+  if (rank == 0) {
+    va_list ap;
+    va_start(ap, fmt);
+    fputs("brickrender: ", stderr);
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+  }
+  return 2;
+}
+
+static const char help[] =
+    "usage: brickrender STORE.bv -o OUT.png [options]\n"
+    "  --scene FILE        JSON scene; flags override its fields\n"
+    "  --width W --height H  image size (default 512x512)\n"
+    "  --mode M            dvr (default) | iso | mip\n"
+    "  --tf FILE           transfer function (project JSON or ParaView colour map)\n"
+    "  --iso V             iso value (default: 0 for level sets, else mid-range)\n"
+    "  --azimuth DEG --elevation DEG --distance D   orbit camera (default 30, 25, framing)\n"
+    "  --fov DEG           vertical field of view (default 30)\n"
+    "  --ortho             orthographic projection\n"
+    "  --step S            sample distance in voxels (default 1)\n"
+    "  --interp I          nearest | linear (default)\n"
+    "  --ert A             early ray termination opacity (default 0.99; 1 disables)\n"
+    "  --tile N            tile edge in pixels (default 32)\n"
+    "  --threads N         threads per rank (default: one per CPU)\n"
+    "  --ranks-only        one thread per rank\n"
+    "  --cache-mb M        brick cache budget per rank in MiB (default 256)\n"
+    "  --transport T       rma (default) | rr (request/reply with a helper thread)\n"
+    "  --frames N --rotate DEG   render N frames turning DEG about the vertical axis;\n"
+    "                      with a printf pattern in -o (out_%03d.png) every frame is written\n"
+    "  --stats FILE        per-frame, per-rank statistics as JSON\n"
+    "  --float FILE        premultiplied RGBA float32 image (.npy)\n"
+    "  --no-skip           sample every brick (for checking that skipping changes nothing)\n"
+    "  --quiet             no summary line\n";
+
+typedef struct opts {
+  const char *store, *out, *tf_path, *stats, *npy, *scene;
+  bv_scene sc;
+  double az, el, dist, fov, rotate;
+  int ortho, frames, quiet, iso_set, mode_set;
+  double cache_mb;
+  bv_transport transport;
+} opts;
+
+static int num(const char *flag, const char *s, double *v) {
+  char *e;
+  errno = 0;
+  double x = strtod(s, &e);
+  if (errno || e == s || *e || !isfinite(x)) return fail("%s '%s': expected a number", flag, s);
+  *v = x;
+  return 0;
+}
+
+static int parse_mode(const char *s, bv_mode *m) {
+  if (!strcmp(s, "dvr")) *m = BV_MODE_DVR;
+  else if (!strcmp(s, "iso")) *m = BV_MODE_ISO;
+  else if (!strcmp(s, "mip")) *m = BV_MODE_MIP;
+  else return fail("--mode '%s': expected dvr, iso or mip", s);
+  return 0;
+}
+
+static int parse_interp(const char *s, bv_interp *m) {
+  if (!strcmp(s, "nearest")) *m = BV_INTERP_NEAREST;
+  else if (!strcmp(s, "linear")) *m = BV_INTERP_LINEAR;
+  else return fail("--interp '%s': expected nearest or linear", s);
+  return 0;
+}
+
+/* Scene file fields, applied before the flags. */
+static int load_scene(opts *o, bv_diag *d) {
+  FILE *f = fopen(o->scene, "rb");
+  if (f == NULL) return fail("%s: cannot open scene: %s", o->scene, strerror(errno));
+  char *buf = malloc(1 << 20);
+  size_t n = fread(buf, 1, (1 << 20) - 1, f);
+  fclose(f);
+  buf[n] = '\0';
+  cJSON *j = cJSON_Parse(buf);
+  free(buf);
+  if (j == NULL || !cJSON_IsObject(j)) {
+    cJSON_Delete(j);
+    return fail("%s: not a JSON object", o->scene);
+  }
+  int rc = 0;
+  const cJSON *it;
+  cJSON_ArrayForEach(it, j) {
+    const char *k = it->string;
+    double v = cJSON_IsNumber(it) ? it->valuedouble : NAN;
+    if (!strcmp(k, "width")) o->sc.width = (uint32_t)v;
+    else if (!strcmp(k, "height")) o->sc.height = (uint32_t)v;
+    else if (!strcmp(k, "step")) o->sc.step = v;
+    else if (!strcmp(k, "ert")) o->sc.ert = v;
+    else if (!strcmp(k, "tile")) o->sc.tile = (uint32_t)v;
+    else if (!strcmp(k, "threads")) o->sc.threads = (int)v;
+    else if (!strcmp(k, "iso")) { o->sc.iso = v; o->iso_set = 1; }
+    else if (!strcmp(k, "azimuth")) o->az = v;
+    else if (!strcmp(k, "elevation")) o->el = v;
+    else if (!strcmp(k, "distance")) o->dist = v;
+    else if (!strcmp(k, "fov")) o->fov = v;
+    else if (!strcmp(k, "cache_mb")) o->cache_mb = v;
+    else if (!strcmp(k, "frames")) o->frames = (int)v;
+    else if (!strcmp(k, "rotate")) o->rotate = v;
+    else if (!strcmp(k, "ortho")) o->ortho = cJSON_IsTrue(it);
+    else if (!strcmp(k, "skip")) o->sc.skip = cJSON_IsTrue(it);
+    else if (!strcmp(k, "mode") && cJSON_IsString(it)) { rc = parse_mode(it->valuestring, &o->sc.mode); o->mode_set = 1; }
+    else if (!strcmp(k, "interp") && cJSON_IsString(it)) rc = parse_interp(it->valuestring, &o->sc.interp);
+    else if (!strcmp(k, "tf") && cJSON_IsObject(it)) {
+      char *s = cJSON_PrintUnformatted(it);
+      rc = bv_tf_parse(s, &o->sc.tf, d) ? fail("%s: tf: %s", o->scene, d->msg) : 0;
+      free(s);
+    } else if (!strcmp(k, "tf") && cJSON_IsString(it)) {
+      o->tf_path = strdup(it->valuestring);
+    } else {
+      rc = fail("%s: unknown or mistyped scene field '%s'", o->scene, k);
+    }
+    if (rc) break;
+    if (cJSON_IsNumber(it) && !isfinite(v)) rc = fail("%s: field '%s' is not finite", o->scene, k);
+  }
+  cJSON_Delete(j);
+  return rc;
+}
+
+static int parse(int argc, char **argv, opts *o, bv_diag *d) {
+  static const struct option lo[] = {
+      {"output", required_argument, 0, 'o'}, {"scene", required_argument, 0, 'S'},
+      {"width", required_argument, 0, 'W'},  {"height", required_argument, 0, 'H'},
+      {"mode", required_argument, 0, 'm'},   {"tf", required_argument, 0, 'T'},
+      {"iso", required_argument, 0, 'i'},    {"azimuth", required_argument, 0, 'a'},
+      {"elevation", required_argument, 0, 'e'}, {"distance", required_argument, 0, 'D'},
+      {"fov", required_argument, 0, 'F'},    {"ortho", no_argument, 0, 'O'},
+      {"step", required_argument, 0, 's'},   {"interp", required_argument, 0, 'I'},
+      {"ert", required_argument, 0, 'E'},    {"tile", required_argument, 0, 't'},
+      {"threads", required_argument, 0, 'n'}, {"ranks-only", no_argument, 0, 'R'},
+      {"cache-mb", required_argument, 0, 'c'}, {"transport", required_argument, 0, 'x'},
+      {"frames", required_argument, 0, 'f'}, {"rotate", required_argument, 0, 'r'},
+      {"stats", required_argument, 0, 'j'},  {"float", required_argument, 0, 'p'},
+      {"no-skip", no_argument, 0, 'K'},      {"quiet", no_argument, 0, 'q'},
+      {"help", no_argument, 0, 'h'},         {0, 0, 0, 0}};
+  /* The scene file first, so flags override it. */
+  for (int i = 1; i + 1 < argc; i++)
+    if (!strcmp(argv[i], "--scene")) o->scene = argv[i + 1];
+  if (o->scene && load_scene(o, d)) return 2;
+  opterr = 0;
+  int c;
+  double v;
+  while ((c = getopt_long(argc, argv, ":o:h", lo, NULL)) != -1) {
+    switch (c) {
+    case 'o': o->out = optarg; break;
+    case 'S': break;
+    case 'W': if (num("--width", optarg, &v)) return 2; o->sc.width = (uint32_t)v; if (v < 1 || v > 16384) return fail("--width %s: expected 1..16384", optarg); break;
+    case 'H': if (num("--height", optarg, &v)) return 2; o->sc.height = (uint32_t)v; if (v < 1 || v > 16384) return fail("--height %s: expected 1..16384", optarg); break;
+    case 'm': if (parse_mode(optarg, &o->sc.mode)) return 2; o->mode_set = 1; break;
+    case 'T': o->tf_path = optarg; break;
+    case 'i': if (num("--iso", optarg, &o->sc.iso)) return 2; o->iso_set = 1; break;
+    case 'a': if (num("--azimuth", optarg, &o->az)) return 2; break;
+    case 'e': if (num("--elevation", optarg, &o->el)) return 2; break;
+    case 'D': if (num("--distance", optarg, &o->dist)) return 2; break;
+    case 'F': if (num("--fov", optarg, &o->fov)) return 2; if (!(o->fov > 0 && o->fov < 179)) return fail("--fov %s: expected (0, 179)", optarg); break;
+    case 'O': o->ortho = 1; break;
+    case 's': if (num("--step", optarg, &o->sc.step)) return 2; if (!(o->sc.step >= 1.0 / 1024 && o->sc.step <= 64)) return fail("--step %s: expected 1/1024..64 voxels", optarg); break;
+    case 'I': if (parse_interp(optarg, &o->sc.interp)) return 2; break;
+    case 'E': if (num("--ert", optarg, &o->sc.ert)) return 2; if (!(o->sc.ert > 0 && o->sc.ert <= 1)) return fail("--ert %s: expected (0, 1]", optarg); break;
+    case 't': if (num("--tile", optarg, &v)) return 2; if (v < 1 || v > 1024) return fail("--tile %s: expected 1..1024", optarg); o->sc.tile = (uint32_t)v; break;
+    case 'n': if (num("--threads", optarg, &v)) return 2; if (v < 1 || v > 256) return fail("--threads %s: expected 1..256", optarg); o->sc.threads = (int)v; break;
+    case 'R': o->sc.threads = 1; break;
+    case 'c': if (num("--cache-mb", optarg, &o->cache_mb)) return 2; if (!(o->cache_mb >= 0)) return fail("--cache-mb %s: expected >= 0", optarg); break;
+    case 'x':
+      if (!strcmp(optarg, "rma")) o->transport = BV_TRANSPORT_RMA;
+      else if (!strcmp(optarg, "rr")) o->transport = BV_TRANSPORT_RR;
+      else return fail("--transport '%s': expected rma or rr", optarg);
+      break;
+    case 'f': if (num("--frames", optarg, &v)) return 2; if (v < 1 || v > 100000) return fail("--frames %s: expected >= 1", optarg); o->frames = (int)v; break;
+    case 'r': if (num("--rotate", optarg, &o->rotate)) return 2; break;
+    case 'j': o->stats = optarg; break;
+    case 'p': o->npy = optarg; break;
+    case 'K': o->sc.skip = 0; break;
+    case 'q': o->quiet = 1; break;
+    case 'h': if (rank == 0) fputs(help, stdout); return 1;
+    case ':': return fail("option '%s' needs a value", argv[optind - 1]);
+    default: return fail("unknown option '%s' (see --help)", argv[optind - 1]);
+    }
+  }
+  if (optind != argc - 1) return fail("expected one STORE.bv (see --help)");
+  o->store = argv[optind];
+  if (o->out == NULL) return fail("-o OUT.png is required");
+  if (o->tf_path && bv_tf_load(o->tf_path, &o->sc.tf, d)) return fail("%s", d->msg);
+  return 0;
+}
+
+typedef struct rank_stats {
+  double render_s, busy_s, comm_s, fetch_wait_s, samples, tiles, acquired, skipped, fetches, bytes;
+} rank_stats;
+
+/* Expands the first "%d" or "%0Nd" of pattern with n; other text is kept. */
+static void frame_path(const char *pattern, int n, char *out, size_t cap) {
+  const char *p = strchr(pattern, '%');
+  int width = 0;
+  const char *q = p ? p + 1 : NULL;
+  while (q && *q >= '0' && *q <= '9') width = width * 10 + (*q++ - '0');
+  if (p == NULL || *q != 'd' || width > 12) {
+    snprintf(out, cap, "%s", pattern);
+    return;
+  }
+  snprintf(out, cap, "%.*s%0*d%s", (int)(p - pattern), pattern, width, n, q + 1);
+}
+
+static int write_frame(const opts *o, int frame, const float *img, bv_diag *d) {
+  char path[4096];
+  frame_path(o->out, frame, path, sizeof path);
+  uint32_t w = o->sc.width, h = o->sc.height;
+  uint8_t *px = malloc((size_t)w * h * 3);
+  if (px == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  for (size_t i = 0; i < (size_t)w * h; i++)
+    for (int c = 0; c < 3; c++) {
+      double v = img[i * 4 + c]; /* premultiplied: over black */
+      v = v < 0 ? 0 : v > 1 ? 1 : v;
+      px[i * 3 + c] = (uint8_t)lrint(255.0 * pow(v, 1 / 2.2));
+    }
+  int rc = bv_png_write(path, w, h, 3, px, d);
+  free(px);
+  if (rc == 0 && o->npy) rc = bv_npy_write(o->npy, w, h, 4, img, d);
+  return rc;
+}
+
+int main(int argc, char **argv) {
+  int provided, size;
+  MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+  MPI_Comm_size(MPI_COMM_WORLD, &size);
+  opts o;
+  memset(&o, 0, sizeof o);
+  bv_scene_defaults(&o.sc);
+  o.az = 30;
+  o.el = 25;
+  o.fov = 30;
+  o.frames = 1;
+  o.cache_mb = 256;
+  bv_diag d = {0};
+  int rc = parse(argc, argv, &o, &d);
+  if (rc != 0) {
+    MPI_Finalize();
+    return rc == 1 ? 0 : 2;
+  }
+  if (provided < MPI_THREAD_MULTIPLE && (o.sc.threads != 1 || o.transport == BV_TRANSPORT_RR)) {
+    if (size > 1) {
+      fail("MPI lacks MPI_THREAD_MULTIPLE: use --ranks-only and --transport rma");
+      MPI_Finalize();
+      return 2;
+    }
+  }
+  bv_store_options so = BV_STORE_OPTIONS_DEFAULTS;
+  so.cache_bytes = (size_t)(o.cache_mb * 1048576.0);
+  so.transport = o.transport;
+  bv_store *s;
+  if ((rc = bv_store_open(o.store, MPI_COMM_WORLD, &so, &s, &d)) != 0) {
+    if (rank == 0 || !strstr(d.msg, "failed to open")) fprintf(stderr, "brickrender: %s\n", d.msg);
+    MPI_Finalize();
+    return 2;
+  }
+  const bv_header *h = bv_file_header(bv_store_file(s));
+  if (o.sc.tf.ncolor == 0) bv_tf_default(h, &o.sc.tf);
+  if (!o.mode_set && (h->flags & BV_HDR_LEVEL_SET)) o.sc.mode = BV_MODE_ISO;
+  if (!o.iso_set) o.sc.iso = (h->flags & BV_HDR_LEVEL_SET) ? 0.0 : 0.5 * (h->vmin + h->vmax);
+  float *img = rank == 0 ? malloc((size_t)o.sc.width * o.sc.height * 4 * sizeof(float)) : NULL;
+  cJSON *js = rank == 0 ? cJSON_CreateObject() : NULL;
+  cJSON *jframes = js ? cJSON_AddArrayToObject(js, "frames") : NULL;
+  rank_stats *all = rank == 0 ? malloc(sizeof *all * size) : NULL;
+  double total = 0;
+  for (int fi = 0; fi < o.frames && rc == 0; fi++) {
+    bv_camera cam;
+    bv_camera_orbit(h, o.az + fi * o.rotate, o.el, o.dist, o.fov, o.ortho, &cam);
+    bv_frame_stats st;
+    rc = bv_render_frame(s, &o.sc, &cam, img, &st, &d);
+    if (rc != 0) break;
+    total += st.render_s;
+    rank_stats mine = {st.render_s, st.busy_s, st.comm_s, st.fetch_wait_s, (double)st.samples,
+                       (double)st.tiles, (double)st.bricks_acquired, (double)st.bricks_skipped,
+                       (double)st.remote_fetches, (double)st.bytes_fetched};
+    MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, all, sizeof mine / sizeof(double),
+               MPI_DOUBLE, 0, MPI_COMM_WORLD);
+    if (rank == 0) {
+      int last = fi == o.frames - 1;
+      if (strchr(o.out, '%') || last) rc = write_frame(&o, fi, img, &d);
+      double maxb = 0, sumb = 0;
+      cJSON *jf = cJSON_CreateObject(), *jr = cJSON_AddArrayToObject(jf, "ranks");
+      cJSON_AddNumberToObject(jf, "frame", fi);
+      cJSON_AddNumberToObject(jf, "azimuth", o.az + fi * o.rotate);
+      cJSON_AddNumberToObject(jf, "rays", (double)st.rays);
+      cJSON_AddNumberToObject(jf, "bricks_visible", (double)st.bricks_visible);
+      cJSON_AddNumberToObject(jf, "bricks_skipped", (double)st.bricks_skipped);
+      for (int r = 0; r < size; r++) {
+        rank_stats *q = &all[r];
+        cJSON *o1 = cJSON_CreateObject();
+        cJSON_AddNumberToObject(o1, "rank", r);
+        cJSON_AddNumberToObject(o1, "render_s", q->render_s);
+        cJSON_AddNumberToObject(o1, "busy_s", q->busy_s);
+        cJSON_AddNumberToObject(o1, "comm_s", q->comm_s);
+        cJSON_AddNumberToObject(o1, "fetch_wait_s", q->fetch_wait_s);
+        cJSON_AddNumberToObject(o1, "idle_s", fmax(0, q->render_s - q->busy_s / fmax(1, o.sc.threads ? o.sc.threads : 1)));
+        cJSON_AddNumberToObject(o1, "samples", q->samples);
+        cJSON_AddNumberToObject(o1, "tiles", q->tiles);
+        cJSON_AddNumberToObject(o1, "bricks_acquired", q->acquired);
+        cJSON_AddNumberToObject(o1, "remote_fetches", q->fetches);
+        cJSON_AddNumberToObject(o1, "bytes_fetched", q->bytes);
+        cJSON_AddItemToArray(jr, o1);
+        maxb = fmax(maxb, q->busy_s);
+        sumb += q->busy_s;
+      }
+      cJSON_AddNumberToObject(jf, "load_imbalance", sumb > 0 ? maxb / (sumb / size) : 1.0);
+      cJSON_AddItemToArray(jframes, jf);
+    }
+    MPI_Bcast(&rc, 1, MPI_INT, 0, MPI_COMM_WORLD);
+  }
+  if (rc == 0 && rank == 0) {
+    bv_store_counters c;
+    bv_store_get_counters(s, &c);
+    char *cs = bv_store_counters_json(&c, 0);
+    cJSON_AddItemToObject(js, "store_rank0", cJSON_Parse(cs));
+    free(cs);
+    if (o.stats) {
+      char *txt = cJSON_Print(js);
+      FILE *f = fopen(o.stats, "w");
+      if (f == NULL || fputs(txt, f) < 0 || fclose(f) != 0) rc = bv_diag_set(&d, BV_EIO, "%s: cannot write stats", o.stats);
+      free(txt);
+    }
+    if (!o.quiet && rc == 0)
+      printf("%s: %ux%u, %d frame(s), %d rank(s), %.3f s per frame\n", o.out, o.sc.width, o.sc.height,
+             o.frames, size, total / o.frames);
+  }
+  if (rc != 0 && (rank == 0 || rc != BV_EMPI)) fprintf(stderr, "brickrender: %s\n", d.msg);
+  cJSON_Delete(js);
+  free(all);
+  free(img);
+  bv_store_close(s);
+  MPI_Finalize();
+  return rc == 0 ? 0 : 2;
+}

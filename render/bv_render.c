@@ -1,0 +1,861 @@
+/* bv_render.c - tile-coherent ray casting over the brick store. */
+#define _GNU_SOURCE
+#include "bv_render.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#define TF_TABLE 4096
+
+static double now_s(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+void bv_scene_defaults(bv_scene *sc) {
+  memset(sc, 0, sizeof *sc);
+  sc->width = sc->height = 512;
+  sc->mode = BV_MODE_DVR;
+  sc->step = 1.0;
+  sc->interp = BV_INTERP_LINEAR;
+  sc->ert = 0.99;
+  sc->tile = 32;
+  sc->skip = 1;
+}
+
+static void world_box(const bv_header *h, double lo[3], double hi[3]) {
+  for (int a = 0; a < 3; a++) {
+    lo[a] = h->origin[a] - 0.5 * h->spacing[a];
+    hi[a] = h->origin[a] + ((double)h->dims[a] - 0.5) * h->spacing[a];
+  }
+}
+
+void bv_camera_orbit(const bv_header *h, double az, double el, double dist, double fov, int ortho,
+                     bv_camera *cam) {
+  double lo[3], hi[3], c[3], r2 = 0;
+  world_box(h, lo, hi);
+  for (int a = 0; a < 3; a++) {
+    c[a] = 0.5 * (lo[a] + hi[a]);
+    r2 += 0.25 * (hi[a] - lo[a]) * (hi[a] - lo[a]);
+  }
+  double r = sqrt(r2);
+  if (!(fov > 0 && fov < 179)) fov = 30;
+  if (!(dist > 0)) dist = ortho ? 2 * r : r / sin(fov * M_PI / 360.0) * 1.02;
+  double ar = az * M_PI / 180, er = el * M_PI / 180;
+  double dir[3] = {cos(er) * cos(ar), cos(er) * sin(ar), sin(er)};
+  for (int a = 0; a < 3; a++) {
+    cam->eye[a] = c[a] + dist * dir[a];
+    cam->target[a] = c[a];
+  }
+  cam->up[0] = 0;
+  cam->up[1] = 0;
+  cam->up[2] = 1;
+  if (fabs(cos(er)) < 1e-9) { /* looking straight down or up: +y is up on screen */
+    cam->up[1] = 1;
+    cam->up[2] = 0;
+  }
+  cam->fov_deg = fov;
+  cam->ortho = ortho;
+  cam->ortho_height = 2 * r * 1.02;
+}
+
+/* ---- per-frame state ---- */
+
+typedef struct tf_entry {
+  float r, g, b, a; /* premultiplied colour and opacity for one step */
+} tf_entry;
+
+typedef struct frame {
+  bv_store *s;
+  const bv_file *f;
+  const bv_header *h;
+  const bv_scene *sc;
+  double eye_v[3];          /* eye in voxel coordinates */
+  double fwd[3], right[3], up[3]; /* world camera basis */
+  double tanh_, aspect;
+  uint32_t B, E;
+  int type;
+  uint8_t *visible;         /* per brick */
+  uint64_t nvisible;
+  tf_entry *table;          /* DVR: TF per step over [tlo, thi] */
+  double tlo, tscale;
+  double iso_rgb[3];
+  uint32_t tx, ty, ntiles;
+  float *img;               /* this rank's full image; tiles it renders are filled */
+  uint32_t *order;          /* tiles, most expensive first */
+  uint8_t *mine;            /* tiles this rank rendered */
+  /* work distribution */
+  MPI_Win counter;
+  int use_mpi;
+  _Atomic uint64_t local_next;
+  _Atomic uint64_t samples, bricks_acquired, tiles_done;
+  pthread_mutex_t lock;
+  double busy_s, comm_s;
+  _Atomic int err;
+  bv_diag err_diag;
+} frame;
+
+/* Front-to-back test of brick visibility, top-down through the pyramid. */
+static int range_visible(const frame *fr, double lo, double hi) {
+  const bv_scene *sc = fr->sc;
+  if (!sc->skip) return 1;
+  switch (sc->mode) {
+  case BV_MODE_DVR: {
+    /* The sampler interpolates the table linearly, so its largest opacity
+     * over [lo, hi] is at the ends or at table knots inside: test those. */
+    double xl = (lo - fr->tlo) * fr->tscale, xh = (hi - fr->tlo) * fr->tscale;
+    int il = (int)floor(xl), ih = (int)ceil(xh);
+    il = il < 0 ? 0 : il > TF_TABLE - 1 ? TF_TABLE - 1 : il;
+    ih = ih < 0 ? 0 : ih > TF_TABLE - 1 ? TF_TABLE - 1 : ih;
+    for (int i = il; i <= ih; i++)
+      if (fr->table[i].a > 0) return 1;
+    return 0;
+  }
+  case BV_MODE_ISO: return lo <= sc->iso && sc->iso <= hi;
+  default: return 1;
+  }
+}
+
+static void classify(frame *fr, uint32_t level, uint32_t x, uint32_t y, uint32_t z) {
+  uint32_t dims[3];
+  const bv_range *r = bv_file_pyramid(fr->f, level, dims);
+  if (x >= dims[0] || y >= dims[1] || z >= dims[2]) return;
+  const bv_range *n = &r[x + (uint64_t)dims[0] * (y + (uint64_t)dims[1] * z)];
+  if (!range_visible(fr, n->vmin, n->vmax)) return; /* whole subtree stays invisible */
+  if (level == 0) {
+    fr->visible[x + (uint64_t)fr->h->grid[0] * (y + (uint64_t)fr->h->grid[1] * z)] = 1;
+    fr->nvisible++;
+    return;
+  }
+  for (uint32_t dz = 0; dz < 2; dz++)
+    for (uint32_t dy = 0; dy < 2; dy++)
+      for (uint32_t dx = 0; dx < 2; dx++) classify(fr, level - 1, 2 * x + dx, 2 * y + dy, 2 * z + dz);
+}
+
+static void build_table(frame *fr) {
+  const bv_scene *sc = fr->sc;
+  double lo = fr->h->vmin, hi = fr->h->vmax;
+  if (!(hi > lo)) hi = lo + 1;
+  fr->tlo = lo;
+  fr->tscale = (TF_TABLE - 1) / (hi - lo);
+  for (int i = 0; i < TF_TABLE; i++) {
+    double v = lo + (hi - lo) * i / (TF_TABLE - 1), rgb[3], a;
+    bv_tf_eval(&sc->tf, v, rgb, &a);
+    double as = bv_tf_alpha_step(a, sc->step);
+    fr->table[i] = (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as),
+                              (float)as};
+  }
+}
+
+/* ---- rays ---- */
+
+typedef struct ray {
+  double o[3], d[3];   /* voxel space; |d| = 1 */
+  double t0, tout;     /* first sample parameter, exit from the volume */
+  double ta, tb;       /* current brick segment */
+  int c[3], st[3];
+  double tmax[3];
+  int64_t cur;         /* current brick id, -1 when done */
+  double acc[4];       /* premultiplied RGBA (DVR), or result */
+  double vmax;         /* MIP */
+  int hit;             /* entered the volume */
+} ray;
+
+static void basis(const bv_camera *cam, double fwd[3], double right[3], double up[3]) {
+  double n = 0;
+  for (int a = 0; a < 3; a++) {
+    fwd[a] = cam->target[a] - cam->eye[a];
+    n += fwd[a] * fwd[a];
+  }
+  n = sqrt(n);
+  for (int a = 0; a < 3; a++) fwd[a] /= n;
+  right[0] = fwd[1] * cam->up[2] - fwd[2] * cam->up[1];
+  right[1] = fwd[2] * cam->up[0] - fwd[0] * cam->up[2];
+  right[2] = fwd[0] * cam->up[1] - fwd[1] * cam->up[0];
+  n = sqrt(right[0] * right[0] + right[1] * right[1] + right[2] * right[2]);
+  if (n < 1e-12) { /* up parallel to the view: pick any perpendicular */
+    double alt[3] = {fabs(fwd[0]) < 0.9 ? 1 : 0, fabs(fwd[0]) < 0.9 ? 0 : 1, 0};
+    right[0] = fwd[1] * alt[2] - fwd[2] * alt[1];
+    right[1] = fwd[2] * alt[0] - fwd[0] * alt[2];
+    right[2] = fwd[0] * alt[1] - fwd[1] * alt[0];
+    n = sqrt(right[0] * right[0] + right[1] * right[1] + right[2] * right[2]);
+  }
+  for (int a = 0; a < 3; a++) right[a] /= n;
+  up[0] = right[1] * fwd[2] - right[2] * fwd[1];
+  up[1] = right[2] * fwd[0] - right[0] * fwd[2];
+  up[2] = right[0] * fwd[1] - right[1] * fwd[0];
+}
+
+/* Advances r to its next visible brick with a non-empty segment, or ends it. */
+static void dda_next(const frame *fr, ray *r, int first) {
+  const bv_header *h = fr->h;
+  const double B = fr->B;
+  for (;;) {
+    if (!first) {
+      int a = 0;
+      if (r->tmax[1] < r->tmax[a]) a = 1;
+      if (r->tmax[2] < r->tmax[a]) a = 2;
+      r->ta = r->tmax[a];
+      r->c[a] += r->st[a];
+      if (r->st[a] == 0 || r->c[a] < 0 || r->c[a] >= (int)h->grid[a] || r->ta >= r->tout) {
+        r->cur = -1;
+        return;
+      }
+      r->tmax[a] = ((double)(r->c[a] + (r->st[a] > 0)) * B - 0.5 - r->o[a]) / r->d[a];
+    }
+    first = 0;
+    r->tb = fmin(fmin(r->tmax[0], r->tmax[1]), fmin(r->tmax[2], r->tout));
+    if (r->tb <= r->ta) continue; /* grazing an edge or corner: nothing inside */
+    int64_t id = r->c[0] + (int64_t)h->grid[0] * (r->c[1] + (int64_t)h->grid[1] * r->c[2]);
+    if (fr->visible[id]) {
+      r->cur = id;
+      return;
+    }
+  }
+}
+
+/* Sets up the ray through pixel (px, py); returns 0 if it misses the volume. */
+static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *cam, ray *r) {
+  const bv_header *h = fr->h;
+  const bv_scene *sc = fr->sc;
+  double sx = (2.0 * (px + 0.5) / sc->width - 1.0), sy = (1.0 - 2.0 * (py + 0.5) / sc->height);
+  double ow[3], dw[3];
+  for (int a = 0; a < 3; a++) {
+    if (cam->ortho) {
+      double hh = 0.5 * cam->ortho_height;
+      ow[a] = cam->eye[a] + sx * hh * fr->aspect * fr->right[a] + sy * hh * fr->up[a];
+      dw[a] = fr->fwd[a];
+    } else {
+      ow[a] = cam->eye[a];
+      dw[a] = fr->fwd[a] + sx * fr->tanh_ * fr->aspect * fr->right[a] + sy * fr->tanh_ * fr->up[a];
+    }
+  }
+  double n = 0;
+  for (int a = 0; a < 3; a++) {
+    r->o[a] = (ow[a] - h->origin[a]) / h->spacing[a];
+    r->d[a] = dw[a] / h->spacing[a];
+    n += r->d[a] * r->d[a];
+  }
+  n = sqrt(n);
+  double tin = 0, tout = INFINITY;
+  for (int a = 0; a < 3; a++) {
+    r->d[a] /= n;
+    double lo = -0.5, hi = (double)h->dims[a] - 0.5;
+    if (r->d[a] == 0) {
+      if (r->o[a] < lo || r->o[a] > hi) return 0;
+      continue;
+    }
+    double t1 = (lo - r->o[a]) / r->d[a], t2 = (hi - r->o[a]) / r->d[a];
+    if (t1 > t2) {
+      double t = t1;
+      t1 = t2;
+      t2 = t;
+    }
+    tin = fmax(tin, t1);
+    tout = fmin(tout, t2);
+  }
+  memset(r->acc, 0, sizeof r->acc);
+  r->vmax = -INFINITY;
+  r->cur = -1;
+  r->hit = 0;
+  if (!(tin < tout)) return 0;
+  r->hit = 1;
+  r->t0 = tin;
+  r->tout = tout;
+  r->ta = tin;
+  const double B = fr->B;
+  for (int a = 0; a < 3; a++) {
+    double p = r->o[a] + tin * r->d[a];
+    int c = (int)floor((p + 0.5) / B);
+    if (c < 0) c = 0;
+    if (c >= (int)h->grid[a]) c = (int)h->grid[a] - 1;
+    r->c[a] = c;
+    r->st[a] = r->d[a] > 0 ? 1 : r->d[a] < 0 ? -1 : 0;
+    r->tmax[a] = r->st[a] ? ((double)(c + (r->st[a] > 0)) * B - 0.5 - r->o[a]) / r->d[a] : INFINITY;
+  }
+  dda_next(fr, r, 1);
+  return 1;
+}
+
+/* Sort key consistent with every ray's brick order: it grows by one at each
+ * DDA step (Manhattan distance from the eye's brick, or for parallel rays the
+ * signed brick index sum along the view direction). */
+static int64_t brick_key(const frame *fr, const bv_camera *cam, int64_t id) {
+  const bv_header *h = fr->h;
+  int64_t c[3] = {id % h->grid[0], id / h->grid[0] % h->grid[1], id / h->grid[0] / h->grid[1]};
+  int64_t k = 0;
+  for (int a = 0; a < 3; a++) {
+    if (cam->ortho) {
+      double dv = fr->fwd[a] / h->spacing[a];
+      k += dv > 0 ? c[a] : dv < 0 ? -c[a] : 0;
+    } else {
+      int64_t e = (int64_t)floor((fr->eye_v[a] + 0.5) / fr->B);
+      k += c[a] > e ? c[a] - e : e - c[a];
+    }
+  }
+  return k;
+}
+
+/* ---- sampling ---- */
+
+#define DEFINE_FETCH(NAME, T)                                                          \
+  static inline double NAME(const void *vb, uint32_t E, uint32_t i, uint32_t j, uint32_t k) { \
+    return (double)((const T *)vb)[((size_t)k * E + j) * E + i];                      \
+  }
+DEFINE_FETCH(fetch_u8, uint8_t)
+DEFINE_FETCH(fetch_u16, uint16_t)
+DEFINE_FETCH(fetch_i16, int16_t)
+DEFINE_FETCH(fetch_f32, float)
+
+static inline double fetch(int type, const void *b, uint32_t E, uint32_t i, uint32_t j, uint32_t k) {
+  switch (type) {
+  case BV_TYPE_U8: return fetch_u8(b, E, i, j, k);
+  case BV_TYPE_U16: return fetch_u16(b, E, i, j, k);
+  case BV_TYPE_I16: return fetch_i16(b, E, i, j, k);
+  default: return fetch_f32(b, E, i, j, k);
+  }
+}
+
+typedef struct brick_ctx {
+  const void *data; /* NULL: constant */
+  double value;
+  double base[3];   /* voxel coordinate of local index 0 */
+  uint32_t E;
+  int type;
+  bv_interp interp;
+} brick_ctx;
+
+static inline double clamp_local(double x, double hi) { return x < 0 ? 0 : x > hi ? hi : x; }
+
+/* Value at voxel-space point p, from the ghost-padded brick. */
+static inline double sample(const brick_ctx *bc, const double p[3]) {
+  if (bc->data == NULL) return bc->value;
+  const double hi = (double)bc->E - 1.000001;
+  double x = clamp_local(p[0] - bc->base[0], hi), y = clamp_local(p[1] - bc->base[1], hi),
+         z = clamp_local(p[2] - bc->base[2], hi);
+  if (bc->interp == BV_INTERP_NEAREST)
+    return fetch(bc->type, bc->data, bc->E, (uint32_t)(x + 0.5), (uint32_t)(y + 0.5),
+                 (uint32_t)(z + 0.5));
+  uint32_t i = (uint32_t)x, j = (uint32_t)y, k = (uint32_t)z;
+  double fx = x - i, fy = y - j, fz = z - k;
+  const uint32_t E = bc->E;
+  const int t = bc->type;
+  const void *b = bc->data;
+  double c00 = fetch(t, b, E, i, j, k) * (1 - fx) + fetch(t, b, E, i + 1, j, k) * fx;
+  double c10 = fetch(t, b, E, i, j + 1, k) * (1 - fx) + fetch(t, b, E, i + 1, j + 1, k) * fx;
+  double c01 = fetch(t, b, E, i, j, k + 1) * (1 - fx) + fetch(t, b, E, i + 1, j, k + 1) * fx;
+  double c11 = fetch(t, b, E, i, j + 1, k + 1) * (1 - fx) + fetch(t, b, E, i + 1, j + 1, k + 1) * fx;
+  return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz;
+}
+
+/* Gradient at p: central differences at the 8 surrounding voxels (eqs. 5-7),
+ * interpolated trilinearly. Voxel-space units. */
+static void gradient(const brick_ctx *bc, const double p[3], double g[3]) {
+  g[0] = g[1] = g[2] = 0;
+  if (bc->data == NULL) return;
+  const double hi = (double)bc->E - 2.000001;
+  double x = p[0] - bc->base[0], y = p[1] - bc->base[1], z = p[2] - bc->base[2];
+  x = x < 1 ? 1 : x > hi ? hi : x;
+  y = y < 1 ? 1 : y > hi ? hi : y;
+  z = z < 1 ? 1 : z > hi ? hi : z;
+  uint32_t i = (uint32_t)x, j = (uint32_t)y, k = (uint32_t)z;
+  double f[3] = {x - i, y - j, z - k};
+  const uint32_t E = bc->E;
+  const int t = bc->type;
+  const void *b = bc->data;
+  for (uint32_t dz = 0; dz < 2; dz++)
+    for (uint32_t dy = 0; dy < 2; dy++)
+      for (uint32_t dx = 0; dx < 2; dx++) {
+        uint32_t a = i + dx, bb = j + dy, c = k + dz;
+        double w = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+        g[0] += w * 0.5 * (fetch(t, b, E, a + 1, bb, c) - fetch(t, b, E, a - 1, bb, c));
+        g[1] += w * 0.5 * (fetch(t, b, E, a, bb + 1, c) - fetch(t, b, E, a, bb - 1, c));
+        g[2] += w * 0.5 * (fetch(t, b, E, a, bb, c + 1) - fetch(t, b, E, a, bb, c - 1));
+      }
+}
+
+static inline void ray_at(const ray *r, double t, double p[3]) {
+  for (int a = 0; a < 3; a++) p[a] = r->o[a] + t * r->d[a];
+}
+
+/* First sample index with t0 + k s >= t. */
+static inline int64_t first_k(const ray *r, double t, double s) {
+  int64_t k = (int64_t)ceil((t - r->t0) / s);
+  return k < 0 ? 0 : k;
+}
+
+static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double t, double out[4]) {
+  double p[3], g[3], n[3], l = 0;
+  ray_at(r, t, p);
+  gradient(bc, p, g);
+  for (int a = 0; a < 3; a++) {
+    n[a] = g[a] / fr->h->spacing[a]; /* to world units */
+    l += n[a] * n[a];
+  }
+  /* headlight: light and view along -ray direction (world) */
+  double v[3], vl = 0;
+  for (int a = 0; a < 3; a++) {
+    v[a] = -r->d[a] * fr->h->spacing[a];
+    vl += v[a] * v[a];
+  }
+  vl = sqrt(vl);
+  double ndl = 0;
+  if (l > 0) {
+    l = sqrt(l);
+    for (int a = 0; a < 3; a++) ndl += n[a] / l * v[a] / vl;
+  }
+  ndl = fabs(ndl); /* two-sided */
+  double diff = 0.25 + 0.65 * ndl, spec = 0.35 * pow(ndl, 40); /* H = L for a headlight */
+  for (int k = 0; k < 3; k++) out[k] = fmin(1.0, fr->iso_rgb[k] * diff + spec);
+  out[3] = 1;
+}
+
+/* Advances r through the brick held in bc. Returns samples taken. */
+static uint64_t march(const frame *fr, const bv_camera *cam, const brick_ctx *bc, ray *r) {
+  (void)cam;
+  const bv_scene *sc = fr->sc;
+  const double s = sc->step;
+  int64_t k = first_k(r, r->ta, s), kb = first_k(r, r->tb, s);
+  uint64_t n = 0;
+  double p[3];
+  if (sc->mode == BV_MODE_DVR) {
+    for (; k < kb; k++, n++) {
+      double t = r->t0 + (double)k * s;
+      ray_at(r, t, p);
+      double v = sample(bc, p);
+      double x = (v - fr->tlo) * fr->tscale;
+      x = x < 0 ? 0 : x > TF_TABLE - 1 ? TF_TABLE - 1 : x;
+      int i = (int)x;
+      if (i > TF_TABLE - 2) i = TF_TABLE - 2;
+      double fx = x - i;
+      const tf_entry *e0 = &fr->table[i], *e1 = &fr->table[i + 1];
+      double a = e0->a + fx * (e1->a - e0->a);
+      if (a <= 0) continue;
+      double w = 1.0 - r->acc[3];
+      r->acc[0] += w * (e0->r + fx * (e1->r - e0->r));
+      r->acc[1] += w * (e0->g + fx * (e1->g - e0->g));
+      r->acc[2] += w * (e0->b + fx * (e1->b - e0->b));
+      r->acc[3] += w * a;
+      if (r->acc[3] >= sc->ert) {
+        r->cur = -1;
+        return n + 1;
+      }
+    }
+  } else if (sc->mode == BV_MODE_MIP) {
+    for (; k < kb; k++, n++) {
+      ray_at(r, r->t0 + (double)k * s, p);
+      double v = sample(bc, p);
+      if (v > r->vmax) r->vmax = v;
+    }
+  } else {
+    /* Iso: the segment's entry and exit points are evaluated too, so every
+     * crossing interval lies inside this brick (see render/README). */
+    const double iso = sc->iso;
+    double tp = r->ta, fp;
+    ray_at(r, tp, p);
+    fp = sample(bc, p);
+    for (;; k++) {
+      double tc = k < kb ? r->t0 + (double)k * s : r->tb, fc;
+      if (tc < tp) tc = tp;
+      ray_at(r, tc, p);
+      fc = sample(bc, p);
+      n++;
+      if ((fp < iso) != (fc < iso)) {
+        double lo = tp, hi = tc, flo = fp;
+        for (int it = 0; it < 20; it++) { /* interval / 2^20: far below 0.01 voxel */
+          double mid = 0.5 * (lo + hi);
+          ray_at(r, mid, p);
+          double fm = sample(bc, p);
+          if ((flo < iso) != (fm < iso)) hi = mid;
+          else {
+            lo = mid;
+            flo = fm;
+          }
+        }
+        shade_hit(fr, bc, r, 0.5 * (lo + hi), r->acc);
+        r->cur = -1;
+        return n;
+      }
+      tp = tc;
+      fp = fc;
+      if (k >= kb) break;
+    }
+  }
+  dda_next(fr, r, 0);
+  return n;
+}
+
+/* ---- tiles ---- */
+
+typedef struct kb_pair {
+  int64_t key, id;
+} kb_pair;
+
+static int cmp_kb(const void *a, const void *b) {
+  const kb_pair *x = a, *y = b;
+  if (x->key != y->key) return x->key < y->key ? -1 : 1;
+  return x->id < y->id ? -1 : x->id > y->id;
+}
+
+typedef struct tile_ws {
+  ray *rays;
+  kb_pair *list;
+  size_t cap;
+  uint64_t *ids;
+} tile_ws;
+
+static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d) {
+  const bv_scene *sc = fr->sc;
+  const uint32_t T = sc->tile;
+  uint32_t x0 = (tile % fr->tx) * T, y0 = (tile / fr->tx) * T;
+  uint32_t x1 = x0 + T < sc->width ? x0 + T : sc->width, y1 = y0 + T < sc->height ? y0 + T : sc->height;
+  uint32_t nr = 0;
+  size_t nl = 0;
+  /* Pre-walk: the tile's visible bricks in a traversal-consistent order. */
+  for (uint32_t y = y0; y < y1; y++)
+    for (uint32_t x = x0; x < x1; x++) {
+      ray *r = &ws->rays[nr++];
+      ray_init(fr, x, y, cam, r);
+      ray w = *r;
+      while (w.cur >= 0) {
+        if (nl == ws->cap) {
+          size_t nc = ws->cap ? 2 * ws->cap : 4096;
+          kb_pair *nlist = realloc(ws->list, nc * sizeof *nlist);
+          if (nlist == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory for a tile's bricks");
+          ws->list = nlist;
+          ws->cap = nc;
+        }
+        ws->list[nl++] = (kb_pair){brick_key(fr, cam, w.cur), w.cur};
+        dda_next(fr, &w, 0);
+      }
+    }
+  qsort(ws->list, nl, sizeof *ws->list, cmp_kb);
+  size_t nu = 0;
+  for (size_t i = 0; i < nl; i++)
+    if (nu == 0 || ws->list[i].id != ws->list[nu - 1].id || ws->list[i].key != ws->list[nu - 1].key)
+      ws->list[nu++] = ws->list[i];
+  /* Ask for the remote ones now so transfers overlap the first bricks' work. */
+  uint64_t *ids = realloc(ws->ids, (nu ? nu : 1) * sizeof *ids);
+  if (ids == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  ws->ids = ids;
+  for (size_t i = 0; i < nu; i++) ids[i] = (uint64_t)ws->list[i].id;
+  bv_store_prefetch(fr->s, ids, nu);
+
+  uint64_t samples = 0, acquired = 0;
+  uint32_t live = 0;
+  for (uint32_t i = 0; i < nr; i++) live += ws->rays[i].cur >= 0;
+  const bv_header *h = fr->h;
+  for (size_t bi = 0; bi < nu && live > 0; bi++) {
+    int64_t id = ws->list[bi].id;
+    int any = 0;
+    for (uint32_t i = 0; i < nr && !any; i++) any = ws->rays[i].cur == id;
+    if (!any) continue;
+    bv_brick_view v;
+    int rc = bv_store_acquire(fr->s, (uint64_t)id, &v, d);
+    if (rc != 0) return rc;
+    acquired++;
+    brick_ctx bc = {v.data, v.value, {0, 0, 0}, fr->E, fr->type, sc->interp};
+    bc.base[0] = (double)(id % h->grid[0]) * fr->B - 2;
+    bc.base[1] = (double)(id / h->grid[0] % h->grid[1]) * fr->B - 2;
+    bc.base[2] = (double)(id / h->grid[0] / h->grid[1]) * fr->B - 2;
+    for (uint32_t i = 0; i < nr; i++) {
+      ray *r = &ws->rays[i];
+      if (r->cur != id) continue;
+      samples += march(fr, cam, &bc, r);
+      if (r->cur < 0) live--;
+    }
+    bv_store_release(fr->s, &v);
+  }
+  /* Write the tile. */
+  uint32_t i = 0;
+  for (uint32_t y = y0; y < y1; y++)
+    for (uint32_t x = x0; x < x1; x++, i++) {
+      ray *r = &ws->rays[i];
+      float *px = fr->img + ((size_t)y * sc->width + x) * 4;
+      if (sc->mode == BV_MODE_MIP) {
+        double range = h->vmax > h->vmin ? h->vmax - h->vmin : 1;
+        double g = r->hit && r->vmax > -INFINITY ? (r->vmax - h->vmin) / range : 0;
+        px[0] = px[1] = px[2] = (float)g;
+        px[3] = r->hit && r->vmax > -INFINITY ? 1.0f : 0.0f;
+      } else {
+        for (int c = 0; c < 4; c++) px[c] = (float)r->acc[c];
+      }
+    }
+  atomic_fetch_add(&fr->samples, samples);
+  atomic_fetch_add(&fr->bricks_acquired, acquired);
+  return 0;
+}
+
+typedef struct worker_arg {
+  frame *fr;
+  const bv_camera *cam;
+} worker_arg;
+
+static int64_t next_tile(frame *fr) {
+  uint64_t k;
+  if (fr->use_mpi) {
+    const uint64_t one = 1;
+    double t = now_s();
+    MPI_Fetch_and_op(&one, &k, MPI_UINT64_T, 0, 0, MPI_SUM, fr->counter);
+    MPI_Win_flush(0, fr->counter);
+    t = now_s() - t;
+    pthread_mutex_lock(&fr->lock);
+    fr->comm_s += t;
+    pthread_mutex_unlock(&fr->lock);
+  } else {
+    k = atomic_fetch_add(&fr->local_next, 1);
+  }
+  return k < fr->ntiles ? (int64_t)k : -1;
+}
+
+static void *worker(void *p) {
+  worker_arg *a = p;
+  frame *fr = a->fr;
+  tile_ws ws = {0};
+  uint32_t T = fr->sc->tile;
+  ws.rays = malloc(sizeof *ws.rays * T * T);
+  double busy = 0;
+  bv_diag d = {0};
+  int rc = ws.rays ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
+  for (int64_t k; rc == 0 && (k = next_tile(fr)) >= 0;) {
+    double t = now_s();
+    uint32_t tile = fr->order[k];
+    rc = render_tile(fr, a->cam, tile, &ws, &d);
+    fr->mine[tile] = 1;
+    atomic_fetch_add(&fr->tiles_done, 1);
+    busy += now_s() - t;
+    if (fr->err) break;
+  }
+  pthread_mutex_lock(&fr->lock);
+  fr->busy_s += busy;
+  if (rc != 0 && fr->err == 0) {
+    fr->err = rc;
+    fr->err_diag = d;
+  }
+  pthread_mutex_unlock(&fr->lock);
+  /* After an error keep taking tiles so the shared counter still runs out. */
+  if (rc != 0)
+    while (next_tile(fr) >= 0) {
+    }
+  free(ws.rays);
+  free(ws.list);
+  free(ws.ids);
+  return NULL;
+}
+
+typedef struct cost_pair {
+  double cost;
+  uint32_t tile;
+} cost_pair;
+
+static int cmp_cost(const void *a, const void *b) {
+  const cost_pair *x = a, *y = b;
+  if (x->cost != y->cost) return x->cost > y->cost ? -1 : 1;
+  return x->tile < y->tile ? -1 : x->tile > y->tile;
+}
+
+/* The paper's estimate: a few rays per tile, summing the length they spend
+ * inside bricks the scene does not skip. */
+static double tile_cost(frame *fr, const bv_camera *cam, uint32_t tile) {
+  const bv_scene *sc = fr->sc;
+  const uint32_t T = sc->tile;
+  uint32_t x0 = (tile % fr->tx) * T, y0 = (tile / fr->tx) * T;
+  uint32_t w = (x0 + T < sc->width ? T : sc->width - x0), hh = (y0 + T < sc->height ? T : sc->height - y0);
+  static const double f[5][2] = {{0.5, 0.5}, {0.2, 0.2}, {0.8, 0.2}, {0.2, 0.8}, {0.8, 0.8}};
+  double len = 0;
+  for (int i = 0; i < 5; i++) {
+    ray r;
+    if (!ray_init(fr, x0 + (uint32_t)(f[i][0] * (w - 1)), y0 + (uint32_t)(f[i][1] * (hh - 1)), cam, &r))
+      continue;
+    while (r.cur >= 0) {
+      len += r.tb - r.ta;
+      dda_next(fr, &r, 0);
+    }
+  }
+  return len + 1e-3 * w * hh; /* rays that miss still cost a little */
+}
+
+int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
+                    bv_frame_stats *stats, bv_diag *d) {
+  double t_start = now_s();
+  frame fr;
+  memset(&fr, 0, sizeof fr);
+  fr.s = s;
+  fr.f = bv_store_file(s);
+  fr.h = bv_file_header(fr.f);
+  fr.sc = sc;
+  fr.B = fr.h->brick;
+  fr.E = fr.h->brick + 4;
+  fr.type = fr.h->type;
+  pthread_mutex_init(&fr.lock, NULL);
+  const int rank = bv_store_rank(s), size = bv_store_size(s);
+  MPI_Comm comm = bv_store_comm(s);
+  if (sc->width == 0 || sc->height == 0 || sc->tile == 0 || !(sc->step > 0) || !(sc->ert > 0))
+    return bv_diag_set(d, BV_EINVAL, "scene: width, height, tile, step and ert must be positive");
+  basis(cam, fr.fwd, fr.right, fr.up);
+  fr.aspect = (double)sc->width / sc->height;
+  fr.tanh_ = tan(cam->fov_deg * M_PI / 360.0);
+  for (int a = 0; a < 3; a++) fr.eye_v[a] = (cam->eye[a] - fr.h->origin[a]) / fr.h->spacing[a];
+  {
+    double rgb[3], al;
+    bv_tf_eval(&sc->tf, sc->iso, rgb, &al);
+    memcpy(fr.iso_rgb, rgb, sizeof rgb);
+    if (sc->tf.ncolor == 0) fr.iso_rgb[0] = fr.iso_rgb[1] = fr.iso_rgb[2] = 0.9;
+  }
+  fr.tx = (sc->width + sc->tile - 1) / sc->tile;
+  fr.ty = (sc->height + sc->tile - 1) / sc->tile;
+  fr.ntiles = fr.tx * fr.ty;
+  fr.visible = calloc(fr.h->nbricks, 1);
+  fr.table = malloc(sizeof *fr.table * TF_TABLE);
+  fr.img = calloc((size_t)sc->width * sc->height * 4, sizeof(float));
+  fr.order = malloc(sizeof *fr.order * fr.ntiles);
+  fr.mine = calloc(fr.ntiles, 1);
+  double *costs = calloc(fr.ntiles, sizeof *costs);
+  cost_pair *cp = malloc(sizeof *cp * fr.ntiles);
+  int rc = 0;
+  if (!fr.visible || !fr.table || !fr.img || !fr.order || !fr.mine || !costs || !cp)
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u frame", sc->width, sc->height);
+  bv_store_counters c0;
+  bv_store_get_counters(s, &c0);
+  if (rc == 0) {
+    build_table(&fr);
+    classify(&fr, fr.h->pyramid_levels - 1, 0, 0, 0);
+    /* Cost estimates: each rank does a share, then all ranks hold all. */
+    for (uint32_t t = (uint32_t)rank; t < fr.ntiles; t += (uint32_t)size) costs[t] = tile_cost(&fr, cam, t);
+  }
+  int any_err = rc != 0;
+  MPI_Allreduce(MPI_IN_PLACE, &any_err, 1, MPI_INT, MPI_MAX, comm);
+  if (any_err) {
+    rc = rc ? rc : bv_diag_set(d, BV_EMPI, "another rank failed to set up the frame");
+    goto out;
+  }
+  if (size > 1) MPI_Allreduce(MPI_IN_PLACE, costs, (int)fr.ntiles, MPI_DOUBLE, MPI_SUM, comm);
+  for (uint32_t t = 0; t < fr.ntiles; t++) cp[t] = (cost_pair){costs[t], t};
+  qsort(cp, fr.ntiles, sizeof *cp, cmp_cost);
+  for (uint32_t t = 0; t < fr.ntiles; t++) fr.order[t] = cp[t].tile;
+
+  fr.use_mpi = size > 1;
+  if (fr.use_mpi) {
+    uint64_t *base;
+    MPI_Win_allocate(rank == 0 ? (MPI_Aint)sizeof(uint64_t) : 0, sizeof(uint64_t), MPI_INFO_NULL,
+                     comm, &base, &fr.counter);
+    if (rank == 0) *base = 0;
+    MPI_Barrier(comm);
+    MPI_Win_lock_all(MPI_MODE_NOCHECK, fr.counter);
+  }
+  int nthreads = sc->threads > 0 ? sc->threads : (int)sysconf(_SC_NPROCESSORS_ONLN);
+  if (nthreads < 1) nthreads = 1;
+  if (nthreads > 256) nthreads = 256;
+  pthread_t tids[256];
+  worker_arg wa = {&fr, cam};
+  int started = 0;
+  for (int t = 1; t < nthreads; t++) {
+    if (pthread_create(&tids[t], NULL, worker, &wa) != 0) break;
+    started = t;
+  }
+  worker(&wa);
+  for (int t = 1; t <= started; t++) pthread_join(tids[t], NULL);
+  if (fr.use_mpi) {
+    MPI_Win_unlock_all(fr.counter);
+    MPI_Win_free(&fr.counter);
+  }
+  rc = fr.err;
+  if (rc) *d = fr.err_diag;
+  any_err = rc != 0;
+  MPI_Allreduce(MPI_IN_PLACE, &any_err, 1, MPI_INT, MPI_MAX, comm);
+  if (any_err) {
+    rc = rc ? rc : bv_diag_set(d, BV_EMPI, "another rank failed while rendering");
+    goto out;
+  }
+  /* Gather: rank 0 takes the tiles the others rendered. */
+  double tg = now_s();
+  if (size > 1) {
+    uint8_t *owner_tiles = rank == 0 ? malloc((size_t)fr.ntiles * size) : NULL;
+    MPI_Gather(fr.mine, (int)fr.ntiles, MPI_BYTE, owner_tiles, (int)fr.ntiles, MPI_BYTE, 0, comm);
+    const uint32_t T = sc->tile;
+    size_t tile_floats = (size_t)T * T * 4, nm = 0;
+    for (uint32_t t = 0; t < fr.ntiles; t++) nm += fr.mine[t];
+    float *pack = malloc((nm ? nm : 1) * tile_floats * sizeof(float));
+    size_t q = 0;
+    for (uint32_t t = 0; t < fr.ntiles; t++) {
+      if (!fr.mine[t]) continue;
+      uint32_t x0 = (t % fr.tx) * T, y0 = (t / fr.tx) * T;
+      for (uint32_t y = 0; y < T; y++)
+        for (uint32_t x = 0; x < T; x++)
+          for (int c = 0; c < 4; c++)
+            pack[q++] = (x0 + x < sc->width && y0 + y < sc->height)
+                            ? fr.img[((size_t)(y0 + y) * sc->width + x0 + x) * 4 + c]
+                            : 0.0f;
+    }
+    int cnt = (int)(q), *counts = NULL, *displs = NULL;
+    float *all = NULL;
+    if (rank == 0) {
+      counts = malloc(sizeof *counts * size);
+      displs = malloc(sizeof *displs * size);
+    }
+    MPI_Gather(&cnt, 1, MPI_INT, counts, 1, MPI_INT, 0, comm);
+    if (rank == 0) {
+      long tot = 0;
+      for (int r = 0; r < size; r++) {
+        displs[r] = (int)tot;
+        tot += counts[r];
+      }
+      all = malloc((size_t)(tot ? tot : 1) * sizeof(float));
+    }
+    MPI_Gatherv(pack, cnt, MPI_FLOAT, all, counts, displs, MPI_FLOAT, 0, comm);
+    if (rank == 0) {
+      for (int r = 1; r < size; r++) {
+        size_t qq = (size_t)displs[r];
+        for (uint32_t t = 0; t < fr.ntiles; t++) {
+          if (!owner_tiles[(size_t)r * fr.ntiles + t]) continue;
+          uint32_t x0 = (t % fr.tx) * T, y0 = (t / fr.tx) * T;
+          for (uint32_t y = 0; y < T; y++)
+            for (uint32_t x = 0; x < T; x++, qq += 4)
+              if (x0 + x < sc->width && y0 + y < sc->height)
+                memcpy(&fr.img[((size_t)(y0 + y) * sc->width + x0 + x) * 4], &all[qq], 4 * sizeof(float));
+        }
+      }
+    }
+    free(owner_tiles);
+    free(pack);
+    free(counts);
+    free(displs);
+    free(all);
+  }
+  fr.comm_s += now_s() - tg;
+  if (rank == 0 && rgba) memcpy(rgba, fr.img, (size_t)sc->width * sc->height * 4 * sizeof(float));
+  if (stats) {
+    bv_store_counters c1;
+    bv_store_get_counters(s, &c1);
+    memset(stats, 0, sizeof *stats);
+    stats->render_s = now_s() - t_start;
+    stats->busy_s = fr.busy_s;
+    stats->comm_s = fr.comm_s;
+    stats->fetch_wait_s = c1.fetch_wait_s - c0.fetch_wait_s;
+    stats->rays = (uint64_t)sc->width * sc->height;
+    stats->samples = fr.samples;
+    stats->tiles = fr.tiles_done;
+    stats->bricks_acquired = fr.bricks_acquired;
+    stats->bricks_visible = fr.nvisible;
+    stats->bricks_skipped = fr.h->nbricks - fr.nvisible;
+    stats->remote_fetches = c1.remote_fetches - c0.remote_fetches;
+    stats->bytes_fetched = c1.bytes_fetched - c0.bytes_fetched;
+  }
+out:
+  free(fr.visible);
+  free(fr.table);
+  free(fr.img);
+  free(fr.order);
+  free(fr.mine);
+  free(costs);
+  free(cp);
+  pthread_mutex_destroy(&fr.lock);
+  return rc;
+}

@@ -1,0 +1,83 @@
+/* bv_render.h - image-space ray casting of a brick store.
+ *
+ * The screen is cut into square tiles. Rays of a tile walk the brick grid
+ * front to back (an Amanatides-Woo DDA over bricks); the tile's bricks are
+ * processed in an order consistent with every ray's traversal, so each brick
+ * is acquired at most once per tile and every ray that crosses it advances
+ * through it while it is held. Bricks that the scene makes invisible (the
+ * transfer function is zero over their value range, or the iso value lies
+ * outside it) are skipped, found top-down through the min/max pyramid, and
+ * never fetched.
+ *
+ * bv_render_frame is collective over the store's communicator: tiles are
+ * estimated, sorted by cost and handed out dynamically through an MPI
+ * atomic counter; finished tiles are gathered on rank 0.
+ */
+#ifndef BV_RENDER_H
+#define BV_RENDER_H
+
+#include <stdint.h>
+
+#include "bv_error.h"
+#include "bv_store.h"
+#include "bv_tf.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum bv_mode { BV_MODE_DVR = 0, BV_MODE_ISO = 1, BV_MODE_MIP = 2 } bv_mode;
+typedef enum bv_interp { BV_INTERP_NEAREST = 0, BV_INTERP_LINEAR = 1 } bv_interp;
+
+typedef struct bv_camera {
+  double eye[3], target[3], up[3]; /* world space */
+  double fov_deg;                  /* vertical field of view (perspective) */
+  int ortho;
+  double ortho_height;             /* world height of the view (orthographic) */
+} bv_camera;
+
+typedef struct bv_scene {
+  uint32_t width, height;
+  bv_mode mode;
+  bv_tf tf;
+  double iso;
+  double step;     /* sample distance in voxels */
+  bv_interp interp;
+  double ert;      /* early ray termination opacity; 1 disables */
+  uint32_t tile;   /* tile edge in pixels */
+  int threads;     /* per rank; 0: one per CPU */
+  int skip;        /* skip invisible bricks (1) or not (0) */
+} bv_scene;
+
+/* Defaults: 512x512 DVR, step 1, trilinear, ert 0.99, tile 32, skip on;
+ * the transfer function must still be set. */
+void bv_scene_defaults(bv_scene *sc);
+
+/* An orbit camera around the volume's world centre: azimuth about the z axis
+ * from +x, elevation above the xy plane, both in degrees. distance <= 0 picks
+ * the distance that frames the whole volume (its bounding sphere) at any
+ * angle. */
+void bv_camera_orbit(const bv_header *h, double azimuth, double elevation, double distance,
+                     double fov_deg, int ortho, bv_camera *cam);
+
+typedef struct bv_frame_stats {
+  double render_s;     /* wall time of the frame on this rank */
+  double busy_s;       /* time this rank's threads spent in tiles */
+  double comm_s;       /* work counter and gather */
+  double fetch_wait_s; /* from the store's counters, this frame */
+  uint64_t rays, samples, tiles;
+  uint64_t bricks_acquired, bricks_skipped, bricks_visible;
+  uint64_t remote_fetches, bytes_fetched;
+} bv_frame_stats;
+
+/* Renders one frame into rgba (width*height*4 floats, premultiplied, rows top
+ * first). Collective; rgba is filled on rank 0 only (others may pass NULL).
+ * stats (may be NULL) describe this rank. */
+int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
+                    bv_frame_stats *stats, bv_diag *d);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif
