@@ -296,7 +296,7 @@ int main(int argc, char **argv) {
     bv_camera cam;
     bv_camera_orbit(h, o.az + fi * o.rotate, o.el, o.dist, o.fov, o.ortho, &cam);
     bv_frame_stats st;
-    rc = bv_render_frame(s, &o.sc, &cam, img, &st, &d);
+    rc = bv_render_frame(s, &o.sc, &cam, img, NULL, &st, &d);
     if (rc != 0) break;
     total += st.render_s;
     rank_stats mine = {st.render_s, st.busy_s, st.comm_s, st.fetch_wait_s, (double)st.samples,

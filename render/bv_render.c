@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #define TF_TABLE 4096
+#define NCH 5 /* RGBA and depth per pixel */
 
 static double now_s(void) {
   struct timespec t;
@@ -165,6 +166,7 @@ typedef struct ray {
   int64_t cur;         /* current brick id, -1 when done */
   double acc[4];       /* premultiplied RGBA (DVR), or result */
   double vmax;         /* MIP */
+  double thit;         /* iso: ray parameter (voxel units) of the hit, or NaN */
   int hit;             /* entered the volume */
 } ray;
 
@@ -238,6 +240,11 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
     }
   }
   double n = 0;
+  r->cur = -1;
+  r->hit = 0;
+  r->thit = NAN;
+  memset(r->acc, 0, sizeof r->acc);
+  r->vmax = -INFINITY;
   for (int a = 0; a < 3; a++) {
     r->o[a] = (ow[a] - h->origin[a]) / h->spacing[a];
     r->d[a] = dw[a] / h->spacing[a];
@@ -263,6 +270,7 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   }
   memset(r->acc, 0, sizeof r->acc);
   r->vmax = -INFINITY;
+  r->thit = NAN;
   r->cur = -1;
   r->hit = 0;
   if (!(tin < tout)) return 0;
@@ -439,9 +447,22 @@ static uint64_t march(const frame *fr, const bv_camera *cam, const brick_ctx *bc
       double a = e0->a + fx * (e1->a - e0->a);
       if (a <= 0) continue;
       double w = 1.0 - r->acc[3];
-      r->acc[0] += w * (e0->r + fx * (e1->r - e0->r));
-      r->acc[1] += w * (e0->g + fx * (e1->g - e0->g));
-      r->acc[2] += w * (e0->b + fx * (e1->b - e0->b));
+      double cr = e0->r + fx * (e1->r - e0->r), cg = e0->g + fx * (e1->g - e0->g),
+             cb = e0->b + fx * (e1->b - e0->b);
+      if (t + s > r->tout) {
+        /* The last sample stands for the rest of the ray only: its opacity is
+         * that of the shorter length, so the sum is exact for constant data
+         * at any step. */
+        double len = (r->tout - t) / s, a2 = a < 1 ? -expm1(len * log1p(-a)) : 1;
+        double k2 = a2 / a;
+        cr *= k2;
+        cg *= k2;
+        cb *= k2;
+        a = a2;
+      }
+      r->acc[0] += w * cr;
+      r->acc[1] += w * cg;
+      r->acc[2] += w * cb;
       r->acc[3] += w * a;
       if (r->acc[3] >= sc->ert) {
         r->cur = -1;
@@ -479,7 +500,8 @@ static uint64_t march(const frame *fr, const bv_camera *cam, const brick_ctx *bc
             flo = fm;
           }
         }
-        shade_hit(fr, bc, r, 0.5 * (lo + hi), r->acc);
+        r->thit = 0.5 * (lo + hi);
+        shade_hit(fr, bc, r, r->thit, r->acc);
         r->cur = -1;
         return n;
       }
@@ -578,7 +600,8 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
   for (uint32_t y = y0; y < y1; y++)
     for (uint32_t x = x0; x < x1; x++, i++) {
       ray *r = &ws->rays[i];
-      float *px = fr->img + ((size_t)y * sc->width + x) * 4;
+      float *px = fr->img + ((size_t)y * sc->width + x) * NCH;
+      px[4] = (float)r->thit;
       if (sc->mode == BV_MODE_MIP) {
         double range = h->vmax > h->vmin ? h->vmax - h->vmin : 1;
         double g = r->hit && r->vmax > -INFINITY ? (r->vmax - h->vmin) / range : 0;
@@ -683,7 +706,7 @@ static double tile_cost(frame *fr, const bv_camera *cam, uint32_t tile) {
 }
 
 int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
-                    bv_frame_stats *stats, bv_diag *d) {
+                    float *depth, bv_frame_stats *stats, bv_diag *d) {
   double t_start = now_s();
   frame fr;
   memset(&fr, 0, sizeof fr);
@@ -714,7 +737,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.ntiles = fr.tx * fr.ty;
   fr.visible = calloc(fr.h->nbricks, 1);
   fr.table = malloc(sizeof *fr.table * TF_TABLE);
-  fr.img = calloc((size_t)sc->width * sc->height * 4, sizeof(float));
+  fr.img = calloc((size_t)sc->width * sc->height * NCH, sizeof(float));
   fr.order = malloc(sizeof *fr.order * fr.ntiles);
   fr.mine = calloc(fr.ntiles, 1);
   double *costs = calloc(fr.ntiles, sizeof *costs);
@@ -780,7 +803,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     uint8_t *owner_tiles = rank == 0 ? malloc((size_t)fr.ntiles * size) : NULL;
     MPI_Gather(fr.mine, (int)fr.ntiles, MPI_BYTE, owner_tiles, (int)fr.ntiles, MPI_BYTE, 0, comm);
     const uint32_t T = sc->tile;
-    size_t tile_floats = (size_t)T * T * 4, nm = 0;
+    size_t tile_floats = (size_t)T * T * NCH, nm = 0;
     for (uint32_t t = 0; t < fr.ntiles; t++) nm += fr.mine[t];
     float *pack = malloc((nm ? nm : 1) * tile_floats * sizeof(float));
     size_t q = 0;
@@ -789,9 +812,9 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
       uint32_t x0 = (t % fr.tx) * T, y0 = (t / fr.tx) * T;
       for (uint32_t y = 0; y < T; y++)
         for (uint32_t x = 0; x < T; x++)
-          for (int c = 0; c < 4; c++)
+          for (int c = 0; c < NCH; c++)
             pack[q++] = (x0 + x < sc->width && y0 + y < sc->height)
-                            ? fr.img[((size_t)(y0 + y) * sc->width + x0 + x) * 4 + c]
+                            ? fr.img[((size_t)(y0 + y) * sc->width + x0 + x) * NCH + c]
                             : 0.0f;
     }
     int cnt = (int)(q), *counts = NULL, *displs = NULL;
@@ -817,9 +840,9 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
           if (!owner_tiles[(size_t)r * fr.ntiles + t]) continue;
           uint32_t x0 = (t % fr.tx) * T, y0 = (t / fr.tx) * T;
           for (uint32_t y = 0; y < T; y++)
-            for (uint32_t x = 0; x < T; x++, qq += 4)
+            for (uint32_t x = 0; x < T; x++, qq += NCH)
               if (x0 + x < sc->width && y0 + y < sc->height)
-                memcpy(&fr.img[((size_t)(y0 + y) * sc->width + x0 + x) * 4], &all[qq], 4 * sizeof(float));
+                memcpy(&fr.img[((size_t)(y0 + y) * sc->width + x0 + x) * NCH], &all[qq], NCH * sizeof(float));
         }
       }
     }
@@ -830,7 +853,12 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     free(all);
   }
   fr.comm_s += now_s() - tg;
-  if (rank == 0 && rgba) memcpy(rgba, fr.img, (size_t)sc->width * sc->height * 4 * sizeof(float));
+  if (rank == 0) {
+    for (size_t i = 0; i < (size_t)sc->width * sc->height; i++) {
+      if (rgba) memcpy(rgba + 4 * i, fr.img + NCH * i, 4 * sizeof(float));
+      if (depth) depth[i] = fr.img[NCH * i + 4];
+    }
+  }
   if (stats) {
     bv_store_counters c1;
     bv_store_get_counters(s, &c1);

@@ -71,10 +71,12 @@ typedef struct bv_frame_stats {
 } bv_frame_stats;
 
 /* Renders one frame into rgba (width*height*4 floats, premultiplied, rows top
- * first). Collective; rgba is filled on rank 0 only (others may pass NULL).
+ * first) and, if depth is not NULL, the iso hit distance per pixel (voxel
+ * units along the ray from its origin; NaN where nothing was hit or not in iso
+ * mode). Collective; outputs are filled on rank 0 only (others may pass NULL).
  * stats (may be NULL) describe this rank. */
 int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
-                    bv_frame_stats *stats, bv_diag *d);
+                    float *depth, bv_frame_stats *stats, bv_diag *d);
 
 #ifdef __cplusplus
 }

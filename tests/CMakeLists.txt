@@ -54,3 +54,22 @@ add_test(NAME test_store_codec_missing
                  $<TARGET_FILE:test_store_codec_missing>)
 set_tests_properties(test_store_codec_missing PROPERTIES TIMEOUT 120 PROCESSORS 2
   ENVIRONMENT "${BV_MPI_ENV}")
+
+bv_add_test(test_render_analytic bv_render)
+set_tests_properties(test_render_analytic PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
+
+add_executable(test_render_mpi test_render_mpi.c)
+target_link_libraries(test_render_mpi PRIVATE bv_test_util bv_render bv_warnings)
+foreach(np 1 2 3 4)
+  add_test(NAME test_render_mpi_np${np}
+           COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${BV_MPI_FLAGS}
+                   $<TARGET_FILE:test_render_mpi>)
+  set_tests_properties(test_render_mpi_np${np} PROPERTIES TIMEOUT 180 PROCESSORS 2
+    ENVIRONMENT "${BV_MPI_ENV}")
+endforeach()
+
+add_test(NAME test_rank_failure
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_rank_failure.sh $<TARGET_FILE:bricktool>
+                 $<TARGET_FILE:brickrender> ${MPIEXEC_EXECUTABLE})
+set_tests_properties(test_rank_failure PROPERTIES TIMEOUT 120 PROCESSORS 2
+  ENVIRONMENT "${BV_MPI_ENV}")

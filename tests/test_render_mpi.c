@@ -1,0 +1,101 @@
+/* test_render_mpi.c - under mpirun -np 1..4: the image is identical, pixel
+ * for pixel, to the single-rank image of the same scene, for DVR, iso and
+ * MIP with 1 and 2 threads per rank; every tile is rendered exactly once. */
+#include <math.h>
+#include <mpi.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "bv_gen.h"
+#include "bv_render.h"
+#include "bv_store.h"
+#include "bv_test_util.h"
+#include "bv_writer.h"
+
+static int rank, nranks;
+static char path[4200], dir[4000];
+
+static void test_identical_to_single_rank(void **state) {
+  (void)state;
+  bv_store *s, *self = NULL;
+  bv_diag d;
+  bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+  o.cache_bytes = (size_t)2 << 20; /* small: bricks are evicted and fetched again */
+  assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
+  if (rank == 0) assert_int_equal(bv_store_open(path, MPI_COMM_SELF, NULL, &self, &d), 0);
+  const bv_header *h = bv_file_header(bv_store_file(s));
+  const uint32_t W = 120, H = 90;
+  uint64_t fetched_local = 0;
+  float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
+  for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP; mode++)
+    for (int threads = 1; threads <= 2; threads++) {
+      bv_scene sc;
+      bv_scene_defaults(&sc);
+      sc.mode = (bv_mode)mode;
+      sc.iso = 100;
+      sc.width = W;
+      sc.height = H;
+      sc.tile = 16;
+      sc.threads = threads;
+      bv_tf_default(h, &sc.tf);
+      bv_camera cam;
+      bv_camera_orbit(h, 40 + 30 * mode, 25, 0, 30, 0, &cam);
+      bv_frame_stats st;
+      assert_int_equal(bv_render_frame(s, &sc, &cam, img, NULL, &st, &d), 0);
+      uint64_t tiles = 0, ntiles = ((W + 15) / 16) * ((H + 15) / 16);
+      MPI_Allreduce(&st.tiles, &tiles, 1, MPI_UINT64_T, MPI_SUM, MPI_COMM_WORLD);
+      assert_int_equal(tiles, ntiles);
+      fetched_local += st.remote_fetches;
+      if (rank == 0) {
+        sc.threads = 1;
+        assert_int_equal(bv_render_frame(self, &sc, &cam, ref, NULL, NULL, &d), 0);
+        double sum = 0;
+        for (size_t i = 0; i < 4 * W * H; i++) sum += ref[i];
+        assert_true(sum > 0);
+        assert_memory_equal(img, ref, sizeof(float) * 4 * W * H);
+      }
+    }
+  uint64_t fetched = 0;
+  MPI_Allreduce(&fetched_local, &fetched, 1, MPI_UINT64_T, MPI_SUM, MPI_COMM_WORLD);
+  if (nranks > 1) assert_true(fetched > 0); /* remote bricks were really used */
+  free(img);
+  free(ref);
+  if (self) bv_store_close(self);
+  bv_store_close(s);
+}
+
+int main(int argc, char **argv) {
+  int provided;
+  MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+  MPI_Comm_size(MPI_COMM_WORLD, &nranks);
+  if (rank == 0) {
+    char *t = tu_mkdtemp();
+    snprintf(dir, sizeof dir, "%s", t);
+    free(t);
+    snprintf(path, sizeof path, "%s/blobs.bv", dir);
+    const uint64_t dims[3] = {90, 80, 70};
+    bv_gen *g;
+    bv_diag d;
+    bv_gen_new(BV_GEN_BLOBS, dims, BV_TYPE_U8, 0, 5, &g, &d);
+    bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
+    memcpy(p.dims, dims, sizeof dims);
+    p.brick = 16;
+    if (bv_build(&p, bv_gen_slices, g, path, NULL, &d) != 0) fprintf(stderr, "%s\n", d.msg);
+    bv_gen_free(g);
+  }
+  MPI_Bcast(path, sizeof path, MPI_CHAR, 0, MPI_COMM_WORLD);
+  const struct CMUnitTest tests[] = {cmocka_unit_test(test_identical_to_single_rank)};
+  int failed = cmocka_run_group_tests(tests, NULL, NULL), any = 0;
+  MPI_Allreduce(&failed, &any, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
+  if (rank == 0) tu_rmdir(strdup(dir));
+  MPI_Finalize();
+  return any;
+}
