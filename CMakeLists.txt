@@ -14,6 +14,7 @@ option(BV_WERROR "Treat warnings as errors" OFF)
 option(BV_ENABLE_ASAN "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(BV_WITH_ZSTD "Compile the zstd codec" ON)
 option(BV_WITH_BLOSC "Compile the c-blosc codecs" ON)
+option(BV_WITH_OPENVDB "Build the OpenVDB importer (the project's only C++)" ON)
 
 find_package(PkgConfig REQUIRED)
 find_package(Threads REQUIRED)
@@ -27,13 +28,21 @@ endif()
 if(BV_WITH_BLOSC)
   pkg_check_modules(BLOSC REQUIRED IMPORTED_TARGET blosc)
 endif()
+if(BV_WITH_OPENVDB)
+  enable_language(CXX)
+  set(CMAKE_CXX_STANDARD 17)
+  set(CMAKE_CXX_STANDARD_REQUIRED ON)
+  list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
+  find_package(OpenVDB REQUIRED)
+endif()
 
 # Warnings and sanitizers for every target of the project (not dependencies).
 add_library(bv_warnings INTERFACE)
 target_compile_definitions(bv_warnings INTERFACE _POSIX_C_SOURCE=200809L)
 target_compile_options(bv_warnings INTERFACE
-  -Wall -Wextra -Wshadow -Wpointer-arith -Wstrict-prototypes -Wmissing-prototypes
-  -Wformat=2 -Wvla $<$<BOOL:${BV_WERROR}>:-Werror>)
+  -Wall -Wextra -Wshadow -Wpointer-arith
+  -Wformat=2 $<$<COMPILE_LANGUAGE:C>:-Wvla -Wstrict-prototypes -Wmissing-prototypes>
+  $<$<BOOL:${BV_WERROR}>:-Werror>)
 if(BV_ENABLE_ASAN)
   target_compile_options(bv_warnings INTERFACE
     -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)

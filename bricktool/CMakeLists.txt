@@ -1,2 +1,5 @@
 add_executable(bricktool bricktool.c)
 target_link_libraries(bricktool PRIVATE bv_formats bv_store PkgConfig::CJSON bv_warnings)
+if(BV_WITH_OPENVDB)
+  target_link_libraries(bricktool PRIVATE bv_vdb)
+endif()

@@ -21,6 +21,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <unistd.h>
 
 #include "bv_codec.h"
@@ -31,6 +32,9 @@
 #include "bv_io.h"
 #include "bv_raw.h"
 #include "bv_writer.h"
+#ifdef BV_HAVE_OPENVDB
+#include "bv_vdb.h"
+#endif
 
 #define EXIT_DAMAGED 1
 #define EXIT_USAGE 2
@@ -149,15 +153,15 @@ static int cmd_gen(int argc, char **argv) {
     default: return bad_option(c, argv);
     }
   }
-  if (optind != argc - 1) return fail("gen: expected one SHAPE (see --help)");
+  if (optind != argc - 1) return fail("expected one SHAPE (see --help)");
   bv_gen_shape shape;
   if (bv_gen_shape_parse(argv[optind], &shape) != 0)
-    return fail("gen: unknown shape '%s' (marschner-lobb, sphere, blobs, ramp, constant)",
+    return fail("unknown shape '%s' (marschner-lobb, sphere, blobs, ramp, constant)",
                 argv[optind]);
   bv_type type;
   if (bv_type_parse(type_s, &type) != 0) return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
-  if (dims_s == NULL) return fail("gen: --dims is required");
-  if (out == NULL) return fail("gen: -o OUT.raw is required");
+  if (dims_s == NULL) return fail("--dims is required");
+  if (out == NULL) return fail("-o OUT.raw is required");
   bv_diag d = {0};
   uint64_t dims[3];
   if (bv_parse_dims(dims_s, bv_type_size(type), dims, &d) != 0) return fail("%s", d.msg);
@@ -187,10 +191,20 @@ static int cmd_gen(int argc, char **argv) {
   return rc == 0 ? 0 : fail("%s", d.msg);
 }
 
+static int is_vdb(const char *path) {
+  size_t n = strlen(path);
+  return n > 4 && strcasecmp(path + n - 4, ".vdb") == 0;
+}
+
 /* ---- build ---- */
 static const char build_help[] =
     "usage: bricktool build IN.raw --dims XxYxZ --type T [options] -o OUT.bv\n"
-    "Cuts a raw volume into ghost-padded bricks and writes a brick file atomically.\n"
+    "       bricktool build IN.vdb [--grid NAME] [options] -o OUT.bv\n"
+    "Cuts a raw volume or an OpenVDB grid into ghost-padded bricks and writes a\n"
+    "brick file atomically. For .vdb input the brick grid covers the grid's active\n"
+    "bounding box, voxels are f32, inactive voxels are the grid's background, and\n"
+    "the grid's voxel size and translation become spacing and origin.\n"
+    "  --grid NAME         OpenVDB grid to import (default: the first scalar grid)\n"
     "  --dims XxYxZ        volume size in voxels (required)\n"
     "  --type T            u8 | u16 | i16 | f32 (required)\n"
     "  --endian E          little (default) | big\n"
@@ -212,9 +226,11 @@ static int cmd_build(int argc, char **argv) {
       {"brick", required_argument, 0, 'b'},   {"codec", required_argument, 0, 'c'},
       {"level", required_argument, 0, 'l'},   {"threads", required_argument, 0, 'T'},
       {"quiet", no_argument, 0, 'q'},         {"output", required_argument, 0, 'o'},
+      {"grid", required_argument, 0, 'g'},
       {"help", no_argument, 0, 'h'},          {0, 0, 0, 0}};
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
-  const char *dims_s = NULL, *type_s = NULL, *out = NULL;
+  const char *dims_s = NULL, *type_s = NULL, *out = NULL, *grid = NULL;
+  int spacing_set = 0, origin_set = 0;
   int big = 0, quiet = 0;
   uint64_t offset = 0, v;
   int c;
@@ -230,10 +246,12 @@ static int cmd_build(int argc, char **argv) {
     case 'O': if (parse_u64("--offset", optarg, &offset)) return EXIT_USAGE; break;
     case 'S':
       if (parse_vec3("--spacing", optarg, p.spacing)) return EXIT_USAGE;
+      spacing_set = 1;
       for (int a = 0; a < 3; a++)
         if (!(p.spacing[a] > 0)) return fail("--spacing '%s': must be positive", optarg);
       break;
-    case 'G': if (parse_vec3("--origin", optarg, p.origin)) return EXIT_USAGE; break;
+    case 'G': if (parse_vec3("--origin", optarg, p.origin)) return EXIT_USAGE; origin_set = 1; break;
+    case 'g': grid = optarg; break;
     case 'b':
       if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
       if (v != 16 && v != 32 && v != 64 && v != 128)
@@ -262,14 +280,63 @@ static int cmd_build(int argc, char **argv) {
     default: return bad_option(c, argv);
     }
   }
-  if (optind != argc - 1) return fail("build: expected one input file (see --help)");
+  if (optind != argc - 1) return fail("expected one input file (see --help)");
   const char *in = argv[optind];
-  if (out == NULL) return fail("build: -o OUT.bv is required");
-  if (dims_s == NULL) return fail("build: --dims is required for raw input %s", in);
-  if (type_s == NULL) return fail("build: --type is required for raw input %s", in);
+  if (out == NULL) return fail("-o OUT.bv is required");
+  if (strcmp(in, out) == 0) return fail("output %s is the input", out);
+  if (is_vdb(in)) {
+#ifdef BV_HAVE_OPENVDB
+    if (dims_s || type_s || big || offset)
+      return fail("--dims, --type, --endian and --offset do not apply to OpenVDB input %s", in);
+    bv_diag d = {0};
+    bv_vdb *vg;
+    if (bv_vdb_open(in, &vg, &d) != 0) return fail("%s", d.msg);
+    bv_vdb_meta m;
+    if (bv_vdb_select(vg, grid, &m, &d) != 0) {
+      bv_vdb_close(vg);
+      return fail("%s", d.msg);
+    }
+    p.type = BV_TYPE_F32;
+    for (int a = 0; a < 3; a++) {
+      p.dims[a] = (uint64_t)m.dims[a];
+      if (!spacing_set) p.spacing[a] = m.spacing[a];
+      if (!origin_set) p.origin[a] = m.origin[a];
+    }
+    p.background = m.background;
+    p.flags = m.level_set ? BV_HDR_LEVEL_SET : 0;
+    char src[BV_SOURCE_MAX];
+    const char *base = strrchr(in, '/') ? strrchr(in, '/') + 1 : in;
+    int gi = 0;
+    for (int i = 0; i < bv_vdb_grid_count(vg); i++)
+      if (grid ? !strcmp(bv_vdb_grid(vg, i)->name, grid) : bv_vdb_grid(vg, i)->scalar) {
+        gi = i;
+        break;
+      }
+    snprintf(src, sizeof src, "openvdb %.80s grid '%.60s' (%.20s, %.20s), bbox from (%lld, %lld, %lld)", base,
+             bv_vdb_grid(vg, gi)->name, bv_vdb_grid(vg, gi)->type, bv_vdb_grid(vg, gi)->grid_class,
+             (long long)m.bbox_min[0], (long long)m.bbox_min[1], (long long)m.bbox_min[2]);
+    p.source = src;
+    progress pr = {!quiet && isatty(2), -1, "build"};
+    p.progress = progress_cb;
+    p.progress_ctx = &pr;
+    bv_build_stats st;
+    int rc = bv_build(&p, bv_vdb_read_slices, vg, out, &st, &d);
+    bv_vdb_close(vg);
+    if (rc != 0) return fail("%s", d.msg);
+    if (!quiet)
+      fprintf(stderr, "%s: %" PRIu64 " bricks (%" PRIu64 " empty, %" PRIu64 " homogeneous, %" PRIu64
+              " stored), %" PRIu64 " bytes\n", out, st.nbricks, st.empty, st.homogeneous, st.stored,
+              st.file_bytes);
+    return 0;
+#else
+    return fail("%s: this build has no OpenVDB support", in);
+#endif
+  }
+  if (grid) return fail("--grid applies to OpenVDB input only");
+  if (dims_s == NULL) return fail("--dims is required for raw input %s", in);
+  if (type_s == NULL) return fail("--type is required for raw input %s", in);
   if (bv_type_parse(type_s, &p.type) != 0)
     return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
-  if (strcmp(in, out) == 0) return fail("build: output %s is the input", out);
   bv_diag d = {0};
   if (bv_parse_dims(dims_s, bv_type_size(p.type), p.dims, &d) != 0) return fail("%s", d.msg);
   bv_raw *raw;
@@ -309,8 +376,40 @@ static int cmd_info(int argc, char **argv) {
     default: return bad_option(c, argv);
     }
   }
-  if (optind != argc - 1) return fail("info: expected one FILE (see --help)");
+  if (optind != argc - 1) return fail("expected one FILE (see --help)");
   bv_diag d = {0};
+  if (is_vdb(argv[optind])) {
+#ifdef BV_HAVE_OPENVDB
+    bv_vdb *v;
+    if (bv_vdb_open(argv[optind], &v, &d) != 0) return fail("%s", d.msg);
+    cJSON *arr = json ? cJSON_CreateArray() : NULL;
+    if (!json) printf("%-24s %-14s %-12s %s\n", "grid", "type", "class", "bricks");
+    for (int i = 0; i < bv_vdb_grid_count(v); i++) {
+      const bv_vdb_grid_info *g = bv_vdb_grid(v, i);
+      if (json) {
+        cJSON *o = cJSON_CreateObject();
+        cJSON_AddStringToObject(o, "name", g->name);
+        cJSON_AddStringToObject(o, "type", g->type);
+        cJSON_AddStringToObject(o, "class", g->grid_class);
+        cJSON_AddBoolToObject(o, "scalar", g->scalar);
+        cJSON_AddItemToArray(arr, o);
+      } else {
+        printf("%-24s %-14s %-12s %s\n", g->name, g->type, g->grid_class,
+               g->scalar ? "yes" : "no (not a scalar grid)");
+      }
+    }
+    if (json) {
+      char *s = cJSON_Print(arr);
+      puts(s);
+      free(s);
+      cJSON_Delete(arr);
+    }
+    bv_vdb_close(v);
+    return 0;
+#else
+    return fail("%s: this build has no OpenVDB support", argv[optind]);
+#endif
+  }
   bv_file *f;
   if (bv_file_open(argv[optind], &f, &d) != 0) return fail("%s", d.msg);
   const bv_header *h = bv_file_header(f);
@@ -394,7 +493,7 @@ static int cmd_verify(int argc, char **argv) {
     }
     return bad_option(c, argv);
   }
-  if (optind != argc - 1) return fail("verify: expected one FILE (see --help)");
+  if (optind != argc - 1) return fail("expected one FILE (see --help)");
   bv_diag d = {0};
   bv_file *f;
   int rc = bv_file_open(argv[optind], &f, &d);
@@ -427,8 +526,8 @@ static int cmd_extract(int argc, char **argv) {
     default: return bad_option(c, argv);
     }
   }
-  if (optind != argc - 1) return fail("extract: expected one FILE (see --help)");
-  if (out == NULL) return fail("extract: -o OUT.raw is required");
+  if (optind != argc - 1) return fail("expected one FILE (see --help)");
+  if (out == NULL) return fail("-o OUT.raw is required");
   bv_diag d = {0};
   bv_file *f;
   if (bv_file_open(argv[optind], &f, &d) != 0) return fail("%s", d.msg);
