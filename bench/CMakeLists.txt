@@ -1,2 +1,6 @@
 add_executable(bench_store bench_store.c)
 target_link_libraries(bench_store PRIVATE bv_formats bv_store bv_warnings)
+if(BV_WITH_OPENVDB)
+  add_executable(bench_vdb_mkgrid bench_vdb_mkgrid.c)
+  target_link_libraries(bench_vdb_mkgrid PRIVATE bv_vdb bv_warnings)
+endif()

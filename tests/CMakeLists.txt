@@ -73,3 +73,16 @@ add_test(NAME test_rank_failure
                  $<TARGET_FILE:brickrender> ${MPIEXEC_EXECUTABLE})
 set_tests_properties(test_rank_failure PROPERTIES TIMEOUT 120 PROCESSORS 2
   ENVIRONMENT "${BV_MPI_ENV}")
+
+if(BV_WITH_OPENVDB)
+  bv_add_test(test_vdb_import bv_vdb)
+  # The real sample files live in the workplace's shared data, beside the
+  # checkout; the test exists only where they do.
+  set(BV_SHARED_VDB ${PROJECT_SOURCE_DIR}/../shared/data/vdb)
+  if(EXISTS ${BV_SHARED_VDB}/smoke.vdb AND EXISTS ${BV_SHARED_VDB}/sphere.vdb)
+    add_test(NAME test_vdb_real_files
+             COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_vdb_real.sh $<TARGET_FILE:bricktool>
+                     $<TARGET_FILE:brickrender> ${BV_SHARED_VDB})
+    set_tests_properties(test_vdb_real_files PROPERTIES TIMEOUT 120 ENVIRONMENT "${BV_MPI_ENV}")
+  endif()
+endif()

@@ -260,6 +260,7 @@ int bv_vdb_write_test_grid(const char *path, const char *kind, const char *name,
     if (k == "level-set") {
       auto g = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
           static_cast<float>(r * voxel), openvdb::Vec3f(0, 0, 0), static_cast<float>(voxel), 3.0f);
+      g->setTransform(xf);
       g->setName(name);
       grids.push_back(g);
     } else if (k == "fog-sphere" || k == "double-sphere" || k == "int-sphere" || k == "blobs") {
@@ -299,6 +300,27 @@ int bv_vdb_write_test_grid(const char *path, const char *kind, const char *name,
       if (k == "double-sphere") make(openvdb::DoubleGrid::create(0.0));
       else if (k == "int-sphere") make(openvdb::Int32Grid::create(0));
       else make(openvdb::FloatGrid::create(0.0f));
+    } else if (k == "spread") {
+      /* 27 spheres of radius r on a lattice of pitch 10 r: about 1 % of the
+       * active bounding box is active. Values fall off from 1 to 0. */
+      auto grid = openvdb::FloatGrid::create(0.0f);
+      auto acc = grid->getAccessor();
+      int R = static_cast<int>(std::ceil(r)), S = static_cast<int>(10 * r);
+      for (int cx = -1; cx <= 1; cx++)
+        for (int cy = -1; cy <= 1; cy++)
+          for (int cz = -1; cz <= 1; cz++)
+            for (int x = -R; x <= R; x++)
+              for (int y = -R; y <= R; y++)
+                for (int z = -R; z <= R; z++) {
+                  double q = std::sqrt(double(x * x + y * y + z * z)) / r;
+                  if (q <= 1)
+                    acc.setValue(openvdb::Coord(cx * S + x, cy * S + y, cz * S + z),
+                                 static_cast<float>(1 - q));
+                }
+      grid->setTransform(xf);
+      grid->setName(name);
+      grid->setGridClass(openvdb::GRID_FOG_VOLUME);
+      grids.push_back(grid);
     } else if (k == "vector") {
       auto g = openvdb::Vec3SGrid::create();
       g->getAccessor().setValue(openvdb::Coord(1, 2, 3), openvdb::Vec3s(1, 0, 0));

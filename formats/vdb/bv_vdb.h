@@ -78,7 +78,8 @@ float bv_vdb_value_at(const bv_vdb *v, const int64_t ijk[3], int *active);
  * (float fog volume, radius r voxels), "blobs" (sparse scattered float
  * blobs), "level-set" (float level-set sphere of radius r), "vector" (a
  * vec3s grid), "empty" (a float grid without active voxels),
- * "double-sphere", "int-sphere". voxel is the voxel size. */
+ * "double-sphere", "int-sphere", "spread" (27 spheres of radius r on a
+ * lattice of pitch 10 r: about 1 % active). voxel is the voxel size. */
 int bv_vdb_write_test_grid(const char *path, const char *kind, const char *name, double r,
                            double voxel, bv_diag *d);
 
