@@ -425,6 +425,130 @@ static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double
   out[3] = 1;
 }
 
+/* DVR kernels, one per voxel type: trilinear interpolation in float, the
+ * transfer function from the per-step table, front-to-back compositing in
+ * double. Returns samples taken; sets *done when the ray terminated. */
+#define DEFINE_DVR(NAME, T)                                                                   \
+  static uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,   \
+                       int *done) {                                                          \
+    const T *b = (const T *)bc->data;                                                        \
+    const int64_t E = bc->E, E2 = E * E;                                                     \
+    const double s = fr->sc->step, ert = fr->sc->ert;                                        \
+    const float hi = (float)E - 1.001f, tlo = (float)fr->tlo, tsc = (float)fr->tscale;       \
+    const double ox = r->o[0] - bc->base[0], oy = r->o[1] - bc->base[1],                     \
+                 oz = r->o[2] - bc->base[2];                                                 \
+    const int nearest = bc->interp == BV_INTERP_NEAREST;                                     \
+    uint64_t n = 0;                                                                          \
+    double a0 = r->acc[0], a1 = r->acc[1], a2 = r->acc[2], a3 = r->acc[3];                   \
+    /* Sample k sits at t0 + k s; within the brick its position is the first   \
+     * sample's plus (k - k0) steps, computed from k, never accumulated. */      \
+    const int64_t k0 = k;                                                                    \
+    const double t00 = r->t0 + (double)k0 * s;                                               \
+    const float px0 = (float)(ox + t00 * r->d[0]), py0 = (float)(oy + t00 * r->d[1]),        \
+                pz0 = (float)(oz + t00 * r->d[2]);                                           \
+    const float sdx = (float)(s * r->d[0]), sdy = (float)(s * r->d[1]),                      \
+                sdz = (float)(s * r->d[2]);                                                  \
+    const int64_t klast = r->tout <= r->t0 + (double)(kb - 1) * s + s ? kb - 1 : INT64_MAX;  \
+    for (; k < kb; k++, n++) {                                                               \
+      const float kf = (float)(k - k0);                                                      \
+      float x = px0 + kf * sdx, y = py0 + kf * sdy, z = pz0 + kf * sdz;                      \
+      x = x < 0 ? 0 : x > hi ? hi : x;                                                       \
+      y = y < 0 ? 0 : y > hi ? hi : y;                                                       \
+      z = z < 0 ? 0 : z > hi ? hi : z;                                                       \
+      float v;                                                                               \
+      if (nearest) {                                                                         \
+        v = (float)b[((int64_t)(z + 0.5f) * E + (int64_t)(y + 0.5f)) * E + (int64_t)(x + 0.5f)]; \
+      } else {                                                                               \
+        const int64_t i = (int64_t)x, j = (int64_t)y, kk = (int64_t)z;                       \
+        const float fx = x - (float)i, fy = y - (float)j, fz = z - (float)kk;                \
+        const T *c = b + (kk * E + j) * E + i;                                               \
+        float c00 = (float)c[0] + fx * ((float)c[1] - (float)c[0]);                          \
+        float c10 = (float)c[E] + fx * ((float)c[E + 1] - (float)c[E]);                      \
+        float c01 = (float)c[E2] + fx * ((float)c[E2 + 1] - (float)c[E2]);                   \
+        float c11 = (float)c[E2 + E] + fx * ((float)c[E2 + E + 1] - (float)c[E2 + E]);       \
+        float c0 = c00 + fy * (c10 - c00), c1 = c01 + fy * (c11 - c01);                      \
+        v = c0 + fz * (c1 - c0);                                                             \
+      }                                                                                      \
+      float xt = (v - tlo) * tsc;                                                            \
+      xt = xt < 0 ? 0 : xt > (float)(TF_TABLE - 1) ? (float)(TF_TABLE - 1) : xt;             \
+      int ti = (int)xt;                                                                      \
+      if (ti > TF_TABLE - 2) ti = TF_TABLE - 2;                                              \
+      const float f = xt - (float)ti;                                                        \
+      const tf_entry *e0 = &fr->table[ti], *e1 = e0 + 1;                                     \
+      double a = e0->a + f * (e1->a - e0->a);                                                \
+      if (a <= 0) continue;                                                                  \
+      double cr = e0->r + f * (e1->r - e0->r), cg = e0->g + f * (e1->g - e0->g),             \
+             cb = e0->b + f * (e1->b - e0->b);                                               \
+      if (k == klast) { /* the last sample stands for the rest of the ray only */           \
+        const double t = r->t0 + (double)k * s;                                              \
+        double len = (r->tout - t) / s, as = a < 1 ? -expm1(len * log1p(-a)) : 1;           \
+        double q = as / a;                                                                   \
+        cr *= q;                                                                             \
+        cg *= q;                                                                             \
+        cb *= q;                                                                             \
+        a = as;                                                                              \
+      }                                                                                      \
+      const double w = 1.0 - a3;                                                             \
+      a0 += w * cr;                                                                          \
+      a1 += w * cg;                                                                          \
+      a2 += w * cb;                                                                          \
+      a3 += w * a;                                                                           \
+      if (a3 >= ert) {                                                                       \
+        *done = 1;                                                                           \
+        n++;                                                                                 \
+        break;                                                                               \
+      }                                                                                      \
+    }                                                                                        \
+    r->acc[0] = a0;                                                                          \
+    r->acc[1] = a1;                                                                          \
+    r->acc[2] = a2;                                                                          \
+    r->acc[3] = a3;                                                                          \
+    return n;                                                                                \
+  }
+DEFINE_DVR(dvr_u8, uint8_t)
+DEFINE_DVR(dvr_u16, uint16_t)
+DEFINE_DVR(dvr_i16, int16_t)
+DEFINE_DVR(dvr_f32, float)
+
+/* A constant brick: the same table entry at every sample. */
+static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                          int *done) {
+  const double s = fr->sc->step;
+  float xt = (float)(((float)bc->value - (float)fr->tlo) * (float)fr->tscale);
+  xt = xt < 0 ? 0 : xt > (float)(TF_TABLE - 1) ? (float)(TF_TABLE - 1) : xt;
+  int ti = (int)xt;
+  if (ti > TF_TABLE - 2) ti = TF_TABLE - 2;
+  const float f = xt - (float)ti;
+  const tf_entry *e0 = &fr->table[ti], *e1 = e0 + 1;
+  const double a_s = e0->a + f * (e1->a - e0->a);
+  const double r_s = e0->r + f * (e1->r - e0->r), g_s = e0->g + f * (e1->g - e0->g),
+               b_s = e0->b + f * (e1->b - e0->b);
+  uint64_t n = 0;
+  if (a_s <= 0) return (uint64_t)(kb > k ? kb - k : 0);
+  for (; k < kb; k++, n++) {
+    const double t = r->t0 + (double)k * s;
+    double a = a_s, cr = r_s, cg = g_s, cb = b_s;
+    if (t + s > r->tout) {
+      double len = (r->tout - t) / s, as = a < 1 ? -expm1(len * log1p(-a)) : 1;
+      double q = as / a;
+      cr *= q;
+      cg *= q;
+      cb *= q;
+      a = as;
+    }
+    const double w = 1.0 - r->acc[3];
+    r->acc[0] += w * cr;
+    r->acc[1] += w * cg;
+    r->acc[2] += w * cb;
+    r->acc[3] += w * a;
+    if (r->acc[3] >= fr->sc->ert) {
+      *done = 1;
+      return n + 1;
+    }
+  }
+  return n;
+}
+
 /* Advances r through the brick held in bc. Returns samples taken. */
 static uint64_t march(const frame *fr, const bv_camera *cam, const brick_ctx *bc, ray *r) {
   (void)cam;
@@ -434,40 +558,18 @@ static uint64_t march(const frame *fr, const bv_camera *cam, const brick_ctx *bc
   uint64_t n = 0;
   double p[3];
   if (sc->mode == BV_MODE_DVR) {
-    for (; k < kb; k++, n++) {
-      double t = r->t0 + (double)k * s;
-      ray_at(r, t, p);
-      double v = sample(bc, p);
-      double x = (v - fr->tlo) * fr->tscale;
-      x = x < 0 ? 0 : x > TF_TABLE - 1 ? TF_TABLE - 1 : x;
-      int i = (int)x;
-      if (i > TF_TABLE - 2) i = TF_TABLE - 2;
-      double fx = x - i;
-      const tf_entry *e0 = &fr->table[i], *e1 = &fr->table[i + 1];
-      double a = e0->a + fx * (e1->a - e0->a);
-      if (a <= 0) continue;
-      double w = 1.0 - r->acc[3];
-      double cr = e0->r + fx * (e1->r - e0->r), cg = e0->g + fx * (e1->g - e0->g),
-             cb = e0->b + fx * (e1->b - e0->b);
-      if (t + s > r->tout) {
-        /* The last sample stands for the rest of the ray only: its opacity is
-         * that of the shorter length, so the sum is exact for constant data
-         * at any step. */
-        double len = (r->tout - t) / s, a2 = a < 1 ? -expm1(len * log1p(-a)) : 1;
-        double k2 = a2 / a;
-        cr *= k2;
-        cg *= k2;
-        cb *= k2;
-        a = a2;
+    int done = 0;
+    if (bc->data == NULL) n = dvr_const(fr, bc, r, k, kb, &done);
+    else
+      switch (bc->type) {
+      case BV_TYPE_U8: n = dvr_u8(fr, bc, r, k, kb, &done); break;
+      case BV_TYPE_U16: n = dvr_u16(fr, bc, r, k, kb, &done); break;
+      case BV_TYPE_I16: n = dvr_i16(fr, bc, r, k, kb, &done); break;
+      default: n = dvr_f32(fr, bc, r, k, kb, &done); break;
       }
-      r->acc[0] += w * cr;
-      r->acc[1] += w * cg;
-      r->acc[2] += w * cb;
-      r->acc[3] += w * a;
-      if (r->acc[3] >= sc->ert) {
-        r->cur = -1;
-        return n + 1;
-      }
+    if (done) {
+      r->cur = -1;
+      return n;
     }
   } else if (sc->mode == BV_MODE_MIP) {
     for (; k < kb; k++, n++) {
@@ -531,6 +633,12 @@ typedef struct tile_ws {
   kb_pair *list;
   size_t cap;
   uint64_t *ids;
+  uint32_t *seen; /* per brick: the tile generation that listed it */
+  uint32_t *slot; /* per brick: its index in list (valid when seen == gen) */
+  uint32_t gen;
+  int32_t *head;  /* per list entry: first ray waiting at that brick */
+  int32_t *next;  /* per ray: next ray waiting at the same brick */
+  size_t head_cap;
 } tile_ws;
 
 static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d) {
@@ -540,13 +648,22 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
   uint32_t x1 = x0 + T < sc->width ? x0 + T : sc->width, y1 = y0 + T < sc->height ? y0 + T : sc->height;
   uint32_t nr = 0;
   size_t nl = 0;
-  /* Pre-walk: the tile's visible bricks in a traversal-consistent order. */
+  if (++ws->gen == 0) { /* generation wrapped: forget all marks */
+    memset(ws->seen, 0, sizeof *ws->seen * fr->h->nbricks);
+    ws->gen = 1;
+  }
+  /* Pre-walk: the tile's visible bricks (each once) in a traversal-consistent order. */
   for (uint32_t y = y0; y < y1; y++)
     for (uint32_t x = x0; x < x1; x++) {
       ray *r = &ws->rays[nr++];
       ray_init(fr, x, y, cam, r);
       ray w = *r;
       while (w.cur >= 0) {
+        if (ws->seen[w.cur] == ws->gen) {
+          dda_next(fr, &w, 0);
+          continue;
+        }
+        ws->seen[w.cur] = ws->gen;
         if (nl == ws->cap) {
           size_t nc = ws->cap ? 2 * ws->cap : 4096;
           kb_pair *nlist = realloc(ws->list, nc * sizeof *nlist);
@@ -559,10 +676,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
       }
     }
   qsort(ws->list, nl, sizeof *ws->list, cmp_kb);
-  size_t nu = 0;
-  for (size_t i = 0; i < nl; i++)
-    if (nu == 0 || ws->list[i].id != ws->list[nu - 1].id || ws->list[i].key != ws->list[nu - 1].key)
-      ws->list[nu++] = ws->list[i];
+  size_t nu = nl;
   /* Ask for the remote ones now so transfers overlap the first bricks' work. */
   uint64_t *ids = realloc(ws->ids, (nu ? nu : 1) * sizeof *ids);
   if (ids == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
@@ -570,15 +684,29 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
   for (size_t i = 0; i < nu; i++) ids[i] = (uint64_t)ws->list[i].id;
   bv_store_prefetch(fr->s, ids, nu);
 
+  /* Rays wait in per-brick buckets, so each brick's rays are found at once. */
+  if (nu > ws->head_cap) {
+    int32_t *nh = realloc(ws->head, nu * sizeof *nh);
+    if (nh == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+    ws->head = nh;
+    ws->head_cap = nu;
+  }
+  for (size_t i = 0; i < nu; i++) {
+    ws->slot[ws->list[i].id] = (uint32_t)i;
+    ws->head[i] = -1;
+  }
+  for (uint32_t i = 0; i < nr; i++) {
+    ray *r = &ws->rays[i];
+    if (r->cur < 0) continue;
+    uint32_t q = ws->slot[r->cur];
+    ws->next[i] = ws->head[q];
+    ws->head[q] = (int32_t)i;
+  }
   uint64_t samples = 0, acquired = 0;
-  uint32_t live = 0;
-  for (uint32_t i = 0; i < nr; i++) live += ws->rays[i].cur >= 0;
   const bv_header *h = fr->h;
-  for (size_t bi = 0; bi < nu && live > 0; bi++) {
+  for (size_t bi = 0; bi < nu; bi++) {
+    if (ws->head[bi] < 0) continue; /* every ray that needed it has terminated */
     int64_t id = ws->list[bi].id;
-    int any = 0;
-    for (uint32_t i = 0; i < nr && !any; i++) any = ws->rays[i].cur == id;
-    if (!any) continue;
     bv_brick_view v;
     int rc = bv_store_acquire(fr->s, (uint64_t)id, &v, d);
     if (rc != 0) return rc;
@@ -587,12 +715,17 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     bc.base[0] = (double)(id % h->grid[0]) * fr->B - 2;
     bc.base[1] = (double)(id / h->grid[0] % h->grid[1]) * fr->B - 2;
     bc.base[2] = (double)(id / h->grid[0] / h->grid[1]) * fr->B - 2;
-    for (uint32_t i = 0; i < nr; i++) {
+    for (int32_t i = ws->head[bi], nxt; i >= 0; i = nxt) {
       ray *r = &ws->rays[i];
-      if (r->cur != id) continue;
+      nxt = ws->next[i];
       samples += march(fr, cam, &bc, r);
-      if (r->cur < 0) live--;
+      if (r->cur >= 0) { /* on to its next brick, later in the list */
+        uint32_t q = ws->slot[r->cur];
+        ws->next[i] = ws->head[q];
+        ws->head[q] = i;
+      }
     }
+    ws->head[bi] = -1;
     bv_store_release(fr->s, &v);
   }
   /* Write the tile. */
@@ -644,9 +777,12 @@ static void *worker(void *p) {
   tile_ws ws = {0};
   uint32_t T = fr->sc->tile;
   ws.rays = malloc(sizeof *ws.rays * T * T);
+  ws.seen = calloc(fr->h->nbricks, sizeof *ws.seen);
+  ws.slot = malloc(sizeof *ws.slot * fr->h->nbricks);
+  ws.next = malloc(sizeof *ws.next * T * T);
   double busy = 0;
   bv_diag d = {0};
-  int rc = ws.rays ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
+  int rc = ws.rays && ws.seen && ws.slot && ws.next ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
   for (int64_t k; rc == 0 && (k = next_tile(fr)) >= 0;) {
     double t = now_s();
     uint32_t tile = fr->order[k];
@@ -668,6 +804,10 @@ static void *worker(void *p) {
     while (next_tile(fr) >= 0) {
     }
   free(ws.rays);
+  free(ws.seen);
+  free(ws.slot);
+  free(ws.next);
+  free(ws.head);
   free(ws.list);
   free(ws.ids);
   return NULL;

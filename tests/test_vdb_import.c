@@ -88,7 +88,7 @@ static void check_voxels(const char *vdb_path, const char *bv_path) {
 
 static void test_made_grids_roundtrip(void **state) {
   (void)state;
-  const char *kinds[] = {"fog-sphere", "blobs", "level-set", "double-sphere", "int-sphere"};
+  const char *kinds[] = {"fog-sphere", "blobs", "level-set", "double-sphere", "int-sphere", "tile"};
   for (size_t k = 0; k < sizeof kinds / sizeof kinds[0]; k++) {
     char name[64];
     snprintf(name, sizeof name, "%s.vdb", kinds[k]);
@@ -107,6 +107,7 @@ static void test_made_grids_roundtrip(void **state) {
     assert_int_equal(bv_file_open(bp, &f, &d), 0);
     assert_int_equal(!!(bv_file_header(f)->flags & BV_HDR_LEVEL_SET), strcmp(kinds[k], "level-set") == 0);
     bv_file_close(f);
+    if (!strcmp(kinds[k], "tile")) assert_true(st.homogeneous > 0); /* bricks inside the tile */
     if (!strcmp(kinds[k], "blobs")) {
       /* Sparse: most bricks are EMPTY and the file is a small part of dense. */
       assert_true(st.empty > st.nbricks / 2);

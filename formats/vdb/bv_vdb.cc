@@ -321,6 +321,21 @@ int bv_vdb_write_test_grid(const char *path, const char *kind, const char *name,
       grid->setName(name);
       grid->setGridClass(openvdb::GRID_FOG_VOLUME);
       grids.push_back(grid);
+    } else if (k == "tile") {
+      /* a small sphere and, beside it, one active 128^3 tile of value 0.75 */
+      auto grid = openvdb::FloatGrid::create(0.0f);
+      auto acc = grid->getAccessor();
+      int R = static_cast<int>(std::ceil(r));
+      for (int x = -R; x <= R; x++)
+        for (int y = -R; y <= R; y++)
+          for (int z = -R; z <= R; z++) {
+            double q = std::sqrt(double(x * x + y * y + z * z)) / r;
+            if (q <= 1) acc.setValue(openvdb::Coord(x, y, z), static_cast<float>(1 - q));
+          }
+      grid->tree().addTile(2, openvdb::Coord(128, 0, 0), 0.75f, true);
+      grid->setTransform(xf);
+      grid->setName(name);
+      grids.push_back(grid);
     } else if (k == "vector") {
       auto g = openvdb::Vec3SGrid::create();
       g->getAccessor().setValue(openvdb::Coord(1, 2, 3), openvdb::Vec3s(1, 0, 0));

@@ -79,7 +79,8 @@ float bv_vdb_value_at(const bv_vdb *v, const int64_t ijk[3], int *active);
  * blobs), "level-set" (float level-set sphere of radius r), "vector" (a
  * vec3s grid), "empty" (a float grid without active voxels),
  * "double-sphere", "int-sphere", "spread" (27 spheres of radius r on a
- * lattice of pitch 10 r: about 1 % active). voxel is the voxel size. */
+ * lattice of pitch 10 r: about 1 % active), "tile" (a sphere and an active
+ * 128^3 constant tile). voxel is the voxel size. */
 int bv_vdb_write_test_grid(const char *path, const char *kind, const char *name, double r,
                            double voxel, bv_diag *d);
 
