@@ -58,6 +58,8 @@ static const char help[] =
     "  --stats FILE        per-frame, per-rank statistics as JSON\n"
     "  --float FILE        premultiplied RGBA float32 image (.npy)\n"
     "  --no-skip           sample every brick (for checking that skipping changes nothing)\n"
+    "  --no-neighbors      take tiles strictly in cost order (no preference for the\n"
+    "                      neighbour of the previous tile, whose bricks are cached)\n"
     "  --quiet             no summary line\n";
 
 typedef struct opts {
@@ -128,6 +130,7 @@ static int load_scene(opts *o, bv_diag *d) {
     else if (!strcmp(k, "rotate")) o->rotate = v;
     else if (!strcmp(k, "ortho")) o->ortho = cJSON_IsTrue(it);
     else if (!strcmp(k, "skip")) o->sc.skip = cJSON_IsTrue(it);
+    else if (!strcmp(k, "prefer_neighbors")) o->sc.prefer_neighbors = cJSON_IsTrue(it);
     else if (!strcmp(k, "mode") && cJSON_IsString(it)) { rc = parse_mode(it->valuestring, &o->sc.mode); o->mode_set = 1; }
     else if (!strcmp(k, "interp") && cJSON_IsString(it)) rc = parse_interp(it->valuestring, &o->sc.interp);
     else if (!strcmp(k, "tf") && cJSON_IsObject(it)) {
@@ -161,6 +164,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
       {"frames", required_argument, 0, 'f'}, {"rotate", required_argument, 0, 'r'},
       {"stats", required_argument, 0, 'j'},  {"float", required_argument, 0, 'p'},
       {"no-skip", no_argument, 0, 'K'},      {"quiet", no_argument, 0, 'q'},
+      {"no-neighbors", no_argument, 0, 'N'},
       {"help", no_argument, 0, 'h'},         {0, 0, 0, 0}};
   /* The scene file first, so flags override it. */
   for (int i = 1; i + 1 < argc; i++)
@@ -200,6 +204,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
     case 'j': o->stats = optarg; break;
     case 'p': o->npy = optarg; break;
     case 'K': o->sc.skip = 0; break;
+    case 'N': o->sc.prefer_neighbors = 0; break;
     case 'q': o->quiet = 1; break;
     case 'h': if (rank == 0) fputs(help, stdout); return 1;
     case ':': return fail("option '%s' needs a value", argv[optind - 1]);

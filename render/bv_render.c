@@ -29,6 +29,7 @@ void bv_scene_defaults(bv_scene *sc) {
   sc->ert = 0.99;
   sc->tile = 32;
   sc->skip = 1;
+  sc->prefer_neighbors = 1;
 }
 
 static void world_box(const bv_header *h, double lo[3], double hi[3]) {
@@ -91,11 +92,14 @@ typedef struct frame {
   uint32_t tx, ty, ntiles;
   float *img;               /* this rank's full image; tiles it renders are filled */
   uint32_t *order;          /* tiles, most expensive first */
+  double *cost;             /* estimated cost per tile */
+  double min_cost;          /* the cost of a tile no ray of which meets a visible brick */
   uint8_t *mine;            /* tiles this rank rendered */
   /* work distribution */
-  MPI_Win counter;
+  MPI_Win counter;          /* rank 0: uint64 next index at 0, int32 claim flags from 8 */
   int use_mpi;
   _Atomic uint64_t local_next;
+  _Atomic uint8_t *claimed; /* single rank: claim flags */
   _Atomic uint64_t samples, bricks_acquired, tiles_done;
   pthread_mutex_t lock;
   double busy_s, comm_s;
@@ -754,21 +758,55 @@ typedef struct worker_arg {
   const bv_camera *cam;
 } worker_arg;
 
-static int64_t next_tile(frame *fr) {
-  uint64_t k;
-  if (fr->use_mpi) {
-    const uint64_t one = 1;
-    double t = now_s();
-    MPI_Fetch_and_op(&one, &k, MPI_UINT64_T, 0, 0, MPI_SUM, fr->counter);
-    MPI_Win_flush(0, fr->counter);
-    t = now_s() - t;
-    pthread_mutex_lock(&fr->lock);
-    fr->comm_s += t;
-    pthread_mutex_unlock(&fr->lock);
-  } else {
-    k = atomic_fetch_add(&fr->local_next, 1);
+static void add_comm(frame *fr, double t) {
+  pthread_mutex_lock(&fr->lock);
+  fr->comm_s += t;
+  pthread_mutex_unlock(&fr->lock);
+}
+
+/* Claims tile t for this thread; 1 if nobody had it. */
+static int claim(frame *fr, uint32_t t) {
+  if (!fr->use_mpi) {
+    uint8_t zero = 0;
+    return atomic_compare_exchange_strong(&fr->claimed[t], &zero, 1);
   }
-  return k < fr->ntiles ? (int64_t)k : -1;
+  const int32_t one = 1, zero = 0;
+  int32_t old = 1;
+  double t0 = now_s();
+  MPI_Compare_and_swap(&one, &zero, &old, MPI_INT32_T, 0, (MPI_Aint)(8 + 4 * (uint64_t)t), fr->counter);
+  MPI_Win_flush(0, fr->counter);
+  add_comm(fr, now_s() - t0);
+  return old == 0;
+}
+
+/* Next tile for a thread whose previous tile was prev (-1: none): a free
+ * neighbour of prev when neighbour preference is on (its bricks are likely
+ * still cached), else the most expensive tile nobody has claimed. */
+static int64_t next_tile(frame *fr, int64_t prev) {
+  if (fr->sc->prefer_neighbors && prev >= 0) {
+    int64_t px = prev % fr->tx, py = prev / fr->tx;
+    const int dx[4] = {1, 0, -1, 0}, dy[4] = {0, 1, 0, -1};
+    for (int i = 0; i < 4; i++) {
+      int64_t nx = px + dx[i], ny = py + dy[i];
+      if (nx < 0 || ny < 0 || nx >= fr->tx || ny >= fr->ty) continue;
+      uint32_t t = (uint32_t)(ny * fr->tx + nx);
+      if (fr->cost[t] > fr->min_cost && claim(fr, t)) return t;
+    }
+  }
+  for (;;) {
+    uint64_t k;
+    if (fr->use_mpi) {
+      const uint64_t one = 1;
+      double t = now_s();
+      MPI_Fetch_and_op(&one, &k, MPI_UINT64_T, 0, 0, MPI_SUM, fr->counter);
+      MPI_Win_flush(0, fr->counter);
+      add_comm(fr, now_s() - t);
+    } else {
+      k = atomic_fetch_add(&fr->local_next, 1);
+    }
+    if (k >= fr->ntiles) return -1;
+    if (claim(fr, fr->order[k])) return fr->order[k];
+  }
 }
 
 static void *worker(void *p) {
@@ -783,9 +821,9 @@ static void *worker(void *p) {
   double busy = 0;
   bv_diag d = {0};
   int rc = ws.rays && ws.seen && ws.slot && ws.next ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
-  for (int64_t k; rc == 0 && (k = next_tile(fr)) >= 0;) {
+  for (int64_t prev = -1, k; rc == 0 && (k = next_tile(fr, prev)) >= 0; prev = k) {
     double t = now_s();
-    uint32_t tile = fr->order[k];
+    uint32_t tile = (uint32_t)k;
     rc = render_tile(fr, a->cam, tile, &ws, &d);
     fr->mine[tile] = 1;
     atomic_fetch_add(&fr->tiles_done, 1);
@@ -801,7 +839,7 @@ static void *worker(void *p) {
   pthread_mutex_unlock(&fr->lock);
   /* After an error keep taking tiles so the shared counter still runs out. */
   if (rc != 0)
-    while (next_tile(fr) >= 0) {
+    while (next_tile(fr, -1) >= 0) {
     }
   free(ws.rays);
   free(ws.seen);
@@ -880,10 +918,11 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.img = calloc((size_t)sc->width * sc->height * NCH, sizeof(float));
   fr.order = malloc(sizeof *fr.order * fr.ntiles);
   fr.mine = calloc(fr.ntiles, 1);
+  fr.claimed = calloc(fr.ntiles, 1);
   double *costs = calloc(fr.ntiles, sizeof *costs);
   cost_pair *cp = malloc(sizeof *cp * fr.ntiles);
   int rc = 0;
-  if (!fr.visible || !fr.table || !fr.img || !fr.order || !fr.mine || !costs || !cp)
+  if (!fr.visible || !fr.table || !fr.img || !fr.order || !fr.mine || !fr.claimed || !costs || !cp)
     rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u frame", sc->width, sc->height);
   bv_store_counters c0;
   bv_store_get_counters(s, &c0);
@@ -900,16 +939,18 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     goto out;
   }
   if (size > 1) MPI_Allreduce(MPI_IN_PLACE, costs, (int)fr.ntiles, MPI_DOUBLE, MPI_SUM, comm);
+  fr.cost = costs;
+  fr.min_cost = 1e-3 * (double)sc->tile * sc->tile * 1.0001;
   for (uint32_t t = 0; t < fr.ntiles; t++) cp[t] = (cost_pair){costs[t], t};
   qsort(cp, fr.ntiles, sizeof *cp, cmp_cost);
   for (uint32_t t = 0; t < fr.ntiles; t++) fr.order[t] = cp[t].tile;
 
   fr.use_mpi = size > 1;
   if (fr.use_mpi) {
-    uint64_t *base;
-    MPI_Win_allocate(rank == 0 ? (MPI_Aint)sizeof(uint64_t) : 0, sizeof(uint64_t), MPI_INFO_NULL,
-                     comm, &base, &fr.counter);
-    if (rank == 0) *base = 0;
+    unsigned char *base;
+    MPI_Aint bytes = rank == 0 ? (MPI_Aint)(8 + 4 * (uint64_t)fr.ntiles) : 0;
+    MPI_Win_allocate(bytes, 1, MPI_INFO_NULL, comm, &base, &fr.counter);
+    if (rank == 0) memset(base, 0, (size_t)bytes);
     MPI_Barrier(comm);
     MPI_Win_lock_all(MPI_MODE_NOCHECK, fr.counter);
   }
@@ -1022,6 +1063,7 @@ out:
   free(fr.img);
   free(fr.order);
   free(fr.mine);
+  free((void *)fr.claimed);
   free(costs);
   free(cp);
   pthread_mutex_destroy(&fr.lock);

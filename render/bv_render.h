@@ -47,6 +47,7 @@ typedef struct bv_scene {
   uint32_t tile;   /* tile edge in pixels */
   int threads;     /* per rank; 0: one per CPU */
   int skip;        /* skip invisible bricks (1) or not (0) */
+  int prefer_neighbors; /* take a free tile next to the previous one first (1) */
 } bv_scene;
 
 /* Defaults: 512x512 DVR, step 1, trilinear, ert 0.99, tile 32, skip on;
