@@ -679,7 +679,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
         dda_next(fr, &w, 0);
       }
     }
-  qsort(ws->list, nl, sizeof *ws->list, cmp_kb);
+  if (nl > 1) qsort(ws->list, nl, sizeof *ws->list, cmp_kb);
   size_t nu = nl;
   /* Ask for the remote ones now so transfers overlap the first bricks' work. */
   uint64_t *ids = realloc(ws->ids, (nu ? nu : 1) * sizeof *ids);

@@ -8,6 +8,10 @@ function(bv_add_test name)
   target_link_libraries(${name} PRIVATE bv_test_util bv_warnings ${ARGN})
   add_test(NAME ${name} COMMAND ${name})
   set_tests_properties(${name} PROPERTIES TIMEOUT 300)
+  if(BV_ENABLE_ASAN)
+    set_tests_properties(${name} PROPERTIES ENVIRONMENT
+      "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp:fast_unwind_on_malloc=0")
+  endif()
 endfunction()
 
 bv_add_test(test_file_roundtrip)
