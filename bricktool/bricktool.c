@@ -196,6 +196,25 @@ static int is_vdb(const char *path) {
   return n > 4 && strcasecmp(path + n - 4, ".vdb") == 0;
 }
 
+/* Runs the writer with a progress bar and prints the summary line. */
+static int run_build(bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out, int quiet,
+                     bv_diag *d) {
+  progress pr = {!quiet && isatty(2), -1, "build"};
+  p->progress = progress_cb;
+  p->progress_ctx = &pr;
+  bv_build_stats st;
+  int rc = bv_build(p, fn, ctx, out, &st, d);
+  if (rc != 0) {
+    if (pr.on) fputc('\n', stderr);
+    return rc;
+  }
+  if (!quiet)
+    fprintf(stderr, "%s: %" PRIu64 " bricks (%" PRIu64 " empty, %" PRIu64 " homogeneous, %" PRIu64
+            " stored), %" PRIu64 " bytes\n", out, st.nbricks, st.empty, st.homogeneous, st.stored,
+            st.file_bytes);
+  return 0;
+}
+
 /* ---- build ---- */
 static const char build_help[] =
     "usage: bricktool build IN.raw --dims XxYxZ --type T [options] -o OUT.bv\n"
@@ -316,18 +335,9 @@ static int cmd_build(int argc, char **argv) {
              bv_vdb_grid(vg, gi)->name, bv_vdb_grid(vg, gi)->type, bv_vdb_grid(vg, gi)->grid_class,
              (long long)m.bbox_min[0], (long long)m.bbox_min[1], (long long)m.bbox_min[2]);
     p.source = src;
-    progress pr = {!quiet && isatty(2), -1, "build"};
-    p.progress = progress_cb;
-    p.progress_ctx = &pr;
-    bv_build_stats st;
-    int rc = bv_build(&p, bv_vdb_read_slices, vg, out, &st, &d);
+    int rc = run_build(&p, bv_vdb_read_slices, vg, out, quiet, &d);
     bv_vdb_close(vg);
-    if (rc != 0) return fail("%s", d.msg);
-    if (!quiet)
-      fprintf(stderr, "%s: %" PRIu64 " bricks (%" PRIu64 " empty, %" PRIu64 " homogeneous, %" PRIu64
-              " stored), %" PRIu64 " bytes\n", out, st.nbricks, st.empty, st.homogeneous, st.stored,
-              st.file_bytes);
-    return 0;
+    return rc == 0 ? 0 : fail("%s", d.msg);
 #else
     return fail("%s: this build has no OpenVDB support", in);
 #endif
@@ -346,21 +356,9 @@ static int cmd_build(int argc, char **argv) {
   snprintf(src, sizeof src, "raw %s %" PRIu64 "x%" PRIu64 "x%" PRIu64 " %s %s-endian offset %" PRIu64,
            base, p.dims[0], p.dims[1], p.dims[2], type_s, big ? "big" : "little", offset);
   p.source = src;
-  progress pr = {!quiet && isatty(2), -1, "build"};
-  p.progress = progress_cb;
-  p.progress_ctx = &pr;
-  bv_build_stats st;
-  int rc = bv_build(&p, bv_raw_read_slices, raw, out, &st, &d);
+  int rc = run_build(&p, bv_raw_read_slices, raw, out, quiet, &d);
   bv_raw_close(raw);
-  if (rc != 0) {
-    if (pr.on) fputc('\n', stderr);
-    return fail("%s", d.msg);
-  }
-  if (!quiet)
-    fprintf(stderr, "%s: %" PRIu64 " bricks (%" PRIu64 " empty, %" PRIu64 " homogeneous, %" PRIu64
-            " stored), %" PRIu64 " bytes\n", out, st.nbricks, st.empty, st.homogeneous, st.stored,
-            st.file_bytes);
-  return 0;
+  return rc == 0 ? 0 : fail("%s", d.msg);
 }
 
 /* ---- info ---- */

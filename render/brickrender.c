@@ -219,7 +219,8 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
 }
 
 typedef struct rank_stats {
-  double render_s, busy_s, comm_s, fetch_wait_s, samples, tiles, acquired, skipped, fetches, bytes;
+  double render_s, busy_s, comm_s, fetch_wait_s, samples, tiles, acquired, skipped, fetches, bytes,
+      idle_s;
 } rank_stats;
 
 /* Expands the first "%d" or "%0Nd" of pattern with n; other text is kept. */
@@ -306,7 +307,7 @@ int main(int argc, char **argv) {
     total += st.render_s;
     rank_stats mine = {st.render_s, st.busy_s, st.comm_s, st.fetch_wait_s, (double)st.samples,
                        (double)st.tiles, (double)st.bricks_acquired, (double)st.bricks_skipped,
-                       (double)st.remote_fetches, (double)st.bytes_fetched};
+                       (double)st.remote_fetches, (double)st.bytes_fetched, st.idle_s};
     MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, all, sizeof mine / sizeof(double),
                MPI_DOUBLE, 0, MPI_COMM_WORLD);
     if (rank == 0) {
@@ -327,7 +328,7 @@ int main(int argc, char **argv) {
         cJSON_AddNumberToObject(o1, "busy_s", q->busy_s);
         cJSON_AddNumberToObject(o1, "comm_s", q->comm_s);
         cJSON_AddNumberToObject(o1, "fetch_wait_s", q->fetch_wait_s);
-        cJSON_AddNumberToObject(o1, "idle_s", fmax(0, q->render_s - q->busy_s / fmax(1, o.sc.threads ? o.sc.threads : 1)));
+        cJSON_AddNumberToObject(o1, "idle_s", q->idle_s);
         cJSON_AddNumberToObject(o1, "samples", q->samples);
         cJSON_AddNumberToObject(o1, "tiles", q->tiles);
         cJSON_AddNumberToObject(o1, "bricks_acquired", q->acquired);

@@ -1046,6 +1046,8 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     memset(stats, 0, sizeof *stats);
     stats->render_s = now_s() - t_start;
     stats->busy_s = fr.busy_s;
+    stats->threads = nthreads;
+    stats->idle_s = fmax(0.0, stats->render_s * nthreads - fr.busy_s);
     stats->comm_s = fr.comm_s;
     stats->fetch_wait_s = c1.fetch_wait_s - c0.fetch_wait_s;
     stats->rays = (uint64_t)sc->width * sc->height;

@@ -63,7 +63,9 @@ void bv_camera_orbit(const bv_header *h, double azimuth, double elevation, doubl
 
 typedef struct bv_frame_stats {
   double render_s;     /* wall time of the frame on this rank */
-  double busy_s;       /* time this rank's threads spent in tiles */
+  double busy_s;       /* thread-seconds this rank's threads spent in tiles */
+  double idle_s;       /* thread-seconds they did not (waiting for others, setup, gather) */
+  int threads;
   double comm_s;       /* work counter and gather */
   double fetch_wait_s; /* from the store's counters, this frame */
   uint64_t rays, samples, tiles;

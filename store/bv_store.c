@@ -329,6 +329,23 @@ static void free_slot_locked(bv_store *s, int si) {
   }
 }
 
+/* Loads brick id into slot si with the lock released around the work, and
+ * publishes the result (READY or FAILED) to waiters. Lock held on entry and
+ * exit. Slots may move (realloc) while unlocked, so the work uses a copy. */
+static int load_into_slot(bv_store *s, int si, uint64_t id, int started, bv_diag *d) {
+  bv_slot tmp = s->slots[si];
+  pthread_mutex_unlock(&s->lock);
+  int rc = finish_load(s, id, &tmp, started, d);
+  pthread_mutex_lock(&s->lock);
+  bv_slot *sl = &s->slots[si];
+  sl->data = tmp.data;
+  sl->stored = tmp.stored;
+  sl->state = rc == 0 ? SLOT_READY : SLOT_FAILED;
+  sl->err = rc;
+  pthread_cond_broadcast(&s->cond);
+  return rc;
+}
+
 int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
   const bv_header *h = bv_file_header(s->f);
   if (id >= h->nbricks)
@@ -363,16 +380,7 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
     if (sl->state == SLOT_LOADING && sl->pending) {
       /* A prefetch is in flight and nobody completes it: this thread does. */
       sl->pending = 0;
-      bv_slot tmp = *sl; /* slots may move (realloc) while unlocked */
-      pthread_mutex_unlock(&s->lock);
-      int rc = finish_load(s, id, &tmp, 1, d);
-      pthread_mutex_lock(&s->lock);
-      sl = &s->slots[si];
-      sl->data = tmp.data;
-      sl->stored = tmp.stored;
-      sl->state = rc == 0 ? SLOT_READY : SLOT_FAILED;
-      sl->err = rc;
-      pthread_cond_broadcast(&s->cond);
+      load_into_slot(s, si, id, 1, d);
     }
     while (s->slots[si].state == SLOT_LOADING) pthread_cond_wait(&s->cond, &s->lock);
     sl = &s->slots[si];
@@ -403,16 +411,8 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
   sl->ref = 1;
   sl->pending = 0;
   s->slot_of[id] = si;
-  bv_slot tmp = *sl; /* slots may move (realloc) while unlocked: work on a copy */
-  pthread_mutex_unlock(&s->lock);
-  int rc = finish_load(s, id, &tmp, 0, d);
-  pthread_mutex_lock(&s->lock);
+  int rc = load_into_slot(s, si, id, 0, d);
   sl = &s->slots[si];
-  sl->data = tmp.data;
-  sl->stored = tmp.stored;
-  sl->state = rc == 0 ? SLOT_READY : SLOT_FAILED;
-  sl->err = rc;
-  pthread_cond_broadcast(&s->cond);
   if (rc != 0) {
     if (--sl->pins == 0) free_slot_locked(s, si);
     pthread_mutex_unlock(&s->lock);
