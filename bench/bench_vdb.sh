@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# bench_vdb.sh [BUILD_DIR] [RADIUS] [BRICK] - imports a large sparse OpenVDB grid (27
+# bench_vdb.sh [BUILD_DIR] [RADIUS] [BRICK] [CODEC] - imports a large sparse OpenVDB grid (27
 # spheres of RADIUS voxels on a lattice of pitch 10 RADIUS: about 1 % of its
 # active bounding box is active) and prints the brick file's size against the
 # dense f32 size, and the peak memory of the import against the size of the
@@ -8,10 +8,11 @@ set -euo pipefail
 BUILD=${1:-build}
 R=${2:-45}
 BRICK=${3:-32}
+CODEC=${4:-none}
 W=$(mktemp -d "${TMPDIR:-/tmp}/bvvdbb.XXXXXX")
 trap 'rm -rf "$W"' EXIT
 "$BUILD/bench/bench_vdb_mkgrid" "$W/spread.vdb" "$R"
-/usr/bin/time -v -o "$W/t.txt" "$BUILD/bricktool/bricktool" build "$W/spread.vdb" --brick "$BRICK" --quiet -o "$W/s.bv"
+/usr/bin/time -v -o "$W/t.txt" "$BUILD/bricktool/bricktool" build "$W/spread.vdb" --brick "$BRICK" --codec "$CODEC" --quiet -o "$W/s.bv"
 json=$("$BUILD/bricktool/bricktool" info "$W/s.bv" --json)
 dims=$(python3 -c 'import json,sys; d=json.load(sys.stdin); print(d["dims"][0]*d["dims"][1]*d["dims"][2])' <<< "$json")
 fbytes=$(stat -c %s "$W/s.bv")
