@@ -153,7 +153,10 @@ static void test_bad_input_refused(void **state) {
   size_t n;
   unsigned char *b = tu_read_file(fog, &n);
   assert_int_equal(tu_write_file(trunc, b, n / 2), 0);
-  memset(b + 16, 0x55, 64);
+  /* Corrupt the magic number. (Garbage deeper in the header makes OpenVDB 10
+   * try a huge allocation; a normal build catches its std::bad_alloc, but a
+   * sanitizer build aborts on it, so the suite corrupts what OpenVDB checks.) */
+  memset(b, 0x55, 8);
   assert_int_equal(tu_write_file(junk, b, n), 0);
   free(b);
   bv_vdb *v;
