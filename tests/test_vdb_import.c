@@ -152,7 +152,10 @@ static void test_bad_input_refused(void **state) {
   expect_refusal(rot, NULL, BV_EUNSUPPORTED, "cannot represent");
   size_t n;
   unsigned char *b = tu_read_file(fog, &n);
-  assert_int_equal(tu_write_file(trunc, b, n / 2), 0);
+  /* Cut inside the header and grid descriptors: a cut inside the tree makes
+   * OpenVDB 10 read a garbage node count and try a huge allocation (caught
+   * as std::bad_alloc normally, fatal under the sanitizers). */
+  assert_int_equal(tu_write_file(trunc, b, 200), 0);
   /* Corrupt the magic number. (Garbage deeper in the header makes OpenVDB 10
    * try a huge allocation; a normal build catches its std::bad_alloc, but a
    * sanitizer build aborts on it, so the suite corrupts what OpenVDB checks.) */

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -90,7 +91,7 @@ int bv_vdb_open(const char *path, bv_vdb **out, bv_diag *d) {
     FILE *probe_f = std::fopen(path, "rb");
     if (probe_f == nullptr) return bv_diag_set(d, BV_EIO, "%s: cannot open: %s", path, std::strerror(errno));
     std::fclose(probe_f);
-    auto *v = new bv_vdb();
+    std::unique_ptr<bv_vdb> v(new bv_vdb());
     v->path = path;
     openvdb::io::File file(path);
     file.open(false);
@@ -106,7 +107,7 @@ int bv_vdb_open(const char *path, bv_vdb **out, bv_diag *d) {
       v->infos.push_back(gi);
     }
     file.close();
-    *out = v;
+    *out = v.release();
     return 0;
   } catch (const std::exception &e) {
     return bv_diag_set(d, BV_EFORMAT, "%s: not a readable OpenVDB file: %s", path, e.what());
