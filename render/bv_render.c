@@ -100,6 +100,8 @@ typedef struct frame {
   int use_mpi;
   _Atomic uint64_t local_next;
   _Atomic uint8_t *claimed; /* single rank: claim flags */
+  _Atomic uint8_t *needed;  /* remote bricks some tile of this rank listed */
+  _Atomic uint64_t tile_remote, tile_bricks;
   _Atomic uint64_t samples, bricks_acquired, tiles_done;
   pthread_mutex_t lock;
   double busy_s, comm_s;
@@ -732,6 +734,16 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     ws->head[bi] = -1;
     bv_store_release(fr->s, &v);
   }
+  bv_store_unreserve(fr->s, ids, nu); /* bricks no live ray reached */
+  /* This tile's needs, for the stats: its bricks and the remote ones. */
+  uint64_t remote = 0;
+  for (size_t i = 0; i < nu; i++) {
+    if (bv_store_owner(fr->s, ids[i]) == bv_store_rank(fr->s)) continue;
+    remote++;
+    atomic_store(&fr->needed[ids[i]], 1);
+  }
+  atomic_fetch_add(&fr->tile_remote, remote);
+  atomic_fetch_add(&fr->tile_bricks, (uint64_t)nu);
   /* Write the tile. */
   uint32_t i = 0;
   for (uint32_t y = y0; y < y1; y++)
@@ -919,10 +931,11 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.order = malloc(sizeof *fr.order * fr.ntiles);
   fr.mine = calloc(fr.ntiles, 1);
   fr.claimed = calloc(fr.ntiles, 1);
+  fr.needed = calloc(fr.h->nbricks, 1);
   double *costs = calloc(fr.ntiles, sizeof *costs);
   cost_pair *cp = malloc(sizeof *cp * fr.ntiles);
   int rc = 0;
-  if (!fr.visible || !fr.table || !fr.img || !fr.order || !fr.mine || !fr.claimed || !costs || !cp)
+  if (!fr.visible || !fr.table || !fr.img || !fr.order || !fr.mine || !fr.claimed || !fr.needed || !costs || !cp)
     rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u frame", sc->width, sc->height);
   bv_store_counters c0;
   bv_store_get_counters(s, &c0);
@@ -1057,6 +1070,9 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     stats->bricks_visible = fr.nvisible;
     stats->bricks_skipped = fr.h->nbricks - fr.nvisible;
     stats->remote_fetches = c1.remote_fetches - c0.remote_fetches;
+    stats->tile_bricks = fr.tile_bricks;
+    stats->tile_remote = fr.tile_remote;
+    for (uint64_t i = 0; i < fr.h->nbricks; i++) stats->remote_needed += fr.needed[i];
     stats->bytes_fetched = c1.bytes_fetched - c0.bytes_fetched;
   }
 out:
@@ -1066,6 +1082,7 @@ out:
   free(fr.order);
   free(fr.mine);
   free((void *)fr.claimed);
+  free((void *)fr.needed);
   free(costs);
   free(cp);
   pthread_mutex_destroy(&fr.lock);

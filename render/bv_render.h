@@ -71,6 +71,9 @@ typedef struct bv_frame_stats {
   uint64_t rays, samples, tiles;
   uint64_t bricks_acquired, bricks_skipped, bricks_visible;
   uint64_t remote_fetches, bytes_fetched;
+  uint64_t tile_bricks;   /* sum over this rank's tiles of the visible bricks each lists */
+  uint64_t tile_remote;   /* the same, counting only bricks other ranks own */
+  uint64_t remote_needed; /* distinct remote bricks over this rank's tiles */
 } bv_frame_stats;
 
 /* Renders one frame into rgba (width*height*4 floats, premultiplied, rows top

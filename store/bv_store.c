@@ -194,17 +194,18 @@ void bv_store_close(bv_store *s) {
   free_store(s);
 }
 
-/* Finds a slot for a new brick, lock held. Evicts the next unpinned READY
- * slot in CLOCK order; completes and drops an unused prefetch if that is all
- * there is; otherwise, if allow_overflow, adds a slot beyond the budget.
- * Returns -1 if none. */
+/* Finds a slot for a new brick, lock held. Evicts the next unpinned,
+ * unreserved READY slot in CLOCK order; otherwise, if allow_overflow, adds a
+ * slot beyond the budget. Returns -1 if none. */
 static int get_slot(bv_store *s, int allow_overflow) {
   for (int pass = 0; pass < 2 * s->nslots + 1; pass++) {
     int i = s->hand;
     s->hand = (s->hand + 1) % s->nslots;
     bv_slot *sl = &s->slots[i];
     if (sl->state == SLOT_FREE) return i;
-    if (sl->pins > 0 || sl->state == SLOT_LOADING) continue;
+    /* Pinned, loading and prefetched-but-not-yet-acquired bricks stay, so a
+     * prefetch never costs a second transfer of the same brick. */
+    if (sl->pins > 0 || sl->state == SLOT_LOADING || sl->reserved) continue;
     if (sl->ref) {
       sl->ref = 0;
       continue;
@@ -214,18 +215,6 @@ static int get_slot(bv_store *s, int allow_overflow) {
     sl->state = SLOT_FREE;
     s->c.evictions++;
     return i;
-  }
-  for (int i = 0; i < s->nslots; i++) {
-    bv_slot *sl = &s->slots[i];
-    if (sl->pending && sl->pins == 0) {
-      s->ops->wait(s, &sl->req);
-      sl->pending = 0;
-      s->slot_of[sl->id] = -1;
-      sl->id = -1;
-      sl->state = SLOT_FREE;
-      s->c.evictions++;
-      return i;
-    }
   }
   if (!allow_overflow) return -1;
   for (int i = s->nslots; i < s->cap; i++)
@@ -322,6 +311,7 @@ static void free_slot_locked(bv_store *s, int si) {
   sl->id = -1;
   sl->state = SLOT_FREE;
   sl->err = 0;
+  sl->reserved = 0;
   if (sl->overflow) {
     free(sl->data);
     free(sl->stored);
@@ -377,6 +367,7 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
     bv_slot *sl = &s->slots[si];
     sl->pins++;
     sl->ref = 1;
+    sl->reserved = 0;
     if (sl->state == SLOT_LOADING && sl->pending) {
       /* A prefetch is in flight and nobody completes it: this thread does. */
       sl->pending = 0;
@@ -456,12 +447,24 @@ int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n) {
     sl->pins = 0;
     sl->ref = 1;
     sl->pending = 1;
+    sl->reserved = 1;
     s->slot_of[id] = si;
     s->c.prefetches++;
     started++;
   }
   pthread_mutex_unlock(&s->lock);
   return started;
+}
+
+void bv_store_unreserve(bv_store *s, const uint64_t *ids, size_t n) {
+  const uint64_t nb = bv_file_header(s->f)->nbricks;
+  pthread_mutex_lock(&s->lock);
+  for (size_t k = 0; k < n; k++) {
+    if (ids[k] >= nb) continue;
+    int si = s->slot_of[ids[k]];
+    if (si >= 0) s->slots[si].reserved = 0;
+  }
+  pthread_mutex_unlock(&s->lock);
 }
 
 void bv_store_get_counters(bv_store *s, bv_store_counters *c) {

@@ -105,8 +105,12 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *view, bv_diag *d);
 void bv_store_release(bv_store *s, bv_brick_view *view);
 /* Starts fetching the listed bricks without waiting (a hint: bricks that are
  * local, constant, cached, or for which no free slot exists are skipped).
- * Returns the number of fetches started. Thread-safe. */
+ * A prefetched brick is not evicted until it has been acquired once or
+ * bv_store_unreserve lists it, so prefetching never makes the same brick
+ * travel twice. Returns the number of fetches started. Thread-safe. */
 int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n);
+/* Lets prefetched bricks that were never acquired be evicted again. */
+void bv_store_unreserve(bv_store *s, const uint64_t *ids, size_t n);
 
 void bv_store_get_counters(bv_store *s, bv_store_counters *c);
 void bv_store_reset_counters(bv_store *s);

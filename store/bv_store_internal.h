@@ -39,6 +39,7 @@ typedef struct bv_slot {
   int ref;         /* CLOCK reference bit */
   int overflow;    /* beyond the budget: freed when unpinned */
   int pending;     /* a prefetch request is in flight, nobody completes it yet */
+  int reserved;    /* prefetched and not yet acquired: not evicted */
   int err;
   bv_fetch_req req;
   unsigned char *data;   /* decoded brick */

@@ -71,6 +71,39 @@ static void test_identical_to_single_rank(void **state) {
   bv_store_close(s);
 }
 
+/* Fetches match the tiles' needs: with a cache that holds every brick each
+ * needed remote brick travels exactly once; with a one-brick cache at most
+ * once per tile that lists it (never twice for one tile). */
+static void test_fetches_match_tile_needs(void **state) {
+  (void)state;
+  const size_t budgets[2] = {(size_t)1 << 30, 1};
+  for (int b = 0; b < 2; b++) {
+    bv_store *s;
+    bv_diag d;
+    bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+    o.cache_bytes = budgets[b];
+    assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
+    const bv_header *h = bv_file_header(bv_store_file(s));
+    bv_scene sc;
+    bv_scene_defaults(&sc);
+    sc.width = 100;
+    sc.height = 80;
+    sc.tile = 16;
+    sc.threads = 2;
+    bv_tf_default(h, &sc.tf);
+    bv_camera cam;
+    bv_camera_orbit(h, 20, 30, 0, 30, 0, &cam);
+    bv_frame_stats st;
+    assert_int_equal(bv_render_frame(s, &sc, &cam, NULL, NULL, &st, &d), 0);
+    if (b == 0) assert_int_equal(st.remote_fetches, st.remote_needed);
+    assert_true(st.remote_fetches >= st.remote_needed);
+    assert_true(st.remote_fetches <= st.tile_remote);
+    assert_true(st.bricks_acquired <= st.tile_bricks);
+    if (nranks > 1) assert_true(st.remote_needed > 0);
+    bv_store_close(s);
+  }
+}
+
 int main(int argc, char **argv) {
   int provided;
   MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
@@ -92,7 +125,8 @@ int main(int argc, char **argv) {
     bv_gen_free(g);
   }
   MPI_Bcast(path, sizeof path, MPI_CHAR, 0, MPI_COMM_WORLD);
-  const struct CMUnitTest tests[] = {cmocka_unit_test(test_identical_to_single_rank)};
+  const struct CMUnitTest tests[] = {cmocka_unit_test(test_identical_to_single_rank),
+                                     cmocka_unit_test(test_fetches_match_tile_needs)};
   int failed = cmocka_run_group_tests(tests, NULL, NULL), any = 0;
   MPI_Allreduce(&failed, &any, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
   if (rank == 0) tu_rmdir(strdup(dir));
