@@ -90,3 +90,8 @@ if(BV_WITH_OPENVDB)
     set_tests_properties(test_vdb_real_files PROPERTIES TIMEOUT 120 ENVIRONMENT "${BV_MPI_ENV}")
   endif()
 endif()
+
+add_test(NAME test_brickrender_cli
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_brickrender_cli.sh $<TARGET_FILE:bricktool>
+                 $<TARGET_FILE:brickrender>)
+set_tests_properties(test_brickrender_cli PROPERTIES TIMEOUT 120 ENVIRONMENT "${BV_MPI_ENV}")

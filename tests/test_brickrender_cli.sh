@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# test_brickrender_cli.sh BRICKTOOL BRICKRENDER - brickrender on good input
+# writes a PNG, a float image and stats; on bad input (missing or damaged
+# store, malformed transfer function or scene, bad flags) it exits 2 with a
+# message naming the problem and writes no output.
+set -u
+BT=$1 BR=$2
+W=$(mktemp -d "${TMPDIR:-/tmp}/bvbr.XXXXXX")
+trap 'rm -rf "$W"' EXIT
+passes=0 fails=0
+ok() { passes=$((passes+1)); }
+bad() { echo "FAIL: $*"; fails=$((fails+1)); }
+"$BT" gen sphere --dims 40x40x40 -o "$W/s.raw" && "$BT" build "$W/s.raw" --dims 40x40x40 --type u8 --brick 16 --quiet -o "$W/s.bv" || exit 1
+
+"$BR" "$W/s.bv" -o "$W/ok.png" --width 64 --height 48 --float "$W/ok.npy" --stats "$W/ok.json" --quiet \
+  && [ -s "$W/ok.png" ] && [ -s "$W/ok.npy" ] && grep -q '"load_imbalance"' "$W/ok.json" && ok || bad "good render"
+head -c 8 "$W/ok.png" | od -An -tx1 | grep -q "89 50 4e 47 0d 0a 1a 0a" && ok || bad "PNG signature"
+printf '{"width": 32, "height": 32, "mode": "iso", "iso": 100, "tf": {"colors": [[0,1,1,1]], "opacity": [[0,0],[255,1]]}}' > "$W/scene.json"
+"$BR" "$W/s.bv" -o "$W/sc.png" --scene "$W/scene.json" --quiet && [ -s "$W/sc.png" ] && ok || bad "scene file"
+
+refuse() { # NEEDLE ARGS...: exit 2, message holds NEEDLE, no out.png
+  local needle=$1; shift
+  out=$("$BR" "$@" 2>&1); rc=$?
+  if [ $rc -ne 2 ] || ! grep -q -- "$needle" <<< "$out" || [ -e "$W/out.png" ]; then
+    bad "brickrender $* -> exit $rc, '$out' (want 2 and '$needle')"
+  else ok; fi
+}
+printf '{"colors": [[0, 1, 1]], "opacity": [[0, 0]]}' > "$W/badtf.json"
+printf '{"colors": [[10,1,1,1],[0,1,1,1]], "opacity": [[0,0]]}' > "$W/unsorted.json"
+printf 'not json' > "$W/junk.json"
+printf '{"widht": 10}' > "$W/typo.json"
+head -c 5000 "$W/s.bv" > "$W/short.bv"
+refuse "cannot open" "$W/missing.bv" -o "$W/out.png"
+refuse "truncated" "$W/short.bv" -o "$W/out.png"
+refuse "not a brick file" "$W/s.raw" -o "$W/out.png"
+refuse "each colour is" "$W/s.bv" -o "$W/out.png" --tf "$W/badtf.json"
+refuse "ascending" "$W/s.bv" -o "$W/out.png" --tf "$W/unsorted.json"
+refuse "not valid JSON" "$W/s.bv" -o "$W/out.png" --tf "$W/junk.json"
+refuse "unknown or mistyped scene field 'widht'" "$W/s.bv" -o "$W/out.png" --scene "$W/typo.json"
+refuse "--mode 'volume'" "$W/s.bv" -o "$W/out.png" --mode volume
+refuse "--step 0" "$W/s.bv" -o "$W/out.png" --step 0
+refuse "--ert 2" "$W/s.bv" -o "$W/out.png" --ert 2
+refuse "unknown option '--frobnicate'" "$W/s.bv" -o "$W/out.png" --frobnicate
+refuse "needs a value" "$W/s.bv" -o "$W/out.png" --width
+refuse "-o OUT.png is required" "$W/s.bv"
+refuse "cannot create output" "$W/s.bv" -o /nonexistent-dir/out.png
+echo "$passes passed, $fails failed"
+[ "$fails" -eq 0 ]
