@@ -2,7 +2,7 @@
 # deps.sh - installs the Debian packages brickvol needs, skipping the
 # install when every package is already present (idempotent).
 set -euo pipefail
-PKGS=(cmake make gcc g++ pkg-config bc time python3
+PKGS=(cmake make gcc g++ pkg-config bc time python3 procps
       libopenmpi-dev openmpi-bin libcmocka-dev libblosc-dev libzstd-dev libxxhash-dev
       libcjson-dev libpng-dev
       libopenvdb-dev libtbb-dev libboost-iostreams-dev libimath-dev)
