@@ -65,7 +65,7 @@ void collect(const GridT &grid, const openvdb::CoordBBox &bb, std::vector<Leaf> 
 
 template <typename GridT>
 float probe(const GridT &grid, const openvdb::Coord &c, int *active) {
-  auto acc = grid.getConstAccessor();
+  auto acc = grid.getConstUnsafeAccessor(); // not registered with the tree: cheap to make
   *active = acc.isValueOn(c) ? 1 : 0;
   return *active ? static_cast<float>(acc.getValue(c)) : static_cast<float>(grid.background());
 }
@@ -107,6 +107,8 @@ int bv_vdb_open(const char *path, bv_vdb **out, bv_diag *d) {
       v->infos.push_back(gi);
     }
     file.close();
+    if (v->infos.empty())
+      return bv_diag_set(d, BV_EFORMAT, "%s: no grids in the file (empty or truncated)", path);
     *out = v.release();
     return 0;
   } catch (const std::exception &e) {
