@@ -431,6 +431,18 @@ static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double
   out[3] = 1;
 }
 
+/* The last sample of a ray stands only for the length left to the exit
+ * (frac of a step): its opacity becomes 1 - (1 - a)^frac and its
+ * premultiplied colour scales with it, so constant data sum exactly at any
+ * step. */
+static inline void shorten_last(double frac, double *a, double *cr, double *cg, double *cb) {
+  double as = *a < 1 ? -expm1(frac * log1p(-*a)) : 1, q = as / *a;
+  *cr *= q;
+  *cg *= q;
+  *cb *= q;
+  *a = as;
+}
+
 /* DVR kernels, one per voxel type: trilinear interpolation in float, the
  * transfer function from the per-step table, front-to-back compositing in
  * double. Returns samples taken; sets *done when the ray terminated. */
@@ -485,15 +497,8 @@ static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double
       if (a <= 0) continue;                                                                  \
       double cr = e0->r + f * (e1->r - e0->r), cg = e0->g + f * (e1->g - e0->g),             \
              cb = e0->b + f * (e1->b - e0->b);                                               \
-      if (k == klast) { /* the last sample stands for the rest of the ray only */           \
-        const double t = r->t0 + (double)k * s;                                              \
-        double len = (r->tout - t) / s, as = a < 1 ? -expm1(len * log1p(-a)) : 1;           \
-        double q = as / a;                                                                   \
-        cr *= q;                                                                             \
-        cg *= q;                                                                             \
-        cb *= q;                                                                             \
-        a = as;                                                                              \
-      }                                                                                      \
+      if (k == klast)                                                                        \
+        shorten_last((r->tout - (r->t0 + (double)k * s)) / s, &a, &cr, &cg, &cb);            \
       const double w = 1.0 - a3;                                                             \
       a0 += w * cr;                                                                          \
       a1 += w * cg;                                                                          \
@@ -534,14 +539,7 @@ static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
   for (; k < kb; k++, n++) {
     const double t = r->t0 + (double)k * s;
     double a = a_s, cr = r_s, cg = g_s, cb = b_s;
-    if (t + s > r->tout) {
-      double len = (r->tout - t) / s, as = a < 1 ? -expm1(len * log1p(-a)) : 1;
-      double q = as / a;
-      cr *= q;
-      cg *= q;
-      cb *= q;
-      a = as;
-    }
+    if (t + s > r->tout) shorten_last((r->tout - t) / s, &a, &cr, &cg, &cb);
     const double w = 1.0 - r->acc[3];
     r->acc[0] += w * cr;
     r->acc[1] += w * cg;

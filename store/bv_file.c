@@ -402,11 +402,6 @@ int bv_file_verify(const bv_file *f, bv_diag *d) {
   return rc;
 }
 
-static int host_big_endian(void) {
-  const uint16_t one = 1;
-  return *(const unsigned char *)&one == 0;
-}
-
 int bv_file_extract(const bv_file *f, const char *out, bv_diag *d) {
   const bv_header *h = &f->h;
   const unsigned ts = bv_type_size(h->type);
@@ -435,14 +430,7 @@ int bv_file_extract(const bv_file *f, const char *out, bv_diag *d) {
                    brick + (((k + 2) * E + j + 2) * E + 2) * ts, vx * ts);
       }
     if (rc != 0) break;
-    if (host_big_endian() && ts > 1) {
-      for (uint64_t i = 0; i < slice * vz; i += ts)
-        for (unsigned q = 0; q < ts / 2; q++) {
-          unsigned char t = slab[i + q];
-          slab[i + q] = slab[i + ts - 1 - q];
-          slab[i + ts - 1 - q] = t;
-        }
-    }
+    if (bv_host_big_endian()) bv_swap_bytes(slab, slice * vz / ts, ts);
     if (bv_pwrite_full(of.fd, slab, slice * vz, (uint64_t)bz * B * slice) != 0)
       rc = bv_diag_set(d, BV_EIO, "%s: write failed: %s", out, strerror(errno));
   }

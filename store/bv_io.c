@@ -42,6 +42,21 @@ int bv_pwrite_full(int fd, const void *buf, size_t n, uint64_t off) {
   return 0;
 }
 
+int bv_host_big_endian(void) {
+  const uint16_t one = 1;
+  return *(const unsigned char *)&one == 0;
+}
+
+void bv_swap_bytes(void *p, uint64_t n, unsigned ts) {
+  if (ts == 2) {
+    uint16_t *h = p;
+    for (uint64_t i = 0; i < n; i++) h[i] = __builtin_bswap16(h[i]);
+  } else if (ts == 4) {
+    uint32_t *w = p;
+    for (uint64_t i = 0; i < n; i++) w[i] = __builtin_bswap32(w[i]);
+  }
+}
+
 /* Only one output file is written at a time by the command-line tools; the
  * name is kept so a SIGINT handler can remove it. */
 static char current_tmp[4096];

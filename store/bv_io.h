@@ -17,6 +17,11 @@ extern "C" {
 int bv_pread_full(int fd, void *buf, size_t n, uint64_t off);
 int bv_pwrite_full(int fd, const void *buf, size_t n, uint64_t off);
 
+/* 1 on a big-endian host. */
+int bv_host_big_endian(void);
+/* Reverses the bytes of each of n voxels of ts bytes (1, 2 or 4) in place. */
+void bv_swap_bytes(void *p, uint64_t n, unsigned ts);
+
 /* An output file that appears under its final name only when complete:
  * written to a temporary file in the same directory, fsync'd, renamed.
  * Until bv_outfile_commit succeeds nothing exists under the final name. */

@@ -22,24 +22,7 @@ struct bv_raw {
   uint64_t offset;
 };
 
-static int host_is_big_endian(void) {
-  const uint16_t one = 1;
-  return *(const unsigned char *)&one == 0;
-}
-
-void bv_raw_swap(void *p, uint64_t n, unsigned ts) {
-  unsigned char *b = p;
-  if (ts == 2) {
-    for (uint64_t i = 0; i < n; i++) {
-      unsigned char t = b[2 * i];
-      b[2 * i] = b[2 * i + 1];
-      b[2 * i + 1] = t;
-    }
-  } else if (ts == 4) {
-    uint32_t *w = p;
-    for (uint64_t i = 0; i < n; i++) w[i] = __builtin_bswap32(w[i]);
-  }
-}
+void bv_raw_swap(void *p, uint64_t n, unsigned ts) { bv_swap_bytes(p, n, ts); }
 
 int bv_parse_dims(const char *s, unsigned ts, uint64_t dims[3], bv_diag *d) {
   const char *p = s;
@@ -106,7 +89,7 @@ int bv_raw_open(const char *path, const uint64_t dims[3], bv_type t, int big_end
   memcpy(r->dims, dims, sizeof r->dims);
   r->type = t;
   r->ts = ts;
-  r->swap = ts > 1 && big_endian != host_is_big_endian();
+  r->swap = ts > 1 && big_endian != bv_host_big_endian();
   r->offset = offset;
   posix_fadvise(fd, 0, 0, POSIX_FADV_SEQUENTIAL);
   *out = r;
