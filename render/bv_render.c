@@ -11,6 +11,8 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <xxhash.h>
+
 #define TF_TABLE 4096
 #define NCH 5 /* RGBA and depth per pixel */
 
@@ -24,12 +26,36 @@ void bv_scene_defaults(bv_scene *sc) {
   memset(sc, 0, sizeof *sc);
   sc->width = sc->height = 512;
   sc->mode = BV_MODE_DVR;
-  sc->step = 1.0;
-  sc->interp = BV_INTERP_LINEAR;
-  sc->ert = 0.99;
+  bv_scene_quality(sc, "balanced");
   sc->tile = 32;
   sc->skip = 1;
   sc->prefer_neighbors = 1;
+}
+
+/* The presets' settings come from bench/bench_accuracy.sh (README.md). */
+int bv_scene_quality(bv_scene *sc, const char *name) {
+  static const struct {
+    const char *name;
+    double step;
+    bv_interp interp;
+    double ert;
+    bv_precision precision;
+    double jitter;
+  } q[] = {
+      {"fast", 2.0, BV_INTERP_LINEAR, 0.95, BV_PRECISION_FLOAT, 1.0},
+      {"balanced", 1.0, BV_INTERP_LINEAR, 0.99, BV_PRECISION_FLOAT, 0.0},
+      {"exact", 0.25, BV_INTERP_CUBIC, 0.999, BV_PRECISION_DOUBLE, 0.0},
+  };
+  for (size_t i = 0; i < sizeof q / sizeof q[0]; i++) {
+    if (strcmp(name, q[i].name) != 0) continue;
+    sc->step = q[i].step;
+    sc->interp = q[i].interp;
+    sc->ert = q[i].ert;
+    sc->precision = q[i].precision;
+    sc->jitter = q[i].jitter;
+    return 0;
+  }
+  return -1;
 }
 
 static void world_box(const bv_header *h, double lo[3], double hi[3]) {
@@ -165,7 +191,8 @@ static void build_table(frame *fr) {
 
 typedef struct ray {
   double o[3], d[3];   /* voxel space; |d| = 1 */
-  double t0, tout;     /* first sample parameter, exit from the volume */
+  double tin, tout;    /* entry into and exit from the volume */
+  double t0;           /* first sample: tin, or later by the jitter */
   double ta, tb;       /* current brick segment */
   int c[3], st[3];
   double tmax[3];
@@ -281,7 +308,16 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   r->hit = 0;
   if (!(tin < tout)) return 0;
   r->hit = 1;
+  r->tin = tin;
   r->t0 = tin;
+  if (sc->jitter > 0) {
+    /* Sample k stands for [t0 + k s, t0 + (k + 1) s], the first one also for
+     * [tin, t0]: the jittered sum still covers the path exactly. */
+    const uint32_t pix[2] = {px, py};
+    double u = (double)(XXH64(pix, sizeof pix, sc->seed) >> 11) * 0x1p-53;
+    double t0 = tin + fmin(sc->jitter, 1.0) * u * sc->step;
+    if (t0 < tout) r->t0 = t0;
+  }
   r->tout = tout;
   r->ta = tin;
   const double B = fr->B;
@@ -344,16 +380,55 @@ typedef struct brick_ctx {
   uint32_t E;
   int type;
   bv_interp interp;
+  bv_field_fn field; /* set: sample this instead of the brick */
+  void *field_ctx;
 } brick_ctx;
 
-static inline double clamp_local(double x, double hi) { return x < 0 ? 0 : x > hi ? hi : x; }
+static inline double clamp_local(double x, double lo, double hi) { return x < lo ? lo : x > hi ? hi : x; }
 
-/* Value at voxel-space point p, from the ghost-padded brick. */
+/* Catmull-Rom weights for the voxels at -1, 0, 1, 2 around fraction t. */
+static inline void cr_weights(double t, double w[4]) {
+  const double t2 = t * t, t3 = t2 * t;
+  w[0] = 0.5 * (-t3 + 2 * t2 - t);
+  w[1] = 0.5 * (3 * t3 - 5 * t2 + 2);
+  w[2] = 0.5 * (-3 * t3 + 4 * t2 + t);
+  w[3] = 0.5 * (t3 - t2);
+}
+
+/* Tricubic Catmull-Rom at local (x, y, z): 4^3 voxels, all inside the ghost
+ * shell for any point of the brick's own cells. */
+static double sample_cubic(const brick_ctx *bc, double x, double y, double z) {
+  const double hi = (double)bc->E - 2.000001;
+  x = clamp_local(x, 1, hi);
+  y = clamp_local(y, 1, hi);
+  z = clamp_local(z, 1, hi);
+  const uint32_t i = (uint32_t)x - 1, j = (uint32_t)y - 1, k = (uint32_t)z - 1;
+  double wx[4], wy[4], wz[4];
+  cr_weights(x - floor(x), wx);
+  cr_weights(y - floor(y), wy);
+  cr_weights(z - floor(z), wz);
+  double acc = 0;
+  for (uint32_t dz = 0; dz < 4; dz++) {
+    double az = 0;
+    for (uint32_t dy = 0; dy < 4; dy++) {
+      double ay = 0;
+      for (uint32_t dx = 0; dx < 4; dx++) ay += wx[dx] * fetch(bc->type, bc->data, bc->E, i + dx, j + dy, k + dz);
+      az += wy[dy] * ay;
+    }
+    acc += wz[dz] * az;
+  }
+  return acc;
+}
+
+/* Value at voxel-space point p, from the ghost-padded brick (or the field). */
 static inline double sample(const brick_ctx *bc, const double p[3]) {
+  if (bc->field) return bc->field(bc->field_ctx, p);
   if (bc->data == NULL) return bc->value;
+  if (bc->interp == BV_INTERP_CUBIC)
+    return sample_cubic(bc, p[0] - bc->base[0], p[1] - bc->base[1], p[2] - bc->base[2]);
   const double hi = (double)bc->E - 1.000001;
-  double x = clamp_local(p[0] - bc->base[0], hi), y = clamp_local(p[1] - bc->base[1], hi),
-         z = clamp_local(p[2] - bc->base[2], hi);
+  double x = clamp_local(p[0] - bc->base[0], 0, hi), y = clamp_local(p[1] - bc->base[1], 0, hi),
+         z = clamp_local(p[2] - bc->base[2], 0, hi);
   if (bc->interp == BV_INTERP_NEAREST)
     return fetch(bc->type, bc->data, bc->E, (uint32_t)(x + 0.5), (uint32_t)(y + 0.5),
                  (uint32_t)(z + 0.5));
@@ -370,15 +445,24 @@ static inline double sample(const brick_ctx *bc, const double p[3]) {
 }
 
 /* Gradient at p: central differences at the 8 surrounding voxels (eqs. 5-7),
- * interpolated trilinearly. Voxel-space units. */
+ * interpolated trilinearly; for a field, central differences one voxel
+ * apart. Voxel-space units. */
 static void gradient(const brick_ctx *bc, const double p[3], double g[3]) {
   g[0] = g[1] = g[2] = 0;
+  if (bc->field) {
+    for (int a = 0; a < 3; a++) {
+      double q[3] = {p[0], p[1], p[2]};
+      q[a] = p[a] + 1;
+      double fp = bc->field(bc->field_ctx, q);
+      q[a] = p[a] - 1;
+      g[a] = 0.5 * (fp - bc->field(bc->field_ctx, q));
+    }
+    return;
+  }
   if (bc->data == NULL) return;
   const double hi = (double)bc->E - 2.000001;
-  double x = p[0] - bc->base[0], y = p[1] - bc->base[1], z = p[2] - bc->base[2];
-  x = x < 1 ? 1 : x > hi ? hi : x;
-  y = y < 1 ? 1 : y > hi ? hi : y;
-  z = z < 1 ? 1 : z > hi ? hi : z;
+  double x = clamp_local(p[0] - bc->base[0], 1, hi), y = clamp_local(p[1] - bc->base[1], 1, hi),
+         z = clamp_local(p[2] - bc->base[2], 1, hi);
   uint32_t i = (uint32_t)x, j = (uint32_t)y, k = (uint32_t)z;
   double f[3] = {x - i, y - j, z - k};
   const uint32_t E = bc->E;
@@ -403,6 +487,15 @@ static inline void ray_at(const ray *r, double t, double p[3]) {
 static inline int64_t first_k(const ray *r, double t, double s) {
   int64_t k = (int64_t)ceil((t - r->t0) / s);
   return k < 0 ? 0 : k;
+}
+
+/* Length, in steps, of the path samples k .. k1 - 1 stand for: each sample
+ * the step after it, the first also the part before it (jitter), the last
+ * only what is left to the exit. */
+static inline double steps_covered(const ray *r, int64_t k, int64_t k1, double s) {
+  double a = k == 0 ? r->tin : r->t0 + (double)k * s;
+  double b = fmin(r->t0 + (double)k1 * s, r->tout);
+  return (b - a) / s;
 }
 
 static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double t, double out[4]) {
@@ -431,11 +524,10 @@ static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double
   out[3] = 1;
 }
 
-/* The last sample of a ray stands only for the length left to the exit
- * (frac of a step): its opacity becomes 1 - (1 - a)^frac and its
- * premultiplied colour scales with it, so constant data sum exactly at any
- * step. */
-static inline void shorten_last(double frac, double *a, double *cr, double *cg, double *cb) {
+/* A sample standing for frac steps instead of one: opacity 1 - (1 - a)^frac,
+ * premultiplied colour scaled with it, so constant data sum exactly at any
+ * step and any jitter. */
+static inline void scale_sample(double frac, double *a, double *cr, double *cg, double *cb) {
   double as = *a < 1 ? -expm1(frac * log1p(-*a)) : 1, q = as / *a;
   *cr *= q;
   *cg *= q;
@@ -443,109 +535,151 @@ static inline void shorten_last(double frac, double *a, double *cr, double *cg, 
   *a = as;
 }
 
-/* DVR kernels, one per voxel type: trilinear interpolation in float, the
- * transfer function from the per-step table, front-to-back compositing in
- * double. Returns samples taken; sets *done when the ray terminated. */
-#define DEFINE_DVR(NAME, T)                                                                   \
+/* Opacity and premultiplied colour of one step at value v: the transfer
+ * function itself (double precision) or its table. */
+static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) {
+  if (fr->sc->precision == BV_PRECISION_DOUBLE) {
+    double rgb[3], al;
+    bv_tf_eval(&fr->sc->tf, v, rgb, &al);
+    *a = bv_tf_alpha_step(al, fr->sc->step);
+    for (int i = 0; i < 3; i++) c[i] = rgb[i] * *a;
+    return;
+  }
+  double xt = (v - fr->tlo) * fr->tscale;
+  xt = xt < 0 ? 0 : xt > TF_TABLE - 1 ? TF_TABLE - 1 : xt;
+  int ti = (int)xt;
+  if (ti > TF_TABLE - 2) ti = TF_TABLE - 2;
+  const double f = xt - ti;
+  const tf_entry *e0 = &fr->table[ti], *e1 = e0 + 1;
+  *a = e0->a + f * (e1->a - e0->a);
+  c[0] = e0->r + f * (e1->r - e0->r);
+  c[1] = e0->g + f * (e1->g - e0->g);
+  c[2] = e0->b + f * (e1->b - e0->b);
+}
+
+/* Fast DVR kernels, one per voxel type, for float precision with nearest or
+ * trilinear interpolation: positions, interpolation (in IT: float, or double
+ * where float values could overflow a difference), the tabulated transfer
+ * function and compositing in float. Samples composite into a block
+ * accumulator that joins the ray's every 64 samples, so a long ray of tiny
+ * opacities does not lose its increments to rounding. Returns samples taken;
+ * sets *done when the ray terminated. */
+#define DVR_BLOCK 64
+#define DEFINE_DVR(NAME, T, IT)                                                               \
   static uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,   \
                        int *done) {                                                          \
     const T *b = (const T *)bc->data;                                                        \
     const int64_t E = bc->E, E2 = E * E;                                                     \
-    const double s = fr->sc->step, ert = fr->sc->ert;                                        \
-    const float hi = (float)E - 1.001f, tlo = (float)fr->tlo, tsc = (float)fr->tscale;       \
+    const double s = fr->sc->step;                                                           \
+    const float ert = (float)fr->sc->ert;                                                    \
+    const IT hi = (IT)E - (IT)1.001, tlo = (IT)fr->tlo, tsc = (IT)fr->tscale;                \
     const double ox = r->o[0] - bc->base[0], oy = r->o[1] - bc->base[1],                     \
                  oz = r->o[2] - bc->base[2];                                                 \
     const int nearest = bc->interp == BV_INTERP_NEAREST;                                     \
     uint64_t n = 0;                                                                          \
-    double a0 = r->acc[0], a1 = r->acc[1], a2 = r->acc[2], a3 = r->acc[3];                   \
+    float g0 = (float)r->acc[0], g1 = (float)r->acc[1], g2 = (float)r->acc[2],               \
+          g3 = (float)r->acc[3], gw = 1.0f - g3;                                             \
+    float l0 = 0, l1 = 0, l2 = 0, l3 = 0;                                                    \
+    int nb = 0;                                                                              \
     /* Sample k sits at t0 + k s; within the brick its position is the first   \
      * sample's plus (k - k0) steps, computed from k, never accumulated. */      \
     const int64_t k0 = k;                                                                    \
     const double t00 = r->t0 + (double)k0 * s;                                               \
-    const float px0 = (float)(ox + t00 * r->d[0]), py0 = (float)(oy + t00 * r->d[1]),        \
-                pz0 = (float)(oz + t00 * r->d[2]);                                           \
-    const float sdx = (float)(s * r->d[0]), sdy = (float)(s * r->d[1]),                      \
-                sdz = (float)(s * r->d[2]);                                                  \
-    const int64_t klast = r->tout <= r->t0 + (double)(kb - 1) * s + s ? kb - 1 : INT64_MAX;  \
+    const IT px0 = (IT)(ox + t00 * r->d[0]), py0 = (IT)(oy + t00 * r->d[1]),                 \
+             pz0 = (IT)(oz + t00 * r->d[2]);                                                 \
+    const IT sdx = (IT)(s * r->d[0]), sdy = (IT)(s * r->d[1]), sdz = (IT)(s * r->d[2]);      \
+    const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;            \
+    const int64_t kfirst = r->t0 > r->tin ? 0 : -1;                                          \
     for (; k < kb; k++, n++) {                                                               \
-      const float kf = (float)(k - k0);                                                      \
-      float x = px0 + kf * sdx, y = py0 + kf * sdy, z = pz0 + kf * sdz;                      \
+      const IT kf = (IT)(k - k0);                                                            \
+      IT x = px0 + kf * sdx, y = py0 + kf * sdy, z = pz0 + kf * sdz;                         \
       x = x < 0 ? 0 : x > hi ? hi : x;                                                       \
       y = y < 0 ? 0 : y > hi ? hi : y;                                                       \
       z = z < 0 ? 0 : z > hi ? hi : z;                                                       \
-      float v;                                                                               \
+      IT v;                                                                                  \
       if (nearest) {                                                                         \
-        v = (float)b[((int64_t)(z + 0.5f) * E + (int64_t)(y + 0.5f)) * E + (int64_t)(x + 0.5f)]; \
+        v = (IT)b[((int64_t)(z + (IT)0.5) * E + (int64_t)(y + (IT)0.5)) * E +                \
+                  (int64_t)(x + (IT)0.5)];                                                   \
       } else {                                                                               \
         const int64_t i = (int64_t)x, j = (int64_t)y, kk = (int64_t)z;                       \
-        const float fx = x - (float)i, fy = y - (float)j, fz = z - (float)kk;                \
+        const IT fx = x - (IT)i, fy = y - (IT)j, fz = z - (IT)kk;                            \
         const T *c = b + (kk * E + j) * E + i;                                               \
-        float c00 = (float)c[0] + fx * ((float)c[1] - (float)c[0]);                          \
-        float c10 = (float)c[E] + fx * ((float)c[E + 1] - (float)c[E]);                      \
-        float c01 = (float)c[E2] + fx * ((float)c[E2 + 1] - (float)c[E2]);                   \
-        float c11 = (float)c[E2 + E] + fx * ((float)c[E2 + E + 1] - (float)c[E2 + E]);       \
-        float c0 = c00 + fy * (c10 - c00), c1 = c01 + fy * (c11 - c01);                      \
+        IT c00 = (IT)c[0] + fx * ((IT)c[1] - (IT)c[0]);                                      \
+        IT c10 = (IT)c[E] + fx * ((IT)c[E + 1] - (IT)c[E]);                                  \
+        IT c01 = (IT)c[E2] + fx * ((IT)c[E2 + 1] - (IT)c[E2]);                               \
+        IT c11 = (IT)c[E2 + E] + fx * ((IT)c[E2 + E + 1] - (IT)c[E2 + E]);                   \
+        IT c0 = c00 + fy * (c10 - c00), c1 = c01 + fy * (c11 - c01);                         \
         v = c0 + fz * (c1 - c0);                                                             \
       }                                                                                      \
-      float xt = (v - tlo) * tsc;                                                            \
+      float xt = (float)((v - tlo) * tsc);                                                   \
       xt = xt < 0 ? 0 : xt > (float)(TF_TABLE - 1) ? (float)(TF_TABLE - 1) : xt;             \
       int ti = (int)xt;                                                                      \
       if (ti > TF_TABLE - 2) ti = TF_TABLE - 2;                                              \
       const float f = xt - (float)ti;                                                        \
       const tf_entry *e0 = &fr->table[ti], *e1 = e0 + 1;                                     \
-      double a = e0->a + f * (e1->a - e0->a);                                                \
+      float a = e0->a + f * (e1->a - e0->a);                                                 \
       if (a <= 0) continue;                                                                  \
-      double cr = e0->r + f * (e1->r - e0->r), cg = e0->g + f * (e1->g - e0->g),             \
-             cb = e0->b + f * (e1->b - e0->b);                                               \
-      if (k == klast)                                                                        \
-        shorten_last((r->tout - (r->t0 + (double)k * s)) / s, &a, &cr, &cg, &cb);            \
-      const double w = 1.0 - a3;                                                             \
-      a0 += w * cr;                                                                          \
-      a1 += w * cg;                                                                          \
-      a2 += w * cb;                                                                          \
-      a3 += w * a;                                                                           \
-      if (a3 >= ert) {                                                                       \
+      float cr = e0->r + f * (e1->r - e0->r), cg = e0->g + f * (e1->g - e0->g),              \
+            cb = e0->b + f * (e1->b - e0->b);                                                \
+      if (k == klast || k == kfirst) {                                                       \
+        double ad = a, rd = cr, gd = cg, bd = cb;                                            \
+        scale_sample(steps_covered(r, k, k + 1, s), &ad, &rd, &gd, &bd);                     \
+        a = (float)ad;                                                                       \
+        cr = (float)rd;                                                                      \
+        cg = (float)gd;                                                                      \
+        cb = (float)bd;                                                                      \
+      }                                                                                      \
+      const float w = 1.0f - l3;                                                             \
+      l0 += w * cr;                                                                          \
+      l1 += w * cg;                                                                          \
+      l2 += w * cb;                                                                          \
+      l3 += w * a;                                                                           \
+      if (g3 + gw * l3 >= ert) {                                                             \
         *done = 1;                                                                           \
         n++;                                                                                 \
         break;                                                                               \
       }                                                                                      \
+      if (++nb == DVR_BLOCK) {                                                               \
+        g0 += gw * l0;                                                                       \
+        g1 += gw * l1;                                                                       \
+        g2 += gw * l2;                                                                       \
+        g3 += gw * l3;                                                                       \
+        gw = 1.0f - g3;                                                                      \
+        l0 = l1 = l2 = l3 = 0;                                                               \
+        nb = 0;                                                                              \
+      }                                                                                      \
     }                                                                                        \
-    r->acc[0] = a0;                                                                          \
-    r->acc[1] = a1;                                                                          \
-    r->acc[2] = a2;                                                                          \
-    r->acc[3] = a3;                                                                          \
+    r->acc[0] = g0 + gw * l0;                                                                \
+    r->acc[1] = g1 + gw * l1;                                                                \
+    r->acc[2] = g2 + gw * l2;                                                                \
+    r->acc[3] = g3 + gw * l3;                                                                \
     return n;                                                                                \
   }
-DEFINE_DVR(dvr_u8, uint8_t)
-DEFINE_DVR(dvr_u16, uint16_t)
-DEFINE_DVR(dvr_i16, int16_t)
-DEFINE_DVR(dvr_f32, float)
+DEFINE_DVR(dvr_u8, uint8_t, float)
+DEFINE_DVR(dvr_u16, uint16_t, float)
+DEFINE_DVR(dvr_i16, int16_t, float)
+DEFINE_DVR(dvr_f32, float, double)
 
-/* A constant brick: the same table entry at every sample. */
-static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+/* Any filter, the field, or double precision: one sample at a time in
+ * double. */
+static uint64_t dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
                           int *done) {
-  const double s = fr->sc->step;
-  float xt = (float)(((float)bc->value - (float)fr->tlo) * (float)fr->tscale);
-  xt = xt < 0 ? 0 : xt > (float)(TF_TABLE - 1) ? (float)(TF_TABLE - 1) : xt;
-  int ti = (int)xt;
-  if (ti > TF_TABLE - 2) ti = TF_TABLE - 2;
-  const float f = xt - (float)ti;
-  const tf_entry *e0 = &fr->table[ti], *e1 = e0 + 1;
-  const double a_s = e0->a + f * (e1->a - e0->a);
-  const double r_s = e0->r + f * (e1->r - e0->r), g_s = e0->g + f * (e1->g - e0->g),
-               b_s = e0->b + f * (e1->b - e0->b);
+  const double s = fr->sc->step, ert = fr->sc->ert;
+  const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
+  const int64_t kfirst = r->t0 > r->tin ? 0 : -1;
   uint64_t n = 0;
-  if (a_s <= 0) return (uint64_t)(kb > k ? kb - k : 0);
   for (; k < kb; k++, n++) {
-    const double t = r->t0 + (double)k * s;
-    double a = a_s, cr = r_s, cg = g_s, cb = b_s;
-    if (t + s > r->tout) shorten_last((r->tout - t) / s, &a, &cr, &cg, &cb);
+    double p[3], a, c[3];
+    ray_at(r, r->t0 + (double)k * s, p);
+    tf_lookup(fr, sample(bc, p), &a, c);
+    if (a <= 0) continue;
+    if (k == klast || k == kfirst) scale_sample(steps_covered(r, k, k + 1, s), &a, &c[0], &c[1], &c[2]);
     const double w = 1.0 - r->acc[3];
-    r->acc[0] += w * cr;
-    r->acc[1] += w * cg;
-    r->acc[2] += w * cb;
+    r->acc[0] += w * c[0];
+    r->acc[1] += w * c[1];
+    r->acc[2] += w * c[2];
     r->acc[3] += w * a;
-    if (r->acc[3] >= fr->sc->ert) {
+    if (r->acc[3] >= ert) {
       *done = 1;
       return n + 1;
     }
@@ -553,9 +687,27 @@ static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
   return n;
 }
 
+/* A constant brick, in closed form: n samples of opacity a composite to
+ * 1 - (1 - a)^n, so the brick's whole run is one exact step of the length
+ * its samples cover. */
+static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                          int *done) {
+  if (kb <= k) return 0;
+  double a, c[3];
+  tf_lookup(fr, bc->value, &a, c);
+  if (a <= 0) return (uint64_t)(kb - k);
+  scale_sample(steps_covered(r, k, kb, fr->sc->step), &a, &c[0], &c[1], &c[2]);
+  const double w = 1.0 - r->acc[3];
+  r->acc[0] += w * c[0];
+  r->acc[1] += w * c[1];
+  r->acc[2] += w * c[2];
+  r->acc[3] += w * a;
+  if (r->acc[3] >= fr->sc->ert) *done = 1;
+  return (uint64_t)(kb - k);
+}
+
 /* Advances r through the brick held in bc. Returns samples taken. */
-static uint64_t march(const frame *fr, const bv_camera *cam, const brick_ctx *bc, ray *r) {
-  (void)cam;
+static uint64_t march(const frame *fr, const brick_ctx *bc, ray *r) {
   const bv_scene *sc = fr->sc;
   const double s = sc->step;
   int64_t k = first_k(r, r->ta, s), kb = first_k(r, r->tb, s);
@@ -563,7 +715,9 @@ static uint64_t march(const frame *fr, const bv_camera *cam, const brick_ctx *bc
   double p[3];
   if (sc->mode == BV_MODE_DVR) {
     int done = 0;
-    if (bc->data == NULL) n = dvr_const(fr, bc, r, k, kb, &done);
+    if (bc->field || (bc->data != NULL && (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC)))
+      n = dvr_exact(fr, bc, r, k, kb, &done);
+    else if (bc->data == NULL) n = dvr_const(fr, bc, r, k, kb, &done);
     else
       switch (bc->type) {
       case BV_TYPE_U8: n = dvr_u8(fr, bc, r, k, kb, &done); break;
@@ -583,7 +737,7 @@ static uint64_t march(const frame *fr, const bv_camera *cam, const brick_ctx *bc
     }
   } else {
     /* Iso: the segment's entry and exit points are evaluated too, so every
-     * crossing interval lies inside this brick (see render/README). */
+     * crossing interval lies inside this brick. */
     const double iso = sc->iso;
     double tp = r->ta, fp;
     ray_at(r, tp, p);
@@ -715,14 +869,14 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     int rc = bv_store_acquire(fr->s, (uint64_t)id, &v, d);
     if (rc != 0) return rc;
     acquired++;
-    brick_ctx bc = {v.data, v.value, {0, 0, 0}, fr->E, fr->type, sc->interp};
+    brick_ctx bc = {v.data, v.value, {0, 0, 0}, fr->E, fr->type, sc->interp, sc->field, sc->field_ctx};
     bc.base[0] = (double)(id % h->grid[0]) * fr->B - 2;
     bc.base[1] = (double)(id / h->grid[0] % h->grid[1]) * fr->B - 2;
     bc.base[2] = (double)(id / h->grid[0] / h->grid[1]) * fr->B - 2;
     for (int32_t i = ws->head[bi], nxt; i >= 0; i = nxt) {
       ray *r = &ws->rays[i];
       nxt = ws->next[i];
-      samples += march(fr, cam, &bc, r);
+      samples += march(fr, &bc, r);
       if (r->cur >= 0) { /* on to its next brick, later in the list */
         uint32_t q = ws->slot[r->cur];
         ws->next[i] = ws->head[q];
@@ -910,6 +1064,8 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   MPI_Comm comm = bv_store_comm(s);
   if (sc->width == 0 || sc->height == 0 || sc->tile == 0 || !(sc->step > 0) || !(sc->ert > 0))
     return bv_diag_set(d, BV_EINVAL, "scene: width, height, tile, step and ert must be positive");
+  if (!(sc->jitter >= 0 && sc->jitter <= 1))
+    return bv_diag_set(d, BV_EINVAL, "scene: jitter must lie in [0, 1]");
   basis(cam, fr.fwd, fr.right, fr.up);
   fr.aspect = (double)sc->width / sc->height;
   fr.tanh_ = tan(cam->fov_deg * M_PI / 360.0);

@@ -27,7 +27,18 @@ extern "C" {
 #endif
 
 typedef enum bv_mode { BV_MODE_DVR = 0, BV_MODE_ISO = 1, BV_MODE_MIP = 2 } bv_mode;
-typedef enum bv_interp { BV_INTERP_NEAREST = 0, BV_INTERP_LINEAR = 1 } bv_interp;
+/* Reconstruction filter. CUBIC is the Catmull-Rom spline (interpolating,
+ * 4x4x4 voxels, within the two-voxel ghost shell). */
+typedef enum bv_interp { BV_INTERP_NEAREST = 0, BV_INTERP_LINEAR = 1, BV_INTERP_CUBIC = 2 } bv_interp;
+/* FLOAT: positions, interpolation (trilinear/nearest), the tabulated transfer
+ * function and compositing in single precision, compositing in blocks so
+ * long thin rays keep their digits. DOUBLE: everything in double and the
+ * transfer function evaluated exactly at every sample. */
+typedef enum bv_precision { BV_PRECISION_FLOAT = 0, BV_PRECISION_DOUBLE = 1 } bv_precision;
+
+/* A continuous field sampled instead of the bricks (verification against an
+ * analytic function): p in voxel coordinates. */
+typedef double (*bv_field_fn)(void *ctx, const double p[3]);
 
 typedef struct bv_camera {
   double eye[3], target[3], up[3]; /* world space */
@@ -48,11 +59,21 @@ typedef struct bv_scene {
   int threads;     /* per rank; 0: one per CPU */
   int skip;        /* skip invisible bricks (1) or not (0) */
   int prefer_neighbors; /* take a free tile next to the previous one first (1) */
+  bv_precision precision;
+  double jitter;   /* 0..1: the first sample of each ray moves by jitter * u * step, */
+  uint64_t seed;   /* u in [0, 1) a hash of (seed, pixel): reproducible */
+  bv_field_fn field; /* NULL: the bricks */
+  void *field_ctx;
 } bv_scene;
 
-/* Defaults: 512x512 DVR, step 1, trilinear, ert 0.99, tile 32, skip on;
- * the transfer function must still be set. */
+/* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the
+ * transfer function must still be set. */
 void bv_scene_defaults(bv_scene *sc);
+
+/* Sets step, interpolation, termination, precision and jitter from a named
+ * preset: "fast", "balanced" or "exact" (render/README.md gives each one's
+ * measured error and time). Returns 0, or -1 for an unknown name. */
+int bv_scene_quality(bv_scene *sc, const char *name);
 
 /* An orbit camera around the volume's world centre: azimuth about the z axis
  * from +x, elevation above the xy plane, both in degrees. distance <= 0 picks
