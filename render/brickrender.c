@@ -45,9 +45,14 @@ static const char help[] =
     "  --azimuth DEG --elevation DEG --distance D   orbit camera (default 30, 25, framing)\n"
     "  --fov DEG           vertical field of view (default 30)\n"
     "  --ortho             orthographic projection\n"
-    "  --step S            sample distance in voxels (default 1)\n"
-    "  --interp I          nearest | linear (default)\n"
+    "  --quality Q         fast | balanced (default) | exact: a preset of the five\n"
+    "                      settings below, which scene fields and flags then override\n"
+    "  --step S            sample distance in voxels of the smallest spacing (default 1)\n"
+    "  --interp I          nearest | linear (default) | cubic (Catmull-Rom)\n"
     "  --ert A             early ray termination opacity (default 0.99; 1 disables)\n"
+    "  --precision P       float (default) | double (exact transfer function)\n"
+    "  --jitter J          move each ray's first sample by J * u steps, u in [0, 1)\n"
+    "                      hashed from the pixel and --seed N (default 0: off)\n"
     "  --tile N            tile edge in pixels (default 32)\n"
     "  --threads N         threads per rank (default: one per CPU)\n"
     "  --ranks-only        one thread per rank\n"
@@ -66,7 +71,7 @@ typedef struct opts {
   const char *store, *out, *tf_path, *stats, *npy, *scene;
   bv_scene sc;
   double az, el, dist, fov, rotate;
-  int ortho, frames, quiet, iso_set, mode_set;
+  int ortho, frames, quiet, iso_set, mode_set, quality_flag;
   double cache_mb;
   bv_transport transport;
 } opts;
@@ -91,7 +96,29 @@ static int parse_mode(const char *s, bv_mode *m) {
 static int parse_interp(const char *s, bv_interp *m) {
   if (!strcmp(s, "nearest")) *m = BV_INTERP_NEAREST;
   else if (!strcmp(s, "linear")) *m = BV_INTERP_LINEAR;
-  else return fail("--interp '%s': expected nearest or linear", s);
+  else if (!strcmp(s, "cubic")) *m = BV_INTERP_CUBIC;
+  else return fail("--interp '%s': expected nearest, linear or cubic", s);
+  return 0;
+}
+
+static int parse_precision(const char *s, bv_precision *p) {
+  if (!strcmp(s, "float")) *p = BV_PRECISION_FLOAT;
+  else if (!strcmp(s, "double")) *p = BV_PRECISION_DOUBLE;
+  else return fail("--precision '%s': expected float or double", s);
+  return 0;
+}
+
+static int parse_quality(const char *s, bv_scene *sc) {
+  if (bv_scene_quality(sc, s) != 0) return fail("--quality '%s': expected fast, balanced or exact", s);
+  return 0;
+}
+
+static int parse_seed(const char *s, uint64_t *seed) {
+  char *e;
+  errno = 0;
+  unsigned long long v = strtoull(s, &e, 0);
+  if (errno || e == s || *e || *s == '-') return fail("--seed '%s': expected a non-negative integer", s);
+  *seed = v;
   return 0;
 }
 
@@ -110,8 +137,12 @@ static int load_scene(opts *o, bv_diag *d) {
     return fail("%s: not a JSON object", o->scene);
   }
   int rc = 0;
-  const cJSON *it;
+  const cJSON *it, *q = cJSON_GetObjectItemCaseSensitive(j, "quality");
+  /* A preset first, so the scene's own fields override it; --quality wins. */
+  if (q && !o->quality_flag)
+    rc = cJSON_IsString(q) ? parse_quality(q->valuestring, &o->sc) : fail("%s: 'quality' must be a string", o->scene);
   cJSON_ArrayForEach(it, j) {
+    if (rc) break;
     const char *k = it->string;
     double v = cJSON_IsNumber(it) ? it->valuedouble : NAN;
     if (!strcmp(k, "width")) o->sc.width = (uint32_t)v;
@@ -133,6 +164,15 @@ static int load_scene(opts *o, bv_diag *d) {
     else if (!strcmp(k, "prefer_neighbors")) o->sc.prefer_neighbors = cJSON_IsTrue(it);
     else if (!strcmp(k, "mode") && cJSON_IsString(it)) { rc = parse_mode(it->valuestring, &o->sc.mode); o->mode_set = 1; }
     else if (!strcmp(k, "interp") && cJSON_IsString(it)) rc = parse_interp(it->valuestring, &o->sc.interp);
+    else if (!strcmp(k, "precision") && cJSON_IsString(it)) rc = parse_precision(it->valuestring, &o->sc.precision);
+    else if (!strcmp(k, "quality") && cJSON_IsString(it)) continue;
+    else if (!strcmp(k, "jitter") && cJSON_IsNumber(it)) {
+      o->sc.jitter = v;
+      if (!(v >= 0 && v <= 1)) rc = fail("%s: jitter %g: expected [0, 1]", o->scene, v);
+    } else if (!strcmp(k, "seed") && cJSON_IsNumber(it)) {
+      if (!(v >= 0 && v <= 9007199254740992.0 && v == floor(v))) rc = fail("%s: seed: expected a non-negative integer", o->scene);
+      o->sc.seed = (uint64_t)v;
+    }
     else if (!strcmp(k, "tf") && cJSON_IsObject(it)) {
       char *s = cJSON_PrintUnformatted(it);
       rc = bv_tf_parse(s, &o->sc.tf, d) ? fail("%s: tf: %s", o->scene, d->msg) : 0;
@@ -164,11 +204,21 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
       {"frames", required_argument, 0, 'f'}, {"rotate", required_argument, 0, 'r'},
       {"stats", required_argument, 0, 'j'},  {"float", required_argument, 0, 'p'},
       {"no-skip", no_argument, 0, 'K'},      {"quiet", no_argument, 0, 'q'},
-      {"no-neighbors", no_argument, 0, 'N'},
+      {"no-neighbors", no_argument, 0, 'N'}, {"quality", required_argument, 0, 'Q'},
+      {"precision", required_argument, 0, 'P'}, {"jitter", required_argument, 0, 'J'},
+      {"seed", required_argument, 0, 'Z'},
       {"help", no_argument, 0, 'h'},         {0, 0, 0, 0}};
-  /* The scene file first, so flags override it. */
-  for (int i = 1; i + 1 < argc; i++)
-    if (!strcmp(argv[i], "--scene")) o->scene = argv[i + 1];
+  /* The preset, then the scene file, so flags override both. */
+  for (int i = 1; i < argc; i++) {
+    const char *arg = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
+    if (!strncmp(arg, "--scene=", 8)) o->scene = arg + 8;
+    else if (!strcmp(arg, "--scene") && val) o->scene = val;
+    if (!strncmp(arg, "--quality=", 10)) val = arg + 10;
+    else if (strcmp(arg, "--quality") != 0) continue;
+    if (val == NULL) break; /* getopt reports the missing value */
+    if (parse_quality(val, &o->sc)) return 2;
+    o->quality_flag = 1;
+  }
   if (o->scene && load_scene(o, d)) return 2;
   opterr = 0;
   int c;
@@ -176,7 +226,10 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
   while ((c = getopt_long(argc, argv, ":o:h", lo, NULL)) != -1) {
     switch (c) {
     case 'o': o->out = optarg; break;
-    case 'S': break;
+    case 'S': case 'Q': break;
+    case 'P': if (parse_precision(optarg, &o->sc.precision)) return 2; break;
+    case 'J': if (num("--jitter", optarg, &o->sc.jitter)) return 2; if (!(o->sc.jitter >= 0 && o->sc.jitter <= 1)) return fail("--jitter %s: expected [0, 1]", optarg); break;
+    case 'Z': if (parse_seed(optarg, &o->sc.seed)) return 2; break;
     case 'W': if (num("--width", optarg, &v)) return 2; o->sc.width = (uint32_t)v; if (v < 1 || v > 16384) return fail("--width %s: expected 1..16384", optarg); break;
     case 'H': if (num("--height", optarg, &v)) return 2; o->sc.height = (uint32_t)v; if (v < 1 || v > 16384) return fail("--height %s: expected 1..16384", optarg); break;
     case 'm': if (parse_mode(optarg, &o->sc.mode)) return 2; o->mode_set = 1; break;

@@ -110,6 +110,7 @@ typedef struct frame {
   double tanh_, aspect;
   uint32_t B, E;
   int type;
+  double smin;              /* smallest voxel spacing: the opacity's unit length */
   uint8_t *visible;         /* per brick */
   uint64_t nvisible;
   tf_entry *table;          /* DVR: TF per step over [tlo, thi] */
@@ -193,6 +194,8 @@ typedef struct ray {
   double o[3], d[3];   /* voxel space; |d| = 1 */
   double tin, tout;    /* entry into and exit from the volume */
   double t0;           /* first sample: tin, or later by the jitter */
+  double s;            /* sample distance in voxel units: the scene's step in
+                        * world units of the smallest spacing */
   double ta, tb;       /* current brick segment */
   int c[3], st[3];
   double tmax[3];
@@ -284,6 +287,12 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
     n += r->d[a] * r->d[a];
   }
   n = sqrt(n);
+  /* Opacity is per world length of the smallest spacing, so a step of s such
+   * units is s / l voxel units along a ray that covers l of them per voxel
+   * unit (l = 1 for isotropic data). */
+  double wl = 0;
+  for (int a = 0; a < 3; a++) wl += (dw[a] / n) * (dw[a] / n);
+  r->s = sc->step / (sqrt(wl) / fr->smin);
   double tin = 0, tout = INFINITY;
   for (int a = 0; a < 3; a++) {
     r->d[a] /= n;
@@ -315,7 +324,7 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
      * [tin, t0]: the jittered sum still covers the path exactly. */
     const uint32_t pix[2] = {px, py};
     double u = (double)(XXH64(pix, sizeof pix, sc->seed) >> 11) * 0x1p-53;
-    double t0 = tin + fmin(sc->jitter, 1.0) * u * sc->step;
+    double t0 = tin + fmin(sc->jitter, 1.0) * u * r->s;
     if (t0 < tout) r->t0 = t0;
   }
   r->tout = tout;
@@ -570,7 +579,7 @@ static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) 
                        int *done) {                                                          \
     const T *b = (const T *)bc->data;                                                        \
     const int64_t E = bc->E, E2 = E * E;                                                     \
-    const double s = fr->sc->step;                                                           \
+    const double s = r->s;                                                                   \
     const float ert = (float)fr->sc->ert;                                                    \
     const IT hi = (IT)E - (IT)1.001, tlo = (IT)fr->tlo, tsc = (IT)fr->tscale;                \
     const double ox = r->o[0] - bc->base[0], oy = r->o[1] - bc->base[1],                     \
@@ -664,7 +673,7 @@ DEFINE_DVR(dvr_f32, float, double)
  * double. */
 static uint64_t dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
                           int *done) {
-  const double s = fr->sc->step, ert = fr->sc->ert;
+  const double s = r->s, ert = fr->sc->ert;
   const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
   const int64_t kfirst = r->t0 > r->tin ? 0 : -1;
   uint64_t n = 0;
@@ -696,7 +705,7 @@ static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
   double a, c[3];
   tf_lookup(fr, bc->value, &a, c);
   if (a <= 0) return (uint64_t)(kb - k);
-  scale_sample(steps_covered(r, k, kb, fr->sc->step), &a, &c[0], &c[1], &c[2]);
+  scale_sample(steps_covered(r, k, kb, r->s), &a, &c[0], &c[1], &c[2]);
   const double w = 1.0 - r->acc[3];
   r->acc[0] += w * c[0];
   r->acc[1] += w * c[1];
@@ -709,7 +718,7 @@ static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
 /* Advances r through the brick held in bc. Returns samples taken. */
 static uint64_t march(const frame *fr, const brick_ctx *bc, ray *r) {
   const bv_scene *sc = fr->sc;
-  const double s = sc->step;
+  const double s = r->s;
   int64_t k = first_k(r, r->ta, s), kb = first_k(r, r->tb, s);
   uint64_t n = 0;
   double p[3];
@@ -1059,6 +1068,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.B = fr.h->brick;
   fr.E = fr.h->brick + 4;
   fr.type = fr.h->type;
+  fr.smin = fmin(fr.h->spacing[0], fmin(fr.h->spacing[1], fr.h->spacing[2]));
   pthread_mutex_init(&fr.lock, NULL);
   const int rank = bv_store_rank(s), size = bv_store_size(s);
   MPI_Comm comm = bv_store_comm(s);
