@@ -59,8 +59,12 @@ add_test(NAME test_store_codec_missing
 set_tests_properties(test_store_codec_missing PROPERTIES TIMEOUT 120 PROCESSORS 2
   ENVIRONMENT "${BV_MPI_ENV}")
 
-bv_add_test(test_render_analytic bv_render)
+add_library(tu_render STATIC tu_render.c)
+target_link_libraries(tu_render PUBLIC bv_test_util bv_render PRIVATE bv_warnings)
+bv_add_test(test_render_analytic tu_render)
 set_tests_properties(test_render_analytic PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
+bv_add_test(test_render_accuracy tu_render)
+set_tests_properties(test_render_accuracy PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
 
 add_executable(test_render_mpi test_render_mpi.c)
 target_link_libraries(test_render_mpi PRIVATE bv_test_util bv_render bv_warnings)

@@ -20,54 +20,13 @@
 #include "bv_store.h"
 #include "bv_test_util.h"
 #include "bv_writer.h"
+#include "tu_render.h"
 
 static char *dir;
 
 static bv_store *make_store(const char *name, bv_gen_shape shape, const uint64_t dims[3],
                             bv_type type, double value, uint32_t B, const double spacing[3]) {
-  char *path = tu_path(dir, name);
-  bv_gen *g;
-  bv_diag d;
-  assert_int_equal(bv_gen_new(shape, dims, type, value, 7, &g, &d), 0);
-  bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
-  memcpy(p.dims, dims, sizeof p.dims);
-  p.type = type;
-  p.brick = B;
-  if (spacing) memcpy(p.spacing, spacing, sizeof p.spacing);
-  if (bv_build(&p, bv_gen_slices, g, path, NULL, &d) != 0) fail_msg("%s", d.msg);
-  bv_gen_free(g);
-  bv_store *s;
-  if (bv_store_open(path, MPI_COMM_SELF, NULL, &s, &d) != 0) fail_msg("%s", d.msg);
-  free(path);
-  return s;
-}
-
-static void tf_const(bv_tf *tf, double c, double a) {
-  memset(tf, 0, sizeof *tf);
-  tf->ncolor = tf->nalpha = 1;
-  tf->cx[0] = tf->ax[0] = 0;
-  tf->c[0][0] = tf->c[0][1] = tf->c[0][2] = c;
-  tf->a[0] = a;
-}
-
-static float *render(bv_store *s, bv_scene *sc, const bv_camera *cam, float **depth) {
-  float *img = malloc(sizeof(float) * 4 * sc->width * sc->height);
-  if (depth) *depth = malloc(sizeof(float) * sc->width * sc->height);
-  bv_diag d;
-  if (bv_render_frame(s, sc, cam, img, depth ? *depth : NULL, NULL, &d) != 0) fail_msg("%s", d.msg);
-  return img;
-}
-
-/* Orthographic camera looking along -axis (0: x, 1: y, 2: z) at the volume. */
-static void axis_camera(const bv_header *h, int axis, bv_camera *cam) {
-  double az = axis == 0 ? 0 : axis == 1 ? 90 : 0, el = axis == 2 ? 90 : 0;
-  bv_camera_orbit(h, az, el, 0, 30, 1, cam);
-}
-
-static void check_finite(const float *img, size_t n) {
-  for (size_t i = 0; i < 4 * n; i++)
-    if (!isfinite(img[i]) || img[i] < 0 || img[i] > 1.0f + 1e-6f)
-      fail_msg("pixel value %g at %zu", img[i], i / 4);
+  return tu_make_store(dir, name, shape, dims, type, value, B, spacing);
 }
 
 static void test_constant_volume_any_step(void **state) {
@@ -86,11 +45,11 @@ static void test_constant_volume_any_step(void **state) {
         sc.tile = 16;
         sc.step = steps[si];
         sc.ert = 1;
-        tf_const(&sc.tf, 0.7, alphas[ai]);
+        tu_tf_const(&sc.tf, 0.7, alphas[ai]);
         bv_camera cam;
-        axis_camera(h, axis, &cam);
-        float *img = render(s, &sc, &cam, NULL);
-        check_finite(img, 48 * 48);
+        tu_axis_camera(h, axis, &cam);
+        float *img = tu_render(s, &sc, &cam, NULL);
+        tu_check_finite(img, 48 * 48);
         double L = (double)dims[axis];
         double want = 1 - pow(1 - alphas[ai], L);
         int covered = 0;
@@ -128,8 +87,8 @@ static void test_ramp_closed_form(void **state) {
   sc.tf.ax[1] = 1;
   sc.tf.a[1] = a;
   bv_camera cam;
-  axis_camera(h, 0, &cam);
-  float *img = render(s, &sc, &cam, NULL);
+  tu_axis_camera(h, 0, &cam);
+  float *img = tu_render(s, &sc, &cam, NULL);
   double tau = (double)(n - 1) / a * ((1 - a) * log(1 - a) + a) + 0.5 * -log(1 - a);
   double want = 1 - exp(-tau);
   int covered = 0;
@@ -161,10 +120,10 @@ static void test_sphere_iso_radius(void **state) {
     sc.step = 0.7;
     bv_tf_default(h, &sc.tf);
     bv_camera cam;
-    axis_camera(h, axis, &cam);
+    tu_axis_camera(h, axis, &cam);
     float *depth;
-    float *img = render(s, &sc, &cam, &depth);
-    check_finite(img, 64 * 64);
+    float *img = tu_render(s, &sc, &cam, &depth);
+    tu_check_finite(img, 64 * 64);
     /* Reconstruct each hit point and measure its distance from the centre. */
     double fwd[3], eye_v[3];
     for (int a = 0; a < 3; a++) {
@@ -229,7 +188,7 @@ static void test_skip_threads_identical(void **state) {
     float *a = malloc(sizeof(float) * 4 * 96 * 80), *b = malloc(sizeof(float) * 4 * 96 * 80);
     assert_int_equal(bv_render_frame(s, &sc, &cam, a, NULL, &st, &d), 0);
     if (mode != BV_MODE_MIP) assert_true(st.bricks_skipped > 0);
-    check_finite(a, 96 * 80);
+    tu_check_finite(a, 96 * 80);
     sc.skip = 0;
     assert_int_equal(bv_render_frame(s, &sc, &cam, b, NULL, &st, &d), 0);
     assert_int_equal(st.bricks_skipped, 0);
@@ -256,11 +215,11 @@ static void test_no_seams(void **state) {
   bv_scene_defaults(&sc);
   sc.width = sc.height = 128;
   sc.step = 0.37;
-  tf_const(&sc.tf, 1, 0.02);
+  tu_tf_const(&sc.tf, 1, 0.02);
   bv_camera cam;
   /* perspective, oblique: rays cross many brick faces */
   bv_camera_orbit(h, 0, 0, 0, 30, 1, &cam);
-  float *img = render(s, &sc, &cam, NULL);
+  float *img = tu_render(s, &sc, &cam, NULL);
   float ref = img[4 * (64 * 128 + 64) + 3];
   for (int y = 0; y < 128; y++)
     for (int x = 0; x < 128; x++) {
@@ -307,8 +266,8 @@ static void test_awkward_cameras_finite(void **state) {
       cam.up[1] = 1;
       cam.up[2] = 0;
       cam.fov_deg = 40;
-      float *img = render(s, &sc, &cam, NULL);
-      check_finite(img, 40 * 40);
+      float *img = tu_render(s, &sc, &cam, NULL);
+      tu_check_finite(img, 40 * 40);
       double sum = 0;
       for (int i = 0; i < 40 * 40; i++) sum += img[4 * i + 3];
       if (k != 7) assert_true(sum > 0); /* the volume is seen */
