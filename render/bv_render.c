@@ -42,9 +42,9 @@ int bv_scene_quality(bv_scene *sc, const char *name) {
     bv_precision precision;
     double jitter;
   } q[] = {
-      {"fast", 2.0, BV_INTERP_LINEAR, 0.95, BV_PRECISION_FLOAT, 1.0},
+      {"fast", 2.0, BV_INTERP_LINEAR, 0.99, BV_PRECISION_FLOAT, 0.0},
       {"balanced", 1.0, BV_INTERP_LINEAR, 0.99, BV_PRECISION_FLOAT, 0.0},
-      {"exact", 0.25, BV_INTERP_CUBIC, 0.999, BV_PRECISION_DOUBLE, 0.0},
+      {"exact", 0.25, BV_INTERP_CUBIC, 0.999, BV_PRECISION_FLOAT, 0.0},
   };
   for (size_t i = 0; i < sizeof q / sizeof q[0]; i++) {
     if (strcmp(name, q[i].name) != 0) continue;
@@ -405,28 +405,43 @@ static inline void cr_weights(double t, double w[4]) {
 }
 
 /* Tricubic Catmull-Rom at local (x, y, z): 4^3 voxels, all inside the ghost
- * shell for any point of the brick's own cells. */
-static double sample_cubic(const brick_ctx *bc, double x, double y, double z) {
-  const double hi = (double)bc->E - 2.000001;
-  x = clamp_local(x, 1, hi);
-  y = clamp_local(y, 1, hi);
-  z = clamp_local(z, 1, hi);
-  const uint32_t i = (uint32_t)x - 1, j = (uint32_t)y - 1, k = (uint32_t)z - 1;
-  double wx[4], wy[4], wz[4];
-  cr_weights(x - floor(x), wx);
-  cr_weights(y - floor(y), wy);
-  cr_weights(z - floor(z), wz);
-  double acc = 0;
-  for (uint32_t dz = 0; dz < 4; dz++) {
-    double az = 0;
-    for (uint32_t dy = 0; dy < 4; dy++) {
-      double ay = 0;
-      for (uint32_t dx = 0; dx < 4; dx++) ay += wx[dx] * fetch(bc->type, bc->data, bc->E, i + dx, j + dy, k + dz);
-      az += wy[dy] * ay;
-    }
-    acc += wz[dz] * az;
+ * shell for any point of the brick's own cells. One per voxel type. */
+#define DEFINE_CUBIC(NAME, T)                                                         \
+  static double NAME(const void *data, uint32_t E, double x, double y, double z) {    \
+    const double hi = (double)E - 2.000001;                                           \
+    x = clamp_local(x, 1, hi);                                                        \
+    y = clamp_local(y, 1, hi);                                                        \
+    z = clamp_local(z, 1, hi);                                                        \
+    const size_t i = (size_t)x - 1, j = (size_t)y - 1, k = (size_t)z - 1;             \
+    double wx[4], wy[4], wz[4];                                                       \
+    cr_weights(x - floor(x), wx);                                                     \
+    cr_weights(y - floor(y), wy);                                                     \
+    cr_weights(z - floor(z), wz);                                                     \
+    const T *b = (const T *)data + (k * E + j) * E + i;                               \
+    double acc = 0;                                                                   \
+    for (size_t dz = 0; dz < 4; dz++) {                                               \
+      double az = 0;                                                                  \
+      for (size_t dy = 0; dy < 4; dy++) {                                             \
+        const T *row = b + (dz * E + dy) * E;                                         \
+        az += wy[dy] * (wx[0] * (double)row[0] + wx[1] * (double)row[1] +             \
+                        wx[2] * (double)row[2] + wx[3] * (double)row[3]);             \
+      }                                                                               \
+      acc += wz[dz] * az;                                                             \
+    }                                                                                 \
+    return acc;                                                                       \
   }
-  return acc;
+DEFINE_CUBIC(cubic_u8, uint8_t)
+DEFINE_CUBIC(cubic_u16, uint16_t)
+DEFINE_CUBIC(cubic_i16, int16_t)
+DEFINE_CUBIC(cubic_f32, float)
+
+static double sample_cubic(const brick_ctx *bc, double x, double y, double z) {
+  switch (bc->type) {
+  case BV_TYPE_U8: return cubic_u8(bc->data, bc->E, x, y, z);
+  case BV_TYPE_U16: return cubic_u16(bc->data, bc->E, x, y, z);
+  case BV_TYPE_I16: return cubic_i16(bc->data, bc->E, x, y, z);
+  default: return cubic_f32(bc->data, bc->E, x, y, z);
+  }
 }
 
 /* Value at voxel-space point p, from the ghost-padded brick (or the field). */

@@ -17,6 +17,15 @@ bad() { echo "FAIL: $*"; fails=$((fails+1)); }
 head -c 8 "$W/ok.png" | od -An -tx1 | grep -q "89 50 4e 47 0d 0a 1a 0a" && ok || bad "PNG signature"
 printf '{"width": 32, "height": 32, "mode": "iso", "iso": 100, "tf": {"colors": [[0,1,1,1]], "opacity": [[0,0],[255,1]]}}' > "$W/scene.json"
 "$BR" "$W/s.bv" -o "$W/sc.png" --scene "$W/scene.json" --quiet && [ -s "$W/sc.png" ] && ok || bad "scene file"
+# Presets and knobs: a scene's preset, then its fields, then flags.
+printf '{"width": 24, "height": 24, "quality": "exact", "step": 0.5, "jitter": 1, "seed": 3, "precision": "double"}' > "$W/q.json"
+"$BR" "$W/s.bv" -o "$W/q.png" --scene "$W/q.json" --quiet && [ -s "$W/q.png" ] && ok || bad "scene with quality"
+"$BR" "$W/s.bv" -o "$W/q2.png" --quality=fast --interp cubic --width 24 --height 24 --quiet && [ -s "$W/q2.png" ] && ok || bad "--quality=fast"
+"$BR" "$W/s.bv" -o "$W/j1.png" --jitter 1 --seed 9 --step 2 --width 24 --height 24 --float "$W/j1.npy" --quiet &&
+  "$BR" "$W/s.bv" -o "$W/j2.png" --jitter 1 --seed 9 --step 2 --width 24 --height 24 --float "$W/j2.npy" --threads 1 --quiet &&
+  cmp -s "$W/j1.npy" "$W/j2.npy" && ok || bad "jitter reproducible from its seed"
+printf '{"quality": "best"}' > "$W/badq.json"
+printf '{"jitter": 3}' > "$W/badj.json"
 
 refuse() { # NEEDLE ARGS...: exit 2, message holds NEEDLE, no out.png
   local needle=$1; shift
@@ -43,6 +52,13 @@ refuse "--ert 2" "$W/s.bv" -o "$W/out.png" --ert 2
 refuse "unknown option '--frobnicate'" "$W/s.bv" -o "$W/out.png" --frobnicate
 refuse "needs a value" "$W/s.bv" -o "$W/out.png" --width
 refuse "-o OUT.png is required" "$W/s.bv"
+refuse "--quality 'best'" "$W/s.bv" -o "$W/out.png" --quality best
+refuse "--quality 'best'" "$W/s.bv" -o "$W/out.png" --scene "$W/badq.json"
+refuse "jitter 3" "$W/s.bv" -o "$W/out.png" --scene "$W/badj.json"
+refuse "--jitter 2" "$W/s.bv" -o "$W/out.png" --jitter 2
+refuse "--precision 'half'" "$W/s.bv" -o "$W/out.png" --precision half
+refuse "--interp 'spline'" "$W/s.bv" -o "$W/out.png" --interp spline
+refuse "--seed '-1'" "$W/s.bv" -o "$W/out.png" --seed -1
 refuse "cannot create output" "$W/s.bv" -o /nonexistent-dir/out.png
 echo "$passes passed, $fails failed"
 [ "$fails" -eq 0 ]

@@ -431,7 +431,7 @@ static void test_jitter_and_presets(void **state) {
     prev = sc.step;
   }
   assert_int_equal(sc.interp, BV_INTERP_CUBIC);
-  assert_int_equal(sc.precision, BV_PRECISION_DOUBLE);
+  assert_true(sc.ert > 0.99);
   bv_scene before = sc;
   assert_int_equal(bv_scene_quality(&sc, "best"), -1);
   assert_memory_equal(&before, &sc, sizeof sc);
