@@ -930,6 +930,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
       if (sc->mode == BV_MODE_MIP) {
         double range = h->vmax > h->vmin ? h->vmax - h->vmin : 1;
         double g = r->hit && r->vmax > -INFINITY ? (r->vmax - h->vmin) / range : 0;
+        g = g < 0 ? 0 : g > 1 ? 1 : g; /* the cubic filter may overshoot the data's range */
         px[0] = px[1] = px[2] = (float)g;
         px[3] = r->hit && r->vmax > -INFINITY ? 1.0f : 0.0f;
       } else {

@@ -7,7 +7,9 @@
  *  - u16, i16 and f32 volumes over their full range (f32 up to 3e38) render
  *    the same picture as the normalised volume;
  *  - one-voxel-thick volumes, 1:10 anisotropic spacing, cameras inside, on
- *    a brick face, on the volume's face, and very far away;
+ *    a brick face, on the volume's face, and very far away; single rays
+ *    along brick faces and edges, the volume's faces and edges, and through
+ *    brick corners;
  *  - jitter is reproducible from its seed; the presets exist;
  *  - an analytic field sampled instead of the bricks gives the same image
  *    where trilinear interpolation is exact. */
@@ -386,6 +388,65 @@ static void test_camera_positions(void **state) {
   bv_store_close(s);
 }
 
+/* Single rays exactly along brick faces, edges and the volume's own faces
+ * and edges, and diagonally through brick corners: the alpha of the exact
+ * path length, in every kernel. */
+static void test_rays_on_brick_boundaries(void **state) {
+  (void)state;
+  const uint64_t dims[3] = {32, 32, 32};
+  bv_store *s = tu_make_store(dir, "ml4.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  const double a = 0.05, diag = 32 * sqrt(3.0);
+  const struct {
+    double o[3], d[3], path;
+  } rays[] = {
+      {{15.5, 10, 100}, {0, 0, -1}, 32},       /* in the face between bricks */
+      {{15.5, 15.5, 100}, {0, 0, -1}, 32},     /* along the edge of four bricks */
+      {{-0.5, 10, 100}, {0, 0, -1}, 32},       /* in the volume's face */
+      {{-0.5, -0.5, 100}, {0, 0, -1}, 32},     /* along the volume's edge */
+      {{31.5, 31.5, -100}, {0, 0, 1}, 32},     /* the opposite edge, upwards */
+      {{100, 15.5, 15.5}, {-1, 0, 0}, 32},     /* along x through the centre edge */
+      {{-50, -50, -50}, {1, 1, 1}, diag},      /* through every brick corner on the diagonal */
+      {{81.5, 81.5, -50.5}, {-1, -1, 1}, diag}, /* the other diagonal */
+  };
+  const struct {
+    bv_precision prec;
+    bv_interp interp;
+  } cfg[] = {{BV_PRECISION_FLOAT, BV_INTERP_LINEAR}, {BV_PRECISION_DOUBLE, BV_INTERP_CUBIC},
+             {BV_PRECISION_FLOAT, BV_INTERP_NEAREST}};
+  for (size_t k = 0; k < sizeof rays / sizeof rays[0]; k++)
+    for (size_t c = 0; c < 3; c++)
+      for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP; mode++) {
+        bv_scene sc;
+        bv_scene_defaults(&sc);
+        sc.mode = (bv_mode)mode;
+        sc.iso = 128;
+        sc.width = sc.height = 1; /* the one ray leaves the eye along the view */
+        sc.tile = 1;
+        sc.ert = 1;
+        sc.step = 0.3;
+        sc.precision = cfg[c].prec;
+        sc.interp = cfg[c].interp;
+        tu_tf_const(&sc.tf, 1, a);
+        bv_camera cam = {{0}, {0}, {0, 1, 0}, 30, 1, 1e-6};
+        for (int i = 0; i < 3; i++) {
+          cam.eye[i] = rays[k].o[i];
+          cam.target[i] = rays[k].o[i] + rays[k].d[i];
+        }
+        if (rays[k].d[1] != 0 && rays[k].d[0] == 0) cam.up[1] = 0, cam.up[2] = 1;
+        float *img = tu_render(s, &sc, &cam, NULL);
+        tu_check_finite(img, 1);
+        if (mode == BV_MODE_DVR) {
+          double want = 1 - pow(1 - a, rays[k].path);
+          if (fabs(img[3] - want) > 1e-5)
+            fail_msg("ray %zu config %zu: alpha %.7f, want %.7f", k, c, img[3], want);
+        } else if (mode == BV_MODE_MIP) {
+          assert_true(img[3] == 1.0f); /* the ray met the volume */
+        }
+        free(img);
+      }
+  bv_store_close(s);
+}
+
 static void test_jitter_and_presets(void **state) {
   (void)state;
   const uint64_t dims[3] = {32, 32, 32};
@@ -487,7 +548,8 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_convergence_first_order), cmocka_unit_test(test_sweep_nonconstant),
       cmocka_unit_test(test_long_ray_float),          cmocka_unit_test(test_data_extremes),
       cmocka_unit_test(test_one_voxel_thick),         cmocka_unit_test(test_anisotropic_spacing),
-      cmocka_unit_test(test_camera_positions),        cmocka_unit_test(test_jitter_and_presets),
+      cmocka_unit_test(test_camera_positions),        cmocka_unit_test(test_rays_on_brick_boundaries),
+      cmocka_unit_test(test_jitter_and_presets),
       cmocka_unit_test(test_field_matches_grid),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
