@@ -450,6 +450,7 @@ static int cmd_info(int argc, char **argv) {
     cJSON_AddNumberToObject(o, "max", h->vmax);
     cJSON_AddNumberToObject(o, "background", h->background);
     cJSON_AddNumberToObject(o, "pyramid_levels", h->pyramid_levels);
+    cJSON_AddNumberToObject(o, "data_offset", (double)h->data_offset);
     cJSON *hist = cJSON_AddArrayToObject(o, "histogram");
     for (unsigned i = 0; i < BV_HIST_BINS; i++) cJSON_AddItemToArray(hist, cJSON_CreateNumber((double)h->hist[i]));
     cJSON_AddStringToObject(o, "source", h->source);
@@ -546,6 +547,10 @@ static const char main_help[] =
 int main(int argc, char **argv) {
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);
+  signal(SIGHUP, on_signal);
+  /* A write past RLIMIT_FSIZE then fails with EFBIG and takes the error path
+   * (temporary file removed) instead of killing the process. */
+  signal(SIGXFSZ, SIG_IGN);
   if (argc < 2) {
     fputs(main_help, stderr);
     return EXIT_USAGE;

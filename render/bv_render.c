@@ -1072,6 +1072,19 @@ static double tile_cost(frame *fr, const bv_camera *cam, uint32_t tile) {
   return len + 1e-3 * w * hh; /* rays that miss still cost a little */
 }
 
+/* Collective: 0 when every rank succeeded; otherwise every rank returns
+ * the lowest failing rank's error and message, so any rank can report it. */
+static int agree(MPI_Comm comm, int rank, int size, int rc, bv_diag *d) {
+  int first = rc != 0 ? rank : size;
+  MPI_Allreduce(MPI_IN_PLACE, &first, 1, MPI_INT, MPI_MIN, comm);
+  if (first == size) return 0;
+  bv_diag e = {rc, ""};
+  if (rank == first && d) e = *d;
+  MPI_Bcast(&e, (int)sizeof e, MPI_BYTE, first, comm);
+  if (d && rank != first) bv_diag_set(d, e.code, "rank %d: %s", first, e.msg);
+  return e.code ? e.code : BV_EMPI;
+}
+
 int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
                     float *depth, bv_frame_stats *stats, bv_diag *d) {
   double t_start = now_s();
@@ -1125,12 +1138,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     /* Cost estimates: each rank does a share, then all ranks hold all. */
     for (uint32_t t = (uint32_t)rank; t < fr.ntiles; t += (uint32_t)size) costs[t] = tile_cost(&fr, cam, t);
   }
-  int any_err = rc != 0;
-  MPI_Allreduce(MPI_IN_PLACE, &any_err, 1, MPI_INT, MPI_MAX, comm);
-  if (any_err) {
-    rc = rc ? rc : bv_diag_set(d, BV_EMPI, "another rank failed to set up the frame");
-    goto out;
-  }
+  if ((rc = agree(comm, rank, size, rc, d)) != 0) goto out;
   if (size > 1) MPI_Allreduce(MPI_IN_PLACE, costs, (int)fr.ntiles, MPI_DOUBLE, MPI_SUM, comm);
   fr.cost = costs;
   fr.min_cost = 1e-3 * (double)sc->tile * sc->tile * 1.0001;
@@ -1165,12 +1173,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   }
   rc = fr.err;
   if (rc) *d = fr.err_diag;
-  any_err = rc != 0;
-  MPI_Allreduce(MPI_IN_PLACE, &any_err, 1, MPI_INT, MPI_MAX, comm);
-  if (any_err) {
-    rc = rc ? rc : bv_diag_set(d, BV_EMPI, "another rank failed while rendering");
-    goto out;
-  }
+  if ((rc = agree(comm, rank, size, rc, d)) != 0) goto out;
   /* Gather: rank 0 takes the tiles the others rendered. */
   double tg = now_s();
   if (size > 1) {

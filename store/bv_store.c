@@ -5,6 +5,7 @@
 #include <cjson/cJSON.h>
 #include <errno.h>
 #include <stdio.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
@@ -45,10 +46,11 @@ static int assign_owners(bv_store *s) {
   const uint64_t *order = bv_file_morton_order(s->f);
   const uint64_t n = h->nbricks, P = (uint64_t)s->size;
   s->owner = malloc(sizeof *s->owner * n);
+  s->checked = calloc(n ? n : 1, sizeof *s->checked);
   s->first = calloc(P + 1, sizeof *s->first);
   s->map_start = calloc(P, sizeof *s->map_start);
   s->map_len = calloc(P, sizeof *s->map_len);
-  if (!s->owner || !s->first || !s->map_start || !s->map_len) return BV_ENOMEM;
+  if (!s->owner || !s->checked || !s->first || !s->map_start || !s->map_len) return BV_ENOMEM;
   unsigned __int128 total = 0, before = 0;
   for (uint64_t k = 0; k < n; k++) total += stored_cost(bv_file_entry(s->f, order[k]));
   uint64_t cur = 0;
@@ -89,6 +91,7 @@ static void free_store(bv_store *s) {
   free(s->slots);
   free(s->slot_of);
   free(s->owner);
+  free((void *)s->checked);
   free(s->first);
   free(s->map_start);
   free(s->map_len);
@@ -356,6 +359,17 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
   }
   if (s->owner[id] == s->rank && e->codec == BV_CODEC_NONE) {
     v->data = s->map + (e->offset - s->map_start[s->rank]);
+    /* Zero-copy bricks are hashed once, at their first use. */
+    uint8_t st = s->opt.verify ? atomic_load(&s->checked[id]) : 1;
+    if (st == 0) {
+      st = bv_hash(v->data, s->brick_bytes) == e->checksum ? 1 : 2;
+      atomic_store(&s->checked[id], st);
+    }
+    if (st == 2) {
+      v->data = NULL;
+      return bv_diag_set(d, BV_ECHECKSUM, "%s: brick %llu (owner rank %d): checksum mismatch",
+                         bv_file_path(s->f), (unsigned long long)id, s->rank);
+    }
     pthread_mutex_lock(&s->lock);
     s->c.local_hits++;
     pthread_mutex_unlock(&s->lock);

@@ -55,6 +55,7 @@ struct bv_store {
   size_t brick_bytes, max_stored;
 
   int32_t *owner;        /* per brick id */
+  _Atomic uint8_t *checked; /* per brick: owned uncompressed payload hashed (1 ok, 2 bad) */
   uint64_t *first;       /* per rank: first Morton position; first[size] = nbricks */
   uint64_t *map_start;   /* per rank: file offset of its range */
   uint64_t *map_len;     /* per rank */

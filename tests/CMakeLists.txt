@@ -76,10 +76,10 @@ foreach(np 1 2 3 4)
     ENVIRONMENT "${BV_MPI_ENV}")
 endforeach()
 
-add_test(NAME test_rank_failure
-         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_rank_failure.sh $<TARGET_FILE:bricktool>
+add_test(NAME test_faults
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_faults.sh $<TARGET_FILE:bricktool>
                  $<TARGET_FILE:brickrender> ${MPIEXEC_EXECUTABLE})
-set_tests_properties(test_rank_failure PROPERTIES TIMEOUT 120 PROCESSORS 2
+set_tests_properties(test_faults PROPERTIES TIMEOUT 300 PROCESSORS 2
   ENVIRONMENT "${BV_MPI_ENV}")
 
 if(BV_WITH_OPENVDB)
