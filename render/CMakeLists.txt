@@ -1,4 +1,4 @@
-add_library(bv_render STATIC bv_tf.c bv_render.c)
+add_library(bv_render STATIC bv_tf.c bv_render.c bv_scene_json.c)
 target_include_directories(bv_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bv_render PUBLIC bv_store PRIVATE bv_warnings PkgConfig::CJSON)
 

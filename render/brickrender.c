@@ -18,6 +18,7 @@
 #include "bv_image.h"
 #include "bv_render.h"
 #include "bv_store.h"
+#include "bv_scene_json.h"
 #include "bv_tf.h"
 
 static int rank = 0;
@@ -86,26 +87,15 @@ static int num(const char *flag, const char *s, double *v) {
 }
 
 static int parse_mode(const char *s, bv_mode *m) {
-  if (!strcmp(s, "dvr")) *m = BV_MODE_DVR;
-  else if (!strcmp(s, "iso")) *m = BV_MODE_ISO;
-  else if (!strcmp(s, "mip")) *m = BV_MODE_MIP;
-  else return fail("--mode '%s': expected dvr, iso or mip", s);
-  return 0;
+  return bv_mode_parse(s, m) ? fail("--mode '%s': expected dvr, iso or mip", s) : 0;
 }
 
 static int parse_interp(const char *s, bv_interp *m) {
-  if (!strcmp(s, "nearest")) *m = BV_INTERP_NEAREST;
-  else if (!strcmp(s, "linear")) *m = BV_INTERP_LINEAR;
-  else if (!strcmp(s, "cubic")) *m = BV_INTERP_CUBIC;
-  else return fail("--interp '%s': expected nearest, linear or cubic", s);
-  return 0;
+  return bv_interp_parse(s, m) ? fail("--interp '%s': expected nearest, linear or cubic", s) : 0;
 }
 
 static int parse_precision(const char *s, bv_precision *p) {
-  if (!strcmp(s, "float")) *p = BV_PRECISION_FLOAT;
-  else if (!strcmp(s, "double")) *p = BV_PRECISION_DOUBLE;
-  else return fail("--precision '%s': expected float or double", s);
-  return 0;
+  return bv_precision_parse(s, p) ? fail("--precision '%s': expected float or double", s) : 0;
 }
 
 static int parse_quality(const char *s, bv_scene *sc) {
@@ -127,66 +117,36 @@ static int load_scene(opts *o, bv_diag *d) {
   FILE *f = fopen(o->scene, "rb");
   if (f == NULL) return fail("%s: cannot open scene: %s", o->scene, strerror(errno));
   char *buf = malloc(1 << 20);
-  size_t n = fread(buf, 1, (1 << 20) - 1, f);
+  size_t n = buf ? fread(buf, 1, (1 << 20) - 1, f) : 0;
+  int too_big = buf && n == (1 << 20) - 1 && fgetc(f) != EOF;
   fclose(f);
+  if (buf == NULL) return fail("out of memory");
+  if (too_big) {
+    free(buf);
+    return fail("%s: scene file larger than 1 MiB", o->scene);
+  }
   buf[n] = '\0';
-  cJSON *j = cJSON_Parse(buf);
+  bv_scene_doc doc = {o->sc, o->az, o->el, o->dist, o->fov, o->rotate, o->cache_mb, o->ortho, o->frames, 0, 0, ""};
+  int rc = bv_scene_doc_parse(buf, o->scene, o->quality_flag, &doc, d);
   free(buf);
-  if (j == NULL || !cJSON_IsObject(j)) {
-    cJSON_Delete(j);
-    return fail("%s: not a JSON object", o->scene);
+  if (rc) return fail("%s", d->msg);
+  o->sc = doc.sc;
+  o->az = doc.azimuth;
+  o->el = doc.elevation;
+  o->dist = doc.distance;
+  o->fov = doc.fov;
+  o->rotate = doc.rotate;
+  o->cache_mb = doc.cache_mb;
+  o->ortho = doc.ortho;
+  o->frames = doc.frames;
+  o->iso_set |= doc.iso_set;
+  o->mode_set |= doc.mode_set;
+  static char tf_from_scene[sizeof doc.tf_path];
+  if (doc.tf_path[0]) {
+    memcpy(tf_from_scene, doc.tf_path, sizeof tf_from_scene);
+    o->tf_path = tf_from_scene;
   }
-  int rc = 0;
-  const cJSON *it, *q = cJSON_GetObjectItemCaseSensitive(j, "quality");
-  /* A preset first, so the scene's own fields override it; --quality wins. */
-  if (q && !o->quality_flag)
-    rc = cJSON_IsString(q) ? parse_quality(q->valuestring, &o->sc) : fail("%s: 'quality' must be a string", o->scene);
-  cJSON_ArrayForEach(it, j) {
-    if (rc) break;
-    const char *k = it->string;
-    double v = cJSON_IsNumber(it) ? it->valuedouble : NAN;
-    if (!strcmp(k, "width")) o->sc.width = (uint32_t)v;
-    else if (!strcmp(k, "height")) o->sc.height = (uint32_t)v;
-    else if (!strcmp(k, "step")) o->sc.step = v;
-    else if (!strcmp(k, "ert")) o->sc.ert = v;
-    else if (!strcmp(k, "tile")) o->sc.tile = (uint32_t)v;
-    else if (!strcmp(k, "threads")) o->sc.threads = (int)v;
-    else if (!strcmp(k, "iso")) { o->sc.iso = v; o->iso_set = 1; }
-    else if (!strcmp(k, "azimuth")) o->az = v;
-    else if (!strcmp(k, "elevation")) o->el = v;
-    else if (!strcmp(k, "distance")) o->dist = v;
-    else if (!strcmp(k, "fov")) o->fov = v;
-    else if (!strcmp(k, "cache_mb")) o->cache_mb = v;
-    else if (!strcmp(k, "frames")) o->frames = (int)v;
-    else if (!strcmp(k, "rotate")) o->rotate = v;
-    else if (!strcmp(k, "ortho")) o->ortho = cJSON_IsTrue(it);
-    else if (!strcmp(k, "skip")) o->sc.skip = cJSON_IsTrue(it);
-    else if (!strcmp(k, "prefer_neighbors")) o->sc.prefer_neighbors = cJSON_IsTrue(it);
-    else if (!strcmp(k, "mode") && cJSON_IsString(it)) { rc = parse_mode(it->valuestring, &o->sc.mode); o->mode_set = 1; }
-    else if (!strcmp(k, "interp") && cJSON_IsString(it)) rc = parse_interp(it->valuestring, &o->sc.interp);
-    else if (!strcmp(k, "precision") && cJSON_IsString(it)) rc = parse_precision(it->valuestring, &o->sc.precision);
-    else if (!strcmp(k, "quality") && cJSON_IsString(it)) continue;
-    else if (!strcmp(k, "jitter") && cJSON_IsNumber(it)) {
-      o->sc.jitter = v;
-      if (!(v >= 0 && v <= 1)) rc = fail("%s: jitter %g: expected [0, 1]", o->scene, v);
-    } else if (!strcmp(k, "seed") && cJSON_IsNumber(it)) {
-      if (!(v >= 0 && v <= 9007199254740992.0 && v == floor(v))) rc = fail("%s: seed: expected a non-negative integer", o->scene);
-      o->sc.seed = (uint64_t)v;
-    }
-    else if (!strcmp(k, "tf") && cJSON_IsObject(it)) {
-      char *s = cJSON_PrintUnformatted(it);
-      rc = bv_tf_parse(s, &o->sc.tf, d) ? fail("%s: tf: %s", o->scene, d->msg) : 0;
-      free(s);
-    } else if (!strcmp(k, "tf") && cJSON_IsString(it)) {
-      o->tf_path = strdup(it->valuestring);
-    } else {
-      rc = fail("%s: unknown or mistyped scene field '%s'", o->scene, k);
-    }
-    if (rc) break;
-    if (cJSON_IsNumber(it) && !isfinite(v)) rc = fail("%s: field '%s' is not finite", o->scene, k);
-  }
-  cJSON_Delete(j);
-  return rc;
+  return 0;
 }
 
 static int parse(int argc, char **argv, opts *o, bv_diag *d) {

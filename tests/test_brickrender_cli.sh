@@ -45,7 +45,7 @@ refuse "not a brick file" "$W/s.raw" -o "$W/out.png"
 refuse "each colour is" "$W/s.bv" -o "$W/out.png" --tf "$W/badtf.json"
 refuse "ascending" "$W/s.bv" -o "$W/out.png" --tf "$W/unsorted.json"
 refuse "not valid JSON" "$W/s.bv" -o "$W/out.png" --tf "$W/junk.json"
-refuse "unknown or mistyped scene field 'widht'" "$W/s.bv" -o "$W/out.png" --scene "$W/typo.json"
+refuse "unknown scene field 'widht'" "$W/s.bv" -o "$W/out.png" --scene "$W/typo.json"
 refuse "--mode 'volume'" "$W/s.bv" -o "$W/out.png" --mode volume
 refuse "--step 0" "$W/s.bv" -o "$W/out.png" --step 0
 refuse "--ert 2" "$W/s.bv" -o "$W/out.png" --ert 2
@@ -53,8 +53,12 @@ refuse "unknown option '--frobnicate'" "$W/s.bv" -o "$W/out.png" --frobnicate
 refuse "needs a value" "$W/s.bv" -o "$W/out.png" --width
 refuse "-o OUT.png is required" "$W/s.bv"
 refuse "--quality 'best'" "$W/s.bv" -o "$W/out.png" --quality best
-refuse "--quality 'best'" "$W/s.bv" -o "$W/out.png" --scene "$W/badq.json"
-refuse "jitter 3" "$W/s.bv" -o "$W/out.png" --scene "$W/badj.json"
+refuse "quality 'best'" "$W/s.bv" -o "$W/out.png" --scene "$W/badq.json"
+refuse "field 'jitter' = 3 out of range" "$W/s.bv" -o "$W/out.png" --scene "$W/badj.json"
+printf '{"width": 1e12}' > "$W/bigw.json"
+printf '{"width": "wide"}' > "$W/strw.json"
+refuse "field 'width' = 1e+12 out of range" "$W/s.bv" -o "$W/out.png" --scene "$W/bigw.json"
+refuse "field 'width' must be a number" "$W/s.bv" -o "$W/out.png" --scene "$W/strw.json"
 refuse "--jitter 2" "$W/s.bv" -o "$W/out.png" --jitter 2
 refuse "--precision 'half'" "$W/s.bv" -o "$W/out.png" --precision half
 refuse "--interp 'spline'" "$W/s.bv" -o "$W/out.png" --interp spline
