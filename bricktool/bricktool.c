@@ -67,36 +67,18 @@ static int bad_option(int c, char **argv) {
 }
 
 static int parse_u64(const char *flag, const char *s, uint64_t *v) {
-  char *end;
-  errno = 0;
-  if (*s == '-' || *s == '\0') return fail("%s '%s': expected a non-negative integer", flag, s);
-  unsigned long long x = strtoull(s, &end, 10);
-  if (errno || *end) return fail("%s '%s': expected a non-negative integer", flag, s);
-  *v = x;
-  return 0;
+  bv_diag d;
+  return bv_parse_u64(flag, s, v, &d) ? fail("%s", d.msg) : 0;
 }
 
 static int parse_double(const char *flag, const char *s, double *v) {
-  char *end;
-  errno = 0;
-  double x = strtod(s, &end);
-  if (errno || *end || end == s || !isfinite(x)) return fail("%s '%s': expected a number", flag, s);
-  *v = x;
-  return 0;
+  bv_diag d;
+  return bv_parse_number(flag, s, v, &d) ? fail("%s", d.msg) : 0;
 }
 
 static int parse_vec3(const char *flag, const char *s, double v[3]) {
-  char buf[256];
-  if (strlen(s) >= sizeof buf) return fail("%s: value too long", flag);
-  strcpy(buf, s);
-  char *save = NULL, *tok = strtok_r(buf, ",", &save);
-  for (int a = 0; a < 3; a++) {
-    if (tok == NULL) return fail("%s '%s': expected three comma-separated numbers", flag, s);
-    if (parse_double(flag, tok, &v[a])) return EXIT_USAGE;
-    tok = strtok_r(NULL, ",", &save);
-  }
-  if (tok != NULL) return fail("%s '%s': expected three comma-separated numbers", flag, s);
-  return 0;
+  bv_diag d;
+  return bv_parse_vec3(flag, s, v, &d) ? fail("%s", d.msg) : 0;
 }
 
 /* ---- progress bar ---- */

@@ -282,6 +282,32 @@ int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
     }
   }
 
+  /* Every upper node is the min/max of its children, so skipping by the
+   * pyramid never hides a visible brick. */
+  for (uint32_t l = 1; l < h->pyramid_levels && rc == 0; l++) {
+    uint32_t pd[3], cd[3];
+    bv_pyramid_dims(h->grid, l, pd);
+    bv_pyramid_dims(h->grid, l - 1, cd);
+    const bv_range *par = f->pyramid + f->level_start[l], *ch = f->pyramid + f->level_start[l - 1];
+    for (uint32_t z = 0; z < pd[2] && rc == 0; z++)
+      for (uint32_t y = 0; y < pd[1] && rc == 0; y++)
+        for (uint32_t x = 0; x < pd[0] && rc == 0; x++) {
+          double lo = INFINITY, hi = -INFINITY;
+          for (uint32_t k = 0; k < 8; k++) {
+            uint32_t cx = 2 * x + (k & 1), cy = 2 * y + (k >> 1 & 1), cz = 2 * z + (k >> 2);
+            if (cx >= cd[0] || cy >= cd[1] || cz >= cd[2]) continue;
+            const bv_range *c = &ch[cx + (uint64_t)cd[0] * (cy + (uint64_t)cd[1] * cz)];
+            lo = fmin(lo, c->vmin);
+            hi = fmax(hi, c->vmax);
+          }
+          const bv_range *n = &par[x + (uint64_t)pd[0] * (y + (uint64_t)pd[1] * z)];
+          if (n->vmin != lo || n->vmax != hi)
+            rc = bv_diag_set(d, BV_EFORMAT, "%s: pyramid level %u node (%u, %u, %u) disagrees with "
+                             "the level below", path, l, x, y, z);
+        }
+  }
+  if (rc != 0) goto fail;
+
   /* Payloads must lie in Morton order without overlap. */
   morton_pair *mp = malloc(sizeof *mp * h->nbricks);
   f->morton = malloc(sizeof *f->morton * h->nbricks);

@@ -3,6 +3,7 @@
 #include "bv_raw.h"
 
 #include <errno.h>
+#include <math.h>
 #include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -23,6 +24,44 @@ struct bv_raw {
 };
 
 void bv_raw_swap(void *p, uint64_t n, unsigned ts) { bv_swap_bytes(p, n, ts); }
+
+int bv_parse_u64(const char *flag, const char *s, uint64_t *v, bv_diag *d) {
+  char *end;
+  errno = 0;
+  if (*s < '0' || *s > '9') return bv_diag_set(d, BV_EINVAL, "%s '%s': expected a non-negative integer", flag, s);
+  unsigned long long x = strtoull(s, &end, 10);
+  if (errno == ERANGE) return bv_diag_set(d, BV_EOVERFLOW, "%s '%s': too large", flag, s);
+  if (*end) return bv_diag_set(d, BV_EINVAL, "%s '%s': expected a non-negative integer", flag, s);
+  *v = x;
+  return 0;
+}
+
+int bv_parse_number(const char *flag, const char *s, double *v, bv_diag *d) {
+  char *end;
+  errno = 0;
+  double x = strtod(s, &end);
+  if (errno || *end || end == s || !isfinite(x))
+    return bv_diag_set(d, BV_EINVAL, "%s '%s': expected a finite number", flag, s);
+  *v = x;
+  return 0;
+}
+
+int bv_parse_vec3(const char *flag, const char *s, double v[3], bv_diag *d) {
+  const char *p = s;
+  for (int a = 0; a < 3; a++) {
+    const char *comma = strchr(p, ',');
+    size_t len = comma ? (size_t)(comma - p) : strlen(p);
+    char tok[64];
+    if (len == 0 || len >= sizeof tok || (a < 2) != (comma != NULL))
+      return bv_diag_set(d, BV_EINVAL, "%s '%s': expected three comma-separated numbers", flag, s);
+    memcpy(tok, p, len);
+    tok[len] = '\0';
+    int rc = bv_parse_number(flag, tok, &v[a], d);
+    if (rc) return rc;
+    p = comma ? comma + 1 : p + len;
+  }
+  return 0;
+}
 
 int bv_parse_dims(const char *s, unsigned ts, uint64_t dims[3], bv_diag *d) {
   const char *p = s;
