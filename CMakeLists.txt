@@ -15,6 +15,7 @@ option(BV_ENABLE_ASAN "Build with AddressSanitizer and UndefinedBehaviorSanitize
 option(BV_WITH_ZSTD "Compile the zstd codec" ON)
 option(BV_WITH_BLOSC "Compile the c-blosc codecs" ON)
 option(BV_WITH_OPENVDB "Build the OpenVDB importer (the project's only C++)" ON)
+option(BV_FUZZ "Build the libFuzzer targets (needs clang; instruments all code)" OFF)
 
 find_package(PkgConfig REQUIRED)
 find_package(Threads REQUIRED)
@@ -46,6 +47,14 @@ target_compile_options(bv_warnings INTERFACE
 if(BV_ENABLE_ASAN)
   target_compile_options(bv_warnings INTERFACE
     -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  target_link_options(bv_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+if(BV_FUZZ)
+  if(NOT CMAKE_C_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "BV_FUZZ needs clang: configure with CC=clang CXX=clang++")
+  endif()
+  target_compile_options(bv_warnings INTERFACE
+    -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   target_link_options(bv_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 

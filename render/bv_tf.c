@@ -136,6 +136,11 @@ int bv_tf_parse(const char *json, bv_tf *tf, bv_diag *d) {
     rc = bv_diag_set(d, BV_EINVAL, "transfer function: points must be present and in ascending order");
     goto out;
   }
+  for (int i = 0; i < tf->ncolor || i < tf->nalpha; i++)
+    if ((i < tf->ncolor && !isfinite(tf->cx[i])) || (i < tf->nalpha && !isfinite(tf->ax[i]))) {
+      rc = bv_diag_set(d, BV_EINVAL, "transfer function: a point's value is not finite");
+      goto out;
+    }
   for (int i = 0; i < tf->nalpha; i++)
     if (!(tf->a[i] >= 0 && tf->a[i] <= 1)) {
       rc = bv_diag_set(d, BV_EINVAL, "transfer function: opacity %g outside [0, 1]", tf->a[i]);

@@ -99,3 +99,5 @@ add_test(NAME test_brickrender_cli
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_brickrender_cli.sh $<TARGET_FILE:bricktool>
                  $<TARGET_FILE:brickrender>)
 set_tests_properties(test_brickrender_cli PROPERTIES TIMEOUT 120 ENVIRONMENT "${BV_MPI_ENV}")
+
+add_subdirectory(fuzz)
