@@ -33,12 +33,12 @@ int bv_precision_parse(const char *s, bv_precision *p) {
 
 typedef enum kind { K_INT, K_NUM, K_BOOL, K_STR } kind;
 
-/* A numeric field with its range (inclusive unless open_lo). */
+/* A numeric field with its range; open: 1 excludes lo, 2 excludes hi. */
 typedef struct field {
   const char *name;
   kind k;
   double lo, hi;
-  int open_lo;
+  int open;
 } field;
 
 static const field fields[] = {
@@ -48,7 +48,7 @@ static const field fields[] = {
     {"step", K_NUM, 1.0 / 1024, 64, 0}, {"ert", K_NUM, 0, 1, 1},
     {"iso", K_NUM, -HUGE_VAL, HUGE_VAL, 0}, {"jitter", K_NUM, 0, 1, 0},
     {"azimuth", K_NUM, -1e6, 1e6, 0},   {"elevation", K_NUM, -1e6, 1e6, 0},
-    {"distance", K_NUM, -1e300, 1e300, 0}, {"fov", K_NUM, 0, 179, 1},
+    {"distance", K_NUM, -1e300, 1e300, 0}, {"fov", K_NUM, 0, 179, 3},
     {"rotate", K_NUM, -1e6, 1e6, 0},    {"cache_mb", K_NUM, 0, 1e12, 0},
     {"ortho", K_BOOL, 0, 0, 0},         {"skip", K_BOOL, 0, 0, 0},
     {"prefer_neighbors", K_BOOL, 0, 0, 0}, {"mode", K_STR, 0, 0, 0},
@@ -72,9 +72,9 @@ static int check(const field *f, const cJSON *it, const char *name, bv_diag *d) 
   if (!isfinite(v)) return bv_diag_set(d, BV_EINVAL, "%s: field '%s' is not finite", name, f->name);
   if (f->k == K_INT && v != floor(v))
     return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be an integer", name, f->name);
-  if (v < f->lo || v > f->hi || (f->open_lo && v == f->lo))
-    return bv_diag_set(d, BV_EINVAL, "%s: field '%s' = %g out of range %s%g, %g]", name, f->name, v,
-                       f->open_lo ? "(" : "[", f->lo, f->hi);
+  if (v < f->lo || v > f->hi || ((f->open & 1) && v == f->lo) || ((f->open & 2) && v == f->hi))
+    return bv_diag_set(d, BV_EINVAL, "%s: field '%s' = %g out of range %s%g, %g%s", name, f->name, v,
+                       f->open & 1 ? "(" : "[", f->lo, f->hi, f->open & 2 ? ")" : "]");
   return 0;
 }
 

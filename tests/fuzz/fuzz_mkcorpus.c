@@ -302,6 +302,7 @@ static void texts(void) {
       {"jitter.json", "{\"jitter\": 3}", "field 'jitter' = 3 out of range"},
       {"seed-negative.json", "{\"seed\": -4}", "field 'seed' = -4 out of range"},
       {"fov-180.json", "{\"fov\": 180}", "field 'fov' = 180 out of range"},
+      {"fov-179.json", "{\"fov\": 179}", "field 'fov' = 179 out of range (0, 179)"}, /* found by fuzzing */
       {"mode.json", "{\"mode\": \"volume\"}", "mode 'volume'"},
       {"interp.json", "{\"interp\": \"spline\"}", "interp 'spline'"},
       {"precision.json", "{\"precision\": \"half\"}", "precision 'half'"},

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# fuzz.sh [SECONDS] [BUILD_DIR] - runs every libFuzzer target for SECONDS
+# (default 60) each, seeded with its corpus and its must-fail inputs from
+# tests/fuzz, and reports executions, coverage, new corpus entries and
+# findings (crash, leak, timeout or out-of-memory files). Builds with clang
+# into BUILD_DIR (default build-fuzz), installing clang if it is missing.
+# Findings are left in BUILD_DIR/fuzz-out/<target>/; the table goes to stdout
+# and bench/results-fuzz.txt.
+set -euo pipefail
+SECS=${1:-60}
+B=${2:-build-fuzz}
+cd "$(dirname "$0")/.."
+if ! command -v clang > /dev/null; then
+  SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
+  $SUDO apt-get update && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y clang
+fi
+CC=clang CXX=clang++ cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBV_FUZZ=ON \
+  -DBV_WITH_OPENVDB=OFF -DBV_BUILD_BENCH=OFF > /dev/null
+TARGETS=(brickfile decode tf scene raw)
+cmake --build "$B" -j"$(nproc)" --target "${TARGETS[@]/#/fuzz_}" > /dev/null
+OUT=$B/fuzz-out
+{
+  echo "# fuzz.sh $SECS s per target, $(clang --version | head -n 1)"
+  printf '%-10s %12s %10s %8s %8s %10s %s\n' target executions exec/s cov corpus new findings
+  for t in "${TARGETS[@]}"; do
+    rm -rf "${OUT:?}/$t"
+    mkdir -p "$OUT/$t/corpus" "$OUT/$t/findings"
+    cp tests/fuzz/corpus/$t/* tests/fuzz/bad/$t/* "$OUT/$t/corpus/"
+    rm -f "$OUT/$t/corpus/EXPECT"
+    seeds=$(ls "$OUT/$t/corpus" | wc -l)
+    # -rss_limit_mb: a parser that allocates more than this for a small input is a finding.
+    "$B/tests/fuzz/fuzz_$t" "$OUT/$t/corpus" -max_total_time="$SECS" -print_final_stats=1 \
+      -rss_limit_mb=2048 -timeout=10 -max_len=262144 -artifact_prefix="$OUT/$t/findings/" \
+      > "$OUT/$t/log" 2>&1 || true
+    execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$OUT/$t/log" | grep -o '[0-9]*$' || echo 0)
+    rate=$(grep -o 'stat::average_exec_per_sec: *[0-9]*' "$OUT/$t/log" | grep -o '[0-9]*$' || echo 0)
+    cov=$(grep -o 'cov: [0-9]*' "$OUT/$t/log" | tail -n 1 | grep -o '[0-9]*' || echo 0)
+    now=$(ls "$OUT/$t/corpus" | wc -l)
+    found=$(ls "$OUT/$t/findings" | wc -l)
+    printf '%-10s %12s %10s %8s %8s %10s %s\n' "$t" "$execs" "$rate" "$cov" "$seeds" "$((now - seeds))" "$found"
+    if [ "$found" -gt 0 ]; then ls "$OUT/$t/findings" | sed 's/^/    /'; grep -m 3 -E "ERROR|SUMMARY" "$OUT/$t/log" | sed 's/^/    /'; fi
+  done
+} | tee bench/results-fuzz.txt
