@@ -16,6 +16,7 @@
 #include <string.h>
 
 #include "bv_image.h"
+#include "bv_io.h"
 #include "bv_render.h"
 #include "bv_store.h"
 #include "bv_scene_json.h"
@@ -364,8 +365,16 @@ int main(int argc, char **argv) {
     free(cs);
     if (o.stats) {
       char *txt = cJSON_Print(js);
-      FILE *f = fopen(o.stats, "w");
-      if (f == NULL || fputs(txt, f) < 0 || fclose(f) != 0) rc = bv_diag_set(&d, BV_EIO, "%s: cannot write stats", o.stats);
+      bv_outfile of;
+      if (txt == NULL) rc = bv_diag_set(&d, BV_ENOMEM, "out of memory");
+      else if ((rc = bv_outfile_open(&of, o.stats, &d)) == 0) {
+        if ((rc = bv_pwrite_full(of.fd, txt, strlen(txt), 0)) != 0) {
+          rc = bv_diag_set(&d, rc, "%s: cannot write stats", o.stats);
+          bv_outfile_abort(&of);
+        } else {
+          rc = bv_outfile_commit(&of, &d);
+        }
+      }
       free(txt);
     }
     if (!o.quiet && rc == 0)
