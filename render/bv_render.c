@@ -117,11 +117,13 @@ typedef struct frame {
   double tlo, tscale;
   double iso_rgb[3];
   uint32_t tx, ty, ntiles;
-  float *img;               /* this rank's full image; tiles it renders are filled */
+  float *img;               /* this rank's full image; tiles it renders are filled (rank 0
+                             * under MPI: the image window others put their tiles into) */
+  MPI_Win imgwin;           /* rank 0's image, for the other ranks' MPI_Put of each tile */
+  int imgwin_open;
   uint32_t *order;          /* tiles, most expensive first */
   double *cost;             /* estimated cost per tile */
   double min_cost;          /* the cost of a tile no ray of which meets a visible brick */
-  uint8_t *mine;            /* tiles this rank rendered */
   /* work distribution */
   MPI_Win counter;          /* rank 0: uint64 next index at 0, int32 claim flags from 8 */
   int use_mpi;
@@ -823,6 +825,12 @@ typedef struct tile_ws {
   size_t head_cap;
 } tile_ws;
 
+static void add_comm(frame *fr, double t) {
+  pthread_mutex_lock(&fr->lock);
+  fr->comm_s += t;
+  pthread_mutex_unlock(&fr->lock);
+}
+
 static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d) {
   const bv_scene *sc = fr->sc;
   const uint32_t T = sc->tile;
@@ -937,6 +945,17 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
         for (int c = 0; c < 4; c++) px[c] = (float)r->acc[c];
       }
     }
+  /* Under MPI the tile goes to rank 0's image now, row by row, overlapping
+   * the next tiles' work; the frame's end flushes. */
+  if (fr->use_mpi && bv_store_rank(fr->s) != 0) {
+    double t0 = now_s();
+    for (uint32_t y = y0; y < y1; y++) {
+      const size_t at = ((size_t)y * sc->width + x0) * NCH;
+      MPI_Put(fr->img + at, (int)((x1 - x0) * NCH), MPI_FLOAT, 0, (MPI_Aint)at, (int)((x1 - x0) * NCH),
+              MPI_FLOAT, fr->imgwin);
+    }
+    add_comm(fr, now_s() - t0);
+  }
   atomic_fetch_add(&fr->samples, samples);
   atomic_fetch_add(&fr->bricks_acquired, acquired);
   return 0;
@@ -947,11 +966,6 @@ typedef struct worker_arg {
   const bv_camera *cam;
 } worker_arg;
 
-static void add_comm(frame *fr, double t) {
-  pthread_mutex_lock(&fr->lock);
-  fr->comm_s += t;
-  pthread_mutex_unlock(&fr->lock);
-}
 
 /* Claims tile t for this thread; 1 if nobody had it. */
 static int claim(frame *fr, uint32_t t) {
@@ -1014,7 +1028,6 @@ static void *worker(void *p) {
     double t = now_s();
     uint32_t tile = (uint32_t)k;
     rc = render_tile(fr, a->cam, tile, &ws, &d);
-    fr->mine[tile] = 1;
     atomic_fetch_add(&fr->tiles_done, 1);
     busy += now_s() - t;
     if (fr->err) break;
@@ -1120,15 +1133,26 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.ntiles = fr.tx * fr.ty;
   fr.visible = calloc(fr.h->nbricks, 1);
   fr.table = malloc(sizeof *fr.table * TF_TABLE);
-  fr.img = calloc((size_t)sc->width * sc->height * NCH, sizeof(float));
+  const size_t img_bytes = (size_t)sc->width * sc->height * NCH * sizeof(float);
+  if (size > 1) {
+    /* Rank 0's image is an RMA window the others put finished tiles into. */
+    float *base = NULL;
+    MPI_Win_allocate(rank == 0 ? (MPI_Aint)img_bytes : 0, sizeof(float), MPI_INFO_NULL, comm, &base, &fr.imgwin);
+    fr.imgwin_open = 1;
+    if (rank == 0) {
+      memset(base, 0, img_bytes);
+      fr.img = base;
+    }
+    MPI_Win_lock_all(MPI_MODE_NOCHECK, fr.imgwin);
+  }
+  if (fr.img == NULL) fr.img = calloc(1, img_bytes);
   fr.order = malloc(sizeof *fr.order * fr.ntiles);
-  fr.mine = calloc(fr.ntiles, 1);
   fr.claimed = calloc(fr.ntiles, 1);
   fr.needed = calloc(fr.h->nbricks, 1);
   double *costs = calloc(fr.ntiles, sizeof *costs);
   cost_pair *cp = malloc(sizeof *cp * fr.ntiles);
   int rc = 0;
-  if (!fr.visible || !fr.table || !fr.img || !fr.order || !fr.mine || !fr.claimed || !fr.needed || !costs || !cp)
+  if (!fr.visible || !fr.table || !fr.img || !fr.order || !fr.claimed || !fr.needed || !costs || !cp)
     rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u frame", sc->width, sc->height);
   bv_store_counters c0;
   bv_store_get_counters(s, &c0);
@@ -1171,65 +1195,15 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     MPI_Win_unlock_all(fr.counter);
     MPI_Win_free(&fr.counter);
   }
+  /* The other ranks' tiles are in rank 0's window once their puts are
+   * flushed and every rank has passed the agreement below. */
+  double tg = now_s();
+  if (fr.imgwin_open) MPI_Win_flush_all(fr.imgwin);
+  fr.comm_s += now_s() - tg;
   rc = fr.err;
   if (rc) *d = fr.err_diag;
   if ((rc = agree(comm, rank, size, rc, d)) != 0) goto out;
-  /* Gather: rank 0 takes the tiles the others rendered. */
-  double tg = now_s();
-  if (size > 1) {
-    uint8_t *owner_tiles = rank == 0 ? malloc((size_t)fr.ntiles * size) : NULL;
-    MPI_Gather(fr.mine, (int)fr.ntiles, MPI_BYTE, owner_tiles, (int)fr.ntiles, MPI_BYTE, 0, comm);
-    const uint32_t T = sc->tile;
-    size_t tile_floats = (size_t)T * T * NCH, nm = 0;
-    for (uint32_t t = 0; t < fr.ntiles; t++) nm += fr.mine[t];
-    float *pack = malloc((nm ? nm : 1) * tile_floats * sizeof(float));
-    size_t q = 0;
-    for (uint32_t t = 0; t < fr.ntiles; t++) {
-      if (!fr.mine[t]) continue;
-      uint32_t x0 = (t % fr.tx) * T, y0 = (t / fr.tx) * T;
-      for (uint32_t y = 0; y < T; y++)
-        for (uint32_t x = 0; x < T; x++)
-          for (int c = 0; c < NCH; c++)
-            pack[q++] = (x0 + x < sc->width && y0 + y < sc->height)
-                            ? fr.img[((size_t)(y0 + y) * sc->width + x0 + x) * NCH + c]
-                            : 0.0f;
-    }
-    int cnt = (int)(q), *counts = NULL, *displs = NULL;
-    float *all = NULL;
-    if (rank == 0) {
-      counts = malloc(sizeof *counts * size);
-      displs = malloc(sizeof *displs * size);
-    }
-    MPI_Gather(&cnt, 1, MPI_INT, counts, 1, MPI_INT, 0, comm);
-    if (rank == 0) {
-      long tot = 0;
-      for (int r = 0; r < size; r++) {
-        displs[r] = (int)tot;
-        tot += counts[r];
-      }
-      all = malloc((size_t)(tot ? tot : 1) * sizeof(float));
-    }
-    MPI_Gatherv(pack, cnt, MPI_FLOAT, all, counts, displs, MPI_FLOAT, 0, comm);
-    if (rank == 0) {
-      for (int r = 1; r < size; r++) {
-        size_t qq = (size_t)displs[r];
-        for (uint32_t t = 0; t < fr.ntiles; t++) {
-          if (!owner_tiles[(size_t)r * fr.ntiles + t]) continue;
-          uint32_t x0 = (t % fr.tx) * T, y0 = (t / fr.tx) * T;
-          for (uint32_t y = 0; y < T; y++)
-            for (uint32_t x = 0; x < T; x++, qq += NCH)
-              if (x0 + x < sc->width && y0 + y < sc->height)
-                memcpy(&fr.img[((size_t)(y0 + y) * sc->width + x0 + x) * NCH], &all[qq], NCH * sizeof(float));
-        }
-      }
-    }
-    free(owner_tiles);
-    free(pack);
-    free(counts);
-    free(displs);
-    free(all);
-  }
-  fr.comm_s += now_s() - tg;
+  if (fr.imgwin_open && rank == 0) MPI_Win_sync(fr.imgwin);
   if (rank == 0) {
     for (size_t i = 0; i < (size_t)sc->width * sc->height; i++) {
       if (rgba) memcpy(rgba + 4 * i, fr.img + NCH * i, 4 * sizeof(float));
@@ -1259,11 +1233,15 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     stats->bytes_fetched = c1.bytes_fetched - c0.bytes_fetched;
   }
 out:
+  if (fr.imgwin_open) {
+    MPI_Win_unlock_all(fr.imgwin);
+    if (rank == 0) fr.img = NULL; /* the window's memory */
+    MPI_Win_free(&fr.imgwin);
+  }
   free(fr.visible);
   free(fr.table);
   free(fr.img);
   free(fr.order);
-  free(fr.mine);
   free((void *)fr.claimed);
   free((void *)fr.needed);
   free(costs);
