@@ -7,7 +7,8 @@
 # each with the brick cache reduced to one brick and grown to hold a tile's
 # bricks. Beside each table: megabytes fetched per frame and the count the
 # paper's eq. (4) predicts, N^2 k RES/SUBRES SUBRES^3 voxels (k = 1).
-# One thread per rank, as in the paper (one CPU per node).
+# One thread per rank, as in the paper (one CPU per node). After the 512^3
+# table: 2 ranks x 1 thread against 1 rank x 2 threads.
 set -euo pipefail
 BUILD=${1:-build}
 FRAMES=72
@@ -68,7 +69,30 @@ PY
   done
 }
 
+# Hybrid: 2 ranks x 1 thread against 1 rank x 2 threads (not bound to one
+# core), on the 512^3 SB 32 store, SS 32, three alternating runs.
+hybrid() {
+  echo
+  echo "hybrid, 512^3 at 512^2, SB 32/SS 32: final seconds per frame"
+  for run in 1 2 3; do
+    "${MPIRUN[@]}" -np 2 "$BR" "$W/v32.bv" -o "$W/out.png" --width 512 --height 512 --tile 32 \
+      --frames "$FRAMES" --rotate 5 --elevation 30 --ranks-only --quiet --stats "$W/h2.json"
+    "${MPIRUN[@]}" -np 1 --bind-to none "$BR" "$W/v32.bv" -o "$W/out.png" --width 512 --height 512 \
+      --tile 32 --frames "$FRAMES" --rotate 5 --elevation 30 --threads 2 --quiet --stats "$W/h1.json"
+    python3 - "$W/h2.json" "$W/h1.json" "$run" <<'PY'
+import json, sys
+def final(p):
+    fr = json.load(open(p))["frames"]
+    fr = fr[1:] or fr
+    return sum(max(r["render_s"] for r in f["ranks"]) for f in fr) / len(fr)
+a, b = final(sys.argv[1]), final(sys.argv[2])
+print(f"run {sys.argv[3]}: 2 ranks x 1 thread {a:.4f}, 1 rank x 2 threads {b:.4f}, ratio {a / b:.3f}")
+PY
+  done
+}
+
 echo "Marschner-Lobb u8, DVR, one thread per rank, $FRAMES frames at 5 degrees (frame 0 excluded)"
 run_case 256 256 "1 2 4" "16 32 64" "16 32"
 run_case 512 512 "2" "32 64 128" "32 64"
+hybrid
 run_case 1024 1024 "2" "32 64 128" "64 128"
