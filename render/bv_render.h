@@ -71,8 +71,9 @@ typedef struct bv_scene {
 void bv_scene_defaults(bv_scene *sc);
 
 /* Sets step, interpolation, termination, precision and jitter from a named
- * preset: "fast", "balanced" or "exact" (render/README.md gives each one's
- * measured error and time). Returns 0, or -1 for an unknown name. */
+ * preset: "fast", "balanced" or "exact" (README.md, "Speed against
+ * accuracy", gives each one's measured error and time). Returns 0, or -1 for
+ * an unknown name. */
 int bv_scene_quality(bv_scene *sc, const char *name);
 
 /* An orbit camera around the volume's world centre: azimuth about the z axis
