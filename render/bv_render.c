@@ -951,8 +951,8 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     double t0 = now_s();
     for (uint32_t y = y0; y < y1; y++) {
       const size_t at = ((size_t)y * sc->width + x0) * NCH;
-      MPI_Put(fr->img + at, (int)((x1 - x0) * NCH), MPI_FLOAT, 0, (MPI_Aint)at, (int)((x1 - x0) * NCH),
-              MPI_FLOAT, fr->imgwin);
+      MPI_Put(fr->img + at, (int)((x1 - x0) * NCH), MPI_FLOAT, 0, (MPI_Aint)(at * sizeof(float)),
+              (int)((x1 - x0) * NCH), MPI_FLOAT, fr->imgwin);
     }
     add_comm(fr, now_s() - t0);
   }
@@ -1134,16 +1134,18 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.visible = calloc(fr.h->nbricks, 1);
   fr.table = malloc(sizeof *fr.table * TF_TABLE);
   const size_t img_bytes = (size_t)sc->width * sc->height * NCH * sizeof(float);
+  int rc = 0;
   if (size > 1) {
-    /* Rank 0's image is an RMA window the others put finished tiles into. */
-    float *base = NULL;
-    MPI_Win_allocate(rank == 0 ? (MPI_Aint)img_bytes : 0, sizeof(float), MPI_INFO_NULL, comm, &base, &fr.imgwin);
-    fr.imgwin_open = 1;
-    if (rank == 0) {
-      memset(base, 0, img_bytes);
-      fr.img = base;
+    /* Rank 0's image is an RMA window the others put finished tiles into
+     * (kept by the store across frames; every tile writes all its pixels). */
+    void *base = NULL;
+    if (bv_store_window(s, 1, img_bytes, &fr.imgwin, &base, d) == 0) {
+      fr.imgwin_open = 1;
+      if (rank == 0) fr.img = base;
+      MPI_Win_lock_all(MPI_MODE_NOCHECK, fr.imgwin);
+    } else {
+      rc = BV_EMPI;
     }
-    MPI_Win_lock_all(MPI_MODE_NOCHECK, fr.imgwin);
   }
   if (fr.img == NULL) fr.img = calloc(1, img_bytes);
   fr.order = malloc(sizeof *fr.order * fr.ntiles);
@@ -1151,8 +1153,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.needed = calloc(fr.h->nbricks, 1);
   double *costs = calloc(fr.ntiles, sizeof *costs);
   cost_pair *cp = malloc(sizeof *cp * fr.ntiles);
-  int rc = 0;
-  if (!fr.visible || !fr.table || !fr.img || !fr.order || !fr.claimed || !fr.needed || !costs || !cp)
+  if (rc == 0 && (!fr.visible || !fr.table || !fr.img || !fr.order || !fr.claimed || !fr.needed || !costs || !cp))
     rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u frame", sc->width, sc->height);
   bv_store_counters c0;
   bv_store_get_counters(s, &c0);
@@ -1172,10 +1173,10 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
 
   fr.use_mpi = size > 1;
   if (fr.use_mpi) {
-    unsigned char *base;
-    MPI_Aint bytes = rank == 0 ? (MPI_Aint)(8 + 4 * (uint64_t)fr.ntiles) : 0;
-    MPI_Win_allocate(bytes, 1, MPI_INFO_NULL, comm, &base, &fr.counter);
-    if (rank == 0) memset(base, 0, (size_t)bytes);
+    void *base;
+    const size_t bytes = 8 + 4 * (size_t)fr.ntiles;
+    if ((rc = bv_store_window(s, 0, bytes, &fr.counter, &base, d)) != 0) goto out; /* same on every rank */
+    if (rank == 0) memset(base, 0, bytes);
     MPI_Barrier(comm);
     MPI_Win_lock_all(MPI_MODE_NOCHECK, fr.counter);
   }
@@ -1191,10 +1192,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   }
   worker(&wa);
   for (int t = 1; t <= started; t++) pthread_join(tids[t], NULL);
-  if (fr.use_mpi) {
-    MPI_Win_unlock_all(fr.counter);
-    MPI_Win_free(&fr.counter);
-  }
+  if (fr.use_mpi) MPI_Win_unlock_all(fr.counter);
   /* The other ranks' tiles are in rank 0's window once their puts are
    * flushed and every rank has passed the agreement below. */
   double tg = now_s();
@@ -1235,8 +1233,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
 out:
   if (fr.imgwin_open) {
     MPI_Win_unlock_all(fr.imgwin);
-    if (rank == 0) fr.img = NULL; /* the window's memory */
-    MPI_Win_free(&fr.imgwin);
+    if (rank == 0) fr.img = NULL; /* the store's window memory */
   }
   free(fr.visible);
   free(fr.table);

@@ -184,8 +184,30 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
   return 0;
 }
 
+int bv_store_window(bv_store *s, int slot, size_t bytes_rank0, MPI_Win *win, void **base,
+                    bv_diag *d) {
+  if (slot < 0 || slot >= BV_STORE_WINDOWS)
+    return bv_diag_set(d, BV_EINVAL, "store window slot %d out of range", slot);
+  if (bytes_rank0 == 0) bytes_rank0 = 1;
+  if (s->user_win[slot].bytes < bytes_rank0) {
+    if (s->user_win[slot].bytes) MPI_Win_free(&s->user_win[slot].win);
+    s->user_win[slot].bytes = 0;
+    void *b = NULL;
+    if (MPI_Win_allocate(s->rank == 0 ? (MPI_Aint)bytes_rank0 : 0, 1, MPI_INFO_NULL, s->comm, &b,
+                         &s->user_win[slot].win) != MPI_SUCCESS)
+      return bv_diag_set(d, BV_EMPI, "MPI_Win_allocate of %zu bytes failed", bytes_rank0);
+    s->user_win[slot].base = b;
+    s->user_win[slot].bytes = bytes_rank0;
+  }
+  *win = s->user_win[slot].win;
+  *base = s->user_win[slot].base;
+  return 0;
+}
+
 void bv_store_close(bv_store *s) {
   if (s == NULL) return;
+  for (int i = 0; i < BV_STORE_WINDOWS; i++)
+    if (s->user_win[i].bytes) MPI_Win_free(&s->user_win[i].win);
   /* Complete prefetches nobody consumed, so no transfer outlives the window. */
   for (int i = 0; i < s->cap; i++)
     if (s->slots[i].pending) {

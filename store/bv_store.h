@@ -91,6 +91,16 @@ int bv_store_rank(const bv_store *s);
 /* The store's private communicator (a duplicate of the one it was opened on,
  * with errors returned rather than fatal). */
 MPI_Comm bv_store_comm(const bv_store *s);
+
+/* A window on the store's communicator for its users (the renderer's work
+ * counter and image), kept from call to call so a frame does not pay for
+ * creating one: slot 0..BV_STORE_WINDOWS-1, at least bytes_rank0 bytes on
+ * rank 0 and none elsewhere (displacement unit 1), allocated with
+ * MPI_Win_allocate and freed by bv_store_close. Collective, with the same
+ * slot and size on every rank. The contents are whatever the last user left. */
+#define BV_STORE_WINDOWS 2
+int bv_store_window(bv_store *s, int slot, size_t bytes_rank0, MPI_Win *win, void **base,
+                    bv_diag *d);
 int bv_store_size(const bv_store *s);
 /* Rank that owns brick id. */
 int bv_store_owner(const bv_store *s, uint64_t id);

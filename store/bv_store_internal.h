@@ -56,6 +56,11 @@ struct bv_store {
 
   int32_t *owner;        /* per brick id */
   _Atomic uint8_t *checked; /* per brick: owned uncompressed payload hashed (1 ok, 2 bad) */
+  struct {
+    MPI_Win win;
+    void *base;
+    size_t bytes; /* 0: none allocated */
+  } user_win[BV_STORE_WINDOWS];
   uint64_t *first;       /* per rank: first Morton position; first[size] = nbricks */
   uint64_t *map_start;   /* per rank: file offset of its range */
   uint64_t *map_len;     /* per rank */
