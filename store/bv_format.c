@@ -182,3 +182,11 @@ void bv_entry_decode(const unsigned char *b, bv_brick_entry *e) {
   e->value = bv_get_f64(b + 48);
   e->checksum = bv_get_u64(b + 56);
 }
+
+void bv_image_reseal(unsigned char *b, size_t n) {
+  if (n < BV_HEADER_SIZE) return;
+  uint64_t t = bv_get_u64(b + BV_H_TABLE_SIZE), p = bv_get_u64(b + BV_H_PYRAMID_SIZE);
+  if (t <= n - BV_HEADER_SIZE && p <= n - BV_HEADER_SIZE - t)
+    bv_put_u64(b + BV_H_TABLE_CHECKSUM, bv_hash(b + BV_HEADER_SIZE, (size_t)(t + p)));
+  bv_put_u64(b + BV_H_CHECKSUM, bv_hash(b, BV_H_CHECKSUM));
+}

@@ -78,6 +78,12 @@ void bv_entry_decode(const unsigned char *buf, bv_brick_entry *e);
 /* XXH3-64 of n bytes. */
 uint64_t bv_hash(const void *p, size_t n);
 
+/* Recomputes the header checksum of an n-byte file image, and the table
+ * checksum where the table and pyramid the header claims lie inside it:
+ * for tests that alter a file and want only the structural checks to see
+ * the change. */
+void bv_image_reseal(unsigned char *img, size_t n);
+
 /* Reads a voxel of type t at index i of p as a double. */
 static inline double bv_voxel_get(const void *p, int t, uint64_t i) {
   switch (t) {

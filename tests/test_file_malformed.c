@@ -63,15 +63,6 @@ static int open_copy(fixture *fx, const unsigned char *p, size_t n, bv_diag *d) 
   return rc;
 }
 
-/* Re-seals header and table checksums so only the structural checks remain. */
-static void reseal(unsigned char *b) {
-  bv_header h;
-  bv_header_decode(b, &h);
-  uint64_t tsize = bv_get_u64(b + BV_H_TABLE_SIZE), psize = bv_get_u64(b + BV_H_PYRAMID_SIZE);
-  bv_put_u64(b + BV_H_TABLE_CHECKSUM, bv_hash(b + BV_HEADER_SIZE, (size_t)(tsize + psize)));
-  bv_put_u64(b + BV_H_CHECKSUM, bv_hash(b, BV_H_CHECKSUM));
-}
-
 static unsigned char *copy(const fixture *fx) {
   unsigned char *c = malloc(fx->n);
   memcpy(c, fx->bytes, fx->n);
@@ -151,7 +142,7 @@ static void test_table_points_past_end(void **state) {
   unsigned char *c = copy(fx);
   first_stored(c, &eo);
   bv_put_u64(c + eo, (fx->n + 4095) / 4096 * 4096 + 4096);
-  reseal(c);
+  bv_image_reseal(c, fx->n);
   assert_int_equal(open_copy(fx, c, fx->n, &d), BV_EFORMAT);
   assert_non_null(strstr(d.msg, "past the end"));
   free(c);
@@ -159,7 +150,7 @@ static void test_table_points_past_end(void **state) {
   c = copy(fx);
   first_stored(c, &eo);
   bv_put_u64(c + eo + 8, UINT64_MAX - 100);
-  reseal(c);
+  bv_image_reseal(c, fx->n);
   assert_int_equal(open_copy(fx, c, fx->n, &d), BV_EFORMAT);
   free(c);
   /* Overlapping payloads. */
@@ -174,7 +165,7 @@ static void test_table_points_past_end(void **state) {
     }
     last = off;
   }
-  reseal(c);
+  bv_image_reseal(c, fx->n);
   assert_int_equal(open_copy(fx, c, fx->n, &d), BV_EFORMAT);
   free(c);
 }
@@ -218,7 +209,7 @@ static void test_unknown_codec_in_entry(void **state) {
   unsigned char *c = copy(fx);
   first_stored(c, &eo);
   bv_put_u32(c + eo + 24, 42);
-  reseal(c);
+  bv_image_reseal(c, fx->n);
   assert_int_equal(open_copy(fx, c, fx->n, &d), BV_EFORMAT);
   assert_non_null(strstr(d.msg, "codec"));
   free(c);

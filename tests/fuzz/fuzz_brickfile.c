@@ -12,14 +12,6 @@
 #include "bv_format_internal.h"
 #include "bv_fuzz.h"
 
-static void reseal(unsigned char *b, size_t n) {
-  if (n < BV_HEADER_SIZE) return;
-  uint64_t t = bv_get_u64(b + BV_H_TABLE_SIZE), p = bv_get_u64(b + BV_H_PYRAMID_SIZE);
-  if (t <= n - BV_HEADER_SIZE && p <= n - BV_HEADER_SIZE - t)
-    bv_put_u64(b + BV_H_TABLE_CHECKSUM, bv_hash(b + BV_HEADER_SIZE, (size_t)(t + p)));
-  bv_put_u64(b + BV_H_CHECKSUM, bv_hash(b, BV_H_CHECKSUM));
-}
-
 int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   if (size < 1) return bv_diag_set(d, BV_EINVAL, "empty input");
   const int mode = data[0];
@@ -27,7 +19,7 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   unsigned char *img = malloc(n ? n : 1);
   if (img == NULL) return BV_ENOMEM;
   memcpy(img, data + 1, n);
-  if (mode & 1) reseal(img, n);
+  if (mode & 1) bv_image_reseal(img, n);
   char path[64];
   int fd = bv_fuzz_memfile(img, n, path);
   free(img);

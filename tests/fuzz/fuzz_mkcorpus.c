@@ -109,15 +109,6 @@ static unsigned char *build(bv_type t, int codec, size_t *n) {
   return b;
 }
 
-/* As the fuzz target does: the table checksum only where the table fits. */
-static void reseal(unsigned char *b, size_t n) {
-  if (n < BV_HEADER_SIZE) return;
-  uint64_t t = bv_get_u64(b + BV_H_TABLE_SIZE), p = bv_get_u64(b + BV_H_PYRAMID_SIZE);
-  if (t <= n - BV_HEADER_SIZE && p <= n - BV_HEADER_SIZE - t)
-    bv_put_u64(b + BV_H_TABLE_CHECKSUM, bv_hash(b + BV_HEADER_SIZE, (size_t)(t + p)));
-  bv_put_u64(b + BV_H_CHECKSUM, bv_hash(b, BV_H_CHECKSUM));
-}
-
 /* Byte offset of the entry of the k-th brick that has a payload. */
 static size_t stored_entry(const unsigned char *b, int k) {
   uint64_t n = bv_get_u64(b + BV_H_NBRICKS);
@@ -152,7 +143,7 @@ static void brickfiles(void) {
     memcpy(b, SRC, LEN);                                    \
     size_t len = LEN;                                       \
     EDIT;                                                   \
-    if ((MODE) & 1) reseal(b, len);                              \
+    if ((MODE) & 1) bv_image_reseal(b, len);                              \
     put("bad/brickfile", NAME, b, len, MODE);               \
     fprintf(ex, "%s %s %s\n", NAME, CODE, TEXT);            \
   } while (0)
