@@ -71,10 +71,8 @@ static const char help[] =
 
 typedef struct opts {
   const char *store, *out, *tf_path, *stats, *npy, *scene;
-  bv_scene sc;
-  double az, el, dist, fov, rotate;
-  int ortho, frames, quiet, iso_set, mode_set, quality_flag;
-  double cache_mb;
+  bv_scene_doc doc; /* scene and camera settings: defaults, then the scene file, then flags */
+  int quiet, quality_flag;
   bv_transport transport;
 } opts;
 
@@ -127,26 +125,10 @@ static int load_scene(opts *o, bv_diag *d) {
     return fail("%s: scene file larger than 1 MiB", o->scene);
   }
   buf[n] = '\0';
-  bv_scene_doc doc = {o->sc, o->az, o->el, o->dist, o->fov, o->rotate, o->cache_mb, o->ortho, o->frames, 0, 0, ""};
-  int rc = bv_scene_doc_parse(buf, o->scene, o->quality_flag, &doc, d);
+  int rc = bv_scene_doc_parse(buf, o->scene, o->quality_flag, &o->doc, d);
   free(buf);
   if (rc) return fail("%s", d->msg);
-  o->sc = doc.sc;
-  o->az = doc.azimuth;
-  o->el = doc.elevation;
-  o->dist = doc.distance;
-  o->fov = doc.fov;
-  o->rotate = doc.rotate;
-  o->cache_mb = doc.cache_mb;
-  o->ortho = doc.ortho;
-  o->frames = doc.frames;
-  o->iso_set |= doc.iso_set;
-  o->mode_set |= doc.mode_set;
-  static char tf_from_scene[sizeof doc.tf_path];
-  if (doc.tf_path[0]) {
-    memcpy(tf_from_scene, doc.tf_path, sizeof tf_from_scene);
-    o->tf_path = tf_from_scene;
-  }
+  if (o->doc.tf_path[0]) o->tf_path = o->doc.tf_path;
   return 0;
 }
 
@@ -177,7 +159,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
     if (!strncmp(arg, "--quality=", 10)) val = arg + 10;
     else if (strcmp(arg, "--quality") != 0) continue;
     if (val == NULL) break; /* getopt reports the missing value */
-    if (parse_quality(val, &o->sc)) return 2;
+    if (parse_quality(val, &o->doc.sc)) return 2;
     o->quality_flag = 1;
   }
   if (o->scene && load_scene(o, d)) return 2;
@@ -188,37 +170,37 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
     switch (c) {
     case 'o': o->out = optarg; break;
     case 'S': case 'Q': break;
-    case 'P': if (parse_precision(optarg, &o->sc.precision)) return 2; break;
-    case 'J': if (num("--jitter", optarg, &o->sc.jitter)) return 2; if (!(o->sc.jitter >= 0 && o->sc.jitter <= 1)) return fail("--jitter %s: expected [0, 1]", optarg); break;
-    case 'Z': if (parse_seed(optarg, &o->sc.seed)) return 2; break;
-    case 'W': if (num("--width", optarg, &v)) return 2; o->sc.width = (uint32_t)v; if (v < 1 || v > 16384) return fail("--width %s: expected 1..16384", optarg); break;
-    case 'H': if (num("--height", optarg, &v)) return 2; o->sc.height = (uint32_t)v; if (v < 1 || v > 16384) return fail("--height %s: expected 1..16384", optarg); break;
-    case 'm': if (parse_mode(optarg, &o->sc.mode)) return 2; o->mode_set = 1; break;
+    case 'P': if (parse_precision(optarg, &o->doc.sc.precision)) return 2; break;
+    case 'J': if (num("--jitter", optarg, &o->doc.sc.jitter)) return 2; if (!(o->doc.sc.jitter >= 0 && o->doc.sc.jitter <= 1)) return fail("--jitter %s: expected [0, 1]", optarg); break;
+    case 'Z': if (parse_seed(optarg, &o->doc.sc.seed)) return 2; break;
+    case 'W': if (num("--width", optarg, &v)) return 2; o->doc.sc.width = (uint32_t)v; if (v < 1 || v > 16384) return fail("--width %s: expected 1..16384", optarg); break;
+    case 'H': if (num("--height", optarg, &v)) return 2; o->doc.sc.height = (uint32_t)v; if (v < 1 || v > 16384) return fail("--height %s: expected 1..16384", optarg); break;
+    case 'm': if (parse_mode(optarg, &o->doc.sc.mode)) return 2; o->doc.mode_set = 1; break;
     case 'T': o->tf_path = optarg; break;
-    case 'i': if (num("--iso", optarg, &o->sc.iso)) return 2; o->iso_set = 1; break;
-    case 'a': if (num("--azimuth", optarg, &o->az)) return 2; break;
-    case 'e': if (num("--elevation", optarg, &o->el)) return 2; break;
-    case 'D': if (num("--distance", optarg, &o->dist)) return 2; break;
-    case 'F': if (num("--fov", optarg, &o->fov)) return 2; if (!(o->fov > 0 && o->fov < 179)) return fail("--fov %s: expected (0, 179)", optarg); break;
-    case 'O': o->ortho = 1; break;
-    case 's': if (num("--step", optarg, &o->sc.step)) return 2; if (!(o->sc.step >= 1.0 / 1024 && o->sc.step <= 64)) return fail("--step %s: expected 1/1024..64 voxels", optarg); break;
-    case 'I': if (parse_interp(optarg, &o->sc.interp)) return 2; break;
-    case 'E': if (num("--ert", optarg, &o->sc.ert)) return 2; if (!(o->sc.ert > 0 && o->sc.ert <= 1)) return fail("--ert %s: expected (0, 1]", optarg); break;
-    case 't': if (num("--tile", optarg, &v)) return 2; if (v < 1 || v > 1024) return fail("--tile %s: expected 1..1024", optarg); o->sc.tile = (uint32_t)v; break;
-    case 'n': if (num("--threads", optarg, &v)) return 2; if (v < 1 || v > 256) return fail("--threads %s: expected 1..256", optarg); o->sc.threads = (int)v; break;
-    case 'R': o->sc.threads = 1; break;
-    case 'c': if (num("--cache-mb", optarg, &o->cache_mb)) return 2; if (!(o->cache_mb >= 0)) return fail("--cache-mb %s: expected >= 0", optarg); break;
+    case 'i': if (num("--iso", optarg, &o->doc.sc.iso)) return 2; o->doc.iso_set = 1; break;
+    case 'a': if (num("--azimuth", optarg, &o->doc.azimuth)) return 2; break;
+    case 'e': if (num("--elevation", optarg, &o->doc.elevation)) return 2; break;
+    case 'D': if (num("--distance", optarg, &o->doc.distance)) return 2; break;
+    case 'F': if (num("--fov", optarg, &o->doc.fov)) return 2; if (!(o->doc.fov > 0 && o->doc.fov < 179)) return fail("--fov %s: expected (0, 179)", optarg); break;
+    case 'O': o->doc.ortho = 1; break;
+    case 's': if (num("--step", optarg, &o->doc.sc.step)) return 2; if (!(o->doc.sc.step >= 1.0 / 1024 && o->doc.sc.step <= 64)) return fail("--step %s: expected 1/1024..64 voxels", optarg); break;
+    case 'I': if (parse_interp(optarg, &o->doc.sc.interp)) return 2; break;
+    case 'E': if (num("--ert", optarg, &o->doc.sc.ert)) return 2; if (!(o->doc.sc.ert > 0 && o->doc.sc.ert <= 1)) return fail("--ert %s: expected (0, 1]", optarg); break;
+    case 't': if (num("--tile", optarg, &v)) return 2; if (v < 1 || v > 1024) return fail("--tile %s: expected 1..1024", optarg); o->doc.sc.tile = (uint32_t)v; break;
+    case 'n': if (num("--threads", optarg, &v)) return 2; if (v < 1 || v > 256) return fail("--threads %s: expected 1..256", optarg); o->doc.sc.threads = (int)v; break;
+    case 'R': o->doc.sc.threads = 1; break;
+    case 'c': if (num("--cache-mb", optarg, &o->doc.cache_mb)) return 2; if (!(o->doc.cache_mb >= 0)) return fail("--cache-mb %s: expected >= 0", optarg); break;
     case 'x':
       if (!strcmp(optarg, "rma")) o->transport = BV_TRANSPORT_RMA;
       else if (!strcmp(optarg, "rr")) o->transport = BV_TRANSPORT_RR;
       else return fail("--transport '%s': expected rma or rr", optarg);
       break;
-    case 'f': if (num("--frames", optarg, &v)) return 2; if (v < 1 || v > 100000) return fail("--frames %s: expected >= 1", optarg); o->frames = (int)v; break;
-    case 'r': if (num("--rotate", optarg, &o->rotate)) return 2; break;
+    case 'f': if (num("--frames", optarg, &v)) return 2; if (v < 1 || v > 100000) return fail("--frames %s: expected >= 1", optarg); o->doc.frames = (int)v; break;
+    case 'r': if (num("--rotate", optarg, &o->doc.rotate)) return 2; break;
     case 'j': o->stats = optarg; break;
     case 'p': o->npy = optarg; break;
-    case 'K': o->sc.skip = 0; break;
-    case 'N': o->sc.prefer_neighbors = 0; break;
+    case 'K': o->doc.sc.skip = 0; break;
+    case 'N': o->doc.sc.prefer_neighbors = 0; break;
     case 'q': o->quiet = 1; break;
     case 'h': if (rank == 0) fputs(help, stdout); return 1;
     case ':': return fail("option '%s' needs a value", argv[optind - 1]);
@@ -228,7 +210,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
   if (optind != argc - 1) return fail("expected one STORE.bv (see --help)");
   o->store = argv[optind];
   if (o->out == NULL) return fail("-o OUT.png is required");
-  if (o->tf_path && bv_tf_load(o->tf_path, &o->sc.tf, d)) return fail("%s", d->msg);
+  if (o->tf_path && bv_tf_load(o->tf_path, &o->doc.sc.tf, d)) return fail("%s", d->msg);
   return 0;
 }
 
@@ -253,7 +235,7 @@ static void frame_path(const char *pattern, int n, char *out, size_t cap) {
 static int write_frame(const opts *o, int frame, const float *img, bv_diag *d) {
   char path[4096];
   frame_path(o->out, frame, path, sizeof path);
-  uint32_t w = o->sc.width, h = o->sc.height;
+  uint32_t w = o->doc.sc.width, h = o->doc.sc.height;
   uint8_t *px = malloc((size_t)w * h * 3);
   if (px == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   for (size_t i = 0; i < (size_t)w * h; i++)
@@ -275,19 +257,19 @@ int main(int argc, char **argv) {
   MPI_Comm_size(MPI_COMM_WORLD, &size);
   opts o;
   memset(&o, 0, sizeof o);
-  bv_scene_defaults(&o.sc);
-  o.az = 30;
-  o.el = 25;
-  o.fov = 30;
-  o.frames = 1;
-  o.cache_mb = 256;
+  bv_scene_defaults(&o.doc.sc);
+  o.doc.azimuth = 30;
+  o.doc.elevation = 25;
+  o.doc.fov = 30;
+  o.doc.frames = 1;
+  o.doc.cache_mb = 256;
   bv_diag d = {0};
   int rc = parse(argc, argv, &o, &d);
   if (rc != 0) {
     MPI_Finalize();
     return rc == 1 ? 0 : 2;
   }
-  if (provided < MPI_THREAD_MULTIPLE && (o.sc.threads != 1 || o.transport == BV_TRANSPORT_RR)) {
+  if (provided < MPI_THREAD_MULTIPLE && (o.doc.sc.threads != 1 || o.transport == BV_TRANSPORT_RR)) {
     if (size > 1) {
       fail("MPI lacks MPI_THREAD_MULTIPLE: use --ranks-only and --transport rma");
       MPI_Finalize();
@@ -295,7 +277,7 @@ int main(int argc, char **argv) {
     }
   }
   bv_store_options so = BV_STORE_OPTIONS_DEFAULTS;
-  so.cache_bytes = (size_t)(o.cache_mb * 1048576.0);
+  so.cache_bytes = (size_t)(o.doc.cache_mb * 1048576.0);
   so.transport = o.transport;
   bv_store *s;
   if ((rc = bv_store_open(o.store, MPI_COMM_WORLD, &so, &s, &d)) != 0) {
@@ -304,19 +286,19 @@ int main(int argc, char **argv) {
     return 2;
   }
   const bv_header *h = bv_file_header(bv_store_file(s));
-  if (o.sc.tf.ncolor == 0) bv_tf_default(h, &o.sc.tf);
-  if (!o.mode_set && (h->flags & BV_HDR_LEVEL_SET)) o.sc.mode = BV_MODE_ISO;
-  if (!o.iso_set) o.sc.iso = (h->flags & BV_HDR_LEVEL_SET) ? 0.0 : 0.5 * (h->vmin + h->vmax);
-  float *img = rank == 0 ? malloc((size_t)o.sc.width * o.sc.height * 4 * sizeof(float)) : NULL;
+  if (o.doc.sc.tf.ncolor == 0) bv_tf_default(h, &o.doc.sc.tf);
+  if (!o.doc.mode_set && (h->flags & BV_HDR_LEVEL_SET)) o.doc.sc.mode = BV_MODE_ISO;
+  if (!o.doc.iso_set) o.doc.sc.iso = (h->flags & BV_HDR_LEVEL_SET) ? 0.0 : 0.5 * (h->vmin + h->vmax);
+  float *img = rank == 0 ? malloc((size_t)o.doc.sc.width * o.doc.sc.height * 4 * sizeof(float)) : NULL;
   cJSON *js = rank == 0 ? cJSON_CreateObject() : NULL;
   cJSON *jframes = js ? cJSON_AddArrayToObject(js, "frames") : NULL;
   rank_stats *all = rank == 0 ? malloc(sizeof *all * size) : NULL;
   double total = 0;
-  for (int fi = 0; fi < o.frames && rc == 0; fi++) {
+  for (int fi = 0; fi < o.doc.frames && rc == 0; fi++) {
     bv_camera cam;
-    bv_camera_orbit(h, o.az + fi * o.rotate, o.el, o.dist, o.fov, o.ortho, &cam);
+    bv_camera_orbit(h, o.doc.azimuth + fi * o.doc.rotate, o.doc.elevation, o.doc.distance, o.doc.fov, o.doc.ortho, &cam);
     bv_frame_stats st;
-    rc = bv_render_frame(s, &o.sc, &cam, img, NULL, &st, &d);
+    rc = bv_render_frame(s, &o.doc.sc, &cam, img, NULL, &st, &d);
     if (rc != 0) break;
     total += st.render_s;
     rank_stats mine = {st.render_s, st.busy_s, st.comm_s, st.fetch_wait_s, (double)st.samples,
@@ -325,12 +307,12 @@ int main(int argc, char **argv) {
     MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, all, sizeof mine / sizeof(double),
                MPI_DOUBLE, 0, MPI_COMM_WORLD);
     if (rank == 0) {
-      int last = fi == o.frames - 1;
+      int last = fi == o.doc.frames - 1;
       if (strchr(o.out, '%') || last) rc = write_frame(&o, fi, img, &d);
       double maxb = 0, sumb = 0;
       cJSON *jf = cJSON_CreateObject(), *jr = cJSON_AddArrayToObject(jf, "ranks");
       cJSON_AddNumberToObject(jf, "frame", fi);
-      cJSON_AddNumberToObject(jf, "azimuth", o.az + fi * o.rotate);
+      cJSON_AddNumberToObject(jf, "azimuth", o.doc.azimuth + fi * o.doc.rotate);
       cJSON_AddNumberToObject(jf, "rays", (double)st.rays);
       cJSON_AddNumberToObject(jf, "bricks_visible", (double)st.bricks_visible);
       cJSON_AddNumberToObject(jf, "bricks_skipped", (double)st.bricks_skipped);
@@ -378,8 +360,8 @@ int main(int argc, char **argv) {
       free(txt);
     }
     if (!o.quiet && rc == 0)
-      printf("%s: %ux%u, %d frame(s), %d rank(s), %.3f s per frame\n", o.out, o.sc.width, o.sc.height,
-             o.frames, size, total / o.frames);
+      printf("%s: %ux%u, %d frame(s), %d rank(s), %.3f s per frame\n", o.out, o.doc.sc.width, o.doc.sc.height,
+             o.doc.frames, size, total / o.doc.frames);
   }
   if (rc != 0 && (rank == 0 || rc != BV_EMPI)) fprintf(stderr, "brickrender: %s\n", d.msg);
   cJSON_Delete(js);
