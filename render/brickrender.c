@@ -85,6 +85,15 @@ static int num(const char *flag, const char *s, double *v) {
   return 0;
 }
 
+/* A number for flag, within the range of the scene field of the same
+ * meaning (one table for both). */
+static int num_field(const char *flag, const char *field, const char *s, double *v) {
+  if (num(flag, s, v)) return 2;
+  bv_diag d;
+  if (bv_scene_field_check(field, *v, &d) != 0) return fail("%s %s: %s", flag, s, d.msg);
+  return 0;
+}
+
 static int parse_mode(const char *s, bv_mode *m) {
   return bv_mode_parse(s, m) ? fail("--mode '%s': expected dvr, iso or mip", s) : 0;
 }
@@ -171,32 +180,32 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
     case 'o': o->out = optarg; break;
     case 'S': case 'Q': break;
     case 'P': if (parse_precision(optarg, &o->doc.sc.precision)) return 2; break;
-    case 'J': if (num("--jitter", optarg, &o->doc.sc.jitter)) return 2; if (!(o->doc.sc.jitter >= 0 && o->doc.sc.jitter <= 1)) return fail("--jitter %s: expected [0, 1]", optarg); break;
+    case 'J': if (num_field("--jitter", "jitter", optarg, &o->doc.sc.jitter)) return 2; break;
     case 'Z': if (parse_seed(optarg, &o->doc.sc.seed)) return 2; break;
-    case 'W': if (num("--width", optarg, &v)) return 2; o->doc.sc.width = (uint32_t)v; if (v < 1 || v > 16384) return fail("--width %s: expected 1..16384", optarg); break;
-    case 'H': if (num("--height", optarg, &v)) return 2; o->doc.sc.height = (uint32_t)v; if (v < 1 || v > 16384) return fail("--height %s: expected 1..16384", optarg); break;
+    case 'W': if (num_field("--width", "width", optarg, &v)) return 2; o->doc.sc.width = (uint32_t)v; break;
+    case 'H': if (num_field("--height", "height", optarg, &v)) return 2; o->doc.sc.height = (uint32_t)v; break;
     case 'm': if (parse_mode(optarg, &o->doc.sc.mode)) return 2; o->doc.mode_set = 1; break;
     case 'T': o->tf_path = optarg; break;
-    case 'i': if (num("--iso", optarg, &o->doc.sc.iso)) return 2; o->doc.iso_set = 1; break;
-    case 'a': if (num("--azimuth", optarg, &o->doc.azimuth)) return 2; break;
-    case 'e': if (num("--elevation", optarg, &o->doc.elevation)) return 2; break;
-    case 'D': if (num("--distance", optarg, &o->doc.distance)) return 2; break;
-    case 'F': if (num("--fov", optarg, &o->doc.fov)) return 2; if (!(o->doc.fov > 0 && o->doc.fov < 179)) return fail("--fov %s: expected (0, 179)", optarg); break;
+    case 'i': if (num_field("--iso", "iso", optarg, &o->doc.sc.iso)) return 2; o->doc.iso_set = 1; break;
+    case 'a': if (num_field("--azimuth", "azimuth", optarg, &o->doc.azimuth)) return 2; break;
+    case 'e': if (num_field("--elevation", "elevation", optarg, &o->doc.elevation)) return 2; break;
+    case 'D': if (num_field("--distance", "distance", optarg, &o->doc.distance)) return 2; break;
+    case 'F': if (num_field("--fov", "fov", optarg, &o->doc.fov)) return 2; break;
     case 'O': o->doc.ortho = 1; break;
-    case 's': if (num("--step", optarg, &o->doc.sc.step)) return 2; if (!(o->doc.sc.step >= 1.0 / 1024 && o->doc.sc.step <= 64)) return fail("--step %s: expected 1/1024..64 voxels", optarg); break;
+    case 's': if (num_field("--step", "step", optarg, &o->doc.sc.step)) return 2; break;
     case 'I': if (parse_interp(optarg, &o->doc.sc.interp)) return 2; break;
-    case 'E': if (num("--ert", optarg, &o->doc.sc.ert)) return 2; if (!(o->doc.sc.ert > 0 && o->doc.sc.ert <= 1)) return fail("--ert %s: expected (0, 1]", optarg); break;
-    case 't': if (num("--tile", optarg, &v)) return 2; if (v < 1 || v > 1024) return fail("--tile %s: expected 1..1024", optarg); o->doc.sc.tile = (uint32_t)v; break;
-    case 'n': if (num("--threads", optarg, &v)) return 2; if (v < 1 || v > 256) return fail("--threads %s: expected 1..256", optarg); o->doc.sc.threads = (int)v; break;
+    case 'E': if (num_field("--ert", "ert", optarg, &o->doc.sc.ert)) return 2; break;
+    case 't': if (num_field("--tile", "tile", optarg, &v)) return 2; o->doc.sc.tile = (uint32_t)v; break;
+    case 'n': if (num_field("--threads", "threads", optarg, &v)) return 2; o->doc.sc.threads = (int)v; break;
     case 'R': o->doc.sc.threads = 1; break;
-    case 'c': if (num("--cache-mb", optarg, &o->doc.cache_mb)) return 2; if (!(o->doc.cache_mb >= 0)) return fail("--cache-mb %s: expected >= 0", optarg); break;
+    case 'c': if (num_field("--cache-mb", "cache_mb", optarg, &o->doc.cache_mb)) return 2; break;
     case 'x':
       if (!strcmp(optarg, "rma")) o->transport = BV_TRANSPORT_RMA;
       else if (!strcmp(optarg, "rr")) o->transport = BV_TRANSPORT_RR;
       else return fail("--transport '%s': expected rma or rr", optarg);
       break;
-    case 'f': if (num("--frames", optarg, &v)) return 2; if (v < 1 || v > 100000) return fail("--frames %s: expected >= 1", optarg); o->doc.frames = (int)v; break;
-    case 'r': if (num("--rotate", optarg, &o->doc.rotate)) return 2; break;
+    case 'f': if (num_field("--frames", "frames", optarg, &v)) return 2; o->doc.frames = (int)v; break;
+    case 'r': if (num_field("--rotate", "rotate", optarg, &o->doc.rotate)) return 2; break;
     case 'j': o->stats = optarg; break;
     case 'p': o->npy = optarg; break;
     case 'K': o->doc.sc.skip = 0; break;

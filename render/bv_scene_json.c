@@ -56,6 +56,16 @@ static const field fields[] = {
     {"quality", K_STR, 0, 0, 0},        {"tf", K_STR, 0, 0, 0},
 };
 
+static const field *find_field(const char *name) {
+  for (size_t i = 0; name && i < sizeof fields / sizeof fields[0]; i++)
+    if (!strcmp(name, fields[i].name)) return &fields[i];
+  return NULL;
+}
+
+static int in_range(const field *f, double v) {
+  return v >= f->lo && v <= f->hi && !((f->open & 1) && v == f->lo) && !((f->open & 2) && v == f->hi);
+}
+
 static int check(const field *f, const cJSON *it, const char *name, bv_diag *d) {
   switch (f->k) {
   case K_BOOL:
@@ -72,9 +82,21 @@ static int check(const field *f, const cJSON *it, const char *name, bv_diag *d) 
   if (!isfinite(v)) return bv_diag_set(d, BV_EINVAL, "%s: field '%s' is not finite", name, f->name);
   if (f->k == K_INT && v != floor(v))
     return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be an integer", name, f->name);
-  if (v < f->lo || v > f->hi || ((f->open & 1) && v == f->lo) || ((f->open & 2) && v == f->hi))
+  if (!in_range(f, v))
     return bv_diag_set(d, BV_EINVAL, "%s: field '%s' = %g out of range %s%g, %g%s", name, f->name, v,
                        f->open & 1 ? "(" : "[", f->lo, f->hi, f->open & 2 ? ")" : "]");
+  return 0;
+}
+
+int bv_scene_field_check(const char *name, double v, bv_diag *d) {
+  const field *f = find_field(name);
+  if (f == NULL || (f->k != K_INT && f->k != K_NUM))
+    return bv_diag_set(d, BV_EINVAL, "'%s' is not a numeric scene field", name);
+  if (!isfinite(v)) return bv_diag_set(d, BV_EINVAL, "expected a finite number");
+  if (f->k == K_INT && v != floor(v)) return bv_diag_set(d, BV_EINVAL, "expected an integer");
+  if (!in_range(f, v))
+    return bv_diag_set(d, BV_EINVAL, "expected %s%g, %g%s", f->open & 1 ? "(" : "[", f->lo, f->hi,
+                       f->open & 2 ? ")" : "]");
   return 0;
 }
 
@@ -145,9 +167,7 @@ int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, bv_s
   cJSON_ArrayForEach(it, j) {
     if (rc) break;
     const char *k = it->string;
-    const field *f = NULL;
-    for (size_t i = 0; i < sizeof fields / sizeof fields[0] && f == NULL; i++)
-      if (k && !strcmp(k, fields[i].name)) f = &fields[i];
+    const field *f = find_field(k);
     if (f == NULL) {
       rc = bv_diag_set(d, BV_EINVAL, "%s: unknown scene field '%s'", name, k ? k : "");
       break;

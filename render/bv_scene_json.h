@@ -30,6 +30,11 @@ typedef struct bv_scene_doc {
 int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, bv_scene_doc *doc,
                        bv_diag *d);
 
+/* Checks value v for the numeric scene field name against the same type and
+ * range a document gets (for command-line flags): 0, or BV_EINVAL with d
+ * saying what is expected, e.g. "expected [1, 16384]". */
+int bv_scene_field_check(const char *name, double v, bv_diag *d);
+
 /* Names to enums: 0, or -1 for an unknown name. */
 int bv_mode_parse(const char *s, bv_mode *m);
 int bv_interp_parse(const char *s, bv_interp *i);
