@@ -49,7 +49,7 @@ refuse "unknown scene field 'widht'" "$W/s.bv" -o "$W/out.png" --scene "$W/typo.
 refuse "--mode 'volume'" "$W/s.bv" -o "$W/out.png" --mode volume
 refuse "--step 0" "$W/s.bv" -o "$W/out.png" --step 0
 refuse "--ert 2" "$W/s.bv" -o "$W/out.png" --ert 2
-refuse "--width 1e12: expected [1, 16384]" "$W/s.bv" -o "$W/out.png" --width 1e12
+refuse "--width 1e12: expected .1, 16384." "$W/s.bv" -o "$W/out.png" --width 1e12
 refuse "--fov 179: expected (0, 179)" "$W/s.bv" -o "$W/out.png" --fov 179
 refuse "--tile 2.5: expected an integer" "$W/s.bv" -o "$W/out.png" --tile 2.5
 refuse "unknown option '--frobnicate'" "$W/s.bv" -o "$W/out.png" --frobnicate
