@@ -67,6 +67,8 @@ static const char help[] =
     "  --no-skip           sample every brick (for checking that skipping changes nothing)\n"
     "  --no-neighbors      take tiles strictly in cost order (no preference for the\n"
     "                      neighbour of the previous tile, whose bricks are cached)\n"
+    "  --no-simd           the scalar kernel only (the 8-wide AVX2 one is used where the\n"
+    "                      CPU has it; the images agree to float rounding)\n"
     "  --quiet             no summary line\n";
 
 typedef struct opts {
@@ -158,7 +160,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
       {"no-skip", no_argument, 0, 'K'},      {"quiet", no_argument, 0, 'q'},
       {"no-neighbors", no_argument, 0, 'N'}, {"quality", required_argument, 0, 'Q'},
       {"precision", required_argument, 0, 'P'}, {"jitter", required_argument, 0, 'J'},
-      {"seed", required_argument, 0, 'Z'},
+      {"seed", required_argument, 0, 'Z'},   {"no-simd", no_argument, 0, 'V'},
       {"help", no_argument, 0, 'h'},         {0, 0, 0, 0}};
   /* The preset, then the scene file, so flags override both. */
   for (int i = 1; i < argc; i++) {
@@ -210,6 +212,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
     case 'p': o->npy = optarg; break;
     case 'K': o->doc.sc.skip = 0; break;
     case 'N': o->doc.sc.prefer_neighbors = 0; break;
+    case 'V': o->doc.sc.simd = 0; break;
     case 'q': o->quiet = 1; break;
     case 'h': if (rank == 0) fputs(help, stdout); return 1;
     case ':': return fail("option '%s' needs a value", argv[optind - 1]);

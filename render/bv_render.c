@@ -30,6 +30,7 @@ void bv_scene_defaults(bv_scene *sc) {
   sc->tile = 32;
   sc->skip = 1;
   sc->prefer_neighbors = 1;
+  sc->simd = 1;
 }
 
 /* The presets' settings come from bench/bench_accuracy.sh (README.md). */
@@ -114,6 +115,8 @@ typedef struct frame {
   uint8_t *visible;         /* per brick */
   uint64_t nvisible;
   tf_entry *table;          /* DVR: TF per step over [tlo, thi] */
+  float *table8;            /* the same, 8 floats per entry: colour, opacity and the
+                             * differences to the next entry (the 8-wide kernel) */
   double tlo, tscale;
   double iso_rgb[3];
   uint32_t tx, ty, ntiles;
@@ -136,6 +139,7 @@ typedef struct frame {
   double busy_s, comm_s;
   _Atomic int err;
   bv_diag err_diag;
+  int simd;                 /* the 8-wide kernel: asked for and the CPU has it */
 } frame;
 
 /* Front-to-back test of brick visibility, top-down through the pyramid. */
@@ -188,12 +192,26 @@ static void build_table(frame *fr) {
     fr->table[i] = (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as),
                               (float)as};
   }
+  if (fr->table8 == NULL) return;
+  for (int i = 0; i < TF_TABLE; i++) {
+    const tf_entry *e0 = &fr->table[i], *e1 = i + 1 < TF_TABLE ? e0 + 1 : e0;
+    float *o = fr->table8 + 8 * (size_t)i;
+    o[0] = e0->r;
+    o[1] = e0->g;
+    o[2] = e0->b;
+    o[3] = e0->a;
+    o[4] = e1->r - e0->r;
+    o[5] = e1->g - e0->g;
+    o[6] = e1->b - e0->b;
+    o[7] = e1->a - e0->a;
+  }
 }
 
 /* ---- rays ---- */
 
 typedef struct ray {
   double o[3], d[3];   /* voxel space; |d| = 1 */
+  double inv[3];       /* 1 / d (0 where d is 0: those axes are never stepped) */
   double tin, tout;    /* entry into and exit from the volume */
   double t0;           /* first sample: tin, or later by the jitter */
   double s;            /* sample distance in voxel units: the scene's step in
@@ -233,6 +251,9 @@ static void basis(const bv_camera *cam, double fwd[3], double right[3], double u
   up[2] = right[0] * fwd[1] - right[1] * fwd[0];
 }
 
+/* The smaller of two numbers that are never NaN (fmin without the call). */
+static inline double min2(double a, double b) { return b < a ? b : a; }
+
 /* Advances r to its next visible brick with a non-empty segment, or ends it. */
 static void dda_next(const frame *fr, ray *r, int first) {
   const bv_header *h = fr->h;
@@ -248,10 +269,10 @@ static void dda_next(const frame *fr, ray *r, int first) {
         r->cur = -1;
         return;
       }
-      r->tmax[a] = ((double)(r->c[a] + (r->st[a] > 0)) * B - 0.5 - r->o[a]) / r->d[a];
+      r->tmax[a] = ((double)(r->c[a] + (r->st[a] > 0)) * B - 0.5 - r->o[a]) * r->inv[a];
     }
     first = 0;
-    r->tb = fmin(fmin(r->tmax[0], r->tmax[1]), fmin(r->tmax[2], r->tout));
+    r->tb = min2(min2(r->tmax[0], r->tmax[1]), min2(r->tmax[2], r->tout));
     if (r->tb <= r->ta) continue; /* grazing an edge or corner: nothing inside */
     int64_t id = r->c[0] + (int64_t)h->grid[0] * (r->c[1] + (int64_t)h->grid[1] * r->c[2]);
     if (fr->visible[id]) {
@@ -309,8 +330,8 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
       t1 = t2;
       t2 = t;
     }
-    tin = fmax(tin, t1);
-    tout = fmin(tout, t2);
+    tin = tin > t1 ? tin : t1;
+    tout = tout < t2 ? tout : t2;
   }
   memset(r->acc, 0, sizeof r->acc);
   r->vmax = -INFINITY;
@@ -339,7 +360,8 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
     if (c >= (int)h->grid[a]) c = (int)h->grid[a] - 1;
     r->c[a] = c;
     r->st[a] = r->d[a] > 0 ? 1 : r->d[a] < 0 ? -1 : 0;
-    r->tmax[a] = r->st[a] ? ((double)(c + (r->st[a] > 0)) * B - 0.5 - r->o[a]) / r->d[a] : INFINITY;
+    r->inv[a] = r->st[a] ? 1.0 / r->d[a] : 0.0;
+    r->tmax[a] = r->st[a] ? ((double)(c + (r->st[a] > 0)) * B - 0.5 - r->o[a]) * r->inv[a] : INFINITY;
   }
   dda_next(fr, r, 1);
   return 1;
@@ -602,26 +624,29 @@ static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) 
     const double ox = r->o[0] - bc->base[0], oy = r->o[1] - bc->base[1],                     \
                  oz = r->o[2] - bc->base[2];                                                 \
     const int nearest = bc->interp == BV_INTERP_NEAREST;                                     \
-    uint64_t n = 0;                                                                          \
+    const tf_entry *table = fr->table;                                                       \
+    const uint64_t n0 = kb > k ? (uint64_t)(kb - k) : 0;                                     \
     float g0 = (float)r->acc[0], g1 = (float)r->acc[1], g2 = (float)r->acc[2],               \
           g3 = (float)r->acc[3], gw = 1.0f - g3;                                             \
     float l0 = 0, l1 = 0, l2 = 0, l3 = 0;                                                    \
     int nb = 0;                                                                              \
     /* Sample k sits at t0 + k s; within the brick its position is the first   \
      * sample's plus (k - k0) steps, computed from k, never accumulated. */      \
-    const int64_t k0 = k;                                                                    \
-    const double t00 = r->t0 + (double)k0 * s;                                               \
+    const double t00 = r->t0 + (double)k * s;                                                \
     const IT px0 = (IT)(ox + t00 * r->d[0]), py0 = (IT)(oy + t00 * r->d[1]),                 \
              pz0 = (IT)(oz + t00 * r->d[2]);                                                 \
     const IT sdx = (IT)(s * r->d[0]), sdy = (IT)(s * r->d[1]), sdz = (IT)(s * r->d[2]);      \
     const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;            \
     const int64_t kfirst = r->t0 > r->tin ? 0 : -1;                                          \
-    for (; k < kb; k++, n++) {                                                               \
-      const IT kf = (IT)(k - k0);                                                            \
+    IT kf = 0;                                                                               \
+    for (; k < kb; k++, kf += (IT)1) {                                                       \
       IT x = px0 + kf * sdx, y = py0 + kf * sdy, z = pz0 + kf * sdz;                         \
-      x = x < 0 ? 0 : x > hi ? hi : x;                                                       \
-      y = y < 0 ? 0 : y > hi ? hi : y;                                                       \
-      z = z < 0 ? 0 : z > hi ? hi : z;                                                       \
+      x = x < 0 ? 0 : x;                                                                     \
+      x = x > hi ? hi : x;                                                                   \
+      y = y < 0 ? 0 : y;                                                                     \
+      y = y > hi ? hi : y;                                                                   \
+      z = z < 0 ? 0 : z;                                                                     \
+      z = z > hi ? hi : z;                                                                   \
       IT v;                                                                                  \
       if (nearest) {                                                                         \
         v = (IT)b[((int64_t)(z + (IT)0.5) * E + (int64_t)(y + (IT)0.5)) * E +                \
@@ -638,16 +663,17 @@ static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) 
         v = c0 + fz * (c1 - c0);                                                             \
       }                                                                                      \
       float xt = (float)((v - tlo) * tsc);                                                   \
-      xt = xt < 0 ? 0 : xt > (float)(TF_TABLE - 1) ? (float)(TF_TABLE - 1) : xt;             \
+      xt = xt < 0 ? 0 : xt;                                                                  \
+      xt = xt > (float)(TF_TABLE - 1) ? (float)(TF_TABLE - 1) : xt;                          \
       int ti = (int)xt;                                                                      \
-      if (ti > TF_TABLE - 2) ti = TF_TABLE - 2;                                              \
+      ti = ti > TF_TABLE - 2 ? TF_TABLE - 2 : ti;                                            \
       const float f = xt - (float)ti;                                                        \
-      const tf_entry *e0 = &fr->table[ti], *e1 = e0 + 1;                                     \
+      const tf_entry *e0 = &table[ti], *e1 = e0 + 1;                                         \
+      /* Transparent samples composite as zeros: no branch to mispredict. */ \
       float a = e0->a + f * (e1->a - e0->a);                                                 \
-      if (a <= 0) continue;                                                                  \
       float cr = e0->r + f * (e1->r - e0->r), cg = e0->g + f * (e1->g - e0->g),              \
             cb = e0->b + f * (e1->b - e0->b);                                                \
-      if (k == klast || k == kfirst) {                                                       \
+      if (__builtin_expect(k == klast || k == kfirst, 0) && a > 0) {                         \
         double ad = a, rd = cr, gd = cg, bd = cb;                                            \
         scale_sample(steps_covered(r, k, k + 1, s), &ad, &rd, &gd, &bd);                     \
         a = (float)ad;                                                                       \
@@ -655,17 +681,18 @@ static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) 
         cg = (float)gd;                                                                      \
         cb = (float)bd;                                                                      \
       }                                                                                      \
+      /* Over operator, block-local: the opacity's chain is one multiply-add. */ \
       const float w = 1.0f - l3;                                                             \
       l0 += w * cr;                                                                          \
       l1 += w * cg;                                                                          \
       l2 += w * cb;                                                                          \
-      l3 += w * a;                                                                           \
-      if (g3 + gw * l3 >= ert) {                                                             \
+      l3 = l3 * (1.0f - a) + a;                                                              \
+      if (__builtin_expect(g3 + gw * l3 >= ert, 0)) {                                        \
         *done = 1;                                                                           \
-        n++;                                                                                 \
+        k++;                                                                                 \
         break;                                                                               \
       }                                                                                      \
-      if (++nb == DVR_BLOCK) {                                                               \
+      if (__builtin_expect(++nb == DVR_BLOCK, 0)) {                                          \
         g0 += gw * l0;                                                                       \
         g1 += gw * l1;                                                                       \
         g2 += gw * l2;                                                                       \
@@ -679,12 +706,298 @@ static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) 
     r->acc[1] = g1 + gw * l1;                                                                \
     r->acc[2] = g2 + gw * l2;                                                                \
     r->acc[3] = g3 + gw * l3;                                                                \
-    return n;                                                                                \
+    return *done ? n0 - (uint64_t)(kb - k) : n0;                                             \
   }
 DEFINE_DVR(dvr_u8, uint8_t, float)
 DEFINE_DVR(dvr_u16, uint16_t, float)
 DEFINE_DVR(dvr_i16, int16_t, float)
 DEFINE_DVR(dvr_f32, float, double)
+
+/* ---- the 8-wide kernel ----
+ *
+ * The fast DVR path for integer voxels, eight rays at a time in AVX2 lanes:
+ * every ray that crosses the held brick gets a lane; a lane whose ray leaves
+ * the brick or terminates takes the next ray. Voxel pairs (x, x + 1) come in
+ * one 32-bit gather per row, four per sample; the transfer function's two
+ * table entries per channel in eight more. The arithmetic is the scalar
+ * kernel's, with fused multiply-adds. The first sample of a jittered ray and
+ * the last one before the exit stand for a fraction of a step; they go
+ * through the scalar kernel. The CPU is asked once; without AVX2 and FMA the
+ * scalar kernel does everything. */
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define BV_HAVE_AVX2 1
+#include <immintrin.h>
+
+#define AVX2_FN __attribute__((target("avx2,fma")))
+
+static int cpu_has_avx2(void) {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+}
+
+enum { LANES = 8 };
+
+typedef struct lanes {
+  _Alignas(32) float px[LANES], py[LANES], pz[LANES], dx[LANES], dy[LANES], dz[LANES];
+  _Alignas(32) float kf[LANES], cnt[LANES], nb[LANES], gw[LANES];
+  _Alignas(32) float l[4][LANES], g[4][LANES];
+  int32_t ray[LANES];
+  int64_t k0[LANES]; /* the ray's sample index at kf = 0 */
+  int64_t kb[LANES]; /* its first sample past the brick */
+} lanes;
+
+/* Eight 32-bit words, lane j's at byte p[j] + off. The hardware gather is
+ * slower than eight loads on the CPUs measured (README.md), so loads. */
+static AVX2_FN inline __m256i words8(const char *const p[LANES], ptrdiff_t off) {
+  int32_t w[LANES];
+  for (int j = 0; j < LANES; j++) memcpy(&w[j], p[j] + off, sizeof w[j]);
+  return _mm256_setr_epi32(w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]);
+}
+
+/* The x and x + 1 voxels of a row, from one 32-bit word per lane. */
+#define PAIR_U8(p, off, lo, hi)                                                               \
+  do {                                                                                        \
+    const __m256i w_ = words8((p), (off));                                                    \
+    const __m256i m_ = _mm256_set1_epi32(0xff);                                               \
+    lo = _mm256_cvtepi32_ps(_mm256_and_si256(w_, m_));                                        \
+    hi = _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32(w_, 8), m_));                  \
+  } while (0)
+#define PAIR_U16(p, off, lo, hi)                                                              \
+  do {                                                                                        \
+    const __m256i w_ = words8((p), (off));                                                    \
+    lo = _mm256_cvtepi32_ps(_mm256_and_si256(w_, _mm256_set1_epi32(0xffff)));                 \
+    hi = _mm256_cvtepi32_ps(_mm256_srli_epi32(w_, 16));                                       \
+  } while (0)
+#define PAIR_I16(p, off, lo, hi)                                                              \
+  do {                                                                                        \
+    const __m256i w_ = words8((p), (off));                                                    \
+    lo = _mm256_cvtepi32_ps(_mm256_srai_epi32(_mm256_slli_epi32(w_, 16), 16));                \
+    hi = _mm256_cvtepi32_ps(_mm256_srai_epi32(w_, 16));                                       \
+  } while (0)
+
+/* The transfer function's entries for eight lanes: row j of the table
+ * (colour, opacity, and the differences to the next entry) transposed into
+ * one vector per channel. */
+static AVX2_FN inline void tf8(const float *tab8, const int32_t ti[LANES], __m256 ch[8]) {
+  __m256 r[8], t[8], u[8];
+  for (int j = 0; j < LANES; j++) r[j] = _mm256_load_ps(tab8 + 8 * (size_t)ti[j]);
+  for (int j = 0; j < LANES; j += 2) {
+    t[j] = _mm256_unpacklo_ps(r[j], r[j + 1]);
+    t[j + 1] = _mm256_unpackhi_ps(r[j], r[j + 1]);
+  }
+  for (int j = 0; j < LANES; j += 4) {
+    u[j] = _mm256_shuffle_ps(t[j], t[j + 2], 0x44);
+    u[j + 1] = _mm256_shuffle_ps(t[j], t[j + 2], 0xee);
+    u[j + 2] = _mm256_shuffle_ps(t[j + 1], t[j + 3], 0x44);
+    u[j + 3] = _mm256_shuffle_ps(t[j + 1], t[j + 3], 0xee);
+  }
+  for (int c = 0; c < 4; c++) {
+    ch[c] = _mm256_permute2f128_ps(u[c], u[c + 4], 0x20);
+    ch[c + 4] = _mm256_permute2f128_ps(u[c], u[c + 4], 0x31);
+  }
+}
+
+/* Puts ray ri into lane j, or returns 0 when it needs no lane (nothing to
+ * sample here, or the scalar kernel finished it). */
+static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32_t ri, lanes *L, int j,
+                     uint64_t (*scalar)(const frame *, const brick_ctx *, ray *, int64_t, int64_t, int *),
+                     uint64_t *samples) {
+  const double s = r->s;
+  int64_t k = first_k(r, r->ta, s), kb = first_k(r, r->tb, s);
+  if (k >= kb) return 0;
+  int done = 0;
+  if (k == 0 && r->t0 > r->tin) { /* the jittered first sample */
+    *samples += scalar(fr, bc, r, k, k + 1, &done);
+    k++;
+    if (done) {
+      r->cur = -1;
+      return 0;
+    }
+  }
+  int64_t kend = r->tout <= r->t0 + (double)kb * s ? kb - 1 : kb; /* the exit's sample: scalar */
+  if (kend <= k) {
+    if (k < kb) *samples += scalar(fr, bc, r, k, kb, &done);
+    if (done) r->cur = -1;
+    return 0;
+  }
+  const double t = r->t0 + (double)k * s;
+  L->px[j] = (float)(r->o[0] - bc->base[0] + t * r->d[0]);
+  L->py[j] = (float)(r->o[1] - bc->base[1] + t * r->d[1]);
+  L->pz[j] = (float)(r->o[2] - bc->base[2] + t * r->d[2]);
+  L->dx[j] = (float)(s * r->d[0]);
+  L->dy[j] = (float)(s * r->d[1]);
+  L->dz[j] = (float)(s * r->d[2]);
+  L->kf[j] = 0;
+  L->cnt[j] = (float)(kend - k);
+  L->nb[j] = 0;
+  for (int c = 0; c < 4; c++) {
+    L->g[c][j] = (float)r->acc[c];
+    L->l[c][j] = 0;
+  }
+  L->gw[j] = 1.0f - L->g[3][j];
+  L->ray[j] = ri;
+  L->k0[j] = k;
+  L->kb[j] = kb;
+  return 1;
+}
+
+/* A lane parked with no ray: a harmless position, a count it never reaches. */
+static void lane_park(lanes *L, int j) {
+  L->px[j] = L->py[j] = L->pz[j] = 2;
+  L->dx[j] = L->dy[j] = L->dz[j] = 0;
+  L->kf[j] = 0;
+  L->cnt[j] = INFINITY;
+  L->ray[j] = -1;
+}
+
+#define DEFINE_DVR8(NAME, T, PAIR, SCALAR)                                                    \
+  static AVX2_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,               \
+                               const int32_t *list, uint32_t nlist) {                         \
+    lanes L;                                                                                  \
+    uint64_t samples = 0;                                                                     \
+    uint32_t next = 0;                                                                        \
+    unsigned active = 0;                                                                      \
+    for (int j = 0; j < LANES; j++) {                                                         \
+      lane_park(&L, j);                                                                       \
+      while (next < nlist) {                                                                  \
+        const int32_t ri = list[next++];                                                      \
+        if (lane_load(fr, bc, &rays[ri], ri, &L, j, SCALAR, &samples)) {                      \
+          active |= 1u << j;                                                                  \
+          break;                                                                              \
+        }                                                                                     \
+      }                                                                                       \
+    }                                                                                         \
+    const T *b = (const T *)bc->data;                                                         \
+    const int E = (int)bc->E;                                                                 \
+    const __m256 lo1 = _mm256_set1_ps(1.0f), hi1 = _mm256_set1_ps((float)E - 2.001f);         \
+    const __m256 fE = _mm256_set1_ps((float)E), fE2 = _mm256_set1_ps((float)E * (float)E);    \
+    const ptrdiff_t rE = (ptrdiff_t)E * (ptrdiff_t)sizeof(T), rE2 = rE * E;                   \
+    const __m256 tlo = _mm256_set1_ps((float)fr->tlo), tsc = _mm256_set1_ps((float)fr->tscale); \
+    const __m256 tmax = _mm256_set1_ps((float)(TF_TABLE - 1)), zero = _mm256_setzero_ps();    \
+    const __m256i timax = _mm256_set1_epi32(TF_TABLE - 2);                                    \
+    const __m256 ert = _mm256_set1_ps((float)fr->sc->ert), one = _mm256_set1_ps(1.0f);        \
+    const __m256 blk = _mm256_set1_ps((float)DVR_BLOCK);                                      \
+    const float *tab8 = fr->table8;                                                           \
+    while (active) {                                                                          \
+      __m256 px = _mm256_load_ps(L.px), py = _mm256_load_ps(L.py), pz = _mm256_load_ps(L.pz); \
+      __m256 dx = _mm256_load_ps(L.dx), dy = _mm256_load_ps(L.dy), dz = _mm256_load_ps(L.dz); \
+      __m256 kf = _mm256_load_ps(L.kf), cnt = _mm256_load_ps(L.cnt), nb = _mm256_load_ps(L.nb); \
+      __m256 gw = _mm256_load_ps(L.gw);                                                       \
+      __m256 l0 = _mm256_load_ps(L.l[0]), l1 = _mm256_load_ps(L.l[1]),                        \
+             l2 = _mm256_load_ps(L.l[2]), l3 = _mm256_load_ps(L.l[3]);                        \
+      __m256 g0 = _mm256_load_ps(L.g[0]), g1 = _mm256_load_ps(L.g[1]),                        \
+             g2 = _mm256_load_ps(L.g[2]), g3 = _mm256_load_ps(L.g[3]);                        \
+      unsigned fin, ended;                                                                    \
+      for (;;) {                                                                              \
+        __m256 x = _mm256_fmadd_ps(kf, dx, px), y = _mm256_fmadd_ps(kf, dy, py),              \
+               z = _mm256_fmadd_ps(kf, dz, pz);                                               \
+        x = _mm256_min_ps(_mm256_max_ps(x, lo1), hi1);                                        \
+        y = _mm256_min_ps(_mm256_max_ps(y, lo1), hi1);                                        \
+        z = _mm256_min_ps(_mm256_max_ps(z, lo1), hi1);                                        \
+        const __m256 xi = _mm256_round_ps(x, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),         \
+                     yi = _mm256_round_ps(y, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),         \
+                     zi = _mm256_round_ps(z, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC);         \
+        const __m256 fx = _mm256_sub_ps(x, xi), fy = _mm256_sub_ps(y, yi),                    \
+                     fz = _mm256_sub_ps(z, zi);                                               \
+        const __m256i idx =                                                                   \
+            _mm256_cvttps_epi32(_mm256_fmadd_ps(zi, fE2, _mm256_fmadd_ps(yi, fE, xi)));       \
+        _Alignas(32) int32_t ix[LANES];                                                       \
+        _mm256_store_si256((__m256i *)(void *)ix, idx);                                       \
+        const char *pj[LANES];                                                                \
+        for (int j = 0; j < LANES; j++) pj[j] = (const char *)(b + ix[j]);                    \
+        __m256 a0, a1, b0, b1, c0, c1, d0, d1;                                                \
+        PAIR(pj, 0, a0, a1);                                                                  \
+        PAIR(pj, rE, b0, b1);                                                                 \
+        PAIR(pj, rE2, c0, c1);                                                                \
+        PAIR(pj, rE2 + rE, d0, d1);                                                           \
+        const __m256 c00 = _mm256_fmadd_ps(fx, _mm256_sub_ps(a1, a0), a0),                    \
+                     c10 = _mm256_fmadd_ps(fx, _mm256_sub_ps(b1, b0), b0),                    \
+                     c01 = _mm256_fmadd_ps(fx, _mm256_sub_ps(c1, c0), c0),                    \
+                     c11 = _mm256_fmadd_ps(fx, _mm256_sub_ps(d1, d0), d0);                    \
+        const __m256 e0 = _mm256_fmadd_ps(fy, _mm256_sub_ps(c10, c00), c00),                  \
+                     e1 = _mm256_fmadd_ps(fy, _mm256_sub_ps(c11, c01), c01);                  \
+        const __m256 v = _mm256_fmadd_ps(fz, _mm256_sub_ps(e1, e0), e0);                      \
+        __m256 xt = _mm256_mul_ps(_mm256_sub_ps(v, tlo), tsc);                                \
+        xt = _mm256_min_ps(_mm256_max_ps(xt, zero), tmax);                                    \
+        const __m256i ti = _mm256_min_epi32(_mm256_cvttps_epi32(xt), timax);                  \
+        const __m256 f = _mm256_sub_ps(xt, _mm256_cvtepi32_ps(ti));                           \
+        _Alignas(32) int32_t tj[LANES];                                                       \
+        _mm256_store_si256((__m256i *)(void *)tj, ti);                                        \
+        __m256 ch[8];                                                                         \
+        tf8(tab8, tj, ch);                                                                    \
+        const __m256 a = _mm256_fmadd_ps(f, ch[7], ch[3]);                                    \
+        const __m256 cr = _mm256_fmadd_ps(f, ch[4], ch[0]),                                   \
+                     cg = _mm256_fmadd_ps(f, ch[5], ch[1]),                                   \
+                     cb = _mm256_fmadd_ps(f, ch[6], ch[2]);                                   \
+        const __m256 w = _mm256_sub_ps(one, l3);                                              \
+        l0 = _mm256_fmadd_ps(w, cr, l0);                                                      \
+        l1 = _mm256_fmadd_ps(w, cg, l1);                                                      \
+        l2 = _mm256_fmadd_ps(w, cb, l2);                                                      \
+        l3 = _mm256_fmadd_ps(l3, _mm256_sub_ps(one, a), a);                                   \
+        kf = _mm256_add_ps(kf, one);                                                          \
+        nb = _mm256_add_ps(nb, one);                                                          \
+        const unsigned term = (unsigned)_mm256_movemask_ps(                                   \
+            _mm256_cmp_ps(_mm256_fmadd_ps(gw, l3, g3), ert, _CMP_GE_OQ));                     \
+        ended = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(kf, cnt, _CMP_GE_OQ));             \
+        const __m256 full = _mm256_cmp_ps(nb, blk, _CMP_GE_OQ);                               \
+        if (_mm256_movemask_ps(full)) {                                                       \
+          g0 = _mm256_blendv_ps(g0, _mm256_fmadd_ps(gw, l0, g0), full);                       \
+          g1 = _mm256_blendv_ps(g1, _mm256_fmadd_ps(gw, l1, g1), full);                       \
+          g2 = _mm256_blendv_ps(g2, _mm256_fmadd_ps(gw, l2, g2), full);                       \
+          g3 = _mm256_blendv_ps(g3, _mm256_fmadd_ps(gw, l3, g3), full);                       \
+          gw = _mm256_sub_ps(one, g3);                                                        \
+          l0 = _mm256_blendv_ps(l0, zero, full);                                              \
+          l1 = _mm256_blendv_ps(l1, zero, full);                                              \
+          l2 = _mm256_blendv_ps(l2, zero, full);                                              \
+          l3 = _mm256_blendv_ps(l3, zero, full);                                              \
+          nb = _mm256_blendv_ps(nb, zero, full);                                              \
+        }                                                                                     \
+        fin = (term | ended) & active;                                                        \
+        if (fin) {                                                                            \
+          ended = ended & ~term;                                                              \
+          break;                                                                              \
+        }                                                                                     \
+      }                                                                                       \
+      _mm256_store_ps(L.kf, kf);                                                              \
+      _mm256_store_ps(L.nb, nb);                                                              \
+      _mm256_store_ps(L.gw, gw);                                                              \
+      _mm256_store_ps(L.l[0], l0);                                                            \
+      _mm256_store_ps(L.l[1], l1);                                                            \
+      _mm256_store_ps(L.l[2], l2);                                                            \
+      _mm256_store_ps(L.l[3], l3);                                                            \
+      _mm256_store_ps(L.g[0], g0);                                                            \
+      _mm256_store_ps(L.g[1], g1);                                                            \
+      _mm256_store_ps(L.g[2], g2);                                                            \
+      _mm256_store_ps(L.g[3], g3);                                                            \
+      for (int j = 0; j < LANES; j++) {                                                       \
+        if (!(fin >> j & 1)) continue;                                                        \
+        ray *r = &rays[L.ray[j]];                                                             \
+        for (int c = 0; c < 4; c++) r->acc[c] = L.g[c][j] + L.gw[j] * L.l[c][j];              \
+        const int64_t k = L.k0[j] + (int64_t)L.kf[j];                                         \
+        samples += (uint64_t)L.kf[j];                                                         \
+        int done = !(ended >> j & 1);                                                         \
+        if (!done && k < L.kb[j]) samples += SCALAR(fr, bc, r, k, L.kb[j], &done);            \
+        if (done) r->cur = -1;                                                                \
+        active &= ~(1u << j);                                                                 \
+        lane_park(&L, j);                                                                     \
+        while (next < nlist) {                                                                \
+          const int32_t ri = list[next++];                                                    \
+          if (lane_load(fr, bc, &rays[ri], ri, &L, j, SCALAR, &samples)) {                    \
+            active |= 1u << j;                                                                \
+            break;                                                                            \
+          }                                                                                   \
+        }                                                                                     \
+      }                                                                                       \
+    }                                                                                         \
+    return samples;                                                                           \
+  }
+DEFINE_DVR8(dvr8_u8, uint8_t, PAIR_U8, dvr_u8)
+DEFINE_DVR8(dvr8_u16, uint16_t, PAIR_U16, dvr_u16)
+DEFINE_DVR8(dvr8_i16, int16_t, PAIR_I16, dvr_i16)
+#else
+#define BV_HAVE_AVX2 0
+static int cpu_has_avx2(void) { return 0; }
+#endif
 
 /* Any filter, the field, or double precision: one sample at a time in
  * double. */
@@ -822,6 +1135,7 @@ typedef struct tile_ws {
   uint32_t gen;
   int32_t *head;  /* per list entry: first ray waiting at that brick */
   int32_t *next;  /* per ray: next ray waiting at the same brick */
+  int32_t *batch; /* the rays at the held brick, for the 8-wide kernel */
   size_t head_cap;
 } tile_ws;
 
@@ -905,16 +1219,39 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     bc.base[0] = (double)(id % h->grid[0]) * fr->B - 2;
     bc.base[1] = (double)(id / h->grid[0] % h->grid[1]) * fr->B - 2;
     bc.base[2] = (double)(id / h->grid[0] / h->grid[1]) * fr->B - 2;
-    for (int32_t i = ws->head[bi], nxt; i >= 0; i = nxt) {
-      ray *r = &ws->rays[i];
-      nxt = ws->next[i];
-      samples += march(fr, &bc, r);
-      if (r->cur >= 0) { /* on to its next brick, later in the list */
-        uint32_t q = ws->slot[r->cur];
-        ws->next[i] = ws->head[q];
-        ws->head[q] = i;
+    uint64_t (*wide)(const frame *, const brick_ctx *, ray *, const int32_t *, uint32_t) = NULL;
+#if BV_HAVE_AVX2
+    if (fr->simd && v.data != NULL && sc->mode == BV_MODE_DVR && sc->interp == BV_INTERP_LINEAR &&
+        sc->precision == BV_PRECISION_FLOAT && sc->field == NULL)
+      wide = fr->type == BV_TYPE_U8 ? dvr8_u8 : fr->type == BV_TYPE_U16 ? dvr8_u16
+             : fr->type == BV_TYPE_I16 ? dvr8_i16 : NULL;
+#endif
+    if (wide != NULL) { /* the brick's rays, eight at a time */
+      uint32_t nb = 0;
+      for (int32_t i = ws->head[bi]; i >= 0; i = ws->next[i]) ws->batch[nb++] = i;
+      samples += wide(fr, &bc, ws->rays, ws->batch, nb);
+      for (uint32_t q = 0; q < nb; q++) {
+        int32_t i = ws->batch[q];
+        ray *r = &ws->rays[i];
+        if (r->cur < 0) continue; /* terminated */
+        dda_next(fr, r, 0);
+        if (r->cur >= 0) {
+          uint32_t sl = ws->slot[r->cur];
+          ws->next[i] = ws->head[sl];
+          ws->head[sl] = i;
+        }
       }
-    }
+    } else
+      for (int32_t i = ws->head[bi], nxt; i >= 0; i = nxt) {
+        ray *r = &ws->rays[i];
+        nxt = ws->next[i];
+        samples += march(fr, &bc, r);
+        if (r->cur >= 0) { /* on to its next brick, later in the list */
+          uint32_t q = ws->slot[r->cur];
+          ws->next[i] = ws->head[q];
+          ws->head[q] = i;
+        }
+      }
     ws->head[bi] = -1;
     bv_store_release(fr->s, &v);
   }
@@ -1021,9 +1358,10 @@ static void *worker(void *p) {
   ws.seen = calloc(fr->h->nbricks, sizeof *ws.seen);
   ws.slot = malloc(sizeof *ws.slot * fr->h->nbricks);
   ws.next = malloc(sizeof *ws.next * T * T);
+  ws.batch = malloc(sizeof *ws.batch * T * T);
   double busy = 0;
   bv_diag d = {0};
-  int rc = ws.rays && ws.seen && ws.slot && ws.next ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
+  int rc = ws.rays && ws.seen && ws.slot && ws.next && ws.batch ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
   for (int64_t prev = -1, k; rc == 0 && (k = next_tile(fr, prev)) >= 0; prev = k) {
     double t = now_s();
     uint32_t tile = (uint32_t)k;
@@ -1047,6 +1385,7 @@ static void *worker(void *p) {
   free(ws.seen);
   free(ws.slot);
   free(ws.next);
+  free(ws.batch);
   free(ws.head);
   free(ws.list);
   free(ws.ids);
@@ -1110,6 +1449,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.B = fr.h->brick;
   fr.E = fr.h->brick + 4;
   fr.type = fr.h->type;
+  fr.simd = sc->simd && cpu_has_avx2();
   fr.smin = fmin(fr.h->spacing[0], fmin(fr.h->spacing[1], fr.h->spacing[2]));
   pthread_mutex_init(&fr.lock, NULL);
   const int rank = bv_store_rank(s), size = bv_store_size(s);
@@ -1133,11 +1473,16 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.ntiles = fr.tx * fr.ty;
   fr.visible = calloc(fr.h->nbricks, 1);
   fr.table = malloc(sizeof *fr.table * TF_TABLE);
+  if (fr.simd) {
+    fr.table8 = aligned_alloc(32, sizeof *fr.table8 * 8 * TF_TABLE);
+    if (fr.table8 == NULL) fr.simd = 0; /* the scalar kernel needs no more */
+  }
   const size_t img_bytes = (size_t)sc->width * sc->height * NCH * sizeof(float);
   int rc = 0;
-  if (size > 1) {
+  {
     /* Rank 0's image is an RMA window the others put finished tiles into
-     * (kept by the store across frames; every tile writes all its pixels). */
+     * (kept by the store across frames, also on one rank, where it saves
+     * faulting in a fresh image per frame; every tile writes all its pixels). */
     void *base = NULL;
     if (bv_store_window(s, 1, img_bytes, &fr.imgwin, &base, d) == 0) {
       fr.imgwin_open = 1;
@@ -1237,6 +1582,7 @@ out:
   }
   free(fr.visible);
   free(fr.table);
+  free(fr.table8);
   free(fr.img);
   free(fr.order);
   free((void *)fr.claimed);

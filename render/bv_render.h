@@ -59,6 +59,7 @@ typedef struct bv_scene {
   int threads;     /* per rank; 0: one per CPU */
   int skip;        /* skip invisible bricks (1) or not (0) */
   int prefer_neighbors; /* take a free tile next to the previous one first (1) */
+  int simd;        /* the 8-wide (AVX2) kernel where the CPU has it (1), or scalar only (0) */
   bv_precision precision;
   double jitter;   /* 0..1: the first sample of each ray moves by jitter * u * step, */
   uint64_t seed;   /* u in [0, 1) a hash of (seed, pixel): reproducible */

@@ -51,7 +51,8 @@ static const field fields[] = {
     {"distance", K_NUM, -1e300, 1e300, 0}, {"fov", K_NUM, 0, 179, 3},
     {"rotate", K_NUM, -1e6, 1e6, 0},    {"cache_mb", K_NUM, 0, 1e12, 0},
     {"ortho", K_BOOL, 0, 0, 0},         {"skip", K_BOOL, 0, 0, 0},
-    {"prefer_neighbors", K_BOOL, 0, 0, 0}, {"mode", K_STR, 0, 0, 0},
+    {"prefer_neighbors", K_BOOL, 0, 0, 0}, {"simd", K_BOOL, 0, 0, 0},
+    {"mode", K_STR, 0, 0, 0},
     {"interp", K_STR, 0, 0, 0},         {"precision", K_STR, 0, 0, 0},
     {"quality", K_STR, 0, 0, 0},        {"tf", K_STR, 0, 0, 0},
 };
@@ -124,6 +125,7 @@ static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *
   else if (!strcmp(k, "ortho")) doc->ortho = b;
   else if (!strcmp(k, "skip")) sc->skip = b;
   else if (!strcmp(k, "prefer_neighbors")) sc->prefer_neighbors = b;
+  else if (!strcmp(k, "simd")) sc->simd = b;
   else if (!strcmp(k, "mode")) {
     if (bv_mode_parse(s, &sc->mode)) return bv_diag_set(d, BV_EINVAL, "%s: mode '%s': expected dvr, iso or mip", name, s);
     doc->mode_set = 1;
