@@ -2,7 +2,8 @@
  * constant volumes (c (1 - (1 - a)^L) at any step), a linear ramp along the
  * view axis (closed-form optical depth), the iso-surface of the sphere
  * within 0.01 voxel of its radius, no seams at brick boundaries, skipping
- * and thread count change no pixel, and no NaN/Inf for awkward cameras. */
+ * and thread count change no pixel, no NaN/Inf for awkward cameras, and the
+ * 8-wide kernel agrees with the scalar one. */
 #include <math.h>
 #include <mpi.h>
 #include <setjmp.h>
@@ -276,6 +277,55 @@ static void test_awkward_cameras_finite(void **state) {
   bv_store_close(s);
 }
 
+/* The 8-wide kernel (where the CPU has it) and the scalar one give the same
+ * picture: to float rounding without termination, and within one sample's
+ * contribution at the termination threshold. Every integer type, oblique and
+ * axis-aligned views, with and without jitter. */
+static void test_simd_matches_scalar(void **state) {
+  (void)state;
+  const uint64_t dims[3] = {45, 38, 33};
+  const bv_type types[] = {BV_TYPE_U8, BV_TYPE_U16, BV_TYPE_I16};
+  const char *names[] = {"ml8.bv", "ml16.bv", "mli16.bv"};
+  const double views[][2] = {{35, 20}, {0, 0}, {90, 0}, {0, 90}, {123, -47}};
+  const int W = 64, H = 56;
+  for (size_t t = 0; t < sizeof types / sizeof types[0]; t++) {
+    bv_store *s = make_store(names[t], BV_GEN_MARSCHNER_LOBB, dims, types[t], 0, 16, NULL);
+    const bv_header *h = bv_file_header(bv_store_file(s));
+    for (size_t v = 0; v < sizeof views / sizeof views[0]; v++)
+      for (int variant = 0; variant < 3; variant++) {
+        bv_scene sc;
+        bv_scene_defaults(&sc);
+        sc.width = (uint32_t)W;
+        sc.height = (uint32_t)H;
+        sc.tile = 16;
+        bv_tf_default(h, &sc.tf);
+        sc.ert = variant == 0 ? 0.99 : 1;
+        sc.jitter = variant == 2 ? 0.7 : 0;
+        sc.step = variant == 2 ? 0.6 : 1;
+        bv_camera cam;
+        bv_camera_orbit(h, views[v][0], views[v][1], 0, 30, v == 3, &cam);
+        float *a = tu_render(s, &sc, &cam, NULL);
+        sc.simd = 0;
+        float *b = tu_render(s, &sc, &cam, NULL);
+        double worst = 0, sum = 0, seen = 0;
+        for (int i = 0; i < 4 * W * H; i++) {
+          double e = fabs((double)a[i] - (double)b[i]);
+          worst = e > worst ? e : worst;
+          sum += e;
+          seen += b[i];
+        }
+        const double tol = sc.ert < 1 ? 2e-3 : 2e-5;
+        if (worst > tol || sum / (4 * W * H) > 1e-5)
+          fail_msg("%s view %zu variant %d: 8-wide vs scalar differ by %.3g (mean %.3g)", names[t], v,
+                   variant, worst, sum / (4 * W * H));
+        assert_true(seen > 1); /* the volume is in the picture */
+        free(a);
+        free(b);
+      }
+    bv_store_close(s);
+  }
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   dir = tu_mkdtemp();
@@ -283,6 +333,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_constant_volume_any_step), cmocka_unit_test(test_ramp_closed_form),
       cmocka_unit_test(test_sphere_iso_radius),        cmocka_unit_test(test_skip_threads_identical),
       cmocka_unit_test(test_no_seams),                 cmocka_unit_test(test_awkward_cameras_finite),
+      cmocka_unit_test(test_simd_matches_scalar),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   tu_rmdir(dir);
