@@ -214,6 +214,7 @@ typedef struct ray {
   double inv[3];       /* 1 / d (0 where d is 0: those axes are never stepped) */
   double tin, tout;    /* entry into and exit from the volume */
   double t0;           /* first sample: tin, or later by the jitter */
+  double invs;         /* 1 / s */
   double s;            /* sample distance in voxel units: the scene's step in
                         * world units of the smallest spacing */
   double ta, tb;       /* current brick segment */
@@ -316,6 +317,7 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   double wl = 0;
   for (int a = 0; a < 3; a++) wl += (dw[a] / n) * (dw[a] / n);
   r->s = sc->step / (sqrt(wl) / fr->smin);
+  r->invs = 1.0 / r->s;
   double tin = 0, tout = INFINITY;
   for (int a = 0; a < 3; a++) {
     r->d[a] /= n;
@@ -341,15 +343,18 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   if (!(tin < tout)) return 0;
   r->hit = 1;
   r->tin = tin;
-  r->t0 = tin;
+  /* Sample k sits at t0 + k s and stands for the step around it (the
+   * midpoint rule, second order in s): t0 = tin + s / 2, or with jitter J
+   * moved by J (u - 1/2) s, u in [0, 1) a hash of the pixel and seed. The
+   * first sample also stands for what lies before it, the last for what is
+   * left to the exit, so the samples cover the path exactly. */
+  double u = 0.5;
   if (sc->jitter > 0) {
-    /* Sample k stands for [t0 + k s, t0 + (k + 1) s], the first one also for
-     * [tin, t0]: the jittered sum still covers the path exactly. */
     const uint32_t pix[2] = {px, py};
-    double u = (double)(XXH64(pix, sizeof pix, sc->seed) >> 11) * 0x1p-53;
-    double t0 = tin + fmin(sc->jitter, 1.0) * u * r->s;
-    if (t0 < tout) r->t0 = t0;
+    u = (double)(XXH64(pix, sizeof pix, sc->seed) >> 11) * 0x1p-53;
   }
+  r->t0 = tin + (0.5 + (sc->jitter < 1 ? sc->jitter : 1.0) * (u - 0.5)) * r->s;
+  if (!(r->t0 < tout)) r->t0 = 0.5 * (tin + tout); /* shorter than the offset: one sample */
   r->tout = tout;
   r->ta = tin;
   const double B = fr->B;
@@ -532,17 +537,16 @@ static inline void ray_at(const ray *r, double t, double p[3]) {
 }
 
 /* First sample index with t0 + k s >= t. */
-static inline int64_t first_k(const ray *r, double t, double s) {
-  int64_t k = (int64_t)ceil((t - r->t0) / s);
+static inline int64_t first_k(const ray *r, double t) {
+  int64_t k = (int64_t)ceil((t - r->t0) * r->invs);
   return k < 0 ? 0 : k;
 }
 
 /* Length, in steps, of the path samples k .. k1 - 1 stand for: each sample
- * the step after it, the first also the part before it (jitter), the last
- * only what is left to the exit. */
+ * the step around it, the first from the entry, the last to the exit. */
 static inline double steps_covered(const ray *r, int64_t k, int64_t k1, double s) {
-  double a = k == 0 ? r->tin : r->t0 + (double)k * s;
-  double b = fmin(r->t0 + (double)k1 * s, r->tout);
+  double a = k == 0 ? r->tin : r->t0 + ((double)k - 0.5) * s;
+  double b = r->t0 + (double)k1 * s >= r->tout ? r->tout : r->t0 + ((double)k1 - 0.5) * s;
   return (b - a) / s;
 }
 
@@ -637,7 +641,7 @@ static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) 
              pz0 = (IT)(oz + t00 * r->d[2]);                                                 \
     const IT sdx = (IT)(s * r->d[0]), sdy = (IT)(s * r->d[1]), sdz = (IT)(s * r->d[2]);      \
     const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;            \
-    const int64_t kfirst = r->t0 > r->tin ? 0 : -1;                                          \
+    const int64_t kfirst = 0; /* sample 0 stands for the path from the entry */             \
     IT kf = 0;                                                                               \
     for (; k < kb; k++, kf += (IT)1) {                                                       \
       IT x = px0 + kf * sdx, y = py0 + kf * sdy, z = pz0 + kf * sdz;                         \
@@ -739,7 +743,7 @@ enum { LANES = 8 };
 
 typedef struct lanes {
   _Alignas(32) float px[LANES], py[LANES], pz[LANES], dx[LANES], dy[LANES], dz[LANES];
-  _Alignas(32) float kf[LANES], cnt[LANES], nb[LANES], gw[LANES];
+  _Alignas(32) float kf[LANES], cnt[LANES], gw[LANES];
   _Alignas(32) float l[4][LANES], g[4][LANES];
   int32_t ray[LANES];
   int64_t k0[LANES]; /* the ray's sample index at kf = 0 */
@@ -803,10 +807,10 @@ static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32
                      uint64_t (*scalar)(const frame *, const brick_ctx *, ray *, int64_t, int64_t, int *),
                      uint64_t *samples) {
   const double s = r->s;
-  int64_t k = first_k(r, r->ta, s), kb = first_k(r, r->tb, s);
+  int64_t k = first_k(r, r->ta), kb = first_k(r, r->tb);
   if (k >= kb) return 0;
   int done = 0;
-  if (k == 0 && r->t0 > r->tin) { /* the jittered first sample */
+  if (k == 0) { /* the first sample, standing for the path from the entry */
     *samples += scalar(fr, bc, r, k, k + 1, &done);
     k++;
     if (done) {
@@ -829,7 +833,6 @@ static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32
   L->dz[j] = (float)(s * r->d[2]);
   L->kf[j] = 0;
   L->cnt[j] = (float)(kend - k);
-  L->nb[j] = 0;
   for (int c = 0; c < 4; c++) {
     L->g[c][j] = (float)r->acc[c];
     L->l[c][j] = 0;
@@ -876,12 +879,12 @@ static void lane_park(lanes *L, int j) {
     const __m256 tmax = _mm256_set1_ps((float)(TF_TABLE - 1)), zero = _mm256_setzero_ps();    \
     const __m256i timax = _mm256_set1_epi32(TF_TABLE - 2);                                    \
     const __m256 ert = _mm256_set1_ps((float)fr->sc->ert), one = _mm256_set1_ps(1.0f);        \
-    const __m256 blk = _mm256_set1_ps((float)DVR_BLOCK);                                      \
+    const __m256i bmask = _mm256_set1_epi32(DVR_BLOCK - 1);                                   \
     const float *tab8 = fr->table8;                                                           \
     while (active) {                                                                          \
       __m256 px = _mm256_load_ps(L.px), py = _mm256_load_ps(L.py), pz = _mm256_load_ps(L.pz); \
       __m256 dx = _mm256_load_ps(L.dx), dy = _mm256_load_ps(L.dy), dz = _mm256_load_ps(L.dz); \
-      __m256 kf = _mm256_load_ps(L.kf), cnt = _mm256_load_ps(L.cnt), nb = _mm256_load_ps(L.nb); \
+      __m256 kf = _mm256_load_ps(L.kf), cnt = _mm256_load_ps(L.cnt);                         \
       __m256 gw = _mm256_load_ps(L.gw);                                                       \
       __m256 l0 = _mm256_load_ps(L.l[0]), l1 = _mm256_load_ps(L.l[1]),                        \
              l2 = _mm256_load_ps(L.l[2]), l3 = _mm256_load_ps(L.l[3]);                        \
@@ -935,11 +938,13 @@ static void lane_park(lanes *L, int j) {
         l2 = _mm256_fmadd_ps(w, cb, l2);                                                      \
         l3 = _mm256_fmadd_ps(l3, _mm256_sub_ps(one, a), a);                                   \
         kf = _mm256_add_ps(kf, one);                                                          \
-        nb = _mm256_add_ps(nb, one);                                                          \
         const unsigned term = (unsigned)_mm256_movemask_ps(                                   \
             _mm256_cmp_ps(_mm256_fmadd_ps(gw, l3, g3), ert, _CMP_GE_OQ));                     \
         ended = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(kf, cnt, _CMP_GE_OQ));             \
-        const __m256 full = _mm256_cmp_ps(nb, blk, _CMP_GE_OQ);                               \
+        /* A lane's block joins its ray's sum every 64 of its samples (kf counts \
+         * them), so the sums do not depend on which lane a ray gets. */        \
+        const __m256 full = _mm256_castsi256_ps(_mm256_cmpeq_epi32(                           \
+            _mm256_and_si256(_mm256_cvttps_epi32(kf), bmask), _mm256_setzero_si256()));       \
         if (_mm256_movemask_ps(full)) {                                                       \
           g0 = _mm256_blendv_ps(g0, _mm256_fmadd_ps(gw, l0, g0), full);                       \
           g1 = _mm256_blendv_ps(g1, _mm256_fmadd_ps(gw, l1, g1), full);                       \
@@ -950,7 +955,6 @@ static void lane_park(lanes *L, int j) {
           l1 = _mm256_blendv_ps(l1, zero, full);                                              \
           l2 = _mm256_blendv_ps(l2, zero, full);                                              \
           l3 = _mm256_blendv_ps(l3, zero, full);                                              \
-          nb = _mm256_blendv_ps(nb, zero, full);                                              \
         }                                                                                     \
         fin = (term | ended) & active;                                                        \
         if (fin) {                                                                            \
@@ -959,7 +963,6 @@ static void lane_park(lanes *L, int j) {
         }                                                                                     \
       }                                                                                       \
       _mm256_store_ps(L.kf, kf);                                                              \
-      _mm256_store_ps(L.nb, nb);                                                              \
       _mm256_store_ps(L.gw, gw);                                                              \
       _mm256_store_ps(L.l[0], l0);                                                            \
       _mm256_store_ps(L.l[1], l1);                                                            \
@@ -969,8 +972,8 @@ static void lane_park(lanes *L, int j) {
       _mm256_store_ps(L.g[1], g1);                                                            \
       _mm256_store_ps(L.g[2], g2);                                                            \
       _mm256_store_ps(L.g[3], g3);                                                            \
-      for (int j = 0; j < LANES; j++) {                                                       \
-        if (!(fin >> j & 1)) continue;                                                        \
+      for (; fin; fin &= fin - 1) {                                                           \
+        const int j = __builtin_ctz(fin);                                                     \
         ray *r = &rays[L.ray[j]];                                                             \
         for (int c = 0; c < 4; c++) r->acc[c] = L.g[c][j] + L.gw[j] * L.l[c][j];              \
         const int64_t k = L.k0[j] + (int64_t)L.kf[j];                                         \
@@ -1005,7 +1008,7 @@ static uint64_t dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
                           int *done) {
   const double s = r->s, ert = fr->sc->ert;
   const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
-  const int64_t kfirst = r->t0 > r->tin ? 0 : -1;
+  const int64_t kfirst = 0;
   uint64_t n = 0;
   for (; k < kb; k++, n++) {
     double p[3], a, c[3];
@@ -1049,7 +1052,7 @@ static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
 static uint64_t march(const frame *fr, const brick_ctx *bc, ray *r) {
   const bv_scene *sc = fr->sc;
   const double s = r->s;
-  int64_t k = first_k(r, r->ta, s), kb = first_k(r, r->tb, s);
+  int64_t k = first_k(r, r->ta), kb = first_k(r, r->tb);
   uint64_t n = 0;
   double p[3];
   if (sc->mode == BV_MODE_DVR) {

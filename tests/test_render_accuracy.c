@@ -1,6 +1,7 @@
 /* test_render_accuracy.c - the renderer's accuracy and stability at the
  * extremes of its settings and of the data:
- *  - the Riemann sum of eq. 2 converges at first order as the step halves;
+ *  - eq. 2 with each sample standing for the step around it (the midpoint
+ *    rule) converges at second order as the step halves;
  *  - steps 1/64..8 and opacities 1e-6..1 on non-constant data, for every
  *    filter, both precisions and with jitter, give c (1 - (1 - a)^L);
  *  - a 4096-voxel ray of tiny opacities keeps its accuracy in float;
@@ -84,24 +85,26 @@ static double max_alpha_error(const float *img, size_t n, double want, double c,
   return worst;
 }
 
-/* The left Riemann sum of the optical depth converges at first order. */
-static void test_convergence_first_order(void **state) {
+/* Each sample stands for the step around it (the midpoint rule): the
+ * optical depth converges at second order. A short steep ramp, so the error
+ * stays well above float rounding over five halvings. */
+static void test_convergence_second_order(void **state) {
   (void)state;
-  const uint64_t n = 40, dims[3] = {40, 16, 16};
+  const uint64_t n = 8, dims[3] = {8, 16, 16};
   bv_store *s = tu_make_store(dir, "ramp.bv", BV_GEN_RAMP, dims, BV_TYPE_F32, 0, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
-  const double a = 0.3;
+  const double a = 0.9;
   /* tau = integral over [-0.5, n - 0.5] of -ln(1 - a f), f = clamp(x / (n - 1), 0, 1) */
   const double tau = (double)(n - 1) / a * ((1 - a) * log(1 - a) + a) - 0.5 * log(1 - a);
   const double want = 1 - exp(-tau);
-  double err[2][6];
+  double err[2][5];
   for (int prec = 0; prec < 2; prec++)
-    for (int i = 0; i < 6; i++) {
+    for (int i = 0; i < 5; i++) {
       bv_scene sc;
       bv_scene_defaults(&sc);
       sc.width = sc.height = 16;
       sc.tile = 8;
-      sc.step = ldexp(1.0, -i);
+      sc.step = ldexp(1.0, -i - 1);
       sc.ert = 1;
       sc.precision = prec ? BV_PRECISION_DOUBLE : BV_PRECISION_FLOAT;
       tf_linear(&sc.tf, 0, 1, a);
@@ -113,14 +116,14 @@ static void test_convergence_first_order(void **state) {
       assert_true(covered >= 9);
       free(img);
     }
-  for (int i = 0; i + 1 < 6; i++) {
+  for (int i = 0; i + 1 < 5; i++) {
     double order = log2(err[1][i] / err[1][i + 1]);
-    printf("step 1/%-3d error %.3e (float %.3e), observed order %.3f\n", 1 << i, err[1][i],
+    printf("step 1/%-3d error %.3e (float %.3e), observed order %.3f\n", 2 << i, err[1][i],
            err[0][i], order);
-    if (!(order > 0.9 && order < 1.1)) fail_msg("step 1/%d: observed order %.3f, expected 1", 1 << i, order);
+    if (!(order > 1.8 && order < 2.2)) fail_msg("step 1/%d: observed order %.3f, expected 2", 2 << i, order);
     /* float accumulation adds nothing visible at these steps */
     if (fabs(err[0][i] - err[1][i]) > 2e-5 + 0.02 * err[1][i])
-      fail_msg("step 1/%d: float error %.3e vs double %.3e", 1 << i, err[0][i], err[1][i]);
+      fail_msg("step 1/%d: float error %.3e vs double %.3e", 2 << i, err[0][i], err[1][i]);
   }
   bv_store_close(s);
 }
@@ -545,7 +548,7 @@ int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   dir = tu_mkdtemp();
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_convergence_first_order), cmocka_unit_test(test_sweep_nonconstant),
+      cmocka_unit_test(test_convergence_second_order), cmocka_unit_test(test_sweep_nonconstant),
       cmocka_unit_test(test_long_ray_float),          cmocka_unit_test(test_data_extremes),
       cmocka_unit_test(test_one_voxel_thick),         cmocka_unit_test(test_anisotropic_spacing),
       cmocka_unit_test(test_camera_positions),        cmocka_unit_test(test_rays_on_brick_boundaries),
