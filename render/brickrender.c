@@ -53,7 +53,7 @@ static const char help[] =
     "  --interp I          nearest | linear (default) | cubic (Catmull-Rom)\n"
     "  --ert A             early ray termination opacity (default 0.99; 1 disables)\n"
     "  --precision P       float (default) | double (exact transfer function)\n"
-    "  --jitter J          move each ray's first sample by J * u steps, u in [0, 1)\n"
+    "  --jitter J          move each ray's samples by J * (u - 1/2) steps, u in [0, 1)\n"
     "                      hashed from the pixel and --seed N (default 0: off)\n"
     "  --tile N            tile edge in pixels (default 32)\n"
     "  --threads N         threads per rank (default: one per CPU)\n"

@@ -61,7 +61,8 @@ typedef struct bv_scene {
   int prefer_neighbors; /* take a free tile next to the previous one first (1) */
   int simd;        /* the 8-wide (AVX2) kernel where the CPU has it (1), or scalar only (0) */
   bv_precision precision;
-  double jitter;   /* 0..1: the first sample of each ray moves by jitter * u * step, */
+  double jitter;   /* 0..1: each ray's samples move by jitter * (u - 1/2) * step from the */
+                   /* step midpoints, */
   uint64_t seed;   /* u in [0, 1) a hash of (seed, pixel): reproducible */
   bv_field_fn field; /* NULL: the bricks */
   void *field_ctx;
