@@ -721,13 +721,15 @@ DEFINE_DVR(dvr_f32, float, double)
  *
  * The fast DVR path for integer voxels, eight rays at a time in AVX2 lanes:
  * every ray that crosses the held brick gets a lane; a lane whose ray leaves
- * the brick or terminates takes the next ray. Voxel pairs (x, x + 1) come in
- * one 32-bit gather per row, four per sample; the transfer function's two
- * table entries per channel in eight more. The arithmetic is the scalar
- * kernel's, with fused multiply-adds. The first sample of a jittered ray and
- * the last one before the exit stand for a fraction of a step; they go
- * through the scalar kernel. The CPU is asked once; without AVX2 and FMA the
- * scalar kernel does everything. */
+ * the brick or terminates takes the next ray. Voxel pairs (x, x + 1) come
+ * from one 32-bit load per lane and row, four rows per sample; the transfer
+ * function as one 8-float row per lane (entry and differences to the next),
+ * transposed into channels. The arithmetic is the scalar kernel's, with fused
+ * multiply-adds. The first sample of a ray and the last one before its exit
+ * stand for a fraction of a step; they go through the scalar kernel. The CPU
+ * is asked once per frame; without AVX2 and FMA the scalar kernel does
+ * everything. Positions are clamped to [1, E - 2), which every sample of a
+ * brick's own cells satisfies, so the 32-bit loads stay inside the brick. */
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #define BV_HAVE_AVX2 1
 #include <immintrin.h>
@@ -750,8 +752,8 @@ typedef struct lanes {
   int64_t kb[LANES]; /* its first sample past the brick */
 } lanes;
 
-/* Eight 32-bit words, lane j's at byte p[j] + off. The hardware gather is
- * slower than eight loads on the CPUs measured (README.md), so loads. */
+/* Eight 32-bit words, lane j's at byte p[j] + off. The hardware gather
+ * measured slower than eight loads (README.md), so loads. */
 static AVX2_FN inline __m256i words8(const char *const p[LANES], ptrdiff_t off) {
   int32_t w[LANES];
   for (int j = 0; j < LANES; j++) memcpy(&w[j], p[j] + off, sizeof w[j]);
