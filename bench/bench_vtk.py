@@ -6,7 +6,7 @@ per frame over a rotation of FRAMES frames at 5 degrees (frame 0 excluded).
 Run under xvfb-run with Debian's python3 (python3-vtk9)."""
 import json, sys, time
 
-import vtk
+import vtk_common
 
 raw, out = sys.argv[1], sys.argv[3]
 dims = [int(x) for x in sys.argv[2].split("x")]
@@ -14,47 +14,8 @@ sp = [float(x) for x in sys.argv[7].split(",")] if len(sys.argv) > 7 else [1.0, 
 size = int(sys.argv[4]) if len(sys.argv) > 4 else 512
 frames = int(sys.argv[5]) if len(sys.argv) > 5 else 72
 
-reader = vtk.vtkImageReader2()
-reader.SetFileName(raw)
-reader.SetFileDimensionality(3)
-reader.SetDataScalarTypeToUnsignedChar()
-reader.SetDataExtent(0, dims[0] - 1, 0, dims[1] - 1, 0, dims[2] - 1)
-reader.SetDataSpacing(*sp)
-reader.SetDataOrigin(0, 0, 0)
-reader.Update()
-
-tf = json.load(open(sys.argv[6])) if len(sys.argv) > 6 else None
-color = vtk.vtkColorTransferFunction()
-opacity = vtk.vtkPiecewiseFunction()
-for x, r, g, b in tf["colors"]:
-    color.AddRGBPoint(x, r, g, b)
-for x, a in tf["opacity"]:
-    opacity.AddPoint(x, a)
-
-prop = vtk.vtkVolumeProperty()
-prop.SetColor(color)
-prop.SetScalarOpacity(opacity)
-prop.SetScalarOpacityUnitDistance(1.0)  # opacity per voxel of length, as brickrender
-prop.SetInterpolationTypeToLinear()
-prop.ShadeOff()
-
-mapper = vtk.vtkFixedPointVolumeRayCastMapper()
-mapper.SetInputConnection(reader.GetOutputPort())
-mapper.SetSampleDistance(1.0)
-mapper.SetAutoAdjustSampleDistances(0)
-mapper.SetNumberOfThreads(2)
-
-volume = vtk.vtkVolume()
-volume.SetMapper(mapper)
-volume.SetProperty(prop)
-
-ren = vtk.vtkRenderer()
-ren.AddVolume(volume)
-ren.SetBackground(0, 0, 0)
-win = vtk.vtkRenderWindow()
-win.SetOffScreenRendering(1)
-win.AddRenderer(ren)
-win.SetSize(size, size)
+reader = vtk_common.read_raw(raw, dims, "u8", sp)
+ren, win = vtk_common.scene(reader, sys.argv[6], 1.0, 2, size)
 
 # The same orbit as brickrender: azimuth 30, elevation 30 about z, 30 degree
 # field of view, distance framing the bounding sphere.

@@ -8,54 +8,15 @@ import json, math, sys
 
 import vtk
 
+import vtk_common
+
 raw, dims, vtype, tfp, step, out = sys.argv[1:7]
 dims = [int(x) for x in dims.split("x")]
 step = float(step)
 size = 64
 
-reader = vtk.vtkImageReader2()
-reader.SetFileName(raw)
-reader.SetFileDimensionality(3)
-if vtype == "f32":
-    reader.SetDataScalarTypeToFloat()
-else:
-    reader.SetDataScalarTypeToUnsignedChar()
-reader.SetDataByteOrderToLittleEndian()
-reader.SetDataExtent(0, dims[0] - 1, 0, dims[1] - 1, 0, dims[2] - 1)
-reader.SetDataSpacing(1, 1, 1)
-reader.SetDataOrigin(0, 0, 0)
-reader.Update()
-
-tf = json.load(open(tfp))
-color = vtk.vtkColorTransferFunction()
-opacity = vtk.vtkPiecewiseFunction()
-for x, r, g, b in tf["colors"]:
-    color.AddRGBPoint(x, r, g, b)
-for x, a in tf["opacity"]:
-    opacity.AddPoint(x, a)
-prop = vtk.vtkVolumeProperty()
-prop.SetColor(color)
-prop.SetScalarOpacity(opacity)
-prop.SetScalarOpacityUnitDistance(1.0)  # opacity per voxel of length, as brickrender
-prop.SetInterpolationTypeToLinear()
-prop.ShadeOff()
-
-mapper = vtk.vtkFixedPointVolumeRayCastMapper()
-mapper.SetInputConnection(reader.GetOutputPort())
-mapper.SetSampleDistance(step)
-mapper.SetAutoAdjustSampleDistances(0)
-mapper.SetNumberOfThreads(1)
-
-volume = vtk.vtkVolume()
-volume.SetMapper(mapper)
-volume.SetProperty(prop)
-ren = vtk.vtkRenderer()
-ren.AddVolume(volume)
-ren.SetBackground(0, 0, 0)
-win = vtk.vtkRenderWindow()
-win.SetOffScreenRendering(1)
-win.AddRenderer(ren)
-win.SetSize(size, size)
+reader = vtk_common.read_raw(raw, dims, vtype)
+ren, win = vtk_common.scene(reader, tfp, step, 1, size)
 
 # brickrender's orthographic orbit at azimuth 0, elevation 0: looking along -x
 # at the centre, view height 2 r 1.02 (r the bounding-sphere radius).
