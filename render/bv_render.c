@@ -101,6 +101,9 @@ typedef struct tf_entry {
   float r, g, b, a; /* premultiplied colour and opacity for one step */
 } tf_entry;
 
+struct ray;
+struct brick_ctx;
+
 typedef struct frame {
   bv_store *s;
   const bv_file *f;
@@ -139,7 +142,10 @@ typedef struct frame {
   double busy_s, comm_s;
   _Atomic int err;
   bv_diag err_diag;
-  int simd;                 /* the 8-wide kernel: asked for and the CPU has it */
+  /* The 8-wide kernel for this frame's scene and voxel type where the scene
+   * asks for it and the CPU has it; NULL: scalar only. */
+  uint64_t (*wide)(const struct frame *, const struct brick_ctx *, struct ray *, const int32_t *,
+                   uint32_t);
 } frame;
 
 /* Front-to-back test of brick visibility, top-down through the pyramid. */
@@ -855,6 +861,21 @@ static void lane_park(lanes *L, int j) {
   L->ray[j] = -1;
 }
 
+/* Gives lane j the next ray of list that needs one (parks it when none
+ * does); returns 1 if the lane has a ray. */
+static AVX2_FN int lane_fill(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
+                             uint32_t nlist, uint32_t *next, lanes *L, int j,
+                             uint64_t (*scalar)(const frame *, const brick_ctx *, ray *, int64_t,
+                                                int64_t, int *),
+                             uint64_t *samples) {
+  lane_park(L, j);
+  while (*next < nlist) {
+    const int32_t ri = list[(*next)++];
+    if (lane_load(fr, bc, &rays[ri], ri, L, j, scalar, samples)) return 1;
+  }
+  return 0;
+}
+
 #define DEFINE_DVR8(NAME, T, PAIR, SCALAR)                                                    \
   static AVX2_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,               \
                                const int32_t *list, uint32_t nlist) {                         \
@@ -862,16 +883,8 @@ static void lane_park(lanes *L, int j) {
     uint64_t samples = 0;                                                                     \
     uint32_t next = 0;                                                                        \
     unsigned active = 0;                                                                      \
-    for (int j = 0; j < LANES; j++) {                                                         \
-      lane_park(&L, j);                                                                       \
-      while (next < nlist) {                                                                  \
-        const int32_t ri = list[next++];                                                      \
-        if (lane_load(fr, bc, &rays[ri], ri, &L, j, SCALAR, &samples)) {                      \
-          active |= 1u << j;                                                                  \
-          break;                                                                              \
-        }                                                                                     \
-      }                                                                                       \
-    }                                                                                         \
+    for (int j = 0; j < LANES; j++)                                                           \
+      if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, SCALAR, &samples)) active |= 1u << j; \
     const T *b = (const T *)bc->data;                                                         \
     const int E = (int)bc->E;                                                                 \
     const __m256 lo1 = _mm256_set1_ps(1.0f), hi1 = _mm256_set1_ps((float)E - 2.001f);         \
@@ -983,15 +996,8 @@ static void lane_park(lanes *L, int j) {
         int done = !(ended >> j & 1);                                                         \
         if (!done && k < L.kb[j]) samples += SCALAR(fr, bc, r, k, L.kb[j], &done);            \
         if (done) r->cur = -1;                                                                \
-        active &= ~(1u << j);                                                                 \
-        lane_park(&L, j);                                                                     \
-        while (next < nlist) {                                                                \
-          const int32_t ri = list[next++];                                                    \
-          if (lane_load(fr, bc, &rays[ri], ri, &L, j, SCALAR, &samples)) {                    \
-            active |= 1u << j;                                                                \
-            break;                                                                            \
-          }                                                                                   \
-        }                                                                                     \
+        if (!lane_fill(fr, bc, rays, list, nlist, &next, &L, j, SCALAR, &samples))            \
+          active &= ~(1u << j);                                                               \
       }                                                                                       \
     }                                                                                         \
     return samples;                                                                           \
@@ -1224,17 +1230,10 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     bc.base[0] = (double)(id % h->grid[0]) * fr->B - 2;
     bc.base[1] = (double)(id / h->grid[0] % h->grid[1]) * fr->B - 2;
     bc.base[2] = (double)(id / h->grid[0] / h->grid[1]) * fr->B - 2;
-    uint64_t (*wide)(const frame *, const brick_ctx *, ray *, const int32_t *, uint32_t) = NULL;
-#if BV_HAVE_AVX2
-    if (fr->simd && v.data != NULL && sc->mode == BV_MODE_DVR && sc->interp == BV_INTERP_LINEAR &&
-        sc->precision == BV_PRECISION_FLOAT && sc->field == NULL)
-      wide = fr->type == BV_TYPE_U8 ? dvr8_u8 : fr->type == BV_TYPE_U16 ? dvr8_u16
-             : fr->type == BV_TYPE_I16 ? dvr8_i16 : NULL;
-#endif
-    if (wide != NULL) { /* the brick's rays, eight at a time */
+    if (fr->wide != NULL && v.data != NULL) { /* the brick's rays, eight at a time */
       uint32_t nb = 0;
       for (int32_t i = ws->head[bi]; i >= 0; i = ws->next[i]) ws->batch[nb++] = i;
-      samples += wide(fr, &bc, ws->rays, ws->batch, nb);
+      samples += fr->wide(fr, &bc, ws->rays, ws->batch, nb);
       for (uint32_t q = 0; q < nb; q++) {
         int32_t i = ws->batch[q];
         ray *r = &ws->rays[i];
@@ -1454,7 +1453,6 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.B = fr.h->brick;
   fr.E = fr.h->brick + 4;
   fr.type = fr.h->type;
-  fr.simd = sc->simd && cpu_has_avx2();
   fr.smin = fmin(fr.h->spacing[0], fmin(fr.h->spacing[1], fr.h->spacing[2]));
   pthread_mutex_init(&fr.lock, NULL);
   const int rank = bv_store_rank(s), size = bv_store_size(s);
@@ -1478,9 +1476,15 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.ntiles = fr.tx * fr.ty;
   fr.visible = calloc(fr.h->nbricks, 1);
   fr.table = malloc(sizeof *fr.table * TF_TABLE);
-  if (fr.simd) {
+#if BV_HAVE_AVX2
+  if (sc->simd && sc->mode == BV_MODE_DVR && sc->interp == BV_INTERP_LINEAR &&
+      sc->precision == BV_PRECISION_FLOAT && sc->field == NULL && cpu_has_avx2())
+    fr.wide = fr.type == BV_TYPE_U8 ? dvr8_u8 : fr.type == BV_TYPE_U16 ? dvr8_u16
+              : fr.type == BV_TYPE_I16 ? dvr8_i16 : NULL;
+#endif
+  if (fr.wide != NULL) {
     fr.table8 = aligned_alloc(32, sizeof *fr.table8 * 8 * TF_TABLE);
-    if (fr.table8 == NULL) fr.simd = 0; /* the scalar kernel needs no more */
+    if (fr.table8 == NULL) fr.wide = NULL; /* the scalar kernel needs no more */
   }
   const size_t img_bytes = (size_t)sc->width * sc->height * NCH * sizeof(float);
   int rc = 0;
