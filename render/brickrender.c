@@ -228,7 +228,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
 
 typedef struct rank_stats {
   double render_s, busy_s, comm_s, fetch_wait_s, samples, tiles, acquired, skipped, fetches, bytes,
-      idle_s;
+      idle_s, samples_leapt;
 } rank_stats;
 
 /* Expands the first "%d" or "%0Nd" of pattern with n; other text is kept. */
@@ -315,7 +315,8 @@ int main(int argc, char **argv) {
     total += st.render_s;
     rank_stats mine = {st.render_s, st.busy_s, st.comm_s, st.fetch_wait_s, (double)st.samples,
                        (double)st.tiles, (double)st.bricks_acquired, (double)st.bricks_skipped,
-                       (double)st.remote_fetches, (double)st.bytes_fetched, st.idle_s};
+                       (double)st.remote_fetches, (double)st.bytes_fetched, st.idle_s,
+                       (double)st.samples_leapt};
     MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, all, sizeof mine / sizeof(double),
                MPI_DOUBLE, 0, MPI_COMM_WORLD);
     if (rank == 0) {
@@ -338,6 +339,7 @@ int main(int argc, char **argv) {
         cJSON_AddNumberToObject(o1, "fetch_wait_s", q->fetch_wait_s);
         cJSON_AddNumberToObject(o1, "idle_s", q->idle_s);
         cJSON_AddNumberToObject(o1, "samples", q->samples);
+        cJSON_AddNumberToObject(o1, "samples_leapt", q->samples_leapt);
         cJSON_AddNumberToObject(o1, "tiles", q->tiles);
         cJSON_AddNumberToObject(o1, "bricks_acquired", q->acquired);
         cJSON_AddNumberToObject(o1, "remote_fetches", q->fetches);

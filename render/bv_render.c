@@ -120,6 +120,10 @@ typedef struct frame {
   tf_entry *table;          /* DVR: TF per step over [tlo, thi] */
   float *table8;            /* the same, 8 floats per entry: colour, opacity and the
                              * differences to the next entry (the 8-wide kernel) */
+  uint32_t nzc[TF_TABLE + 1]; /* nzc[i]: entries below i with non-zero opacity */
+  _Atomic uint8_t *cell_state; /* per brick: cell ranges 0 unknown, 1 in the making, 2 ready */
+  uint16_t (*cell_rng)[64][2]; /* per brick: value ranges of its 4x4x4 cells (the store's
+                                * scratch memory, kept across frames); NULL: no cells */
   double tlo, tscale;
   double iso_rgb[3];
   uint32_t tx, ty, ntiles;
@@ -145,7 +149,8 @@ typedef struct frame {
   /* The 8-wide kernel for this frame's scene and voxel type where the scene
    * asks for it and the CPU has it; NULL: scalar only. */
   uint64_t (*wide)(const struct frame *, const struct brick_ctx *, struct ray *, const int32_t *,
-                   uint32_t);
+                   uint32_t, uint64_t *);
+  _Atomic uint64_t leapt;   /* samples the 8-wide kernel leapt over in dark cells */
 } frame;
 
 /* Front-to-back test of brick visibility, top-down through the pyramid. */
@@ -155,14 +160,14 @@ static int range_visible(const frame *fr, double lo, double hi) {
   switch (sc->mode) {
   case BV_MODE_DVR: {
     /* The sampler interpolates the table linearly, so its largest opacity
-     * over [lo, hi] is at the ends or at table knots inside: test those. */
+     * over [lo, hi] is at the ends or at table knots inside: test those,
+     * and one more on each side for a float position rounded across a knot
+     * (nzc counts the table's non-zero opacities). */
     double xl = (lo - fr->tlo) * fr->tscale, xh = (hi - fr->tlo) * fr->tscale;
-    int il = (int)floor(xl), ih = (int)ceil(xh);
+    int il = (int)floor(xl) - 1, ih = (int)ceil(xh) + 1;
     il = il < 0 ? 0 : il > TF_TABLE - 1 ? TF_TABLE - 1 : il;
     ih = ih < 0 ? 0 : ih > TF_TABLE - 1 ? TF_TABLE - 1 : ih;
-    for (int i = il; i <= ih; i++)
-      if (fr->table[i].a > 0) return 1;
-    return 0;
+    return fr->nzc[ih + 1] > fr->nzc[il];
   }
   case BV_MODE_ISO: return lo <= sc->iso && sc->iso <= hi;
   default: return 1;
@@ -197,6 +202,7 @@ static void build_table(frame *fr) {
     double as = bv_tf_alpha_step(a, sc->step);
     fr->table[i] = (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as),
                               (float)as};
+    fr->nzc[i + 1] = fr->nzc[i] + (fr->table[i].a > 0);
   }
   if (fr->table8 == NULL) return;
   for (int i = 0; i < TF_TABLE; i++) {
@@ -426,6 +432,7 @@ typedef struct brick_ctx {
   bv_interp interp;
   bv_field_fn field; /* set: sample this instead of the brick */
   void *field_ctx;
+  uint64_t cells;    /* bit c: cell c of the brick's 4x4x4 may be visible (8-wide kernel) */
 } brick_ctx;
 
 static inline double clamp_local(double x, double lo, double hi) { return x < lo ? lo : x > hi ? hi : x; }
@@ -749,9 +756,94 @@ static int cpu_has_avx2(void) {
 
 enum { LANES = 8 };
 
+/* Cells: each brick is cut into 4x4x4 cells of G = B/4 voxels a side, so
+ * that the 8-wide kernel can leap over the part of a brick the transfer
+ * function makes invisible. Cell c along an axis holds the samples at local
+ * positions [1.5 + G c, 1.5 + G (c + 1)); their trilinear support is voxels
+ * 1 + G c .. 2 + G (c + 1), and the range kept is over G c .. G (c + 1) + 3,
+ * one voxel more each side, so a leap that rounds a hair past a cell's face
+ * still lands on what the range covers. Values as uint16 (i16 offset by
+ * 32768). The ranges come from blocks of 4x4x4 voxels (G is a multiple of
+ * 4 and E = B + 4): cell c spans blocks G c / 4 .. G (c + 1) / 4 on each
+ * axis, exactly its voxels. */
+#define DEFINE_CELLS(NAME, T, OFF)                                                            \
+  static int NAME(const void *vb, uint32_t E, uint32_t B, uint16_t out[64][2]) {              \
+    const T *b = (const T *)vb;                                                               \
+    const uint32_t G = B / 4, N = E / 4; /* blocks per axis */                                \
+    uint16_t *lo = malloc(sizeof *lo * 2 * N * N * N), *hi = lo + N * N * N;                  \
+    if (lo == NULL) return -1;                                                                \
+    for (uint32_t q = 0; q < N * N * N; q++) {                                                \
+      lo[q] = UINT16_MAX;                                                                     \
+      hi[q] = 0;                                                                              \
+    }                                                                                         \
+    for (uint32_t k = 0; k < E; k++)                                                          \
+      for (uint32_t j = 0; j < E; j++) {                                                      \
+        const T *row = b + ((size_t)k * E + j) * E;                                           \
+        uint16_t *l = lo + ((size_t)(k / 4) * N + j / 4) * N, *h = hi + (l - lo);             \
+        for (uint32_t bx = 0; bx < N; bx++) {                                                 \
+          uint16_t mn = l[bx], mx = h[bx];                                                    \
+          for (uint32_t i = 4 * bx; i < 4 * bx + 4; i++) {                                    \
+            const uint16_t v = (uint16_t)((int32_t)row[i] + (OFF));                           \
+            mn = v < mn ? v : mn;                                                             \
+            mx = v > mx ? v : mx;                                                             \
+          }                                                                                   \
+          l[bx] = mn;                                                                         \
+          h[bx] = mx;                                                                         \
+        }                                                                                     \
+      }                                                                                       \
+    const uint32_t g = G / 4;                                                                 \
+    for (uint32_t cz = 0; cz < 4; cz++)                                                       \
+      for (uint32_t cy = 0; cy < 4; cy++)                                                     \
+        for (uint32_t cx = 0; cx < 4; cx++) {                                                 \
+          uint16_t mn = UINT16_MAX, mx = 0;                                                   \
+          for (uint32_t z = g * cz; z <= g * (cz + 1); z++)                                   \
+            for (uint32_t y = g * cy; y <= g * (cy + 1); y++)                                 \
+              for (uint32_t x = g * cx; x <= g * (cx + 1); x++) {                             \
+                const size_t q = ((size_t)z * N + y) * N + x;                                 \
+                mn = lo[q] < mn ? lo[q] : mn;                                                 \
+                mx = hi[q] > mx ? hi[q] : mx;                                                 \
+              }                                                                               \
+          out[cx + 4 * cy + 16 * cz][0] = mn;                                                 \
+          out[cx + 4 * cy + 16 * cz][1] = mx;                                                 \
+        }                                                                                     \
+    free(lo);                                                                                 \
+    return 0;                                                                                 \
+  }
+DEFINE_CELLS(cells_u8, uint8_t, 0)
+DEFINE_CELLS(cells_u16, uint16_t, 0)
+DEFINE_CELLS(cells_i16, int16_t, 32768)
+
+/* Bit c set: cell c of brick id may show something. The cell ranges are
+ * made on the brick's first use and kept; a thread that finds another one
+ * making them (or no memory to make them) samples the brick whole. */
+static uint64_t brick_cells(const frame *fr, uint64_t id, const void *data) {
+  if (fr->cell_rng == NULL) return ~0ull;
+  _Atomic uint8_t *st = &fr->cell_state[id];
+  uint8_t state = atomic_load_explicit(st, memory_order_acquire);
+  if (state != 2) {
+    uint8_t zero = 0;
+    if (state != 0 || !atomic_compare_exchange_strong(st, &zero, 1)) return ~0ull;
+    int rc;
+    switch (fr->type) {
+    case BV_TYPE_U8: rc = cells_u8(data, fr->E, fr->B, fr->cell_rng[id]); break;
+    case BV_TYPE_U16: rc = cells_u16(data, fr->E, fr->B, fr->cell_rng[id]); break;
+    default: rc = cells_i16(data, fr->E, fr->B, fr->cell_rng[id]); break;
+    }
+    atomic_store_explicit(st, rc == 0 ? 2 : 0, memory_order_release); /* 0: try again later */
+    if (rc != 0) return ~0ull;
+  }
+  const double off = fr->type == BV_TYPE_I16 ? -32768.0 : 0.0;
+  uint64_t m = 0;
+  for (int c = 0; c < 64; c++)
+    if (range_visible(fr, fr->cell_rng[id][c][0] + off, fr->cell_rng[id][c][1] + off)) m |= 1ull << c;
+  return m;
+}
+
 typedef struct lanes {
   _Alignas(32) float px[LANES], py[LANES], pz[LANES], dx[LANES], dy[LANES], dz[LANES];
   _Alignas(32) float kf[LANES], cnt[LANES], gw[LANES];
+  _Alignas(32) float rx[LANES], ry[LANES], rz[LANES]; /* 1 / (dx, dy, dz), 0 for 0 */
+  _Alignas(32) float lp[LANES]; /* samples leapt over in dark cells */
   _Alignas(32) float l[4][LANES], g[4][LANES];
   int32_t ray[LANES];
   int64_t k0[LANES]; /* the ray's sample index at kf = 0 */
@@ -839,6 +931,10 @@ static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32
   L->dx[j] = (float)(s * r->d[0]);
   L->dy[j] = (float)(s * r->d[1]);
   L->dz[j] = (float)(s * r->d[2]);
+  L->lp[j] = 0;
+  L->rx[j] = L->dx[j] != 0 ? 1.0f / L->dx[j] : 0;
+  L->ry[j] = L->dy[j] != 0 ? 1.0f / L->dy[j] : 0;
+  L->rz[j] = L->dz[j] != 0 ? 1.0f / L->dz[j] : 0;
   L->kf[j] = 0;
   L->cnt[j] = (float)(kend - k);
   for (int c = 0; c < 4; c++) {
@@ -856,6 +952,7 @@ static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32
 static void lane_park(lanes *L, int j) {
   L->px[j] = L->py[j] = L->pz[j] = 2;
   L->dx[j] = L->dy[j] = L->dz[j] = 0;
+  L->rx[j] = L->ry[j] = L->rz[j] = L->lp[j] = 0;
   L->kf[j] = 0;
   L->cnt[j] = INFINITY;
   L->ray[j] = -1;
@@ -876,9 +973,19 @@ static AVX2_FN int lane_fill(const frame *fr, const brick_ctx *bc, ray *rays, co
   return 0;
 }
 
+/* Samples from position x (cell c) to the first one on or past the cell's
+ * face along one axis: per-sample advance d, r = 1 / d (0: never). */
+static AVX2_FN inline __m256 exit_steps(__m256i c, __m256 x, __m256 d, __m256 r, __m256 G) {
+  const __m256 zero = _mm256_setzero_ps();
+  const __m256 up = _mm256_and_ps(_mm256_cmp_ps(d, zero, _CMP_GT_OQ), _mm256_set1_ps(1.0f));
+  const __m256 face = _mm256_fmadd_ps(_mm256_add_ps(_mm256_cvtepi32_ps(c), up), G, _mm256_set1_ps(1.5f));
+  return _mm256_blendv_ps(_mm256_mul_ps(_mm256_sub_ps(face, x), r), _mm256_set1_ps(1e30f),
+                          _mm256_cmp_ps(r, zero, _CMP_EQ_OQ));
+}
+
 #define DEFINE_DVR8(NAME, T, PAIR, SCALAR)                                                    \
   static AVX2_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,               \
-                               const int32_t *list, uint32_t nlist) {                         \
+                               const int32_t *list, uint32_t nlist, uint64_t *leapt) {        \
     lanes L;                                                                                  \
     uint64_t samples = 0;                                                                     \
     uint32_t next = 0;                                                                        \
@@ -894,7 +1001,10 @@ static AVX2_FN int lane_fill(const frame *fr, const brick_ctx *bc, ray *rays, co
     const __m256 tmax = _mm256_set1_ps((float)(TF_TABLE - 1)), zero = _mm256_setzero_ps();    \
     const __m256i timax = _mm256_set1_epi32(TF_TABLE - 2);                                    \
     const __m256 ert = _mm256_set1_ps((float)fr->sc->ert), one = _mm256_set1_ps(1.0f);        \
-    const __m256i bmask = _mm256_set1_epi32(DVR_BLOCK - 1);                                   \
+    const uint64_t vis = bc->cells;                                                           \
+    const int leap = vis != ~0ull; /* some cell is dark */                                    \
+    const __m256i vlo = _mm256_set1_epi32((int32_t)(uint32_t)vis),                            \
+                  vhi = _mm256_set1_epi32((int32_t)(uint32_t)(vis >> 32));                    \
     const float *tab8 = fr->table8;                                                           \
     while (active) {                                                                          \
       __m256 px = _mm256_load_ps(L.px), py = _mm256_load_ps(L.py), pz = _mm256_load_ps(L.pz); \
@@ -952,14 +1062,49 @@ static AVX2_FN int lane_fill(const frame *fr, const brick_ctx *bc, ray *rays, co
         l1 = _mm256_fmadd_ps(w, cg, l1);                                                      \
         l2 = _mm256_fmadd_ps(w, cb, l2);                                                      \
         l3 = _mm256_fmadd_ps(l3, _mm256_sub_ps(one, a), a);                                   \
-        kf = _mm256_add_ps(kf, one);                                                          \
+        /* A lane in a cell the transfer function hides (its sample added     \
+         * nothing) leaps to the first sample past the cell's face.           */ \
+        __m256 adv = one;                                                                     \
+        if (leap) {                                                                           \
+          const __m256 c15 = _mm256_set1_ps(1.5f), ig = _mm256_set1_ps(4.0f / (float)fr->B);  \
+          const __m256i three = _mm256_set1_epi32(3);                                         \
+          const __m256i cx = _mm256_min_epi32(                                                \
+                            _mm256_cvttps_epi32(_mm256_mul_ps(_mm256_sub_ps(x, c15), ig)), three), \
+                        cy = _mm256_min_epi32(                                                \
+                            _mm256_cvttps_epi32(_mm256_mul_ps(_mm256_sub_ps(y, c15), ig)), three), \
+                        cz = _mm256_min_epi32(                                                \
+                            _mm256_cvttps_epi32(_mm256_mul_ps(_mm256_sub_ps(z, c15), ig)), three); \
+          const __m256i ci = _mm256_add_epi32(                                                \
+              cx, _mm256_add_epi32(_mm256_slli_epi32(cy, 2), _mm256_slli_epi32(cz, 4)));      \
+          const __m256i word =                                                                \
+              _mm256_blendv_epi8(vhi, vlo, _mm256_cmpgt_epi32(_mm256_set1_epi32(32), ci));    \
+          const __m256i bit = _mm256_and_si256(                                               \
+              _mm256_srlv_epi32(word, _mm256_and_si256(ci, _mm256_set1_epi32(31))),           \
+              _mm256_set1_epi32(1));                                                          \
+          const __m256 dark =                                                                 \
+              _mm256_castsi256_ps(_mm256_cmpeq_epi32(bit, _mm256_setzero_si256()));           \
+          if ((unsigned)_mm256_movemask_ps(dark) & active) {                                  \
+            const __m256 G = _mm256_set1_ps((float)(fr->B / 4));                              \
+            const __m256 n = _mm256_min_ps(                                                   \
+                exit_steps(cx, x, dx, _mm256_load_ps(L.rx), G),                               \
+                _mm256_min_ps(exit_steps(cy, y, dy, _mm256_load_ps(L.ry), G),                 \
+                              exit_steps(cz, z, dz, _mm256_load_ps(L.rz), G)));               \
+            adv = _mm256_blendv_ps(one, _mm256_max_ps(_mm256_ceil_ps(n), one), dark);         \
+            adv = _mm256_min_ps(adv, _mm256_sub_ps(cnt, kf));                                 \
+            _mm256_store_ps(L.lp, _mm256_add_ps(_mm256_load_ps(L.lp), _mm256_sub_ps(adv, one))); \
+          }                                                                                   \
+        }                                                                                     \
+        const __m256 kf0 = kf;                                                                \
+        kf = _mm256_add_ps(kf, adv);                                                          \
         const unsigned term = (unsigned)_mm256_movemask_ps(                                   \
             _mm256_cmp_ps(_mm256_fmadd_ps(gw, l3, g3), ert, _CMP_GE_OQ));                     \
         ended = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(kf, cnt, _CMP_GE_OQ));             \
-        /* A lane's block joins its ray's sum every 64 of its samples (kf counts \
-         * them), so the sums do not depend on which lane a ray gets. */        \
-        const __m256 full = _mm256_castsi256_ps(_mm256_cmpeq_epi32(                           \
-            _mm256_and_si256(_mm256_cvttps_epi32(kf), bmask), _mm256_setzero_si256()));       \
+        /* A lane's block joins its ray's sum each time its sample count (kf) \
+         * passes a multiple of 64, so the sums do not depend on which lane a \
+         * ray gets, nor on leaps (the samples leapt over add nothing).       */ \
+        const __m256 full = _mm256_castsi256_ps(                                              \
+            _mm256_cmpgt_epi32(_mm256_srli_epi32(_mm256_cvttps_epi32(kf), 6),                 \
+                               _mm256_srli_epi32(_mm256_cvttps_epi32(kf0), 6)));              \
         if (_mm256_movemask_ps(full)) {                                                       \
           g0 = _mm256_blendv_ps(g0, _mm256_fmadd_ps(gw, l0, g0), full);                       \
           g1 = _mm256_blendv_ps(g1, _mm256_fmadd_ps(gw, l1, g1), full);                       \
@@ -992,7 +1137,8 @@ static AVX2_FN int lane_fill(const frame *fr, const brick_ctx *bc, ray *rays, co
         ray *r = &rays[L.ray[j]];                                                             \
         for (int c = 0; c < 4; c++) r->acc[c] = L.g[c][j] + L.gw[j] * L.l[c][j];              \
         const int64_t k = L.k0[j] + (int64_t)L.kf[j];                                         \
-        samples += (uint64_t)L.kf[j];                                                         \
+        samples += (uint64_t)L.kf[j] - (uint64_t)L.lp[j];                                     \
+        *leapt += (uint64_t)L.lp[j];                                                          \
         int done = !(ended >> j & 1);                                                         \
         if (!done && k < L.kb[j]) samples += SCALAR(fr, bc, r, k, L.kb[j], &done);            \
         if (done) r->cur = -1;                                                                \
@@ -1008,6 +1154,10 @@ DEFINE_DVR8(dvr8_i16, int16_t, PAIR_I16, dvr_i16)
 #else
 #define BV_HAVE_AVX2 0
 static int cpu_has_avx2(void) { return 0; }
+static uint64_t brick_cells(const frame *fr, uint64_t id, const void *data) {
+  (void)fr, (void)id, (void)data;
+  return ~0ull;
+}
 #endif
 
 /* Any filter, the field, or double precision: one sample at a time in
@@ -1124,6 +1274,8 @@ static uint64_t march(const frame *fr, const brick_ctx *bc, ray *r) {
   return n;
 }
 
+int bv_render_has_simd(void) { return BV_HAVE_AVX2 && cpu_has_avx2(); }
+
 /* ---- tiles ---- */
 
 typedef struct kb_pair {
@@ -1217,7 +1369,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     ws->next[i] = ws->head[q];
     ws->head[q] = (int32_t)i;
   }
-  uint64_t samples = 0, acquired = 0;
+  uint64_t samples = 0, acquired = 0, leapt = 0;
   const bv_header *h = fr->h;
   for (size_t bi = 0; bi < nu; bi++) {
     if (ws->head[bi] < 0) continue; /* every ray that needed it has terminated */
@@ -1226,14 +1378,16 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     int rc = bv_store_acquire(fr->s, (uint64_t)id, &v, d);
     if (rc != 0) return rc;
     acquired++;
-    brick_ctx bc = {v.data, v.value, {0, 0, 0}, fr->E, fr->type, sc->interp, sc->field, sc->field_ctx};
+    brick_ctx bc = {v.data,   v.value,       {0, 0, 0}, fr->E, fr->type, sc->interp, sc->field,
+                    sc->field_ctx, ~0ull};
     bc.base[0] = (double)(id % h->grid[0]) * fr->B - 2;
     bc.base[1] = (double)(id / h->grid[0] % h->grid[1]) * fr->B - 2;
     bc.base[2] = (double)(id / h->grid[0] / h->grid[1]) * fr->B - 2;
     if (fr->wide != NULL && v.data != NULL) { /* the brick's rays, eight at a time */
+      bc.cells = brick_cells(fr, (uint64_t)id, v.data);
       uint32_t nb = 0;
       for (int32_t i = ws->head[bi]; i >= 0; i = ws->next[i]) ws->batch[nb++] = i;
-      samples += fr->wide(fr, &bc, ws->rays, ws->batch, nb);
+      samples += fr->wide(fr, &bc, ws->rays, ws->batch, nb, &leapt);
       for (uint32_t q = 0; q < nb; q++) {
         int32_t i = ws->batch[q];
         ray *r = &ws->rays[i];
@@ -1298,6 +1452,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     add_comm(fr, now_s() - t0);
   }
   atomic_fetch_add(&fr->samples, samples);
+  atomic_fetch_add(&fr->leapt, leapt);
   atomic_fetch_add(&fr->bricks_acquired, acquired);
   return 0;
 }
@@ -1486,6 +1641,16 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     fr.table8 = aligned_alloc(32, sizeof *fr.table8 * 8 * TF_TABLE);
     if (fr.table8 == NULL) fr.wide = NULL; /* the scalar kernel needs no more */
   }
+  if (fr.wide != NULL && sc->skip) {
+    /* Cell ranges live in the store's scratch memory: made once per brick
+     * and process, whatever the frame. Without the memory, no leaps. */
+    const size_t head = (fr.h->nbricks + 63) / 64 * 64;
+    unsigned char *p = bv_store_scratch(s, head + fr.h->nbricks * sizeof *fr.cell_rng);
+    if (p != NULL) {
+      fr.cell_state = (_Atomic uint8_t *)(void *)p;
+      fr.cell_rng = (uint16_t(*)[64][2])(void *)(p + head);
+    }
+  }
   const size_t img_bytes = (size_t)sc->width * sc->height * NCH * sizeof(float);
   int rc = 0;
   {
@@ -1574,6 +1739,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     stats->fetch_wait_s = c1.fetch_wait_s - c0.fetch_wait_s;
     stats->rays = (uint64_t)sc->width * sc->height;
     stats->samples = fr.samples;
+    stats->samples_leapt = fr.leapt;
     stats->tiles = fr.tiles_done;
     stats->bricks_acquired = fr.bricks_acquired;
     stats->bricks_visible = fr.nvisible;

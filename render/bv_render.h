@@ -92,13 +92,18 @@ typedef struct bv_frame_stats {
   int threads;
   double comm_s;       /* work counter and gather */
   double fetch_wait_s; /* from the store's counters, this frame */
-  uint64_t rays, samples, tiles;
+  uint64_t rays, samples, tiles; /* samples: taken (trilinear, transfer function, composite) */
+  uint64_t samples_leapt; /* sample positions passed over in cells the transfer function hides */
   uint64_t bricks_acquired, bricks_skipped, bricks_visible;
   uint64_t remote_fetches, bytes_fetched;
   uint64_t tile_bricks;   /* sum over this rank's tiles of the visible bricks each lists */
   uint64_t tile_remote;   /* the same, counting only bricks other ranks own */
   uint64_t remote_needed; /* distinct remote bricks over this rank's tiles */
 } bv_frame_stats;
+
+/* 1 when this CPU runs the 8-wide kernel (AVX2 and FMA; scenes with simd
+ * set use it for u8/u16/i16 DVR, linear filter, float precision). */
+int bv_render_has_simd(void);
 
 /* Renders one frame into rgba (width*height*4 floats, premultiplied, rows top
  * first) and, if depth is not NULL, the iso hit distance per pixel (voxel

@@ -95,6 +95,7 @@ static void free_store(bv_store *s) {
   free(s->first);
   free(s->map_start);
   free(s->map_len);
+  free(s->scratch);
   bv_file_close(s->f);
   pthread_mutex_destroy(&s->lock);
   pthread_cond_destroy(&s->cond);
@@ -202,6 +203,19 @@ int bv_store_window(bv_store *s, int slot, size_t bytes_rank0, MPI_Win *win, voi
   *win = s->user_win[slot].win;
   *base = s->user_win[slot].base;
   return 0;
+}
+
+void *bv_store_scratch(bv_store *s, size_t bytes) {
+  if (bytes == 0) bytes = 1;
+  if (s->scratch_bytes < bytes) {
+    /* calloc: pages nobody touches stay unmapped */
+    void *p = calloc(1, bytes);
+    if (p == NULL) return NULL;
+    free(s->scratch);
+    s->scratch = p;
+    s->scratch_bytes = bytes;
+  }
+  return s->scratch;
 }
 
 void bv_store_close(bv_store *s) {

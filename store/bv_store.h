@@ -101,6 +101,11 @@ MPI_Comm bv_store_comm(const bv_store *s);
 #define BV_STORE_WINDOWS 2
 int bv_store_window(bv_store *s, int slot, size_t bytes_rank0, MPI_Win *win, void **base,
                     bv_diag *d);
+/* Memory the store keeps for its user across calls (the renderer's per-brick
+ * cell ranges), zeroed when allocated and freed by bv_store_close: at least
+ * bytes; asking for no more than before returns the same memory. Local to the
+ * rank; call from one thread. NULL when out of memory. */
+void *bv_store_scratch(bv_store *s, size_t bytes);
 int bv_store_size(const bv_store *s);
 /* Rank that owns brick id. */
 int bv_store_owner(const bv_store *s, uint64_t id);

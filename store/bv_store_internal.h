@@ -61,6 +61,8 @@ struct bv_store {
     void *base;
     size_t bytes; /* 0: none allocated */
   } user_win[BV_STORE_WINDOWS];
+  void *scratch;         /* bv_store_scratch: zeroed, kept until close */
+  size_t scratch_bytes;
   uint64_t *first;       /* per rank: first Morton position; first[size] = nbricks */
   uint64_t *map_start;   /* per rank: file offset of its range */
   uint64_t *map_len;     /* per rank */

@@ -326,6 +326,62 @@ static void test_simd_matches_scalar(void **state) {
   }
 }
 
+/* Leaping over the cells of a brick that the transfer function hides
+ * changes no pixel: a sphere seen through a narrow opacity band (most cells
+ * of the bricks it crosses are dark), u8 and i16, at several steps, views
+ * and with jitter, equals the picture with skipping off, bit for bit, and
+ * the leaps happen (counted in the stats) where the 8-wide kernel runs. */
+static void test_cell_leaps_change_nothing(void **state) {
+  (void)state;
+  const uint64_t dims[3] = {72, 64, 60};
+  const bv_type types[] = {BV_TYPE_U8, BV_TYPE_I16};
+  const char *names[] = {"sph8.bv", "sphi16.bv"};
+  const double views[][3] = {{35, 20, 1}, {0, 0, 0.37}, {90, 0, 2.5}, {123, -47, 0.6}};
+  const int W = 72, H = 64;
+  for (size_t t = 0; t < 2; t++) {
+    bv_store *s = make_store(names[t], BV_GEN_SPHERE, dims, types[t], 0, 16, NULL);
+    const bv_header *h = bv_file_header(bv_store_file(s));
+    for (size_t v = 0; v < sizeof views / sizeof views[0]; v++) {
+      bv_scene sc;
+      bv_scene_defaults(&sc);
+      sc.width = (uint32_t)W;
+      sc.height = (uint32_t)H;
+      sc.tile = 16;
+      sc.step = views[v][2];
+      sc.jitter = v == 3 ? 0.8 : 0;
+      bv_tf_default(h, &sc.tf);
+      const double lo = h->vmin + 0.55 * (h->vmax - h->vmin), w = 0.08 * (h->vmax - h->vmin);
+      sc.tf.nalpha = 4; /* a band: opaque-ish only in [lo, lo + 2 w] */
+      sc.tf.ax[0] = h->vmin;
+      sc.tf.a[0] = 0;
+      sc.tf.ax[1] = lo;
+      sc.tf.a[1] = 0;
+      sc.tf.ax[2] = lo + w;
+      sc.tf.a[2] = 0.3;
+      sc.tf.ax[3] = lo + 2 * w;
+      sc.tf.a[3] = 0;
+      bv_camera cam;
+      bv_camera_orbit(h, views[v][0], views[v][1], 0, 30, v == 1, &cam);
+      float *a = malloc(sizeof(float) * 4 * W * H), *b = malloc(sizeof(float) * 4 * W * H);
+      bv_frame_stats st1, st0;
+      bv_diag d;
+      assert_int_equal(bv_render_frame(s, &sc, &cam, a, NULL, &st1, &d), 0);
+      sc.skip = 0;
+      assert_int_equal(bv_render_frame(s, &sc, &cam, b, NULL, &st0, &d), 0);
+      assert_memory_equal(a, b, sizeof(float) * 4 * W * H);
+      assert_int_equal(st0.samples_leapt, 0);
+      double seen = 0;
+      for (int i = 0; i < W * H; i++) seen += b[4 * i + 3];
+      assert_true(seen > 1); /* the band is in the picture */
+      if (bv_render_has_simd()) assert_true(st1.samples_leapt > 0); /* the leaps happened */
+      else assert_int_equal(st1.samples_leapt, 0);
+      free(a);
+      free(b);
+    }
+    bv_store_close(s);
+  }
+}
+
 int main(int argc, char **argv) {
   MPI_Init(&argc, &argv);
   dir = tu_mkdtemp();
@@ -333,7 +389,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_constant_volume_any_step), cmocka_unit_test(test_ramp_closed_form),
       cmocka_unit_test(test_sphere_iso_radius),        cmocka_unit_test(test_skip_threads_identical),
       cmocka_unit_test(test_no_seams),                 cmocka_unit_test(test_awkward_cameras_finite),
-      cmocka_unit_test(test_simd_matches_scalar),
+      cmocka_unit_test(test_simd_matches_scalar),      cmocka_unit_test(test_cell_leaps_change_nothing),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   tu_rmdir(dir);
