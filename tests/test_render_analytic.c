@@ -373,7 +373,7 @@ static void test_cell_leaps_change_nothing(void **state) {
       double seen = 0;
       for (int i = 0; i < W * H; i++) seen += b[4 * i + 3];
       assert_true(seen > 1); /* the band is in the picture */
-      /* (A leap one sample too far already fails here: checked.) */
+      /* (Leaps two samples too far fail here, checked; one stays inside the margin.) */
       if (bv_render_has_simd()) assert_true(st1.samples_leapt > 0); /* the leaps happened */
       else assert_int_equal(st1.samples_leapt, 0);
       free(a);
