@@ -227,6 +227,7 @@ typedef struct ray {
   double tin, tout;    /* entry into and exit from the volume */
   double t0;           /* first sample: tin, or later by the jitter */
   double invs;         /* 1 / s */
+  int scale0;          /* sample 0 stands for other than one step (jitter, short ray) */
   double s;            /* sample distance in voxel units: the scene's step in
                         * world units of the smallest spacing */
   double ta, tb;       /* current brick segment */
@@ -366,7 +367,11 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
     u = (double)(XXH64(pix, sizeof pix, sc->seed) >> 11) * 0x1p-53;
   }
   r->t0 = tin + (0.5 + (sc->jitter < 1 ? sc->jitter : 1.0) * (u - 0.5)) * r->s;
-  if (!(r->t0 < tout)) r->t0 = 0.5 * (tin + tout); /* shorter than the offset: one sample */
+  r->scale0 = sc->jitter > 0;
+  if (!(r->t0 < tout)) { /* shorter than the offset: one sample */
+    r->t0 = 0.5 * (tin + tout);
+    r->scale0 = 1;
+  }
   r->tout = tout;
   r->ta = tin;
   const double B = fr->B;
@@ -654,7 +659,7 @@ static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) 
              pz0 = (IT)(oz + t00 * r->d[2]);                                                 \
     const IT sdx = (IT)(s * r->d[0]), sdy = (IT)(s * r->d[1]), sdz = (IT)(s * r->d[2]);      \
     const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;            \
-    const int64_t kfirst = 0; /* sample 0 stands for the path from the entry */             \
+    const int64_t kfirst = r->scale0 ? 0 : -1; /* sample 0: from the entry */               \
     IT kf = 0;                                                                               \
     for (; k < kb; k++, kf += (IT)1) {                                                       \
       IT x = px0 + kf * sdx, y = py0 + kf * sdy, z = pz0 + kf * sdz;                         \
@@ -910,7 +915,7 @@ static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32
   int64_t k = first_k(r, r->ta), kb = first_k(r, r->tb);
   if (k >= kb) return 0;
   int done = 0;
-  if (k == 0) { /* the first sample, standing for the path from the entry */
+  if (k == 0 && r->scale0) { /* the first sample, standing for the path from the entry */
     *samples += scalar(fr, bc, r, k, k + 1, &done);
     k++;
     if (done) {
@@ -1166,7 +1171,7 @@ static uint64_t dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
                           int *done) {
   const double s = r->s, ert = fr->sc->ert;
   const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
-  const int64_t kfirst = 0;
+  const int64_t kfirst = r->scale0 ? 0 : -1;
   uint64_t n = 0;
   for (; k < kb; k++, n++) {
     double p[3], a, c[3];
