@@ -6,7 +6,7 @@
 # view, whole volume in view, elevation 30), transfer function and sample
 # distance (1 voxel); median seconds per frame over a FRAMES-frame rotation
 # (default 72) at 5 degrees, frame 0 excluded. brickrender runs on one rank
-# with 2 threads, on stores of 32^3 bricks (the default) and of 64^3 bricks;
+# with 2 threads, on stores of 32^3 bricks and of 64^3 bricks (the default);
 # the ratio columns are VTK's time over brickrender's. Last, brickrender
 # alone on a 1024^3 store at 1024^2 (12 frames). Needs Debian's python3-vtk9
 # and xvfb.
@@ -53,7 +53,7 @@ if [ -e "$CT" ]; then
   one "LIDC2 chest CT" "$W/ct.raw" 256x256x133 512 1.40625,1.40625,2.5
 fi
 "$BT" gen marschner-lobb --dims 1024x1024x1024 --type u8 -o "$W/ml1024.raw"
-"$BT" build "$W/ml1024.raw" --dims 1024x1024x1024 --type u8 --brick 32 --quiet -o "$W/ml1024.bv"
+"$BT" build "$W/ml1024.raw" --dims 1024x1024x1024 --type u8 --quiet -o "$W/ml1024.bv"
 rm -f "$W/ml1024.raw"
 "$BR" "$W/ml1024.bv" -o "$W/b.png" --width 1024 --height 1024 --frames 12 --rotate 30 \
   --azimuth 30 --elevation 30 --fov 30 --tf "$W/tf.json" --threads 2 --quiet --stats "$W/b.json"
@@ -61,5 +61,5 @@ python3 - "$W/b.json" <<'PY'
 import json, sys
 b = json.load(open(sys.argv[1]))
 t = sorted(max(r["render_s"] for r in f["ranks"]) for f in b["frames"][1:])
-print("brickrender alone, marschner-lobb 1024^3 (B 32) at 1024^2: %.3f s per frame (median of %d)" % (t[len(t) // 2], len(t)))
+print("brickrender alone, marschner-lobb 1024^3 (B 64) at 1024^2: %.3f s per frame (median of %d)" % (t[len(t) // 2], len(t)))
 PY

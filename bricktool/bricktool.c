@@ -212,7 +212,7 @@ static const char build_help[] =
     "  --offset BYTES      bytes to skip at the start of IN (a header)\n"
     "  --spacing sx,sy,sz  voxel size (default 1,1,1)\n"
     "  --origin ox,oy,oz   world position of voxel (0,0,0) (default 0,0,0)\n"
-    "  --brick B           interior voxels per brick axis: 16, 32 (default), 64, 128\n"
+    "  --brick B           interior voxels per brick axis: 16, 32, 64 (default), 128\n"
     "  --codec C           none (default) | zstd | blosc-lz4 | blosc-zstd\n"
     "  --level N           compression level (default: the codec's)\n"
     "  --threads N         worker threads (default: one per CPU)\n"

@@ -12,7 +12,7 @@ mkdir -p demo
 BT=build/bricktool/bricktool
 BR=build/render/brickrender
 $BT gen marschner-lobb --dims 256x256x256 --type u8 -o demo/ml256.raw
-$BT build demo/ml256.raw --dims 256x256x256 --type u8 --brick 32 -o demo/ml256.bv
+$BT build demo/ml256.raw --dims 256x256x256 --type u8 -o demo/ml256.bv
 $BT verify demo/ml256.bv
 $BT info demo/ml256.bv
 MPIRUN=(mpirun -np 2 --oversubscribe)

@@ -43,7 +43,7 @@ typedef struct bv_build_params {
 
 #define BV_BUILD_PARAMS_DEFAULTS                                                        \
   {                                                                                     \
-    {0, 0, 0}, BV_TYPE_U8, 32, BV_CODEC_NONE, 0, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}, 0.0, \
+    {0, 0, 0}, BV_TYPE_U8, 64, BV_CODEC_NONE, 0, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}, 0.0, \
         0, "", 0, NULL, NULL                                                            \
   }
 
