@@ -115,6 +115,7 @@ typedef struct frame {
   uint32_t B, E;
   int type;
   double smin;              /* smallest voxel spacing: the opacity's unit length */
+  double inv_spacing[3], invB;
   uint8_t *visible;         /* per brick */
   uint64_t nvisible;
   tf_entry *table;          /* DVR: TF per step over [tlo, thi] */
@@ -318,22 +319,23 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   r->thit = NAN;
   memset(r->acc, 0, sizeof r->acc);
   r->vmax = -INFINITY;
+  double dw2 = 0;
   for (int a = 0; a < 3; a++) {
-    r->o[a] = (ow[a] - h->origin[a]) / h->spacing[a];
-    r->d[a] = dw[a] / h->spacing[a];
+    r->o[a] = (ow[a] - h->origin[a]) * fr->inv_spacing[a];
+    r->d[a] = dw[a] * fr->inv_spacing[a];
     n += r->d[a] * r->d[a];
+    dw2 += dw[a] * dw[a];
   }
   n = sqrt(n);
   /* Opacity is per world length of the smallest spacing, so a step of s such
    * units is s / l voxel units along a ray that covers l of them per voxel
-   * unit (l = 1 for isotropic data). */
-  double wl = 0;
-  for (int a = 0; a < 3; a++) wl += (dw[a] / n) * (dw[a] / n);
-  r->s = sc->step / (sqrt(wl) / fr->smin);
+   * unit (l = |dw| / |d| world units; 1 for isotropic data). */
+  r->s = sc->step * fr->smin * n / sqrt(dw2);
   r->invs = 1.0 / r->s;
+  const double invn = 1.0 / n;
   double tin = 0, tout = INFINITY;
   for (int a = 0; a < 3; a++) {
-    r->d[a] /= n;
+    r->d[a] *= invn;
     double lo = -0.5, hi = (double)h->dims[a] - 0.5;
     if (r->d[a] == 0) {
       if (r->o[a] < lo || r->o[a] > hi) return 0;
@@ -348,11 +350,6 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
     tin = tin > t1 ? tin : t1;
     tout = tout < t2 ? tout : t2;
   }
-  memset(r->acc, 0, sizeof r->acc);
-  r->vmax = -INFINITY;
-  r->thit = NAN;
-  r->cur = -1;
-  r->hit = 0;
   if (!(tin < tout)) return 0;
   r->hit = 1;
   r->tin = tin;
@@ -377,7 +374,7 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   const double B = fr->B;
   for (int a = 0; a < 3; a++) {
     double p = r->o[a] + tin * r->d[a];
-    int c = (int)floor((p + 0.5) / B);
+    int c = (int)floor((p + 0.5) * fr->invB); /* B a power of two: exact */
     if (c < 0) c = 0;
     if (c >= (int)h->grid[a]) c = (int)h->grid[a] - 1;
     r->c[a] = c;
@@ -1613,6 +1610,8 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.B = fr.h->brick;
   fr.E = fr.h->brick + 4;
   fr.type = fr.h->type;
+  for (int a = 0; a < 3; a++) fr.inv_spacing[a] = 1.0 / fr.h->spacing[a];
+  fr.invB = 1.0 / fr.B;
   fr.smin = fmin(fr.h->spacing[0], fmin(fr.h->spacing[1], fr.h->spacing[2]));
   pthread_mutex_init(&fr.lock, NULL);
   const int rank = bv_store_rank(s), size = bv_store_size(s);
