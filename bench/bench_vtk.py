@@ -15,7 +15,8 @@ size = int(sys.argv[4]) if len(sys.argv) > 4 else 512
 frames = int(sys.argv[5]) if len(sys.argv) > 5 else 72
 
 reader = vtk_common.read_raw(raw, dims, "u8", sp)
-ren, win = vtk_common.scene(reader, sys.argv[6], 1.0, 2, size)
+# brickrender's step 1 and opacity unit: one smallest voxel spacing
+ren, win = vtk_common.scene(reader, sys.argv[6], min(sp), 2, size, min(sp))
 
 # The same orbit as brickrender: azimuth 30, elevation 30 about z, 30 degree
 # field of view, distance framing the bounding sphere.

@@ -23,9 +23,10 @@ def read_raw(raw, dims, vtype="u8", spacing=(1.0, 1.0, 1.0)):
     return reader
 
 
-def scene(reader, tf_path, step, threads, size):
+def scene(reader, tf_path, step, threads, size, unit=1.0):
     """Renderer and window showing the volume with brickrender's transfer
-    function (opacity per unit length of one voxel)."""
+    function: sample distance step and opacity per length unit, both in world
+    units (brickrender's unit is the smallest voxel spacing)."""
     tf = json.load(open(tf_path))
     color = vtk.vtkColorTransferFunction()
     opacity = vtk.vtkPiecewiseFunction()
@@ -36,7 +37,7 @@ def scene(reader, tf_path, step, threads, size):
     prop = vtk.vtkVolumeProperty()
     prop.SetColor(color)
     prop.SetScalarOpacity(opacity)
-    prop.SetScalarOpacityUnitDistance(1.0)
+    prop.SetScalarOpacityUnitDistance(unit)
     prop.SetInterpolationTypeToLinear()
     prop.ShadeOff()
     mapper = vtk.vtkFixedPointVolumeRayCastMapper()
