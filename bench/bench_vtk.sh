@@ -3,8 +3,9 @@
 # vtkFixedPointVolumeRayCastMapper (CPU, 2 threads) in one run: Marschner-Lobb
 # u8 256^3 and 512^3 at 512^2 and 1024^2, and the LIDC2 chest CT (256x256x133,
 # from the shared data, when present) at 512^2; same camera (30 degree field of
-# view, whole volume in view, elevation 30), transfer function and sample
-# distance (1 voxel); median seconds per frame over a FRAMES-frame rotation
+# view, whole volume in view, elevation 30), transfer function, and sample
+# distance and opacity unit (one voxel of the smallest spacing, in world units
+# for VTK); median seconds per frame over a FRAMES-frame rotation
 # (default 72) at 5 degrees, frame 0 excluded. brickrender runs on one rank
 # with 2 threads, on stores of 32^3 bricks and of 64^3 bricks (the default);
 # the ratio columns are VTK's time over brickrender's. Last, brickrender
