@@ -8,6 +8,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -40,6 +41,20 @@ int bv_pwrite_full(int fd, const void *buf, size_t n, uint64_t off) {
     off += (uint64_t)r;
   }
   return 0;
+}
+
+void *bv_big_alloc(size_t n) {
+  if (n == 0) n = 1;
+  void *p = mmap(NULL, n, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (p == MAP_FAILED) return NULL;
+#ifdef MADV_HUGEPAGE
+  (void)madvise(p, n, MADV_HUGEPAGE); /* advice only: 4 KiB pages still work */
+#endif
+  return p;
+}
+
+void bv_big_free(void *p, size_t n) {
+  if (p != NULL) munmap(p, n == 0 ? 1 : n);
 }
 
 int bv_host_big_endian(void) {

@@ -17,6 +17,14 @@ extern "C" {
 int bv_pread_full(int fd, void *buf, size_t n, uint64_t off);
 int bv_pwrite_full(int fd, const void *buf, size_t n, uint64_t off);
 
+/* A large working buffer (a slab of slices): anonymous memory asked to be
+ * backed by huge pages where the kernel offers them, so that first touching
+ * it takes a few faults rather than one per 4 KiB page (each fault costs
+ * microseconds, on virtual machines tens of them). NULL when out of memory.
+ * Free with bv_big_free and the same size. */
+void *bv_big_alloc(size_t n);
+void bv_big_free(void *p, size_t n);
+
 /* 1 on a big-endian host. */
 int bv_host_big_endian(void);
 /* Reverses the bytes of each of n voxels of ts bytes (1, 2 or 4) in place. */

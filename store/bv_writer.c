@@ -90,6 +90,19 @@ static void set_error(build *b, const bv_diag *d) {
   pthread_mutex_unlock(&b->err_lock);
 }
 
+/* memcpy of a short row (E voxels: 20 to 528 bytes) in 16-byte pieces, the
+ * last one overlapping: inline moves instead of a library call per row,
+ * which took a quarter of a build's time. */
+static inline void copy_row(unsigned char *dst, const unsigned char *src, size_t n) {
+  if (n < 16) {
+    memcpy(dst, src, n);
+    return;
+  }
+  size_t i = 0;
+  for (; i + 16 < n; i += 16) memcpy(dst + i, src + i, 16);
+  memcpy(dst + n - 16, src + n - 16, 16);
+}
+
 /* Copies brick (bx, by) of the current slab into w->buf, clamping ghosts. */
 static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *dst) {
   const uint64_t nx = b->nx, ny = b->ny, E = b->E;
@@ -103,7 +116,7 @@ static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *ds
       uint64_t y = clampu(y0 + (int64_t)j, ny);
       const unsigned char *row = b->slab + ((k * ny + y) * nx) * ts;
       unsigned char *out = dst + ((k * E + j) * E) * ts;
-      if (ihi > ilo) memcpy(out + ilo * ts, row + (uint64_t)(x0 + (int64_t)ilo) * ts, (ihi - ilo) * ts);
+      if (ihi > ilo) copy_row(out + ilo * ts, row + (uint64_t)(x0 + (int64_t)ilo) * ts, (ihi - ilo) * ts);
       for (uint64_t i = 0; i < ilo; i++) memcpy(out + i * ts, row, ts);
       for (uint64_t i = ihi; i < E; i++) memcpy(out + i * ts, row + (nx - 1) * ts, ts);
     }
@@ -131,13 +144,11 @@ static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *ds
     const double lo = b->fmin, hi = b->fmax;                                           \
     (void)lo;                                                                          \
     (void)hi;                                                                          \
+    if (hist == NULL) return;                                                          \
     for (uint64_t k = 2; k < 2 + valid[2]; k++)                                        \
       for (uint64_t j = 2; j < 2 + valid[1]; j++) {                                    \
         const T *row = buf + (k * E + j) * E + 2;                                      \
-        uint64_t i = 0;                                                                \
-        /* Four interleaved accumulations would need four tables; one is enough     \
-           since adjacent voxels mostly differ only in a few bins. */                  \
-        for (; i < valid[0]; i++) hist[BIN(row[i])]++;                                 \
+        for (uint64_t i = 0; i < valid[0]; i++) hist[BIN(row[i])]++;                   \
       }                                                                                \
   }
 #define BIN_U8(v) (v)
@@ -149,10 +160,36 @@ DEFINE_STATS(stats_u16, uint16_t, BIN_U16)
 DEFINE_STATS(stats_i16, int16_t, BIN_I16)
 DEFINE_STATS(stats_f32, float, BIN_F32)
 
+/* u8 histogram over the valid interior. Neighbouring voxels mostly fall in
+ * the same bin, so one table makes every increment wait for the previous one;
+ * four tables, one per voxel of a group of four, break that chain. Counts
+ * of one brick fit 32 bits (128^3 < 2^32). */
+static void hist_u8(const build *b, const uint8_t *buf, const uint64_t valid[3], uint64_t *hist) {
+  uint32_t h[4][256];
+  memset(h, 0, sizeof h);
+  const uint64_t E = b->E, n = valid[0];
+  for (uint64_t k = 2; k < 2 + valid[2]; k++)
+    for (uint64_t j = 2; j < 2 + valid[1]; j++) {
+      const uint8_t *row = buf + (k * E + j) * E + 2;
+      uint64_t i = 0;
+      for (; i + 4 <= n; i += 4) {
+        h[0][row[i]]++;
+        h[1][row[i + 1]]++;
+        h[2][row[i + 2]]++;
+        h[3][row[i + 3]]++;
+      }
+      for (; i < n; i++) h[0][row[i]]++;
+    }
+  for (int v = 0; v < 256; v++) hist[v] += (uint64_t)h[0][v] + h[1][v] + h[2][v] + h[3][v];
+}
+
 static void brick_stats(const build *b, const void *buf, const uint64_t valid[3], uint64_t *hist,
                         double *mn, double *mx) {
   switch (b->p->type) {
-  case BV_TYPE_U8: stats_u8(b, buf, valid, hist, mn, mx); break;
+  case BV_TYPE_U8:
+    stats_u8(b, buf, valid, NULL, mn, mx);
+    hist_u8(b, buf, valid, hist);
+    break;
   case BV_TYPE_U16: stats_u16(b, buf, valid, hist, mn, mx); break;
   case BV_TYPE_I16: stats_i16(b, buf, valid, hist, mn, mx); break;
   default: stats_f32(b, buf, valid, hist, mn, mx); break;
@@ -557,7 +594,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   worker *ws = calloc((size_t)nthreads, sizeof *ws);
   pthread_t *tids = calloc((size_t)nthreads, sizeof *tids);
   size_t slab_bytes = (size_t)(b.nx * b.ny * b.E * b.ts);
-  b.slab = malloc(slab_bytes);
+  b.slab = bv_big_alloc(slab_bytes);
   b.recs = calloc(b.nbricks, sizeof *b.recs);
   mp = malloc(sizeof *mp * b.nbricks);
   if (ws == NULL || tids == NULL || b.slab == NULL || b.recs == NULL || mp == NULL) {
@@ -664,7 +701,11 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
       *d = b.err_diag;
       goto done;
     }
-    /* Start writeback of this layer now, so the final fsync is short. */
+    /* Start writeback of what this layer wrote now, so the disk works while
+     * the next layers are assembled and the final fsync is short. */
+#ifdef SYNC_FILE_RANGE_WRITE
+    if (b.direct) (void)sync_file_range(out.fd, 0, 0, SYNC_FILE_RANGE_WRITE);
+#endif
     if (p->progress) p->progress(p->progress_ctx, p0 + (0.95 - p0) * (bz + 1) / b.grid[2]);
   }
 
@@ -771,7 +812,7 @@ done:
     }
   free(ws);
   free(tids);
-  free(b.slab);
+  bv_big_free(b.slab, slab_bytes);
   free(b.recs);
   free(b.kmin);
   free(b.kmax);
