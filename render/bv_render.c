@@ -112,6 +112,9 @@ typedef struct frame {
   double eye_v[3];          /* eye in voxel coordinates */
   double fwd[3], right[3], up[3]; /* world camera basis */
   double tanh_, aspect;
+  double foot[4];           /* the volume's screen footprint, [sx0, sx1] x [sy0, sy1]
+                             * in the rays' screen coordinates, widened by two
+                             * pixels: rays outside it miss the volume */
   uint32_t B, E;
   int type;
   double smin;              /* smallest voxel spacing: the opacity's unit length */
@@ -302,6 +305,12 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   const bv_header *h = fr->h;
   const bv_scene *sc = fr->sc;
   double sx = (2.0 * (px + 0.5) / sc->width - 1.0), sy = (1.0 - 2.0 * (py + 0.5) / sc->height);
+  r->cur = -1;
+  r->hit = 0;
+  r->thit = NAN;
+  memset(r->acc, 0, sizeof r->acc);
+  r->vmax = -INFINITY;
+  if (sx < fr->foot[0] || sx > fr->foot[1] || sy < fr->foot[2] || sy > fr->foot[3]) return 0;
   double ow[3], dw[3];
   for (int a = 0; a < 3; a++) {
     if (cam->ortho) {
@@ -314,11 +323,6 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
     }
   }
   double n = 0;
-  r->cur = -1;
-  r->hit = 0;
-  r->thit = NAN;
-  memset(r->acc, 0, sizeof r->acc);
-  r->vmax = -INFINITY;
   double dw2 = 0;
   for (int a = 0; a < 3; a++) {
     r->o[a] = (ow[a] - h->origin[a]) * fr->inv_spacing[a];
@@ -384,6 +388,50 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   }
   dda_next(fr, r, 1);
   return 1;
+}
+
+/* The screen rectangle outside which every ray misses the volume: the
+ * bounding box of the projected corners of the volume's box, widened by two
+ * pixels against rounding. The whole screen when a corner lies on or behind
+ * the eye's plane (perspective), where projecting says nothing. */
+static void footprint(frame *fr, const bv_camera *cam) {
+  const bv_header *h = fr->h;
+  const bv_scene *sc = fr->sc;
+  double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
+  int whole = 0;
+  for (int c = 0; c < 8 && !whole; c++) {
+    double v[3], x = 0, y = 0, z = 0;
+    for (int a = 0; a < 3; a++) {
+      double vox = (c >> a & 1) ? (double)h->dims[a] - 0.5 : -0.5;
+      v[a] = h->origin[a] + vox * h->spacing[a] - cam->eye[a];
+      x += v[a] * fr->right[a];
+      y += v[a] * fr->up[a];
+      z += v[a] * fr->fwd[a];
+    }
+    double sx, sy;
+    if (cam->ortho) {
+      const double hh = 0.5 * cam->ortho_height;
+      sx = x / (hh * fr->aspect);
+      sy = y / hh;
+    } else {
+      if (!(z > 0)) {
+        whole = 1;
+        break;
+      }
+      sx = x / (z * fr->tanh_ * fr->aspect);
+      sy = y / (z * fr->tanh_);
+    }
+    lo[0] = fmin(lo[0], sx), hi[0] = fmax(hi[0], sx);
+    lo[1] = fmin(lo[1], sy), hi[1] = fmax(hi[1], sy);
+  }
+  const double mx = 4.0 / sc->width, my = 4.0 / sc->height; /* two pixels */
+  if (whole || !(isfinite(lo[0]) && isfinite(hi[0]) && isfinite(lo[1]) && isfinite(hi[1]))) {
+    fr->foot[0] = fr->foot[2] = -INFINITY;
+    fr->foot[1] = fr->foot[3] = INFINITY;
+    return;
+  }
+  fr->foot[0] = lo[0] - mx, fr->foot[1] = hi[0] + mx;
+  fr->foot[2] = lo[1] - my, fr->foot[3] = hi[1] + my;
 }
 
 /* Sort key consistent with every ray's brick order: it grows by one at each
@@ -1623,6 +1671,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   basis(cam, fr.fwd, fr.right, fr.up);
   fr.aspect = (double)sc->width / sc->height;
   fr.tanh_ = tan(cam->fov_deg * M_PI / 360.0);
+  footprint(&fr, cam);
   for (int a = 0; a < 3; a++) fr.eye_v[a] = (cam->eye[a] - fr.h->origin[a]) / fr.h->spacing[a];
   {
     double rgb[3], al;
