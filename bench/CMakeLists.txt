@@ -6,3 +6,6 @@ if(BV_WITH_OPENVDB)
 endif()
 add_executable(bench_accuracy bench_accuracy.c)
 target_link_libraries(bench_accuracy PRIVATE bv_render bv_formats bv_store bv_warnings)
+
+add_executable(bench_first_touch bench_first_touch.c)
+target_link_libraries(bench_first_touch PRIVATE bv_store bv_warnings)
