@@ -128,6 +128,16 @@ typedef struct frame {
   _Atomic uint8_t *cell_state; /* per brick: cell ranges 0 unknown, 1 in the making, 2 ready */
   uint16_t (*cell_rng)[64][2]; /* per brick: value ranges of its 4x4x4 cells (the store's
                                 * scratch memory, kept across frames); NULL: no cells */
+  uint16_t *fine_rng;       /* per brick: value ranges of its K^3 fine cells of 4 voxels
+                             * a side (K = B / 4, 2 x K^3 values), made with the cells;
+                             * NULL: no fine cells (B 16, or too many bricks) */
+  uint32_t K, lgK;          /* fine cells per axis, log2 */
+  uint8_t *fine_dark;       /* per brick: K^3 bytes, 0xff where the fine cell is dark in
+                             * this frame, 0 where it may show something */
+  _Atomic uint32_t *fine_tag; /* per brick: 2 serial when its fine_dark are this frame's,
+                               * 2 serial + 1 while a thread makes them */
+  uint32_t serial;          /* this frame's number in the process */
+  uint32_t key_lo[256], key_hi[256]; /* u8: range_visible(lo, hi) is key_hi[hi] > key_lo[lo] */
   double tlo, tscale;
   double iso_rgb[3];
   uint32_t tx, ty, ntiles;
@@ -483,6 +493,7 @@ typedef struct brick_ctx {
   bv_field_fn field; /* set: sample this instead of the brick */
   void *field_ctx;
   uint64_t cells;    /* bit c: cell c of the brick's 4x4x4 may be visible (8-wide kernel) */
+  const uint8_t *fine; /* byte c 0xff: fine cell c is dark; NULL: none is */
 } brick_ctx;
 
 static inline double clamp_local(double x, double lo, double hi) { return x < lo ? lo : x > hi ? hi : x; }
@@ -817,7 +828,7 @@ enum { LANES = 8 };
  * 4 and E = B + 4): cell c spans blocks G c / 4 .. G (c + 1) / 4 on each
  * axis, exactly its voxels. */
 #define DEFINE_CELLS(NAME, T, OFF)                                                            \
-  static int NAME(const void *vb, uint32_t E, uint32_t B, uint16_t out[64][2]) {              \
+  static int NAME(const void *vb, uint32_t E, uint32_t B, uint16_t out[64][2], uint16_t *fine) { \
     const T *b = (const T *)vb;                                                               \
     const uint32_t G = B / 4, N = E / 4; /* blocks per axis */                                \
     uint16_t *lo = malloc(sizeof *lo * 2 * N * N * N), *hi = lo + N * N * N;                  \
@@ -856,6 +867,24 @@ enum { LANES = 8 };
           out[cx + 4 * cy + 16 * cz][0] = mn;                                                 \
           out[cx + 4 * cy + 16 * cz][1] = mx;                                                 \
         }                                                                                     \
+    /* Fine cell c (4 voxels a side, K = B / 4 per axis): voxels 4c .. 4c + 7,  \
+     * blocks c and c + 1 on each axis. */                                      \
+    const uint32_t K = B / 4;                                                                 \
+    for (uint32_t cz = 0; fine != NULL && cz < K; cz++)                                       \
+      for (uint32_t cy = 0; cy < K; cy++)                                                     \
+        for (uint32_t cx = 0; cx < K; cx++) {                                                 \
+          uint16_t mn = UINT16_MAX, mx = 0;                                                   \
+          for (uint32_t z = cz; z <= cz + 1; z++)                                             \
+            for (uint32_t y = cy; y <= cy + 1; y++)                                           \
+              for (uint32_t x = cx; x <= cx + 1; x++) {                                       \
+                const size_t q = ((size_t)z * N + y) * N + x;                                 \
+                mn = lo[q] < mn ? lo[q] : mn;                                                 \
+                mx = hi[q] > mx ? hi[q] : mx;                                                 \
+              }                                                                               \
+          uint16_t *o = fine + 2 * (((size_t)cz * K + cy) * K + cx);                          \
+          o[0] = mn;                                                                          \
+          o[1] = mx;                                                                          \
+        }                                                                                     \
     free(lo);                                                                                 \
     return 0;                                                                                 \
   }
@@ -874,10 +903,11 @@ static uint64_t brick_cells(const frame *fr, uint64_t id, const void *data) {
     uint8_t zero = 0;
     if (state != 0 || !atomic_compare_exchange_strong(st, &zero, 1)) return ~0ull;
     int rc;
+    uint16_t *fine = fr->fine_rng ? fr->fine_rng + 2 * (size_t)id * fr->K * fr->K * fr->K : NULL;
     switch (fr->type) {
-    case BV_TYPE_U8: rc = cells_u8(data, fr->E, fr->B, fr->cell_rng[id]); break;
-    case BV_TYPE_U16: rc = cells_u16(data, fr->E, fr->B, fr->cell_rng[id]); break;
-    default: rc = cells_i16(data, fr->E, fr->B, fr->cell_rng[id]); break;
+    case BV_TYPE_U8: rc = cells_u8(data, fr->E, fr->B, fr->cell_rng[id], fine); break;
+    case BV_TYPE_U16: rc = cells_u16(data, fr->E, fr->B, fr->cell_rng[id], fine); break;
+    default: rc = cells_i16(data, fr->E, fr->B, fr->cell_rng[id], fine); break;
     }
     atomic_store_explicit(st, rc == 0 ? 2 : 0, memory_order_release); /* 0: try again later */
     if (rc != 0) return ~0ull;
@@ -887,6 +917,37 @@ static uint64_t brick_cells(const frame *fr, uint64_t id, const void *data) {
   for (int c = 0; c < 64; c++)
     if (range_visible(fr, fr->cell_rng[id][c][0] + off, fr->cell_rng[id][c][1] + off)) m |= 1ull << c;
   return m;
+}
+
+/* The dark fine cells of brick id in this frame, one byte per cell (0xff:
+ * dark); NULL when there are no fine ranges for it yet, when another thread
+ * is making this frame's bytes, or when no fine cell is dark. Made once per
+ * brick and frame (a brick is held by many tiles); call after brick_cells. */
+static const uint8_t *brick_fine(const frame *fr, uint64_t id) {
+  if (fr->fine_rng == NULL ||
+      atomic_load_explicit(&fr->cell_state[id], memory_order_acquire) != 2)
+    return NULL;
+  const size_t n = (size_t)fr->K * fr->K * fr->K;
+  uint8_t *dark = fr->fine_dark + id * n;
+  const uint32_t ready = 2 * fr->serial;
+  uint32_t tag = atomic_load_explicit(&fr->fine_tag[id], memory_order_acquire);
+  if (tag != ready) {
+    if ((tag & 1) || !atomic_compare_exchange_strong(&fr->fine_tag[id], &tag, ready + 1)) return NULL;
+    const uint16_t *rg = fr->fine_rng + 2 * (size_t)id * n;
+    const double off = fr->type == BV_TYPE_I16 ? -32768.0 : 0.0;
+    for (size_t c = 0; c < n; c++) {
+      const int vis = fr->type == BV_TYPE_U8 ? fr->key_hi[rg[2 * c + 1]] > fr->key_lo[rg[2 * c]]
+                                             : range_visible(fr, rg[2 * c] + off, rg[2 * c + 1] + off);
+      dark[c] = vis ? 0 : 0xff;
+    }
+    atomic_store_explicit(&fr->fine_tag[id], ready, memory_order_release);
+  }
+  /* Testing the fine cells costs every sample of the brick a little; below
+   * a quarter of them dark that cost more than the leaps saved (measured:
+   * a dense Marschner-Lobb volume stays as fast, the chest CT gains). */
+  size_t nd = 0;
+  for (size_t c = 0; c < n; c++) nd += dark[c] & 1;
+  return 4 * nd > n ? dark : NULL;
 }
 
 typedef struct lanes {
@@ -1033,6 +1094,41 @@ static AVX2_FN inline __m256 exit_steps(__m256i c, __m256 x, __m256 d, __m256 r,
                           _mm256_cmp_ps(r, zero, _CMP_EQ_OQ));
 }
 
+/* Lanes (local positions less 1.5: xs, ys, zs) in a dark cell of the brick's
+ * 4x4x4 (bits vlo, vhi: the brick's 64-bit mask in every lane), and their
+ * cell coordinates; ig = 4 / B. */
+static AVX2_FN inline __m256 coarse_dark(__m256 xs, __m256 ys, __m256 zs, __m256 ig, __m256i vlo,
+                                         __m256i vhi, __m256i *cx, __m256i *cy, __m256i *cz) {
+  const __m256i three = _mm256_set1_epi32(3);
+  *cx = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(xs, ig)), three);
+  *cy = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(ys, ig)), three);
+  *cz = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(zs, ig)), three);
+  const __m256i ci =
+      _mm256_add_epi32(*cx, _mm256_add_epi32(_mm256_slli_epi32(*cy, 2), _mm256_slli_epi32(*cz, 4)));
+  const __m256i word = _mm256_blendv_epi8(vhi, vlo, _mm256_cmpgt_epi32(_mm256_set1_epi32(32), ci));
+  const __m256i bit = _mm256_and_si256(_mm256_srlv_epi32(word, _mm256_and_si256(ci, _mm256_set1_epi32(31))),
+                                       _mm256_set1_epi32(1));
+  return _mm256_castsi256_ps(_mm256_cmpeq_epi32(bit, _mm256_setzero_si256()));
+}
+
+/* The same for the fine cells (4 voxels a side, 2^lgK per axis, km1 = K - 1
+ * in every lane; one byte per cell, 0xff where dark). Eight byte loads
+ * measured faster here than a hardware gather of the cells' bits. */
+static AVX2_FN inline __m256 fine_dark(__m256 xs, __m256 ys, __m256 zs, const uint8_t *dark,
+                                       __m256i km1, int lgK, __m256i *cx, __m256i *cy, __m256i *cz) {
+  const __m256 q = _mm256_set1_ps(0.25f);
+  *cx = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(xs, q)), km1);
+  *cy = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(ys, q)), km1);
+  *cz = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(zs, q)), km1);
+  const __m256i ci = _mm256_add_epi32(
+      *cx, _mm256_add_epi32(_mm256_slli_epi32(*cy, lgK), _mm256_slli_epi32(*cz, 2 * lgK)));
+  _Alignas(32) uint32_t c[LANES];
+  _mm256_store_si256((__m256i *)(void *)c, ci);
+  uint64_t m = 0;
+  for (int j = 0; j < LANES; j++) m |= (uint64_t)dark[c[j]] << (8 * j);
+  return _mm256_castsi256_ps(_mm256_cvtepi8_epi32(_mm_cvtsi64_si128((long long)m)));
+}
+
 #define DEFINE_DVR8(NAME, T, PAIR, SCALAR)                                                    \
   static AVX2_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,               \
                                const int32_t *list, uint32_t nlist, uint64_t *leapt) {        \
@@ -1052,7 +1148,11 @@ static AVX2_FN inline __m256 exit_steps(__m256i c, __m256 x, __m256 d, __m256 r,
     const __m256i timax = _mm256_set1_epi32(TF_TABLE - 2);                                    \
     const __m256 ert = _mm256_set1_ps((float)fr->sc->ert), one = _mm256_set1_ps(1.0f);        \
     const uint64_t vis = bc->cells;                                                           \
-    const int leap = vis != ~0ull; /* some cell is dark */                                    \
+    const int leapc = vis != ~0ull; /* some cell is dark */                                   \
+    const uint8_t *fine = bc->fine; /* some fine cell is dark */                              \
+    const int leap = leapc || fine != NULL;                                                   \
+    const __m256i km1 = _mm256_set1_epi32((int)fr->K - 1);                                    \
+    const int lgK = (int)fr->lgK;                                                             \
     const __m256i vlo = _mm256_set1_epi32((int32_t)(uint32_t)vis),                            \
                   vhi = _mm256_set1_epi32((int32_t)(uint32_t)(vis >> 32));                    \
     const float *tab8 = fr->table8;                                                           \
@@ -1116,25 +1216,33 @@ static AVX2_FN inline __m256 exit_steps(__m256i c, __m256 x, __m256 d, __m256 r,
          * nothing) leaps to the first sample past the cell's face.           */ \
         __m256 adv = one;                                                                     \
         if (leap) {                                                                           \
-          const __m256 c15 = _mm256_set1_ps(1.5f), ig = _mm256_set1_ps(4.0f / (float)fr->B);  \
-          const __m256i three = _mm256_set1_epi32(3);                                         \
-          const __m256i cx = _mm256_min_epi32(                                                \
-                            _mm256_cvttps_epi32(_mm256_mul_ps(_mm256_sub_ps(x, c15), ig)), three), \
-                        cy = _mm256_min_epi32(                                                \
-                            _mm256_cvttps_epi32(_mm256_mul_ps(_mm256_sub_ps(y, c15), ig)), three), \
-                        cz = _mm256_min_epi32(                                                \
-                            _mm256_cvttps_epi32(_mm256_mul_ps(_mm256_sub_ps(z, c15), ig)), three); \
-          const __m256i ci = _mm256_add_epi32(                                                \
-              cx, _mm256_add_epi32(_mm256_slli_epi32(cy, 2), _mm256_slli_epi32(cz, 4)));      \
-          const __m256i word =                                                                \
-              _mm256_blendv_epi8(vhi, vlo, _mm256_cmpgt_epi32(_mm256_set1_epi32(32), ci));    \
-          const __m256i bit = _mm256_and_si256(                                               \
-              _mm256_srlv_epi32(word, _mm256_and_si256(ci, _mm256_set1_epi32(31))),           \
-              _mm256_set1_epi32(1));                                                          \
-          const __m256 dark =                                                                 \
-              _mm256_castsi256_ps(_mm256_cmpeq_epi32(bit, _mm256_setzero_si256()));           \
+          const __m256 c15 = _mm256_set1_ps(1.5f);                                            \
+          const __m256 xs = _mm256_sub_ps(x, c15), ys = _mm256_sub_ps(y, c15),                \
+                       zs = _mm256_sub_ps(z, c15);                                            \
+          __m256 dark, G;                                                                     \
+          __m256i cx, cy, cz;                                                                 \
+          /* The fine cells (4 voxels a side) are tested first; where a lane is   \
+           * in a dark one, the brick's 4x4x4 cells too, to leap a whole dark     \
+           * cell at once. Without fine cells, the 4x4x4 cells alone.            */ \
+          const __m256 Gc = _mm256_set1_ps((float)(fr->B / 4));                               \
+          const __m256 ig = _mm256_set1_ps(4.0f / (float)fr->B);                              \
+          if (fine != NULL) {                                                                 \
+            dark = fine_dark(xs, ys, zs, fine, km1, lgK, &cx, &cy, &cz);                      \
+            G = _mm256_set1_ps(4.0f);                                                         \
+          } else {                                                                            \
+            dark = coarse_dark(xs, ys, zs, ig, vlo, vhi, &cx, &cy, &cz);                      \
+            G = Gc;                                                                           \
+          }                                                                                   \
           if ((unsigned)_mm256_movemask_ps(dark) & active) {                                  \
-            const __m256 G = _mm256_set1_ps((float)(fr->B / 4));                              \
+            if (fine != NULL && leapc) {                                                      \
+              __m256i ccx, ccy, ccz;                                                          \
+              const __m256 dc = coarse_dark(xs, ys, zs, ig, vlo, vhi, &ccx, &ccy, &ccz);      \
+              const __m256i dci = _mm256_castps_si256(dc);                                    \
+              cx = _mm256_blendv_epi8(cx, ccx, dci);                                          \
+              cy = _mm256_blendv_epi8(cy, ccy, dci);                                          \
+              cz = _mm256_blendv_epi8(cz, ccz, dci);                                          \
+              G = _mm256_blendv_ps(G, Gc, dc);                                                \
+            }                                                                                 \
             const __m256 n = _mm256_min_ps(                                                   \
                 exit_steps(cx, x, dx, _mm256_load_ps(L.rx), G),                               \
                 _mm256_min_ps(exit_steps(cy, y, dy, _mm256_load_ps(L.ry), G),                 \
@@ -1207,6 +1315,10 @@ static int cpu_has_avx2(void) { return 0; }
 static uint64_t brick_cells(const frame *fr, uint64_t id, const void *data) {
   (void)fr, (void)id, (void)data;
   return ~0ull;
+}
+static const uint8_t *brick_fine(const frame *fr, uint64_t id) {
+  (void)fr, (void)id;
+  return NULL;
 }
 #endif
 
@@ -1429,12 +1541,13 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     if (rc != 0) return rc;
     acquired++;
     brick_ctx bc = {v.data,   v.value,       {0, 0, 0}, fr->E, fr->type, sc->interp, sc->field,
-                    sc->field_ctx, ~0ull};
+                    sc->field_ctx, ~0ull, NULL};
     bc.base[0] = (double)(id % h->grid[0]) * fr->B - 2;
     bc.base[1] = (double)(id / h->grid[0] % h->grid[1]) * fr->B - 2;
     bc.base[2] = (double)(id / h->grid[0] / h->grid[1]) * fr->B - 2;
     if (fr->wide != NULL && v.data != NULL) { /* the brick's rays, eight at a time */
       bc.cells = brick_cells(fr, (uint64_t)id, v.data);
+      bc.fine = brick_fine(fr, (uint64_t)id);
       uint32_t nb = 0;
       for (int32_t i = ws->head[bi]; i >= 0; i = ws->next[i]) ws->batch[nb++] = i;
       samples += fr->wide(fr, &bc, ws->rays, ws->batch, nb, &leapt);
@@ -1698,7 +1811,25 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     /* Cell ranges live in the store's scratch memory: made once per brick
      * and process, whatever the frame. Without the memory, no leaps. */
     const size_t head = (fr.h->nbricks + 63) / 64 * 64;
-    unsigned char *p = bv_store_scratch(s, head + fr.h->nbricks * sizeof *fr.cell_rng);
+    const size_t coarse = fr.h->nbricks * sizeof *fr.cell_rng;
+    /* Fine cells of 4 voxels for bricks of 32 and more (of 16 they would be
+     * the 4x4x4 cells again), while their ranges and bits take at most
+     * 256 MiB (5 bytes per 64 voxels: a 1024^3 volume needs 80 MiB). */
+    fr.K = fr.B / 4;
+    for (fr.lgK = 0; (1u << fr.lgK) < fr.K; fr.lgK++) {}
+    const size_t nf = (size_t)fr.K * fr.K * fr.K, per = 5 * nf + 4;
+    const size_t fine = fr.B >= 32 && fr.h->nbricks <= (256u << 20) / per ? fr.h->nbricks * per : 0;
+    unsigned char *p = bv_store_scratch(s, head + coarse + fine);
+    if (p == NULL && fine > 0) {
+      p = bv_store_scratch(s, head + coarse);
+    } else if (p != NULL && fine > 0) {
+      unsigned char *q = p + head + coarse;
+      fr.fine_rng = (uint16_t *)(void *)q;
+      fr.fine_dark = q + fr.h->nbricks * 4 * nf;
+      fr.fine_tag = (_Atomic uint32_t *)(void *)(q + fr.h->nbricks * 5 * nf);
+      static _Atomic uint32_t frames; /* tags start at 0: serials start at 1 */
+      fr.serial = (atomic_fetch_add(&frames, 1) % 0x7fffffffu) + 1;
+    }
     if (p != NULL) {
       fr.cell_state = (_Atomic uint8_t *)(void *)p;
       fr.cell_rng = (uint16_t(*)[64][2])(void *)(p + head);
@@ -1731,6 +1862,15 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   bv_store_get_counters(s, &c0);
   if (rc == 0) {
     build_table(&fr);
+    if (fr.fine_rng != NULL && fr.type == BV_TYPE_U8)
+      for (int v = 0; v < 256; v++) { /* range_visible, split into its two ends */
+        const double x = (v - fr.tlo) * fr.tscale;
+        int il = (int)floor(x) - 1, ih = (int)ceil(x) + 1;
+        il = il < 0 ? 0 : il > TF_TABLE - 1 ? TF_TABLE - 1 : il;
+        ih = ih < 0 ? 0 : ih > TF_TABLE - 1 ? TF_TABLE - 1 : ih;
+        fr.key_lo[v] = fr.nzc[il];
+        fr.key_hi[v] = fr.nzc[ih + 1];
+      }
     classify(&fr, fr.h->pyramid_levels - 1, 0, 0, 0);
     /* Cost estimates: each rank does a share, then all ranks hold all. */
     for (uint32_t t = (uint32_t)rank; t < fr.ntiles; t += (uint32_t)size) costs[t] = tile_cost(&fr, cam, t);

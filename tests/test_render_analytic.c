@@ -328,18 +328,20 @@ static void test_simd_matches_scalar(void **state) {
 
 /* Leaping over the cells of a brick that the transfer function hides
  * changes no pixel: Gaussian blobs seen through a narrow opacity band (most
- * cells of the bricks they fill are dark), u8 and i16, at several steps, views
- * and with jitter, equals the picture with skipping off, bit for bit, and
- * the leaps happen (counted in the stats) where the 8-wide kernel runs. */
+ * cells of the bricks they fill are dark), u8 and i16, bricks of 16 (4x4x4
+ * cells only), 32 and 64 (also the fine cells of 4 voxels), at several steps,
+ * views and with jitter, equals the picture with skipping off, bit for bit,
+ * and the leaps happen (counted in the stats) where the 8-wide kernel runs. */
 static void test_cell_leaps_change_nothing(void **state) {
   (void)state;
   const uint64_t dims[3] = {72, 64, 60};
   const bv_type types[] = {BV_TYPE_U8, BV_TYPE_I16};
   const char *names[] = {"blob8.bv", "blobi16.bv"};
+  const uint32_t bricks[] = {16, 32, 64};
   const double views[][3] = {{35, 20, 1}, {0, 0, 0.37}, {90, 0, 2.5}, {123, -47, 0.6}};
   const int W = 72, H = 64;
-  for (size_t t = 0; t < 2; t++) {
-    bv_store *s = make_store(names[t], BV_GEN_BLOBS, dims, types[t], 0, 16, NULL);
+  for (size_t t = 0; t < 2 * 3; t++) {
+    bv_store *s = make_store(names[t % 2], BV_GEN_BLOBS, dims, types[t % 2], 0, bricks[t / 2], NULL);
     const bv_header *h = bv_file_header(bv_store_file(s));
     for (size_t v = 0; v < sizeof views / sizeof views[0]; v++) {
       bv_scene sc;
