@@ -112,6 +112,7 @@ typedef struct frame {
   double eye_v[3];          /* eye in voxel coordinates */
   double fwd[3], right[3], up[3]; /* world camera basis */
   double tanh_, aspect;
+  double *sxs, *sys;        /* per column and row: the rays' screen coordinates */
   double foot[4];           /* the volume's screen footprint, [sx0, sx1] x [sy0, sy1]
                              * in the rays' screen coordinates, widened by two
                              * pixels: rays outside it miss the volume */
@@ -314,7 +315,7 @@ static void dda_next(const frame *fr, ray *r, int first) {
 static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *cam, ray *r) {
   const bv_header *h = fr->h;
   const bv_scene *sc = fr->sc;
-  double sx = (2.0 * (px + 0.5) / sc->width - 1.0), sy = (1.0 - 2.0 * (py + 0.5) / sc->height);
+  const double sx = fr->sxs[px], sy = fr->sys[py];
   r->cur = -1;
   r->hit = 0;
   r->thit = NAN;
@@ -350,12 +351,14 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   double tin = 0, tout = INFINITY;
   for (int a = 0; a < 3; a++) {
     r->d[a] *= invn;
+    if (fabs(r->d[a]) < 1e-300) r->d[a] = 0; /* so that 1 / d is finite or d is 0 */
+    r->inv[a] = r->d[a] != 0 ? 1.0 / r->d[a] : 0.0;
     double lo = -0.5, hi = (double)h->dims[a] - 0.5;
     if (r->d[a] == 0) {
       if (r->o[a] < lo || r->o[a] > hi) return 0;
       continue;
     }
-    double t1 = (lo - r->o[a]) / r->d[a], t2 = (hi - r->o[a]) / r->d[a];
+    double t1 = (lo - r->o[a]) * r->inv[a], t2 = (hi - r->o[a]) * r->inv[a];
     if (t1 > t2) {
       double t = t1;
       t1 = t2;
@@ -393,7 +396,6 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
     if (c >= (int)h->grid[a]) c = (int)h->grid[a] - 1;
     r->c[a] = c;
     r->st[a] = r->d[a] > 0 ? 1 : r->d[a] < 0 ? -1 : 0;
-    r->inv[a] = r->st[a] ? 1.0 / r->d[a] : 0.0;
     r->tmax[a] = r->st[a] ? ((double)(c + (r->st[a] > 0)) * B - 0.5 - r->o[a]) * r->inv[a] : INFINITY;
   }
   dda_next(fr, r, 1);
@@ -1796,6 +1798,12 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.ty = (sc->height + sc->tile - 1) / sc->tile;
   fr.ntiles = fr.tx * fr.ty;
   fr.visible = calloc(fr.h->nbricks, 1);
+  fr.sxs = malloc(sizeof *fr.sxs * ((size_t)sc->width + sc->height));
+  if (fr.sxs != NULL) {
+    fr.sys = fr.sxs + sc->width;
+    for (uint32_t x = 0; x < sc->width; x++) fr.sxs[x] = 2.0 * (x + 0.5) / sc->width - 1.0;
+    for (uint32_t y = 0; y < sc->height; y++) fr.sys[y] = 1.0 - 2.0 * (y + 0.5) / sc->height;
+  }
   fr.table = malloc(sizeof *fr.table * TF_TABLE);
 #if BV_HAVE_AVX2
   if (sc->simd && sc->mode == BV_MODE_DVR && sc->interp == BV_INTERP_LINEAR &&
@@ -1856,7 +1864,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.needed = calloc(fr.h->nbricks, 1);
   double *costs = calloc(fr.ntiles, sizeof *costs);
   cost_pair *cp = malloc(sizeof *cp * fr.ntiles);
-  if (rc == 0 && (!fr.visible || !fr.table || !fr.img || !fr.order || !fr.claimed || !fr.needed || !costs || !cp))
+  if (rc == 0 && (!fr.visible || !fr.sxs || !fr.table || !fr.img || !fr.order || !fr.claimed || !fr.needed || !costs || !cp))
     rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u frame", sc->width, sc->height);
   bv_store_counters c0;
   bv_store_get_counters(s, &c0);
@@ -1949,6 +1957,7 @@ out:
     if (rank == 0) fr.img = NULL; /* the store's window memory */
   }
   free(fr.visible);
+  free(fr.sxs);
   free(fr.table);
   free(fr.table8);
   free(fr.img);
