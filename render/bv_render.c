@@ -957,6 +957,7 @@ typedef struct lanes {
   _Alignas(32) float kf[LANES], cnt[LANES], gw[LANES];
   _Alignas(32) float rx[LANES], ry[LANES], rz[LANES]; /* 1 / (dx, dy, dz), 0 for 0 */
   _Alignas(32) float lp[LANES]; /* samples leapt over in dark cells */
+  _Alignas(32) float xk[LANES]; /* kf of the sample before the volume's exit, or -1 */
   _Alignas(32) float l[4][LANES], g[4][LANES];
   int32_t ray[LANES];
   int64_t k0[LANES]; /* the ray's sample index at kf = 0 */
@@ -1031,7 +1032,10 @@ static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32
       return 0;
     }
   }
-  int64_t kend = r->tout <= r->t0 + (double)kb * s ? kb - 1 : kb; /* the exit's sample: scalar */
+  /* The last sample before the volume's exit stands for what is left to it:
+   * the lane scales it (xk). A ray with only that one sample here: scalar. */
+  const int exits = r->tout <= r->t0 + (double)kb * s;
+  const int64_t kend = exits ? kb - 1 : kb;
   if (kend <= k) {
     if (k < kb) *samples += scalar(fr, bc, r, k, kb, &done);
     if (done) r->cur = -1;
@@ -1049,7 +1053,8 @@ static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32
   L->ry[j] = L->dy[j] != 0 ? 1.0f / L->dy[j] : 0;
   L->rz[j] = L->dz[j] != 0 ? 1.0f / L->dz[j] : 0;
   L->kf[j] = 0;
-  L->cnt[j] = (float)(kend - k);
+  L->cnt[j] = (float)(kb - k);
+  L->xk[j] = exits ? (float)(kb - 1 - k) : -1.0f;
   for (int c = 0; c < 4; c++) {
     L->g[c][j] = (float)r->acc[c];
     L->l[c][j] = 0;
@@ -1068,6 +1073,7 @@ static void lane_park(lanes *L, int j) {
   L->rx[j] = L->ry[j] = L->rz[j] = L->lp[j] = 0;
   L->kf[j] = 0;
   L->cnt[j] = INFINITY;
+  L->xk[j] = -1;
   L->ray[j] = -1;
 }
 
@@ -1094,6 +1100,35 @@ static AVX2_FN inline __m256 exit_steps(__m256i c, __m256 x, __m256 d, __m256 r,
   const __m256 face = _mm256_fmadd_ps(_mm256_add_ps(_mm256_cvtepi32_ps(c), up), G, _mm256_set1_ps(1.5f));
   return _mm256_blendv_ps(_mm256_mul_ps(_mm256_sub_ps(face, x), r), _mm256_set1_ps(1e30f),
                           _mm256_cmp_ps(r, zero, _CMP_EQ_OQ));
+}
+
+/* Lanes atx are at the sample before their ray's exit, which stands for
+ * what is left to the exit instead of one step: scaled as the scalar kernel
+ * scales it (scale_sample, in double). */
+static AVX2_FN void exit_scale(const ray *rays, const lanes *L, unsigned atx, __m256 kf, __m256 *a,
+                               __m256 *cr, __m256 *cg, __m256 *cb) {
+  _Alignas(32) float va[LANES], vr[LANES], vg[LANES], vb[LANES], vk[LANES];
+  _mm256_store_ps(va, *a);
+  _mm256_store_ps(vr, *cr);
+  _mm256_store_ps(vg, *cg);
+  _mm256_store_ps(vb, *cb);
+  _mm256_store_ps(vk, kf);
+  for (; atx; atx &= atx - 1) {
+    const int j = __builtin_ctz(atx);
+    if (!(va[j] > 0)) continue;
+    const ray *r = &rays[L->ray[j]];
+    const int64_t k = L->k0[j] + (int64_t)vk[j];
+    double ad = va[j], rd = vr[j], gd = vg[j], bd = vb[j];
+    scale_sample(steps_covered(r, k, k + 1, r->s), &ad, &rd, &gd, &bd);
+    va[j] = (float)ad;
+    vr[j] = (float)rd;
+    vg[j] = (float)gd;
+    vb[j] = (float)bd;
+  }
+  *a = _mm256_load_ps(va);
+  *cr = _mm256_load_ps(vr);
+  *cg = _mm256_load_ps(vg);
+  *cb = _mm256_load_ps(vb);
 }
 
 /* Lanes (local positions less 1.5: xs, ys, zs) in a dark cell of the brick's
@@ -1205,10 +1240,13 @@ static AVX2_FN inline __m256 fine_dark(__m256 xs, __m256 ys, __m256 zs, const ui
         _mm256_store_si256((__m256i *)(void *)tj, ti);                                        \
         __m256 ch[8];                                                                         \
         tf8(tab8, tj, ch);                                                                    \
-        const __m256 a = _mm256_fmadd_ps(f, ch[7], ch[3]);                                    \
-        const __m256 cr = _mm256_fmadd_ps(f, ch[4], ch[0]),                                   \
-                     cg = _mm256_fmadd_ps(f, ch[5], ch[1]),                                   \
-                     cb = _mm256_fmadd_ps(f, ch[6], ch[2]);                                   \
+        __m256 a = _mm256_fmadd_ps(f, ch[7], ch[3]);                                          \
+        __m256 cr = _mm256_fmadd_ps(f, ch[4], ch[0]), cg = _mm256_fmadd_ps(f, ch[5], ch[1]),  \
+               cb = _mm256_fmadd_ps(f, ch[6], ch[2]);                                         \
+        const unsigned atx = (unsigned)_mm256_movemask_ps(                                    \
+                                 _mm256_cmp_ps(kf, _mm256_load_ps(L.xk), _CMP_EQ_OQ)) & active; \
+        if (__builtin_expect(atx != 0, 0))                                                    \
+          exit_scale(rays, &L, atx, kf, &a, &cr, &cg, &cb);                                   \
         const __m256 w = _mm256_sub_ps(one, l3);                                              \
         l0 = _mm256_fmadd_ps(w, cr, l0);                                                      \
         l1 = _mm256_fmadd_ps(w, cg, l1);                                                      \
