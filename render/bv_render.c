@@ -802,7 +802,9 @@ DEFINE_DVR(dvr_f32, float, double)
  * function as one 8-float row per lane (entry and differences to the next),
  * transposed into channels. The arithmetic is the scalar kernel's, with fused
  * multiply-adds. The first sample of a ray and the last one before its exit
- * stand for a fraction of a step; they go through the scalar kernel. The CPU
+ * stand for a fraction of a step: the first goes through the scalar kernel
+ * (only with jitter or a very short ray), the last the lane scales itself
+ * (exit_scale) unless it is the ray's only sample in the brick. The CPU
  * is asked once per frame; without AVX2 and FMA the scalar kernel does
  * everything. Positions are clamped to [1, E - 2), which every sample of a
  * brick's own cells satisfies, so the 32-bit loads stay inside the brick. */
