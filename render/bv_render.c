@@ -120,6 +120,7 @@ typedef struct frame {
   int type;
   double smin;              /* smallest voxel spacing: the opacity's unit length */
   double inv_spacing[3], invB;
+  double vhi[3];            /* dims - 0.5: the volume's box is [-0.5, vhi] in voxels */
   uint8_t *visible;         /* per brick */
   uint64_t nvisible;
   tf_entry *table;          /* DVR: TF per step over [tlo, thi] */
@@ -353,7 +354,7 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
     r->d[a] *= invn;
     if (fabs(r->d[a]) < 1e-300) r->d[a] = 0; /* so that 1 / d is finite or d is 0 */
     r->inv[a] = r->d[a] != 0 ? 1.0 / r->d[a] : 0.0;
-    double lo = -0.5, hi = (double)h->dims[a] - 0.5;
+    const double lo = -0.5, hi = fr->vhi[a];
     if (r->d[a] == 0) {
       if (r->o[a] < lo || r->o[a] > hi) return 0;
       continue;
@@ -391,7 +392,9 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   const double B = fr->B;
   for (int a = 0; a < 3; a++) {
     double p = r->o[a] + tin * r->d[a];
-    int c = (int)floor((p + 0.5) * fr->invB); /* B a power of two: exact */
+    /* B a power of two: exact. Truncation, not floor: they differ only below
+     * 0, which the clamp makes 0 either way. */
+    int c = (int)((p + 0.5) * fr->invB);
     if (c < 0) c = 0;
     if (c >= (int)h->grid[a]) c = (int)h->grid[a] - 1;
     r->c[a] = c;
@@ -1814,6 +1817,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.E = fr.h->brick + 4;
   fr.type = fr.h->type;
   for (int a = 0; a < 3; a++) fr.inv_spacing[a] = 1.0 / fr.h->spacing[a];
+  for (int a = 0; a < 3; a++) fr.vhi[a] = (double)fr.h->dims[a] - 0.5;
   fr.invB = 1.0 / fr.B;
   fr.smin = fmin(fr.h->spacing[0], fmin(fr.h->spacing[1], fr.h->spacing[2]));
   pthread_mutex_init(&fr.lock, NULL);
