@@ -121,6 +121,7 @@ typedef struct frame {
   double smin;              /* smallest voxel spacing: the opacity's unit length */
   double inv_spacing[3], invB;
   double vhi[3];            /* dims - 0.5: the volume's box is [-0.5, vhi] in voxels */
+  int64_t gstride[3];       /* brick id steps along x, y, z: 1, gx, gx gy */
   uint8_t *visible;         /* per brick */
   uint64_t nvisible;
   tf_entry *table;          /* DVR: TF per step over [tlo, thi] */
@@ -249,6 +250,7 @@ typedef struct ray {
   double ta, tb;       /* current brick segment */
   int c[3], st[3];
   double tmax[3];
+  int64_t cid;         /* id of the brick at c, visible or not */
   int64_t cur;         /* current brick id, -1 when done */
   double acc[4];       /* premultiplied RGBA (DVR), or result */
   double vmax;         /* MIP */
@@ -295,6 +297,7 @@ static void dda_next(const frame *fr, ray *r, int first) {
       if (r->tmax[2] < r->tmax[a]) a = 2;
       r->ta = r->tmax[a];
       r->c[a] += r->st[a];
+      r->cid += r->st[a] * fr->gstride[a];
       if (r->st[a] == 0 || r->c[a] < 0 || r->c[a] >= (int)h->grid[a] || r->ta >= r->tout) {
         r->cur = -1;
         return;
@@ -304,9 +307,8 @@ static void dda_next(const frame *fr, ray *r, int first) {
     first = 0;
     r->tb = min2(min2(r->tmax[0], r->tmax[1]), min2(r->tmax[2], r->tout));
     if (r->tb <= r->ta) continue; /* grazing an edge or corner: nothing inside */
-    int64_t id = r->c[0] + (int64_t)h->grid[0] * (r->c[1] + (int64_t)h->grid[1] * r->c[2]);
-    if (fr->visible[id]) {
-      r->cur = id;
+    if (fr->visible[r->cid]) {
+      r->cur = r->cid;
       return;
     }
   }
@@ -401,6 +403,7 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
     r->st[a] = r->d[a] > 0 ? 1 : r->d[a] < 0 ? -1 : 0;
     r->tmax[a] = r->st[a] ? ((double)(c + (r->st[a] > 0)) * B - 0.5 - r->o[a]) * r->inv[a] : INFINITY;
   }
+  r->cid = r->c[0] + fr->gstride[1] * r->c[1] + fr->gstride[2] * r->c[2];
   dda_next(fr, r, 1);
   return 1;
 }
@@ -1818,6 +1821,9 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.type = fr.h->type;
   for (int a = 0; a < 3; a++) fr.inv_spacing[a] = 1.0 / fr.h->spacing[a];
   for (int a = 0; a < 3; a++) fr.vhi[a] = (double)fr.h->dims[a] - 0.5;
+  fr.gstride[0] = 1;
+  fr.gstride[1] = fr.h->grid[0];
+  fr.gstride[2] = (int64_t)fr.h->grid[0] * fr.h->grid[1];
   fr.invB = 1.0 / fr.B;
   fr.smin = fmin(fr.h->spacing[0], fmin(fr.h->spacing[1], fr.h->spacing[2]));
   pthread_mutex_init(&fr.lock, NULL);
