@@ -137,10 +137,12 @@ typedef struct frame {
   uint32_t K, lgK;          /* fine cells per axis, log2 */
   uint8_t *fine_dark;       /* per brick: K^3 bytes, 0xff where the fine cell is dark in
                              * this frame, 0 where it may show something */
-  _Atomic uint32_t *fine_tag; /* per brick: 2 serial when its fine_dark are this frame's,
-                               * 2 serial + 1 while a thread makes them */
-  uint32_t serial;          /* this frame's number in the process */
-  uint32_t key_lo[256], key_hi[256]; /* u8: range_visible(lo, hi) is key_hi[hi] > key_lo[lo] */
+  _Atomic uint32_t *fine_tag; /* per brick: 4 serial + 1 while a thread makes this
+                               * frame's fine_dark, + 2 when made (too few dark to
+                               * use), + 3 when made and used */
+  uint32_t serial;          /* this frame's number in the process, 1 .. 2^30 - 1 */
+  uint32_t key_lo[256], key_hi[256]; /* u8 with cells: range_visible(lo, hi) is
+                                      * key_hi[hi] > key_lo[lo] */
   double tlo, tscale;
   double iso_rgb[3];
   uint32_t tx, ty, ntiles;
@@ -170,6 +172,18 @@ typedef struct frame {
   _Atomic uint64_t leapt;   /* samples the 8-wide kernel leapt over in dark cells */
 } frame;
 
+/* The first and last table entries whose opacity a sample of value lo (hi)
+ * at the low (high) end of a range can reach: the entry it falls in, and one
+ * more on each side for a float position rounded across a knot. */
+static inline int tf_lo_entry(const frame *fr, double lo) {
+  int i = (int)floor((lo - fr->tlo) * fr->tscale) - 1;
+  return i < 0 ? 0 : i > TF_TABLE - 1 ? TF_TABLE - 1 : i;
+}
+static inline int tf_hi_entry(const frame *fr, double hi) {
+  int i = (int)ceil((hi - fr->tlo) * fr->tscale) + 1;
+  return i < 0 ? 0 : i > TF_TABLE - 1 ? TF_TABLE - 1 : i;
+}
+
 /* Front-to-back test of brick visibility, top-down through the pyramid. */
 static int range_visible(const frame *fr, double lo, double hi) {
   const bv_scene *sc = fr->sc;
@@ -180,11 +194,7 @@ static int range_visible(const frame *fr, double lo, double hi) {
      * over [lo, hi] is at the ends or at table knots inside: test those,
      * and one more on each side for a float position rounded across a knot
      * (nzc counts the table's non-zero opacities). */
-    double xl = (lo - fr->tlo) * fr->tscale, xh = (hi - fr->tlo) * fr->tscale;
-    int il = (int)floor(xl) - 1, ih = (int)ceil(xh) + 1;
-    il = il < 0 ? 0 : il > TF_TABLE - 1 ? TF_TABLE - 1 : il;
-    ih = ih < 0 ? 0 : ih > TF_TABLE - 1 ? TF_TABLE - 1 : ih;
-    return fr->nzc[ih + 1] > fr->nzc[il];
+    return fr->nzc[tf_hi_entry(fr, hi) + 1] > fr->nzc[tf_lo_entry(fr, lo)];
   }
   case BV_MODE_ISO: return lo <= sc->iso && sc->iso <= hi;
   default: return 1;
@@ -417,10 +427,10 @@ static void footprint(frame *fr, const bv_camera *cam) {
   const bv_scene *sc = fr->sc;
   double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
   int whole = 0;
-  for (int c = 0; c < 8 && !whole; c++) {
+  for (int c = 0; c < 8; c++) {
     double v[3], x = 0, y = 0, z = 0;
     for (int a = 0; a < 3; a++) {
-      double vox = (c >> a & 1) ? (double)h->dims[a] - 0.5 : -0.5;
+      double vox = (c >> a & 1) ? fr->vhi[a] : -0.5;
       v[a] = h->origin[a] + vox * h->spacing[a] - cam->eye[a];
       x += v[a] * fr->right[a];
       y += v[a] * fr->up[a];
@@ -837,6 +847,22 @@ enum { LANES = 8 };
  * 32768). The ranges come from blocks of 4x4x4 voxels (G is a multiple of
  * 4 and E = B + 4): cell c spans blocks G c / 4 .. G (c + 1) / 4 on each
  * axis, exactly its voxels. */
+/* The range over blocks x0 .. x0 + n (and the same in y, z) of the N^3
+ * block ranges lo, hi: out[0] the minimum, out[1] the maximum. */
+static void blocks_range(const uint16_t *lo, const uint16_t *hi, uint32_t N, uint32_t x0,
+                         uint32_t y0, uint32_t z0, uint32_t n, uint16_t out[2]) {
+  uint16_t mn = UINT16_MAX, mx = 0;
+  for (uint32_t z = z0; z <= z0 + n; z++)
+    for (uint32_t y = y0; y <= y0 + n; y++)
+      for (uint32_t x = x0; x <= x0 + n; x++) {
+        const size_t q = ((size_t)z * N + y) * N + x;
+        mn = lo[q] < mn ? lo[q] : mn;
+        mx = hi[q] > mx ? hi[q] : mx;
+      }
+  out[0] = mn;
+  out[1] = mx;
+}
+
 #define DEFINE_CELLS(NAME, T, OFF)                                                            \
   static int NAME(const void *vb, uint32_t E, uint32_t B, uint16_t out[64][2], uint16_t *fine) { \
     const T *b = (const T *)vb;                                                               \
@@ -865,42 +891,29 @@ enum { LANES = 8 };
     const uint32_t g = G / 4;                                                                 \
     for (uint32_t cz = 0; cz < 4; cz++)                                                       \
       for (uint32_t cy = 0; cy < 4; cy++)                                                     \
-        for (uint32_t cx = 0; cx < 4; cx++) {                                                 \
-          uint16_t mn = UINT16_MAX, mx = 0;                                                   \
-          for (uint32_t z = g * cz; z <= g * (cz + 1); z++)                                   \
-            for (uint32_t y = g * cy; y <= g * (cy + 1); y++)                                 \
-              for (uint32_t x = g * cx; x <= g * (cx + 1); x++) {                             \
-                const size_t q = ((size_t)z * N + y) * N + x;                                 \
-                mn = lo[q] < mn ? lo[q] : mn;                                                 \
-                mx = hi[q] > mx ? hi[q] : mx;                                                 \
-              }                                                                               \
-          out[cx + 4 * cy + 16 * cz][0] = mn;                                                 \
-          out[cx + 4 * cy + 16 * cz][1] = mx;                                                 \
-        }                                                                                     \
+        for (uint32_t cx = 0; cx < 4; cx++)                                                   \
+          blocks_range(lo, hi, N, g * cx, g * cy, g * cz, g, out[cx + 4 * cy + 16 * cz]);     \
     /* Fine cell c (4 voxels a side, K = B / 4 per axis): voxels 4c .. 4c + 7,  \
      * blocks c and c + 1 on each axis. */                                      \
     const uint32_t K = B / 4;                                                                 \
     for (uint32_t cz = 0; fine != NULL && cz < K; cz++)                                       \
       for (uint32_t cy = 0; cy < K; cy++)                                                     \
-        for (uint32_t cx = 0; cx < K; cx++) {                                                 \
-          uint16_t mn = UINT16_MAX, mx = 0;                                                   \
-          for (uint32_t z = cz; z <= cz + 1; z++)                                             \
-            for (uint32_t y = cy; y <= cy + 1; y++)                                           \
-              for (uint32_t x = cx; x <= cx + 1; x++) {                                       \
-                const size_t q = ((size_t)z * N + y) * N + x;                                 \
-                mn = lo[q] < mn ? lo[q] : mn;                                                 \
-                mx = hi[q] > mx ? hi[q] : mx;                                                 \
-              }                                                                               \
-          uint16_t *o = fine + 2 * (((size_t)cz * K + cy) * K + cx);                          \
-          o[0] = mn;                                                                          \
-          o[1] = mx;                                                                          \
-        }                                                                                     \
+        for (uint32_t cx = 0; cx < K; cx++)                                                   \
+          blocks_range(lo, hi, N, cx, cy, cz, 1, fine + 2 * (((size_t)cz * K + cy) * K + cx)); \
     free(lo);                                                                                 \
     return 0;                                                                                 \
   }
 DEFINE_CELLS(cells_u8, uint8_t, 0)
 DEFINE_CELLS(cells_u16, uint16_t, 0)
 DEFINE_CELLS(cells_i16, int16_t, 32768)
+
+/* Whether a cell whose value keys (uint16, i16 offset by 32768) span
+ * [lo, hi] may show something: range_visible, by two table lookups for u8. */
+static inline int cell_visible(const frame *fr, uint16_t lo, uint16_t hi) {
+  if (fr->type == BV_TYPE_U8) return fr->key_hi[hi] > fr->key_lo[lo];
+  const double off = fr->type == BV_TYPE_I16 ? -32768.0 : 0.0;
+  return range_visible(fr, lo + off, hi + off);
+}
 
 /* Bit c set: cell c of brick id may show something. The cell ranges are
  * made on the brick's first use and kept; a thread that finds another one
@@ -922,42 +935,41 @@ static uint64_t brick_cells(const frame *fr, uint64_t id, const void *data) {
     atomic_store_explicit(st, rc == 0 ? 2 : 0, memory_order_release); /* 0: try again later */
     if (rc != 0) return ~0ull;
   }
-  const double off = fr->type == BV_TYPE_I16 ? -32768.0 : 0.0;
   uint64_t m = 0;
   for (int c = 0; c < 64; c++)
-    if (range_visible(fr, fr->cell_rng[id][c][0] + off, fr->cell_rng[id][c][1] + off)) m |= 1ull << c;
+    if (cell_visible(fr, fr->cell_rng[id][c][0], fr->cell_rng[id][c][1])) m |= 1ull << c;
   return m;
 }
 
 /* The dark fine cells of brick id in this frame, one byte per cell (0xff:
  * dark); NULL when there are no fine ranges for it yet, when another thread
- * is making this frame's bytes, or when no fine cell is dark. Made once per
- * brick and frame (a brick is held by many tiles); call after brick_cells. */
+ * is making this frame's bytes, or when too few fine cells are dark to be
+ * worth testing. Made once per brick and frame (a brick is held by many
+ * tiles), with the verdict in the tag; call after brick_cells. */
 static const uint8_t *brick_fine(const frame *fr, uint64_t id) {
   if (fr->fine_rng == NULL ||
       atomic_load_explicit(&fr->cell_state[id], memory_order_acquire) != 2)
     return NULL;
   const size_t n = (size_t)fr->K * fr->K * fr->K;
   uint8_t *dark = fr->fine_dark + id * n;
-  const uint32_t ready = 2 * fr->serial;
+  const uint32_t mine = fr->serial << 2;
   uint32_t tag = atomic_load_explicit(&fr->fine_tag[id], memory_order_acquire);
-  if (tag != ready) {
-    if ((tag & 1) || !atomic_compare_exchange_strong(&fr->fine_tag[id], &tag, ready + 1)) return NULL;
+  if ((tag & ~3u) != mine || (tag & 3) == 1) {
+    if ((tag & ~3u) == mine || !atomic_compare_exchange_strong(&fr->fine_tag[id], &tag, mine | 1))
+      return NULL; /* another thread is making them */
     const uint16_t *rg = fr->fine_rng + 2 * (size_t)id * n;
-    const double off = fr->type == BV_TYPE_I16 ? -32768.0 : 0.0;
+    size_t nd = 0;
     for (size_t c = 0; c < n; c++) {
-      const int vis = fr->type == BV_TYPE_U8 ? fr->key_hi[rg[2 * c + 1]] > fr->key_lo[rg[2 * c]]
-                                             : range_visible(fr, rg[2 * c] + off, rg[2 * c + 1] + off);
-      dark[c] = vis ? 0 : 0xff;
+      dark[c] = cell_visible(fr, rg[2 * c], rg[2 * c + 1]) ? 0 : 0xff;
+      nd += dark[c] & 1;
     }
-    atomic_store_explicit(&fr->fine_tag[id], ready, memory_order_release);
+    /* Testing the fine cells costs every sample of the brick a little; below
+     * a quarter of them dark that cost more than the leaps saved (measured:
+     * a dense Marschner-Lobb volume stays as fast, the chest CT gains). */
+    tag = mine | (4 * nd > n ? 3 : 2);
+    atomic_store_explicit(&fr->fine_tag[id], tag, memory_order_release);
   }
-  /* Testing the fine cells costs every sample of the brick a little; below
-   * a quarter of them dark that cost more than the leaps saved (measured:
-   * a dense Marschner-Lobb volume stays as fast, the chest CT gains). */
-  size_t nd = 0;
-  for (size_t c = 0; c < n; c++) nd += dark[c] & 1;
-  return 4 * nd > n ? dark : NULL;
+  return (tag & 3) == 3 ? dark : NULL;
 }
 
 typedef struct lanes {
@@ -1886,7 +1898,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
       fr.fine_dark = q + fr.h->nbricks * 4 * nf;
       fr.fine_tag = (_Atomic uint32_t *)(void *)(q + fr.h->nbricks * 5 * nf);
       static _Atomic uint32_t frames; /* tags start at 0: serials start at 1 */
-      fr.serial = (atomic_fetch_add(&frames, 1) % 0x7fffffffu) + 1;
+      fr.serial = (atomic_fetch_add(&frames, 1) % 0x3fffffffu) + 1;
     }
     if (p != NULL) {
       fr.cell_state = (_Atomic uint8_t *)(void *)p;
@@ -1920,14 +1932,10 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   bv_store_get_counters(s, &c0);
   if (rc == 0) {
     build_table(&fr);
-    if (fr.fine_rng != NULL && fr.type == BV_TYPE_U8)
+    if (fr.cell_rng != NULL && fr.type == BV_TYPE_U8)
       for (int v = 0; v < 256; v++) { /* range_visible, split into its two ends */
-        const double x = (v - fr.tlo) * fr.tscale;
-        int il = (int)floor(x) - 1, ih = (int)ceil(x) + 1;
-        il = il < 0 ? 0 : il > TF_TABLE - 1 ? TF_TABLE - 1 : il;
-        ih = ih < 0 ? 0 : ih > TF_TABLE - 1 ? TF_TABLE - 1 : ih;
-        fr.key_lo[v] = fr.nzc[il];
-        fr.key_hi[v] = fr.nzc[ih + 1];
+        fr.key_lo[v] = fr.nzc[tf_lo_entry(&fr, v)];
+        fr.key_hi[v] = fr.nzc[tf_hi_entry(&fr, v) + 1];
       }
     classify(&fr, fr.h->pyramid_levels - 1, 0, 0, 0);
     /* Cost estimates: each rank does a share, then all ranks hold all. */
