@@ -90,19 +90,6 @@ static void set_error(build *b, const bv_diag *d) {
   pthread_mutex_unlock(&b->err_lock);
 }
 
-/* memcpy of a short row (E voxels: 20 to 528 bytes) in 16-byte pieces, the
- * last one overlapping: inline moves instead of a library call per row,
- * which took a quarter of a build's time. */
-static inline void copy_row(unsigned char *dst, const unsigned char *src, size_t n) {
-  if (n < 16) {
-    memcpy(dst, src, n);
-    return;
-  }
-  size_t i = 0;
-  for (; i + 16 < n; i += 16) memcpy(dst + i, src + i, 16);
-  memcpy(dst + n - 16, src + n - 16, 16);
-}
-
 /* Copies brick (bx, by) of the current slab into w->buf, clamping ghosts. */
 static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *dst) {
   const uint64_t nx = b->nx, ny = b->ny, E = b->E;
@@ -116,7 +103,7 @@ static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *ds
       uint64_t y = clampu(y0 + (int64_t)j, ny);
       const unsigned char *row = b->slab + ((k * ny + y) * nx) * ts;
       unsigned char *out = dst + ((k * E + j) * E) * ts;
-      if (ihi > ilo) copy_row(out + ilo * ts, row + (uint64_t)(x0 + (int64_t)ilo) * ts, (ihi - ilo) * ts);
+      if (ihi > ilo) memcpy(out + ilo * ts, row + (uint64_t)(x0 + (int64_t)ilo) * ts, (ihi - ilo) * ts);
       for (uint64_t i = 0; i < ilo; i++) memcpy(out + i * ts, row, ts);
       for (uint64_t i = ihi; i < E; i++) memcpy(out + i * ts, row + (nx - 1) * ts, ts);
     }
