@@ -135,12 +135,14 @@ typedef struct frame {
                              * a side (K = B / 4, 2 x K^3 values), made with the cells;
                              * NULL: no fine cells (B 16, or too many bricks) */
   uint32_t K, lgK;          /* fine cells per axis, log2 */
-  uint8_t *fine_dark;       /* per brick: K^3 bytes, 0xff where the fine cell is dark in
-                             * this frame, 0 where it may show something */
-  _Atomic uint32_t *fine_tag; /* per brick: 4 serial + 1 while a thread makes this
-                               * frame's fine_dark, + 2 when made (too few dark to
-                               * use), + 3 when made and used */
-  uint32_t serial;          /* this frame's number in the process, 1 .. 2^30 - 1 */
+  uint8_t *fine_dark;       /* per brick: K^3 bytes, 0 where the fine cell may show
+                             * something under this frame's transfer function, else
+                             * its chessboard distance in cells to the nearest such */
+  _Atomic uint32_t *fine_tag; /* per brick: 4 serial + 1 while a thread makes its
+                               * fine_dark for this serial, + 2 when made (too few
+                               * dark to use), + 3 when made and used */
+  uint32_t serial;          /* the fine cells' serial: one per run of frames whose
+                             * transfer function hides the same values (vis_serial) */
   uint32_t key_lo[256], key_hi[256]; /* u8 with cells: range_visible(lo, hi) is
                                       * key_hi[hi] > key_lo[lo] */
   double tlo, tscale;
@@ -941,11 +943,38 @@ static uint64_t brick_cells(const frame *fr, uint64_t id, const void *data) {
   return m;
 }
 
-/* The dark fine cells of brick id in this frame, one byte per cell (0xff:
+/* Chessboard distance transform of a K^3 grid of bytes (0: a cell that may
+ * show something, 255: dark) in two raster passes over the 3x3x3 half
+ * neighbourhoods: each dark cell gets its distance in cells to the nearest
+ * 0 (cells outside the grid impose nothing), at most 255. */
+static void chess_distance(uint8_t *d, uint32_t K) {
+  const int k = (int)K;
+  for (int s = 1; s >= -1; s -= 2)
+    for (int i = 0; i < k * k * k; i++) {
+      const int c = s > 0 ? i : k * k * k - 1 - i;
+      if (d[c] == 0) continue;
+      const int x = c % k, y = c / k % k, z = c / (k * k);
+      int m = d[c];
+      for (int dz = -1; dz <= 0; dz++)
+        for (int dy = -1; dy <= 1; dy++)
+          for (int dx = -1; dx <= 1; dx++) {
+            if (dz == 0 && (dy > 0 || (dy == 0 && dx >= 0))) continue;
+            const int nx = x + s * dx, ny = y + s * dy, nz = z + s * dz;
+            if (nx < 0 || ny < 0 || nz < 0 || nx >= k || ny >= k || nz >= k) continue;
+            const int v = d[(nz * k + ny) * k + nx] + 1;
+            m = v < m ? v : m;
+          }
+      d[c] = (uint8_t)m;
+    }
+}
+
+/* The fine cells of brick id under this frame's transfer function, one byte
+ * per cell (0: may show something; d > 0: every cell within d - 1 of it is
  * dark); NULL when there are no fine ranges for it yet, when another thread
- * is making this frame's bytes, or when too few fine cells are dark to be
- * worth testing. Made once per brick and frame (a brick is held by many
- * tiles), with the verdict in the tag; call after brick_cells. */
+ * is making the bytes, or when too few fine cells are dark to be worth
+ * testing. Made once per brick and serial (a brick is held by many tiles,
+ * and a rotation keeps its transfer function), with the verdict in the tag;
+ * call after brick_cells. */
 static const uint8_t *brick_fine(const frame *fr, uint64_t id) {
   if (fr->fine_rng == NULL ||
       atomic_load_explicit(&fr->cell_state[id], memory_order_acquire) != 2)
@@ -963,6 +992,7 @@ static const uint8_t *brick_fine(const frame *fr, uint64_t id) {
       dark[c] = cell_visible(fr, rg[2 * c], rg[2 * c + 1]) ? 0 : 0xff;
       nd += dark[c] & 1;
     }
+    if (4 * nd > n) chess_distance(dark, fr->K);
     /* Testing the fine cells costs every sample of the brick a little; below
      * a quarter of them dark that cost more than the leaps saved (measured:
      * a dense Marschner-Lobb volume stays as fast, the chest CT gains). */
@@ -1112,12 +1142,15 @@ static AVX2_FN int lane_fill(const frame *fr, const brick_ctx *bc, ray *rays, co
   return 0;
 }
 
-/* Samples from position x (cell c) to the first one on or past the cell's
- * face along one axis: per-sample advance d, r = 1 / d (0: never). */
-static AVX2_FN inline __m256 exit_steps(__m256i c, __m256 x, __m256 d, __m256 r, __m256 G) {
-  const __m256 zero = _mm256_setzero_ps();
-  const __m256 up = _mm256_and_ps(_mm256_cmp_ps(d, zero, _CMP_GT_OQ), _mm256_set1_ps(1.0f));
-  const __m256 face = _mm256_fmadd_ps(_mm256_add_ps(_mm256_cvtepi32_ps(c), up), G, _mm256_set1_ps(1.5f));
+/* Samples from position x to the first one on or past the face of the box
+ * of cells c - h .. c + h (cells of G voxels) along one axis: per-sample
+ * advance d, r = 1 / d (0: never). */
+static AVX2_FN inline __m256 exit_steps(__m256i c, __m256 h, __m256 x, __m256 d, __m256 r, __m256 G) {
+  const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
+  const __m256 up = _mm256_and_ps(_mm256_cmp_ps(d, zero, _CMP_GT_OQ), one);
+  const __m256 cf = _mm256_fmadd_ps(up, _mm256_fmadd_ps(h, _mm256_set1_ps(2.0f), one),
+                                    _mm256_sub_ps(_mm256_cvtepi32_ps(c), h));
+  const __m256 face = _mm256_fmadd_ps(cf, G, _mm256_set1_ps(1.5f));
   return _mm256_blendv_ps(_mm256_mul_ps(_mm256_sub_ps(face, x), r), _mm256_set1_ps(1e30f),
                           _mm256_cmp_ps(r, zero, _CMP_EQ_OQ));
 }
@@ -1169,10 +1202,12 @@ static AVX2_FN inline __m256 coarse_dark(__m256 xs, __m256 ys, __m256 zs, __m256
 }
 
 /* The same for the fine cells (4 voxels a side, 2^lgK per axis, km1 = K - 1
- * in every lane; one byte per cell, 0xff where dark). Eight byte loads
- * measured faster here than a hardware gather of the cells' bits. */
-static AVX2_FN inline __m256 fine_dark(__m256 xs, __m256 ys, __m256 zs, const uint8_t *dark,
-                                       __m256i km1, int lgK, __m256i *cx, __m256i *cy, __m256i *cz) {
+ * in every lane; one byte per cell, its chessboard distance in cells to the
+ * nearest cell that may show something: 0 there, d where every cell within
+ * d - 1 of it is dark). Returns the lanes' distances. Eight byte loads
+ * measured faster here than a hardware gather. */
+static AVX2_FN inline __m256i fine_dist(__m256 xs, __m256 ys, __m256 zs, const uint8_t *dist,
+                                        __m256i km1, int lgK, __m256i *cx, __m256i *cy, __m256i *cz) {
   const __m256 q = _mm256_set1_ps(0.25f);
   *cx = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(xs, q)), km1);
   *cy = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(ys, q)), km1);
@@ -1182,10 +1217,34 @@ static AVX2_FN inline __m256 fine_dark(__m256 xs, __m256 ys, __m256 zs, const ui
   _Alignas(32) uint32_t c[LANES];
   _mm256_store_si256((__m256i *)(void *)c, ci);
   uint64_t m = 0;
-  for (int j = 0; j < LANES; j++) m |= (uint64_t)dark[c[j]] << (8 * j);
-  return _mm256_castsi256_ps(_mm256_cvtepi8_epi32(_mm_cvtsi64_si128((long long)m)));
+  for (int j = 0; j < LANES; j++) m |= (uint64_t)dist[c[j]] << (8 * j);
+  return _mm256_cvtepu8_epi32(_mm_cvtsi64_si128((long long)m));
 }
 
+/* A lane's block joins its ray's sum each time its sample count (kf) passes
+ * a multiple of 64, so the sums do not depend on which lane a ray gets, nor
+ * on leaps (the samples leapt over add nothing). */
+#define DVR8_MERGE(kf0, kf1)                                                                    \
+  do {                                                                                          \
+    const __m256 full = _mm256_castsi256_ps(                                                    \
+        _mm256_cmpgt_epi32(_mm256_srli_epi32(_mm256_cvttps_epi32(kf1), 6),                      \
+                           _mm256_srli_epi32(_mm256_cvttps_epi32(kf0), 6)));                    \
+    if (_mm256_movemask_ps(full)) {                                                             \
+      g0 = _mm256_blendv_ps(g0, _mm256_fmadd_ps(gw, l0, g0), full);                             \
+      g1 = _mm256_blendv_ps(g1, _mm256_fmadd_ps(gw, l1, g1), full);                             \
+      g2 = _mm256_blendv_ps(g2, _mm256_fmadd_ps(gw, l2, g2), full);                             \
+      g3 = _mm256_blendv_ps(g3, _mm256_fmadd_ps(gw, l3, g3), full);                             \
+      gw = _mm256_sub_ps(one, g3);                                                              \
+      l0 = _mm256_blendv_ps(l0, zero, full);                                                    \
+      l1 = _mm256_blendv_ps(l1, zero, full);                                                    \
+      l2 = _mm256_blendv_ps(l2, zero, full);                                                    \
+      l3 = _mm256_blendv_ps(l3, zero, full);                                                    \
+    }                                                                                           \
+  } while (0)
+
+#ifndef LEAP_ONCE
+#define LEAP_ONCE 1
+#endif
 #define DEFINE_DVR8(NAME, T, PAIR, SCALAR)                                                    \
   static AVX2_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,               \
                                const int32_t *list, uint32_t nlist, uint64_t *leapt) {        \
@@ -1222,124 +1281,117 @@ static AVX2_FN inline __m256 fine_dark(__m256 xs, __m256 ys, __m256 zs, const ui
              l2 = _mm256_load_ps(L.l[2]), l3 = _mm256_load_ps(L.l[3]);                        \
       __m256 g0 = _mm256_load_ps(L.g[0]), g1 = _mm256_load_ps(L.g[1]),                        \
              g2 = _mm256_load_ps(L.g[2]), g3 = _mm256_load_ps(L.g[3]);                        \
-      unsigned fin, ended;                                                                    \
-      for (;;) {                                                                              \
-        __m256 x = _mm256_fmadd_ps(kf, dx, px), y = _mm256_fmadd_ps(kf, dy, py),              \
-               z = _mm256_fmadd_ps(kf, dz, pz);                                               \
-        x = _mm256_min_ps(_mm256_max_ps(x, lo1), hi1);                                        \
-        y = _mm256_min_ps(_mm256_max_ps(y, lo1), hi1);                                        \
-        z = _mm256_min_ps(_mm256_max_ps(z, lo1), hi1);                                        \
-        const __m256 xi = _mm256_round_ps(x, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),         \
-                     yi = _mm256_round_ps(y, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),         \
-                     zi = _mm256_round_ps(z, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC);         \
-        const __m256 fx = _mm256_sub_ps(x, xi), fy = _mm256_sub_ps(y, yi),                    \
-                     fz = _mm256_sub_ps(z, zi);                                               \
-        const __m256i idx =                                                                   \
-            _mm256_cvttps_epi32(_mm256_fmadd_ps(zi, fE2, _mm256_fmadd_ps(yi, fE, xi)));       \
-        _Alignas(32) int32_t ix[LANES];                                                       \
-        _mm256_store_si256((__m256i *)(void *)ix, idx);                                       \
-        const char *pj[LANES];                                                                \
-        for (int j = 0; j < LANES; j++) pj[j] = (const char *)(b + ix[j]);                    \
-        __m256 a0, a1, b0, b1, c0, c1, d0, d1;                                                \
-        PAIR(pj, 0, a0, a1);                                                                  \
-        PAIR(pj, rE, b0, b1);                                                                 \
-        PAIR(pj, rE2, c0, c1);                                                                \
-        PAIR(pj, rE2 + rE, d0, d1);                                                           \
-        const __m256 c00 = _mm256_fmadd_ps(fx, _mm256_sub_ps(a1, a0), a0),                    \
-                     c10 = _mm256_fmadd_ps(fx, _mm256_sub_ps(b1, b0), b0),                    \
-                     c01 = _mm256_fmadd_ps(fx, _mm256_sub_ps(c1, c0), c0),                    \
-                     c11 = _mm256_fmadd_ps(fx, _mm256_sub_ps(d1, d0), d0);                    \
-        const __m256 e0 = _mm256_fmadd_ps(fy, _mm256_sub_ps(c10, c00), c00),                  \
-                     e1 = _mm256_fmadd_ps(fy, _mm256_sub_ps(c11, c01), c01);                  \
-        const __m256 v = _mm256_fmadd_ps(fz, _mm256_sub_ps(e1, e0), e0);                      \
-        __m256 xt = _mm256_mul_ps(_mm256_sub_ps(v, tlo), tsc);                                \
-        xt = _mm256_min_ps(_mm256_max_ps(xt, zero), tmax);                                    \
-        const __m256i ti = _mm256_min_epi32(_mm256_cvttps_epi32(xt), timax);                  \
-        const __m256 f = _mm256_sub_ps(xt, _mm256_cvtepi32_ps(ti));                           \
-        _Alignas(32) int32_t tj[LANES];                                                       \
-        _mm256_store_si256((__m256i *)(void *)tj, ti);                                        \
-        __m256 ch[8];                                                                         \
-        tf8(tab8, tj, ch);                                                                    \
-        __m256 a = _mm256_fmadd_ps(f, ch[7], ch[3]);                                          \
-        __m256 cr = _mm256_fmadd_ps(f, ch[4], ch[0]), cg = _mm256_fmadd_ps(f, ch[5], ch[1]),  \
-               cb = _mm256_fmadd_ps(f, ch[6], ch[2]);                                         \
-        const unsigned atx = (unsigned)_mm256_movemask_ps(                                    \
+      unsigned fin, ended;                                                                      \
+      for (;;) {                                                                                \
+        __m256 x = _mm256_fmadd_ps(kf, dx, px), y = _mm256_fmadd_ps(kf, dy, py),                \
+               z = _mm256_fmadd_ps(kf, dz, pz);                                                 \
+        x = _mm256_min_ps(_mm256_max_ps(x, lo1), hi1);                                          \
+        y = _mm256_min_ps(_mm256_max_ps(y, lo1), hi1);                                          \
+        z = _mm256_min_ps(_mm256_max_ps(z, lo1), hi1);                                          \
+        /* A lane in a cell the transfer function hides leaps to its first                      \
+         * sample past the cell's face before it samples (the samples leapt                     \
+         * over would add nothing), and again while it lands in a dark cell.                    \
+         * The fine cells (4 voxels a side) are tested first; where a lane is                   \
+         * in a dark one, the brick's 4x4x4 cells too, to leap a whole dark                     \
+         * cell at once. Without fine cells, the 4x4x4 cells alone. */                          \
+        int leapt_out = 0;                                                                      \
+        while (leap) {                                                                          \
+          const __m256 c15 = _mm256_set1_ps(1.5f);                                              \
+          const __m256 xs = _mm256_sub_ps(x, c15), ys = _mm256_sub_ps(y, c15),                  \
+                       zs = _mm256_sub_ps(z, c15);                                              \
+          __m256 dark, G, h;                                                                    \
+          __m256i cx, cy, cz;                                                                   \
+          if (fine != NULL) {                                                                   \
+            const __m256i dd = fine_dist(xs, ys, zs, fine, km1, lgK, &cx, &cy, &cz);            \
+            dark = _mm256_castsi256_ps(_mm256_cmpgt_epi32(dd, _mm256_setzero_si256()));         \
+            h = _mm256_cvtepi32_ps(_mm256_max_epi32(_mm256_sub_epi32(dd, _mm256_set1_epi32(1)), \
+                                                    _mm256_setzero_si256()));                   \
+            G = _mm256_set1_ps(4.0f);                                                           \
+          } else {                                                                              \
+            dark = coarse_dark(xs, ys, zs, _mm256_set1_ps(4.0f / (float)fr->B), vlo, vhi, &cx, &cy, &cz); \
+            h = zero;                                                                           \
+            G = _mm256_set1_ps((float)(fr->B / 4));                                             \
+          }                                                                                     \
+          if (!((unsigned)_mm256_movemask_ps(dark) & active)) break;                            \
+          const __m256 n = _mm256_min_ps(                                                       \
+              exit_steps(cx, h, x, dx, _mm256_load_ps(L.rx), G),                                \
+              _mm256_min_ps(exit_steps(cy, h, y, dy, _mm256_load_ps(L.ry), G),                  \
+                            exit_steps(cz, h, z, dz, _mm256_load_ps(L.rz), G)));                \
+          __m256 adv = _mm256_and_ps(_mm256_max_ps(_mm256_ceil_ps(n), one), dark);              \
+          adv = _mm256_min_ps(adv, _mm256_sub_ps(cnt, kf));                                     \
+          _mm256_store_ps(L.lp, _mm256_add_ps(_mm256_load_ps(L.lp), adv));                      \
+          const __m256 kf0 = kf;                                                                \
+          kf = _mm256_add_ps(kf, adv);                                                          \
+          DVR8_MERGE(kf0, kf);                                                                  \
+          ended = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(kf, cnt, _CMP_GE_OQ)) & active;    \
+          if (ended) {                                                                          \
+            leapt_out = 1;                                                                      \
+            break;                                                                              \
+          }                                                                                     \
+          x = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dx, px), lo1), hi1);              \
+          y = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dy, py), lo1), hi1);              \
+          z = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dz, pz), lo1), hi1);              \
+          if (LEAP_ONCE) break;                                                                 \
+        }                                                                                       \
+        if (leapt_out) {                                                                        \
+          fin = ended;                                                                          \
+          break;                                                                                \
+        }                                                                                       \
+        const __m256 xi = _mm256_round_ps(x, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),           \
+                     yi = _mm256_round_ps(y, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),           \
+                     zi = _mm256_round_ps(z, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC);           \
+        const __m256 fx = _mm256_sub_ps(x, xi), fy = _mm256_sub_ps(y, yi),                      \
+                     fz = _mm256_sub_ps(z, zi);                                                 \
+        const __m256i idx =                                                                     \
+            _mm256_cvttps_epi32(_mm256_fmadd_ps(zi, fE2, _mm256_fmadd_ps(yi, fE, xi)));         \
+        _Alignas(32) int32_t ix[LANES];                                                         \
+        _mm256_store_si256((__m256i *)(void *)ix, idx);                                         \
+        const char *pj[LANES];                                                                  \
+        for (int j = 0; j < LANES; j++) pj[j] = (const char *)(b + ix[j]);                      \
+        __m256 a0, a1, b0, b1, c0, c1, d0, d1;                                                  \
+        PAIR(pj, 0, a0, a1);                                                                    \
+        PAIR(pj, rE, b0, b1);                                                                   \
+        PAIR(pj, rE2, c0, c1);                                                                  \
+        PAIR(pj, rE2 + rE, d0, d1);                                                             \
+        const __m256 c00 = _mm256_fmadd_ps(fx, _mm256_sub_ps(a1, a0), a0),                      \
+                     c10 = _mm256_fmadd_ps(fx, _mm256_sub_ps(b1, b0), b0),                      \
+                     c01 = _mm256_fmadd_ps(fx, _mm256_sub_ps(c1, c0), c0),                      \
+                     c11 = _mm256_fmadd_ps(fx, _mm256_sub_ps(d1, d0), d0);                      \
+        const __m256 e0 = _mm256_fmadd_ps(fy, _mm256_sub_ps(c10, c00), c00),                    \
+                     e1 = _mm256_fmadd_ps(fy, _mm256_sub_ps(c11, c01), c01);                    \
+        const __m256 v = _mm256_fmadd_ps(fz, _mm256_sub_ps(e1, e0), e0);                        \
+        __m256 xt = _mm256_mul_ps(_mm256_sub_ps(v, tlo), tsc);                                  \
+        xt = _mm256_min_ps(_mm256_max_ps(xt, zero), tmax);                                      \
+        const __m256i ti = _mm256_min_epi32(_mm256_cvttps_epi32(xt), timax);                    \
+        const __m256 f = _mm256_sub_ps(xt, _mm256_cvtepi32_ps(ti));                             \
+        _Alignas(32) int32_t tj[LANES];                                                         \
+        _mm256_store_si256((__m256i *)(void *)tj, ti);                                          \
+        __m256 ch[8];                                                                           \
+        tf8(tab8, tj, ch);                                                                      \
+        __m256 a = _mm256_fmadd_ps(f, ch[7], ch[3]);                                            \
+        __m256 cr = _mm256_fmadd_ps(f, ch[4], ch[0]), cg = _mm256_fmadd_ps(f, ch[5], ch[1]),    \
+               cb = _mm256_fmadd_ps(f, ch[6], ch[2]);                                           \
+        const unsigned atx = (unsigned)_mm256_movemask_ps(                                      \
                                  _mm256_cmp_ps(kf, _mm256_load_ps(L.xk), _CMP_EQ_OQ)) & active; \
-        if (__builtin_expect(atx != 0, 0))                                                    \
-          exit_scale(rays, &L, atx, kf, &a, &cr, &cg, &cb);                                   \
-        const __m256 w = _mm256_sub_ps(one, l3);                                              \
-        l0 = _mm256_fmadd_ps(w, cr, l0);                                                      \
-        l1 = _mm256_fmadd_ps(w, cg, l1);                                                      \
-        l2 = _mm256_fmadd_ps(w, cb, l2);                                                      \
-        l3 = _mm256_fmadd_ps(l3, _mm256_sub_ps(one, a), a);                                   \
-        /* A lane in a cell the transfer function hides (its sample added     \
-         * nothing) leaps to the first sample past the cell's face.           */ \
-        __m256 adv = one;                                                                     \
-        if (leap) {                                                                           \
-          const __m256 c15 = _mm256_set1_ps(1.5f);                                            \
-          const __m256 xs = _mm256_sub_ps(x, c15), ys = _mm256_sub_ps(y, c15),                \
-                       zs = _mm256_sub_ps(z, c15);                                            \
-          __m256 dark, G;                                                                     \
-          __m256i cx, cy, cz;                                                                 \
-          /* The fine cells (4 voxels a side) are tested first; where a lane is   \
-           * in a dark one, the brick's 4x4x4 cells too, to leap a whole dark     \
-           * cell at once. Without fine cells, the 4x4x4 cells alone.            */ \
-          const __m256 Gc = _mm256_set1_ps((float)(fr->B / 4));                               \
-          const __m256 ig = _mm256_set1_ps(4.0f / (float)fr->B);                              \
-          if (fine != NULL) {                                                                 \
-            dark = fine_dark(xs, ys, zs, fine, km1, lgK, &cx, &cy, &cz);                      \
-            G = _mm256_set1_ps(4.0f);                                                         \
-          } else {                                                                            \
-            dark = coarse_dark(xs, ys, zs, ig, vlo, vhi, &cx, &cy, &cz);                      \
-            G = Gc;                                                                           \
-          }                                                                                   \
-          if ((unsigned)_mm256_movemask_ps(dark) & active) {                                  \
-            if (fine != NULL && leapc) {                                                      \
-              __m256i ccx, ccy, ccz;                                                          \
-              const __m256 dc = coarse_dark(xs, ys, zs, ig, vlo, vhi, &ccx, &ccy, &ccz);      \
-              const __m256i dci = _mm256_castps_si256(dc);                                    \
-              cx = _mm256_blendv_epi8(cx, ccx, dci);                                          \
-              cy = _mm256_blendv_epi8(cy, ccy, dci);                                          \
-              cz = _mm256_blendv_epi8(cz, ccz, dci);                                          \
-              G = _mm256_blendv_ps(G, Gc, dc);                                                \
-            }                                                                                 \
-            const __m256 n = _mm256_min_ps(                                                   \
-                exit_steps(cx, x, dx, _mm256_load_ps(L.rx), G),                               \
-                _mm256_min_ps(exit_steps(cy, y, dy, _mm256_load_ps(L.ry), G),                 \
-                              exit_steps(cz, z, dz, _mm256_load_ps(L.rz), G)));               \
-            adv = _mm256_blendv_ps(one, _mm256_max_ps(_mm256_ceil_ps(n), one), dark);         \
-            adv = _mm256_min_ps(adv, _mm256_sub_ps(cnt, kf));                                 \
-            _mm256_store_ps(L.lp, _mm256_add_ps(_mm256_load_ps(L.lp), _mm256_sub_ps(adv, one))); \
-          }                                                                                   \
-        }                                                                                     \
-        const __m256 kf0 = kf;                                                                \
-        kf = _mm256_add_ps(kf, adv);                                                          \
-        const unsigned term = (unsigned)_mm256_movemask_ps(                                   \
-            _mm256_cmp_ps(_mm256_fmadd_ps(gw, l3, g3), ert, _CMP_GE_OQ));                     \
-        ended = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(kf, cnt, _CMP_GE_OQ));             \
-        /* A lane's block joins its ray's sum each time its sample count (kf) \
-         * passes a multiple of 64, so the sums do not depend on which lane a \
-         * ray gets, nor on leaps (the samples leapt over add nothing).       */ \
-        const __m256 full = _mm256_castsi256_ps(                                              \
-            _mm256_cmpgt_epi32(_mm256_srli_epi32(_mm256_cvttps_epi32(kf), 6),                 \
-                               _mm256_srli_epi32(_mm256_cvttps_epi32(kf0), 6)));              \
-        if (_mm256_movemask_ps(full)) {                                                       \
-          g0 = _mm256_blendv_ps(g0, _mm256_fmadd_ps(gw, l0, g0), full);                       \
-          g1 = _mm256_blendv_ps(g1, _mm256_fmadd_ps(gw, l1, g1), full);                       \
-          g2 = _mm256_blendv_ps(g2, _mm256_fmadd_ps(gw, l2, g2), full);                       \
-          g3 = _mm256_blendv_ps(g3, _mm256_fmadd_ps(gw, l3, g3), full);                       \
-          gw = _mm256_sub_ps(one, g3);                                                        \
-          l0 = _mm256_blendv_ps(l0, zero, full);                                              \
-          l1 = _mm256_blendv_ps(l1, zero, full);                                              \
-          l2 = _mm256_blendv_ps(l2, zero, full);                                              \
-          l3 = _mm256_blendv_ps(l3, zero, full);                                              \
-        }                                                                                     \
-        fin = (term | ended) & active;                                                        \
-        if (fin) {                                                                            \
-          ended = ended & ~term;                                                              \
-          break;                                                                              \
-        }                                                                                     \
-      }                                                                                       \
+        if (__builtin_expect(atx != 0, 0))                                                      \
+          exit_scale(rays, &L, atx, kf, &a, &cr, &cg, &cb);                                     \
+        const __m256 w = _mm256_sub_ps(one, l3);                                                \
+        l0 = _mm256_fmadd_ps(w, cr, l0);                                                        \
+        l1 = _mm256_fmadd_ps(w, cg, l1);                                                        \
+        l2 = _mm256_fmadd_ps(w, cb, l2);                                                        \
+        l3 = _mm256_fmadd_ps(l3, _mm256_sub_ps(one, a), a);                                     \
+        const __m256 kf0 = kf;                                                                  \
+        kf = _mm256_add_ps(kf, one);                                                            \
+        const unsigned term = (unsigned)_mm256_movemask_ps(                                     \
+            _mm256_cmp_ps(_mm256_fmadd_ps(gw, l3, g3), ert, _CMP_GE_OQ));                       \
+        ended = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(kf, cnt, _CMP_GE_OQ));               \
+        DVR8_MERGE(kf0, kf);                                                                    \
+        fin = (term | ended) & active;                                                          \
+        if (fin) {                                                                              \
+          ended = ended & ~term;                                                                \
+          break;                                                                                \
+        }                                                                                       \
+      }                                                                                         \
       _mm256_store_ps(L.kf, kf);                                                              \
       _mm256_store_ps(L.gw, gw);                                                              \
       _mm256_store_ps(L.l[0], l0);                                                            \
@@ -1819,6 +1871,26 @@ static int agree(MPI_Comm comm, int rank, int size, int rc, bv_diag *d) {
   return e.code ? e.code : BV_EMPI;
 }
 
+/* The fine cells' bytes depend on which value ranges the transfer function
+ * hides, and are kept while that stays the same: consecutive frames whose
+ * table (its non-zero opacities and value range) hashes alike share a serial,
+ * any other frame gets a new one (1 .. 2^30 - 1; tags start at 0). */
+static uint32_t vis_serial(const frame *fr) {
+  static pthread_mutex_t mu = PTHREAD_MUTEX_INITIALIZER;
+  static uint32_t serial;
+  static uint64_t last;
+  const double range[3] = {fr->tlo, fr->tscale, (double)fr->type};
+  const uint64_t key = XXH3_64bits_withSeed(fr->nzc, sizeof fr->nzc, XXH3_64bits(range, sizeof range));
+  pthread_mutex_lock(&mu);
+  if (serial == 0 || key != last) {
+    serial = serial % 0x3fffffffu + 1;
+    last = key;
+  }
+  const uint32_t r = serial;
+  pthread_mutex_unlock(&mu);
+  return r;
+}
+
 int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
                     float *depth, bv_frame_stats *stats, bv_diag *d) {
   double t_start = now_s();
@@ -1897,8 +1969,6 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
       fr.fine_rng = (uint16_t *)(void *)q;
       fr.fine_dark = q + fr.h->nbricks * 4 * nf;
       fr.fine_tag = (_Atomic uint32_t *)(void *)(q + fr.h->nbricks * 5 * nf);
-      static _Atomic uint32_t frames; /* tags start at 0: serials start at 1 */
-      fr.serial = (atomic_fetch_add(&frames, 1) % 0x3fffffffu) + 1;
     }
     if (p != NULL) {
       fr.cell_state = (_Atomic uint8_t *)(void *)p;
@@ -1937,6 +2007,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
         fr.key_lo[v] = fr.nzc[tf_lo_entry(&fr, v)];
         fr.key_hi[v] = fr.nzc[tf_hi_entry(&fr, v) + 1];
       }
+    if (fr.fine_rng != NULL) fr.serial = vis_serial(&fr);
     classify(&fr, fr.h->pyramid_levels - 1, 0, 0, 0);
     /* Cost estimates: each rank does a share, then all ranks hold all. */
     for (uint32_t t = (uint32_t)rank; t < fr.ntiles; t += (uint32_t)size) costs[t] = tile_cost(&fr, cam, t);
