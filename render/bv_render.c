@@ -152,6 +152,9 @@ typedef struct frame {
                              * under MPI: the image window others put their tiles into) */
   MPI_Win imgwin;           /* rank 0's image, for the other ranks' MPI_Put of each tile */
   int imgwin_open;
+  uint32_t *tl_off, *tl_id; /* one rank: per tile t, the visible bricks whose projection
+                             * meets it, tl_id[tl_off[t] .. tl_off[t + 1]); NULL: each
+                             * tile walks its rays to find them */
   uint32_t *order;          /* tiles, most expensive first */
   double *cost;             /* estimated cost per tile */
   double min_cost;          /* the cost of a tile no ray of which meets a visible brick */
@@ -420,23 +423,25 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   return 1;
 }
 
-/* The screen rectangle outside which every ray misses the volume: the
- * bounding box of the projected corners of the volume's box, widened by two
- * pixels against rounding. The whole screen when a corner lies on or behind
- * the eye's plane (perspective), where projecting says nothing. */
-static void footprint(frame *fr, const bv_camera *cam) {
+/* The screen rectangle (in the rays' screen coordinates) that holds every
+ * ray meeting the voxel box [lo, hi]: the bounding box of its projected
+ * corners, widened by two pixels against rounding. Returns 0 with the
+ * rectangle, 1 when a corner lies on or behind the eye's plane (perspective,
+ * where projecting says nothing: the whole screen), -1 when every corner lies
+ * behind it (no ray, which starts at the eye, meets the box). */
+static int box_rect(const frame *fr, const bv_camera *cam, const double lo[3], const double hi[3],
+                    double rect[4]) {
   const bv_header *h = fr->h;
   const bv_scene *sc = fr->sc;
-  double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
-  int whole = 0;
+  double l[2] = {INFINITY, INFINITY}, u[2] = {-INFINITY, -INFINITY};
+  int behind = 0, on = 0;
   for (int c = 0; c < 8; c++) {
-    double v[3], x = 0, y = 0, z = 0;
+    double x = 0, y = 0, z = 0;
     for (int a = 0; a < 3; a++) {
-      double vox = (c >> a & 1) ? fr->vhi[a] : -0.5;
-      v[a] = h->origin[a] + vox * h->spacing[a] - cam->eye[a];
-      x += v[a] * fr->right[a];
-      y += v[a] * fr->up[a];
-      z += v[a] * fr->fwd[a];
+      const double v = h->origin[a] + ((c >> a & 1) ? hi[a] : lo[a]) * h->spacing[a] - cam->eye[a];
+      x += v * fr->right[a];
+      y += v * fr->up[a];
+      z += v * fr->fwd[a];
     }
     double sx, sy;
     if (cam->ortho) {
@@ -445,23 +450,99 @@ static void footprint(frame *fr, const bv_camera *cam) {
       sy = y / hh;
     } else {
       if (!(z > 0)) {
-        whole = 1;
-        break;
+        behind += z < 0;
+        on = 1;
+        continue;
       }
       sx = x / (z * fr->tanh_ * fr->aspect);
       sy = y / (z * fr->tanh_);
     }
-    lo[0] = fmin(lo[0], sx), hi[0] = fmax(hi[0], sx);
-    lo[1] = fmin(lo[1], sy), hi[1] = fmax(hi[1], sy);
+    l[0] = fmin(l[0], sx), u[0] = fmax(u[0], sx);
+    l[1] = fmin(l[1], sy), u[1] = fmax(u[1], sy);
   }
+  if (behind == 8) return -1;
+  if (on || !(isfinite(l[0]) && isfinite(u[0]) && isfinite(l[1]) && isfinite(u[1]))) return 1;
   const double mx = 4.0 / sc->width, my = 4.0 / sc->height; /* two pixels */
-  if (whole || !(isfinite(lo[0]) && isfinite(hi[0]) && isfinite(lo[1]) && isfinite(hi[1]))) {
+  rect[0] = l[0] - mx, rect[1] = u[0] + mx;
+  rect[2] = l[1] - my, rect[3] = u[1] + my;
+  return 0;
+}
+
+/* The screen rectangle outside which every ray misses the volume. */
+static void footprint(frame *fr, const bv_camera *cam) {
+  const double lo[3] = {-0.5, -0.5, -0.5};
+  if (box_rect(fr, cam, lo, fr->vhi, fr->foot) != 0) {
     fr->foot[0] = fr->foot[2] = -INFINITY;
     fr->foot[1] = fr->foot[3] = INFINITY;
-    return;
   }
-  fr->foot[0] = lo[0] - mx, fr->foot[1] = hi[0] + mx;
-  fr->foot[2] = lo[1] - my, fr->foot[3] = hi[1] + my;
+}
+
+/* On one rank, where every brick is local and nothing is fetched, each
+ * tile's bricks come from projecting the visible bricks' boxes onto the
+ * screen, once per frame, instead of from walking every ray of the tile
+ * through the grid first. The lists may hold bricks no ray of the tile
+ * meets; those are never acquired. Returns 0, or -1 (no lists: the tiles
+ * walk) when memory is short or the lists would grow past 2^26 entries
+ * (a camera inside a large volume, whose bricks across the eye's plane
+ * would be listed by every tile). */
+static int tile_lists(frame *fr, const bv_camera *cam) {
+  const bv_header *h = fr->h;
+  const bv_scene *sc = fr->sc;
+  const uint32_t T = sc->tile;
+  uint32_t(*span)[4] = malloc(sizeof *span * (fr->nvisible ? fr->nvisible : 1));
+  uint64_t *ids = malloc(sizeof *ids * (fr->nvisible ? fr->nvisible : 1));
+  uint32_t *off = calloc((size_t)fr->ntiles + 1, sizeof *off);
+  if (span == NULL || ids == NULL || off == NULL || h->nbricks > UINT32_MAX) goto fail;
+  size_t nb = 0, total = 0;
+  for (uint64_t id = 0; id < h->nbricks && nb < fr->nvisible; id++) {
+    if (!fr->visible[id]) continue;
+    const uint64_t c[3] = {id % h->grid[0], id / h->grid[0] % h->grid[1], id / h->grid[0] / h->grid[1]};
+    double lo[3], hi[3], rc[4];
+    for (int a = 0; a < 3; a++) {
+      lo[a] = (double)c[a] * fr->B - 0.5;
+      hi[a] = lo[a] + fr->B;
+    }
+    const int k = box_rect(fr, cam, lo, hi, rc);
+    if (k < 0) continue;
+    /* pixel x sits at sx = 2 (x + 1/2) / W - 1, row y at sy = 1 - 2 (y + 1/2) / H */
+    double x0 = 0, x1 = sc->width - 1.0, y0 = 0, y1 = sc->height - 1.0;
+    if (k == 0) {
+      x0 = fmax(x0, ceil((rc[0] + 1) * 0.5 * sc->width - 0.5));
+      x1 = fmin(x1, floor((rc[1] + 1) * 0.5 * sc->width - 0.5));
+      y0 = fmax(y0, ceil((1 - rc[3]) * 0.5 * sc->height - 0.5));
+      y1 = fmin(y1, floor((1 - rc[2]) * 0.5 * sc->height - 0.5));
+      if (!(x0 <= x1 && y0 <= y1)) continue; /* off screen */
+    }
+    uint32_t *sp = span[nb];
+    sp[0] = (uint32_t)x0 / T, sp[1] = (uint32_t)x1 / T, sp[2] = (uint32_t)y0 / T, sp[3] = (uint32_t)y1 / T;
+    total += (size_t)(sp[1] - sp[0] + 1) * (sp[3] - sp[2] + 1);
+    if (total > ((size_t)1 << 26)) goto fail;
+    for (uint32_t ty = sp[2]; ty <= sp[3]; ty++)
+      for (uint32_t tx = sp[0]; tx <= sp[1]; tx++) off[ty * fr->tx + tx + 1]++;
+    ids[nb++] = id;
+  }
+  for (uint32_t t = 0; t < fr->ntiles; t++) off[t + 1] += off[t];
+  uint32_t *tid = malloc(sizeof *tid * (total ? total : 1)), *fill = malloc(sizeof *fill * fr->ntiles);
+  if (tid == NULL || fill == NULL) {
+    free(tid);
+    free(fill);
+    goto fail;
+  }
+  memcpy(fill, off, sizeof *fill * fr->ntiles);
+  for (size_t i = 0; i < nb; i++)
+    for (uint32_t ty = span[i][2]; ty <= span[i][3]; ty++)
+      for (uint32_t tx = span[i][0]; tx <= span[i][1]; tx++) tid[fill[ty * fr->tx + tx]++] = (uint32_t)ids[i];
+  free(fill);
+  free(span);
+  free(ids);
+  fr->tl_off = off;
+  fr->tl_id = tid;
+  return 0;
+fail:
+  free(span);
+  free(ids);
+  free(off);
+  return -1;
 }
 
 /* Sort key consistent with every ray's brick order: it grows by one at each
@@ -1582,6 +1663,12 @@ static void add_comm(frame *fr, double t) {
   pthread_mutex_unlock(&fr->lock);
 }
 
+/* A ray reached a brick its tile did not list: a bug, reported, never drawn. */
+static int unlisted(bv_diag *d, int64_t id, uint32_t tile) {
+  return bv_diag_set(d, BV_EINTERNAL, "brick %lld missing from tile %u's list",
+                     (long long)id, tile);
+}
+
 static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d) {
   const bv_scene *sc = fr->sc;
   const uint32_t T = sc->tile;
@@ -1593,6 +1680,22 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     memset(ws->seen, 0, sizeof *ws->seen * fr->h->nbricks);
     ws->gen = 1;
   }
+  if (fr->tl_off != NULL) { /* the bricks whose projection meets the tile */
+    nl = fr->tl_off[tile + 1] - fr->tl_off[tile];
+    if (nl > ws->cap) {
+      kb_pair *nlist = realloc(ws->list, nl * sizeof *nlist);
+      if (nlist == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory for a tile's bricks");
+      ws->list = nlist;
+      ws->cap = nl;
+    }
+    for (size_t i = 0; i < nl; i++) {
+      const int64_t id = fr->tl_id[fr->tl_off[tile] + i];
+      ws->seen[id] = ws->gen;
+      ws->list[i] = (kb_pair){brick_key(fr, cam, id), id};
+    }
+    for (uint32_t y = y0; y < y1; y++)
+      for (uint32_t x = x0; x < x1; x++) ray_init(fr, x, y, cam, &ws->rays[nr++]);
+  } else
   /* Pre-walk: the tile's visible bricks (each once) in a traversal-consistent order. */
   for (uint32_t y = y0; y < y1; y++)
     for (uint32_t x = x0; x < x1; x++) {
@@ -1639,6 +1742,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
   for (uint32_t i = 0; i < nr; i++) {
     ray *r = &ws->rays[i];
     if (r->cur < 0) continue;
+    if (ws->seen[r->cur] != ws->gen) return unlisted(d, r->cur, tile);
     uint32_t q = ws->slot[r->cur];
     ws->next[i] = ws->head[q];
     ws->head[q] = (int32_t)i;
@@ -1669,6 +1773,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
         if (r->cur < 0) continue; /* terminated */
         dda_next(fr, r, 0);
         if (r->cur >= 0) {
+          if (ws->seen[r->cur] != ws->gen) return unlisted(d, r->cur, tile);
           uint32_t sl = ws->slot[r->cur];
           ws->next[i] = ws->head[sl];
           ws->head[sl] = i;
@@ -1680,6 +1785,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
         nxt = ws->next[i];
         samples += march(fr, &bc, r);
         if (r->cur >= 0) { /* on to its next brick, later in the list */
+          if (ws->seen[r->cur] != ws->gen) return unlisted(d, r->cur, tile);
           uint32_t q = ws->slot[r->cur];
           ws->next[i] = ws->head[q];
           ws->head[q] = i;
@@ -1689,9 +1795,12 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     bv_store_release(fr->s, &v);
   }
   bv_store_unreserve(fr->s, ids, nu); /* bricks no live ray reached */
-  /* This tile's needs, for the stats: its bricks and the remote ones. */
+  /* This tile's needs, for the stats: its bricks and the remote ones (from
+   * projected lists, which may hold more, the bricks its rays entered; all
+   * local then). */
   uint64_t remote = 0;
-  for (size_t i = 0; i < nu; i++) {
+  if (fr->tl_off != NULL) nu = acquired;
+  for (size_t i = 0; fr->tl_off == NULL && i < nu; i++) {
     if (bv_store_owner(fr->s, ids[i]) == bv_store_rank(fr->s)) continue;
     remote++;
     atomic_store(&fr->needed[ids[i]], 1);
@@ -2021,6 +2130,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   for (uint32_t t = 0; t < fr.ntiles; t++) fr.order[t] = cp[t].tile;
 
   fr.use_mpi = size > 1;
+  if (!fr.use_mpi && !sc->walk_tiles && tile_lists(&fr, cam) != 0) fr.tl_off = fr.tl_id = NULL;
   if (fr.use_mpi) {
     void *base;
     const size_t bytes = 8 + 4 * (size_t)fr.ntiles;
@@ -2091,6 +2201,8 @@ out:
   free(fr.table8);
   free(fr.img);
   free(fr.order);
+  free(fr.tl_off);
+  free(fr.tl_id);
   free((void *)fr.claimed);
   free((void *)fr.needed);
   free(costs);

@@ -60,6 +60,9 @@ typedef struct bv_scene {
   int skip;        /* skip invisible bricks (1) or not (0) */
   int prefer_neighbors; /* take a free tile next to the previous one first (1) */
   int simd;        /* the 8-wide (AVX2) kernel where the CPU has it (1), or scalar only (0) */
+  int walk_tiles;  /* find each tile's bricks by walking its rays through the grid, as
+                    * with several ranks (1), or on one rank from the bricks' projected
+                    * boxes (0, the default; the same picture) */
   bv_precision precision;
   double jitter;   /* 0..1: each ray's samples move by jitter * (u - 1/2) * step from the */
                    /* step midpoints, */
@@ -96,7 +99,9 @@ typedef struct bv_frame_stats {
   uint64_t samples_leapt; /* sample positions passed over in cells the transfer function hides */
   uint64_t bricks_acquired, bricks_skipped, bricks_visible;
   uint64_t remote_fetches, bytes_fetched;
-  uint64_t tile_bricks;   /* sum over this rank's tiles of the visible bricks each lists */
+  uint64_t tile_bricks;   /* sum over this rank's tiles of the visible bricks each lists
+                           * (walking its rays; from projected lists, the bricks its
+                           * rays entered) */
   uint64_t tile_remote;   /* the same, counting only bricks other ranks own */
   uint64_t remote_needed; /* distinct remote bricks over this rank's tiles */
 } bv_frame_stats;

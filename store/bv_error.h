@@ -29,7 +29,8 @@ extern "C" {
   X(MPI, -11, "MPI error")                                                 \
   X(BUSY, -12, "resource busy: every cache slot is pinned")                \
   X(UNSUPPORTED, -13, "unsupported input")                                 \
-  X(NOTFOUND, -14, "not found")
+  X(NOTFOUND, -14, "not found")                                            \
+  X(INTERNAL, -15, "internal error")
 
 typedef enum bv_errno {
 #define BV_X_ENUM(name, value, desc) BV_E##name = value,

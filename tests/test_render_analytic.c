@@ -277,6 +277,51 @@ static void test_awkward_cameras_finite(void **state) {
   bv_store_close(s);
 }
 
+/* On one rank the tiles' brick lists come from the bricks' projected boxes:
+ * the same pictures and the same bricks acquired as walking every ray first,
+ * from cameras all around, far and near, inside the volume and on its brick
+ * faces, perspective and orthographic (a brick missing from a list fails
+ * the frame). */
+static void test_tile_lists_match_walk(void **state) {
+  (void)state;
+  const uint64_t dims[3] = {70, 60, 50};
+  bv_store *s = make_store("tl.bv", BV_GEN_BLOBS, dims, BV_TYPE_U8, 0, 16, NULL);
+  const bv_header *h = bv_file_header(bv_store_file(s));
+  const int W = 60, H = 44;
+  float *a = malloc(sizeof(float) * 4 * W * H), *b = malloc(sizeof(float) * 4 * W * H);
+  uint64_t lcg = 12345;
+  for (int k = 0; k < 48; k++) {
+    double u[6];
+    for (int i = 0; i < 6; i++) {
+      lcg = lcg * 6364136223846793005ull + 1442695040888963407ull;
+      u[i] = (double)(lcg >> 11) * 0x1p-53;
+    }
+    bv_scene sc;
+    bv_scene_defaults(&sc);
+    sc.mode = k % 3 == 2 ? BV_MODE_MIP : BV_MODE_DVR;
+    sc.width = (uint32_t)W;
+    sc.height = (uint32_t)H;
+    sc.tile = k % 2 ? 8 : 16;
+    sc.threads = 2;
+    bv_tf_default(h, &sc.tf);
+    bv_camera cam;
+    bv_camera_orbit(h, 360 * u[0], 180 * u[1] - 90, 0, 20 + 60 * u[2], k % 4 == 3, &cam);
+    if (k % 3 == 0) /* the eye inside the volume or near it, or on a brick face */
+      for (int a3 = 0; a3 < 3; a3++)
+        cam.eye[a3] = k % 6 == 0 ? 16.0 * (1 + (int)(3 * u[3 + a3])) - 0.5 : (1.4 * u[3 + a3] - 0.2) * dims[a3];
+    bv_frame_stats st1, st0;
+    bv_diag d;
+    assert_int_equal(bv_render_frame(s, &sc, &cam, a, NULL, &st1, &d), 0);
+    sc.walk_tiles = 1;
+    assert_int_equal(bv_render_frame(s, &sc, &cam, b, NULL, &st0, &d), 0);
+    assert_memory_equal(a, b, sizeof(float) * 4 * W * H);
+    assert_int_equal(st1.bricks_acquired, st0.bricks_acquired);
+  }
+  free(a);
+  free(b);
+  bv_store_close(s);
+}
+
 /* The 8-wide kernel (where the CPU has it) and the scalar one give the same
  * picture: to float rounding without termination, and within one sample's
  * contribution at the termination threshold. Every integer type, oblique and
@@ -393,6 +438,7 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_sphere_iso_radius),        cmocka_unit_test(test_skip_threads_identical),
       cmocka_unit_test(test_no_seams),                 cmocka_unit_test(test_awkward_cameras_finite),
       cmocka_unit_test(test_simd_matches_scalar),      cmocka_unit_test(test_cell_leaps_change_nothing),
+      cmocka_unit_test(test_tile_lists_match_walk),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   tu_rmdir(dir);
