@@ -128,6 +128,7 @@ typedef struct frame {
   float *table8;            /* the same, 8 floats per entry: colour, opacity and the
                              * differences to the next entry (the 8-wide kernel) */
   uint32_t nzc[TF_TABLE + 1]; /* nzc[i]: entries below i with non-zero opacity */
+  uint32_t zlo;             /* the table's leading entries of zero colour and opacity */
   _Atomic uint8_t *cell_state; /* per brick: cell ranges 0 unknown, 1 in the making, 2 ready */
   uint16_t (*cell_rng)[64][2]; /* per brick: value ranges of its 4x4x4 cells (the store's
                                 * scratch memory, kept across frames); NULL: no cells */
@@ -236,6 +237,9 @@ static void build_table(frame *fr) {
                               (float)as};
     fr->nzc[i + 1] = fr->nzc[i] + (fr->table[i].a > 0);
   }
+  const tf_entry *e = fr->table;
+  for (fr->zlo = 0; fr->zlo < TF_TABLE && !(e[fr->zlo].a != 0 || e[fr->zlo].r != 0 ||
+                                            e[fr->zlo].g != 0 || e[fr->zlo].b != 0); fr->zlo++) {}
   if (fr->table8 == NULL) return;
   for (int i = 0; i < TF_TABLE; i++) {
     const tf_entry *e0 = &fr->table[i], *e1 = i + 1 < TF_TABLE ? e0 + 1 : e0;
@@ -1353,6 +1357,7 @@ static AVX2_FN inline __m256i fine_dist(__m256 xs, __m256 ys, __m256 zs, const u
     const __m256i vlo = _mm256_set1_epi32((int32_t)(uint32_t)vis),                            \
                   vhi = _mm256_set1_epi32((int32_t)(uint32_t)(vis >> 32));                    \
     const float *tab8 = fr->table8;                                                           \
+    const __m256i zlo = _mm256_set1_epi32((int)fr->zlo - 1);                                  \
     while (active) {                                                                          \
       __m256 px = _mm256_load_ps(L.px), py = _mm256_load_ps(L.py), pz = _mm256_load_ps(L.pz); \
       __m256 dx = _mm256_load_ps(L.dx), dy = _mm256_load_ps(L.dy), dz = _mm256_load_ps(L.dz); \
@@ -1444,23 +1449,28 @@ static AVX2_FN inline __m256i fine_dist(__m256 xs, __m256 ys, __m256 zs, const u
         __m256 xt = _mm256_mul_ps(_mm256_sub_ps(v, tlo), tsc);                                  \
         xt = _mm256_min_ps(_mm256_max_ps(xt, zero), tmax);                                      \
         const __m256i ti = _mm256_min_epi32(_mm256_cvttps_epi32(xt), timax);                    \
-        const __m256 f = _mm256_sub_ps(xt, _mm256_cvtepi32_ps(ti));                             \
-        _Alignas(32) int32_t tj[LANES];                                                         \
-        _mm256_store_si256((__m256i *)(void *)tj, ti);                                          \
-        __m256 ch[8];                                                                           \
-        tf8(tab8, tj, ch);                                                                      \
-        __m256 a = _mm256_fmadd_ps(f, ch[7], ch[3]);                                            \
-        __m256 cr = _mm256_fmadd_ps(f, ch[4], ch[0]), cg = _mm256_fmadd_ps(f, ch[5], ch[1]),    \
-               cb = _mm256_fmadd_ps(f, ch[6], ch[2]);                                           \
-        const unsigned atx = (unsigned)_mm256_movemask_ps(                                      \
-                                 _mm256_cmp_ps(kf, _mm256_load_ps(L.xk), _CMP_EQ_OQ)) & active; \
-        if (__builtin_expect(atx != 0, 0))                                                      \
-          exit_scale(rays, &L, atx, kf, &a, &cr, &cg, &cb);                                     \
-        const __m256 w = _mm256_sub_ps(one, l3);                                                \
-        l0 = _mm256_fmadd_ps(w, cr, l0);                                                        \
-        l1 = _mm256_fmadd_ps(w, cg, l1);                                                        \
-        l2 = _mm256_fmadd_ps(w, cb, l2);                                                        \
-        l3 = _mm256_fmadd_ps(l3, _mm256_sub_ps(one, a), a);                                     \
+        /* Lanes below the table's first entry that shows anything (and its                     \
+         * neighbour) add exactly nothing: when all do, no lookup. */                           \
+        if (((unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(zlo, ti))) &   \
+             active) != active) {                                                               \
+          const __m256 f = _mm256_sub_ps(xt, _mm256_cvtepi32_ps(ti));                           \
+          _Alignas(32) int32_t tj[LANES];                                                       \
+          _mm256_store_si256((__m256i *)(void *)tj, ti);                                        \
+          __m256 ch[8];                                                                         \
+          tf8(tab8, tj, ch);                                                                    \
+          __m256 a = _mm256_fmadd_ps(f, ch[7], ch[3]);                                          \
+          __m256 cr = _mm256_fmadd_ps(f, ch[4], ch[0]), cg = _mm256_fmadd_ps(f, ch[5], ch[1]),  \
+                 cb = _mm256_fmadd_ps(f, ch[6], ch[2]);                                         \
+          const unsigned atx = (unsigned)_mm256_movemask_ps(                                    \
+                                   _mm256_cmp_ps(kf, _mm256_load_ps(L.xk), _CMP_EQ_OQ)) & active; \
+          if (__builtin_expect(atx != 0, 0))                                                    \
+            exit_scale(rays, &L, atx, kf, &a, &cr, &cg, &cb);                                   \
+          const __m256 w = _mm256_sub_ps(one, l3);                                              \
+          l0 = _mm256_fmadd_ps(w, cr, l0);                                                      \
+          l1 = _mm256_fmadd_ps(w, cg, l1);                                                      \
+          l2 = _mm256_fmadd_ps(w, cb, l2);                                                      \
+          l3 = _mm256_fmadd_ps(l3, _mm256_sub_ps(one, a), a);                                   \
+        }                                                                                       \
         const __m256 kf0 = kf;                                                                  \
         kf = _mm256_add_ps(kf, one);                                                            \
         const unsigned term = (unsigned)_mm256_movemask_ps(                                     \
