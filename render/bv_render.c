@@ -113,6 +113,8 @@ typedef struct frame {
   double fwd[3], right[3], up[3]; /* world camera basis */
   double tanh_, aspect;
   double *sxs, *sys;        /* per column and row: the rays' screen coordinates */
+  double *colw, *roww;      /* per column and row: the parts of a ray's world direction
+                             * (perspective) or origin (orthographic) that depend on it */
   double foot[4];           /* the volume's screen footprint, [sx0, sx1] x [sy0, sy1]
                              * in the rays' screen coordinates, widened by two
                              * pixels: rays outside it miss the volume */
@@ -267,6 +269,7 @@ typedef struct ray {
   double s;            /* sample distance in voxel units: the scene's step in
                         * world units of the smallest spacing */
   double ta, tb;       /* current brick segment */
+  float sd[3], rsd[3]; /* per sample, in float: s d, and 1 / (s d) (0 for 0) */
   int c[3], st[3];
   double tmax[3];
   int64_t cid;         /* id of the brick at c, visible or not */
@@ -345,14 +348,14 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   r->vmax = -INFINITY;
   if (sx < fr->foot[0] || sx > fr->foot[1] || sy < fr->foot[2] || sy > fr->foot[3]) return 0;
   double ow[3], dw[3];
+  const double *cw = fr->colw + 3 * (size_t)px, *rw = fr->roww + 3 * (size_t)py;
   for (int a = 0; a < 3; a++) {
     if (cam->ortho) {
-      double hh = 0.5 * cam->ortho_height;
-      ow[a] = cam->eye[a] + sx * hh * fr->aspect * fr->right[a] + sy * hh * fr->up[a];
+      ow[a] = cw[a] + rw[a];
       dw[a] = fr->fwd[a];
     } else {
       ow[a] = cam->eye[a];
-      dw[a] = fr->fwd[a] + sx * fr->tanh_ * fr->aspect * fr->right[a] + sy * fr->tanh_ * fr->up[a];
+      dw[a] = cw[a] + rw[a];
     }
   }
   double n = 0;
@@ -410,6 +413,10 @@ static int ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *
   }
   r->tout = tout;
   r->ta = tin;
+  for (int a = 0; a < 3; a++) {
+    r->sd[a] = (float)(r->s * r->d[a]);
+    r->rsd[a] = r->sd[a] != 0 ? 1.0f / r->sd[a] : 0;
+  }
   const double B = fr->B;
   for (int a = 0; a < 3; a++) {
     double p = r->o[a] + tin * r->d[a];
@@ -1180,13 +1187,13 @@ static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32
   L->px[j] = (float)(r->o[0] - bc->base[0] + t * r->d[0]);
   L->py[j] = (float)(r->o[1] - bc->base[1] + t * r->d[1]);
   L->pz[j] = (float)(r->o[2] - bc->base[2] + t * r->d[2]);
-  L->dx[j] = (float)(s * r->d[0]);
-  L->dy[j] = (float)(s * r->d[1]);
-  L->dz[j] = (float)(s * r->d[2]);
+  L->dx[j] = r->sd[0];
+  L->dy[j] = r->sd[1];
+  L->dz[j] = r->sd[2];
   L->lp[j] = 0;
-  L->rx[j] = L->dx[j] != 0 ? 1.0f / L->dx[j] : 0;
-  L->ry[j] = L->dy[j] != 0 ? 1.0f / L->dy[j] : 0;
-  L->rz[j] = L->dz[j] != 0 ? 1.0f / L->dz[j] : 0;
+  L->rx[j] = r->rsd[0];
+  L->ry[j] = r->rsd[1];
+  L->rz[j] = r->rsd[2];
   L->kf[j] = 0;
   L->cnt[j] = (float)(kb - k);
   L->xk[j] = exits ? (float)(kb - 1 - k) : -1.0f;
@@ -2051,11 +2058,23 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.ty = (sc->height + sc->tile - 1) / sc->tile;
   fr.ntiles = fr.tx * fr.ty;
   fr.visible = calloc(fr.h->nbricks, 1);
-  fr.sxs = malloc(sizeof *fr.sxs * ((size_t)sc->width + sc->height));
+  fr.sxs = malloc(sizeof *fr.sxs * 4 * ((size_t)sc->width + sc->height));
   if (fr.sxs != NULL) {
     fr.sys = fr.sxs + sc->width;
+    fr.colw = fr.sys + sc->height;
+    fr.roww = fr.colw + 3 * (size_t)sc->width;
     for (uint32_t x = 0; x < sc->width; x++) fr.sxs[x] = 2.0 * (x + 0.5) / sc->width - 1.0;
     for (uint32_t y = 0; y < sc->height; y++) fr.sys[y] = 1.0 - 2.0 * (y + 0.5) / sc->height;
+    /* A ray's direction (perspective) or origin (orthographic) is a column's
+     * part plus a row's, summed in ray_init. */
+    const double hh = 0.5 * cam->ortho_height;
+    for (uint32_t x = 0; x < sc->width; x++)
+      for (int a = 0; a < 3; a++)
+        fr.colw[3 * x + a] = cam->ortho ? cam->eye[a] + fr.sxs[x] * hh * fr.aspect * fr.right[a]
+                                        : fr.fwd[a] + fr.sxs[x] * fr.tanh_ * fr.aspect * fr.right[a];
+    for (uint32_t y = 0; y < sc->height; y++)
+      for (int a = 0; a < 3; a++)
+        fr.roww[3 * y + a] = fr.sys[y] * (cam->ortho ? hh : fr.tanh_) * fr.up[a];
   }
   fr.table = malloc(sizeof *fr.table * TF_TABLE);
 #if BV_HAVE_AVX2
