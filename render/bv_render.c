@@ -605,7 +605,7 @@ typedef struct brick_ctx {
   bv_field_fn field; /* set: sample this instead of the brick */
   void *field_ctx;
   uint64_t cells;    /* bit c: cell c of the brick's 4x4x4 may be visible (8-wide kernel) */
-  const uint8_t *fine; /* byte c 0xff: fine cell c is dark; NULL: none is */
+  const uint8_t *fine; /* byte c: fine cell c's distance to a visible one (brick_fine); NULL: none */
 } brick_ctx;
 
 static inline double clamp_local(double x, double lo, double hi) { return x < lo ? lo : x > hi ? hi : x; }
