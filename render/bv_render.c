@@ -1294,18 +1294,21 @@ static AVX2_FN inline __m256 coarse_dark(__m256 xs, __m256 ys, __m256 zs, __m256
 }
 
 /* The same for the fine cells (4 voxels a side, 2^lgK per axis, km1 = K - 1
- * in every lane; one byte per cell, its chessboard distance in cells to the
- * nearest cell that may show something: 0 there, d where every cell within
- * d - 1 of it is dark). Returns the lanes' distances. Eight byte loads
- * measured faster here than a hardware gather. */
-static AVX2_FN inline __m256i fine_dist(__m256 xs, __m256 ys, __m256 zs, const uint8_t *dist,
-                                        __m256i km1, int lgK, __m256i *cx, __m256i *cy, __m256i *cz) {
+ * in every lane): the lanes' cell coordinates and index. */
+static AVX2_FN inline __m256i fine_cell(__m256 xs, __m256 ys, __m256 zs, __m256i km1, int lgK,
+                                        __m256i *cx, __m256i *cy, __m256i *cz) {
   const __m256 q = _mm256_set1_ps(0.25f);
   *cx = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(xs, q)), km1);
   *cy = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(ys, q)), km1);
   *cz = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(zs, q)), km1);
-  const __m256i ci = _mm256_add_epi32(
-      *cx, _mm256_add_epi32(_mm256_slli_epi32(*cy, lgK), _mm256_slli_epi32(*cz, 2 * lgK)));
+  return _mm256_add_epi32(*cx, _mm256_add_epi32(_mm256_slli_epi32(*cy, lgK), _mm256_slli_epi32(*cz, 2 * lgK)));
+}
+
+/* The fine cells' bytes at index ci (one per cell, its chessboard distance
+ * in cells to the nearest cell that may show something: 0 there, d where
+ * every cell within d - 1 of it is dark). Eight byte loads measured faster
+ * here than a hardware gather. */
+static AVX2_FN inline __m256i fine_dist(__m256i ci, const uint8_t *dist) {
   _Alignas(32) uint32_t c[LANES];
   _mm256_store_si256((__m256i *)(void *)c, ci);
   uint64_t m = 0;
@@ -1334,9 +1337,6 @@ static AVX2_FN inline __m256i fine_dist(__m256 xs, __m256 ys, __m256 zs, const u
     }                                                                                           \
   } while (0)
 
-#ifndef LEAP_ONCE
-#define LEAP_ONCE 1
-#endif
 #define DEFINE_DVR8(NAME, T, PAIR, SCALAR)                                                    \
   static AVX2_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,               \
                                const int32_t *list, uint32_t nlist, uint64_t *leapt) {        \
@@ -1382,22 +1382,20 @@ static AVX2_FN inline __m256i fine_dist(__m256 xs, __m256 ys, __m256 zs, const u
         y = _mm256_min_ps(_mm256_max_ps(y, lo1), hi1);                                          \
         z = _mm256_min_ps(_mm256_max_ps(z, lo1), hi1);                                          \
         /* A lane in a cell the transfer function hides leaps to its first                      \
-         * sample past the cell's face before it samples (the samples leapt                     \
-         * over would add nothing), and again while it lands in a dark cell.                    \
-         * The fine cells (4 voxels a side) are tested first; where a lane is                   \
-         * in a dark one, the brick's 4x4x4 cells too, to leap a whole dark                     \
-         * cell at once. Without fine cells, the 4x4x4 cells alone. */                          \
+         * sample past the face of the dark box around it (the fine cells'                      \
+         * distance, or the 4x4x4 cell without them) before it samples: the                     \
+         * samples leapt over would add nothing. */                                             \
         int leapt_out = 0;                                                                      \
-        while (leap) {                                                                          \
+        if (leap) {                                                                             \
           const __m256 c15 = _mm256_set1_ps(1.5f);                                              \
           const __m256 xs = _mm256_sub_ps(x, c15), ys = _mm256_sub_ps(y, c15),                  \
                        zs = _mm256_sub_ps(z, c15);                                              \
           __m256 dark, G, h;                                                                    \
           __m256i cx, cy, cz;                                                                   \
           if (fine != NULL) {                                                                   \
-            const __m256i dd = fine_dist(xs, ys, zs, fine, km1, lgK, &cx, &cy, &cz);            \
-            dark = _mm256_castsi256_ps(_mm256_cmpgt_epi32(dd, _mm256_setzero_si256()));         \
-            h = _mm256_cvtepi32_ps(_mm256_max_epi32(_mm256_sub_epi32(dd, _mm256_set1_epi32(1)), \
+            const __m256i ldd = fine_dist(fine_cell(xs, ys, zs, km1, lgK, &cx, &cy, &cz), fine); \
+            dark = _mm256_castsi256_ps(_mm256_cmpgt_epi32(ldd, _mm256_setzero_si256()));        \
+            h = _mm256_cvtepi32_ps(_mm256_max_epi32(_mm256_sub_epi32(ldd, _mm256_set1_epi32(1)), \
                                                     _mm256_setzero_si256()));                   \
             G = _mm256_set1_ps(4.0f);                                                           \
           } else {                                                                              \
@@ -1405,26 +1403,23 @@ static AVX2_FN inline __m256i fine_dist(__m256 xs, __m256 ys, __m256 zs, const u
             h = zero;                                                                           \
             G = _mm256_set1_ps((float)(fr->B / 4));                                             \
           }                                                                                     \
-          if (!((unsigned)_mm256_movemask_ps(dark) & active)) break;                            \
-          const __m256 n = _mm256_min_ps(                                                       \
-              exit_steps(cx, h, x, dx, _mm256_load_ps(L.rx), G),                                \
-              _mm256_min_ps(exit_steps(cy, h, y, dy, _mm256_load_ps(L.ry), G),                  \
-                            exit_steps(cz, h, z, dz, _mm256_load_ps(L.rz), G)));                \
-          __m256 adv = _mm256_and_ps(_mm256_max_ps(_mm256_ceil_ps(n), one), dark);              \
-          adv = _mm256_min_ps(adv, _mm256_sub_ps(cnt, kf));                                     \
-          _mm256_store_ps(L.lp, _mm256_add_ps(_mm256_load_ps(L.lp), adv));                      \
-          const __m256 kf0 = kf;                                                                \
-          kf = _mm256_add_ps(kf, adv);                                                          \
-          DVR8_MERGE(kf0, kf);                                                                  \
-          ended = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(kf, cnt, _CMP_GE_OQ)) & active;    \
-          if (ended) {                                                                          \
-            leapt_out = 1;                                                                      \
-            break;                                                                              \
+          if ((unsigned)_mm256_movemask_ps(dark) & active) {                                    \
+            const __m256 n = _mm256_min_ps(                                                     \
+                exit_steps(cx, h, x, dx, _mm256_load_ps(L.rx), G),                              \
+                _mm256_min_ps(exit_steps(cy, h, y, dy, _mm256_load_ps(L.ry), G),                \
+                              exit_steps(cz, h, z, dz, _mm256_load_ps(L.rz), G)));              \
+            __m256 adv = _mm256_and_ps(_mm256_max_ps(_mm256_ceil_ps(n), one), dark);            \
+            adv = _mm256_min_ps(adv, _mm256_sub_ps(cnt, kf));                                   \
+            _mm256_store_ps(L.lp, _mm256_add_ps(_mm256_load_ps(L.lp), adv));                    \
+            const __m256 kf0 = kf;                                                              \
+            kf = _mm256_add_ps(kf, adv);                                                        \
+            DVR8_MERGE(kf0, kf);                                                                \
+            ended = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(kf, cnt, _CMP_GE_OQ)) & active;  \
+            leapt_out = ended != 0;                                                             \
+            x = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dx, px), lo1), hi1);            \
+            y = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dy, py), lo1), hi1);            \
+            z = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dz, pz), lo1), hi1);            \
           }                                                                                     \
-          x = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dx, px), lo1), hi1);              \
-          y = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dy, py), lo1), hi1);              \
-          z = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dz, pz), lo1), hi1);              \
-          if (LEAP_ONCE) break;                                                                 \
         }                                                                                       \
         if (leapt_out) {                                                                        \
           fin = ended;                                                                          \
