@@ -67,8 +67,8 @@ static const char help[] =
     "  --no-skip           sample every brick (for checking that skipping changes nothing)\n"
     "  --no-neighbors      take tiles strictly in cost order (no preference for the\n"
     "                      neighbour of the previous tile, whose bricks are cached)\n"
-    "  --no-simd           the scalar kernel only (the 8-wide AVX2 one is used where the\n"
-    "                      CPU has it; the images agree to float rounding)\n"
+    "  --no-simd           the scalar kernel only (the 16-wide AVX-512 or 8-wide AVX2 one\n"
+    "                      is used where the CPU has it; the images agree to float rounding)\n"
     "  --quiet             no summary line\n";
 
 typedef struct opts {

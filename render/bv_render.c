@@ -929,7 +929,7 @@ static int cpu_has_avx2(void) {
   return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 }
 
-enum { LANES = 8 };
+enum { LANES = 8, LANES_MAX = 16 }; /* the 8-wide kernel's lanes; the lane state holds 16 */
 
 /* Cells: each brick is cut into 4x4x4 cells of G = B/4 voxels a side, so
  * that the 8-wide kernel can leap over the part of a brick the transfer
@@ -1095,15 +1095,15 @@ static const uint8_t *brick_fine(const frame *fr, uint64_t id) {
 }
 
 typedef struct lanes {
-  _Alignas(32) float px[LANES], py[LANES], pz[LANES], dx[LANES], dy[LANES], dz[LANES];
-  _Alignas(32) float kf[LANES], cnt[LANES], gw[LANES];
-  _Alignas(32) float rx[LANES], ry[LANES], rz[LANES]; /* 1 / (dx, dy, dz), 0 for 0 */
-  _Alignas(32) float lp[LANES]; /* samples leapt over in dark cells */
-  _Alignas(32) float xk[LANES]; /* kf of the sample before the volume's exit, or -1 */
-  _Alignas(32) float l[4][LANES], g[4][LANES];
-  int32_t ray[LANES];
-  int64_t k0[LANES]; /* the ray's sample index at kf = 0 */
-  int64_t kb[LANES]; /* its first sample past the brick */
+  _Alignas(64) float px[LANES_MAX], py[LANES_MAX], pz[LANES_MAX], dx[LANES_MAX], dy[LANES_MAX], dz[LANES_MAX];
+  _Alignas(64) float kf[LANES_MAX], cnt[LANES_MAX], gw[LANES_MAX];
+  _Alignas(64) float rx[LANES_MAX], ry[LANES_MAX], rz[LANES_MAX]; /* 1 / (dx, dy, dz), 0 for 0 */
+  _Alignas(64) float lp[LANES_MAX]; /* samples leapt over in dark cells */
+  _Alignas(64) float xk[LANES_MAX]; /* kf of the sample before the volume's exit, or -1 */
+  _Alignas(64) float l[4][LANES_MAX], g[4][LANES_MAX];
+  int32_t ray[LANES_MAX];
+  int64_t k0[LANES_MAX]; /* the ray's sample index at kf = 0 */
+  int64_t kb[LANES_MAX]; /* its first sample past the brick */
 } lanes;
 
 /* Eight 32-bit words, lane j's at byte p[j] + off. The hardware gather
@@ -1316,6 +1316,24 @@ static AVX2_FN inline __m256i fine_dist(__m256i ci, const uint8_t *dist) {
   return _mm256_cvtepu8_epi32(_mm_cvtsi64_si128((long long)m));
 }
 
+/* Lane j's ray leaves it: its sums (its block joined), its samples counted,
+ * the rest of its segment to the scalar kernel when the lane stopped short
+ * of it (ended 0: terminated), or on to its next brick. */
+static AVX2_FN inline void lane_done(const frame *fr, const brick_ctx *bc, ray *rays, const lanes *L, int j,
+                                     int ended,
+                                     uint64_t (*scalar)(const frame *, const brick_ctx *, ray *, int64_t,
+                                                        int64_t, int *),
+                                     uint64_t *samples, uint64_t *leapt) {
+  ray *r = &rays[L->ray[j]];
+  for (int c = 0; c < 4; c++) r->acc[c] = fmaf(L->gw[j], L->l[c][j], L->g[c][j]);
+  const int64_t k = L->k0[j] + (int64_t)L->kf[j];
+  *samples += (uint64_t)L->kf[j] - (uint64_t)L->lp[j];
+  *leapt += (uint64_t)L->lp[j];
+  int done = !ended;
+  if (!done && k < L->kb[j]) *samples += scalar(fr, bc, r, k, L->kb[j], &done);
+  if (done) r->cur = -1;
+}
+
 /* A lane's block joins its ray's sum each time its sample count (kf) passes
  * a multiple of 64, so the sums do not depend on which lane a ray gets, nor
  * on leaps (the samples leapt over add nothing). */
@@ -1497,14 +1515,7 @@ static AVX2_FN inline __m256i fine_dist(__m256i ci, const uint8_t *dist) {
       _mm256_store_ps(L.g[3], g3);                                                            \
       for (; fin; fin &= fin - 1) {                                                           \
         const int j = __builtin_ctz(fin);                                                     \
-        ray *r = &rays[L.ray[j]];                                                             \
-        for (int c = 0; c < 4; c++) r->acc[c] = L.g[c][j] + L.gw[j] * L.l[c][j];              \
-        const int64_t k = L.k0[j] + (int64_t)L.kf[j];                                         \
-        samples += (uint64_t)L.kf[j] - (uint64_t)L.lp[j];                                     \
-        *leapt += (uint64_t)L.lp[j];                                                          \
-        int done = !(ended >> j & 1);                                                         \
-        if (!done && k < L.kb[j]) samples += SCALAR(fr, bc, r, k, L.kb[j], &done);            \
-        if (done) r->cur = -1;                                                                \
+        lane_done(fr, bc, rays, &L, j, ended >> j & 1, SCALAR, &samples, leapt);                \
         if (!lane_fill(fr, bc, rays, list, nlist, &next, &L, j, SCALAR, &samples))            \
           active &= ~(1u << j);                                                               \
       }                                                                                       \
@@ -1514,9 +1525,327 @@ static AVX2_FN inline __m256i fine_dist(__m256i ci, const uint8_t *dist) {
 DEFINE_DVR8(dvr8_u8, uint8_t, PAIR_U8, dvr_u8)
 DEFINE_DVR8(dvr8_u16, uint16_t, PAIR_U16, dvr_u16)
 DEFINE_DVR8(dvr8_i16, int16_t, PAIR_I16, dvr_i16)
+
+/* ---- the 16-wide kernel (AVX-512) ----
+ * The same kernel on sixteen lanes where the CPU has AVX-512: each lane does
+ * the same operations in the same order as in the 8-wide one, so the
+ * pictures are identical, bit for bit (tested); twice the rays per
+ * instruction keep more of a sample's long chain of dependent loads in
+ * flight. */
+#define AVX512_FN __attribute__((target("avx512f,avx512dq,avx512bw,avx512vl,avx2,fma")))
+
+static int cpu_has_avx512(void) {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+         __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") && cpu_has_avx2();
+}
+
+enum { LANES16 = 16 };
+
+static AVX512_FN inline __m512i join16(__m256i lo, __m256i hi) {
+  return _mm512_inserti64x4(_mm512_castsi256_si512(lo), hi, 1);
+}
+
+/* Sixteen 32-bit words, lane j's at byte p[j] + off. */
+static AVX512_FN inline __m512i words16(const char *const p[LANES16], ptrdiff_t off) {
+  return join16(words8(p, off), words8(p + 8, off));
+}
+
+#define PAIR16_U8(p, off, lo, hi)                                                             \
+  do {                                                                                        \
+    const __m512i w_ = words16((p), (off));                                                   \
+    const __m512i m_ = _mm512_set1_epi32(0xff);                                               \
+    lo = _mm512_cvtepi32_ps(_mm512_and_si512(w_, m_));                                        \
+    hi = _mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32(w_, 8), m_));                  \
+  } while (0)
+#define PAIR16_U16(p, off, lo, hi)                                                            \
+  do {                                                                                        \
+    const __m512i w_ = words16((p), (off));                                                   \
+    lo = _mm512_cvtepi32_ps(_mm512_and_si512(w_, _mm512_set1_epi32(0xffff)));                 \
+    hi = _mm512_cvtepi32_ps(_mm512_srli_epi32(w_, 16));                                       \
+  } while (0)
+#define PAIR16_I16(p, off, lo, hi)                                                            \
+  do {                                                                                        \
+    const __m512i w_ = words16((p), (off));                                                   \
+    lo = _mm512_cvtepi32_ps(_mm512_srai_epi32(_mm512_slli_epi32(w_, 16), 16));                \
+    hi = _mm512_cvtepi32_ps(_mm512_srai_epi32(w_, 16));                                       \
+  } while (0)
+
+/* The transfer function's entries for sixteen lanes, one vector per channel. */
+static AVX512_FN inline void tf16(const float *tab8, const int32_t ti[LANES16], __m512 ch[8]) {
+  __m256 lo[8], hi[8];
+  tf8(tab8, ti, lo);
+  tf8(tab8, ti + 8, hi);
+  for (int c = 0; c < 8; c++) ch[c] = _mm512_insertf32x8(_mm512_castps256_ps512(lo[c]), hi[c], 1);
+}
+
+static AVX512_FN inline __mmask16 coarse_dark16(__m512 xs, __m512 ys, __m512 zs, __m512 ig,
+                                                __m512i vlo, __m512i vhi, __m512i *cx, __m512i *cy,
+                                                __m512i *cz) {
+  const __m512i three = _mm512_set1_epi32(3);
+  *cx = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(xs, ig)), three);
+  *cy = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(ys, ig)), three);
+  *cz = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(zs, ig)), three);
+  const __m512i ci =
+      _mm512_add_epi32(*cx, _mm512_add_epi32(_mm512_slli_epi32(*cy, 2), _mm512_slli_epi32(*cz, 4)));
+  const __m512i word =
+      _mm512_mask_blend_epi32(_mm512_cmpgt_epi32_mask(_mm512_set1_epi32(32), ci), vhi, vlo);
+  const __m512i bit = _mm512_and_si512(_mm512_srlv_epi32(word, _mm512_and_si512(ci, _mm512_set1_epi32(31))),
+                                       _mm512_set1_epi32(1));
+  return _mm512_cmpeq_epi32_mask(bit, _mm512_setzero_si512());
+}
+
+static AVX512_FN inline __m512i fine_cell16(__m512 xs, __m512 ys, __m512 zs, __m512i km1, int lgK,
+                                            __m512i *cx, __m512i *cy, __m512i *cz) {
+  const __m512 q = _mm512_set1_ps(0.25f);
+  *cx = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(xs, q)), km1);
+  *cy = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(ys, q)), km1);
+  *cz = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(zs, q)), km1);
+  return _mm512_add_epi32(*cx, _mm512_add_epi32(_mm512_slli_epi32(*cy, (unsigned)lgK),
+                                                _mm512_slli_epi32(*cz, 2 * (unsigned)lgK)));
+}
+
+static AVX512_FN inline __m512i fine_dist16(__m512i ci, const uint8_t *dist) {
+  _Alignas(64) uint32_t c[LANES16];
+  _mm512_store_si512((void *)c, ci);
+  uint64_t m0 = 0, m1 = 0;
+  for (int j = 0; j < 8; j++) m0 |= (uint64_t)dist[c[j]] << (8 * j);
+  for (int j = 0; j < 8; j++) m1 |= (uint64_t)dist[c[8 + j]] << (8 * j);
+  return _mm512_cvtepu8_epi32(_mm_set_epi64x((long long)m1, (long long)m0));
+}
+
+static AVX512_FN inline __m512 exit_steps16(__m512i c, __m512 h, __m512 x, __m512 d, __m512 r,
+                                            __m512 G) {
+  const __m512 zero = _mm512_setzero_ps(), one = _mm512_set1_ps(1.0f);
+  const __m512 up = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(d, zero, _CMP_GT_OQ), one);
+  const __m512 cf = _mm512_fmadd_ps(up, _mm512_fmadd_ps(h, _mm512_set1_ps(2.0f), one),
+                                    _mm512_sub_ps(_mm512_cvtepi32_ps(c), h));
+  const __m512 face = _mm512_fmadd_ps(cf, G, _mm512_set1_ps(1.5f));
+  return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, zero, _CMP_EQ_OQ),
+                              _mm512_mul_ps(_mm512_sub_ps(face, x), r), _mm512_set1_ps(1e30f));
+}
+
+static AVX512_FN void exit_scale16(const ray *rays, const lanes *L, unsigned atx, __m512 kf, __m512 *a,
+                                   __m512 *cr, __m512 *cg, __m512 *cb) {
+  _Alignas(64) float va[LANES16], vr[LANES16], vg[LANES16], vb[LANES16], vk[LANES16];
+  _mm512_store_ps(va, *a);
+  _mm512_store_ps(vr, *cr);
+  _mm512_store_ps(vg, *cg);
+  _mm512_store_ps(vb, *cb);
+  _mm512_store_ps(vk, kf);
+  for (; atx; atx &= atx - 1) {
+    const int j = __builtin_ctz(atx);
+    if (!(va[j] > 0)) continue;
+    const ray *r = &rays[L->ray[j]];
+    const int64_t k = L->k0[j] + (int64_t)vk[j];
+    double ad = va[j], rd = vr[j], gd = vg[j], bd = vb[j];
+    scale_sample(steps_covered(r, k, k + 1, r->s), &ad, &rd, &gd, &bd);
+    va[j] = (float)ad;
+    vr[j] = (float)rd;
+    vg[j] = (float)gd;
+    vb[j] = (float)bd;
+  }
+  *a = _mm512_load_ps(va);
+  *cr = _mm512_load_ps(vr);
+  *cg = _mm512_load_ps(vg);
+  *cb = _mm512_load_ps(vb);
+}
+
+#define DVR16_MERGE(kf0, kf1)                                                                 \
+  do {                                                                                        \
+    const __mmask16 full = _mm512_cmpgt_epi32_mask(_mm512_srli_epi32(_mm512_cvttps_epi32(kf1), 6), \
+                                                   _mm512_srli_epi32(_mm512_cvttps_epi32(kf0), 6)); \
+    if (full) {                                                                               \
+      g0 = _mm512_mask_blend_ps(full, g0, _mm512_fmadd_ps(gw, l0, g0));                       \
+      g1 = _mm512_mask_blend_ps(full, g1, _mm512_fmadd_ps(gw, l1, g1));                       \
+      g2 = _mm512_mask_blend_ps(full, g2, _mm512_fmadd_ps(gw, l2, g2));                       \
+      g3 = _mm512_mask_blend_ps(full, g3, _mm512_fmadd_ps(gw, l3, g3));                       \
+      gw = _mm512_sub_ps(one, g3);                                                            \
+      l0 = _mm512_mask_blend_ps(full, l0, zero);                                              \
+      l1 = _mm512_mask_blend_ps(full, l1, zero);                                              \
+      l2 = _mm512_mask_blend_ps(full, l2, zero);                                              \
+      l3 = _mm512_mask_blend_ps(full, l3, zero);                                              \
+    }                                                                                         \
+  } while (0)
+
+/* Lanes done wait, masked, until this many can take new rays at once: a
+ * refill stores and reloads every lane's state, and on the chest CT a lane
+ * is done every ~12 samples. (2, 4, 6 and 8 measured alike; 1 slower.) */
+#define DVR16_RETIRE 4
+#define DEFINE_DVR16(NAME, T, PAIR, SCALAR)                                                     \
+  static AVX512_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,               \
+                                 const int32_t *list, uint32_t nlist, uint64_t *leapt) {        \
+    lanes L;                                                                                    \
+    uint64_t samples = 0;                                                                       \
+    uint32_t next = 0;                                                                          \
+    unsigned active = 0;                                                                        \
+    for (int j = 0; j < LANES16; j++)                                                           \
+      if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, SCALAR, &samples)) active |= 1u << j; \
+    const T *b = (const T *)bc->data;                                                           \
+    const int E = (int)bc->E;                                                                   \
+    const __m512 lo1 = _mm512_set1_ps(1.0f), hi1 = _mm512_set1_ps((float)E - 2.001f);           \
+    const __m512 fE = _mm512_set1_ps((float)E), fE2 = _mm512_set1_ps((float)E * (float)E);      \
+    const ptrdiff_t rE = (ptrdiff_t)E * (ptrdiff_t)sizeof(T), rE2 = rE * E;                     \
+    const __m512 tlo = _mm512_set1_ps((float)fr->tlo), tsc = _mm512_set1_ps((float)fr->tscale); \
+    const __m512 tmax = _mm512_set1_ps((float)(TF_TABLE - 1)), zero = _mm512_setzero_ps();      \
+    const __m512i timax = _mm512_set1_epi32(TF_TABLE - 2);                                      \
+    const __m512 ert = _mm512_set1_ps((float)fr->sc->ert), one = _mm512_set1_ps(1.0f);          \
+    const uint64_t vis = bc->cells;                                                             \
+    const int leapc = vis != ~0ull;                                                             \
+    const uint8_t *fine = bc->fine;                                                             \
+    const int leap = leapc || fine != NULL;                                                     \
+    const __m512i km1 = _mm512_set1_epi32((int)fr->K - 1);                                      \
+    const int lgK = (int)fr->lgK;                                                               \
+    const __m512i vlo = _mm512_set1_epi32((int32_t)(uint32_t)vis),                              \
+                  vhi = _mm512_set1_epi32((int32_t)(uint32_t)(vis >> 32));                      \
+    const float *tab8 = fr->table8;                                                             \
+    const __m512i zlo = _mm512_set1_epi32((int)fr->zlo - 1);                                    \
+    while (active) {                                                                            \
+      __m512 px = _mm512_load_ps(L.px), py = _mm512_load_ps(L.py), pz = _mm512_load_ps(L.pz);   \
+      __m512 dx = _mm512_load_ps(L.dx), dy = _mm512_load_ps(L.dy), dz = _mm512_load_ps(L.dz);   \
+      __m512 kf = _mm512_load_ps(L.kf), cnt = _mm512_load_ps(L.cnt);                            \
+      __m512 gw = _mm512_load_ps(L.gw);                                                         \
+      __m512 l0 = _mm512_load_ps(L.l[0]), l1 = _mm512_load_ps(L.l[1]),                          \
+             l2 = _mm512_load_ps(L.l[2]), l3 = _mm512_load_ps(L.l[3]);                          \
+      __m512 g0 = _mm512_load_ps(L.g[0]), g1 = _mm512_load_ps(L.g[1]),                          \
+             g2 = _mm512_load_ps(L.g[2]), g3 = _mm512_load_ps(L.g[3]);                          \
+      unsigned fin, ended, pend = 0, pend_end = 0; /* lanes done, waiting to be refilled */     \
+      for (;;) {                                                                                \
+        __m512 x = _mm512_fmadd_ps(kf, dx, px), y = _mm512_fmadd_ps(kf, dy, py),                \
+               z = _mm512_fmadd_ps(kf, dz, pz);                                                 \
+        x = _mm512_min_ps(_mm512_max_ps(x, lo1), hi1);                                          \
+        y = _mm512_min_ps(_mm512_max_ps(y, lo1), hi1);                                          \
+        z = _mm512_min_ps(_mm512_max_ps(z, lo1), hi1);                                          \
+        int leapt_out = 0;                                                                      \
+        if (leap) {                                                                             \
+          const __m512 c15 = _mm512_set1_ps(1.5f);                                              \
+          const __m512 xs = _mm512_sub_ps(x, c15), ys = _mm512_sub_ps(y, c15),                  \
+                       zs = _mm512_sub_ps(z, c15);                                              \
+          __mmask16 dark;                                                                       \
+          __m512 G, h;                                                                          \
+          __m512i cx, cy, cz;                                                                   \
+          if (fine != NULL) {                                                                   \
+            const __m512i ldd = fine_dist16(fine_cell16(xs, ys, zs, km1, lgK, &cx, &cy, &cz), fine); \
+            dark = _mm512_cmpgt_epi32_mask(ldd, _mm512_setzero_si512());                        \
+            h = _mm512_cvtepi32_ps(_mm512_max_epi32(_mm512_sub_epi32(ldd, _mm512_set1_epi32(1)), \
+                                                    _mm512_setzero_si512()));                   \
+            G = _mm512_set1_ps(4.0f);                                                           \
+          } else {                                                                              \
+            dark = coarse_dark16(xs, ys, zs, _mm512_set1_ps(4.0f / (float)fr->B), vlo, vhi, &cx, &cy, &cz); \
+            h = zero;                                                                           \
+            G = _mm512_set1_ps((float)(fr->B / 4));                                             \
+          }                                                                                     \
+          if ((unsigned)dark & active) {                                                        \
+            const __m512 n = _mm512_min_ps(                                                     \
+                exit_steps16(cx, h, x, dx, _mm512_load_ps(L.rx), G),                            \
+                _mm512_min_ps(exit_steps16(cy, h, y, dy, _mm512_load_ps(L.ry), G),              \
+                              exit_steps16(cz, h, z, dz, _mm512_load_ps(L.rz), G)));            \
+            __m512 adv = _mm512_maskz_mov_ps(                                                   \
+                dark & (__mmask16)active,                                                       \
+                _mm512_max_ps(_mm512_roundscale_ps(n, _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC), one)); \
+            adv = _mm512_min_ps(adv, _mm512_sub_ps(cnt, kf));                                   \
+            _mm512_store_ps(L.lp, _mm512_add_ps(_mm512_load_ps(L.lp), adv));                    \
+            const __m512 kf0 = kf;                                                              \
+            kf = _mm512_add_ps(kf, adv);                                                        \
+            DVR16_MERGE(kf0, kf);                                                               \
+            ended = (unsigned)_mm512_cmp_ps_mask(kf, cnt, _CMP_GE_OQ) & active;                 \
+            leapt_out = ended != 0;                                                             \
+            x = _mm512_min_ps(_mm512_max_ps(_mm512_fmadd_ps(kf, dx, px), lo1), hi1);            \
+            y = _mm512_min_ps(_mm512_max_ps(_mm512_fmadd_ps(kf, dy, py), lo1), hi1);            \
+            z = _mm512_min_ps(_mm512_max_ps(_mm512_fmadd_ps(kf, dz, pz), lo1), hi1);            \
+          }                                                                                     \
+        }                                                                                       \
+        if (leapt_out) { /* lanes that leapt to their segment's end wait */                     \
+          pend |= ended;                                                                        \
+          pend_end |= ended;                                                                    \
+          active &= ~ended;                                                                     \
+          if (active == 0 || (__builtin_popcount(pend) >= DVR16_RETIRE && next < nlist)) break;            \
+        }                                                                                       \
+        const __m512 xi = _mm512_roundscale_ps(x, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),      \
+                     yi = _mm512_roundscale_ps(y, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),      \
+                     zi = _mm512_roundscale_ps(z, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC);      \
+        const __m512 fx = _mm512_sub_ps(x, xi), fy = _mm512_sub_ps(y, yi),                      \
+                     fz = _mm512_sub_ps(z, zi);                                                 \
+        const __m512i idx =                                                                     \
+            _mm512_cvttps_epi32(_mm512_fmadd_ps(zi, fE2, _mm512_fmadd_ps(yi, fE, xi)));         \
+        _Alignas(64) int32_t ix[LANES16];                                                       \
+        _mm512_store_si512((void *)ix, idx);                                                    \
+        const char *pj[LANES16];                                                                \
+        for (int j = 0; j < LANES16; j++) pj[j] = (const char *)(b + ix[j]);                    \
+        __m512 a0, a1, b0, b1, c0, c1, d0, d1;                                                  \
+        PAIR(pj, 0, a0, a1);                                                                    \
+        PAIR(pj, rE, b0, b1);                                                                   \
+        PAIR(pj, rE2, c0, c1);                                                                  \
+        PAIR(pj, rE2 + rE, d0, d1);                                                             \
+        const __m512 c00 = _mm512_fmadd_ps(fx, _mm512_sub_ps(a1, a0), a0),                      \
+                     c10 = _mm512_fmadd_ps(fx, _mm512_sub_ps(b1, b0), b0),                      \
+                     c01 = _mm512_fmadd_ps(fx, _mm512_sub_ps(c1, c0), c0),                      \
+                     c11 = _mm512_fmadd_ps(fx, _mm512_sub_ps(d1, d0), d0);                      \
+        const __m512 e0 = _mm512_fmadd_ps(fy, _mm512_sub_ps(c10, c00), c00),                    \
+                     e1 = _mm512_fmadd_ps(fy, _mm512_sub_ps(c11, c01), c01);                    \
+        const __m512 v = _mm512_fmadd_ps(fz, _mm512_sub_ps(e1, e0), e0);                        \
+        __m512 xt = _mm512_mul_ps(_mm512_sub_ps(v, tlo), tsc);                                  \
+        xt = _mm512_min_ps(_mm512_max_ps(xt, zero), tmax);                                      \
+        const __m512i ti = _mm512_min_epi32(_mm512_cvttps_epi32(xt), timax);                    \
+        if (((unsigned)_mm512_cmpgt_epi32_mask(zlo, ti) & active) != active) {                  \
+          const __m512 f = _mm512_sub_ps(xt, _mm512_cvtepi32_ps(ti));                           \
+          _Alignas(64) int32_t tj[LANES16];                                                     \
+          _mm512_store_si512((void *)tj, ti);                                                   \
+          __m512 ch[8];                                                                         \
+          tf16(tab8, tj, ch);                                                                   \
+          __m512 a = _mm512_fmadd_ps(f, ch[7], ch[3]);                                          \
+          __m512 cr = _mm512_fmadd_ps(f, ch[4], ch[0]), cg = _mm512_fmadd_ps(f, ch[5], ch[1]),  \
+                 cb = _mm512_fmadd_ps(f, ch[6], ch[2]);                                         \
+          const unsigned atx =                                                                  \
+              (unsigned)_mm512_cmp_ps_mask(kf, _mm512_load_ps(L.xk), _CMP_EQ_OQ) & active;      \
+          if (__builtin_expect(atx != 0, 0))                                                    \
+            exit_scale16(rays, &L, atx, kf, &a, &cr, &cg, &cb);                                 \
+          const __m512 w = _mm512_sub_ps(one, l3);                                              \
+          l0 = _mm512_mask3_fmadd_ps(w, cr, l0, (__mmask16)active);                             \
+          l1 = _mm512_mask3_fmadd_ps(w, cg, l1, (__mmask16)active);                             \
+          l2 = _mm512_mask3_fmadd_ps(w, cb, l2, (__mmask16)active);                             \
+          l3 = _mm512_mask_fmadd_ps(l3, (__mmask16)active, _mm512_sub_ps(one, a), a);           \
+        }                                                                                       \
+        const __m512 kf0 = kf;                                                                  \
+        kf = _mm512_mask_add_ps(kf, (__mmask16)active, kf, one);                                \
+        const unsigned term = (unsigned)_mm512_cmp_ps_mask(_mm512_fmadd_ps(gw, l3, g3), ert, _CMP_GE_OQ); \
+        ended = (unsigned)_mm512_cmp_ps_mask(kf, cnt, _CMP_GE_OQ);                              \
+        DVR16_MERGE(kf0, kf);                                                                   \
+        /* Lanes done (terminated, or at their segment's end) keep their                        \
+         * state, masked, until four wait for new rays (or none is left). */                    \
+        fin = (term | ended) & active;                                                          \
+        if (fin) {                                                                              \
+          pend |= fin;                                                                          \
+          pend_end |= ended & ~term & fin;                                                      \
+          active &= ~fin;                                                                       \
+          if (active == 0 || (__builtin_popcount(pend) >= DVR16_RETIRE && next < nlist)) break;            \
+        }                                                                                       \
+      }                                                                                         \
+      _mm512_store_ps(L.kf, kf);                                                                \
+      _mm512_store_ps(L.gw, gw);                                                                \
+      _mm512_store_ps(L.l[0], l0);                                                              \
+      _mm512_store_ps(L.l[1], l1);                                                              \
+      _mm512_store_ps(L.l[2], l2);                                                              \
+      _mm512_store_ps(L.l[3], l3);                                                              \
+      _mm512_store_ps(L.g[0], g0);                                                              \
+      _mm512_store_ps(L.g[1], g1);                                                              \
+      _mm512_store_ps(L.g[2], g2);                                                              \
+      _mm512_store_ps(L.g[3], g3);                                                              \
+      for (; pend; pend &= pend - 1) {                                                          \
+        const int j = __builtin_ctz(pend);                                                      \
+        lane_done(fr, bc, rays, &L, j, pend_end >> j & 1, SCALAR, &samples, leapt);             \
+        if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, SCALAR, &samples)) active |= 1u << j; \
+      }                                                                                         \
+    }                                                                                           \
+    return samples;                                                                             \
+  }
+DEFINE_DVR16(dvr16_u8, uint8_t, PAIR16_U8, dvr_u8)
+DEFINE_DVR16(dvr16_u16, uint16_t, PAIR16_U16, dvr_u16)
+DEFINE_DVR16(dvr16_i16, int16_t, PAIR16_I16, dvr_i16)
 #else
 #define BV_HAVE_AVX2 0
 static int cpu_has_avx2(void) { return 0; }
+static int cpu_has_avx512(void) { return 0; }
 static uint64_t brick_cells(const frame *fr, uint64_t id, const void *data) {
   (void)fr, (void)id, (void)data;
   return ~0ull;
@@ -1642,6 +1971,7 @@ static uint64_t march(const frame *fr, const brick_ctx *bc, ray *r) {
 }
 
 int bv_render_has_simd(void) { return BV_HAVE_AVX2 && cpu_has_avx2(); }
+int bv_render_simd_lanes(void) { return !bv_render_has_simd() ? 0 : cpu_has_avx512() ? 16 : 8; }
 
 /* ---- tiles ---- */
 
@@ -2077,6 +2407,8 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
       sc->precision == BV_PRECISION_FLOAT && sc->field == NULL && cpu_has_avx2())
     fr.wide = fr.type == BV_TYPE_U8 ? dvr8_u8 : fr.type == BV_TYPE_U16 ? dvr8_u16
               : fr.type == BV_TYPE_I16 ? dvr8_i16 : NULL;
+  if (fr.wide != NULL && sc->simd != 2 && cpu_has_avx512())
+    fr.wide = fr.type == BV_TYPE_U8 ? dvr16_u8 : fr.type == BV_TYPE_U16 ? dvr16_u16 : dvr16_i16;
 #endif
   if (fr.wide != NULL) {
     fr.table8 = aligned_alloc(32, sizeof *fr.table8 * 8 * TF_TABLE);

@@ -59,7 +59,9 @@ typedef struct bv_scene {
   int threads;     /* per rank; 0: one per CPU */
   int skip;        /* skip invisible bricks (1) or not (0) */
   int prefer_neighbors; /* take a free tile next to the previous one first (1) */
-  int simd;        /* the 8-wide (AVX2) kernel where the CPU has it (1), or scalar only (0) */
+  int simd;        /* the widest kernel the CPU has (1: 16 lanes with AVX-512, else 8 with
+                    * AVX2), the 8-wide one even where AVX-512 is there (2), or scalar
+                    * only (0) */
   int walk_tiles;  /* find each tile's bricks by walking its rays through the grid, as
                     * with several ranks (1), or on one rank from the bricks' projected
                     * boxes (0, the default; the same picture) */
@@ -109,6 +111,8 @@ typedef struct bv_frame_stats {
 /* 1 when this CPU runs the 8-wide kernel (AVX2 and FMA; scenes with simd
  * set use it for u8/u16/i16 DVR, linear filter, float precision). */
 int bv_render_has_simd(void);
+/* Lanes of the widest kernel this CPU runs: 16 (AVX-512), 8 (AVX2) or 0. */
+int bv_render_simd_lanes(void);
 
 /* Renders one frame into rgba (width*height*4 floats, premultiplied, rows top
  * first) and, if depth is not NULL, the iso hit distance per pixel (voxel

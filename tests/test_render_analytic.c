@@ -322,10 +322,12 @@ static void test_tile_lists_match_walk(void **state) {
   bv_store_close(s);
 }
 
-/* The 8-wide kernel (where the CPU has it) and the scalar one give the same
+/* The wide kernel (where the CPU has it) and the scalar one give the same
  * picture: to float rounding without termination, and within one sample's
  * contribution at the termination threshold. Every integer type, oblique and
- * axis-aligned views, with and without jitter. */
+ * axis-aligned views, with and without jitter. Where the CPU has AVX-512, the
+ * 16-wide kernel and the 8-wide one give the same picture bit for bit (where
+ * it has not, both runs take the 8-wide one). */
 static void test_simd_matches_scalar(void **state) {
   (void)state;
   const uint64_t dims[3] = {45, 38, 33};
@@ -350,6 +352,10 @@ static void test_simd_matches_scalar(void **state) {
         bv_camera cam;
         bv_camera_orbit(h, views[v][0], views[v][1], 0, 30, v == 3, &cam);
         float *a = tu_render(s, &sc, &cam, NULL);
+        sc.simd = 2; /* the 8-wide kernel: bit for bit the 16-wide one's picture */
+        float *a8 = tu_render(s, &sc, &cam, NULL);
+        assert_memory_equal(a, a8, sizeof(float) * 4 * W * H);
+        free(a8);
         sc.simd = 0;
         float *b = tu_render(s, &sc, &cam, NULL);
         double worst = 0, sum = 0, seen = 0;
@@ -413,6 +419,10 @@ static void test_cell_leaps_change_nothing(void **state) {
       bv_frame_stats st1, st0;
       bv_diag d;
       assert_int_equal(bv_render_frame(s, &sc, &cam, a, NULL, &st1, &d), 0);
+      sc.simd = 2; /* the 8-wide kernel, with its leaps: the same picture */
+      assert_int_equal(bv_render_frame(s, &sc, &cam, b, NULL, &st0, &d), 0);
+      assert_memory_equal(a, b, sizeof(float) * 4 * W * H);
+      sc.simd = 1;
       sc.skip = 0;
       assert_int_equal(bv_render_frame(s, &sc, &cam, b, NULL, &st0, &d), 0);
       assert_memory_equal(a, b, sizeof(float) * 4 * W * H);
