@@ -1114,27 +1114,6 @@ static AVX2_FN inline __m256i words8(const char *const p[LANES], ptrdiff_t off) 
   return _mm256_setr_epi32(w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]);
 }
 
-/* The x and x + 1 voxels of a row, from one 32-bit word per lane. */
-#define PAIR_U8(p, off, lo, hi)                                                               \
-  do {                                                                                        \
-    const __m256i w_ = words8((p), (off));                                                    \
-    const __m256i m_ = _mm256_set1_epi32(0xff);                                               \
-    lo = _mm256_cvtepi32_ps(_mm256_and_si256(w_, m_));                                        \
-    hi = _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32(w_, 8), m_));                  \
-  } while (0)
-#define PAIR_U16(p, off, lo, hi)                                                              \
-  do {                                                                                        \
-    const __m256i w_ = words8((p), (off));                                                    \
-    lo = _mm256_cvtepi32_ps(_mm256_and_si256(w_, _mm256_set1_epi32(0xffff)));                 \
-    hi = _mm256_cvtepi32_ps(_mm256_srli_epi32(w_, 16));                                       \
-  } while (0)
-#define PAIR_I16(p, off, lo, hi)                                                              \
-  do {                                                                                        \
-    const __m256i w_ = words8((p), (off));                                                    \
-    lo = _mm256_cvtepi32_ps(_mm256_srai_epi32(_mm256_slli_epi32(w_, 16), 16));                \
-    hi = _mm256_cvtepi32_ps(_mm256_srai_epi32(w_, 16));                                       \
-  } while (0)
-
 /* The transfer function's entries for eight lanes: row j of the table
  * (colour, opacity, and the differences to the next entry) transposed into
  * one vector per channel. */
@@ -1234,30 +1213,206 @@ static AVX2_FN int lane_fill(const frame *fr, const brick_ctx *bc, ray *rays, co
   return 0;
 }
 
-/* Samples from position x to the first one on or past the face of the box
- * of cells c - h .. c + h (cells of G voxels) along one axis: per-sample
- * advance d, r = 1 / d (0: never). */
-static AVX2_FN inline __m256 exit_steps(__m256i c, __m256 h, __m256 x, __m256 d, __m256 r, __m256 G) {
-  const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
-  const __m256 up = _mm256_and_ps(_mm256_cmp_ps(d, zero, _CMP_GT_OQ), one);
-  const __m256 cf = _mm256_fmadd_ps(up, _mm256_fmadd_ps(h, _mm256_set1_ps(2.0f), one),
-                                    _mm256_sub_ps(_mm256_cvtepi32_ps(c), h));
-  const __m256 face = _mm256_fmadd_ps(cf, G, _mm256_set1_ps(1.5f));
-  return _mm256_blendv_ps(_mm256_mul_ps(_mm256_sub_ps(face, x), r), _mm256_set1_ps(1e30f),
-                          _mm256_cmp_ps(r, zero, _CMP_EQ_OQ));
+/* ---- the wide kernels ----
+ * One kernel, written once over the vector operations below, for 8 lanes
+ * (AVX2 and FMA) and for 16 (AVX-512, where the CPU has it). Each lane does
+ * the same operations in the same order at either width, so the pictures
+ * are the same bit for bit (tested). V8_ and V16_ name, for each width: the
+ * float, int and lane-mask types, the operations the kernel uses, and the
+ * helpers that differ (voxel words, table rows). A lane mask is a vector
+ * for AVX2 and a mask register for AVX-512. */
+#define AVX512_FN __attribute__((target("avx512f,avx512dq,avx512bw,avx512vl,avx2,fma")))
+
+static int cpu_has_avx512(void) {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+         __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") && cpu_has_avx2();
 }
+
+#define V8_N 8
+#define V8_FN AVX2_FN
+#define V8_F __m256
+#define V8_I __m256i
+#define V8_M __m256
+#define V8_LOAD _mm256_load_ps
+#define V8_STORE _mm256_store_ps
+#define V8_STOREI(p, v) _mm256_store_si256((__m256i *)(void *)(p), (v))
+#define V8_SET1 _mm256_set1_ps
+#define V8_SET1I _mm256_set1_epi32
+#define V8_ZERO _mm256_setzero_ps
+#define V8_ZEROI _mm256_setzero_si256
+#define V8_ADD _mm256_add_ps
+#define V8_SUB _mm256_sub_ps
+#define V8_MUL _mm256_mul_ps
+#define V8_FMA _mm256_fmadd_ps
+#define V8_MIN _mm256_min_ps
+#define V8_MAX _mm256_max_ps
+#define V8_TRUNC(x) _mm256_round_ps((x), _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC)
+#define V8_CEIL(x) _mm256_round_ps((x), _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC)
+#define V8_CVTT _mm256_cvttps_epi32
+#define V8_CVT _mm256_cvtepi32_ps
+#define V8_IADD _mm256_add_epi32
+#define V8_ISUB _mm256_sub_epi32
+#define V8_IMIN _mm256_min_epi32
+#define V8_IMAX _mm256_max_epi32
+#define V8_IAND _mm256_and_si256
+#define V8_SLLI _mm256_slli_epi32
+#define V8_SRLI _mm256_srli_epi32
+#define V8_SRAI _mm256_srai_epi32
+#define V8_SRLV _mm256_srlv_epi32
+#define V8_CMP(a, b, op) _mm256_cmp_ps((a), (b), (op))
+#define V8_ICMPGT(a, b) _mm256_castsi256_ps(_mm256_cmpgt_epi32((a), (b)))
+#define V8_ICMPEQ(a, b) _mm256_castsi256_ps(_mm256_cmpeq_epi32((a), (b)))
+#define V8_ISEL(m, a, b) _mm256_blendv_epi8((a), (b), _mm256_castps_si256(m))
+#define V8_BITS(m) ((unsigned)_mm256_movemask_ps(m))
+#define V8_SEL(m, a, b) _mm256_blendv_ps((a), (b), (m)) /* b where m */
+#define V8_KEEP(m, a) _mm256_and_ps((a), (m))            /* a where m, else 0 */
+#define V8_MAND(m, n) _mm256_and_ps((m), (n))
+#define V8_LANES(bits) lanes8(bits)
+#define V8_FROMU64(m) _mm256_cvtepu8_epi32(_mm_cvtsi64_si128((long long)(m)[0]))
+#define V8_WORDS words8
+#define V8_TF tf8
+
+#define V16_N 16
+#define V16_FN AVX512_FN
+#define V16_F __m512
+#define V16_I __m512i
+#define V16_M __mmask16
+#define V16_LOAD _mm512_load_ps
+#define V16_STORE _mm512_store_ps
+#define V16_STOREI(p, v) _mm512_store_si512((void *)(p), (v))
+#define V16_SET1 _mm512_set1_ps
+#define V16_SET1I _mm512_set1_epi32
+#define V16_ZERO _mm512_setzero_ps
+#define V16_ZEROI _mm512_setzero_si512
+#define V16_ADD _mm512_add_ps
+#define V16_SUB _mm512_sub_ps
+#define V16_MUL _mm512_mul_ps
+#define V16_FMA _mm512_fmadd_ps
+#define V16_MIN _mm512_min_ps
+#define V16_MAX _mm512_max_ps
+#define V16_TRUNC(x) _mm512_roundscale_ps((x), _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC)
+#define V16_CEIL(x) _mm512_roundscale_ps((x), _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC)
+#define V16_CVTT _mm512_cvttps_epi32
+#define V16_CVT _mm512_cvtepi32_ps
+#define V16_IADD _mm512_add_epi32
+#define V16_ISUB _mm512_sub_epi32
+#define V16_IMIN _mm512_min_epi32
+#define V16_IMAX _mm512_max_epi32
+#define V16_IAND _mm512_and_si512
+#define V16_SLLI _mm512_slli_epi32
+#define V16_SRLI _mm512_srli_epi32
+#define V16_SRAI _mm512_srai_epi32
+#define V16_SRLV _mm512_srlv_epi32
+#define V16_CMP(a, b, op) _mm512_cmp_ps_mask((a), (b), (op))
+#define V16_ICMPGT(a, b) _mm512_cmpgt_epi32_mask((a), (b))
+#define V16_ICMPEQ(a, b) _mm512_cmpeq_epi32_mask((a), (b))
+#define V16_ISEL(m, a, b) _mm512_mask_blend_epi32((m), (a), (b))
+#define V16_BITS(m) ((unsigned)(m))
+#define V16_SEL(m, a, b) _mm512_mask_blend_ps((m), (a), (b))
+#define V16_KEEP(m, a) _mm512_maskz_mov_ps((m), (a))
+#define V16_MAND(m, n) ((__mmask16)((m) & (n)))
+#define V16_LANES(bits) ((__mmask16)(bits))
+#define V16_FROMU64(m) _mm512_cvtepu8_epi32(_mm_set_epi64x((long long)(m)[1], (long long)(m)[0]))
+#define V16_WORDS words16
+#define V16_TF tf16
+
+/* Lanes j with bit j of bits set, as an AVX2 lane mask. */
+static AVX2_FN inline __m256 lanes8(unsigned bits) {
+  const __m256i b = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+  return _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32((int)bits), b), b));
+}
+
+static AVX512_FN inline __m512i words16(const char *const p[16], ptrdiff_t off) {
+  return _mm512_inserti64x4(_mm512_castsi256_si512(words8(p, off)), words8(p + 8, off), 1);
+}
+
+/* The transfer function's entries for sixteen lanes, one vector per channel. */
+static AVX512_FN inline void tf16(const float *tab8, const int32_t ti[16], __m512 ch[8]) {
+  __m256 lo[8], hi[8];
+  tf8(tab8, ti, lo);
+  tf8(tab8, ti + 8, hi);
+  for (int c = 0; c < 8; c++) ch[c] = _mm512_insertf32x8(_mm512_castps256_ps512(lo[c]), hi[c], 1);
+}
+
+/* The x and x + 1 voxels of a row, from one 32-bit word per lane. */
+#define PAIR_U8(V, p, off, lo, hi)                                                            \
+  do {                                                                                        \
+    const V##_I w_ = V##_WORDS((p), (off)), m_ = V##_SET1I(0xff);                             \
+    lo = V##_CVT(V##_IAND(w_, m_));                                                           \
+    hi = V##_CVT(V##_IAND(V##_SRLI(w_, 8), m_));                                              \
+  } while (0)
+#define PAIR_U16(V, p, off, lo, hi)                                                           \
+  do {                                                                                        \
+    const V##_I w_ = V##_WORDS((p), (off));                                                   \
+    lo = V##_CVT(V##_IAND(w_, V##_SET1I(0xffff)));                                            \
+    hi = V##_CVT(V##_SRLI(w_, 16));                                                           \
+  } while (0)
+#define PAIR_I16(V, p, off, lo, hi)                                                           \
+  do {                                                                                        \
+    const V##_I w_ = V##_WORDS((p), (off));                                                   \
+    lo = V##_CVT(V##_SRAI(V##_SLLI(w_, 16), 16));                                             \
+    hi = V##_CVT(V##_SRAI(w_, 16));                                                           \
+  } while (0)
+
+/* The leap helpers, per width:
+ * - coarse: lanes (local positions less 1.5: xs, ys, zs) in a dark cell of
+ *   the brick's 4x4x4 (bits vlo, vhi: its 64-bit mask in every lane), and
+ *   their cell coordinates; ig = 4 / B.
+ * - fine_cell: the fine cells' coordinates and index (4 voxels a side, 2^lgK
+ *   per axis, km1 = K - 1 in every lane).
+ * - fine_dist: the fine cells' bytes at index ci (one per cell, its
+ *   chessboard distance in cells to the nearest cell that may show
+ *   something: 0 there, d where every cell within d - 1 of it is dark);
+ *   byte loads measured faster here than a hardware gather.
+ * - exit_steps: samples from position x to the first one on or past the face
+ *   of the box of cells c - h .. c + h (cells of G voxels) along one axis:
+ *   per-sample advance d, r = 1 / d (0: never). */
+#define DEFINE_LEAP_HELPERS(V)                                                                \
+  static V##_FN inline V##_M V##_coarse(V##_F xs, V##_F ys, V##_F zs, V##_F ig, V##_I vlo,    \
+                                        V##_I vhi, V##_I *cx, V##_I *cy, V##_I *cz) {         \
+    const V##_I three = V##_SET1I(3);                                                         \
+    *cx = V##_IMIN(V##_CVTT(V##_MUL(xs, ig)), three);                                         \
+    *cy = V##_IMIN(V##_CVTT(V##_MUL(ys, ig)), three);                                         \
+    *cz = V##_IMIN(V##_CVTT(V##_MUL(zs, ig)), three);                                         \
+    const V##_I ci = V##_IADD(*cx, V##_IADD(V##_SLLI(*cy, 2), V##_SLLI(*cz, 4)));             \
+    const V##_I word = V##_ISEL(V##_ICMPGT(V##_SET1I(32), ci), vhi, vlo);                     \
+    const V##_I bit = V##_IAND(V##_SRLV(word, V##_IAND(ci, V##_SET1I(31))), V##_SET1I(1));    \
+    return V##_ICMPEQ(bit, V##_ZEROI());                                                      \
+  }                                                                                           \
+  static V##_FN inline V##_I V##_fine_cell(V##_F xs, V##_F ys, V##_F zs, V##_I km1, int lgK,  \
+                                           V##_I *cx, V##_I *cy, V##_I *cz) {                 \
+    const V##_F q = V##_SET1(0.25f);                                                          \
+    *cx = V##_IMIN(V##_CVTT(V##_MUL(xs, q)), km1);                                            \
+    *cy = V##_IMIN(V##_CVTT(V##_MUL(ys, q)), km1);                                            \
+    *cz = V##_IMIN(V##_CVTT(V##_MUL(zs, q)), km1);                                            \
+    return V##_IADD(*cx, V##_IADD(V##_SLLI(*cy, (unsigned)lgK), V##_SLLI(*cz, 2 * (unsigned)lgK))); \
+  }                                                                                           \
+  static V##_FN inline V##_I V##_fine_dist(V##_I ci, const uint8_t *dist) {                   \
+    _Alignas(64) uint32_t c[V##_N];                                                           \
+    V##_STOREI(c, ci);                                                                        \
+    uint64_t m[2] = {0, 0};                                                                   \
+    for (int j = 0; j < V##_N; j++) m[j >> 3] |= (uint64_t)dist[c[j]] << (8 * (j & 7));       \
+    return V##_FROMU64(m);                                                                    \
+  }                                                                                           \
+  static V##_FN inline V##_F V##_exit_steps(V##_I c, V##_F h, V##_F x, V##_F d, V##_F r,      \
+                                            V##_F G) {                                        \
+    const V##_F zero = V##_ZERO(), one = V##_SET1(1.0f);                                      \
+    const V##_F up = V##_KEEP(V##_CMP(d, zero, _CMP_GT_OQ), one);                             \
+    const V##_F cf = V##_FMA(up, V##_FMA(h, V##_SET1(2.0f), one), V##_SUB(V##_CVT(c), h));    \
+    const V##_F face = V##_FMA(cf, G, V##_SET1(1.5f));                                        \
+    return V##_SEL(V##_CMP(r, zero, _CMP_EQ_OQ), V##_MUL(V##_SUB(face, x), r), V##_SET1(1e30f)); \
+  }
+DEFINE_LEAP_HELPERS(V8)
+DEFINE_LEAP_HELPERS(V16)
 
 /* Lanes atx are at the sample before their ray's exit, which stands for
  * what is left to the exit instead of one step: scaled as the scalar kernel
- * scales it (scale_sample, in double). */
-static AVX2_FN void exit_scale(const ray *rays, const lanes *L, unsigned atx, __m256 kf, __m256 *a,
-                               __m256 *cr, __m256 *cg, __m256 *cb) {
-  _Alignas(32) float va[LANES], vr[LANES], vg[LANES], vb[LANES], vk[LANES];
-  _mm256_store_ps(va, *a);
-  _mm256_store_ps(vr, *cr);
-  _mm256_store_ps(vg, *cg);
-  _mm256_store_ps(vb, *cb);
-  _mm256_store_ps(vk, kf);
+ * scales it (scale_sample, in double), in the lanes' arrays (one copy for
+ * both widths). */
+static AVX2_FN __attribute__((noinline)) void exit_scale(const ray *rays, const lanes *L, unsigned atx,
+                                                        float *va, float *vr, float *vg, float *vb,
+                                                        const float *vk) {
   for (; atx; atx &= atx - 1) {
     const int j = __builtin_ctz(atx);
     if (!(va[j] > 0)) continue;
@@ -1270,50 +1425,6 @@ static AVX2_FN void exit_scale(const ray *rays, const lanes *L, unsigned atx, __
     vg[j] = (float)gd;
     vb[j] = (float)bd;
   }
-  *a = _mm256_load_ps(va);
-  *cr = _mm256_load_ps(vr);
-  *cg = _mm256_load_ps(vg);
-  *cb = _mm256_load_ps(vb);
-}
-
-/* Lanes (local positions less 1.5: xs, ys, zs) in a dark cell of the brick's
- * 4x4x4 (bits vlo, vhi: the brick's 64-bit mask in every lane), and their
- * cell coordinates; ig = 4 / B. */
-static AVX2_FN inline __m256 coarse_dark(__m256 xs, __m256 ys, __m256 zs, __m256 ig, __m256i vlo,
-                                         __m256i vhi, __m256i *cx, __m256i *cy, __m256i *cz) {
-  const __m256i three = _mm256_set1_epi32(3);
-  *cx = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(xs, ig)), three);
-  *cy = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(ys, ig)), three);
-  *cz = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(zs, ig)), three);
-  const __m256i ci =
-      _mm256_add_epi32(*cx, _mm256_add_epi32(_mm256_slli_epi32(*cy, 2), _mm256_slli_epi32(*cz, 4)));
-  const __m256i word = _mm256_blendv_epi8(vhi, vlo, _mm256_cmpgt_epi32(_mm256_set1_epi32(32), ci));
-  const __m256i bit = _mm256_and_si256(_mm256_srlv_epi32(word, _mm256_and_si256(ci, _mm256_set1_epi32(31))),
-                                       _mm256_set1_epi32(1));
-  return _mm256_castsi256_ps(_mm256_cmpeq_epi32(bit, _mm256_setzero_si256()));
-}
-
-/* The same for the fine cells (4 voxels a side, 2^lgK per axis, km1 = K - 1
- * in every lane): the lanes' cell coordinates and index. */
-static AVX2_FN inline __m256i fine_cell(__m256 xs, __m256 ys, __m256 zs, __m256i km1, int lgK,
-                                        __m256i *cx, __m256i *cy, __m256i *cz) {
-  const __m256 q = _mm256_set1_ps(0.25f);
-  *cx = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(xs, q)), km1);
-  *cy = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(ys, q)), km1);
-  *cz = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_mul_ps(zs, q)), km1);
-  return _mm256_add_epi32(*cx, _mm256_add_epi32(_mm256_slli_epi32(*cy, lgK), _mm256_slli_epi32(*cz, 2 * lgK)));
-}
-
-/* The fine cells' bytes at index ci (one per cell, its chessboard distance
- * in cells to the nearest cell that may show something: 0 there, d where
- * every cell within d - 1 of it is dark). Eight byte loads measured faster
- * here than a hardware gather. */
-static AVX2_FN inline __m256i fine_dist(__m256i ci, const uint8_t *dist) {
-  _Alignas(32) uint32_t c[LANES];
-  _mm256_store_si256((__m256i *)(void *)c, ci);
-  uint64_t m = 0;
-  for (int j = 0; j < LANES; j++) m |= (uint64_t)dist[c[j]] << (8 * j);
-  return _mm256_cvtepu8_epi32(_mm_cvtsi64_si128((long long)m));
 }
 
 /* Lane j's ray leaves it: its sums (its block joined), its samples counted,
@@ -1337,511 +1448,207 @@ static AVX2_FN inline void lane_done(const frame *fr, const brick_ctx *bc, ray *
 /* A lane's block joins its ray's sum each time its sample count (kf) passes
  * a multiple of 64, so the sums do not depend on which lane a ray gets, nor
  * on leaps (the samples leapt over add nothing). */
-#define DVR8_MERGE(kf0, kf1)                                                                    \
-  do {                                                                                          \
-    const __m256 full = _mm256_castsi256_ps(                                                    \
-        _mm256_cmpgt_epi32(_mm256_srli_epi32(_mm256_cvttps_epi32(kf1), 6),                      \
-                           _mm256_srli_epi32(_mm256_cvttps_epi32(kf0), 6)));                    \
-    if (_mm256_movemask_ps(full)) {                                                             \
-      g0 = _mm256_blendv_ps(g0, _mm256_fmadd_ps(gw, l0, g0), full);                             \
-      g1 = _mm256_blendv_ps(g1, _mm256_fmadd_ps(gw, l1, g1), full);                             \
-      g2 = _mm256_blendv_ps(g2, _mm256_fmadd_ps(gw, l2, g2), full);                             \
-      g3 = _mm256_blendv_ps(g3, _mm256_fmadd_ps(gw, l3, g3), full);                             \
-      gw = _mm256_sub_ps(one, g3);                                                              \
-      l0 = _mm256_blendv_ps(l0, zero, full);                                                    \
-      l1 = _mm256_blendv_ps(l1, zero, full);                                                    \
-      l2 = _mm256_blendv_ps(l2, zero, full);                                                    \
-      l3 = _mm256_blendv_ps(l3, zero, full);                                                    \
-    }                                                                                           \
+#define DVRW_MERGE(V, kf0, kf1)                                                                     \
+  do {                                                                                              \
+    const V##_M full = V##_ICMPGT(V##_SRLI(V##_CVTT(kf1), 6), V##_SRLI(V##_CVTT(kf0), 6));          \
+    if (V##_BITS(full)) {                                                                           \
+      g0 = V##_SEL(full, g0, V##_FMA(gw, l0, g0));                                                  \
+      g1 = V##_SEL(full, g1, V##_FMA(gw, l1, g1));                                                  \
+      g2 = V##_SEL(full, g2, V##_FMA(gw, l2, g2));                                                  \
+      g3 = V##_SEL(full, g3, V##_FMA(gw, l3, g3));                                                  \
+      gw = V##_SUB(one, g3);                                                                        \
+      l0 = V##_SEL(full, l0, zero);                                                                 \
+      l1 = V##_SEL(full, l1, zero);                                                                 \
+      l2 = V##_SEL(full, l2, zero);                                                                 \
+      l3 = V##_SEL(full, l3, zero);                                                                 \
+    }                                                                                               \
   } while (0)
 
-#define DEFINE_DVR8(NAME, T, PAIR, SCALAR)                                                    \
-  static AVX2_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,               \
-                               const int32_t *list, uint32_t nlist, uint64_t *leapt) {        \
-    lanes L;                                                                                  \
-    uint64_t samples = 0;                                                                     \
-    uint32_t next = 0;                                                                        \
-    unsigned active = 0;                                                                      \
-    for (int j = 0; j < LANES; j++)                                                           \
-      if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, SCALAR, &samples)) active |= 1u << j; \
-    const T *b = (const T *)bc->data;                                                         \
-    const int E = (int)bc->E;                                                                 \
-    const __m256 lo1 = _mm256_set1_ps(1.0f), hi1 = _mm256_set1_ps((float)E - 2.001f);         \
-    const __m256 fE = _mm256_set1_ps((float)E), fE2 = _mm256_set1_ps((float)E * (float)E);    \
-    const ptrdiff_t rE = (ptrdiff_t)E * (ptrdiff_t)sizeof(T), rE2 = rE * E;                   \
-    const __m256 tlo = _mm256_set1_ps((float)fr->tlo), tsc = _mm256_set1_ps((float)fr->tscale); \
-    const __m256 tmax = _mm256_set1_ps((float)(TF_TABLE - 1)), zero = _mm256_setzero_ps();    \
-    const __m256i timax = _mm256_set1_epi32(TF_TABLE - 2);                                    \
-    const __m256 ert = _mm256_set1_ps((float)fr->sc->ert), one = _mm256_set1_ps(1.0f);        \
-    const uint64_t vis = bc->cells;                                                           \
-    const int leapc = vis != ~0ull; /* some cell is dark */                                   \
-    const uint8_t *fine = bc->fine; /* some fine cell is dark */                              \
-    const int leap = leapc || fine != NULL;                                                   \
-    const __m256i km1 = _mm256_set1_epi32((int)fr->K - 1);                                    \
-    const int lgK = (int)fr->lgK;                                                             \
-    const __m256i vlo = _mm256_set1_epi32((int32_t)(uint32_t)vis),                            \
-                  vhi = _mm256_set1_epi32((int32_t)(uint32_t)(vis >> 32));                    \
-    const float *tab8 = fr->table8;                                                           \
-    const __m256i zlo = _mm256_set1_epi32((int)fr->zlo - 1);                                  \
-    while (active) {                                                                          \
-      __m256 px = _mm256_load_ps(L.px), py = _mm256_load_ps(L.py), pz = _mm256_load_ps(L.pz); \
-      __m256 dx = _mm256_load_ps(L.dx), dy = _mm256_load_ps(L.dy), dz = _mm256_load_ps(L.dz); \
-      __m256 kf = _mm256_load_ps(L.kf), cnt = _mm256_load_ps(L.cnt);                         \
-      __m256 gw = _mm256_load_ps(L.gw);                                                       \
-      __m256 l0 = _mm256_load_ps(L.l[0]), l1 = _mm256_load_ps(L.l[1]),                        \
-             l2 = _mm256_load_ps(L.l[2]), l3 = _mm256_load_ps(L.l[3]);                        \
-      __m256 g0 = _mm256_load_ps(L.g[0]), g1 = _mm256_load_ps(L.g[1]),                        \
-             g2 = _mm256_load_ps(L.g[2]), g3 = _mm256_load_ps(L.g[3]);                        \
-      unsigned fin, ended;                                                                      \
-      for (;;) {                                                                                \
-        __m256 x = _mm256_fmadd_ps(kf, dx, px), y = _mm256_fmadd_ps(kf, dy, py),                \
-               z = _mm256_fmadd_ps(kf, dz, pz);                                                 \
-        x = _mm256_min_ps(_mm256_max_ps(x, lo1), hi1);                                          \
-        y = _mm256_min_ps(_mm256_max_ps(y, lo1), hi1);                                          \
-        z = _mm256_min_ps(_mm256_max_ps(z, lo1), hi1);                                          \
-        /* A lane in a cell the transfer function hides leaps to its first                      \
-         * sample past the face of the dark box around it (the fine cells'                      \
-         * distance, or the 4x4x4 cell without them) before it samples: the                     \
-         * samples leapt over would add nothing. */                                             \
-        int leapt_out = 0;                                                                      \
-        if (leap) {                                                                             \
-          const __m256 c15 = _mm256_set1_ps(1.5f);                                              \
-          const __m256 xs = _mm256_sub_ps(x, c15), ys = _mm256_sub_ps(y, c15),                  \
-                       zs = _mm256_sub_ps(z, c15);                                              \
-          __m256 dark, G, h;                                                                    \
-          __m256i cx, cy, cz;                                                                   \
-          if (fine != NULL) {                                                                   \
-            const __m256i ldd = fine_dist(fine_cell(xs, ys, zs, km1, lgK, &cx, &cy, &cz), fine); \
-            dark = _mm256_castsi256_ps(_mm256_cmpgt_epi32(ldd, _mm256_setzero_si256()));        \
-            h = _mm256_cvtepi32_ps(_mm256_max_epi32(_mm256_sub_epi32(ldd, _mm256_set1_epi32(1)), \
-                                                    _mm256_setzero_si256()));                   \
-            G = _mm256_set1_ps(4.0f);                                                           \
-          } else {                                                                              \
-            dark = coarse_dark(xs, ys, zs, _mm256_set1_ps(4.0f / (float)fr->B), vlo, vhi, &cx, &cy, &cz); \
-            h = zero;                                                                           \
-            G = _mm256_set1_ps((float)(fr->B / 4));                                             \
-          }                                                                                     \
-          if ((unsigned)_mm256_movemask_ps(dark) & active) {                                    \
-            const __m256 n = _mm256_min_ps(                                                     \
-                exit_steps(cx, h, x, dx, _mm256_load_ps(L.rx), G),                              \
-                _mm256_min_ps(exit_steps(cy, h, y, dy, _mm256_load_ps(L.ry), G),                \
-                              exit_steps(cz, h, z, dz, _mm256_load_ps(L.rz), G)));              \
-            __m256 adv = _mm256_and_ps(_mm256_max_ps(_mm256_ceil_ps(n), one), dark);            \
-            adv = _mm256_min_ps(adv, _mm256_sub_ps(cnt, kf));                                   \
-            _mm256_store_ps(L.lp, _mm256_add_ps(_mm256_load_ps(L.lp), adv));                    \
-            const __m256 kf0 = kf;                                                              \
-            kf = _mm256_add_ps(kf, adv);                                                        \
-            DVR8_MERGE(kf0, kf);                                                                \
-            ended = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(kf, cnt, _CMP_GE_OQ)) & active;  \
-            leapt_out = ended != 0;                                                             \
-            x = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dx, px), lo1), hi1);            \
-            y = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dy, py), lo1), hi1);            \
-            z = _mm256_min_ps(_mm256_max_ps(_mm256_fmadd_ps(kf, dz, pz), lo1), hi1);            \
-          }                                                                                     \
-        }                                                                                       \
-        if (leapt_out) {                                                                        \
-          fin = ended;                                                                          \
-          break;                                                                                \
-        }                                                                                       \
-        const __m256 xi = _mm256_round_ps(x, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),           \
-                     yi = _mm256_round_ps(y, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),           \
-                     zi = _mm256_round_ps(z, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC);           \
-        const __m256 fx = _mm256_sub_ps(x, xi), fy = _mm256_sub_ps(y, yi),                      \
-                     fz = _mm256_sub_ps(z, zi);                                                 \
-        const __m256i idx =                                                                     \
-            _mm256_cvttps_epi32(_mm256_fmadd_ps(zi, fE2, _mm256_fmadd_ps(yi, fE, xi)));         \
-        _Alignas(32) int32_t ix[LANES];                                                         \
-        _mm256_store_si256((__m256i *)(void *)ix, idx);                                         \
-        const char *pj[LANES];                                                                  \
-        for (int j = 0; j < LANES; j++) pj[j] = (const char *)(b + ix[j]);                      \
-        __m256 a0, a1, b0, b1, c0, c1, d0, d1;                                                  \
-        PAIR(pj, 0, a0, a1);                                                                    \
-        PAIR(pj, rE, b0, b1);                                                                   \
-        PAIR(pj, rE2, c0, c1);                                                                  \
-        PAIR(pj, rE2 + rE, d0, d1);                                                             \
-        const __m256 c00 = _mm256_fmadd_ps(fx, _mm256_sub_ps(a1, a0), a0),                      \
-                     c10 = _mm256_fmadd_ps(fx, _mm256_sub_ps(b1, b0), b0),                      \
-                     c01 = _mm256_fmadd_ps(fx, _mm256_sub_ps(c1, c0), c0),                      \
-                     c11 = _mm256_fmadd_ps(fx, _mm256_sub_ps(d1, d0), d0);                      \
-        const __m256 e0 = _mm256_fmadd_ps(fy, _mm256_sub_ps(c10, c00), c00),                    \
-                     e1 = _mm256_fmadd_ps(fy, _mm256_sub_ps(c11, c01), c01);                    \
-        const __m256 v = _mm256_fmadd_ps(fz, _mm256_sub_ps(e1, e0), e0);                        \
-        __m256 xt = _mm256_mul_ps(_mm256_sub_ps(v, tlo), tsc);                                  \
-        xt = _mm256_min_ps(_mm256_max_ps(xt, zero), tmax);                                      \
-        const __m256i ti = _mm256_min_epi32(_mm256_cvttps_epi32(xt), timax);                    \
-        /* Lanes below the table's first entry that shows anything (and its                     \
-         * neighbour) add exactly nothing: when all do, no lookup. */                           \
-        if (((unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(zlo, ti))) &   \
-             active) != active) {                                                               \
-          const __m256 f = _mm256_sub_ps(xt, _mm256_cvtepi32_ps(ti));                           \
-          _Alignas(32) int32_t tj[LANES];                                                       \
-          _mm256_store_si256((__m256i *)(void *)tj, ti);                                        \
-          __m256 ch[8];                                                                         \
-          tf8(tab8, tj, ch);                                                                    \
-          __m256 a = _mm256_fmadd_ps(f, ch[7], ch[3]);                                          \
-          __m256 cr = _mm256_fmadd_ps(f, ch[4], ch[0]), cg = _mm256_fmadd_ps(f, ch[5], ch[1]),  \
-                 cb = _mm256_fmadd_ps(f, ch[6], ch[2]);                                         \
-          const unsigned atx = (unsigned)_mm256_movemask_ps(                                    \
-                                   _mm256_cmp_ps(kf, _mm256_load_ps(L.xk), _CMP_EQ_OQ)) & active; \
-          if (__builtin_expect(atx != 0, 0))                                                    \
-            exit_scale(rays, &L, atx, kf, &a, &cr, &cg, &cb);                                   \
-          const __m256 w = _mm256_sub_ps(one, l3);                                              \
-          l0 = _mm256_fmadd_ps(w, cr, l0);                                                      \
-          l1 = _mm256_fmadd_ps(w, cg, l1);                                                      \
-          l2 = _mm256_fmadd_ps(w, cb, l2);                                                      \
-          l3 = _mm256_fmadd_ps(l3, _mm256_sub_ps(one, a), a);                                   \
-        }                                                                                       \
-        const __m256 kf0 = kf;                                                                  \
-        kf = _mm256_add_ps(kf, one);                                                            \
-        const unsigned term = (unsigned)_mm256_movemask_ps(                                     \
-            _mm256_cmp_ps(_mm256_fmadd_ps(gw, l3, g3), ert, _CMP_GE_OQ));                       \
-        ended = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(kf, cnt, _CMP_GE_OQ));               \
-        DVR8_MERGE(kf0, kf);                                                                    \
-        fin = (term | ended) & active;                                                          \
-        if (fin) {                                                                              \
-          ended = ended & ~term;                                                                \
-          break;                                                                                \
-        }                                                                                       \
-      }                                                                                         \
-      _mm256_store_ps(L.kf, kf);                                                              \
-      _mm256_store_ps(L.gw, gw);                                                              \
-      _mm256_store_ps(L.l[0], l0);                                                            \
-      _mm256_store_ps(L.l[1], l1);                                                            \
-      _mm256_store_ps(L.l[2], l2);                                                            \
-      _mm256_store_ps(L.l[3], l3);                                                            \
-      _mm256_store_ps(L.g[0], g0);                                                            \
-      _mm256_store_ps(L.g[1], g1);                                                            \
-      _mm256_store_ps(L.g[2], g2);                                                            \
-      _mm256_store_ps(L.g[3], g3);                                                            \
-      for (; fin; fin &= fin - 1) {                                                           \
-        const int j = __builtin_ctz(fin);                                                     \
-        lane_done(fr, bc, rays, &L, j, ended >> j & 1, SCALAR, &samples, leapt);                \
-        if (!lane_fill(fr, bc, rays, list, nlist, &next, &L, j, SCALAR, &samples))            \
-          active &= ~(1u << j);                                                               \
-      }                                                                                       \
-    }                                                                                         \
-    return samples;                                                                           \
+#define DVRW_RETIRE(V, done, ended, R)                                                      \
+  {                                                                                           \
+    pend |= (done);                                                                           \
+    pend_end |= (ended);                                                                      \
+    active &= ~(done);                                                                        \
+    if (active == 0 || (__builtin_popcount(pend) >= (R) && next < nlist)) break;              \
+    act = V##_LANES(active);                                                                  \
   }
-DEFINE_DVR8(dvr8_u8, uint8_t, PAIR_U8, dvr_u8)
-DEFINE_DVR8(dvr8_u16, uint16_t, PAIR_U16, dvr_u16)
-DEFINE_DVR8(dvr8_i16, int16_t, PAIR_I16, dvr_i16)
 
-/* ---- the 16-wide kernel (AVX-512) ----
- * The same kernel on sixteen lanes where the CPU has AVX-512: each lane does
- * the same operations in the same order as in the 8-wide one, so the
- * pictures are identical, bit for bit (tested); twice the rays per
- * instruction keep more of a sample's long chain of dependent loads in
- * flight. */
-#define AVX512_FN __attribute__((target("avx512f,avx512dq,avx512bw,avx512vl,avx2,fma")))
-
-static int cpu_has_avx512(void) {
-  __builtin_cpu_init();
-  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
-         __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") && cpu_has_avx2();
-}
-
-enum { LANES16 = 16 };
-
-static AVX512_FN inline __m512i join16(__m256i lo, __m256i hi) {
-  return _mm512_inserti64x4(_mm512_castsi256_si512(lo), hi, 1);
-}
-
-/* Sixteen 32-bit words, lane j's at byte p[j] + off. */
-static AVX512_FN inline __m512i words16(const char *const p[LANES16], ptrdiff_t off) {
-  return join16(words8(p, off), words8(p + 8, off));
-}
-
-#define PAIR16_U8(p, off, lo, hi)                                                             \
-  do {                                                                                        \
-    const __m512i w_ = words16((p), (off));                                                   \
-    const __m512i m_ = _mm512_set1_epi32(0xff);                                               \
-    lo = _mm512_cvtepi32_ps(_mm512_and_si512(w_, m_));                                        \
-    hi = _mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32(w_, 8), m_));                  \
-  } while (0)
-#define PAIR16_U16(p, off, lo, hi)                                                            \
-  do {                                                                                        \
-    const __m512i w_ = words16((p), (off));                                                   \
-    lo = _mm512_cvtepi32_ps(_mm512_and_si512(w_, _mm512_set1_epi32(0xffff)));                 \
-    hi = _mm512_cvtepi32_ps(_mm512_srli_epi32(w_, 16));                                       \
-  } while (0)
-#define PAIR16_I16(p, off, lo, hi)                                                            \
-  do {                                                                                        \
-    const __m512i w_ = words16((p), (off));                                                   \
-    lo = _mm512_cvtepi32_ps(_mm512_srai_epi32(_mm512_slli_epi32(w_, 16), 16));                \
-    hi = _mm512_cvtepi32_ps(_mm512_srai_epi32(w_, 16));                                       \
-  } while (0)
-
-/* The transfer function's entries for sixteen lanes, one vector per channel. */
-static AVX512_FN inline void tf16(const float *tab8, const int32_t ti[LANES16], __m512 ch[8]) {
-  __m256 lo[8], hi[8];
-  tf8(tab8, ti, lo);
-  tf8(tab8, ti + 8, hi);
-  for (int c = 0; c < 8; c++) ch[c] = _mm512_insertf32x8(_mm512_castps256_ps512(lo[c]), hi[c], 1);
-}
-
-static AVX512_FN inline __mmask16 coarse_dark16(__m512 xs, __m512 ys, __m512 zs, __m512 ig,
-                                                __m512i vlo, __m512i vhi, __m512i *cx, __m512i *cy,
-                                                __m512i *cz) {
-  const __m512i three = _mm512_set1_epi32(3);
-  *cx = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(xs, ig)), three);
-  *cy = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(ys, ig)), three);
-  *cz = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(zs, ig)), three);
-  const __m512i ci =
-      _mm512_add_epi32(*cx, _mm512_add_epi32(_mm512_slli_epi32(*cy, 2), _mm512_slli_epi32(*cz, 4)));
-  const __m512i word =
-      _mm512_mask_blend_epi32(_mm512_cmpgt_epi32_mask(_mm512_set1_epi32(32), ci), vhi, vlo);
-  const __m512i bit = _mm512_and_si512(_mm512_srlv_epi32(word, _mm512_and_si512(ci, _mm512_set1_epi32(31))),
-                                       _mm512_set1_epi32(1));
-  return _mm512_cmpeq_epi32_mask(bit, _mm512_setzero_si512());
-}
-
-static AVX512_FN inline __m512i fine_cell16(__m512 xs, __m512 ys, __m512 zs, __m512i km1, int lgK,
-                                            __m512i *cx, __m512i *cy, __m512i *cz) {
-  const __m512 q = _mm512_set1_ps(0.25f);
-  *cx = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(xs, q)), km1);
-  *cy = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(ys, q)), km1);
-  *cz = _mm512_min_epi32(_mm512_cvttps_epi32(_mm512_mul_ps(zs, q)), km1);
-  return _mm512_add_epi32(*cx, _mm512_add_epi32(_mm512_slli_epi32(*cy, (unsigned)lgK),
-                                                _mm512_slli_epi32(*cz, 2 * (unsigned)lgK)));
-}
-
-static AVX512_FN inline __m512i fine_dist16(__m512i ci, const uint8_t *dist) {
-  _Alignas(64) uint32_t c[LANES16];
-  _mm512_store_si512((void *)c, ci);
-  uint64_t m0 = 0, m1 = 0;
-  for (int j = 0; j < 8; j++) m0 |= (uint64_t)dist[c[j]] << (8 * j);
-  for (int j = 0; j < 8; j++) m1 |= (uint64_t)dist[c[8 + j]] << (8 * j);
-  return _mm512_cvtepu8_epi32(_mm_set_epi64x((long long)m1, (long long)m0));
-}
-
-static AVX512_FN inline __m512 exit_steps16(__m512i c, __m512 h, __m512 x, __m512 d, __m512 r,
-                                            __m512 G) {
-  const __m512 zero = _mm512_setzero_ps(), one = _mm512_set1_ps(1.0f);
-  const __m512 up = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(d, zero, _CMP_GT_OQ), one);
-  const __m512 cf = _mm512_fmadd_ps(up, _mm512_fmadd_ps(h, _mm512_set1_ps(2.0f), one),
-                                    _mm512_sub_ps(_mm512_cvtepi32_ps(c), h));
-  const __m512 face = _mm512_fmadd_ps(cf, G, _mm512_set1_ps(1.5f));
-  return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, zero, _CMP_EQ_OQ),
-                              _mm512_mul_ps(_mm512_sub_ps(face, x), r), _mm512_set1_ps(1e30f));
-}
-
-static AVX512_FN void exit_scale16(const ray *rays, const lanes *L, unsigned atx, __m512 kf, __m512 *a,
-                                   __m512 *cr, __m512 *cg, __m512 *cb) {
-  _Alignas(64) float va[LANES16], vr[LANES16], vg[LANES16], vb[LANES16], vk[LANES16];
-  _mm512_store_ps(va, *a);
-  _mm512_store_ps(vr, *cr);
-  _mm512_store_ps(vg, *cg);
-  _mm512_store_ps(vb, *cb);
-  _mm512_store_ps(vk, kf);
-  for (; atx; atx &= atx - 1) {
-    const int j = __builtin_ctz(atx);
-    if (!(va[j] > 0)) continue;
-    const ray *r = &rays[L->ray[j]];
-    const int64_t k = L->k0[j] + (int64_t)vk[j];
-    double ad = va[j], rd = vr[j], gd = vg[j], bd = vb[j];
-    scale_sample(steps_covered(r, k, k + 1, r->s), &ad, &rd, &gd, &bd);
-    va[j] = (float)ad;
-    vr[j] = (float)rd;
-    vg[j] = (float)gd;
-    vb[j] = (float)bd;
-  }
-  *a = _mm512_load_ps(va);
-  *cr = _mm512_load_ps(vr);
-  *cg = _mm512_load_ps(vg);
-  *cb = _mm512_load_ps(vb);
-}
-
-#define DVR16_MERGE(kf0, kf1)                                                                 \
-  do {                                                                                        \
-    const __mmask16 full = _mm512_cmpgt_epi32_mask(_mm512_srli_epi32(_mm512_cvttps_epi32(kf1), 6), \
-                                                   _mm512_srli_epi32(_mm512_cvttps_epi32(kf0), 6)); \
-    if (full) {                                                                               \
-      g0 = _mm512_mask_blend_ps(full, g0, _mm512_fmadd_ps(gw, l0, g0));                       \
-      g1 = _mm512_mask_blend_ps(full, g1, _mm512_fmadd_ps(gw, l1, g1));                       \
-      g2 = _mm512_mask_blend_ps(full, g2, _mm512_fmadd_ps(gw, l2, g2));                       \
-      g3 = _mm512_mask_blend_ps(full, g3, _mm512_fmadd_ps(gw, l3, g3));                       \
-      gw = _mm512_sub_ps(one, g3);                                                            \
-      l0 = _mm512_mask_blend_ps(full, l0, zero);                                              \
-      l1 = _mm512_mask_blend_ps(full, l1, zero);                                              \
-      l2 = _mm512_mask_blend_ps(full, l2, zero);                                              \
-      l3 = _mm512_mask_blend_ps(full, l3, zero);                                              \
-    }                                                                                         \
-  } while (0)
-
-/* Lanes done wait, masked, until this many can take new rays at once: a
- * refill stores and reloads every lane's state, and on the chest CT a lane
- * is done every ~12 samples. (2, 4, 6 and 8 measured alike; 1 slower.) */
-#define DVR16_RETIRE 4
-#define DEFINE_DVR16(NAME, T, PAIR, SCALAR)                                                     \
-  static AVX512_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,               \
-                                 const int32_t *list, uint32_t nlist, uint64_t *leapt) {        \
-    lanes L;                                                                                    \
-    uint64_t samples = 0;                                                                       \
-    uint32_t next = 0;                                                                          \
-    unsigned active = 0;                                                                        \
-    for (int j = 0; j < LANES16; j++)                                                           \
-      if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, SCALAR, &samples)) active |= 1u << j; \
-    const T *b = (const T *)bc->data;                                                           \
-    const int E = (int)bc->E;                                                                   \
-    const __m512 lo1 = _mm512_set1_ps(1.0f), hi1 = _mm512_set1_ps((float)E - 2.001f);           \
-    const __m512 fE = _mm512_set1_ps((float)E), fE2 = _mm512_set1_ps((float)E * (float)E);      \
-    const ptrdiff_t rE = (ptrdiff_t)E * (ptrdiff_t)sizeof(T), rE2 = rE * E;                     \
-    const __m512 tlo = _mm512_set1_ps((float)fr->tlo), tsc = _mm512_set1_ps((float)fr->tscale); \
-    const __m512 tmax = _mm512_set1_ps((float)(TF_TABLE - 1)), zero = _mm512_setzero_ps();      \
-    const __m512i timax = _mm512_set1_epi32(TF_TABLE - 2);                                      \
-    const __m512 ert = _mm512_set1_ps((float)fr->sc->ert), one = _mm512_set1_ps(1.0f);          \
-    const uint64_t vis = bc->cells;                                                             \
-    const int leapc = vis != ~0ull;                                                             \
-    const uint8_t *fine = bc->fine;                                                             \
-    const int leap = leapc || fine != NULL;                                                     \
-    const __m512i km1 = _mm512_set1_epi32((int)fr->K - 1);                                      \
-    const int lgK = (int)fr->lgK;                                                               \
-    const __m512i vlo = _mm512_set1_epi32((int32_t)(uint32_t)vis),                              \
-                  vhi = _mm512_set1_epi32((int32_t)(uint32_t)(vis >> 32));                      \
-    const float *tab8 = fr->table8;                                                             \
-    const __m512i zlo = _mm512_set1_epi32((int)fr->zlo - 1);                                    \
-    while (active) {                                                                            \
-      __m512 px = _mm512_load_ps(L.px), py = _mm512_load_ps(L.py), pz = _mm512_load_ps(L.pz);   \
-      __m512 dx = _mm512_load_ps(L.dx), dy = _mm512_load_ps(L.dy), dz = _mm512_load_ps(L.dz);   \
-      __m512 kf = _mm512_load_ps(L.kf), cnt = _mm512_load_ps(L.cnt);                            \
-      __m512 gw = _mm512_load_ps(L.gw);                                                         \
-      __m512 l0 = _mm512_load_ps(L.l[0]), l1 = _mm512_load_ps(L.l[1]),                          \
-             l2 = _mm512_load_ps(L.l[2]), l3 = _mm512_load_ps(L.l[3]);                          \
-      __m512 g0 = _mm512_load_ps(L.g[0]), g1 = _mm512_load_ps(L.g[1]),                          \
-             g2 = _mm512_load_ps(L.g[2]), g3 = _mm512_load_ps(L.g[3]);                          \
-      unsigned fin, ended, pend = 0, pend_end = 0; /* lanes done, waiting to be refilled */     \
-      for (;;) {                                                                                \
-        __m512 x = _mm512_fmadd_ps(kf, dx, px), y = _mm512_fmadd_ps(kf, dy, py),                \
-               z = _mm512_fmadd_ps(kf, dz, pz);                                                 \
-        x = _mm512_min_ps(_mm512_max_ps(x, lo1), hi1);                                          \
-        y = _mm512_min_ps(_mm512_max_ps(y, lo1), hi1);                                          \
-        z = _mm512_min_ps(_mm512_max_ps(z, lo1), hi1);                                          \
-        int leapt_out = 0;                                                                      \
-        if (leap) {                                                                             \
-          const __m512 c15 = _mm512_set1_ps(1.5f);                                              \
-          const __m512 xs = _mm512_sub_ps(x, c15), ys = _mm512_sub_ps(y, c15),                  \
-                       zs = _mm512_sub_ps(z, c15);                                              \
-          __mmask16 dark;                                                                       \
-          __m512 G, h;                                                                          \
-          __m512i cx, cy, cz;                                                                   \
-          if (fine != NULL) {                                                                   \
-            const __m512i ldd = fine_dist16(fine_cell16(xs, ys, zs, km1, lgK, &cx, &cy, &cz), fine); \
-            dark = _mm512_cmpgt_epi32_mask(ldd, _mm512_setzero_si512());                        \
-            h = _mm512_cvtepi32_ps(_mm512_max_epi32(_mm512_sub_epi32(ldd, _mm512_set1_epi32(1)), \
-                                                    _mm512_setzero_si512()));                   \
-            G = _mm512_set1_ps(4.0f);                                                           \
-          } else {                                                                              \
-            dark = coarse_dark16(xs, ys, zs, _mm512_set1_ps(4.0f / (float)fr->B), vlo, vhi, &cx, &cy, &cz); \
-            h = zero;                                                                           \
-            G = _mm512_set1_ps((float)(fr->B / 4));                                             \
-          }                                                                                     \
-          if ((unsigned)dark & active) {                                                        \
-            const __m512 n = _mm512_min_ps(                                                     \
-                exit_steps16(cx, h, x, dx, _mm512_load_ps(L.rx), G),                            \
-                _mm512_min_ps(exit_steps16(cy, h, y, dy, _mm512_load_ps(L.ry), G),              \
-                              exit_steps16(cz, h, z, dz, _mm512_load_ps(L.rz), G)));            \
-            __m512 adv = _mm512_maskz_mov_ps(                                                   \
-                dark & (__mmask16)active,                                                       \
-                _mm512_max_ps(_mm512_roundscale_ps(n, _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC), one)); \
-            adv = _mm512_min_ps(adv, _mm512_sub_ps(cnt, kf));                                   \
-            _mm512_store_ps(L.lp, _mm512_add_ps(_mm512_load_ps(L.lp), adv));                    \
-            const __m512 kf0 = kf;                                                              \
-            kf = _mm512_add_ps(kf, adv);                                                        \
-            DVR16_MERGE(kf0, kf);                                                               \
-            ended = (unsigned)_mm512_cmp_ps_mask(kf, cnt, _CMP_GE_OQ) & active;                 \
-            leapt_out = ended != 0;                                                             \
-            x = _mm512_min_ps(_mm512_max_ps(_mm512_fmadd_ps(kf, dx, px), lo1), hi1);            \
-            y = _mm512_min_ps(_mm512_max_ps(_mm512_fmadd_ps(kf, dy, py), lo1), hi1);            \
-            z = _mm512_min_ps(_mm512_max_ps(_mm512_fmadd_ps(kf, dz, pz), lo1), hi1);            \
-          }                                                                                     \
-        }                                                                                       \
-        if (leapt_out) { /* lanes that leapt to their segment's end wait */                     \
-          pend |= ended;                                                                        \
-          pend_end |= ended;                                                                    \
-          active &= ~ended;                                                                     \
-          if (active == 0 || (__builtin_popcount(pend) >= DVR16_RETIRE && next < nlist)) break;            \
-        }                                                                                       \
-        const __m512 xi = _mm512_roundscale_ps(x, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),      \
-                     yi = _mm512_roundscale_ps(y, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC),      \
-                     zi = _mm512_roundscale_ps(z, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC);      \
-        const __m512 fx = _mm512_sub_ps(x, xi), fy = _mm512_sub_ps(y, yi),                      \
-                     fz = _mm512_sub_ps(z, zi);                                                 \
-        const __m512i idx =                                                                     \
-            _mm512_cvttps_epi32(_mm512_fmadd_ps(zi, fE2, _mm512_fmadd_ps(yi, fE, xi)));         \
-        _Alignas(64) int32_t ix[LANES16];                                                       \
-        _mm512_store_si512((void *)ix, idx);                                                    \
-        const char *pj[LANES16];                                                                \
-        for (int j = 0; j < LANES16; j++) pj[j] = (const char *)(b + ix[j]);                    \
-        __m512 a0, a1, b0, b1, c0, c1, d0, d1;                                                  \
-        PAIR(pj, 0, a0, a1);                                                                    \
-        PAIR(pj, rE, b0, b1);                                                                   \
-        PAIR(pj, rE2, c0, c1);                                                                  \
-        PAIR(pj, rE2 + rE, d0, d1);                                                             \
-        const __m512 c00 = _mm512_fmadd_ps(fx, _mm512_sub_ps(a1, a0), a0),                      \
-                     c10 = _mm512_fmadd_ps(fx, _mm512_sub_ps(b1, b0), b0),                      \
-                     c01 = _mm512_fmadd_ps(fx, _mm512_sub_ps(c1, c0), c0),                      \
-                     c11 = _mm512_fmadd_ps(fx, _mm512_sub_ps(d1, d0), d0);                      \
-        const __m512 e0 = _mm512_fmadd_ps(fy, _mm512_sub_ps(c10, c00), c00),                    \
-                     e1 = _mm512_fmadd_ps(fy, _mm512_sub_ps(c11, c01), c01);                    \
-        const __m512 v = _mm512_fmadd_ps(fz, _mm512_sub_ps(e1, e0), e0);                        \
-        __m512 xt = _mm512_mul_ps(_mm512_sub_ps(v, tlo), tsc);                                  \
-        xt = _mm512_min_ps(_mm512_max_ps(xt, zero), tmax);                                      \
-        const __m512i ti = _mm512_min_epi32(_mm512_cvttps_epi32(xt), timax);                    \
-        if (((unsigned)_mm512_cmpgt_epi32_mask(zlo, ti) & active) != active) {                  \
-          const __m512 f = _mm512_sub_ps(xt, _mm512_cvtepi32_ps(ti));                           \
-          _Alignas(64) int32_t tj[LANES16];                                                     \
-          _mm512_store_si512((void *)tj, ti);                                                   \
-          __m512 ch[8];                                                                         \
-          tf16(tab8, tj, ch);                                                                   \
-          __m512 a = _mm512_fmadd_ps(f, ch[7], ch[3]);                                          \
-          __m512 cr = _mm512_fmadd_ps(f, ch[4], ch[0]), cg = _mm512_fmadd_ps(f, ch[5], ch[1]),  \
-                 cb = _mm512_fmadd_ps(f, ch[6], ch[2]);                                         \
-          const unsigned atx =                                                                  \
-              (unsigned)_mm512_cmp_ps_mask(kf, _mm512_load_ps(L.xk), _CMP_EQ_OQ) & active;      \
-          if (__builtin_expect(atx != 0, 0))                                                    \
-            exit_scale16(rays, &L, atx, kf, &a, &cr, &cg, &cb);                                 \
-          const __m512 w = _mm512_sub_ps(one, l3);                                              \
-          l0 = _mm512_mask3_fmadd_ps(w, cr, l0, (__mmask16)active);                             \
-          l1 = _mm512_mask3_fmadd_ps(w, cg, l1, (__mmask16)active);                             \
-          l2 = _mm512_mask3_fmadd_ps(w, cb, l2, (__mmask16)active);                             \
-          l3 = _mm512_mask_fmadd_ps(l3, (__mmask16)active, _mm512_sub_ps(one, a), a);           \
-        }                                                                                       \
-        const __m512 kf0 = kf;                                                                  \
-        kf = _mm512_mask_add_ps(kf, (__mmask16)active, kf, one);                                \
-        const unsigned term = (unsigned)_mm512_cmp_ps_mask(_mm512_fmadd_ps(gw, l3, g3), ert, _CMP_GE_OQ); \
-        ended = (unsigned)_mm512_cmp_ps_mask(kf, cnt, _CMP_GE_OQ);                              \
-        DVR16_MERGE(kf0, kf);                                                                   \
-        /* Lanes done (terminated, or at their segment's end) keep their                        \
-         * state, masked, until four wait for new rays (or none is left). */                    \
-        fin = (term | ended) & active;                                                          \
-        if (fin) {                                                                              \
-          pend |= fin;                                                                          \
-          pend_end |= ended & ~term & fin;                                                      \
-          active &= ~fin;                                                                       \
-          if (active == 0 || (__builtin_popcount(pend) >= DVR16_RETIRE && next < nlist)) break;            \
-        }                                                                                       \
-      }                                                                                         \
-      _mm512_store_ps(L.kf, kf);                                                                \
-      _mm512_store_ps(L.gw, gw);                                                                \
-      _mm512_store_ps(L.l[0], l0);                                                              \
-      _mm512_store_ps(L.l[1], l1);                                                              \
-      _mm512_store_ps(L.l[2], l2);                                                              \
-      _mm512_store_ps(L.l[3], l3);                                                              \
-      _mm512_store_ps(L.g[0], g0);                                                              \
-      _mm512_store_ps(L.g[1], g1);                                                              \
-      _mm512_store_ps(L.g[2], g2);                                                              \
-      _mm512_store_ps(L.g[3], g3);                                                              \
-      for (; pend; pend &= pend - 1) {                                                          \
-        const int j = __builtin_ctz(pend);                                                      \
-        lane_done(fr, bc, rays, &L, j, pend_end >> j & 1, SCALAR, &samples, leapt);             \
+/* The kernel over the rays of list at one brick, V##_N at a time. Lanes done
+ * (terminated, or at their segment's end) keep their state, masked, until
+ * RETIRE of them can take new rays at once (or none is left): a refill stores
+ * and reloads every lane's state, and on the chest CT a lane is done every
+ * ~12 samples. */
+#define DEFINE_DVRW(NAME, V, T, PAIR, SCALAR, RETIRE)                                               \
+  static V##_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,                      \
+                              const int32_t *list, uint32_t nlist, uint64_t *leapt) {               \
+    lanes L;                                                                                        \
+    uint64_t samples = 0;                                                                           \
+    uint32_t next = 0;                                                                              \
+    unsigned active = 0;                                                                            \
+    for (int j = 0; j < V##_N; j++)                                                                 \
+      if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, SCALAR, &samples)) active |= 1u << j;  \
+    const T *b = (const T *)bc->data;                                                               \
+    const int E = (int)bc->E;                                                                       \
+    const V##_F lo1 = V##_SET1(1.0f), hi1 = V##_SET1((float)E - 2.001f);                            \
+    const V##_F fE = V##_SET1((float)E), fE2 = V##_SET1((float)E * (float)E);                       \
+    const ptrdiff_t rE = (ptrdiff_t)E * (ptrdiff_t)sizeof(T), rE2 = rE * E;                         \
+    const V##_F tlo = V##_SET1((float)fr->tlo), tsc = V##_SET1((float)fr->tscale);                  \
+    const V##_F tmax = V##_SET1((float)(TF_TABLE - 1)), zero = V##_ZERO();                          \
+    const V##_I timax = V##_SET1I(TF_TABLE - 2);                                                    \
+    const V##_F ert = V##_SET1((float)fr->sc->ert), one = V##_SET1(1.0f);                           \
+    const uint64_t vis = bc->cells;                                                                 \
+    const int leapc = vis != ~0ull; /* some cell is dark */                                         \
+    const uint8_t *fine = bc->fine; /* some fine cell is dark */                                    \
+    const int leap = leapc || fine != NULL;                                                         \
+    const V##_I km1 = V##_SET1I((int)fr->K - 1);                                                    \
+    const int lgK = (int)fr->lgK;                                                                   \
+    const V##_I vlo = V##_SET1I((int32_t)(uint32_t)vis), vhi = V##_SET1I((int32_t)(uint32_t)(vis >> 32)); \
+    const float *tab8 = fr->table8;                                                                 \
+    const V##_I zlo = V##_SET1I((int)fr->zlo - 1);                                                  \
+    while (active) {                                                                                \
+      V##_F px = V##_LOAD(L.px), py = V##_LOAD(L.py), pz = V##_LOAD(L.pz);                          \
+      V##_F dx = V##_LOAD(L.dx), dy = V##_LOAD(L.dy), dz = V##_LOAD(L.dz);                          \
+      V##_F kf = V##_LOAD(L.kf), cnt = V##_LOAD(L.cnt);                                             \
+      V##_F gw = V##_LOAD(L.gw);                                                                    \
+      V##_F l0 = V##_LOAD(L.l[0]), l1 = V##_LOAD(L.l[1]), l2 = V##_LOAD(L.l[2]), l3 = V##_LOAD(L.l[3]); \
+      V##_F g0 = V##_LOAD(L.g[0]), g1 = V##_LOAD(L.g[1]), g2 = V##_LOAD(L.g[2]), g3 = V##_LOAD(L.g[3]); \
+      unsigned pend = 0, pend_end = 0; /* lanes done, and those at their segment's end */           \
+      V##_M act = V##_LANES(active);                                                                \
+      for (;;) {                                                                                    \
+        V##_F x = V##_FMA(kf, dx, px), y = V##_FMA(kf, dy, py), z = V##_FMA(kf, dz, pz);            \
+        x = V##_MIN(V##_MAX(x, lo1), hi1);                                                          \
+        y = V##_MIN(V##_MAX(y, lo1), hi1);                                                          \
+        z = V##_MIN(V##_MAX(z, lo1), hi1);                                                          \
+        /* A lane in a cell the transfer function hides leaps to its first                          \
+         * sample past the face of the dark box around it (the fine cells'                          \
+         * distance, or the 4x4x4 cell without them) before it samples: the                         \
+         * samples leapt over would add nothing. */                                                 \
+        unsigned done = 0, ended = 0;                                                               \
+        if (leap) {                                                                                 \
+          const V##_F c15 = V##_SET1(1.5f);                                                         \
+          const V##_F xs = V##_SUB(x, c15), ys = V##_SUB(y, c15), zs = V##_SUB(z, c15);             \
+          V##_M dark;                                                                               \
+          V##_F G, h;                                                                               \
+          V##_I cx, cy, cz;                                                                         \
+          if (fine != NULL) {                                                                       \
+            const V##_I dd = V##_fine_dist(V##_fine_cell(xs, ys, zs, km1, lgK, &cx, &cy, &cz), fine); \
+            dark = V##_ICMPGT(dd, V##_ZEROI());                                                     \
+            h = V##_CVT(V##_IMAX(V##_ISUB(dd, V##_SET1I(1)), V##_ZEROI()));                         \
+            G = V##_SET1(4.0f);                                                                     \
+          } else {                                                                                  \
+            dark = V##_coarse(xs, ys, zs, V##_SET1(4.0f / (float)fr->B), vlo, vhi, &cx, &cy, &cz);  \
+            h = zero;                                                                               \
+            G = V##_SET1((float)(fr->B / 4));                                                       \
+          }                                                                                         \
+          dark = V##_MAND(dark, act);                                                               \
+          if (V##_BITS(dark)) {                                                                     \
+            const V##_F n = V##_MIN(V##_exit_steps(cx, h, x, dx, V##_LOAD(L.rx), G),                \
+                                    V##_MIN(V##_exit_steps(cy, h, y, dy, V##_LOAD(L.ry), G),        \
+                                            V##_exit_steps(cz, h, z, dz, V##_LOAD(L.rz), G)));      \
+            V##_F adv = V##_KEEP(dark, V##_MAX(V##_CEIL(n), one));                                  \
+            adv = V##_MIN(adv, V##_SUB(cnt, kf));                                                   \
+            V##_STORE(L.lp, V##_ADD(V##_LOAD(L.lp), adv));                                          \
+            const V##_F kf0 = kf;                                                                   \
+            kf = V##_ADD(kf, adv);                                                                  \
+            DVRW_MERGE(V, kf0, kf);                                                                 \
+            ended = V##_BITS(V##_CMP(kf, cnt, _CMP_GE_OQ)) & active;                                \
+            done = ended;                                                                           \
+            x = V##_MIN(V##_MAX(V##_FMA(kf, dx, px), lo1), hi1);                                    \
+            y = V##_MIN(V##_MAX(V##_FMA(kf, dy, py), lo1), hi1);                                    \
+            z = V##_MIN(V##_MAX(V##_FMA(kf, dz, pz), lo1), hi1);                                    \
+          }                                                                                         \
+        }                                                                                           \
+        /* Lanes done (terminated, or at their segment's end) wait, masked. */                      \
+        if (done) {                                                                                 \
+          DVRW_RETIRE(V, done, ended, RETIRE);                                                              \
+          done = ended = 0;                                                                         \
+        }                                                                                           \
+        {                                                                                           \
+          const V##_F xi = V##_TRUNC(x), yi = V##_TRUNC(y), zi = V##_TRUNC(z);                      \
+          const V##_F fx = V##_SUB(x, xi), fy = V##_SUB(y, yi), fz = V##_SUB(z, zi);                \
+          const V##_I idx = V##_CVTT(V##_FMA(zi, fE2, V##_FMA(yi, fE, xi)));                        \
+          _Alignas(64) int32_t ix[V##_N];                                                           \
+          V##_STOREI(ix, idx);                                                                      \
+          const char *pj[V##_N];                                                                    \
+          for (int j = 0; j < V##_N; j++) pj[j] = (const char *)(b + ix[j]);                        \
+          V##_F a0, a1, b0, b1, c0, c1, d0, d1;                                                     \
+          PAIR(V, pj, 0, a0, a1);                                                                   \
+          PAIR(V, pj, rE, b0, b1);                                                                  \
+          PAIR(V, pj, rE2, c0, c1);                                                                 \
+          PAIR(V, pj, rE2 + rE, d0, d1);                                                            \
+          const V##_F c00 = V##_FMA(fx, V##_SUB(a1, a0), a0), c10 = V##_FMA(fx, V##_SUB(b1, b0), b0), \
+                      c01 = V##_FMA(fx, V##_SUB(c1, c0), c0), c11 = V##_FMA(fx, V##_SUB(d1, d0), d0); \
+          const V##_F e0 = V##_FMA(fy, V##_SUB(c10, c00), c00), e1 = V##_FMA(fy, V##_SUB(c11, c01), c01); \
+          const V##_F v = V##_FMA(fz, V##_SUB(e1, e0), e0);                                         \
+          V##_F xt = V##_MUL(V##_SUB(v, tlo), tsc);                                                 \
+          xt = V##_MIN(V##_MAX(xt, zero), tmax);                                                    \
+          const V##_I ti = V##_IMIN(V##_CVTT(xt), timax);                                           \
+          /* Lanes below the table's first entry that shows anything (and its                       \
+           * neighbour) add exactly nothing: when all do, no lookup. */                             \
+          if ((V##_BITS(V##_ICMPGT(zlo, ti)) & active) != active) {                                 \
+            const V##_F f = V##_SUB(xt, V##_CVT(ti));                                               \
+            _Alignas(64) int32_t tj[V##_N];                                                         \
+            V##_STOREI(tj, ti);                                                                     \
+            V##_F ch[8];                                                                            \
+            V##_TF(tab8, tj, ch);                                                                   \
+            V##_F a = V##_FMA(f, ch[7], ch[3]);                                                     \
+            V##_F cr = V##_FMA(f, ch[4], ch[0]), cg = V##_FMA(f, ch[5], ch[1]), cb = V##_FMA(f, ch[6], ch[2]); \
+            const unsigned atx = V##_BITS(V##_CMP(kf, V##_LOAD(L.xk), _CMP_EQ_OQ)) & active;        \
+            if (__builtin_expect(atx != 0, 0)) {                                                    \
+              _Alignas(64) float va[V##_N], vr[V##_N], vg[V##_N], vb[V##_N], vk[V##_N];             \
+              V##_STORE(va, a);                                                                     \
+              V##_STORE(vr, cr);                                                                    \
+              V##_STORE(vg, cg);                                                                    \
+              V##_STORE(vb, cb);                                                                    \
+              V##_STORE(vk, kf);                                                                    \
+              exit_scale(rays, &L, atx, va, vr, vg, vb, vk);                                        \
+              a = V##_LOAD(va);                                                                     \
+              cr = V##_LOAD(vr);                                                                    \
+              cg = V##_LOAD(vg);                                                                    \
+              cb = V##_LOAD(vb);                                                                    \
+            }                                                                                       \
+            const V##_F w = V##_SUB(one, l3);                                                       \
+            l0 = V##_SEL(act, l0, V##_FMA(w, cr, l0));                                              \
+            l1 = V##_SEL(act, l1, V##_FMA(w, cg, l1));                                              \
+            l2 = V##_SEL(act, l2, V##_FMA(w, cb, l2));                                              \
+            l3 = V##_SEL(act, l3, V##_FMA(l3, V##_SUB(one, a), a));                                 \
+          }                                                                                         \
+          const V##_F kf0 = kf;                                                                     \
+          kf = V##_SEL(act, kf, V##_ADD(kf, one));                                                  \
+          const unsigned term = V##_BITS(V##_CMP(V##_FMA(gw, l3, g3), ert, _CMP_GE_OQ)) & active;   \
+          ended = V##_BITS(V##_CMP(kf, cnt, _CMP_GE_OQ)) & active;                                  \
+          DVRW_MERGE(V, kf0, kf);                                                                   \
+          done = term | ended;                                                                      \
+          ended &= ~term;                                                                           \
+        }                                                                                           \
+        if (done) DVRW_RETIRE(V, done, ended, RETIRE);                                                      \
+      }                                                                                             \
+      V##_STORE(L.kf, kf);                                                                          \
+      V##_STORE(L.gw, gw);                                                                          \
+      V##_STORE(L.l[0], l0);                                                                        \
+      V##_STORE(L.l[1], l1);                                                                        \
+      V##_STORE(L.l[2], l2);                                                                        \
+      V##_STORE(L.l[3], l3);                                                                        \
+      V##_STORE(L.g[0], g0);                                                                        \
+      V##_STORE(L.g[1], g1);                                                                        \
+      V##_STORE(L.g[2], g2);                                                                        \
+      V##_STORE(L.g[3], g3);                                                                        \
+      for (; pend; pend &= pend - 1) {                                                              \
+        const int j = __builtin_ctz(pend);                                                          \
+        lane_done(fr, bc, rays, &L, j, pend_end >> j & 1, SCALAR, &samples, leapt);                 \
         if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, SCALAR, &samples)) active |= 1u << j; \
-      }                                                                                         \
-    }                                                                                           \
-    return samples;                                                                             \
+      }                                                                                             \
+    }                                                                                               \
+    return samples;                                                                                 \
   }
-DEFINE_DVR16(dvr16_u8, uint8_t, PAIR16_U8, dvr_u8)
-DEFINE_DVR16(dvr16_u16, uint16_t, PAIR16_U16, dvr_u16)
-DEFINE_DVR16(dvr16_i16, int16_t, PAIR16_I16, dvr_i16)
+
+
+DEFINE_DVRW(dvr8_u8, V8, uint8_t, PAIR_U8, dvr_u8, 1)
+DEFINE_DVRW(dvr8_u16, V8, uint16_t, PAIR_U16, dvr_u16, 1)
+DEFINE_DVRW(dvr8_i16, V8, int16_t, PAIR_I16, dvr_i16, 1)
+DEFINE_DVRW(dvr16_u8, V16, uint8_t, PAIR_U8, dvr_u8, 4)
+DEFINE_DVRW(dvr16_u16, V16, uint16_t, PAIR_U16, dvr_u16, 4)
+DEFINE_DVRW(dvr16_i16, V16, int16_t, PAIR_I16, dvr_i16, 4)
 #else
 #define BV_HAVE_AVX2 0
 static int cpu_has_avx2(void) { return 0; }
