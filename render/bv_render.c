@@ -1812,6 +1812,16 @@ static void add_comm(frame *fr, double t) {
   pthread_mutex_unlock(&fr->lock);
 }
 
+/* Room for n entries in the tile's brick list. */
+static int list_reserve(tile_ws *ws, size_t n, bv_diag *d) {
+  if (n <= ws->cap) return 0;
+  kb_pair *nlist = realloc(ws->list, n * sizeof *nlist);
+  if (nlist == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory for a tile's bricks");
+  ws->list = nlist;
+  ws->cap = n;
+  return 0;
+}
+
 /* A ray reached a brick its tile did not list: a bug, reported, never drawn. */
 static int unlisted(bv_diag *d, int64_t id, uint32_t tile) {
   return bv_diag_set(d, BV_EINTERNAL, "brick %lld missing from tile %u's list",
@@ -1831,12 +1841,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
   }
   if (fr->tl_off != NULL) { /* the bricks whose projection meets the tile */
     nl = fr->tl_off[tile + 1] - fr->tl_off[tile];
-    if (nl > ws->cap) {
-      kb_pair *nlist = realloc(ws->list, nl * sizeof *nlist);
-      if (nlist == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory for a tile's bricks");
-      ws->list = nlist;
-      ws->cap = nl;
-    }
+    if (list_reserve(ws, nl, d) != 0) return BV_ENOMEM;
     for (size_t i = 0; i < nl; i++) {
       const int64_t id = fr->tl_id[fr->tl_off[tile] + i];
       ws->seen[id] = ws->gen;
@@ -1857,13 +1862,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
           continue;
         }
         ws->seen[w.cur] = ws->gen;
-        if (nl == ws->cap) {
-          size_t nc = ws->cap ? 2 * ws->cap : 4096;
-          kb_pair *nlist = realloc(ws->list, nc * sizeof *nlist);
-          if (nlist == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory for a tile's bricks");
-          ws->list = nlist;
-          ws->cap = nc;
-        }
+        if (nl == ws->cap && list_reserve(ws, ws->cap ? 2 * ws->cap : 4096, d) != 0) return BV_ENOMEM;
         ws->list[nl++] = (kb_pair){brick_key(fr, cam, w.cur), w.cur};
         dda_next(fr, &w, 0);
       }
