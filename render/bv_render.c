@@ -128,7 +128,7 @@ typedef struct frame {
   uint64_t nvisible;
   tf_entry *table;          /* DVR: TF per step over [tlo, thi] */
   float *table8;            /* the same, 8 floats per entry: colour, opacity and the
-                             * differences to the next entry (the 8-wide kernel) */
+                             * differences to the next entry (the wide kernels) */
   uint32_t nzc[TF_TABLE + 1]; /* nzc[i]: entries below i with non-zero opacity */
   uint32_t zlo;             /* the table's leading entries of zero colour and opacity */
   _Atomic uint8_t *cell_state; /* per brick: cell ranges 0 unknown, 1 in the making, 2 ready */
@@ -173,11 +173,11 @@ typedef struct frame {
   double busy_s, comm_s;
   _Atomic int err;
   bv_diag err_diag;
-  /* The 8-wide kernel for this frame's scene and voxel type where the scene
-   * asks for it and the CPU has it; NULL: scalar only. */
+  /* The wide kernel (16 or 8 lanes) for this frame's scene and voxel type
+   * where the scene asks for it and the CPU has it; NULL: scalar only. */
   uint64_t (*wide)(const struct frame *, const struct brick_ctx *, struct ray *, const int32_t *,
                    uint32_t, uint64_t *);
-  _Atomic uint64_t leapt;   /* samples the 8-wide kernel leapt over in dark cells */
+  _Atomic uint64_t leapt;   /* samples the wide kernel leapt over in dark cells */
 } frame;
 
 /* The first and last table entries whose opacity a sample of value lo (hi)
@@ -604,7 +604,7 @@ typedef struct brick_ctx {
   bv_interp interp;
   bv_field_fn field; /* set: sample this instead of the brick */
   void *field_ctx;
-  uint64_t cells;    /* bit c: cell c of the brick's 4x4x4 may be visible (8-wide kernel) */
+  uint64_t cells;    /* bit c: cell c of the brick's 4x4x4 may be visible (wide kernels) */
   const uint8_t *fine; /* byte c: fine cell c's distance to a visible one (brick_fine); NULL: none */
 } brick_ctx;
 
@@ -903,11 +903,11 @@ DEFINE_DVR(dvr_u16, uint16_t, float)
 DEFINE_DVR(dvr_i16, int16_t, float)
 DEFINE_DVR(dvr_f32, float, double)
 
-/* ---- the 8-wide kernel ----
+/* ---- the wide kernels ----
  *
- * The fast DVR path for integer voxels, eight rays at a time in AVX2 lanes:
- * every ray that crosses the held brick gets a lane; a lane whose ray leaves
- * the brick or terminates takes the next ray. Voxel pairs (x, x + 1) come
+ * The fast DVR path for integer voxels, eight rays at a time in AVX2 lanes,
+ * or sixteen in AVX-512 ones: every ray that crosses the held brick gets a
+ * lane; a lane whose ray leaves the brick or terminates takes the next ray. Voxel pairs (x, x + 1) come
  * from one 32-bit load per lane and row, four rows per sample; the transfer
  * function as one 8-float row per lane (entry and differences to the next),
  * transposed into channels. The arithmetic is the scalar kernel's, with fused
@@ -932,7 +932,7 @@ static int cpu_has_avx2(void) {
 enum { LANES = 8, LANES_MAX = 16 }; /* the 8-wide kernel's lanes; the lane state holds 16 */
 
 /* Cells: each brick is cut into 4x4x4 cells of G = B/4 voxels a side, so
- * that the 8-wide kernel can leap over the part of a brick the transfer
+ * that the wide kernels can leap over the part of a brick the transfer
  * function makes invisible. Cell c along an axis holds the samples at local
  * positions [1.5 + G c, 1.5 + G (c + 1)); their trilinear support is voxels
  * 1 + G c .. 2 + G (c + 1), and the range kept is over G c .. G (c + 1) + 3,
@@ -1802,7 +1802,7 @@ typedef struct tile_ws {
   uint32_t gen;
   int32_t *head;  /* per list entry: first ray waiting at that brick */
   int32_t *next;  /* per ray: next ray waiting at the same brick */
-  int32_t *batch; /* the rays at the held brick, for the 8-wide kernel */
+  int32_t *batch; /* the rays at the held brick, for the wide kernels */
   size_t head_cap;
 } tile_ws;
 
