@@ -907,7 +907,8 @@ DEFINE_DVR(dvr_f32, float, double)
  *
  * The fast DVR path for integer voxels, eight rays at a time in AVX2 lanes,
  * or sixteen in AVX-512 ones: every ray that crosses the held brick gets a
- * lane; a lane whose ray leaves the brick or terminates takes the next ray. Voxel pairs (x, x + 1) come
+ * lane; a lane whose ray leaves the brick or terminates takes the next ray.
+ * Voxel pairs (x, x + 1) come
  * from one 32-bit load per lane and row, four rows per sample; the transfer
  * function as one 8-float row per lane (entry and differences to the next),
  * transposed into channels. The arithmetic is the scalar kernel's, with fused
@@ -1909,7 +1910,7 @@ static int render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *
     bc.base[0] = (double)(id % h->grid[0]) * fr->B - 2;
     bc.base[1] = (double)(id / h->grid[0] % h->grid[1]) * fr->B - 2;
     bc.base[2] = (double)(id / h->grid[0] / h->grid[1]) * fr->B - 2;
-    if (fr->wide != NULL && v.data != NULL) { /* the brick's rays, eight at a time */
+    if (fr->wide != NULL && v.data != NULL) { /* the brick's rays, a lane set at a time */
       bc.cells = brick_cells(fr, (uint64_t)id, v.data);
       bc.fine = brick_fine(fr, (uint64_t)id);
       uint32_t nb = 0;

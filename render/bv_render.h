@@ -108,8 +108,9 @@ typedef struct bv_frame_stats {
   uint64_t remote_needed; /* distinct remote bricks over this rank's tiles */
 } bv_frame_stats;
 
-/* 1 when this CPU runs the 8-wide kernel (AVX2 and FMA; scenes with simd
- * set use it for u8/u16/i16 DVR, linear filter, float precision). */
+/* 1 when this CPU runs a wide kernel (AVX2 and FMA; with AVX-512 too, the
+ * 16-wide one; scenes with simd set use it for u8/u16/i16 DVR, linear
+ * filter, float precision). */
 int bv_render_has_simd(void);
 /* Lanes of the widest kernel this CPU runs: 16 (AVX-512), 8 (AVX2) or 0. */
 int bv_render_simd_lanes(void);
