@@ -382,7 +382,7 @@ static void test_simd_matches_scalar(void **state) {
  * cells of the bricks they fill are dark), u8 and i16, bricks of 16 (4x4x4
  * cells only), 32 and 64 (also the fine cells of 4 voxels), at several steps,
  * views and with jitter, equals the picture with skipping off, bit for bit,
- * and the leaps happen (counted in the stats) where the 8-wide kernel runs. */
+ * and the leaps happen (counted in the stats) where a wide kernel runs. */
 static void test_cell_leaps_change_nothing(void **state) {
   (void)state;
   const uint64_t dims[3] = {72, 64, 60};
