@@ -33,6 +33,8 @@
 #include "bv_raw.h"
 #include "bv_writer.h"
 #ifdef BV_HAVE_OPENVDB
+#include <dlfcn.h>
+
 #include "bv_vdb.h"
 #endif
 
@@ -173,6 +175,44 @@ static int cmd_gen(int argc, char **argv) {
   return rc == 0 ? 0 : fail("%s", d.msg);
 }
 
+#ifdef BV_HAVE_OPENVDB
+/* The OpenVDB importer is a shared library loaded on the first .vdb input,
+ * so that runs on raw input do not pay for binding OpenVDB's symbols. */
+static struct {
+  int (*open)(const char *path, bv_vdb **out, bv_diag *d);
+  void (*close)(bv_vdb *v);
+  int (*grid_count)(const bv_vdb *v);
+  const bv_vdb_grid_info *(*grid)(const bv_vdb *v, int i);
+  int (*select)(bv_vdb *v, const char *name, bv_vdb_meta *meta, bv_diag *d);
+  bv_slice_fn read_slices;
+} vdb;
+
+/* Loads the importer; 0, or an error message in d naming path. */
+static int vdb_load(const char *path, bv_diag *d) {
+  if (vdb.open != NULL) return 0;
+  void *h = dlopen(BV_VDB_MODULE, RTLD_NOW | RTLD_LOCAL);
+  if (h == NULL)
+    return bv_diag_set(d, BV_EIO, "%s: cannot load the OpenVDB importer: %s", path, dlerror());
+  static const char *const names[] = {"bv_vdb_open",   "bv_vdb_close",  "bv_vdb_grid_count",
+                                      "bv_vdb_grid",   "bv_vdb_select", "bv_vdb_read_slices"};
+  void *sym[6];
+  for (int i = 0; i < 6; i++)
+    if ((sym[i] = dlsym(h, names[i])) == NULL) {
+      bv_diag_set(d, BV_EIO, "%s: the OpenVDB importer lacks %s", path, names[i]);
+      dlclose(h);
+      return d->code;
+    }
+  /* POSIX guarantees that dlsym's object pointers convert to functions. */
+  memcpy(&vdb.close, &sym[1], sizeof sym[1]);
+  memcpy(&vdb.grid_count, &sym[2], sizeof sym[2]);
+  memcpy(&vdb.grid, &sym[3], sizeof sym[3]);
+  memcpy(&vdb.select, &sym[4], sizeof sym[4]);
+  memcpy(&vdb.read_slices, &sym[5], sizeof sym[5]);
+  memcpy(&vdb.open, &sym[0], sizeof sym[0]);
+  return 0;
+}
+#endif
+
 static int is_vdb(const char *path) {
   size_t n = strlen(path);
   return n > 4 && strcasecmp(path + n - 4, ".vdb") == 0;
@@ -291,10 +331,10 @@ static int cmd_build(int argc, char **argv) {
       return fail("--dims, --type, --endian and --offset do not apply to OpenVDB input %s", in);
     bv_diag d = {0};
     bv_vdb *vg;
-    if (bv_vdb_open(in, &vg, &d) != 0) return fail("%s", d.msg);
+    if (vdb_load(in, &d) != 0 || vdb.open(in, &vg, &d) != 0) return fail("%s", d.msg);
     bv_vdb_meta m;
-    if (bv_vdb_select(vg, grid, &m, &d) != 0) {
-      bv_vdb_close(vg);
+    if (vdb.select(vg, grid, &m, &d) != 0) {
+      vdb.close(vg);
       return fail("%s", d.msg);
     }
     p.type = BV_TYPE_F32;
@@ -308,17 +348,17 @@ static int cmd_build(int argc, char **argv) {
     char src[BV_SOURCE_MAX];
     const char *base = strrchr(in, '/') ? strrchr(in, '/') + 1 : in;
     int gi = 0;
-    for (int i = 0; i < bv_vdb_grid_count(vg); i++)
-      if (grid ? !strcmp(bv_vdb_grid(vg, i)->name, grid) : bv_vdb_grid(vg, i)->scalar) {
+    for (int i = 0; i < vdb.grid_count(vg); i++)
+      if (grid ? !strcmp(vdb.grid(vg, i)->name, grid) : vdb.grid(vg, i)->scalar) {
         gi = i;
         break;
       }
     snprintf(src, sizeof src, "openvdb %.80s grid '%.60s' (%.20s, %.20s), bbox from (%lld, %lld, %lld)", base,
-             bv_vdb_grid(vg, gi)->name, bv_vdb_grid(vg, gi)->type, bv_vdb_grid(vg, gi)->grid_class,
+             vdb.grid(vg, gi)->name, vdb.grid(vg, gi)->type, vdb.grid(vg, gi)->grid_class,
              (long long)m.bbox_min[0], (long long)m.bbox_min[1], (long long)m.bbox_min[2]);
     p.source = src;
-    int rc = run_build(&p, bv_vdb_read_slices, vg, out, quiet, &d);
-    bv_vdb_close(vg);
+    int rc = run_build(&p, vdb.read_slices, vg, out, quiet, &d);
+    vdb.close(vg);
     return rc == 0 ? 0 : fail("%s", d.msg);
 #else
     return fail("%s: this build has no OpenVDB support", in);
@@ -338,6 +378,7 @@ static int cmd_build(int argc, char **argv) {
   snprintf(src, sizeof src, "raw %s %" PRIu64 "x%" PRIu64 "x%" PRIu64 " %s %s-endian offset %" PRIu64,
            base, p.dims[0], p.dims[1], p.dims[2], type_s, big ? "big" : "little", offset);
   p.source = src;
+  if (bv_raw_can_view(raw)) p.view = bv_raw_view_slices;
   int rc = run_build(&p, bv_raw_read_slices, raw, out, quiet, &d);
   bv_raw_close(raw);
   return rc == 0 ? 0 : fail("%s", d.msg);
@@ -361,11 +402,12 @@ static int cmd_info(int argc, char **argv) {
   if (is_vdb(argv[optind])) {
 #ifdef BV_HAVE_OPENVDB
     bv_vdb *v;
-    if (bv_vdb_open(argv[optind], &v, &d) != 0) return fail("%s", d.msg);
+    if (vdb_load(argv[optind], &d) != 0 || vdb.open(argv[optind], &v, &d) != 0)
+      return fail("%s", d.msg);
     cJSON *arr = json ? cJSON_CreateArray() : NULL;
     if (!json) printf("%-24s %-14s %-12s %s\n", "grid", "type", "class", "bricks");
-    for (int i = 0; i < bv_vdb_grid_count(v); i++) {
-      const bv_vdb_grid_info *g = bv_vdb_grid(v, i);
+    for (int i = 0; i < vdb.grid_count(v); i++) {
+      const bv_vdb_grid_info *g = vdb.grid(v, i);
       if (json) {
         cJSON *o = cJSON_CreateObject();
         cJSON_AddStringToObject(o, "name", g->name);
@@ -384,7 +426,7 @@ static int cmd_info(int argc, char **argv) {
       free(s);
       cJSON_Delete(arr);
     }
-    bv_vdb_close(v);
+    vdb.close(v);
     return 0;
 #else
     return fail("%s: this build has no OpenVDB support", argv[optind]);

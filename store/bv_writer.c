@@ -2,9 +2,11 @@
  *
  * The volume is read one brick layer at a time into a slab of B+4 slices
  * (the layer's interior plus two ghost slices on each side, clamped at the
- * volume border). Worker threads take the layer's bricks, assemble each
- * (B+4)^3 payload, compute flags, min/max, histogram counts and the checksum,
- * and compress it.
+ * volume border). A source that holds its voxels in place (a raw file in
+ * native byte order, mapped) lends those slices instead, which saves the
+ * slab and a copy of the volume per pass. Worker threads take the layer's
+ * bricks, assemble each (B+4)^3 payload, compute flags, min/max, histogram
+ * counts and the checksum, and compress it.
  *
  * Payloads must end up in Morton order, which a z-ordered stream does not
  * produce. Two paths place them:
@@ -16,7 +18,9 @@
  *    go to an unlinked spill file beside the output and are copied into
  *    Morton order at the end (compressed data is the smaller part).
  * The scan pass also gives f32 volumes their value range (for the histogram)
- * and refuses NaN and infinities with the first offending coordinate.
+ * and refuses NaN and infinities with the first offending coordinate. On
+ * lent slices of an integer type it goes brick by brick instead and stops
+ * at a brick's first differing voxel, so it reads little of a dense volume.
  */
 #define _GNU_SOURCE
 #include "bv_writer.h"
@@ -29,11 +33,17 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/vfs.h>
 #include <unistd.h>
+
+#include <linux/magic.h>
 
 #include "bv_codec.h"
 #include "bv_format_internal.h"
 #include "bv_io.h"
+
+/* Largest brick edge with its ghosts. */
+#define MAX_E (128 + 2 * BV_GHOST)
 
 typedef struct brick_rec {
   bv_brick_entry e;
@@ -50,7 +60,11 @@ typedef struct build {
   uint64_t nbricks;
   size_t brick_bytes;
   int level;
-  unsigned char *slab; /* E slices of nx*ny voxels */
+  unsigned char *slab; /* E slices of nx*ny voxels; NULL when the source lends them */
+  bv_slice_view_fn view;
+  void *ctx;
+  const unsigned char *sp[MAX_E]; /* the layer's E slices */
+  const unsigned char *chunk; /* scan pass: the slices being scanned, contiguous */
   brick_rec *recs;
   int spill_fd;
   _Atomic uint64_t spill_end;
@@ -62,6 +76,7 @@ typedef struct build {
   unsigned char bg[4]; /* background in voxel encoding */
   size_t fine_bins;    /* histogram bins per worker */
   /* per-layer work */
+  int scanning; /* workers only find constant bricks (scan_brick) */
   uint32_t bz;
   _Atomic uint64_t next;
   pthread_mutex_t err_lock;
@@ -90,6 +105,43 @@ static void set_error(build *b, const bv_diag *d) {
   pthread_mutex_unlock(&b->err_lock);
 }
 
+#ifndef PREFETCH_ROWS
+#define PREFETCH_ROWS 8
+#endif
+/* Copies the E x E rows of a brick that needs no clamping along x, rows of
+ * N bytes: a copy of known size compiles to a few vector moves. */
+#define DEFINE_COPY_ROWS(N)                                                                 \
+  static void copy_rows_##N(const build *b, uint64_t x0, int64_t y0, unsigned char *dst) {  \
+    const uint64_t E = b->E, ny = b->ny, stride = b->nx * N / E;                            \
+    for (uint64_t k = 0; k < E; k++) {                                                       \
+      const unsigned char *slice = b->sp[k] + x0 * (N / E);                                  \
+      const unsigned char *ahead = b->sp[k + 1 < E ? k + 1 : k] + x0 * (N / E);              \
+      for (uint64_t j = 0; j < E; j++, dst += N) {                                           \
+        /* Rows are a slice row apart, a few to a page: too short a stride for   \
+         * the hardware to prefetch, so fetch rows PREFETCH_ROWS ahead. */        \
+        const uint64_t f = j + PREFETCH_ROWS;                                                \
+        const unsigned char *pf = f < E ? slice + clampu(y0 + (int64_t)f, ny) * stride       \
+                                        : ahead + clampu(y0 + (int64_t)(f - E), ny) * stride; \
+        __builtin_prefetch(pf);                                                              \
+        __builtin_prefetch(pf + N - 1);                                                      \
+        memcpy(dst, slice + clampu(y0 + (int64_t)j, ny) * stride, N);                        \
+      }                                                                                      \
+    }                                                                                        \
+  }
+/* E = 20, 36, 68, 132 times 1, 2 or 4 bytes. */
+DEFINE_COPY_ROWS(20)
+DEFINE_COPY_ROWS(36)
+DEFINE_COPY_ROWS(68)
+DEFINE_COPY_ROWS(132)
+DEFINE_COPY_ROWS(40)
+DEFINE_COPY_ROWS(72)
+DEFINE_COPY_ROWS(136)
+DEFINE_COPY_ROWS(264)
+DEFINE_COPY_ROWS(80)
+DEFINE_COPY_ROWS(144)
+DEFINE_COPY_ROWS(272)
+DEFINE_COPY_ROWS(528)
+
 /* Copies brick (bx, by) of the current slab into w->buf, clamping ghosts. */
 static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *dst) {
   const uint64_t nx = b->nx, ny = b->ny, E = b->E;
@@ -98,10 +150,20 @@ static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *ds
   /* The part of the row that needs no clamping. */
   uint64_t ilo = x0 < 0 ? (uint64_t)(-x0) : 0;
   uint64_t ihi = (uint64_t)((int64_t)nx - x0) < E ? (uint64_t)((int64_t)nx - x0) : E;
+  if (ilo == 0 && ihi == E) {
+    switch (E * ts) {
+#define ROWS_CASE(N) case N: copy_rows_##N(b, (uint64_t)x0, y0, dst); return;
+      ROWS_CASE(20) ROWS_CASE(36) ROWS_CASE(68) ROWS_CASE(132)
+      ROWS_CASE(40) ROWS_CASE(72) ROWS_CASE(136) ROWS_CASE(264)
+      ROWS_CASE(80) ROWS_CASE(144) ROWS_CASE(272) ROWS_CASE(528)
+#undef ROWS_CASE
+    default: break;
+    }
+  }
   for (uint64_t k = 0; k < E; k++) {
     for (uint64_t j = 0; j < E; j++) {
       uint64_t y = clampu(y0 + (int64_t)j, ny);
-      const unsigned char *row = b->slab + ((k * ny + y) * nx) * ts;
+      const unsigned char *row = b->sp[k] + y * nx * ts;
       unsigned char *out = dst + ((k * E + j) * E) * ts;
       if (ihi > ilo) memcpy(out + ilo * ts, row + (uint64_t)(x0 + (int64_t)ilo) * ts, (ihi - ilo) * ts);
       for (uint64_t i = 0; i < ilo; i++) memcpy(out + i * ts, row, ts);
@@ -117,14 +179,19 @@ static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *ds
     const T *buf = vbuf;                                                               \
     const uint64_t E = b->E;                                                           \
     T mn = buf[(1 * E + 1) * E + 1], mx = mn;                                          \
+    /* Each row's E - 2 values as B (a power of two: vectorises whole) and 2. */      \
     for (uint64_t k = 1; k < E - 1; k++)                                               \
       for (uint64_t j = 1; j < E - 1; j++) {                                           \
-        const T *row = buf + (k * E + j) * E;                                          \
-        for (uint64_t i = 1; i < E - 1; i++) {                                         \
-          T v = row[i];                                                                \
-          mn = v < mn ? v : mn;                                                        \
-          mx = v > mx ? v : mx;                                                        \
+        const T *row = buf + (k * E + j) * E + 1;                                      \
+        T a = row[E - 4], c = row[E - 4];                                              \
+        for (uint64_t i = 0; i < E - 4; i++) {                                         \
+          a = row[i] < a ? row[i] : a;                                                 \
+          c = row[i] > c ? row[i] : c;                                                 \
         }                                                                              \
+        a = row[E - 3] < a ? row[E - 3] : a;                                           \
+        c = row[E - 3] > c ? row[E - 3] : c;                                           \
+        mn = a < mn ? a : mn;                                                          \
+        mx = c > mx ? c : mx;                                                          \
       }                                                                                \
     *omin = (double)mn;                                                                \
     *omax = (double)mx;                                                                \
@@ -268,6 +335,48 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
   }
 }
 
+/* Whether every voxel of the brick's clamped, ghost-extended region has the
+ * bit pattern of its first; stops at the first that differs, so a brick
+ * that varies costs a few rows. */
+#define DEFINE_REGION_CONSTANT(NAME, KT)                                                  \
+  static int NAME(const build *b, uint64_t x0, uint64_t x1, uint64_t y0, uint64_t y1,     \
+                  uint64_t k0, uint64_t k1, uint32_t *key) {                             \
+    const KT first = ((const KT *)(const void *)b->sp[k0])[y0 * b->nx + x0];              \
+    for (uint64_t k = k0; k < k1; k++)                                                    \
+      for (uint64_t y = y0; y < y1; y++) {                                                \
+        const KT *row = (const KT *)(const void *)b->sp[k] + y * b->nx;                   \
+        KT diff = 0;                                                                      \
+        for (uint64_t x = x0; x < x1; x++) diff |= (KT)(row[x] ^ first);                  \
+        if (diff != 0) return 0;                                                          \
+      }                                                                                   \
+    *key = first;                                                                         \
+    return 1;                                                                             \
+  }
+DEFINE_REGION_CONSTANT(region_constant_k8, uint8_t)
+DEFINE_REGION_CONSTANT(region_constant_k16, uint16_t)
+DEFINE_REGION_CONSTANT(region_constant_k32, uint32_t)
+
+/* Scan pass on lent slices: records whether brick (bx, by) of the current
+ * layer is constant (kmin == kmax, the key) or not (kmin < kmax). */
+static void scan_brick(build *b, uint32_t bx, uint32_t by) {
+  const uint64_t id = bx + (uint64_t)b->grid[0] * (by + (uint64_t)b->grid[1] * b->bz);
+  const uint64_t B = b->B;
+  const uint64_t x0 = bx * B < BV_GHOST ? 0 : bx * B - BV_GHOST;
+  const uint64_t x1 = bx * B + B + BV_GHOST < b->nx ? bx * B + B + BV_GHOST : b->nx;
+  const uint64_t y0 = by * B < BV_GHOST ? 0 : by * B - BV_GHOST;
+  const uint64_t y1 = by * B + B + BV_GHOST < b->ny ? by * B + B + BV_GHOST : b->ny;
+  /* Slices of the layer inside the volume; the others repeat a border one. */
+  const int64_t z0 = (int64_t)b->bz * b->B - BV_GHOST;
+  const uint64_t k0 = z0 < 0 ? (uint64_t)-z0 : 0;
+  const uint64_t k1 = (int64_t)b->nz - z0 < (int64_t)b->E ? (uint64_t)((int64_t)b->nz - z0) : b->E;
+  uint32_t key = 0;
+  int c = b->ts == 1   ? region_constant_k8(b, x0, x1, y0, y1, k0, k1, &key)
+          : b->ts == 2 ? region_constant_k16(b, x0, x1, y0, y1, k0, k1, &key)
+                       : region_constant_k32(b, x0, x1, y0, y1, k0, k1, &key);
+  b->kmin[id] = c ? key : 0;
+  b->kmax[id] = c ? key : 1;
+}
+
 static void *worker_run(void *arg) {
   worker *w = arg;
   build *b = w->b;
@@ -275,9 +384,29 @@ static void *worker_run(void *arg) {
   for (;;) {
     uint64_t k = atomic_fetch_add(&b->next, 1);
     if (k >= per_layer || b->err != 0) break;
-    process_brick(w, (uint32_t)(k % b->grid[0]), (uint32_t)(k / b->grid[0]));
+    if (b->scanning)
+      scan_brick(b, (uint32_t)(k % b->grid[0]), (uint32_t)(k / b->grid[0]));
+    else
+      process_brick(w, (uint32_t)(k % b->grid[0]), (uint32_t)(k / b->grid[0]));
   }
   return NULL;
+}
+
+/* Runs the current layer's bricks on nthreads workers (the caller is one). */
+static int run_layer(build *b, int nthreads, pthread_t *tids, worker *ws, bv_diag *d) {
+  atomic_store(&b->next, 0);
+  int started = 0;
+  for (int t = 1; t < nthreads; t++) {
+    if (pthread_create(&tids[t], NULL, worker_run, &ws[t]) != 0) break;
+    started = t;
+  }
+  worker_run(&ws[0]);
+  for (int t = 1; t <= started; t++) pthread_join(tids[t], NULL);
+  if (b->err != 0) {
+    *d = b->err_diag;
+    return b->err;
+  }
+  return 0;
 }
 
 /* First and last brick (along one axis, n bricks) whose ghost-extended range
@@ -313,7 +442,7 @@ typedef struct scan_job {
         j->amax[i] = 0;                                                                    \
       }                                                                                    \
       for (uint64_t y = y0; y < y1; y++) {                                                 \
-        const KT *row = (const KT *)(const void *)b->slab + (s * ny + y) * nx;             \
+        const KT *row = (const KT *)(const void *)b->chunk + (s * ny + y) * nx;            \
         uint32_t ylo, yhi;                                                                 \
         covering(y, b->B, b->grid[1], &ylo, &yhi);                                         \
         ylo = ylo < j->by0 ? j->by0 : ylo;                                                 \
@@ -387,9 +516,17 @@ static int scan(build *b, int nthreads, bv_slice_fn fn, void *ctx, bv_diag *d) {
   double mn = INFINITY, mx = -INFINITY;
   for (uint64_t z0 = 0; z0 < b->nz && rc == 0; z0 += b->E) {
     uint64_t cnt = b->nz - z0 < b->E ? b->nz - z0 : b->E;
-    if ((rc = fn(ctx, z0, cnt, b->slab, d)) != 0) break;
+    if (b->view != NULL) {
+      if ((b->chunk = b->view(ctx, z0, cnt, d)) == NULL) {
+        rc = d->code ? d->code : BV_EIO;
+        break;
+      }
+    } else {
+      if ((rc = fn(ctx, z0, cnt, b->slab, d)) != 0) break;
+      b->chunk = b->slab;
+    }
     if (b->p->type == BV_TYPE_F32) {
-      const float *v = (const float *)(const void *)b->slab;
+      const float *v = (const float *)(const void *)b->chunk;
       for (uint64_t i = 0; i < cnt * slice; i++) {
         if (!isfinite(v[i])) {
           uint64_t x = i % b->nx, y = i / b->nx % b->ny, z = z0 + i / slice;
@@ -435,6 +572,17 @@ out:
 static int load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d) {
   const size_t slice = (size_t)(b->nx * b->ny * b->ts);
   const int64_t z0 = (int64_t)bz * b->B - BV_GHOST;
+  if (b->view != NULL) {
+    /* Borrowed slices: the clamped ones point at the border slice. */
+    int64_t rlo = z0 < 0 ? 0 : z0;
+    int64_t rhi = z0 + (int64_t)b->E > (int64_t)b->nz ? (int64_t)b->nz : z0 + (int64_t)b->E;
+    const unsigned char *v = b->view(ctx, (uint64_t)rlo, (uint64_t)(rhi - rlo), d);
+    if (v == NULL) return d->code ? d->code : BV_EIO;
+    for (uint64_t s = 0; s < b->E; s++)
+      b->sp[s] = v + (clampu(z0 + (int64_t)s, b->nz) - (uint64_t)rlo) * slice;
+    return 0;
+  }
+  for (uint64_t s = 0; s < b->E; s++) b->sp[s] = b->slab + s * slice;
   uint64_t k = 0;
   if (bz > 0) {
     /* slices [z0, z0+4) were the previous layer's last four */
@@ -460,6 +608,25 @@ static int load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag 
     }
   }
   return 0;
+}
+
+/* Scan pass on lent slices (integer types): brick by brick, each stopping
+ * at its first differing voxel, so a dense volume is barely read. */
+static int scan_lent(build *b, int nthreads, pthread_t *tids, worker *ws, bv_diag *d) {
+  b->kmin = malloc(sizeof(uint32_t) * b->nbricks);
+  b->kmax = malloc(sizeof(uint32_t) * b->nbricks);
+  if (b->kmin == NULL || b->kmax == NULL)
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the scan pass", b->out_path);
+  b->scanning = 1;
+  int rc = 0;
+  for (uint32_t bz = 0; bz < b->grid[2] && rc == 0; bz++) {
+    if ((rc = load_layer(b, bz, NULL, b->ctx, d)) != 0) break;
+    b->bz = bz;
+    rc = run_layer(b, nthreads, tids, ws, d);
+    if (b->p->progress) b->p->progress(b->p->progress_ctx, 0.2 * (bz + 1) / b->grid[2]);
+  }
+  b->scanning = 0;
+  return rc;
 }
 
 typedef struct {
@@ -513,6 +680,19 @@ static uint64_t place_payloads(build *b, const mpair *mp, uint64_t data_offset) 
   return cur;
 }
 
+/* Reserves the output's blocks before the payloads are written, so a full
+ * disk fails the build at once rather than after the work. On tmpfs that
+ * would fill the file with zeroed memory that the writes then overwrite (a
+ * tenth of a 1 GiB build), so there only the free space is checked. Returns
+ * 0, or -1 when there is no room. */
+static int reserve_space(int fd, uint64_t size) {
+  struct statfs sf;
+  if (fstatfs(fd, &sf) == 0 && sf.f_type == TMPFS_MAGIC)
+    return (uint64_t)sf.f_bavail * (uint64_t)sf.f_bsize >= size ? 0 : -1;
+  /* Where fallocate is unsupported the writes find out instead. */
+  return fallocate(fd, 0, 0, (off_t)size) != 0 && errno == ENOSPC ? -1 : 0;
+}
+
 static int check_params(const bv_build_params *p, const char *out, bv_diag *d) {
   if (bv_type_size(p->type) == 0) return bv_diag_set(d, BV_EINVAL, "%s: unknown voxel type", out);
   if (p->brick != 16 && p->brick != 32 && p->brick != 64 && p->brick != 128)
@@ -562,6 +742,8 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   b.level = p->level > 0 ? p->level : bv_codec_default_level(p->codec);
   b.spill_fd = -1;
   b.out_fd = -1;
+  b.view = p->view;
+  b.ctx = ctx;
   b.direct = p->codec == BV_CODEC_NONE;
   pthread_mutex_init(&b.err_lock, NULL);
   switch (p->type) {
@@ -581,10 +763,11 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   worker *ws = calloc((size_t)nthreads, sizeof *ws);
   pthread_t *tids = calloc((size_t)nthreads, sizeof *tids);
   size_t slab_bytes = (size_t)(b.nx * b.ny * b.E * b.ts);
-  b.slab = bv_big_alloc(slab_bytes);
+  if (b.view == NULL) b.slab = bv_big_alloc(slab_bytes);
   b.recs = calloc(b.nbricks, sizeof *b.recs);
   mp = malloc(sizeof *mp * b.nbricks);
-  if (ws == NULL || tids == NULL || b.slab == NULL || b.recs == NULL || mp == NULL) {
+  if (ws == NULL || tids == NULL || (b.view == NULL && b.slab == NULL) || b.recs == NULL ||
+      mp == NULL) {
     rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory (slab of %zu bytes)", out_path, slab_bytes);
     goto done;
   }
@@ -635,7 +818,11 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
                   BV_PAGE_ALIGN;
   if (p->source) snprintf(h.source, sizeof h.source, "%s", p->source);
 
-  if ((b.direct || p->type == BV_TYPE_F32) && (rc = scan(&b, nthreads, fn, ctx, d)) != 0) goto done;
+  if (b.direct && b.view != NULL && p->type != BV_TYPE_F32)
+    rc = scan_lent(&b, nthreads, tids, ws, d);
+  else if (b.direct || p->type == BV_TYPE_F32)
+    rc = scan(&b, nthreads, fn, ctx, d);
+  if (rc != 0) goto done;
   if ((rc = bv_outfile_open(&out, out_path, d)) != 0) goto done;
   b.out_fd = out.fd;
   if (b.direct) {
@@ -645,9 +832,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
       b.recs[i].e.stored_size = b.brick_bytes;
     }
     h.file_size = place_payloads(&b, mp, h.data_offset);
-    /* Reserving the blocks up front makes the scattered writes much cheaper
-     * on extent-based file systems; where unsupported it is only slower. */
-    if (fallocate(out.fd, 0, 0, (off_t)h.file_size) != 0 && errno == ENOSPC) {
+    if (reserve_space(out.fd, h.file_size) != 0) {
       rc = bv_diag_set(d, BV_EIO, "%s: no space for %llu bytes", out_path,
                        (unsigned long long)h.file_size);
       goto done;
@@ -675,19 +860,8 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   for (uint32_t bz = 0; bz < b.grid[2]; bz++) {
     if ((rc = load_layer(&b, bz, fn, ctx, d)) != 0) goto done;
     b.bz = bz;
-    atomic_store(&b.next, 0);
-    int started = 0;
-    for (int t = 1; t < nthreads; t++) {
-      if (pthread_create(&tids[t], NULL, worker_run, &ws[t]) != 0) break;
-      started = t;
-    }
-    worker_run(&ws[0]);
-    for (int t = 1; t <= started; t++) pthread_join(tids[t], NULL);
-    if (b.err != 0) {
-      rc = b.err;
-      *d = b.err_diag;
-      goto done;
-    }
+    rc = run_layer(&b, nthreads, tids, ws, d);
+    if (rc != 0) goto done;
     /* Start writeback of what this layer wrote now, so the disk works while
      * the next layers are assembled and the final fsync is short. */
 #ifdef SYNC_FILE_RANGE_WRITE
@@ -765,7 +939,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   h.table_checksum = bv_hash(tbuf, tbytes);
   unsigned char hb[BV_HEADER_SIZE];
   bv_header_encode(&h, hb);
-  if (!b.direct && fallocate(out.fd, 0, 0, (off_t)h.file_size) != 0 && errno == ENOSPC) {
+  if (!b.direct && reserve_space(out.fd, h.file_size) != 0) {
     rc = bv_diag_set(d, BV_EIO, "%s: no space for %llu bytes", out_path,
                      (unsigned long long)h.file_size);
     goto done;

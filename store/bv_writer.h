@@ -22,6 +22,13 @@ extern "C" {
  * the same slices. Returns 0 or a negative BV_E* code with d filled. */
 typedef int (*bv_slice_fn)(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d);
 
+/* Optional: lends slices [z0, z0+nz) in place (native-endian voxels, x
+ * fastest, aligned for the type), valid until the next call. A source that
+ * holds the volume in memory or in a mapped file saves the writer a copy.
+ * Calls move forward through the volume in each of at most two passes.
+ * Returns NULL with d filled on failure. */
+typedef const void *(*bv_slice_view_fn)(void *ctx, uint64_t z0, uint64_t nz, bv_diag *d);
+
 /* Receives progress in [0, 1]. */
 typedef void (*bv_progress_fn)(void *ctx, double done);
 
@@ -39,12 +46,13 @@ typedef struct bv_build_params {
   int threads;       /* 0: one per online CPU */
   bv_progress_fn progress;
   void *progress_ctx;
+  bv_slice_view_fn view; /* NULL: slices are copied through fn; same ctx */
 } bv_build_params;
 
 #define BV_BUILD_PARAMS_DEFAULTS                                                        \
   {                                                                                     \
     {0, 0, 0}, BV_TYPE_U8, 64, BV_CODEC_NONE, 0, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}, 0.0, \
-        0, "", 0, NULL, NULL                                                            \
+        0, "", 0, NULL, NULL, NULL                                                      \
   }
 
 /* Summary of a finished build. */

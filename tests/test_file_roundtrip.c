@@ -1,5 +1,7 @@
 /* test_file_roundtrip.c - build then extract gives the source back, for every
- * voxel type, both endians, an offset, awkward dims and every codec. */
+ * voxel type, both endians, an offset, awkward dims and every codec; a build
+ * from slices lent in place by the raw file's mapping gives the same bytes
+ * as one from copied slices. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -27,6 +29,7 @@ static void roundtrip(const char *dir, const uint64_t dims[3], bv_type t, int bi
   memcpy(src + offset, v->data, n);
   if (big) bv_raw_swap(src + offset, n / v->ts, v->ts);
   char *in = tu_path(dir, "in.raw"), *bv = tu_path(dir, "out.bv"), *back = tu_path(dir, "back.raw");
+  char *lent = tu_path(dir, "lent.bv");
   assert_int_equal(tu_write_file(in, src, n + offset), 0);
 
   bv_diag d = {0};
@@ -41,6 +44,22 @@ static void roundtrip(const char *dir, const uint64_t dims[3], bv_type t, int bi
   bv_build_stats st;
   int rc = bv_build(&p, bv_raw_read_slices, raw, bv, &st, &d);
   if (rc != 0) fail_msg("%s", d.msg);
+  /* Native byte order at an aligned offset can be used in place. */
+  const int native = v->ts == 1 || (!big && offset % v->ts == 0);
+  assert_int_equal(bv_raw_can_view(raw), native);
+  if (native) {
+    p.view = bv_raw_view_slices;
+    rc = bv_build(&p, bv_raw_read_slices, raw, lent, NULL, &d);
+    if (rc != 0) fail_msg("%s", d.msg);
+    size_t na, nb;
+    unsigned char *a = tu_read_file(bv, &na), *b = tu_read_file(lent, &nb);
+    assert_non_null(a);
+    assert_non_null(b);
+    assert_int_equal(na, nb);
+    assert_memory_equal(a, b, na);
+    free(a);
+    free(b);
+  }
   bv_raw_close(raw);
 
   bv_file *f;
@@ -65,6 +84,7 @@ static void roundtrip(const char *dir, const uint64_t dims[3], bv_type t, int bi
   free(in);
   free(bv);
   free(back);
+  free(lent);
   tu_vol_free(v);
 }
 
@@ -89,6 +109,11 @@ static void test_roundtrip_offset_and_brick_sizes(void **state) {
   roundtrip(dir, dims, BV_TYPE_U16, 1, 352, BV_CODEC_NONE, 32);
   roundtrip(dir, dims, BV_TYPE_F32, 0, 17, BV_CODEC_ZSTD, 64);
   roundtrip(dir, dims, BV_TYPE_I16, 0, 0, BV_CODEC_BLOSC_LZ4, 128);
+  /* Lent slices at every brick size and an aligned offset. */
+  roundtrip(dir, dims, BV_TYPE_U16, 0, 352, BV_CODEC_NONE, 32);
+  roundtrip(dir, dims, BV_TYPE_F32, 0, 8, BV_CODEC_NONE, 64);
+  roundtrip(dir, dims, BV_TYPE_U8, 0, 3, BV_CODEC_NONE, 128);
+  roundtrip(dir, dims, BV_TYPE_I16, 0, 0, BV_CODEC_NONE, 16);
   tu_rmdir(dir);
 }
 

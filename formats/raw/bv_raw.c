@@ -8,6 +8,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -21,6 +22,10 @@ struct bv_raw {
   unsigned ts;
   int swap;
   uint64_t offset;
+  /* The view: the whole file mapped read-only on first use. */
+  unsigned char *map;
+  size_t map_len;
+  size_t dropped; /* bytes at the mapping's start already dropped */
 };
 
 void bv_raw_swap(void *p, uint64_t n, unsigned ts) { bv_swap_bytes(p, n, ts); }
@@ -137,6 +142,7 @@ int bv_raw_open(const char *path, const uint64_t dims[3], bv_type t, int big_end
 
 void bv_raw_close(bv_raw *r) {
   if (r == NULL) return;
+  if (r->map != NULL) munmap(r->map, r->map_len);
   close(r->fd);
   free(r->path);
   free(r);
@@ -156,4 +162,56 @@ int bv_raw_read_slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *
                        rc == BV_ETRUNCATED ? ": file shrank while reading" : "");
   if (r->swap) bv_raw_swap(dst, slice * nz, r->ts);
   return 0;
+}
+
+int bv_raw_can_view(const bv_raw *r) {
+  /* Voxels must need no swapping and lie at addresses aligned for their type
+   * (the mapping starts on a page). */
+  return !r->swap && r->offset % r->ts == 0 && r->offset + r->dims[0] * r->dims[1] * r->dims[2] *
+                                                   r->ts <= (uint64_t)SIZE_MAX;
+}
+
+const void *bv_raw_view_slices(void *ctx, uint64_t z0, uint64_t nz, bv_diag *d) {
+  bv_raw *r = ctx;
+  const uint64_t slice = r->dims[0] * r->dims[1] * r->ts;
+  if (!bv_raw_can_view(r) || z0 > r->dims[2] || nz > r->dims[2] - z0 || nz == 0) {
+    bv_diag_set(d, BV_EINVAL, "%s: slices [%llu, %llu) cannot be viewed", r->path,
+                (unsigned long long)z0, (unsigned long long)(z0 + nz));
+    return NULL;
+  }
+  if (r->map == NULL) {
+    size_t len = (size_t)(r->offset + slice * r->dims[2]);
+    void *m = mmap(NULL, len, PROT_READ, MAP_PRIVATE, r->fd, 0);
+    if (m == MAP_FAILED) {
+      bv_diag_set(d, BV_EIO, "%s: cannot map: %s", r->path, strerror(errno));
+      return NULL;
+    }
+    r->map = m;
+    r->map_len = len;
+    r->dropped = 0;
+  }
+  const long pg = sysconf(_SC_PAGESIZE);
+  const size_t page = pg > 0 ? (size_t)pg : 4096;
+  size_t lo = (size_t)(r->offset + z0 * slice), hi = (size_t)(r->offset + (z0 + nz) * slice);
+  /* Pages below the view's start leave this process's mapping (the page
+   * cache keeps them), so resident memory stays bounded by what is lent. */
+  size_t drop_to = lo / page * page;
+  if (drop_to > r->dropped) {
+    (void)madvise(r->map + r->dropped, drop_to - r->dropped, MADV_DONTNEED);
+    r->dropped = drop_to;
+  } else if (drop_to < r->dropped) {
+    r->dropped = drop_to; /* a new pass from an earlier slice */
+  }
+#ifdef MADV_POPULATE_READ
+  /* Reading the pages in now turns a file that shrank into an error here
+   * instead of a SIGBUS later; kernels without it fault pages on access. */
+  size_t plo = lo / page * page;
+  if (madvise(r->map + plo, hi - plo, MADV_POPULATE_READ) != 0 && errno != EINVAL) {
+    bv_diag_set(d, BV_ETRUNCATED, "%s: read of slices [%llu, %llu) failed: %s", r->path,
+                (unsigned long long)z0, (unsigned long long)(z0 + nz),
+                errno == EFAULT ? "file shrank while reading" : strerror(errno));
+    return NULL;
+  }
+#endif
+  return r->map + lo;
 }
