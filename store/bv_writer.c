@@ -90,6 +90,8 @@ typedef struct worker {
   unsigned char *cbuf;
   size_t cap;
   uint64_t *hist;
+  uint32_t *pairs;     /* u8: counts of voxel pairs, two tables of 65536 */
+  uint64_t pair_count; /* pairs counted since the tables were last flushed */
 } worker;
 
 static uint64_t clampu(int64_t v, uint64_t n) {
@@ -166,8 +168,10 @@ static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *ds
       const unsigned char *row = b->sp[k] + y * nx * ts;
       unsigned char *out = dst + ((k * E + j) * E) * ts;
       if (ihi > ilo) memcpy(out + ilo * ts, row + (uint64_t)(x0 + (int64_t)ilo) * ts, (ihi - ilo) * ts);
-      for (uint64_t i = 0; i < ilo; i++) memcpy(out + i * ts, row, ts);
-      for (uint64_t i = ihi; i < E; i++) memcpy(out + i * ts, row + (nx - 1) * ts, ts);
+      /* Clamped ghosts, byte by byte: a call per voxel would cost more. */
+      const unsigned char *last = row + (nx - 1) * ts;
+      for (uint64_t i = 0; i < ilo * ts; i++) out[i] = row[i % ts];
+      for (uint64_t i = ihi * ts; i < E * ts; i++) out[i] = last[i % ts];
     }
   }
 }
@@ -214,35 +218,52 @@ DEFINE_STATS(stats_u16, uint16_t, BIN_U16)
 DEFINE_STATS(stats_i16, int16_t, BIN_I16)
 DEFINE_STATS(stats_f32, float, BIN_F32)
 
-/* u8 histogram over the valid interior. Neighbouring voxels mostly fall in
- * the same bin, so one table makes every increment wait for the previous one;
- * four tables, one per voxel of a group of four, break that chain. Counts
- * of one brick fit 32 bits (128^3 < 2^32). */
-static void hist_u8(const build *b, const uint8_t *buf, const uint64_t valid[3], uint64_t *hist) {
-  uint32_t h[4][256];
-  memset(h, 0, sizeof h);
-  const uint64_t E = b->E, n = valid[0];
+/* u8 histogram over the valid interior, counted by pairs of neighbouring
+ * voxels: one 16-bit load and one increment count two voxels. Two tables,
+ * alternating, keep a run of equal pairs from chaining every increment on
+ * the previous one. flush_pairs turns pair counts into voxel counts. */
+#define PAIR_FLUSH ((uint64_t)1 << 31) /* a cell stays below 2^32 */
+
+static void flush_pairs(worker *w) {
+  for (uint32_t v = 0; v < 2 * 65536u; v++) {
+    const uint32_t c = w->pairs[v];
+    if (c == 0) continue;
+    w->hist[v & 0xFF] += c;
+    w->hist[(v >> 8) & 0xFF] += c;
+    w->pairs[v] = 0;
+  }
+  w->pair_count = 0;
+}
+
+static void hist_u8(worker *w, const uint8_t *buf, const uint64_t valid[3]) {
+  const uint64_t E = w->b->E, n = valid[0];
+  uint32_t *p0 = w->pairs, *p1 = w->pairs + 65536;
   for (uint64_t k = 2; k < 2 + valid[2]; k++)
     for (uint64_t j = 2; j < 2 + valid[1]; j++) {
       const uint8_t *row = buf + (k * E + j) * E + 2;
       uint64_t i = 0;
-      for (; i + 4 <= n; i += 4) {
-        h[0][row[i]]++;
-        h[1][row[i + 1]]++;
-        h[2][row[i + 2]]++;
-        h[3][row[i + 3]]++;
+      for (; i + 8 <= n; i += 8) {
+        uint64_t c;
+        memcpy(&c, row + i, 8);
+        p0[(uint16_t)c]++;
+        p1[(uint16_t)(c >> 16)]++;
+        p0[(uint16_t)(c >> 32)]++;
+        p1[(uint16_t)(c >> 48)]++;
       }
-      for (; i < n; i++) h[0][row[i]]++;
+      for (; i < n; i++) w->hist[row[i]]++;
     }
-  for (int v = 0; v < 256; v++) hist[v] += (uint64_t)h[0][v] + h[1][v] + h[2][v] + h[3][v];
+  w->pair_count += valid[0] / 2 * valid[1] * valid[2];
+  if (w->pair_count >= PAIR_FLUSH) flush_pairs(w);
 }
 
-static void brick_stats(const build *b, const void *buf, const uint64_t valid[3], uint64_t *hist,
-                        double *mn, double *mx) {
+static void brick_stats(worker *w, const void *buf, const uint64_t valid[3], double *mn,
+                        double *mx) {
+  const build *b = w->b;
+  uint64_t *hist = w->hist;
   switch (b->p->type) {
   case BV_TYPE_U8:
     stats_u8(b, buf, valid, NULL, mn, mx);
-    hist_u8(b, buf, valid, hist);
+    hist_u8(w, buf, valid);
     break;
   case BV_TYPE_U16: stats_u16(b, buf, valid, hist, mn, mx); break;
   case BV_TYPE_I16: stats_i16(b, buf, valid, hist, mn, mx); break;
@@ -293,7 +314,7 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
     hist_constant(b, v, valid[0] * valid[1] * valid[2], w->hist);
     return;
   }
-  brick_stats(b, w->buf, valid, w->hist, &e->vmin, &e->vmax);
+  brick_stats(w, w->buf, valid, &e->vmin, &e->vmax);
   e->checksum = bv_hash(w->buf, b->brick_bytes);
   const unsigned char *out = w->buf;
   size_t stored = b->brick_bytes;
@@ -778,7 +799,9 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
     ws[t].cbuf = b.direct ? NULL : malloc(cap);
     ws[t].cap = cap;
     ws[t].hist = calloc(b.fine_bins, sizeof(uint64_t));
-    if (ws[t].buf == NULL || (!b.direct && ws[t].cbuf == NULL) || ws[t].hist == NULL) {
+    if (p->type == BV_TYPE_U8) ws[t].pairs = calloc(2 * 65536, sizeof(uint32_t));
+    if (ws[t].buf == NULL || (!b.direct && ws[t].cbuf == NULL) || ws[t].hist == NULL ||
+        (p->type == BV_TYPE_U8 && ws[t].pairs == NULL)) {
       rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", out_path);
       goto done;
     }
@@ -876,6 +899,8 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
     h.vmin = b.recs[i].e.vmin < h.vmin ? b.recs[i].e.vmin : h.vmin;
     h.vmax = b.recs[i].e.vmax > h.vmax ? b.recs[i].e.vmax : h.vmax;
   }
+  for (int t = 0; t < nthreads; t++)
+    if (ws[t].pairs != NULL) flush_pairs(&ws[t]);
   for (int t = 1; t < nthreads; t++)
     for (size_t i = 0; i < b.fine_bins; i++) ws[0].hist[i] += ws[t].hist[i];
   if (p->type == BV_TYPE_F32) {
@@ -970,6 +995,7 @@ done:
       free(ws[t].buf);
       free(ws[t].cbuf);
       free(ws[t].hist);
+      free(ws[t].pairs);
     }
   free(ws);
   free(tids);
