@@ -8,6 +8,7 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include <cmocka.h>
 
@@ -137,6 +138,35 @@ static void test_raw_size_mismatch(void **state) {
   tu_rmdir(dir);
 }
 
+/* A raw file that shrinks after it was opened fails the build that uses it
+ * in place with an error naming it, not a SIGBUS, and leaves no output. */
+static void test_lent_input_shrinks(void **state) {
+  (void)state;
+  char *dir = tu_mkdtemp();
+  char *in = tu_path(dir, "in.raw"), *out = tu_path(dir, "out.bv");
+  const uint64_t dims[3] = {64, 64, 64};
+  tu_vol *v = tu_vol_new(dims, BV_TYPE_U8, 5);
+  assert_int_equal(tu_write_file(in, v->data, 64 * 64 * 64), 0);
+  bv_raw *raw;
+  bv_diag d = {0};
+  assert_int_equal(bv_raw_open(in, dims, BV_TYPE_U8, 0, 0, &raw, &d), 0);
+  assert_int_equal(truncate(in, 64 * 64 * 20), 0);
+  bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
+  memcpy(p.dims, dims, sizeof p.dims);
+  p.brick = 16;
+  p.view = bv_raw_view_slices;
+  int rc = bv_build(&p, bv_raw_read_slices, raw, out, NULL, &d);
+  bv_raw_close(raw);
+  assert_int_equal(rc, BV_ETRUNCATED);
+  assert_non_null(strstr(d.msg, in));
+  assert_non_null(strstr(d.msg, "shrank"));
+  assert_int_equal(access(out, F_OK), -1);
+  tu_vol_free(v);
+  free(in);
+  free(out);
+  tu_rmdir(dir);
+}
+
 static void test_parse_dims(void **state) {
   (void)state;
   uint64_t dims[3];
@@ -158,6 +188,7 @@ int main(void) {
       cmocka_unit_test(test_roundtrip_all),
       cmocka_unit_test(test_roundtrip_offset_and_brick_sizes),
       cmocka_unit_test(test_raw_size_mismatch),
+      cmocka_unit_test(test_lent_input_shrinks),
       cmocka_unit_test(test_parse_dims),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
