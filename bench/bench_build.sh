@@ -1,50 +1,73 @@
 #!/usr/bin/env bash
 # bench_build.sh - bricktool build against cp on the same raw file.
 #
-#   bench/bench_build.sh [BUILD_DIR] [N] [WORKDIR]
+#   bench/bench_build.sh [BUILD_DIR] [N] [WORKDIR] [REPS]
 #
 # For N^3 u8 volumes (default N = 1024; marschner-lobb and blobs) prints, per
-# codec: wall time of `bricktool build`, the time of `cp` of the same raw file
-# (plain, and followed by fsync like the build's own atomic write) measured in
-# the same run, the ratio, input throughput, peak RSS (/usr/bin/time -v) and
-# output size. A 256^3 run is added to show memory does not grow with volume.
+# codec, medians over REPS (default 3) alternating runs of:
+#   build_s   `bricktool build` into WORKDIR (its own atomic write fsyncs)
+#   cp_s      `cp` of the same raw file into WORKDIR (no fsync)
+#   cpsync_s  the same `cp` followed by `sync` of the copy
+#   outsync_s `cp` + `sync` of the finished brick file: writing the build's
+#             output durably, without any of its work (the disk's floor)
+#   shm_*     for codec none, the build and the `cp` into /dev/shm (tmpfs:
+#             no disk, so the ratio is the build's work against a copy's)
+# plus input throughput, peak RSS (/usr/bin/time -v) and output size. A 256^3
+# run is added to show memory does not grow with the volume.
 set -euo pipefail
 BUILD=${1:-build}
 N=${2:-1024}
 WORK=${3:-$(mktemp -d "${TMPDIR:-/tmp}/bvbench.XXXXXX")}
+REPS=${4:-3}
 BT="$BUILD/bricktool/bricktool"
 [ -x "$BT" ] || { echo "bench_build: $BT not built" >&2; exit 2; }
 [ -x /usr/bin/time ] || { echo "bench_build: /usr/bin/time missing (apt-get install time)" >&2; exit 2; }
-trap 'rm -rf "$WORK"' EXIT
+SHM=""
+if [ -d /dev/shm ] && [ -w /dev/shm ]; then SHM=$(mktemp -d /dev/shm/bvbench.XXXXXX); fi
+trap 'rm -rf "$WORK" ${SHM:+"$SHM"}' EXIT
 
 now() { date +%s.%N; }
+# elapsed CMD...: runs CMD, prints its wall time in seconds.
+elapsed() { local t0 t1; t0=$(now); "$@"; t1=$(now); echo "$t1 - $t0" | bc; }
+median() { sort -g | awk '{v[NR] = $1} END {print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2}'; }
+cp_sync() { cp "$1" "$2"; sync "$2"; }
 peak_kib() { awk -F': ' '/Maximum resident/ {print $2}' "$1"; }
 
-printf "%-16s %-6s %8s %8s %8s %7s %7s %9s %9s %10s\n" volume codec build_s cp_s cpsync_s ratio ratio_s "in_MB/s" rss_MiB out_MiB
+printf "%-22s %-5s %7s %6s %6s %6s %6s %7s %6s %6s %6s %5s %7s %7s %7s\n" \
+  volume codec build_s cp_s ratio cpsync ratio outsync ratio shm_bld shm_cp ratio \
+  "in_MB/s" rss_MiB out_MiB
 for n in "$N" 256; do
   for shape in marschner-lobb blobs; do
     raw="$WORK/$shape-$n.raw"
     "$BT" gen "$shape" --dims "${n}x${n}x${n}" --type u8 -o "$raw"
     bytes=$(stat -c %s "$raw")
-    cat "$raw" > /dev/null   # both runs start from a warm page cache
+    cat "$raw" > /dev/null   # every run starts from a warm page cache
     for codec in none zstd; do
-      t0=$(now); cp "$raw" "$WORK/copy.raw"; t1=$(now)
-      rm -f "$WORK/copy.raw"
-      t2=$(now); cp "$raw" "$WORK/copy.raw"; sync "$WORK/copy.raw"; t3=$(now)
-      rm -f "$WORK/copy.raw"
-      t4=$(now)
-      /usr/bin/time -v -o "$WORK/time.txt" "$BT" build "$raw" --dims "${n}x${n}x${n}" --type u8 \
-        --codec "$codec" --quiet -o "$WORK/out.bv"
-      t5=$(now)
-      out=$(stat -c %s "$WORK/out.bv")
-      rm -f "$WORK/out.bv"
-      awk -v v="$shape $n^3" -v c="$codec" -v b="$(echo "$t5 - $t4" | bc)" \
-          -v cp="$(echo "$t1 - $t0" | bc)" -v cs="$(echo "$t3 - $t2" | bc)" \
-          -v by="$bytes" -v rss="$(peak_kib "$WORK/time.txt")" -v o="$out" 'BEGIN {
-        printf "%-16s %-6s %8.3f %8.3f %8.3f %7.2f %7.2f %9.0f %9.1f %10.1f\n",
-          v, c, b, cp, cs, b / cp, b / cs, by / 1e6 / b, rss / 1024, o / 1048576 }'
+      args=(build "$raw" --dims "${n}x${n}x${n}" --type u8 --codec "$codec" --quiet)
+      : > "$WORK/b"; : > "$WORK/c"; : > "$WORK/s"; : > "$WORK/o"; : > "$WORK/hb"; : > "$WORK/hc"
+      for _ in $(seq "$REPS"); do
+        elapsed cp "$raw" "$WORK/copy.raw" >> "$WORK/c"; rm -f "$WORK/copy.raw"
+        elapsed cp_sync "$raw" "$WORK/copy.raw" >> "$WORK/s"; rm -f "$WORK/copy.raw"
+        elapsed /usr/bin/time -v -o "$WORK/time.txt" "$BT" "${args[@]}" -o "$WORK/out.bv" >> "$WORK/b"
+        elapsed cp_sync "$WORK/out.bv" "$WORK/copy.bv" >> "$WORK/o"; rm -f "$WORK/copy.bv"
+        out=$(stat -c %s "$WORK/out.bv")
+        rm -f "$WORK/out.bv"
+        if [ -n "$SHM" ] && [ "$codec" = none ]; then
+          elapsed cp "$raw" "$SHM/copy.raw" >> "$WORK/hc"; rm -f "$SHM/copy.raw"
+          elapsed "$BT" "${args[@]}" -o "$SHM/out.bv" >> "$WORK/hb"; rm -f "$SHM/out.bv"
+        fi
+      done
+      b=$(median < "$WORK/b"); c=$(median < "$WORK/c"); s=$(median < "$WORK/s"); o=$(median < "$WORK/o")
+      hb=$([ -s "$WORK/hb" ] && median < "$WORK/hb" || echo 0)
+      hc=$([ -s "$WORK/hc" ] && median < "$WORK/hc" || echo 0)
+      awk -v v="$shape $n^3" -v cd="$codec" -v b="$b" -v c="$c" -v s="$s" -v o="$o" -v hb="$hb" \
+          -v hc="$hc" -v by="$bytes" -v rss="$(peak_kib "$WORK/time.txt")" -v out="$out" 'BEGIN {
+        if (hb > 0) shm = sprintf("%7.3f %6.3f %6.2f", hb, hc, hb / hc); else shm = sprintf("%7s %6s %6s", "-", "-", "-")
+        printf "%-22s %-5s %7.3f %6.3f %6.2f %6.3f %6.2f %7.3f %6.2f %s %7.0f %7.1f %7.1f\n",
+          v, cd, b, c, b / c, s, b / s, o, b / o, shm, by / 1e6 / b, rss / 1024, out / 1048576 }'
     done
     rm -f "$raw"
   done
 done
-echo "ratio = build / cp; ratio_s = build / (cp + sync of the copy): the build fsyncs its output."
+echo "medians of $REPS runs; ratio = build / the baseline to its left (cp, cp + sync of the input,"
+echo "cp + sync of the build's own output); shm_*: build and cp into tmpfs, codec none."

@@ -200,7 +200,9 @@ const void *bv_raw_view_slices(void *ctx, uint64_t z0, uint64_t nz, bv_diag *d) 
     (void)madvise(r->map + r->dropped, drop_to - r->dropped, MADV_DONTNEED);
     r->dropped = drop_to;
   } else if (drop_to < r->dropped) {
-    r->dropped = drop_to; /* a new pass from an earlier slice */
+    /* A new pass from an earlier slice: the last pass's pages go first. */
+    (void)madvise(r->map, r->map_len, MADV_DONTNEED);
+    r->dropped = 0;
   }
 #ifdef MADV_POPULATE_READ
   /* Reading the pages in now turns a file that shrank into an error here
