@@ -8,8 +8,10 @@
 #   build_s   `bricktool build` into WORKDIR (its own atomic write fsyncs)
 #   cp_s      `cp` of the same raw file into WORKDIR (no fsync)
 #   cpsync_s  the same `cp` followed by `sync` of the copy
-#   outsync_s `cp` + `sync` of the finished brick file: writing the build's
-#             output durably, without any of its work (the disk's floor)
+#   outsync_s `cat` of the finished brick file into a new file + `sync`:
+#             writing the build's output durably without any of its work, the
+#             floor the disk sets (`cat`: on this ext4 `cp` of that file, in
+#             the kernel, took twice as long)
 #   shm_*     for codec none, the build and the `cp` into /dev/shm (tmpfs:
 #             no disk, so the ratio is the build's work against a copy's)
 # plus input throughput, peak RSS (/usr/bin/time -v) and output size. A 256^3
@@ -31,6 +33,7 @@ now() { date +%s.%N; }
 elapsed() { local t0 t1; t0=$(now); "$@"; t1=$(now); echo "$t1 - $t0" | bc; }
 median() { sort -g | awk '{v[NR] = $1} END {print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2}'; }
 cp_sync() { cp "$1" "$2"; sync "$2"; }
+cat_sync() { cat "$1" > "$2"; sync "$2"; }
 peak_kib() { awk -F': ' '/Maximum resident/ {print $2}' "$1"; }
 
 printf "%-22s %-5s %7s %6s %6s %6s %6s %7s %6s %6s %6s %5s %7s %7s %7s\n" \
@@ -49,7 +52,7 @@ for n in "$N" 256; do
         elapsed cp "$raw" "$WORK/copy.raw" >> "$WORK/c"; rm -f "$WORK/copy.raw"
         elapsed cp_sync "$raw" "$WORK/copy.raw" >> "$WORK/s"; rm -f "$WORK/copy.raw"
         elapsed /usr/bin/time -v -o "$WORK/time.txt" "$BT" "${args[@]}" -o "$WORK/out.bv" >> "$WORK/b"
-        elapsed cp_sync "$WORK/out.bv" "$WORK/copy.bv" >> "$WORK/o"; rm -f "$WORK/copy.bv"
+        elapsed cat_sync "$WORK/out.bv" "$WORK/copy.bv" >> "$WORK/o"; rm -f "$WORK/copy.bv"
         out=$(stat -c %s "$WORK/out.bv")
         rm -f "$WORK/out.bv"
         if [ -n "$SHM" ] && [ "$codec" = none ]; then
@@ -70,4 +73,4 @@ for n in "$N" 256; do
   done
 done
 echo "medians of $REPS runs; ratio = build / the baseline to its left (cp, cp + sync of the input,"
-echo "cp + sync of the build's own output); shm_*: build and cp into tmpfs, codec none."
+echo "cat + sync of the build's own output); shm_*: build and cp into tmpfs, codec none."

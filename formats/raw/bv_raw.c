@@ -195,7 +195,7 @@ const void *bv_raw_view_slices(void *ctx, uint64_t z0, uint64_t nz, bv_diag *d) 
   size_t lo = (size_t)(r->offset + z0 * slice), hi = (size_t)(r->offset + (z0 + nz) * slice);
   /* Pages below the view's start leave this process's mapping (the page
    * cache keeps them), so resident memory stays bounded by what is lent. */
-  size_t drop_to = lo / page * page;
+  const size_t plo = lo / page * page, drop_to = plo;
   if (drop_to > r->dropped) {
     (void)madvise(r->map + r->dropped, drop_to - r->dropped, MADV_DONTNEED);
     r->dropped = drop_to;
@@ -207,7 +207,6 @@ const void *bv_raw_view_slices(void *ctx, uint64_t z0, uint64_t nz, bv_diag *d) 
 #ifdef MADV_POPULATE_READ
   /* Reading the pages in now turns a file that shrank into an error here
    * instead of a SIGBUS later; kernels without it fault pages on access. */
-  size_t plo = lo / page * page;
   if (madvise(r->map + plo, hi - plo, MADV_POPULATE_READ) != 0 && errno != EINVAL) {
     bv_diag_set(d, BV_ETRUNCATED, "%s: read of slices [%llu, %llu) failed: %s", r->path,
                 (unsigned long long)z0, (unsigned long long)(z0 + nz),
@@ -215,5 +214,11 @@ const void *bv_raw_view_slices(void *ctx, uint64_t z0, uint64_t nz, bv_diag *d) 
     return NULL;
   }
 #endif
+  /* Ask for the next stretch as long as this one to be read meanwhile, so a
+   * volume that is not in the page cache streams in while these are used. */
+  if (hi < r->map_len) {
+    const size_t ahead = hi - plo < r->map_len - hi ? hi - plo : r->map_len - hi;
+    (void)madvise(r->map + hi / page * page, ahead, MADV_WILLNEED);
+  }
   return r->map + lo;
 }
