@@ -4,8 +4,9 @@ if(BV_WITH_OPENVDB)
   # Loaded with dlopen on first .vdb input, found through the run path.
   add_dependencies(bricktool bv_vdb)
   target_include_directories(bricktool PRIVATE ${PROJECT_SOURCE_DIR}/formats/vdb)
+  # Where the module lies relative to bricktool's own directory.
+  file(RELATIVE_PATH vdb_rel ${CMAKE_CURRENT_BINARY_DIR} ${PROJECT_BINARY_DIR}/formats)
   target_compile_definitions(bricktool PRIVATE BV_HAVE_OPENVDB
-    BV_VDB_MODULE="$<TARGET_FILE_NAME:bv_vdb>")
+    BV_VDB_MODULE="$<TARGET_FILE_NAME:bv_vdb>" BV_VDB_MODULE_DIR="${vdb_rel}")
   target_link_libraries(bricktool PRIVATE ${CMAKE_DL_LIBS})
-  set_target_properties(bricktool PROPERTIES BUILD_RPATH "$<TARGET_FILE_DIR:bv_vdb>")
 endif()

@@ -187,10 +187,25 @@ static struct {
   bv_slice_fn read_slices;
 } vdb;
 
-/* Loads the importer; 0, or an error message in d naming path. */
+/* Loads the importer, from its place beside bricktool's build directory or
+ * else wherever the dynamic linker finds it; 0, or an error in d naming
+ * path. (The explicit path also works where a sanitizer's runtime, not
+ * bricktool, is the one calling dlopen.) */
 static int vdb_load(const char *path, bv_diag *d) {
   if (vdb.open != NULL) return 0;
-  void *h = dlopen(BV_VDB_MODULE, RTLD_NOW | RTLD_LOCAL);
+  char exe[4096], mod[4096 + 64];
+  void *h = NULL;
+  ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+  if (n > 0) {
+    exe[n] = '\0';
+    char *slash = strrchr(exe, '/');
+    if (slash != NULL) {
+      *slash = '\0';
+      snprintf(mod, sizeof mod, "%s/%s/%s", exe, BV_VDB_MODULE_DIR, BV_VDB_MODULE);
+      h = dlopen(mod, RTLD_NOW | RTLD_LOCAL);
+    }
+  }
+  if (h == NULL) h = dlopen(BV_VDB_MODULE, RTLD_NOW | RTLD_LOCAL);
   if (h == NULL)
     return bv_diag_set(d, BV_EIO, "%s: cannot load the OpenVDB importer: %s", path, dlerror());
   static const char *const names[] = {"bv_vdb_open",   "bv_vdb_close",  "bv_vdb_grid_count",
