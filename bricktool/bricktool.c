@@ -376,6 +376,8 @@ static int cmd_build(int argc, char **argv) {
     vdb.close(vg);
     return rc == 0 ? 0 : fail("%s", d.msg);
 #else
+    (void)spacing_set;
+    (void)origin_set;
     return fail("%s: this build has no OpenVDB support", in);
 #endif
   }
