@@ -178,6 +178,7 @@ static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *ds
 
 /* Min/max over [1, E-1)^3 and histogram counts over the valid interior. */
 #define DEFINE_STATS(NAME, T, BIN)                                                     \
+  __attribute__((target_clones("avx2", "default")))                                    \
   static void NAME(const build *b, const void *vbuf, const uint64_t valid[3],          \
                    uint64_t *hist, double *omin, double *omax) {                       \
     const T *buf = vbuf;                                                               \
