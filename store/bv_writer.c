@@ -376,10 +376,10 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
   }
 DEFINE_REGION_CONSTANT(region_constant_k8, uint8_t)
 DEFINE_REGION_CONSTANT(region_constant_k16, uint16_t)
-DEFINE_REGION_CONSTANT(region_constant_k32, uint32_t)
 
-/* Scan pass on lent slices: records whether brick (bx, by) of the current
- * layer is constant (kmin == kmax, the key) or not (kmin < kmax). */
+/* Scan pass on lent slices of an integer type (f32 has its full scan):
+ * records whether brick (bx, by) of the current layer is constant (kmin ==
+ * kmax, the key) or not (kmin < kmax). */
 static void scan_brick(build *b, uint32_t bx, uint32_t by) {
   const uint64_t id = bx + (uint64_t)b->grid[0] * (by + (uint64_t)b->grid[1] * b->bz);
   const uint64_t B = b->B;
@@ -392,9 +392,8 @@ static void scan_brick(build *b, uint32_t bx, uint32_t by) {
   const uint64_t k0 = z0 < 0 ? (uint64_t)-z0 : 0;
   const uint64_t k1 = (int64_t)b->nz - z0 < (int64_t)b->E ? (uint64_t)((int64_t)b->nz - z0) : b->E;
   uint32_t key = 0;
-  int c = b->ts == 1   ? region_constant_k8(b, x0, x1, y0, y1, k0, k1, &key)
-          : b->ts == 2 ? region_constant_k16(b, x0, x1, y0, y1, k0, k1, &key)
-                       : region_constant_k32(b, x0, x1, y0, y1, k0, k1, &key);
+  int c = b->ts == 1 ? region_constant_k8(b, x0, x1, y0, y1, k0, k1, &key)
+                     : region_constant_k16(b, x0, x1, y0, y1, k0, k1, &key);
   b->kmin[id] = c ? key : 0;
   b->kmax[id] = c ? key : 1;
 }
