@@ -64,6 +64,7 @@ typedef struct build {
   bv_slice_view_fn view;
   void *ctx;
   const unsigned char *sp[MAX_E]; /* the layer's E slices */
+  uint64_t k0, k1; /* lent: sp[k0..k1) lie inside the volume, the rest repeat a border slice */
   const unsigned char *chunk; /* scan pass: the slices being scanned, contiguous */
   brick_rec *recs;
   int spill_fd;
@@ -357,6 +358,14 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
   }
 }
 
+/* Voxels [lo, hi) along one axis of n that bricks [c0, c1) of edge B cover
+ * with their ghosts, clamped to the volume. */
+static void ghost_span(uint64_t c0, uint64_t c1, uint64_t B, uint64_t n, uint64_t *lo,
+                       uint64_t *hi) {
+  *lo = c0 * B < BV_GHOST ? 0 : c0 * B - BV_GHOST;
+  *hi = c1 * B + BV_GHOST < n ? c1 * B + BV_GHOST : n;
+}
+
 /* Whether every voxel of the brick's clamped, ghost-extended region has the
  * bit pattern of its first; stops at the first that differs, so a brick
  * that varies costs a few rows. */
@@ -382,18 +391,12 @@ DEFINE_REGION_CONSTANT(region_constant_k16, uint16_t)
  * kmax, the key) or not (kmin < kmax). */
 static void scan_brick(build *b, uint32_t bx, uint32_t by) {
   const uint64_t id = bx + (uint64_t)b->grid[0] * (by + (uint64_t)b->grid[1] * b->bz);
-  const uint64_t B = b->B;
-  const uint64_t x0 = bx * B < BV_GHOST ? 0 : bx * B - BV_GHOST;
-  const uint64_t x1 = bx * B + B + BV_GHOST < b->nx ? bx * B + B + BV_GHOST : b->nx;
-  const uint64_t y0 = by * B < BV_GHOST ? 0 : by * B - BV_GHOST;
-  const uint64_t y1 = by * B + B + BV_GHOST < b->ny ? by * B + B + BV_GHOST : b->ny;
-  /* Slices of the layer inside the volume; the others repeat a border one. */
-  const int64_t z0 = (int64_t)b->bz * b->B - BV_GHOST;
-  const uint64_t k0 = z0 < 0 ? (uint64_t)-z0 : 0;
-  const uint64_t k1 = (int64_t)b->nz - z0 < (int64_t)b->E ? (uint64_t)((int64_t)b->nz - z0) : b->E;
+  uint64_t x0, x1, y0, y1;
+  ghost_span(bx, bx + 1, b->B, b->nx, &x0, &x1);
+  ghost_span(by, by + 1, b->B, b->ny, &y0, &y1);
   uint32_t key = 0;
-  int c = b->ts == 1 ? region_constant_k8(b, x0, x1, y0, y1, k0, k1, &key)
-                     : region_constant_k16(b, x0, x1, y0, y1, k0, k1, &key);
+  int c = b->ts == 1 ? region_constant_k8(b, x0, x1, y0, y1, b->k0, b->k1, &key)
+                     : region_constant_k16(b, x0, x1, y0, y1, b->k0, b->k1, &key);
   b->kmin[id] = c ? key : 0;
   b->kmax[id] = c ? key : 1;
 }
@@ -455,8 +458,8 @@ typedef struct scan_job {
   static void NAME(scan_job *j) {                                                          \
     build *b = j->b;                                                                       \
     const uint64_t nx = b->nx, ny = b->ny, B = b->B, gx = b->grid[0], gy = b->grid[1];      \
-    const uint64_t y0 = j->by0 * B < BV_GHOST ? 0 : j->by0 * B - BV_GHOST;                 \
-    const uint64_t y1 = j->by1 * B + BV_GHOST < ny ? j->by1 * B + BV_GHOST : ny;           \
+    uint64_t y0, y1;                                                                       \
+    ghost_span(j->by0, j->by1, B, ny, &y0, &y1);                                           \
     for (uint64_t s = 0; s < j->nz; s++) {                                                 \
       for (uint64_t i = j->by0 * gx; i < j->by1 * gx; i++) {                               \
         j->amin[i] = UINT32_MAX;                                                           \
@@ -469,8 +472,8 @@ typedef struct scan_job {
         ylo = ylo < j->by0 ? j->by0 : ylo;                                                 \
         yhi = yhi >= j->by1 ? j->by1 - 1 : yhi;                                            \
         for (uint64_t bx = 0; bx < gx; bx++) {                                             \
-          uint64_t x0 = bx * B < BV_GHOST ? 0 : bx * B - BV_GHOST;                         \
-          uint64_t x1 = bx * B + B + BV_GHOST < nx ? bx * B + B + BV_GHOST : nx;           \
+          uint64_t x0, x1;                                                                 \
+          ghost_span(bx, bx + 1, B, nx, &x0, &x1);                                         \
           KT mn = row[x0], mx = row[x0];                                                   \
           for (uint64_t x = x0 + 1; x < x1; x++) {                                         \
             mn = row[x] < mn ? row[x] : mn;                                                \
@@ -601,6 +604,8 @@ static int load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag 
     if (v == NULL) return d->code ? d->code : BV_EIO;
     for (uint64_t s = 0; s < b->E; s++)
       b->sp[s] = v + (clampu(z0 + (int64_t)s, b->nz) - (uint64_t)rlo) * slice;
+    b->k0 = (uint64_t)(rlo - z0);
+    b->k1 = (uint64_t)(rhi - z0);
     return 0;
   }
   for (uint64_t s = 0; s < b->E; s++) b->sp[s] = b->slab + s * slice;
