@@ -17,9 +17,10 @@
 
 #include "bv_image.h"
 #include "bv_io.h"
+#include "bv_launch.h"
+#include "bv_par.h"
 #include "bv_render.h"
 #include "bv_store.h"
-#include "bv_scene_json.h"
 #include "bv_tf.h"
 
 static int rank = 0;
@@ -67,60 +68,36 @@ static const char help[] =
     "  --no-skip           sample every brick (for checking that skipping changes nothing)\n"
     "  --no-neighbors      take tiles strictly in cost order (no preference for the\n"
     "                      neighbour of the previous tile, whose bricks are cached)\n"
-    "  --no-simd           the scalar kernel only (the 16-wide AVX-512 or 8-wide AVX2 one\n"
-    "                      is used where the CPU has it; the images agree to float rounding)\n"
+    "  --simd K            auto (default: the 16-wide AVX-512 or 8-wide AVX2 kernel where\n"
+    "                      the CPU has it) | avx2 (the 8-wide one) | off (scalar only);\n"
+    "                      the widths agree bit for bit, scalar to float rounding\n"
+    "  --no-simd           the same as --simd off\n"
     "  --quiet             no summary line\n";
 
 typedef struct opts {
-  const char *store, *out, *tf_path, *stats, *npy, *scene;
+  const char *store, *out, *stats, *npy, *scene;
   bv_scene_doc doc; /* scene and camera settings: defaults, then the scene file, then flags */
   int quiet, quality_flag;
   bv_transport transport;
 } opts;
 
-static int num(const char *flag, const char *s, double *v) {
-  char *e;
-  errno = 0;
-  double x = strtod(s, &e);
-  if (errno || e == s || *e || !isfinite(x)) return fail("%s '%s': expected a number", flag, s);
-  *v = x;
-  return 0;
-}
-
-/* A number for flag, within the range of the scene field of the same
- * meaning (one table for both). */
-static int num_field(const char *flag, const char *field, const char *s, double *v) {
-  if (num(flag, s, v)) return 2;
-  bv_diag d;
-  if (bv_scene_field_check(field, *v, &d) != 0) return fail("%s %s: %s", flag, s, d.msg);
-  return 0;
-}
-
-static int parse_mode(const char *s, bv_mode *m) {
-  return bv_mode_parse(s, m) ? fail("--mode '%s': expected dvr, iso or mip", s) : 0;
-}
-
-static int parse_interp(const char *s, bv_interp *m) {
-  return bv_interp_parse(s, m) ? fail("--interp '%s': expected nearest, linear or cubic", s) : 0;
-}
-
-static int parse_precision(const char *s, bv_precision *p) {
-  return bv_precision_parse(s, p) ? fail("--precision '%s': expected float or double", s) : 0;
-}
-
-static int parse_quality(const char *s, bv_scene *sc) {
-  if (bv_scene_quality(sc, s) != 0) return fail("--quality '%s': expected fast, balanced or exact", s);
-  return 0;
-}
-
-static int parse_seed(const char *s, uint64_t *seed) {
-  char *e;
-  errno = 0;
-  unsigned long long v = strtoull(s, &e, 0);
-  if (errno || e == s || *e || *s == '-') return fail("--seed '%s': expected a non-negative integer", s);
-  *seed = v;
-  return 0;
-}
+/* Flags that set a scene field, by the field's name: the scene module checks
+ * and applies them exactly as it does the field in a scene file. Flags
+ * without a value set the field to value. */
+static const struct flag_field {
+  const char *flag, *field, *value;
+} flag_fields[] = {
+    {"width", "width", NULL},       {"height", "height", NULL},   {"mode", "mode", NULL},
+    {"tf", "tf", NULL},             {"iso", "iso", NULL},         {"azimuth", "azimuth", NULL},
+    {"elevation", "elevation", NULL}, {"distance", "distance", NULL}, {"fov", "fov", NULL},
+    {"ortho", "ortho", "true"},     {"step", "step", NULL},       {"interp", "interp", NULL},
+    {"ert", "ert", NULL},           {"tile", "tile", NULL},       {"threads", "threads", NULL},
+    {"ranks-only", "threads", "1"}, {"cache-mb", "cache_mb", NULL}, {"frames", "frames", NULL},
+    {"rotate", "rotate", NULL},     {"no-skip", "skip", "false"}, {"no-neighbors", "prefer_neighbors", "false"},
+    {"precision", "precision", NULL}, {"jitter", "jitter", NULL}, {"seed", "seed", NULL},
+    {"simd", "simd", NULL},         {"no-simd", "simd", "off"},
+};
+#define NFLAG_FIELDS (int)(sizeof flag_fields / sizeof flag_fields[0])
 
 /* Scene file fields, applied before the flags. */
 static int load_scene(opts *o, bv_diag *d) {
@@ -136,33 +113,36 @@ static int load_scene(opts *o, bv_diag *d) {
     return fail("%s: scene file larger than 1 MiB", o->scene);
   }
   buf[n] = '\0';
-  int rc = bv_scene_doc_parse(buf, o->scene, o->quality_flag, &o->doc, d);
+  int rc = bv_scene_doc_parse(buf, o->scene, o->quality_flag, 1, &o->doc, d);
   free(buf);
   if (rc) return fail("%s", d->msg);
-  if (o->doc.tf_path[0]) o->tf_path = o->doc.tf_path;
+  if (o->doc.tf_path[0] && bv_tf_load(o->doc.tf_path, &o->doc.sc.tf, d)) return fail("%s", d->msg);
   return 0;
 }
 
+/* 0: go on; 1: done (--help); 2: bad arguments (reported). */
 static int parse(int argc, char **argv, opts *o, bv_diag *d) {
-  static const struct option lo[] = {
-      {"output", required_argument, 0, 'o'}, {"scene", required_argument, 0, 'S'},
-      {"width", required_argument, 0, 'W'},  {"height", required_argument, 0, 'H'},
-      {"mode", required_argument, 0, 'm'},   {"tf", required_argument, 0, 'T'},
-      {"iso", required_argument, 0, 'i'},    {"azimuth", required_argument, 0, 'a'},
-      {"elevation", required_argument, 0, 'e'}, {"distance", required_argument, 0, 'D'},
-      {"fov", required_argument, 0, 'F'},    {"ortho", no_argument, 0, 'O'},
-      {"step", required_argument, 0, 's'},   {"interp", required_argument, 0, 'I'},
-      {"ert", required_argument, 0, 'E'},    {"tile", required_argument, 0, 't'},
-      {"threads", required_argument, 0, 'n'}, {"ranks-only", no_argument, 0, 'R'},
-      {"cache-mb", required_argument, 0, 'c'}, {"transport", required_argument, 0, 'x'},
-      {"frames", required_argument, 0, 'f'}, {"rotate", required_argument, 0, 'r'},
-      {"stats", required_argument, 0, 'j'},  {"float", required_argument, 0, 'p'},
-      {"no-skip", no_argument, 0, 'K'},      {"quiet", no_argument, 0, 'q'},
-      {"no-neighbors", no_argument, 0, 'N'}, {"quality", required_argument, 0, 'Q'},
-      {"precision", required_argument, 0, 'P'}, {"jitter", required_argument, 0, 'J'},
-      {"seed", required_argument, 0, 'Z'},   {"no-simd", no_argument, 0, 'V'},
-      {"help", no_argument, 0, 'h'},         {0, 0, 0, 0}};
-  /* The preset, then the scene file, so flags override both. */
+  enum { OPT_FIELD = 1000 };
+  struct option lo[NFLAG_FIELDS + 12];
+  int n = 0;
+  for (int i = 0; i < NFLAG_FIELDS; i++)
+    lo[n++] = (struct option){flag_fields[i].flag, flag_fields[i].value ? no_argument : required_argument,
+                              0, OPT_FIELD + i};
+  lo[n++] = (struct option){"output", required_argument, 0, 'o'};
+  lo[n++] = (struct option){"scene", required_argument, 0, 'S'};
+  lo[n++] = (struct option){"quality", required_argument, 0, 'Q'};
+  lo[n++] = (struct option){"transport", required_argument, 0, 'x'};
+  lo[n++] = (struct option){"stats", required_argument, 0, 'j'};
+  lo[n++] = (struct option){"float", required_argument, 0, 'p'};
+  lo[n++] = (struct option){"quiet", no_argument, 0, 'q'};
+  lo[n++] = (struct option){"help", no_argument, 0, 'h'};
+  lo[n] = (struct option){0, 0, 0, 0};
+  /* --help first, then the preset, then the scene file, so flags override both. */
+  for (int i = 1; i < argc; i++)
+    if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+      fputs(help, stdout);
+      return 1;
+    }
   for (int i = 1; i < argc; i++) {
     const char *arg = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
     if (!strncmp(arg, "--scene=", 8)) o->scene = arg + 8;
@@ -170,51 +150,33 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
     if (!strncmp(arg, "--quality=", 10)) val = arg + 10;
     else if (strcmp(arg, "--quality") != 0) continue;
     if (val == NULL) break; /* getopt reports the missing value */
-    if (parse_quality(val, &o->doc.sc)) return 2;
+    if (bv_scene_doc_set(&o->doc, "quality", val, "--quality", d)) return fail("%s", d->msg);
     o->quality_flag = 1;
   }
   if (o->scene && load_scene(o, d)) return 2;
   opterr = 0;
   int c;
-  double v;
   while ((c = getopt_long(argc, argv, ":o:h", lo, NULL)) != -1) {
+    if (c >= OPT_FIELD && c < OPT_FIELD + NFLAG_FIELDS) {
+      const struct flag_field *ff = &flag_fields[c - OPT_FIELD];
+      char label[32];
+      snprintf(label, sizeof label, "--%s", ff->flag);
+      if (bv_scene_doc_set(&o->doc, ff->field, ff->value ? ff->value : optarg, label, d))
+        return fail("%s", d->msg);
+      continue;
+    }
     switch (c) {
     case 'o': o->out = optarg; break;
     case 'S': case 'Q': break;
-    case 'P': if (parse_precision(optarg, &o->doc.sc.precision)) return 2; break;
-    case 'J': if (num_field("--jitter", "jitter", optarg, &o->doc.sc.jitter)) return 2; break;
-    case 'Z': if (parse_seed(optarg, &o->doc.sc.seed)) return 2; break;
-    case 'W': if (num_field("--width", "width", optarg, &v)) return 2; o->doc.sc.width = (uint32_t)v; break;
-    case 'H': if (num_field("--height", "height", optarg, &v)) return 2; o->doc.sc.height = (uint32_t)v; break;
-    case 'm': if (parse_mode(optarg, &o->doc.sc.mode)) return 2; o->doc.mode_set = 1; break;
-    case 'T': o->tf_path = optarg; break;
-    case 'i': if (num_field("--iso", "iso", optarg, &o->doc.sc.iso)) return 2; o->doc.iso_set = 1; break;
-    case 'a': if (num_field("--azimuth", "azimuth", optarg, &o->doc.azimuth)) return 2; break;
-    case 'e': if (num_field("--elevation", "elevation", optarg, &o->doc.elevation)) return 2; break;
-    case 'D': if (num_field("--distance", "distance", optarg, &o->doc.distance)) return 2; break;
-    case 'F': if (num_field("--fov", "fov", optarg, &o->doc.fov)) return 2; break;
-    case 'O': o->doc.ortho = 1; break;
-    case 's': if (num_field("--step", "step", optarg, &o->doc.sc.step)) return 2; break;
-    case 'I': if (parse_interp(optarg, &o->doc.sc.interp)) return 2; break;
-    case 'E': if (num_field("--ert", "ert", optarg, &o->doc.sc.ert)) return 2; break;
-    case 't': if (num_field("--tile", "tile", optarg, &v)) return 2; o->doc.sc.tile = (uint32_t)v; break;
-    case 'n': if (num_field("--threads", "threads", optarg, &v)) return 2; o->doc.sc.threads = (int)v; break;
-    case 'R': o->doc.sc.threads = 1; break;
-    case 'c': if (num_field("--cache-mb", "cache_mb", optarg, &o->doc.cache_mb)) return 2; break;
     case 'x':
       if (!strcmp(optarg, "rma")) o->transport = BV_TRANSPORT_RMA;
       else if (!strcmp(optarg, "rr")) o->transport = BV_TRANSPORT_RR;
       else return fail("--transport '%s': expected rma or rr", optarg);
       break;
-    case 'f': if (num_field("--frames", "frames", optarg, &v)) return 2; o->doc.frames = (int)v; break;
-    case 'r': if (num_field("--rotate", "rotate", optarg, &o->doc.rotate)) return 2; break;
     case 'j': o->stats = optarg; break;
     case 'p': o->npy = optarg; break;
-    case 'K': o->doc.sc.skip = 0; break;
-    case 'N': o->doc.sc.prefer_neighbors = 0; break;
-    case 'V': o->doc.sc.simd = 0; break;
     case 'q': o->quiet = 1; break;
-    case 'h': if (rank == 0) fputs(help, stdout); return 1;
+    case 'h': fputs(help, stdout); return 1;
     case ':': return fail("option '%s' needs a value", argv[optind - 1]);
     default: return fail("unknown option '%s' (see --help)", argv[optind - 1]);
     }
@@ -222,7 +184,6 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
   if (optind != argc - 1) return fail("expected one STORE.bv (see --help)");
   o->store = argv[optind];
   if (o->out == NULL) return fail("-o OUT.png is required");
-  if (o->tf_path && bv_tf_load(o->tf_path, &o->doc.sc.tf, d)) return fail("%s", d->msg);
   return 0;
 }
 
@@ -263,24 +224,22 @@ static int write_frame(const opts *o, int frame, const float *img, bv_diag *d) {
 }
 
 int main(int argc, char **argv) {
-  int provided, size;
-  MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
-  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
-  MPI_Comm_size(MPI_COMM_WORLD, &size);
+  /* Arguments first: --help and bad flags answer before MPI starts (under a
+   * launcher, only the first rank speaks). */
+  rank = bv_launch_rank();
   opts o;
   memset(&o, 0, sizeof o);
-  bv_scene_defaults(&o.doc.sc);
-  o.doc.azimuth = 30;
-  o.doc.elevation = 25;
-  o.doc.fov = 30;
-  o.doc.frames = 1;
-  o.doc.cache_mb = 256;
+  bv_scene_doc_defaults(&o.doc);
   bv_diag d = {0};
   int rc = parse(argc, argv, &o, &d);
-  if (rc != 0) {
-    MPI_Finalize();
-    return rc == 1 ? 0 : 2;
+  if (rc != 0) return rc == 1 ? 0 : 2;
+  int provided, size;
+  if (bv_launch_init(&argc, &argv, &provided) != 0) {
+    fprintf(stderr, "brickrender: MPI_Init failed\n");
+    return 2;
   }
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+  MPI_Comm_size(MPI_COMM_WORLD, &size);
   if (provided < MPI_THREAD_MULTIPLE && (o.doc.sc.threads != 1 || o.transport == BV_TRANSPORT_RR)) {
     if (size > 1) {
       fail("MPI lacks MPI_THREAD_MULTIPLE: use --ranks-only and --transport rma");
@@ -293,22 +252,23 @@ int main(int argc, char **argv) {
   so.transport = o.transport;
   bv_store *s;
   if ((rc = bv_store_open(o.store, MPI_COMM_WORLD, &so, &s, &d)) != 0) {
-    if (rank == 0 || !strstr(d.msg, "failed to open")) fprintf(stderr, "brickrender: %s\n", d.msg);
+    fail("%s", d.msg); /* every rank holds the first failing rank's message */
     MPI_Finalize();
     return 2;
   }
   const bv_header *h = bv_file_header(bv_store_file(s));
-  if (o.doc.sc.tf.ncolor == 0) bv_tf_default(h, &o.doc.sc.tf);
-  if (!o.doc.mode_set && (h->flags & BV_HDR_LEVEL_SET)) o.doc.sc.mode = BV_MODE_ISO;
-  if (!o.doc.iso_set) o.doc.sc.iso = (h->flags & BV_HDR_LEVEL_SET) ? 0.0 : 0.5 * (h->vmin + h->vmax);
+  bv_scene_doc_resolve(&o.doc, h);
   float *img = rank == 0 ? malloc((size_t)o.doc.sc.width * o.doc.sc.height * 4 * sizeof(float)) : NULL;
   cJSON *js = rank == 0 ? cJSON_CreateObject() : NULL;
   cJSON *jframes = js ? cJSON_AddArrayToObject(js, "frames") : NULL;
   rank_stats *all = rank == 0 ? malloc(sizeof *all * size) : NULL;
+  if (rank == 0 && (img == NULL || js == NULL || jframes == NULL || all == NULL))
+    rc = bv_diag_set(&d, BV_ENOMEM, "out of memory for a %ux%u image", o.doc.sc.width, o.doc.sc.height);
+  rc = bv_mpi_agree(MPI_COMM_WORLD, rc, &d);
   double total = 0;
   for (int fi = 0; fi < o.doc.frames && rc == 0; fi++) {
     bv_camera cam;
-    bv_camera_orbit(h, o.doc.azimuth + fi * o.doc.rotate, o.doc.elevation, o.doc.distance, o.doc.fov, o.doc.ortho, &cam);
+    bv_scene_doc_camera(&o.doc, h, fi, &cam);
     bv_frame_stats st;
     rc = bv_render_frame(s, &o.doc.sc, &cam, img, NULL, &st, &d);
     if (rc != 0) break;
@@ -377,7 +337,7 @@ int main(int argc, char **argv) {
       printf("%s: %ux%u, %d frame(s), %d rank(s), %.3f s per frame\n", o.out, o.doc.sc.width, o.doc.sc.height,
              o.doc.frames, size, total / o.doc.frames);
   }
-  if (rc != 0 && (rank == 0 || rc != BV_EMPI)) fprintf(stderr, "brickrender: %s\n", d.msg);
+  if (rc != 0) fail("%s", d.msg); /* rank 0 holds the message of every failure it agreed on */
   cJSON_Delete(js);
   free(all);
   free(img);

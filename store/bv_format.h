@@ -97,6 +97,16 @@ int bv_type_parse(const char *s, bv_type *t);
 const char *bv_codec_name(int c);
 int bv_codec_parse(const char *s, bv_codec *c);
 
+/* Reads a voxel of type t at index i of p as a double. */
+static inline double bv_voxel_get(const void *p, int t, uint64_t i) {
+  switch (t) {
+  case BV_TYPE_U8: return ((const uint8_t *)p)[i];
+  case BV_TYPE_U16: return ((const uint16_t *)p)[i];
+  case BV_TYPE_I16: return ((const int16_t *)p)[i];
+  default: return ((const float *)p)[i];
+  }
+}
+
 /* Morton code of brick coordinates (x in the lowest bit of each triple). */
 uint64_t bv_morton3(uint32_t x, uint32_t y, uint32_t z);
 

@@ -84,16 +84,6 @@ uint64_t bv_hash(const void *p, size_t n);
  * the change. */
 void bv_image_reseal(unsigned char *img, size_t n);
 
-/* Reads a voxel of type t at index i of p as a double. */
-static inline double bv_voxel_get(const void *p, int t, uint64_t i) {
-  switch (t) {
-  case BV_TYPE_U8: return ((const uint8_t *)p)[i];
-  case BV_TYPE_U16: return ((const uint16_t *)p)[i];
-  case BV_TYPE_I16: return ((const int16_t *)p)[i];
-  default: return ((const float *)p)[i];
-  }
-}
-
 /* Bin of value v in the header histogram over [lo, hi]. */
 static inline unsigned bv_hist_bin(double v, double lo, double hi) {
   if (!(hi > lo)) return 0;

@@ -14,12 +14,6 @@
 #include "bv_format_internal.h"
 #include "bv_store_internal.h"
 
-double bv_now(void) {
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
 const bv_file *bv_store_file(const bv_store *s) { return s->f; }
 int bv_store_rank(const bv_store *s) { return s->rank; }
 MPI_Comm bv_store_comm(const bv_store *s) { return s->comm; }
@@ -95,23 +89,11 @@ static void free_store(bv_store *s) {
   free(s->first);
   free(s->map_start);
   free(s->map_len);
-  free(s->scratch);
   bv_file_close(s->f);
   pthread_mutex_destroy(&s->lock);
   pthread_cond_destroy(&s->cond);
   MPI_Comm_free(&s->comm);
   free(s);
-}
-
-/* Agrees on success: returns 0 on every rank if rc == 0 on every rank,
- * otherwise an error on every rank, naming the first failing rank. */
-static int agree(bv_store *s, int rc, bv_diag *d, const char *path) {
-  int mine = rc != 0 ? s->rank : s->size, first = s->size;
-  if (MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, s->comm) != MPI_SUCCESS)
-    return bv_diag_set(d, BV_EMPI, "%s: MPI_Allreduce failed", path);
-  if (first == s->size) return 0;
-  if (rc != 0) return rc;
-  return bv_diag_set(d, BV_EMPI, "%s: rank %d failed to open the store", path, first);
 }
 
 int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, bv_store **out,
@@ -171,12 +153,12 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
       for (int i = 0; i < s->cap; i++) s->slots[i].id = -1;
     }
   }
-  if ((rc = agree(s, rc, d, path)) != 0) {
+  if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0) {
     free_store(s);
     return rc;
   }
   rc = s->ops->init(s, d);
-  if ((rc = agree(s, rc, d, path)) != 0) {
+  if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0) {
     s->ops->fini(s);
     free_store(s);
     return rc;
@@ -185,43 +167,29 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
   return 0;
 }
 
-int bv_store_window(bv_store *s, int slot, size_t bytes_rank0, MPI_Win *win, void **base,
-                    bv_diag *d) {
-  if (slot < 0 || slot >= BV_STORE_WINDOWS)
-    return bv_diag_set(d, BV_EINVAL, "store window slot %d out of range", slot);
-  if (bytes_rank0 == 0) bytes_rank0 = 1;
-  if (s->user_win[slot].bytes < bytes_rank0) {
-    if (s->user_win[slot].bytes) MPI_Win_free(&s->user_win[slot].win);
-    s->user_win[slot].bytes = 0;
-    void *b = NULL;
-    if (MPI_Win_allocate(s->rank == 0 ? (MPI_Aint)bytes_rank0 : 0, 1, MPI_INFO_NULL, s->comm, &b,
-                         &s->user_win[slot].win) != MPI_SUCCESS)
-      return bv_diag_set(d, BV_EMPI, "MPI_Win_allocate of %zu bytes failed", bytes_rank0);
-    s->user_win[slot].base = b;
-    s->user_win[slot].bytes = bytes_rank0;
-  }
-  *win = s->user_win[slot].win;
-  *base = s->user_win[slot].base;
+int bv_store_attach(bv_store *s, const void *key, void *data, bv_store_detach_fn detach, bv_diag *d) {
+  if (bv_store_attachment(s, key) != NULL || key == NULL)
+    return bv_diag_set(d, BV_EINVAL, "store attachment key already in use");
+  if (s->natt == BV_STORE_ATTACHMENTS)
+    return bv_diag_set(d, BV_ENOMEM, "store attachment table full (%d)", BV_STORE_ATTACHMENTS);
+  s->att[s->natt].key = key;
+  s->att[s->natt].data = data;
+  s->att[s->natt].detach = detach;
+  s->natt++;
   return 0;
 }
 
-void *bv_store_scratch(bv_store *s, size_t bytes) {
-  if (bytes == 0) bytes = 1;
-  if (s->scratch_bytes < bytes) {
-    /* calloc: pages nobody touches stay unmapped */
-    void *p = calloc(1, bytes);
-    if (p == NULL) return NULL;
-    free(s->scratch);
-    s->scratch = p;
-    s->scratch_bytes = bytes;
-  }
-  return s->scratch;
+void *bv_store_attachment(const bv_store *s, const void *key) {
+  for (int i = 0; i < s->natt; i++)
+    if (s->att[i].key == key) return s->att[i].data;
+  return NULL;
 }
 
 void bv_store_close(bv_store *s) {
   if (s == NULL) return;
-  for (int i = 0; i < BV_STORE_WINDOWS; i++)
-    if (s->user_win[i].bytes) MPI_Win_free(&s->user_win[i].win);
+  for (int i = s->natt - 1; i >= 0; i--)
+    if (s->att[i].detach) s->att[i].detach(s->att[i].data);
+  s->natt = 0;
   /* Complete prefetches nobody consumed, so no transfer outlives the window. */
   for (int i = 0; i < s->cap; i++)
     if (s->slots[i].pending) {

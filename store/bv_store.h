@@ -92,20 +92,22 @@ int bv_store_rank(const bv_store *s);
  * with errors returned rather than fatal). */
 MPI_Comm bv_store_comm(const bv_store *s);
 
-/* A window on the store's communicator for its users (the renderer's work
- * counter and image), kept from call to call so a frame does not pay for
- * creating one: slot 0..BV_STORE_WINDOWS-1, at least bytes_rank0 bytes on
- * rank 0 and none elsewhere (displacement unit 1), allocated with
- * MPI_Win_allocate and freed by bv_store_close. Collective, with the same
- * slot and size on every rank. The contents are whatever the last user left. */
-#define BV_STORE_WINDOWS 2
-int bv_store_window(bv_store *s, int slot, size_t bytes_rank0, MPI_Win *win, void **base,
-                    bv_diag *d);
-/* Memory the store keeps for its user across calls (the renderer's per-brick
- * cell ranges), zeroed when allocated and freed by bv_store_close: at least
- * bytes; asking for no more than before returns the same memory. Local to the
- * rank; call from one thread. NULL when out of memory. */
-void *bv_store_scratch(bv_store *s, size_t bytes);
+/* Attachments: data a user of the store keeps with it from call to call
+ * (for example MPI windows on bv_store_comm, which are costly to create for
+ * every call), found again by key and released when the store closes.
+ *  - bv_store_attach records data under key (any address the caller owns;
+ *    one attachment per key, at most BV_STORE_ATTACHMENTS). detach (may be
+ *    NULL) is called with data by bv_store_close, in the reverse order of
+ *    attaching, while bv_store_comm is still valid. A detach may be
+ *    collective (MPI_Win_free) if every rank attached in the same order.
+ *    Returns 0, BV_EINVAL for a key already attached, or BV_ENOMEM when the
+ *    table is full (then nothing is recorded: the caller still owns data).
+ *  - bv_store_attachment returns the data attached under key, or NULL.
+ * Call both from one thread at a time. */
+#define BV_STORE_ATTACHMENTS 8
+typedef void (*bv_store_detach_fn)(void *data);
+int bv_store_attach(bv_store *s, const void *key, void *data, bv_store_detach_fn detach, bv_diag *d);
+void *bv_store_attachment(const bv_store *s, const void *key);
 int bv_store_size(const bv_store *s);
 /* Rank that owns brick id. */
 int bv_store_owner(const bv_store *s, uint64_t id);

@@ -4,6 +4,7 @@
 
 #include <pthread.h>
 
+#include "bv_par.h"
 #include "bv_store.h"
 
 /* One outstanding transfer. */
@@ -57,12 +58,11 @@ struct bv_store {
   int32_t *owner;        /* per brick id */
   _Atomic uint8_t *checked; /* per brick: owned uncompressed payload hashed (1 ok, 2 bad) */
   struct {
-    MPI_Win win;
-    void *base;
-    size_t bytes; /* 0: none allocated */
-  } user_win[BV_STORE_WINDOWS];
-  void *scratch;         /* bv_store_scratch: zeroed, kept until close */
-  size_t scratch_bytes;
+    const void *key;
+    void *data;
+    bv_store_detach_fn detach;
+  } att[BV_STORE_ATTACHMENTS]; /* bv_store_attach, in the order attached */
+  int natt;
   uint64_t *first;       /* per rank: first Morton position; first[size] = nbricks */
   uint64_t *map_start;   /* per rank: file offset of its range */
   uint64_t *map_len;     /* per rank */
@@ -88,6 +88,5 @@ struct bv_store {
   _Atomic unsigned rr_tag;
 };
 
-double bv_now(void);
 
 #endif

@@ -65,7 +65,7 @@ refuse "field 'width' must be a number" "$W/s.bv" -o "$W/out.png" --scene "$W/st
 refuse "--jitter 2" "$W/s.bv" -o "$W/out.png" --jitter 2
 refuse "--precision 'half'" "$W/s.bv" -o "$W/out.png" --precision half
 refuse "--interp 'spline'" "$W/s.bv" -o "$W/out.png" --interp spline
-refuse "--seed '-1'" "$W/s.bv" -o "$W/out.png" --seed -1
+refuse "--seed -1: expected .0," "$W/s.bv" -o "$W/out.png" --seed -1
 refuse "cannot create output" "$W/s.bv" -o /nonexistent-dir/out.png
 echo "$passes passed, $fails failed"
 [ "$fails" -eq 0 ]

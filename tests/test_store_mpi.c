@@ -375,8 +375,9 @@ static void test_bad_file_all_ranks(void **state) {
   assert_null(s);
   if (rank != nranks - 1) {
     char want[64];
-    snprintf(want, sizeof want, "rank %d failed", nranks - 1);
+    snprintf(want, sizeof want, "rank %d: ", nranks - 1);
     assert_non_null(strstr(d.msg, want));
+    assert_non_null(strstr(d.msg, "cannot open")); /* the failing rank's own words */
   } else {
     assert_non_null(strstr(d.msg, "cannot open"));
   }

@@ -5,16 +5,14 @@
 #include <stdlib.h>
 
 #include "bv_fuzz.h"
-#include "bv_scene_json.h"
+#include "bv_scene.h"
 
 int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   char *s = bv_fuzz_cstr(data, size);
   if (s == NULL) return BV_ENOMEM;
-  bv_scene_doc doc = {0};
-  bv_scene_defaults(&doc.sc);
-  doc.fov = 30;
-  doc.frames = 1;
-  int rc = bv_scene_doc_parse(s, "scene", 0, &doc, d);
+  bv_scene_doc doc;
+  bv_scene_doc_defaults(&doc);
+  int rc = bv_scene_doc_parse(s, "scene", 0, 1, &doc, d);
   free(s);
   if (rc != 0) return rc;
   const bv_scene *sc = &doc.sc;

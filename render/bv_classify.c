@@ -1,0 +1,84 @@
+/* bv_classify.c - which bricks a scene shows: the transfer-function
+ * tables and the top-down classification through the min/max pyramid. */
+#include <math.h>
+#include <string.h>
+
+#include "bv_render_internal.h"
+
+/* Whether values in [lo, hi] may show anything under the scene (1 when
+ * skipping is off or in MIP mode). */
+int bv__range_visible(const frame *fr, double lo, double hi) {
+  const bv_scene *sc = fr->sc;
+  if (!sc->skip) return 1;
+  switch (sc->mode) {
+  case BV_MODE_DVR: {
+    /* The sampler interpolates the table linearly, so its largest opacity
+     * over [lo, hi] is at the ends or at table knots inside: test those,
+     * and one more on each side for a float position rounded across a knot
+     * (nzc counts the table's non-zero opacities). */
+    return fr->tf.nzc[tf_hi_entry(fr, hi) + 1] > fr->tf.nzc[tf_lo_entry(fr, lo)];
+  }
+  case BV_MODE_ISO: return lo <= sc->iso && sc->iso <= hi;
+  default: return 1;
+  }
+}
+
+/* Marks the visible bricks below pyramid node (x, y, z) of level. */
+static void classify(frame *fr, uint32_t level, uint32_t x, uint32_t y, uint32_t z) {
+  uint32_t dims[3];
+  const bv_range *r = bv_file_pyramid(fr->f, level, dims);
+  if (x >= dims[0] || y >= dims[1] || z >= dims[2]) return;
+  const bv_range *n = &r[x + (uint64_t)dims[0] * (y + (uint64_t)dims[1] * z)];
+  if (!bv__range_visible(fr, n->vmin, n->vmax)) return; /* whole subtree stays invisible */
+  if (level == 0) {
+    fr->vis.visible[x + (uint64_t)fr->h->grid[0] * (y + (uint64_t)fr->h->grid[1] * z)] = 1;
+    fr->vis.nvisible++;
+    return;
+  }
+  for (uint32_t dz = 0; dz < 2; dz++)
+    for (uint32_t dy = 0; dy < 2; dy++)
+      for (uint32_t dx = 0; dx < 2; dx++) classify(fr, level - 1, 2 * x + dx, 2 * y + dy, 2 * z + dz);
+}
+
+/* The transfer function tabulated per step over the data's range (and its
+ * 8-float rows for the wide kernels), its count of non-zero opacities, and
+ * the iso-surface's colour. */
+void bv__tf_build(frame *fr) {
+  const bv_scene *sc = fr->sc;
+  {
+    double rgb[3], al;
+    bv_tf_eval(&sc->tf, sc->iso, rgb, &al);
+    memcpy(fr->tf.iso_rgb, rgb, sizeof rgb);
+    if (sc->tf.ncolor == 0) fr->tf.iso_rgb[0] = fr->tf.iso_rgb[1] = fr->tf.iso_rgb[2] = 0.9;
+  }
+  double lo = fr->h->vmin, hi = fr->h->vmax;
+  if (!(hi > lo)) hi = lo + 1;
+  fr->tf.tlo = lo;
+  fr->tf.tscale = (TF_TABLE - 1) / (hi - lo);
+  for (int i = 0; i < TF_TABLE; i++) {
+    double v = lo + (hi - lo) * i / (TF_TABLE - 1), rgb[3], a;
+    bv_tf_eval(&sc->tf, v, rgb, &a);
+    double as = bv_tf_alpha_step(a, sc->step);
+    fr->tf.table[i] = (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as),
+                              (float)as};
+    fr->tf.nzc[i + 1] = fr->tf.nzc[i] + (fr->tf.table[i].a > 0);
+  }
+  const tf_entry *e = fr->tf.table;
+  for (fr->tf.zlo = 0; fr->tf.zlo < TF_TABLE && !(e[fr->tf.zlo].a != 0 || e[fr->tf.zlo].r != 0 ||
+                                            e[fr->tf.zlo].g != 0 || e[fr->tf.zlo].b != 0); fr->tf.zlo++) {}
+  if (fr->tf.table8 == NULL) return;
+  for (int i = 0; i < TF_TABLE; i++) {
+    const tf_entry *e0 = &fr->tf.table[i], *e1 = i + 1 < TF_TABLE ? e0 + 1 : e0;
+    float *o = fr->tf.table8 + 8 * (size_t)i;
+    o[0] = e0->r;
+    o[1] = e0->g;
+    o[2] = e0->b;
+    o[3] = e0->a;
+    o[4] = e1->r - e0->r;
+    o[5] = e1->g - e0->g;
+    o[6] = e1->b - e0->b;
+    o[7] = e1->a - e0->a;
+  }
+}
+
+void bv__classify(frame *fr) { classify(fr, fr->h->pyramid_levels - 1, 0, 0, 0); }

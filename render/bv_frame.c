@@ -1,0 +1,238 @@
+/* bv_frame.c - one frame, as the sequence of its stages: set up the view,
+ * the transfer function, the kernel and the image; classify the bricks and
+ * estimate each tile's cost (every rank a share); agree; order the tiles;
+ * let every rank's threads claim and render them; agree; hand rank 0's image
+ * and everyone's statistics back. */
+#define _GNU_SOURCE /* M_PI */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bv_par.h"
+#include "bv_render_internal.h"
+
+static int check_scene(const bv_scene *sc, bv_diag *d) {
+  if (sc->width == 0 || sc->height == 0 || sc->tile == 0 || !(sc->step > 0) || !(sc->ert > 0))
+    return bv_diag_set(d, BV_EINVAL, "scene: width, height, tile, step and ert must be positive");
+  if (!(sc->jitter >= 0 && sc->jitter <= 1))
+    return bv_diag_set(d, BV_EINVAL, "scene: jitter must lie in [0, 1]");
+  return 0;
+}
+
+/* The store's voxel geometry. */
+static void setup_vox(frame *fr) {
+  const bv_header *h = fr->h;
+  fr->vox.B = h->brick;
+  fr->vox.E = h->brick + 4;
+  fr->vox.type = h->type;
+  for (int a = 0; a < 3; a++) fr->vox.inv_spacing[a] = 1.0 / h->spacing[a];
+  for (int a = 0; a < 3; a++) fr->vox.vhi[a] = (double)h->dims[a] - 0.5;
+  fr->vox.gstride[0] = 1;
+  fr->vox.gstride[1] = h->grid[0];
+  fr->vox.gstride[2] = (int64_t)h->grid[0] * h->grid[1];
+  fr->vox.invB = 1.0 / fr->vox.B;
+  fr->vox.smin = fmin(h->spacing[0], fmin(h->spacing[1], h->spacing[2]));
+}
+
+/* The camera basis, the footprint, and per column and row the parts of each
+ * ray's direction (perspective) or origin (orthographic), summed in
+ * bv__ray_init. Returns 0 or BV_ENOMEM. */
+static int setup_view(frame *fr, const bv_camera *cam) {
+  const bv_scene *sc = fr->sc;
+  fr_view *v = &fr->view;
+  bv__camera_basis(cam, v->fwd, v->right, v->up);
+  v->aspect = (double)sc->width / sc->height;
+  v->tanh_ = tan(cam->fov_deg * M_PI / 360.0);
+  bv__footprint(fr, cam);
+  for (int a = 0; a < 3; a++) v->eye_v[a] = (cam->eye[a] - fr->h->origin[a]) / fr->h->spacing[a];
+  v->sxs = malloc(sizeof *v->sxs * 4 * ((size_t)sc->width + sc->height));
+  if (v->sxs == NULL) return BV_ENOMEM;
+  v->sys = v->sxs + sc->width;
+  v->colw = v->sys + sc->height;
+  v->roww = v->colw + 3 * (size_t)sc->width;
+  for (uint32_t x = 0; x < sc->width; x++) v->sxs[x] = 2.0 * (x + 0.5) / sc->width - 1.0;
+  for (uint32_t y = 0; y < sc->height; y++) v->sys[y] = 1.0 - 2.0 * (y + 0.5) / sc->height;
+  const double hh = 0.5 * cam->ortho_height;
+  for (uint32_t x = 0; x < sc->width; x++)
+    for (int a = 0; a < 3; a++)
+      v->colw[3 * x + a] = cam->ortho ? cam->eye[a] + v->sxs[x] * hh * v->aspect * v->right[a]
+                                      : v->fwd[a] + v->sxs[x] * v->tanh_ * v->aspect * v->right[a];
+  for (uint32_t y = 0; y < sc->height; y++)
+    for (int a = 0; a < 3; a++) v->roww[3 * y + a] = v->sys[y] * (cam->ortho ? hh : v->tanh_) * v->up[a];
+  return 0;
+}
+
+/* The kernel, its tables and cells: the wide kernel where the scene and the
+ * CPU allow it (without its table memory, the scalar one). */
+static int setup_kernel(frame *fr) {
+  fr->tf.table = malloc(sizeof *fr->tf.table * TF_TABLE);
+  if (fr->tf.table == NULL) return BV_ENOMEM;
+  fr->wide = bv__wide_kernel(fr->sc, fr->vox.type);
+  if (fr->wide != NULL) {
+    fr->tf.table8 = aligned_alloc(32, sizeof *fr->tf.table8 * 8 * TF_TABLE);
+    if (fr->tf.table8 == NULL) fr->wide = NULL; /* the scalar kernel needs no more */
+  }
+  if (fr->wide != NULL && fr->sc->skip) bv__cells_setup(fr);
+  return 0;
+}
+
+/* Tiles and the image. Rank 0's image is an RMA window the others put
+ * finished tiles into (kept across frames, also on one rank, where it saves
+ * faulting in a fresh image per frame; every tile writes all its pixels). */
+static int setup_screen(frame *fr, bv_diag *d) {
+  const bv_scene *sc = fr->sc;
+  fr_screen *sn = &fr->screen;
+  sn->tx = (sc->width + sc->tile - 1) / sc->tile;
+  sn->ty = (sc->height + sc->tile - 1) / sc->tile;
+  sn->ntiles = sn->tx * sn->ty;
+  const size_t img_bytes = (size_t)sc->width * sc->height * NCH * sizeof(float);
+  void *base = NULL;
+  if (bv__keep_window(fr->keep, fr->s, 1, img_bytes, &sn->imgwin, &base, d) != 0) return BV_EMPI;
+  sn->imgwin_open = 1;
+  MPI_Win_lock_all(MPI_MODE_NOCHECK, sn->imgwin);
+  sn->img = bv_store_rank(fr->s) == 0 ? base : calloc(1, img_bytes);
+  return sn->img != NULL ? 0 : BV_ENOMEM;
+}
+
+/* Per-brick visibility, per-tile estimates, order and claims. */
+static int setup_schedule(frame *fr) {
+  const uint64_t nb = fr->h->nbricks;
+  fr->vis.visible = calloc(nb, 1);
+  fr->sched.order = malloc(sizeof *fr->sched.order * fr->screen.ntiles);
+  fr->sched.claimed = calloc(fr->screen.ntiles, 1);
+  fr->sched.cost = calloc(fr->screen.ntiles, sizeof *fr->sched.cost);
+  fr->count.needed = calloc(nb, 1);
+  return fr->vis.visible && fr->sched.order && fr->sched.claimed && fr->sched.cost && fr->count.needed
+             ? 0
+             : BV_ENOMEM;
+}
+
+/* The work counter: on one rank an atomic, on several rank 0's window
+ * (collective). */
+static int open_counter(frame *fr, MPI_Comm comm, int rank, int size, bv_diag *d) {
+  fr->sched.use_mpi = size > 1;
+  if (!fr->sched.use_mpi) return 0;
+  void *base;
+  const size_t bytes = 8 + 4 * (size_t)fr->screen.ntiles;
+  int rc = bv__keep_window(fr->keep, fr->s, 0, bytes, &fr->sched.counter, &base, d);
+  if (rc != 0) return rc; /* the same on every rank */
+  if (rank == 0) memset(base, 0, bytes);
+  MPI_Barrier(comm);
+  MPI_Win_lock_all(MPI_MODE_NOCHECK, fr->sched.counter);
+  return 0;
+}
+
+static void fill_stats(const frame *fr, double t_start, int nthreads, const bv_store_counters *c0,
+                       bv_frame_stats *st) {
+  bv_store_counters c1;
+  bv_store_get_counters(fr->s, &c1);
+  memset(st, 0, sizeof *st);
+  st->render_s = bv_now() - t_start;
+  st->busy_s = fr->count.busy_s;
+  st->threads = nthreads;
+  st->idle_s = fmax(0.0, st->render_s * nthreads - fr->count.busy_s);
+  st->comm_s = fr->count.comm_s;
+  st->fetch_wait_s = c1.fetch_wait_s - c0->fetch_wait_s;
+  st->rays = (uint64_t)fr->sc->width * fr->sc->height;
+  st->samples = fr->count.samples;
+  st->samples_leapt = fr->count.leapt;
+  st->tiles = fr->count.tiles_done;
+  st->bricks_acquired = fr->count.bricks_acquired;
+  st->bricks_visible = fr->vis.nvisible;
+  st->bricks_skipped = fr->h->nbricks - fr->vis.nvisible;
+  st->remote_fetches = c1.remote_fetches - c0->remote_fetches;
+  st->tile_bricks = fr->count.tile_bricks;
+  st->tile_remote = fr->count.tile_remote;
+  for (uint64_t i = 0; i < fr->h->nbricks; i++) st->remote_needed += fr->count.needed[i];
+  st->bytes_fetched = c1.bytes_fetched - c0->bytes_fetched;
+}
+
+static void frame_free(frame *fr, int rank) {
+  if (fr->screen.imgwin_open) {
+    MPI_Win_unlock_all(fr->screen.imgwin);
+    if (rank == 0) fr->screen.img = NULL; /* the window's memory */
+  }
+  free(fr->vis.visible);
+  free(fr->view.sxs);
+  free(fr->tf.table);
+  free(fr->tf.table8);
+  free(fr->screen.img);
+  free(fr->screen.tl_off);
+  free(fr->screen.tl_id);
+  free(fr->sched.order);
+  free(fr->sched.cost);
+  free((void *)fr->sched.claimed);
+  free((void *)fr->count.needed);
+  pthread_mutex_destroy(&fr->count.lock);
+}
+
+int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
+                    float *depth, bv_frame_stats *stats, bv_diag *d) {
+  const double t_start = bv_now();
+  int rc = check_scene(sc, d);
+  if (rc != 0) return rc; /* the same scene on every rank: the same answer */
+  const int rank = bv_store_rank(s), size = bv_store_size(s);
+  MPI_Comm comm = bv_store_comm(s);
+  frame fr;
+  memset(&fr, 0, sizeof fr);
+  fr.s = s;
+  fr.f = bv_store_file(s);
+  fr.h = bv_file_header(fr.f);
+  fr.sc = sc;
+  pthread_mutex_init(&fr.count.lock, NULL);
+  setup_vox(&fr);
+
+  /* Set-up; every rank then agrees, so an error anywhere stops all. The
+   * kept state (collective when first made) and the image window
+   * (collective) come first, on every rank. */
+  if ((fr.keep = bv__keep(s, d)) == NULL) {
+    rc = BV_ENOMEM; /* on every rank: bv__keep agrees */
+    goto out;
+  }
+  rc = setup_screen(&fr, d);
+  if (rc == 0 && (setup_view(&fr, cam) != 0 || setup_kernel(&fr) != 0 || setup_schedule(&fr) != 0))
+    rc = BV_ENOMEM;
+  if (rc == BV_ENOMEM)
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u frame", sc->width, sc->height);
+  bv_store_counters c0;
+  bv_store_get_counters(s, &c0);
+  if (rc == 0) {
+    bv__tf_build(&fr);
+    bv__cells_prepare(&fr);
+    bv__classify(&fr);
+    bv__estimate(&fr, cam, rank, size);
+  }
+  if ((rc = bv_mpi_agree(comm, rc, d)) != 0) goto out;
+
+  /* Every rank holds every estimate; tiles go most expensive first. */
+  if ((rc = bv__order_tiles(&fr, comm, size)) != 0) {
+    rc = bv_diag_set(d, rc, "sharing the tile estimates failed");
+    goto out;
+  }
+  if (size == 1 && !sc->walk_tiles && bv__tile_lists(&fr, cam) != 0)
+    fr.screen.tl_off = fr.screen.tl_id = NULL;
+  if ((rc = open_counter(&fr, comm, rank, size, d)) != 0) goto out;
+
+  const int nthreads = bv__run_workers(&fr, cam);
+
+  if (fr.sched.use_mpi) MPI_Win_unlock_all(fr.sched.counter);
+  /* The other ranks' tiles are in rank 0's window once their puts are
+   * flushed and every rank has passed the agreement below. */
+  const double tg = bv_now();
+  MPI_Win_flush_all(fr.screen.imgwin);
+  fr.count.comm_s += bv_now() - tg;
+  rc = fr.sched.err;
+  if (rc) *d = fr.sched.err_diag;
+  if ((rc = bv_mpi_agree(comm, rc, d)) != 0) goto out;
+  if (rank == 0) {
+    MPI_Win_sync(fr.screen.imgwin);
+    for (size_t i = 0; i < (size_t)sc->width * sc->height; i++) {
+      if (rgba) memcpy(rgba + 4 * i, fr.screen.img + NCH * i, 4 * sizeof(float));
+      if (depth) depth[i] = fr.screen.img[NCH * i + 4];
+    }
+  }
+  if (stats) fill_stats(&fr, t_start, nthreads, &c0, stats);
+out:
+  frame_free(&fr, rank);
+  return rc;
+}

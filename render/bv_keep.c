@@ -1,0 +1,68 @@
+/* bv_keep.c - what the renderer keeps with a store from frame to frame: rank
+ * 0's work counter and image as MPI windows (creating a window costs more
+ * than a small frame), the cells' memory, and the fine cells' serial. Kept
+ * as a store attachment, so bv_store_close releases it. */
+#include <stdlib.h>
+
+#include "bv_par.h"
+#include "bv_render_internal.h"
+
+static const char keep_key = 0; /* its address names the attachment */
+
+static void keep_free(void *p) {
+  fr_keep *k = p;
+  for (int i = 0; i < FR_KEEP_WINDOWS; i++)
+    if (k->win_bytes[i]) MPI_Win_free(&k->win[i]); /* collective, as bv_store_close is */
+  free(k->scratch);
+  free(k);
+}
+
+fr_keep *bv__keep(bv_store *s, bv_diag *d) {
+  fr_keep *k = bv_store_attachment(s, &keep_key);
+  if (k != NULL) return k;
+  /* Every rank makes it in the same frame, its first: agree on the
+   * outcome, so that no rank goes on to a collective window alone. */
+  k = calloc(1, sizeof *k);
+  int rc = k != NULL ? bv_store_attach(s, &keep_key, k, keep_free, d)
+                     : bv_diag_set(d, BV_ENOMEM, "out of memory");
+  if (rc != 0) {
+    free(k);
+    k = NULL;
+  }
+  if (bv_mpi_agree(bv_store_comm(s), rc, d) != 0) {
+    /* attached here but not elsewhere: bv_store_close frees it */
+    return NULL;
+  }
+  return k;
+}
+
+int bv__keep_window(fr_keep *k, bv_store *s, int slot, size_t bytes_rank0, MPI_Win *win,
+                    void **base, bv_diag *d) {
+  if (bytes_rank0 == 0) bytes_rank0 = 1;
+  if (k->win_bytes[slot] < bytes_rank0) {
+    if (k->win_bytes[slot]) MPI_Win_free(&k->win[slot]);
+    k->win_bytes[slot] = 0;
+    void *b = NULL;
+    const int rank = bv_store_rank(s);
+    if (MPI_Win_allocate(rank == 0 ? (MPI_Aint)bytes_rank0 : 0, 1, MPI_INFO_NULL, bv_store_comm(s),
+                         &b, &k->win[slot]) != MPI_SUCCESS)
+      return bv_diag_set(d, BV_EMPI, "MPI_Win_allocate of %zu bytes failed", bytes_rank0);
+    k->win_base[slot] = b;
+    k->win_bytes[slot] = bytes_rank0;
+  }
+  *win = k->win[slot];
+  *base = k->win_base[slot];
+  return 0;
+}
+
+void *bv__keep_scratch(fr_keep *k, size_t bytes) {
+  if (bytes == 0) bytes = 1;
+  if (k->scratch_bytes < bytes) {
+    void *p = calloc(1, bytes); /* pages nobody touches stay unmapped */
+    if (p == NULL) return NULL;
+    free(k->scratch);
+    k->scratch = p;
+    k->scratch_bytes = bytes;
+  }
+  return k->scratch;
+}

@@ -1,0 +1,396 @@
+/* bv_march.c - scalar marching through one held brick: sampling
+ * (nearest, trilinear, Catmull-Rom), gradients, shading, and DVR, iso and MIP. */
+#include <math.h>
+#include <string.h>
+
+#include "bv_render_internal.h"
+
+/* ---- sampling ---- */
+
+/* Voxel (i, j, k) of a ghost-padded brick of edge E. */
+static inline double fetch(int type, const void *b, uint32_t E, uint32_t i, uint32_t j, uint32_t k) {
+  return bv_voxel_get(b, type, ((size_t)k * E + j) * E + i);
+}
+
+static inline double clamp_local(double x, double lo, double hi) { return x < lo ? lo : x > hi ? hi : x; }
+
+/* Catmull-Rom weights for the voxels at -1, 0, 1, 2 around fraction t. */
+static inline void cr_weights(double t, double w[4]) {
+  const double t2 = t * t, t3 = t2 * t;
+  w[0] = 0.5 * (-t3 + 2 * t2 - t);
+  w[1] = 0.5 * (3 * t3 - 5 * t2 + 2);
+  w[2] = 0.5 * (-3 * t3 + 4 * t2 + t);
+  w[3] = 0.5 * (t3 - t2);
+}
+
+/* Tricubic Catmull-Rom at local (x, y, z): 4^3 voxels, all inside the ghost
+ * shell for any point of the brick's own cells. One per voxel type. */
+#define DEFINE_CUBIC(NAME, T)                                                         \
+  static double NAME(const void *data, uint32_t E, double x, double y, double z) {    \
+    const double hi = (double)E - 2.000001;                                           \
+    x = clamp_local(x, 1, hi);                                                        \
+    y = clamp_local(y, 1, hi);                                                        \
+    z = clamp_local(z, 1, hi);                                                        \
+    const size_t i = (size_t)x - 1, j = (size_t)y - 1, k = (size_t)z - 1;             \
+    double wx[4], wy[4], wz[4];                                                       \
+    cr_weights(x - floor(x), wx);                                                     \
+    cr_weights(y - floor(y), wy);                                                     \
+    cr_weights(z - floor(z), wz);                                                     \
+    const T *b = (const T *)data + (k * E + j) * E + i;                               \
+    double acc = 0;                                                                   \
+    for (size_t dz = 0; dz < 4; dz++) {                                               \
+      double az = 0;                                                                  \
+      for (size_t dy = 0; dy < 4; dy++) {                                             \
+        const T *row = b + (dz * E + dy) * E;                                         \
+        az += wy[dy] * (wx[0] * (double)row[0] + wx[1] * (double)row[1] +             \
+                        wx[2] * (double)row[2] + wx[3] * (double)row[3]);             \
+      }                                                                               \
+      acc += wz[dz] * az;                                                             \
+    }                                                                                 \
+    return acc;                                                                       \
+  }
+DEFINE_CUBIC(cubic_u8, uint8_t)
+DEFINE_CUBIC(cubic_u16, uint16_t)
+DEFINE_CUBIC(cubic_i16, int16_t)
+DEFINE_CUBIC(cubic_f32, float)
+
+static double sample_cubic(const brick_ctx *bc, double x, double y, double z) {
+  switch (bc->type) {
+  case BV_TYPE_U8: return cubic_u8(bc->data, bc->E, x, y, z);
+  case BV_TYPE_U16: return cubic_u16(bc->data, bc->E, x, y, z);
+  case BV_TYPE_I16: return cubic_i16(bc->data, bc->E, x, y, z);
+  default: return cubic_f32(bc->data, bc->E, x, y, z);
+  }
+}
+
+/* Value at voxel-space point p, from the ghost-padded brick (or the field). */
+static inline double sample(const brick_ctx *bc, const double p[3]) {
+  if (bc->field) return bc->field(bc->field_ctx, p);
+  if (bc->data == NULL) return bc->value;
+  if (bc->interp == BV_INTERP_CUBIC)
+    return sample_cubic(bc, p[0] - bc->base[0], p[1] - bc->base[1], p[2] - bc->base[2]);
+  const double hi = (double)bc->E - 1.000001;
+  double x = clamp_local(p[0] - bc->base[0], 0, hi), y = clamp_local(p[1] - bc->base[1], 0, hi),
+         z = clamp_local(p[2] - bc->base[2], 0, hi);
+  if (bc->interp == BV_INTERP_NEAREST)
+    return fetch(bc->type, bc->data, bc->E, (uint32_t)(x + 0.5), (uint32_t)(y + 0.5),
+                 (uint32_t)(z + 0.5));
+  uint32_t i = (uint32_t)x, j = (uint32_t)y, k = (uint32_t)z;
+  double fx = x - i, fy = y - j, fz = z - k;
+  const uint32_t E = bc->E;
+  const int t = bc->type;
+  const void *b = bc->data;
+  double c00 = fetch(t, b, E, i, j, k) * (1 - fx) + fetch(t, b, E, i + 1, j, k) * fx;
+  double c10 = fetch(t, b, E, i, j + 1, k) * (1 - fx) + fetch(t, b, E, i + 1, j + 1, k) * fx;
+  double c01 = fetch(t, b, E, i, j, k + 1) * (1 - fx) + fetch(t, b, E, i + 1, j, k + 1) * fx;
+  double c11 = fetch(t, b, E, i, j + 1, k + 1) * (1 - fx) + fetch(t, b, E, i + 1, j + 1, k + 1) * fx;
+  return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz;
+}
+
+/* Gradient at p: central differences at the 8 surrounding voxels (eqs. 5-7),
+ * interpolated trilinearly; for a field, central differences one voxel
+ * apart. Voxel-space units. */
+static void gradient(const brick_ctx *bc, const double p[3], double g[3]) {
+  g[0] = g[1] = g[2] = 0;
+  if (bc->field) {
+    for (int a = 0; a < 3; a++) {
+      double q[3] = {p[0], p[1], p[2]};
+      q[a] = p[a] + 1;
+      double fp = bc->field(bc->field_ctx, q);
+      q[a] = p[a] - 1;
+      g[a] = 0.5 * (fp - bc->field(bc->field_ctx, q));
+    }
+    return;
+  }
+  if (bc->data == NULL) return;
+  const double hi = (double)bc->E - 2.000001;
+  double x = clamp_local(p[0] - bc->base[0], 1, hi), y = clamp_local(p[1] - bc->base[1], 1, hi),
+         z = clamp_local(p[2] - bc->base[2], 1, hi);
+  uint32_t i = (uint32_t)x, j = (uint32_t)y, k = (uint32_t)z;
+  double f[3] = {x - i, y - j, z - k};
+  const uint32_t E = bc->E;
+  const int t = bc->type;
+  const void *b = bc->data;
+  for (uint32_t dz = 0; dz < 2; dz++)
+    for (uint32_t dy = 0; dy < 2; dy++)
+      for (uint32_t dx = 0; dx < 2; dx++) {
+        uint32_t a = i + dx, bb = j + dy, c = k + dz;
+        double w = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+        g[0] += w * 0.5 * (fetch(t, b, E, a + 1, bb, c) - fetch(t, b, E, a - 1, bb, c));
+        g[1] += w * 0.5 * (fetch(t, b, E, a, bb + 1, c) - fetch(t, b, E, a, bb - 1, c));
+        g[2] += w * 0.5 * (fetch(t, b, E, a, bb, c + 1) - fetch(t, b, E, a, bb, c - 1));
+      }
+}
+
+
+static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double t, double out[4]) {
+  double p[3], g[3], n[3], l = 0;
+  ray_at(r, t, p);
+  gradient(bc, p, g);
+  for (int a = 0; a < 3; a++) {
+    n[a] = g[a] / fr->h->spacing[a]; /* to world units */
+    l += n[a] * n[a];
+  }
+  /* headlight: light and view along -ray direction (world) */
+  double v[3], vl = 0;
+  for (int a = 0; a < 3; a++) {
+    v[a] = -r->d[a] * fr->h->spacing[a];
+    vl += v[a] * v[a];
+  }
+  vl = sqrt(vl);
+  double ndl = 0;
+  if (l > 0) {
+    l = sqrt(l);
+    for (int a = 0; a < 3; a++) ndl += n[a] / l * v[a] / vl;
+  }
+  ndl = fabs(ndl); /* two-sided */
+  double diff = 0.25 + 0.65 * ndl, spec = 0.35 * pow(ndl, 40); /* H = L for a headlight */
+  for (int k = 0; k < 3; k++) out[k] = fmin(1.0, fr->tf.iso_rgb[k] * diff + spec);
+  out[3] = 1;
+}
+
+
+/* Opacity and premultiplied colour of one step at value v: the transfer
+ * function itself (double precision) or its table. */
+static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) {
+  if (fr->sc->precision == BV_PRECISION_DOUBLE) {
+    double rgb[3], al;
+    bv_tf_eval(&fr->sc->tf, v, rgb, &al);
+    *a = bv_tf_alpha_step(al, fr->sc->step);
+    for (int i = 0; i < 3; i++) c[i] = rgb[i] * *a;
+    return;
+  }
+  double xt = (v - fr->tf.tlo) * fr->tf.tscale;
+  xt = xt < 0 ? 0 : xt > TF_TABLE - 1 ? TF_TABLE - 1 : xt;
+  int ti = (int)xt;
+  if (ti > TF_TABLE - 2) ti = TF_TABLE - 2;
+  const double f = xt - ti;
+  const tf_entry *e0 = &fr->tf.table[ti], *e1 = e0 + 1;
+  *a = e0->a + f * (e1->a - e0->a);
+  c[0] = e0->r + f * (e1->r - e0->r);
+  c[1] = e0->g + f * (e1->g - e0->g);
+  c[2] = e0->b + f * (e1->b - e0->b);
+}
+
+/* Fast DVR kernels, one per voxel type, for float precision with nearest or
+ * trilinear interpolation: positions, interpolation (in IT: float, or double
+ * where float values could overflow a difference), the tabulated transfer
+ * function and compositing in float. Samples composite into a block
+ * accumulator that joins the ray's every 64 samples, so a long ray of tiny
+ * opacities does not lose its increments to rounding. Returns samples taken;
+ * sets *done when the ray terminated. */
+#define DVR_BLOCK 64
+#define DEFINE_DVR(NAME, T, IT)                                                               \
+  uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,   \
+                       int *done) {                                                          \
+    const T *b = (const T *)bc->data;                                                        \
+    const int64_t E = bc->E, E2 = E * E;                                                     \
+    const double s = r->s;                                                                   \
+    const float ert = (float)fr->sc->ert;                                                    \
+    const IT hi = (IT)E - (IT)1.001, tlo = (IT)fr->tf.tlo, tsc = (IT)fr->tf.tscale;                \
+    const double ox = r->o[0] - bc->base[0], oy = r->o[1] - bc->base[1],                     \
+                 oz = r->o[2] - bc->base[2];                                                 \
+    const int nearest = bc->interp == BV_INTERP_NEAREST;                                     \
+    const tf_entry *table = fr->tf.table;                                                       \
+    const uint64_t n0 = kb > k ? (uint64_t)(kb - k) : 0;                                     \
+    float g0 = (float)r->acc[0], g1 = (float)r->acc[1], g2 = (float)r->acc[2],               \
+          g3 = (float)r->acc[3], gw = 1.0f - g3;                                             \
+    float l0 = 0, l1 = 0, l2 = 0, l3 = 0;                                                    \
+    int nb = 0;                                                                              \
+    /* Sample k sits at t0 + k s; within the brick its position is the first   \
+     * sample's plus (k - k0) steps, computed from k, never accumulated. */      \
+    const double t00 = r->t0 + (double)k * s;                                                \
+    const IT px0 = (IT)(ox + t00 * r->d[0]), py0 = (IT)(oy + t00 * r->d[1]),                 \
+             pz0 = (IT)(oz + t00 * r->d[2]);                                                 \
+    const IT sdx = (IT)(s * r->d[0]), sdy = (IT)(s * r->d[1]), sdz = (IT)(s * r->d[2]);      \
+    const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;            \
+    const int64_t kfirst = r->scale0 ? 0 : -1; /* sample 0: from the entry */               \
+    IT kf = 0;                                                                               \
+    for (; k < kb; k++, kf += (IT)1) {                                                       \
+      IT x = px0 + kf * sdx, y = py0 + kf * sdy, z = pz0 + kf * sdz;                         \
+      x = x < 0 ? 0 : x;                                                                     \
+      x = x > hi ? hi : x;                                                                   \
+      y = y < 0 ? 0 : y;                                                                     \
+      y = y > hi ? hi : y;                                                                   \
+      z = z < 0 ? 0 : z;                                                                     \
+      z = z > hi ? hi : z;                                                                   \
+      IT v;                                                                                  \
+      if (nearest) {                                                                         \
+        v = (IT)b[((int64_t)(z + (IT)0.5) * E + (int64_t)(y + (IT)0.5)) * E +                \
+                  (int64_t)(x + (IT)0.5)];                                                   \
+      } else {                                                                               \
+        const int64_t i = (int64_t)x, j = (int64_t)y, kk = (int64_t)z;                       \
+        const IT fx = x - (IT)i, fy = y - (IT)j, fz = z - (IT)kk;                            \
+        const T *c = b + (kk * E + j) * E + i;                                               \
+        IT c00 = (IT)c[0] + fx * ((IT)c[1] - (IT)c[0]);                                      \
+        IT c10 = (IT)c[E] + fx * ((IT)c[E + 1] - (IT)c[E]);                                  \
+        IT c01 = (IT)c[E2] + fx * ((IT)c[E2 + 1] - (IT)c[E2]);                               \
+        IT c11 = (IT)c[E2 + E] + fx * ((IT)c[E2 + E + 1] - (IT)c[E2 + E]);                   \
+        IT c0 = c00 + fy * (c10 - c00), c1 = c01 + fy * (c11 - c01);                         \
+        v = c0 + fz * (c1 - c0);                                                             \
+      }                                                                                      \
+      float xt = (float)((v - tlo) * tsc);                                                   \
+      xt = xt < 0 ? 0 : xt;                                                                  \
+      xt = xt > (float)(TF_TABLE - 1) ? (float)(TF_TABLE - 1) : xt;                          \
+      int ti = (int)xt;                                                                      \
+      ti = ti > TF_TABLE - 2 ? TF_TABLE - 2 : ti;                                            \
+      const float f = xt - (float)ti;                                                        \
+      const tf_entry *e0 = &table[ti], *e1 = e0 + 1;                                         \
+      /* Transparent samples composite as zeros: no branch to mispredict. */ \
+      float a = e0->a + f * (e1->a - e0->a);                                                 \
+      float cr = e0->r + f * (e1->r - e0->r), cg = e0->g + f * (e1->g - e0->g),              \
+            cb = e0->b + f * (e1->b - e0->b);                                                \
+      if (__builtin_expect(k == klast || k == kfirst, 0) && a > 0) {                         \
+        double ad = a, rd = cr, gd = cg, bd = cb;                                            \
+        scale_sample(steps_covered(r, k, k + 1, s), &ad, &rd, &gd, &bd);                     \
+        a = (float)ad;                                                                       \
+        cr = (float)rd;                                                                      \
+        cg = (float)gd;                                                                      \
+        cb = (float)bd;                                                                      \
+      }                                                                                      \
+      /* Over operator, block-local: the opacity's chain is one multiply-add. */ \
+      const float w = 1.0f - l3;                                                             \
+      l0 += w * cr;                                                                          \
+      l1 += w * cg;                                                                          \
+      l2 += w * cb;                                                                          \
+      l3 = l3 * (1.0f - a) + a;                                                              \
+      if (__builtin_expect(g3 + gw * l3 >= ert, 0)) {                                        \
+        *done = 1;                                                                           \
+        k++;                                                                                 \
+        break;                                                                               \
+      }                                                                                      \
+      if (__builtin_expect(++nb == DVR_BLOCK, 0)) {                                          \
+        g0 += gw * l0;                                                                       \
+        g1 += gw * l1;                                                                       \
+        g2 += gw * l2;                                                                       \
+        g3 += gw * l3;                                                                       \
+        gw = 1.0f - g3;                                                                      \
+        l0 = l1 = l2 = l3 = 0;                                                               \
+        nb = 0;                                                                              \
+      }                                                                                      \
+    }                                                                                        \
+    r->acc[0] = g0 + gw * l0;                                                                \
+    r->acc[1] = g1 + gw * l1;                                                                \
+    r->acc[2] = g2 + gw * l2;                                                                \
+    r->acc[3] = g3 + gw * l3;                                                                \
+    return *done ? n0 - (uint64_t)(kb - k) : n0;                                             \
+  }
+DEFINE_DVR(bv__dvr_u8, uint8_t, float)
+DEFINE_DVR(bv__dvr_u16, uint16_t, float)
+DEFINE_DVR(bv__dvr_i16, int16_t, float)
+DEFINE_DVR(bv__dvr_f32, float, double)
+
+/* Any filter, the field, or double precision: one sample at a time in
+ * double. */
+static uint64_t dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                          int *done) {
+  const double s = r->s, ert = fr->sc->ert;
+  const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
+  const int64_t kfirst = r->scale0 ? 0 : -1;
+  uint64_t n = 0;
+  for (; k < kb; k++, n++) {
+    double p[3], a, c[3];
+    ray_at(r, r->t0 + (double)k * s, p);
+    tf_lookup(fr, sample(bc, p), &a, c);
+    if (a <= 0) continue;
+    if (k == klast || k == kfirst) scale_sample(steps_covered(r, k, k + 1, s), &a, &c[0], &c[1], &c[2]);
+    const double w = 1.0 - r->acc[3];
+    r->acc[0] += w * c[0];
+    r->acc[1] += w * c[1];
+    r->acc[2] += w * c[2];
+    r->acc[3] += w * a;
+    if (r->acc[3] >= ert) {
+      *done = 1;
+      return n + 1;
+    }
+  }
+  return n;
+}
+
+/* A constant brick, in closed form: n samples of opacity a composite to
+ * 1 - (1 - a)^n, so the brick's whole run is one exact step of the length
+ * its samples cover. */
+static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                          int *done) {
+  if (kb <= k) return 0;
+  double a, c[3];
+  tf_lookup(fr, bc->value, &a, c);
+  if (a <= 0) return (uint64_t)(kb - k);
+  scale_sample(steps_covered(r, k, kb, r->s), &a, &c[0], &c[1], &c[2]);
+  const double w = 1.0 - r->acc[3];
+  r->acc[0] += w * c[0];
+  r->acc[1] += w * c[1];
+  r->acc[2] += w * c[2];
+  r->acc[3] += w * a;
+  if (r->acc[3] >= fr->sc->ert) *done = 1;
+  return (uint64_t)(kb - k);
+}
+
+/* Advances r through the brick held in bc. Returns samples taken. */
+uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
+  const bv_scene *sc = fr->sc;
+  const double s = r->s;
+  int64_t k = first_k(r, r->ta), kb = first_k(r, r->tb);
+  uint64_t n = 0;
+  double p[3];
+  if (sc->mode == BV_MODE_DVR) {
+    int done = 0;
+    if (bc->field || (bc->data != NULL && (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC)))
+      n = dvr_exact(fr, bc, r, k, kb, &done);
+    else if (bc->data == NULL) n = dvr_const(fr, bc, r, k, kb, &done);
+    else
+      switch (bc->type) {
+      case BV_TYPE_U8: n = bv__dvr_u8(fr, bc, r, k, kb, &done); break;
+      case BV_TYPE_U16: n = bv__dvr_u16(fr, bc, r, k, kb, &done); break;
+      case BV_TYPE_I16: n = bv__dvr_i16(fr, bc, r, k, kb, &done); break;
+      default: n = bv__dvr_f32(fr, bc, r, k, kb, &done); break;
+      }
+    if (done) {
+      r->cur = -1;
+      return n;
+    }
+  } else if (sc->mode == BV_MODE_MIP) {
+    for (; k < kb; k++, n++) {
+      ray_at(r, r->t0 + (double)k * s, p);
+      double v = sample(bc, p);
+      if (v > r->vmax) r->vmax = v;
+    }
+  } else {
+    /* Iso: the segment's entry and exit points are evaluated too, so every
+     * crossing interval lies inside this brick. */
+    const double iso = sc->iso;
+    double tp = r->ta, fp;
+    ray_at(r, tp, p);
+    fp = sample(bc, p);
+    for (;; k++) {
+      double tc = k < kb ? r->t0 + (double)k * s : r->tb, fc;
+      if (tc < tp) tc = tp;
+      ray_at(r, tc, p);
+      fc = sample(bc, p);
+      n++;
+      if ((fp < iso) != (fc < iso)) {
+        double lo = tp, hi = tc, flo = fp;
+        for (int it = 0; it < 20; it++) { /* interval / 2^20: far below 0.01 voxel */
+          double mid = 0.5 * (lo + hi);
+          ray_at(r, mid, p);
+          double fm = sample(bc, p);
+          if ((flo < iso) != (fm < iso)) hi = mid;
+          else {
+            lo = mid;
+            flo = fm;
+          }
+        }
+        r->thit = 0.5 * (lo + hi);
+        shade_hit(fr, bc, r, r->thit, r->acc);
+        r->cur = -1;
+        return n;
+      }
+      tp = tc;
+      fp = fc;
+      if (k >= kb) break;
+    }
+  }
+  bv__dda_next(fr, r, 0);
+  return n;
+}
+

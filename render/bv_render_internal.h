@@ -1,0 +1,316 @@
+/* bv_render_internal.h - the renderer's shared types: one frame's state, a
+ * ray, a held brick, and the small helpers every stage uses.
+ *
+ * A frame is the scene and camera applied to one store. Its state is split by
+ * stage, so a reader sees which part each stage touches:
+ *   vox     voxel geometry of the store                (set up by the frame)
+ *   view    camera basis, ray screen coordinates       (bv_camera.c, bv_footprint.c)
+ *   tf      transfer-function tables                   (bv_classify.c)
+ *   vis     which bricks the scene makes visible       (bv_classify.c)
+ *   cells   per-brick cell ranges and fine-cell leaps  (bv_cells.c)
+ *   screen  tiles, their brick lists, the image        (bv_footprint.c, bv_tile.c)
+ *   sched   tile order, claims and errors              (bv_schedule.c)
+ *   count   statistics the threads add to              (bv_tile.c, bv_schedule.c)
+ * Stages run in the order bv_render_frame (bv_frame.c) lists them; after set-up
+ * only sched and count change, from many threads (atomics or count.lock).
+ *
+ * Internal non-static functions are named bv__ (libuv's convention).
+ */
+#ifndef BV_RENDER_INTERNAL_H
+#define BV_RENDER_INTERNAL_H
+
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdint.h>
+
+#include "bv_par.h"
+#include "bv_render.h"
+
+#define TF_TABLE 4096
+#define NCH 5 /* RGBA and depth per pixel */
+
+typedef struct tf_entry {
+  float r, g, b, a; /* premultiplied colour and opacity for one step */
+} tf_entry;
+
+typedef struct ray {
+  double o[3], d[3];   /* voxel space; |d| = 1 */
+  double inv[3];       /* 1 / d (0 where d is 0: those axes are never stepped) */
+  double tin, tout;    /* entry into and exit from the volume */
+  double t0;           /* first sample: tin, or later by the jitter */
+  double invs;         /* 1 / s */
+  int scale0;          /* sample 0 stands for other than one step (jitter, short ray) */
+  double s;            /* sample distance in voxel units: the scene's step in
+                        * world units of the smallest spacing */
+  double ta, tb;       /* current brick segment */
+  float sd[3], rsd[3]; /* per sample, in float: s d, and 1 / (s d) (0 for 0) */
+  int c[3], st[3];
+  double tmax[3];
+  int64_t cid;         /* id of the brick at c, visible or not */
+  int64_t cur;         /* current brick id, -1 when done */
+  double acc[4];       /* premultiplied RGBA (DVR), or result */
+  double vmax;         /* MIP */
+  double thit;         /* iso: ray parameter (voxel units) of the hit, or NaN */
+  int hit;             /* entered the volume */
+} ray;
+
+/* The brick a tile holds while its rays advance through it. */
+typedef struct brick_ctx {
+  const void *data; /* NULL: constant */
+  double value;
+  double base[3];   /* voxel coordinate of local index 0 */
+  uint32_t E;
+  int type;
+  bv_interp interp;
+  bv_field_fn field; /* set: sample this instead of the brick */
+  void *field_ctx;
+  uint64_t cells;    /* bit c: cell c of the brick's 4x4x4 may be visible (wide kernels) */
+  const uint8_t *fine; /* byte c: fine cell c's distance to a visible one (bv__brick_fine); NULL: none */
+} brick_ctx;
+
+struct frame;
+/* A scalar DVR kernel: samples k .. kb - 1 of r in the held brick; returns
+ * the samples taken and sets *done when the ray terminated. */
+typedef uint64_t (*bv__scalar_fn)(const struct frame *, const brick_ctx *, ray *, int64_t, int64_t,
+                                  int *);
+/* A wide DVR kernel: the rays list[0 .. nlist) at the held brick; returns the
+ * samples taken and adds those leapt over to *leapt. */
+typedef uint64_t (*bv__wide_fn)(const struct frame *, const brick_ctx *, ray *, const int32_t *,
+                                uint32_t, uint64_t *);
+
+/* What the renderer keeps with a store across frames (bv_keep.c). */
+#define FR_KEEP_WINDOWS 2 /* 0: the work counter, 1: the image */
+typedef struct fr_keep {
+  MPI_Win win[FR_KEEP_WINDOWS];
+  void *win_base[FR_KEEP_WINDOWS];
+  size_t win_bytes[FR_KEEP_WINDOWS]; /* 0: none allocated */
+  unsigned char *scratch;   /* the cells' memory: zeroed when allocated */
+  size_t scratch_bytes;
+  uint32_t serial;          /* the fine cells' serial (bv_cells.c), 0: none yet */
+  uint64_t serial_key;      /* the hash of the transfer function it belongs to */
+} fr_keep;
+
+typedef struct fr_vox {
+  uint32_t B, E;            /* brick interior and ghost-padded edge */
+  int type;
+  double smin;              /* smallest voxel spacing: the opacity's unit length */
+  double inv_spacing[3], invB;
+  double vhi[3];            /* dims - 0.5: the volume's box is [-0.5, vhi] in voxels */
+  int64_t gstride[3];       /* brick id steps along x, y, z: 1, gx, gx gy */
+} fr_vox;
+
+typedef struct fr_view {
+  double eye_v[3];          /* eye in voxel coordinates */
+  double fwd[3], right[3], up[3]; /* world camera basis */
+  double tanh_, aspect;
+  double *sxs, *sys;        /* per column and row: the rays' screen coordinates */
+  double *colw, *roww;      /* per column and row: the parts of a ray's world direction
+                             * (perspective) or origin (orthographic) that depend on it */
+  double foot[4];           /* the volume's screen footprint, [sx0, sx1] x [sy0, sy1]
+                             * in the rays' screen coordinates, widened by two
+                             * pixels: rays outside it miss the volume */
+} fr_view;
+
+typedef struct fr_tf {
+  tf_entry *table;          /* DVR: TF per step over [tlo, thi] */
+  float *table8;            /* the same, 8 floats per entry: colour, opacity and the
+                             * differences to the next entry (the wide kernels) */
+  uint32_t nzc[TF_TABLE + 1]; /* nzc[i]: entries below i with non-zero opacity */
+  uint32_t zlo;             /* the table's leading entries of zero colour and opacity */
+  uint32_t key_lo[256], key_hi[256]; /* u8 with cells: range_visible(lo, hi) is
+                                      * key_hi[hi] > key_lo[lo] */
+  double tlo, tscale;
+  double iso_rgb[3];
+} fr_tf;
+
+typedef struct fr_vis {
+  uint8_t *visible;         /* per brick */
+  uint64_t nvisible;
+} fr_vis;
+
+typedef struct fr_cells {
+  _Atomic uint8_t *cell_state; /* per brick: cell ranges 0 unknown, 1 in the making, 2 ready */
+  uint16_t (*cell_rng)[64][2]; /* per brick: value ranges of its 4x4x4 cells (kept across
+                                * frames with the store); NULL: no cells */
+  uint16_t *fine_rng;       /* per brick: value ranges of its K^3 fine cells of 4 voxels
+                             * a side (K = B / 4, 2 x K^3 values), made with the cells;
+                             * NULL: no fine cells (B 16, or too many bricks) */
+  uint32_t K, lgK;          /* fine cells per axis, log2 */
+  uint8_t *fine_dark;       /* per brick: K^3 bytes, 0 where the fine cell may show
+                             * something under this frame's transfer function, else
+                             * its chessboard distance in cells to the nearest such */
+  _Atomic uint32_t *fine_tag; /* per brick: 4 serial + 1 while a thread makes its
+                               * fine_dark for this serial, + 2 when made (too few
+                               * dark to use), + 3 when made and used */
+  uint32_t serial;          /* the fine cells' serial: one per run of frames whose
+                             * transfer function hides the same values (bv__vis_serial) */
+} fr_cells;
+
+typedef struct fr_screen {
+  uint32_t tx, ty, ntiles;
+  uint32_t *tl_off, *tl_id; /* one rank: per tile t, the visible bricks whose projection
+                             * meets it, tl_id[tl_off[t] .. tl_off[t + 1]); NULL: each
+                             * tile walks its rays to find them */
+  float *img;               /* this rank's full image; tiles it renders are filled (rank 0
+                             * under MPI: the image window others put their tiles into) */
+  MPI_Win imgwin;           /* rank 0's image, for the other ranks' MPI_Put of each tile */
+  int imgwin_open;
+} fr_screen;
+
+typedef struct fr_sched {
+  uint32_t *order;          /* tiles, most expensive first */
+  double *cost;             /* estimated cost per tile */
+  double min_cost;          /* the cost of a tile no ray of which meets a visible brick */
+  MPI_Win counter;          /* rank 0: uint64 next index at 0, int32 claim flags from 8 */
+  int use_mpi;
+  _Atomic uint64_t local_next;
+  _Atomic uint8_t *claimed; /* single rank: claim flags */
+  _Atomic int err;
+  bv_diag err_diag;
+} fr_sched;
+
+typedef struct fr_count {
+  _Atomic uint8_t *needed;  /* remote bricks some tile of this rank listed */
+  _Atomic uint64_t tile_remote, tile_bricks;
+  _Atomic uint64_t samples, bricks_acquired, tiles_done;
+  _Atomic uint64_t leapt;   /* samples the wide kernel leapt over in dark cells */
+  pthread_mutex_t lock;     /* busy_s, comm_s, sched.err */
+  double busy_s, comm_s;
+} fr_count;
+
+typedef struct frame {
+  bv_store *s;
+  const bv_file *f;
+  const bv_header *h;
+  const bv_scene *sc;
+  fr_keep *keep;
+  fr_vox vox;
+  fr_view view;
+  fr_tf tf;
+  fr_vis vis;
+  fr_cells cells;
+  fr_screen screen;
+  fr_sched sched;
+  fr_count count;
+  /* The wide kernel (16 or 8 lanes) for this frame's scene and voxel type
+   * where the scene asks for it and the CPU has it; NULL: scalar only. */
+  bv__wide_fn wide;
+} frame;
+
+/* ---- small helpers shared by the stages ---- */
+
+/* The first and last table entries whose opacity a sample of value lo (hi)
+ * at the low (high) end of a range can reach: the entry it falls in, and one
+ * more on each side for a float position rounded across a knot. */
+static inline int tf_lo_entry(const frame *fr, double lo) {
+  int i = (int)floor((lo - fr->tf.tlo) * fr->tf.tscale) - 1;
+  return i < 0 ? 0 : i > TF_TABLE - 1 ? TF_TABLE - 1 : i;
+}
+static inline int tf_hi_entry(const frame *fr, double hi) {
+  int i = (int)ceil((hi - fr->tf.tlo) * fr->tf.tscale) + 1;
+  return i < 0 ? 0 : i > TF_TABLE - 1 ? TF_TABLE - 1 : i;
+}
+
+/* The smaller of two numbers that are never NaN (fmin without the call). */
+static inline double min2(double a, double b) { return b < a ? b : a; }
+
+static inline void ray_at(const ray *r, double t, double p[3]) {
+  for (int a = 0; a < 3; a++) p[a] = r->o[a] + t * r->d[a];
+}
+
+/* First sample index with t0 + k s >= t. */
+static inline int64_t first_k(const ray *r, double t) {
+  int64_t k = (int64_t)ceil((t - r->t0) * r->invs);
+  return k < 0 ? 0 : k;
+}
+
+/* Length, in steps, of the path samples k .. k1 - 1 stand for: each sample
+ * the step around it, the first from the entry, the last to the exit. */
+static inline double steps_covered(const ray *r, int64_t k, int64_t k1, double s) {
+  double a = k == 0 ? r->tin : r->t0 + ((double)k - 0.5) * s;
+  double b = r->t0 + (double)k1 * s >= r->tout ? r->tout : r->t0 + ((double)k1 - 0.5) * s;
+  return (b - a) / s;
+}
+
+/* A sample standing for frac steps instead of one: opacity 1 - (1 - a)^frac,
+ * premultiplied colour scaled with it, so constant data sum exactly at any
+ * step and any jitter. */
+static inline void scale_sample(double frac, double *a, double *cr, double *cg, double *cb) {
+  double as = *a < 1 ? -expm1(frac * log1p(-*a)) : 1, q = as / *a;
+  *cr *= q;
+  *cg *= q;
+  *cb *= q;
+  *a = as;
+}
+
+/* ---- the stages (one file each) ---- */
+
+/* bv_keep.c: the store's fr_keep, made on first use (NULL: out of memory);
+ * window slot of at least bytes_rank0 bytes on rank 0 and none elsewhere
+ * (collective, the same slot and size on every rank; contents are what the
+ * last frame left); at least bytes of zeroed memory that stays until the
+ * store closes (asking for no more than before returns the same memory). */
+fr_keep *bv__keep(bv_store *s, bv_diag *d);
+int bv__keep_window(fr_keep *k, bv_store *s, int slot, size_t bytes_rank0, MPI_Win *win,
+                    void **base, bv_diag *d);
+void *bv__keep_scratch(fr_keep *k, size_t bytes);
+
+/* bv_camera.c: the world camera basis (fwd, right, up) of cam. */
+void bv__camera_basis(const bv_camera *cam, double fwd[3], double right[3], double up[3]);
+
+/* bv_classify.c: whether a brick or cell whose values span [lo, hi] may show
+ * something; the transfer-function tables; the visible bricks, top-down
+ * through the pyramid. */
+int bv__range_visible(const frame *fr, double lo, double hi);
+void bv__tf_build(frame *fr);
+void bv__classify(frame *fr);
+
+/* bv_ray.c: the ray through pixel (px, py), at its first visible brick
+ * (0: it misses the volume); the DDA to the next visible brick (cur -1 at
+ * the end). */
+int bv__ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *cam, ray *r);
+void bv__dda_next(const frame *fr, ray *r, int first);
+
+/* bv_footprint.c: the volume's screen footprint; per-tile brick lists from
+ * projected boxes (one rank); the traversal-consistent sort key of a brick. */
+void bv__footprint(frame *fr, const bv_camera *cam);
+int bv__tile_lists(frame *fr, const bv_camera *cam);
+int64_t bv__brick_key(const frame *fr, const bv_camera *cam, int64_t id);
+
+/* bv_march.c: advances r through the held brick with the scalar kernels;
+ * returns samples taken. The fast scalar DVR kernels by voxel type (the wide
+ * kernels hand them the samples they do not take themselves). */
+uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r);
+uint64_t bv__dvr_u8(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
+uint64_t bv__dvr_u16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
+uint64_t bv__dvr_i16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
+uint64_t bv__dvr_f32(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
+
+/* bv_cells.c: the cell ranges and fine-cell leaps of the wide kernels: their
+ * memory (none when short of it: no leaps), then, once the transfer
+ * function is tabulated, what it hides. */
+void bv__cells_setup(frame *fr);
+void bv__cells_prepare(frame *fr);
+uint64_t bv__brick_cells(const frame *fr, uint64_t id, const void *data);
+const uint8_t *bv__brick_fine(const frame *fr, uint64_t id);
+
+/* bv_wide.c: the wide kernel for this scene and voxel type, or NULL. */
+bv__wide_fn bv__wide_kernel(const bv_scene *sc, int type);
+
+/* bv_tile.c: one tile; a thread's workspace for tiles. */
+typedef struct tile_ws tile_ws;
+tile_ws *bv__tile_ws_new(const frame *fr);
+void bv__tile_ws_free(tile_ws *ws);
+int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d);
+
+/* bv_schedule.c: this rank's share of the per-tile cost estimates (the
+ * paper's: a few rays per tile); the order they give, once every rank holds
+ * every estimate (collective); the worker threads that claim and render
+ * tiles until none is left (returns the threads used). */
+void bv__estimate(frame *fr, const bv_camera *cam, int rank, int size);
+int bv__order_tiles(frame *fr, MPI_Comm comm, int size);
+int bv__run_workers(frame *fr, const bv_camera *cam);
+void bv__add_comm(frame *fr, double t);
+
+#endif

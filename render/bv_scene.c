@@ -1,0 +1,333 @@
+/* bv_scene.c - the scene's rules: defaults, presets, names, fields and their
+ * ranges, documents, and the command line's way into the same fields. */
+#include "bv_scene.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cjson/cJSON.h>
+
+#include "bv_raw.h"
+
+void bv_scene_defaults(bv_scene *sc) {
+  memset(sc, 0, sizeof *sc);
+  sc->width = sc->height = 512;
+  sc->mode = BV_MODE_DVR;
+  bv_scene_quality(sc, "balanced");
+  sc->tile = 32;
+  sc->skip = 1;
+  sc->prefer_neighbors = 1;
+  sc->simd = BV_SIMD_AUTO;
+}
+
+/* The presets' settings come from bench/bench_accuracy.sh (README.md). */
+int bv_scene_quality(bv_scene *sc, const char *name) {
+  static const struct {
+    const char *name;
+    double step;
+    bv_interp interp;
+    double ert;
+    bv_precision precision;
+    double jitter;
+  } q[] = {
+      {"fast", 2.0, BV_INTERP_LINEAR, 0.99, BV_PRECISION_FLOAT, 0.0},
+      {"balanced", 1.0, BV_INTERP_LINEAR, 0.99, BV_PRECISION_FLOAT, 0.0},
+      {"exact", 0.25, BV_INTERP_CUBIC, 0.999, BV_PRECISION_FLOAT, 0.0},
+  };
+  for (size_t i = 0; i < sizeof q / sizeof q[0]; i++) {
+    if (strcmp(name, q[i].name) != 0) continue;
+    sc->step = q[i].step;
+    sc->interp = q[i].interp;
+    sc->ert = q[i].ert;
+    sc->precision = q[i].precision;
+    sc->jitter = q[i].jitter;
+    return 0;
+  }
+  return -1;
+}
+
+/* ---- names ---- */
+
+typedef struct name_value {
+  const char *name;
+  int value;
+} name_value;
+
+static const name_value mode_names[] = {{"dvr", BV_MODE_DVR}, {"iso", BV_MODE_ISO}, {"mip", BV_MODE_MIP}, {0, 0}};
+static const name_value interp_names[] = {
+    {"nearest", BV_INTERP_NEAREST}, {"linear", BV_INTERP_LINEAR}, {"cubic", BV_INTERP_CUBIC}, {0, 0}};
+static const name_value precision_names[] = {
+    {"float", BV_PRECISION_FLOAT}, {"double", BV_PRECISION_DOUBLE}, {0, 0}};
+static const name_value simd_names[] = {
+    {"auto", BV_SIMD_AUTO}, {"avx2", BV_SIMD_8}, {"off", BV_SIMD_SCALAR}, {0, 0}};
+static const name_value quality_names[] = {{"fast", 0}, {"balanced", 0}, {"exact", 0}, {0, 0}};
+
+static int name_find(const name_value *t, const char *s, int *v) {
+  for (; s && t->name; t++)
+    if (!strcmp(s, t->name)) {
+      *v = t->value;
+      return 0;
+    }
+  return -1;
+}
+
+/* "expected a, b or c" for table t. */
+static const char *name_expect(const name_value *t, char *buf, size_t cap) {
+  size_t n = 0, k = 0;
+  while (t[n].name) n++;
+  int w = snprintf(buf, cap, "expected");
+  for (size_t i = 0; i < n && w > 0 && (size_t)w < cap; i++, k++)
+    w += snprintf(buf + w, cap - (size_t)w, "%s%s", i == 0 ? " " : i + 1 == n ? " or " : ", ", t[i].name);
+  return buf;
+}
+
+int bv_mode_parse(const char *s, bv_mode *m) {
+  int v;
+  if (name_find(mode_names, s, &v)) return -1;
+  *m = (bv_mode)v;
+  return 0;
+}
+
+int bv_interp_parse(const char *s, bv_interp *i) {
+  int v;
+  if (name_find(interp_names, s, &v)) return -1;
+  *i = (bv_interp)v;
+  return 0;
+}
+
+int bv_precision_parse(const char *s, bv_precision *p) {
+  int v;
+  if (name_find(precision_names, s, &v)) return -1;
+  *p = (bv_precision)v;
+  return 0;
+}
+
+/* ---- fields ---- */
+
+typedef enum kind { K_INT, K_NUM, K_BOOL, K_STR } kind;
+
+/* A numeric field with its range; open: 1 excludes lo, 2 excludes hi. */
+typedef struct field {
+  const char *name;
+  kind k;
+  double lo, hi;
+  int open;
+  const name_value *names; /* K_STR: the names it takes (NULL: any string) */
+} field;
+
+static const field fields[] = {
+    {"width", K_INT, 1, 16384, 0, NULL},      {"height", K_INT, 1, 16384, 0, NULL},
+    {"tile", K_INT, 1, 1024, 0, NULL},        {"threads", K_INT, 0, 256, 0, NULL},
+    {"frames", K_INT, 1, 100000, 0, NULL},    {"seed", K_INT, 0, 9007199254740992.0, 0, NULL},
+    {"step", K_NUM, 1.0 / 1024, 64, 0, NULL}, {"ert", K_NUM, 0, 1, 1, NULL},
+    {"iso", K_NUM, -HUGE_VAL, HUGE_VAL, 0, NULL}, {"jitter", K_NUM, 0, 1, 0, NULL},
+    {"azimuth", K_NUM, -1e6, 1e6, 0, NULL},   {"elevation", K_NUM, -1e6, 1e6, 0, NULL},
+    {"distance", K_NUM, -1e300, 1e300, 0, NULL}, {"fov", K_NUM, 0, 179, 3, NULL},
+    {"rotate", K_NUM, -1e6, 1e6, 0, NULL},    {"cache_mb", K_NUM, 0, 1e12, 0, NULL},
+    {"ortho", K_BOOL, 0, 0, 0, NULL},         {"skip", K_BOOL, 0, 0, 0, NULL},
+    {"prefer_neighbors", K_BOOL, 0, 0, 0, NULL},
+    {"mode", K_STR, 0, 0, 0, mode_names},
+    {"interp", K_STR, 0, 0, 0, interp_names}, {"precision", K_STR, 0, 0, 0, precision_names},
+    {"quality", K_STR, 0, 0, 0, quality_names}, {"simd", K_STR, 0, 0, 0, simd_names},
+    {"tf", K_STR, 0, 0, 0, NULL},
+};
+
+static const field *find_field(const char *name) {
+  for (size_t i = 0; name && i < sizeof fields / sizeof fields[0]; i++)
+    if (!strcmp(name, fields[i].name)) return &fields[i];
+  return NULL;
+}
+
+static int in_range(const field *f, double v) {
+  return v >= f->lo && v <= f->hi && !((f->open & 1) && v == f->lo) && !((f->open & 2) && v == f->hi);
+}
+
+static int check(const field *f, const cJSON *it, const char *name, bv_diag *d) {
+  switch (f->k) {
+  case K_BOOL:
+    if (!cJSON_IsBool(it)) return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be true or false", name, f->name);
+    return 0;
+  case K_STR:
+    if (cJSON_IsBool(it) && !strcmp(f->name, "simd")) return 0; /* true: auto, false: off */
+    if (!cJSON_IsString(it) && !(cJSON_IsObject(it) && !strcmp(f->name, "tf")))
+      return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be a string", name, f->name);
+    if (f->names != NULL) {
+      int v;
+      char e[128];
+      if (name_find(f->names, it->valuestring, &v))
+        return bv_diag_set(d, BV_EINVAL, "%s: %s '%s': %s", name, f->name, it->valuestring,
+                           name_expect(f->names, e, sizeof e));
+    }
+    return 0;
+  default: break;
+  }
+  if (!cJSON_IsNumber(it)) return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be a number", name, f->name);
+  double v = it->valuedouble;
+  if (!isfinite(v)) return bv_diag_set(d, BV_EINVAL, "%s: field '%s' is not finite", name, f->name);
+  if (f->k == K_INT && v != floor(v))
+    return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be an integer", name, f->name);
+  if (!in_range(f, v))
+    return bv_diag_set(d, BV_EINVAL, "%s: field '%s' = %g out of range %s%g, %g%s", name, f->name, v,
+                       f->open & 1 ? "(" : "[", f->lo, f->hi, f->open & 2 ? ")" : "]");
+  return 0;
+}
+
+int bv_scene_field_check(const char *name, double v, bv_diag *d) {
+  const field *f = find_field(name);
+  if (f == NULL || (f->k != K_INT && f->k != K_NUM))
+    return bv_diag_set(d, BV_EINVAL, "'%s' is not a numeric scene field", name);
+  if (!isfinite(v)) return bv_diag_set(d, BV_EINVAL, "expected a finite number");
+  if (f->k == K_INT && v != floor(v)) return bv_diag_set(d, BV_EINVAL, "expected an integer");
+  if (!in_range(f, v))
+    return bv_diag_set(d, BV_EINVAL, "expected %s%g, %g%s", f->open & 1 ? "(" : "[", f->lo, f->hi,
+                       f->open & 2 ? ")" : "]");
+  return 0;
+}
+
+/* Applies a checked field to doc. */
+static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *name, int tf_files,
+                 bv_diag *d) {
+  bv_scene *sc = &doc->sc;
+  const double v = cJSON_IsNumber(it) ? it->valuedouble : 0;
+  const int b = cJSON_IsTrue(it);
+  const char *s = cJSON_IsString(it) ? it->valuestring : "";
+  if (!strcmp(k, "width")) sc->width = (uint32_t)v;
+  else if (!strcmp(k, "height")) sc->height = (uint32_t)v;
+  else if (!strcmp(k, "tile")) sc->tile = (uint32_t)v;
+  else if (!strcmp(k, "threads")) sc->threads = (int)v;
+  else if (!strcmp(k, "frames")) doc->frames = (int)v;
+  else if (!strcmp(k, "seed")) sc->seed = (uint64_t)v;
+  else if (!strcmp(k, "step")) sc->step = v;
+  else if (!strcmp(k, "ert")) sc->ert = v;
+  else if (!strcmp(k, "iso")) sc->iso = v, doc->iso_set = 1;
+  else if (!strcmp(k, "jitter")) sc->jitter = v;
+  else if (!strcmp(k, "azimuth")) doc->azimuth = v;
+  else if (!strcmp(k, "elevation")) doc->elevation = v;
+  else if (!strcmp(k, "distance")) doc->distance = v;
+  else if (!strcmp(k, "fov")) doc->fov = v;
+  else if (!strcmp(k, "rotate")) doc->rotate = v;
+  else if (!strcmp(k, "cache_mb")) doc->cache_mb = v;
+  else if (!strcmp(k, "ortho")) doc->ortho = b;
+  else if (!strcmp(k, "skip")) sc->skip = b;
+  else if (!strcmp(k, "prefer_neighbors")) sc->prefer_neighbors = b;
+  else if (!strcmp(k, "simd")) {
+    int sv = b ? BV_SIMD_AUTO : BV_SIMD_SCALAR;
+    if (cJSON_IsString(it)) name_find(simd_names, s, &sv); /* checked */
+    sc->simd = (bv_simd)sv;
+  } else if (!strcmp(k, "mode")) {
+    bv_mode_parse(s, &sc->mode); /* checked */
+    doc->mode_set = 1;
+  } else if (!strcmp(k, "interp")) {
+    bv_interp_parse(s, &sc->interp);
+  } else if (!strcmp(k, "precision")) {
+    bv_precision_parse(s, &sc->precision);
+  } else if (!strcmp(k, "quality")) {
+    bv_scene_quality(sc, s);
+  } else if (!strcmp(k, "tf")) {
+    if (cJSON_IsObject(it)) {
+      char *txt = cJSON_PrintUnformatted(it);
+      if (txt == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", name);
+      bv_diag e;
+      int rc = bv_tf_parse(txt, &sc->tf, &e);
+      free(txt);
+      if (rc) return bv_diag_set(d, rc, "%s: tf: %s", name, e.msg);
+    } else if (!tf_files) {
+      return bv_diag_set(d, BV_EINVAL, "%s: field 'tf' must be an inline transfer function here, not a file name", name);
+    } else {
+      if (strlen(s) >= sizeof doc->tf_path) return bv_diag_set(d, BV_EINVAL, "%s: tf file name too long", name);
+      snprintf(doc->tf_path, sizeof doc->tf_path, "%s", s);
+    }
+  }
+  return 0;
+}
+
+int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, int tf_files,
+                       bv_scene_doc *doc, bv_diag *d) {
+  cJSON *j = cJSON_Parse(json);
+  if (j == NULL || !cJSON_IsObject(j)) {
+    cJSON_Delete(j);
+    return bv_diag_set(d, BV_EINVAL, "%s: not a JSON object", name);
+  }
+  int rc = 0;
+  const cJSON *q = cJSON_GetObjectItemCaseSensitive(j, "quality");
+  if (q && !keep_preset && (rc = check(find_field("quality"), q, name, d)) == 0)
+    rc = apply(doc, "quality", q, name, tf_files, d);
+  const cJSON *it;
+  cJSON_ArrayForEach(it, j) {
+    if (rc) break;
+    const char *k = it->string;
+    const field *f = find_field(k);
+    if (f == NULL) {
+      rc = bv_diag_set(d, BV_EINVAL, "%s: unknown scene field '%s'", name, k ? k : "");
+      break;
+    }
+    if ((rc = check(f, it, name, d)) != 0) break;
+    if (strcmp(k, "quality") != 0) rc = apply(doc, k, it, name, tf_files, d);
+  }
+  cJSON_Delete(j);
+  return rc;
+}
+
+void bv_scene_doc_defaults(bv_scene_doc *doc) {
+  memset(doc, 0, sizeof *doc);
+  bv_scene_defaults(&doc->sc);
+  doc->azimuth = 30;
+  doc->elevation = 25;
+  doc->fov = 30;
+  doc->frames = 1;
+  doc->cache_mb = 256;
+}
+
+int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, const char *label,
+                     bv_diag *d) {
+  const field *f = find_field(name);
+  if (f == NULL) return bv_diag_set(d, BV_EINVAL, "%s: '%s' is not a scene field", label, name);
+  cJSON *it = NULL;
+  switch (f->k) {
+  case K_INT:
+  case K_NUM: {
+    double v;
+    bv_diag e;
+    if (bv_parse_number(label, text, &v, &e) != 0) return bv_diag_set(d, BV_EINVAL, "%s", e.msg);
+    if (bv_scene_field_check(name, v, &e) != 0) return bv_diag_set(d, BV_EINVAL, "%s %s: %s", label, text, e.msg);
+    it = cJSON_CreateNumber(v);
+    break;
+  }
+  case K_BOOL:
+    if (strcmp(text, "true") != 0 && strcmp(text, "false") != 0)
+      return bv_diag_set(d, BV_EINVAL, "%s '%s': expected true or false", label, text);
+    it = cJSON_CreateBool(!strcmp(text, "true"));
+    break;
+  case K_STR: {
+    int v;
+    char e[128];
+    if (f->names != NULL && name_find(f->names, text, &v))
+      return bv_diag_set(d, BV_EINVAL, "%s '%s': %s", label, text, name_expect(f->names, e, sizeof e));
+    if (!strcmp(name, "tf")) { /* a file, from the command line */
+      bv_diag e2;
+      if (bv_tf_load(text, &doc->sc.tf, &e2) != 0) return bv_diag_set(d, e2.code, "%s", e2.msg);
+      doc->tf_path[0] = '\0';
+      return 0;
+    }
+    it = cJSON_CreateString(text);
+    break;
+  }
+  }
+  if (it == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  int rc = apply(doc, name, it, label, 1, d);
+  cJSON_Delete(it);
+  return rc;
+}
+
+void bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h) {
+  if (doc->sc.tf.ncolor == 0) bv_tf_default(h, &doc->sc.tf);
+  if (!doc->mode_set && (h->flags & BV_HDR_LEVEL_SET)) doc->sc.mode = BV_MODE_ISO;
+  if (!doc->iso_set) doc->sc.iso = (h->flags & BV_HDR_LEVEL_SET) ? 0.0 : 0.5 * (h->vmin + h->vmax);
+}
+
+void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_camera *cam) {
+  bv_camera_orbit(h, doc->azimuth + i * doc->rotate, doc->elevation, doc->distance, doc->fov,
+                  doc->ortho, cam);
+}

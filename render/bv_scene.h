@@ -1,0 +1,149 @@
+/* bv_scene.h - what to render: the scene, its camera, and every rule about
+ * them in one place (defaults, quality presets, the names of modes and
+ * filters, each field's type and range, and scene documents).
+ *
+ * A scene document is a JSON object of scene fields. Fields: width, height,
+ * tile, threads, frames, seed (integers); step, ert, iso, jitter, azimuth,
+ * elevation, distance, fov, rotate, cache_mb (numbers); mode, interp,
+ * precision, quality, simd (names); ortho, skip, prefer_neighbors (booleans);
+ * tf (a transfer-function object, or a file name). A "quality" preset is
+ * applied before the other fields, so they override it. Unknown fields,
+ * wrong types and values out of range are refused with a message naming the
+ * field. Command-line flags set the same fields through the same table
+ * (bv_scene_doc_set), so a flag and a document field accept exactly the same
+ * values.
+ */
+#ifndef BV_SCENE_H
+#define BV_SCENE_H
+
+#include <stdint.h>
+
+#include "bv_error.h"
+#include "bv_file.h"
+#include "bv_tf.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum bv_mode { BV_MODE_DVR = 0, BV_MODE_ISO = 1, BV_MODE_MIP = 2 } bv_mode;
+/* Reconstruction filter. CUBIC is the Catmull-Rom spline (interpolating,
+ * 4x4x4 voxels, within the two-voxel ghost shell). */
+typedef enum bv_interp { BV_INTERP_NEAREST = 0, BV_INTERP_LINEAR = 1, BV_INTERP_CUBIC = 2 } bv_interp;
+/* FLOAT: positions, interpolation (trilinear/nearest), the tabulated transfer
+ * function and compositing in single precision, compositing in blocks so
+ * long thin rays keep their digits. DOUBLE: everything in double and the
+ * transfer function evaluated exactly at every sample. */
+typedef enum bv_precision { BV_PRECISION_FLOAT = 0, BV_PRECISION_DOUBLE = 1 } bv_precision;
+/* Which DVR kernel runs where the scene allows a wide one (u8/u16/i16,
+ * linear filter, float precision): the widest the CPU has (16 lanes with
+ * AVX-512, else 8 with AVX2), the 8-wide one even where AVX-512 is there,
+ * or the scalar one only. The pictures agree bit for bit across the two
+ * widths, and with the scalar kernel to float rounding. Names: "auto",
+ * "avx2", "off". */
+typedef enum bv_simd { BV_SIMD_SCALAR = 0, BV_SIMD_AUTO = 1, BV_SIMD_8 = 2 } bv_simd;
+
+/* A continuous field sampled instead of the bricks (verification against an
+ * analytic function): p in voxel coordinates. */
+typedef double (*bv_field_fn)(void *ctx, const double p[3]);
+
+typedef struct bv_camera {
+  double eye[3], target[3], up[3]; /* world space */
+  double fov_deg;                  /* vertical field of view (perspective) */
+  int ortho;
+  double ortho_height;             /* world height of the view (orthographic) */
+} bv_camera;
+
+typedef struct bv_scene {
+  uint32_t width, height;
+  bv_mode mode;
+  bv_tf tf;
+  double iso;
+  double step;     /* sample distance in voxels */
+  bv_interp interp;
+  double ert;      /* early ray termination opacity; 1 disables */
+  uint32_t tile;   /* tile edge in pixels */
+  int threads;     /* per rank; 0: one per CPU */
+  int skip;        /* skip invisible bricks (1) or not (0) */
+  int prefer_neighbors; /* take a free tile next to the previous one first (1) */
+  bv_simd simd;
+  int walk_tiles;  /* find each tile's bricks by walking its rays through the grid, as
+                    * with several ranks (1), or on one rank from the bricks' projected
+                    * boxes (0, the default; the same picture) */
+  bv_precision precision;
+  double jitter;   /* 0..1: each ray's samples move by jitter * (u - 1/2) * step from the */
+                   /* step midpoints, */
+  uint64_t seed;   /* u in [0, 1) a hash of (seed, pixel): reproducible */
+  bv_field_fn field; /* NULL: the bricks */
+  void *field_ctx;
+} bv_scene;
+
+/* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the
+ * transfer function must still be set. */
+void bv_scene_defaults(bv_scene *sc);
+
+/* Sets step, interpolation, termination, precision and jitter from a named
+ * preset: "fast", "balanced" or "exact" (README.md, "Speed against
+ * accuracy", gives each one's measured error and time). Returns 0, or -1 for
+ * an unknown name. */
+int bv_scene_quality(bv_scene *sc, const char *name);
+
+/* An orbit camera around the volume's world centre: azimuth about the z axis
+ * from +x, elevation above the xy plane, both in degrees. distance <= 0 picks
+ * the distance that frames the whole volume (its bounding sphere) at any
+ * angle. */
+void bv_camera_orbit(const bv_header *h, double azimuth, double elevation, double distance,
+                     double fov_deg, int ortho, bv_camera *cam);
+
+/* A scene with its orbit camera, its run (frames turning by rotate degrees)
+ * and the cache budget: what a scene document or the command line holds. */
+typedef struct bv_scene_doc {
+  bv_scene sc;
+  double azimuth, elevation, distance, fov, rotate, cache_mb;
+  int ortho, frames;
+  int iso_set, mode_set;        /* the document set iso / mode */
+  char tf_path[1024];           /* "tf" named a file ("" otherwise) */
+} bv_scene_doc;
+
+/* The defaults: bv_scene_defaults, azimuth 30, elevation 25, a distance
+ * that frames the volume, fov 30, one frame, a 256 MiB cache. */
+void bv_scene_doc_defaults(bv_scene_doc *doc);
+
+/* Applies the JSON text to doc. name labels messages (a file name).
+ * keep_preset: ignore the document's "quality" (a flag chose one).
+ * tf_files: whether "tf" may name a file (0: only an inline object, as for
+ * documents from the network). */
+int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, int tf_files,
+                       bv_scene_doc *doc, bv_diag *d);
+
+/* Sets field name from text, as a command-line flag gives it: a number for
+ * numeric fields, a name for named ones, "true"/"false" for booleans, a
+ * file name for "tf" (loaded at once). The same checks and effect as the
+ * field in a document; errors read "LABEL TEXT: expected ..." (label: the
+ * flag, e.g. "--width"). */
+int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, const char *label,
+                     bv_diag *d);
+
+/* What depends on the store, for fields nobody set: the transfer function
+ * (bv_tf_default), iso mode for a level set, the iso value (0 for level
+ * sets, else mid-range). */
+void bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h);
+
+/* The camera of frame i of the run. */
+void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_camera *cam);
+
+/* Checks value v for the numeric scene field name against the same type and
+ * range a document gets: 0, or BV_EINVAL with d saying what is expected,
+ * e.g. "expected [1, 16384]". */
+int bv_scene_field_check(const char *name, double v, bv_diag *d);
+
+/* Names to enums: 0, or -1 for an unknown name. */
+int bv_mode_parse(const char *s, bv_mode *m);
+int bv_interp_parse(const char *s, bv_interp *i);
+int bv_precision_parse(const char *s, bv_precision *p);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif
