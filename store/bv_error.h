@@ -13,7 +13,9 @@
 extern "C" {
 #endif
 
-/* X(name, value, description) */
+/* X(name, value, description). Values are pinned: -12 (once "busy", which
+ * no function returned: an acquire with every cache slot pinned takes a slot
+ * beyond the budget) stays unused. */
 #define BV_ERRNO_MAP(X)                                                     \
   X(OK, 0, "success")                                                      \
   X(IO, -1, "input/output error")                                          \
@@ -27,7 +29,6 @@ extern "C" {
   X(RANGE, -9, "value out of range")                                       \
   X(OVERFLOW, -10, "size overflow")                                        \
   X(MPI, -11, "MPI error")                                                 \
-  X(BUSY, -12, "resource busy: every cache slot is pinned")                \
   X(UNSUPPORTED, -13, "unsupported input")                                 \
   X(NOTFOUND, -14, "not found")                                            \
   X(INTERNAL, -15, "internal error")

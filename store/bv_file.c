@@ -55,15 +55,6 @@ void bv_file_close(bv_file *f) {
   free(f);
 }
 
-typedef struct {
-  uint64_t code, id;
-} morton_pair;
-
-static int cmp_pair(const void *a, const void *b) {
-  const morton_pair *x = a, *y = b;
-  return x->code < y->code ? -1 : x->code > y->code;
-}
-
 static uint64_t align_up(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
 
 /* Checks the decoded header against itself and the file size. */
@@ -309,34 +300,22 @@ int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
   if (rc != 0) goto fail;
 
   /* Payloads must lie in Morton order without overlap. */
-  morton_pair *mp = malloc(sizeof *mp * h->nbricks);
-  f->morton = malloc(sizeof *f->morton * h->nbricks);
-  if (mp == NULL || f->morton == NULL) {
-    free(mp);
+  f->morton = malloc(sizeof *f->morton * (h->nbricks ? h->nbricks : 1));
+  if (f->morton == NULL || bv_morton_order(h->grid, f->morton) != 0) {
     rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
     goto fail;
   }
-  for (uint64_t i = 0; i < h->nbricks; i++) {
-    uint32_t c[3];
-    bv_file_brick_coords(f, i, c);
-    mp[i].code = bv_morton3(c[0], c[1], c[2]);
-    mp[i].id = i;
-  }
-  qsort(mp, h->nbricks, sizeof *mp, cmp_pair);
   uint64_t end = h->data_offset;
   for (uint64_t i = 0; i < h->nbricks; i++) {
-    f->morton[i] = mp[i].id;
-    const bv_brick_entry *e = &f->entries[mp[i].id];
+    const bv_brick_entry *e = &f->entries[f->morton[i]];
     if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
     if (e->offset < end) {
       rc = bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload overlaps or is out of Morton order",
-                       path, (unsigned long long)mp[i].id);
-      free(mp);
+                       path, (unsigned long long)f->morton[i]);
       goto fail;
     }
     end = e->offset + e->stored_size;
   }
-  free(mp);
   free(buf);
   *out = f;
   return 0;

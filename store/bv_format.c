@@ -1,6 +1,7 @@
 /* bv_format.c - record encoding, names and index arithmetic. */
 #include "bv_format.h"
 
+#include <stdlib.h>
 #include <string.h>
 #include <xxhash.h>
 
@@ -60,6 +61,30 @@ static uint64_t spread3(uint32_t v) {
 
 uint64_t bv_morton3(uint32_t x, uint32_t y, uint32_t z) {
   return spread3(x) | spread3(y) << 1 | spread3(z) << 2;
+}
+
+typedef struct {
+  uint64_t code, id;
+} morton_pair;
+
+static int cmp_morton(const void *a, const void *b) {
+  const morton_pair *x = a, *y = b;
+  return x->code < y->code ? -1 : x->code > y->code; /* codes are distinct */
+}
+
+int bv_morton_order(const uint32_t grid[3], uint64_t *ids) {
+  const uint64_t n = (uint64_t)grid[0] * grid[1] * grid[2];
+  morton_pair *mp = malloc(sizeof *mp * (n ? n : 1));
+  if (mp == NULL) return BV_ENOMEM;
+  for (uint64_t i = 0; i < n; i++) {
+    mp[i].code = bv_morton3((uint32_t)(i % grid[0]), (uint32_t)(i / grid[0] % grid[1]),
+                            (uint32_t)(i / grid[0] / grid[1]));
+    mp[i].id = i;
+  }
+  qsort(mp, n, sizeof *mp, cmp_morton);
+  for (uint64_t i = 0; i < n; i++) ids[i] = mp[i].id;
+  free(mp);
+  return 0;
 }
 
 void bv_pyramid_dims(const uint32_t grid[3], uint32_t l, uint32_t out[3]) {

@@ -109,6 +109,9 @@ static inline double bv_voxel_get(const void *p, int t, uint64_t i) {
 
 /* Morton code of brick coordinates (x in the lowest bit of each triple). */
 uint64_t bv_morton3(uint32_t x, uint32_t y, uint32_t z);
+/* The ids of a brick grid's bricks (x fastest) in Morton order: ids gets
+ * grid[0] * grid[1] * grid[2] entries. Returns 0 or BV_ENOMEM. */
+int bv_morton_order(const uint32_t grid[3], uint64_t *ids);
 
 /* Number of levels of the min/max pyramid for a brick grid (level 0 is the
  * brick grid itself, the last level is 1x1x1). */

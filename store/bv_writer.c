@@ -41,6 +41,7 @@
 #include "bv_codec.h"
 #include "bv_format_internal.h"
 #include "bv_io.h"
+#include "bv_par.h"
 
 /* Largest brick edge with its ghosts. */
 #define MAX_E (128 + 2 * BV_GHOST)
@@ -417,15 +418,9 @@ static void *worker_run(void *arg) {
 }
 
 /* Runs the current layer's bricks on nthreads workers (the caller is one). */
-static int run_layer(build *b, int nthreads, pthread_t *tids, worker *ws, bv_diag *d) {
+static int run_layer(build *b, int nthreads, worker *ws, bv_diag *d) {
   atomic_store(&b->next, 0);
-  int started = 0;
-  for (int t = 1; t < nthreads; t++) {
-    if (pthread_create(&tids[t], NULL, worker_run, &ws[t]) != 0) break;
-    started = t;
-  }
-  worker_run(&ws[0]);
-  for (int t = 1; t <= started; t++) pthread_join(tids[t], NULL);
+  bv_run_threads(nthreads, worker_run, ws, sizeof *ws);
   if (b->err != 0) {
     *d = b->err_diag;
     return b->err;
@@ -517,7 +512,6 @@ static int scan(build *b, int nthreads, bv_slice_fn fn, void *ctx, bv_diag *d) {
   const uint64_t slice = b->nx * b->ny, per_layer = (uint64_t)b->grid[0] * b->grid[1];
   if ((uint32_t)nthreads > b->grid[1]) nthreads = (int)b->grid[1];
   scan_job jobs[64];
-  pthread_t tids[64];
   int rc = 0;
   b->kmin = malloc(sizeof(uint32_t) * b->nbricks);
   b->kmax = malloc(sizeof(uint32_t) * b->nbricks);
@@ -564,21 +558,11 @@ static int scan(build *b, int nthreads, bv_slice_fn fn, void *ctx, bv_diag *d) {
       }
       if (rc != 0) break;
     }
-    int started = 0;
     for (int t = 0; t < nthreads; t++) {
       jobs[t].z0 = z0;
       jobs[t].nz = cnt;
-      if (t > 0) {
-        if (pthread_create(&tids[t], NULL, scan_run, &jobs[t]) != 0) {
-          scan_run(&jobs[t]);
-          continue;
-        }
-        started |= 1 << (t & 31);
-      }
     }
-    scan_run(&jobs[0]);
-    for (int t = 1; t < nthreads; t++)
-      if (started & (1 << (t & 31))) pthread_join(tids[t], NULL);
+    bv_run_threads(nthreads, scan_run, jobs, sizeof *jobs);
     if (b->p->progress) b->p->progress(b->p->progress_ctx, 0.2 * (double)(z0 + cnt) / (double)b->nz);
   }
   b->fmin = mn;
@@ -638,7 +622,7 @@ static int load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag 
 
 /* Scan pass on lent slices (integer types): brick by brick, each stopping
  * at its first differing voxel, so a dense volume is barely read. */
-static int scan_lent(build *b, int nthreads, pthread_t *tids, worker *ws, bv_diag *d) {
+static int scan_lent(build *b, int nthreads, worker *ws, bv_diag *d) {
   b->kmin = malloc(sizeof(uint32_t) * b->nbricks);
   b->kmax = malloc(sizeof(uint32_t) * b->nbricks);
   if (b->kmin == NULL || b->kmax == NULL)
@@ -648,25 +632,16 @@ static int scan_lent(build *b, int nthreads, pthread_t *tids, worker *ws, bv_dia
   for (uint32_t bz = 0; bz < b->grid[2] && rc == 0; bz++) {
     if ((rc = load_layer(b, bz, NULL, b->ctx, d)) != 0) break;
     b->bz = bz;
-    rc = run_layer(b, nthreads, tids, ws, d);
+    rc = run_layer(b, nthreads, ws, d);
     if (b->p->progress) b->p->progress(b->p->progress_ctx, 0.2 * (bz + 1) / b->grid[2]);
   }
   b->scanning = 0;
   return rc;
 }
 
-typedef struct {
-  uint64_t code, id;
-} mpair;
-
-static int cmp_mpair(const void *x, const void *y) {
-  const mpair *a = x, *b = y;
-  return a->code < b->code ? -1 : a->code > b->code;
-}
-
 /* Copies the spilled payloads into their Morton-ordered places, gathering
  * neighbouring payloads into one large write. */
-static int copy_spill(build *b, const mpair *mp, int out_fd) {
+static int copy_spill(build *b, const uint64_t *order, int out_fd) {
   size_t cap = (size_t)8 << 20;
   if (cap < 2 * b->brick_bytes + BV_PAGE_ALIGN) cap = 2 * b->brick_bytes + BV_PAGE_ALIGN;
   unsigned char *win = malloc(cap);
@@ -674,7 +649,7 @@ static int copy_spill(build *b, const mpair *mp, int out_fd) {
   uint64_t start = 0, len = 0;
   int rc = 0;
   for (uint64_t k = 0; k < b->nbricks && rc == 0; k++) {
-    const brick_rec *r = &b->recs[mp[k].id];
+    const brick_rec *r = &b->recs[order[k]];
     if (r->e.flags & BV_BRICK_NO_PAYLOAD) continue;
     if (len > 0 && r->e.offset + r->e.stored_size - start > cap) {
       rc = bv_pwrite_full(out_fd, win, (size_t)len, start);
@@ -694,10 +669,10 @@ static int copy_spill(build *b, const mpair *mp, int out_fd) {
 /* Assigns page-aligned offsets in Morton order to bricks with a payload;
  * returns the file size. stored(id) says whether id has a payload and its
  * size is recs[id].e.stored_size. */
-static uint64_t place_payloads(build *b, const mpair *mp, uint64_t data_offset) {
+static uint64_t place_payloads(build *b, const uint64_t *order, uint64_t data_offset) {
   uint64_t cur = data_offset;
   for (uint64_t k = 0; k < b->nbricks; k++) {
-    bv_brick_entry *e = &b->recs[mp[k].id].e;
+    bv_brick_entry *e = &b->recs[order[k]].e;
     if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
     cur = (cur + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
     e->offset = cur;
@@ -783,17 +758,16 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   if (nthreads > 64) nthreads = 64;
 
   bv_outfile out = {.fd = -1};
-  mpair *mp = NULL;
+  uint64_t *order = NULL; /* brick ids in Morton order */
   bv_range *pyr = NULL;
   unsigned char *tbuf = NULL;
   worker *ws = calloc((size_t)nthreads, sizeof *ws);
-  pthread_t *tids = calloc((size_t)nthreads, sizeof *tids);
   size_t slab_bytes = (size_t)(b.nx * b.ny * b.E * b.ts);
   if (b.view == NULL) b.slab = bv_big_alloc(slab_bytes);
   b.recs = calloc(b.nbricks, sizeof *b.recs);
-  mp = malloc(sizeof *mp * b.nbricks);
-  if (ws == NULL || tids == NULL || (b.view == NULL && b.slab == NULL) || b.recs == NULL ||
-      mp == NULL) {
+  order = malloc(sizeof *order * (b.nbricks ? b.nbricks : 1));
+  if (ws == NULL || (b.view == NULL && b.slab == NULL) || b.recs == NULL ||
+      order == NULL || bv_morton_order(b.grid, order) != 0) {
     rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory (slab of %zu bytes)", out_path, slab_bytes);
     goto done;
   }
@@ -811,12 +785,6 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
       goto done;
     }
   }
-  for (uint64_t i = 0; i < b.nbricks; i++) {
-    mp[i].id = i;
-    mp[i].code = bv_morton3((uint32_t)(i % b.grid[0]), (uint32_t)(i / b.grid[0] % b.grid[1]),
-                            (uint32_t)(i / b.grid[0] / b.grid[1]));
-  }
-  qsort(mp, b.nbricks, sizeof *mp, cmp_mpair);
 
   /* Layout of everything before the payloads. */
   bv_header h;
@@ -847,7 +815,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   if (p->source) snprintf(h.source, sizeof h.source, "%s", p->source);
 
   if (b.direct && b.view != NULL && p->type != BV_TYPE_F32)
-    rc = scan_lent(&b, nthreads, tids, ws, d);
+    rc = scan_lent(&b, nthreads, ws, d);
   else if (b.direct || p->type == BV_TYPE_F32)
     rc = scan(&b, nthreads, fn, ctx, d);
   if (rc != 0) goto done;
@@ -859,7 +827,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
       b.recs[i].e.flags = b.kmin[i] == b.kmax[i] ? BV_BRICK_HOMOGENEOUS : 0;
       b.recs[i].e.stored_size = b.brick_bytes;
     }
-    h.file_size = place_payloads(&b, mp, h.data_offset);
+    h.file_size = place_payloads(&b, order, h.data_offset);
     if (reserve_space(out.fd, h.file_size) != 0) {
       rc = bv_diag_set(d, BV_EIO, "%s: no space for %llu bytes", out_path,
                        (unsigned long long)h.file_size);
@@ -888,7 +856,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   for (uint32_t bz = 0; bz < b.grid[2]; bz++) {
     if ((rc = load_layer(&b, bz, fn, ctx, d)) != 0) goto done;
     b.bz = bz;
-    rc = run_layer(&b, nthreads, tids, ws, d);
+    rc = run_layer(&b, nthreads, ws, d);
     if (rc != 0) goto done;
     /* Start writeback of what this layer wrote now, so the disk works while
      * the next layers are assembled and the final fsync is short. */
@@ -915,7 +883,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
     for (size_t i = 0; i < b.fine_bins; i++)
       if (ws[0].hist[i]) h.hist[bv_hist_bin((double)i + off, h.vmin, h.vmax)] += ws[0].hist[i];
   }
-  if (!b.direct) h.file_size = place_payloads(&b, mp, h.data_offset);
+  if (!b.direct) h.file_size = place_payloads(&b, order, h.data_offset);
   uint64_t empty = 0, homog = 0, stored = 0, payload = 0;
   for (uint64_t i = 0; i < b.nbricks; i++) {
     const bv_brick_entry *e = &b.recs[i].e;
@@ -977,7 +945,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   if (ftruncate(out.fd, (off_t)h.file_size) != 0 ||
       bv_pwrite_full(out.fd, hb, BV_HEADER_SIZE, 0) != 0 ||
       bv_pwrite_full(out.fd, tbuf, tbytes, h.table_offset) != 0 ||
-      (!b.direct && copy_spill(&b, mp, out.fd) != 0)) {
+      (!b.direct && copy_spill(&b, order, out.fd) != 0)) {
     rc = bv_diag_set(d, BV_EIO, "%s: write failed: %s", out_path, strerror(errno));
     goto done;
   }
@@ -1003,12 +971,11 @@ done:
       free(ws[t].pairs);
     }
   free(ws);
-  free(tids);
   bv_big_free(b.slab, slab_bytes);
   free(b.recs);
   free(b.kmin);
   free(b.kmax);
-  free(mp);
+  free(order);
   free(pyr);
   free(tbuf);
   pthread_mutex_destroy(&b.err_lock);
