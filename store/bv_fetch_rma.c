@@ -44,4 +44,4 @@ static void rma_fini(bv_store *s) {
   s->win_on = 0;
 }
 
-const bv_fetch_ops bv_fetch_rma_ops = {"rma", rma_init, rma_start, rma_wait, rma_fini};
+const bv_fetch_ops bv__fetch_rma_ops = {"rma", rma_init, rma_start, rma_wait, rma_fini};

@@ -100,4 +100,4 @@ static void rr_fini(bv_store *s) {
   s->rr_on = 0;
 }
 
-const bv_fetch_ops bv_fetch_rr_ops = {"request-reply", rr_init, rr_start, rr_wait, rr_fini};
+const bv_fetch_ops bv__fetch_rr_ops = {"request-reply", rr_init, rr_start, rr_wait, rr_fini};

@@ -215,7 +215,7 @@ int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
     rc = bv_diag_set(d, BV_EFORMAT, "%s: not a brick file (bad magic)", path);
     goto fail;
   }
-  if (bv_get_u64(hb + BV_H_CHECKSUM) != bv_hash(hb, BV_H_CHECKSUM)) {
+  if (bv_get_u64(hb + BV_H_CHECKSUM) != bv__hash(hb, BV_H_CHECKSUM)) {
     rc = bv_diag_set(d, BV_ECHECKSUM, "%s: header checksum mismatch (header damaged)", path);
     goto fail;
   }
@@ -224,7 +224,7 @@ int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
                      bv_get_u32(hb + BV_H_HEADER_SIZE), BV_HEADER_SIZE);
     goto fail;
   }
-  bv_header_decode(hb, &f->h);
+  bv__header_decode(hb, &f->h);
   if ((rc = check_header(f, fsize, d)) != 0) goto fail;
   const bv_header *h = &f->h;
   uint64_t e3 = (uint64_t)(h->brick + 2 * BV_GHOST);
@@ -246,12 +246,12 @@ int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
     rc = bv_diag_set(d, rc, "%s: cannot read brick table", path);
     goto fail;
   }
-  if (bv_hash(buf, tbytes) != h->table_checksum) {
+  if (bv__hash(buf, tbytes) != h->table_checksum) {
     rc = bv_diag_set(d, BV_ECHECKSUM, "%s: brick table checksum mismatch (table damaged)", path);
     goto fail;
   }
   for (uint64_t i = 0; i < h->nbricks; i++) {
-    bv_entry_decode(buf + i * BV_ENTRY_SIZE, &f->entries[i]);
+    bv__entry_decode(buf + i * BV_ENTRY_SIZE, &f->entries[i]);
     if ((rc = check_entry(f, i, &f->entries[i], d)) != 0) goto fail;
   }
   const unsigned char *pb = buf + h->table_size;
@@ -354,7 +354,7 @@ int bv_file_decode_payload(const bv_file *f, uint64_t id, const void *src, void 
     return bv_diag_set(d, rc, "%s: brick %llu: %s payload does not decode (%llu bytes at %llu)",
                        f->path, (unsigned long long)id, bv_codec_name((int)e->codec),
                        (unsigned long long)e->stored_size, (unsigned long long)e->offset);
-  if (verify && bv_hash(dst, f->brick_bytes) != e->checksum)
+  if (verify && bv__hash(dst, f->brick_bytes) != e->checksum)
     return bv_diag_set(d, BV_ECHECKSUM, "%s: brick %llu: checksum mismatch (payload at byte %llu "
                        "damaged)", f->path, (unsigned long long)id,
                        (unsigned long long)e->offset);
@@ -373,7 +373,7 @@ int bv_file_read_brick(const bv_file *f, uint64_t id, void *dst, void *scratch, 
     if ((rc = bv_pread_full(f->fd, dst, (size_t)e->stored_size, e->offset)) != 0)
       return bv_diag_set(d, rc, "%s: brick %llu: cannot read payload", f->path,
                          (unsigned long long)id);
-    if (verify && bv_hash(dst, f->brick_bytes) != e->checksum)
+    if (verify && bv__hash(dst, f->brick_bytes) != e->checksum)
       return bv_diag_set(d, BV_ECHECKSUM, "%s: brick %llu: checksum mismatch (payload at byte "
                          "%llu damaged)", f->path, (unsigned long long)id,
                          (unsigned long long)e->offset);

@@ -115,9 +115,9 @@ uint64_t bv_pyramid_nodes(const uint32_t grid[3]) {
   return n;
 }
 
-uint64_t bv_hash(const void *p, size_t n) { return (uint64_t)XXH3_64bits(p, n); }
+uint64_t bv__hash(const void *p, size_t n) { return (uint64_t)XXH3_64bits(p, n); }
 
-void bv_header_encode(const bv_header *h, unsigned char *b) {
+void bv__header_encode(const bv_header *h, unsigned char *b) {
   memset(b, 0, BV_HEADER_SIZE);
   memcpy(b + BV_H_MAGIC, BV_MAGIC, 8);
   bv_put_u32(b + BV_H_VERSION, h->version);
@@ -149,10 +149,10 @@ void bv_header_encode(const bv_header *h, unsigned char *b) {
   for (unsigned i = 0; i < BV_HIST_BINS; i++) bv_put_u64(b + BV_H_HIST + 8 * i, h->hist[i]);
   size_t n = strnlen(h->source, BV_SOURCE_MAX - 1);
   memcpy(b + BV_H_SOURCE, h->source, n);
-  bv_put_u64(b + BV_H_CHECKSUM, bv_hash(b, BV_H_CHECKSUM));
+  bv_put_u64(b + BV_H_CHECKSUM, bv__hash(b, BV_H_CHECKSUM));
 }
 
-void bv_header_decode(const unsigned char *b, bv_header *h) {
+void bv__header_decode(const unsigned char *b, bv_header *h) {
   memset(h, 0, sizeof *h);
   h->version = bv_get_u32(b + BV_H_VERSION);
   for (int a = 0; a < 3; a++) {
@@ -184,7 +184,7 @@ void bv_header_decode(const unsigned char *b, bv_header *h) {
   h->source[BV_SOURCE_MAX - 1] = '\0';
 }
 
-void bv_entry_encode(const bv_brick_entry *e, unsigned char *b) {
+void bv__entry_encode(const bv_brick_entry *e, unsigned char *b) {
   bv_put_u64(b + 0, e->offset);
   bv_put_u64(b + 8, e->stored_size);
   bv_put_u64(b + 16, e->raw_size);
@@ -196,7 +196,7 @@ void bv_entry_encode(const bv_brick_entry *e, unsigned char *b) {
   bv_put_u64(b + 56, e->checksum);
 }
 
-void bv_entry_decode(const unsigned char *b, bv_brick_entry *e) {
+void bv__entry_decode(const unsigned char *b, bv_brick_entry *e) {
   e->offset = bv_get_u64(b + 0);
   e->stored_size = bv_get_u64(b + 8);
   e->raw_size = bv_get_u64(b + 16);
@@ -208,10 +208,10 @@ void bv_entry_decode(const unsigned char *b, bv_brick_entry *e) {
   e->checksum = bv_get_u64(b + 56);
 }
 
-void bv_image_reseal(unsigned char *b, size_t n) {
+void bv__image_reseal(unsigned char *b, size_t n) {
   if (n < BV_HEADER_SIZE) return;
   uint64_t t = bv_get_u64(b + BV_H_TABLE_SIZE), p = bv_get_u64(b + BV_H_PYRAMID_SIZE);
   if (t <= n - BV_HEADER_SIZE && p <= n - BV_HEADER_SIZE - t)
-    bv_put_u64(b + BV_H_TABLE_CHECKSUM, bv_hash(b + BV_HEADER_SIZE, (size_t)(t + p)));
-  bv_put_u64(b + BV_H_CHECKSUM, bv_hash(b, BV_H_CHECKSUM));
+    bv_put_u64(b + BV_H_TABLE_CHECKSUM, bv__hash(b + BV_HEADER_SIZE, (size_t)(t + p)));
+  bv_put_u64(b + BV_H_CHECKSUM, bv__hash(b, BV_H_CHECKSUM));
 }

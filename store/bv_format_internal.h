@@ -69,20 +69,20 @@ static inline double bv_get_f64(const unsigned char *p) {
 }
 
 /* Encodes h into buf[BV_HEADER_SIZE], including the header checksum. */
-void bv_header_encode(const bv_header *h, unsigned char *buf);
+void bv__header_encode(const bv_header *h, unsigned char *buf);
 /* Decodes buf into h without validating anything but the layout. */
-void bv_header_decode(const unsigned char *buf, bv_header *h);
-void bv_entry_encode(const bv_brick_entry *e, unsigned char *buf);
-void bv_entry_decode(const unsigned char *buf, bv_brick_entry *e);
+void bv__header_decode(const unsigned char *buf, bv_header *h);
+void bv__entry_encode(const bv_brick_entry *e, unsigned char *buf);
+void bv__entry_decode(const unsigned char *buf, bv_brick_entry *e);
 
 /* XXH3-64 of n bytes. */
-uint64_t bv_hash(const void *p, size_t n);
+uint64_t bv__hash(const void *p, size_t n);
 
 /* Recomputes the header checksum of an n-byte file image, and the table
  * checksum where the table and pyramid the header claims lie inside it:
  * for tests that alter a file and want only the structural checks to see
  * the change. */
-void bv_image_reseal(unsigned char *img, size_t n);
+void bv__image_reseal(unsigned char *img, size_t n);
 
 /* Bin of value v in the header histogram over [lo, hi]. */
 static inline unsigned bv_hist_bin(double v, double lo, double hi) {

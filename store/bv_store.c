@@ -113,7 +113,7 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
   MPI_Comm_set_errhandler(s->comm, MPI_ERRORS_RETURN);
   MPI_Comm_rank(s->comm, &s->rank);
   MPI_Comm_size(s->comm, &s->size);
-  s->ops = s->opt.transport == BV_TRANSPORT_RR ? &bv_fetch_rr_ops : &bv_fetch_rma_ops;
+  s->ops = s->opt.transport == BV_TRANSPORT_RR ? &bv__fetch_rr_ops : &bv__fetch_rma_ops;
 
   int rc = bv_file_open(path, &s->f, d);
   if (rc == 0 && s->opt.transport != BV_TRANSPORT_RMA && s->opt.transport != BV_TRANSPORT_RR)
@@ -291,7 +291,7 @@ static int finish_load(bv_store *s, uint64_t id, bv_slot *sl, int started, bv_di
       double t1 = bv_now();
       rc = bv_file_decode_payload(s->f, id, sl->stored, sl->data, s->opt.verify, d);
       tz = bv_now() - t1;
-    } else if (s->opt.verify && bv_hash(sl->data, s->brick_bytes) != e->checksum) {
+    } else if (s->opt.verify && bv__hash(sl->data, s->brick_bytes) != e->checksum) {
       rc = BV_ECHECKSUM;
     }
     if (rc == BV_ECHECKSUM || rc == BV_ECODEC)
@@ -366,7 +366,7 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
     /* Zero-copy bricks are hashed once, at their first use. */
     uint8_t st = s->opt.verify ? atomic_load(&s->checked[id]) : 1;
     if (st == 0) {
-      st = bv_hash(v->data, s->brick_bytes) == e->checksum ? 1 : 2;
+      st = bv__hash(v->data, s->brick_bytes) == e->checksum ? 1 : 2;
       atomic_store(&s->checked[id], st);
     }
     if (st == 2) {

@@ -28,8 +28,8 @@ typedef struct bv_fetch_ops {
   void (*fini)(bv_store *s);
 } bv_fetch_ops;
 
-extern const bv_fetch_ops bv_fetch_rma_ops;
-extern const bv_fetch_ops bv_fetch_rr_ops;
+extern const bv_fetch_ops bv__fetch_rma_ops;
+extern const bv_fetch_ops bv__fetch_rr_ops;
 
 enum { SLOT_FREE = 0, SLOT_LOADING, SLOT_READY, SLOT_FAILED };
 

@@ -318,7 +318,7 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
     return;
   }
   brick_stats(w, w->buf, valid, &e->vmin, &e->vmax);
-  e->checksum = bv_hash(w->buf, b->brick_bytes);
+  e->checksum = bv__hash(w->buf, b->brick_bytes);
   const unsigned char *out = w->buf;
   size_t stored = b->brick_bytes;
   e->codec = BV_CODEC_NONE;
@@ -929,14 +929,14 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
     prev = base;
     base += (uint64_t)cd[0] * cd[1] * cd[2];
   }
-  for (uint64_t i = 0; i < b.nbricks; i++) bv_entry_encode(&b.recs[i].e, tbuf + i * BV_ENTRY_SIZE);
+  for (uint64_t i = 0; i < b.nbricks; i++) bv__entry_encode(&b.recs[i].e, tbuf + i * BV_ENTRY_SIZE);
   for (uint64_t i = 0; i < nodes; i++) {
     bv_put_f64(tbuf + h.table_size + i * BV_NODE_SIZE, pyr[i].vmin);
     bv_put_f64(tbuf + h.table_size + i * BV_NODE_SIZE + 8, pyr[i].vmax);
   }
-  h.table_checksum = bv_hash(tbuf, tbytes);
+  h.table_checksum = bv__hash(tbuf, tbytes);
   unsigned char hb[BV_HEADER_SIZE];
-  bv_header_encode(&h, hb);
+  bv__header_encode(&h, hb);
   if (!b.direct && reserve_space(out.fd, h.file_size) != 0) {
     rc = bv_diag_set(d, BV_EIO, "%s: no space for %llu bytes", out_path,
                      (unsigned long long)h.file_size);

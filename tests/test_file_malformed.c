@@ -142,7 +142,7 @@ static void test_table_points_past_end(void **state) {
   unsigned char *c = copy(fx);
   first_stored(c, &eo);
   bv_put_u64(c + eo, (fx->n + 4095) / 4096 * 4096 + 4096);
-  bv_image_reseal(c, fx->n);
+  bv__image_reseal(c, fx->n);
   assert_int_equal(open_copy(fx, c, fx->n, &d), BV_EFORMAT);
   assert_non_null(strstr(d.msg, "past the end"));
   free(c);
@@ -150,7 +150,7 @@ static void test_table_points_past_end(void **state) {
   c = copy(fx);
   first_stored(c, &eo);
   bv_put_u64(c + eo + 8, UINT64_MAX - 100);
-  bv_image_reseal(c, fx->n);
+  bv__image_reseal(c, fx->n);
   assert_int_equal(open_copy(fx, c, fx->n, &d), BV_EFORMAT);
   free(c);
   /* Overlapping payloads. */
@@ -165,7 +165,7 @@ static void test_table_points_past_end(void **state) {
     }
     last = off;
   }
-  bv_image_reseal(c, fx->n);
+  bv__image_reseal(c, fx->n);
   assert_int_equal(open_copy(fx, c, fx->n, &d), BV_EFORMAT);
   free(c);
 }
@@ -195,7 +195,7 @@ static void test_hostile_header_fields(void **state) {
     unsigned char *c = copy(fx);
     if (cases[k].width == 4) bv_put_u32(c + cases[k].off, (uint32_t)cases[k].value);
     else bv_put_u64(c + cases[k].off, cases[k].value);
-    bv_put_u64(c + BV_H_CHECKSUM, bv_hash(c, BV_H_CHECKSUM));
+    bv_put_u64(c + BV_H_CHECKSUM, bv__hash(c, BV_H_CHECKSUM));
     int rc = open_copy(fx, c, fx->n, &d);
     if (rc != cases[k].want) fail_msg("case %zu: got %d (%s), want %d", k, rc, d.msg, cases[k].want);
     free(c);
@@ -209,7 +209,7 @@ static void test_unknown_codec_in_entry(void **state) {
   unsigned char *c = copy(fx);
   first_stored(c, &eo);
   bv_put_u32(c + eo + 24, 42);
-  bv_image_reseal(c, fx->n);
+  bv__image_reseal(c, fx->n);
   assert_int_equal(open_copy(fx, c, fx->n, &d), BV_EFORMAT);
   assert_non_null(strstr(d.msg, "codec"));
   free(c);

@@ -55,8 +55,8 @@ static void test_blosc_file_refused(void **state) {
         relabelled++;
       }
     assert_true(relabelled > 0);
-    bv_put_u64(h + BV_H_TABLE_CHECKSUM, bv_hash(t, tsz));
-    bv_put_u64(h + BV_H_CHECKSUM, bv_hash(h, BV_H_CHECKSUM));
+    bv_put_u64(h + BV_H_TABLE_CHECKSUM, bv__hash(t, tsz));
+    bv_put_u64(h + BV_H_CHECKSUM, bv__hash(h, BV_H_CHECKSUM));
     fseek(f, 0, SEEK_SET);
     fwrite(h, 1, sizeof h, f);
     fwrite(t, 1, tsz, f);

@@ -19,7 +19,7 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   unsigned char *img = malloc(n ? n : 1);
   if (img == NULL) return BV_ENOMEM;
   memcpy(img, data + 1, n);
-  if (mode & 1) bv_image_reseal(img, n);
+  if (mode & 1) bv__image_reseal(img, n);
   char path[64];
   int fd = bv_fuzz_memfile(img, n, path);
   free(img);

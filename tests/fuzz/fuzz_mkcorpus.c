@@ -143,7 +143,7 @@ static void brickfiles(void) {
     memcpy(b, SRC, LEN);                                    \
     size_t len = LEN;                                       \
     EDIT;                                                   \
-    if ((MODE) & 1) bv_image_reseal(b, len);                              \
+    if ((MODE) & 1) bv__image_reseal(b, len);                              \
     put("bad/brickfile", NAME, b, len, MODE);               \
     fprintf(ex, "%s %s %s\n", NAME, CODE, TEXT);            \
   } while (0)
