@@ -20,6 +20,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "bv_launch.h"
 #include "bv_gen.h"
 #include "bv_render.h"
 #include "bv_store.h"
@@ -118,7 +119,8 @@ static size_t settings(setting *st) {
 }
 
 int main(int argc, char **argv) {
-  MPI_Init(&argc, &argv);
+  int provided; /* one rank: started alone, without the launcher's cost */
+  bv_launch_init(&argc, &argv, &provided);
   if (argc < 4 || (strcmp(argv[1], "ml") && strcmp(argv[1], "file"))) {
     fprintf(stderr, "usage: bench_accuracy ml N OUT.dat [W [TF]] | file STORE.bv OUT.dat [W [TF]]\n");
     MPI_Finalize();

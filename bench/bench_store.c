@@ -19,6 +19,7 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "bv_launch.h"
 #include "bv_gen.h"
 #include "bv_store.h"
 #include "bv_writer.h"
@@ -30,7 +31,7 @@ static int cmp_d(const void *a, const void *b) {
 
 int main(int argc, char **argv) {
   int provided, rank, size;
-  MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
+  bv_launch_init(&argc, &argv, &provided);
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   MPI_Comm_size(MPI_COMM_WORLD, &size);
   if (size != 2) {

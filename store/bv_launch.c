@@ -27,8 +27,16 @@ int bv_launch_rank(void) {
 }
 
 int bv_launch_init(int *argc, char ***argv, int *provided) {
-  /* Started alone: Open MPI's singleton need not spawn its support daemon
-   * for a job of one (unless the user asked otherwise). */
-  if (!bv_launched()) setenv("OMPI_MCA_ess_singleton_isolated", "1", 0);
+  /* Started alone, a job of one: Open MPI's singleton need not spawn its
+   * support daemon, nor probe for network fabrics (libfabric's start alone
+   * costs 0.2 s here) when no other process will ever be reached; the
+   * shared-memory and self transports serve one rank. Settings the user
+   * made in the environment win (overwrite 0). Measured here: MPI_Init
+   * 0.41 s as a plain singleton, 0.25 s without the daemon, 0.045 s with
+   * the ob1 messaging layer chosen directly. */
+  if (!bv_launched()) {
+    setenv("OMPI_MCA_ess_singleton_isolated", "1", 0);
+    setenv("OMPI_MCA_pml", "ob1", 0);
+  }
   return MPI_Init_thread(argc, argv, MPI_THREAD_MULTIPLE, provided);
 }

@@ -1,6 +1,6 @@
 pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
 
-add_library(bv_test_util STATIC bv_test_util.c)
+add_library(bv_test_util STATIC bv_test_util.c tu_mpi.c)
 target_link_libraries(bv_test_util PUBLIC bv_formats bv_store PkgConfig::CMOCKA PRIVATE bv_warnings)
 
 function(bv_add_test name)
@@ -52,7 +52,9 @@ target_compile_definitions(bv_store_noblosc PRIVATE BV_HAVE_ZSTD)
 target_link_libraries(bv_store_noblosc PUBLIC Threads::Threads m MPI::MPI_C
   PRIVATE bv_warnings PkgConfig::XXHASH PkgConfig::CJSON PkgConfig::ZSTD)
 add_executable(test_store_codec_missing test_store_codec_missing.c)
-target_link_libraries(test_store_codec_missing PRIVATE bv_store_noblosc PkgConfig::CMOCKA bv_warnings)
+add_library(tu_mpi_noblosc STATIC tu_mpi.c)
+target_link_libraries(tu_mpi_noblosc PUBLIC bv_store_noblosc PkgConfig::CMOCKA PRIVATE bv_warnings)
+target_link_libraries(test_store_codec_missing PRIVATE tu_mpi_noblosc bv_store_noblosc PkgConfig::CMOCKA bv_warnings)
 add_test(NAME test_store_codec_missing
          COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 2 ${BV_MPI_FLAGS}
                  $<TARGET_FILE:test_store_codec_missing>)
@@ -75,6 +77,19 @@ foreach(np 1 2 3 4)
   set_tests_properties(test_render_mpi_np${np} PROPERTIES TIMEOUT 180 PROCESSORS 2
     ENVIRONMENT "${BV_MPI_ENV}")
 endforeach()
+
+# The harness itself: a test that fails on the last rank while the others
+# wait in a barrier must end the job at once with that rank's message, not
+# hang until the timeout.
+add_executable(test_mpi_harness test_mpi_harness.c)
+target_link_libraries(test_mpi_harness PRIVATE bv_test_util bv_warnings)
+add_test(NAME test_mpi_harness_np2
+         COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 2 ${BV_MPI_FLAGS}
+                 $<TARGET_FILE:test_mpi_harness>)
+set_tests_properties(test_mpi_harness_np2 PROPERTIES TIMEOUT 60 PROCESSORS 2
+  ENVIRONMENT "${BV_MPI_ENV}"
+  PASS_REGULAR_EXPRESSION "rank 1: a test failed here.*"
+  FAIL_REGULAR_EXPRESSION "reached the end")
 
 add_test(NAME test_faults
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_faults.sh $<TARGET_FILE:bricktool>

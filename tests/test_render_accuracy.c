@@ -27,6 +27,7 @@
 
 #include <cmocka.h>
 
+#include "bv_launch.h"
 #include "bv_test_util.h"
 #include "tu_render.h"
 
@@ -545,7 +546,8 @@ static void test_field_matches_grid(void **state) {
 }
 
 int main(int argc, char **argv) {
-  MPI_Init(&argc, &argv);
+  int provided; /* one rank: started alone, without the launcher's cost */
+  bv_launch_init(&argc, &argv, &provided);
   dir = tu_mkdtemp();
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_convergence_second_order), cmocka_unit_test(test_sweep_nonconstant),

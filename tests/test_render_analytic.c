@@ -16,6 +16,7 @@
 
 #include <cmocka.h>
 
+#include "bv_launch.h"
 #include "bv_gen.h"
 #include "bv_render.h"
 #include "bv_store.h"
@@ -441,7 +442,8 @@ static void test_cell_leaps_change_nothing(void **state) {
 }
 
 int main(int argc, char **argv) {
-  MPI_Init(&argc, &argv);
+  int provided; /* one rank: started alone, without the launcher's cost */
+  bv_launch_init(&argc, &argv, &provided);
   dir = tu_mkdtemp();
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_constant_volume_any_step), cmocka_unit_test(test_ramp_closed_form),

@@ -17,6 +17,7 @@
 #include "bv_render.h"
 #include "bv_store.h"
 #include "bv_test_util.h"
+#include "tu_mpi.h"
 #include "bv_writer.h"
 
 static int rank, nranks;
@@ -99,16 +100,16 @@ static void test_fetches_match_tile_needs(void **state) {
     assert_true(st.remote_fetches >= st.remote_needed);
     assert_true(st.remote_fetches <= st.tile_remote);
     assert_true(st.bricks_acquired <= st.tile_bricks);
-    if (nranks > 1) assert_true(st.remote_needed > 0);
+    /* Which rank needed remote bricks depends on how the tiles fell (a busy
+     * machine changes it): only the total is certain. */
+    const uint64_t needed = tu_mpi_sum(st.remote_needed);
     bv_store_close(s);
+    if (nranks > 1) assert_true(needed > 0);
   }
 }
 
 int main(int argc, char **argv) {
-  int provided;
-  MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
-  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
-  MPI_Comm_size(MPI_COMM_WORLD, &nranks);
+  tu_mpi_init(&argc, &argv, &rank, &nranks);
   if (rank == 0) {
     char *t = tu_mkdtemp();
     snprintf(dir, sizeof dir, "%s", t);
@@ -125,10 +126,9 @@ int main(int argc, char **argv) {
     bv_gen_free(g);
   }
   MPI_Bcast(path, sizeof path, MPI_CHAR, 0, MPI_COMM_WORLD);
-  const struct CMUnitTest tests[] = {cmocka_unit_test(test_identical_to_single_rank),
-                                     cmocka_unit_test(test_fetches_match_tile_needs)};
-  int failed = cmocka_run_group_tests(tests, NULL, NULL), any = 0;
-  MPI_Allreduce(&failed, &any, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
+  const struct CMUnitTest tests[] = {TU_MPI_TEST(test_identical_to_single_rank),
+                                     TU_MPI_TEST(test_fetches_match_tile_needs)};
+  const int any = TU_MPI_RUN(tests);
   if (rank == 0) tu_rmdir(strdup(dir));
   MPI_Finalize();
   return any;

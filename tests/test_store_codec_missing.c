@@ -13,6 +13,8 @@
 
 #include <cmocka.h>
 
+#include "tu_mpi.h"
+
 #include "bv_codec.h"
 #include "bv_format_internal.h"
 #include "bv_store.h"
@@ -26,13 +28,14 @@ static int fill(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   return 0;
 }
 
+static int rank, nranks;
+
 static void test_blosc_file_refused(void **state) {
   (void)state;
-  int rank;
-  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   assert_false(bv_codec_available(BV_CODEC_BLOSC_LZ4));
-  char path[64];
+  char path[64]; /* rank 0's name, on every rank */
   snprintf(path, sizeof path, "/tmp/bv_codec_missing_%d.bv", (int)getpid());
+  MPI_Bcast(path, sizeof path, MPI_CHAR, 0, MPI_COMM_WORLD);
   if (rank == 0) {
     bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
     p.dims[0] = p.dims[1] = p.dims[2] = 40;
@@ -75,10 +78,9 @@ static void test_blosc_file_refused(void **state) {
 }
 
 int main(int argc, char **argv) {
-  int provided;
-  MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
-  const struct CMUnitTest tests[] = {cmocka_unit_test(test_blosc_file_refused)};
-  int failed = cmocka_run_group_tests(tests, NULL, NULL);
+  tu_mpi_init(&argc, &argv, &rank, &nranks);
+  const struct CMUnitTest tests[] = {TU_MPI_TEST(test_blosc_file_refused)};
+  const int failed = TU_MPI_RUN(tests);
   MPI_Finalize();
   return failed;
 }

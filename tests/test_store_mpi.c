@@ -22,6 +22,7 @@
 #include "bv_gen.h"
 #include "bv_store.h"
 #include "bv_test_util.h"
+#include "tu_mpi.h"
 #include "bv_writer.h"
 
 static int rank, nranks;
@@ -384,27 +385,18 @@ static void test_bad_file_all_ranks(void **state) {
 }
 
 int main(int argc, char **argv) {
-  int provided;
-  MPI_Init_thread(&argc, &argv, MPI_THREAD_MULTIPLE, &provided);
-  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
-  MPI_Comm_size(MPI_COMM_WORLD, &nranks);
-  if (provided < MPI_THREAD_MULTIPLE) {
-    fprintf(stderr, "MPI does not provide MPI_THREAD_MULTIPLE\n");
-    MPI_Abort(MPI_COMM_WORLD, 1);
-  }
+  tu_mpi_init(&argc, &argv, &rank, &nranks);
   build_files();
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_every_brick_every_rank),
-      cmocka_unit_test(test_ownership_and_mapping),
-      cmocka_unit_test(test_one_brick_cache_threads),
-      cmocka_unit_test(test_pinned_survives_eviction),
-      cmocka_unit_test(test_prefetch),
-      cmocka_unit_test(test_corrupted_payload_named),
-      cmocka_unit_test(test_bad_file_all_ranks),
+      TU_MPI_TEST(test_every_brick_every_rank),
+      TU_MPI_TEST(test_ownership_and_mapping),
+      TU_MPI_TEST(test_one_brick_cache_threads),
+      TU_MPI_TEST(test_pinned_survives_eviction),
+      TU_MPI_TEST(test_prefetch),
+      TU_MPI_TEST(test_corrupted_payload_named),
+      TU_MPI_TEST(test_bad_file_all_ranks),
   };
-  int failed = cmocka_run_group_tests(tests, NULL, NULL);
-  int any = 0;
-  MPI_Allreduce(&failed, &any, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
+  const int any = TU_MPI_RUN(tests);
   MPI_Barrier(MPI_COMM_WORLD);
   if (rank == 0) {
     char *d = strdup(dir);
