@@ -6,6 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/deps.sh
+scripts/install_python.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)"
 mkdir -p demo
@@ -19,4 +20,7 @@ MPIRUN=(mpirun -np 2 --oversubscribe)
 [ "$(id -u)" -eq 0 ] && MPIRUN+=(--allow-run-as-root)
 "${MPIRUN[@]}" $BR demo/ml256.bv -o demo/ml256.png --width 512 --height 512 --stats demo/ml256_stats.json
 "${MPIRUN[@]}" $BR demo/ml256.bv -o demo/ml256_iso.png --mode iso --iso 127.5 --elevation 40
+/usr/bin/python3 -c 'import brickvol
+with brickvol.open("demo/ml256.bv") as f:
+    print(f, "centre row:", f[128, 128, 120:136])'
 echo "demo: wrote demo/ml256.png and demo/ml256_iso.png"

@@ -5,6 +5,7 @@ set -euo pipefail
 PKGS=(cmake make gcc g++ pkg-config bc time python3 procps
       libopenmpi-dev openmpi-bin libcmocka-dev libblosc-dev libzstd-dev libxxhash-dev
       libcjson-dev libpng-dev gnuplot-nox stress-ng
+      python3-numpy python3-pytest python3-zstandard python3-blosc python3-xxhash
       libopenvdb-dev libtbb-dev libboost-iostreams-dev libimath-dev)
 missing=()
 for p in "${PKGS[@]}"; do

@@ -115,4 +115,15 @@ add_test(NAME test_brickrender_cli
                  $<TARGET_FILE:brickrender>)
 set_tests_properties(test_brickrender_cli PROPERTIES TIMEOUT 120 ENVIRONMENT "${BV_MPI_ENV}")
 
+# The Python reader (python/), with Debian's python3 and its numpy, zstandard,
+# blosc, xxhash and pytest (scripts/deps.sh installs them).
+find_program(BV_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT BV_PYTHON3)
+  find_program(BV_PYTHON3 python3 REQUIRED)
+endif()
+add_test(NAME test_python_reader
+         COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/python/tests)
+set_tests_properties(test_python_reader PROPERTIES TIMEOUT 300
+  ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/python;BRICKTOOL=$<TARGET_FILE:bricktool>;BV_FUZZ_DIR=${CMAKE_CURRENT_SOURCE_DIR}/fuzz;PYTHONDONTWRITEBYTECODE=1")
+
 add_subdirectory(fuzz)

@@ -1,0 +1,511 @@
+"""The brick file reader (store/FORMAT.md, version 1)."""
+
+import builtins
+import collections
+import mmap
+import os
+import struct
+
+import numpy as np
+
+HEADER_SIZE = 4096
+ENTRY_SIZE = 64
+NODE_SIZE = 16
+PAGE = 4096
+GHOST = 2
+MAGIC = b"BRICKVOL"
+VERSION = 1
+
+TYPES = {1: ("u8", np.dtype("<u1")), 2: ("u16", np.dtype("<u2")),
+         3: ("i16", np.dtype("<i2")), 4: ("f32", np.dtype("<f4"))}
+CODECS = {0: "none", 1: "zstd", 2: "blosc-lz4", 3: "blosc-zstd"}
+BRICKS = (16, 32, 64, 128)
+
+EMPTY, HOMOGENEOUS = 1, 2
+PARTIAL = (4, 8, 16)
+KNOWN_FLAGS = EMPTY | HOMOGENEOUS | PARTIAL[0] | PARTIAL[1] | PARTIAL[2]
+
+ENTRY = np.dtype([("offset", "<u8"), ("stored_size", "<u8"), ("raw_size", "<u8"),
+                  ("codec", "<u4"), ("flags", "<u4"), ("vmin", "<f8"), ("vmax", "<f8"),
+                  ("value", "<f8"), ("checksum", "<u8")])
+assert ENTRY.itemsize == ENTRY_SIZE
+
+
+class BrickFileError(Exception):
+    """A brick file that cannot be read as FORMAT.md says. `kind` is one of
+    "io", "format", "truncated", "checksum", "version" and "codec" (the C
+    reader's BV_EIO, BV_EFORMAT, ... for the same problem); `path` names the
+    file."""
+
+    def __init__(self, path, kind, message):
+        super().__init__(f"{path}: {message}")
+        self.path, self.kind = path, kind
+
+
+def _xxh3(data):
+    import xxhash  # python3-xxhash: XXH3-64, seed 0
+    return xxhash.xxh3_64_intdigest(data)
+
+
+def codec_bound(codec, n):
+    """The most bytes a payload of codec may store for n raw bytes."""
+    if codec == 0:
+        return n
+    if codec == 1:
+        return n + (n >> 8) + (((131072 - n) >> 11) if n < 131072 else 0)
+    return n + 16
+
+
+def morton3(x, y, z):
+    """Morton codes (x in bit 0 of each triple) of integer arrays."""
+    code = np.zeros(np.shape(x), dtype=np.uint64)
+    x, y, z = (np.asarray(v, dtype=np.uint64) for v in (x, y, z))
+    for bit in range(21):
+        b = np.uint64(bit)
+        code |= ((x >> b) & np.uint64(1)) << np.uint64(3 * bit)
+        code |= ((y >> b) & np.uint64(1)) << np.uint64(3 * bit + 1)
+        code |= ((z >> b) & np.uint64(1)) << np.uint64(3 * bit + 2)
+    return code
+
+
+def pyramid_dims(grid):
+    """Node counts per axis of each pyramid level, level 0 first."""
+    dims, d = [], list(grid)
+    while True:
+        dims.append(tuple(d))
+        if all(v == 1 for v in d):
+            return dims
+        d = [(v + 1) // 2 for v in d]
+
+
+class BrickFile:
+    """An open brick file. Axes: `dims` and `grid` are (x, y, z) as the
+    format gives them; `shape` and every array are (z, y, x), x fastest in
+    memory, as numpy orders a C array. `spacing` and `origin` are (x, y, z).
+    `brick_size` is B (interior voxels per brick axis); `brick(id)` reads a
+    brick.
+    """
+
+    def __init__(self, path, verify=True, cache_bytes=256 << 20):
+        self.path = os.fspath(path)
+        self._verify = verify
+        self._checked = set()
+        # Decoded compressed bricks, least recently used first: reading a
+        # volume slice by slice decodes each brick once, not once a slice.
+        self._cache = collections.OrderedDict()
+        self._cache_bytes, self._cache_cap = 0, cache_bytes
+        self._zstd = None
+        try:
+            self._fh = builtins.open(self.path, "rb")
+        except OSError as e:
+            raise BrickFileError(self.path, "io", f"cannot open: {e.strerror}") from None
+        try:
+            self._size = os.fstat(self._fh.fileno()).st_size
+            self._map = mmap.mmap(self._fh.fileno(), 0, access=mmap.ACCESS_READ) if self._size else None
+            self._read_header()
+            self._read_table()
+        except BaseException:
+            self.close()
+            raise
+
+    # ---- opening ----
+
+    def _fail(self, kind, message):
+        raise BrickFileError(self.path, kind, message)
+
+    def _read_header(self):
+        size = self._size
+        if size < HEADER_SIZE:
+            head = bytes(self._map[:8]) if self._map is not None else b""
+            self._fail("truncated" if size >= 8 and head == MAGIC else "format",
+                       f"{size} bytes is shorter than the {HEADER_SIZE}-byte header: "
+                       "not a brick file or truncated")
+        hb = bytes(self._map[:HEADER_SIZE])
+        if hb[:8] != MAGIC:
+            self._fail("format", "not a brick file (bad magic)")
+        if struct.unpack_from("<Q", hb, 4088)[0] != _xxh3(hb[:4088]):
+            self._fail("checksum", "header checksum mismatch (header damaged)")
+        version, header_size = struct.unpack_from("<II", hb, 8)
+        if header_size != HEADER_SIZE:
+            self._fail("format", f"header size {header_size}, expected {HEADER_SIZE}")
+        if version != VERSION:
+            self._fail("version", f"format version {version}, this reader reads version {VERSION}")
+        dims = struct.unpack_from("<3Q", hb, 16)
+        vtype, brick, ghost, codec = struct.unpack_from("<4I", hb, 40)
+        grid = struct.unpack_from("<3I", hb, 56)
+        (flags,) = struct.unpack_from("<I", hb, 68)
+        spacing = struct.unpack_from("<3d", hb, 72)
+        origin = struct.unpack_from("<3d", hb, 96)
+        vmin, vmax, background = struct.unpack_from("<3d", hb, 120)
+        (nbricks, table_offset, table_size, pyramid_offset,
+         pyramid_size) = struct.unpack_from("<5Q", hb, 144)
+        pyramid_levels, page_align = struct.unpack_from("<2I", hb, 184)
+        data_offset, file_size, table_checksum = struct.unpack_from("<3Q", hb, 192)
+        if vtype not in TYPES:
+            self._fail("format", f"unknown voxel type {vtype}")
+        if brick not in BRICKS:
+            self._fail("format", f"brick size {brick} is not 16, 32, 64 or 128")
+        if ghost != GHOST:
+            self._fail("format", f"ghost width {ghost}, expected {GHOST}")
+        if codec not in CODECS:
+            self._fail("format", f"unknown codec {codec} in header")
+        if page_align != PAGE:
+            self._fail("format", f"page alignment {page_align}, expected {PAGE}")
+        for a in range(3):
+            if not 1 <= dims[a] <= 1 << 40:
+                self._fail("format", f"volume dimension {'xyz'[a]} = {dims[a]} out of range")
+            g = -(-dims[a] // brick)
+            if g != grid[a] or g > 1 << 21:
+                self._fail("format", f"brick grid {'xyz'[a]} = {grid[a]} does not match "
+                                     f"dims {dims[a]} / B {brick}")
+        n = grid[0] * grid[1] * grid[2]
+        if nbricks != n:
+            self._fail("format", f"header says {nbricks} bricks, grid has {n}")
+        if file_size != size:
+            self._fail("truncated" if size < file_size else "format",
+                       f"file is {size} bytes, header says {file_size}"
+                       + (" (truncated)" if size < file_size else ""))
+        if table_offset != HEADER_SIZE:
+            self._fail("format", f"brick table at {table_offset}, expected {HEADER_SIZE}")
+        if table_size != n * ENTRY_SIZE or n > size // ENTRY_SIZE:
+            self._fail("format", f"brick table of {table_size} bytes for {n} bricks does not fit")
+        levels = pyramid_dims(grid)
+        nodes = sum(x * y * z for x, y, z in levels)
+        if (pyramid_levels != len(levels) or pyramid_offset != table_offset + table_size
+                or pyramid_size != nodes * NODE_SIZE):
+            self._fail("format", "min/max pyramid layout is inconsistent")
+        if pyramid_offset + pyramid_size > size:
+            self._fail("truncated", "min/max pyramid extends past the end of the file")
+        if data_offset != -(-(pyramid_offset + pyramid_size) // PAGE) * PAGE:
+            self._fail("format", f"payload area at {data_offset}, expected page after pyramid")
+        if not (np.isfinite(vmin) and np.isfinite(vmax) and vmin <= vmax):
+            self._fail("format", "bad global value range")
+        for a in range(3):
+            if not (np.isfinite(spacing[a]) and spacing[a] > 0 and np.isfinite(origin[a])):
+                self._fail("format", f"bad spacing or origin along {'xyz'[a]}")
+        self.version = version
+        self.dims = tuple(int(v) for v in dims)
+        self.grid = tuple(int(v) for v in grid)
+        self.type_name, self.dtype = TYPES[vtype]
+        self.brick_size = brick
+        self.ghost = ghost
+        self.codec = CODECS[codec]
+        self.level_set = bool(flags & 1)
+        self.spacing, self.origin = tuple(spacing), tuple(origin)
+        self.range = (vmin, vmax)
+        self.background = background
+        self.nbricks = n
+        self.histogram = np.frombuffer(hb, dtype="<u8", count=256, offset=224).copy()
+        self.source = hb[2272:2528].split(b"\0", 1)[0].decode("utf-8", "replace")
+        self.levels = 1  # levels of detail: version 1 files hold one
+        self.data_offset = data_offset
+        self.pyramid_levels = pyramid_levels
+        self._table_checksum = table_checksum
+        self._pyramid = (pyramid_offset, levels)
+
+    def _read_table(self):
+        B, n = self.brick_size, self.nbricks
+        start, (poff, levels) = HEADER_SIZE, self._pyramid
+        end = poff + sum(x * y * z for x, y, z in levels) * NODE_SIZE
+        if _xxh3(self._map[start:end]) != self._table_checksum:
+            self._fail("checksum", "brick table checksum mismatch")
+        t = np.frombuffer(self._map, dtype=ENTRY, count=n, offset=start)
+        E = B + 2 * GHOST
+        self.brick_bytes = E ** 3 * self.dtype.itemsize
+        ids = np.arange(n, dtype=np.uint64)
+        gx, gy = np.uint64(self.grid[0]), np.uint64(self.grid[1])
+        c = (ids % gx, ids // gx % gy, ids // gx // gy)
+
+        def bad(mask, what):
+            if mask.any():
+                i = int(np.flatnonzero(mask)[0])
+                self._fail("format", f"brick {i}: {what(i)}")
+
+        bad(t["raw_size"] != self.brick_bytes,
+            lambda i: f"raw size {t['raw_size'][i]}, expected {self.brick_bytes}")
+        fl = t["flags"]
+        bad(((fl & ~np.uint32(KNOWN_FLAGS)) != 0) | ((fl & 3) == 3),
+            lambda i: f"bad flags 0x{int(fl[i]):x}")
+        for a in range(3):
+            partial = (c[a] + np.uint64(1)) * np.uint64(B) > np.uint64(self.dims[a])
+            bad(partial != ((fl & np.uint32(PARTIAL[a])) != 0),
+                lambda i, a=a: f"partial flag along {'xyz'[a]} is wrong")
+        bad(~(np.isfinite(t["vmin"]) & np.isfinite(t["vmax"]) & (t["vmin"] <= t["vmax"])),
+            lambda i: "bad value range")
+        const = (fl & 3) != 0
+        bad(const & ((t["offset"] != 0) | (t["stored_size"] != 0) | (t["vmin"] != t["value"])
+                     | (t["vmax"] != t["value"])),
+            lambda i: "constant brick with a payload or range")
+        stored = ~const
+        bad(stored & ~np.isin(t["codec"], list(CODECS)),
+            lambda i: f"unknown codec {t['codec'][i]}")
+        bad(stored & ((t["offset"] % PAGE != 0) | (t["offset"] < self.data_offset)),
+            lambda i: f"payload offset {t['offset'][i]} is misplaced")
+        size = np.uint64(self._size)
+        bad(stored & ((t["stored_size"] == 0) | (t["offset"] >= size)
+                      | (t["stored_size"] > size - np.minimum(t["offset"], size))),
+            lambda i: f"payload [{t['offset'][i]}, +{t['stored_size'][i]}) points past the end "
+                      f"of the file ({self._size} bytes)")
+        bad(stored & (t["codec"] == 0) & (t["stored_size"] != t["raw_size"]),
+            lambda i: f"uncompressed payload of {t['stored_size'][i]} bytes")
+        bound = np.array([codec_bound(int(k), self.brick_bytes) for k in range(4)], dtype=np.uint64)
+        bad(stored & (t["stored_size"] > bound[np.minimum(t["codec"], 3)]),
+            lambda i: f"stored size {t['stored_size'][i]} exceeds codec bound")
+        # Payloads in Morton order, without overlap.
+        order = np.argsort(morton3(*c), kind="stable")
+        so = order[stored[order]]
+        off, sz = t["offset"][so], t["stored_size"][so]
+        if len(so) > 1:
+            clash = off[1:] < off[:-1] + sz[:-1]
+            if clash.any():
+                i = int(so[1:][np.flatnonzero(clash)[0]])
+                self._fail("format", f"brick {i}: payload overlaps or is out of Morton order")
+        # The pyramid: level 0 is the table, each upper node its children's range.
+        nodes, at = [], poff
+        for x, y, z in levels:
+            a = np.frombuffer(self._map, dtype="<f8", count=2 * x * y * z, offset=at)
+            nodes.append(a.reshape(z, y, x, 2))
+            at += x * y * z * NODE_SIZE
+        lvl0 = nodes[0].reshape(-1, 2)
+        bad((lvl0[:, 0] != t["vmin"]) | (lvl0[:, 1] != t["vmax"]),
+            lambda i: "pyramid level 0 disagrees with the table")
+        for l in range(1, len(nodes)):
+            ch, par = nodes[l - 1], nodes[l]
+            z, y, x = ch.shape[:3]
+            pad = np.empty((2 * par.shape[0], 2 * par.shape[1], 2 * par.shape[2], 2))
+            pad[..., 0], pad[..., 1] = np.inf, -np.inf
+            pad[:z, :y, :x] = ch
+            blk = pad.reshape(par.shape[0], 2, par.shape[1], 2, par.shape[2], 2, 2)
+            lo, hi = blk[..., 0].min(axis=(1, 3, 5)), blk[..., 1].max(axis=(1, 3, 5))
+            if (lo != par[..., 0]).any() or (hi != par[..., 1]).any():
+                self._fail("format", f"pyramid level {l} disagrees with the level below")
+        self.table = t
+        self.pyramid = nodes
+
+    # ---- what it holds ----
+
+    @property
+    def shape(self):
+        """(z, y, x): the volume's numpy shape."""
+        return (self.dims[2], self.dims[1], self.dims[0])
+
+    def brick_coords(self, bid):
+        """(bx, by, bz) of brick id."""
+        gx, gy, _ = self.grid
+        return bid % gx, bid // gx % gy, bid // gx // gy
+
+    def brick_id(self, bx, by, bz):
+        gx, gy, gz = self.grid
+        if not (0 <= bx < gx and 0 <= by < gy and 0 <= bz < gz):
+            raise IndexError(f"brick ({bx}, {by}, {bz}) outside the grid {self.grid}")
+        return bx + gx * (by + gy * bz)
+
+    def info(self):
+        """What `bricktool info --json` prints for the file."""
+        t = self.table
+        const = (t["flags"] & 3) != 0
+        stored = int(t["stored_size"][~const].sum())
+        raw = int(t["raw_size"][~const].sum())
+        return {
+            "file": self.path, "version": self.version, "dims": list(self.dims),
+            "type": self.type_name, "spacing": list(self.spacing), "origin": list(self.origin),
+            "brick": self.brick_size, "ghost": self.ghost, "grid": list(self.grid),
+            "codec": self.codec, "level_set": self.level_set, "bricks": self.nbricks,
+            "empty": int(((t["flags"] & EMPTY) != 0).sum()),
+            "homogeneous": int(((t["flags"] & HOMOGENEOUS) != 0).sum()),
+            "stored": int((~const).sum()), "file_bytes": self._size,
+            "volume_bytes": self.dims[0] * self.dims[1] * self.dims[2] * self.dtype.itemsize,
+            "payload_bytes": stored, "payload_raw_bytes": raw,
+            "compression_ratio": raw / stored if stored else 1,
+            "min": self.range[0], "max": self.range[1], "background": self.background,
+            "pyramid_levels": self.pyramid_levels, "data_offset": self.data_offset,
+            "histogram": [int(v) for v in self.histogram], "source": self.source,
+        }
+
+    # ---- bricks ----
+
+    def _payload(self, bid):
+        """The decoded (B+4)^3 voxels of brick bid, (z, y, x), read-only."""
+        e = self.table[bid]
+        E = self.brick_size + 2 * GHOST
+        if e["flags"] & 3:
+            return np.full((E, E, E), e["value"], dtype=self.dtype)
+        off, n, codec = int(e["offset"]), int(e["stored_size"]), int(e["codec"])
+        if codec == 0:
+            data = memoryview(self._map)[off:off + n]
+        elif bid in self._cache:
+            self._cache.move_to_end(bid)
+            return self._cache[bid]
+        else:
+            data = self._decode(bid, codec, self._map[off:off + n])
+        if self._verify and bid not in self._checked:
+            if _xxh3(data) != int(e["checksum"]):
+                self._fail("checksum", f"brick {bid}: payload checksum mismatch")
+            self._checked.add(bid)
+        a = np.frombuffer(data, dtype=self.dtype).reshape(E, E, E)
+        if codec != 0 and self._cache_cap > 0:
+            self._cache[bid] = a
+            self._cache_bytes += a.nbytes
+            while self._cache_bytes > self._cache_cap and len(self._cache) > 1:
+                self._cache_bytes -= self._cache.popitem(last=False)[1].nbytes
+        return a
+
+    def _decode(self, bid, codec, src):
+        raw = self.brick_bytes
+        try:
+            if codec == 1:
+                import zstandard
+                params = zstandard.get_frame_parameters(src)
+                if params.content_size != raw:
+                    raise ValueError("content size")
+                if self._zstd is None:
+                    self._zstd = zstandard.ZstdDecompressor()
+                out = self._zstd.decompress(src, max_output_size=raw)
+            else:
+                import blosc
+                if len(src) < 16 or struct.unpack_from("<I", src, 4)[0] != raw:
+                    raise ValueError("size")
+                out = blosc.decompress(src)
+        except ImportError as e:
+            self._fail("codec", f"brick {bid} uses codec {CODECS[codec]}: {e}")
+        except Exception:
+            self._fail("codec", f"brick {bid}: {CODECS[codec]} payload does not decode to {raw} bytes")
+        if len(out) != raw:
+            self._fail("codec", f"brick {bid}: {CODECS[codec]} payload does not decode to {raw} bytes")
+        return out
+
+    def brick(self, bid, ghosts=True):
+        """Brick bid as a (z, y, x) array: with its two-voxel ghost shell,
+        (B+4)^3 voxels (outside the volume they repeat its border), or
+        without, the brick's interior voxels that lie inside the volume (B^3,
+        less at the far edges). Uncompressed bricks are read-only views of
+        the file's mapping."""
+        if not 0 <= bid < self.nbricks:
+            raise IndexError(f"brick {bid} outside 0 .. {self.nbricks - 1}")
+        a = self._payload(bid)
+        if ghosts:
+            return a
+        B, (bx, by, bz) = self.brick_size, self.brick_coords(bid)
+        n = [min(B, self.dims[i] - c * B) for i, c in enumerate((bx, by, bz))]
+        return a[GHOST:GHOST + n[2], GHOST:GHOST + n[1], GHOST:GHOST + n[0]]
+
+    def brick_at(self, bx, by, bz, ghosts=True):
+        """The brick at grid coordinates (bx, by, bz): see brick."""
+        return self.brick(self.brick_id(bx, by, bz), ghosts)
+
+    # ---- regions ----
+
+    def __getitem__(self, key):
+        """f[z0:z1, y0:y1, x0:x1] (numpy's rules: ints, slices, negative
+        indices, steps, Ellipsis) as a new array, reading only the bricks
+        the region overlaps."""
+        if not isinstance(key, tuple):
+            key = (key,)
+        if any(k is Ellipsis for k in key):
+            i = next(j for j, k in enumerate(key) if k is Ellipsis)
+            key = key[:i] + (slice(None),) * (3 - len(key) + 1) + key[i + 1:]
+        if len(key) > 3:
+            raise IndexError("a brick file has 3 axes (z, y, x)")
+        key = key + (slice(None),) * (3 - len(key))
+        box, post, drop = [], [], []
+        for axis, (k, n) in enumerate(zip(key, self.shape)):
+            if isinstance(k, (int, np.integer)):
+                i = int(k) + n if k < 0 else int(k)
+                if not 0 <= i < n:
+                    raise IndexError(f"index {k} out of range for axis {axis} of size {n}")
+                box.append((i, i + 1))
+                post.append(slice(None))
+                drop.append(axis)
+            elif isinstance(k, slice):
+                start, stop, step = k.indices(n)
+                if step > 0:
+                    lo, hi = start, max(start, stop)
+                    box.append((lo, hi))
+                    post.append(slice(None, None, step))
+                else:  # read the covered range, then step backwards over it
+                    lo, hi = (stop + 1, start + 1) if start > stop else (0, 0)
+                    box.append((lo, hi))
+                    post.append(slice(None, None, step))
+            else:
+                raise TypeError(f"unsupported index {k!r}: use ints and slices")
+        out = self.read_region(box[2][0], box[2][1], box[1][0], box[1][1], box[0][0], box[0][1])
+        out = out[tuple(post)]
+        return out.reshape([s for a, s in enumerate(out.shape) if a not in drop]) if drop else out
+
+    def read_region(self, x0, x1, y0, y1, z0, z1):
+        """Voxels [x0, x1) x [y0, y1) x [z0, z1) as a (z, y, x) array."""
+        B = self.brick_size
+        out = np.empty((max(0, z1 - z0), max(0, y1 - y0), max(0, x1 - x0)), dtype=self.dtype)
+        if out.size == 0:
+            return out
+        for bz in range(z0 // B, (z1 - 1) // B + 1):
+            for by in range(y0 // B, (y1 - 1) // B + 1):
+                for bx in range(x0 // B, (x1 - 1) // B + 1):
+                    bid = self.brick_id(bx, by, bz)
+                    lo = (max(x0, bx * B), max(y0, by * B), max(z0, bz * B))
+                    hi = (min(x1, bx * B + B), min(y1, by * B + B), min(z1, bz * B + B))
+                    dst = out[lo[2] - z0:hi[2] - z0, lo[1] - y0:hi[1] - y0, lo[0] - x0:hi[0] - x0]
+                    e = self.table[bid]
+                    if e["flags"] & 3:  # constant: no file access
+                        dst[...] = e["value"]
+                        continue
+                    a = self._payload(bid)
+                    g = (GHOST - bx * B, GHOST - by * B, GHOST - bz * B)
+                    dst[...] = a[lo[2] + g[2]:hi[2] + g[2], lo[1] + g[1]:hi[1] + g[1],
+                                 lo[0] + g[0]:hi[0] + g[0]]
+        return out
+
+    def read(self):
+        """The whole volume as a (z, y, x) array."""
+        return self.read_region(0, self.dims[0], 0, self.dims[1], 0, self.dims[2])
+
+    def verify(self):
+        """Decodes every stored brick and checks its checksum (raising
+        BrickFileError at the first bad one); returns the number checked."""
+        saved, self._verify = self._verify, True
+        try:
+            n = 0
+            self._cache.clear()
+            self._cache_bytes = 0
+            for bid in np.flatnonzero((self.table["flags"] & 3) == 0):
+                self._checked.discard(int(bid))
+                self._payload(int(bid))
+                n += 1
+            return n
+        finally:
+            self._verify = saved
+
+    # ---- lifetime ----
+
+    def close(self):
+        m, self._map = getattr(self, "_map", None), None
+        self._cache = collections.OrderedDict()
+        self.table = None
+        self.pyramid = None
+        if m is not None:
+            try:
+                m.close()
+            except BufferError:  # views of it are still alive: the GC closes it
+                pass
+        fh = getattr(self, "_fh", None)
+        if fh is not None:
+            fh.close()
+            self._fh = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self):
+        return (f"<brickvol.BrickFile {self.path!r} shape={self.shape} dtype={self.type_name} "
+                f"brick={self.brick_size} codec={self.codec}>")
+
+
+def open(path, verify=True, cache_bytes=256 << 20):  # noqa: A001 - as h5py.File, zarr.open
+    """Opens and validates a brick file; raises BrickFileError when it is
+    not one FORMAT.md allows. verify: check each payload's checksum when it
+    is first read (True by default). cache_bytes: how many bytes of decoded
+    compressed bricks to keep for later reads (0: none)."""
+    return BrickFile(path, verify, cache_bytes)
