@@ -31,6 +31,7 @@
 #include "bv_gen.h"
 #include "bv_io.h"
 #include "bv_raw.h"
+#include "bv_source.h"
 #include "bv_writer.h"
 #ifdef BV_HAVE_OPENVDB
 #include <dlfcn.h>
@@ -254,15 +255,23 @@ static int run_build(bv_build_params *p, bv_slice_fn fn, void *ctx, const char *
 
 /* ---- build ---- */
 static const char build_help[] =
-    "usage: bricktool build IN.raw --dims XxYxZ --type T [options] -o OUT.bv\n"
-    "       bricktool build IN.vdb [--grid NAME] [options] -o OUT.bv\n"
-    "Cuts a raw volume or an OpenVDB grid into ghost-padded bricks and writes a\n"
-    "brick file atomically. For .vdb input the brick grid covers the grid's active\n"
-    "bounding box, voxels are f32, inactive voxels are the grid's background, and\n"
-    "the grid's voxel size and translation become spacing and origin.\n"
+    "usage: bricktool build IN [options] -o OUT.bv\n"
+    "Cuts a volume into ghost-padded bricks and writes a brick file atomically.\n"
+    "IN is recognised by its first bytes, then its name:\n"
+    "  NRRD (.nrrd, .nhdr with detached data files; raw, gzip, bzip2)\n"
+    "  NIfTI-1/2 (.nii, .nii.gz, .hdr/.img)\n"
+    "  TIFF stacks (a multi-page file, a directory, a glob 'dir/*.tif', or a,b,c)\n"
+    "  HDF5 (FILE.h5:/path/to/dataset, or FILE.h5 holding one dataset)\n"
+    "  MRC/CCP4 maps (.mrc, .map)\n"
+    "  OpenVDB (.vdb): the grid's active bounding box, f32, the grid's background\n"
+    "  raw: --dims and --type, or a name like ct_512x512x300_uint16.raw\n"
+    "Dims, type, byte order, spacing and origin come from the file; flags override\n"
+    "spacing and origin. Run `bricktool info IN` to see what a file holds.\n"
+    "  --format F          nrrd | nifti | tiff | hdf5 | mrc | raw: skip detection\n"
+    "  --spacing-attr A    HDF5: the dataset's attribute holding the spacing (x,y,z)\n"
     "  --grid NAME         OpenVDB grid to import (default: the first scalar grid)\n"
-    "  --dims XxYxZ        volume size in voxels (required)\n"
-    "  --type T            u8 | u16 | i16 | f32 (required)\n"
+    "  --dims XxYxZ        raw: volume size in voxels\n"
+    "  --type T            raw: u8 | u16 | i16 | f32\n"
     "  --endian E          little (default) | big\n"
     "  --offset BYTES      bytes to skip at the start of IN (a header)\n"
     "  --spacing sx,sy,sz  voxel size (default 1,1,1)\n"
@@ -282,10 +291,11 @@ static int cmd_build(int argc, char **argv) {
       {"brick", required_argument, 0, 'b'},   {"codec", required_argument, 0, 'c'},
       {"level", required_argument, 0, 'l'},   {"threads", required_argument, 0, 'T'},
       {"quiet", no_argument, 0, 'q'},         {"output", required_argument, 0, 'o'},
-      {"grid", required_argument, 0, 'g'},
+      {"grid", required_argument, 0, 'g'},    {"format", required_argument, 0, 'F'},
+      {"spacing-attr", required_argument, 0, 'A'},
       {"help", no_argument, 0, 'h'},          {0, 0, 0, 0}};
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
-  const char *dims_s = NULL, *type_s = NULL, *out = NULL, *grid = NULL;
+  const char *dims_s = NULL, *type_s = NULL, *out = NULL, *grid = NULL, *format = NULL, *sattr = NULL;
   int spacing_set = 0, origin_set = 0;
   int big = 0, quiet = 0;
   uint64_t offset = 0, v;
@@ -308,6 +318,14 @@ static int cmd_build(int argc, char **argv) {
       break;
     case 'G': if (parse_vec3("--origin", optarg, p.origin)) return EXIT_USAGE; origin_set = 1; break;
     case 'g': grid = optarg; break;
+    case 'F':
+      format = optarg;
+      for (const char *const *f = bv_source_formats(); *f; f++)
+        if (!strcmp(*f, optarg)) goto known;
+      return fail("--format '%s': expected nrrd, nifti, tiff, hdf5, mrc or raw", optarg);
+    known:
+      break;
+    case 'A': sattr = optarg; break;
     case 'b':
       if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
       if (v != 16 && v != 32 && v != 64 && v != 128)
@@ -382,12 +400,48 @@ static int cmd_build(int argc, char **argv) {
 #endif
   }
   if (grid) return fail("--grid applies to OpenVDB input only");
-  if (dims_s == NULL) return fail("--dims is required for raw input %s", in);
-  if (type_s == NULL) return fail("--type is required for raw input %s", in);
-  if (bv_type_parse(type_s, &p.type) != 0)
-    return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
   bv_diag d = {0};
-  if (bv_parse_dims(dims_s, bv_type_size(p.type), p.dims, &d) != 0) return fail("%s", d.msg);
+  /* Raw input: flags give the layout, or the file's name does. */
+  uint64_t name_dims[3];
+  bv_type name_type;
+  const int by_name = bv_source_raw_name(in, name_dims, &name_type) == 0;
+  const int raw_input = (format && !strcmp(format, "raw")) || dims_s || type_s || (by_name && !format);
+  if (!raw_input) {
+    if (big || offset) return fail("--endian and --offset apply to raw input only; %s says its own layout", in);
+    bv_source_opts so;
+    memset(&so, 0, sizeof so);
+    so.format = format;
+    so.spacing_attr = sattr;
+    bv_source *src;
+    if (bv_source_open(in, &so, &src, &d) != 0) return fail("%s", d.msg);
+    const bv_source_info *si = bv_source_get_info(src);
+    p.type = si->type;
+    for (int a = 0; a < 3; a++) {
+      p.dims[a] = si->dims[a];
+      if (!spacing_set) p.spacing[a] = si->spacing[a];
+      if (!origin_set) p.origin[a] = si->origin[a];
+    }
+    char src_line[BV_SOURCE_MAX];
+    bv_source_describe(src, src_line, sizeof src_line);
+    p.source = src_line;
+    int rc = run_build(&p, bv_source_read_slices, src, out, quiet, &d);
+    bv_source_close(src);
+    return rc == 0 ? 0 : fail("%s", d.msg);
+  }
+  if (sattr) return fail("--spacing-attr applies to HDF5 input only");
+  if (dims_s == NULL && by_name) {
+    memcpy(p.dims, name_dims, sizeof name_dims);
+    p.type = name_type;
+    type_s = bv_type_name(name_type);
+  } else {
+    if (dims_s == NULL)
+      return fail("--dims is required for raw input %s (or a name like vol_256x256x128_uint16.raw)", in);
+    if (type_s == NULL && by_name) type_s = bv_type_name(name_type);
+    if (type_s == NULL) return fail("--type is required for raw input %s", in);
+    if (bv_type_parse(type_s, &p.type) != 0)
+      return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
+    if (bv_parse_dims(dims_s, bv_type_size(p.type), p.dims, &d) != 0) return fail("%s", d.msg);
+  }
   bv_raw *raw;
   if (bv_raw_open(in, p.dims, p.type, big, offset, &raw, &d) != 0) return fail("%s", d.msg);
   char src[BV_SOURCE_MAX];
@@ -402,6 +456,65 @@ static int cmd_build(int argc, char **argv) {
 }
 
 /* ---- info ---- */
+
+/* A brick file by its magic, or a name ending in .bv (whose open then says
+ * what is wrong with it). */
+static int is_brick_file(const char *path) {
+  unsigned char head[8];
+  FILE *fp = fopen(path, "rb");
+  size_t n = fp ? fread(head, 1, sizeof head, fp) : 0;
+  if (fp) fclose(fp);
+  size_t len = strlen(path);
+  return (n == 8 && memcmp(head, "BRICKVOL", 8) == 0) || (len > 3 && !strcmp(path + len - 3, ".bv")) ||
+         (fp == NULL && !strpbrk(path, "*?[,:"));
+}
+
+/* What a volume file holds before it is built. */
+static int info_source(const char *path, int json) {
+  bv_diag d = {0};
+  bv_source *src;
+  if (bv_source_open(path, NULL, &src, &d) != 0) return fail("%s", d.msg);
+  const bv_source_info *i = bv_source_get_info(src);
+  if (json) {
+    cJSON *o = cJSON_CreateObject(), *a;
+    cJSON_AddStringToObject(o, "file", path);
+    cJSON_AddStringToObject(o, "format", i->format);
+    a = cJSON_AddArrayToObject(o, "dims");
+    for (int k = 0; k < 3; k++) cJSON_AddItemToArray(a, cJSON_CreateNumber((double)i->dims[k]));
+    cJSON_AddStringToObject(o, "type", bv_type_name(i->type));
+    cJSON_AddStringToObject(o, "file_type", i->file_type);
+    cJSON_AddStringToObject(o, "endian", i->big_endian ? "big" : "little");
+    a = cJSON_AddArrayToObject(o, "spacing");
+    for (int k = 0; k < 3; k++) cJSON_AddItemToArray(a, cJSON_CreateNumber(i->spacing[k]));
+    cJSON_AddBoolToObject(o, "spacing_from_file", i->spacing_known);
+    a = cJSON_AddArrayToObject(o, "origin");
+    for (int k = 0; k < 3; k++) cJSON_AddItemToArray(a, cJSON_CreateNumber(i->origin[k]));
+    cJSON_AddBoolToObject(o, "origin_from_file", i->origin_known);
+    cJSON_AddStringToObject(o, "encoding", i->encoding);
+    cJSON_AddNumberToObject(o, "scale", i->scale);
+    cJSON_AddNumberToObject(o, "inter", i->inter);
+    cJSON_AddNumberToObject(o, "data_files", (double)i->data_files);
+    cJSON_AddStringToObject(o, "note", i->note);
+    char *s = cJSON_Print(o);
+    puts(s ? s : "{}");
+    free(s);
+    cJSON_Delete(o);
+  } else {
+    printf("file         %s (%s)\n", path, i->format);
+    printf("volume       %" PRIu64 " x %" PRIu64 " x %" PRIu64 " %s (stored as %s, %s-endian)\n", i->dims[0], i->dims[1],
+           i->dims[2], bv_type_name(i->type), i->file_type, i->big_endian ? "big" : "little");
+    printf("spacing      %g %g %g%s\n", i->spacing[0], i->spacing[1], i->spacing[2],
+           i->spacing_known ? "" : " (not in the file)");
+    printf("origin       %g %g %g%s\n", i->origin[0], i->origin[1], i->origin[2], i->origin_known ? "" : " (not in the file)");
+    printf("encoding     %s%s\n", i->encoding, i->data_files > 1 ? "" : "");
+    if (i->data_files > 1) printf("data files   %" PRIu64 "\n", i->data_files);
+    if (i->scale != 1 || i->inter != 0) printf("scaling      value = stored * %g + %g (applied)\n", i->scale, i->inter);
+    if (i->note[0]) printf("note         %s\n", i->note);
+  }
+  bv_source_close(src);
+  return 0;
+}
+
 static int cmd_info(int argc, char **argv) {
   static const struct option opts[] = {
       {"json", no_argument, 0, 'j'}, {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
@@ -409,8 +522,9 @@ static int cmd_info(int argc, char **argv) {
   while ((c = getopt_long(argc, argv, ":h", opts, NULL)) != -1) {
     switch (c) {
     case 'j': json = 1; break;
-    case 'h': puts("usage: bricktool info FILE [--json]\nPrints the header, brick counts, sizes, "
-                   "compression ratio and value range."); return 0;
+    case 'h': puts("usage: bricktool info FILE [--json]\nFor a brick file: the header, brick counts, sizes, "
+                   "compression ratio and value range.\nFor a volume to build (NRRD, NIfTI, TIFF, HDF5, MRC, raw): "
+                   "dims, type, byte order, spacing, origin and encoding."); return 0;
     default: return bad_option(c, argv);
     }
   }
@@ -449,6 +563,7 @@ static int cmd_info(int argc, char **argv) {
     return fail("%s: this build has no OpenVDB support", argv[optind]);
 #endif
   }
+  if (!is_brick_file(argv[optind])) return info_source(argv[optind], json);
   bv_file *f;
   if (bv_file_open(argv[optind], &f, &d) != 0) return fail("%s", d.msg);
   const bv_header *h = bv_file_header(f);

@@ -1,7 +1,24 @@
-add_library(bv_formats STATIC raw/bv_raw.c gen/bv_gen.c image/bv_image.c)
+# The readers of users' formats (bv_source.h), each with the library made for
+# it: teem (NRRD), niftilib (NIfTI-1/2), libtiff, libhdf5, libccp4 (MRC);
+# zlib and libbz2 for NRRD's compressed data.
+find_library(BV_TEEM_LIB teem PATHS /usr/lib REQUIRED)
+find_library(BV_NIFTI2_LIB nifti2 REQUIRED)
+find_library(BV_ZNZ_LIB znz REQUIRED)
+find_library(BV_BZ2_LIB bz2 REQUIRED)
+pkg_check_modules(TIFF REQUIRED IMPORTED_TARGET libtiff-4)
+pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
+pkg_check_modules(CCP4 REQUIRED IMPORTED_TARGET ccp4c)
+pkg_check_modules(ZLIB REQUIRED IMPORTED_TARGET zlib)
+
+add_library(bv_formats STATIC raw/bv_raw.c gen/bv_gen.c image/bv_image.c
+  source/bv_source.c nrrd/bv_nrrd.c nifti/bv_nifti.c tiff/bv_tiff.c hdf5/bv_hdf5.c mrc/bv_mrc.c)
 target_include_directories(bv_formats PUBLIC
-  ${CMAKE_CURRENT_SOURCE_DIR}/raw ${CMAKE_CURRENT_SOURCE_DIR}/gen ${CMAKE_CURRENT_SOURCE_DIR}/image)
-target_link_libraries(bv_formats PUBLIC bv_store PRIVATE bv_warnings PkgConfig::PNG)
+  ${CMAKE_CURRENT_SOURCE_DIR}/raw ${CMAKE_CURRENT_SOURCE_DIR}/gen ${CMAKE_CURRENT_SOURCE_DIR}/image
+  ${CMAKE_CURRENT_SOURCE_DIR}/source)
+target_include_directories(bv_formats SYSTEM PRIVATE /usr/include/nifti)
+target_link_libraries(bv_formats PUBLIC bv_store PRIVATE bv_warnings PkgConfig::PNG
+  ${BV_TEEM_LIB} ${BV_NIFTI2_LIB} ${BV_ZNZ_LIB} ${BV_BZ2_LIB} PkgConfig::TIFF PkgConfig::HDF5
+  PkgConfig::CCP4 PkgConfig::ZLIB m)
 
 if(BV_WITH_OPENVDB)
   # A shared library that bricktool loads only for .vdb input: linking

@@ -1,0 +1,161 @@
+/* bv_nifti.c - NIfTI-1 and NIfTI-2 volumes (.nii, .nii.gz, .hdr/.img) through
+ * niftilib's header reader (either byte order); the voxels are streamed from
+ * the image file by bv_stream, decompressing .gz as they go. */
+#define _GNU_SOURCE
+#include <inttypes.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+
+#include <nifti/nifti2_io.h>
+
+#include "bv_source_internal.h"
+
+typedef struct nifti_src {
+  bv_stream *st;
+  bv_elem elem;
+  double slope, inter;
+  char *files[1];
+  unsigned char *buf;
+  size_t cap;
+} nifti_src;
+
+static bv_elem nifti_elem(int dt) {
+  switch (dt) {
+  case DT_UINT8: return BV_ELEM_U8;
+  case DT_INT8: return BV_ELEM_I8;
+  case DT_UINT16: return BV_ELEM_U16;
+  case DT_INT16: return BV_ELEM_I16;
+  case DT_FLOAT32: return BV_ELEM_F32;
+  case DT_FLOAT64: return BV_ELEM_F64;
+  default: return BV_ELEM_NONE;
+  }
+}
+
+static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
+  (void)o;
+  nifti_src *n = calloc(1, sizeof *n);
+  if (n == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  s->impl = n;
+  nifti_set_debug_level(0); /* its messages go to stderr; ours name the file */
+  nifti_image *nim = nifti_image_read(path, 0);
+  if (nim == NULL)
+    return bv_diag_set(d, BV_EFORMAT, "%s: not a NIfTI-1/2 file niftilib accepts (header unreadable or inconsistent)",
+                       path);
+  int rc = 0;
+  bv_source_info *i = &s->info;
+  i->format = nim->nifti_type >= 4 ? "nifti-2" : nim->nifti_type >= 1 ? "nifti-1" : "analyze";
+  snprintf(i->file_type, sizeof i->file_type, "%s", nifti_datatype_string(nim->datatype));
+  for (int a = 4; a <= 7; a++)
+    if (nim->dim[0] >= a && nim->dim[a] > 1) {
+      rc = bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'dim[%d]' = %" PRId64 ": brickvol reads 3-D volumes, not %d-D",
+                       path, a, nim->dim[a], (int)nim->dim[0]);
+      goto out;
+    }
+  if (nim->nx < 1 || nim->ny < 1 || nim->nz < 1) {
+    rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'dim' = %" PRId64 " x %" PRId64 " x %" PRId64 " is not a volume", path,
+                     nim->nx, nim->ny, nim->nz);
+    goto out;
+  }
+  i->dims[0] = (uint64_t)nim->nx;
+  i->dims[1] = (uint64_t)nim->ny;
+  i->dims[2] = (uint64_t)nim->nz;
+  n->elem = nifti_elem(nim->datatype);
+  if (n->elem == BV_ELEM_NONE) {
+    rc = bv_diag_set(d, BV_EUNSUPPORTED,
+                     "%s: field 'datatype' = %s: brickvol reads (u)int8, (u)int16, float32 and float64 voxels", path,
+                     i->file_type);
+    goto out;
+  }
+  i->big_endian = bv__elem_size(n->elem) > 1 && nim->byteorder == 2 /* MSB_FIRST, niftilib's private name */;
+  /* scl_slope 0 means "no scaling" (NIfTI-1's rule) */
+  n->slope = nim->scl_slope != 0 && isfinite(nim->scl_slope) ? nim->scl_slope : 1;
+  n->inter = nim->scl_slope != 0 && isfinite(nim->scl_inter) ? nim->scl_inter : 0;
+  i->scale = n->slope;
+  i->inter = n->inter;
+  i->type = n->slope != 1 || n->inter != 0 ? BV_TYPE_F32 : bv__elem_type(n->elem);
+  /* Spacing and origin from the sform (else the qform, else pixdim): an
+   * axis-aligned frame only; a flip is kept as stored and reported. */
+  const nifti_dmat44 *m = nim->sform_code > 0 ? &nim->sto_xyz : nim->qform_code > 0 ? &nim->qto_xyz : NULL;
+  char flips[8] = "";
+  if (m != NULL) {
+    for (int r = 0; r < 3; r++)
+      for (int c = 0; c < 3; c++)
+        if (r != c && fabs(m->m[r][c]) > 1e-6 * (fabs(m->m[r][r]) + fabs(m->m[c][c]))) {
+          rc = bv_diag_set(d, BV_EUNSUPPORTED,
+                           "%s: field '%s': the voxel axes are rotated in world space; brickvol volumes are "
+                           "axis-aligned",
+                           path, nim->sform_code > 0 ? "srow" : "quatern");
+          goto out;
+        }
+    for (int a = 0; a < 3; a++) {
+      i->spacing[a] = fabs(m->m[a][a]);
+      i->origin[a] = m->m[a][3];
+      if (m->m[a][a] < 0) strncat(flips, (const char[]){"xyz"[a], 0}, 2);
+    }
+    i->origin_known = 1;
+  } else {
+    i->spacing[0] = nim->dx;
+    i->spacing[1] = nim->dy;
+    i->spacing[2] = nim->dz;
+  }
+  for (int a = 0; a < 3; a++)
+    if (!(i->spacing[a] > 0) || !isfinite(i->spacing[a])) {
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'pixdim[%d]' = %g: voxel sizes must be positive", path, a + 1,
+                       i->spacing[a]);
+      goto out;
+    }
+  i->spacing_known = 1;
+  int w = snprintf(i->note, sizeof i->note, "%s", nim->sform_code > 0 ? "sform" : nim->qform_code > 0 ? "qform" : "pixdim");
+  if (flips[0]) w += snprintf(i->note + w, sizeof i->note - (size_t)w, ", axes %s flipped in world space (kept as stored)", flips);
+  if (i->type == BV_TYPE_F32 && n->elem != BV_ELEM_F32 && n->elem != BV_ELEM_F64)
+    snprintf(i->note + w, sizeof i->note - (size_t)w, ", scl_slope %g scl_inter %g applied", n->slope, n->inter);
+  const int gz = strlen(nim->iname) > 3 && !strcasecmp(nim->iname + strlen(nim->iname) - 3, ".gz");
+  snprintf(i->encoding, sizeof i->encoding, "%s", gz ? "gzip" : "raw");
+  if ((n->files[0] = strdup(nim->iname)) == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+    goto out;
+  }
+  i->data_files = 1;
+  const unsigned es = bv__elem_size(n->elem);
+  if ((rc = bv__check_dims(path, i->dims, es, d)) != 0) goto out;
+  const uint64_t bytes = i->dims[0] * i->dims[1] * i->dims[2] * es;
+  const uint64_t at = (uint64_t)nim->iname_offset;
+  const int64_t skip = gz ? (int64_t)at : 0;
+  rc = bv__stream_open(n->files, 1, gz ? NULL : &at, &skip, 0, gz ? BV_ENC_GZIP : BV_ENC_RAW, bytes, &n->st, d);
+out:
+  nifti_image_free(nim);
+  return rc;
+}
+
+static int nifti_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
+  nifti_src *n = s->impl;
+  const bv_source_info *i = &s->info;
+  const unsigned es = bv__elem_size(n->elem), ts = bv_type_size(i->type);
+  const uint64_t slice = i->dims[0] * i->dims[1], count = slice * nz;
+  void *raw = dst;
+  if (es > ts || (ts > es && i->type == BV_TYPE_F32)) { /* narrowing or scaling: through a buffer */
+    if (n->cap < count * es) {
+      free(n->buf);
+      n->cap = 0;
+      if ((n->buf = malloc(count * es)) == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", s->path);
+      n->cap = count * es;
+    }
+    raw = n->buf;
+  }
+  int rc = bv__stream_read(n->st, z0 * slice * es, raw, count * es, d);
+  return rc ? rc : bv__convert(raw, n->elem, i->big_endian, n->slope, n->inter, count, dst, s->path, z0 * slice, d);
+}
+
+static void nifti_close(bv_source *s) {
+  nifti_src *n = s->impl;
+  if (n == NULL) return;
+  bv__stream_close(n->st);
+  free(n->files[0]);
+  free(n->buf);
+  free(n);
+}
+
+const bv_source_format bv__nifti_format = {"nifti", nifti_open, nifti_read, nifti_close};

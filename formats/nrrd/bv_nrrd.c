@@ -1,0 +1,288 @@
+/* bv_nrrd.c - NRRD volumes (.nrrd, and .nhdr with detached data, data file
+ * lists included) through teem's header parser; the voxels are streamed
+ * from the data files by bv_stream (raw, gzip, bzip2), never loaded whole.
+ */
+#define _GNU_SOURCE
+#include <inttypes.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <teem/biff.h>
+#include <teem/nrrd.h>
+
+#include "bv_source_internal.h"
+
+typedef struct nrrd_src {
+  bv_stream *st;
+  bv_elem elem;
+  char **files;
+  uint64_t nfiles;
+  unsigned char *buf; /* one read's raw bytes when they are converted */
+  size_t cap;
+} nrrd_src;
+
+/* teem's message for the last failure, as one line. */
+static int teem_fail(bv_diag *d, int code, const char *path, const char *what) {
+  char *err = biffGetDone(NRRD);
+  char *line = err ? err : "";
+  for (char *p = line; *p; p++)
+    if (*p == '\n' || *p == '\t') *p = ' ';
+  /* teem prefixes each message with its function's name: keep the last. */
+  char *last = strrchr(line, ']');
+  int rc = bv_diag_set(d, code, "%s: %s: %.300s", path, what, last && last[1] ? last + 2 : line);
+  free(err);
+  return rc;
+}
+
+static bv_elem nrrd_elem(int t) {
+  switch (t) {
+  case nrrdTypeUChar: return BV_ELEM_U8;
+  case nrrdTypeChar: return BV_ELEM_I8;
+  case nrrdTypeUShort: return BV_ELEM_U16;
+  case nrrdTypeShort: return BV_ELEM_I16;
+  case nrrdTypeFloat: return BV_ELEM_F32;
+  case nrrdTypeDouble: return BV_ELEM_F64;
+  default: return BV_ELEM_NONE;
+  }
+}
+
+/* Byte offset just past an attached header's blank line, or 0. */
+static uint64_t attached_data_offset(const char *path) {
+  FILE *f = fopen(path, "rb");
+  if (f == NULL) return 0;
+  int prev = 0, c;
+  uint64_t at = 0;
+  while ((c = fgetc(f)) != EOF && at < ((uint64_t)1 << 24)) {
+    at++;
+    if (c == '\n' && prev == '\n') break;
+    if (c != '\r') prev = c;
+  }
+  fclose(f);
+  return c == EOF ? 0 : at;
+}
+
+/* A data file name relative to the header's directory. */
+static char *data_path(const NrrdIoState *nio, const char *name) {
+  char *p;
+  if (name[0] == '/' || nio->path == NULL || !nio->path[0]) return strdup(name);
+  return asprintf(&p, "%s/%s", nio->path, name) < 0 ? NULL : p;
+}
+
+/* The name the "data file: FORMAT min max step" pattern gives number k.
+ * The pattern comes from the file: it must hold exactly one %d conversion
+ * (flags 0, - or space, a width below 20) and no other, or it is refused
+ * rather than handed to printf. Returns 0, or -1 for a bad pattern. */
+static int pattern_name(const char *fmt, int k, char *out, size_t cap) {
+  const char *p = strchr(fmt, '%');
+  if (p == NULL) return -1;
+  const char *q = p + 1;
+  int zero = 0, left = 0, width = 0;
+  for (; *q == '0' || *q == '-' || *q == ' ' || *q == '+'; q++) zero |= *q == '0', left |= *q == '-';
+  for (; *q >= '0' && *q <= '9' && width < 20; q++) width = width * 10 + (*q - '0');
+  if (width >= 20 || (*q != 'd' && *q != 'i' && *q != 'u') || strchr(q + 1, '%')) return -1;
+  char num[32];
+  if (left) snprintf(num, sizeof num, "%-*d", width, k);
+  else if (zero) snprintf(num, sizeof num, "%0*d", width, k);
+  else snprintf(num, sizeof num, "%*d", width, k);
+  int n = snprintf(out, cap, "%.*s%s%s", (int)(p - fmt), fmt, num, q + 1);
+  return n > 0 && (size_t)n < cap ? 0 : -1;
+}
+
+static void free_files(char **f, uint64_t n) {
+  for (uint64_t i = 0; f && i < n; i++) free(f[i]);
+  free(f);
+}
+
+static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
+  (void)o;
+  nrrd_src *n = calloc(1, sizeof *n);
+  if (n == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  s->impl = n;
+  Nrrd *nr = nrrdNew();
+  NrrdIoState *nio = nrrdIoStateNew();
+  int rc = 0;
+  if (nr == NULL || nio == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+    goto out;
+  }
+  nio->skipData = AIR_TRUE; /* the header only; the voxels are streamed below */
+  if (nrrdLoad(nr, path, nio)) {
+    rc = teem_fail(d, BV_EFORMAT, path, "not a NRRD file teem accepts");
+    goto out;
+  }
+  bv_source_info *i = &s->info;
+  i->format = "nrrd";
+  if (nr->dim != 3 && nr->dim != 2) {
+    rc = bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'dimension' = %u: brickvol reads 2- and 3-D volumes", path,
+                     nr->dim);
+    goto out;
+  }
+  for (unsigned a = 0; a < 3; a++) i->dims[a] = a < nr->dim ? nr->axis[a].size : 1;
+  n->elem = nrrd_elem(nr->type);
+  snprintf(i->file_type, sizeof i->file_type, "%s", airEnumStr(nrrdType, nr->type));
+  if (n->elem == BV_ELEM_NONE) {
+    rc = bv_diag_set(d, BV_EUNSUPPORTED,
+                     "%s: field 'type' = %s: brickvol reads (u)int8, (u)int16, float and double voxels", path,
+                     i->file_type);
+    goto out;
+  }
+  i->type = bv__elem_type(n->elem);
+  i->big_endian = bv__elem_size(n->elem) > 1 && nio->endian == airEndianBig;
+  const char *enc = nio->encoding ? nio->encoding->name : "?";
+  snprintf(i->encoding, sizeof i->encoding, "%.40s", enc);
+  bv_enc e;
+  if (!strcmp(enc, "raw")) e = BV_ENC_RAW;
+  else if (!strcmp(enc, "gzip")) e = BV_ENC_GZIP;
+  else if (!strcmp(enc, "bzip2")) e = BV_ENC_BZIP2;
+  else {
+    rc = bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'encoding' = %s: brickvol reads raw, gzip and bzip2 data",
+                     path, enc);
+    goto out;
+  }
+  /* Spacing and origin: per-axis spacings, or axis-aligned space
+   * directions; a rotated or flipped frame is refused by name. */
+  for (unsigned a = 0; a < nr->dim; a++) {
+    double sp, vec[NRRD_SPACE_DIM_MAX];
+    int st = nrrdSpacingCalculate(nr, a, &sp, vec);
+    if (st == nrrdSpacingStatusDirection) {
+      for (unsigned k = 0; k < nr->spaceDim; k++)
+        if (k != a && vec[k] != 0) {
+          rc = bv_diag_set(d, BV_EUNSUPPORTED,
+                           "%s: field 'space directions': axis %u is rotated (not along %c); brickvol volumes "
+                           "are axis-aligned",
+                           path, a, "xyz"[a]);
+          goto out;
+        }
+      if (!(vec[a] > 0) || nr->spaceDim <= a) {
+        rc = bv_diag_set(d, BV_EUNSUPPORTED,
+                         "%s: field 'space directions': axis %u points against %c (a flipped axis); brickvol "
+                         "volumes are axis-aligned and not flipped",
+                         path, a, "xyz"[a]);
+        goto out;
+      }
+    }
+    if (st == nrrdSpacingStatusDirection || st == nrrdSpacingStatusScalarNoSpace ||
+        st == nrrdSpacingStatusScalarWithSpace) {
+      if (!(sp > 0) || !isfinite(sp)) {
+        rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'spacings': axis %u spacing %g is not positive", path, a, sp);
+        goto out;
+      }
+      i->spacing[a] = sp;
+      i->spacing_known = 1;
+    }
+  }
+  if (nr->spaceDim >= 3 && isfinite(nr->spaceOrigin[0]) && isfinite(nr->spaceOrigin[1]) &&
+      isfinite(nr->spaceOrigin[2])) {
+    for (int a = 0; a < 3; a++) i->origin[a] = nr->spaceOrigin[a];
+    i->origin_known = 1;
+  }
+  if (nr->spaceDim > 0)
+    snprintf(i->note, sizeof i->note, "space %s", nr->space ? airEnumStr(nrrdSpace, nr->space) : "(unnamed)");
+  /* The data files: a numbered pattern, a list, one detached file, or the
+   * header's own file after its blank line. */
+  uint64_t start0 = 0;
+  if (nio->dataFNFormat) {
+    const int step = nio->dataFNStep, lo = nio->dataFNMin, hi = nio->dataFNMax;
+    if (step == 0 || (step > 0 ? lo > hi : lo < hi)) {
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': numbers %d .. %d by %d never end", path, lo, hi,
+                       step);
+      goto out;
+    }
+    n->nfiles = (uint64_t)(((int64_t)(step > 0 ? hi - lo : lo - hi)) / (int64_t)abs(step)) + 1;
+    if (n->nfiles > ((uint64_t)1 << 24)) {
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': %" PRIu64 " files is too many", path, n->nfiles);
+      goto out;
+    }
+    n->files = calloc(n->nfiles, sizeof *n->files);
+    for (uint64_t k = 0; n->files && k < n->nfiles; k++) {
+      char name[4096];
+      if (pattern_name(nio->dataFNFormat, lo + (int)k * step, name, sizeof name) != 0) {
+        rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': pattern '%.100s' is not a name with one %%d", path,
+                         nio->dataFNFormat);
+        goto out;
+      }
+      if ((n->files[k] = data_path(nio, name)) == NULL) break;
+    }
+  } else if (nio->dataFNArr && nio->dataFNArr->len > 0) {
+    n->nfiles = nio->dataFNArr->len;
+    n->files = calloc(n->nfiles, sizeof *n->files);
+    for (uint64_t k = 0; n->files && k < n->nfiles; k++)
+      if ((n->files[k] = data_path(nio, nio->dataFN[k])) == NULL) break;
+  } else {
+    n->nfiles = 1;
+    n->files = calloc(1, sizeof *n->files);
+    if (n->files) n->files[0] = strdup(path);
+    start0 = attached_data_offset(path);
+    if (start0 == 0) {
+      rc = bv_diag_set(d, BV_ETRUNCATED, "%s: no data after the header (no blank line ends it)", path);
+      goto out;
+    }
+  }
+  for (uint64_t k = 0; k < n->nfiles; k++)
+    if (n->files == NULL || n->files[k] == NULL) {
+      rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+      goto out;
+    }
+  i->data_files = n->nfiles;
+  const unsigned es = bv__elem_size(n->elem);
+  if ((rc = bv__check_dims(path, i->dims, es, d)) != 0) goto out;
+  const uint64_t total = i->dims[0] * i->dims[1] * i->dims[2] * es;
+  if (total % n->nfiles != 0) {
+    rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': %" PRIu64 " files do not split %" PRIu64 " bytes evenly",
+                     path, n->nfiles, total);
+    goto out;
+  }
+  if (nio->dataFSkip != NULL) {
+    rc = bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'data file': per-file skips are not supported", path);
+    goto out;
+  }
+  uint64_t *starts = NULL;
+  if (start0) {
+    starts = &start0;
+  }
+  int64_t *skips = malloc(sizeof *skips * n->nfiles);
+  if (skips == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+    goto out;
+  }
+  for (uint64_t k = 0; k < n->nfiles; k++) skips[k] = nio->byteSkip;
+  rc = bv__stream_open(n->files, n->nfiles, starts, skips, nio->lineSkip, e, total / n->nfiles, &n->st, d);
+  free(skips);
+out:
+  nrrdIoStateNix(nio);
+  nrrdNuke(nr);
+  return rc;
+}
+
+static int nrrd_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
+  nrrd_src *n = s->impl;
+  const bv_source_info *i = &s->info;
+  const unsigned es = bv__elem_size(n->elem), ts = bv_type_size(i->type);
+  const uint64_t slice = i->dims[0] * i->dims[1], count = slice * nz;
+  void *raw = dst; /* same size, or i8 -> i16 (widened in place, back to front) */
+  if (es > ts) { /* f64 -> f32: read into a buffer first */
+    if (n->cap < count * es) {
+      free(n->buf);
+      n->cap = 0;
+      if ((n->buf = malloc(count * es)) == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", s->path);
+      n->cap = count * es;
+    }
+    raw = n->buf;
+  }
+  int rc = bv__stream_read(n->st, z0 * slice * es, raw, count * es, d);
+  if (rc) return rc;
+  return bv__convert(raw, n->elem, i->big_endian, 1, 0, count, dst, s->path, z0 * slice, d);
+}
+
+static void nrrd_close(bv_source *s) {
+  nrrd_src *n = s->impl;
+  if (n == NULL) return;
+  bv__stream_close(n->st);
+  free_files(n->files, n->nfiles);
+  free(n->buf);
+  free(n);
+}
+
+const bv_source_format bv__nrrd_format = {"nrrd", nrrd_open, nrrd_read, nrrd_close};

@@ -1,0 +1,66 @@
+/* bv_source_internal.h - what the format readers of bv_source share. */
+#ifndef BV_SOURCE_INTERNAL_H
+#define BV_SOURCE_INTERNAL_H
+
+#include <stdio.h>
+
+#include "bv_source.h"
+
+/* Element types as files hold them, before conversion to a bv_type. */
+typedef enum bv_elem {
+  BV_ELEM_NONE = 0, BV_ELEM_U8, BV_ELEM_I8, BV_ELEM_U16, BV_ELEM_I16, BV_ELEM_F32, BV_ELEM_F64
+} bv_elem;
+
+/* Bytes of one element; the bv_type it becomes (i8 -> i16, f64 -> f32). */
+unsigned bv__elem_size(bv_elem e);
+bv_type bv__elem_type(bv_elem e);
+
+/* Converts n elements of e in src (byte order big_endian) to native voxels of
+ * bv__elem_type(e) in dst, as value * scale + inter when scale != 1 or
+ * inter != 0 (then dst is f32). f64 (and scaled) values must be finite and
+ * within f32's range: otherwise BV_ERANGE naming path and the element's
+ * index first + i. src and dst may be the same buffer only when the sizes
+ * match. */
+int bv__convert(const void *src, bv_elem e, int big_endian, double scale, double inter, uint64_t n,
+                void *dst, const char *path, uint64_t first, bv_diag *d);
+
+/* A byte stream over one or more data files of per_file data bytes each,
+ * raw, gzip or bzip2. File i's encoded data begin at start[i] (NULL: 0),
+ * after line_skip lines there, and its data after skip[i] more bytes
+ * (decoded ones for gzip and bzip2; -1: raw data that are the file's last
+ * per_file bytes; NULL: none). Reads are by position in the concatenated
+ * data; a position behind the last read restarts the file (compressed
+ * files are decoded again). Opening checks that every file opens and that
+ * raw ones hold their data. */
+typedef enum bv_enc { BV_ENC_RAW = 0, BV_ENC_GZIP = 1, BV_ENC_BZIP2 = 2 } bv_enc;
+typedef struct bv_stream bv_stream;
+int bv__stream_open(char **files, uint64_t nfiles, const uint64_t *start, const int64_t *skip,
+                    uint64_t line_skip, bv_enc enc, uint64_t per_file, bv_stream **out, bv_diag *d);
+int bv__stream_read(bv_stream *st, uint64_t pos, void *dst, size_t n, bv_diag *d);
+void bv__stream_close(bv_stream *st);
+
+/* One format's reader. open fills s->info and s->impl; read fills whole
+ * slices as bv_source_read_slices does. */
+typedef struct bv_source_format {
+  const char *name;
+  int (*open)(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d);
+  int (*read)(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d);
+  void (*close)(bv_source *s);
+} bv_source_format;
+
+struct bv_source {
+  const bv_source_format *fmt;
+  bv_source_info info;
+  char *path;
+  void *impl;
+};
+
+extern const bv_source_format bv__nrrd_format, bv__nifti_format, bv__tiff_format,
+    bv__hdf5_format, bv__mrc_format, bv__rawname_format;
+
+
+/* Checks that dims are 1 .. 2^40 each and their product with the element
+ * size fits 64 bits: 0, or BV_EFORMAT naming path and what. */
+int bv__check_dims(const char *path, const uint64_t dims[3], unsigned esize, bv_diag *d);
+
+#endif
