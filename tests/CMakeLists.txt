@@ -126,4 +126,11 @@ add_test(NAME test_python_reader
 set_tests_properties(test_python_reader PROPERTIES TIMEOUT 300
   ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/python;BRICKTOOL=$<TARGET_FILE:bricktool>;BV_FUZZ_DIR=${CMAKE_CURRENT_SOURCE_DIR}/fuzz;PYTHONDONTWRITEBYTECODE=1")
 
+# Users' formats: bricktool build against each format's own Python library.
+set(BV_SHARED_DATA ${PROJECT_SOURCE_DIR}/../shared/data)
+add_test(NAME test_formats
+         COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_formats.py)
+set_tests_properties(test_formats PROPERTIES TIMEOUT 600
+  ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/python;BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;BV_DATA=${BV_SHARED_DATA};PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
+
 add_subdirectory(fuzz)

@@ -1,7 +1,10 @@
 /* bv_mrc.c - MRC/CCP4 maps (.mrc, .map: cryo-EM and crystallography) through
  * the CCP4 library's map reader (either byte order, extended headers);
  * modes 0 (int8), 1 (int16), 2 (float32) and 6 (uint16), one section per
- * z-slice. The voxel size is the cell's size over its grid (as mrcfile and
+ * z-slice. The library validates the header; the sections are streamed from
+ * after the extended header (NSYMBT bytes), in the byte order the machine
+ * stamp gives, by bv_stream (the library's own section reader mis-sizes
+ * mode 6). The voxel size is the cell's size over its grid (as mrcfile and
  * ChimeraX give it); the origin is the start indices times the voxel size. */
 #define _GNU_SOURCE
 #include <fcntl.h>
@@ -20,7 +23,8 @@
 typedef struct mrc_src {
   CMMFile *m;
   bv_elem elem;
-  uint64_t next; /* the section the map stands at */
+  bv_stream *st;   /* the voxels, after the header and the extended header */
+  char *files[1];
 } mrc_src;
 
 static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
@@ -64,9 +68,6 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
                          path, order[0], order[1], order[2]);
     i->dims[a] = (uint64_t)dim[a];
   }
-  if ((uint64_t)sb.st_size < 1024 + i->dims[0] * i->dims[1] * i->dims[2] * bv__elem_size(r->elem))
-    return bv_diag_set(d, BV_ETRUNCATED, "%s: %lld bytes, shorter than the header and the %" PRIu64 " x %" PRIu64 " x %" PRIu64
-                       " voxels it says", path, (long long)sb.st_size, i->dims[0], i->dims[1], i->dims[2]);
   int known = 1;
   for (int a = 0; a < 3; a++) {
     const double v = grid[a] > 0 ? cell[a] / grid[a] : 0;
@@ -82,45 +83,45 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
     snprintf(i->note, sizeof i->note, "no cell size: voxel size 1");
   }
   i->type = bv__elem_type(r->elem);
-  i->big_endian = 0; /* the library reads either order into native */
+  /* The machine stamp (bytes 212..213: 0x44 0x41 little-endian, 0x11 0x11
+   * big-endian) and NSYMBT (word 24, bytes 92..95). */
+  unsigned char head[1024];
+  FILE *fp = fopen(path, "rb");
+  const size_t got = fp ? fread(head, 1, sizeof head, fp) : 0;
+  if (fp) fclose(fp);
+  if (got != sizeof head) return bv_diag_set(d, BV_EIO, "%s: cannot read the header", path);
+  i->big_endian = head[212] == 0x11 && head[213] == 0x11;
+  const uint32_t nsym = i->big_endian ? (uint32_t)head[92] << 24 | (uint32_t)head[93] << 16 | (uint32_t)head[94] << 8 | head[95]
+                                      : (uint32_t)head[95] << 24 | (uint32_t)head[94] << 16 | (uint32_t)head[93] << 8 | head[92];
+  const uint64_t bytes = i->dims[0] * i->dims[1] * i->dims[2] * bv__elem_size(r->elem);
+  if ((uint64_t)sb.st_size < 1024 || (uint64_t)sb.st_size - 1024 < nsym || (uint64_t)sb.st_size - 1024 - nsym < bytes)
+    return bv_diag_set(d, BV_ETRUNCATED, "%s: field 'nsymbt' = %u: %lld bytes hold no room for the extended header and the data",
+                       path, nsym, (long long)sb.st_size);
+  if (nsym) snprintf(i->note + strlen(i->note), sizeof i->note - strlen(i->note), "%sextended header of %u bytes",
+                     i->note[0] ? ", " : "", nsym);
   snprintf(i->encoding, sizeof i->encoding, "raw");
   i->data_files = 1;
-  return 0;
+  if ((r->files[0] = strdup(path)) == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  const uint64_t start = 1024 + (uint64_t)nsym;
+  return bv__stream_open(r->files, 1, &start, NULL, 0, BV_ENC_RAW, bytes, &r->st, d);
 }
 
 static int mrc_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   mrc_src *r = s->impl;
   const bv_source_info *i = &s->info;
-  const unsigned es = bv__elem_size(r->elem), ts = bv_type_size(i->type);
-  const size_t slice = (size_t)(i->dims[0] * i->dims[1]);
-  if (r->next != z0) {
-    if (ccp4_cmap_seek_section(r->m, (int)z0, SEEK_SET) < 0)
-      return bv_diag_set(d, BV_EIO, "%s: cannot seek to section %" PRIu64, s->path, z0);
-    r->next = z0;
-  }
-  unsigned char *out = dst;
-  for (uint64_t z = 0; z < nz; z++) {
-    /* i8 sections land in the back half of their slot, then widen */
-    unsigned char *at = out + z * slice * ts + (ts > es ? slice * (ts - es) : 0);
-    if (ccp4_cmap_read_section(r->m, at) < 0) {
-      r->next = UINT64_MAX;
-      return bv_diag_set(d, BV_ETRUNCATED, "%s: section %" PRIu64 " unreadable (file shorter than its header says)",
-                         s->path, z0 + z);
-    }
-    r->next++;
-    if (ts > es) {
-      memmove(out + z * slice * ts, at, slice * es);
-      int rc = bv__convert(out + z * slice * ts, r->elem, 0, 1, 0, slice, out + z * slice * ts, s->path, (z0 + z) * slice, d);
-      if (rc) return rc;
-    }
-  }
-  return 0;
+  const unsigned es = bv__elem_size(r->elem);
+  const uint64_t slice = i->dims[0] * i->dims[1], n = slice * nz;
+  /* same size, or int8 widened to int16 in place (back to front) */
+  int rc = bv__stream_read(r->st, z0 * slice * es, dst, n * es, d);
+  return rc ? rc : bv__convert(dst, r->elem, i->big_endian, 1, 0, n, dst, s->path, z0 * slice, d);
 }
 
 static void mrc_close(bv_source *s) {
   mrc_src *r = s->impl;
   if (r == NULL) return;
   if (r->m) ccp4_cmap_close(r->m);
+  bv__stream_close(r->st);
+  free(r->files[0]);
   free(r);
 }
 

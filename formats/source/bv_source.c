@@ -383,6 +383,16 @@ static const bv_source_format *by_name(const char *name) {
   return NULL;
 }
 
+/* A message about a data file names the file the user gave too. */
+static int name_input(const char *path, int rc, bv_diag *d) {
+  if (rc != 0 && d != NULL && strstr(d->msg, path) == NULL) {
+    char m[sizeof d->msg];
+    snprintf(m, sizeof m, "%s", d->msg);
+    bv_diag_set(d, rc, "%s: %s", path, m);
+  }
+  return rc;
+}
+
 int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, bv_diag *d) {
   *out = NULL;
   bv_source_opts none;
@@ -410,6 +420,8 @@ int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, b
       return bv_diag_set(d, BV_EFORMAT, "%s: the name says %s but the content is %s (its first bytes)", path,
                          by_name_fmt, magic);
     want = magic ? magic : by_name_fmt;
+    struct stat ds;
+    if (want == NULL && stat(f, &ds) == 0 && S_ISDIR(ds.st_mode)) want = "tiff"; /* a stack, a file a page */
     if (want && !strcmp(want, "nifti") && !magic && !ends_with(path, ".gz") && !ends_with(path, ".hdr") &&
         !ends_with(path, ".img"))
       return bv_diag_set(d, BV_EFORMAT, "%s: the name says NIfTI but the content is not (no NIfTI magic)", path);
@@ -443,7 +455,7 @@ int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, b
     rc = bv__check_dims(path, s->info.dims, bv_type_size(s->info.type), d);
   if (rc != 0) {
     bv_source_close(s);
-    return rc;
+    return name_input(path, rc, d);
   }
   *out = s;
   return 0;
@@ -462,7 +474,7 @@ int bv_source_read_slices(void *vs, uint64_t z0, uint64_t nz, void *dst, bv_diag
   bv_source *s = vs;
   if (z0 > s->info.dims[2] || nz > s->info.dims[2] - z0)
     return bv_diag_set(d, BV_EINVAL, "%s: slices %" PRIu64 "+%" PRIu64 " past the volume", s->path, z0, nz);
-  return s->fmt->read(s, z0, nz, dst, d);
+  return name_input(s->path, s->fmt->read(s, z0, nz, dst, d), d);
 }
 
 void bv_source_describe(const bv_source *s, char *out, size_t cap) {
