@@ -191,7 +191,7 @@ static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv
       goto out;
     }
     n->nfiles = (uint64_t)(((int64_t)(step > 0 ? hi - lo : lo - hi)) / (int64_t)abs(step)) + 1;
-    if (n->nfiles > ((uint64_t)1 << 24)) {
+    if (n->nfiles > ((uint64_t)1 << 20)) {
       rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': %" PRIu64 " files is too many", path, n->nfiles);
       goto out;
     }
