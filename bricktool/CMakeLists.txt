@@ -1,5 +1,11 @@
 add_executable(bricktool bricktool.c)
-target_link_libraries(bricktool PRIVATE bv_formats bv_store PkgConfig::CJSON bv_warnings)
+target_link_libraries(bricktool PRIVATE bv_formats bv_store PkgConfig::CJSON bv_warnings ${CMAKE_DL_LIBS})
+# The importers (formats/), loaded with dlopen on the first NRRD, NIfTI, TIFF,
+# HDF5 or MRC input, from beside bricktool's build directory.
+add_dependencies(bricktool bv_import)
+file(RELATIVE_PATH import_rel ${CMAKE_CURRENT_BINARY_DIR} ${PROJECT_BINARY_DIR}/formats)
+target_compile_definitions(bricktool PRIVATE
+  BV_IMPORT_MODULE="$<TARGET_FILE_NAME:bv_import>" BV_IMPORT_MODULE_DIR="${import_rel}")
 if(BV_WITH_OPENVDB)
   # Loaded with dlopen on first .vdb input, found through the run path.
   add_dependencies(bricktool bv_vdb)

@@ -11,6 +11,7 @@
  */
 #define _GNU_SOURCE
 #include <cjson/cJSON.h>
+#include <dlfcn.h>
 #include <errno.h>
 #include <getopt.h>
 #include <inttypes.h>
@@ -34,7 +35,6 @@
 #include "bv_source.h"
 #include "bv_writer.h"
 #ifdef BV_HAVE_OPENVDB
-#include <dlfcn.h>
 
 #include "bv_vdb.h"
 #endif
@@ -229,6 +229,50 @@ static int vdb_load(const char *path, bv_diag *d) {
 }
 #endif
 
+/* The importers of users' formats, a module loaded on first use. */
+static struct {
+  int (*open)(const char *path, const bv_source_opts *o, bv_source **out, bv_diag *d);
+  void (*close)(bv_source *s);
+  const bv_source_info *(*info)(const bv_source *s);
+  int (*read_slices)(void *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d);
+  void (*describe)(const bv_source *s, char *out, size_t cap);
+} imp;
+
+/* Loads the module the way vdb_load does (beside bricktool's build
+ * directory, else through the dynamic linker); 0, or an error naming path. */
+static int import_load(const char *path, bv_diag *d) {
+  if (imp.open != NULL) return 0;
+  char exe[4096], mod[4096 + 64];
+  void *h = NULL;
+  ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+  if (n > 0) {
+    exe[n] = '\0';
+    char *slash = strrchr(exe, '/');
+    if (slash != NULL) {
+      *slash = '\0';
+      snprintf(mod, sizeof mod, "%s/%s/%s", exe, BV_IMPORT_MODULE_DIR, BV_IMPORT_MODULE);
+      h = dlopen(mod, RTLD_NOW | RTLD_LOCAL);
+    }
+  }
+  if (h == NULL) h = dlopen(BV_IMPORT_MODULE, RTLD_NOW | RTLD_LOCAL);
+  if (h == NULL) return bv_diag_set(d, BV_EIO, "%s: cannot load the format importers: %s", path, dlerror());
+  static const char *const names[] = {"bv_source_open", "bv_source_close", "bv_source_get_info",
+                                      "bv_source_read_slices", "bv_source_describe"};
+  void *sym[5];
+  for (int i = 0; i < 5; i++)
+    if ((sym[i] = dlsym(h, names[i])) == NULL) {
+      bv_diag_set(d, BV_EIO, "%s: the format importers lack %s", path, names[i]);
+      dlclose(h);
+      return d->code;
+    }
+  memcpy(&imp.close, &sym[1], sizeof sym[1]);
+  memcpy(&imp.info, &sym[2], sizeof sym[2]);
+  memcpy(&imp.read_slices, &sym[3], sizeof sym[3]);
+  memcpy(&imp.describe, &sym[4], sizeof sym[4]);
+  memcpy(&imp.open, &sym[0], sizeof sym[0]);
+  return 0;
+}
+
 static int is_vdb(const char *path) {
   size_t n = strlen(path);
   return n > 4 && strcasecmp(path + n - 4, ".vdb") == 0;
@@ -413,8 +457,8 @@ static int cmd_build(int argc, char **argv) {
     so.format = format;
     so.spacing_attr = sattr;
     bv_source *src;
-    if (bv_source_open(in, &so, &src, &d) != 0) return fail("%s", d.msg);
-    const bv_source_info *si = bv_source_get_info(src);
+    if (import_load(in, &d) != 0 || imp.open(in, &so, &src, &d) != 0) return fail("%s", d.msg);
+    const bv_source_info *si = imp.info(src);
     p.type = si->type;
     for (int a = 0; a < 3; a++) {
       p.dims[a] = si->dims[a];
@@ -422,10 +466,10 @@ static int cmd_build(int argc, char **argv) {
       if (!origin_set) p.origin[a] = si->origin[a];
     }
     char src_line[BV_SOURCE_MAX];
-    bv_source_describe(src, src_line, sizeof src_line);
+    imp.describe(src, src_line, sizeof src_line);
     p.source = src_line;
-    int rc = run_build(&p, bv_source_read_slices, src, out, quiet, &d);
-    bv_source_close(src);
+    int rc = run_build(&p, imp.read_slices, src, out, quiet, &d);
+    imp.close(src);
     return rc == 0 ? 0 : fail("%s", d.msg);
   }
   if (sattr) return fail("--spacing-attr applies to HDF5 input only");
@@ -473,8 +517,8 @@ static int is_brick_file(const char *path) {
 static int info_source(const char *path, int json) {
   bv_diag d = {0};
   bv_source *src;
-  if (bv_source_open(path, NULL, &src, &d) != 0) return fail("%s", d.msg);
-  const bv_source_info *i = bv_source_get_info(src);
+  if (import_load(path, &d) != 0 || imp.open(path, NULL, &src, &d) != 0) return fail("%s", d.msg);
+  const bv_source_info *i = imp.info(src);
   if (json) {
     cJSON *o = cJSON_CreateObject(), *a;
     cJSON_AddStringToObject(o, "file", path);
@@ -511,7 +555,7 @@ static int info_source(const char *path, int json) {
     if (i->scale != 1 || i->inter != 0) printf("scaling      value = stored * %g + %g (applied)\n", i->scale, i->inter);
     if (i->note[0]) printf("note         %s\n", i->note);
   }
-  bv_source_close(src);
+  imp.close(src);
   return 0;
 }
 

@@ -1,0 +1,54 @@
+/* bv_source_name.c - what bricktool needs of bv_source.h before it loads the
+ * importers (bv_import, a module loaded on demand): the format names and the
+ * raw naming convention. */
+#include <string.h>
+#include <strings.h>
+
+#include "bv_raw.h"
+#include "bv_source.h"
+
+static const char *const format_names[] = {"nrrd", "nifti", "tiff", "hdf5", "mrc", "raw", NULL};
+
+const char *const *bv_source_formats(void) { return format_names; }
+
+static int ends_with(const char *s, const char *suffix) {
+  size_t a = strlen(s), b = strlen(suffix);
+  return a >= b && strcasecmp(s + a - b, suffix) == 0;
+}
+
+/* ---- raw by its name ---- */
+
+int bv_source_raw_name(const char *path, uint64_t dims[3], bv_type *type) {
+  const char *base = strrchr(path, '/') ? strrchr(path, '/') + 1 : path;
+  if (!ends_with(base, ".raw")) return -1;
+  static const struct {
+    const char *name;
+    bv_type t;
+  } types[] = {{"uint8", BV_TYPE_U8},   {"u8", BV_TYPE_U8},    {"uchar", BV_TYPE_U8},   {"uint16", BV_TYPE_U16},
+               {"u16", BV_TYPE_U16},    {"ushort", BV_TYPE_U16}, {"int16", BV_TYPE_I16}, {"i16", BV_TYPE_I16},
+               {"short", BV_TYPE_I16},  {"float32", BV_TYPE_F32}, {"f32", BV_TYPE_F32},  {"float", BV_TYPE_F32}};
+  const size_t len = strlen(base) - 4;
+  /* ..._WxHxD_TYPE.raw, or ..._WxHxD_TYPE_le.raw (little-endian, as the
+   * headsq copy names itself) */
+  char buf[512];
+  if (len >= sizeof buf) return -1;
+  memcpy(buf, base, len);
+  buf[len] = '\0';
+  char *end = buf + len;
+  if (end - buf > 3 && !strcasecmp(end - 3, "_le")) *(end -= 3) = '\0';
+  char *us = strrchr(buf, '_');
+  if (us == NULL) return -1;
+  int found = 0;
+  for (size_t i = 0; i < sizeof types / sizeof types[0]; i++)
+    if (!strcasecmp(us + 1, types[i].name)) {
+      *type = types[i].t;
+      found = 1;
+    }
+  if (!found) return -1;
+  *us = '\0';
+  char *dp = strrchr(buf, '_');
+  if (dp == NULL) return -1;
+  bv_diag e;
+  return bv_parse_dims(dp + 1, bv_type_size(*type), dims, &e) == 0 ? 0 : -1;
+}
+
