@@ -120,7 +120,7 @@ static int hdf5_open(bv_source *s, const char *path, const bv_source_opts *o, bv
     w += snprintf(i->encoding + w, sizeof i->encoding - (size_t)w, ", %s", f == H5Z_FILTER_DEFLATE ? "gzip" : fname[0] ? fname : "filter");
   }
   H5Pclose(plist);
-  snprintf(i->note, sizeof i->note, "dataset %s", dname);
+  snprintf(i->note, sizeof i->note, "dataset %.200s", dname);
   if (o->spacing_attr) {
     hid_t at = H5Aexists(h->dset, o->spacing_attr) > 0 ? H5Aopen(h->dset, o->spacing_attr, H5P_DEFAULT) : H5I_INVALID_HID;
     if (at < 0) return bv_diag_set(d, BV_ENOTFOUND, "%s: dataset '%s' has no attribute '%s'", file, dname, o->spacing_attr);
