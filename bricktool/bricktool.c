@@ -176,6 +176,38 @@ static int cmd_gen(int argc, char **argv) {
   return rc == 0 ? 0 : fail("%s", d.msg);
 }
 
+/* Loads a module of bricktool's (an importer kept out of bricktool so that
+ * runs that do not need it do not pay for loading its libraries): from its
+ * place beside bricktool's build directory, else wherever the dynamic
+ * linker finds it, and looks up its n symbols into sym. 0, or an error in d
+ * naming path (the input that needed it) and what. (The explicit path also
+ * works where a sanitizer's runtime, not bricktool, is the one calling
+ * dlopen.) */
+static int load_module(const char *path, const char *dir, const char *file, const char *what,
+                       const char *const *names, int n, void **sym, bv_diag *d) {
+  char exe[4096], mod[4096 + 64];
+  void *h = NULL;
+  ssize_t len = readlink("/proc/self/exe", exe, sizeof exe - 1);
+  if (len > 0) {
+    exe[len] = '\0';
+    char *slash = strrchr(exe, '/');
+    if (slash != NULL) {
+      *slash = '\0';
+      snprintf(mod, sizeof mod, "%s/%s/%s", exe, dir, file);
+      h = dlopen(mod, RTLD_NOW | RTLD_LOCAL);
+    }
+  }
+  if (h == NULL) h = dlopen(file, RTLD_NOW | RTLD_LOCAL);
+  if (h == NULL) return bv_diag_set(d, BV_EIO, "%s: cannot load the %s: %s", path, what, dlerror());
+  for (int i = 0; i < n; i++)
+    if ((sym[i] = dlsym(h, names[i])) == NULL) {
+      bv_diag_set(d, BV_EIO, "%s: the %s lack %s", path, what, names[i]);
+      dlclose(h);
+      return d->code;
+    }
+  return 0;
+}
+
 #ifdef BV_HAVE_OPENVDB
 /* The OpenVDB importer is a shared library loaded on the first .vdb input,
  * so that runs on raw input do not pay for binding OpenVDB's symbols. */
@@ -188,36 +220,13 @@ static struct {
   bv_slice_fn read_slices;
 } vdb;
 
-/* Loads the importer, from its place beside bricktool's build directory or
- * else wherever the dynamic linker finds it; 0, or an error in d naming
- * path. (The explicit path also works where a sanitizer's runtime, not
- * bricktool, is the one calling dlopen.) */
 static int vdb_load(const char *path, bv_diag *d) {
   if (vdb.open != NULL) return 0;
-  char exe[4096], mod[4096 + 64];
-  void *h = NULL;
-  ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
-  if (n > 0) {
-    exe[n] = '\0';
-    char *slash = strrchr(exe, '/');
-    if (slash != NULL) {
-      *slash = '\0';
-      snprintf(mod, sizeof mod, "%s/%s/%s", exe, BV_VDB_MODULE_DIR, BV_VDB_MODULE);
-      h = dlopen(mod, RTLD_NOW | RTLD_LOCAL);
-    }
-  }
-  if (h == NULL) h = dlopen(BV_VDB_MODULE, RTLD_NOW | RTLD_LOCAL);
-  if (h == NULL)
-    return bv_diag_set(d, BV_EIO, "%s: cannot load the OpenVDB importer: %s", path, dlerror());
   static const char *const names[] = {"bv_vdb_open",   "bv_vdb_close",  "bv_vdb_grid_count",
                                       "bv_vdb_grid",   "bv_vdb_select", "bv_vdb_read_slices"};
   void *sym[6];
-  for (int i = 0; i < 6; i++)
-    if ((sym[i] = dlsym(h, names[i])) == NULL) {
-      bv_diag_set(d, BV_EIO, "%s: the OpenVDB importer lacks %s", path, names[i]);
-      dlclose(h);
-      return d->code;
-    }
+  int rc = load_module(path, BV_VDB_MODULE_DIR, BV_VDB_MODULE, "OpenVDB importer", names, 6, sym, d);
+  if (rc) return rc;
   /* POSIX guarantees that dlsym's object pointers convert to functions. */
   memcpy(&vdb.close, &sym[1], sizeof sym[1]);
   memcpy(&vdb.grid_count, &sym[2], sizeof sym[2]);
@@ -238,33 +247,13 @@ static struct {
   void (*describe)(const bv_source *s, char *out, size_t cap);
 } imp;
 
-/* Loads the module the way vdb_load does (beside bricktool's build
- * directory, else through the dynamic linker); 0, or an error naming path. */
 static int import_load(const char *path, bv_diag *d) {
   if (imp.open != NULL) return 0;
-  char exe[4096], mod[4096 + 64];
-  void *h = NULL;
-  ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
-  if (n > 0) {
-    exe[n] = '\0';
-    char *slash = strrchr(exe, '/');
-    if (slash != NULL) {
-      *slash = '\0';
-      snprintf(mod, sizeof mod, "%s/%s/%s", exe, BV_IMPORT_MODULE_DIR, BV_IMPORT_MODULE);
-      h = dlopen(mod, RTLD_NOW | RTLD_LOCAL);
-    }
-  }
-  if (h == NULL) h = dlopen(BV_IMPORT_MODULE, RTLD_NOW | RTLD_LOCAL);
-  if (h == NULL) return bv_diag_set(d, BV_EIO, "%s: cannot load the format importers: %s", path, dlerror());
   static const char *const names[] = {"bv_source_open", "bv_source_close", "bv_source_get_info",
                                       "bv_source_read_slices", "bv_source_describe"};
   void *sym[5];
-  for (int i = 0; i < 5; i++)
-    if ((sym[i] = dlsym(h, names[i])) == NULL) {
-      bv_diag_set(d, BV_EIO, "%s: the format importers lack %s", path, names[i]);
-      dlclose(h);
-      return d->code;
-    }
+  int rc = load_module(path, BV_IMPORT_MODULE_DIR, BV_IMPORT_MODULE, "format importers", names, 5, sym, d);
+  if (rc) return rc;
   memcpy(&imp.close, &sym[1], sizeof sym[1]);
   memcpy(&imp.info, &sym[2], sizeof sym[2]);
   memcpy(&imp.read_slices, &sym[3], sizeof sym[3]);

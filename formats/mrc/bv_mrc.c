@@ -108,12 +108,7 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
 
 static int mrc_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   mrc_src *r = s->impl;
-  const bv_source_info *i = &s->info;
-  const unsigned es = bv__elem_size(r->elem);
-  const uint64_t slice = i->dims[0] * i->dims[1], n = slice * nz;
-  /* same size, or int8 widened to int16 in place (back to front) */
-  int rc = bv__stream_read(r->st, z0 * slice * es, dst, n * es, d);
-  return rc ? rc : bv__convert(dst, r->elem, i->big_endian, 1, 0, n, dst, s->path, z0 * slice, d);
+  return bv__stream_slices(r->st, s, r->elem, 1, 0, z0, nz, dst, NULL, NULL, d); /* never through a buffer */
 }
 
 static void mrc_close(bv_source *s) {

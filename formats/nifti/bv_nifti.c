@@ -132,21 +132,7 @@ out:
 
 static int nifti_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   nifti_src *n = s->impl;
-  const bv_source_info *i = &s->info;
-  const unsigned es = bv__elem_size(n->elem), ts = bv_type_size(i->type);
-  const uint64_t slice = i->dims[0] * i->dims[1], count = slice * nz;
-  void *raw = dst;
-  if (es > ts || (ts > es && i->type == BV_TYPE_F32)) { /* narrowing or scaling: through a buffer */
-    if (n->cap < count * es) {
-      free(n->buf);
-      n->cap = 0;
-      if ((n->buf = malloc(count * es)) == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", s->path);
-      n->cap = count * es;
-    }
-    raw = n->buf;
-  }
-  int rc = bv__stream_read(n->st, z0 * slice * es, raw, count * es, d);
-  return rc ? rc : bv__convert(raw, n->elem, i->big_endian, n->slope, n->inter, count, dst, s->path, z0 * slice, d);
+  return bv__stream_slices(n->st, s, n->elem, n->slope, n->inter, z0, nz, dst, &n->buf, &n->cap, d);
 }
 
 static void nifti_close(bv_source *s) {

@@ -319,6 +319,27 @@ void bv__stream_close(bv_stream *st) {
   free(st);
 }
 
+int bv__stream_slices(bv_stream *st, const bv_source *s, bv_elem e, double scale, double inter, uint64_t z0,
+                      uint64_t nz, void *dst, unsigned char **buf, size_t *cap, bv_diag *d) {
+  const bv_source_info *i = &s->info;
+  const unsigned es = bv__elem_size(e), ts = bv_type_size(i->type);
+  const uint64_t slice = i->dims[0] * i->dims[1], count = slice * nz;
+  /* In place when the sizes match or the element widens (back to front);
+   * narrowing (f64) and scaling into a wider float go through *buf. */
+  void *raw = dst;
+  if (es > ts || (ts > es && (scale != 1 || inter != 0))) {
+    if (*cap < count * es) {
+      free(*buf);
+      *cap = 0;
+      if ((*buf = malloc(count * es)) == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", s->path);
+      *cap = count * es;
+    }
+    raw = *buf;
+  }
+  int rc = bv__stream_read(st, z0 * slice * es, raw, count * es, d);
+  return rc ? rc : bv__convert(raw, e, i->big_endian, scale, inter, count, dst, s->path, z0 * slice, d);
+}
+
 /* ---- detection ---- */
 
 static const bv_source_format *const formats[] = {&bv__nrrd_format, &bv__nifti_format, &bv__tiff_format,

@@ -37,6 +37,13 @@ typedef struct bv_stream bv_stream;
 int bv__stream_open(char **files, uint64_t nfiles, const uint64_t *start, const int64_t *skip,
                     uint64_t line_skip, bv_enc enc, uint64_t per_file, bv_stream **out, bv_diag *d);
 int bv__stream_read(bv_stream *st, uint64_t pos, void *dst, size_t n, bv_diag *d);
+struct bv_source;
+/* Slices [z0, z0 + nz) of a volume of elements e that st holds whole (x
+ * fastest), as bv_source_read_slices gives them: converted (and scaled) to
+ * s's voxel type, through *buf (grown as needed) where the conversion
+ * cannot work in place. */
+int bv__stream_slices(bv_stream *st, const struct bv_source *s, bv_elem e, double scale, double inter, uint64_t z0,
+                      uint64_t nz, void *dst, unsigned char **buf, size_t *cap, bv_diag *d);
 void bv__stream_close(bv_stream *st);
 
 /* One format's reader. open fills s->info and s->impl; read fills whole

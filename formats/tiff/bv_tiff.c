@@ -32,6 +32,7 @@ typedef struct tiff_src {
 
 static _Thread_local char tiff_msg[256];
 
+static void tiff_error(const char *module, const char *fmt, va_list ap) __attribute__((format(printf, 2, 0)));
 static void tiff_error(const char *module, const char *fmt, va_list ap) {
   (void)module;
   vsnprintf(tiff_msg, sizeof tiff_msg, fmt, ap);
