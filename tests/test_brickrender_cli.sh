@@ -67,5 +67,13 @@ refuse "--precision 'half'" "$W/s.bv" -o "$W/out.png" --precision half
 refuse "--interp 'spline'" "$W/s.bv" -o "$W/out.png" --interp spline
 refuse "--seed -1: expected .0," "$W/s.bv" -o "$W/out.png" --seed -1
 refuse "cannot create output" "$W/s.bv" -o /nonexistent-dir/out.png
+refuse "--simd 'avx9': expected auto, avx2 or off" "$W/s.bv" -o "$W/out.png" --simd avx9
+printf '{"simd": "sse"}' > "$W/bads.json"
+refuse "simd 'sse': expected auto, avx2 or off" "$W/s.bv" -o "$W/out.png" --scene "$W/bads.json"
+# The same scene through flags and through a scene file: the same pixels.
+printf '{"width": 40, "height": 30, "simd": "avx2", "step": 0.5, "mode": "mip", "azimuth": 70}' > "$W/same.json"
+"$BR" "$W/s.bv" -o "$W/f1.png" --width 40 --height 30 --simd avx2 --step 0.5 --mode mip --azimuth 70 --float "$W/f1.npy" --quiet &&
+  "$BR" "$W/s.bv" -o "$W/f2.png" --scene "$W/same.json" --float "$W/f2.npy" --quiet &&
+  cmp -s "$W/f1.npy" "$W/f2.npy" && ok || bad "flags and scene file give the same picture"
 echo "$passes passed, $fails failed"
 [ "$fails" -eq 0 ]
