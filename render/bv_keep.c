@@ -19,20 +19,25 @@ static void keep_free(void *p) {
 
 fr_keep *bv__keep(bv_store *s, bv_diag *d) {
   fr_keep *k = bv_store_attachment(s, &keep_key);
-  if (k != NULL) return k;
+  if (k != NULL && !k->unagreed) return k;
   /* Every rank makes it in the same frame, its first: agree on the
-   * outcome, so that no rank goes on to a collective window alone. */
-  k = calloc(1, sizeof *k);
-  int rc = k != NULL ? bv_store_attach(s, &keep_key, k, keep_free, d)
-                     : bv_diag_set(d, BV_ENOMEM, "out of memory");
-  if (rc != 0) {
-    free(k);
-    k = NULL;
+   * outcome, so that no rank goes on to a collective window alone. A rank
+   * that made it while another could not keeps it, marked, and agrees again
+   * with the others at the next frame, when they try again. */
+  int rc = 0;
+  if (k == NULL) {
+    k = calloc(1, sizeof *k);
+    rc = k != NULL ? bv_store_attach(s, &keep_key, k, keep_free, d) : bv_diag_set(d, BV_ENOMEM, "out of memory");
+    if (rc != 0) {
+      free(k);
+      k = NULL;
+    }
   }
   if (bv_mpi_agree(bv_store_comm(s), rc, d) != 0) {
-    /* attached here but not elsewhere: bv_store_close frees it */
+    if (k != NULL) k->unagreed = 1; /* attached: bv_store_close frees it */
     return NULL;
   }
+  k->unagreed = 0;
   return k;
 }
 

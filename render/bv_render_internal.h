@@ -89,6 +89,7 @@ typedef struct fr_keep {
   size_t scratch_bytes;
   uint32_t serial;          /* the fine cells' serial (bv_cells.c), 0: none yet */
   uint64_t serial_key;      /* the hash of the transfer function it belongs to */
+  int unagreed;             /* made here while another rank failed to make its own */
 } fr_keep;
 
 typedef struct fr_vox {

@@ -431,6 +431,8 @@ int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, b
     if (fp == NULL && !strchr(f, '*') && !(stat(f, &sb) == 0 && S_ISDIR(sb.st_mode)))
       return bv_diag_set(d, BV_EIO, "%s: cannot open: %s", f, strerror(errno));
     const char *magic = n ? bv_source_magic(head, n) : NULL;
+    if (by_name_fmt && !strcmp(by_name_fmt, "raw") && bv_source_raw_name(path, (uint64_t[3]){0}, &(bv_type){0}) == 0)
+      magic = NULL; /* named as raw with its layout: raw, whatever its first bytes look like */
     if (magic && !strcmp(magic, "gzip")) magic = NULL; /* the name says what is inside */
     if (magic && (!strcmp(magic, "brickvol") || !strcmp(magic, "openvdb")))
       return bv_diag_set(d, BV_EUNSUPPORTED, "%s: a %s file, not a volume to import here", path, magic);
