@@ -37,6 +37,32 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
   if (stat(path, &sb) != 0) return bv_diag_set(d, BV_EIO, "%s: cannot open", path);
   if (sb.st_size < 1024)
     return bv_diag_set(d, BV_ETRUNCATED, "%s: %lld bytes, shorter than the 1024-byte MRC header", path, (long long)sb.st_size);
+  /* The fields the CCP4 library trusts before it checks them (it reads
+   * nlabl labels into a fixed table, and crashes on a hostile count),
+   * checked here first in the byte order the machine stamp gives. */
+  {
+    unsigned char hd[1024];
+    FILE *hf = fopen(path, "rb");
+    const size_t got0 = hf ? fread(hd, 1, sizeof hd, hf) : 0;
+    if (hf) fclose(hf);
+    if (got0 != sizeof hd) return bv_diag_set(d, BV_EIO, "%s: cannot read the header", path);
+    const int be = hd[212] == 0x11 && hd[213] == 0x11;
+    int32_t w[56];
+    for (int k = 0; k < 56; k++) {
+      const unsigned char *q = hd + 4 * k;
+      w[k] = (int32_t)(be ? (uint32_t)q[0] << 24 | (uint32_t)q[1] << 16 | (uint32_t)q[2] << 8 | q[3]
+                          : (uint32_t)q[3] << 24 | (uint32_t)q[2] << 16 | (uint32_t)q[1] << 8 | q[0]);
+    }
+    for (int a = 0; a < 3; a++)
+      if (w[a] < 1) return bv_diag_set(d, BV_EFORMAT, "%s: field 'n%c' = %d is not positive", path, "xyz"[a], w[a]);
+    if (w[3] < 0 || w[3] > 16) return bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'mode' = %d: brickvol reads modes 0, 1, 2 and 6", path, w[3]);
+    if (!((w[16] == 1 || w[16] == 2 || w[16] == 3) && (w[17] == 1 || w[17] == 2 || w[17] == 3) &&
+          (w[18] == 1 || w[18] == 2 || w[18] == 3) && w[16] != w[17] && w[17] != w[18] && w[16] != w[18]))
+      return bv_diag_set(d, BV_EFORMAT, "%s: fields 'mapc/mapr/maps' = %d %d %d are not a permutation of 1 2 3", path,
+                         w[16], w[17], w[18]);
+    if (w[23] < 0) return bv_diag_set(d, BV_EFORMAT, "%s: field 'nsymbt' = %d is negative", path, w[23]);
+    if (w[55] < 0 || w[55] > 10) return bv_diag_set(d, BV_EFORMAT, "%s: field 'nlabl' = %d is not 0 .. 10", path, w[55]);
+  }
   r->m = ccp4_cmap_open(path, O_RDONLY);
   if (r->m == NULL)
     return bv_diag_set(d, BV_EFORMAT, "%s: not an MRC/CCP4 map the CCP4 library reads (header or size inconsistent)", path);

@@ -10,6 +10,7 @@
 #include <strings.h>
 
 #include <nifti/nifti2_io.h>
+#include <zlib.h>
 
 #include "bv_source_internal.h"
 
@@ -34,11 +35,45 @@ static bv_elem nifti_elem(int dt) {
   }
 }
 
+/* The header fields niftilib trusts before it checks them (its fixed
+ * arrays are indexed by dim[0]: a hostile dim[0] overruns them), checked
+ * here first: sizeof_hdr 348 or 540 (either byte order), dim[0] 1..7 and
+ * dim[1 .. dim[0]] >= 1. Reads through zlib, so .gz files too. .hdr/.img
+ * pairs: the .hdr. */
+static int precheck(const char *path, bv_diag *d) {
+  gzFile g = gzopen(path, "rb");
+  if (g == NULL) return bv_diag_set(d, BV_EIO, "%s: cannot open", path);
+  unsigned char h[540];
+  const int n = gzread(g, h, sizeof h);
+  gzclose(g);
+  if (n < 348) return bv_diag_set(d, BV_EFORMAT, "%s: %d bytes, shorter than a NIfTI header (348)", path, n < 0 ? 0 : n);
+  const uint32_t le = (uint32_t)h[0] | (uint32_t)h[1] << 8 | (uint32_t)h[2] << 16 | (uint32_t)h[3] << 24;
+  const uint32_t be = (uint32_t)h[3] | (uint32_t)h[2] << 8 | (uint32_t)h[1] << 16 | (uint32_t)h[0] << 24;
+  const int big = le != 348 && le != 540, two = (big ? be : le) == 540;
+  if ((big ? be : le) != 348 && (big ? be : le) != 540)
+    return bv_diag_set(d, BV_EFORMAT, "%s: field 'sizeof_hdr' is neither 348 (NIfTI-1) nor 540 (NIfTI-2)", path);
+  if (two && n < 540) return bv_diag_set(d, BV_EFORMAT, "%s: %d bytes, shorter than a NIfTI-2 header (540)", path, n);
+  int64_t dim[8];
+  for (int i = 0; i < 8; i++) {
+    const unsigned char *p = h + (two ? 16 + 8 * i : 40 + 2 * i);
+    uint64_t v = 0;
+    const int w = two ? 8 : 2;
+    for (int k = 0; k < w; k++) v |= (uint64_t)p[big ? w - 1 - k : k] << (8 * k);
+    dim[i] = two ? (int64_t)v : (int64_t)(int16_t)(uint16_t)v;
+  }
+  if (dim[0] < 1 || dim[0] > 7) return bv_diag_set(d, BV_EFORMAT, "%s: field 'dim[0]' = %" PRId64 " is not 1 .. 7", path, dim[0]);
+  for (int i = 1; i <= dim[0]; i++)
+    if (dim[i] < 1) return bv_diag_set(d, BV_EFORMAT, "%s: field 'dim[%d]' = %" PRId64 " is not positive", path, i, dim[i]);
+  return 0;
+}
+
 static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
   (void)o;
   nifti_src *n = calloc(1, sizeof *n);
   if (n == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   s->impl = n;
+  int pre = precheck(path, d);
+  if (pre) return pre;
   nifti_set_debug_level(0); /* its messages go to stderr; ours name the file */
   nifti_image *nim = nifti_image_read(path, 0);
   if (nim == NULL)

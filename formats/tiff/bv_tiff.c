@@ -38,6 +38,17 @@ static void tiff_error(const char *module, const char *fmt, va_list ap) {
   vsnprintf(tiff_msg, sizeof tiff_msg, fmt, ap);
 }
 
+/* libtiff with a bound on any one allocation (a hostile directory can ask
+ * for gigabytes): 256 MiB, more than any page or tile brickvol reads. */
+static TIFF *tiff_open_file(const char *path) {
+  TIFFOpenOptions *opt = TIFFOpenOptionsAlloc();
+  if (opt == NULL) return NULL;
+  TIFFOpenOptionsSetMaxSingleMemAlloc(opt, (tmsize_t)1 << 28);
+  TIFF *tif = TIFFOpenExt(path, "r", opt);
+  TIFFOpenOptionsFree(opt);
+  return tif;
+}
+
 static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
 
 /* The files of a stack: one file, a directory's .tif/.tiff files, a glob,
@@ -189,7 +200,7 @@ static int tiff_open(bv_source *s, const char *path, const bv_source_opts *o, bv
   i->format = "tiff";
   for (uint64_t f = 0; f < t->nfiles; f++) {
     tiff_msg[0] = '\0';
-    TIFF *tif = TIFFOpen(t->files[f], "r");
+    TIFF *tif = tiff_open_file(t->files[f]);
     if (tif == NULL)
       return bv_diag_set(d, BV_EFORMAT, "%s: not a TIFF libtiff reads%s%s", t->files[f], tiff_msg[0] ? ": " : "", tiff_msg);
     uint64_t pages = 0;
@@ -222,7 +233,10 @@ static int read_page(tiff_src *t, const bv_source_info *i, const char *file, uin
     TIFFGetField(tif, TIFFTAG_TILEWIDTH, &tw);
     TIFFGetField(tif, TIFFTAG_TILELENGTH, &th);
     const tmsize_t tsize = TIFFTileSize(tif);
-    if (tw == 0 || th == 0 || tsize <= 0 || (uint64_t)tsize < (uint64_t)tw * th * es)
+    /* a tile is at most 256 MiB and exactly its pixels (hostile sizes are
+     * refused before anything is allocated for them) */
+    if (tw == 0 || th == 0 || tw > 65536 || th > 65536 || tsize <= 0 || (uint64_t)tsize != (uint64_t)tw * th * es ||
+        tsize > ((tmsize_t)1 << 28))
       return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 ": bad tile size", file, page);
     if (t->cap < (size_t)tsize) {
       free(t->buf);
@@ -268,7 +282,7 @@ static int tiff_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag 
       if (t->tif) TIFFClose(t->tif);
       t->open_file = t->nfiles;
       tiff_msg[0] = '\0';
-      if ((t->tif = TIFFOpen(t->files[f], "r")) == NULL)
+      if ((t->tif = tiff_open_file(t->files[f])) == NULL)
         return bv_diag_set(d, BV_EIO, "%s: cannot reopen: %s", t->files[f], tiff_msg);
       t->open_file = f;
       t->open_page = 0;

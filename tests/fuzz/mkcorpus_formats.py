@@ -50,7 +50,11 @@ def via_file(suffix, write):
 
 
 def main():
-    exp = {}
+    # Inputs fuzzing found (kept as files, not regenerated): they crashed a
+    # library or exhausted memory before the readers checked what it trusts.
+    exp = {"mrc": ["nlabl-huge-found.in BV_EFORMAT field 'nlabl'"],
+           "nifti": ["dim0-huge-found.in BV_EFORMAT field 'dim[0]'"],
+           "tiff": ["alloc-huge-found.in BV_EFORMAT tile"]}
 
     def bad(target, name, data, code, text):
         put("bad", target, name, data)
@@ -92,7 +96,7 @@ def main():
     put("corpus", "nifti", "f32-nifti2.in", nii(vol((2, 3, 4), np.float32), cls=nb.Nifti2Image))
     put("corpus", "nifti", "u16.in", nii(vol((2, 3, 4), np.uint16)))
     good = nii(vol((4, 4, 4), np.uint8))
-    bad("nifti", "short.in", good[:200], "BV_EFORMAT", "not a NIfTI")
+    bad("nifti", "short.in", good[:200], "BV_EFORMAT", "shorter than a NIfTI header")
     bad("nifti", "cut-data.in", good[:-20], "BV_ETRUNCATED", "shorter")
     bad("nifti", "int32.in", nii(vol((2, 2, 2), np.int32)), "BV_EUNSUPPORTED", "field 'datatype' = INT32")
     bad("nifti", "four-d.in", via_file(".nii", lambda p: nb.save(nb.Nifti1Image(np.zeros((2, 2, 2, 2), np.uint8), np.eye(4)), p)),
