@@ -72,6 +72,8 @@ static const char help[] =
     "                      the CPU has it) | avx2 (the 8-wide one) | off (scalar only);\n"
     "                      the widths agree bit for bit, scalar to float rounding\n"
     "  --no-simd           the same as --simd off\n"
+    "  --clip-box x0,y0,z0,x1,y1,z1   keep only this box (voxel coordinates)\n"
+    "  --clip-plane nx,ny,nz,d   keep n.p <= d (voxel coordinates; up to 6, repeatable)\n"
     "  --quiet             no summary line\n";
 
 typedef struct opts {
@@ -96,6 +98,7 @@ static const struct flag_field {
     {"rotate", "rotate", NULL},     {"no-skip", "skip", "false"}, {"no-neighbors", "prefer_neighbors", "false"},
     {"precision", "precision", NULL}, {"jitter", "jitter", NULL}, {"seed", "seed", NULL},
     {"simd", "simd", NULL},         {"no-simd", "simd", "off"},
+    {"clip-box", "clip_box", NULL}, {"clip-plane", "clip_planes", NULL},
 };
 #define NFLAG_FIELDS (int)(sizeof flag_fields / sizeof flag_fields[0])
 

@@ -23,6 +23,22 @@ int bv__range_visible(const frame *fr, double lo, double hi) {
   }
 }
 
+/* Whether the scene's clipping keeps nothing of the voxel-space box
+ * [lo, hi] (by a margin, so that a ray grazing a face is never sent into a
+ * brick marked invisible). */
+static int clipped_out(const bv_clip *c, const double lo[3], const double hi[3]) {
+  const double eps = 1e-6 * (1 + fabs(hi[0]) + fabs(hi[1]) + fabs(hi[2]));
+  for (int a = 0; c->box && a < 3; a++)
+    if (hi[a] < c->lo[a] - eps || lo[a] > c->hi[a] + eps) return 1;
+  for (int i = 0; i < c->nplanes; i++) {
+    const double *p = c->plane[i];
+    double m = 0; /* the smallest n . q over the box's corners */
+    for (int a = 0; a < 3; a++) m += p[a] * (p[a] > 0 ? lo[a] : hi[a]);
+    if (m > p[3] + eps) return 1;
+  }
+  return 0;
+}
+
 /* Marks the visible bricks below pyramid node (x, y, z) of level. */
 static void classify(frame *fr, uint32_t level, uint32_t x, uint32_t y, uint32_t z) {
   uint32_t dims[3];
@@ -30,6 +46,13 @@ static void classify(frame *fr, uint32_t level, uint32_t x, uint32_t y, uint32_t
   if (x >= dims[0] || y >= dims[1] || z >= dims[2]) return;
   const bv_range *n = &r[x + (uint64_t)dims[0] * (y + (uint64_t)dims[1] * z)];
   if (!bv__range_visible(fr, n->vmin, n->vmax)) return; /* whole subtree stays invisible */
+  const bv_clip *c = &fr->sc->clip;
+  if (c->box || c->nplanes) { /* the node's bricks' voxel box */
+    const double side = (double)fr->vox.B * (double)(1u << level);
+    const double lo[3] = {x * side - 0.5, y * side - 0.5, z * side - 0.5};
+    const double hi[3] = {lo[0] + side, lo[1] + side, lo[2] + side};
+    if (clipped_out(c, lo, hi)) return;
+  }
   if (level == 0) {
     fr->vis.visible[x + (uint64_t)fr->h->grid[0] * (y + (uint64_t)fr->h->grid[1] * z)] = 1;
     fr->vis.nvisible++;

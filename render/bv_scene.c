@@ -2,6 +2,7 @@
  * ranges, documents, and the command line's way into the same fields. */
 #include "bv_scene.h"
 
+#include <errno.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -106,7 +107,7 @@ int bv_precision_parse(const char *s, bv_precision *p) {
 
 /* ---- fields ---- */
 
-typedef enum kind { K_INT, K_NUM, K_BOOL, K_STR } kind;
+typedef enum kind { K_INT, K_NUM, K_BOOL, K_STR, K_VEC } kind; /* K_VEC: an array of lo numbers */
 
 /* A numeric field with its range; open: 1 excludes lo, 2 excludes hi. */
 typedef struct field {
@@ -132,6 +133,7 @@ static const field fields[] = {
     {"interp", K_STR, 0, 0, 0, interp_names}, {"precision", K_STR, 0, 0, 0, precision_names},
     {"quality", K_STR, 0, 0, 0, quality_names}, {"simd", K_STR, 0, 0, 0, simd_names},
     {"tf", K_STR, 0, 0, 0, NULL},
+    {"clip_box", K_VEC, 6, 0, 0, NULL},    {"clip_planes", K_VEC, 4, 0, 0, NULL},
 };
 
 static const field *find_field(const char *name) {
@@ -144,8 +146,44 @@ static int in_range(const field *f, double v) {
   return v >= f->lo && v <= f->hi && !((f->open & 1) && v == f->lo) && !((f->open & 2) && v == f->hi);
 }
 
+/* n finite numbers in the array a: 0, or BV_EINVAL naming what. */
+static int check_numbers(const cJSON *a, int n, const char *name, const char *what, bv_diag *d) {
+  if (!cJSON_IsArray(a) || cJSON_GetArraySize(a) != n)
+    return bv_diag_set(d, BV_EINVAL, "%s: %s must be an array of %d numbers", name, what, n);
+  const cJSON *v;
+  cJSON_ArrayForEach(v, a) {
+    if (!cJSON_IsNumber(v) || !isfinite(v->valuedouble))
+      return bv_diag_set(d, BV_EINVAL, "%s: %s must hold finite numbers", name, what);
+  }
+  return 0;
+}
+
+static int check_clip(const field *f, const cJSON *it, const char *name, bv_diag *d) {
+  if (!strcmp(f->name, "clip_box")) {
+    int rc = check_numbers(it, 6, name, "field 'clip_box'", d);
+    for (int a = 0; rc == 0 && a < 3; a++)
+      if (!(cJSON_GetArrayItem(it, a)->valuedouble <= cJSON_GetArrayItem(it, a + 3)->valuedouble))
+        rc = bv_diag_set(d, BV_EINVAL, "%s: field 'clip_box': %c0 > %c1 (expected x0,y0,z0,x1,y1,z1)", name,
+                         "xyz"[a], "xyz"[a]);
+    return rc;
+  }
+  if (!cJSON_IsArray(it) || cJSON_GetArraySize(it) > BV_CLIP_PLANES)
+    return bv_diag_set(d, BV_EINVAL, "%s: field 'clip_planes' must be an array of at most %d planes", name,
+                       BV_CLIP_PLANES);
+  const cJSON *p;
+  cJSON_ArrayForEach(p, it) {
+    int rc = check_numbers(p, 4, name, "each of 'clip_planes' (nx, ny, nz, d)", d);
+    if (rc) return rc;
+    double n2 = 0;
+    for (int a = 0; a < 3; a++) n2 += cJSON_GetArrayItem(p, a)->valuedouble * cJSON_GetArrayItem(p, a)->valuedouble;
+    if (!(n2 > 0)) return bv_diag_set(d, BV_EINVAL, "%s: field 'clip_planes': a plane's normal is zero", name);
+  }
+  return 0;
+}
+
 static int check(const field *f, const cJSON *it, const char *name, bv_diag *d) {
   switch (f->k) {
+  case K_VEC: return check_clip(f, it, name, d);
   case K_BOOL:
     if (!cJSON_IsBool(it)) return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be true or false", name, f->name);
     return 0;
@@ -225,6 +263,19 @@ static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *
     bv_precision_parse(s, &sc->precision);
   } else if (!strcmp(k, "quality")) {
     bv_scene_quality(sc, s);
+  } else if (!strcmp(k, "clip_box")) {
+    sc->clip.box = 1;
+    for (int a = 0; a < 3; a++) {
+      sc->clip.lo[a] = cJSON_GetArrayItem(it, a)->valuedouble;
+      sc->clip.hi[a] = cJSON_GetArrayItem(it, a + 3)->valuedouble;
+    }
+  } else if (!strcmp(k, "clip_planes")) {
+    sc->clip.nplanes = 0;
+    const cJSON *p;
+    cJSON_ArrayForEach(p, it) {
+      for (int c = 0; c < 4; c++) sc->clip.plane[sc->clip.nplanes][c] = cJSON_GetArrayItem(p, c)->valuedouble;
+      sc->clip.nplanes++;
+    }
   } else if (!strcmp(k, "tf")) {
     if (cJSON_IsObject(it)) {
       char *txt = cJSON_PrintUnformatted(it);
@@ -300,6 +351,35 @@ int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, cons
       return bv_diag_set(d, BV_EINVAL, "%s '%s': expected true or false", label, text);
     it = cJSON_CreateBool(!strcmp(text, "true"));
     break;
+  case K_VEC: { /* numbers separated by commas; for clip_planes one more plane */
+    cJSON *arr = cJSON_CreateArray();
+    const char *p = text;
+    while (arr && *p) {
+      char *end;
+      errno = 0;
+      const double v = strtod(p, &end);
+      if (end == p || errno || !isfinite(v) || (*end && *end != ',')) {
+        cJSON_Delete(arr);
+        return bv_diag_set(d, BV_EINVAL, "%s '%s': expected %d numbers separated by commas", label, text, (int)f->lo);
+      }
+      cJSON_AddItemToArray(arr, cJSON_CreateNumber(v));
+      p = *end ? end + 1 : end;
+    }
+    if (arr && !strcmp(name, "clip_planes")) { /* the planes so far, and this one */
+      cJSON *all = cJSON_CreateArray();
+      for (int i = 0; all && i < doc->sc.clip.nplanes; i++)
+        cJSON_AddItemToArray(all, cJSON_CreateDoubleArray(doc->sc.clip.plane[i], 4));
+      if (all) cJSON_AddItemToArray(all, arr);
+      arr = all;
+    }
+    if (arr == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+    bv_diag e;
+    int rc = check(f, arr, label, &e);
+    if (rc == 0) rc = apply(doc, name, arr, label, 1, d);
+    else bv_diag_set(d, rc, "%s '%s': %s", label, text, strstr(e.msg, ": ") ? strstr(e.msg, ": ") + 2 : e.msg);
+    cJSON_Delete(arr);
+    return rc;
+  }
   case K_STR: {
     int v;
     char e[128];

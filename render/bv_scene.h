@@ -6,7 +6,9 @@
  * tile, threads, frames, seed (integers); step, ert, iso, jitter, azimuth,
  * elevation, distance, fov, rotate, cache_mb (numbers); mode, interp,
  * precision, quality, simd (names); ortho, skip, prefer_neighbors (booleans);
- * tf (a transfer-function object, or a file name). A "quality" preset is
+ * tf (a transfer-function object, or a file name); clip_box (six numbers:
+ * x0, y0, z0, x1, y1, z1 in voxel coordinates) and clip_planes (up to
+ * BV_CLIP_PLANES arrays of four numbers nx, ny, nz, d: keeps n.p <= d). A "quality" preset is
  * applied before the other fields, so they override it. Unknown fields,
  * wrong types and values out of range are refused with a message naming the
  * field. Command-line flags set the same fields through the same table
@@ -54,6 +56,17 @@ typedef struct bv_camera {
   double ortho_height;             /* world height of the view (orthographic) */
 } bv_camera;
 
+/* Clipping (off unless asked): rays start and end at the region kept, and
+ * bricks wholly outside it are neither sampled nor fetched; DVR, iso and
+ * MIP alike. Voxel coordinates (voxel i's centre at i). */
+#define BV_CLIP_PLANES 6
+typedef struct bv_clip {
+  int box;                  /* the box below is set */
+  double lo[3], hi[3];      /* keeps lo <= p <= hi */
+  int nplanes;
+  double plane[BV_CLIP_PLANES][4]; /* keeps n . p <= d: (nx, ny, nz, d) */
+} bv_clip;
+
 typedef struct bv_scene {
   uint32_t width, height;
   bv_mode mode;
@@ -76,6 +89,7 @@ typedef struct bv_scene {
   uint64_t seed;   /* u in [0, 1) a hash of (seed, pixel): reproducible */
   bv_field_fn field; /* NULL: the bricks */
   void *field_ctx;
+  bv_clip clip;
 } bv_scene;
 
 /* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the
@@ -118,7 +132,8 @@ int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, int 
 
 /* Sets field name from text, as a command-line flag gives it: a number for
  * numeric fields, a name for named ones, "true"/"false" for booleans, a
- * file name for "tf" (loaded at once). The same checks and effect as the
+ * file name for "tf" (loaded at once), numbers separated by commas for
+ * clip_box, and for clip_planes one more plane (nx,ny,nz,d). The same checks and effect as the
  * field in a document; errors read "LABEL TEXT: expected ..." (label: the
  * flag, e.g. "--width"). */
 int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, const char *label,

@@ -70,6 +70,17 @@ refuse "cannot create output" "$W/s.bv" -o /nonexistent-dir/out.png
 refuse "--simd 'avx9': expected auto, avx2 or off" "$W/s.bv" -o "$W/out.png" --simd avx9
 printf '{"simd": "sse"}' > "$W/bads.json"
 refuse "simd 'sse': expected auto, avx2 or off" "$W/s.bv" -o "$W/out.png" --scene "$W/bads.json"
+refuse "--clip-box '1,2,3': field 'clip_box' must be an array of 6 numbers" "$W/s.bv" -o "$W/out.png" --clip-box 1,2,3
+refuse "normal is zero" "$W/s.bv" -o "$W/out.png" --clip-plane 0,0,0,4
+refuse "--clip-box '5,0,0,1,9,9': field 'clip_box': x0 > x1" "$W/s.bv" -o "$W/out.png" --clip-box 5,0,0,1,9,9
+printf '{"clip_planes": [[1, 0, 0]]}' > "$W/badclip.json"
+refuse "each of 'clip_planes'" "$W/s.bv" -o "$W/out.png" --scene "$W/badclip.json"
+printf '{"width": 40, "height": 30, "clip_box": [2, 0, 0, 30, 40, 40], "clip_planes": [[1, 1, 0, 50], [0, 0, -1, -4]]}' > "$W/clip.json"
+"$BR" "$W/s.bv" -o "$W/c1.png" --width 40 --height 30 --clip-box 2,0,0,30,40,40 --clip-plane 1,1,0,50 \
+  --clip-plane 0,0,-1,-4 --float "$W/c1.npy" --quiet &&
+  "$BR" "$W/s.bv" -o "$W/c2.png" --scene "$W/clip.json" --float "$W/c2.npy" --quiet &&
+  "$BR" "$W/s.bv" -o "$W/c3.png" --width 40 --height 30 --float "$W/c3.npy" --quiet &&
+  cmp -s "$W/c1.npy" "$W/c2.npy" && ! cmp -s "$W/c1.npy" "$W/c3.npy" && ok || bad "clipping: flags and scene file agree, and clip"
 # The same scene through flags and through a scene file: the same pixels.
 printf '{"width": 40, "height": 30, "simd": "avx2", "step": 0.5, "mode": "mip", "azimuth": 70}' > "$W/same.json"
 "$BR" "$W/s.bv" -o "$W/f1.png" --width 40 --height 30 --simd avx2 --step 0.5 --mode mip --azimuth 70 --float "$W/f1.npy" --quiet &&

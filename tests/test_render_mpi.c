@@ -1,6 +1,7 @@
 /* test_render_mpi.c - under mpirun -np 1..4: the image is identical, pixel
  * for pixel, to the single-rank image of the same scene, for DVR, iso and
- * MIP with 1 and 2 threads per rank; every tile is rendered exactly once. */
+ * MIP with 1 and 2 threads per rank, and clipped DVR; every tile is rendered
+ * exactly once. */
 #include <math.h>
 #include <mpi.h>
 #include <setjmp.h>
@@ -35,11 +36,20 @@ static void test_identical_to_single_rank(void **state) {
   const uint32_t W = 120, H = 90;
   uint64_t fetched_local = 0;
   float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
-  for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP; mode++)
+  for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP + 1; mode++) /* + 1: DVR, clipped */
     for (int threads = 1; threads <= 2; threads++) {
       bv_scene sc;
       bv_scene_defaults(&sc);
-      sc.mode = (bv_mode)mode;
+      sc.mode = mode > BV_MODE_MIP ? BV_MODE_DVR : (bv_mode)mode;
+      if (mode > BV_MODE_MIP) {
+        sc.clip.box = 1;
+        const double lo[3] = {10, 5, 3}, hi[3] = {70.5, 60, 50};
+        memcpy(sc.clip.lo, lo, sizeof lo);
+        memcpy(sc.clip.hi, hi, sizeof hi);
+        sc.clip.nplanes = 1;
+        const double pl[4] = {1, 1, 0.5, 90};
+        memcpy(sc.clip.plane[0], pl, sizeof pl);
+      }
       sc.iso = 100;
       sc.width = W;
       sc.height = H;
