@@ -74,6 +74,10 @@ static const char help[] =
     "  --no-simd           the same as --simd off\n"
     "  --clip-box x0,y0,z0,x1,y1,z1   keep only this box (voxel coordinates)\n"
     "  --clip-plane nx,ny,nz,d   keep n.p <= d (voxel coordinates; up to 6, repeatable)\n"
+    "  --shade             shaded DVR (Blinn-Phong on the central-difference gradient)\n"
+    "  --ambient A --diffuse D --specular S --shininess N   its terms (0.25, 0.65, 0.35, 40)\n"
+    "  --light x,y,z       world direction towards the light (default: a headlight)\n"
+    "  --gradient-opacity  opacity scaled by the gradient's magnitude\n"
     "  --quiet             no summary line\n";
 
 typedef struct opts {
@@ -99,6 +103,9 @@ static const struct flag_field {
     {"precision", "precision", NULL}, {"jitter", "jitter", NULL}, {"seed", "seed", NULL},
     {"simd", "simd", NULL},         {"no-simd", "simd", "off"},
     {"clip-box", "clip_box", NULL}, {"clip-plane", "clip_planes", NULL},
+    {"shade", "shade", "true"},     {"gradient-opacity", "gradient_opacity", "true"},
+    {"ambient", "ambient", NULL},   {"diffuse", "diffuse", NULL},  {"specular", "specular", NULL},
+    {"shininess", "shininess", NULL}, {"light", "light", NULL},
 };
 #define NFLAG_FIELDS (int)(sizeof flag_fields / sizeof flag_fields[0])
 

@@ -62,6 +62,20 @@ static int setup_view(frame *fr, const bv_camera *cam) {
   return 0;
 }
 
+/* Shaded DVR's terms, the light in world space. */
+static void setup_light(frame *fr) {
+  const bv_shading *sh = &fr->sc->shade;
+  fr_light *l = &fr->light;
+  l->on = sh->on && fr->sc->mode == BV_MODE_DVR;
+  if (!l->on) return;
+  l->ka = sh->ambient, l->kd = sh->diffuse, l->ks = sh->specular, l->shininess = sh->shininess;
+  l->headlight = !sh->light_set;
+  const double n = sqrt(sh->light[0] * sh->light[0] + sh->light[1] * sh->light[1] + sh->light[2] * sh->light[2]);
+  for (int a = 0; a < 3 && !l->headlight; a++) l->l[a] = sh->light[a] / n;
+  const double range = fr->h->vmax - fr->h->vmin;
+  l->gscale = sh->gradient_opacity ? 1.0 / (0.1 * (range > 0 ? range : 1)) : 0;
+}
+
 /* The kernel, its tables and cells: the wide kernel where the scene and the
  * CPU allow it (without its table memory, the scalar one). */
 static int setup_kernel(frame *fr) {
@@ -181,6 +195,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.sc = sc;
   pthread_mutex_init(&fr.count.lock, NULL);
   setup_vox(&fr);
+  setup_light(&fr);
 
   /* Set-up; every rank then agrees, so an error anywhere stops all. The
    * kept state (collective when first made) and the image window

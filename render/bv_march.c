@@ -307,6 +307,73 @@ static uint64_t dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
   return n;
 }
 
+/* Blinn-Phong at the sample at p of ray r with opacity *a and premultiplied
+ * colour c: the gradient in world units, two-sided diffuse and specular
+ * terms; a zero gradient is lit as facing the light, without a highlight.
+ * With gradient opacity, *a (and c with it) scale by the gradient's size. */
+static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, const double p[3], double *a,
+                         double c[3]) {
+  const fr_light *L = &fr->light;
+  double g[3], n[3], gl = 0, v[3], vl = 0;
+  gradient(bc, p, g);
+  for (int i = 0; i < 3; i++) {
+    n[i] = g[i] / fr->h->spacing[i]; /* to world units */
+    gl += n[i] * n[i];
+    v[i] = -r->d[i] * fr->h->spacing[i]; /* towards the viewer */
+    vl += v[i] * v[i];
+  }
+  gl = sqrt(gl);
+  vl = sqrt(vl);
+  double k = L->ka + L->kd, spec = 0;
+  if (gl > 0) {
+    double ndl = 0, ndh = 0, h[3], hl = 0;
+    for (int i = 0; i < 3; i++) {
+      const double li = L->headlight ? v[i] / vl : L->l[i];
+      h[i] = li + v[i] / vl;
+      hl += h[i] * h[i];
+      ndl += n[i] / gl * li;
+    }
+    hl = sqrt(hl);
+    for (int i = 0; hl > 0 && i < 3; i++) ndh += n[i] / gl * h[i] / hl;
+    k = L->ka + L->kd * fabs(ndl);
+    spec = L->ks * pow(fabs(ndh), L->shininess);
+  }
+  if (L->gscale > 0) {
+    const double q = gl * fr->vox.smin * L->gscale; /* per voxel of the smallest spacing */
+    const double f = q < 1 ? q : 1;
+    *a *= f;
+    for (int i = 0; i < 3; i++) c[i] *= f;
+  }
+  for (int i = 0; i < 3; i++) c[i] = c[i] * k + spec * *a;
+}
+
+/* Shaded DVR: dvr_exact with each contributing sample lit. */
+static uint64_t dvr_shaded(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done) {
+  const double s = r->s, ert = fr->sc->ert;
+  const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
+  const int64_t kfirst = r->scale0 ? 0 : -1;
+  uint64_t n = 0;
+  for (; k < kb; k++, n++) {
+    double p[3], a, c[3];
+    ray_at(r, r->t0 + (double)k * s, p);
+    tf_lookup(fr, sample(bc, p), &a, c);
+    if (a <= 0) continue;
+    light_sample(fr, bc, r, p, &a, c);
+    if (a <= 0) continue;
+    if (k == klast || k == kfirst) scale_sample(steps_covered(r, k, k + 1, s), &a, &c[0], &c[1], &c[2]);
+    const double w = 1.0 - r->acc[3];
+    r->acc[0] += w * c[0];
+    r->acc[1] += w * c[1];
+    r->acc[2] += w * c[2];
+    r->acc[3] += w * a;
+    if (r->acc[3] >= ert) {
+      *done = 1;
+      return n + 1;
+    }
+  }
+  return n;
+}
+
 /* A constant brick, in closed form: n samples of opacity a composite to
  * 1 - (1 - a)^n, so the brick's whole run is one exact step of the length
  * its samples cover. */
@@ -316,6 +383,10 @@ static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
   double a, c[3];
   tf_lookup(fr, bc->value, &a, c);
   if (a <= 0) return (uint64_t)(kb - k);
+  if (fr->light.on) { /* no gradient: lit as facing the light; none to scale opacity by */
+    if (fr->light.gscale > 0) return (uint64_t)(kb - k);
+    for (int i = 0; i < 3; i++) c[i] *= fr->light.ka + fr->light.kd;
+  }
   scale_sample(steps_covered(r, k, kb, r->s), &a, &c[0], &c[1], &c[2]);
   const double w = 1.0 - r->acc[3];
   r->acc[0] += w * c[0];
@@ -335,7 +406,8 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
   double p[3];
   if (sc->mode == BV_MODE_DVR) {
     int done = 0;
-    if (bc->field || (bc->data != NULL && (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC)))
+    if (fr->light.on && (bc->data != NULL || bc->field)) n = dvr_shaded(fr, bc, r, k, kb, &done);
+    else if (bc->field || (bc->data != NULL && (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC)))
       n = dvr_exact(fr, bc, r, k, kb, &done);
     else if (bc->data == NULL) n = dvr_const(fr, bc, r, k, kb, &done);
     else

@@ -125,6 +125,13 @@ typedef struct fr_tf {
   double iso_rgb[3];
 } fr_tf;
 
+typedef struct fr_light {   /* shaded DVR (bv_march.c): world-space terms */
+  int on, headlight;
+  double ka, kd, ks, shininess;
+  double l[3];              /* towards the light, unit length (not headlight) */
+  double gscale;            /* gradient opacity: 1 / (0.1 (vmax - vmin)), 0: off */
+} fr_light;
+
 typedef struct fr_vis {
   uint8_t *visible;         /* per brick */
   uint64_t nvisible;
@@ -189,6 +196,7 @@ typedef struct frame {
   fr_vox vox;
   fr_view view;
   fr_tf tf;
+  fr_light light;
   fr_vis vis;
   fr_cells cells;
   fr_screen screen;

@@ -21,6 +21,10 @@ void bv_scene_defaults(bv_scene *sc) {
   sc->skip = 1;
   sc->prefer_neighbors = 1;
   sc->simd = BV_SIMD_AUTO;
+  sc->shade.ambient = 0.25; /* as the iso-surfaces are lit */
+  sc->shade.diffuse = 0.65;
+  sc->shade.specular = 0.35;
+  sc->shade.shininess = 40;
 }
 
 /* The presets' settings come from bench/bench_accuracy.sh (README.md). */
@@ -134,6 +138,10 @@ static const field fields[] = {
     {"quality", K_STR, 0, 0, 0, quality_names}, {"simd", K_STR, 0, 0, 0, simd_names},
     {"tf", K_STR, 0, 0, 0, NULL},
     {"clip_box", K_VEC, 6, 0, 0, NULL},    {"clip_planes", K_VEC, 4, 0, 0, NULL},
+    {"shade", K_BOOL, 0, 0, 0, NULL},      {"gradient_opacity", K_BOOL, 0, 0, 0, NULL},
+    {"ambient", K_NUM, 0, 1, 0, NULL},     {"diffuse", K_NUM, 0, 1, 0, NULL},
+    {"specular", K_NUM, 0, 1, 0, NULL},    {"shininess", K_NUM, 1, 1000, 0, NULL},
+    {"light", K_VEC, 3, 0, 0, NULL},
 };
 
 static const field *find_field(const char *name) {
@@ -159,6 +167,12 @@ static int check_numbers(const cJSON *a, int n, const char *name, const char *wh
 }
 
 static int check_clip(const field *f, const cJSON *it, const char *name, bv_diag *d) {
+  if (!strcmp(f->name, "light")) {
+    int rc = check_numbers(it, 3, name, "field 'light'", d);
+    double n2 = 0;
+    for (int a = 0; rc == 0 && a < 3; a++) n2 += pow(cJSON_GetArrayItem(it, a)->valuedouble, 2);
+    return rc ? rc : n2 > 0 ? 0 : bv_diag_set(d, BV_EINVAL, "%s: field 'light': the direction is zero", name);
+  }
   if (!strcmp(f->name, "clip_box")) {
     int rc = check_numbers(it, 6, name, "field 'clip_box'", d);
     for (int a = 0; rc == 0 && a < 3; a++)
@@ -250,7 +264,16 @@ static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *
   else if (!strcmp(k, "ortho")) doc->ortho = b;
   else if (!strcmp(k, "skip")) sc->skip = b;
   else if (!strcmp(k, "prefer_neighbors")) sc->prefer_neighbors = b;
-  else if (!strcmp(k, "simd")) {
+  else if (!strcmp(k, "shade")) sc->shade.on = b;
+  else if (!strcmp(k, "gradient_opacity")) sc->shade.gradient_opacity = b;
+  else if (!strcmp(k, "ambient")) sc->shade.ambient = v;
+  else if (!strcmp(k, "diffuse")) sc->shade.diffuse = v;
+  else if (!strcmp(k, "specular")) sc->shade.specular = v;
+  else if (!strcmp(k, "shininess")) sc->shade.shininess = v;
+  else if (!strcmp(k, "light")) {
+    sc->shade.light_set = 1;
+    for (int a = 0; a < 3; a++) sc->shade.light[a] = cJSON_GetArrayItem(it, a)->valuedouble;
+  } else if (!strcmp(k, "simd")) {
     int sv = b ? BV_SIMD_AUTO : BV_SIMD_SCALAR;
     if (cJSON_IsString(it)) name_find(simd_names, s, &sv); /* checked */
     sc->simd = (bv_simd)sv;

@@ -8,7 +8,9 @@
  * precision, quality, simd (names); ortho, skip, prefer_neighbors (booleans);
  * tf (a transfer-function object, or a file name); clip_box (six numbers:
  * x0, y0, z0, x1, y1, z1 in voxel coordinates) and clip_planes (up to
- * BV_CLIP_PLANES arrays of four numbers nx, ny, nz, d: keeps n.p <= d). A "quality" preset is
+ * BV_CLIP_PLANES arrays of four numbers nx, ny, nz, d: keeps n.p <= d);
+ * shade, gradient_opacity (booleans), ambient, diffuse, specular, shininess
+ * (numbers) and light (three numbers, a world direction). A "quality" preset is
  * applied before the other fields, so they override it. Unknown fields,
  * wrong types and values out of range are refused with a message naming the
  * field. Command-line flags set the same fields through the same table
@@ -67,6 +69,23 @@ typedef struct bv_clip {
   double plane[BV_CLIP_PLANES][4]; /* keeps n . p <= d: (nx, ny, nz, d) */
 } bv_clip;
 
+/* Shaded DVR (off unless asked): Blinn-Phong at every sample that adds
+ * opacity, on the gradient from central differences (the paper's eqs. 5-7,
+ * inside the ghost shell): colour (ambient + diffuse |n.l|) + specular
+ * |n.h|^shininess, two-sided; l the light direction (world space, towards
+ * the light) or, unless set, the viewer's (a headlight). Where the gradient
+ * is zero the sample is lit as if it faced the light, without a highlight.
+ * gradient_opacity scales opacity by min(1, |grad f| / (0.1 (vmax - vmin)))
+ * per voxel, as Levoy's and VTK's gradient opacity do. Shaded frames run
+ * the scalar kernel in double precision. */
+typedef struct bv_shading {
+  int on;
+  double ambient, diffuse, specular, shininess;
+  int light_set;
+  double light[3];
+  int gradient_opacity;
+} bv_shading;
+
 typedef struct bv_scene {
   uint32_t width, height;
   bv_mode mode;
@@ -90,6 +109,7 @@ typedef struct bv_scene {
   bv_field_fn field; /* NULL: the bricks */
   void *field_ctx;
   bv_clip clip;
+  bv_shading shade;
 } bv_scene;
 
 /* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the
