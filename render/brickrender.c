@@ -45,6 +45,8 @@ static const char help[] =
     "  --mode M            dvr (default) | iso | mip\n"
     "  --tf FILE           transfer function (project JSON or ParaView colour map)\n"
     "  --iso V             iso value (default: 0 for level sets, else mid-range)\n"
+    "  --iso V1[:A1],V2[:A2],...  several iso-surfaces, each with opacity A (default 1),\n"
+    "                      coloured by the transfer function, composited front to back\n"
     "  --azimuth DEG --elevation DEG --distance D   orbit camera (default 30, 25, framing)\n"
     "  --fov DEG           vertical field of view (default 30)\n"
     "  --ortho             orthographic projection\n"

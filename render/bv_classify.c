@@ -18,7 +18,10 @@ int bv__range_visible(const frame *fr, double lo, double hi) {
      * (nzc counts the table's non-zero opacities). */
     return fr->tf.nzc[tf_hi_entry(fr, hi) + 1] > fr->tf.nzc[tf_lo_entry(fr, lo)];
   }
-  case BV_MODE_ISO: return lo <= sc->iso && sc->iso <= hi;
+  case BV_MODE_ISO:
+    for (int i = 0; i < sc->nisos; i++)
+      if (lo <= sc->isos[i].value && sc->isos[i].value <= hi) return 1;
+    return sc->nisos == 0 && lo <= sc->iso && sc->iso <= hi;
   default: return 1;
   }
 }
@@ -73,6 +76,12 @@ void bv__tf_build(frame *fr) {
     bv_tf_eval(&sc->tf, sc->iso, rgb, &al);
     memcpy(fr->tf.iso_rgb, rgb, sizeof rgb);
     if (sc->tf.ncolor == 0) fr->tf.iso_rgb[0] = fr->tf.iso_rgb[1] = fr->tf.iso_rgb[2] = 0.9;
+  }
+  for (int i = 0; i < sc->nisos; i++) {
+    double al;
+    if (sc->isos[i].rgb_set) memcpy(fr->tf.isos_rgb[i], sc->isos[i].rgb, sizeof fr->tf.isos_rgb[i]);
+    else if (sc->tf.ncolor == 0) fr->tf.isos_rgb[i][0] = fr->tf.isos_rgb[i][1] = fr->tf.isos_rgb[i][2] = 0.9;
+    else bv_tf_eval(&sc->tf, sc->isos[i].value, fr->tf.isos_rgb[i], &al);
   }
   double lo = fr->h->vmin, hi = fr->h->vmax;
   if (!(hi > lo)) hi = lo + 1;

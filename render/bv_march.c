@@ -123,7 +123,8 @@ static void gradient(const brick_ctx *bc, const double p[3], double g[3]) {
 }
 
 
-static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double t, double out[4]) {
+static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double t, const double rgb[3],
+                      double out[4]) {
   double p[3], g[3], n[3], l = 0;
   ray_at(r, t, p);
   gradient(bc, p, g);
@@ -145,7 +146,7 @@ static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double
   }
   ndl = fabs(ndl); /* two-sided */
   double diff = 0.25 + 0.65 * ndl, spec = 0.35 * pow(ndl, 40); /* H = L for a headlight */
-  for (int k = 0; k < 3; k++) out[k] = fmin(1.0, fr->tf.iso_rgb[k] * diff + spec);
+  for (int k = 0; k < 3; k++) out[k] = fmin(1.0, rgb[k] * diff + spec);
   out[3] = 1;
 }
 
@@ -397,6 +398,71 @@ static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
   return (uint64_t)(kb - k);
 }
 
+/* Where f crosses iso between tp (value fp) and tc, by bisection: far below
+ * 0.01 voxel (the interval / 2^20). */
+static double bisect(const brick_ctx *bc, const ray *r, double iso, double tp, double fp, double tc) {
+  double lo = tp, hi = tc, flo = fp, p[3];
+  for (int it = 0; it < 20; it++) {
+    const double mid = 0.5 * (lo + hi);
+    ray_at(r, mid, p);
+    const double fm = sample(bc, p);
+    if ((flo < iso) != (fm < iso)) hi = mid;
+    else {
+      lo = mid;
+      flo = fm;
+    }
+  }
+  return 0.5 * (lo + hi);
+}
+
+/* Several iso-surfaces: between consecutive samples (and the segment's
+ * ends), every surface crossed is located, and the hits composite front to
+ * back with their opacities; thit is the first. Returns 1 when the ray
+ * ended (opaque), with *n the samples taken. */
+static int march_isos(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, uint64_t *n) {
+  const bv_scene *sc = fr->sc;
+  double tp = r->ta, fp, p[3];
+  ray_at(r, tp, p);
+  fp = sample(bc, p);
+  for (;; k++) {
+    double tc = k < kb ? r->t0 + (double)k * r->s : r->tb, fc;
+    if (tc < tp) tc = tp;
+    ray_at(r, tc, p);
+    fc = sample(bc, p);
+    ++*n;
+    double th[BV_ISOS];
+    int which[BV_ISOS], nh = 0;
+    for (int i = 0; i < sc->nisos; i++)
+      if ((fp < sc->isos[i].value) != (fc < sc->isos[i].value)) {
+        const double t = bisect(bc, r, sc->isos[i].value, tp, fp, tc);
+        int j = nh++; /* in ray order */
+        while (j > 0 && th[j - 1] > t) {
+          th[j] = th[j - 1];
+          which[j] = which[j - 1];
+          j--;
+        }
+        th[j] = t;
+        which[j] = i;
+      }
+    for (int h = 0; h < nh; h++) {
+      double c[4];
+      shade_hit(fr, bc, r, th[h], fr->tf.isos_rgb[which[h]], c);
+      const double a = sc->isos[which[h]].opacity, w = (1 - r->acc[3]) * a;
+      if (isnan(r->thit)) r->thit = th[h];
+      for (int q = 0; q < 3; q++) r->acc[q] += w * c[q];
+      r->acc[3] += w;
+      if (r->acc[3] >= sc->ert) {
+        r->cur = -1;
+        return 1;
+      }
+    }
+    tp = tc;
+    fp = fc;
+    if (k >= kb) break;
+  }
+  return 0;
+}
+
 /* Advances r through the brick held in bc. Returns samples taken. */
 uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
   const bv_scene *sc = fr->sc;
@@ -427,6 +493,8 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
       double v = sample(bc, p);
       if (v > r->vmax) r->vmax = v;
     }
+  } else if (sc->nisos > 0) {
+    if (march_isos(fr, bc, r, k, kb, &n)) return n;
   } else {
     /* Iso: the segment's entry and exit points are evaluated too, so every
      * crossing interval lies inside this brick. */
@@ -453,7 +521,7 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
           }
         }
         r->thit = 0.5 * (lo + hi);
-        shade_hit(fr, bc, r, r->thit, r->acc);
+        shade_hit(fr, bc, r, r->thit, fr->tf.iso_rgb, r->acc);
         r->cur = -1;
         return n;
       }

@@ -123,6 +123,7 @@ typedef struct fr_tf {
                                       * key_hi[hi] > key_lo[lo] */
   double tlo, tscale;
   double iso_rgb[3];
+  double isos_rgb[BV_ISOS][3]; /* several iso-surfaces: each one's colour */
 } fr_tf;
 
 typedef struct fr_light {   /* shaded DVR (bv_march.c): world-space terms */

@@ -141,7 +141,7 @@ static const field fields[] = {
     {"shade", K_BOOL, 0, 0, 0, NULL},      {"gradient_opacity", K_BOOL, 0, 0, 0, NULL},
     {"ambient", K_NUM, 0, 1, 0, NULL},     {"diffuse", K_NUM, 0, 1, 0, NULL},
     {"specular", K_NUM, 0, 1, 0, NULL},    {"shininess", K_NUM, 1, 1000, 0, NULL},
-    {"light", K_VEC, 3, 0, 0, NULL},
+    {"light", K_VEC, 3, 0, 0, NULL},       {"isos", K_VEC, 0, 0, 0, NULL},
 };
 
 static const field *find_field(const char *name) {
@@ -166,7 +166,41 @@ static int check_numbers(const cJSON *a, int n, const char *name, const char *wh
   return 0;
 }
 
+static int check_isos(const cJSON *it, const char *name, bv_diag *d) {
+  if (!cJSON_IsArray(it) || cJSON_GetArraySize(it) < 1 || cJSON_GetArraySize(it) > BV_ISOS)
+    return bv_diag_set(d, BV_EINVAL, "%s: field 'isos' must be an array of 1 to %d iso-surfaces", name, BV_ISOS);
+  const cJSON *e;
+  cJSON_ArrayForEach(e, it) {
+    if (!cJSON_IsObject(e)) return bv_diag_set(d, BV_EINVAL, "%s: each of 'isos' must be an object", name);
+    const cJSON *m;
+    cJSON_ArrayForEach(m, e) {
+      const char *k = m->string ? m->string : "";
+      if (!strcmp(k, "value")) {
+        if (!cJSON_IsNumber(m) || !isfinite(m->valuedouble))
+          return bv_diag_set(d, BV_EINVAL, "%s: 'isos' value must be a finite number", name);
+      } else if (!strcmp(k, "opacity")) {
+        if (!cJSON_IsNumber(m) || !(m->valuedouble >= 0 && m->valuedouble <= 1))
+          return bv_diag_set(d, BV_EINVAL, "%s: 'isos' opacity must lie in [0, 1]", name);
+      } else if (!strcmp(k, "color")) {
+        int rc = check_numbers(m, 3, name, "'isos' color", d);
+        if (rc) return rc;
+        const cJSON *c;
+        cJSON_ArrayForEach(c, m) {
+          if (!(c->valuedouble >= 0 && c->valuedouble <= 1))
+            return bv_diag_set(d, BV_EINVAL, "%s: 'isos' color must lie in [0, 1]", name);
+        }
+      } else {
+        return bv_diag_set(d, BV_EINVAL, "%s: unknown field '%s' in 'isos' (value, color, opacity)", name, k);
+      }
+    }
+    if (!cJSON_GetObjectItemCaseSensitive(e, "value"))
+      return bv_diag_set(d, BV_EINVAL, "%s: each of 'isos' needs a value", name);
+  }
+  return 0;
+}
+
 static int check_clip(const field *f, const cJSON *it, const char *name, bv_diag *d) {
+  if (!strcmp(f->name, "isos")) return check_isos(it, name, d);
   if (!strcmp(f->name, "light")) {
     int rc = check_numbers(it, 3, name, "field 'light'", d);
     double n2 = 0;
@@ -286,6 +320,19 @@ static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *
     bv_precision_parse(s, &sc->precision);
   } else if (!strcmp(k, "quality")) {
     bv_scene_quality(sc, s);
+  } else if (!strcmp(k, "isos")) {
+    sc->nisos = 0;
+    const cJSON *e;
+    cJSON_ArrayForEach(e, it) {
+      bv_isosurface *s2 = &sc->isos[sc->nisos++];
+      const cJSON *c = cJSON_GetObjectItemCaseSensitive(e, "color"), *o = cJSON_GetObjectItemCaseSensitive(e, "opacity");
+      s2->value = cJSON_GetObjectItemCaseSensitive(e, "value")->valuedouble;
+      s2->opacity = o ? o->valuedouble : 1;
+      s2->rgb_set = c != NULL;
+      for (int a = 0; c && a < 3; a++) s2->rgb[a] = cJSON_GetArrayItem(c, a)->valuedouble;
+    }
+    doc->mode_set = 1;
+    sc->mode = BV_MODE_ISO;
   } else if (!strcmp(k, "clip_box")) {
     sc->clip.box = 1;
     for (int a = 0; a < 3; a++) {
@@ -356,6 +403,7 @@ void bv_scene_doc_defaults(bv_scene_doc *doc) {
 
 int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, const char *label,
                      bv_diag *d) {
+  if (!strcmp(name, "iso") && strpbrk(text, ",:")) name = "isos"; /* --iso V1,V2:A,... */
   const field *f = find_field(name);
   if (f == NULL) return bv_diag_set(d, BV_EINVAL, "%s: '%s' is not a scene field", label, name);
   cJSON *it = NULL;
@@ -374,7 +422,40 @@ int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, cons
       return bv_diag_set(d, BV_EINVAL, "%s '%s': expected true or false", label, text);
     it = cJSON_CreateBool(!strcmp(text, "true"));
     break;
-  case K_VEC: { /* numbers separated by commas; for clip_planes one more plane */
+  case K_VEC: /* numbers separated by commas; for clip_planes one more plane; isos: V[:A],... */
+    if (!strcmp(name, "isos")) {
+      cJSON *arr = cJSON_CreateArray();
+      char *copy = strdup(text), *save = NULL;
+      for (char *tok = copy ? strtok_r(copy, ",", &save) : NULL; arr && tok; tok = strtok_r(NULL, ",", &save)) {
+        char *colon = strchr(tok, ':'), *end;
+        errno = 0;
+        const double v = strtod(tok, &end);
+        double a = 1;
+        int bad = end == tok || errno || !isfinite(v) || (end != colon && *end);
+        if (!bad && colon) {
+          a = strtod(colon + 1, &end);
+          bad = end == colon + 1 || *end || !(a >= 0 && a <= 1);
+        }
+        if (bad) {
+          free(copy);
+          cJSON_Delete(arr);
+          return bv_diag_set(d, BV_EINVAL, "%s '%s': expected values V or V:OPACITY separated by commas", label, text);
+        }
+        cJSON *o = cJSON_CreateObject();
+        cJSON_AddNumberToObject(o, "value", v);
+        cJSON_AddNumberToObject(o, "opacity", a);
+        cJSON_AddItemToArray(arr, o);
+      }
+      free(copy);
+      if (arr == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+      bv_diag e;
+      int rc = check(f, arr, label, &e);
+      if (rc == 0) rc = apply(doc, name, arr, label, 1, d);
+      else bv_diag_set(d, rc, "%s '%s': %s", label, text, strstr(e.msg, ": ") ? strstr(e.msg, ": ") + 2 : e.msg);
+      cJSON_Delete(arr);
+      return rc;
+    }
+    {
     cJSON *arr = cJSON_CreateArray();
     const char *p = text;
     while (arr && *p) {

@@ -10,7 +10,9 @@
  * x0, y0, z0, x1, y1, z1 in voxel coordinates) and clip_planes (up to
  * BV_CLIP_PLANES arrays of four numbers nx, ny, nz, d: keeps n.p <= d);
  * shade, gradient_opacity (booleans), ambient, diffuse, specular, shininess
- * (numbers) and light (three numbers, a world direction). A "quality" preset is
+ * (numbers) and light (three numbers, a world direction); isos (up to
+ * BV_ISOS objects {"value": V, "color": [r, g, b], "opacity": A}; color and
+ * opacity optional: the transfer function's colour, 1). A "quality" preset is
  * applied before the other fields, so they override it. Unknown fields,
  * wrong types and values out of range are refused with a message naming the
  * field. Command-line flags set the same fields through the same table
@@ -86,6 +88,16 @@ typedef struct bv_shading {
   int gradient_opacity;
 } bv_shading;
 
+/* Several iso-surfaces at once (iso mode; off unless asked: nisos 0 keeps
+ * the single iso value): each with a colour (unset: the transfer
+ * function's at its value) and an opacity, composited front to back in the
+ * order the ray meets them, each hit refined by bisection. */
+#define BV_ISOS 8
+typedef struct bv_isosurface {
+  double value, rgb[3], opacity;
+  int rgb_set;
+} bv_isosurface;
+
 typedef struct bv_scene {
   uint32_t width, height;
   bv_mode mode;
@@ -110,6 +122,8 @@ typedef struct bv_scene {
   void *field_ctx;
   bv_clip clip;
   bv_shading shade;
+  int nisos;
+  bv_isosurface isos[BV_ISOS];
 } bv_scene;
 
 /* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the

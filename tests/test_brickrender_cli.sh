@@ -81,6 +81,14 @@ printf '{"width": 40, "height": 30, "clip_box": [2, 0, 0, 30, 40, 40], "clip_pla
   "$BR" "$W/s.bv" -o "$W/c2.png" --scene "$W/clip.json" --float "$W/c2.npy" --quiet &&
   "$BR" "$W/s.bv" -o "$W/c3.png" --width 40 --height 30 --float "$W/c3.npy" --quiet &&
   cmp -s "$W/c1.npy" "$W/c2.npy" && ! cmp -s "$W/c1.npy" "$W/c3.npy" && ok || bad "clipping: flags and scene file agree, and clip"
+refuse "--iso '10,x': expected values V or V:OPACITY" "$W/s.bv" -o "$W/out.png" --iso 10,x
+refuse "'isos' opacity must lie in [0, 1]" "$W/s.bv" -o "$W/out.png" --iso 10:2,20
+printf '{"isos": [{"value": 50, "colour": [1, 0, 0]}]}' > "$W/badiso.json"
+refuse "unknown field 'colour' in 'isos'" "$W/s.bv" -o "$W/out.png" --scene "$W/badiso.json"
+printf '{"width": 40, "height": 30, "isos": [{"value": 60, "opacity": 0.4}, {"value": 150}]}' > "$W/isos.json"
+"$BR" "$W/s.bv" -o "$W/i1.png" --width 40 --height 30 --iso 60:0.4,150 --float "$W/i1.npy" --quiet &&
+  "$BR" "$W/s.bv" -o "$W/i2.png" --scene "$W/isos.json" --float "$W/i2.npy" --quiet &&
+  cmp -s "$W/i1.npy" "$W/i2.npy" && ok || bad "several isos: flags and scene file agree"
 # The same scene through flags and through a scene file: the same pixels.
 printf '{"width": 40, "height": 30, "simd": "avx2", "step": 0.5, "mode": "mip", "azimuth": 70}' > "$W/same.json"
 "$BR" "$W/s.bv" -o "$W/f1.png" --width 40 --height 30 --simd avx2 --step 0.5 --mode mip --azimuth 70 --float "$W/f1.npy" --quiet &&

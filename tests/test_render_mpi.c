@@ -36,12 +36,17 @@ static void test_identical_to_single_rank(void **state) {
   const uint32_t W = 120, H = 90;
   uint64_t fetched_local = 0;
   float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
-  for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP + 1; mode++) /* + 1: DVR, clipped */
+  for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP + 2; mode++) /* + 1: DVR clipped, + 2: two isos */
     for (int threads = 1; threads <= 2; threads++) {
       bv_scene sc;
       bv_scene_defaults(&sc);
-      sc.mode = mode > BV_MODE_MIP ? BV_MODE_DVR : (bv_mode)mode;
-      if (mode > BV_MODE_MIP) {
+      sc.mode = mode == BV_MODE_MIP + 1 ? BV_MODE_DVR : mode == BV_MODE_MIP + 2 ? BV_MODE_ISO : (bv_mode)mode;
+      if (mode == BV_MODE_MIP + 2) {
+        sc.nisos = 2;
+        sc.isos[0] = (bv_isosurface){60, {0.9, 0.5, 0.2}, 0.4, 1};
+        sc.isos[1] = (bv_isosurface){140, {0, 0, 0}, 1, 0};
+      }
+      if (mode == BV_MODE_MIP + 1) {
         sc.clip.box = 1;
         const double lo[3] = {10, 5, 3}, hi[3] = {70.5, 60, 50};
         memcpy(sc.clip.lo, lo, sizeof lo);

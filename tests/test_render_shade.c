@@ -4,7 +4,9 @@
  * meets the sphere (headlight: the centre; an oblique light: above it by
  * R sin of half the angle); no brightness step where bricks meet (bricks
  * of 16 and one brick of 64 give the same picture); gradient opacity hides
- * a constant volume; a scene that does not ask for shading is not shaded. */
+ * a constant volume; a scene that does not ask for shading is not shaded.
+ * Several iso-surfaces (in this file for their lighting): two nested
+ * spheres composite front to back with their opacities. */
 #define _GNU_SOURCE /* M_PI */
 #include <math.h>
 #include <mpi.h>
@@ -170,13 +172,63 @@ static void test_gradient_opacity_and_off(void **state) {
   bv_store_close(c);
 }
 
+static void test_nested_isosurfaces(void **state) {
+  (void)state;
+  bv_store *s = tu_make_store(dir, "nest.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
+  bv_camera cam;
+  tu_axis_camera(bv_file_header(bv_store_file(s)), 0, &cam);
+  bv_scene sc;
+  bv_scene_defaults(&sc);
+  sc.width = sc.height = W;
+  sc.tile = 16;
+  sc.mode = BV_MODE_ISO;
+  sc.ert = 1;
+  sc.nisos = 2; /* outer sphere (|p| = 0.7, red, half opaque), inner (|p| = 0.3, blue, opaque) */
+  sc.isos[0] = (bv_isosurface){0.3, {1, 0, 0}, 0.5, 1};
+  sc.isos[1] = (bv_isosurface){0.7, {0, 0, 1}, 1, 1};
+  float *depth;
+  float *img = tu_render(s, &sc, &cam, &depth);
+  const double Ro = 0.7 * 31.5, Ri = 0.3 * 31.5;
+  int centre = 0, ring = 0;
+  for (int y = 0; y < W; y++)
+    for (int x = 0; x < W; x++) {
+      double u, v;
+      offset(&cam, x, y, &u, &v);
+      const double rho = sqrt(u * u + v * v);
+      const float *px = img + 4 * (y * W + x);
+      if (rho < 0.5 * Ri) { /* red in front of blue, each lit as the iso-surfaces are (headlight) */
+        centre++;
+        const double co = sqrt(1 - rho * rho / (Ro * Ro)), ci = sqrt(1 - rho * rho / (Ri * Ri));
+        const double lo[3] = {fmin(1, 0.25 + 0.65 * co + 0.35 * pow(co, 40)), 0.35 * pow(co, 40), 0.35 * pow(co, 40)};
+        const double li[3] = {0.35 * pow(ci, 40), 0.35 * pow(ci, 40), fmin(1, 0.25 + 0.65 * ci + 0.35 * pow(ci, 40))};
+        assert_float_equal(px[3], 1.0, 1e-6);
+        for (int c = 0; c < 3; c++)
+          if (fabs(px[c] - (0.5 * lo[c] + 0.5 * li[c])) > 0.02)
+            fail_msg("pixel (%d, %d) channel %d: %.4f, want %.4f", x, y, c, px[c], 0.5 * lo[c] + 0.5 * li[c]);
+        /* the first hit is the outer surface, Ro - sqrt(Ro^2 - rho^2) behind the sphere's front */
+        const double front = depth[y * W + x] - depth[(W / 2) * W + W / 2];
+        assert_true(fabs(front - (Ro - sqrt(Ro * Ro - rho * rho)) + 0) < 1.5);
+      } else if (rho > Ri + 1.5 && rho < Ro - 1.5) { /* the outer sphere twice: in and out */
+        ring++;
+        assert_float_equal(px[3], 0.75, 1e-6);
+      } else if (rho > Ro + 1.5) {
+        assert_float_equal(px[3], 0, 0);
+      }
+    }
+  assert_true(centre > 0 && ring > 300);
+  free(img);
+  free(depth);
+  bv_store_close(s);
+}
+
 int main(int argc, char **argv) {
   int provided; /* one rank: started alone, without the launcher's cost */
   bv_launch_init(&argc, &argv, &provided);
   dir = tu_mkdtemp();
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_lambert_sphere), cmocka_unit_test(test_specular_where_blinn_phong_puts_it),
-      cmocka_unit_test(test_no_seams_at_brick_borders), cmocka_unit_test(test_gradient_opacity_and_off)};
+      cmocka_unit_test(test_no_seams_at_brick_borders), cmocka_unit_test(test_gradient_opacity_and_off),
+      cmocka_unit_test(test_nested_isosurfaces)};
   int rc = cmocka_run_group_tests(tests, NULL, NULL);
   tu_rmdir(dir);
   MPI_Finalize();
