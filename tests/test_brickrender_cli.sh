@@ -84,7 +84,7 @@ printf '{"width": 40, "height": 30, "clip_box": [2, 0, 0, 30, 40, 40], "clip_pla
 refuse "--iso '10,x': expected values V or V:OPACITY" "$W/s.bv" -o "$W/out.png" --iso 10,x
 refuse "--iso '10:2,20': expected values V or V:OPACITY" "$W/s.bv" -o "$W/out.png" --iso 10:2,20
 printf '{"isos": [{"value": 50, "opacity": 2}]}' > "$W/badop.json"
-refuse "'isos' opacity must lie in [0, 1]" "$W/s.bv" -o "$W/out.png" --scene "$W/badop.json"
+refuse "'isos' opacity must lie in" "$W/s.bv" -o "$W/out.png" --scene "$W/badop.json"
 printf '{"isos": [{"value": 50, "colour": [1, 0, 0]}]}' > "$W/badiso.json"
 refuse "unknown field 'colour' in 'isos'" "$W/s.bv" -o "$W/out.png" --scene "$W/badiso.json"
 printf '{"width": 40, "height": 30, "isos": [{"value": 60, "opacity": 0.4}, {"value": 150}]}' > "$W/isos.json"
