@@ -8,7 +8,7 @@
 # out-of-memory files). Builds with clang into BUILD_DIR (default
 # build-fuzz), installing clang if it is missing. Findings are left in
 # BUILD_DIR/fuzz-out/<target>/; the table goes to stdout and
-# bench/results-fuzz.txt.
+# bench/results-fuzz.txt. FUZZ_TARGETS="a b" picks targets.
 set -euo pipefail
 RUNS=${1:-1000000}
 B=${2:-build-fuzz}
@@ -20,7 +20,7 @@ if ! command -v clang > /dev/null; then
 fi
 CC=clang CXX=clang++ cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBV_FUZZ=ON \
   -DBV_WITH_OPENVDB=OFF -DBV_BUILD_BENCH=OFF > /dev/null
-TARGETS=(brickfile decode tf scene raw nrrd nifti tiff hdf5 mrc)
+read -r -a TARGETS <<< "${FUZZ_TARGETS:-brickfile decode tf scene raw nrrd nifti tiff hdf5 mrc}"
 cmake --build "$B" -j"$(nproc)" --target "${TARGETS[@]/#/fuzz_}" > /dev/null
 OUT=$B/fuzz-out
 {

@@ -348,20 +348,32 @@ static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, con
   for (int i = 0; i < 3; i++) c[i] = c[i] * k + spec * *a;
 }
 
-/* Shaded DVR: dvr_exact with each contributing sample lit. */
+/* Shaded or adaptive DVR: dvr_exact with each contributing sample lit (when
+ * the scene shades), and (adaptive) runs of m steps, m a power of two up to
+ * 8 with m amax w <= tolerance (w the transparency left), each sampled at
+ * its middle with its opacity corrected for m steps; the first and last
+ * samples, which stand for fractions of a step, stay single. */
 static uint64_t dvr_shaded(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done) {
   const double s = r->s, ert = fr->sc->ert;
   const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
   const int64_t kfirst = r->scale0 ? 0 : -1;
+  const int adaptive = fr->sc->adaptive;
+  const double tol = fr->sc->adaptive_tolerance;
   uint64_t n = 0;
-  for (; k < kb; k++, n++) {
+  for (int64_t m = 1; k < kb; k += m, n++) {
+    m = 1;
+    if (adaptive && k != kfirst) {
+      const double w = 1.0 - r->acc[3];
+      while (m < 8 && 2 * m * bc->amax * w <= tol && k + 2 * m <= kb && k + 2 * m - 1 < klast) m *= 2;
+    }
     double p[3], a, c[3];
-    ray_at(r, r->t0 + (double)k * s, p);
+    ray_at(r, r->t0 + ((double)k + 0.5 * (double)(m - 1)) * s, p);
     tf_lookup(fr, sample(bc, p), &a, c);
     if (a <= 0) continue;
-    light_sample(fr, bc, r, p, &a, c);
+    if (fr->light.on) light_sample(fr, bc, r, p, &a, c);
     if (a <= 0) continue;
-    if (k == klast || k == kfirst) scale_sample(steps_covered(r, k, k + 1, s), &a, &c[0], &c[1], &c[2]);
+    if (m > 1) scale_sample((double)m, &a, &c[0], &c[1], &c[2]);
+    else if (k == klast || k == kfirst) scale_sample(steps_covered(r, k, k + 1, s), &a, &c[0], &c[1], &c[2]);
     const double w = 1.0 - r->acc[3];
     r->acc[0] += w * c[0];
     r->acc[1] += w * c[1];
@@ -472,7 +484,7 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
   double p[3];
   if (sc->mode == BV_MODE_DVR) {
     int done = 0;
-    if (fr->light.on && (bc->data != NULL || bc->field)) n = dvr_shaded(fr, bc, r, k, kb, &done);
+    if ((fr->light.on || sc->adaptive) && (bc->data != NULL || bc->field)) n = dvr_shaded(fr, bc, r, k, kb, &done);
     else if (bc->field || (bc->data != NULL && (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC)))
       n = dvr_exact(fr, bc, r, k, kb, &done);
     else if (bc->data == NULL) n = dvr_const(fr, bc, r, k, kb, &done);

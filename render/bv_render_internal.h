@@ -67,6 +67,7 @@ typedef struct brick_ctx {
   void *field_ctx;
   uint64_t cells;    /* bit c: cell c of the brick's 4x4x4 may be visible (wide kernels) */
   const uint8_t *fine; /* byte c: fine cell c's distance to a visible one (bv__brick_fine); NULL: none */
+  double amax;       /* adaptive steps: the largest opacity of one step over the brick's range */
 } brick_ctx;
 
 struct frame;

@@ -25,6 +25,7 @@ void bv_scene_defaults(bv_scene *sc) {
   sc->shade.diffuse = 0.65;
   sc->shade.specular = 0.35;
   sc->shade.shininess = 40;
+  sc->adaptive_tolerance = 0.004;
 }
 
 /* The presets' settings come from bench/bench_accuracy.sh (README.md). */
@@ -142,6 +143,7 @@ static const field fields[] = {
     {"ambient", K_NUM, 0, 1, 0, NULL},     {"diffuse", K_NUM, 0, 1, 0, NULL},
     {"specular", K_NUM, 0, 1, 0, NULL},    {"shininess", K_NUM, 1, 1000, 0, NULL},
     {"light", K_VEC, 3, 0, 0, NULL},       {"isos", K_VEC, 0, 0, 0, NULL},
+    {"adaptive", K_BOOL, 0, 0, 0, NULL},   {"adaptive_tolerance", K_NUM, 0, 0.5, 1, NULL},
 };
 
 static const field *find_field(const char *name) {
@@ -299,6 +301,8 @@ static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *
   else if (!strcmp(k, "skip")) sc->skip = b;
   else if (!strcmp(k, "prefer_neighbors")) sc->prefer_neighbors = b;
   else if (!strcmp(k, "shade")) sc->shade.on = b;
+  else if (!strcmp(k, "adaptive")) sc->adaptive = b;
+  else if (!strcmp(k, "adaptive_tolerance")) sc->adaptive_tolerance = v;
   else if (!strcmp(k, "gradient_opacity")) sc->shade.gradient_opacity = b;
   else if (!strcmp(k, "ambient")) sc->shade.ambient = v;
   else if (!strcmp(k, "diffuse")) sc->shade.diffuse = v;

@@ -12,7 +12,8 @@
  * shade, gradient_opacity (booleans), ambient, diffuse, specular, shininess
  * (numbers) and light (three numbers, a world direction); isos (up to
  * BV_ISOS objects {"value": V, "color": [r, g, b], "opacity": A}; color and
- * opacity optional: the transfer function's colour, 1). A "quality" preset is
+ * opacity optional: the transfer function's colour, 1); adaptive (boolean)
+ * and adaptive_tolerance (number). A "quality" preset is
  * applied before the other fields, so they override it. Unknown fields,
  * wrong types and values out of range are refused with a message naming the
  * field. Command-line flags set the same fields through the same table
@@ -124,6 +125,13 @@ typedef struct bv_scene {
   bv_shading shade;
   int nisos;
   bv_isosurface isos[BV_ISOS];
+  /* Adaptive steps (DVR, off unless asked): where a brick's value range
+   * maps to low opacity, or little transparency is left, one sample stands
+   * for a run of up to 8 steps (its opacity corrected exactly for the run's
+   * length), chosen so that the run's opacity times the transparency left
+   * stays at most adaptive_tolerance: no run can change a pixel by more. */
+  int adaptive;
+  double adaptive_tolerance;
 } bv_scene;
 
 /* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the

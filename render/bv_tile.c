@@ -149,7 +149,11 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
     if (rc != 0) return rc;
     acquired++;
     brick_ctx bc = {v.data,   v.value,       {0, 0, 0}, fr->vox.E, fr->vox.type, sc->interp, sc->field,
-                    sc->field_ctx, ~0ull, NULL};
+                    sc->field_ctx, ~0ull, NULL, 1};
+    if (sc->adaptive && sc->mode == BV_MODE_DVR) {
+      const bv_brick_entry *e = bv_file_entry(fr->f, (uint64_t)id);
+      bc.amax = bv_tf_alpha_step(bv_tf_max_alpha(&sc->tf, e->vmin, e->vmax), sc->step);
+    }
     uint32_t bcrd[3];
     bv_file_brick_coords(fr->f, (uint64_t)id, bcrd);
     for (int a = 0; a < 3; a++) bc.base[a] = (double)bcrd[a] * fr->vox.B - 2;
