@@ -80,6 +80,7 @@ static const char help[] =
     "  --ambient A --diffuse D --specular S --shininess N   its terms (0.25, 0.65, 0.35, 40)\n"
     "  --light x,y,z       world direction towards the light (default: a headlight)\n"
     "  --gradient-opacity  opacity scaled by the gradient's magnitude\n"
+    "  --shadows           light attenuated by the volume on its way from --light (DVR)\n"
     "  --adaptive          longer steps where little can show (DVR); error per run of\n"
     "                      steps at most --adaptive-tolerance T (default 0.004)\n"
     "  --quiet             no summary line\n";
@@ -111,6 +112,7 @@ static const struct flag_field {
     {"ambient", "ambient", NULL},   {"diffuse", "diffuse", NULL},  {"specular", "specular", NULL},
     {"shininess", "shininess", NULL}, {"light", "light", NULL},
     {"adaptive", "adaptive", "true"}, {"adaptive-tolerance", "adaptive_tolerance", NULL},
+    {"shadows", "shadows", "true"},
 };
 #define NFLAG_FIELDS (int)(sizeof flag_fields / sizeof flag_fields[0])
 

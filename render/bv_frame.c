@@ -67,7 +67,8 @@ static void setup_light(frame *fr) {
   const bv_shading *sh = &fr->sc->shade;
   fr_light *l = &fr->light;
   l->on = sh->on && fr->sc->mode == BV_MODE_DVR;
-  if (!l->on) return;
+  l->shadows = fr->sc->shadows && fr->sc->mode == BV_MODE_DVR;
+  if (!l->on && !l->shadows) return;
   l->ka = sh->ambient, l->kd = sh->diffuse, l->ks = sh->specular, l->shininess = sh->shininess;
   l->headlight = !sh->light_set;
   const double n = sqrt(sh->light[0] * sh->light[0] + sh->light[1] * sh->light[1] + sh->light[2] * sh->light[2]);
@@ -167,6 +168,7 @@ static void frame_free(frame *fr, int rank) {
     if (rank == 0) fr->screen.img = NULL; /* the window's memory */
   }
   free(fr->vis.visible);
+  free(fr->light.T);
   free(fr->view.sxs);
   free(fr->tf.table);
   free(fr->tf.table8);
@@ -218,6 +220,7 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
     bv__estimate(&fr, cam, rank, size);
   }
   if ((rc = bv_mpi_agree(comm, rc, d)) != 0) goto out;
+  if (fr.light.shadows && (rc = bv__shadow_build(&fr, cam, comm, rank, size, 0, d)) != 0) goto out;
 
   /* Every rank holds every estimate; tiles go most expensive first. */
   if ((rc = bv__order_tiles(&fr, comm, size)) != 0) {

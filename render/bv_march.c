@@ -308,11 +308,14 @@ static uint64_t dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
   return n;
 }
 
+double bv__sample(const brick_ctx *bc, const double p[3]) { return sample(bc, p); }
+void bv__tf_lookup(const frame *fr, double v, double *a, double c[3]) { tf_lookup(fr, v, a, c); }
+
 /* Blinn-Phong at the sample at p of ray r with opacity *a and premultiplied
  * colour c: the gradient in world units, two-sided diffuse and specular
  * terms; a zero gradient is lit as facing the light, without a highlight.
  * With gradient opacity, *a (and c with it) scale by the gradient's size. */
-static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, const double p[3], double *a,
+static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, const double p[3], double T, double *a,
                          double c[3]) {
   const fr_light *L = &fr->light;
   double g[3], n[3], gl = 0, v[3], vl = 0;
@@ -325,7 +328,7 @@ static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, con
   }
   gl = sqrt(gl);
   vl = sqrt(vl);
-  double k = L->ka + L->kd, spec = 0;
+  double k, spec = 0;
   if (gl > 0) {
     double ndl = 0, ndh = 0, h[3], hl = 0;
     for (int i = 0; i < 3; i++) {
@@ -336,8 +339,10 @@ static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, con
     }
     hl = sqrt(hl);
     for (int i = 0; hl > 0 && i < 3; i++) ndh += n[i] / gl * h[i] / hl;
-    k = L->ka + L->kd * fabs(ndl);
-    spec = L->ks * pow(fabs(ndh), L->shininess);
+    k = L->ka + L->kd * fabs(ndl) * T;
+    spec = L->ks * pow(fabs(ndh), L->shininess) * T;
+  } else {
+    k = L->ka + L->kd * T;
   }
   if (L->gscale > 0) {
     const double q = gl * fr->vox.smin * L->gscale; /* per voxel of the smallest spacing */
@@ -370,7 +375,9 @@ static uint64_t dvr_shaded(const frame *fr, const brick_ctx *bc, ray *r, int64_t
     ray_at(r, r->t0 + ((double)k + 0.5 * (double)(m - 1)) * s, p);
     tf_lookup(fr, sample(bc, p), &a, c);
     if (a <= 0) continue;
-    if (fr->light.on) light_sample(fr, bc, r, p, &a, c);
+    const double T = fr->light.shadows ? bv__shadow_at(fr, p) : 1;
+    if (fr->light.on) light_sample(fr, bc, r, p, T, &a, c);
+    else for (int i = 0; i < 3; i++) c[i] *= T;
     if (a <= 0) continue;
     if (m > 1) scale_sample((double)m, &a, &c[0], &c[1], &c[2]);
     else if (k == klast || k == kfirst) scale_sample(steps_covered(r, k, k + 1, s), &a, &c[0], &c[1], &c[2]);
@@ -484,7 +491,8 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
   double p[3];
   if (sc->mode == BV_MODE_DVR) {
     int done = 0;
-    if ((fr->light.on || sc->adaptive) && (bc->data != NULL || bc->field)) n = dvr_shaded(fr, bc, r, k, kb, &done);
+    if ((fr->light.on || sc->adaptive || fr->light.shadows) && (bc->data != NULL || bc->field || fr->light.shadows))
+      n = dvr_shaded(fr, bc, r, k, kb, &done);
     else if (bc->field || (bc->data != NULL && (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC)))
       n = dvr_exact(fr, bc, r, k, kb, &done);
     else if (bc->data == NULL) n = dvr_const(fr, bc, r, k, kb, &done);

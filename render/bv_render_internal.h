@@ -132,6 +132,11 @@ typedef struct fr_light {   /* shaded DVR (bv_march.c): world-space terms */
   double ka, kd, ks, shininess;
   double l[3];              /* towards the light, unit length (not headlight) */
   double gscale;            /* gradient opacity: 1 / (0.1 (vmax - vmin)), 0: off */
+  int shadows;              /* bv_shadow.c: the transmittance grid */
+  float *T;                 /* gd[0] x gd[1] x gd[2], x fastest; point i at voxel i g */
+  uint32_t gd[3];
+  double g;                 /* voxels between grid points */
+  double lv[3], ds;         /* towards the light in voxel space (unit), the step along it */
 } fr_light;
 
 typedef struct fr_vis {
@@ -297,6 +302,16 @@ uint64_t bv__dvr_u8(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int
 uint64_t bv__dvr_u16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
 uint64_t bv__dvr_i16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
 uint64_t bv__dvr_f32(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
+/* The value at voxel-space p of the held brick; one step's opacity and
+ * premultiplied colour at value v (the marcher's own, for bv_shadow.c). */
+double bv__sample(const brick_ctx *bc, const double p[3]);
+void bv__tf_lookup(const frame *fr, double v, double *a, double c[3]);
+
+/* bv_shadow.c: the light-transmittance grid of the frame (collective: every
+ * rank calls it, with rc its outcome so far; returns the agreed one), and
+ * the transmittance at voxel-space p. */
+int bv__shadow_build(frame *fr, const bv_camera *cam, MPI_Comm comm, int rank, int size, int rc, bv_diag *d);
+double bv__shadow_at(const frame *fr, const double p[3]);
 
 /* bv_cells.c: the cell ranges and fine-cell leaps of the wide kernels: their
  * memory (none when short of it: no leaps), then, once the transfer

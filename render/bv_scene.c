@@ -144,6 +144,7 @@ static const field fields[] = {
     {"specular", K_NUM, 0, 1, 0, NULL},    {"shininess", K_NUM, 1, 1000, 0, NULL},
     {"light", K_VEC, 3, 0, 0, NULL},       {"isos", K_VEC, 0, 0, 0, NULL},
     {"adaptive", K_BOOL, 0, 0, 0, NULL},   {"adaptive_tolerance", K_NUM, 0, 0.5, 1, NULL},
+    {"shadows", K_BOOL, 0, 0, 0, NULL},
 };
 
 static const field *find_field(const char *name) {
@@ -302,6 +303,7 @@ static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *
   else if (!strcmp(k, "prefer_neighbors")) sc->prefer_neighbors = b;
   else if (!strcmp(k, "shade")) sc->shade.on = b;
   else if (!strcmp(k, "adaptive")) sc->adaptive = b;
+  else if (!strcmp(k, "shadows")) sc->shadows = b;
   else if (!strcmp(k, "adaptive_tolerance")) sc->adaptive_tolerance = v;
   else if (!strcmp(k, "gradient_opacity")) sc->shade.gradient_opacity = b;
   else if (!strcmp(k, "ambient")) sc->shade.ambient = v;

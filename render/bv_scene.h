@@ -13,7 +13,7 @@
  * (numbers) and light (three numbers, a world direction); isos (up to
  * BV_ISOS objects {"value": V, "color": [r, g, b], "opacity": A}; color and
  * opacity optional: the transfer function's colour, 1); adaptive (boolean)
- * and adaptive_tolerance (number). A "quality" preset is
+ * and adaptive_tolerance (number); shadows (boolean). A "quality" preset is
  * applied before the other fields, so they override it. Unknown fields,
  * wrong types and values out of range are refused with a message naming the
  * field. Command-line flags set the same fields through the same table
@@ -132,6 +132,12 @@ typedef struct bv_scene {
    * stays at most adaptive_tolerance: no run can change a pixel by more. */
   int adaptive;
   double adaptive_tolerance;
+  /* Shadows (DVR, off unless asked): light from the shading's direction
+   * (towards the camera when unset) attenuated by the volume between each
+   * sample and the light, from a transmittance grid made per frame; with
+   * shading the diffuse and specular terms are attenuated, without it the
+   * colour. */
+  int shadows;
 } bv_scene;
 
 /* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the

@@ -211,7 +211,7 @@ static V16_FN uint64_t dvr16_i16(const frame *fr, const brick_ctx *bc, ray *rays
 
 bv__wide_fn bv__wide_kernel(const bv_scene *sc, int type) {
 #if BV_HAVE_AVX2
-  if (sc->simd == BV_SIMD_SCALAR || sc->mode != BV_MODE_DVR || sc->interp != BV_INTERP_LINEAR || sc->shade.on || sc->adaptive ||
+  if (sc->simd == BV_SIMD_SCALAR || sc->mode != BV_MODE_DVR || sc->interp != BV_INTERP_LINEAR || sc->shade.on || sc->adaptive || sc->shadows ||
       sc->precision != BV_PRECISION_FLOAT || sc->field != NULL || !cpu_has_avx2())
     return NULL;
   if (sc->simd != BV_SIMD_8 && cpu_has_avx512())

@@ -71,6 +71,8 @@ bv_add_test(test_render_clip tu_render)
 set_tests_properties(test_render_clip PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
 bv_add_test(test_render_shade tu_render)
 set_tests_properties(test_render_shade PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
+bv_add_test(test_render_shadow tu_render)
+set_tests_properties(test_render_shadow PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
 bv_add_test(test_render_adaptive tu_render)
 set_tests_properties(test_render_adaptive PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
 

@@ -1,7 +1,7 @@
 /* test_render_mpi.c - under mpirun -np 1..4: the image is identical, pixel
  * for pixel, to the single-rank image of the same scene, for DVR, iso and
- * MIP with 1 and 2 threads per rank, and clipped DVR; every tile is rendered
- * exactly once. */
+ * MIP with 1 and 2 threads per rank, clipped DVR, several iso-surfaces and
+ * shaded DVR with shadows; every tile is rendered exactly once. */
 #include <math.h>
 #include <mpi.h>
 #include <setjmp.h>
@@ -36,11 +36,17 @@ static void test_identical_to_single_rank(void **state) {
   const uint32_t W = 120, H = 90;
   uint64_t fetched_local = 0;
   float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
-  for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP + 2; mode++) /* + 1: DVR clipped, + 2: two isos */
+  for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP + 3; mode++) /* + 1: DVR clipped, + 2: two isos, + 3: shaded, shadows */
     for (int threads = 1; threads <= 2; threads++) {
       bv_scene sc;
       bv_scene_defaults(&sc);
-      sc.mode = mode == BV_MODE_MIP + 1 ? BV_MODE_DVR : mode == BV_MODE_MIP + 2 ? BV_MODE_ISO : (bv_mode)mode;
+      sc.mode = mode == BV_MODE_MIP + 2 ? BV_MODE_ISO : mode > BV_MODE_MIP ? BV_MODE_DVR : (bv_mode)mode;
+      if (mode == BV_MODE_MIP + 3) { /* the light grid's rays fetch remote bricks too */
+        sc.shade.on = sc.shadows = 1;
+        sc.shade.light_set = 1;
+        const double l[3] = {1, -0.5, 0.7};
+        memcpy(sc.shade.light, l, sizeof l);
+      }
       if (mode == BV_MODE_MIP + 2) {
         sc.nisos = 2;
         sc.isos[0] = (bv_isosurface){60, {0.9, 0.5, 0.2}, 0.4, 1};
