@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""bench_vtk.py RAW XxYxZ OUT_JSON SIZE FRAMES TF.json [sx,sy,sz] - VTK's CPU ray caster
+"""bench_vtk.py RAW XxYxZ OUT_JSON SIZE FRAMES TF.json [sx,sy,sz] [shade] - VTK's CPU ray caster
 (vtkFixedPointVolumeRayCastMapper, 2 threads) on the same volume, image size,
 camera and transfer function as brickrender in bench_vtk.sh: median seconds
 per frame over a rotation of FRAMES frames at 5 degrees (frame 0 excluded).
@@ -16,7 +16,8 @@ frames = int(sys.argv[5]) if len(sys.argv) > 5 else 72
 
 reader = vtk_common.read_raw(raw, dims, "u8", sp)
 # brickrender's step 1 and opacity unit: one smallest voxel spacing
-ren, win = vtk_common.scene(reader, sys.argv[6], min(sp), 2, size, min(sp))
+ren, win = vtk_common.scene(reader, sys.argv[6], min(sp), 2, size, min(sp),
+                            shade=len(sys.argv) > 8 and sys.argv[8] == "shade")
 
 # The same orbit as brickrender: azimuth 30, elevation 30 about z, 30 degree
 # field of view, distance framing the bounding sphere.

@@ -23,7 +23,7 @@ def read_raw(raw, dims, vtype="u8", spacing=(1.0, 1.0, 1.0)):
     return reader
 
 
-def scene(reader, tf_path, step, threads, size, unit=1.0):
+def scene(reader, tf_path, step, threads, size, unit=1.0, shade=False):
     """Renderer and window showing the volume with brickrender's transfer
     function: sample distance step and opacity per length unit, both in world
     units (brickrender's unit is the smallest voxel spacing)."""
@@ -39,7 +39,10 @@ def scene(reader, tf_path, step, threads, size, unit=1.0):
     prop.SetScalarOpacity(opacity)
     prop.SetScalarOpacityUnitDistance(unit)
     prop.SetInterpolationTypeToLinear()
-    prop.ShadeOff()
+    if shade:  # VTK's defaults: ambient 0.1, diffuse 0.7, specular 0.2, power 10, a headlight
+        prop.ShadeOn()
+    else:
+        prop.ShadeOff()
     mapper = vtk.vtkFixedPointVolumeRayCastMapper()
     mapper.SetInputConnection(reader.GetOutputPort())
     mapper.SetSampleDistance(step)
