@@ -35,6 +35,9 @@ OUT=$B/fuzz-out
     # -rss_limit_mb: a parser that allocates more than this for a small input is a finding.
     t0=$(date +%s)
     export LSAN_OPTIONS=suppressions=$PWD/tests/lsan.supp
+    # A huge malloc that fails is handled (every caller checks); libhdf5 asks
+    # for hundreds of gigabytes on some corrupt files, which is no crash.
+    export ASAN_OPTIONS=allocator_may_return_null=1
     "$B/tests/fuzz/fuzz_$t" "$OUT/$t/corpus" -runs="$RUNS" -max_total_time="$SECS" -print_final_stats=1 \
       -rss_limit_mb=2048 -timeout=10 -max_len=262144 -artifact_prefix="$OUT/$t/findings/" \
       > "$OUT/$t/log" 2>&1 || true

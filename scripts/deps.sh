@@ -6,7 +6,7 @@ PKGS=(cmake make gcc g++ pkg-config bc time python3 procps
       libopenmpi-dev openmpi-bin libcmocka-dev libblosc-dev libzstd-dev libxxhash-dev
       libcjson-dev libpng-dev gnuplot-nox stress-ng
       python3-numpy python3-pytest python3-zstandard python3-blosc python3-xxhash
-      libteem-dev libnifti2-dev libtiff-dev libhdf5-dev libccp4-dev zlib1g-dev libbz2-dev
+      libteem-dev libnifti2-dev libtiff-dev libhdf5-dev zlib1g-dev libbz2-dev
       python3-h5py python3-tifffile python3-mrcfile python3-nibabel
       libopenvdb-dev libtbb-dev libboost-iostreams-dev libimath-dev)
 missing=()

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # stress_mpi.sh [N] [BUILD_DIR] - runs each MPI test N times (default 50)
+# (STRESS_ONLY=NAME: only that test, at each rank count)
 # under load: two busy processes per core (stress-ng --cpu), which changes
 # which rank gets which tile and how long each waits. A run that outlives its
 # timeout is a hang; one that exits non-zero a failure (for the harness test,
@@ -25,6 +26,11 @@ OUT=$(mktemp -d "${TMPDIR:-/tmp}/bvstress.XXXXXX")
 tests=("test_store_mpi 1" "test_store_mpi 2" "test_store_mpi 3" "test_store_mpi 4"
        "test_render_mpi 1" "test_render_mpi 2" "test_render_mpi 3" "test_render_mpi 4"
        "test_store_codec_missing 2" "test_mpi_harness 2")
+if [ -n "${STRESS_ONLY:-}" ]; then # e.g. STRESS_ONLY=test_render_mpi: only those
+  keep=()
+  for e in "${tests[@]}"; do [[ $e == "$STRESS_ONLY "* ]] && keep+=("$e"); done
+  tests=("${keep[@]}")
+fi
 printf '%-28s %5s %6s %9s %9s %8s\n' test runs hangs failures total_s max_s
 bad=0
 for entry in "${tests[@]}"; do

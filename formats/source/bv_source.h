@@ -3,7 +3,7 @@
  * bv_source_open recognises a file by its first bytes (the magic), then by
  * its name, and opens it with the library made for its format: NRRD (teem),
  * NIfTI-1/2 (niftilib), TIFF stacks (libtiff), HDF5 datasets (libhdf5),
- * MRC/CCP4 maps (libccp4), and raw files named by the convention
+ * MRC/CCP4 maps (their fixed header read here), and raw files named by the convention
  * name_WxHxD_type.raw. Each reports dims, voxel type, byte order, spacing,
  * origin and encoding from the file, and reads whole z-slices in order
  * (bv_source_read_slices is a bv_slice_fn for bv_build), holding no more

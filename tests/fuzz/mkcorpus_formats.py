@@ -52,8 +52,9 @@ def via_file(suffix, write):
 def main():
     # Inputs fuzzing found (kept as files, not regenerated): they crashed a
     # library or exhausted memory before the readers checked what it trusts.
-    exp = {"mrc": ["nlabl-huge-found.in BV_EFORMAT field 'nlabl'"],
-           "nifti": ["dim0-huge-found.in BV_EFORMAT field 'dim[0]'"],
+    # (labels-found.in and nlabl-huge-found.in, which crashed the CCP4
+    # library's reader, stay in corpus/mrc: they are valid maps to ours.)
+    exp = {"nifti": ["dim0-huge-found.in BV_EFORMAT field 'dim[0]'"],
            "tiff": ["alloc-huge-found.in BV_EFORMAT tile"]}
 
     def bad(target, name, data, code, text):
@@ -168,7 +169,7 @@ def main():
     put("corpus", "mrc", "f32.in", mrc(vol((3, 4, 5), np.float32)))
     put("corpus", "mrc", "u16.in", mrc(vol((2, 3, 4), np.uint16)))
     m = mrc(vol((4, 4, 4), np.float32))
-    bad("mrc", "header-only.in", m[:1024], "BV_EFORMAT", "not an MRC/CCP4 map")
+    bad("mrc", "header-only.in", m[:1024], "BV_ETRUNCATED", "no room")
     bad("mrc", "short.in", m[:500], "BV_ETRUNCATED", "shorter than the 1024-byte MRC header")
     mb = bytearray(m)
     struct.pack_into("<i", mb, 12, 3)  # mode 3: complex int16
