@@ -281,33 +281,6 @@ DEFINE_DVR(bv__dvr_u16, uint16_t, float)
 DEFINE_DVR(bv__dvr_i16, int16_t, float)
 DEFINE_DVR(bv__dvr_f32, float, double)
 
-/* Any filter, the field, or double precision: one sample at a time in
- * double. */
-static uint64_t dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
-                          int *done) {
-  const double s = r->s, ert = fr->sc->ert;
-  const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
-  const int64_t kfirst = r->scale0 ? 0 : -1;
-  uint64_t n = 0;
-  for (; k < kb; k++, n++) {
-    double p[3], a, c[3];
-    ray_at(r, r->t0 + (double)k * s, p);
-    tf_lookup(fr, sample(bc, p), &a, c);
-    if (a <= 0) continue;
-    if (k == klast || k == kfirst) scale_sample(steps_covered(r, k, k + 1, s), &a, &c[0], &c[1], &c[2]);
-    const double w = 1.0 - r->acc[3];
-    r->acc[0] += w * c[0];
-    r->acc[1] += w * c[1];
-    r->acc[2] += w * c[2];
-    r->acc[3] += w * a;
-    if (r->acc[3] >= ert) {
-      *done = 1;
-      return n + 1;
-    }
-  }
-  return n;
-}
-
 double bv__sample(const brick_ctx *bc, const double p[3]) { return sample(bc, p); }
 void bv__tf_lookup(const frame *fr, double v, double *a, double c[3]) { tf_lookup(fr, v, a, c); }
 
@@ -353,12 +326,13 @@ static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, con
   for (int i = 0; i < 3; i++) c[i] = c[i] * k + spec * *a;
 }
 
-/* Shaded or adaptive DVR: dvr_exact with each contributing sample lit (when
- * the scene shades), and (adaptive) runs of m steps, m a power of two up to
- * 8 with m amax w <= tolerance (w the transparency left), each sampled at
- * its middle with its opacity corrected for m steps; the first and last
- * samples, which stand for fractions of a step, stay single. */
-static uint64_t dvr_shaded(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done) {
+/* Any filter, the field, or double precision: one sample at a time in
+ * double; each contributing sample lit (when the scene shades) and dimmed by
+ * its shadow (when it asks for shadows), and (adaptive) runs of m steps, m a
+ * power of two up to 8 with m amax w <= tolerance (w the transparency left),
+ * each sampled at its middle with its opacity corrected for m steps; the
+ * first and last samples, which stand for fractions of a step, stay single. */
+static uint64_t dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done) {
   const double s = r->s, ert = fr->sc->ert;
   const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
   const int64_t kfirst = r->scale0 ? 0 : -1;
@@ -491,9 +465,8 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
   double p[3];
   if (sc->mode == BV_MODE_DVR) {
     int done = 0;
-    if ((fr->light.on || sc->adaptive || fr->light.shadows) && (bc->data != NULL || bc->field || fr->light.shadows))
-      n = dvr_shaded(fr, bc, r, k, kb, &done);
-    else if (bc->field || (bc->data != NULL && (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC)))
+    if ((bc->field || (bc->data != NULL && (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC))) ||
+        ((fr->light.on || sc->adaptive || fr->light.shadows) && (bc->data != NULL || fr->light.shadows)))
       n = dvr_exact(fr, bc, r, k, kb, &done);
     else if (bc->data == NULL) n = dvr_const(fr, bc, r, k, kb, &done);
     else

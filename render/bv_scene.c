@@ -407,6 +407,69 @@ void bv_scene_doc_defaults(bv_scene_doc *doc) {
   doc->cache_mb = 256;
 }
 
+/* A flag's "V[:A],..." as the "isos" array. */
+static int isos_from_text(const char *text, const char *label, cJSON **out, bv_diag *d) {
+  cJSON *arr = cJSON_CreateArray();
+  char *copy = strdup(text), *save = NULL;
+  for (char *tok = copy ? strtok_r(copy, ",", &save) : NULL; arr && tok; tok = strtok_r(NULL, ",", &save)) {
+    char *colon = strchr(tok, ':'), *end;
+    errno = 0;
+    const double v = strtod(tok, &end);
+    double a = 1;
+    int bad = end == tok || errno || !isfinite(v) || (end != colon && *end);
+    if (!bad && colon) {
+      a = strtod(colon + 1, &end);
+      bad = end == colon + 1 || *end || !(a >= 0 && a <= 1);
+    }
+    if (bad) {
+      free(copy);
+      cJSON_Delete(arr);
+      return bv_diag_set(d, BV_EINVAL, "%s '%s': expected values V or V:OPACITY separated by commas", label, text);
+    }
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddNumberToObject(o, "value", v);
+    cJSON_AddNumberToObject(o, "opacity", a);
+    cJSON_AddItemToArray(arr, o);
+  }
+  if (copy == NULL) {
+    cJSON_Delete(arr);
+    arr = NULL;
+  }
+  free(copy);
+  if (arr == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  *out = arr;
+  return 0;
+}
+
+/* A flag's numbers separated by commas as an array; for clip_planes the
+ * planes so far and this one. */
+static int numbers_from_text(const bv_scene_doc *doc, const field *f, const char *text, const char *label, cJSON **out,
+                             bv_diag *d) {
+  cJSON *arr = cJSON_CreateArray();
+  for (const char *p = text; arr && *p;) {
+    char *end;
+    errno = 0;
+    const double v = strtod(p, &end);
+    if (end == p || errno || !isfinite(v) || (*end && *end != ',')) {
+      cJSON_Delete(arr);
+      return bv_diag_set(d, BV_EINVAL, "%s '%s': expected %d numbers separated by commas", label, text, (int)f->lo);
+    }
+    cJSON_AddItemToArray(arr, cJSON_CreateNumber(v));
+    p = *end ? end + 1 : end;
+  }
+  if (arr && !strcmp(f->name, "clip_planes")) {
+    cJSON *all = cJSON_CreateArray();
+    for (int i = 0; all && i < doc->sc.clip.nplanes; i++)
+      cJSON_AddItemToArray(all, cJSON_CreateDoubleArray(doc->sc.clip.plane[i], 4));
+    if (all) cJSON_AddItemToArray(all, arr);
+    else cJSON_Delete(arr);
+    arr = all;
+  }
+  if (arr == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  *out = arr;
+  return 0;
+}
+
 int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, const char *label,
                      bv_diag *d) {
   if (!strcmp(name, "iso") && strpbrk(text, ",:")) name = "isos"; /* --iso V1,V2:A,... */
@@ -428,63 +491,12 @@ int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, cons
       return bv_diag_set(d, BV_EINVAL, "%s '%s': expected true or false", label, text);
     it = cJSON_CreateBool(!strcmp(text, "true"));
     break;
-  case K_VEC: /* numbers separated by commas; for clip_planes one more plane; isos: V[:A],... */
-    if (!strcmp(name, "isos")) {
-      cJSON *arr = cJSON_CreateArray();
-      char *copy = strdup(text), *save = NULL;
-      for (char *tok = copy ? strtok_r(copy, ",", &save) : NULL; arr && tok; tok = strtok_r(NULL, ",", &save)) {
-        char *colon = strchr(tok, ':'), *end;
-        errno = 0;
-        const double v = strtod(tok, &end);
-        double a = 1;
-        int bad = end == tok || errno || !isfinite(v) || (end != colon && *end);
-        if (!bad && colon) {
-          a = strtod(colon + 1, &end);
-          bad = end == colon + 1 || *end || !(a >= 0 && a <= 1);
-        }
-        if (bad) {
-          free(copy);
-          cJSON_Delete(arr);
-          return bv_diag_set(d, BV_EINVAL, "%s '%s': expected values V or V:OPACITY separated by commas", label, text);
-        }
-        cJSON *o = cJSON_CreateObject();
-        cJSON_AddNumberToObject(o, "value", v);
-        cJSON_AddNumberToObject(o, "opacity", a);
-        cJSON_AddItemToArray(arr, o);
-      }
-      free(copy);
-      if (arr == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
-      bv_diag e;
-      int rc = check(f, arr, label, &e);
-      if (rc == 0) rc = apply(doc, name, arr, label, 1, d);
-      else bv_diag_set(d, rc, "%s '%s': %s", label, text, strstr(e.msg, ": ") ? strstr(e.msg, ": ") + 2 : e.msg);
-      cJSON_Delete(arr);
-      return rc;
-    }
-    {
-    cJSON *arr = cJSON_CreateArray();
-    const char *p = text;
-    while (arr && *p) {
-      char *end;
-      errno = 0;
-      const double v = strtod(p, &end);
-      if (end == p || errno || !isfinite(v) || (*end && *end != ',')) {
-        cJSON_Delete(arr);
-        return bv_diag_set(d, BV_EINVAL, "%s '%s': expected %d numbers separated by commas", label, text, (int)f->lo);
-      }
-      cJSON_AddItemToArray(arr, cJSON_CreateNumber(v));
-      p = *end ? end + 1 : end;
-    }
-    if (arr && !strcmp(name, "clip_planes")) { /* the planes so far, and this one */
-      cJSON *all = cJSON_CreateArray();
-      for (int i = 0; all && i < doc->sc.clip.nplanes; i++)
-        cJSON_AddItemToArray(all, cJSON_CreateDoubleArray(doc->sc.clip.plane[i], 4));
-      if (all) cJSON_AddItemToArray(all, arr);
-      arr = all;
-    }
-    if (arr == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  case K_VEC: { /* numbers separated by commas; for clip_planes one more plane; isos: V[:A],... */
+    cJSON *arr = NULL;
+    int rc = !strcmp(name, "isos") ? isos_from_text(text, label, &arr, d) : numbers_from_text(doc, f, text, label, &arr, d);
+    if (rc) return rc;
     bv_diag e;
-    int rc = check(f, arr, label, &e);
+    rc = check(f, arr, label, &e);
     if (rc == 0) rc = apply(doc, name, arr, label, 1, d);
     else bv_diag_set(d, rc, "%s '%s': %s", label, text, strstr(e.msg, ": ") ? strstr(e.msg, ": ") + 2 : e.msg);
     cJSON_Delete(arr);

@@ -119,6 +119,30 @@ static int hdf5_open(bv_source *s, const char *path, const bv_source_opts *o, bv
     H5Z_filter_t f = H5Pget_filter2(plist, (unsigned)k, &flags, &ne, NULL, sizeof fname, fname, NULL);
     w += snprintf(i->encoding + w, sizeof i->encoding - (size_t)w, ", %s", f == H5Z_FILTER_DEFLATE ? "gzip" : fname[0] ? fname : "filter");
   }
+  /* A chunked dataset's chunk index comes from the file: every chunk must
+   * lie inside the file and be no larger than a chunk can be compressed to,
+   * or libhdf5 reads through freed memory (found by fuzzing). */
+  if (lay == H5D_CHUNKED) {
+    hsize_t cd[3] = {0, 0, 0}, nchunks = 0, fsize = 0;
+    const int ok = H5Pget_chunk(plist, 3, cd) == 3 && cd[0] && cd[1] && cd[2] &&
+                   H5Sselect_all(h->space) >= 0 && H5Dget_num_chunks(h->dset, h->space, &nchunks) >= 0 && H5Fget_filesize(h->file, &fsize) >= 0;
+    const hsize_t most = (dd[0] + cd[0] - 1) / cd[0] * ((dd[1] + cd[1] - 1) / cd[1]) * ((dd[2] + cd[2] - 1) / cd[2]);
+    const hsize_t raw = cd[0] * cd[1] * cd[2] * sz;
+    int bad = !ok || nchunks > most;
+    for (hsize_t c = 0; !bad && c < nchunks; c++) {
+      hsize_t off[3];
+      unsigned mask;
+      haddr_t addr;
+      hsize_t csize;
+      bad = H5Dget_chunk_info(h->dset, h->space, c, off, &mask, &addr, &csize) < 0 || addr == HADDR_UNDEF ||
+            csize > raw + raw / 2 + 4096 || addr > fsize || csize > fsize - addr;
+    }
+    if (bad) {
+      H5Pclose(plist);
+      return bv_diag_set(d, BV_EFORMAT, "%s: dataset '%s': its chunk index is damaged (a chunk outside the file or too large)",
+                         file, dname);
+    }
+  }
   H5Pclose(plist);
   snprintf(i->note, sizeof i->note, "dataset %.200s", dname);
   if (o->spacing_attr) {

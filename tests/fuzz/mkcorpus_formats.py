@@ -55,7 +55,8 @@ def main():
     # (labels-found.in and nlabl-huge-found.in, which crashed the CCP4
     # library's reader, stay in corpus/mrc: they are valid maps to ours.)
     exp = {"nifti": ["dim0-huge-found.in BV_EFORMAT field 'dim[0]'"],
-           "tiff": ["alloc-huge-found.in BV_EFORMAT tile"]}
+           "tiff": ["alloc-huge-found.in BV_EFORMAT tile"],
+           "hdf5": ["chunk-index-found.in BV_EFORMAT chunk index is damaged"]}
 
     def bad(target, name, data, code, text):
         put("bad", target, name, data)
