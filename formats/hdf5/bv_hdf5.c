@@ -10,6 +10,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <errno.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <hdf5.h>
 
@@ -49,7 +52,7 @@ static herr_t find_dataset(hid_t obj, const char *name, const H5O_info_t *info, 
   return 0;
 }
 
-static int hdf5_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
+static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
   hdf5_src *h = calloc(1, sizeof *h);
   if (h == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   h->file = h->dset = h->space = H5I_INVALID_HID;
@@ -164,6 +167,39 @@ static int hdf5_open(bv_source *s, const char *path, const bv_source_opts *o, bv
   }
   i->data_files = 1;
   return 0;
+}
+
+static void hdf5_close(bv_source *s);
+
+/* libhdf5 trusts a file's metadata: on some damaged files it crashes while
+ * opening them (found by fuzzing: a copy from the NULL a failed
+ * petabyte-sized allocation returned, inside H5Fopen's heap reading). So the
+ * metadata are first read in a child process, exactly as below; when the
+ * child dies of a signal the file is refused, and only a file that libhdf5
+ * opened in the child is opened here (the same reads, the same outcome). */
+static int hdf5_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
+  fflush(NULL);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    bv_source probe;
+    memset(&probe, 0, sizeof probe);
+    bv_diag e;
+    const int rc = hdf5_open_here(&probe, path, o, &e);
+    hdf5_close(&probe);
+    _exit(rc == 0 ? 0 : 3); /* 3: refused the file (anything else: died, e.g. a sanitizer's report) */
+  }
+  if (pid > 0) {
+    int status = 0;
+    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+    if (WIFSIGNALED(status))
+      return bv_diag_set(d, BV_EFORMAT, "%s: libhdf5 crashed (signal %d) reading its metadata: the file is damaged", path,
+                         WTERMSIG(status));
+    if (!WIFEXITED(status) || (WEXITSTATUS(status) != 0 && WEXITSTATUS(status) != 3))
+      return bv_diag_set(d, BV_EFORMAT, "%s: libhdf5 failed (exit %d) reading its metadata: the file is damaged", path,
+                         WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+  } /* no child (fork failed): open it here, unprobed */
+  return hdf5_open_here(s, path, o, d);
 }
 
 static int hdf5_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {

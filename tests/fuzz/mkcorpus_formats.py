@@ -56,7 +56,8 @@ def main():
     # library's reader, stay in corpus/mrc: they are valid maps to ours.)
     exp = {"nifti": ["dim0-huge-found.in BV_EFORMAT field 'dim[0]'"],
            "tiff": ["alloc-huge-found.in BV_EFORMAT tile"],
-           "hdf5": ["chunk-index-found.in BV_EFORMAT chunk index is damaged"]}
+           "hdf5": ["chunk-index-found.in BV_EFORMAT chunk index is damaged",
+                    "heap-crash-found.in BV_EFORMAT reading its metadata: the file is damaged"]}
 
     def bad(target, name, data, code, text):
         put("bad", target, name, data)
