@@ -27,11 +27,9 @@
 
 #include <cmocka.h>
 
-#include "bv_launch.h"
 #include "bv_test_util.h"
 #include "tu_render.h"
 
-static char *dir;
 
 /* A ramp along x from lo to hi, stored as type. */
 typedef struct ramp_src {
@@ -92,7 +90,7 @@ static double max_alpha_error(const float *img, size_t n, double want, double c,
 static void test_convergence_second_order(void **state) {
   (void)state;
   const uint64_t n = 8, dims[3] = {8, 16, 16};
-  bv_store *s = tu_make_store(dir, "ramp.bv", BV_GEN_RAMP, dims, BV_TYPE_F32, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "ramp.bv", BV_GEN_RAMP, dims, BV_TYPE_F32, 0, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   const double a = 0.9;
   /* tau = integral over [-0.5, n - 0.5] of -ln(1 - a f), f = clamp(x / (n - 1), 0, 1) */
@@ -134,7 +132,7 @@ static void test_convergence_second_order(void **state) {
 static void test_sweep_nonconstant(void **state) {
   (void)state;
   const uint64_t dims[3] = {32, 32, 32};
-  bv_store *s = tu_make_store(dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   const struct {
     bv_precision prec;
@@ -182,7 +180,7 @@ static void test_sweep_nonconstant(void **state) {
 static void test_long_ray_float(void **state) {
   (void)state;
   const uint64_t dims[3] = {4096, 4, 4};
-  bv_store *s = tu_make_store(dir, "long.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 32, NULL);
+  bv_store *s = tu_make_store(tu_dir, "long.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 32, NULL);
   const double alphas[] = {1e-4, 1e-6}, step = 1.0 / 64;
   for (size_t ai = 0; ai < 2; ai++) {
     const double want = 1 - pow(1 - alphas[ai], 4096);
@@ -233,7 +231,7 @@ static void test_data_extremes(void **state) {
     ramp_src src = {{dims[0], dims[1], dims[2]}, vol[vi].type, vol[vi].lo, vol[vi].hi};
     char name[32];
     snprintf(name, sizeof name, "extreme%zu.bv", vi);
-    bv_store *s = tu_make_store_fn(dir, name, dims, vol[vi].type, 16, NULL, NULL, ramp_slices, &src);
+    bv_store *s = tu_make_store_fn(tu_dir, name, dims, vol[vi].type, 16, NULL, NULL, ramp_slices, &src);
     const bv_header *h = bv_file_header(bv_store_file(s));
     assert_true(h->vmin == (double)(float)ramp_value(&src, 0) &&
                 h->vmax == (double)(float)ramp_value(&src, dims[0] - 1));
@@ -286,7 +284,7 @@ static void test_one_voxel_thick(void **state) {
     dims[t] = 1;
     char name[32];
     snprintf(name, sizeof name, "thin%d.bv", t);
-    bv_store *s = tu_make_store(dir, name, BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+    bv_store *s = tu_make_store(tu_dir, name, BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
     const bv_header *h = bv_file_header(bv_store_file(s));
     for (int axis = 0; axis < 3; axis++) {
       bv_scene sc;
@@ -319,9 +317,9 @@ static void test_anisotropic_spacing(void **state) {
   bv_gen *g;
   bv_diag d;
   assert_int_equal(bv_gen_new(BV_GEN_MARSCHNER_LOBB, da, BV_TYPE_U8, 0, 1, &g, &d), 0);
-  bv_store *sa = tu_make_store_fn(dir, "aniso.bv", da, BV_TYPE_U8, 16, sp, org, bv_gen_slices, g);
+  bv_store *sa = tu_make_store_fn(tu_dir, "aniso.bv", da, BV_TYPE_U8, 16, sp, org, bv_gen_slices, g);
   bv_gen_free(g);
-  bv_store *si = tu_make_store(dir, "iso.bv", BV_GEN_MARSCHNER_LOBB, di, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *si = tu_make_store(tu_dir, "iso.bv", BV_GEN_MARSCHNER_LOBB, di, BV_TYPE_U8, 0, 16, NULL);
   const bv_header *ha = bv_file_header(bv_store_file(sa)), *hi = bv_file_header(bv_store_file(si));
   const double views[][3] = {{0, 0, 1}, {90, 0, 1}, {0, 90, 1}, {35, 25, 0}, {120, -60, 0}};
   for (size_t v = 0; v < sizeof views / sizeof views[0]; v++)
@@ -358,7 +356,7 @@ static void test_anisotropic_spacing(void **state) {
 static void test_camera_positions(void **state) {
   (void)state;
   const uint64_t dims[3] = {32, 32, 32};
-  bv_store *s = tu_make_store(dir, "ml2.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "ml2.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   const double a = 0.05;
   const struct {
     double eye_x, fov, path;
@@ -398,7 +396,7 @@ static void test_camera_positions(void **state) {
 static void test_rays_on_brick_boundaries(void **state) {
   (void)state;
   const uint64_t dims[3] = {32, 32, 32};
-  bv_store *s = tu_make_store(dir, "ml4.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "ml4.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   const double a = 0.05, diag = 32 * sqrt(3.0);
   const struct {
     double o[3], d[3], path;
@@ -454,7 +452,7 @@ static void test_rays_on_brick_boundaries(void **state) {
 static void test_jitter_and_presets(void **state) {
   (void)state;
   const uint64_t dims[3] = {32, 32, 32};
-  bv_store *s = tu_make_store(dir, "ml3.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "ml3.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_scene sc;
   bv_scene_defaults(&sc);
@@ -513,7 +511,7 @@ static double ramp_field(void *ctx, const double p[3]) {
 static void test_field_matches_grid(void **state) {
   (void)state;
   const uint64_t dims[3] = {40, 16, 16};
-  bv_store *s = tu_make_store(dir, "ramp2.bv", BV_GEN_RAMP, dims, BV_TYPE_F32, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "ramp2.bv", BV_GEN_RAMP, dims, BV_TYPE_F32, 0, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   double n1 = 39;
   for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP; mode++) {
@@ -546,9 +544,6 @@ static void test_field_matches_grid(void **state) {
 }
 
 int main(int argc, char **argv) {
-  int provided; /* one rank: started alone, without the launcher's cost */
-  bv_launch_init(&argc, &argv, &provided);
-  dir = tu_mkdtemp();
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_convergence_second_order), cmocka_unit_test(test_sweep_nonconstant),
       cmocka_unit_test(test_long_ray_float),          cmocka_unit_test(test_data_extremes),
@@ -557,8 +552,5 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_jitter_and_presets),
       cmocka_unit_test(test_field_matches_grid),
   };
-  int rc = cmocka_run_group_tests(tests, NULL, NULL);
-  tu_rmdir(dir);
-  MPI_Finalize();
-  return rc;
+  return TU_RENDER_MAIN(tests);
 }

@@ -15,13 +15,11 @@
 #include <cmocka.h>
 
 #include "bv_gen.h"
-#include "bv_launch.h"
 #include "bv_render.h"
 #include "bv_store.h"
 #include "bv_test_util.h"
 #include "tu_render.h"
 
-static char *dir;
 enum { W = 64 };
 
 static float *frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, bv_frame_stats *st) {
@@ -62,7 +60,7 @@ static void within_tolerance(bv_store *s, const char *what) {
 static void test_marschner_lobb(void **state) {
   (void)state;
   const uint64_t dims[3] = {64, 64, 64};
-  bv_store *s = tu_make_store(dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   within_tolerance(s, "Marschner-Lobb");
   bv_store_close(s);
 }
@@ -70,7 +68,7 @@ static void test_marschner_lobb(void **state) {
 static void test_blobs(void **state) {
   (void)state;
   const uint64_t dims[3] = {64, 64, 64};
-  bv_store *s = tu_make_store(dir, "blobs.bv", BV_GEN_BLOBS, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "blobs.bv", BV_GEN_BLOBS, dims, BV_TYPE_U8, 0, 16, NULL);
   within_tolerance(s, "blobs");
   bv_store_close(s);
 }
@@ -78,7 +76,7 @@ static void test_blobs(void **state) {
 static void test_constant_exact_and_off(void **state) {
   (void)state;
   const uint64_t dims[3] = {48, 32, 32};
-  bv_store *s = tu_make_store(dir, "const.bv", BV_GEN_CONSTANT, dims, BV_TYPE_U8, 100, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "const.bv", BV_GEN_CONSTANT, dims, BV_TYPE_U8, 100, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_camera cam;
   bv_camera_orbit(h, 20, 30, 0, 30, 0, &cam);
@@ -102,13 +100,7 @@ static void test_constant_exact_and_off(void **state) {
 }
 
 int main(int argc, char **argv) {
-  int provided; /* one rank: started alone, without the launcher's cost */
-  bv_launch_init(&argc, &argv, &provided);
-  dir = tu_mkdtemp();
   const struct CMUnitTest tests[] = {cmocka_unit_test(test_marschner_lobb), cmocka_unit_test(test_blobs),
                                      cmocka_unit_test(test_constant_exact_and_off)};
-  int rc = cmocka_run_group_tests(tests, NULL, NULL);
-  tu_rmdir(dir);
-  MPI_Finalize();
-  return rc;
+  return TU_RENDER_MAIN(tests);
 }

@@ -16,7 +16,6 @@
 
 #include <cmocka.h>
 
-#include "bv_launch.h"
 #include "bv_gen.h"
 #include "bv_render.h"
 #include "bv_store.h"
@@ -24,11 +23,10 @@
 #include "bv_writer.h"
 #include "tu_render.h"
 
-static char *dir;
 
 static bv_store *make_store(const char *name, bv_gen_shape shape, const uint64_t dims[3],
                             bv_type type, double value, uint32_t B, const double spacing[3]) {
-  return tu_make_store(dir, name, shape, dims, type, value, B, spacing);
+  return tu_make_store(tu_dir, name, shape, dims, type, value, B, spacing);
 }
 
 static void test_constant_volume_any_step(void **state) {
@@ -442,9 +440,6 @@ static void test_cell_leaps_change_nothing(void **state) {
 }
 
 int main(int argc, char **argv) {
-  int provided; /* one rank: started alone, without the launcher's cost */
-  bv_launch_init(&argc, &argv, &provided);
-  dir = tu_mkdtemp();
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_constant_volume_any_step), cmocka_unit_test(test_ramp_closed_form),
       cmocka_unit_test(test_sphere_iso_radius),        cmocka_unit_test(test_skip_threads_identical),
@@ -452,8 +447,5 @@ int main(int argc, char **argv) {
       cmocka_unit_test(test_simd_matches_scalar),      cmocka_unit_test(test_cell_leaps_change_nothing),
       cmocka_unit_test(test_tile_lists_match_walk),
   };
-  int rc = cmocka_run_group_tests(tests, NULL, NULL);
-  tu_rmdir(dir);
-  MPI_Finalize();
-  return rc;
+  return TU_RENDER_MAIN(tests);
 }

@@ -18,13 +18,11 @@
 #include <cmocka.h>
 
 #include "bv_gen.h"
-#include "bv_launch.h"
 #include "bv_render.h"
 #include "bv_store.h"
 #include "bv_test_util.h"
 #include "tu_render.h"
 
-static char *dir;
 
 static void scene_for(bv_scene *sc, uint32_t w) {
   bv_scene_defaults(sc);
@@ -36,7 +34,7 @@ static void scene_for(bv_scene *sc, uint32_t w) {
 static void test_constant_volume_clipped(void **state) {
   (void)state;
   const uint64_t dims[3] = {64, 20, 20};
-  bv_store *s = tu_make_store(dir, "const.bv", BV_GEN_CONSTANT, dims, BV_TYPE_U8, 100, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "const.bv", BV_GEN_CONSTANT, dims, BV_TYPE_U8, 100, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_camera cam;
   tu_axis_camera(h, 0, &cam); /* rays along -x, from x = 63.5 to -0.5 */
@@ -99,7 +97,7 @@ static void test_plane_equals_zeroed_volume(void **state) {
     zeroed z = {NULL, k};
     bv_diag d;
     assert_int_equal(bv_gen_new(BV_GEN_BLOBS, dims, BV_TYPE_U8, 0, 3, &z.g, &d), 0);
-    s[k] = tu_make_store_fn(dir, k ? "zeroed.bv" : "blobs.bv", dims, BV_TYPE_U8, 16, NULL, NULL, zeroed_slices, &z);
+    s[k] = tu_make_store_fn(tu_dir, k ? "zeroed.bv" : "blobs.bv", dims, BV_TYPE_U8, 16, NULL, NULL, zeroed_slices, &z);
     bv_gen_free(z.g);
   }
   const bv_header *h = bv_file_header(bv_store_file(s[0]));
@@ -146,7 +144,7 @@ static void test_plane_equals_zeroed_volume(void **state) {
 static void test_bricks_outside_not_acquired(void **state) {
   (void)state;
   const uint64_t dims[3] = {64, 64, 64};
-  bv_store *s = tu_make_store(dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_camera cam;
   bv_camera_orbit(h, 30, 25, 0, 30, 0, &cam);
@@ -179,7 +177,7 @@ static void test_bricks_outside_not_acquired(void **state) {
 static void test_iso_only_in_kept_region(void **state) {
   (void)state;
   const uint64_t dims[3] = {48, 48, 48};
-  bv_store *s = tu_make_store(dir, "sphere.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "sphere.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_camera cam;
   tu_axis_camera(h, 0, &cam); /* from +x */
@@ -213,14 +211,8 @@ static void test_iso_only_in_kept_region(void **state) {
 }
 
 int main(int argc, char **argv) {
-  int provided; /* one rank: started alone, without the launcher's cost */
-  bv_launch_init(&argc, &argv, &provided);
-  dir = tu_mkdtemp();
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_constant_volume_clipped), cmocka_unit_test(test_plane_equals_zeroed_volume),
       cmocka_unit_test(test_bricks_outside_not_acquired), cmocka_unit_test(test_iso_only_in_kept_region)};
-  int rc = cmocka_run_group_tests(tests, NULL, NULL);
-  tu_rmdir(dir);
-  MPI_Finalize();
-  return rc;
+  return TU_RENDER_MAIN(tests);
 }

@@ -21,13 +21,11 @@
 #include <cmocka.h>
 
 #include "bv_gen.h"
-#include "bv_launch.h"
 #include "bv_render.h"
 #include "bv_store.h"
 #include "bv_test_util.h"
 #include "tu_render.h"
 
-static char *dir;
 enum { W = 96 };
 static const uint64_t dims[3] = {64, 64, 64};
 static const double R = 15.75; /* the sphere f >= 0.5: |p| <= 0.5, 31.5 voxels per unit */
@@ -59,7 +57,7 @@ static void offset(const bv_camera *cam, int x, int y, double *u, double *v) {
 
 static void test_lambert_sphere(void **state) {
   (void)state;
-  bv_store *s = tu_make_store(dir, "sphere16.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "sphere16.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
   bv_camera cam;
   tu_axis_camera(bv_file_header(bv_store_file(s)), 0, &cam);
   bv_scene sc;
@@ -107,7 +105,7 @@ static void highlight(bv_store *s, const double *light, double *u, double *v) {
 
 static void test_specular_where_blinn_phong_puts_it(void **state) {
   (void)state;
-  bv_store *s = tu_make_store(dir, "sphere16b.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "sphere16b.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
   const double px = 113.0 / W * 1.1; /* a pixel and a little, in voxels */
   double u, v;
   highlight(s, NULL, &u, &v); /* headlight: h = v, the sphere's centre */
@@ -124,8 +122,8 @@ static void test_specular_where_blinn_phong_puts_it(void **state) {
 
 static void test_no_seams_at_brick_borders(void **state) {
   (void)state;
-  bv_store *a = tu_make_store(dir, "sph16.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
-  bv_store *b = tu_make_store(dir, "sph64.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 64, NULL);
+  bv_store *a = tu_make_store(tu_dir, "sph16.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
+  bv_store *b = tu_make_store(tu_dir, "sph64.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 64, NULL);
   bv_camera cam;
   bv_camera_orbit(bv_file_header(bv_store_file(a)), 35, 20, 0, 30, 0, &cam);
   bv_scene sc;
@@ -148,7 +146,7 @@ static void test_no_seams_at_brick_borders(void **state) {
 static void test_gradient_opacity_and_off(void **state) {
   (void)state;
   const uint64_t cd[3] = {32, 32, 32};
-  bv_store *c = tu_make_store(dir, "const.bv", BV_GEN_CONSTANT, cd, BV_TYPE_U8, 100, 16, NULL);
+  bv_store *c = tu_make_store(tu_dir, "const.bv", BV_GEN_CONSTANT, cd, BV_TYPE_U8, 100, 16, NULL);
   bv_camera cam;
   tu_axis_camera(bv_file_header(bv_store_file(c)), 0, &cam);
   bv_scene sc;
@@ -174,7 +172,7 @@ static void test_gradient_opacity_and_off(void **state) {
 
 static void test_nested_isosurfaces(void **state) {
   (void)state;
-  bv_store *s = tu_make_store(dir, "nest.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
+  bv_store *s = tu_make_store(tu_dir, "nest.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
   bv_camera cam;
   tu_axis_camera(bv_file_header(bv_store_file(s)), 0, &cam);
   bv_scene sc;
@@ -222,15 +220,9 @@ static void test_nested_isosurfaces(void **state) {
 }
 
 int main(int argc, char **argv) {
-  int provided; /* one rank: started alone, without the launcher's cost */
-  bv_launch_init(&argc, &argv, &provided);
-  dir = tu_mkdtemp();
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_lambert_sphere), cmocka_unit_test(test_specular_where_blinn_phong_puts_it),
       cmocka_unit_test(test_no_seams_at_brick_borders), cmocka_unit_test(test_gradient_opacity_and_off),
       cmocka_unit_test(test_nested_isosurfaces)};
-  int rc = cmocka_run_group_tests(tests, NULL, NULL);
-  tu_rmdir(dir);
-  MPI_Finalize();
-  return rc;
+  return TU_RENDER_MAIN(tests);
 }

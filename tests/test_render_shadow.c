@@ -15,13 +15,11 @@
 
 #include <cmocka.h>
 
-#include "bv_launch.h"
 #include "bv_render.h"
 #include "bv_store.h"
 #include "bv_test_util.h"
 #include "tu_render.h"
 
-static char *dir;
 enum { NX = 64, NY = 32, NZ = 32, W = 64 };
 
 /* A block (x 8..23, value 100) and, when slab, a slab (x 40..47, value 200)
@@ -62,8 +60,8 @@ static void compare(const double light[3], double want) {
   snprintf(a, sizeof a, "slab%d.bv", n);
   snprintf(b, sizeof b, "noslab%d.bv", n++);
   int one = 1, zero = 0;
-  bv_store *with = tu_make_store_fn(dir, a, dims, BV_TYPE_U8, 16, NULL, NULL, slices, &one);
-  bv_store *without = tu_make_store_fn(dir, b, dims, BV_TYPE_U8, 16, NULL, NULL, slices, &zero);
+  bv_store *with = tu_make_store_fn(tu_dir, a, dims, BV_TYPE_U8, 16, NULL, NULL, slices, &one);
+  bv_store *without = tu_make_store_fn(tu_dir, b, dims, BV_TYPE_U8, 16, NULL, NULL, slices, &zero);
   bv_camera cam;
   tu_axis_camera(bv_file_header(bv_store_file(with)), 2, &cam); /* from +z: right is +x, up is +y */
   bv_scene sc;
@@ -105,7 +103,7 @@ static void test_off_changes_nothing(void **state) {
   (void)state;
   const uint64_t dims[3] = {NX, NY, NZ};
   int one = 1;
-  bv_store *s = tu_make_store_fn(dir, "off.bv", dims, BV_TYPE_U8, 16, NULL, NULL, slices, &one);
+  bv_store *s = tu_make_store_fn(tu_dir, "off.bv", dims, BV_TYPE_U8, 16, NULL, NULL, slices, &one);
   bv_camera cam;
   bv_camera_orbit(bv_file_header(bv_store_file(s)), 30, 20, 0, 30, 0, &cam);
   const double l[3] = {1, 0, 0};
@@ -122,14 +120,8 @@ static void test_off_changes_nothing(void **state) {
 }
 
 int main(int argc, char **argv) {
-  int provided; /* one rank: started alone, without the launcher's cost */
-  bv_launch_init(&argc, &argv, &provided);
-  dir = tu_mkdtemp();
   const struct CMUnitTest tests[] = {cmocka_unit_test(test_slab_transmittance),
                                      cmocka_unit_test(test_parallel_light_no_shadow),
                                      cmocka_unit_test(test_off_changes_nothing)};
-  int rc = cmocka_run_group_tests(tests, NULL, NULL);
-  tu_rmdir(dir);
-  MPI_Finalize();
-  return rc;
+  return TU_RENDER_MAIN(tests);
 }

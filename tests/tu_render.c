@@ -1,6 +1,10 @@
 /* tu_render.c - helpers shared by the renderer's tests. */
 #include "tu_render.h"
 
+#include <mpi.h>
+
+#include "bv_launch.h"
+
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -67,4 +71,16 @@ void tu_check_finite(const float *img, size_t n) {
   for (size_t i = 0; i < 4 * n; i++)
     if (!isfinite(img[i]) || img[i] < 0 || img[i] > 1.0f + 1e-6f)
       fail_msg("pixel value %g at %zu", img[i], i / 4);
+}
+
+char *tu_dir;
+
+int tu_render_main(int *argc, char ***argv, const struct CMUnitTest *tests, size_t n) {
+  int provided;
+  bv_launch_init(argc, argv, &provided);
+  tu_dir = tu_mkdtemp();
+  const int rc = _cmocka_run_group_tests("tests", tests, n, NULL, NULL);
+  tu_rmdir(tu_dir);
+  MPI_Finalize();
+  return rc;
 }

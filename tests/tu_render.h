@@ -2,6 +2,12 @@
 #ifndef TU_RENDER_H
 #define TU_RENDER_H
 
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+
+#include <cmocka.h>
+
 #include "bv_gen.h"
 #include "bv_render.h"
 #include "bv_store.h"
@@ -23,5 +29,14 @@ float *tu_render(bv_store *s, const bv_scene *sc, const bv_camera *cam, float **
 void tu_axis_camera(const bv_header *h, int axis, bv_camera *cam);
 /* Fails unless every channel of n RGBA pixels is finite and within [0, 1]. */
 void tu_check_finite(const float *img, size_t n);
+
+/* The folder a renderer test program keeps its stores in (made by
+ * tu_render_main). */
+extern char *tu_dir;
+/* A renderer test program's main: MPI started as one rank alone (without the
+ * launcher's cost), tu_dir made, the group run, tu_dir removed, MPI ended.
+ * Returns the number of failed tests. */
+int tu_render_main(int *argc, char ***argv, const struct CMUnitTest *tests, size_t n);
+#define TU_RENDER_MAIN(tests) tu_render_main(&argc, &argv, (tests), sizeof(tests) / sizeof((tests)[0]))
 
 #endif
