@@ -360,27 +360,22 @@ const char *bv_source_magic(const unsigned char *h, size_t n) {
   return NULL;
 }
 
-static int ends_with(const char *s, const char *suffix) {
-  size_t a = strlen(s), b = strlen(suffix);
-  return a >= b && strcasecmp(s + a - b, suffix) == 0;
-}
-
 /* The format a file's name says, or NULL. */
 static const char *name_format(const char *path) {
-  if (ends_with(path, ".nrrd") || ends_with(path, ".nhdr")) return "nrrd";
-  if (ends_with(path, ".nii") || ends_with(path, ".nii.gz") || ends_with(path, ".hdr") ||
-      ends_with(path, ".hdr.gz") || ends_with(path, ".img") || ends_with(path, ".img.gz"))
+  if (bv__ends_with(path, ".nrrd") || bv__ends_with(path, ".nhdr")) return "nrrd";
+  if (bv__ends_with(path, ".nii") || bv__ends_with(path, ".nii.gz") || bv__ends_with(path, ".hdr") ||
+      bv__ends_with(path, ".hdr.gz") || bv__ends_with(path, ".img") || bv__ends_with(path, ".img.gz"))
     return "nifti";
-  if (ends_with(path, ".tif") || ends_with(path, ".tiff") || ends_with(path, ".btf") || strchr(path, '*') ||
+  if (bv__ends_with(path, ".tif") || bv__ends_with(path, ".tiff") || bv__ends_with(path, ".btf") || strchr(path, '*') ||
       strchr(path, ','))
     return "tiff";
-  if (ends_with(path, ".h5") || ends_with(path, ".hdf5") || ends_with(path, ".hdf") || strstr(path, ".h5:") ||
+  if (bv__ends_with(path, ".h5") || bv__ends_with(path, ".hdf5") || bv__ends_with(path, ".hdf") || strstr(path, ".h5:") ||
       strstr(path, ".hdf5:"))
     return "hdf5";
-  if (ends_with(path, ".mrc") || ends_with(path, ".map") || ends_with(path, ".ccp4") || ends_with(path, ".mrcs"))
+  if (bv__ends_with(path, ".mrc") || bv__ends_with(path, ".map") || bv__ends_with(path, ".ccp4") || bv__ends_with(path, ".mrcs"))
     return "mrc";
-  if (ends_with(path, ".raw")) return "raw";
-  if (ends_with(path, ".vdb")) return "openvdb";
+  if (bv__ends_with(path, ".raw")) return "raw";
+  if (bv__ends_with(path, ".vdb")) return "openvdb";
   return NULL;
 }
 
@@ -442,8 +437,8 @@ int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, b
     want = magic ? magic : by_name_fmt;
     struct stat ds;
     if (want == NULL && stat(f, &ds) == 0 && S_ISDIR(ds.st_mode)) want = "tiff"; /* a stack, a file a page */
-    if (want && !strcmp(want, "nifti") && !magic && !ends_with(path, ".gz") && !ends_with(path, ".hdr") &&
-        !ends_with(path, ".img"))
+    if (want && !strcmp(want, "nifti") && !magic && !bv__ends_with(path, ".gz") && !bv__ends_with(path, ".hdr") &&
+        !bv__ends_with(path, ".img"))
       return bv_diag_set(d, BV_EFORMAT, "%s: the name says NIfTI but the content is not (no NIfTI magic)", path);
     if (want && !strcmp(want, "nrrd") && !magic)
       return bv_diag_set(d, BV_EFORMAT, "%s: the name says NRRD but the content is not (no NRRD000 magic)", path);

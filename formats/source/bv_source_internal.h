@@ -66,6 +66,9 @@ extern const bv_source_format bv__nrrd_format, bv__nifti_format, bv__tiff_format
     bv__hdf5_format, bv__mrc_format, bv__rawname_format;
 
 
+/* Whether s ends with suffix, case aside (bv_source_name.c). */
+int bv__ends_with(const char *s, const char *suffix);
+
 /* Checks that dims are 1 .. 2^40 each and their product with the element
  * size fits 64 bits: 0, or BV_EFORMAT naming path and what. */
 int bv__check_dims(const char *path, const uint64_t dims[3], unsigned esize, bv_diag *d);

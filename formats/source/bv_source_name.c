@@ -5,13 +5,13 @@
 #include <strings.h>
 
 #include "bv_raw.h"
-#include "bv_source.h"
+#include "bv_source_internal.h"
 
 static const char *const format_names[] = {"nrrd", "nifti", "tiff", "hdf5", "mrc", "raw", NULL};
 
 const char *const *bv_source_formats(void) { return format_names; }
 
-static int ends_with(const char *s, const char *suffix) {
+int bv__ends_with(const char *s, const char *suffix) {
   size_t a = strlen(s), b = strlen(suffix);
   return a >= b && strcasecmp(s + a - b, suffix) == 0;
 }
@@ -20,7 +20,7 @@ static int ends_with(const char *s, const char *suffix) {
 
 int bv_source_raw_name(const char *path, uint64_t dims[3], bv_type *type) {
   const char *base = strrchr(path, '/') ? strrchr(path, '/') + 1 : path;
-  if (!ends_with(base, ".raw")) return -1;
+  if (!bv__ends_with(base, ".raw")) return -1;
   static const struct {
     const char *name;
     bv_type t;
