@@ -87,6 +87,16 @@ static int setup_kernel(frame *fr) {
     fr->tf.table8 = aligned_alloc(32, sizeof *fr->tf.table8 * 8 * TF_TABLE);
     if (fr->tf.table8 == NULL) fr->wide = NULL; /* the scalar kernel needs no more */
   }
+  if (fr->wide != NULL && fr->light.on) { /* the highlight's power, tabulated for the lanes */
+    float *sp = aligned_alloc(64, sizeof(float) * (SPEC_N + 16));
+    if (sp == NULL) {
+      fr->wide = NULL; /* the scalar kernel shades without it */
+    } else {
+      for (int i = 0; i <= SPEC_N; i++) sp[i] = (float)pow((double)i / SPEC_N, fr->light.shininess);
+      sp[SPEC_N + 1] = sp[SPEC_N];
+      fr->light.spec = sp;
+    }
+  }
   if (fr->wide != NULL && fr->sc->skip) bv__cells_setup(fr);
   return 0;
 }
@@ -169,6 +179,7 @@ static void frame_free(frame *fr, int rank) {
   }
   free(fr->vis.visible);
   free(fr->light.T);
+  free(fr->light.spec);
   free(fr->view.sxs);
   free(fr->tf.table);
   free(fr->tf.table8);

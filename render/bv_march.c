@@ -332,7 +332,7 @@ static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, con
  * power of two up to 8 with m amax w <= tolerance (w the transparency left),
  * each sampled at its middle with its opacity corrected for m steps; the
  * first and last samples, which stand for fractions of a step, stay single. */
-static uint64_t dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done) {
+uint64_t bv__dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done) {
   const double s = r->s, ert = fr->sc->ert;
   const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
   const int64_t kfirst = r->scale0 ? 0 : -1;
@@ -467,7 +467,7 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
     int done = 0;
     if ((bc->field || (bc->data != NULL && (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC))) ||
         ((fr->light.on || sc->adaptive || fr->light.shadows) && (bc->data != NULL || fr->light.shadows)))
-      n = dvr_exact(fr, bc, r, k, kb, &done);
+      n = bv__dvr_exact(fr, bc, r, k, kb, &done);
     else if (bc->data == NULL) n = dvr_const(fr, bc, r, k, kb, &done);
     else
       switch (bc->type) {

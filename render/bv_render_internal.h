@@ -137,7 +137,9 @@ typedef struct fr_light {   /* shaded DVR (bv_march.c): world-space terms */
   uint32_t gd[3];
   double g;                 /* voxels between grid points */
   double lv[3], ds;         /* towards the light in voxel space (unit), the step along it */
+  float *spec;              /* the wide kernels: x^shininess at x = i / SPEC_N, i = 0 .. SPEC_N + 1 */
 } fr_light;
+enum { SPEC_N = 1024 };
 
 typedef struct fr_vis {
   uint8_t *visible;         /* per brick */
@@ -302,6 +304,9 @@ uint64_t bv__dvr_u8(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int
 uint64_t bv__dvr_u16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
 uint64_t bv__dvr_i16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
 uint64_t bv__dvr_f32(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
+/* Any filter, shading, shadows, adaptive steps, in double (what the shaded
+ * wide kernels hand their first and last samples to). */
+uint64_t bv__dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
 /* The value at voxel-space p of the held brick; one step's opacity and
  * premultiplied colour at value v (the marcher's own, for bv_shadow.c). */
 double bv__sample(const brick_ctx *bc, const double p[3]);

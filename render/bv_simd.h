@@ -122,6 +122,10 @@ static inline int cpu_has_avx512(void) {
 #define V8_FROMU64(m) _mm256_cvtepu8_epi32(_mm_cvtsi64_si128((long long)(m)[0]))
 #define V8_WORDS words8
 #define V8_TF tf8
+#define V8_SQRT _mm256_sqrt_ps
+#define V8_DIV _mm256_div_ps
+#define V8_ABS(x) _mm256_andnot_ps(_mm256_set1_ps(-0.0f), (x))
+#define V8_GATHER(base, idx) _mm256_i32gather_ps((base), (idx), 4)
 
 #define V16_N 16
 #define V16_FN AVX512_FN
@@ -166,6 +170,10 @@ static inline int cpu_has_avx512(void) {
 #define V16_FROMU64(m) _mm512_cvtepu8_epi32(_mm_set_epi64x((long long)(m)[1], (long long)(m)[0]))
 #define V16_WORDS words16
 #define V16_TF tf16
+#define V16_SQRT _mm512_sqrt_ps
+#define V16_DIV _mm512_div_ps
+#define V16_ABS _mm512_abs_ps
+#define V16_GATHER(base, idx) _mm512_i32gather_ps((idx), (base), 4)
 
 /* Lanes j with bit j of bits set, as an AVX2 lane mask. */
 static AVX2_FN inline __m256 lanes8(unsigned bits) {
@@ -204,6 +212,25 @@ static AVX512_FN inline void tf16(const float *tab8, const int32_t ti[16], __m51
     const VX(I) w_ = VX(WORDS)((p), (off));                                                   \
     lo = VX(CVT)(VX(SRAI)(VX(SLLI)(w_, 16), 16));                                             \
     hi = VX(CVT)(VX(SRAI)(w_, 16));                                                           \
+  } while (0)
+
+/* The x - 1 and x + 2 voxels of a row (for central differences along x):
+ * one word from x - 1 for bytes, two for 16-bit voxels. */
+#define ENDS_U8(p, off, m1, p2)                                                            \
+  do {                                                                                        \
+    const VX(I) w_ = VX(WORDS)((p), (off) - 1);                                               \
+    m1 = VX(CVT)(VX(IAND)(w_, VX(SET1I)(0xff)));                                              \
+    p2 = VX(CVT)(VX(SRLI)(w_, 24));                                                           \
+  } while (0)
+#define ENDS_U16(p, off, m1, p2)                                                           \
+  do {                                                                                        \
+    m1 = VX(CVT)(VX(IAND)(VX(WORDS)((p), (off) - 2), VX(SET1I)(0xffff)));                     \
+    p2 = VX(CVT)(VX(SRLI)(VX(WORDS)((p), (off) + 2), 16));                                    \
+  } while (0)
+#define ENDS_I16(p, off, m1, p2)                                                           \
+  do {                                                                                        \
+    m1 = VX(CVT)(VX(SRAI)(VX(SLLI)(VX(WORDS)((p), (off) - 2), 16), 16));                      \
+    p2 = VX(CVT)(VX(SRAI)(VX(WORDS)((p), (off) + 2), 16));                                    \
   } while (0)
 
 /* VX(op) names op at the width the including code sets in VW (V8 or V16):

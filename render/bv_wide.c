@@ -3,6 +3,7 @@
  * the brick or terminates takes the next ray. bv_simd.h says how the lanes
  * load voxels and the table; bv_wide_kernel.h holds the kernel, written once
  * for both widths. */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -17,10 +18,33 @@ typedef struct lanes {
   _Alignas(64) float lp[LANES_MAX]; /* samples leapt over in dark cells */
   _Alignas(64) float xk[LANES_MAX]; /* kf of the sample before the volume's exit, or -1 */
   _Alignas(64) float l[4][LANES_MAX], g[4][LANES_MAX];
+  _Alignas(64) float lx[LANES_MAX], ly[LANES_MAX], lz[LANES_MAX]; /* shaded: towards the light, */
+  _Alignas(64) float hx[LANES_MAX], hy[LANES_MAX], hz[LANES_MAX]; /* and the half vector (world) */
   int32_t ray[LANES_MAX];
   int64_t k0[LANES_MAX]; /* the ray's sample index at kf = 0 */
   int64_t kb[LANES_MAX]; /* its first sample past the brick */
 } lanes;
+
+/* Lane j's light and half vectors in world units, for ray r: towards the
+ * viewer v (-d), the light l (v for a headlight), h = (l + v) / |l + v|
+ * (0 when the light faces the viewer), as light_sample has them. */
+static void lane_light(const frame *fr, const ray *r, lanes *L, int j) {
+  double v[3], vl = 0, l[3], h[3], hl = 0;
+  for (int i = 0; i < 3; i++) {
+    v[i] = -r->d[i] * fr->h->spacing[i];
+    vl += v[i] * v[i];
+  }
+  vl = sqrt(vl);
+  for (int i = 0; i < 3; i++) {
+    l[i] = fr->light.headlight ? v[i] / vl : fr->light.l[i];
+    h[i] = l[i] + v[i] / vl;
+    hl += h[i] * h[i];
+  }
+  hl = sqrt(hl);
+  for (int i = 0; i < 3; i++) h[i] = hl > 0 ? h[i] / hl : 0;
+  L->lx[j] = (float)l[0], L->ly[j] = (float)l[1], L->lz[j] = (float)l[2];
+  L->hx[j] = (float)h[0], L->hy[j] = (float)h[1], L->hz[j] = (float)h[2];
+}
 
 /* Puts ray ri into lane j, or returns 0 when it needs no lane (nothing to
  * sample here, or the scalar kernel finished it). */
@@ -180,43 +204,40 @@ static inline int retire(unsigned done, unsigned ended, unsigned *pend, unsigned
 #include "bv_wide_kernel.h"
 #undef VW
 
-/* One function per width and voxel type, each the kernel with its type
- * fixed (always inlined: the type's branches fold away). A 16-lane set
- * refills when four lanes are pending, an 8-lane one at once. */
-static V8_FN uint64_t dvr8_u8(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
-                              uint32_t nlist, uint64_t *leapt) {
-  return V8_dvr(fr, bc, rays, list, nlist, leapt, BV_TYPE_U8, bv__dvr_u8, 1);
-}
-static V8_FN uint64_t dvr8_u16(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
-                               uint32_t nlist, uint64_t *leapt) {
-  return V8_dvr(fr, bc, rays, list, nlist, leapt, BV_TYPE_U16, bv__dvr_u16, 1);
-}
-static V8_FN uint64_t dvr8_i16(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
-                               uint32_t nlist, uint64_t *leapt) {
-  return V8_dvr(fr, bc, rays, list, nlist, leapt, BV_TYPE_I16, bv__dvr_i16, 1);
-}
-static V16_FN uint64_t dvr16_u8(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
-                                uint32_t nlist, uint64_t *leapt) {
-  return V16_dvr(fr, bc, rays, list, nlist, leapt, BV_TYPE_U8, bv__dvr_u8, 4);
-}
-static V16_FN uint64_t dvr16_u16(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
-                                 uint32_t nlist, uint64_t *leapt) {
-  return V16_dvr(fr, bc, rays, list, nlist, leapt, BV_TYPE_U16, bv__dvr_u16, 4);
-}
-static V16_FN uint64_t dvr16_i16(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
-                                 uint32_t nlist, uint64_t *leapt) {
-  return V16_dvr(fr, bc, rays, list, nlist, leapt, BV_TYPE_I16, bv__dvr_i16, 4);
-}
+/* One function per width, voxel type and shading, each the kernel with
+ * these fixed (always inlined: their branches fold away, so an unshaded
+ * scene runs the kernel it ran before shading existed). A 16-lane set
+ * refills when four lanes are pending, an 8-lane one at once. The shaded
+ * kernels hand their single samples to the scalar kernel that shades. */
+#define WIDE_FN(NAME, W, TYPE, SCALAR, REFILL, SHADE)                                                    \
+  static W##_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,      \
+                              uint32_t nlist, uint64_t *leapt) {                                        \
+    return W##_dvr(fr, bc, rays, list, nlist, leapt, TYPE, SCALAR, REFILL, SHADE);                      \
+  }
+WIDE_FN(dvr8_u8, V8, BV_TYPE_U8, bv__dvr_u8, 1, 0)
+WIDE_FN(dvr8_u16, V8, BV_TYPE_U16, bv__dvr_u16, 1, 0)
+WIDE_FN(dvr8_i16, V8, BV_TYPE_I16, bv__dvr_i16, 1, 0)
+WIDE_FN(dvr16_u8, V16, BV_TYPE_U8, bv__dvr_u8, 4, 0)
+WIDE_FN(dvr16_u16, V16, BV_TYPE_U16, bv__dvr_u16, 4, 0)
+WIDE_FN(dvr16_i16, V16, BV_TYPE_I16, bv__dvr_i16, 4, 0)
+WIDE_FN(lit8_u8, V8, BV_TYPE_U8, bv__dvr_exact, 1, 1)
+WIDE_FN(lit8_u16, V8, BV_TYPE_U16, bv__dvr_exact, 1, 1)
+WIDE_FN(lit8_i16, V8, BV_TYPE_I16, bv__dvr_exact, 1, 1)
+WIDE_FN(lit16_u8, V16, BV_TYPE_U8, bv__dvr_exact, 4, 1)
+WIDE_FN(lit16_u16, V16, BV_TYPE_U16, bv__dvr_exact, 4, 1)
+WIDE_FN(lit16_i16, V16, BV_TYPE_I16, bv__dvr_exact, 4, 1)
 #endif
 
 bv__wide_fn bv__wide_kernel(const bv_scene *sc, int type) {
 #if BV_HAVE_AVX2
-  if (sc->simd == BV_SIMD_SCALAR || sc->mode != BV_MODE_DVR || sc->interp != BV_INTERP_LINEAR || sc->shade.on || sc->adaptive || sc->shadows ||
-      sc->precision != BV_PRECISION_FLOAT || sc->field != NULL || !cpu_has_avx2())
+  if (sc->simd == BV_SIMD_SCALAR || sc->mode != BV_MODE_DVR || sc->interp != BV_INTERP_LINEAR || sc->adaptive ||
+      sc->shadows || sc->precision != BV_PRECISION_FLOAT || sc->field != NULL || !cpu_has_avx2())
     return NULL;
-  if (sc->simd != BV_SIMD_8 && cpu_has_avx512())
-    return type == BV_TYPE_U8 ? dvr16_u8 : type == BV_TYPE_U16 ? dvr16_u16 : type == BV_TYPE_I16 ? dvr16_i16 : NULL;
-  return type == BV_TYPE_U8 ? dvr8_u8 : type == BV_TYPE_U16 ? dvr8_u16 : type == BV_TYPE_I16 ? dvr8_i16 : NULL;
+  static const bv__wide_fn k[2][2][3] = {{{dvr8_u8, dvr8_u16, dvr8_i16}, {lit8_u8, lit8_u16, lit8_i16}},
+                                         {{dvr16_u8, dvr16_u16, dvr16_i16}, {lit16_u8, lit16_u16, lit16_i16}}};
+  const int t = type == BV_TYPE_U8 ? 0 : type == BV_TYPE_U16 ? 1 : type == BV_TYPE_I16 ? 2 : -1;
+  if (t < 0) return NULL;
+  return k[sc->simd != BV_SIMD_8 && cpu_has_avx512()][sc->shade.on != 0][t];
 #else
   (void)sc, (void)type;
   return NULL;

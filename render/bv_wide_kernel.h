@@ -67,19 +67,114 @@ static VX(FN) inline
     PAIR_I16(p, off, *lo, *hi);
 }
 
+/* The x - 1 and x + 2 voxels of the row at byte off from each lane's p[j]. */
+static VX(FN) inline
+    __attribute__((always_inline)) void VX(ends)(const char *const *p, ptrdiff_t off, VX(F) *m1,
+                                                 VX(F) *p2, int type) {
+  if (type == BV_TYPE_U8)
+    ENDS_U8(p, off, *m1, *p2);
+  else if (type == BV_TYPE_U16)
+    ENDS_U16(p, off, *m1, *p2);
+  else
+    ENDS_I16(p, off, *m1, *p2);
+}
+
+static VX(FN) inline __attribute__((always_inline)) VX(F) VX(lerp)(VX(F) t, VX(F) a, VX(F) b) {
+  return VX(FMA)(t, VX(SUB)(b, a), a);
+}
+
+/* Trilinear interpolation of corner values g[dx + 2 dy + 4 dz]. */
+static VX(FN) inline __attribute__((always_inline)) VX(F) VX(tri)(const VX(F) g[8], VX(F) fx, VX(F) fy,
+                                                                  VX(F) fz) {
+  const VX(F) e00 = VX(lerp)(fx, g[0], g[1]), e10 = VX(lerp)(fx, g[2], g[3]);
+  const VX(F) e01 = VX(lerp)(fx, g[4], g[5]), e11 = VX(lerp)(fx, g[6], g[7]);
+  return VX(lerp)(fz, VX(lerp)(fy, e00, e10), VX(lerp)(fy, e01, e11));
+}
+
+/* Blinn-Phong for the lanes, as light_sample (bv_march.c) lights a sample:
+ * the gradient from central differences at the sample's eight voxels
+ * (eqs. 5-7; q holds their x and x + 1 pairs of rows y, y + 1 at z, then
+ * at z + 1), interpolated as the value is, in world units; each lane's
+ * light and half vectors (its ray's); two-sided diffuse and specular terms,
+ * the highlight's power from the frame's table; a zero gradient lit as
+ * facing the light, without a highlight; gradient opacity when asked. The
+ * other rows come from inside the ghost shell: no seam at brick borders. */
+static VX(FN) inline __attribute__((always_inline)) void VX(light)(const frame *fr, const lanes *L, const char *const *pj,
+                                                                   ptrdiff_t rE, ptrdiff_t rE2, int type, VX(F) fx,
+                                                                   VX(F) fy, VX(F) fz, const VX(F) q[8], VX(F) *a,
+                                                                   VX(F) *cr, VX(F) *cg, VX(F) *cb) {
+  const ptrdiff_t rows[4] = {0, rE, rE2, rE2 + rE};       /* (y, z), (y+1, z), (y, z+1), (y+1, z+1) */
+  const ptrdiff_t ym[2] = {-rE, rE2 - rE}, yp[2] = {2 * rE, rE2 + 2 * rE}; /* y - 1, y + 2 at z, z + 1 */
+  const ptrdiff_t zm[2] = {-rE2, rE - rE2}, zp[2] = {2 * rE2, 2 * rE2 + rE}; /* z - 1, z + 2 at y, y + 1 */
+  VX(F) gx[8], gy[8], gz[8];
+  for (int r = 0; r < 4; r++) { /* row r is corner (dy, dz) = (r & 1, r >> 1) */
+    VX(F) m1, p2;
+    VX(ends)(pj, rows[r], &m1, &p2, type);
+    gx[2 * r] = VX(SUB)(q[2 * r + 1], m1);
+    gx[2 * r + 1] = VX(SUB)(p2, q[2 * r]);
+  }
+  for (int dz = 0; dz < 2; dz++) {
+    VX(F) m0, m1, p0, p1;
+    VX(pairs)(pj, ym[dz], &m0, &m1, type);
+    VX(pairs)(pj, yp[dz], &p0, &p1, type);
+    const VX(F) *lo = q + 4 * dz, *hi = q + 4 * dz + 2; /* rows y and y + 1 at this z */
+    gy[4 * dz] = VX(SUB)(hi[0], m0), gy[4 * dz + 1] = VX(SUB)(hi[1], m1);
+    gy[4 * dz + 2] = VX(SUB)(p0, lo[0]), gy[4 * dz + 3] = VX(SUB)(p1, lo[1]);
+  }
+  for (int dy = 0; dy < 2; dy++) {
+    VX(F) m0, m1, p0, p1;
+    VX(pairs)(pj, zm[dy], &m0, &m1, type);
+    VX(pairs)(pj, zp[dy], &p0, &p1, type);
+    const VX(F) *lo = q + 2 * dy, *hi = q + 4 + 2 * dy; /* rows z and z + 1 at this y */
+    gz[2 * dy] = VX(SUB)(hi[0], m0), gz[2 * dy + 1] = VX(SUB)(hi[1], m1);
+    gz[4 + 2 * dy] = VX(SUB)(p0, lo[0]), gz[4 + 2 * dy + 1] = VX(SUB)(p1, lo[1]);
+  }
+  const fr_light *Lt = &fr->light;
+  const VX(F) zero = VX(ZERO)(), one = VX(SET1)(1.0f);
+  const VX(F) nx = VX(MUL)(VX(tri)(gx, fx, fy, fz), VX(SET1)((float)(0.5 * fr->vox.inv_spacing[0])));
+  const VX(F) ny = VX(MUL)(VX(tri)(gy, fx, fy, fz), VX(SET1)((float)(0.5 * fr->vox.inv_spacing[1])));
+  const VX(F) nz = VX(MUL)(VX(tri)(gz, fx, fy, fz), VX(SET1)((float)(0.5 * fr->vox.inv_spacing[2])));
+  const VX(F) gl2 = VX(FMA)(nx, nx, VX(FMA)(ny, ny, VX(MUL)(nz, nz)));
+  const VX(M) has = VX(CMP)(gl2, zero, _CMP_GT_OQ);
+  const VX(F) gl = VX(SQRT)(gl2);
+  const VX(F) rg = VX(KEEP)(has, VX(DIV)(one, VX(SEL)(has, one, gl)));
+  const VX(F) ndl = VX(MUL)(VX(ABS)(VX(FMA)(nx, VX(LOAD)(L->lx), VX(FMA)(ny, VX(LOAD)(L->ly), VX(MUL)(nz, VX(LOAD)(L->lz))))), rg);
+  const VX(F) ndh = VX(MUL)(VX(ABS)(VX(FMA)(nx, VX(LOAD)(L->hx), VX(FMA)(ny, VX(LOAD)(L->hy), VX(MUL)(nz, VX(LOAD)(L->hz))))), rg);
+  const VX(F) k = VX(FMA)(VX(SET1)((float)Lt->kd), VX(SEL)(has, one, ndl), VX(SET1)((float)Lt->ka));
+  const VX(F) xs = VX(MUL)(VX(MIN)(ndh, one), VX(SET1)((float)SPEC_N));
+  const VX(I) si = VX(CVTT)(xs);
+  const VX(F) s0 = VX(GATHER)(Lt->spec, si), s1 = VX(GATHER)(Lt->spec + 1, si);
+  const VX(F) sp = VX(KEEP)(has, VX(MUL)(VX(SET1)((float)Lt->ks), VX(lerp)(VX(SUB)(xs, VX(CVT)(si)), s0, s1)));
+  if (Lt->gscale > 0) {
+    const VX(F) f = VX(MIN)(VX(MUL)(gl, VX(SET1)((float)(fr->vox.smin * Lt->gscale))), one);
+    *a = VX(MUL)(*a, f);
+    *cr = VX(MUL)(*cr, f), *cg = VX(MUL)(*cg, f), *cb = VX(MUL)(*cb, f);
+  }
+  *cr = VX(FMA)(*cr, k, VX(MUL)(sp, *a));
+  *cg = VX(FMA)(*cg, k, VX(MUL)(sp, *a));
+  *cb = VX(FMA)(*cb, k, VX(MUL)(sp, *a));
+}
+
 /* The kernel over the rays of list at one brick, VX(N) at a time. Lanes done
  * (terminated, or at their segment's end) keep their state, masked, until
  * refill_at of them can take new rays at once (or none is left): a refill stores
  * and reloads every lane's state, and on the chest CT a lane is done every
  * ~12 samples. */
 static VX(FN) inline __attribute__((always_inline)) uint64_t VX(dvr)(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list, uint32_t nlist,
-            uint64_t *leapt, int type, bv__scalar_fn scalar, int refill_at) {
+            uint64_t *leapt, int type, bv__scalar_fn scalar, int refill_at, int shade) {
   lanes L;
   uint64_t samples = 0;
   uint32_t next = 0;
   unsigned active = 0;
+  if (shade) { /* parked lanes' light: harmless numbers */
+    memset(L.lx, 0, sizeof L.lx), memset(L.ly, 0, sizeof L.ly), memset(L.lz, 0, sizeof L.lz);
+    memset(L.hx, 0, sizeof L.hx), memset(L.hy, 0, sizeof L.hy), memset(L.hz, 0, sizeof L.hz);
+  }
   for (int j = 0; j < VX(N); j++)
-    if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, scalar, &samples)) active |= 1u << j;
+    if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, scalar, &samples)) {
+      active |= 1u << j;
+      if (shade) lane_light(fr, &rays[L.ray[j]], &L, j);
+    }
   const char *b = bc->data;
   const int E = (int)bc->E;
   const VX(F) lo1 = VX(SET1)(1.0f), hi1 = VX(SET1)((float)E - 2.001f);
@@ -196,6 +291,11 @@ static VX(FN) inline __attribute__((always_inline)) uint64_t VX(dvr)(const frame
           VX(F)
           cr = VX(FMA)(f, ch[4], ch[0]),
           cg = VX(FMA)(f, ch[5], ch[1]), cb = VX(FMA)(f, ch[6], ch[2]);
+          if (shade) { /* lit where the sample shows */
+            const VX(F) q[8] = {a0, a1, b0, b1, c0, c1, d0, d1};
+            if (VX(BITS)(VX(MAND)(VX(CMP)(a, zero, _CMP_GT_OQ), act)))
+              VX(light)(fr, &L, pj, rE, rE2, type, fx, fy, fz, q, &a, &cr, &cg, &cb);
+          }
           const unsigned atx = VX(BITS)(VX(CMP)(kf, VX(LOAD)(L.xk), _CMP_EQ_OQ)) & active;
           if (__builtin_expect(atx != 0, 0)) {
             _Alignas(64) float va[VX(N)], vr[VX(N)], vg[VX(N)], vb[VX(N)], vk[VX(N)];
@@ -242,7 +342,10 @@ static VX(FN) inline __attribute__((always_inline)) uint64_t VX(dvr)(const frame
     for (; pend; pend &= pend - 1) {
       const int j = __builtin_ctz(pend);
       lane_done(fr, bc, rays, &L, j, pend_end >> j & 1, scalar, &samples, leapt);
-      if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, scalar, &samples)) active |= 1u << j;
+      if (lane_fill(fr, bc, rays, list, nlist, &next, &L, j, scalar, &samples)) {
+        active |= 1u << j;
+        if (shade) lane_light(fr, &rays[L.ray[j]], &L, j);
+      }
     }
   }
   return samples;

@@ -219,10 +219,91 @@ static void test_nested_isosurfaces(void **state) {
   bv_store_close(s);
 }
 
+/* The wide kernels shade as the scalar one does: Marschner-Lobb in every
+ * integer type, a headlight and an oblique light, gradient opacity on and
+ * off, oblique and axis views; the 16-wide and 8-wide kernels give the same
+ * picture bit for bit (where the CPU has both), the scalar kernel (double
+ * lighting) the same within float rounding of the gradient. Bricks of 16
+ * and of 64 give the same picture in the wide kernel too (no seam). */
+static void test_wide_shading_matches_scalar(void **state) {
+  (void)state;
+  const uint64_t md[3] = {45, 38, 33};
+  const bv_type types[] = {BV_TYPE_U8, BV_TYPE_U16, BV_TYPE_I16};
+  const char *names[] = {"wml8.bv", "wml16.bv", "wmli16.bv"};
+  const double views[][2] = {{35, 20}, {0, 0}, {123, -47}};
+  const int WW = 64, HH = 56;
+  for (size_t t = 0; t < sizeof types / sizeof types[0]; t++) {
+    bv_store *s = tu_make_store(tu_dir, names[t], BV_GEN_MARSCHNER_LOBB, md, types[t], 0, 16, NULL);
+    const bv_header *h = bv_file_header(bv_store_file(s));
+    for (size_t v = 0; v < sizeof views / sizeof views[0]; v++)
+      for (int variant = 0; variant < 3; variant++) {
+        bv_scene sc;
+        bv_scene_defaults(&sc);
+        sc.width = (uint32_t)WW;
+        sc.height = (uint32_t)HH;
+        sc.tile = 16;
+        bv_tf_default(h, &sc.tf);
+        sc.shade.on = 1;
+        sc.shade.specular = 0.5;
+        sc.shade.gradient_opacity = variant == 2;
+        if (variant >= 1) {
+          sc.shade.light_set = 1;
+          sc.shade.light[0] = 1, sc.shade.light[1] = -0.5, sc.shade.light[2] = 0.8;
+        }
+        bv_camera cam;
+        bv_camera_orbit(h, views[v][0], views[v][1], 0, 30, 0, &cam);
+        float *a = tu_render(s, &sc, &cam, NULL);
+        sc.simd = BV_SIMD_8;
+        float *a8 = tu_render(s, &sc, &cam, NULL);
+        assert_memory_equal(a, a8, sizeof(float) * 4 * WW * HH);
+        sc.simd = BV_SIMD_SCALAR;
+        float *b = tu_render(s, &sc, &cam, NULL);
+        double worst = 0, sum = 0, seen = 0;
+        for (int i = 0; i < 4 * WW * HH; i++) {
+          const double e = fabs((double)a[i] - (double)b[i]);
+          worst = fmax(worst, e);
+          sum += e;
+          seen += b[i];
+        }
+        if (worst > 2e-3 || sum / (4 * WW * HH) > 5e-5)
+          fail_msg("%s view %zu variant %d: wide vs scalar shading differ by %.3g (mean %.3g)", names[t], v,
+                   variant, worst, sum / (4 * WW * HH));
+        assert_true(seen > 1);
+        free(a);
+        free(a8);
+        free(b);
+      }
+    bv_store_close(s);
+  }
+  /* no seam: bricks of 16 and one brick of 64, u8, in the wide kernel */
+  bv_store *a = tu_make_store(tu_dir, "wsph16.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *b = tu_make_store(tu_dir, "wsph64.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 64, NULL);
+  bv_camera cam;
+  bv_camera_orbit(bv_file_header(bv_store_file(a)), 35, 20, 0, 30, 0, &cam);
+  bv_scene sc;
+  bv_scene_defaults(&sc);
+  sc.width = sc.height = W;
+  sc.tile = 16;
+  bv_tf_default(bv_file_header(bv_store_file(a)), &sc.tf);
+  sc.shade.on = 1;
+  float *ia = tu_render(a, &sc, &cam, NULL), *ib = tu_render(b, &sc, &cam, NULL);
+  double worst = 0, sum = 0;
+  for (int i = 0; i < 4 * W * W; i++) {
+    worst = fmax(worst, fabs(ia[i] - ib[i]));
+    sum += ia[i];
+  }
+  assert_true(sum > 10);
+  if (worst > 2e-3) fail_msg("wide kernel: bricks of 16 and of 64 differ by %g", worst);
+  free(ia);
+  free(ib);
+  bv_store_close(a);
+  bv_store_close(b);
+}
+
 int main(int argc, char **argv) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_lambert_sphere), cmocka_unit_test(test_specular_where_blinn_phong_puts_it),
       cmocka_unit_test(test_no_seams_at_brick_borders), cmocka_unit_test(test_gradient_opacity_and_off),
-      cmocka_unit_test(test_nested_isosurfaces)};
+      cmocka_unit_test(test_nested_isosurfaces), cmocka_unit_test(test_wide_shading_matches_scalar)};
   return TU_RENDER_MAIN(tests);
 }
