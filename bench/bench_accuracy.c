@@ -5,8 +5,8 @@
  * W: image edge (default 256); TF: transfer function (default: from the histogram).
  *
  * Renders a reference (step 1/64, double precision, Catmull-Rom, no early
- * termination), then a sweep of step, filter, precision, termination and
- * jitter, and the three presets, each timed (median of 3 frames after one
+ * termination), then a sweep of step, filter, precision, termination,
+ * jitter and the adaptive step's tolerance, and the three presets, each timed (median of 3 frames after one
  * warm-up frame) and compared with the reference: RMSE, maximum absolute
  * error and PSNR over the premultiplied RGBA float image. For Marschner-Lobb
  * a second reference samples the continuous function itself (same step and
@@ -32,6 +32,7 @@ typedef struct setting {
   bv_interp interp;
   bv_precision prec;
   const char *preset;
+  double adaptive; /* the adaptive step's tolerance; 0: a fixed step */
 } setting;
 
 typedef struct result {
@@ -103,16 +104,20 @@ static size_t settings(setting *st) {
   const double steps[] = {4, 2, 1, 0.5, 0.25, 0.125};
   for (int ip = 0; ip < 3; ip++)
     for (size_t i = 0; i < sizeof steps / sizeof steps[0]; i++)
-      st[n++] = (setting){"", steps[i], 0.99, 0, (bv_interp)ip, BV_PRECISION_FLOAT, NULL};
+      st[n++] = (setting){"", steps[i], 0.99, 0, (bv_interp)ip, BV_PRECISION_FLOAT, NULL, 0};
   for (size_t i = 1; i < 5; i++)
-    st[n++] = (setting){"", steps[i], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_DOUBLE, NULL};
+    st[n++] = (setting){"", steps[i], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_DOUBLE, NULL, 0};
   const double erts[] = {0.9, 0.95, 0.999, 1};
-  for (size_t i = 0; i < 4; i++) st[n++] = (setting){"", 1, erts[i], 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL};
+  for (size_t i = 0; i < 4; i++) st[n++] = (setting){"", 1, erts[i], 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0};
   for (size_t i = 0; i < 3; i++)
-    st[n++] = (setting){"", steps[i], 0.99, 1, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL};
+    st[n++] = (setting){"", steps[i], 0.99, 1, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0};
+  const double atol[] = {0.002, 0.004, 0.008, 0.016}; /* adaptive steps from a fine base step */
+  for (size_t b = 2; b < 5; b++)
+    for (size_t i = 0; i < 4; i++)
+      st[n++] = (setting){"", steps[b], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, atol[i]};
   const char *presets[] = {"fast", "balanced", "exact"};
   for (size_t i = 0; i < 3; i++) {
-    st[n] = (setting){"", 0, 0, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, presets[i]};
+    st[n] = (setting){"", 0, 0, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, presets[i], 0};
     n++;
   }
   return n;
@@ -215,8 +220,14 @@ int main(int argc, char **argv) {
       sc.jitter = st[i].jitter;
       sc.interp = st[i].interp;
       sc.precision = st[i].prec;
-      snprintf(st[i].label, sizeof st[i].label, "%s-%s-s%g-e%g%s", interp_name(st[i].interp),
-               st[i].prec == BV_PRECISION_DOUBLE ? "d" : "f", st[i].step, st[i].ert, st[i].jitter > 0 ? "-j" : "");
+      sc.adaptive = st[i].adaptive > 0;
+      if (sc.adaptive) {
+        sc.adaptive_tolerance = st[i].adaptive;
+        snprintf(st[i].label, sizeof st[i].label, "adaptive-s%g-t%g", st[i].step, st[i].adaptive);
+      } else {
+        snprintf(st[i].label, sizeof st[i].label, "%s-%s-s%g-e%g%s", interp_name(st[i].interp),
+                 st[i].prec == BV_PRECISION_DOUBLE ? "d" : "f", st[i].step, st[i].ert, st[i].jitter > 0 ? "-j" : "");
+      }
     }
     if (render(s, &sc, &cam, img, 3, &rr[i].time_s)) goto fail_quiet;
     compare(img, ref, np, &rr[i].rmse, &rr[i].maxabs);

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # bench_accuracy.sh [BUILD_DIR] [OUT_DIR] - the speed/accuracy trade.
-# Sweeps step, filter, precision, early termination and jitter (and the
-# presets) on the Marschner-Lobb volume (64^3, also against the analytic
+# Sweeps step, filter, precision, early termination, jitter and the adaptive
+# step's tolerance (and the presets) on the Marschner-Lobb volume (64^3, also against the analytic
 # function) and on the headsq CT (64x64x93 int16, spacing 3.2/3.2/1.5, from
 # the shared data folder: BV_DATA, default ../shared/data), prints the
 # tables, and writes OUT_DIR/results-accuracy.txt and the Pareto plot
@@ -33,7 +33,8 @@ cp "$W/results.txt" "$OUT/results-accuracy.txt"
 plot_panel() { # DAT TITLE: split the table by filter, front and presets, then plot
   local f=$1
   awk '$9=="nearest" && $1 !~ /^preset/' "$f" > "$f.nearest"
-  awk '$9=="linear" && $1 !~ /^preset/' "$f" > "$f.linear"
+  awk '$9=="linear" && $1 !~ /^(preset|adaptive)/' "$f" > "$f.linear"
+  awk '$1 ~ /^adaptive-/' "$f" > "$f.adaptive"
   awk '$9=="cubic" && $1 !~ /^preset/' "$f" > "$f.cubic"
   awk '$7==1' "$f" | sort -g -k2 > "$f.front"
   awk '$1 ~ /^preset-/ { sub(/^preset-/, "", $1); print }' "$f" > "$f.presets"
@@ -42,6 +43,7 @@ set title "$2"
 plot '$f.nearest' u 2:3 w p pt 7 ps 0.9 lc rgb "#1b9e77" t 'nearest', \
      '$f.linear' u 2:3 w p pt 5 ps 0.9 lc rgb "#7570b3" t 'linear', \
      '$f.cubic' u 2:3 w p pt 9 ps 1.1 lc rgb "#d95f02" t 'cubic (Catmull-Rom)', \
+     '$f.adaptive' u 2:3 w p pt 11 ps 1.1 lc rgb "#66a61e" t 'adaptive step (linear)', \
      '$f.front' u 2:3 w l lw 2 lc rgb "#444444" t 'Pareto front', \
      '$f.presets' u 2:3 w p pt 6 ps 2.4 lw 2 lc rgb "#e7298a" t 'presets', \
      '$f.presets' u 2:3:1 w labels offset 0,1.6 tc rgb "#e7298a" notitle

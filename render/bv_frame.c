@@ -170,6 +170,7 @@ static void fill_stats(const frame *fr, double t_start, int nthreads, const bv_s
   st->tile_remote = fr->count.tile_remote;
   for (uint64_t i = 0; i < fr->h->nbricks; i++) st->remote_needed += fr->count.needed[i];
   st->bytes_fetched = c1.bytes_fetched - c0->bytes_fetched;
+  st->tiles_cancelled = fr->sched.tiles_cancelled;
 }
 
 static void frame_free(frame *fr, int rank) {
@@ -195,6 +196,11 @@ static void frame_free(frame *fr, int rank) {
 
 int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
                     float *depth, bv_frame_stats *stats, bv_diag *d) {
+  return bv_render_frame_cancellable(s, sc, cam, rgba, depth, stats, NULL, NULL, d);
+}
+
+int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba, float *depth,
+                                bv_frame_stats *stats, int (*cancelled)(void *ctx), void *ctx, bv_diag *d) {
   const double t_start = bv_now();
   int rc = check_scene(sc, d);
   if (rc != 0) return rc; /* the same scene on every rank: the same answer */
@@ -206,6 +212,8 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   fr.f = bv_store_file(s);
   fr.h = bv_file_header(fr.f);
   fr.sc = sc;
+  fr.sched.cancelled = cancelled;
+  fr.sched.cancel_ctx = ctx;
   pthread_mutex_init(&fr.count.lock, NULL);
   setup_vox(&fr);
   setup_light(&fr);

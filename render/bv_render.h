@@ -46,6 +46,7 @@ typedef struct bv_frame_stats {
                            * rays entered) */
   uint64_t tile_remote;   /* the same, counting only bricks other ranks own */
   uint64_t remote_needed; /* distinct remote bricks over this rank's tiles */
+  uint64_t tiles_cancelled; /* tiles this rank claimed and did not render (bv_render_frame_cancellable) */
 } bv_frame_stats;
 
 /* 1 when this CPU runs a wide kernel (AVX2 and FMA; with AVX-512 too, the
@@ -62,6 +63,14 @@ int bv_render_simd_lanes(void);
  * stats (may be NULL) describe this rank. */
 int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
                     float *depth, bv_frame_stats *stats, bv_diag *d);
+
+/* bv_render_frame that a newer input can make stale: each thread asks
+ * cancelled(ctx) before each tile it takes (so within one tile's time), and
+ * once it answers non-zero the rank renders no more tiles; the frame still
+ * ends collectively on every rank, its image then incomplete (the caller,
+ * which knows why it cancelled, drops it). cancelled may be NULL. */
+int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba, float *depth,
+                                bv_frame_stats *stats, int (*cancelled)(void *ctx), void *ctx, bv_diag *d);
 
 #ifdef __cplusplus
 }

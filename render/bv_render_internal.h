@@ -185,6 +185,10 @@ typedef struct fr_sched {
   _Atomic uint8_t *claimed; /* single rank: claim flags */
   _Atomic int err;
   bv_diag err_diag;
+  int (*cancelled)(void *ctx); /* a newer input made the frame stale (NULL: never) */
+  void *cancel_ctx;
+  _Atomic int stop;         /* cancelled answered 1: no more tiles on this rank */
+  _Atomic uint64_t tiles_cancelled;
 } fr_sched;
 
 typedef struct fr_count {

@@ -144,7 +144,7 @@ static const field fields[] = {
     {"specular", K_NUM, 0, 1, 0, NULL},    {"shininess", K_NUM, 1, 1000, 0, NULL},
     {"light", K_VEC, 3, 0, 0, NULL},       {"isos", K_VEC, 0, 0, 0, NULL},
     {"adaptive", K_BOOL, 0, 0, 0, NULL},   {"adaptive_tolerance", K_NUM, 0, 0.5, 1, NULL},
-    {"shadows", K_BOOL, 0, 0, 0, NULL},
+    {"shadows", K_BOOL, 0, 0, 0, NULL},    {"pan", K_VEC, 2, 0, 0, NULL},
 };
 
 static const field *find_field(const char *name) {
@@ -204,6 +204,7 @@ static int check_isos(const cJSON *it, const char *name, bv_diag *d) {
 
 static int check_clip(const field *f, const cJSON *it, const char *name, bv_diag *d) {
   if (!strcmp(f->name, "isos")) return check_isos(it, name, d);
+  if (!strcmp(f->name, "pan")) return check_numbers(it, 2, name, "field 'pan'", d);
   if (!strcmp(f->name, "light")) {
     int rc = check_numbers(it, 3, name, "field 'light'", d);
     double n2 = 0;
@@ -310,7 +311,9 @@ static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *
   else if (!strcmp(k, "diffuse")) sc->shade.diffuse = v;
   else if (!strcmp(k, "specular")) sc->shade.specular = v;
   else if (!strcmp(k, "shininess")) sc->shade.shininess = v;
-  else if (!strcmp(k, "light")) {
+  else if (!strcmp(k, "pan")) {
+    for (int a = 0; a < 2; a++) doc->pan[a] = cJSON_GetArrayItem(it, a)->valuedouble;
+  } else if (!strcmp(k, "light")) {
     sc->shade.light_set = 1;
     for (int a = 0; a < 3; a++) sc->shade.light[a] = cJSON_GetArrayItem(it, a)->valuedouble;
   } else if (!strcmp(k, "simd")) {
@@ -532,4 +535,96 @@ void bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h) {
 void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_camera *cam) {
   bv_camera_orbit(h, doc->azimuth + i * doc->rotate, doc->elevation, doc->distance, doc->fov,
                   doc->ortho, cam);
+  if (doc->pan[0] == 0 && doc->pan[1] == 0) return;
+  double f[3], r[3], u[3], n = 0, m = 0;
+  for (int a = 0; a < 3; a++) f[a] = cam->target[a] - cam->eye[a];
+  r[0] = f[1] * cam->up[2] - f[2] * cam->up[1]; /* right = forward x up */
+  r[1] = f[2] * cam->up[0] - f[0] * cam->up[2];
+  r[2] = f[0] * cam->up[1] - f[1] * cam->up[0];
+  for (int a = 0; a < 3; a++) n += r[a] * r[a];
+  n = sqrt(n);
+  for (int a = 0; a < 3; a++) r[a] /= n;
+  u[0] = r[1] * f[2] - r[2] * f[1]; /* screen up = right x forward */
+  u[1] = r[2] * f[0] - r[0] * f[2];
+  u[2] = r[0] * f[1] - r[1] * f[0];
+  for (int a = 0; a < 3; a++) m += u[a] * u[a];
+  m = sqrt(m);
+  for (int a = 0; a < 3; a++) {
+    const double dv = doc->pan[0] * r[a] + doc->pan[1] * u[a] / m;
+    cam->eye[a] += dv;
+    cam->target[a] += dv;
+  }
+}
+
+static const char *name_of(const name_value *t, int v) {
+  for (; t->name; t++)
+    if (t->value == v) return t->name;
+  return "";
+}
+
+char *bv_scene_doc_json(const bv_scene_doc *doc) {
+  const bv_scene *sc = &doc->sc;
+  cJSON *j = cJSON_CreateObject();
+  if (j == NULL) return NULL;
+  cJSON_AddNumberToObject(j, "width", sc->width);
+  cJSON_AddNumberToObject(j, "height", sc->height);
+  if (sc->nisos > 0) { /* before mode: isos set iso mode, mode may then say otherwise */
+    cJSON *a = cJSON_AddArrayToObject(j, "isos");
+    for (int i = 0; a && i < sc->nisos; i++) {
+      cJSON *o = cJSON_CreateObject();
+      cJSON_AddNumberToObject(o, "value", sc->isos[i].value);
+      if (sc->isos[i].rgb_set) cJSON_AddItemToObject(o, "color", cJSON_CreateDoubleArray(sc->isos[i].rgb, 3));
+      cJSON_AddNumberToObject(o, "opacity", sc->isos[i].opacity);
+      cJSON_AddItemToArray(a, o);
+    }
+  }
+  cJSON_AddStringToObject(j, "mode", name_of(mode_names, sc->mode));
+  cJSON_AddNumberToObject(j, "iso", sc->iso);
+  cJSON_AddNumberToObject(j, "azimuth", doc->azimuth);
+  cJSON_AddNumberToObject(j, "elevation", doc->elevation);
+  cJSON_AddNumberToObject(j, "distance", doc->distance);
+  cJSON_AddNumberToObject(j, "fov", doc->fov);
+  cJSON_AddBoolToObject(j, "ortho", doc->ortho);
+  cJSON_AddItemToObject(j, "pan", cJSON_CreateDoubleArray(doc->pan, 2));
+  cJSON_AddNumberToObject(j, "step", sc->step);
+  cJSON_AddStringToObject(j, "interp", name_of(interp_names, sc->interp));
+  cJSON_AddNumberToObject(j, "ert", sc->ert);
+  cJSON_AddStringToObject(j, "precision", name_of(precision_names, sc->precision));
+  cJSON_AddNumberToObject(j, "jitter", sc->jitter);
+  cJSON_AddNumberToObject(j, "seed", (double)sc->seed);
+  cJSON_AddNumberToObject(j, "tile", sc->tile);
+  cJSON_AddBoolToObject(j, "skip", sc->skip);
+  cJSON_AddBoolToObject(j, "prefer_neighbors", sc->prefer_neighbors);
+  cJSON_AddStringToObject(j, "simd", name_of(simd_names, sc->simd));
+  if (sc->clip.box) {
+    const double b[6] = {sc->clip.lo[0], sc->clip.lo[1], sc->clip.lo[2], sc->clip.hi[0], sc->clip.hi[1], sc->clip.hi[2]};
+    cJSON_AddItemToObject(j, "clip_box", cJSON_CreateDoubleArray(b, 6));
+  }
+  if (sc->clip.nplanes > 0) {
+    cJSON *a = cJSON_AddArrayToObject(j, "clip_planes");
+    for (int i = 0; a && i < sc->clip.nplanes; i++) cJSON_AddItemToArray(a, cJSON_CreateDoubleArray(sc->clip.plane[i], 4));
+  }
+  cJSON_AddBoolToObject(j, "shade", sc->shade.on);
+  cJSON_AddBoolToObject(j, "gradient_opacity", sc->shade.gradient_opacity);
+  cJSON_AddNumberToObject(j, "ambient", sc->shade.ambient);
+  cJSON_AddNumberToObject(j, "diffuse", sc->shade.diffuse);
+  cJSON_AddNumberToObject(j, "specular", sc->shade.specular);
+  cJSON_AddNumberToObject(j, "shininess", sc->shade.shininess);
+  if (sc->shade.light_set) cJSON_AddItemToObject(j, "light", cJSON_CreateDoubleArray(sc->shade.light, 3));
+  cJSON_AddBoolToObject(j, "adaptive", sc->adaptive);
+  cJSON_AddNumberToObject(j, "adaptive_tolerance", sc->adaptive_tolerance);
+  cJSON_AddBoolToObject(j, "shadows", sc->shadows);
+  cJSON *tf = cJSON_AddObjectToObject(j, "tf");
+  cJSON *cs = tf ? cJSON_AddArrayToObject(tf, "colors") : NULL, *os = tf ? cJSON_AddArrayToObject(tf, "opacity") : NULL;
+  for (int i = 0; cs && i < sc->tf.ncolor; i++) {
+    const double p[4] = {sc->tf.cx[i], sc->tf.c[i][0], sc->tf.c[i][1], sc->tf.c[i][2]};
+    cJSON_AddItemToArray(cs, cJSON_CreateDoubleArray(p, 4));
+  }
+  for (int i = 0; os && i < sc->tf.nalpha; i++) {
+    const double p[2] = {sc->tf.ax[i], sc->tf.a[i]};
+    cJSON_AddItemToArray(os, cJSON_CreateDoubleArray(p, 2));
+  }
+  char *txt = cJSON_PrintUnformatted(j);
+  cJSON_Delete(j);
+  return txt;
 }

@@ -13,7 +13,8 @@
  * (numbers) and light (three numbers, a world direction); isos (up to
  * BV_ISOS objects {"value": V, "color": [r, g, b], "opacity": A}; color and
  * opacity optional: the transfer function's colour, 1); adaptive (boolean)
- * and adaptive_tolerance (number); shadows (boolean). A "quality" preset is
+ * and adaptive_tolerance (number); shadows (boolean); pan (two numbers: the
+ * orbit centre moved along the view's right and up, world units). A "quality" preset is
  * applied before the other fields, so they override it. Unknown fields,
  * wrong types and values out of range are refused with a message naming the
  * field. Command-line flags set the same fields through the same table
@@ -80,7 +81,7 @@ typedef struct bv_clip {
  * is zero the sample is lit as if it faced the light, without a highlight.
  * gradient_opacity scales opacity by min(1, |grad f| / (0.1 (vmax - vmin)))
  * per voxel, as Levoy's and VTK's gradient opacity do. Shaded frames run
- * the scalar kernel in double precision. */
+ * the wide kernels (the scalar kernel in double precision without them). */
 typedef struct bv_shading {
   int on;
   double ambient, diffuse, specular, shininess;
@@ -162,6 +163,7 @@ void bv_camera_orbit(const bv_header *h, double azimuth, double elevation, doubl
 typedef struct bv_scene_doc {
   bv_scene sc;
   double azimuth, elevation, distance, fov, rotate, cache_mb;
+  double pan[2];                /* the orbit centre moved along the view's right and up (world) */
   int ortho, frames;
   int iso_set, mode_set;        /* the document set iso / mode */
   char tf_path[1024];           /* "tf" named a file ("" otherwise) */
@@ -191,6 +193,12 @@ int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, cons
  * (bv_tf_default), iso mode for a level set, the iso value (0 for level
  * sets, else mid-range). */
 void bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h);
+
+/* The document as JSON text (malloc'ed; NULL when out of memory): every
+ * field that shapes the picture, the transfer function inline, so that
+ * bv_scene_doc_parse of it on the defaults gives the same picture. Not the
+ * run's own fields (threads, frames, rotate, cache_mb). */
+char *bv_scene_doc_json(const bv_scene_doc *doc);
 
 /* The camera of frame i of the run. */
 void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_camera *cam);

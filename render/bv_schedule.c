@@ -71,6 +71,11 @@ static void *worker(void *p) {
   tile_ws *ws = bv__tile_ws_new(fr);
   int rc = ws != NULL ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
   for (int64_t prev = -1, k; rc == 0 && (k = next_tile(fr, prev)) >= 0; prev = k) {
+    if (fr->sched.cancelled != NULL && (fr->sched.stop || fr->sched.cancelled(fr->sched.cancel_ctx))) {
+      fr->sched.stop = 1; /* claimed, not rendered: the counter still runs out */
+      atomic_fetch_add(&fr->sched.tiles_cancelled, 1);
+      continue;
+    }
     double t = bv_now();
     rc = bv__render_tile(fr, a->cam, (uint32_t)k, ws, &d);
     atomic_fetch_add(&fr->count.tiles_done, 1);
