@@ -61,6 +61,7 @@ endif()
 add_subdirectory(store)
 add_subdirectory(formats)
 add_subdirectory(render)
+add_subdirectory(view)
 add_subdirectory(bricktool)
 
 if(BV_BUILD_TESTS)

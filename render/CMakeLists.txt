@@ -6,4 +6,4 @@ target_include_directories(bv_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bv_render PUBLIC bv_store bv_formats PRIVATE bv_warnings PkgConfig::CJSON PkgConfig::XXHASH)
 
 add_executable(brickrender brickrender.c)
-target_link_libraries(brickrender PRIVATE bv_render bv_formats bv_store PkgConfig::CJSON bv_warnings)
+target_link_libraries(brickrender PRIVATE bv_render bv_view bv_formats bv_store PkgConfig::CJSON bv_warnings)

@@ -6,6 +6,7 @@
  * failure on any rank). */
 #define _GNU_SOURCE
 #include <cjson/cJSON.h>
+#include <arpa/inet.h>
 #include <errno.h>
 #include <getopt.h>
 #include <math.h>
@@ -22,6 +23,7 @@
 #include "bv_render.h"
 #include "bv_store.h"
 #include "bv_tf.h"
+#include "bv_view.h"
 
 static int rank = 0;
 
@@ -83,10 +85,18 @@ static const char help[] =
     "  --shadows           light attenuated by the volume on its way from --light (DVR)\n"
     "  --adaptive          longer steps where little can show (DVR); error per run of\n"
     "                      steps at most --adaptive-tolerance T (default 0.004)\n"
+    "  --serve [ADDR:]PORT  serve the interactive viewer (a web page and its WebSocket)\n"
+    "                      instead of writing pictures; ADDR 127.0.0.1 unless given (port 0:\n"
+    "                      any free one); prints the URL to open; SIGINT/SIGTERM stops it\n"
+    "  --token T           the viewer's access token (default: a random one, in the URL)\n"
+    "  --max-viewers N     viewer connections at once (default 4)\n"
     "  --quiet             no summary line\n";
 
 typedef struct opts {
   const char *store, *out, *stats, *npy, *scene;
+  int serve, port, max_viewers;
+  char addr[64];
+  const char *token;
   bv_scene_doc doc; /* scene and camera settings: defaults, then the scene file, then flags */
   int quiet, quality_flag;
   bv_transport transport;
@@ -137,10 +147,31 @@ static int load_scene(opts *o, bv_diag *d) {
   return 0;
 }
 
+/* --serve [ADDR:]PORT: a numeric IPv4 address (default the loopback) and a port. */
+static int parse_serve(const char *arg, opts *o) {
+  const char *colon = strrchr(arg, ':'), *ps = colon ? colon + 1 : arg;
+  snprintf(o->addr, sizeof o->addr, "127.0.0.1");
+  if (colon) {
+    char a[64];
+    struct in_addr ia;
+    if ((size_t)(colon - arg) >= sizeof a) return fail("--serve '%s': expected [ADDR:]PORT", arg);
+    memcpy(a, arg, (size_t)(colon - arg));
+    a[colon - arg] = '\0';
+    if (inet_pton(AF_INET, a, &ia) != 1) return fail("--serve '%s': '%s' is not a numeric IPv4 address", arg, a);
+    snprintf(o->addr, sizeof o->addr, "%s", a);
+  }
+  char *end;
+  long p = strtol(ps, &end, 10);
+  if (end == ps || *end || p < 0 || p > 65535) return fail("--serve '%s': expected a port in [0, 65535]", arg);
+  o->port = (int)p;
+  o->serve = 1;
+  return 0;
+}
+
 /* 0: go on; 1: done (--help); 2: bad arguments (reported). */
 static int parse(int argc, char **argv, opts *o, bv_diag *d) {
   enum { OPT_FIELD = 1000 };
-  struct option lo[NFLAG_FIELDS + 12];
+  struct option lo[NFLAG_FIELDS + 16];
   int n = 0;
   for (int i = 0; i < NFLAG_FIELDS; i++)
     lo[n++] = (struct option){flag_fields[i].flag, flag_fields[i].value ? no_argument : required_argument,
@@ -152,6 +183,9 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
   lo[n++] = (struct option){"stats", required_argument, 0, 'j'};
   lo[n++] = (struct option){"float", required_argument, 0, 'p'};
   lo[n++] = (struct option){"quiet", no_argument, 0, 'q'};
+  lo[n++] = (struct option){"serve", required_argument, 0, 'W'};
+  lo[n++] = (struct option){"token", required_argument, 0, 'T'};
+  lo[n++] = (struct option){"max-viewers", required_argument, 0, 'M'};
   lo[n++] = (struct option){"help", no_argument, 0, 'h'};
   lo[n] = (struct option){0, 0, 0, 0};
   /* --help first, then the preset, then the scene file, so flags override both. */
@@ -193,6 +227,21 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
     case 'j': o->stats = optarg; break;
     case 'p': o->npy = optarg; break;
     case 'q': o->quiet = 1; break;
+    case 'W':
+      if (parse_serve(optarg, o)) return 2;
+      break;
+    case 'T':
+      o->token = optarg;
+      if (strlen(optarg) < 8 || strlen(optarg) > 64 || strspn(optarg, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-_") != strlen(optarg))
+        return fail("--token: expected 8 to 64 letters, digits, '-' or '_'");
+      break;
+    case 'M': {
+      char *end;
+      long v = strtol(optarg, &end, 10);
+      if (end == optarg || *end || v < 1 || v > 64) return fail("--max-viewers '%s': expected [1, 64]", optarg);
+      o->max_viewers = (int)v;
+      break;
+    }
     case 'h': fputs(help, stdout); return 1;
     case ':': return fail("option '%s' needs a value", argv[optind - 1]);
     default: return fail("unknown option '%s' (see --help)", argv[optind - 1]);
@@ -200,7 +249,8 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
   }
   if (optind != argc - 1) return fail("expected one STORE.bv (see --help)");
   o->store = argv[optind];
-  if (o->out == NULL) return fail("-o OUT.png is required");
+  if (o->out == NULL && !o->serve) return fail("-o OUT.png is required (or --serve PORT)");
+  if (o->token && !o->serve) return fail("--token needs --serve");
   return 0;
 }
 
@@ -228,12 +278,7 @@ static int write_frame(const opts *o, int frame, const float *img, bv_diag *d) {
   uint32_t w = o->doc.sc.width, h = o->doc.sc.height;
   uint8_t *px = malloc((size_t)w * h * 3);
   if (px == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
-  for (size_t i = 0; i < (size_t)w * h; i++)
-    for (int c = 0; c < 3; c++) {
-      double v = img[i * 4 + c]; /* premultiplied: over black */
-      v = v < 0 ? 0 : v > 1 ? 1 : v;
-      px[i * 3 + c] = (uint8_t)lrint(255.0 * pow(v, 1 / 2.2));
-    }
+  bv_rgb8_from_premul(img, (size_t)w * h, px); /* premultiplied: over black */
   int rc = bv_png_write(path, w, h, 3, px, d);
   free(px);
   if (rc == 0 && o->npy) rc = bv_npy_write(o->npy, w, h, 4, img, d);
@@ -275,6 +320,15 @@ int main(int argc, char **argv) {
   }
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_scene_doc_resolve(&o.doc, h);
+  if (o.serve) {
+    const char *base = strrchr(o.store, '/');
+    bv_view_opts vo = {o.addr, o.port, o.token, o.max_viewers, 0, base ? base + 1 : o.store};
+    rc = bv_view_run(s, &o.doc, &vo, &d);
+    if (rc != 0) fail("%s", d.msg);
+    bv_store_close(s);
+    MPI_Finalize();
+    return rc == 0 ? 0 : 2;
+  }
   float *img = rank == 0 ? malloc((size_t)o.doc.sc.width * o.doc.sc.height * 4 * sizeof(float)) : NULL;
   cJSON *js = rank == 0 ? cJSON_CreateObject() : NULL;
   cJSON *jframes = js ? cJSON_AddArrayToObject(js, "frames") : NULL;

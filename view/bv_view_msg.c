@@ -1,0 +1,107 @@
+/* bv_view_msg.c - checking and applying a viewer client's message. */
+#include "bv_view_msg.h"
+
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cjson/cJSON.h>
+
+int bv_view_utf8_valid(const char *buf, size_t len) {
+  const unsigned char *s = (const unsigned char *)buf;
+  for (size_t i = 0; i < len;) {
+    const unsigned c = s[i];
+    size_t n;
+    uint32_t cp;
+    if (c < 0x80) {
+      i++;
+      continue;
+    } else if (c >= 0xc2 && c <= 0xdf) {
+      n = 1, cp = c & 0x1f;
+    } else if (c >= 0xe0 && c <= 0xef) {
+      n = 2, cp = c & 0x0f;
+    } else if (c >= 0xf0 && c <= 0xf4) {
+      n = 3, cp = c & 0x07;
+    } else {
+      return 0;
+    }
+    if (len - i <= n) return 0;
+    for (size_t k = 1; k <= n; k++) {
+      if ((s[i + k] & 0xc0) != 0x80) return 0;
+      cp = cp << 6 | (s[i + k] & 0x3f);
+    }
+    if ((n == 2 && cp < 0x800) || (n == 3 && cp < 0x10000) || cp > 0x10ffff || (cp >= 0xd800 && cp <= 0xdfff))
+      return 0;
+    i += n + 1;
+  }
+  return 1;
+}
+
+/* The deepest nesting of arrays and objects outside strings. */
+static int depth_of(const char *s, size_t len) {
+  int d = 0, worst = 0, in_str = 0;
+  for (size_t i = 0; i < len; i++) {
+    const char c = s[i];
+    if (in_str) {
+      if (c == '\\') i++;
+      else if (c == '"') in_str = 0;
+    } else if (c == '"') {
+      in_str = 1;
+    } else if (c == '{' || c == '[') {
+      if (++d > worst) worst = d;
+    } else if (c == '}' || c == ']') {
+      d--;
+    }
+  }
+  return worst;
+}
+
+/* Fields of a scene document that belong to a run, not a view. */
+static const char *const run_fields[] = {"threads", "frames", "rotate", "cache_mb", NULL};
+
+int bv_view_message(const char *buf, size_t len, bv_scene_doc *doc, bv_diag *d) {
+  if (len > BV_VIEW_MSG_MAX)
+    return bv_diag_set(d, BV_EINVAL, "message of %zu bytes is over the %u-byte limit", len, BV_VIEW_MSG_MAX);
+  if (!bv_view_utf8_valid(buf, len)) return bv_diag_set(d, BV_EINVAL, "message is not valid UTF-8");
+  if (memchr(buf, '\0', len) != NULL) return bv_diag_set(d, BV_EINVAL, "message holds a NUL byte");
+  if (depth_of(buf, len) > BV_VIEW_MSG_DEPTH)
+    return bv_diag_set(d, BV_EINVAL, "message nests deeper than %d levels", BV_VIEW_MSG_DEPTH);
+  cJSON *j = cJSON_ParseWithLength(buf, len);
+  if (j == NULL || !cJSON_IsObject(j)) {
+    cJSON_Delete(j);
+    return bv_diag_set(d, BV_EINVAL, "message is not a JSON object");
+  }
+  int rc = 0;
+  const cJSON *it, *scene = NULL;
+  cJSON_ArrayForEach(it, j) {
+    if (it->string != NULL && !strcmp(it->string, "scene") && scene == NULL) {
+      scene = it;
+      continue;
+    }
+    rc = bv_diag_set(d, BV_EINVAL, "unknown message field '%s' (expected \"scene\")", it->string ? it->string : "");
+    break;
+  }
+  if (rc == 0 && scene == NULL) rc = bv_diag_set(d, BV_EINVAL, "message has no \"scene\" field");
+  if (rc == 0 && !cJSON_IsObject(scene)) rc = bv_diag_set(d, BV_EINVAL, "field 'scene' must be an object");
+  for (int i = 0; rc == 0 && run_fields[i]; i++)
+    if (cJSON_GetObjectItemCaseSensitive(scene, run_fields[i]) != NULL)
+      rc = bv_diag_set(d, BV_EINVAL, "scene: field '%s' cannot be set from the viewer", run_fields[i]);
+  char *txt = rc == 0 ? cJSON_PrintUnformatted(scene) : NULL;
+  if (rc == 0 && txt == NULL) rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+  cJSON_Delete(j);
+  if (rc != 0) return rc;
+  bv_scene_doc *next = malloc(sizeof *next);
+  if (next == NULL) {
+    free(txt);
+    return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  }
+  *next = *doc;
+  rc = bv_scene_doc_parse(txt, "scene", 0, 0, next, d);
+  free(txt);
+  if (rc == 0 && (uint64_t)next->sc.width * next->sc.height > BV_VIEW_MAX_PIXELS)
+    rc = bv_diag_set(d, BV_EINVAL, "scene: width x height = %u x %u is over the viewer's %u pixels", next->sc.width,
+                     next->sc.height, BV_VIEW_MAX_PIXELS);
+  if (rc == 0) *doc = *next;
+  free(next);
+  return rc;
+}

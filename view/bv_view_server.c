@@ -1,0 +1,438 @@
+/* bv_view_server.c - the viewer's endpoint on libwebsockets (see the header). */
+#define _GNU_SOURCE
+#include "bv_view_server.h"
+
+#include <cjson/cJSON.h>
+#include <libwebsockets.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "bv_view_msg.h"
+#include "bv_view_page.h"
+
+enum { OUTQ = 8 }; /* text messages waiting per client (errors); more are dropped */
+
+/* One shared frame: LWS_PRE bytes of room, then the bytes. */
+typedef struct blob {
+  unsigned char *p;
+  size_t n;
+} blob;
+
+typedef struct session {
+  struct lws *wsi;
+  struct session *next;
+  int refused;          /* over the client limit: told so, then closed */
+  int hello_sent;
+  uint64_t sent;        /* the last frame sent (its number) */
+  blob meta;            /* the text that follows the image just sent */
+  blob q[OUTQ];         /* text messages to send */
+  int nq;
+  char *rx;             /* the message being received */
+  size_t rxn;
+  int rx_over;          /* it grew past the limit: dropped to its end */
+} session;
+
+typedef struct http_session { /* one page request */
+  const bv_view_asset *asset;
+  int status;
+} http_session;
+
+struct bv_view_server {
+  struct lws_context *ctx;
+  pthread_t thread;
+  _Atomic int quit;
+  int port;
+  char token[128];
+  int max_clients;
+  char *hello;
+  pthread_mutex_t lock; /* everything below */
+  pthread_cond_t changed;
+  bv_scene_doc doc;
+  _Atomic uint64_t gen;
+  volatile uint64_t *mirror;
+  blob img, meta;       /* the newest frame */
+  uint64_t frame_no;    /* its number (0: none yet) */
+  session *sessions;
+  _Atomic int nclients;
+};
+
+static blob blob_make(const void *p, size_t n) {
+  blob b = {malloc(LWS_PRE + n + 1), n};
+  if (b.p == NULL) return (blob){NULL, 0};
+  memcpy(b.p + LWS_PRE, p, n);
+  b.p[LWS_PRE + n] = 0;
+  return b;
+}
+
+static void queue_text(session *ss, const char *txt) {
+  if (ss->nq >= OUTQ) return; /* a client that does not read loses errors, not memory */
+  blob b = blob_make(txt, strlen(txt));
+  if (b.p != NULL) ss->q[ss->nq++] = b;
+  lws_callback_on_writable(ss->wsi);
+}
+
+static void queue_error(session *ss, const char *msg) {
+  cJSON *o = cJSON_CreateObject();
+  cJSON_AddStringToObject(o, "error", msg);
+  char *t = cJSON_PrintUnformatted(o);
+  cJSON_Delete(o);
+  if (t) queue_text(ss, t);
+  free(t);
+}
+
+/* The token, compared in constant time. */
+static int token_ok(struct lws *wsi, const bv_view_server *s) {
+  char buf[256];
+  const char *v = lws_get_urlarg_by_name(wsi, "token=", buf, sizeof buf);
+  if (v == NULL) return 0;
+  const size_t n = strlen(s->token);
+  if (strlen(v) != n) return 0;
+  unsigned diff = 0;
+  for (size_t i = 0; i < n; i++) diff |= (unsigned char)v[i] ^ (unsigned char)s->token[i];
+  return diff == 0;
+}
+
+/* A browser sends Origin; it must be the page's own (http://HOST). Clients
+ * that send none (scripts) are not browsers a page could hijack. */
+static int origin_ok(struct lws *wsi) {
+  char origin[256], host[256], want[300];
+  if (lws_hdr_total_length(wsi, WSI_TOKEN_ORIGIN) <= 0) return 1;
+  if (lws_hdr_copy(wsi, origin, sizeof origin, WSI_TOKEN_ORIGIN) < 0) return 0;
+  if (lws_hdr_copy(wsi, host, sizeof host, WSI_TOKEN_HOST) <= 0) return 0;
+  snprintf(want, sizeof want, "http://%s", host);
+  return strcmp(origin, want) == 0;
+}
+
+static void session_drop(bv_view_server *s, session *ss) {
+  for (session **p = &s->sessions; *p; p = &(*p)->next)
+    if (*p == ss) {
+      *p = ss->next;
+      break;
+    }
+  for (int i = 0; i < ss->nq; i++) free(ss->q[i].p);
+  free(ss->meta.p);
+  free(ss->rx);
+  ss->nq = 0;
+  ss->meta.p = NULL;
+  ss->rx = NULL;
+}
+
+static int send_text(struct lws *wsi, blob *b) {
+  int n = lws_write(wsi, b->p + LWS_PRE, b->n, LWS_WRITE_TEXT);
+  free(b->p);
+  b->p = NULL;
+  return n < 0 ? -1 : 0;
+}
+
+/* A whole text message from a client. */
+static void on_message(bv_view_server *s, session *ss) {
+  bv_diag d = {0};
+  pthread_mutex_lock(&s->lock);
+  int rc = bv_view_message(ss->rx, ss->rxn, &s->doc, &d);
+  if (rc == 0) {
+    const uint64_t g = atomic_fetch_add(&s->gen, 1) + 1;
+    if (s->mirror) *s->mirror = g;
+    pthread_cond_broadcast(&s->changed);
+  }
+  pthread_mutex_unlock(&s->lock);
+  if (rc != 0) queue_error(ss, d.msg);
+}
+
+static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callback_reasons reason, void *in,
+                 size_t len) {
+  switch (reason) {
+  case LWS_CALLBACK_ESTABLISHED:
+    memset(ss, 0, sizeof *ss);
+    ss->wsi = wsi;
+    pthread_mutex_lock(&s->lock);
+    ss->next = s->sessions;
+    s->sessions = ss;
+    pthread_mutex_unlock(&s->lock);
+    if (atomic_fetch_add(&s->nclients, 1) >= s->max_clients) {
+      char m[96];
+      snprintf(m, sizeof m, "too many viewers: this server takes %d at once", s->max_clients);
+      ss->refused = 1;
+      queue_error(ss, m);
+    }
+    lws_callback_on_writable(wsi);
+    return 0;
+  case LWS_CALLBACK_CLOSED:
+    pthread_mutex_lock(&s->lock);
+    session_drop(s, ss);
+    pthread_mutex_unlock(&s->lock);
+    atomic_fetch_sub(&s->nclients, 1);
+    return 0;
+  case LWS_CALLBACK_RECEIVE: {
+    if (ss->refused) return 0;
+    if (lws_frame_is_binary(wsi)) {
+      if (lws_is_final_fragment(wsi)) queue_error(ss, "binary messages are not understood (send JSON text)");
+      return 0;
+    }
+    if (!ss->rx_over) {
+      if (ss->rxn + len > BV_VIEW_MSG_MAX) {
+        ss->rx_over = 1;
+      } else {
+        char *p = realloc(ss->rx, ss->rxn + len + 1);
+        if (p == NULL) {
+          ss->rx_over = 1;
+        } else {
+          ss->rx = p;
+          memcpy(ss->rx + ss->rxn, in, len);
+          ss->rxn += len;
+        }
+      }
+    }
+    if (!lws_is_final_fragment(wsi) || lws_remaining_packet_payload(wsi) > 0) return 0;
+    if (ss->rx_over) {
+      char m[96];
+      snprintf(m, sizeof m, "message over the %u-byte limit", BV_VIEW_MSG_MAX);
+      queue_error(ss, m);
+    } else {
+      on_message(s, ss);
+    }
+    free(ss->rx);
+    ss->rx = NULL;
+    ss->rxn = 0;
+    ss->rx_over = 0;
+    return 0;
+  }
+  case LWS_CALLBACK_SERVER_WRITEABLE: {
+    if (ss->nq > 0) { /* errors first, in order */
+      blob b = ss->q[0];
+      memmove(ss->q, ss->q + 1, sizeof ss->q[0] * (size_t)(ss->nq - 1));
+      ss->nq--;
+      if (send_text(wsi, &b)) return -1;
+      lws_callback_on_writable(wsi);
+      return 0;
+    }
+    if (ss->refused) return -1; /* told; now closed */
+    if (!ss->hello_sent) {
+      ss->hello_sent = 1;
+      pthread_mutex_lock(&s->lock);
+      char *doc = bv_scene_doc_json(&s->doc);
+      pthread_mutex_unlock(&s->lock);
+      size_t n = strlen(s->hello) + (doc ? strlen(doc) : 4) + 32;
+      char *t = malloc(n);
+      if (t) snprintf(t, n, "{\"hello\":%s,\"scene\":%s}", s->hello, doc ? doc : "null");
+      free(doc);
+      blob b = t ? blob_make(t, strlen(t)) : (blob){NULL, 0};
+      free(t);
+      if (b.p && send_text(wsi, &b)) return -1;
+      lws_callback_on_writable(wsi);
+      return 0;
+    }
+    if (ss->meta.p) { /* the text that goes with the image just sent */
+      if (send_text(wsi, &ss->meta)) return -1;
+      lws_callback_on_writable(wsi);
+      return 0;
+    }
+    pthread_mutex_lock(&s->lock);
+    int rc = 0;
+    if (s->frame_no > ss->sent && s->img.p) {
+      ss->sent = s->frame_no;
+      ss->meta = blob_make(s->meta.p + LWS_PRE, s->meta.n);
+      rc = lws_write(wsi, s->img.p + LWS_PRE, s->img.n, LWS_WRITE_BINARY) < 0;
+      lws_callback_on_writable(wsi);
+    }
+    pthread_mutex_unlock(&s->lock);
+    return rc ? -1 : 0;
+  }
+  default: return 0;
+  }
+}
+
+static int http_reply(struct lws *wsi, unsigned code, const char *type, const unsigned char *body, size_t n) {
+  unsigned char buf[LWS_PRE + 1024], *start = buf + LWS_PRE, *p = start, *end = buf + sizeof buf;
+  if (lws_add_http_common_headers(wsi, code, type, n, &p, end)) return 1;
+  if (lws_add_http_header_by_name(wsi, (const unsigned char *)"cache-control:", (const unsigned char *)"no-store", 8,
+                                  &p, end))
+    return 1;
+  if (lws_add_http_header_by_name(wsi, (const unsigned char *)"x-content-type-options:",
+                                  (const unsigned char *)"nosniff", 7, &p, end))
+    return 1;
+  if (lws_finalize_write_http_header(wsi, start, &p, end)) return 1;
+  (void)body;
+  lws_callback_on_writable(wsi);
+  return 0;
+}
+
+static const struct lws_protocols protocols[];
+
+static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *user, void *in, size_t len) {
+  struct lws_vhost *vh = lws_get_vhost(wsi);
+  bv_view_server *s = vh ? lws_vhost_user(vh) : NULL;
+  switch (reason) {
+  case LWS_CALLBACK_EVENT_WAIT_CANCELLED: /* a frame was posted */
+    if (s) lws_callback_on_writable_all_protocol(s->ctx, &protocols[0]);
+    return 0;
+  case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
+    char uri[64];
+    if (lws_hdr_copy(wsi, uri, sizeof uri, WSI_TOKEN_GET_URI) < 0 || strcmp(uri, "/ws") != 0) return 1;
+    if (!token_ok(wsi, s) || !origin_ok(wsi)) {
+      lws_return_http_status(wsi, HTTP_STATUS_FORBIDDEN, "forbidden");
+      return 1;
+    }
+    return 0;
+  }
+  case LWS_CALLBACK_HTTP: {
+    http_session *hs = user;
+    const char *uri = in ? in : "/";
+    hs->asset = NULL;
+    if (!token_ok(wsi, s)) {
+      lws_return_http_status(wsi, HTTP_STATUS_FORBIDDEN, "a valid token is needed");
+      return lws_http_transaction_completed(wsi) ? -1 : 0;
+    }
+    hs->asset = bv_view_asset_find(uri);
+    if (hs->asset == NULL) {
+      lws_return_http_status(wsi, HTTP_STATUS_NOT_FOUND, NULL);
+      return lws_http_transaction_completed(wsi) ? -1 : 0;
+    }
+    return http_reply(wsi, HTTP_STATUS_OK, hs->asset->type, hs->asset->data, hs->asset->size) ? -1 : 0;
+  }
+  case LWS_CALLBACK_HTTP_WRITEABLE: {
+    http_session *hs = user;
+    if (hs == NULL || hs->asset == NULL) return -1;
+    unsigned char *b = malloc(LWS_PRE + hs->asset->size);
+    if (b == NULL) return -1;
+    memcpy(b + LWS_PRE, hs->asset->data, hs->asset->size);
+    int n = lws_write(wsi, b + LWS_PRE, hs->asset->size, LWS_WRITE_HTTP_FINAL);
+    free(b);
+    hs->asset = NULL;
+    if (n < 0) return -1;
+    return lws_http_transaction_completed(wsi) ? -1 : 0;
+  }
+  default: break;
+  }
+  if (s == NULL || lws_get_protocol(wsi) == NULL) return 0;
+  if (reason == LWS_CALLBACK_ESTABLISHED || reason == LWS_CALLBACK_CLOSED || reason == LWS_CALLBACK_RECEIVE ||
+      reason == LWS_CALLBACK_SERVER_WRITEABLE)
+    return cb_ws(wsi, s, user, reason, in, len);
+  return 0;
+}
+
+/* One protocol serves both the page (HTTP) and the socket: the per-session
+ * room fits either. */
+typedef union either_session {
+  session ws;
+  http_session http;
+} either_session;
+
+static const struct lws_protocols protocols[] = {
+    {"brickvol", callback, sizeof(either_session), 65536, 0, NULL, 0},
+    {NULL, NULL, 0, 0, 0, NULL, 0},
+};
+
+static void *service(void *p) {
+  bv_view_server *s = p;
+  while (!s->quit) lws_service(s->ctx, 0);
+  return NULL;
+}
+
+int bv_view_server_start(const bv_view_server_opts *o, const bv_scene_doc *doc, bv_view_server **out,
+                         bv_diag *d) {
+  bv_view_server *s = calloc(1, sizeof *s);
+  if (s == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  snprintf(s->token, sizeof s->token, "%s", o->token);
+  s->max_clients = o->max_clients > 0 ? o->max_clients : 4;
+  s->hello = strdup(o->hello ? o->hello : "{}");
+  s->doc = *doc;
+  pthread_mutex_init(&s->lock, NULL);
+  pthread_cond_init(&s->changed, NULL);
+  lws_set_log_level(LLL_ERR, NULL);
+  struct lws_context_creation_info info;
+  memset(&info, 0, sizeof info);
+  info.port = o->port;
+  info.iface = o->addr;
+  info.protocols = protocols;
+  info.user = s;
+  info.options = LWS_SERVER_OPTION_DISABLE_IPV6 | LWS_SERVER_OPTION_EXPLICIT_VHOSTS;
+  info.max_http_header_data = 4096;
+  info.timeout_secs = 10;
+  s->ctx = s->hello ? lws_create_context(&info) : NULL;
+  struct lws_vhost *vh = s->ctx ? lws_create_vhost(s->ctx, &info) : NULL;
+  if (vh == NULL) {
+    if (s->ctx) lws_context_destroy(s->ctx);
+    free(s->hello);
+    free(s);
+    return bv_diag_set(d, BV_EIO, "--serve %s:%d: cannot listen there (in use, or not this machine's address)",
+                       o->addr, o->port);
+  }
+  s->port = lws_get_vhost_listen_port(vh);
+  if (pthread_create(&s->thread, NULL, service, s) != 0) {
+    lws_context_destroy(s->ctx);
+    free(s->hello);
+    free(s);
+    return bv_diag_set(d, BV_ENOMEM, "cannot start the server thread");
+  }
+  *out = s;
+  return 0;
+}
+
+int bv_view_server_port(const bv_view_server *s) { return s->port; }
+uint64_t bv_view_server_gen(const bv_view_server *s) { return atomic_load(&s->gen); }
+int bv_view_server_clients(const bv_view_server *s) { return atomic_load(&s->nclients); }
+
+void bv_view_server_set_gen_mirror(bv_view_server *s, volatile uint64_t *mirror) {
+  pthread_mutex_lock(&s->lock);
+  s->mirror = mirror;
+  if (mirror) *mirror = s->gen;
+  pthread_mutex_unlock(&s->lock);
+}
+
+uint64_t bv_view_server_scene(bv_view_server *s, bv_scene_doc *doc) {
+  pthread_mutex_lock(&s->lock);
+  *doc = s->doc;
+  const uint64_t g = s->gen;
+  pthread_mutex_unlock(&s->lock);
+  return g;
+}
+
+uint64_t bv_view_server_wait(bv_view_server *s, uint64_t seen, int ms) {
+  struct timespec t;
+  clock_gettime(CLOCK_REALTIME, &t);
+  t.tv_nsec += (long)ms * 1000000L;
+  t.tv_sec += t.tv_nsec / 1000000000L;
+  t.tv_nsec %= 1000000000L;
+  pthread_mutex_lock(&s->lock);
+  while (s->gen == seen && pthread_cond_timedwait(&s->changed, &s->lock, &t) == 0) {
+  }
+  const uint64_t g = s->gen;
+  pthread_mutex_unlock(&s->lock);
+  return g;
+}
+
+int bv_view_server_post(bv_view_server *s, const uint8_t *img, size_t n, const char *meta) {
+  blob bi = blob_make(img, n), bm = blob_make(meta, strlen(meta));
+  if (bi.p == NULL || bm.p == NULL) {
+    free(bi.p);
+    free(bm.p);
+    return BV_ENOMEM;
+  }
+  pthread_mutex_lock(&s->lock);
+  free(s->img.p);
+  free(s->meta.p);
+  s->img = bi;
+  s->meta = bm;
+  s->frame_no++;
+  pthread_mutex_unlock(&s->lock);
+  lws_cancel_service(s->ctx);
+  return 0;
+}
+
+void bv_view_server_stop(bv_view_server *s) {
+  if (s == NULL) return;
+  s->quit = 1;
+  lws_cancel_service(s->ctx);
+  pthread_join(s->thread, NULL);
+  lws_context_destroy(s->ctx);
+  free(s->img.p);
+  free(s->meta.p);
+  free(s->hello);
+  pthread_mutex_destroy(&s->lock);
+  pthread_cond_destroy(&s->changed);
+  free(s);
+}

@@ -1,0 +1,335 @@
+// viewer.js - the brickvol viewer's page: shows the frames the server sends
+// over its WebSocket and sends back scene changes as {"scene": {...}}
+// messages (README.md, "Viewing interactively"). No framework, no build step.
+'use strict';
+
+const bv = {
+  ws: null, info: null, scene: null, frames: 0, lastMeta: null, lastRefined: null, lastPng: null,
+  errors: [], pending: {}, sendQueued: false, zoom: 1, fpsTimes: [], gotImage: null,
+};
+window.bv = bv; // for scripts and tests
+
+const $ = (id) => document.getElementById(id);
+const canvas = $('image'), ctx2d = canvas.getContext('2d');
+const tfCanvas = $('tf'), tfCtx = tfCanvas.getContext('2d');
+
+// Colour maps over [0, 1] (ParaView's "Cool to Warm" and matplotlib's
+// "Viridis" and "Inferno" sampled, and grey), spread over the data range.
+const CMAPS = {
+  'Cool to Warm': [[0, 0.23, 0.299, 0.754], [0.5, 0.865, 0.865, 0.865], [1, 0.706, 0.016, 0.150]],
+  'Viridis': [[0, 0.267, 0.005, 0.329], [0.125, 0.283, 0.141, 0.458], [0.25, 0.254, 0.265, 0.530],
+    [0.375, 0.207, 0.372, 0.553], [0.5, 0.164, 0.471, 0.558], [0.625, 0.128, 0.567, 0.551],
+    [0.75, 0.267, 0.679, 0.480], [0.875, 0.568, 0.792, 0.300], [1, 0.993, 0.906, 0.144]],
+  'Inferno': [[0, 0.001, 0.000, 0.014], [0.25, 0.342, 0.062, 0.429], [0.5, 0.735, 0.216, 0.330],
+    [0.75, 0.978, 0.557, 0.035], [1, 0.988, 0.998, 0.645]],
+  'Grayscale': [[0, 0, 0, 0], [1, 1, 1, 1]],
+};
+
+function setStatus(text, isError) {
+  const s = $('status');
+  s.textContent = text;
+  s.className = isError ? 'error' : '';
+}
+
+// ---- talking to the server ----
+
+function queueScene(fields) {
+  Object.assign(bv.pending, fields);
+  Object.assign(bv.scene, fields);
+  if (bv.sendQueued) return;
+  bv.sendQueued = true;
+  requestAnimationFrame(() => { // at most one message per display frame
+    bv.sendQueued = false;
+    if (bv.ws && bv.ws.readyState === WebSocket.OPEN && Object.keys(bv.pending).length) {
+      bv.ws.send(JSON.stringify({ scene: bv.pending }));
+      bv.pending = {};
+    }
+  });
+}
+
+function imageType(bytes) {
+  if (bytes[0] === 0x89 && bytes[1] === 0x50 && bytes[2] === 0x4e && bytes[3] === 0x47) return 'image/png';
+  if (bytes[0] === 0xff && bytes[1] === 0xd8) return 'image/jpeg';
+  return null;
+}
+
+async function onImage(buf) {
+  const bytes = new Uint8Array(buf);
+  const type = imageType(bytes);
+  if (!type) return;
+  const blob = new Blob([bytes], { type });
+  bv.gotImage = { blob, type };
+  const bmp = await createImageBitmap(blob);
+  ctx2d.imageSmoothingEnabled = true;
+  ctx2d.fillStyle = '#000';
+  ctx2d.fillRect(0, 0, canvas.width, canvas.height);
+  ctx2d.drawImage(bmp, 0, 0, canvas.width, canvas.height);
+  bmp.close();
+}
+
+function onMeta(m) {
+  bv.frames++;
+  bv.lastMeta = m;
+  const now = performance.now();
+  bv.fpsTimes.push(now);
+  while (bv.fpsTimes.length && now - bv.fpsTimes[0] > 2000) bv.fpsTimes.shift();
+  if (m.quality === 'refined') {
+    bv.lastRefined = m;
+    if (bv.gotImage && bv.gotImage.type === 'image/png') bv.lastPng = bv.gotImage.blob;
+  }
+  const st = m.stats || {};
+  $('f-frame').textContent = m.frame;
+  $('f-quality').textContent = m.quality;
+  $('f-time').textContent = ((st.render_s || 0) * 1000).toFixed(1) + ' ms';
+  $('f-size').textContent = m.width + '×' + m.height;
+  $('f-ranks').textContent = st.ranks;
+  $('f-samples').textContent = (st.samples || 0).toLocaleString();
+  $('f-fetched').textContent = (st.bricks_fetched || 0).toLocaleString();
+  $('f-fps').textContent = (bv.fpsTimes.length / 2).toFixed(1);
+  setStatus(m.quality === 'refined' ? 'refined' : 'moving');
+}
+
+function connect() {
+  const token = new URLSearchParams(location.search).get('token') || '';
+  const ws = new WebSocket('ws://' + location.host + '/ws?token=' + encodeURIComponent(token));
+  ws.binaryType = 'arraybuffer';
+  bv.ws = ws;
+  let chain = Promise.resolve(); // images then their text, in order
+  ws.onmessage = (ev) => {
+    if (typeof ev.data !== 'string') {
+      const buf = ev.data;
+      chain = chain.then(() => onImage(buf));
+      return;
+    }
+    const m = JSON.parse(ev.data);
+    if (m.hello) chain = chain.then(() => onHello(m.hello, m.scene));
+    else if (m.error) {
+      bv.errors.push(m.error);
+      chain = chain.then(() => setStatus(m.error, true));
+    } else if (m.frame !== undefined) chain = chain.then(() => onMeta(m));
+  };
+  ws.onclose = () => setStatus('disconnected', true);
+}
+
+// ---- the volume and its scene ----
+
+function onHello(info, scene) {
+  bv.info = info;
+  bv.scene = scene;
+  bv.autoDistance = info.auto_distance;
+  document.title = 'brickvol: ' + info.name;
+  $('title').textContent = info.name + ' (' + info.dims.join('×') + ' ' + info.type + ')';
+  const iso = $('iso');
+  iso.min = info.vmin;
+  iso.max = info.vmax;
+  iso.step = info.type === 'f32' ? (info.vmax - info.vmin) / 1000 || 'any' : 1;
+  iso.value = scene.iso;
+  $('iso-out').textContent = (+scene.iso).toPrecision(4);
+  $('mode').value = scene.mode;
+  $('shade').checked = !!scene.shade;
+  $('iso-row').hidden = scene.mode !== 'iso';
+  bv.tf = { colors: scene.tf.colors.map((p) => p.slice()), opacity: scene.tf.opacity.map((p) => p.slice()) };
+  if (scene.distance > 0 && bv.autoDistance > 0) bv.zoom = scene.distance / bv.autoDistance;
+  drawTf();
+  resize();
+}
+
+function resize() {
+  const dpr = Math.min(window.devicePixelRatio || 1, 2);
+  const r = canvas.getBoundingClientRect();
+  let w = Math.max(16, Math.round(r.width * dpr)), h = Math.max(16, Math.round(r.height * dpr));
+  const cap = 2048; // per side, and the server's pixel limit
+  const f = Math.min(1, cap / Math.max(w, h), Math.sqrt((bv.info ? bv.info.max_pixels : 4194304) / (w * h)));
+  w = Math.max(16, Math.floor(w * f));
+  h = Math.max(16, Math.floor(h * f));
+  canvas.width = w;
+  canvas.height = h;
+  if (bv.scene && (bv.scene.width !== w || bv.scene.height !== h)) queueScene({ width: w, height: h });
+}
+window.addEventListener('resize', resize);
+
+// ---- camera: drag orbits, wheel zooms, shift- or right-drag pans ----
+
+let drag = null;
+canvas.addEventListener('contextmenu', (e) => e.preventDefault());
+canvas.addEventListener('pointerdown', (e) => {
+  if (!bv.scene) return;
+  drag = { x: e.clientX, y: e.clientY, pan: e.shiftKey || e.button === 2 };
+  canvas.setPointerCapture(e.pointerId);
+});
+canvas.addEventListener('pointermove', (e) => {
+  if (!drag) return;
+  const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
+  drag.x = e.clientX;
+  drag.y = e.clientY;
+  const sc = bv.scene;
+  if (drag.pan) {
+    const dist = sc.distance > 0 ? sc.distance : bv.autoDistance;
+    const unit = 2 * dist * Math.tan((sc.fov * Math.PI) / 360) / canvas.getBoundingClientRect().height;
+    queueScene({ pan: [sc.pan[0] - dx * unit, sc.pan[1] + dy * unit] });
+  } else {
+    const el = Math.max(-89.9, Math.min(89.9, sc.elevation + dy * 0.4));
+    queueScene({ azimuth: sc.azimuth - dx * 0.4, elevation: el });
+  }
+});
+canvas.addEventListener('pointerup', () => { drag = null; });
+canvas.addEventListener('wheel', (e) => {
+  e.preventDefault();
+  if (!bv.scene || !(bv.autoDistance > 0)) return;
+  bv.zoom = Math.max(0.05, Math.min(20, bv.zoom * Math.exp(e.deltaY * 0.001)));
+  queueScene({ distance: bv.autoDistance * bv.zoom });
+}, { passive: false });
+
+// ---- controls ----
+
+$('mode').addEventListener('change', (e) => {
+  $('iso-row').hidden = e.target.value !== 'iso';
+  queueScene({ mode: e.target.value });
+});
+$('iso').addEventListener('input', (e) => {
+  $('iso-out').textContent = (+e.target.value).toPrecision(4);
+  queueScene({ iso: +e.target.value });
+});
+$('quality').addEventListener('change', (e) => queueScene({ quality: e.target.value }));
+$('shade').addEventListener('change', (e) => queueScene({ shade: e.target.checked }));
+
+for (const name of Object.keys(CMAPS)) {
+  const o = document.createElement('option');
+  o.value = o.textContent = name;
+  $('cmap').appendChild(o);
+}
+$('cmap').value = 'Cool to Warm';
+$('cmap').addEventListener('change', (e) => {
+  const lo = bv.info.vmin, hi = bv.info.vmax;
+  bv.tf.colors = CMAPS[e.target.value].map(([t, r, g, b]) => [lo + t * (hi - lo), r, g, b]);
+  sendTf();
+});
+
+function sendTf() {
+  drawTf();
+  queueScene({ tf: { colors: bv.tf.colors, opacity: bv.tf.opacity } });
+}
+
+function download(blob, name) {
+  const a = document.createElement('a');
+  a.href = URL.createObjectURL(blob);
+  a.download = name;
+  document.body.appendChild(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+}
+
+$('tf-save').addEventListener('click', () => {
+  download(new Blob([JSON.stringify({ colors: bv.tf.colors, opacity: bv.tf.opacity }, null, 1)],
+    { type: 'application/json' }), 'tf.json');
+});
+$('tf-load').addEventListener('change', async (e) => {
+  const f = e.target.files[0];
+  if (!f) return;
+  try {
+    const j = JSON.parse(await f.text());
+    if (!Array.isArray(j.colors) || !Array.isArray(j.opacity)) throw new Error('expected "colors" and "opacity"');
+    bv.tf = { colors: j.colors, opacity: j.opacity };
+    sendTf();
+  } catch (err) {
+    setStatus(f.name + ': ' + err.message, true);
+  }
+  e.target.value = '';
+});
+
+$('save-png').addEventListener('click', () => {
+  if (bv.lastPng) download(bv.lastPng, 'brickvol.png');
+  else setStatus('no refined frame yet', true);
+});
+$('copy-scene').addEventListener('click', async () => {
+  if (!bv.lastRefined) return setStatus('no refined frame yet', true);
+  const txt = JSON.stringify(bv.lastRefined.scene, null, 1);
+  const ta = $('scene-text');
+  ta.value = txt;
+  ta.hidden = false;
+  try {
+    await navigator.clipboard.writeText(txt);
+    setStatus('scene copied: brickrender STORE --scene FILE reproduces it');
+  } catch (err) {
+    ta.select();
+    setStatus('scene shown below (the clipboard is not available here)');
+  }
+});
+
+// ---- the transfer-function editor: opacity points over the histogram ----
+
+function tfX(v) { return ((v - bv.info.vmin) / (bv.info.vmax - bv.info.vmin || 1)) * tfCanvas.width; }
+function tfV(x) { return bv.info.vmin + (x / tfCanvas.width) * (bv.info.vmax - bv.info.vmin); }
+function aMax() { return Math.max(0.05, ...bv.tf.opacity.map((p) => p[1])) * 1.1; }
+function tfY(a) { return tfCanvas.height - (a / aMax()) * tfCanvas.height; }
+
+function drawTf() {
+  const W = tfCanvas.width, H = tfCanvas.height, c = tfCtx;
+  c.clearRect(0, 0, W, H);
+  const g = c.createLinearGradient(0, 0, W, 0);
+  for (const [v, r, gg, b] of bv.tf.colors) {
+    const t = Math.max(0, Math.min(1, tfX(v) / W));
+    g.addColorStop(t, `rgb(${255 * r},${255 * gg},${255 * b})`);
+  }
+  c.fillStyle = g;
+  c.fillRect(0, H - 6, W, 6);
+  const hist = bv.info.histogram, n = hist.length, top = Math.log1p(Math.max(...hist));
+  c.fillStyle = '#555';
+  for (let i = 0; i < n; i++) {
+    const h = (Math.log1p(hist[i]) / (top || 1)) * (H - 8);
+    c.fillRect((i / n) * W, H - 6 - h, W / n + 0.5, h);
+  }
+  c.strokeStyle = '#fff';
+  c.beginPath();
+  bv.tf.opacity.forEach(([v, a], i) => (i ? c.lineTo(tfX(v), tfY(a)) : c.moveTo(tfX(v), tfY(a))));
+  c.stroke();
+  c.fillStyle = '#fc3';
+  for (const [v, a] of bv.tf.opacity) c.fillRect(tfX(v) - 3, tfY(a) - 3, 6, 6);
+}
+
+let tfDrag = -1;
+function tfPoint(e) {
+  const r = tfCanvas.getBoundingClientRect();
+  return [((e.clientX - r.left) / r.width) * tfCanvas.width, ((e.clientY - r.top) / r.height) * tfCanvas.height];
+}
+function tfNearest(x, y) {
+  let best = -1, bd = 64;
+  bv.tf.opacity.forEach(([v, a], i) => {
+    const d = (tfX(v) - x) ** 2 + (tfY(a) - y) ** 2;
+    if (d < bd) { bd = d; best = i; }
+  });
+  return best;
+}
+tfCanvas.addEventListener('contextmenu', (e) => {
+  e.preventDefault();
+  const [x, y] = tfPoint(e), i = tfNearest(x, y);
+  if (i >= 0 && bv.tf.opacity.length > 1) {
+    bv.tf.opacity.splice(i, 1);
+    sendTf();
+  }
+});
+tfCanvas.addEventListener('dblclick', (e) => {
+  const [x, y] = tfPoint(e);
+  const v = tfV(x), a = Math.max(0, Math.min(1, ((tfCanvas.height - y) / tfCanvas.height) * aMax()));
+  bv.tf.opacity.push([v, a]);
+  bv.tf.opacity.sort((p, q) => p[0] - q[0]);
+  sendTf();
+});
+tfCanvas.addEventListener('pointerdown', (e) => {
+  if (e.button !== 0 || !bv.tf) return;
+  const [x, y] = tfPoint(e);
+  tfDrag = tfNearest(x, y);
+  if (tfDrag >= 0) tfCanvas.setPointerCapture(e.pointerId);
+});
+tfCanvas.addEventListener('pointermove', (e) => {
+  if (tfDrag < 0) return;
+  const [x, y] = tfPoint(e), o = bv.tf.opacity;
+  const lo = tfDrag > 0 ? o[tfDrag - 1][0] : bv.info.vmin, hi = tfDrag < o.length - 1 ? o[tfDrag + 1][0] : bv.info.vmax;
+  const am = aMax();
+  o[tfDrag] = [Math.max(lo, Math.min(hi, tfV(x))), Math.max(0, Math.min(1, ((tfCanvas.height - y) / tfCanvas.height) * am))];
+  sendTf();
+});
+tfCanvas.addEventListener('pointerup', () => { tfDrag = -1; });
+
+connect();
