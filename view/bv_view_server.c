@@ -84,16 +84,25 @@ static void queue_error(session *ss, const char *msg) {
   free(t);
 }
 
-/* The token, compared in constant time. */
-static int token_ok(struct lws *wsi, const bv_view_server *s) {
+static int same_secret(const char *v, const char *token) {
+  const size_t n = strlen(token);
+  if (strlen(v) != n) return 0;
+  unsigned diff = 0; /* constant time */
+  for (size_t i = 0; i < n; i++) diff |= (unsigned char)v[i] ^ (unsigned char)token[i];
+  return diff == 0;
+}
+
+/* The token, from ?token=T or, for the page's own files, the cookie the
+ * page's request set (HttpOnly, SameSite=Strict). *from_query: it came in
+ * the URL. */
+static int token_ok(struct lws *wsi, const bv_view_server *s, int *from_query) {
   char buf[256];
   const char *v = lws_get_urlarg_by_name(wsi, "token=", buf, sizeof buf);
-  if (v == NULL) return 0;
-  const size_t n = strlen(s->token);
-  if (strlen(v) != n) return 0;
-  unsigned diff = 0;
-  for (size_t i = 0; i < n; i++) diff |= (unsigned char)v[i] ^ (unsigned char)s->token[i];
-  return diff == 0;
+  if (from_query) *from_query = v != NULL;
+  if (v != NULL) return same_secret(v, s->token);
+  size_t n = sizeof buf;
+  if (lws_http_cookie_get(wsi, "bv_token", buf, &n) != 0) return 0;
+  return same_secret(buf, s->token);
 }
 
 /* A browser sends Origin; it must be the page's own (http://HOST). Clients
@@ -245,17 +254,23 @@ static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callb
   }
 }
 
-static int http_reply(struct lws *wsi, unsigned code, const char *type, const unsigned char *body, size_t n) {
+static int http_reply(struct lws *wsi, const bv_view_server *s, int set_cookie, const char *type, size_t n) {
   unsigned char buf[LWS_PRE + 1024], *start = buf + LWS_PRE, *p = start, *end = buf + sizeof buf;
-  if (lws_add_http_common_headers(wsi, code, type, n, &p, end)) return 1;
+  char cookie[200];
+  if (lws_add_http_common_headers(wsi, HTTP_STATUS_OK, type, n, &p, end)) return 1;
   if (lws_add_http_header_by_name(wsi, (const unsigned char *)"cache-control:", (const unsigned char *)"no-store", 8,
                                   &p, end))
     return 1;
   if (lws_add_http_header_by_name(wsi, (const unsigned char *)"x-content-type-options:",
                                   (const unsigned char *)"nosniff", 7, &p, end))
     return 1;
+  if (set_cookie) { /* the page's own files and socket then need no token in their URLs */
+    const int cn = snprintf(cookie, sizeof cookie, "bv_token=%s; HttpOnly; SameSite=Strict; Path=/", s->token);
+    if (lws_add_http_header_by_name(wsi, (const unsigned char *)"set-cookie:", (const unsigned char *)cookie, cn, &p,
+                                    end))
+      return 1;
+  }
   if (lws_finalize_write_http_header(wsi, start, &p, end)) return 1;
-  (void)body;
   lws_callback_on_writable(wsi);
   return 0;
 }
@@ -272,7 +287,7 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
   case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
     char uri[64];
     if (lws_hdr_copy(wsi, uri, sizeof uri, WSI_TOKEN_GET_URI) < 0 || strcmp(uri, "/ws") != 0) return 1;
-    if (!token_ok(wsi, s) || !origin_ok(wsi)) {
+    if (!token_ok(wsi, s, NULL) || !origin_ok(wsi)) {
       lws_return_http_status(wsi, HTTP_STATUS_FORBIDDEN, "forbidden");
       return 1;
     }
@@ -282,7 +297,8 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
     http_session *hs = user;
     const char *uri = in ? in : "/";
     hs->asset = NULL;
-    if (!token_ok(wsi, s)) {
+    int from_query = 0;
+    if (!token_ok(wsi, s, &from_query)) {
       lws_return_http_status(wsi, HTTP_STATUS_FORBIDDEN, "a valid token is needed");
       return lws_http_transaction_completed(wsi) ? -1 : 0;
     }
@@ -291,7 +307,7 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
       lws_return_http_status(wsi, HTTP_STATUS_NOT_FOUND, NULL);
       return lws_http_transaction_completed(wsi) ? -1 : 0;
     }
-    return http_reply(wsi, HTTP_STATUS_OK, hs->asset->type, hs->asset->data, hs->asset->size) ? -1 : 0;
+    return http_reply(wsi, s, from_query, hs->asset->type, hs->asset->size) ? -1 : 0;
   }
   case LWS_CALLBACK_HTTP_WRITEABLE: {
     http_session *hs = user;

@@ -5,7 +5,7 @@
 
 const bv = {
   ws: null, info: null, scene: null, frames: 0, lastMeta: null, lastRefined: null, lastPng: null,
-  errors: [], pending: {}, sendQueued: false, zoom: 1, fpsTimes: [], gotImage: null,
+  errors: [], counts: { interactive: 0, refined: 0 }, pending: {}, sendQueued: false, zoom: 1, fpsTimes: [], gotImage: null,
 };
 window.bv = bv; // for scripts and tests
 
@@ -69,6 +69,7 @@ async function onImage(buf) {
 
 function onMeta(m) {
   bv.frames++;
+  bv.counts[m.quality] = (bv.counts[m.quality] || 0) + 1;
   bv.lastMeta = m;
   const now = performance.now();
   bv.fpsTimes.push(now);

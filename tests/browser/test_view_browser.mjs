@@ -1,0 +1,201 @@
+// test_view_browser.mjs BRICKRENDER STORE.bv OUT_DIR - the viewer's page in a
+// real browser (Debian's chromium, headless, driven by puppeteer-core): the
+// first frame shows the volume; a drag turns the camera and changes the
+// picture, with interactive frames while dragging and a refined one after;
+// the colour map and the mode change the picture; "copy scene" gives the
+// scene of the refined frame; "save PNG" downloads a PNG; a screenshot of
+// the page shows the volume. Exits 1 on the first failed check.
+import { spawn } from 'node:child_process';
+import fs from 'node:fs';
+import path from 'node:path';
+import puppeteer from 'puppeteer-core';
+
+const [brickrender, store, outDir] = process.argv.slice(2);
+if (!brickrender || !store || !outDir) {
+  console.error('usage: test_view_browser.mjs BRICKRENDER STORE.bv OUT_DIR');
+  process.exit(2);
+}
+fs.mkdirSync(outDir, { recursive: true });
+const CHROMIUM = process.env.BV_CHROMIUM || '/usr/bin/chromium';
+
+function check(cond, what) {
+  if (!cond) throw new Error('check failed: ' + what);
+  console.log('ok - ' + what);
+}
+
+function startServer() {
+  return new Promise((resolve, reject) => {
+    const p = spawn(brickrender, [store, '--serve', '0', '--token', 'browsertest123', '--threads', '2'],
+      { stdio: ['ignore', 'pipe', 'inherit'] });
+    let out = '';
+    const timer = setTimeout(() => reject(new Error('no URL from brickrender within 20 s')), 20000);
+    p.stdout.on('data', (b) => {
+      out += b;
+      const m = out.match(/http:\/\/[0-9.]+:[0-9]+\/\?token=\w+/);
+      if (m) {
+        clearTimeout(timer);
+        resolve({ proc: p, url: m[0] });
+      }
+    });
+    p.on('exit', (code) => reject(new Error('brickrender exited early: ' + code)));
+  });
+}
+
+// Waits until fn (run in the page) returns a truthy value.
+async function until(page, fn, arg, what, ms = 20000) {
+  try {
+    return await page.waitForFunction(fn, { timeout: ms, polling: 50 }, arg);
+  } catch (e) {
+    throw new Error('timed out waiting for ' + what);
+  }
+}
+
+// The canvas' pixels: how many are not black, and a hash.
+const pixels = (page) => page.evaluate(() => {
+  const c = document.getElementById('image');
+  const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+  let lit = 0, h = 2166136261;
+  for (let i = 0; i < d.length; i += 4) {
+    if (d[i] + d[i + 1] + d[i + 2] > 30) lit++;
+    h = Math.imul(h ^ (d[i] + 3 * d[i + 1] + 7 * d[i + 2]), 16777619) >>> 0;
+  }
+  return { lit, total: d.length / 4, hash: h };
+});
+
+const refinedAfter = (page, n, what) =>
+  until(page, (k) => window.bv.lastRefined && window.bv.lastRefined.frame > k && window.bv.lastMeta.quality === 'refined',
+    n, what);
+
+let server, browser, failed = false;
+try {
+  server = await startServer();
+  browser = await puppeteer.launch({
+    executablePath: CHROMIUM, headless: true,
+    args: ['--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage'],
+  });
+  const page = await browser.newPage();
+  await page.setViewport({ width: 1000, height: 640, deviceScaleFactor: 1 });
+  const errors = [];
+  page.on('pageerror', (e) => errors.push(String(e)));
+  await page.goto(server.url, { waitUntil: 'load' });
+
+  // the first frame
+  await until(page, () => window.bv.lastRefined !== null, null, 'the first refined frame');
+  await until(page, () => window.bv.lastRefined.width === document.getElementById('image').width &&
+    window.bv.lastRefined.height === document.getElementById('image').height, null, 'a refined frame of the canvas\' size');
+  const p0 = await pixels(page);
+  check(p0.lit > 0.05 * p0.total, `the first frame shows the volume (${p0.lit} of ${p0.total} pixels lit)`);
+  const sz = await page.evaluate(() => [window.bv.lastRefined.width, window.bv.lastRefined.height,
+    document.getElementById('image').width, document.getElementById('image').height]);
+  check(sz[0] === sz[2] && sz[1] === sz[3], `the refined image has the canvas' size (${sz[0]}x${sz[1]})`);
+
+  // drag: the camera turns, interactive frames come, then a refined one
+  const az0 = await page.evaluate(() => window.bv.scene.azimuth);
+  const n0 = await page.evaluate(() => window.bv.lastRefined.frame);
+  const i0 = await page.evaluate(() => window.bv.counts.interactive);
+  const box = await (await page.$('#image')).boundingBox();
+  const cx = box.x + box.width / 2, cy = box.y + box.height / 2;
+  await page.mouse.move(cx, cy);
+  await page.mouse.down();
+  for (let i = 1; i <= 30; i++) {
+    await page.mouse.move(cx + 6 * i, cy + 2 * i);
+    await new Promise((r) => setTimeout(r, 30));
+  }
+  await page.mouse.up();
+  await refinedAfter(page, n0, 'a refined frame after the drag');
+  const az1 = await page.evaluate(() => window.bv.scene.azimuth);
+  const seen = (await page.evaluate(() => window.bv.counts.interactive)) - i0;
+  check(Math.abs(az1 - az0) > 10, `the drag turned the camera (azimuth ${az0} -> ${az1.toFixed(1)})`);
+  check(seen > 0, `interactive frames arrived while dragging (${seen})`);
+  const refinedScene = await page.evaluate(() => window.bv.lastRefined.scene);
+  check(Math.abs(refinedScene.azimuth - az1) < 1e-9, 'the refined frame is of the view the drag left');
+  const p1 = await pixels(page);
+  check(p1.hash !== p0.hash && p1.lit > 0.05 * p1.total, 'the picture changed with the camera');
+
+  // the colour map
+  const n1 = await page.evaluate(() => window.bv.lastRefined.frame);
+  await page.select('#cmap', 'Viridis');
+  await refinedAfter(page, n1, 'a refined frame after the colour map changed');
+  const tf = await page.evaluate(() => window.bv.lastRefined.scene.tf.colors.length);
+  const p2 = await pixels(page);
+  check(tf === 9 && p2.hash !== p1.hash, 'the Viridis colour map reached the server and the picture');
+
+  // an opacity point dragged in the editor
+  const n2 = await page.evaluate(() => window.bv.lastRefined.frame);
+  const op0 = await page.evaluate(() => JSON.stringify(window.bv.tf.opacity));
+  const tb = await (await page.$('#tf')).boundingBox();
+  await page.mouse.click(tb.x + tb.width * 0.5, tb.y + tb.height * 0.3, { clickCount: 2 });
+  await refinedAfter(page, n2, 'a refined frame after an opacity point was added');
+  const op1 = await page.evaluate(() => JSON.stringify(window.bv.lastRefined.scene.tf.opacity));
+  check(op1 !== op0, 'the added opacity point reached the server');
+
+  // the mode
+  const n3 = await page.evaluate(() => window.bv.lastRefined.frame);
+  await page.select('#mode', 'mip');
+  await refinedAfter(page, n3, 'a refined frame in MIP mode');
+  const mode = await page.evaluate(() => window.bv.lastRefined.scene.mode);
+  const p3 = await pixels(page);
+  check(mode === 'mip' && p3.hash !== p2.hash && p3.lit > 0.05 * p3.total, 'MIP mode shows a different picture');
+
+  // copy scene
+  await page.click('#copy-scene');
+  await until(page, () => document.getElementById('scene-text').value.length > 0, null, 'the scene text');
+  const copied = await page.evaluate(() => document.getElementById('scene-text').value);
+  const last = await page.evaluate(() => window.bv.lastRefined.scene);
+  check(JSON.stringify(JSON.parse(copied)) === JSON.stringify(last), '"copy scene" gives the refined frame\'s scene');
+  fs.writeFileSync(path.join(outDir, 'scene.json'), copied);
+
+  // save PNG: a download of the refined frame
+  const dl = path.join(outDir, 'downloads');
+  fs.rmSync(dl, { recursive: true, force: true });
+  fs.mkdirSync(dl, { recursive: true });
+  const cdp = await page.createCDPSession();
+  await cdp.send('Browser.setDownloadBehavior', { behavior: 'allow', downloadPath: dl });
+  await page.click('#save-png');
+  let png = null;
+  for (let i = 0; i < 100 && !png; i++) {
+    await new Promise((r) => setTimeout(r, 100));
+    const f = path.join(dl, 'brickvol.png');
+    if (fs.existsSync(f) && fs.statSync(f).size > 0) png = fs.readFileSync(f);
+  }
+  check(png && png[0] === 0x89 && png.toString('ascii', 1, 4) === 'PNG' && png.readUInt32BE(16) === last.width,
+    '"save PNG" downloads the refined frame as a PNG of its width');
+
+  // a screenshot of the page, checked for the volume in it
+  const shot = path.join(outDir, 'viewer.png');
+  await page.screenshot({ path: shot });
+  const b64 = fs.readFileSync(shot).toString('base64');
+  const lit = await page.evaluate(async (src) => {
+    const img = new Image();
+    img.src = 'data:image/png;base64,' + src;
+    await img.decode();
+    const c = document.createElement('canvas');
+    c.width = img.width;
+    c.height = img.height;
+    const g = c.getContext('2d');
+    g.drawImage(img, 0, 0);
+    const d = g.getImageData(0, 0, Math.floor(img.width * 0.6), img.height).data; // the image area
+    let n = 0;
+    for (let i = 0; i < d.length; i += 4) if (d[i] + d[i + 1] + d[i + 2] > 30) n++;
+    return n / (d.length / 4);
+  }, b64);
+  check(lit > 0.05, `the screenshot shows the volume (${(100 * lit).toFixed(1)} % of the image area lit)`);
+  check(errors.length === 0, 'no script errors on the page' + (errors.length ? ': ' + errors.join('; ') : ''));
+} catch (e) {
+  console.error('not ok - ' + e.message);
+  failed = true;
+} finally {
+  if (browser) await browser.close();
+  if (server) {
+    const exited = new Promise((r) => server.proc.once('exit', (code) => r(code)));
+    server.proc.kill('SIGINT');
+    const code = await Promise.race([exited, new Promise((r) => setTimeout(() => r('timeout'), 10000))]);
+    if (code !== 0) {
+      console.error('not ok - brickrender --serve exited with ' + code + ' after SIGINT');
+      failed = true;
+    } else {
+      console.log('ok - brickrender --serve exits 0 on SIGINT');
+    }
+  }
+}
+process.exit(failed ? 1 : 0);
