@@ -20,7 +20,7 @@ if ! command -v clang > /dev/null; then
 fi
 CC=clang CXX=clang++ cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBV_FUZZ=ON \
   -DBV_WITH_OPENVDB=OFF -DBV_BUILD_BENCH=OFF > /dev/null
-read -r -a TARGETS <<< "${FUZZ_TARGETS:-brickfile decode tf scene raw nrrd nifti tiff hdf5 mrc}"
+read -r -a TARGETS <<< "${FUZZ_TARGETS:-brickfile decode tf scene raw nrrd nifti tiff hdf5 mrc view}"
 cmake --build "$B" -j"$(nproc)" --target "${TARGETS[@]/#/fuzz_}" > /dev/null
 OUT=$B/fuzz-out
 {
