@@ -8,11 +8,16 @@ PKGS=(cmake make gcc g++ pkg-config bc time python3 procps
       python3-numpy python3-pytest python3-zstandard python3-blosc python3-xxhash
       libteem-dev libnifti2-dev libtiff-dev libhdf5-dev zlib1g-dev libbz2-dev
       python3-h5py python3-tifffile python3-mrcfile python3-nibabel
+      libwebsockets-dev libturbojpeg0-dev chromium python3-websocket python3-pil
       libopenvdb-dev libtbb-dev libboost-iostreams-dev libimath-dev)
 missing=()
 for p in "${PKGS[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+# node and npm for the viewer's browser test: Debian's, unless a node is
+# already installed (another node's own npm would conflict with Debian's).
+command -v node > /dev/null || missing+=(nodejs)
+command -v npm > /dev/null || missing+=(npm)
 if [ ${#missing[@]} -gt 0 ]; then
   SUDO=""
   [ "$(id -u)" -eq 0 ] || SUDO=sudo

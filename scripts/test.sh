@@ -6,6 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/deps.sh
 scripts/install_python.sh
+scripts/install_browser_test.sh
 JOBS=$(nproc)
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBV_WERROR=ON
 cmake --build build -j"$JOBS"

@@ -142,3 +142,26 @@ set_tests_properties(test_formats PROPERTIES TIMEOUT 600
   ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/python;BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;BV_DATA=${BV_SHARED_DATA};PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
 
 add_subdirectory(fuzz)
+
+# The viewer (brickrender --serve): its protocol from a script (Debian's
+# python3-websocket and python3-pil), and its page in Debian's chromium
+# driven by puppeteer-core (tests/browser: scripts/install_browser_test.sh
+# installs it; without it the test fails, it is never skipped).
+add_test(NAME test_view_protocol
+         COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_view_protocol.py)
+set_tests_properties(test_view_protocol PROPERTIES TIMEOUT 300
+  ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;MPIEXEC=${MPIEXEC_EXECUTABLE};PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
+find_program(BV_NODE node)
+if(NOT BV_NODE)
+  set(BV_NODE node) # the test then fails, saying so
+endif()
+add_test(NAME test_view_browser
+         COMMAND ${BV_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/browser/test_view_browser.mjs
+                 $<TARGET_FILE:brickrender> ${CMAKE_CURRENT_BINARY_DIR}/view_browser.bv
+                 ${CMAKE_CURRENT_BINARY_DIR}/view_browser)
+add_test(NAME test_view_browser_store
+         COMMAND sh -c "\"$1\" gen marschner-lobb --dims 64x64x64 --type u8 -o \"$2.raw\" > /dev/null && \"$1\" build \"$2.raw\" --dims 64x64x64 --type u8 --brick 16 --quiet -o \"$2\" && rm -f \"$2.raw\""
+                 sh $<TARGET_FILE:bricktool> ${CMAKE_CURRENT_BINARY_DIR}/view_browser.bv)
+set_tests_properties(test_view_browser_store PROPERTIES FIXTURES_SETUP view_browser_store)
+set_tests_properties(test_view_browser PROPERTIES TIMEOUT 300 FIXTURES_REQUIRED view_browser_store
+  ENVIRONMENT "${BV_MPI_ENV}")

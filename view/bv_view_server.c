@@ -169,10 +169,12 @@ static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callb
     }
     lws_callback_on_writable(wsi);
     return 0;
-  case LWS_CALLBACK_CLOSED:
+  case LWS_CALLBACK_CLOSED: /* also for upgrades refused before they were established */
+    if (ss->wsi != wsi) return 0;
     pthread_mutex_lock(&s->lock);
     session_drop(s, ss);
     pthread_mutex_unlock(&s->lock);
+    ss->wsi = NULL;
     atomic_fetch_sub(&s->nclients, 1);
     return 0;
   case LWS_CALLBACK_RECEIVE: {
