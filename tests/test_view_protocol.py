@@ -15,6 +15,7 @@ import re
 import signal
 import subprocess
 import tempfile
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -47,12 +48,18 @@ class Server:
         if ranks > 1:
             cmd = [MPIEXEC, "-n", str(ranks), *cmd, "--threads", "1"]
         self.ranks = ranks
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.err = tempfile.TemporaryFile(mode="w+")  # read only on failure: a pipe nobody reads could fill
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self.err, text=True)
         line = self.proc.stdout.readline()
+        threading.Thread(target=self.proc.stdout.read, daemon=True).start()  # drained from here on
         m = re.search(r"http://127\.0\.0\.1:(\d+)/\?token=(\w+)", line)
-        assert m, "no URL in %r (stderr %r)" % (line, self.proc.stderr.read() if self.proc.poll() is not None else "")
+        assert m, "no URL in %r (stderr %r)" % (line, self.stderr())
         self.port = int(m.group(1))
         assert m.group(2) == TOKEN
+
+    def stderr(self):
+        self.err.seek(0)
+        return self.err.read()
 
     def url(self, path="/", token=TOKEN):
         return "http://127.0.0.1:%d%s%s" % (self.port, path, "?token=" + token if token else "")
@@ -329,3 +336,20 @@ def test_two_ranks(store, tmp_path):
         ws.close()
     finally:
         assert s.stop() == 0
+
+
+def test_a_dead_rank_ends_the_job(store):
+    s = Server(store, ranks=2)
+    ws = s.ws()
+    hello(ws)
+    kids = subprocess.run(["pgrep", "-P", str(s.proc.pid)], capture_output=True, text=True).stdout.split()
+    assert len(kids) == 2, kids
+    os.kill(int(kids[-1]), signal.SIGKILL)
+    t = time.time()
+    try:
+        rc = s.proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        s.proc.kill()
+        raise AssertionError("the job outlived a dead rank by 20 s")
+    assert rc != 0 and time.time() - t < 20
+    ws.close()

@@ -20,6 +20,7 @@
 #include "bv_view_server.h"
 
 enum { OP_RENDER = 1, OP_STOP = 2, TAG_STOP = 4711 };
+#define MIN_SCALE 0.125 /* the interactive image's smallest edge, of the scene's */
 
 typedef struct cmd {
   int32_t op, interactive;
@@ -38,13 +39,14 @@ typedef struct cancel_ctx {
   bv_view_server *srv; /* rank 0 */
   MPI_Win win;         /* the others read rank 0's generation from it */
   uint64_t gen;
-  int interactive;
+  int interactive, smallest; /* smallest: an interactive frame at the smallest scale, never abandoned */
   double t0, budget;
 } cancel_ctx;
 
 static int cancelled(void *p) {
   cancel_ctx *c = p;
-  if (c->interactive && bv_now() - c->t0 < 2 * c->budget) return 0; /* an interactive frame within budget ends */
+  if (c->interactive && (c->smallest || bv_now() - c->t0 < 2 * c->budget))
+    return 0; /* an interactive frame within budget ends, and one at the smallest scale: something shows */
   uint64_t g;
   if (c->srv) {
     g = bv_view_server_gen(c->srv);
@@ -269,7 +271,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     }
     bv_camera cam;
     bv_scene_doc_camera(doc, h, 0, &cam);
-    cancel_ctx cc = {srv, win, c.gen, c.interactive, bv_now(), budget};
+    cancel_ctx cc = {srv, win, c.gen, c.interactive, c.scale <= MIN_SCALE, bv_now(), budget};
     bv_frame_stats st;
     memset(&st, 0, sizeof st);
     rc = bv_render_frame_cancellable(s, &sc, &cam, img, NULL, &st, cancelled, &cc, d);
@@ -281,7 +283,10 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     if (rank != 0) continue;
     int dropped = 0;
     for (int r = 0; r < size; r++) dropped |= figs[r].cancelled > 0;
-    if (dropped) continue; /* stale: the next command has its successor */
+    if (dropped) { /* stale: the next command has its successor */
+      if (c.interactive) scale = fmax(MIN_SCALE, scale * 0.7); /* it overran: smaller next time */
+      continue;
+    }
     const double t1 = bv_now();
     uint8_t *enc = NULL;
     size_t n = 0;
@@ -299,7 +304,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     if (!c.interactive) refined = c.gen;
     else { /* the next interactive frame's size, from this one's time */
       const double t = bv_now() - cc.t0, f = sqrt(budget / fmax(t, 1e-4));
-      scale = fmin(1, fmax(0.125, scale * fmin(1.4, fmax(0.7, f))));
+      scale = fmin(1, fmax(MIN_SCALE, scale * fmin(1.4, fmax(0.7, f))));
     }
   }
   if (win != MPI_WIN_NULL) {

@@ -9,7 +9,8 @@
  * scene has come, the same view is rendered at its own quality and size and
  * sent as PNG (lossless: the pixels brickrender writes for that scene). A
  * newer scene abandons a refining frame within one tile's time on every
- * rank, and an interactive one that overruns its budget. */
+ * rank, and an interactive one that overruns twice its budget (the next
+ * one then smaller), unless it is already at the smallest scale (1/8). */
 #ifndef BV_VIEW_H
 #define BV_VIEW_H
 
