@@ -324,7 +324,9 @@ def test_two_ranks(store, tmp_path):
                 break
         per = meta["stats"]["per_rank"]
         assert [r["rank"] for r in per] == [0, 1] and meta["stats"]["ranks"] == 2
-        assert all(r["samples"] > 0 and r["tiles"] > 0 for r in per)
+        # how tiles fell between the ranks depends on timing: assert on totals
+        tiles = -(-meta["width"] // meta["scene"]["tile"]) * -(-meta["height"] // meta["scene"]["tile"])
+        assert sum(r["tiles"] for r in per) == tiles and sum(r["samples"] for r in per) > 0
         want = brickrender_png(store, meta["scene"], str(tmp_path))
         assert np.array_equal(pixels(img), pixels(want))
         for text, want_err in MALFORMED[:4]:
