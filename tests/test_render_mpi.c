@@ -8,6 +8,7 @@
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -129,6 +130,53 @@ static void test_fetches_match_tile_needs(void **state) {
   }
 }
 
+/* A cancelled frame (bv_render_frame_cancellable) ends collectively on every
+ * rank, whatever each rank's answer: each rank renders exactly the tiles it
+ * took before its callback said stop, and every tile is either rendered or
+ * cancelled. Rank 0 stops after 3 tiles, the others at once; then a frame
+ * that nobody cancels renders every tile, and the store is still usable. */
+typedef struct cancel_count {
+  _Atomic int calls;
+  int allow;
+} cancel_count;
+
+static int cancel_after(void *p) {
+  cancel_count *c = p;
+  return atomic_fetch_add(&c->calls, 1) >= c->allow;
+}
+
+static void test_cancelled_frame_ends_everywhere(void **state) {
+  (void)state;
+  bv_store *s;
+  bv_diag d;
+  bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+  assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
+  const bv_header *h = bv_file_header(bv_store_file(s));
+  bv_scene sc;
+  bv_scene_defaults(&sc);
+  sc.width = 96;
+  sc.height = 80;
+  sc.tile = 16;
+  sc.threads = 2;
+  bv_tf_default(h, &sc.tf);
+  bv_camera cam;
+  bv_camera_orbit(h, 20, 30, 0, 30, 0, &cam);
+  const uint64_t ntiles = 6 * 5;
+  float *img = rank == 0 ? malloc(sizeof(float) * 4 * 96 * 80) : NULL;
+  cancel_count cc = {0, rank == 0 ? 3 : 0};
+  bv_frame_stats st;
+  assert_int_equal(bv_render_frame_cancellable(s, &sc, &cam, img, NULL, &st, cancel_after, &cc, &d), 0);
+  const uint64_t rendered = tu_mpi_sum(st.tiles), cancelled = tu_mpi_sum(st.tiles_cancelled);
+  assert_true(st.tiles <= (uint64_t)cc.allow); /* every tile rendered was asked about first */
+  assert_int_equal(rendered + cancelled, ntiles);
+  assert_true(cancelled > 0);
+  assert_int_equal(bv_render_frame_cancellable(s, &sc, &cam, img, NULL, &st, NULL, NULL, &d), 0);
+  assert_int_equal(tu_mpi_sum(st.tiles), ntiles);
+  assert_int_equal(st.tiles_cancelled, 0);
+  free(img);
+  bv_store_close(s);
+}
+
 int main(int argc, char **argv) {
   tu_mpi_init(&argc, &argv, &rank, &nranks);
   if (rank == 0) {
@@ -148,7 +196,8 @@ int main(int argc, char **argv) {
   }
   MPI_Bcast(path, sizeof path, MPI_CHAR, 0, MPI_COMM_WORLD);
   const struct CMUnitTest tests[] = {TU_MPI_TEST(test_identical_to_single_rank),
-                                     TU_MPI_TEST(test_fetches_match_tile_needs)};
+                                     TU_MPI_TEST(test_fetches_match_tile_needs),
+                                     TU_MPI_TEST(test_cancelled_frame_ends_everywhere)};
   const int any = TU_MPI_RUN(tests);
   if (rank == 0) tu_rmdir(strdup(dir));
   MPI_Finalize();
