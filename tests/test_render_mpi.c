@@ -1,7 +1,8 @@
 /* test_render_mpi.c - under mpirun -np 1..4: the image is identical, pixel
  * for pixel, to the single-rank image of the same scene, for DVR, iso and
- * MIP with 1 and 2 threads per rank, clipped DVR, several iso-surfaces and
- * shaded DVR with shadows; every tile is rendered exactly once. */
+ * MIP with 1 and 2 threads per rank, clipped DVR, several iso-surfaces,
+ * shaded DVR with shadows, shaded DVR alone (the wide kernels) and adaptive
+ * steps; every tile is rendered exactly once. */
 #include <math.h>
 #include <mpi.h>
 #include <setjmp.h>
@@ -37,7 +38,8 @@ static void test_identical_to_single_rank(void **state) {
   const uint32_t W = 120, H = 90;
   uint64_t fetched_local = 0;
   float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
-  for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP + 3; mode++) /* + 1: DVR clipped, + 2: two isos, + 3: shaded, shadows */
+  /* + 1: DVR clipped, + 2: two isos, + 3: shaded, shadows, + 4: shaded (the wide kernels), + 5: adaptive */
+  for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP + 5; mode++)
     for (int threads = 1; threads <= 2; threads++) {
       bv_scene sc;
       bv_scene_defaults(&sc);
@@ -48,6 +50,11 @@ static void test_identical_to_single_rank(void **state) {
         const double l[3] = {1, -0.5, 0.7};
         memcpy(sc.shade.light, l, sizeof l);
       }
+      if (mode == BV_MODE_MIP + 4) {
+        sc.shade.on = 1;
+        sc.shade.gradient_opacity = threads == 2;
+      }
+      sc.adaptive = mode == BV_MODE_MIP + 5;
       if (mode == BV_MODE_MIP + 2) {
         sc.nisos = 2;
         sc.isos[0] = (bv_isosurface){60, {0.9, 0.5, 0.2}, 0.4, 1};
