@@ -106,8 +106,10 @@ static void progress_cb(void *ctx, double done) {
 
 /* ---- gen ---- */
 static const char gen_help[] =
-    "usage: bricktool gen SHAPE --dims XxYxZ --type T -o OUT.raw [--seed N] [--value V]\n"
-    "Writes a synthetic little-endian raw volume, streaming (bounded memory).\n"
+    "usage: bricktool gen SHAPE --dims XxYxZ --type T -o OUT.raw|OUT.bv [--seed N] [--value V]\n"
+    "Writes a synthetic little-endian raw volume, streaming (bounded memory); with\n"
+    "an OUT ending in .bv, a brick file straight from the generator (no raw file in\n"
+    "between), with --brick B, --codec C, --threads N and --quiet as build takes them.\n"
     "  SHAPE       marschner-lobb | sphere | blobs | ramp | constant\n"
     "  --dims      volume size, e.g. 256x256x256\n"
     "  --type      u8 | u16 | i16 | f32 (default u8)\n"
@@ -115,18 +117,25 @@ static const char gen_help[] =
     "  --value     value of the constant shape, in voxel units (default 0)\n"
     "  -o, --output  output file\n";
 
+static int run_build(bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out, int quiet, bv_diag *d);
+
 static int cmd_gen(int argc, char **argv) {
   static const struct option opts[] = {{"dims", required_argument, 0, 'd'},
                                        {"type", required_argument, 0, 't'},
                                        {"seed", required_argument, 0, 's'},
                                        {"value", required_argument, 0, 'v'},
                                        {"output", required_argument, 0, 'o'},
+                                       {"brick", required_argument, 0, 'b'},
+                                       {"codec", required_argument, 0, 'c'},
+                                       {"threads", required_argument, 0, 'T'},
+                                       {"quiet", no_argument, 0, 'q'},
                                        {"help", no_argument, 0, 'h'},
                                        {0, 0, 0, 0}};
   const char *dims_s = NULL, *type_s = "u8", *out = NULL;
-  uint64_t seed = 1;
+  uint64_t seed = 1, v;
   double value = 0;
-  int c;
+  int c, quiet = 0, build_opt = 0;
+  bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
   while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1) {
     switch (c) {
     case 'd': dims_s = optarg; break;
@@ -134,11 +143,32 @@ static int cmd_gen(int argc, char **argv) {
     case 's': if (parse_u64("--seed", optarg, &seed)) return EXIT_USAGE; break;
     case 'v': if (parse_double("--value", optarg, &value)) return EXIT_USAGE; break;
     case 'o': out = optarg; break;
+    case 'b':
+      if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
+      if (v != 16 && v != 32 && v != 64 && v != 128) return fail("--brick %s: expected 16, 32, 64 or 128", optarg);
+      p.brick = (uint32_t)v;
+      build_opt = 1;
+      break;
+    case 'c':
+      if (bv_codec_parse(optarg, &p.codec) != 0)
+        return fail("--codec '%s': expected none, zstd, blosc-lz4 or blosc-zstd", optarg);
+      if (!bv_codec_available(p.codec)) return fail("--codec %s: not available in this build", optarg);
+      build_opt = 1;
+      break;
+    case 'T':
+      if (parse_u64("--threads", optarg, &v)) return EXIT_USAGE;
+      if (v > 1024) return fail("--threads %s: expected 0..1024", optarg);
+      p.threads = (int)v;
+      build_opt = 1;
+      break;
+    case 'q': quiet = 1; break;
     case 'h': fputs(gen_help, stdout); return 0;
     default: return bad_option(c, argv);
     }
   }
   if (optind != argc - 1) return fail("expected one SHAPE (see --help)");
+  const int to_bv = out != NULL && strlen(out) > 3 && !strcmp(out + strlen(out) - 3, ".bv");
+  if (build_opt && !to_bv) return fail("--brick, --codec and --threads need an OUT.bv");
   bv_gen_shape shape;
   if (bv_gen_shape_parse(argv[optind], &shape) != 0)
     return fail("unknown shape '%s' (marschner-lobb, sphere, blobs, ramp, constant)",
@@ -152,6 +182,17 @@ static int cmd_gen(int argc, char **argv) {
   if (bv_parse_dims(dims_s, bv_type_size(type), dims, &d) != 0) return fail("%s", d.msg);
   bv_gen *g;
   if (bv_gen_new(shape, dims, type, value, seed, &g, &d) != 0) return fail("%s", d.msg);
+  if (to_bv) { /* straight into a brick file */
+    char src[200];
+    snprintf(src, sizeof src, "bricktool gen %s --dims %" PRIu64 "x%" PRIu64 "x%" PRIu64 " --type %s", argv[optind],
+             dims[0], dims[1], dims[2], bv_type_name(type));
+    memcpy(p.dims, dims, sizeof dims);
+    p.type = type;
+    p.source = src;
+    int rc = run_build(&p, bv_gen_slices, g, out, quiet, &d);
+    bv_gen_free(g);
+    return rc == 0 ? 0 : fail("%s", d.msg);
+  }
   size_t slice = (size_t)(dims[0] * dims[1] * bv_type_size(type));
   uint64_t chunk = (64u << 20) / slice;
   if (chunk < 1) chunk = 1;

@@ -67,6 +67,25 @@ static void test_gen_build_verify_extract(void **state) {
   free(a);
   free(b);
 
+  /* Straight from the generator into a brick file: byte for byte the file
+   * that building the raw file gives, but for the source text. */
+  assert_int_equal(RUN(&out, "gen", "marschner-lobb", "--dims", "70x40x33", "--type", "u16", "--brick", "16",
+                       "--codec", "zstd", "--quiet", "-o", P("direct.bv")),
+                   0);
+  free(out);
+  assert_int_equal(RUN(&out, "extract", P("direct.bv"), "-o", P("direct.raw")), 0);
+  free(out);
+  a = tu_read_file(P("ml.bv"), &na);
+  b = tu_read_file(P("direct.bv"), &nb);
+  assert_int_equal(na, nb);
+  memset(a + BV_H_SOURCE, 0, BV_SOURCE_MAX); /* the source text and the checksum over it differ */
+  memset(b + BV_H_SOURCE, 0, BV_SOURCE_MAX);
+  memset(a + BV_HEADER_SIZE - 8, 0, 8);
+  memset(b + BV_HEADER_SIZE - 8, 0, 8);
+  assert_memory_equal(a, b, na);
+  free(a);
+  free(b);
+
   /* A damaged payload: verify exits 1 naming the brick. */
   b = tu_read_file(P("ml.bv"), &nb);
   uint64_t n = bv_get_u64(b + BV_H_NBRICKS);
@@ -135,6 +154,8 @@ static void test_bad_inputs(void **state) {
   REFUSE("cannot create output", NULL, "build", in, "--dims", "16x16x16", "--type", "u8", "-o", "/nonexistent-dir/o.bv");
   REFUSE("-o OUT.bv is required", NULL, "build", in, "--dims", "16x16x16", "--type", "u8");
   REFUSE("unknown shape 'cube'", "g.raw", "gen", "cube", "--dims", "8x8x8", "-o", P("g.raw"));
+  REFUSE("need an OUT.bv", "g.raw", "gen", "sphere", "--dims", "8x8x8", "--brick", "32", "-o", P("g.raw"));
+  REFUSE("--brick 20", "g.bv", "gen", "sphere", "--dims", "8x8x8", "--brick", "20", "-o", P("g.bv"));
   REFUSE("zero", "g.raw", "gen", "sphere", "--dims", "8x8x0", "-o", P("g.raw"));
   REFUSE("does not fit", "g.raw", "gen", "constant", "--value", "256", "--dims", "8x8x8", "-o", P("g.raw"));
   REFUSE("not a brick file", "x.raw", "extract", in, "-o", P("x.raw"));
