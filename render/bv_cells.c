@@ -7,6 +7,8 @@
 
 #include "bv_render_internal.h"
 
+#define MAX_EDGE (128 + 4) /* the largest brick edge with its ghosts */
+
 /* Cells: each brick is cut into 4x4x4 cells of G = B/4 voxels a side, so
  * that the wide kernels can leap over the part of a brick the transfer
  * function makes invisible. Cell c along an axis holds the samples at local
@@ -33,29 +35,37 @@ static void blocks_range(const uint16_t *lo, const uint16_t *hi, uint32_t N, uin
   out[1] = mx;
 }
 
+/* The 4x4x4-voxel block ranges in two steps that vectorize: per row of
+ * blocks, the elementwise range of its 16 voxel rows (4 rows of 4
+ * slices), then each block's 4 columns of it. */
 #define DEFINE_CELLS(NAME, T, OFF)                                                            \
   static int NAME(const void *vb, uint32_t E, uint32_t B, uint16_t out[64][2], uint16_t *fine) { \
     const T *b = (const T *)vb;                                                               \
     const uint32_t G = B / 4, N = E / 4; /* blocks per axis */                                \
     uint16_t *lo = malloc(sizeof *lo * 2 * N * N * N), *hi = lo + N * N * N;                  \
+    T rmn[MAX_EDGE], rmx[MAX_EDGE];                                                           \
     if (lo == NULL) return -1;                                                                \
-    for (uint32_t q = 0; q < N * N * N; q++) {                                                \
-      lo[q] = UINT16_MAX;                                                                     \
-      hi[q] = 0;                                                                              \
-    }                                                                                         \
-    for (uint32_t k = 0; k < E; k++)                                                          \
-      for (uint32_t j = 0; j < E; j++) {                                                      \
-        const T *row = b + ((size_t)k * E + j) * E;                                           \
-        uint16_t *l = lo + ((size_t)(k / 4) * N + j / 4) * N, *h = hi + (l - lo);             \
-        for (uint32_t bx = 0; bx < N; bx++) {                                                 \
-          uint16_t mn = l[bx], mx = h[bx];                                                    \
-          for (uint32_t i = 4 * bx; i < 4 * bx + 4; i++) {                                    \
-            const uint16_t v = (uint16_t)((int32_t)row[i] + (OFF));                           \
-            mn = v < mn ? v : mn;                                                             \
-            mx = v > mx ? v : mx;                                                             \
+    for (uint32_t kb = 0; kb < N; kb++)                                                       \
+      for (uint32_t jb = 0; jb < N; jb++) {                                                   \
+        const T *r0 = b + ((size_t)(4 * kb) * E + 4 * jb) * E;                                \
+        for (uint32_t i = 0; i < E; i++) rmn[i] = rmx[i] = r0[i];                             \
+        for (uint32_t k = 0; k < 4; k++)                                                      \
+          for (uint32_t j = 0; j < 4; j++) {                                                  \
+            const T *row = b + ((size_t)(4 * kb + k) * E + 4 * jb + j) * E;                   \
+            for (uint32_t i = 0; i < E; i++) {                                                \
+              rmn[i] = row[i] < rmn[i] ? row[i] : rmn[i];                                     \
+              rmx[i] = row[i] > rmx[i] ? row[i] : rmx[i];                                     \
+            }                                                                                 \
           }                                                                                   \
-          l[bx] = mn;                                                                         \
-          h[bx] = mx;                                                                         \
+        uint16_t *l = lo + ((size_t)kb * N + jb) * N, *h = hi + (l - lo);                     \
+        for (uint32_t bx = 0; bx < N; bx++) {                                                 \
+          T mn = rmn[4 * bx], mx = rmx[4 * bx];                                               \
+          for (uint32_t i = 4 * bx + 1; i < 4 * bx + 4; i++) {                                \
+            mn = rmn[i] < mn ? rmn[i] : mn;                                                   \
+            mx = rmx[i] > mx ? rmx[i] : mx;                                                   \
+          }                                                                                   \
+          l[bx] = (uint16_t)((int32_t)mn + (OFF));                                            \
+          h[bx] = (uint16_t)((int32_t)mx + (OFF));                                            \
         }                                                                                     \
       }                                                                                       \
     const uint32_t g = G / 4;                                                                 \
