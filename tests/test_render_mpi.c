@@ -101,6 +101,25 @@ static void test_identical_to_single_rank(void **state) {
   bv_store_close(s);
 }
 
+/* The two tests below: the store on every rank with a cache budget, and a
+ * w x 80 view of it (tiles of 16, 2 threads, the default transfer function). */
+static bv_store *open_view(size_t cache, uint32_t w, bv_scene *sc, bv_camera *cam) {
+  bv_store *s;
+  bv_diag d;
+  bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+  o.cache_bytes = cache;
+  assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
+  const bv_header *h = bv_file_header(bv_store_file(s));
+  bv_scene_defaults(sc);
+  sc->width = w;
+  sc->height = 80;
+  sc->tile = 16;
+  sc->threads = 2;
+  bv_tf_default(h, &sc->tf);
+  bv_camera_orbit(h, 20, 30, 0, 30, 0, cam);
+  return s;
+}
+
 /* Fetches match the tiles' needs: with a cache that holds every brick each
  * needed remote brick travels exactly once; with a one-brick cache at most
  * once per tile that lists it (never twice for one tile). */
@@ -108,21 +127,10 @@ static void test_fetches_match_tile_needs(void **state) {
   (void)state;
   const size_t budgets[2] = {(size_t)1 << 30, 1};
   for (int b = 0; b < 2; b++) {
-    bv_store *s;
-    bv_diag d;
-    bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
-    o.cache_bytes = budgets[b];
-    assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
-    const bv_header *h = bv_file_header(bv_store_file(s));
     bv_scene sc;
-    bv_scene_defaults(&sc);
-    sc.width = 100;
-    sc.height = 80;
-    sc.tile = 16;
-    sc.threads = 2;
-    bv_tf_default(h, &sc.tf);
     bv_camera cam;
-    bv_camera_orbit(h, 20, 30, 0, 30, 0, &cam);
+    bv_diag d;
+    bv_store *s = open_view(budgets[b], 100, &sc, &cam);
     bv_frame_stats st;
     assert_int_equal(bv_render_frame(s, &sc, &cam, NULL, NULL, &st, &d), 0);
     if (b == 0) assert_int_equal(st.remote_fetches, st.remote_needed);
@@ -154,20 +162,10 @@ static int cancel_after(void *p) {
 
 static void test_cancelled_frame_ends_everywhere(void **state) {
   (void)state;
-  bv_store *s;
-  bv_diag d;
-  bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
-  assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
-  const bv_header *h = bv_file_header(bv_store_file(s));
   bv_scene sc;
-  bv_scene_defaults(&sc);
-  sc.width = 96;
-  sc.height = 80;
-  sc.tile = 16;
-  sc.threads = 2;
-  bv_tf_default(h, &sc.tf);
   bv_camera cam;
-  bv_camera_orbit(h, 20, 30, 0, 30, 0, &cam);
+  bv_diag d;
+  bv_store *s = open_view((size_t)256 << 20, 96, &sc, &cam);
   const uint64_t ntiles = 6 * 5;
   float *img = rank == 0 ? malloc(sizeof(float) * 4 * 96 * 80) : NULL;
   cancel_count cc = {0, rank == 0 ? 3 : 0};
