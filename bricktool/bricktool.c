@@ -109,7 +109,8 @@ static const char gen_help[] =
     "usage: bricktool gen SHAPE --dims XxYxZ --type T -o OUT.raw|OUT.bv [--seed N] [--value V]\n"
     "Writes a synthetic little-endian raw volume, streaming (bounded memory); with\n"
     "an OUT ending in .bv, a brick file straight from the generator (no raw file in\n"
-    "between), with --brick B, --codec C, --threads N and --quiet as build takes them.\n"
+    "between), with --brick B, --codec C, --levels N|auto, --threads N and --quiet as\n"
+    "build takes them.\n"
     "  SHAPE       marschner-lobb | sphere | blobs | ramp | constant\n"
     "  --dims      volume size, e.g. 256x256x256\n"
     "  --type      u8 | u16 | i16 | f32 (default u8)\n"
@@ -118,6 +119,24 @@ static const char gen_help[] =
     "  -o, --output  output file\n";
 
 static int run_build(bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out, int quiet, bv_diag *d);
+
+/* --levels N|auto: N in 1 .. BV_MAX_LEVELS, auto 0. */
+static int parse_levels(const char *s, uint32_t *out) {
+  uint64_t v;
+  if (!strcmp(s, "auto")) {
+    *out = 0;
+    return 0;
+  }
+  char *end;
+  errno = 0;
+  v = strtoull(s, &end, 10);
+  if (end == s || *end || errno || v < 1 || v > BV_MAX_LEVELS) {
+    fail("--levels '%s': expected auto or 1 .. %u", s, BV_MAX_LEVELS);
+    return 1;
+  }
+  *out = (uint32_t)v;
+  return 0;
+}
 
 static int cmd_gen(int argc, char **argv) {
   static const struct option opts[] = {{"dims", required_argument, 0, 'd'},
@@ -129,6 +148,7 @@ static int cmd_gen(int argc, char **argv) {
                                        {"codec", required_argument, 0, 'c'},
                                        {"threads", required_argument, 0, 'T'},
                                        {"quiet", no_argument, 0, 'q'},
+                                       {"levels", required_argument, 0, 'V'},
                                        {"help", no_argument, 0, 'h'},
                                        {0, 0, 0, 0}};
   const char *dims_s = NULL, *type_s = "u8", *out = NULL;
@@ -162,13 +182,17 @@ static int cmd_gen(int argc, char **argv) {
       build_opt = 1;
       break;
     case 'q': quiet = 1; break;
+    case 'V':
+      if (parse_levels(optarg, &p.levels)) return EXIT_USAGE;
+      build_opt = 1;
+      break;
     case 'h': fputs(gen_help, stdout); return 0;
     default: return bad_option(c, argv);
     }
   }
   if (optind != argc - 1) return fail("expected one SHAPE (see --help)");
   const int to_bv = out != NULL && strlen(out) > 3 && !strcmp(out + strlen(out) - 3, ".bv");
-  if (build_opt && !to_bv) return fail("--brick, --codec and --threads need an OUT.bv");
+  if (build_opt && !to_bv) return fail("--brick, --codec, --levels and --threads need an OUT.bv");
   bv_gen_shape shape;
   if (bv_gen_shape_parse(argv[optind], &shape) != 0)
     return fail("unknown shape '%s' (marschner-lobb, sphere, blobs, ramp, constant)",
@@ -353,6 +377,8 @@ static const char build_help[] =
     "  --brick B           interior voxels per brick axis: 16, 32, 64 (default), 128\n"
     "  --codec C           none (default) | zstd | blosc-lz4 | blosc-zstd\n"
     "  --level N           compression level (default: the codec's)\n"
+    "  --levels N|auto     levels of detail: 1 (default: a version 1 file), N, or auto (down\n"
+    "                      to a level that fits one brick); each the mean of 2x2x2 voxels\n"
     "  --threads N         worker threads (default: one per CPU)\n"
     "  --quiet             no progress bar\n"
     "  -o, --output FILE   output brick file\n";
@@ -366,7 +392,7 @@ static int cmd_build(int argc, char **argv) {
       {"level", required_argument, 0, 'l'},   {"threads", required_argument, 0, 'T'},
       {"quiet", no_argument, 0, 'q'},         {"output", required_argument, 0, 'o'},
       {"grid", required_argument, 0, 'g'},    {"format", required_argument, 0, 'F'},
-      {"spacing-attr", required_argument, 0, 'A'},
+      {"spacing-attr", required_argument, 0, 'A'}, {"levels", required_argument, 0, 'V'},
       {"help", no_argument, 0, 'h'},          {0, 0, 0, 0}};
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
   const char *dims_s = NULL, *type_s = NULL, *out = NULL, *grid = NULL, *format = NULL, *sattr = NULL;
@@ -400,6 +426,9 @@ static int cmd_build(int argc, char **argv) {
     known:
       break;
     case 'A': sattr = optarg; break;
+    case 'V':
+      if (parse_levels(optarg, &p.levels)) return EXIT_USAGE;
+      break;
     case 'b':
       if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
       if (v != 16 && v != 32 && v != 64 && v != 128)
@@ -684,6 +713,25 @@ static int cmd_info(int argc, char **argv) {
     cJSON *hist = cJSON_AddArrayToObject(o, "histogram");
     for (unsigned i = 0; i < BV_HIST_BINS; i++) cJSON_AddItemToArray(hist, cJSON_CreateNumber((double)h->hist[i]));
     cJSON_AddStringToObject(o, "source", h->source);
+    cJSON *lv = cJSON_AddArrayToObject(o, "levels");
+    for (uint32_t l = 0; l < bv_file_levels(f); l++) {
+      const bv_file *fl = bv_file_level(f, l);
+      const bv_header *hl = bv_file_header(fl);
+      uint64_t st_n = 0, st_b = 0;
+      for (uint64_t i = 0; i < hl->nbricks; i++)
+        if (bv_file_entry(fl, i)->stored_size) st_n++, st_b += bv_file_entry(fl, i)->stored_size;
+      cJSON *e = cJSON_CreateObject();
+      cJSON_AddNumberToObject(e, "level", l);
+      cJSON_AddItemToObject(e, "dims", cJSON_CreateDoubleArray((double[]){(double)hl->dims[0], (double)hl->dims[1], (double)hl->dims[2]}, 3));
+      cJSON_AddItemToObject(e, "grid", cJSON_CreateDoubleArray((double[]){hl->grid[0], hl->grid[1], hl->grid[2]}, 3));
+      cJSON_AddItemToObject(e, "spacing", cJSON_CreateDoubleArray(hl->spacing, 3));
+      cJSON_AddNumberToObject(e, "bricks", (double)hl->nbricks);
+      cJSON_AddNumberToObject(e, "stored", (double)st_n);
+      cJSON_AddNumberToObject(e, "payload_bytes", (double)st_b);
+      cJSON_AddNumberToObject(e, "min", hl->vmin);
+      cJSON_AddNumberToObject(e, "max", hl->vmax);
+      cJSON_AddItemToArray(lv, e);
+    }
     char *s = cJSON_Print(o);
     puts(s);
     free(s);
@@ -704,6 +752,16 @@ static int cmd_info(int argc, char **argv) {
     printf("file/volume  %.3f\n", vol ? (double)h->file_size / (double)vol : 0.0);
     printf("values       min %g, max %g, background %g\n", h->vmin, h->vmax, h->background);
     printf("pyramid      %u levels\n", h->pyramid_levels);
+    for (uint32_t l = 1; l < bv_file_levels(f); l++) {
+      const bv_file *fl = bv_file_level(f, l);
+      const bv_header *hl = bv_file_header(fl);
+      uint64_t st_n = 0, st_b = 0;
+      for (uint64_t i = 0; i < hl->nbricks; i++)
+        if (bv_file_entry(fl, i)->stored_size) st_n++, st_b += bv_file_entry(fl, i)->stored_size;
+      printf("level %-2u     %" PRIu64 " x %" PRIu64 " x %" PRIu64 ", grid %u x %u x %u, %" PRIu64 " stored (%" PRIu64
+             " bytes), values %g .. %g\n", l, hl->dims[0], hl->dims[1], hl->dims[2], hl->grid[0], hl->grid[1],
+             hl->grid[2], st_n, st_b, hl->vmin, hl->vmax);
+    }
     printf("source       %s\n", h->source);
   }
   bv_file_close(f);
@@ -731,27 +789,35 @@ static int cmd_verify(int argc, char **argv) {
     return rc == BV_EIO ? EXIT_USAGE : EXIT_DAMAGED;
   }
   rc = bv_file_verify(f, &d);
-  uint64_t n = bv_file_header(f)->nbricks;
+  uint64_t n = 0;
+  const uint32_t nl = bv_file_levels(f);
+  for (uint32_t l = 0; l < nl; l++) n += bv_file_header(bv_file_level(f, l))->nbricks;
+  char levels_note[48] = "";
+  if (nl > 1) snprintf(levels_note, sizeof levels_note, " in %u levels", nl);
   bv_file_close(f);
   if (rc != 0) {
     fail("%s", d.msg);
     return EXIT_DAMAGED;
   }
-  printf("%s: OK (%" PRIu64 " bricks)\n", argv[optind], n);
+  printf("%s: OK (%" PRIu64 " bricks%s)\n", argv[optind], n, levels_note);
   return 0;
 }
 
 /* ---- extract ---- */
 static int cmd_extract(int argc, char **argv) {
-  static const struct option opts[] = {
-      {"output", required_argument, 0, 'o'}, {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
+  static const struct option opts[] = {{"output", required_argument, 0, 'o'},
+                                       {"level", required_argument, 0, 'L'},
+                                       {"help", no_argument, 0, 'h'},
+                                       {0, 0, 0, 0}};
   const char *out = NULL;
+  uint64_t level = 0;
   int c;
   while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1) {
     switch (c) {
     case 'o': out = optarg; break;
-    case 'h': puts("usage: bricktool extract FILE -o OUT.raw\nWrites the volume back as a "
-                   "little-endian raw file (x fastest)."); return 0;
+    case 'L': if (parse_u64("--level", optarg, &level)) return EXIT_USAGE; break;
+    case 'h': puts("usage: bricktool extract FILE [--level L] -o OUT.raw\nWrites the volume (or its level of "
+                   "detail L) back as a little-endian raw file (x fastest)."); return 0;
     default: return bad_option(c, argv);
     }
   }
@@ -760,7 +826,13 @@ static int cmd_extract(int argc, char **argv) {
   bv_diag d = {0};
   bv_file *f;
   if (bv_file_open(argv[optind], &f, &d) != 0) return fail("%s", d.msg);
-  int rc = bv_file_extract(f, out, &d);
+  if (level >= bv_file_levels(f)) {
+    const uint32_t n = bv_file_levels(f);
+    bv_file_close(f);
+    return fail("%s: --level %" PRIu64 ": the file has level%s 0%s%u", argv[optind], level, n > 1 ? "s" : "",
+                n > 1 ? " .. " : "", n > 1 ? n - 1 : 0);
+  }
+  int rc = bv_file_extract(bv_file_level(f, (uint32_t)level), out, &d);
   bv_file_close(f);
   return rc == 0 ? 0 : fail("%s", d.msg);
 }

@@ -357,11 +357,8 @@ static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *
     }
   } else if (!strcmp(k, "tf")) {
     if (cJSON_IsObject(it)) {
-      char *txt = cJSON_PrintUnformatted(it);
-      if (txt == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", name);
       bv_diag e;
-      int rc = bv_tf_parse(txt, &sc->tf, &e);
-      free(txt);
+      int rc = bv_tf_from_json(it, &sc->tf, &e); /* the numbers as parsed, not reprinted */
       if (rc) return bv_diag_set(d, rc, "%s: tf: %s", name, e.msg);
     } else if (!tf_files) {
       return bv_diag_set(d, BV_EINVAL, "%s: field 'tf' must be an inline transfer function here, not a file name", name);
@@ -380,6 +377,14 @@ int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, int 
     cJSON_Delete(j);
     return bv_diag_set(d, BV_EINVAL, "%s: not a JSON object", name);
   }
+  int rc = bv_scene_doc_apply(j, name, keep_preset, tf_files, doc, d);
+  cJSON_Delete(j);
+  return rc;
+}
+
+int bv_scene_doc_apply(const struct cJSON *j, const char *name, int keep_preset, int tf_files, bv_scene_doc *doc,
+                       bv_diag *d) {
+  if (!cJSON_IsObject(j)) return bv_diag_set(d, BV_EINVAL, "%s: not a JSON object", name);
   int rc = 0;
   const cJSON *q = cJSON_GetObjectItemCaseSensitive(j, "quality");
   if (q && !keep_preset && (rc = check(find_field("quality"), q, name, d)) == 0)
@@ -396,7 +401,6 @@ int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, int 
     if ((rc = check(f, it, name, d)) != 0) break;
     if (strcmp(k, "quality") != 0) rc = apply(doc, k, it, name, tf_files, d);
   }
-  cJSON_Delete(j);
   return rc;
 }
 
@@ -562,67 +566,84 @@ static const char *name_of(const name_value *t, int v) {
   return "";
 }
 
+/* v as JSON text that reads back to exactly v (cJSON's own printing keeps
+ * 15 digits when they are close): the shortest of 15 to 17 digits that does. */
+static cJSON *exact(double v) {
+  char b[40];
+  for (int p = 15; p <= 17; p++) {
+    snprintf(b, sizeof b, "%.*g", p, v);
+    if (strtod(b, NULL) == v) break;
+  }
+  return cJSON_CreateRaw(b);
+}
+
+static cJSON *exact_array(const double *v, int n) {
+  cJSON *a = cJSON_CreateArray();
+  for (int i = 0; a && i < n; i++) cJSON_AddItemToArray(a, exact(v[i]));
+  return a;
+}
+
 char *bv_scene_doc_json(const bv_scene_doc *doc) {
   const bv_scene *sc = &doc->sc;
   cJSON *j = cJSON_CreateObject();
   if (j == NULL) return NULL;
-  cJSON_AddNumberToObject(j, "width", sc->width);
-  cJSON_AddNumberToObject(j, "height", sc->height);
+  cJSON_AddItemToObject(j, "width", exact(sc->width));
+  cJSON_AddItemToObject(j, "height", exact(sc->height));
   if (sc->nisos > 0) { /* before mode: isos set iso mode, mode may then say otherwise */
     cJSON *a = cJSON_AddArrayToObject(j, "isos");
     for (int i = 0; a && i < sc->nisos; i++) {
       cJSON *o = cJSON_CreateObject();
-      cJSON_AddNumberToObject(o, "value", sc->isos[i].value);
-      if (sc->isos[i].rgb_set) cJSON_AddItemToObject(o, "color", cJSON_CreateDoubleArray(sc->isos[i].rgb, 3));
-      cJSON_AddNumberToObject(o, "opacity", sc->isos[i].opacity);
+      cJSON_AddItemToObject(o, "value", exact(sc->isos[i].value));
+      if (sc->isos[i].rgb_set) cJSON_AddItemToObject(o, "color", exact_array(sc->isos[i].rgb, 3));
+      cJSON_AddItemToObject(o, "opacity", exact(sc->isos[i].opacity));
       cJSON_AddItemToArray(a, o);
     }
   }
   cJSON_AddStringToObject(j, "mode", name_of(mode_names, sc->mode));
-  cJSON_AddNumberToObject(j, "iso", sc->iso);
-  cJSON_AddNumberToObject(j, "azimuth", doc->azimuth);
-  cJSON_AddNumberToObject(j, "elevation", doc->elevation);
-  cJSON_AddNumberToObject(j, "distance", doc->distance);
-  cJSON_AddNumberToObject(j, "fov", doc->fov);
+  cJSON_AddItemToObject(j, "iso", exact(sc->iso));
+  cJSON_AddItemToObject(j, "azimuth", exact(doc->azimuth));
+  cJSON_AddItemToObject(j, "elevation", exact(doc->elevation));
+  cJSON_AddItemToObject(j, "distance", exact(doc->distance));
+  cJSON_AddItemToObject(j, "fov", exact(doc->fov));
   cJSON_AddBoolToObject(j, "ortho", doc->ortho);
-  cJSON_AddItemToObject(j, "pan", cJSON_CreateDoubleArray(doc->pan, 2));
-  cJSON_AddNumberToObject(j, "step", sc->step);
+  cJSON_AddItemToObject(j, "pan", exact_array(doc->pan, 2));
+  cJSON_AddItemToObject(j, "step", exact(sc->step));
   cJSON_AddStringToObject(j, "interp", name_of(interp_names, sc->interp));
-  cJSON_AddNumberToObject(j, "ert", sc->ert);
+  cJSON_AddItemToObject(j, "ert", exact(sc->ert));
   cJSON_AddStringToObject(j, "precision", name_of(precision_names, sc->precision));
-  cJSON_AddNumberToObject(j, "jitter", sc->jitter);
-  cJSON_AddNumberToObject(j, "seed", (double)sc->seed);
-  cJSON_AddNumberToObject(j, "tile", sc->tile);
+  cJSON_AddItemToObject(j, "jitter", exact(sc->jitter));
+  cJSON_AddItemToObject(j, "seed", exact((double)sc->seed));
+  cJSON_AddItemToObject(j, "tile", exact(sc->tile));
   cJSON_AddBoolToObject(j, "skip", sc->skip);
   cJSON_AddBoolToObject(j, "prefer_neighbors", sc->prefer_neighbors);
   cJSON_AddStringToObject(j, "simd", name_of(simd_names, sc->simd));
   if (sc->clip.box) {
     const double b[6] = {sc->clip.lo[0], sc->clip.lo[1], sc->clip.lo[2], sc->clip.hi[0], sc->clip.hi[1], sc->clip.hi[2]};
-    cJSON_AddItemToObject(j, "clip_box", cJSON_CreateDoubleArray(b, 6));
+    cJSON_AddItemToObject(j, "clip_box", exact_array(b, 6));
   }
   if (sc->clip.nplanes > 0) {
     cJSON *a = cJSON_AddArrayToObject(j, "clip_planes");
-    for (int i = 0; a && i < sc->clip.nplanes; i++) cJSON_AddItemToArray(a, cJSON_CreateDoubleArray(sc->clip.plane[i], 4));
+    for (int i = 0; a && i < sc->clip.nplanes; i++) cJSON_AddItemToArray(a, exact_array(sc->clip.plane[i], 4));
   }
   cJSON_AddBoolToObject(j, "shade", sc->shade.on);
   cJSON_AddBoolToObject(j, "gradient_opacity", sc->shade.gradient_opacity);
-  cJSON_AddNumberToObject(j, "ambient", sc->shade.ambient);
-  cJSON_AddNumberToObject(j, "diffuse", sc->shade.diffuse);
-  cJSON_AddNumberToObject(j, "specular", sc->shade.specular);
-  cJSON_AddNumberToObject(j, "shininess", sc->shade.shininess);
-  if (sc->shade.light_set) cJSON_AddItemToObject(j, "light", cJSON_CreateDoubleArray(sc->shade.light, 3));
+  cJSON_AddItemToObject(j, "ambient", exact(sc->shade.ambient));
+  cJSON_AddItemToObject(j, "diffuse", exact(sc->shade.diffuse));
+  cJSON_AddItemToObject(j, "specular", exact(sc->shade.specular));
+  cJSON_AddItemToObject(j, "shininess", exact(sc->shade.shininess));
+  if (sc->shade.light_set) cJSON_AddItemToObject(j, "light", exact_array(sc->shade.light, 3));
   cJSON_AddBoolToObject(j, "adaptive", sc->adaptive);
-  cJSON_AddNumberToObject(j, "adaptive_tolerance", sc->adaptive_tolerance);
+  cJSON_AddItemToObject(j, "adaptive_tolerance", exact(sc->adaptive_tolerance));
   cJSON_AddBoolToObject(j, "shadows", sc->shadows);
   cJSON *tf = cJSON_AddObjectToObject(j, "tf");
   cJSON *cs = tf ? cJSON_AddArrayToObject(tf, "colors") : NULL, *os = tf ? cJSON_AddArrayToObject(tf, "opacity") : NULL;
   for (int i = 0; cs && i < sc->tf.ncolor; i++) {
     const double p[4] = {sc->tf.cx[i], sc->tf.c[i][0], sc->tf.c[i][1], sc->tf.c[i][2]};
-    cJSON_AddItemToArray(cs, cJSON_CreateDoubleArray(p, 4));
+    cJSON_AddItemToArray(cs, exact_array(p, 4));
   }
   for (int i = 0; os && i < sc->tf.nalpha; i++) {
     const double p[2] = {sc->tf.ax[i], sc->tf.a[i]};
-    cJSON_AddItemToArray(os, cJSON_CreateDoubleArray(p, 2));
+    cJSON_AddItemToArray(os, exact_array(p, 2));
   }
   char *txt = cJSON_PrintUnformatted(j);
   cJSON_Delete(j);

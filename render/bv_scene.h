@@ -180,6 +180,12 @@ void bv_scene_doc_defaults(bv_scene_doc *doc);
 int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, int tf_files,
                        bv_scene_doc *doc, bv_diag *d);
 
+/* The same for a parsed cJSON object (every number as parsed; what the
+ * viewer applies a message's scene with). */
+struct cJSON;
+int bv_scene_doc_apply(const struct cJSON *obj, const char *name, int keep_preset, int tf_files, bv_scene_doc *doc,
+                       bv_diag *d);
+
 /* Sets field name from text, as a command-line flag gives it: a number for
  * numeric fields, a name for named ones, "true"/"false" for booleans, a
  * file name for "tf" (loaded at once), numbers separated by commas for

@@ -62,6 +62,13 @@ int bv_tf_parse(const char *json, bv_tf *tf, bv_diag *d) {
   cJSON *root = cJSON_Parse(json);
   if (root == NULL) return bv_diag_set(d, BV_EINVAL, "transfer function: not valid JSON near '%.20s'",
                                        cJSON_GetErrorPtr() ? cJSON_GetErrorPtr() : "");
+  int rc = bv_tf_from_json(root, tf, d);
+  cJSON_Delete(root);
+  return rc;
+}
+
+int bv_tf_from_json(const struct cJSON *root, bv_tf *tf, bv_diag *d) {
+  memset(tf, 0, sizeof *tf);
   const cJSON *o = cJSON_IsArray(root) ? cJSON_GetArrayItem(root, 0) : root;
   int rc = 0;
   double buf[4 * BV_TF_MAX_POINTS];
@@ -154,7 +161,6 @@ int bv_tf_parse(const char *json, bv_tf *tf, bv_diag *d) {
         goto out;
       }
 out:
-  cJSON_Delete(root);
   return rc;
 }
 

@@ -29,6 +29,9 @@ typedef struct bv_tf {
  * element is one, with "RGBPoints": [x, r, g, b, ...] and "Points":
  * [x, a, midpoint, sharpness, ...]). */
 int bv_tf_parse(const char *json, bv_tf *tf, bv_diag *d);
+/* The same from a parsed cJSON value (every number as parsed). */
+struct cJSON;
+int bv_tf_from_json(const struct cJSON *v, bv_tf *tf, bv_diag *d);
 /* Reads and parses a file. */
 int bv_tf_load(const char *path, bv_tf *tf, bv_diag *d);
 /* A default for a volume: opacity rising from 0 just above the histogram's

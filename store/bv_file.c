@@ -5,6 +5,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -16,6 +17,9 @@
 
 struct bv_file {
   int fd;
+  int owns_fd;           /* 0 for a level of detail: it shares its file's descriptor */
+  uint32_t nlevels;      /* level 0 only: levels of detail, 1 .. BV_MAX_LEVELS */
+  struct bv_file *lv[BV_MAX_LEVELS]; /* level 0 only: lv[0] = the file itself */
   char *path;
   bv_header h;
   bv_brick_entry *entries;
@@ -44,9 +48,17 @@ const bv_range *bv_file_pyramid(const bv_file *f, uint32_t level, uint32_t dims[
   return f->pyramid + f->level_start[level];
 }
 
+uint32_t bv_file_levels(const bv_file *f) { return f->nlevels ? f->nlevels : 1; }
+
+const bv_file *bv_file_level(const bv_file *f, uint32_t l) {
+  if (l == 0) return f;
+  return l < f->nlevels ? f->lv[l] : NULL;
+}
+
 void bv_file_close(bv_file *f) {
   if (f == NULL) return;
-  if (f->fd >= 0) close(f->fd);
+  for (uint32_t l = 1; l < f->nlevels; l++) bv_file_close(f->lv[l]);
+  if (f->fd >= 0 && f->owns_fd) close(f->fd);
   free(f->path);
   free(f->entries);
   free(f->morton);
@@ -61,9 +73,12 @@ static uint64_t align_up(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
 static int check_header(const bv_file *f, uint64_t fsize, bv_diag *d) {
   const bv_header *h = &f->h;
   const char *p = f->path;
-  if (h->version != BV_FORMAT_VERSION)
-    return bv_diag_set(d, BV_EVERSION, "%s: format version %u, this build reads version %u", p,
-                       h->version, BV_FORMAT_VERSION);
+  if (h->version != BV_FORMAT_VERSION && h->version != BV_FORMAT_VERSION_LEVELS)
+    return bv_diag_set(d, BV_EVERSION, "%s: format version %u, this build reads versions %u and %u", p,
+                       h->version, BV_FORMAT_VERSION, BV_FORMAT_VERSION_LEVELS);
+  if (h->version == BV_FORMAT_VERSION_LEVELS && (h->levels < 2 || h->levels > BV_MAX_LEVELS))
+    return bv_diag_set(d, BV_EFORMAT, "%s: %u levels of detail (a version 2 file has 2 .. %u)", p, h->levels,
+                       BV_MAX_LEVELS);
   unsigned ts = bv_type_size(h->type);
   if (ts == 0) return bv_diag_set(d, BV_EFORMAT, "%s: unknown voxel type %d", p, (int)h->type);
   if (h->brick != 16 && h->brick != 32 && h->brick != 64 && h->brick != 128)
@@ -174,13 +189,188 @@ static int check_entry(const bv_file *f, uint64_t id, const bv_brick_entry *e, b
   return 0;
 }
 
+/* Reads and checks f's brick table and min/max pyramid (at the offsets of
+ * f->h, already checked against the file's size): the table checksum, every
+ * entry, the pyramid against the table and itself, payloads in Morton order
+ * without overlap. *end: where the last payload ends (data_offset when
+ * there is none). */
+static int load_tables(bv_file *f, uint64_t *end_out, bv_diag *d) {
+  const char *path = f->path;
+  int rc = 0;
+  unsigned char *buf = NULL;
+  const bv_header *h = &f->h;
+  uint64_t e3 = (uint64_t)(h->brick + 2 * BV_GHOST);
+  f->brick_bytes = (size_t)(e3 * e3 * e3 * bv_type_size(h->type));
+
+  /* Table and pyramid are contiguous; both fit in the file (checked). */
+  size_t tbytes = (size_t)(h->table_size + h->pyramid_size);
+  buf = malloc(tbytes);
+  uint64_t nodes = bv_pyramid_nodes(h->grid);
+  f->entries = malloc(sizeof *f->entries * h->nbricks);
+  f->pyramid = malloc(sizeof *f->pyramid * nodes);
+  f->level_start = malloc(sizeof *f->level_start * h->pyramid_levels);
+  if (buf == NULL || f->entries == NULL || f->pyramid == NULL || f->level_start == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a table of %llu bricks", path,
+                     (unsigned long long)h->nbricks);
+    goto out;
+  }
+  if ((rc = bv_pread_full(f->fd, buf, tbytes, h->table_offset)) != 0) {
+    rc = bv_diag_set(d, rc, "%s: cannot read brick table", path);
+    goto out;
+  }
+  if (bv__hash(buf, tbytes) != h->table_checksum) {
+    rc = bv_diag_set(d, BV_ECHECKSUM, "%s: brick table checksum mismatch (table damaged)", path);
+    goto out;
+  }
+  for (uint64_t i = 0; i < h->nbricks; i++) {
+    bv__entry_decode(buf + i * BV_ENTRY_SIZE, &f->entries[i]);
+    if ((rc = check_entry(f, i, &f->entries[i], d)) != 0) goto out;
+  }
+  const unsigned char *pb = buf + h->table_size;
+  for (uint64_t i = 0; i < nodes; i++) {
+    f->pyramid[i].vmin = bv_get_f64(pb + i * BV_NODE_SIZE);
+    f->pyramid[i].vmax = bv_get_f64(pb + i * BV_NODE_SIZE + 8);
+  }
+  for (uint32_t l = 0, s = 0; l < h->pyramid_levels; l++) {
+    uint32_t dd[3];
+    bv_pyramid_dims(h->grid, l, dd);
+    f->level_start[l] = s;
+    s += dd[0] * dd[1] * dd[2];
+  }
+  for (uint64_t i = 0; i < h->nbricks; i++) {
+    if (f->pyramid[i].vmin != f->entries[i].vmin || f->pyramid[i].vmax != f->entries[i].vmax) {
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: pyramid level 0 disagrees with brick %llu", path,
+                       (unsigned long long)i);
+      goto out;
+    }
+  }
+
+  /* Every upper node is the min/max of its children, so skipping by the
+   * pyramid never hides a visible brick. */
+  for (uint32_t l = 1; l < h->pyramid_levels && rc == 0; l++) {
+    uint32_t pd[3], cd[3];
+    bv_pyramid_dims(h->grid, l, pd);
+    bv_pyramid_dims(h->grid, l - 1, cd);
+    const bv_range *par = f->pyramid + f->level_start[l], *ch = f->pyramid + f->level_start[l - 1];
+    for (uint32_t z = 0; z < pd[2] && rc == 0; z++)
+      for (uint32_t y = 0; y < pd[1] && rc == 0; y++)
+        for (uint32_t x = 0; x < pd[0] && rc == 0; x++) {
+          double lo = INFINITY, hi = -INFINITY;
+          for (uint32_t k = 0; k < 8; k++) {
+            uint32_t cx = 2 * x + (k & 1), cy = 2 * y + (k >> 1 & 1), cz = 2 * z + (k >> 2);
+            if (cx >= cd[0] || cy >= cd[1] || cz >= cd[2]) continue;
+            const bv_range *c = &ch[cx + (uint64_t)cd[0] * (cy + (uint64_t)cd[1] * cz)];
+            lo = fmin(lo, c->vmin);
+            hi = fmax(hi, c->vmax);
+          }
+          const bv_range *n = &par[x + (uint64_t)pd[0] * (y + (uint64_t)pd[1] * z)];
+          if (n->vmin != lo || n->vmax != hi)
+            rc = bv_diag_set(d, BV_EFORMAT, "%s: pyramid level %u node (%u, %u, %u) disagrees with "
+                             "the level below", path, l, x, y, z);
+        }
+  }
+  if (rc != 0) goto out;
+
+  /* Payloads must lie in Morton order without overlap. */
+  f->morton = malloc(sizeof *f->morton * (h->nbricks ? h->nbricks : 1));
+  if (f->morton == NULL || bv_morton_order(h->grid, f->morton) != 0) {
+    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
+    goto out;
+  }
+  uint64_t end = h->data_offset;
+  for (uint64_t i = 0; i < h->nbricks; i++) {
+    const bv_brick_entry *e = &f->entries[f->morton[i]];
+    if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
+    if (e->offset < end) {
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload overlaps or is out of Morton order",
+                       path, (unsigned long long)f->morton[i]);
+      goto out;
+    }
+    end = e->offset + e->stored_size;
+  }
+  *end_out = end;
+out:
+  free(buf);
+  return rc;
+}
+
+/* Level l of f: its record checked against the level below (dims halved,
+ * rounding up; its section starting on the first page after the level
+ * below ends), then its tables, as a bv_file sharing f's descriptor whose
+ * header is level 0's with the level's geometry: spacing 2^l times, origin
+ * at the centre of its first voxel's 2^l children, value range its own.
+ * *end: where the level below ends; on return, where this one ends. */
+static int open_level(bv_file *f, uint32_t l, uint64_t fsize, uint64_t *end, bv_diag *d) {
+  const bv_header *h0 = &f->h;
+  const struct bv_level_rec *r = &h0->level[l];
+  const bv_file *below = f->lv[l - 1];
+  char name[64];
+  snprintf(name, sizeof name, " (level %u)", l);
+  bv_file *g = calloc(1, sizeof *g);
+  if (g == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", f->path);
+  f->lv[l] = g; /* closed with f */
+  g->fd = f->fd;
+  g->path = malloc(strlen(f->path) + sizeof name);
+  if (g->path == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", f->path);
+  strcpy(g->path, f->path);
+  strcat(g->path, name);
+  const char *p = g->path;
+  uint64_t n = 1;
+  for (int a = 0; a < 3; a++) {
+    const uint64_t want = (below->h.dims[a] + 1) / 2, gw = (want + h0->brick - 1) / h0->brick;
+    if (r->dims[a] != want || r->grid[a] != gw)
+      return bv_diag_set(d, BV_EFORMAT, "%s: dims %c = %llu, grid %u; the level below gives %llu, %llu", p, "xyz"[a],
+                         (unsigned long long)r->dims[a], r->grid[a], (unsigned long long)want,
+                         (unsigned long long)gw);
+    n *= gw;
+  }
+  const uint64_t start = align_up(*end, BV_PAGE_ALIGN), nodes = bv_pyramid_nodes(r->grid);
+  if (r->nbricks != n || r->table_offset != start || r->table_size != n * BV_ENTRY_SIZE ||
+      r->pyramid_levels != bv_pyramid_levels(r->grid) || r->pyramid_offset != r->table_offset + r->table_size ||
+      r->pyramid_size != nodes * BV_NODE_SIZE ||
+      r->data_offset != align_up(r->pyramid_offset + r->pyramid_size, BV_PAGE_ALIGN))
+    return bv_diag_set(d, BV_EFORMAT, "%s: level table layout is inconsistent (section at %llu, expected %llu)", p,
+                       (unsigned long long)r->table_offset, (unsigned long long)start);
+  if (r->data_offset > fsize || n > fsize / BV_ENTRY_SIZE)
+    return bv_diag_set(d, BV_ETRUNCATED, "%s: the level's tables extend past the end of the file", p);
+  g->h = *h0;
+  bv_header *h = &g->h;
+  memcpy(h->dims, r->dims, sizeof h->dims);
+  memcpy(h->grid, r->grid, sizeof h->grid);
+  h->nbricks = r->nbricks;
+  h->table_offset = r->table_offset;
+  h->table_size = r->table_size;
+  h->pyramid_offset = r->pyramid_offset;
+  h->pyramid_size = r->pyramid_size;
+  h->pyramid_levels = r->pyramid_levels;
+  h->data_offset = r->data_offset;
+  h->table_checksum = r->table_checksum;
+  /* payloads end before the next level's section (or the file's end) */
+  h->file_size = l + 1 < h0->levels ? h0->level[l + 1].table_offset : fsize;
+  if (h->file_size > fsize || h->file_size < h->data_offset)
+    return bv_diag_set(d, BV_EFORMAT, "%s: the next level's section starts inside this one", p);
+  const double f2 = (double)(1u << l);
+  for (int a = 0; a < 3; a++) {
+    h->spacing[a] = h0->spacing[a] * f2;
+    h->origin[a] = h0->origin[a] + 0.5 * (f2 - 1) * h0->spacing[a];
+  }
+  int rc = load_tables(g, end, d);
+  if (rc != 0) return rc;
+  const bv_range *top = g->pyramid + g->level_start[h->pyramid_levels - 1];
+  h->vmin = top->vmin;
+  h->vmax = top->vmax;
+  if (l + 1 == h0->levels && h0->file_size != *end)
+    return bv_diag_set(d, BV_EFORMAT, "%s: file is %llu bytes, its last level ends at %llu", p,
+                       (unsigned long long)h0->file_size, (unsigned long long)*end);
+  return 0;
+}
+
 int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
   *out = NULL;
   bv_file *f = calloc(1, sizeof *f);
   if (f == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
   f->fd = -1;
   int rc = 0;
-  unsigned char *buf = NULL;
   f->path = strdup(path);
   if (f->path == NULL) {
     rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
@@ -226,101 +416,16 @@ int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
   }
   bv__header_decode(hb, &f->h);
   if ((rc = check_header(f, fsize, d)) != 0) goto fail;
-  const bv_header *h = &f->h;
-  uint64_t e3 = (uint64_t)(h->brick + 2 * BV_GHOST);
-  f->brick_bytes = (size_t)(e3 * e3 * e3 * bv_type_size(h->type));
-
-  /* Table and pyramid are contiguous; both fit in the file (checked). */
-  size_t tbytes = (size_t)(h->table_size + h->pyramid_size);
-  buf = malloc(tbytes);
-  uint64_t nodes = bv_pyramid_nodes(h->grid);
-  f->entries = malloc(sizeof *f->entries * h->nbricks);
-  f->pyramid = malloc(sizeof *f->pyramid * nodes);
-  f->level_start = malloc(sizeof *f->level_start * h->pyramid_levels);
-  if (buf == NULL || f->entries == NULL || f->pyramid == NULL || f->level_start == NULL) {
-    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a table of %llu bricks", path,
-                     (unsigned long long)h->nbricks);
-    goto fail;
-  }
-  if ((rc = bv_pread_full(f->fd, buf, tbytes, h->table_offset)) != 0) {
-    rc = bv_diag_set(d, rc, "%s: cannot read brick table", path);
-    goto fail;
-  }
-  if (bv__hash(buf, tbytes) != h->table_checksum) {
-    rc = bv_diag_set(d, BV_ECHECKSUM, "%s: brick table checksum mismatch (table damaged)", path);
-    goto fail;
-  }
-  for (uint64_t i = 0; i < h->nbricks; i++) {
-    bv__entry_decode(buf + i * BV_ENTRY_SIZE, &f->entries[i]);
-    if ((rc = check_entry(f, i, &f->entries[i], d)) != 0) goto fail;
-  }
-  const unsigned char *pb = buf + h->table_size;
-  for (uint64_t i = 0; i < nodes; i++) {
-    f->pyramid[i].vmin = bv_get_f64(pb + i * BV_NODE_SIZE);
-    f->pyramid[i].vmax = bv_get_f64(pb + i * BV_NODE_SIZE + 8);
-  }
-  for (uint32_t l = 0, s = 0; l < h->pyramid_levels; l++) {
-    uint32_t dd[3];
-    bv_pyramid_dims(h->grid, l, dd);
-    f->level_start[l] = s;
-    s += dd[0] * dd[1] * dd[2];
-  }
-  for (uint64_t i = 0; i < h->nbricks; i++) {
-    if (f->pyramid[i].vmin != f->entries[i].vmin || f->pyramid[i].vmax != f->entries[i].vmax) {
-      rc = bv_diag_set(d, BV_EFORMAT, "%s: pyramid level 0 disagrees with brick %llu", path,
-                       (unsigned long long)i);
-      goto fail;
-    }
-  }
-
-  /* Every upper node is the min/max of its children, so skipping by the
-   * pyramid never hides a visible brick. */
-  for (uint32_t l = 1; l < h->pyramid_levels && rc == 0; l++) {
-    uint32_t pd[3], cd[3];
-    bv_pyramid_dims(h->grid, l, pd);
-    bv_pyramid_dims(h->grid, l - 1, cd);
-    const bv_range *par = f->pyramid + f->level_start[l], *ch = f->pyramid + f->level_start[l - 1];
-    for (uint32_t z = 0; z < pd[2] && rc == 0; z++)
-      for (uint32_t y = 0; y < pd[1] && rc == 0; y++)
-        for (uint32_t x = 0; x < pd[0] && rc == 0; x++) {
-          double lo = INFINITY, hi = -INFINITY;
-          for (uint32_t k = 0; k < 8; k++) {
-            uint32_t cx = 2 * x + (k & 1), cy = 2 * y + (k >> 1 & 1), cz = 2 * z + (k >> 2);
-            if (cx >= cd[0] || cy >= cd[1] || cz >= cd[2]) continue;
-            const bv_range *c = &ch[cx + (uint64_t)cd[0] * (cy + (uint64_t)cd[1] * cz)];
-            lo = fmin(lo, c->vmin);
-            hi = fmax(hi, c->vmax);
-          }
-          const bv_range *n = &par[x + (uint64_t)pd[0] * (y + (uint64_t)pd[1] * z)];
-          if (n->vmin != lo || n->vmax != hi)
-            rc = bv_diag_set(d, BV_EFORMAT, "%s: pyramid level %u node (%u, %u, %u) disagrees with "
-                             "the level below", path, l, x, y, z);
-        }
-  }
-  if (rc != 0) goto fail;
-
-  /* Payloads must lie in Morton order without overlap. */
-  f->morton = malloc(sizeof *f->morton * (h->nbricks ? h->nbricks : 1));
-  if (f->morton == NULL || bv_morton_order(h->grid, f->morton) != 0) {
-    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
-    goto fail;
-  }
-  uint64_t end = h->data_offset;
-  for (uint64_t i = 0; i < h->nbricks; i++) {
-    const bv_brick_entry *e = &f->entries[f->morton[i]];
-    if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
-    if (e->offset < end) {
-      rc = bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload overlaps or is out of Morton order",
-                       path, (unsigned long long)f->morton[i]);
-      goto fail;
-    }
-    end = e->offset + e->stored_size;
-  }
-  free(buf);
+  f->owns_fd = 1;
+  uint64_t end;
+  if ((rc = load_tables(f, &end, d)) != 0) goto fail;
+  f->nlevels = f->h.levels;
+  f->lv[0] = f;
+  for (uint32_t l = 1; l < f->nlevels; l++)
+    if ((rc = open_level(f, l, fsize, &end, d)) != 0) goto fail;
   *out = f;
   return 0;
 fail:
-  free(buf);
   bv_file_close(f);
   return rc;
 }
@@ -391,7 +496,15 @@ int bv_file_read_brick(const bv_file *f, uint64_t id, void *dst, void *scratch, 
   return rc;
 }
 
+static int verify_level(const bv_file *f, bv_diag *d);
+
 int bv_file_verify(const bv_file *f, bv_diag *d) {
+  int rc = verify_level(f, d);
+  for (uint32_t l = 1; rc == 0 && l < f->nlevels; l++) rc = verify_level(f->lv[l], d);
+  return rc;
+}
+
+static int verify_level(const bv_file *f, bv_diag *d) {
   void *dst = malloc(f->brick_bytes);
   void *scratch = malloc(bv_codec_bound(BV_CODEC_ZSTD, f->brick_bytes) +
                          bv_codec_bound(BV_CODEC_BLOSC_ZSTD, f->brick_bytes));

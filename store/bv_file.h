@@ -29,6 +29,14 @@ int bv_file_open(const char *path, bv_file **out, bv_diag *d);
 void bv_file_close(bv_file *f);
 
 const bv_header *bv_file_header(const bv_file *f);
+/* Levels of detail (1 for a version 1 file), and level l as a bv_file of
+ * its own (level 0: f itself; NULL past the last): its header holds the
+ * level's dims, grid, tables, spacing (2^l times level 0's), origin (the
+ * centre of its first voxel's children) and value range, and every call
+ * below works on it; it lives as long as f and names itself
+ * "PATH (level l)" in messages. */
+uint32_t bv_file_levels(const bv_file *f);
+const bv_file *bv_file_level(const bv_file *f, uint32_t l);
 const char *bv_file_path(const bv_file *f);
 int bv_file_fd(const bv_file *f);
 /* Entry of brick id (0 <= id < nbricks; id = x + gx*(y + gy*z)). */
@@ -56,8 +64,8 @@ int bv_file_decode_payload(const bv_file *f, uint64_t id, const void *src, void 
 /* Fills dst with the constant value of an EMPTY or HOMOGENEOUS brick. */
 void bv_file_fill_constant(const bv_file *f, uint64_t id, void *dst);
 
-/* Reads and checks every brick; on the first bad one returns its error with
- * d naming the brick. */
+/* Reads and checks every brick (of every level, when f is level 0); on the
+ * first bad one returns its error with d naming the brick and its level. */
 int bv_file_verify(const bv_file *f, bv_diag *d);
 
 /* Writes the volume as a little-endian raw file (x fastest) to out,

@@ -149,6 +149,25 @@ void bv__header_encode(const bv_header *h, unsigned char *b) {
   for (unsigned i = 0; i < BV_HIST_BINS; i++) bv_put_u64(b + BV_H_HIST + 8 * i, h->hist[i]);
   size_t n = strnlen(h->source, BV_SOURCE_MAX - 1);
   memcpy(b + BV_H_SOURCE, h->source, n);
+  if (h->version >= BV_FORMAT_VERSION_LEVELS) {
+    bv_put_u32(b + BV_H_LEVELS, h->levels);
+    for (uint32_t l = 1; l < h->levels && l < BV_MAX_LEVELS; l++) {
+      const struct bv_level_rec *r = &h->level[l];
+      unsigned char *q = b + BV_H_LEVEL_RECS + (size_t)(l - 1) * BV_LEVEL_REC_SIZE;
+      for (int a = 0; a < 3; a++) {
+        bv_put_u64(q + BV_L_DIMS + 8 * a, r->dims[a]);
+        bv_put_u32(q + BV_L_GRID + 4 * a, r->grid[a]);
+      }
+      bv_put_u32(q + BV_L_PYRAMID_LEVELS, r->pyramid_levels);
+      bv_put_u64(q + BV_L_NBRICKS, r->nbricks);
+      bv_put_u64(q + BV_L_TABLE_OFFSET, r->table_offset);
+      bv_put_u64(q + BV_L_TABLE_SIZE, r->table_size);
+      bv_put_u64(q + BV_L_PYRAMID_OFFSET, r->pyramid_offset);
+      bv_put_u64(q + BV_L_PYRAMID_SIZE, r->pyramid_size);
+      bv_put_u64(q + BV_L_DATA_OFFSET, r->data_offset);
+      bv_put_u64(q + BV_L_TABLE_CHECKSUM, r->table_checksum);
+    }
+  }
   bv_put_u64(b + BV_H_CHECKSUM, bv__hash(b, BV_H_CHECKSUM));
 }
 
@@ -182,6 +201,25 @@ void bv__header_decode(const unsigned char *b, bv_header *h) {
   for (unsigned i = 0; i < BV_HIST_BINS; i++) h->hist[i] = bv_get_u64(b + BV_H_HIST + 8 * i);
   memcpy(h->source, b + BV_H_SOURCE, BV_SOURCE_MAX - 1);
   h->source[BV_SOURCE_MAX - 1] = '\0';
+  h->levels = 1;
+  if (h->version < BV_FORMAT_VERSION_LEVELS) return;
+  h->levels = bv_get_u32(b + BV_H_LEVELS); /* checked by the reader */
+  for (uint32_t l = 1; l < h->levels && l < BV_MAX_LEVELS; l++) {
+    struct bv_level_rec *r = &h->level[l];
+    const unsigned char *q = b + BV_H_LEVEL_RECS + (size_t)(l - 1) * BV_LEVEL_REC_SIZE;
+    for (int a = 0; a < 3; a++) {
+      r->dims[a] = bv_get_u64(q + BV_L_DIMS + 8 * a);
+      r->grid[a] = bv_get_u32(q + BV_L_GRID + 4 * a);
+    }
+    r->pyramid_levels = bv_get_u32(q + BV_L_PYRAMID_LEVELS);
+    r->nbricks = bv_get_u64(q + BV_L_NBRICKS);
+    r->table_offset = bv_get_u64(q + BV_L_TABLE_OFFSET);
+    r->table_size = bv_get_u64(q + BV_L_TABLE_SIZE);
+    r->pyramid_offset = bv_get_u64(q + BV_L_PYRAMID_OFFSET);
+    r->pyramid_size = bv_get_u64(q + BV_L_PYRAMID_SIZE);
+    r->data_offset = bv_get_u64(q + BV_L_DATA_OFFSET);
+    r->table_checksum = bv_get_u64(q + BV_L_TABLE_CHECKSUM);
+  }
 }
 
 void bv__entry_encode(const bv_brick_entry *e, unsigned char *b) {

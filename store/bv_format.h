@@ -1,4 +1,4 @@
-/* bv_format.h - the brick file format, version 1 (see store/FORMAT.md).
+/* bv_format.h - the brick file format, versions 1 and 2 (see store/FORMAT.md).
  *
  * These are the decoded, in-memory forms of the on-disk records. The on-disk
  * encoding is little-endian and fixed-layout; bv_file.c and bv_writer.c are
@@ -14,7 +14,9 @@ extern "C" {
 #endif
 
 #define BV_MAGIC "BRICKVOL"
-#define BV_FORMAT_VERSION 1u
+#define BV_FORMAT_VERSION 1u        /* one level */
+#define BV_FORMAT_VERSION_LEVELS 2u /* levels of detail after level 0 */
+#define BV_MAX_LEVELS 16u
 #define BV_HEADER_SIZE 4096u
 #define BV_ENTRY_SIZE 64u
 #define BV_NODE_SIZE 16u
@@ -71,6 +73,19 @@ typedef struct bv_header {
   uint64_t table_checksum;
   uint64_t hist[BV_HIST_BINS];
   char source[BV_SOURCE_MAX]; /* NUL-terminated */
+  /* Version 2: levels of detail. levels >= 1 (1 for version 1); for level
+   * l = 1 .. levels - 1, its geometry and where its section lies. */
+  uint32_t levels;
+  struct bv_level_rec {
+    uint64_t dims[3];
+    uint32_t grid[3];
+    uint32_t pyramid_levels;
+    uint64_t nbricks;
+    uint64_t table_offset, table_size;
+    uint64_t pyramid_offset, pyramid_size;
+    uint64_t data_offset;
+    uint64_t table_checksum;
+  } level[BV_MAX_LEVELS];
 } bv_header;
 
 typedef struct bv_brick_entry {

@@ -37,7 +37,23 @@ enum {
   BV_H_TABLE_CHECKSUM = 208,
   BV_H_HIST = 224,
   BV_H_SOURCE = 2272,
+  BV_H_LEVELS = 2528,     /* version 2 */
+  BV_H_LEVEL_RECS = 2536, /* levels - 1 records of BV_LEVEL_REC_SIZE bytes, for levels 1 .. */
   BV_H_CHECKSUM = 4088
+};
+/* Byte offsets inside a level record. */
+enum {
+  BV_L_DIMS = 0,
+  BV_L_GRID = 24,
+  BV_L_PYRAMID_LEVELS = 36,
+  BV_L_NBRICKS = 40,
+  BV_L_TABLE_OFFSET = 48,
+  BV_L_TABLE_SIZE = 56,
+  BV_L_PYRAMID_OFFSET = 64,
+  BV_L_PYRAMID_SIZE = 72,
+  BV_L_DATA_OFFSET = 80,
+  BV_L_TABLE_CHECKSUM = 88,
+  BV_LEVEL_REC_SIZE = 96
 };
 
 static inline void bv_put_u32(unsigned char *p, uint32_t v) {

@@ -42,6 +42,7 @@
 #include "bv_format_internal.h"
 #include "bv_io.h"
 #include "bv_par.h"
+#include "bv_writer_internal.h"
 
 /* Largest brick edge with its ghosts. */
 #define MAX_E (128 + 2 * BV_GHOST)
@@ -720,7 +721,7 @@ static int check_params(const bv_build_params *p, const char *out, bv_diag *d) {
   return 0;
 }
 
-int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out_path,
+int bv__build_level(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out_path,
              bv_build_stats *stats, bv_diag *d) {
   int rc = check_params(p, out_path, d);
   if (rc != 0) return rc;
@@ -790,6 +791,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   bv_header h;
   memset(&h, 0, sizeof h);
   h.version = BV_FORMAT_VERSION;
+  h.levels = 1;
   for (int a = 0; a < 3; a++) {
     h.dims[a] = p->dims[a];
     h.grid[a] = b.grid[a];

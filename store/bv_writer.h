@@ -47,12 +47,13 @@ typedef struct bv_build_params {
   bv_progress_fn progress;
   void *progress_ctx;
   bv_slice_view_fn view; /* NULL: slices are copied through fn; same ctx */
+  uint32_t levels;   /* levels of detail: 1 (a version 1 file), 0 for all down to one brick */
 } bv_build_params;
 
 #define BV_BUILD_PARAMS_DEFAULTS                                                        \
   {                                                                                     \
     {0, 0, 0}, BV_TYPE_U8, 64, BV_CODEC_NONE, 0, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}, 0.0, \
-        0, "", 0, NULL, NULL, NULL                                                      \
+        0, "", 0, NULL, NULL, NULL, 1                                                   \
   }
 
 /* Summary of a finished build. */
@@ -63,9 +64,15 @@ typedef struct bv_build_stats {
 
 /* Builds out_path from the slices read through fn. A f32 volume holding a NaN
  * or an infinity is refused with its first coordinate. On any error nothing
- * is left under out_path. stats may be NULL. */
+ * is left under out_path. stats may be NULL (its figures: every level).
+ * With levels other than 1, level l + 1 is made from level l as written
+ * (each voxel the mean of its 2x2x2 children, store/FORMAT.md), bricked the
+ * same way, and the levels are joined into one version 2 file. */
 int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out_path,
              bv_build_stats *stats, bv_diag *d);
+
+/* The number of levels down to the first whose every axis fits one brick. */
+uint32_t bv_levels_auto(const uint64_t dims[3], uint32_t brick);
 
 #ifdef __cplusplus
 }

@@ -176,6 +176,7 @@ def test_hello_and_first_frame(server):
 
 @pytest.mark.parametrize("fields", [
     {"azimuth": 70, "elevation": 10},
+    {"azimuth": 0.1 + 0.2, "elevation": 1 / 3, "distance": 123.45678901234567, "pan": [0.1, 1 / 7]},
     {"azimuth": -20, "shade": True, "light": [1, 0.5, 1], "width": 64, "height": 72, "pan": [3, -2]},
     {"mode": "iso", "iso": 120, "azimuth": 200},
     {"mode": "mip", "quality": "exact"},

@@ -145,10 +145,9 @@ static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, doubl
   cJSON_AddItemToObject(st, "per_rank", rk);
   cJSON_AddItemToObject(j, "stats", st);
   if (!c->interactive) {
-    char *sj = bv_scene_doc_json(doc);
-    cJSON *sc = sj ? cJSON_Parse(sj) : NULL;
+    char *sj = bv_scene_doc_json(doc); /* as it is, every number exact */
+    if (sj) cJSON_AddItemToObject(j, "scene", cJSON_CreateRaw(sj));
     free(sj);
-    if (sc) cJSON_AddItemToObject(j, "scene", sc);
   }
   char *t = cJSON_PrintUnformatted(j);
   cJSON_Delete(j);

@@ -86,18 +86,14 @@ int bv_view_message(const char *buf, size_t len, bv_scene_doc *doc, bv_diag *d) 
   for (int i = 0; rc == 0 && run_fields[i]; i++)
     if (cJSON_GetObjectItemCaseSensitive(scene, run_fields[i]) != NULL)
       rc = bv_diag_set(d, BV_EINVAL, "scene: field '%s' cannot be set from the viewer", run_fields[i]);
-  char *txt = rc == 0 ? cJSON_PrintUnformatted(scene) : NULL;
-  if (rc == 0 && txt == NULL) rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
-  cJSON_Delete(j);
-  if (rc != 0) return rc;
-  bv_scene_doc *next = malloc(sizeof *next);
-  if (next == NULL) {
-    free(txt);
-    return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  bv_scene_doc *next = rc == 0 ? malloc(sizeof *next) : NULL;
+  if (rc == 0 && next == NULL) rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+  if (rc == 0) {
+    *next = *doc;
+    rc = bv_scene_doc_apply(scene, "scene", 0, 0, next, d); /* the numbers as sent */
   }
-  *next = *doc;
-  rc = bv_scene_doc_parse(txt, "scene", 0, 0, next, d);
-  free(txt);
+  cJSON_Delete(j);
+  if (next == NULL) return rc;
   if (rc == 0 && (uint64_t)next->sc.width * next->sc.height > BV_VIEW_MAX_PIXELS)
     rc = bv_diag_set(d, BV_EINVAL, "scene: width x height = %u x %u is over the viewer's %u pixels", next->sc.width,
                      next->sc.height, BV_VIEW_MAX_PIXELS);

@@ -1,7 +1,8 @@
-"""The brick file reader (store/FORMAT.md, version 1)."""
+"""The brick file reader (store/FORMAT.md, versions 1 and 2)."""
 
 import builtins
 import collections
+import copy
 import mmap
 import os
 import struct
@@ -15,6 +16,8 @@ PAGE = 4096
 GHOST = 2
 MAGIC = b"BRICKVOL"
 VERSION = 1
+VERSION_LEVELS = 2  # levels of detail
+MAX_LEVELS = 16
 
 TYPES = {1: ("u8", np.dtype("<u1")), 2: ("u16", np.dtype("<u2")),
          3: ("i16", np.dtype("<i2")), 4: ("f32", np.dtype("<f4"))}
@@ -104,6 +107,7 @@ class BrickFile:
             self._map = mmap.mmap(self._fh.fileno(), 0, access=mmap.ACCESS_READ) if self._size else None
             self._read_header()
             self._read_table()
+            self._open_levels()
         except BaseException:
             self.close()
             raise
@@ -128,8 +132,12 @@ class BrickFile:
         version, header_size = struct.unpack_from("<II", hb, 8)
         if header_size != HEADER_SIZE:
             self._fail("format", f"header size {header_size}, expected {HEADER_SIZE}")
-        if version != VERSION:
-            self._fail("version", f"format version {version}, this reader reads version {VERSION}")
+        if version not in (VERSION, VERSION_LEVELS):
+            self._fail("version", f"format version {version}, this reader reads versions "
+                                  f"{VERSION} and {VERSION_LEVELS}")
+        (nlevels,) = struct.unpack_from("<I", hb, 2528) if version == VERSION_LEVELS else (1,)
+        if version == VERSION_LEVELS and not 2 <= nlevels <= MAX_LEVELS:
+            self._fail("format", f"{nlevels} levels of detail (a version 2 file has 2 .. {MAX_LEVELS})")
         dims = struct.unpack_from("<3Q", hb, 16)
         vtype, brick, ghost, codec = struct.unpack_from("<4I", hb, 40)
         grid = struct.unpack_from("<3I", hb, 56)
@@ -197,7 +205,13 @@ class BrickFile:
         self.nbricks = n
         self.histogram = np.frombuffer(hb, dtype="<u8", count=256, offset=224).copy()
         self.source = hb[2272:2528].split(b"\0", 1)[0].decode("utf-8", "replace")
-        self.levels = 1  # levels of detail: version 1 files hold one
+        self.levels = nlevels  # levels of detail: version 1 files hold one
+        self._records = [None] + [struct.unpack_from("<3Q3II7Q", hb, 2536 + 96 * (l - 1))
+                                  for l in range(1, nlevels)]
+        self._level, self._parent, self._sub = 0, None, {}
+        self._table_offset = table_offset
+        # level 0's payloads end before level 1's section
+        self._limit = self._records[1][8] if nlevels > 1 else size
         self.data_offset = data_offset
         self.pyramid_levels = pyramid_levels
         self._table_checksum = table_checksum
@@ -205,7 +219,7 @@ class BrickFile:
 
     def _read_table(self):
         B, n = self.brick_size, self.nbricks
-        start, (poff, levels) = HEADER_SIZE, self._pyramid
+        start, (poff, levels) = self._table_offset, self._pyramid
         end = poff + sum(x * y * z for x, y, z in levels) * NODE_SIZE
         if _xxh3(self._map[start:end]) != self._table_checksum:
             self._fail("checksum", "brick table checksum mismatch")
@@ -241,11 +255,11 @@ class BrickFile:
             lambda i: f"unknown codec {t['codec'][i]}")
         bad(stored & ((t["offset"] % PAGE != 0) | (t["offset"] < self.data_offset)),
             lambda i: f"payload offset {t['offset'][i]} is misplaced")
-        size = np.uint64(self._size)
+        size = np.uint64(self._limit)
         bad(stored & ((t["stored_size"] == 0) | (t["offset"] >= size)
                       | (t["stored_size"] > size - np.minimum(t["offset"], size))),
             lambda i: f"payload [{t['offset'][i]}, +{t['stored_size'][i]}) points past the end "
-                      f"of the file ({self._size} bytes)")
+                      f"of the {'file' if self._limit == self._size else 'level'} ({self._limit} bytes)")
         bad(stored & (t["codec"] == 0) & (t["stored_size"] != t["raw_size"]),
             lambda i: f"uncompressed payload of {t['stored_size'][i]} bytes")
         bound = np.array([codec_bound(int(k), self.brick_bytes) for k in range(4)], dtype=np.uint64)
@@ -281,6 +295,69 @@ class BrickFile:
                 self._fail("format", f"pyramid level {l} disagrees with the level below")
         self.table = t
         self.pyramid = nodes
+        # where the payloads end: the next level's section starts on the page after
+        self._end = int((off + sz).max()) if len(so) else self.data_offset
+
+    def _open_levels(self):
+        """Checks every level's record against the level below and reads its tables."""
+        below = self
+        for l in range(1, self.levels):
+            sub = below._make_level(l)
+            self._sub[l] = sub
+            below = sub
+        if self.levels > 1 and below._end != self._size:
+            self._fail("format", f"file is {self._size} bytes, its last level ends at {below._end}")
+
+    def _make_level(self, l):
+        r = self._records[l]
+        dims, grid, plevels = r[0:3], r[3:6], r[6]
+        nbricks, toff, tsize, poff, psize, doff, tsum = r[7:14]
+        sub = copy.copy(self)
+        sub._level, sub._parent = l, self if self._parent is None else self._parent
+        sub._sub, sub._checked, sub._cache, sub._cache_bytes = {}, set(), collections.OrderedDict(), 0
+        sub.path = f"{self.path.split(' (level')[0]} (level {l})"
+        B = self.brick_size
+        for a in range(3):
+            want = -(-self.dims[a] // 2)
+            if dims[a] != want or grid[a] != -(-want // B):
+                sub._fail("format", f"dims {'xyz'[a]} = {dims[a]}, grid {grid[a]}; the level below "
+                                    f"gives {want}, {-(-want // B)}")
+        n = grid[0] * grid[1] * grid[2]
+        start = -(-self._end // PAGE) * PAGE
+        levels = pyramid_dims(grid)
+        nodes = sum(x * y * z for x, y, z in levels)
+        if (nbricks != n or toff != start or tsize != n * ENTRY_SIZE or plevels != len(levels)
+                or poff != toff + tsize or psize != nodes * NODE_SIZE
+                or doff != -(-(poff + psize) // PAGE) * PAGE):
+            sub._fail("format", f"level table layout is inconsistent (section at {toff}, expected {start})")
+        if doff > self._size:
+            sub._fail("truncated", "the level's tables extend past the end of the file")
+        nxt = self._records[l + 1][8] if l + 1 < self.levels else self._size
+        if nxt > self._size or nxt < doff:
+            sub._fail("format", "the next level's section starts inside this one")
+        f = float(1 << l)
+        base = self._parent or self
+        sub.dims, sub.grid, sub.nbricks = tuple(int(v) for v in dims), tuple(int(v) for v in grid), n
+        sub.spacing = tuple(base.spacing[a] * f for a in range(3))
+        sub.origin = tuple(base.origin[a] + 0.5 * (f - 1) * base.spacing[a] for a in range(3))
+        sub.pyramid_levels, sub.data_offset, sub._table_offset = plevels, doff, toff
+        sub._table_checksum, sub._pyramid, sub._limit = tsum, (poff, levels), nxt
+        sub._read_table()
+        top = sub.pyramid[-1].reshape(-1, 2)[0]
+        sub.range = (float(top[0]), float(top[1]))
+        return sub
+
+    def level(self, l):
+        """Level of detail l as a BrickFile of its own (level 0: this one): its
+        dims halved l times (rounding up), spacing 2^l times, origin at the centre
+        of its first voxel's children, its own value range; it lives as long as
+        this file."""
+        if l == self._level:
+            return self
+        base = self._parent or self
+        if not 0 <= l < base.levels:
+            raise IndexError(f"level {l}: the file has levels 0 .. {base.levels - 1}")
+        return base if l == 0 else base._sub[l]
 
     # ---- what it holds ----
 
@@ -320,6 +397,12 @@ class BrickFile:
             "min": self.range[0], "max": self.range[1], "background": self.background,
             "pyramid_levels": self.pyramid_levels, "data_offset": self.data_offset,
             "histogram": [int(v) for v in self.histogram], "source": self.source,
+            "levels": [{"level": l, "dims": list(self.level(l).dims), "grid": list(self.level(l).grid),
+                        "spacing": list(self.level(l).spacing), "bricks": self.level(l).nbricks,
+                        "stored": int(((self.level(l).table["flags"] & 3) == 0).sum()),
+                        "payload_bytes": int(self.level(l).table["stored_size"].sum()),
+                        "min": self.level(l).range[0], "max": self.level(l).range[1]}
+                       for l in range((self._parent or self).levels)],
         }
 
     # ---- bricks ----
@@ -460,8 +543,15 @@ class BrickFile:
         return self.read_region(0, self.dims[0], 0, self.dims[1], 0, self.dims[2])
 
     def verify(self):
-        """Decodes every stored brick and checks its checksum (raising
-        BrickFileError at the first bad one); returns the number checked."""
+        """Decodes every stored brick (of every level, on level 0) and checks its
+        checksum (raising BrickFileError at the first bad one, naming its level);
+        returns the number checked."""
+        n = self._verify_level()
+        if self._level == 0:
+            n += sum(sub._verify_level() for sub in self._sub.values())
+        return n
+
+    def _verify_level(self):
         saved, self._verify = self._verify, True
         try:
             n = 0
@@ -478,6 +568,10 @@ class BrickFile:
     # ---- lifetime ----
 
     def close(self):
+        if getattr(self, "_parent", None) is not None:  # a level: its file closes the mapping
+            return
+        for sub in getattr(self, "_sub", {}).values():
+            sub._map, sub.table, sub.pyramid = None, None, None
         m, self._map = getattr(self, "_map", None), None
         self._cache = collections.OrderedDict()
         self.table = None

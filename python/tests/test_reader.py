@@ -39,14 +39,67 @@ def volume(shape, dtype, seed):
     return a
 
 
-def build(tmp_path, a, type_name, codec, brick=16, name="v"):
+def build(tmp_path, a, type_name, codec, brick=16, name="v", extra=()):
     raw, out = tmp_path / f"{name}.raw", tmp_path / f"{name}.bv"
     a.astype(a.dtype.newbyteorder("<")).tofile(raw)
     z, y, x = a.shape
     subprocess.run([BRICKTOOL, "build", str(raw), "--dims", f"{x}x{y}x{z}", "--type", type_name,
-                    "--codec", codec, "--brick", str(brick), "--quiet", "-o", str(out)],
+                    "--codec", codec, "--brick", str(brick), "--quiet", "-o", str(out), *extra],
                    check=True, capture_output=True)
     return out
+
+
+def reduce_level(a):
+    """The next level of detail of a (z, y, x): the mean of each voxel's 2x2x2
+    children, an odd edge repeating its neighbour; integers floor(mean + 1/2)."""
+    p = np.pad(a.astype(np.float64), [(0, s % 2) for s in a.shape], mode="edge")
+    m = p.reshape(p.shape[0] // 2, 2, p.shape[1] // 2, 2, p.shape[2] // 2, 2).sum(axis=(1, 3, 5)) / 8
+    return m.astype(np.float32) if a.dtype.kind == "f" else np.floor(m + 0.5).astype(a.dtype)
+
+
+@pytest.mark.parametrize("type_name,dtype,codec", [("u8", np.uint8, "none"), ("i16", np.int16, "zstd"),
+                                                   ("f32", np.float32, "blosc-lz4")])
+def test_levels_of_detail(tmp_path, type_name, dtype, codec):
+    a = volume((37, 29, 42), dtype, seed=21)
+    p = build(tmp_path, a, type_name, codec, extra=("--levels", "auto"))
+    want_info = json.loads(subprocess.run([BRICKTOOL, "info", "--json", str(p)], check=True,
+                                          capture_output=True, text=True).stdout)
+    with brickvol.open(p) as f:
+        assert f.version == 2 and f.levels == 3 and f.level(0) is f
+        got_levels = f.info()["levels"]
+        assert len(got_levels) == len(want_info["levels"])
+        for g, w in zip(got_levels, want_info["levels"]):  # bricktool prints 15 digits
+            assert set(g) == set(w) and all(g[k] == pytest.approx(w[k], rel=1e-14) for k in w)
+        ref = a
+        for l in range(f.levels):
+            lv = f.level(l)
+            if l:
+                ref = reduce_level(ref)
+            assert lv.shape == ref.shape and lv.spacing == tuple(2.0 ** l for _ in range(3))
+            got = lv[:, :, :]
+            if dtype == np.float32:
+                np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-6)
+            else:
+                np.testing.assert_array_equal(got, ref)
+            out = tmp_path / f"l{l}.raw"
+            subprocess.run([BRICKTOOL, "extract", str(p), "--level", str(l), "-o", str(out)], check=True)
+            np.testing.assert_array_equal(got, np.fromfile(out, dtype=np.dtype(dtype).newbyteorder("<"))
+                                          .reshape(got.shape))
+        assert f.verify() == sum(int(((f.level(l).table["flags"] & 3) == 0).sum()) for l in range(3))
+        with pytest.raises(IndexError):
+            f.level(3)
+        e = f.level(1).table[np.flatnonzero((f.level(1).table["flags"] & 3) == 0)[0]]
+        at = int(e["offset"]) + 5
+    bad = tmp_path / "bad.bv"
+    shutil.copy(p, bad)
+    with open(bad, "r+b") as fh:
+        fh.seek(at)
+        b = fh.read(1)[0]
+        fh.seek(at)
+        fh.write(bytes([b ^ 0x11]))
+    with brickvol.open(bad) as f, pytest.raises(brickvol.BrickFileError) as err:
+        f.verify()
+    assert "(level 1)" in str(err.value) and err.value.kind in ("checksum", "codec")  # compressed: may not decode
 
 
 @pytest.mark.parametrize("type_name", ["u8", "u16", "i16", "f32"])
