@@ -2,8 +2,9 @@
  * every payload's decode and checksum.
  *
  * Input: one mode byte, then the file image. Mode bit 0: recompute the header
- * and table checksums first, so mutations reach the structural checks
- * behind them; bit 1: read every brick (decompress, check) after opening. */
+ * and table checksums (every level's) first, so mutations reach the
+ * structural checks behind them; bit 1: read every brick of every level
+ * (decompress, check) after opening. */
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
@@ -27,16 +28,17 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   bv_file *f;
   int rc = bv_file_open(path, &f, d);
   if (rc == 0) {
-    if (mode & 2) {
-      const bv_header *h = bv_file_header(f);
-      void *dst = malloc(bv_file_brick_bytes(f));
+    for (uint32_t l = 0; (mode & 2) && l < bv_file_levels(f); l++) { /* every level of detail */
+      const bv_file *fl = bv_file_level(f, l);
+      const bv_header *h = bv_file_header(fl);
+      void *dst = malloc(bv_file_brick_bytes(fl));
       for (uint64_t id = 0; dst && id < h->nbricks && id < 4096 && rc == 0; id++)
-        rc = bv_file_read_brick(f, id, dst, NULL, 1, d);
+        rc = bv_file_read_brick(fl, id, dst, NULL, 1, d);
       /* The same payloads decoded without the checksum: decoders meet
        * hostile bytes directly. */
       for (uint64_t id = 0; dst && id < h->nbricks && id < 4096; id++) {
         bv_diag e;
-        bv_file_read_brick(f, id, dst, NULL, 0, &e);
+        bv_file_read_brick(fl, id, dst, NULL, 0, &e);
       }
       free(dst);
     }

@@ -82,7 +82,10 @@ static int slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   return 0;
 }
 
-static unsigned char *build(bv_type t, int codec, size_t *n) {
+static unsigned char *build_levels(bv_type t, int codec, uint32_t levels, size_t *n);
+static unsigned char *build(bv_type t, int codec, size_t *n) { return build_levels(t, codec, 1, n); }
+
+static unsigned char *build_levels(bv_type t, int codec, uint32_t levels, size_t *n) {
   char path[] = "/tmp/bvmkcorpusXXXXXX";
   int fd = mkstemp(path);
   if (fd < 0) exit(1);
@@ -93,6 +96,7 @@ static unsigned char *build(bv_type t, int codec, size_t *n) {
   p.type = t;
   p.brick = 16;
   p.codec = codec;
+  p.levels = levels;
   bv_diag d;
   if (bv_build(&p, slices, &v, path, NULL, &d) != 0) {
     fprintf(stderr, "%s\n", d.msg);
@@ -131,6 +135,12 @@ static void brickfiles(void) {
       put("corpus/brickfile", name, b, n, 3);
       free(b);
     }
+  { /* version 2: level 0 and one level of detail */
+    size_t n;
+    unsigned char *b = build_levels(BV_TYPE_U8, BV_CODEC_ZSTD, 0, &n);
+    put("corpus/brickfile", "u8-zstd-levels.in", b, n, 3);
+    free(b);
+  }
   /* Inputs that must fail, each from a good u8 file (zstd where a payload
    * must be compressed). Mode 1: checksums resealed after the change, so the
    * structural check behind them is what refuses the file. */
