@@ -192,12 +192,12 @@ static int append_level(int fd, const char *path, const char *out, uint64_t *end
     r->table_checksum = bv__hash(buf, tb);
     if (bv_pwrite_full(fd, buf, tb, r->table_offset) != 0) rc = BV_EIO;
   }
-  if (rc == 0 && pend > h->data_offset)
-    rc = copy_range(bv_file_fd(f), h->data_offset, fd, r->data_offset, pend - h->data_offset);
+  const uint64_t doff = h->data_offset; /* h dies with f */
+  if (rc == 0 && pend > doff) rc = copy_range(bv_file_fd(f), doff, fd, r->data_offset, pend - doff);
   free(buf);
   bv_file_close(f);
   if (rc != 0) return bv_diag_set(d, rc, "%s: cannot write a level of detail: %s", out, strerror(errno));
-  *end = r->data_offset + (pend - h->data_offset);
+  *end = r->data_offset + (pend - doff);
   return 0;
 }
 
