@@ -85,6 +85,10 @@ static const char help[] =
     "  --shadows           light attenuated by the volume on its way from --light (DVR)\n"
     "  --adaptive          longer steps where little can show (DVR); error per run of\n"
     "                      steps at most --adaptive-tolerance T (default 0.004)\n"
+    "  --lod N             render level of detail N of a file with levels (bricktool build\n"
+    "                      --levels); opacity stays per level 0's voxel\n"
+    "  --opacity-unit U    the length opacity is per (world units; default: level 0's\n"
+    "                      smallest voxel spacing)\n"
     "  --serve [ADDR:]PORT  serve the interactive viewer (a web page and its WebSocket)\n"
     "                      instead of writing pictures; ADDR 127.0.0.1 unless given (port 0:\n"
     "                      any free one); prints the URL to open; SIGINT/SIGTERM stops it\n"
@@ -122,7 +126,7 @@ static const struct flag_field {
     {"ambient", "ambient", NULL},   {"diffuse", "diffuse", NULL},  {"specular", "specular", NULL},
     {"shininess", "shininess", NULL}, {"light", "light", NULL},
     {"adaptive", "adaptive", "true"}, {"adaptive-tolerance", "adaptive_tolerance", NULL},
-    {"shadows", "shadows", "true"},
+    {"shadows", "shadows", "true"},  {"lod", "lod", NULL},           {"opacity-unit", "opacity_unit", NULL},
 };
 #define NFLAG_FIELDS (int)(sizeof flag_fields / sizeof flag_fields[0])
 
@@ -311,6 +315,7 @@ int main(int argc, char **argv) {
   }
   bv_store_options so = BV_STORE_OPTIONS_DEFAULTS;
   so.cache_bytes = (size_t)(o.doc.cache_mb * 1048576.0);
+  so.level = (uint32_t)o.doc.lod;
   so.transport = o.transport;
   bv_store *s;
   if ((rc = bv_store_open(o.store, MPI_COMM_WORLD, &so, &s, &d)) != 0) {

@@ -90,7 +90,7 @@ void bv__tf_build(frame *fr) {
   for (int i = 0; i < TF_TABLE; i++) {
     double v = lo + (hi - lo) * i / (TF_TABLE - 1), rgb[3], a;
     bv_tf_eval(&sc->tf, v, rgb, &a);
-    double as = bv_tf_alpha_step(a, sc->step);
+    double as = bv_tf_alpha_step(a, sc->step * fr->vox.ounit);
     fr->tf.table[i] = (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as),
                               (float)as};
     fr->tf.nzc[i + 1] = fr->tf.nzc[i] + (fr->tf.table[i].a > 0);

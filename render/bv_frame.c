@@ -32,6 +32,9 @@ static void setup_vox(frame *fr) {
   fr->vox.gstride[2] = (int64_t)h->grid[0] * h->grid[1];
   fr->vox.invB = 1.0 / fr->vox.B;
   fr->vox.smin = fmin(h->spacing[0], fmin(h->spacing[1], h->spacing[2]));
+  const double unit = fr->sc->opacity_unit > 0 ? fr->sc->opacity_unit
+                                               : fr->vox.smin / (double)(1u << bv_store_level(fr->s));
+  fr->vox.ounit = fr->vox.smin / unit; /* exactly 1 for level 0 without a scene's unit */
 }
 
 /* The camera basis, the footprint, and per column and row the parts of each

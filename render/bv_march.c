@@ -157,7 +157,7 @@ static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) 
   if (fr->sc->precision == BV_PRECISION_DOUBLE) {
     double rgb[3], al;
     bv_tf_eval(&fr->sc->tf, v, rgb, &al);
-    *a = bv_tf_alpha_step(al, fr->sc->step);
+    *a = bv_tf_alpha_step(al, fr->sc->step * fr->vox.ounit);
     for (int i = 0; i < 3; i++) c[i] = rgb[i] * *a;
     return;
   }

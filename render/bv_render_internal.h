@@ -96,7 +96,9 @@ typedef struct fr_keep {
 typedef struct fr_vox {
   uint32_t B, E;            /* brick interior and ghost-padded edge */
   int type;
-  double smin;              /* smallest voxel spacing: the opacity's unit length */
+  double smin;              /* smallest voxel spacing: the step's unit length */
+  double ounit;             /* steps of smin per opacity unit length: 1, or 2^l at level of detail l
+                             * (opacity stays per unit of level 0's voxel), or the scene's */
   double inv_spacing[3], invB;
   double vhi[3];            /* dims - 0.5: the volume's box is [-0.5, vhi] in voxels */
   int64_t gstride[3];       /* brick id steps along x, y, z: 1, gx, gx gy */

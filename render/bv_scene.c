@@ -145,6 +145,7 @@ static const field fields[] = {
     {"light", K_VEC, 3, 0, 0, NULL},       {"isos", K_VEC, 0, 0, 0, NULL},
     {"adaptive", K_BOOL, 0, 0, 0, NULL},   {"adaptive_tolerance", K_NUM, 0, 0.5, 1, NULL},
     {"shadows", K_BOOL, 0, 0, 0, NULL},    {"pan", K_VEC, 2, 0, 0, NULL},
+    {"opacity_unit", K_NUM, 0, 1e300, 0, NULL}, {"lod", K_INT, 0, 15, 0, NULL},
 };
 
 static const field *find_field(const char *name) {
@@ -299,6 +300,8 @@ static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *
   else if (!strcmp(k, "fov")) doc->fov = v;
   else if (!strcmp(k, "rotate")) doc->rotate = v;
   else if (!strcmp(k, "cache_mb")) doc->cache_mb = v;
+  else if (!strcmp(k, "lod")) doc->lod = (int)v;
+  else if (!strcmp(k, "opacity_unit")) sc->opacity_unit = v;
   else if (!strcmp(k, "ortho")) doc->ortho = b;
   else if (!strcmp(k, "skip")) sc->skip = b;
   else if (!strcmp(k, "prefer_neighbors")) sc->prefer_neighbors = b;
@@ -635,6 +638,8 @@ char *bv_scene_doc_json(const bv_scene_doc *doc) {
   cJSON_AddBoolToObject(j, "adaptive", sc->adaptive);
   cJSON_AddItemToObject(j, "adaptive_tolerance", exact(sc->adaptive_tolerance));
   cJSON_AddBoolToObject(j, "shadows", sc->shadows);
+  if (sc->opacity_unit > 0) cJSON_AddItemToObject(j, "opacity_unit", exact(sc->opacity_unit));
+  if (doc->lod > 0) cJSON_AddItemToObject(j, "lod", exact(doc->lod));
   cJSON *tf = cJSON_AddObjectToObject(j, "tf");
   cJSON *cs = tf ? cJSON_AddArrayToObject(tf, "colors") : NULL, *os = tf ? cJSON_AddArrayToObject(tf, "opacity") : NULL;
   for (int i = 0; cs && i < sc->tf.ncolor; i++) {

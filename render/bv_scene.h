@@ -14,7 +14,9 @@
  * BV_ISOS objects {"value": V, "color": [r, g, b], "opacity": A}; color and
  * opacity optional: the transfer function's colour, 1); adaptive (boolean)
  * and adaptive_tolerance (number); shadows (boolean); pan (two numbers: the
- * orbit centre moved along the view's right and up, world units). A "quality" preset is
+ * orbit centre moved along the view's right and up, world units);
+ * opacity_unit (number, world units; 0: level 0's smallest spacing); lod
+ * (integer: the level of detail to render, opened with the store). A "quality" preset is
  * applied before the other fields, so they override it. Unknown fields,
  * wrong types and values out of range are refused with a message naming the
  * field. Command-line flags set the same fields through the same table
@@ -139,6 +141,9 @@ typedef struct bv_scene {
    * shading the diffuse and specular terms are attenuated, without it the
    * colour. */
   int shadows;
+  /* The length opacity is per (world units; 0: the smallest voxel spacing of
+   * the volume's level 0, also when a level of detail is rendered). */
+  double opacity_unit;
 } bv_scene;
 
 /* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the
@@ -164,6 +169,7 @@ typedef struct bv_scene_doc {
   bv_scene sc;
   double azimuth, elevation, distance, fov, rotate, cache_mb;
   double pan[2];                /* the orbit centre moved along the view's right and up (world) */
+  int lod;                      /* the level of detail the store serves (a run's field, like cache_mb) */
   int ortho, frames;
   int iso_set, mode_set;        /* the document set iso / mode */
   char tf_path[1024];           /* "tf" named a file ("" otherwise) */

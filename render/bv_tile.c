@@ -152,7 +152,7 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
                     sc->field_ctx, ~0ull, NULL, 1};
     if (sc->adaptive && sc->mode == BV_MODE_DVR) {
       const bv_brick_entry *e = bv_file_entry(fr->f, (uint64_t)id);
-      bc.amax = bv_tf_alpha_step(bv_tf_max_alpha(&sc->tf, e->vmin, e->vmax), sc->step);
+      bc.amax = bv_tf_alpha_step(bv_tf_max_alpha(&sc->tf, e->vmin, e->vmax), sc->step * fr->vox.ounit);
     }
     uint32_t bcrd[3];
     bv_file_brick_coords(fr->f, (uint64_t)id, bcrd);

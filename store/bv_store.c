@@ -15,6 +15,7 @@
 #include "bv_store_internal.h"
 
 const bv_file *bv_store_file(const bv_store *s) { return s->f; }
+uint32_t bv_store_level(const bv_store *s) { return s->opt.level; }
 int bv_store_rank(const bv_store *s) { return s->rank; }
 MPI_Comm bv_store_comm(const bv_store *s) { return s->comm; }
 int bv_store_size(const bv_store *s) { return s->size; }
@@ -89,7 +90,7 @@ static void free_store(bv_store *s) {
   free(s->first);
   free(s->map_start);
   free(s->map_len);
-  bv_file_close(s->f);
+  bv_file_close(s->base);
   pthread_mutex_destroy(&s->lock);
   pthread_cond_destroy(&s->cond);
   MPI_Comm_free(&s->comm);
@@ -115,7 +116,12 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
   MPI_Comm_size(s->comm, &s->size);
   s->ops = s->opt.transport == BV_TRANSPORT_RR ? &bv__fetch_rr_ops : &bv__fetch_rma_ops;
 
-  int rc = bv_file_open(path, &s->f, d);
+  int rc = bv_file_open(path, &s->base, d);
+  if (rc == 0 && s->opt.level >= bv_file_levels(s->base))
+    rc = bv_diag_set(d, BV_EINVAL, "%s: level of detail %u: the file has level%s 0%s%u", path, s->opt.level,
+                     bv_file_levels(s->base) > 1 ? "s" : "", bv_file_levels(s->base) > 1 ? " .. " : "",
+                     bv_file_levels(s->base) > 1 ? bv_file_levels(s->base) - 1 : 0);
+  if (rc == 0) s->f = bv_file_level(s->base, s->opt.level);
   if (rc == 0 && s->opt.transport != BV_TRANSPORT_RMA && s->opt.transport != BV_TRANSPORT_RR)
     rc = bv_diag_set(d, BV_EINVAL, "%s: unknown transport %d", path, (int)s->opt.transport);
   if (rc == 0 && assign_owners(s) != 0) rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);

@@ -50,9 +50,10 @@ typedef struct bv_store_options {
   size_t cache_bytes;     /* budget of the brick cache; at least one brick is kept */
   bv_transport transport;
   int verify;             /* check fetched/decompressed bricks against their checksum */
+  uint32_t level;         /* the level of detail to serve (0: the volume itself) */
 } bv_store_options;
 
-#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_RMA, 1}
+#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_RMA, 1, 0}
 
 typedef struct bv_store bv_store;
 
@@ -87,6 +88,9 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
 void bv_store_close(bv_store *s);
 
 const bv_file *bv_store_file(const bv_store *s);
+/* The level of detail the store serves (bv_store_options.level); its
+ * bv_store_file is that level (bv_file_level). */
+uint32_t bv_store_level(const bv_store *s);
 int bv_store_rank(const bv_store *s);
 /* The store's private communicator (a duplicate of the one it was opened on,
  * with errors returned rather than fatal). */

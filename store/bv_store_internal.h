@@ -48,7 +48,8 @@ typedef struct bv_slot {
 } bv_slot;
 
 struct bv_store {
-  bv_file *f;
+  const bv_file *f;   /* the level of detail the store serves (level 0 unless asked) */
+  bv_file *base;      /* the file (level 0), which owns f */
   MPI_Comm comm;
   int rank, size;
   bv_store_options opt;

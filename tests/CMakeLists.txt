@@ -76,6 +76,8 @@ bv_add_test(test_render_shadow tu_render)
 set_tests_properties(test_render_shadow PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
 bv_add_test(test_render_adaptive tu_render)
 set_tests_properties(test_render_adaptive PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
+bv_add_test(test_render_lod tu_render)
+set_tests_properties(test_render_lod PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
 
 add_executable(test_render_mpi test_render_mpi.c)
 target_link_libraries(test_render_mpi PRIVATE bv_test_util bv_render bv_warnings)

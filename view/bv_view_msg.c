@@ -57,7 +57,7 @@ static int depth_of(const char *s, size_t len) {
 }
 
 /* Fields of a scene document that belong to a run, not a view. */
-static const char *const run_fields[] = {"threads", "frames", "rotate", "cache_mb", NULL};
+static const char *const run_fields[] = {"threads", "frames", "rotate", "cache_mb", "lod", NULL};
 
 int bv_view_message(const char *buf, size_t len, bv_scene_doc *doc, bv_diag *d) {
   if (len > BV_VIEW_MSG_MAX)

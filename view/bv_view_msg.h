@@ -8,7 +8,8 @@
  * bytes, invalid UTF-8, nesting deeper than BV_VIEW_MSG_DEPTH, anything but
  * one object holding "scene", unknown or ill-typed fields, values out of
  * range, a "tf" that is not an inline object (the server never opens a file
- * a client names), the run's own fields (threads, frames, rotate, cache_mb),
+ * a client names), the run's own fields (threads, frames, rotate, cache_mb,
+ * lod),
  * and images over BV_VIEW_MAX_PIXELS. A refused message leaves the scene as
  * it was. */
 #ifndef BV_VIEW_MSG_H
