@@ -182,6 +182,45 @@ static void test_cancelled_frame_ends_everywhere(void **state) {
   bv_store_close(s);
 }
 
+/* A level of detail renders the same on every rank count as on one rank:
+ * level 1 and 2 of the file (built with levels), DVR and shaded. */
+static void test_levels_identical_to_single_rank(void **state) {
+  (void)state;
+  const uint32_t W = 80, H = 64;
+  float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
+  for (uint32_t l = 1; l <= 2; l++) {
+    bv_store *s, *self = NULL;
+    bv_diag d;
+    bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+    o.level = l;
+    assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
+    if (rank == 0) assert_int_equal(bv_store_open(path, MPI_COMM_SELF, &o, &self, &d), 0);
+    const bv_header *h = bv_file_header(bv_store_file(s));
+    for (int shade = 0; shade <= 1; shade++) {
+      bv_scene sc;
+      bv_scene_defaults(&sc);
+      sc.width = W, sc.height = H, sc.tile = 16, sc.threads = 2;
+      sc.shade.on = shade;
+      bv_tf_default(h, &sc.tf);
+      bv_camera cam;
+      bv_camera_orbit(h, 60, 20, 0, 30, 0, &cam);
+      assert_int_equal(bv_render_frame(s, &sc, &cam, img, NULL, NULL, &d), 0);
+      if (rank == 0) {
+        sc.threads = 1;
+        assert_int_equal(bv_render_frame(self, &sc, &cam, ref, NULL, NULL, &d), 0);
+        double sum = 0;
+        for (size_t i = 0; i < 4 * W * H; i++) sum += ref[i];
+        assert_true(sum > 0);
+        assert_memory_equal(img, ref, sizeof(float) * 4 * W * H);
+      }
+    }
+    if (self) bv_store_close(self);
+    bv_store_close(s);
+  }
+  free(img);
+  free(ref);
+}
+
 int main(int argc, char **argv) {
   tu_mpi_init(&argc, &argv, &rank, &nranks);
   if (rank == 0) {
@@ -196,13 +235,15 @@ int main(int argc, char **argv) {
     bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
     memcpy(p.dims, dims, sizeof dims);
     p.brick = 16;
+    p.levels = 0; /* with levels of detail (level 0 as without them) */
     if (bv_build(&p, bv_gen_slices, g, path, NULL, &d) != 0) fprintf(stderr, "%s\n", d.msg);
     bv_gen_free(g);
   }
   MPI_Bcast(path, sizeof path, MPI_CHAR, 0, MPI_COMM_WORLD);
   const struct CMUnitTest tests[] = {TU_MPI_TEST(test_identical_to_single_rank),
                                      TU_MPI_TEST(test_fetches_match_tile_needs),
-                                     TU_MPI_TEST(test_cancelled_frame_ends_everywhere)};
+                                     TU_MPI_TEST(test_cancelled_frame_ends_everywhere),
+                                     TU_MPI_TEST(test_levels_identical_to_single_rank)};
   const int any = TU_MPI_RUN(tests);
   if (rank == 0) tu_rmdir(strdup(dir));
   MPI_Finalize();
