@@ -618,6 +618,13 @@ static int info_source(const char *path, int json) {
   return 0;
 }
 
+/* A level's stored bricks and their bytes. */
+static void level_stored(const bv_file *fl, uint64_t *n, uint64_t *bytes) {
+  *n = *bytes = 0;
+  for (uint64_t i = 0; i < bv_file_header(fl)->nbricks; i++)
+    if (bv_file_entry(fl, i)->stored_size) ++*n, *bytes += bv_file_entry(fl, i)->stored_size;
+}
+
 static int cmd_info(int argc, char **argv) {
   static const struct option opts[] = {
       {"json", no_argument, 0, 'j'}, {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
@@ -717,9 +724,8 @@ static int cmd_info(int argc, char **argv) {
     for (uint32_t l = 0; l < bv_file_levels(f); l++) {
       const bv_file *fl = bv_file_level(f, l);
       const bv_header *hl = bv_file_header(fl);
-      uint64_t st_n = 0, st_b = 0;
-      for (uint64_t i = 0; i < hl->nbricks; i++)
-        if (bv_file_entry(fl, i)->stored_size) st_n++, st_b += bv_file_entry(fl, i)->stored_size;
+      uint64_t st_n, st_b;
+      level_stored(fl, &st_n, &st_b);
       cJSON *e = cJSON_CreateObject();
       cJSON_AddNumberToObject(e, "level", l);
       cJSON_AddItemToObject(e, "dims", cJSON_CreateDoubleArray((double[]){(double)hl->dims[0], (double)hl->dims[1], (double)hl->dims[2]}, 3));
@@ -755,9 +761,8 @@ static int cmd_info(int argc, char **argv) {
     for (uint32_t l = 1; l < bv_file_levels(f); l++) {
       const bv_file *fl = bv_file_level(f, l);
       const bv_header *hl = bv_file_header(fl);
-      uint64_t st_n = 0, st_b = 0;
-      for (uint64_t i = 0; i < hl->nbricks; i++)
-        if (bv_file_entry(fl, i)->stored_size) st_n++, st_b += bv_file_entry(fl, i)->stored_size;
+      uint64_t st_n, st_b;
+      level_stored(fl, &st_n, &st_b);
       printf("level %-2u     %" PRIu64 " x %" PRIu64 " x %" PRIu64 ", grid %u x %u x %u, %" PRIu64 " stored (%" PRIu64
              " bytes), values %g .. %g\n", l, hl->dims[0], hl->dims[1], hl->dims[2], hl->grid[0], hl->grid[1],
              hl->grid[2], st_n, st_b, hl->vmin, hl->vmax);

@@ -26,6 +26,18 @@
 static int rank, nranks;
 static char path[4200], dir[4000];
 
+/* Rank 0: the picture img of scene sc equals the single-rank one (one
+ * thread, the store opened alone), which shows something. */
+static void same_as_one_rank(bv_store *self, bv_scene *sc, const bv_camera *cam, const float *img, float *ref) {
+  bv_diag d;
+  sc->threads = 1;
+  assert_int_equal(bv_render_frame(self, sc, cam, ref, NULL, NULL, &d), 0);
+  double sum = 0;
+  for (size_t i = 0; i < 4 * (size_t)sc->width * sc->height; i++) sum += ref[i];
+  assert_true(sum > 0);
+  assert_memory_equal(img, ref, sizeof(float) * 4 * sc->width * sc->height);
+}
+
 static void test_identical_to_single_rank(void **state) {
   (void)state;
   bv_store *s, *self = NULL;
@@ -83,14 +95,7 @@ static void test_identical_to_single_rank(void **state) {
       MPI_Allreduce(&st.tiles, &tiles, 1, MPI_UINT64_T, MPI_SUM, MPI_COMM_WORLD);
       assert_int_equal(tiles, ntiles);
       fetched_local += st.remote_fetches;
-      if (rank == 0) {
-        sc.threads = 1;
-        assert_int_equal(bv_render_frame(self, &sc, &cam, ref, NULL, NULL, &d), 0);
-        double sum = 0;
-        for (size_t i = 0; i < 4 * W * H; i++) sum += ref[i];
-        assert_true(sum > 0);
-        assert_memory_equal(img, ref, sizeof(float) * 4 * W * H);
-      }
+      if (rank == 0) same_as_one_rank(self, &sc, &cam, img, ref);
     }
   uint64_t fetched = 0;
   MPI_Allreduce(&fetched_local, &fetched, 1, MPI_UINT64_T, MPI_SUM, MPI_COMM_WORLD);
@@ -205,14 +210,7 @@ static void test_levels_identical_to_single_rank(void **state) {
       bv_camera cam;
       bv_camera_orbit(h, 60, 20, 0, 30, 0, &cam);
       assert_int_equal(bv_render_frame(s, &sc, &cam, img, NULL, NULL, &d), 0);
-      if (rank == 0) {
-        sc.threads = 1;
-        assert_int_equal(bv_render_frame(self, &sc, &cam, ref, NULL, NULL, &d), 0);
-        double sum = 0;
-        for (size_t i = 0; i < 4 * W * H; i++) sum += ref[i];
-        assert_true(sum > 0);
-        assert_memory_equal(img, ref, sizeof(float) * 4 * W * H);
-      }
+      if (rank == 0) same_as_one_rank(self, &sc, &cam, img, ref);
     }
     if (self) bv_store_close(self);
     bv_store_close(s);
