@@ -356,3 +356,25 @@ def test_a_dead_rank_ends_the_job(store):
         raise AssertionError("the job outlived a dead rank by 20 s")
     assert rc != 0 and time.time() - t < 20
     ws.close()
+
+
+def test_interactive_frames_from_a_coarser_level(tmp_path):
+    raw, bv = tmp_path / "lv.raw", tmp_path / "lv.bv"
+    subprocess.run([BT, "gen", "marschner-lobb", "--dims", "64x56x48", "--type", "u8", "-o", str(raw)],
+                   check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([BT, "build", str(raw), "--dims", "64x56x48", "--type", "u8", "--brick", "16", "--levels",
+                    "auto", "--quiet", "-o", str(bv)], check=True)
+    s = Server(bv)
+    try:
+        ws = s.ws()
+        hello(ws)
+        next_frame(ws)
+        ws.send(json.dumps({"scene": {"azimuth": 140}}))
+        _, meta = next_frame(ws, quality="interactive")
+        assert meta["level"] == 1  # an eighth of the bricks while moving
+        img, meta = next_frame(ws, gen=meta["gen"])
+        assert meta["level"] == 0 and "lod" not in meta["scene"]
+        assert np.array_equal(pixels(img), pixels(brickrender_png(bv, meta["scene"], str(tmp_path))))
+        ws.close()
+    finally:
+        assert s.stop() == 0

@@ -111,8 +111,8 @@ static int encode(const float *img, uint32_t w, uint32_t h, int jpeg, tjhandle t
   return rc;
 }
 
-static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, double encode_s, const rank_fig *f,
-                        int size, const bv_scene_doc *doc) {
+static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, uint32_t level, double encode_s,
+                        const rank_fig *f, int size, const bv_scene_doc *doc) {
   cJSON *j = cJSON_CreateObject(), *st = cJSON_CreateObject(), *rk = cJSON_CreateArray();
   cJSON_AddNumberToObject(j, "frame", (double)no);
   cJSON_AddStringToObject(j, "quality", c->interactive ? "interactive" : "refined");
@@ -120,6 +120,7 @@ static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, doubl
   cJSON_AddNumberToObject(j, "gen", (double)c->gen);
   cJSON_AddNumberToObject(j, "width", w);
   cJSON_AddNumberToObject(j, "height", h);
+  cJSON_AddNumberToObject(j, "level", level);
   double rmax = 0, samples = 0, fetched = 0, bytes = 0;
   for (int r = 0; r < size; r++) {
     cJSON *o = cJSON_CreateObject();
@@ -239,6 +240,16 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
   }
   float *img = NULL;
   size_t img_cap = 0; /* pixels */
+  /* A file with levels of detail: interactive frames from level 1, an
+   * eighth of the bricks (collective; without it, level 0 throughout). */
+  bv_store *coarse = NULL;
+  if (rc == 0 && bv_store_level(s) == 0 && bv_file_levels(bv_store_file(s)) > 1) {
+    bv_store_options co = BV_STORE_OPTIONS_DEFAULTS;
+    co.level = 1;
+    co.cache_bytes = (size_t)64 << 20;
+    bv_diag e;
+    if (bv_store_open(bv_file_path(bv_store_file(s)), MPI_COMM_WORLD, &co, &coarse, &e) != 0) coarse = NULL;
+  }
   uint64_t shown = UINT64_MAX, refined = UINT64_MAX, frame_no = 0;
   double scale = 0.5;
   while (rc == 0) {
@@ -273,7 +284,8 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     cancel_ctx cc = {srv, win, c.gen, c.interactive, c.scale <= MIN_SCALE, bv_now(), budget};
     bv_frame_stats st;
     memset(&st, 0, sizeof st);
-    rc = bv_render_frame_cancellable(s, &sc, &cam, img, NULL, &st, cancelled, &cc, d);
+    bv_store *rs = c.interactive && coarse ? coarse : s;
+    rc = bv_render_frame_cancellable(rs, &sc, &cam, img, NULL, &st, cancelled, &cc, d);
     if (rc != 0) break; /* agreed inside the frame */
     rank_fig mine = {st.render_s, (double)st.samples, (double)st.tiles, (double)st.bricks_acquired,
                      (double)st.remote_fetches, (double)st.bytes_fetched, (double)st.tiles_cancelled};
@@ -295,7 +307,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
       continue;
     }
     const double enc_s = bv_now() - t1;
-    char *meta = frame_meta(++frame_no, &c, sc.width, sc.height, enc_s, figs, size, doc);
+    char *meta = frame_meta(++frame_no, &c, sc.width, sc.height, bv_store_level(rs), enc_s, figs, size, doc);
     if (meta) bv_view_server_post(srv, enc, n, meta);
     free(meta);
     free(enc);
@@ -311,6 +323,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     MPI_Win_free(&win);
   }
   if (srv) bv_view_server_set_gen_mirror(srv, NULL);
+  bv_store_close(coarse); /* collective: every rank left the loop together */
   bv_view_server_stop(srv);
   if (tj) tjDestroy(tj);
   free(doc);
