@@ -83,6 +83,7 @@ function onMeta(m) {
   $('f-quality').textContent = m.quality;
   $('f-time').textContent = ((st.render_s || 0) * 1000).toFixed(1) + ' ms';
   $('f-size').textContent = m.width + '×' + m.height;
+  $('f-level').textContent = m.level || 0;
   $('f-ranks').textContent = st.ranks;
   $('f-samples').textContent = (st.samples || 0).toLocaleString();
   $('f-fetched').textContent = (st.bricks_fetched || 0).toLocaleString();
