@@ -3,7 +3,8 @@
 
     bench/bench_viewer.py [BUILD_DIR] [EVENTS]
 
-For Marschner-Lobb 256^3 and 512^3 (u8) and the LIDC2 chest CT (from the
+For Marschner-Lobb 256^3 and 512^3 (u8; 512^3 also with levels of detail,
+whose interactive frames come from level 1) and the LIDC2 chest CT (from the
 shared data folder, BV_DATA, when present), on 1 rank (2 threads) and 2
 ranks (1 thread each), at a 512x512 view: starts brickrender --serve, then
 a scripted drag of EVENTS (default 200) camera messages at 60 per second
@@ -119,8 +120,13 @@ def main():
                        check=True, stdout=subprocess.DEVNULL)
         subprocess.run([BT, "build", raw, "--dims", "%dx%dx%d" % (n, n, n), "--type", "u8", "--quiet", "-o", bv],
                        check=True)
-        os.remove(raw)
         vols.append(("Marschner-Lobb %d^3" % n, bv))
+        if n == 512:  # the same with levels of detail: interactive frames from level 1
+            lv = os.path.join(w, "ml%d_levels.bv" % n)
+            subprocess.run([BT, "build", raw, "--dims", "%dx%dx%d" % (n, n, n), "--type", "u8", "--levels", "auto",
+                            "--quiet", "-o", lv], check=True)
+            vols.append(("ML %d^3, levels" % n, lv))
+        os.remove(raw)
     ct = os.path.join(DATA, "lidc2_chest_ct", "LIDC2_256x256x133_uint8.raw.gz")
     if os.path.exists(ct):
         raw, bv = os.path.join(w, "ct.raw"), os.path.join(w, "ct.bv")
