@@ -120,27 +120,35 @@ static void test_specular_where_blinn_phong_puts_it(void **state) {
   bv_store_close(s);
 }
 
-static void test_no_seams_at_brick_borders(void **state) {
-  (void)state;
-  bv_store *a = tu_make_store(tu_dir, "sph16.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
-  bv_store *b = tu_make_store(tu_dir, "sph64.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 64, NULL);
+/* Scene sc through stores a (bricks of 16) and b (one brick of 64) with the
+ * same camera: the picture shows something (its sum over min_sum) and the
+ * two differ by at most tol anywhere (no brightness step where bricks meet). */
+static void same_across_bricks(bv_store *a, bv_store *b, const bv_scene *sc, double min_sum, double tol,
+                               const char *what) {
   bv_camera cam;
   bv_camera_orbit(bv_file_header(bv_store_file(a)), 35, 20, 0, 30, 0, &cam);
-  bv_scene sc;
-  sphere_scene(&sc, 0.2, 0.7, 0.4, 30);
-  sc.tf.a[1] = 0.3; /* translucent: every sample through the shell is lit */
-  float *ia = tu_render(a, &sc, &cam, NULL), *ib = tu_render(b, &sc, &cam, NULL);
+  float *ia = tu_render(a, sc, &cam, NULL), *ib = tu_render(b, sc, &cam, NULL);
   double worst = 0, sum = 0;
-  for (int i = 0; i < 4 * W * W; i++) {
+  for (size_t i = 0; i < 4 * (size_t)sc->width * sc->height; i++) {
     worst = fmax(worst, fabs(ia[i] - ib[i]));
     sum += ia[i];
   }
-  assert_true(sum > 100);
-  if (worst > 1e-5) fail_msg("bricks of 16 and of 64 differ by %g", worst);
+  assert_true(sum > min_sum);
+  if (worst > tol) fail_msg("%s: bricks of 16 and of 64 differ by %g", what, worst);
   free(ia);
   free(ib);
   bv_store_close(a);
   bv_store_close(b);
+}
+
+static void test_no_seams_at_brick_borders(void **state) {
+  (void)state;
+  bv_store *a = tu_make_store(tu_dir, "sph16.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
+  bv_store *b = tu_make_store(tu_dir, "sph64.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 64, NULL);
+  bv_scene sc;
+  sphere_scene(&sc, 0.2, 0.7, 0.4, 30);
+  sc.tf.a[1] = 0.3; /* translucent: every sample through the shell is lit */
+  same_across_bricks(a, b, &sc, 100, 1e-5, "scalar kernel");
 }
 
 static void test_gradient_opacity_and_off(void **state) {
@@ -278,26 +286,13 @@ static void test_wide_shading_matches_scalar(void **state) {
   /* no seam: bricks of 16 and one brick of 64, u8, in the wide kernel */
   bv_store *a = tu_make_store(tu_dir, "wsph16.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   bv_store *b = tu_make_store(tu_dir, "wsph64.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 64, NULL);
-  bv_camera cam;
-  bv_camera_orbit(bv_file_header(bv_store_file(a)), 35, 20, 0, 30, 0, &cam);
   bv_scene sc;
   bv_scene_defaults(&sc);
   sc.width = sc.height = W;
   sc.tile = 16;
   bv_tf_default(bv_file_header(bv_store_file(a)), &sc.tf);
   sc.shade.on = 1;
-  float *ia = tu_render(a, &sc, &cam, NULL), *ib = tu_render(b, &sc, &cam, NULL);
-  double worst = 0, sum = 0;
-  for (int i = 0; i < 4 * W * W; i++) {
-    worst = fmax(worst, fabs(ia[i] - ib[i]));
-    sum += ia[i];
-  }
-  assert_true(sum > 10);
-  if (worst > 2e-3) fail_msg("wide kernel: bricks of 16 and of 64 differ by %g", worst);
-  free(ia);
-  free(ib);
-  bv_store_close(a);
-  bv_store_close(b);
+  same_across_bricks(a, b, &sc, 10, 2e-3, "wide kernel");
 }
 
 int main(int argc, char **argv) {

@@ -24,7 +24,6 @@ typedef struct blob {
 
 typedef struct session {
   struct lws *wsi;
-  struct session *next;
   int refused;          /* over the client limit: told so, then closed */
   int hello_sent;
   uint64_t sent;        /* the last frame sent (its number) */
@@ -56,7 +55,6 @@ struct bv_view_server {
   volatile uint64_t *mirror;
   blob img, meta;       /* the newest frame */
   uint64_t frame_no;    /* its number (0: none yet) */
-  session *sessions;
   _Atomic int nclients;
 };
 
@@ -116,12 +114,8 @@ static int origin_ok(struct lws *wsi) {
   return strcmp(origin, want) == 0;
 }
 
-static void session_drop(bv_view_server *s, session *ss) {
-  for (session **p = &s->sessions; *p; p = &(*p)->next)
-    if (*p == ss) {
-      *p = ss->next;
-      break;
-    }
+/* A closed client's buffers (its state is lws's memory, freed by lws). */
+static void session_free(session *ss) {
   for (int i = 0; i < ss->nq; i++) free(ss->q[i].p);
   free(ss->meta.p);
   free(ss->rx);
@@ -157,10 +151,6 @@ static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callb
   case LWS_CALLBACK_ESTABLISHED:
     memset(ss, 0, sizeof *ss);
     ss->wsi = wsi;
-    pthread_mutex_lock(&s->lock);
-    ss->next = s->sessions;
-    s->sessions = ss;
-    pthread_mutex_unlock(&s->lock);
     if (atomic_fetch_add(&s->nclients, 1) >= s->max_clients) {
       char m[96];
       snprintf(m, sizeof m, "too many viewers: this server takes %d at once", s->max_clients);
@@ -171,9 +161,7 @@ static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callb
     return 0;
   case LWS_CALLBACK_CLOSED: /* also for upgrades refused before they were established */
     if (ss->wsi != wsi) return 0;
-    pthread_mutex_lock(&s->lock);
-    session_drop(s, ss);
-    pthread_mutex_unlock(&s->lock);
+    session_free(ss);
     ss->wsi = NULL;
     atomic_fetch_sub(&s->nclients, 1);
     return 0;
