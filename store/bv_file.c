@@ -27,6 +27,7 @@ struct bv_file {
   bv_range *pyramid;
   uint64_t *level_start; /* node index of each pyramid level */
   size_t brick_bytes;
+  uint64_t payload_end;   /* where the last payload ends (data_offset without any) */
 };
 
 const bv_header *bv_file_header(const bv_file *f) { return &f->h; }
@@ -47,6 +48,8 @@ const bv_range *bv_file_pyramid(const bv_file *f, uint32_t level, uint32_t dims[
   if (dims != NULL) bv_pyramid_dims(f->h.grid, level, dims);
   return f->pyramid + f->level_start[level];
 }
+
+uint64_t bv_file_payload_end(const bv_file *f) { return f->payload_end; }
 
 uint32_t bv_file_levels(const bv_file *f) { return f->nlevels ? f->nlevels : 1; }
 
@@ -288,7 +291,7 @@ static int load_tables(bv_file *f, uint64_t *end_out, bv_diag *d) {
     }
     end = e->offset + e->stored_size;
   }
-  *end_out = end;
+  *end_out = f->payload_end = end;
 out:
   free(buf);
   return rc;

@@ -36,6 +36,8 @@ const bv_header *bv_file_header(const bv_file *f);
  * below works on it; it lives as long as f and names itself
  * "PATH (level l)" in messages. */
 uint32_t bv_file_levels(const bv_file *f);
+/* Where f's last payload ends (its data offset when it has none). */
+uint64_t bv_file_payload_end(const bv_file *f);
 const bv_file *bv_file_level(const bv_file *f, uint32_t l);
 const char *bv_file_path(const bv_file *f);
 int bv_file_fd(const bv_file *f);

@@ -123,17 +123,6 @@ static int down_slices(void *ctx, uint64_t z0, uint64_t n, void *dst, bv_diag *d
 
 /* ---- joining the levels ---- */
 
-/* Where f's payloads end (its data offset when it has none). */
-static uint64_t payload_end(const bv_file *f) {
-  const bv_header *h = bv_file_header(f);
-  uint64_t end = h->data_offset;
-  for (uint64_t i = 0; i < h->nbricks; i++) {
-    const bv_brick_entry *e = bv_file_entry(f, i);
-    if (e->stored_size && e->offset + e->stored_size > end) end = e->offset + e->stored_size;
-  }
-  return end;
-}
-
 static int copy_range(int in, uint64_t from, int out, uint64_t to, uint64_t n) {
   static const size_t chunk = 8u << 20;
   unsigned char *buf = NULL;
@@ -175,7 +164,7 @@ static int append_level(int fd, const char *path, const char *out, uint64_t *end
   r->pyramid_offset = start + h->table_size;
   r->pyramid_size = h->pyramid_size;
   r->data_offset = (r->pyramid_offset + r->pyramid_size + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
-  const uint64_t delta = r->data_offset - h->data_offset, pend = payload_end(f);
+  const uint64_t delta = r->data_offset - h->data_offset, pend = bv_file_payload_end(f);
   const size_t tb = (size_t)(h->table_size + h->pyramid_size);
   unsigned char *buf = malloc(tb);
   if (buf == NULL) {
@@ -282,7 +271,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
     bv__header_decode(hb, &h);
     bv_file *f0;
     if ((rc = bv_file_open(tmp[0], &f0, d)) == 0) {
-      uint64_t end = payload_end(f0);
+      uint64_t end = bv_file_payload_end(f0);
       bv_file_close(f0);
       for (uint32_t l = 1; rc == 0 && l < L; l++) rc = append_level(fd, tmp[l], out_path, &end, &h.level[l], d);
       if (rc == 0) {
