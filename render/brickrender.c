@@ -85,8 +85,11 @@ static const char help[] =
     "  --shadows           light attenuated by the volume on its way from --light (DVR)\n"
     "  --adaptive          longer steps where little can show (DVR); error per run of\n"
     "                      steps at most --adaptive-tolerance T (default 0.004)\n"
-    "  --lod N             render level of detail N of a file with levels (bricktool build\n"
-    "                      --levels); opacity stays per level 0's voxel\n"
+    "  --lod auto|N        levels of detail of a file with levels (bricktool build --levels):\n"
+    "                      auto (default) samples each brick at the coarsest level whose\n"
+    "                      voxel spans at most --lod-pixels pixels; N: level N throughout.\n"
+    "                      Opacity stays per level 0's voxel\n"
+    "  --lod-pixels P      auto: the largest projected voxel in pixels (default 1)\n"
     "  --opacity-unit U    the length opacity is per (world units; default: level 0's\n"
     "                      smallest voxel spacing)\n"
     "  --serve [ADDR:]PORT  serve the interactive viewer (a web page and its WebSocket)\n"
@@ -126,7 +129,8 @@ static const struct flag_field {
     {"ambient", "ambient", NULL},   {"diffuse", "diffuse", NULL},  {"specular", "specular", NULL},
     {"shininess", "shininess", NULL}, {"light", "light", NULL},
     {"adaptive", "adaptive", "true"}, {"adaptive-tolerance", "adaptive_tolerance", NULL},
-    {"shadows", "shadows", "true"},  {"lod", "lod", NULL},           {"opacity-unit", "opacity_unit", NULL},
+    {"shadows", "shadows", "true"},  {"lod", "lod", NULL},
+    {"lod-pixels", "lod_pixels", NULL}, {"opacity-unit", "opacity_unit", NULL},
 };
 #define NFLAG_FIELDS (int)(sizeof flag_fields / sizeof flag_fields[0])
 
@@ -315,7 +319,8 @@ int main(int argc, char **argv) {
   }
   bv_store_options so = BV_STORE_OPTIONS_DEFAULTS;
   so.cache_bytes = (size_t)(o.doc.cache_mb * 1048576.0);
-  so.level = (uint32_t)o.doc.lod;
+  so.level = o.doc.lod < 0 ? 0 : (uint32_t)o.doc.lod;
+  so.all_levels = o.doc.lod < 0;
   so.transport = o.transport;
   bv_store *s;
   if ((rc = bv_store_open(o.store, MPI_COMM_WORLD, &so, &s, &d)) != 0) {
@@ -365,6 +370,13 @@ int main(int argc, char **argv) {
       cJSON_AddNumberToObject(jf, "rays", (double)st.rays);
       cJSON_AddNumberToObject(jf, "bricks_visible", (double)st.bricks_visible);
       cJSON_AddNumberToObject(jf, "bricks_skipped", (double)st.bricks_skipped);
+      {
+        int top = 0; /* the visible bricks sampled at each level of detail */
+        for (int l = 0; l < 16; l++)
+          if (st.bricks_at_level[l]) top = l + 1;
+        cJSON *jl = cJSON_AddArrayToObject(jf, "bricks_at_level");
+        for (int l = 0; l < top; l++) cJSON_AddItemToArray(jl, cJSON_CreateNumber((double)st.bricks_at_level[l]));
+      }
       for (int r = 0; r < size; r++) {
         rank_stats *q = &all[r];
         cJSON *o1 = cJSON_CreateObject();

@@ -183,7 +183,7 @@ const uint8_t *bv__brick_fine(const frame *fr, uint64_t id) {
 /* The cell ranges live in memory the renderer keeps with the store: made
  * once per brick, whatever the frame. Without the memory, no leaps. */
 void bv__cells_setup(frame *fr) {
-  const uint64_t nb = fr->h->nbricks;
+  const uint64_t nb = fr->lod.ntotal;
   const size_t head = (nb + 63) / 64 * 64;
   const size_t coarse = nb * sizeof *fr->cells.cell_rng;
   /* Fine cells of 4 voxels for bricks of 32 and more (of 16 they would be

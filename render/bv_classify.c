@@ -29,7 +29,7 @@ int bv__range_visible(const frame *fr, double lo, double hi) {
 /* Whether the scene's clipping keeps nothing of the voxel-space box
  * [lo, hi] (by a margin, so that a ray grazing a face is never sent into a
  * brick marked invisible). */
-static int clipped_out(const bv_clip *c, const double lo[3], const double hi[3]) {
+int bv__clipped_out(const bv_clip *c, const double lo[3], const double hi[3]) {
   const double eps = 1e-6 * (1 + fabs(hi[0]) + fabs(hi[1]) + fabs(hi[2]));
   for (int a = 0; c->box && a < 3; a++)
     if (hi[a] < c->lo[a] - eps || lo[a] > c->hi[a] + eps) return 1;
@@ -54,7 +54,7 @@ static void classify(frame *fr, uint32_t level, uint32_t x, uint32_t y, uint32_t
     const double side = (double)fr->vox.B * (double)(1u << level);
     const double lo[3] = {x * side - 0.5, y * side - 0.5, z * side - 0.5};
     const double hi[3] = {lo[0] + side, lo[1] + side, lo[2] + side};
-    if (clipped_out(c, lo, hi)) return;
+    if (bv__clipped_out(c, lo, hi)) return;
   }
   if (level == 0) {
     fr->vis.visible[x + (uint64_t)fr->h->grid[0] * (y + (uint64_t)fr->h->grid[1] * z)] = 1;
@@ -69,6 +69,8 @@ static void classify(frame *fr, uint32_t level, uint32_t x, uint32_t y, uint32_t
 /* The transfer function tabulated per step over the data's range (and its
  * 8-float rows for the wide kernels), its count of non-zero opacities, and
  * the iso-surface's colour. */
+static void table8_fill(const tf_entry *table, float *table8);
+
 void bv__tf_build(frame *fr) {
   const bv_scene *sc = fr->sc;
   {
@@ -98,10 +100,27 @@ void bv__tf_build(frame *fr) {
   const tf_entry *e = fr->tf.table;
   for (fr->tf.zlo = 0; fr->tf.zlo < TF_TABLE && !(e[fr->tf.zlo].a != 0 || e[fr->tf.zlo].r != 0 ||
                                             e[fr->tf.zlo].g != 0 || e[fr->tf.zlo].b != 0); fr->tf.zlo++) {}
-  if (fr->tf.table8 == NULL) return;
+  table8_fill(fr->tf.table, fr->tf.table8);
+  /* Levels chosen per brick: level l's samples are 2^l steps apart. Which
+   * values show nothing is the same at every level (nzc, zlo: level 0's). */
+  for (uint32_t l = 1; fr->lod.on && l < fr->lod.nl; l++) {
+    for (int i = 0; i < TF_TABLE; i++) {
+      double v = lo + (hi - lo) * i / (TF_TABLE - 1), rgb[3], a;
+      bv_tf_eval(&sc->tf, v, rgb, &a);
+      double as = bv_tf_alpha_step(a, sc->step * fr->vox.ounit * (double)(1u << l));
+      fr->lod.table[l][i] = (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as),
+                                       (float)as};
+    }
+    table8_fill(fr->lod.table[l], fr->lod.table8[l]);
+  }
+}
+
+/* The wide kernels' rows of table: each entry and its difference to the next. */
+static void table8_fill(const tf_entry *table, float *table8) {
+  if (table8 == NULL) return;
   for (int i = 0; i < TF_TABLE; i++) {
-    const tf_entry *e0 = &fr->tf.table[i], *e1 = i + 1 < TF_TABLE ? e0 + 1 : e0;
-    float *o = fr->tf.table8 + 8 * (size_t)i;
+    const tf_entry *e0 = &table[i], *e1 = i + 1 < TF_TABLE ? e0 + 1 : e0;
+    float *o = table8 + 8 * (size_t)i;
     o[0] = e0->r;
     o[1] = e0->g;
     o[2] = e0->b;
@@ -113,4 +132,7 @@ void bv__tf_build(frame *fr) {
   }
 }
 
-void bv__classify(frame *fr) { classify(fr, fr->h->pyramid_levels - 1, 0, 0, 0); }
+void bv__classify(frame *fr, const bv_camera *cam) {
+  if (fr->lod.on) bv__lod_cut(fr, cam);
+  else classify(fr, fr->h->pyramid_levels - 1, 0, 0, 0);
+}

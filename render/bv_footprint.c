@@ -76,16 +76,21 @@ int bv__tile_lists(frame *fr, const bv_camera *cam) {
   uint32_t(*span)[4] = malloc(sizeof *span * (fr->vis.nvisible ? fr->vis.nvisible : 1));
   uint64_t *ids = malloc(sizeof *ids * (fr->vis.nvisible ? fr->vis.nvisible : 1));
   uint32_t *off = calloc((size_t)fr->screen.ntiles + 1, sizeof *off);
-  if (span == NULL || ids == NULL || off == NULL || h->nbricks > UINT32_MAX) goto fail;
+  if (span == NULL || ids == NULL || off == NULL || fr->nb > UINT32_MAX) goto fail;
   size_t nb = 0, total = 0;
-  for (uint64_t id = 0; id < h->nbricks && nb < fr->vis.nvisible; id++) {
+  for (uint64_t i = 0; i < (fr->lod.on ? fr->lod.nvlist : h->nbricks) && nb < fr->vis.nvisible; i++) {
+    const uint64_t id = fr->lod.on ? fr->lod.vlist[i] : i;
     if (!fr->vis.visible[id]) continue;
-    uint32_t c[3];
-    bv_file_brick_coords(fr->f, id, c);
     double lo[3], hi[3], rc[4];
-    for (int a = 0; a < 3; a++) {
-      lo[a] = (double)c[a] * fr->vox.B - 0.5;
-      hi[a] = lo[a] + fr->vox.B;
+    if (fr->lod.on) {
+      bv__gid_box(fr, id, lo, hi);
+    } else {
+      uint32_t c[3];
+      bv_file_brick_coords(fr->f, id, c);
+      for (int a = 0; a < 3; a++) {
+        lo[a] = (double)c[a] * fr->vox.B - 0.5;
+        hi[a] = lo[a] + fr->vox.B;
+      }
     }
     const int k = box_rect(fr, cam, lo, hi, rc);
     if (k < 0) continue;
@@ -134,6 +139,7 @@ fail:
  * DDA step (Manhattan distance from the eye's brick, or for parallel rays the
  * signed brick index sum along the view direction). */
 int64_t bv__brick_key(const frame *fr, const bv_camera *cam, int64_t id) {
+  if (fr->lod.on) return fr->lod.key[id]; /* bv_lod.c's front-to-back order */
   const bv_header *h = fr->h;
   uint32_t c[3];
   bv_file_brick_coords(fr->f, (uint64_t)id, c);

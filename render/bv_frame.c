@@ -100,6 +100,16 @@ static int setup_kernel(frame *fr) {
       fr->light.spec = sp;
     }
   }
+  for (uint32_t l = 1; fr->lod.on && l < fr->lod.nl; l++) { /* each level's step */
+    fr->lod.table[l] = malloc(sizeof *fr->lod.table[l] * TF_TABLE);
+    if (fr->lod.table[l] == NULL) return BV_ENOMEM;
+    if (fr->tf.table8 != NULL) {
+      fr->lod.table8[l] = aligned_alloc(32, sizeof *fr->lod.table8[l] * 8 * TF_TABLE);
+      if (fr->lod.table8[l] == NULL) return BV_ENOMEM;
+    }
+  }
+  fr->lod.table[0] = fr->tf.table;
+  fr->lod.table8[0] = fr->tf.table8;
   if (fr->wide != NULL && fr->sc->skip) bv__cells_setup(fr);
   return 0;
 }
@@ -124,7 +134,7 @@ static int setup_screen(frame *fr, bv_diag *d) {
 
 /* Per-brick visibility, per-tile estimates, order and claims. */
 static int setup_schedule(frame *fr) {
-  const uint64_t nb = fr->h->nbricks;
+  const uint64_t nb = fr->nb;
   fr->vis.visible = calloc(nb, 1);
   fr->sched.order = malloc(sizeof *fr->sched.order * fr->screen.ntiles);
   fr->sched.claimed = calloc(fr->screen.ntiles, 1);
@@ -167,11 +177,13 @@ static void fill_stats(const frame *fr, double t_start, int nthreads, const bv_s
   st->tiles = fr->count.tiles_done;
   st->bricks_acquired = fr->count.bricks_acquired;
   st->bricks_visible = fr->vis.nvisible;
-  st->bricks_skipped = fr->h->nbricks - fr->vis.nvisible;
+  st->bricks_skipped = (fr->lod.on ? fr->lod.nleaves : fr->h->nbricks) - fr->vis.nvisible;
+  if (fr->lod.on) memcpy(st->bricks_at_level, fr->lod.at_level, sizeof st->bricks_at_level);
+  else st->bricks_at_level[bv_store_level(fr->s)] = fr->vis.nvisible;
   st->remote_fetches = c1.remote_fetches - c0->remote_fetches;
   st->tile_bricks = fr->count.tile_bricks;
   st->tile_remote = fr->count.tile_remote;
-  for (uint64_t i = 0; i < fr->h->nbricks; i++) st->remote_needed += fr->count.needed[i];
+  for (uint64_t i = 0; i < fr->nb; i++) st->remote_needed += fr->count.needed[i];
   st->bytes_fetched = c1.bytes_fetched - c0->bytes_fetched;
   st->tiles_cancelled = fr->sched.tiles_cancelled;
 }
@@ -182,6 +194,7 @@ static void frame_free(frame *fr, int rank) {
     if (rank == 0) fr->screen.img = NULL; /* the window's memory */
   }
   free(fr->vis.visible);
+  bv__lod_free(fr);
   free(fr->light.T);
   free(fr->light.spec);
   free(fr->view.sxs);
@@ -229,7 +242,8 @@ int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera
     goto out;
   }
   rc = setup_screen(&fr, d);
-  if (rc == 0 && (setup_view(&fr, cam) != 0 || setup_kernel(&fr) != 0 || setup_schedule(&fr) != 0))
+  if (rc == 0 && (setup_view(&fr, cam) != 0 || bv__lod_setup(&fr) != 0 || setup_kernel(&fr) != 0 ||
+                  setup_schedule(&fr) != 0))
     rc = BV_ENOMEM;
   if (rc == BV_ENOMEM)
     rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u frame", sc->width, sc->height);
@@ -238,7 +252,7 @@ int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera
   if (rc == 0) {
     bv__tf_build(&fr);
     bv__cells_prepare(&fr);
-    bv__classify(&fr);
+    bv__classify(&fr, cam);
     bv__estimate(&fr, cam, rank, size);
   }
   if ((rc = bv_mpi_agree(comm, rc, d)) != 0) goto out;

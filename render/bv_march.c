@@ -152,12 +152,14 @@ static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double
 
 
 /* Opacity and premultiplied colour of one step at value v: the transfer
- * function itself (double precision) or its table. */
-static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) {
+ * function itself (double precision) or its table (for the level whose
+ * table and opacity unit are given). */
+static inline void tf_lookup_in(const frame *fr, const tf_entry *table, double ounit, double v, double *a,
+                                double c[3]) {
   if (fr->sc->precision == BV_PRECISION_DOUBLE) {
     double rgb[3], al;
     bv_tf_eval(&fr->sc->tf, v, rgb, &al);
-    *a = bv_tf_alpha_step(al, fr->sc->step * fr->vox.ounit);
+    *a = bv_tf_alpha_step(al, fr->sc->step * ounit);
     for (int i = 0; i < 3; i++) c[i] = rgb[i] * *a;
     return;
   }
@@ -166,11 +168,14 @@ static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) 
   int ti = (int)xt;
   if (ti > TF_TABLE - 2) ti = TF_TABLE - 2;
   const double f = xt - ti;
-  const tf_entry *e0 = &fr->tf.table[ti], *e1 = e0 + 1;
+  const tf_entry *e0 = &table[ti], *e1 = e0 + 1;
   *a = e0->a + f * (e1->a - e0->a);
   c[0] = e0->r + f * (e1->r - e0->r);
   c[1] = e0->g + f * (e1->g - e0->g);
   c[2] = e0->b + f * (e1->b - e0->b);
+}
+static inline void tf_lookup(const frame *fr, const brick_ctx *bc, double v, double *a, double c[3]) {
+  tf_lookup_in(fr, bc->table, bc->ounit, v, a, c);
 }
 
 /* Fast DVR kernels, one per voxel type, for float precision with nearest or
@@ -192,7 +197,7 @@ static inline void tf_lookup(const frame *fr, double v, double *a, double c[3]) 
     const double ox = r->o[0] - bc->base[0], oy = r->o[1] - bc->base[1],                     \
                  oz = r->o[2] - bc->base[2];                                                 \
     const int nearest = bc->interp == BV_INTERP_NEAREST;                                     \
-    const tf_entry *table = fr->tf.table;                                                       \
+    const tf_entry *table = bc->table;                                                          \
     const uint64_t n0 = kb > k ? (uint64_t)(kb - k) : 0;                                     \
     float g0 = (float)r->acc[0], g1 = (float)r->acc[1], g2 = (float)r->acc[2],               \
           g3 = (float)r->acc[3], gw = 1.0f - g3;                                             \
@@ -282,7 +287,9 @@ DEFINE_DVR(bv__dvr_i16, int16_t, float)
 DEFINE_DVR(bv__dvr_f32, float, double)
 
 double bv__sample(const brick_ctx *bc, const double p[3]) { return sample(bc, p); }
-void bv__tf_lookup(const frame *fr, double v, double *a, double c[3]) { tf_lookup(fr, v, a, c); }
+void bv__tf_lookup(const frame *fr, double v, double *a, double c[3]) {
+  tf_lookup_in(fr, fr->tf.table, fr->vox.ounit, v, a, c);
+}
 
 /* Blinn-Phong at the sample at p of ray r with opacity *a and premultiplied
  * colour c: the gradient in world units, two-sided diffuse and specular
@@ -294,7 +301,7 @@ static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, con
   double g[3], n[3], gl = 0, v[3], vl = 0;
   gradient(bc, p, g);
   for (int i = 0; i < 3; i++) {
-    n[i] = g[i] / fr->h->spacing[i]; /* to world units */
+    n[i] = g[i] / (fr->h->spacing[i] * bc->lscale); /* to world units */
     gl += n[i] * n[i];
     v[i] = -r->d[i] * fr->h->spacing[i]; /* towards the viewer */
     vl += v[i] * v[i];
@@ -347,9 +354,14 @@ uint64_t bv__dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, 
     }
     double p[3], a, c[3];
     ray_at(r, r->t0 + ((double)k + 0.5 * (double)(m - 1)) * s, p);
-    tf_lookup(fr, sample(bc, p), &a, c);
+    tf_lookup(fr, bc, sample(bc, p), &a, c);
     if (a <= 0) continue;
-    const double T = fr->light.shadows ? bv__shadow_at(fr, p) : 1;
+    double T = 1;
+    if (fr->light.shadows) { /* the grid is in level 0's voxels */
+      double p0[3];
+      for (int i = 0; i < 3; i++) p0[i] = bc->lscale == 1 ? p[i] : p[i] * bc->lscale + 0.5 * (bc->lscale - 1);
+      T = bv__shadow_at(fr, p0);
+    }
     if (fr->light.on) light_sample(fr, bc, r, p, T, &a, c);
     else for (int i = 0; i < 3; i++) c[i] *= T;
     if (a <= 0) continue;
@@ -375,7 +387,7 @@ static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
                           int *done) {
   if (kb <= k) return 0;
   double a, c[3];
-  tf_lookup(fr, bc->value, &a, c);
+  tf_lookup(fr, bc, bc->value, &a, c);
   if (a <= 0) return (uint64_t)(kb - k);
   if (fr->light.on) { /* no gradient: lit as facing the light; none to scale opacity by */
     if (fr->light.gscale > 0) return (uint64_t)(kb - k);

@@ -8,6 +8,10 @@
 
 /* Advances r to its next visible brick with a non-empty segment, or ends it. */
 void bv__dda_next(const frame *fr, ray *r, int first) {
+  if (fr->lod.on) {
+    bv__lod_next(fr, r, first);
+    return;
+  }
   const bv_header *h = fr->h;
   const double B = fr->vox.B;
   for (;;) {

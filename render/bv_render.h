@@ -47,6 +47,8 @@ typedef struct bv_frame_stats {
   uint64_t tile_remote;   /* the same, counting only bricks other ranks own */
   uint64_t remote_needed; /* distinct remote bricks over this rank's tiles */
   uint64_t tiles_cancelled; /* tiles this rank claimed and did not render (bv_render_frame_cancellable) */
+  uint64_t bricks_at_level[16]; /* levels of detail chosen per brick: the visible bricks
+                                 * sampled at each level (else all at the store's own) */
 } bv_frame_stats;
 
 /* 1 when this CPU runs a wide kernel (AVX2 and FMA; with AVX-512 too, the

@@ -53,6 +53,13 @@ typedef struct ray {
   double vmax;         /* MIP */
   double thit;         /* iso: ray parameter (voxel units) of the hit, or NaN */
   int hit;             /* entered the volume */
+  /* Levels of detail chosen per brick (bv_lod.c): o, d, inv, s, t0, tin, tout
+   * and scale0 above are the current level's (its voxel space, its step,
+   * its run of samples); these are level 0's, as bv__ray_init made them. */
+  int lvl;             /* level of the current run, -1 before the first */
+  int lo[3], hi[3];    /* the current brick's box in level 0's bricks [lo, hi) */
+  double o0[3], d0[3], inv0[3], s0, t00, tin0, tout0;
+  int scale00;
 } ray;
 
 /* The brick a tile holds while its rays advance through it. */
@@ -68,6 +75,10 @@ typedef struct brick_ctx {
   uint64_t cells;    /* bit c: cell c of the brick's 4x4x4 may be visible (wide kernels) */
   const uint8_t *fine; /* byte c: fine cell c's distance to a visible one (bv__brick_fine); NULL: none */
   double amax;       /* adaptive steps: the largest opacity of one step over the brick's range */
+  const struct tf_entry *table; /* the transfer function per step of this brick's level */
+  const float *table8;
+  double lscale;     /* 2^l at level of detail l: level 0's voxels per voxel here */
+  double ounit;      /* the opacity unit in steps here (fr_vox.ounit at level 0, x 2^l) */
 } brick_ctx;
 
 struct frame;
@@ -166,6 +177,33 @@ typedef struct fr_cells {
                              * transfer function hides the same values (bv__vis_serial) */
 } fr_cells;
 
+/* Levels of detail chosen per brick (bv_lod.c). A brick of the frame is
+ * (level, id), numbered as one id, gid = off[level] + id, so that the
+ * per-brick arrays (vis, cells, keys, a tile's marks) index every level;
+ * level 0's ids are its own. The bricks sampled (leaves) partition the
+ * volume: an octree cut through the levels, each leaf at the coarsest level
+ * whose voxel, projected at the leaf's nearest point, spans at most the
+ * scene's lod_pixels pixels. */
+typedef struct fr_lod {
+  int on;                   /* off: one level, the store's own */
+  uint32_t nl;              /* levels */
+  uint32_t top;             /* the octree's root level (above nl - 1 when the top level
+                             * holds several bricks) */
+  bv_store *ls[BV_MAX_LEVELS];
+  const bv_file *lf[BV_MAX_LEVELS];
+  uint32_t grid[BV_MAX_LEVELS][3];
+  uint64_t off[BV_MAX_LEVELS + 1];
+  uint32_t *leaf;           /* per level-0 brick: the gid of the leaf holding it */
+  uint32_t *key;            /* per gid: the leaf's place in a front-to-back order */
+  uint32_t *vlist, nvlist;  /* the visible leaves */
+  uint32_t nleaves;
+  uint64_t ntotal;          /* every level's bricks when the store serves them all
+                             * (the cells' numbering, whether or not on), else level 0's */
+  uint64_t at_level[BV_MAX_LEVELS]; /* visible leaves per level */
+  tf_entry *table[BV_MAX_LEVELS]; /* per level (level 0: fr_tf.table) */
+  float *table8[BV_MAX_LEVELS];
+} fr_lod;
+
 typedef struct fr_screen {
   uint32_t tx, ty, ntiles;
   uint32_t *tl_off, *tl_id; /* one rank: per tile t, the visible bricks whose projection
@@ -214,6 +252,8 @@ typedef struct frame {
   fr_light light;
   fr_vis vis;
   fr_cells cells;
+  fr_lod lod;
+  uint64_t nb;              /* brick ids: level 0's bricks, or every level's (lod.on) */
   fr_screen screen;
   fr_sched sched;
   fr_count count;
@@ -268,6 +308,14 @@ static inline void scale_sample(double frac, double *a, double *cr, double *cg, 
   *a = as;
 }
 
+/* The level of gid (0 without levels of detail). */
+static inline uint32_t gid_level(const frame *fr, uint64_t g) {
+  uint32_t l = 0;
+  if (fr->lod.on)
+    while (g >= fr->lod.off[l + 1]) l++;
+  return l;
+}
+
 /* ---- the stages (one file each) ---- */
 
 /* bv_keep.c: the store's fr_keep, made on first use (NULL: out of memory);
@@ -280,6 +328,19 @@ int bv__keep_window(fr_keep *k, bv_store *s, int slot, size_t bytes_rank0, MPI_W
                     void **base, bv_diag *d);
 void *bv__keep_scratch(fr_keep *k, size_t bytes);
 
+/* bv_lod.c: whether the frame chooses levels per brick (sets lod.on, the
+ * stores and numbering; 0 or BV_ENOMEM); the octree cut for the camera
+ * (replaces bv__classify); the ray's next leaf (bv__dda_next's, with levels);
+ * gid's store, file, id there and box in level 0's voxels. */
+int bv__lod_setup(frame *fr);
+int bv__lod_cut(frame *fr, const bv_camera *cam);
+void bv__lod_next(const frame *fr, ray *r, int first);
+bv_store *bv__gid_store(const frame *fr, uint64_t g);
+const bv_file *bv__gid_file(const frame *fr, uint64_t g);
+uint64_t bv__gid_id(const frame *fr, uint64_t g);
+void bv__gid_box(const frame *fr, uint64_t g, double lo[3], double hi[3]);
+void bv__lod_free(frame *fr);
+
 /* bv_camera.c: the world camera basis (fwd, right, up) of cam. */
 void bv__camera_basis(const bv_camera *cam, double fwd[3], double right[3], double up[3]);
 
@@ -287,8 +348,9 @@ void bv__camera_basis(const bv_camera *cam, double fwd[3], double right[3], doub
  * something; the transfer-function tables; the visible bricks, top-down
  * through the pyramid. */
 int bv__range_visible(const frame *fr, double lo, double hi);
+int bv__clipped_out(const bv_clip *c, const double lo[3], const double hi[3]);
 void bv__tf_build(frame *fr);
-void bv__classify(frame *fr);
+void bv__classify(frame *fr, const bv_camera *cam);
 
 /* bv_ray.c: the ray through pixel (px, py), at its first visible brick
  * (0: it misses the volume); the DDA to the next visible brick (cur -1 at

@@ -25,6 +25,7 @@ void bv_scene_defaults(bv_scene *sc) {
   sc->shade.diffuse = 0.65;
   sc->shade.specular = 0.35;
   sc->shade.shininess = 40;
+  sc->lod_pixels = 1;
   sc->adaptive_tolerance = 0.004;
 }
 
@@ -146,6 +147,7 @@ static const field fields[] = {
     {"adaptive", K_BOOL, 0, 0, 0, NULL},   {"adaptive_tolerance", K_NUM, 0, 0.5, 1, NULL},
     {"shadows", K_BOOL, 0, 0, 0, NULL},    {"pan", K_VEC, 2, 0, 0, NULL},
     {"opacity_unit", K_NUM, 0, 1e300, 0, NULL}, {"lod", K_INT, 0, 15, 0, NULL},
+    {"lod_pixels", K_NUM, 0, 1e6, 0, NULL},
 };
 
 static const field *find_field(const char *name) {
@@ -254,6 +256,10 @@ static int check(const field *f, const cJSON *it, const char *name, bv_diag *d) 
     return 0;
   default: break;
   }
+  if (!strcmp(f->name, "lod") && cJSON_IsString(it)) /* "auto", or a level */
+    return !strcmp(it->valuestring, "auto")
+               ? 0
+               : bv_diag_set(d, BV_EINVAL, "%s: lod '%s': expected auto or a level 0 .. 15", name, it->valuestring);
   if (!cJSON_IsNumber(it)) return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be a number", name, f->name);
   double v = it->valuedouble;
   if (!isfinite(v)) return bv_diag_set(d, BV_EINVAL, "%s: field '%s' is not finite", name, f->name);
@@ -300,7 +306,8 @@ static int apply(bv_scene_doc *doc, const char *k, const cJSON *it, const char *
   else if (!strcmp(k, "fov")) doc->fov = v;
   else if (!strcmp(k, "rotate")) doc->rotate = v;
   else if (!strcmp(k, "cache_mb")) doc->cache_mb = v;
-  else if (!strcmp(k, "lod")) doc->lod = (int)v;
+  else if (!strcmp(k, "lod")) doc->lod = cJSON_IsString(it) ? -1 : (int)v; /* -1: auto */
+  else if (!strcmp(k, "lod_pixels")) sc->lod_pixels = v;
   else if (!strcmp(k, "opacity_unit")) sc->opacity_unit = v;
   else if (!strcmp(k, "ortho")) doc->ortho = b;
   else if (!strcmp(k, "skip")) sc->skip = b;
@@ -415,6 +422,7 @@ void bv_scene_doc_defaults(bv_scene_doc *doc) {
   doc->fov = 30;
   doc->frames = 1;
   doc->cache_mb = 256;
+  doc->lod = -1; /* auto */
 }
 
 /* A flag's "V[:A],..." as the "isos" array. */
@@ -491,6 +499,10 @@ int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, cons
   case K_NUM: {
     double v;
     bv_diag e;
+    if (!strcmp(name, "lod") && !strcmp(text, "auto")) {
+      it = cJSON_CreateString("auto");
+      break;
+    }
     if (bv_parse_number(label, text, &v, &e) != 0) return bv_diag_set(d, BV_EINVAL, "%s", e.msg);
     if (bv_scene_field_check(name, v, &e) != 0) return bv_diag_set(d, BV_EINVAL, "%s %s: %s", label, text, e.msg);
     it = cJSON_CreateNumber(v);
@@ -639,7 +651,8 @@ char *bv_scene_doc_json(const bv_scene_doc *doc) {
   cJSON_AddItemToObject(j, "adaptive_tolerance", exact(sc->adaptive_tolerance));
   cJSON_AddBoolToObject(j, "shadows", sc->shadows);
   if (sc->opacity_unit > 0) cJSON_AddItemToObject(j, "opacity_unit", exact(sc->opacity_unit));
-  if (doc->lod > 0) cJSON_AddItemToObject(j, "lod", exact(doc->lod));
+  if (doc->lod >= 0) cJSON_AddItemToObject(j, "lod", exact(doc->lod));
+  if (sc->lod_pixels != 1) cJSON_AddItemToObject(j, "lod_pixels", exact(sc->lod_pixels));
   cJSON *tf = cJSON_AddObjectToObject(j, "tf");
   cJSON *cs = tf ? cJSON_AddArrayToObject(tf, "colors") : NULL, *os = tf ? cJSON_AddArrayToObject(tf, "opacity") : NULL;
   for (int i = 0; cs && i < sc->tf.ncolor; i++) {

@@ -16,7 +16,8 @@
  * and adaptive_tolerance (number); shadows (boolean); pan (two numbers: the
  * orbit centre moved along the view's right and up, world units);
  * opacity_unit (number, world units; 0: level 0's smallest spacing); lod
- * (integer: the level of detail to render, opened with the store). A "quality" preset is
+ * ("auto", the default: levels chosen per brick, or an integer: that level
+ * throughout; opened with the store) and lod_pixels (number). A "quality" preset is
  * applied before the other fields, so they override it. Unknown fields,
  * wrong types and values out of range are refused with a message naming the
  * field. Command-line flags set the same fields through the same table
@@ -144,6 +145,11 @@ typedef struct bv_scene {
   /* The length opacity is per (world units; 0: the smallest voxel spacing of
    * the volume's level 0, also when a level of detail is rendered). */
   double opacity_unit;
+  /* Levels of detail chosen per brick (a store opened with all_levels on a
+   * file with levels): each brick is sampled at the coarsest level whose
+   * voxel, projected at the brick's nearest point, spans at most lod_pixels
+   * pixels (default 1; 0: level 0 throughout). */
+  double lod_pixels;
 } bv_scene;
 
 /* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the
@@ -169,7 +175,8 @@ typedef struct bv_scene_doc {
   bv_scene sc;
   double azimuth, elevation, distance, fov, rotate, cache_mb;
   double pan[2];                /* the orbit centre moved along the view's right and up (world) */
-  int lod;                      /* the level of detail the store serves (a run's field, like cache_mb) */
+  int lod;                      /* the level of detail the store serves, -1: auto, every level
+                                 * (a run's field, like cache_mb) */
   int ortho, frames;
   int iso_set, mode_set;        /* the document set iso / mode */
   char tf_path[1024];           /* "tf" named a file ("" otherwise) */

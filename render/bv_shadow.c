@@ -53,7 +53,12 @@ static int light_ray(frame *fr, const double q[3], bv_brick_view *v, int64_t *he
       if (c[a] >= (int64_t)fr->h->grid[a]) c[a] = fr->h->grid[a] - 1;
     }
     const int64_t id = c[0] + fr->vox.gstride[1] * c[1] + fr->vox.gstride[2] * c[2];
-    if (!fr->vis.visible[id]) continue; /* shows nothing: no opacity */
+    /* shows nothing: no opacity (with levels chosen per brick, visible
+     * marks leaves: level 0's bricks are judged by their range) */
+    if (fr->lod.on ? !bv__range_visible(fr, bv_file_entry(fr->f, (uint64_t)id)->vmin,
+                                        bv_file_entry(fr->f, (uint64_t)id)->vmax)
+                   : !fr->vis.visible[id])
+      continue;
     if (id != *held) {
       if (*held >= 0) bv_store_release(fr->s, v);
       *held = -1;
@@ -61,7 +66,7 @@ static int light_ray(frame *fr, const double q[3], bv_brick_view *v, int64_t *he
       if (rc) return rc;
       *held = id;
       *bc = (brick_ctx){v->data, v->value, {0, 0, 0}, fr->vox.E, fr->vox.type, fr->sc->interp, fr->sc->field,
-                        fr->sc->field_ctx, ~0ull, NULL, 1};
+                        fr->sc->field_ctx, ~0ull, NULL, 1, fr->tf.table, fr->tf.table8, 1, fr->vox.ounit};
       for (int a = 0; a < 3; a++) bc->base[a] = (double)c[a] * fr->vox.B - 2;
     }
     double a, col[3];

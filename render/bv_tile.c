@@ -34,8 +34,8 @@ tile_ws *bv__tile_ws_new(const frame *fr) {
   if (ws == NULL) return NULL;
   const size_t T = fr->sc->tile;
   ws->rays = malloc(sizeof *ws->rays * T * T);
-  ws->seen = calloc(fr->h->nbricks, sizeof *ws->seen);
-  ws->slot = malloc(sizeof *ws->slot * fr->h->nbricks);
+  ws->seen = calloc(fr->nb, sizeof *ws->seen);
+  ws->slot = malloc(sizeof *ws->slot * fr->nb);
   ws->next = malloc(sizeof *ws->next * T * T);
   ws->batch = malloc(sizeof *ws->batch * T * T);
   if (ws->rays && ws->seen && ws->slot && ws->next && ws->batch) return ws;
@@ -66,6 +66,30 @@ static int list_reserve(tile_ws *ws, size_t n, bv_diag *d) {
   return 0;
 }
 
+/* Prefetches (unreserve 0) or unreserves the bricks ids[0 .. n), each
+ * level's on its store (ids comes back reordered). */
+static void store_op(bv_store *s, const uint64_t *ids, size_t n, int unreserve) {
+  if (unreserve) bv_store_unreserve(s, ids, n);
+  else bv_store_prefetch(s, ids, n);
+}
+static void each_level(const frame *fr, uint64_t *ids, size_t n, int unreserve) {
+  if (!fr->lod.on) {
+    store_op(fr->s, ids, n, unreserve);
+    return;
+  }
+  for (uint32_t l = 0; l < fr->lod.nl; l++) {
+    size_t k = 0;
+    for (size_t i = 0; i < n; i++) /* level l's to the front, as its ids */
+      if (gid_level(fr, ids[i]) == l) {
+        const uint64_t t = ids[k];
+        ids[k++] = ids[i] - fr->lod.off[l];
+        if (k - 1 != i) ids[i] = t;
+      }
+    if (k > 0) store_op(fr->lod.ls[l], ids, k, unreserve);
+    for (size_t i = 0; i < k; i++) ids[i] += fr->lod.off[l];
+  }
+}
+
 /* A ray reached a brick its tile did not list: a bug, reported, never drawn. */
 static int unlisted(bv_diag *d, int64_t id, uint32_t tile) {
   return bv_diag_set(d, BV_EINTERNAL, "brick %lld missing from tile %u's list",
@@ -80,7 +104,7 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
   uint32_t nr = 0;
   size_t nl = 0;
   if (++ws->gen == 0) { /* generation wrapped: forget all marks */
-    memset(ws->seen, 0, sizeof *ws->seen * fr->h->nbricks);
+    memset(ws->seen, 0, sizeof *ws->seen * fr->nb);
     ws->gen = 1;
   }
   if (fr->screen.tl_off != NULL) { /* the bricks whose projection meets the tile */
@@ -118,7 +142,7 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
   if (ids == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   ws->ids = ids;
   for (size_t i = 0; i < nu; i++) ids[i] = (uint64_t)ws->list[i].id;
-  bv_store_prefetch(fr->s, ids, nu);
+  each_level(fr, ids, nu, 0);
 
   /* Rays wait in per-brick buckets, so each brick's rays are found at once. */
   if (nu > ws->head_cap) {
@@ -144,18 +168,24 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
   for (size_t bi = 0; bi < nu; bi++) {
     if (ws->head[bi] < 0) continue; /* every ray that needed it has terminated */
     int64_t id = ws->list[bi].id;
+    const uint32_t lv = gid_level(fr, (uint64_t)id);
+    bv_store *ls = bv__gid_store(fr, (uint64_t)id);
+    const bv_file *lf = bv__gid_file(fr, (uint64_t)id);
+    const uint64_t lid = bv__gid_id(fr, (uint64_t)id);
     bv_brick_view v;
-    int rc = bv_store_acquire(fr->s, (uint64_t)id, &v, d);
+    int rc = bv_store_acquire(ls, lid, &v, d);
     if (rc != 0) return rc;
     acquired++;
+    const double m = (double)(1u << lv);
     brick_ctx bc = {v.data,   v.value,       {0, 0, 0}, fr->vox.E, fr->vox.type, sc->interp, sc->field,
-                    sc->field_ctx, ~0ull, NULL, 1};
+                    sc->field_ctx, ~0ull, NULL, 1, fr->lod.on ? fr->lod.table[lv] : fr->tf.table,
+                    fr->lod.on ? fr->lod.table8[lv] : fr->tf.table8, m, fr->vox.ounit * m};
     if (sc->adaptive && sc->mode == BV_MODE_DVR) {
-      const bv_brick_entry *e = bv_file_entry(fr->f, (uint64_t)id);
-      bc.amax = bv_tf_alpha_step(bv_tf_max_alpha(&sc->tf, e->vmin, e->vmax), sc->step * fr->vox.ounit);
+      const bv_brick_entry *e = bv_file_entry(lf, lid);
+      bc.amax = bv_tf_alpha_step(bv_tf_max_alpha(&sc->tf, e->vmin, e->vmax), sc->step * bc.ounit);
     }
     uint32_t bcrd[3];
-    bv_file_brick_coords(fr->f, (uint64_t)id, bcrd);
+    bv_file_brick_coords(lf, lid, bcrd);
     for (int a = 0; a < 3; a++) bc.base[a] = (double)bcrd[a] * fr->vox.B - 2;
     if (fr->wide != NULL && v.data != NULL) { /* the brick's rays, a lane set at a time */
       bc.cells = bv__brick_cells(fr, (uint64_t)id, v.data);
@@ -188,16 +218,16 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
         }
       }
     ws->head[bi] = -1;
-    bv_store_release(fr->s, &v);
+    bv_store_release(ls, &v);
   }
-  bv_store_unreserve(fr->s, ids, nu); /* bricks no live ray reached */
+  each_level(fr, ids, nu, 1); /* bricks no live ray reached */
   /* This tile's needs, for the stats: its bricks and the remote ones (from
    * projected lists, which may hold more, the bricks its rays entered; all
    * local then). */
   uint64_t remote = 0;
   if (fr->screen.tl_off != NULL) nu = acquired;
   for (size_t i = 0; fr->screen.tl_off == NULL && i < nu; i++) {
-    if (bv_store_owner(fr->s, ids[i]) == bv_store_rank(fr->s)) continue;
+    if (bv_store_owner(bv__gid_store(fr, ids[i]), bv__gid_id(fr, ids[i])) == bv_store_rank(fr->s)) continue;
     remote++;
     atomic_store(&fr->count.needed[ids[i]], 1);
   }

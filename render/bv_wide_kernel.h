@@ -99,7 +99,7 @@ static VX(FN) inline __attribute__((always_inline)) VX(F) VX(tri)(const VX(F) g[
  * the highlight's power from the frame's table; a zero gradient lit as
  * facing the light, without a highlight; gradient opacity when asked. The
  * other rows come from inside the ghost shell: no seam at brick borders. */
-static VX(FN) inline __attribute__((always_inline)) void VX(light)(const frame *fr, const lanes *L, const char *const *pj,
+static VX(FN) inline __attribute__((always_inline)) void VX(light)(const frame *fr, const brick_ctx *bc, const lanes *L, const char *const *pj,
                                                                    ptrdiff_t rE, ptrdiff_t rE2, int type, VX(F) fx,
                                                                    VX(F) fy, VX(F) fz, const VX(F) q[8], VX(F) *a,
                                                                    VX(F) *cr, VX(F) *cg, VX(F) *cb) {
@@ -146,7 +146,7 @@ static VX(FN) inline __attribute__((always_inline)) void VX(light)(const frame *
   const VX(F) s0 = VX(GATHER)(Lt->spec, si), s1 = VX(GATHER)(Lt->spec + 1, si);
   const VX(F) sp = VX(KEEP)(has, VX(MUL)(VX(SET1)((float)Lt->ks), VX(lerp)(VX(SUB)(xs, VX(CVT)(si)), s0, s1)));
   if (Lt->gscale > 0) {
-    const VX(F) f = VX(MIN)(VX(MUL)(gl, VX(SET1)((float)(fr->vox.smin * Lt->gscale))), one);
+    const VX(F) f = VX(MIN)(VX(MUL)(gl, VX(SET1)((float)(fr->vox.smin * Lt->gscale / bc->lscale))), one);
     *a = VX(MUL)(*a, f);
     *cr = VX(MUL)(*cr, f), *cg = VX(MUL)(*cg, f), *cb = VX(MUL)(*cb, f);
   }
@@ -193,7 +193,7 @@ static VX(FN) inline __attribute__((always_inline)) uint64_t VX(dvr)(const frame
   const int lgK = (int)fr->cells.lgK;
   const VX(I) vlo = VX(SET1I)((int32_t)(uint32_t)vis),
               vhi = VX(SET1I)((int32_t)(uint32_t)(vis >> 32));
-  const float *tab8 = fr->tf.table8;
+  const float *tab8 = bc->table8;
   const VX(I) zlo = VX(SET1I)((int)fr->tf.zlo - 1);
   while (active) {
     VX(F) px = VX(LOAD)(L.px), py = VX(LOAD)(L.py), pz = VX(LOAD)(L.pz);
@@ -294,7 +294,7 @@ static VX(FN) inline __attribute__((always_inline)) uint64_t VX(dvr)(const frame
           if (shade) { /* lit where the sample shows */
             const VX(F) q[8] = {a0, a1, b0, b1, c0, c1, d0, d1};
             if (VX(BITS)(VX(MAND)(VX(CMP)(a, zero, _CMP_GT_OQ), act)))
-              VX(light)(fr, &L, pj, rE, rE2, type, fx, fy, fz, q, &a, &cr, &cg, &cb);
+              VX(light)(fr, bc, &L, pj, rE, rE2, type, fx, fy, fz, q, &a, &cr, &cg, &cb);
           }
           const unsigned atx = VX(BITS)(VX(CMP)(kf, VX(LOAD)(L.xk), _CMP_EQ_OQ)) & active;
           if (__builtin_expect(atx != 0, 0)) {

@@ -90,15 +90,16 @@ static void free_store(bv_store *s) {
   free(s->first);
   free(s->map_start);
   free(s->map_len);
-  bv_file_close(s->base);
+  if (!s->base_shared) bv_file_close(s->base);
   pthread_mutex_destroy(&s->lock);
   pthread_cond_destroy(&s->cond);
   MPI_Comm_free(&s->comm);
   free(s);
 }
 
-int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, bv_store **out,
-                  bv_diag *d) {
+/* Opens the store of opt->level on the file base (NULL: opens path). */
+static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_store_options *opt, bv_store **out,
+                      bv_diag *d) {
   *out = NULL;
   bv_store *s = calloc(1, sizeof *s);
   if (s == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
@@ -116,7 +117,13 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
   MPI_Comm_size(s->comm, &s->size);
   s->ops = s->opt.transport == BV_TRANSPORT_RR ? &bv__fetch_rr_ops : &bv__fetch_rma_ops;
 
-  int rc = bv_file_open(path, &s->base, d);
+  int rc = 0;
+  if (base != NULL) {
+    s->base = base;
+    s->base_shared = 1;
+  } else {
+    rc = bv_file_open(path, &s->base, d);
+  }
   if (rc == 0 && s->opt.level >= bv_file_levels(s->base))
     rc = bv_diag_set(d, BV_EINVAL, "%s: level of detail %u: the file has level%s 0%s%u", path, s->opt.level,
                      bv_file_levels(s->base) > 1 ? "s" : "", bv_file_levels(s->base) > 1 ? " .. " : "",
@@ -173,6 +180,32 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
   return 0;
 }
 
+int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, bv_store **out,
+                  bv_diag *d) {
+  int rc = open_store(path, NULL, comm, opt, out, d);
+  bv_store *s = *out;
+  if (rc != 0 || !s->opt.all_levels || s->opt.level != 0) return rc;
+  /* Every level a store of its own: each rank owns a balanced share of each
+   * level, and a level's bricks never evict another's. Collective, in level
+   * order on every rank. */
+  for (uint32_t l = 1; l < bv_file_levels(s->base); l++) {
+    bv_store_options lo = s->opt;
+    lo.level = l;
+    lo.all_levels = 0;
+    if ((rc = open_store(path, s->base, comm, &lo, &s->sub[l], d)) != 0) {
+      bv_store_close(s);
+      *out = NULL;
+      return rc;
+    }
+  }
+  return 0;
+}
+
+bv_store *bv_store_at_level(const bv_store *s, uint32_t l) {
+  if (l == s->opt.level) return (bv_store *)s;
+  return l < BV_MAX_LEVELS && s->opt.level == 0 ? s->sub[l] : NULL;
+}
+
 int bv_store_attach(bv_store *s, const void *key, void *data, bv_store_detach_fn detach, bv_diag *d) {
   if (bv_store_attachment(s, key) != NULL || key == NULL)
     return bv_diag_set(d, BV_EINVAL, "store attachment key already in use");
@@ -196,6 +229,10 @@ void bv_store_close(bv_store *s) {
   for (int i = s->natt - 1; i >= 0; i--)
     if (s->att[i].detach) s->att[i].detach(s->att[i].data);
   s->natt = 0;
+  for (uint32_t l = BV_MAX_LEVELS - 1; l > 0; l--) { /* before the file they share closes */
+    bv_store_close(s->sub[l]);
+    s->sub[l] = NULL;
+  }
   /* Complete prefetches nobody consumed, so no transfer outlives the window. */
   for (int i = 0; i < s->cap; i++)
     if (s->slots[i].pending) {
@@ -495,12 +532,30 @@ void bv_store_get_counters(bv_store *s, bv_store_counters *c) {
   pthread_mutex_lock(&s->lock);
   *c = s->c;
   pthread_mutex_unlock(&s->lock);
+  for (uint32_t l = 1; l < BV_MAX_LEVELS; l++) {
+    if (s->sub[l] == NULL) continue;
+    bv_store_counters e;
+    bv_store_get_counters(s->sub[l], &e);
+    c->local_hits += e.local_hits;
+    c->constant_hits += e.constant_hits;
+    c->cache_hits += e.cache_hits;
+    c->remote_fetches += e.remote_fetches;
+    c->bytes_fetched += e.bytes_fetched;
+    c->decompressions += e.decompressions;
+    c->evictions += e.evictions;
+    c->prefetches += e.prefetches;
+    c->overflow += e.overflow;
+    c->fetch_wait_s += e.fetch_wait_s;
+    c->decompress_s += e.decompress_s;
+  }
 }
 
 void bv_store_reset_counters(bv_store *s) {
   pthread_mutex_lock(&s->lock);
   memset(&s->c, 0, sizeof s->c);
   pthread_mutex_unlock(&s->lock);
+  for (uint32_t l = 1; l < BV_MAX_LEVELS; l++)
+    if (s->sub[l] != NULL) bv_store_reset_counters(s->sub[l]);
 }
 
 char *bv_store_counters_json(const bv_store_counters *c, int rank) {

@@ -51,9 +51,11 @@ typedef struct bv_store_options {
   bv_transport transport;
   int verify;             /* check fetched/decompressed bricks against their checksum */
   uint32_t level;         /* the level of detail to serve (0: the volume itself) */
+  int all_levels;         /* level 0 of a file with levels: open every level, each a store
+                           * of its own (bv_store_at_level) with this cache budget */
 } bv_store_options;
 
-#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_RMA, 1, 0}
+#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_RMA, 1, 0, 0}
 
 typedef struct bv_store bv_store;
 
@@ -91,6 +93,11 @@ const bv_file *bv_store_file(const bv_store *s);
 /* The level of detail the store serves (bv_store_options.level); its
  * bv_store_file is that level (bv_file_level). */
 uint32_t bv_store_level(const bv_store *s);
+/* Opened with all_levels: the store of level l (s itself for its own level),
+ * whose bricks are owned, cached and prefetched apart from the others';
+ * NULL for a level not open. Closed with s. The counters of s add up every
+ * level's. */
+bv_store *bv_store_at_level(const bv_store *s, uint32_t l);
 int bv_store_rank(const bv_store *s);
 /* The store's private communicator (a duplicate of the one it was opened on,
  * with errors returned rather than fatal). */

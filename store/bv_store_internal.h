@@ -50,6 +50,8 @@ typedef struct bv_slot {
 struct bv_store {
   const bv_file *f;   /* the level of detail the store serves (level 0 unless asked) */
   bv_file *base;      /* the file (level 0), which owns f */
+  int base_shared;    /* base belongs to the store of level 0 (a level's store) */
+  struct bv_store *sub[BV_MAX_LEVELS]; /* all_levels: the stores of levels 1 .. (NULL: none) */
   MPI_Comm comm;
   int rank, size;
   bv_store_options opt;

@@ -1,0 +1,309 @@
+/* bv_lod.c - levels of detail chosen per brick: the octree cut through the
+ * file's levels for one camera, its front-to-back order, and the rays' walk
+ * from leaf to leaf.
+ *
+ * Level l's brick x covers level 0's bricks [x 2^l, (x + 1) 2^l) along each
+ * axis (each level halves the one below, with the same brick size), so the
+ * levels nest as an octree; above the top level, nodes without bricks close
+ * it at one root. A node of level l is a leaf when l is 0 or when its voxel
+ * (2^l of level 0's, the largest spacing) projected at the node's nearest
+ * point spans at most lod_pixels pixels; else its children are visited. The
+ * leaves in the order of that walk, children nearest the eye first, are in
+ * front-to-back order for every ray from the eye (the order of a BSP tree),
+ * which is the tile's brick order.
+ *
+ * A ray samples leaf (l, x) in level l's voxel space, where level l's voxel
+ * i sits at level 0's 2^l i + (2^l - 1) / 2 (the centre of the voxels it is
+ * the mean of): the ray's o, d, s change with the level, t does not. Its
+ * samples at level l are every 2^l-th of level 0's sequence, so they stay on
+ * one sequence along the ray. A run of leaves of one level is sampled as a
+ * ray of its own: its first sample stands for the path from the run's start
+ * and its last for the path to the run's end (as the first and last sample
+ * of a ray do for its entry and exit), so the samples of two levels meet
+ * without a gap or an overlap; opacity is corrected for each level's step. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bv_render_internal.h"
+
+bv_store *bv__gid_store(const frame *fr, uint64_t g) {
+  return fr->lod.on ? fr->lod.ls[gid_level(fr, g)] : fr->s;
+}
+
+const bv_file *bv__gid_file(const frame *fr, uint64_t g) {
+  return fr->lod.on ? fr->lod.lf[gid_level(fr, g)] : fr->f;
+}
+
+uint64_t bv__gid_id(const frame *fr, uint64_t g) { return g - fr->lod.off[gid_level(fr, g)]; }
+
+/* The box of leaf g in level 0's bricks, [lo, hi). */
+static void gid_bricks(const frame *fr, uint64_t g, int lo[3], int hi[3]) {
+  const uint32_t l = gid_level(fr, g);
+  uint32_t c[3];
+  bv_file_brick_coords(bv__gid_file(fr, g), g - fr->lod.off[l], c);
+  for (int a = 0; a < 3; a++) {
+    lo[a] = (int)(c[a] << l);
+    const uint64_t h = (uint64_t)(c[a] + 1) << l;
+    hi[a] = (int)(h < fr->h->grid[a] ? h : fr->h->grid[a]);
+  }
+}
+
+void bv__gid_box(const frame *fr, uint64_t g, double lo[3], double hi[3]) {
+  int bl[3], bh[3];
+  gid_bricks(fr, g, bl, bh);
+  for (int a = 0; a < 3; a++) {
+    lo[a] = (double)bl[a] * fr->vox.B - 0.5;
+    hi[a] = (double)bh[a] * fr->vox.B - 0.5;
+  }
+}
+
+int bv__lod_setup(frame *fr) {
+  fr->nb = fr->lod.ntotal = fr->h->nbricks;
+  fr->lod.off[0] = 0;
+  for (uint32_t l = 1; l <= BV_MAX_LEVELS; l++) fr->lod.off[l] = fr->h->nbricks;
+  const uint32_t nl = bv_file_levels(fr->f);
+  if (nl < 2 || bv_store_at_level(fr->s, 1) == NULL) return 0;
+  /* The numbering holds whenever the store serves every level, so that the
+   * cells kept with it index alike in every frame. */
+  uint64_t n = 0;
+  for (uint32_t l = 0; l < nl; l++) {
+    fr->lod.ls[l] = bv_store_at_level(fr->s, l);
+    fr->lod.lf[l] = bv_store_file(fr->lod.ls[l]);
+    const bv_header *h = bv_file_header(fr->lod.lf[l]);
+    memcpy(fr->lod.grid[l], h->grid, sizeof h->grid);
+    fr->lod.off[l] = n;
+    n += h->nbricks;
+  }
+  for (uint32_t l = nl; l <= BV_MAX_LEVELS; l++) fr->lod.off[l] = n;
+  fr->lod.ntotal = n;
+  if (!(fr->sc->lod_pixels > 0) || fr->sc->field != NULL || n > UINT32_MAX) return 0;
+  fr->lod.on = 1;
+  fr->lod.nl = nl;
+  uint32_t top = 0;
+  while ((fr->h->grid[0] - 1) >> top || (fr->h->grid[1] - 1) >> top || (fr->h->grid[2] - 1) >> top) top++;
+  fr->lod.top = top > nl - 1 ? top : nl - 1;
+  fr->nb = n;
+  fr->lod.leaf = malloc(sizeof *fr->lod.leaf * fr->h->nbricks);
+  fr->lod.key = malloc(sizeof *fr->lod.key * n);
+  fr->lod.vlist = malloc(sizeof *fr->lod.vlist * (n ? n : 1));
+  return fr->lod.leaf && fr->lod.key && fr->lod.vlist ? 0 : BV_ENOMEM;
+}
+
+void bv__lod_free(frame *fr) {
+  free(fr->lod.leaf);
+  free(fr->lod.key);
+  free(fr->lod.vlist);
+  for (uint32_t l = 1; l < BV_MAX_LEVELS; l++) { /* [0] is fr_tf's */
+    free(fr->lod.table[l]);
+    free(fr->lod.table8[l]);
+  }
+}
+
+/* Pixels spanned by a voxel of level l projected at the nearest point of the
+ * voxel box [lo, hi] (level 0's voxels): perspective, h 2^l v / (2 tan(fov / 2)
+ * dist) for the screen's height h in pixels, the voxel's largest extent v
+ * and the distance from the eye (infinite with the eye inside); orthographic,
+ * h 2^l v / ortho_height. */
+static double voxel_pixels(const frame *fr, const bv_camera *cam, uint32_t l, const double lo[3],
+                           const double hi[3]) {
+  const bv_header *h = fr->h;
+  const double v = (double)(1u << l) * fmax(h->spacing[0], fmax(h->spacing[1], h->spacing[2]));
+  if (cam->ortho) return fr->sc->height * v / cam->ortho_height;
+  double d2 = 0;
+  for (int a = 0; a < 3; a++) {
+    const double e = cam->eye[a], wl = h->origin[a] + lo[a] * h->spacing[a],
+                 wh = h->origin[a] + hi[a] * h->spacing[a];
+    const double q = e < wl ? wl - e : e > wh ? e - wh : 0;
+    d2 += q * q;
+  }
+  if (!(d2 > 0)) return INFINITY;
+  return fr->sc->height * v / (2 * fr->view.tanh_ * sqrt(d2));
+}
+
+typedef struct cut_ctx {
+  frame *fr;
+  const bv_camera *cam;
+  uint32_t next_key;
+  double dir[3]; /* orthographic: the view direction in voxels */
+} cut_ctx;
+
+static void cut_leaf(cut_ctx *cc, uint32_t l, uint32_t x, uint32_t y, uint32_t z, const int lo[3], const int hi[3]) {
+  frame *fr = cc->fr;
+  const uint32_t *g = fr->lod.grid[l];
+  const uint64_t id = x + (uint64_t)g[0] * (y + (uint64_t)g[1] * z), gid = fr->lod.off[l] + id;
+  fr->lod.key[gid] = cc->next_key++;
+  const uint32_t *g0 = fr->h->grid;
+  for (int k = lo[2]; k < hi[2]; k++)
+    for (int j = lo[1]; j < hi[1]; j++)
+      for (int i = lo[0]; i < hi[0]; i++) fr->lod.leaf[i + (uint64_t)g0[0] * (j + (uint64_t)g0[1] * k)] = (uint32_t)gid;
+  const bv_brick_entry *e = bv_file_entry(fr->lod.lf[l], id);
+  if (!bv__range_visible(fr, e->vmin, e->vmax)) return;
+  const bv_clip *c = &fr->sc->clip;
+  if (c->box || c->nplanes) {
+    double bl[3], bh[3];
+    for (int a = 0; a < 3; a++) bl[a] = lo[a] * fr->vox.B - 0.5, bh[a] = hi[a] * fr->vox.B - 0.5;
+    if (bv__clipped_out(c, bl, bh)) return;
+  }
+  fr->vis.visible[gid] = 1;
+  fr->vis.nvisible++;
+  fr->lod.vlist[fr->lod.nvlist++] = (uint32_t)gid;
+  fr->lod.at_level[l]++;
+}
+
+/* Node (x, y, z) of level l (above nl - 1: without a brick). */
+static void cut(cut_ctx *cc, uint32_t l, uint32_t x, uint32_t y, uint32_t z) {
+  frame *fr = cc->fr;
+  const uint32_t *g0 = fr->h->grid;
+  const uint32_t c[3] = {x, y, z};
+  int lo[3], hi[3];
+  for (int a = 0; a < 3; a++) {
+    const uint64_t b = (uint64_t)c[a] << l, e = (uint64_t)(c[a] + 1) << l;
+    if (b >= g0[a]) return;
+    lo[a] = (int)b;
+    hi[a] = (int)(e < g0[a] ? e : g0[a]);
+  }
+  if (l < fr->lod.nl) {
+    int leaf = l == 0;
+    if (!leaf) {
+      double bl[3], bh[3];
+      for (int a = 0; a < 3; a++) {
+        bl[a] = lo[a] * fr->vox.B - 0.5;
+        bh[a] = fmin(hi[a] * fr->vox.B, fr->vox.vhi[a] + 0.5) - 0.5;
+      }
+      leaf = voxel_pixels(fr, cc->cam, l, bl, bh) <= fr->sc->lod_pixels;
+    }
+    if (leaf) {
+      cut_leaf(cc, l, x, y, z, lo, hi);
+      return;
+    }
+  }
+  /* Children nearest the eye first: bit a of far is set when the upper half
+   * along a lies on the eye's side of the splitting plane. */
+  unsigned near_hi = 0;
+  for (int a = 0; a < 3; a++) {
+    const double plane = (double)(((uint64_t)2 * c[a] + 1) << (l - 1)) * fr->vox.B - 0.5;
+    const int hi_first = cc->cam->ortho ? cc->dir[a] < 0 : fr->view.eye_v[a] > plane;
+    near_hi |= (unsigned)hi_first << a;
+  }
+  for (unsigned i = 0; i < 8; i++) {
+    const unsigned q = i ^ near_hi;
+    cut(cc, l - 1, 2 * x + (q & 1), 2 * y + (q >> 1 & 1), 2 * z + (q >> 2 & 1));
+  }
+}
+
+int bv__lod_cut(frame *fr, const bv_camera *cam) {
+  cut_ctx cc = {fr, cam, 0, {0, 0, 0}};
+  for (int a = 0; a < 3; a++) cc.dir[a] = fr->view.fwd[a] / fr->h->spacing[a];
+  fr->lod.nvlist = 0;
+  memset(fr->lod.at_level, 0, sizeof fr->lod.at_level);
+  cut(&cc, fr->lod.top, 0, 0, 0);
+  fr->lod.nleaves = cc.next_key;
+  return 0;
+}
+
+/* ---- the rays' walk ---- */
+
+/* The ray in level l's voxel space: o, d, inv, s (t unchanged). */
+static void ray_level(ray *r, uint32_t l) {
+  const double m = (double)(1u << l), c = 0.5 * (m - 1);
+  for (int a = 0; a < 3; a++) {
+    r->o[a] = (r->o0[a] - c) / m;
+    r->d[a] = r->d0[a] / m;
+    r->inv[a] = r->inv0[a] * m;
+  }
+  r->s = r->s0 * m;
+  r->invs = 1.0 / r->s;
+}
+
+/* Exit of the box [lo, hi) of level 0's bricks, in t; *axis the face's. */
+static double box_exit(const frame *fr, const ray *r, const int lo[3], const int hi[3], int *axis) {
+  const double B = fr->vox.B;
+  double t[3];
+  for (int a = 0; a < 3; a++)
+    t[a] = r->st[a] ? ((double)(r->st[a] > 0 ? hi[a] : lo[a]) * B - 0.5 - r->o0[a]) * r->inv0[a] : INFINITY;
+  int a = 0;
+  if (t[1] < t[a]) a = 1;
+  if (t[2] < t[a]) a = 2;
+  if (axis) *axis = a;
+  return t[a];
+}
+
+/* From the leaf in box [lo, hi), exited at *ta, to the next: its gid and box;
+ * 0 when the ray leaves the volume. */
+static int step_leaf(const frame *fr, const ray *r, int lo[3], int hi[3], double *ta, uint32_t *g) {
+  int a;
+  const double t = box_exit(fr, r, lo, hi, &a);
+  int n[3];
+  n[a] = r->st[a] > 0 ? hi[a] : lo[a] - 1;
+  if (r->st[a] == 0 || n[a] < 0 || n[a] >= (int)fr->h->grid[a] || t >= r->tout0) return 0;
+  for (int b = 0; b < 3; b++) {
+    if (b == a) continue;
+    const double p = r->o0[b] + t * r->d0[b];
+    int c = (int)floor((p + 0.5) * fr->vox.invB);
+    n[b] = c < lo[b] ? lo[b] : c > hi[b] - 1 ? hi[b] - 1 : c;
+  }
+  *g = fr->lod.leaf[n[0] + fr->vox.gstride[1] * n[1] + fr->vox.gstride[2] * n[2]];
+  *ta = t;
+  gid_bricks(fr, *g, lo, hi);
+  return 1;
+}
+
+/* The next leaf with a non-empty segment after the one in [lo, hi) exited
+ * at ta: its level, or -1 when the ray leaves the volume first. */
+static int next_level(const frame *fr, const ray *r, const int lo[3], const int hi[3], double ta) {
+  int l[3], h[3];
+  memcpy(l, lo, sizeof l);
+  memcpy(h, hi, sizeof h);
+  uint32_t g;
+  for (;;) {
+    if (!step_leaf(fr, r, l, h, &ta, &g)) return -1;
+    const double tb = fmin(box_exit(fr, r, l, h, NULL), r->tout0);
+    if (tb > ta) return (int)gid_level(fr, g);
+  }
+}
+
+void bv__lod_next(const frame *fr, ray *r, int first) {
+  uint32_t g;
+  if (first) { /* bv__ray_init's ray, at its entry brick r->c */
+    memcpy(r->o0, r->o, sizeof r->o0);
+    memcpy(r->d0, r->d, sizeof r->d0);
+    memcpy(r->inv0, r->inv, sizeof r->inv0);
+    r->s0 = r->s, r->t00 = r->t0, r->tin0 = r->tin, r->tout0 = r->tout, r->scale00 = r->scale0;
+    r->lvl = -1;
+    g = fr->lod.leaf[r->cid];
+    gid_bricks(fr, g, r->lo, r->hi);
+  }
+  for (;;) {
+    if (!first && !step_leaf(fr, r, r->lo, r->hi, &r->ta, &g)) {
+      r->cur = -1;
+      return;
+    }
+    first = 0;
+    const double tb = fmin(box_exit(fr, r, r->lo, r->hi, NULL), r->tout0);
+    if (tb <= r->ta) continue; /* grazing an edge or corner: nothing inside */
+    r->tb = tb;
+    const int l = (int)gid_level(fr, g);
+    if (l != r->lvl) { /* a run of another level begins at ta */
+      const double from = r->lvl < 0 ? r->tin0 : r->t0 < r->ta ? r->ta : r->tin; /* a run without a sample
+                                                                                     * hands its start on */
+      ray_level(r, (uint32_t)l);
+      if (r->lvl < 0 && l == 0) {
+        r->t0 = r->t00, r->scale0 = r->scale00, r->tin = r->tin0;
+      } else {
+        const double k = ceil((r->ta - r->t00) * r->invs);
+        r->t0 = r->t00 + (k > 0 ? k : 0) * r->s;
+        r->scale0 = 1;
+        r->tin = from;
+      }
+      r->lvl = l;
+    }
+    if (fr->vis.visible[g]) {
+      /* The run ends here when the next leaf is of another level: the last
+       * sample stands for the path to this leaf's end. */
+      r->tout = next_level(fr, r, r->lo, r->hi, tb) == l ? r->tout0 : tb;
+      r->cur = g;
+      return;
+    }
+  }
+}
