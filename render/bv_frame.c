@@ -290,3 +290,26 @@ out:
   frame_free(&fr, rank);
   return rc;
 }
+
+int bv_render_lod_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam, uint8_t *levels, bv_diag *d) {
+  bv_scene noskip = *sc; /* which level samples a brick does not depend on what it shows */
+  noskip.skip = 0;
+  frame fr;
+  memset(&fr, 0, sizeof fr);
+  fr.s = s;
+  fr.f = bv_store_file(s);
+  fr.h = bv_file_header(fr.f);
+  fr.sc = &noskip;
+  setup_vox(&fr);
+  int rc = check_scene(sc, d);
+  if (rc == 0 && (setup_view(&fr, cam) != 0 || bv__lod_setup(&fr) != 0 || (fr.vis.visible = calloc(fr.nb, 1)) == NULL))
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory for the levels of detail");
+  if (rc == 0) {
+    if (fr.lod.on) bv__lod_cut(&fr, cam);
+    for (uint64_t b = 0; b < fr.h->nbricks; b++) levels[b] = fr.lod.on ? (uint8_t)gid_level(&fr, fr.lod.leaf[b]) : 0;
+  }
+  free(fr.vis.visible);
+  free(fr.view.sxs);
+  bv__lod_free(&fr);
+  return rc;
+}

@@ -249,17 +249,50 @@ static int step_leaf(const frame *fr, const ray *r, int lo[3], int hi[3], double
   return 1;
 }
 
-/* The next leaf with a non-empty segment after the one in [lo, hi) exited
- * at ta: its level, or -1 when the ray leaves the volume first. */
-static int next_level(const frame *fr, const ray *r, const int lo[3], const int hi[3], double ta) {
-  int l[3], h[3];
-  memcpy(l, lo, sizeof l);
-  memcpy(h, hi, sizeof h);
+/* The first sample at or after t of level l's sequence. */
+static double first_at(const ray *r, uint32_t l, double t) {
+  const double s = r->s0 * (double)(1u << l), k = ceil((t - r->t00) / s);
+  return r->t00 + (k > 0 ? k : 0) * s;
+}
+
+/* Where the samples of the current run (level l) end, seen from its leaf in
+ * the ray's box exited at tb: when no later leaf of the run holds one of its
+ * samples, this leaf's last sample is the run's last (tout = tb), and it
+ * stands for the path to the run's end, or to the exit when no run after
+ * holds a sample before it (those runs are too short for one); else the run
+ * goes on (tout and tcov the exit). */
+static void run_ahead(const frame *fr, ray *r, int l, double tb) {
+  int lo[3], hi[3];
+  memcpy(lo, r->lo, sizeof lo);
+  memcpy(hi, r->hi, sizeof hi);
+  r->tout = r->tcov = r->tout0;
+  double ta = tb, te;
   uint32_t g;
-  for (;;) {
-    if (!step_leaf(fr, r, l, h, &ta, &g)) return -1;
-    const double tb = fmin(box_exit(fr, r, l, h, NULL), r->tout0);
-    if (tb > ta) return (int)gid_level(fr, g);
+  int m;
+  for (;;) { /* the rest of the run */
+    if (!step_leaf(fr, r, lo, hi, &ta, &g)) {
+      r->tout = tb;
+      return;
+    }
+    te = fmin(box_exit(fr, r, lo, hi, NULL), r->tout0);
+    if (te <= ta) continue;
+    if ((m = (int)gid_level(fr, g)) != l) break;
+    if (first_k(r, ta) < first_k(r, te)) return; /* a later sample of the run */
+  }
+  r->tout = tb;
+  const double end = ta;
+  double first = first_at(r, (uint32_t)m, ta);
+  for (;;) { /* the runs after it */
+    if (first < te) {
+      r->tcov = end;
+      return;
+    }
+    do {
+      if (!step_leaf(fr, r, lo, hi, &ta, &g)) return; /* none: to the exit */
+      te = fmin(box_exit(fr, r, lo, hi, NULL), r->tout0);
+    } while (te <= ta);
+    const int n = (int)gid_level(fr, g);
+    if (n != m) first = first_at(r, (uint32_t)(m = n), ta);
   }
 }
 
@@ -291,17 +324,14 @@ void bv__lod_next(const frame *fr, ray *r, int first) {
       if (r->lvl < 0 && l == 0) {
         r->t0 = r->t00, r->scale0 = r->scale00, r->tin = r->tin0;
       } else {
-        const double k = ceil((r->ta - r->t00) * r->invs);
-        r->t0 = r->t00 + (k > 0 ? k : 0) * r->s;
+        r->t0 = first_at(r, (uint32_t)l, r->ta);
         r->scale0 = 1;
         r->tin = from;
       }
       r->lvl = l;
     }
     if (fr->vis.visible[g]) {
-      /* The run ends here when the next leaf is of another level: the last
-       * sample stands for the path to this leaf's end. */
-      r->tout = next_level(fr, r, r->lo, r->hi, tb) == l ? r->tout0 : tb;
+      run_ahead(fr, r, l, tb);
       r->cur = g;
       return;
     }

@@ -150,7 +150,7 @@ int bv__ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *cam
     r->t0 = 0.5 * (tin + tout);
     r->scale0 = 1;
   }
-  r->tout = tout;
+  r->tout = r->tcov = tout;
   r->ta = tin;
   for (int a = 0; a < 3; a++) {
     r->sd[a] = (float)(r->s * r->d[a]);

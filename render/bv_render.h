@@ -66,6 +66,12 @@ int bv_render_simd_lanes(void);
 int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
                     float *depth, bv_frame_stats *stats, bv_diag *d);
 
+/* The levels of detail a frame of sc and cam samples: levels[b] for each of
+ * level 0's bricks b (its id) the level the brick is sampled at (0
+ * throughout unless s serves every level, bv_store_options.all_levels).
+ * Local: not collective. Returns 0 or BV_ENOMEM. */
+int bv_render_lod_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam, uint8_t *levels, bv_diag *d);
+
 /* bv_render_frame that a newer input can make stale: each thread asks
  * cancelled(ctx) before each tile it takes (so within one tile's time), and
  * once it answers non-zero the rank renders no more tiles; the frame still

@@ -38,6 +38,8 @@ typedef struct ray {
   double o[3], d[3];   /* voxel space; |d| = 1 */
   double inv[3];       /* 1 / d (0 where d is 0: those axes are never stepped) */
   double tin, tout;    /* entry into and exit from the volume */
+  double tcov;         /* the end of the path the last sample (the one before tout) stands
+                        * for: tout, or beyond (levels of detail, bv_lod.c) */
   double t0;           /* first sample: tin, or later by the jitter */
   double invs;         /* 1 / s */
   int scale0;          /* sample 0 stands for other than one step (jitter, short ray) */
@@ -293,7 +295,7 @@ static inline int64_t first_k(const ray *r, double t) {
  * the step around it, the first from the entry, the last to the exit. */
 static inline double steps_covered(const ray *r, int64_t k, int64_t k1, double s) {
   double a = k == 0 ? r->tin : r->t0 + ((double)k - 0.5) * s;
-  double b = r->t0 + (double)k1 * s >= r->tout ? r->tout : r->t0 + ((double)k1 - 0.5) * s;
+  double b = r->t0 + (double)k1 * s >= r->tout ? r->tcov : r->t0 + ((double)k1 - 0.5) * s;
   return (b - a) / s;
 }
 

@@ -221,6 +221,10 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
     bv_store_release(ls, &v);
   }
   each_level(fr, ids, nu, 1); /* bricks no live ray reached */
+  for (uint32_t i = 0; i < nr; i++) /* a ray put back at a brick already done: out of order, a bug */
+    if (ws->rays[i].cur >= 0)
+      return bv_diag_set(d, BV_EINTERNAL, "tile %u: a ray reached brick %lld after it was done", tile,
+                         (long long)ws->rays[i].cur);
   /* This tile's needs, for the stats: its bricks and the remote ones (from
    * projected lists, which may hold more, the bricks its rays entered; all
    * local then). */

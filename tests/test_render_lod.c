@@ -6,6 +6,7 @@
  * 0's voxel); without that unit the separate store is more transparent;
  * level 0 of a file with levels renders as the file without them; a level
  * the file lacks is refused. DVR (the wide kernels), shaded DVR and MIP. */
+#define _GNU_SOURCE /* M_PI */
 #include <math.h>
 #include <mpi.h>
 #include <setjmp.h>
@@ -29,9 +30,12 @@ enum { W = 72, H = 64 };
 static const uint64_t dims[3] = {70, 61, 50};
 static const double sp[3] = {1, 1.25, 1.5}, org[3] = {3, -1, 2};
 
+static bv_type build_type = BV_TYPE_U8; /* what build writes */
+
 static void build(const char *path, uint32_t levels, bv_slice_fn fn, void *ctx, const uint64_t *dd, const double *s,
                   const double *o) {
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
+  p.type = build_type;
   memcpy(p.dims, dd, sizeof p.dims);
   p.brick = 16;
   p.codec = BV_CODEC_NONE;
@@ -146,7 +150,205 @@ static void test_level_equals_its_extract(void **state) {
   free(one);
 }
 
+/* ---- levels chosen per brick (lod auto) ---- */
+
+static bv_store *open_all(const char *path) {
+  bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+  o.all_levels = 1;
+  bv_store *s;
+  bv_diag d;
+  if (bv_store_open(path, MPI_COMM_SELF, &o, &s, &d) != 0) fail_msg("%s", d.msg);
+  return s;
+}
+
+/* Pixels a voxel of level l spans at the nearest point of level l's brick x
+ * (the rule, computed here from the header alone). */
+static double projected(const bv_header *h, const bv_camera *cam, uint32_t hpx, uint32_t l, const uint32_t x[3]) {
+  const double v = (double)(1u << l) * fmax(h->spacing[0], fmax(h->spacing[1], h->spacing[2]));
+  if (cam->ortho) return hpx * v / cam->ortho_height;
+  double d2 = 0;
+  for (int a = 0; a < 3; a++) {
+    const double span = (double)h->brick * (double)(1u << l);
+    const double lo = h->origin[a] + (x[a] * span - 0.5) * h->spacing[a];
+    const double hi = h->origin[a] + (fmin((x[a] + 1) * span, (double)h->dims[a]) - 0.5) * h->spacing[a];
+    const double e = cam->eye[a], q = e < lo ? lo - e : e > hi ? e - hi : 0;
+    d2 += q * q;
+  }
+  return d2 > 0 ? hpx * v / (2 * tan(cam->fov_deg * M_PI / 360) * sqrt(d2)) : INFINITY;
+}
+
+/* Auto picks, for every brick, the coarsest level whose voxel at the
+ * brick's nearest point spans at most lod_pixels: never finer than needed
+ * (every coarser level's brick around it spans more), never coarser than
+ * allowed; a forced level or a store without its levels, level 0. */
+static void test_auto_levels_follow_the_rule(void **state) {
+  (void)state;
+  bv_gen *g;
+  bv_diag d;
+  assert_int_equal(bv_gen_new(BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 1, &g, &d), 0);
+  char *lv = tu_path(tu_dir, "rule.bv");
+  build(lv, 0, bv_gen_slices, g, dims, sp, org);
+  bv_gen_free(g);
+  bv_store *s = open_all(lv), *s0 = open_level(lv, 0);
+  const bv_file *f = bv_store_file(s);
+  const bv_header *h = bv_file_header(f);
+  const uint32_t nl = bv_file_levels(f);
+  assert_true(nl >= 3);
+  uint8_t *lev = malloc(h->nbricks);
+  int mixed = 0;
+  const double dist[] = {300, 450, 600, 800, 1100, 1500, 2000}, pix[] = {0.5, 1, 1.5, 2, 3, 4, 6, 8};
+  for (int ortho = 0; ortho < 2; ortho++)
+    for (size_t di = 0; di < sizeof dist / sizeof dist[0]; di++)
+      for (size_t pi = 0; pi < sizeof pix / sizeof pix[0]; pi++) {
+        bv_camera cam;
+        bv_camera_orbit(h, 35 + 20 * di, 20, ortho ? 0 : dist[di], 30, ortho, &cam);
+        if (ortho) cam.ortho_height *= 0.125 * (double)(di + 1);
+        bv_scene sc;
+        bv_scene_defaults(&sc);
+        sc.width = 3 * W, sc.height = 3 * H;
+        sc.lod_pixels = pix[pi];
+        assert_int_equal(bv_render_lod_levels(s, &sc, &cam, lev, &d), 0);
+        uint32_t seen = 0;
+        for (uint64_t b = 0; b < h->nbricks; b++) {
+          uint32_t c[3], x[3];
+          bv_file_brick_coords(f, b, c);
+          const uint32_t l = lev[b];
+          assert_true(l < nl);
+          seen |= 1u << l;
+          for (int a = 0; a < 3; a++) x[a] = c[a] >> l;
+          if (l > 0 && !(projected(h, &cam, sc.height, l, x) <= sc.lod_pixels * (1 + 1e-12)))
+            fail_msg("brick %llu at level %u: too coarse", (unsigned long long)b, l);
+          for (uint32_t m = l + 1; m < nl; m++) { /* each coarser level was too coarse here */
+            for (int a = 0; a < 3; a++) x[a] = c[a] >> m;
+            if (!(projected(h, &cam, sc.height, m, x) > sc.lod_pixels * (1 - 1e-12)))
+              fail_msg("brick %llu at level %u: level %u was fine enough", (unsigned long long)b, l, m);
+          }
+        }
+        if (ortho) assert_int_equal(seen & (seen - 1), 0); /* one level: the voxel spans alike everywhere */
+        else mixed += (seen & (seen - 1)) != 0;
+        assert_int_equal(bv_render_lod_levels(s0, &sc, &cam, lev, &d), 0);
+        for (uint64_t b = 0; b < h->nbricks; b++) assert_int_equal(lev[b], 0);
+      }
+  assert_true(mixed >= 2); /* the perspective views mix levels */
+  free(lev);
+  bv_store_close(s);
+  bv_store_close(s0);
+  remove(lv);
+  free(lv);
+}
+
+/* A frame with levels that mixes them: the camera's distance chosen so. */
+static int mixed_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam) {
+  const bv_header *h = bv_file_header(bv_store_file(s));
+  uint8_t *lev = malloc(h->nbricks);
+  bv_diag d;
+  assert_int_equal(bv_render_lod_levels(s, sc, cam, lev, &d), 0);
+  uint32_t seen = 0;
+  for (uint64_t b = 0; b < h->nbricks; b++) seen |= 1u << lev[b];
+  free(lev);
+  return (seen & (seen - 1)) != 0;
+}
+
+/* Where rays cross from one level to another the samples meet without a gap
+ * or an overlap: on a ramp with constant opacity and colour (so a sample's
+ * value does not matter, only the path it stands for) the picture with
+ * levels chosen per brick equals level 0's to float rounding, with and
+ * without jitter; a path left out or counted twice at a crossing would
+ * change the pixel by a step's opacity (0.05). The ramp's colours (the
+ * default transfer function) then differ only as the levels' voxels do:
+ * a linear ramp's means are the ramp. */
+static void test_auto_no_crack_on_a_ramp(void **state) {
+  (void)state;
+  bv_gen *g;
+  bv_diag d;
+  assert_int_equal(bv_gen_new(BV_GEN_RAMP, dims, BV_TYPE_F32, 0, 1, &g, &d), 0);
+  char *lv = tu_path(tu_dir, "ramp.bv");
+  build_type = BV_TYPE_F32;
+  build(lv, 0, bv_gen_slices, g, dims, sp, org);
+  build_type = BV_TYPE_U8;
+  bv_gen_free(g);
+  bv_store *s = open_all(lv), *s0 = open_level(lv, 0);
+  const bv_header *h = bv_file_header(bv_store_file(s));
+  bv_camera cam;
+  bv_camera_orbit(h, 35, 20, 540, 30, 0, &cam);
+  for (int variant = 0; variant < 4; variant++) {
+    bv_scene sc;
+    bv_scene_defaults(&sc);
+    sc.width = 3 * W, sc.height = 3 * H, sc.tile = 16;
+    sc.ert = 1;
+    sc.lod_pixels = 2;
+    sc.jitter = variant & 1;
+    if (variant < 2) tu_tf_const(&sc.tf, 0.7, 0.05);
+    else bv_tf_default(h, &sc.tf);
+    assert_true(mixed_levels(s, &sc, &cam));
+    float *a = tu_render(s0, &sc, &cam, NULL), *b = tu_render(s, &sc, &cam, NULL);
+    double worst = 0, sum = 0;
+    for (size_t i = 0; i < 4 * (size_t)sc.width * sc.height; i++) {
+      worst = fmax(worst, fabs(a[i] - b[i]));
+      sum += a[i];
+    }
+    assert_true(sum > 100);
+    if (worst > (variant < 2 ? 1e-6 : 1e-3)) fail_msg("variant %d: largest difference %g", variant, worst);
+    free(a);
+    free(b);
+  }
+  bv_store_close(s);
+  bv_store_close(s0);
+  remove(lv);
+  free(lv);
+}
+
+/* On Marschner-Lobb, a view that mixes levels lies between level 0 and level
+ * 1 (its far bricks coarse, its near ones fine); with lod_pixels too small
+ * for any coarser level it is level 0's picture bit for bit (DVR, shaded,
+ * MIP, iso). */
+static void test_auto_between_levels_on_ml(void **state) {
+  (void)state;
+  bv_gen *g;
+  bv_diag d;
+  assert_int_equal(bv_gen_new(BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 1, &g, &d), 0);
+  char *lv = tu_path(tu_dir, "mlauto.bv");
+  build(lv, 0, bv_gen_slices, g, dims, sp, org);
+  bv_gen_free(g);
+  bv_store *s = open_all(lv), *s0 = open_level(lv, 0), *s1 = open_level(lv, 1);
+  const bv_header *h = bv_file_header(bv_store_file(s));
+  bv_camera cam;
+  bv_camera_orbit(h, 35, 20, 540, 30, 0, &cam);
+  for (int variant = 0; variant < 4; variant++) {
+    bv_scene sc;
+    bv_scene_defaults(&sc);
+    sc.width = 3 * W, sc.height = 3 * H, sc.tile = 16;
+    bv_tf_default(h, &sc.tf);
+    sc.shade.on = variant == 1;
+    sc.mode = variant == 2 ? BV_MODE_MIP : variant == 3 ? BV_MODE_ISO : BV_MODE_DVR;
+    sc.iso = 128;
+    const size_t n = 4 * (size_t)sc.width * sc.height;
+    float *a = tu_render(s0, &sc, &cam, NULL);
+    sc.lod_pixels = 1e-9;
+    float *same = tu_render(s, &sc, &cam, NULL);
+    assert_memory_equal(a, same, n * sizeof(float));
+    sc.lod_pixels = 2;
+    assert_true(mixed_levels(s, &sc, &cam));
+    float *m = tu_render(s, &sc, &cam, NULL), *c = tu_render(s1, &sc, &cam, NULL);
+    double em = 0, ec = 0;
+    for (size_t i = 0; i < n; i++) em += pow(m[i] - a[i], 2), ec += pow(c[i] - a[i], 2);
+    if (!(em > 0 && em < ec)) fail_msg("variant %d: squared error %g mixed, %g at level 1", variant, em, ec);
+    free(a);
+    free(same);
+    free(m);
+    free(c);
+  }
+  bv_store_close(s);
+  bv_store_close(s0);
+  bv_store_close(s1);
+  remove(lv);
+  free(lv);
+}
+
 int main(int argc, char **argv) {
-  const struct CMUnitTest tests[] = {cmocka_unit_test(test_level_equals_its_extract)};
+  const struct CMUnitTest tests[] = {cmocka_unit_test(test_level_equals_its_extract),
+                                     cmocka_unit_test(test_auto_levels_follow_the_rule),
+                                     cmocka_unit_test(test_auto_no_crack_on_a_ramp),
+                                     cmocka_unit_test(test_auto_between_levels_on_ml)};
   return TU_RENDER_MAIN(tests);
 }
