@@ -219,6 +219,45 @@ static void test_levels_identical_to_single_rank(void **state) {
   free(ref);
 }
 
+/* Levels chosen per brick render the same on every rank count as on one
+ * rank: a view that mixes levels (each rank owns a share of every level),
+ * DVR, shaded and MIP. */
+static void test_auto_levels_identical_to_single_rank(void **state) {
+  (void)state;
+  const uint32_t W = 80, H = 64;
+  float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
+  bv_store *s, *self = NULL;
+  bv_diag d;
+  bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+  o.all_levels = 1;
+  assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
+  if (rank == 0) assert_int_equal(bv_store_open(path, MPI_COMM_SELF, &o, &self, &d), 0);
+  const bv_header *h = bv_file_header(bv_store_file(s));
+  uint8_t *lev = malloc(h->nbricks);
+  for (int variant = 0; variant < 3; variant++) {
+    bv_scene sc;
+    bv_scene_defaults(&sc);
+    sc.width = W, sc.height = H, sc.tile = 16, sc.threads = 2;
+    sc.shade.on = variant == 1;
+    sc.mode = variant == 2 ? BV_MODE_MIP : BV_MODE_DVR;
+    sc.lod_pixels = 2;
+    bv_tf_default(h, &sc.tf);
+    bv_camera cam;
+    bv_camera_orbit(h, 60, 20, 140, 30, 0, &cam);
+    assert_int_equal(bv_render_lod_levels(s, &sc, &cam, lev, &d), 0); /* local, the same everywhere */
+    uint32_t seen = 0;
+    for (uint64_t b = 0; b < h->nbricks; b++) seen |= 1u << lev[b];
+    assert_true((seen & (seen - 1)) != 0);
+    assert_int_equal(bv_render_frame(s, &sc, &cam, img, NULL, NULL, &d), 0);
+    if (rank == 0) same_as_one_rank(self, &sc, &cam, img, ref);
+  }
+  free(lev);
+  if (self) bv_store_close(self);
+  bv_store_close(s);
+  free(img);
+  free(ref);
+}
+
 int main(int argc, char **argv) {
   tu_mpi_init(&argc, &argv, &rank, &nranks);
   if (rank == 0) {
@@ -241,7 +280,8 @@ int main(int argc, char **argv) {
   const struct CMUnitTest tests[] = {TU_MPI_TEST(test_identical_to_single_rank),
                                      TU_MPI_TEST(test_fetches_match_tile_needs),
                                      TU_MPI_TEST(test_cancelled_frame_ends_everywhere),
-                                     TU_MPI_TEST(test_levels_identical_to_single_rank)};
+                                     TU_MPI_TEST(test_levels_identical_to_single_rank),
+                                     TU_MPI_TEST(test_auto_levels_identical_to_single_rank)};
   const int any = TU_MPI_RUN(tests);
   if (rank == 0) tu_rmdir(strdup(dir));
   MPI_Finalize();
