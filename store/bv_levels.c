@@ -1,17 +1,20 @@
 /* bv_levels.c - bv_build: one level, or levels of detail joined into one
  * version 2 file (store/FORMAT.md, "Levels of detail").
  *
- * Level 0 is written by the one-level writer (bv_writer.c) into a temporary
- * file beside the output; level l + 1 is written the same way from level l
- * as written, through a slice source that decodes level l one brick layer
- * at a time and keeps the means of two such layers (a quarter of a level-l
- * brick layer); then each level's table, pyramid and payloads are appended
+ * Every level is written in the one pass over the input: level 0 by the
+ * one-level writer (bv_writer.c) into a temporary file beside the output,
+ * which hands each slice of its main pass on as it reads it; level l + 1's
+ * writer, on a thread of its own, takes its slices from a small queue
+ * where each pair of level l's slices is reduced as it comes (memory: a
+ * slab per level, each a quarter of the one below's, and the queues). Then
+ * each level's table, pyramid and payloads are appended
  * to level 0's file (payload offsets moved, checksums recomputed), its
  * header rewritten as version 2 and the file renamed over the output. On
  * any error every temporary file is removed and nothing is left under the
  * output's name. */
 #define _GNU_SOURCE
 #include <errno.h>
+#include <pthread.h>
 #include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -33,92 +36,140 @@ uint32_t bv_levels_auto(const uint64_t dims[3], uint32_t brick) {
   return n;
 }
 
-/* ---- the next level's slices, from a level as written ---- */
+/* ---- the next level's slices, as the level below streams ---- */
 
-typedef struct down {
-  const bv_file *f; /* the level below */
+/* Level l >= 1 of the build: the level below hands its main pass's slices
+ * to stage_push in order; each pair of them (the last alone at an odd end)
+ * becomes one of this level's slices in a small queue, which this level's
+ * writer, on a thread of its own, takes through stage_slices. Either side
+ * failing ends the other: the producer's push and the consumer's take
+ * return an error instead of waiting. */
+#define STAGE_QUEUE 4
+
+typedef struct stage {
+  uint32_t l;
   unsigned ts;
-  uint64_t nx, ny, nz; /* its dims */
-  uint64_t mx, my, mz; /* the new level's */
-  uint32_t B, half;
-  unsigned char *ring[2]; /* the new level's slices from one brick layer below: half of them */
-  int64_t layer[2];       /* which layer each holds (-1: none) */
-  int next;
-  unsigned char *brick;
-  void *scratch;
-} down;
+  bv_type type;
+  uint64_t nx, ny, nz; /* the level below */
+  uint64_t mx, my, mz; /* this level */
+  size_t in_slice, out_slice;
+  unsigned char *even; /* the level below's pending slice 2z */
+  unsigned char *queue; /* STAGE_QUEUE slices; slice z in slot z % STAGE_QUEUE */
+  unsigned char *last;  /* the slice taken last, for the writer's repeat of the border */
+  uint64_t head, tail;  /* slices taken, made */
+  int up_failed, down_failed;
+  pthread_mutex_t m;
+  pthread_cond_t cv;
+  struct stage *next;   /* the level above (NULL: none) */
+  /* the writer of this level */
+  bv_build_params q;
+  const char *tmp;
+  bv__level_tee tee;
+  bv_build_stats st;
+  int rc;
+  bv_diag d;
+  pthread_t thread;
+  int started;
+} stage;
 
-/* Voxel (x, y, z) of the new level from the brick below held in src (its
- * interior starts at bx0, by0, bz0): the mean of the 2x2x2 children, each
- * coordinate clamped to the level below (an odd edge repeats its
- * neighbour); integers rounded to nearest with ties up, floor(mean + 1/2). */
-#define DEFINE_REDUCE(NAME, T, ACC, ROUND)                                                                  \
-  static void NAME(const down *dn, const void *src, uint64_t bx0, uint64_t by0, uint64_t bz0, uint64_t x0,  \
-                   uint64_t x1, uint64_t y0, uint64_t y1, uint64_t z0, uint64_t z1, unsigned char *dst,     \
-                   uint64_t zbase) {                                                                        \
-    const T *b = src;                                                                                       \
-    const uint64_t E = dn->B + 4;                                                                           \
-    for (uint64_t z = z0; z < z1; z++)                                                                      \
-      for (uint64_t y = y0; y < y1; y++) {                                                                  \
-        T *out = (T *)(void *)dst + ((z - zbase) * dn->my + y) * dn->mx;                                    \
-        uint64_t cz[2] = {2 * z, 2 * z + 1 < dn->nz ? 2 * z + 1 : dn->nz - 1};                              \
-        uint64_t cy[2] = {2 * y, 2 * y + 1 < dn->ny ? 2 * y + 1 : dn->ny - 1};                              \
-        const T *r[4];                                                                                      \
-        for (int k = 0; k < 2; k++)                                                                         \
-          for (int j = 0; j < 2; j++)                                                                       \
-            r[2 * k + j] = b + ((cz[k] - bz0 + 2) * E + (cy[j] - by0 + 2)) * E;                             \
-        for (uint64_t x = x0; x < x1; x++) {                                                                \
-          const uint64_t c0 = 2 * x - bx0 + 2, c1 = (2 * x + 1 < dn->nx ? 2 * x + 1 : dn->nx - 1) - bx0 + 2;  \
-          ACC s = 0;                                                                                        \
-          for (int q = 0; q < 4; q++) s += (ACC)r[q][c0] + (ACC)r[q][c1];                                   \
-          out[x] = ROUND;                                                                                   \
-        }                                                                                                   \
-      }                                                                                                     \
+/* Out slice y of the new level from rows of the slices a and b below (b
+ * the slice after a, or a again at an odd end): each voxel the mean of its
+ * 2x2x2 children, a coordinate past the edge repeating its neighbour;
+ * integers rounded to nearest with ties up, floor(mean + 1/2). */
+#define DEFINE_REDUCE(NAME, T, ACC, ROUND)                                                         \
+  static void NAME(const stage *sg, const void *av, const void *bv, void *ov) {                   \
+    const T *a = av, *b = bv;                                                                      \
+    T *o = ov;                                                                                     \
+    for (uint64_t y = 0; y < sg->my; y++) {                                                        \
+      const uint64_t y0 = 2 * y, y1 = 2 * y + 1 < sg->ny ? 2 * y + 1 : sg->ny - 1;                 \
+      const T *r[4] = {a + y0 * sg->nx, a + y1 * sg->nx, b + y0 * sg->nx, b + y1 * sg->nx};        \
+      for (uint64_t x = 0; x < sg->mx; x++) {                                                      \
+        const uint64_t c0 = 2 * x, c1 = 2 * x + 1 < sg->nx ? 2 * x + 1 : sg->nx - 1;               \
+        ACC s = 0;                                                                                 \
+        for (int k = 0; k < 4; k++) s += (ACC)r[k][c0] + (ACC)r[k][c1];                            \
+        o[y * sg->mx + x] = ROUND;                                                                 \
+      }                                                                                            \
+    }                                                                                              \
   }
 DEFINE_REDUCE(reduce_u8, uint8_t, int32_t, (uint8_t)((s + 4) >> 3))
 DEFINE_REDUCE(reduce_u16, uint16_t, int32_t, (uint16_t)((s + 4) >> 3))
 DEFINE_REDUCE(reduce_i16, int16_t, int32_t, (int16_t)((s + 4) >> 3)) /* >> 3 floors negatives too */
 DEFINE_REDUCE(reduce_f32, float, double, (float)(s / 8))
 
-/* The new level's slices from brick layer L below into ring slot r. */
-static int down_layer(down *dn, int64_t L, int r, bv_diag *d) {
-  const bv_header *h = bv_file_header(dn->f);
-  const uint64_t z0 = (uint64_t)L * dn->half, z1 = z0 + dn->half < dn->mz ? z0 + dn->half : dn->mz;
-  for (uint32_t by = 0; by < h->grid[1]; by++)
-    for (uint32_t bx = 0; bx < h->grid[0]; bx++) {
-      const uint64_t id = bx + (uint64_t)h->grid[0] * (by + (uint64_t)h->grid[1] * (uint64_t)L);
-      int rc = bv_file_read_brick(dn->f, id, dn->brick, dn->scratch, 1, d);
-      if (rc != 0) return rc;
-      const uint64_t x0 = (uint64_t)bx * dn->half, y0 = (uint64_t)by * dn->half;
-      const uint64_t x1 = x0 + dn->half < dn->mx ? x0 + dn->half : dn->mx;
-      const uint64_t y1 = y0 + dn->half < dn->my ? y0 + dn->half : dn->my;
-      const uint64_t ox = (uint64_t)bx * dn->B, oy = (uint64_t)by * dn->B, oz = (uint64_t)L * dn->B;
-      switch (h->type) {
-      case BV_TYPE_U8: reduce_u8(dn, dn->brick, ox, oy, oz, x0, x1, y0, y1, z0, z1, dn->ring[r], z0); break;
-      case BV_TYPE_U16: reduce_u16(dn, dn->brick, ox, oy, oz, x0, x1, y0, y1, z0, z1, dn->ring[r], z0); break;
-      case BV_TYPE_I16: reduce_i16(dn, dn->brick, ox, oy, oz, x0, x1, y0, y1, z0, z1, dn->ring[r], z0); break;
-      default: reduce_f32(dn, dn->brick, ox, oy, oz, x0, x1, y0, y1, z0, z1, dn->ring[r], z0); break;
-      }
-    }
-  dn->layer[r] = L;
+static void stage_fail(stage *sg, int up) {
+  pthread_mutex_lock(&sg->m);
+  if (up) sg->up_failed = 1;
+  else sg->down_failed = 1;
+  pthread_cond_broadcast(&sg->cv);
+  pthread_mutex_unlock(&sg->m);
+}
+
+static const char stopped_msg[] = "stopped: level of detail %u failed";
+static int stopped_by_level(const bv_diag *d) { return strncmp(d->msg, "stopped: level of detail", 24) == 0; }
+
+/* The level below's slice z (in order). */
+static int stage_push(void *ctx, uint64_t z, const unsigned char *v, bv_diag *d) {
+  stage *sg = ctx;
+  const unsigned char *a;
+  if (z % 2 == 0 && z + 1 < sg->nz) { /* wait for its pair */
+    memcpy(sg->even, v, sg->in_slice);
+    return 0;
+  }
+  a = z % 2 == 0 ? v : sg->even;
+  pthread_mutex_lock(&sg->m);
+  while (sg->tail - sg->head >= STAGE_QUEUE && !sg->down_failed) pthread_cond_wait(&sg->cv, &sg->m);
+  const int failed = sg->down_failed;
+  pthread_mutex_unlock(&sg->m);
+  if (failed) return bv_diag_set(d, BV_EIO, stopped_msg, sg->l);
+  unsigned char *o = sg->queue + (sg->tail % STAGE_QUEUE) * sg->out_slice; /* a free slot: only we fill it */
+  switch (sg->type) {
+  case BV_TYPE_U8: reduce_u8(sg, a, v, o); break;
+  case BV_TYPE_U16: reduce_u16(sg, a, v, o); break;
+  case BV_TYPE_I16: reduce_i16(sg, a, v, o); break;
+  default: reduce_f32(sg, a, v, o); break;
+  }
+  pthread_mutex_lock(&sg->m);
+  sg->tail++;
+  pthread_cond_broadcast(&sg->cv);
+  pthread_mutex_unlock(&sg->m);
   return 0;
 }
 
-static int down_slices(void *ctx, uint64_t z0, uint64_t n, void *dst, bv_diag *d) {
-  down *dn = ctx;
-  const size_t slice = (size_t)(dn->mx * dn->my * dn->ts);
+/* This level's slices z0 .. z0 + n - 1 for its writer: the next ones in
+ * order, or the one taken last again. */
+static int stage_slices(void *ctx, uint64_t z0, uint64_t n, void *dst, bv_diag *d) {
+  stage *sg = ctx;
   for (uint64_t z = z0; z < z0 + n; z++) {
-    const int64_t L = (int64_t)(z / dn->half);
-    int r = dn->layer[0] == L ? 0 : dn->layer[1] == L ? 1 : -1;
-    if (r < 0) {
-      r = dn->next;
-      dn->next ^= 1;
-      int rc = down_layer(dn, L, r, d);
-      if (rc != 0) return rc;
+    unsigned char *o = (unsigned char *)dst + (z - z0) * sg->out_slice;
+    if (sg->head > 0 && z == sg->head - 1) {
+      memcpy(o, sg->last, sg->out_slice);
+      continue;
     }
-    memcpy((unsigned char *)dst + (z - z0) * slice, dn->ring[r] + (z - (uint64_t)L * dn->half) * slice, slice);
+    if (z != sg->head) return bv_diag_set(d, BV_EINTERNAL, "level of detail %u: slice %llu asked out of order", sg->l,
+                                          (unsigned long long)z);
+    pthread_mutex_lock(&sg->m);
+    while (sg->tail == sg->head && !sg->up_failed) pthread_cond_wait(&sg->cv, &sg->m);
+    const int failed = sg->tail == sg->head;
+    pthread_mutex_unlock(&sg->m);
+    if (failed) return bv_diag_set(d, BV_EIO, "level of detail %u: the level below failed", sg->l);
+    memcpy(o, sg->queue + (z % STAGE_QUEUE) * sg->out_slice, sg->out_slice);
+    memcpy(sg->last, o, sg->out_slice);
+    pthread_mutex_lock(&sg->m);
+    sg->head++;
+    pthread_cond_broadcast(&sg->cv);
+    pthread_mutex_unlock(&sg->m);
   }
   return 0;
+}
+
+static void *stage_run(void *arg) {
+  stage *sg = arg;
+  sg->rc = bv__build_level(&sg->q, stage_slices, sg, sg->tmp, &sg->st, &sg->tee, &sg->d);
+  if (sg->rc != 0) {
+    stage_fail(sg, 0);                  /* the level below stops handing on */
+    if (sg->next) stage_fail(sg->next, 1); /* the level above stops waiting */
+  }
+  return NULL;
 }
 
 /* ---- joining the levels ---- */
@@ -201,65 +252,96 @@ static void rename_in_message(bv_diag *d, const char *tmp, const char *out) {
 
 int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out_path, bv_build_stats *stats,
              bv_diag *d) {
-  if (p->levels == 1) return bv__build_level(p, fn, ctx, out_path, stats, d);
+  if (p->levels == 1) return bv__build_level(p, fn, ctx, out_path, stats, NULL, d);
   if (p->brick != 16 && p->brick != 32 && p->brick != 64 && p->brick != 128)
-    return bv__build_level(p, fn, ctx, out_path, stats, d); /* refused there */
+    return bv__build_level(p, fn, ctx, out_path, stats, NULL, d); /* refused there */
   const uint32_t most = bv_levels_auto(p->dims, p->brick), L = p->levels == 0 ? most : p->levels;
   if (L > most)
     return bv_diag_set(d, BV_EINVAL, "%s: %u levels asked for; a %llux%llux%llu volume in bricks of %u has %u",
                        out_path, L, (unsigned long long)p->dims[0], (unsigned long long)p->dims[1],
                        (unsigned long long)p->dims[2], p->brick, most);
-  if (L == 1) return bv__build_level(p, fn, ctx, out_path, stats, d);
+  if (L == 1) return bv__build_level(p, fn, ctx, out_path, stats, NULL, d);
   char tmp[BV_MAX_LEVELS][4200];
   for (uint32_t l = 0; l < L; l++) snprintf(tmp[l], sizeof tmp[l], "%s.tmp.%d.l%u", out_path, (int)getpid(), l);
   bv_build_stats all = {0}, st;
-  int rc = bv__build_level(p, fn, ctx, tmp[0], &st, d);
-  uint32_t made = 0;
-  if (rc != 0) {
-    rename_in_message(d, tmp[0], out_path);
-  } else {
-    made = 1;
-    all = st;
-  }
-  bv_build_params q = *p;
-  q.view = NULL;
-  q.progress = NULL;
-  for (uint32_t l = 1; rc == 0 && l < L; l++) {
-    bv_file *below;
-    if ((rc = bv_file_open(tmp[l - 1], &below, d)) != 0) break;
-    down dn = {below, bv_type_size(p->type), 0, 0, 0, 0, 0, 0, p->brick, p->brick / 2, {NULL, NULL}, {-1, -1}, 0,
-               NULL, NULL};
-    const bv_header *hb = bv_file_header(below);
-    dn.nx = hb->dims[0], dn.ny = hb->dims[1], dn.nz = hb->dims[2];
-    dn.mx = (dn.nx + 1) / 2, dn.my = (dn.ny + 1) / 2, dn.mz = (dn.nz + 1) / 2;
-    const size_t ring = (size_t)(dn.half * dn.mx * dn.my * dn.ts);
-    dn.ring[0] = malloc(ring);
-    dn.ring[1] = malloc(ring);
-    dn.brick = malloc(bv_file_brick_bytes(below));
-    dn.scratch = malloc(bv_file_brick_bytes(below) + (bv_file_brick_bytes(below) >> 7) + 65536);
-    if (dn.ring[0] == NULL || dn.ring[1] == NULL || dn.brick == NULL || dn.scratch == NULL) {
-      rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for level %u", out_path, l);
-    } else {
-      q.dims[0] = dn.mx, q.dims[1] = dn.my, q.dims[2] = dn.mz;
-      for (int a = 0; a < 3; a++) {
-        q.spacing[a] = hb->spacing[a] * 2;
-        q.origin[a] = hb->origin[a] + 0.5 * hb->spacing[a];
-      }
-      rc = bv__build_level(&q, down_slices, &dn, tmp[l], &st, d);
-      if (rc == 0) {
-        made++;
-        all.nbricks += st.nbricks, all.empty += st.empty, all.homogeneous += st.homogeneous;
-        all.stored += st.stored, all.payload_bytes += st.payload_bytes;
-      } else {
-        rename_in_message(d, tmp[l], out_path);
-      }
+  /* Every level in the one pass over the input: level l's writer, on its
+   * own thread, takes the slices level l - 1's hands on as it reads them. */
+  stage *sg = calloc(L, sizeof *sg);
+  int rc = 0;
+  if (sg == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the levels of detail", out_path);
+  uint64_t dims[3] = {p->dims[0], p->dims[1], p->dims[2]};
+  double spacing[3] = {p->spacing[0], p->spacing[1], p->spacing[2]}, origin[3] = {p->origin[0], p->origin[1], p->origin[2]};
+  const unsigned ts = bv_type_size(p->type);
+  for (uint32_t l = 1; l < L && rc == 0; l++) {
+    stage *g = &sg[l];
+    g->l = l;
+    g->ts = ts;
+    g->type = p->type;
+    g->nx = dims[0], g->ny = dims[1], g->nz = dims[2];
+    for (int a = 0; a < 3; a++) {
+      dims[a] = (dims[a] + 1) / 2;
+      origin[a] += 0.5 * spacing[a];
+      spacing[a] *= 2;
     }
-    free(dn.ring[0]);
-    free(dn.ring[1]);
-    free(dn.brick);
-    free(dn.scratch);
-    bv_file_close(below);
+    g->mx = dims[0], g->my = dims[1], g->mz = dims[2];
+    g->in_slice = (size_t)(g->nx * g->ny * ts);
+    g->out_slice = (size_t)(g->mx * g->my * ts);
+    g->even = malloc(g->in_slice);
+    g->queue = malloc(STAGE_QUEUE * g->out_slice);
+    g->last = malloc(g->out_slice);
+    pthread_mutex_init(&g->m, NULL);
+    pthread_cond_init(&g->cv, NULL);
+    g->next = l + 1 < L ? &sg[l + 1] : NULL;
+    g->q = *p;
+    g->q.view = NULL;
+    g->q.progress = NULL;
+    memcpy(g->q.dims, dims, sizeof dims);
+    memcpy(g->q.spacing, spacing, sizeof spacing);
+    memcpy(g->q.origin, origin, sizeof origin);
+    g->tmp = tmp[l];
+    g->tee = (bv__level_tee){g->next ? stage_push : NULL, g->next, 1};
+    if (g->even == NULL || g->queue == NULL || g->last == NULL)
+      rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for level %u", out_path, l);
   }
+  for (uint32_t l = 1; l < L && rc == 0; l++) {
+    if (pthread_create(&sg[l].thread, NULL, stage_run, &sg[l]) != 0) {
+      rc = bv_diag_set(d, BV_ENOMEM, "%s: cannot start the writer of level %u", out_path, l);
+      break;
+    }
+    sg[l].started = 1;
+  }
+  if (rc == 0) {
+    const bv__level_tee tee0 = {stage_push, &sg[1], 0};
+    rc = bv__build_level(p, fn, ctx, tmp[0], &st, &tee0, d);
+    if (rc != 0) rename_in_message(d, tmp[0], out_path);
+    else all = st;
+  }
+  if (rc != 0 && L > 1) stage_fail(&sg[1], 1);
+  for (uint32_t l = 1; l < L; l++) {
+    /* A level's own failure (not its source's) is the cause to report,
+     * also when it stopped the levels below it. */
+    if (sg[l].started) pthread_join(sg[l].thread, NULL);
+    const int own = sg[l].started && sg[l].rc != 0 && strstr(sg[l].d.msg, "the level below failed") == NULL;
+    if (own && (rc == 0 || stopped_by_level(d))) {
+      rc = sg[l].rc;
+      *d = sg[l].d;
+      rename_in_message(d, tmp[l], out_path);
+    }
+    if (sg[l].rc == 0 && sg[l].started) {
+      all.nbricks += sg[l].st.nbricks, all.empty += sg[l].st.empty, all.homogeneous += sg[l].st.homogeneous;
+      all.stored += sg[l].st.stored, all.payload_bytes += sg[l].st.payload_bytes;
+    }
+  }
+  for (uint32_t l = 1; l < L; l++) {
+    free(sg[l].even);
+    free(sg[l].queue);
+    free(sg[l].last);
+    if (sg[l].l) {
+      pthread_mutex_destroy(&sg[l].m);
+      pthread_cond_destroy(&sg[l].cv);
+    }
+  }
+  free(sg);
   /* Join: level 0's file grows by each level's section, then becomes version 2. */
   int fd = rc == 0 ? open(tmp[0], O_RDWR | O_CLOEXEC) : -1;
   if (rc == 0 && fd < 0) rc = bv_diag_set(d, BV_EIO, "%s: cannot reopen level 0: %s", out_path, strerror(errno));
@@ -287,7 +369,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   if (fd >= 0) close(fd);
   if (rc == 0 && rename(tmp[0], out_path) != 0)
     rc = bv_diag_set(d, BV_EIO, "%s: cannot rename into place: %s", out_path, strerror(errno));
-  for (uint32_t l = rc == 0 ? 1 : 0; l < made; l++) unlink(tmp[l]);
+  for (uint32_t l = rc == 0 ? 1 : 0; l < L; l++) unlink(tmp[l]); /* the levels' files (names of this process) */
   if (rc == 0 && stats) {
     *stats = all;
     stats->file_bytes = h.file_size;

@@ -80,6 +80,8 @@ typedef struct build {
   size_t fine_bins;    /* histogram bins per worker */
   /* per-layer work */
   int scanning; /* workers only find constant bricks (scan_brick) */
+  const bv__level_tee *tee; /* the main pass's slices handed on (NULL: none) */
+  uint64_t tee_next;        /* the next slice to hand on */
   uint32_t bz;
   _Atomic uint64_t next;
   pthread_mutex_t err_lock;
@@ -576,9 +578,26 @@ out:
   return rc;
 }
 
+static int load_slab(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d);
+
+/* Reads the slab of brick layer bz; in the main pass hands its slices not
+ * handed on before to the tee. */
+static int load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d) {
+  int rc = load_slab(b, bz, fn, ctx, d);
+  if (rc != 0 || b->tee == NULL || b->tee->slice == NULL || b->scanning) return rc;
+  const int64_t z0 = (int64_t)bz * b->B - BV_GHOST;
+  for (uint64_t s = 0; s < b->E && rc == 0; s++) {
+    const int64_t z = z0 + (int64_t)s;
+    if (z < 0 || (uint64_t)z >= b->nz || (uint64_t)z < b->tee_next) continue;
+    rc = b->tee->slice(b->tee->ctx, (uint64_t)z, b->sp[s], d);
+    b->tee_next = (uint64_t)z + 1;
+  }
+  return rc;
+}
+
 /* Reads the slab of brick layer bz, reusing the 4 slices shared with the
  * previous layer. */
-static int load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d) {
+static int load_slab(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d) {
   const size_t slice = (size_t)(b->nx * b->ny * b->ts);
   const int64_t z0 = (int64_t)bz * b->B - BV_GHOST;
   if (b->view != NULL) {
@@ -722,7 +741,7 @@ static int check_params(const bv_build_params *p, const char *out, bv_diag *d) {
 }
 
 int bv__build_level(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out_path,
-             bv_build_stats *stats, bv_diag *d) {
+                    bv_build_stats *stats, const bv__level_tee *tee, bv_diag *d) {
   int rc = check_params(p, out_path, d);
   if (rc != 0) return rc;
   build b;
@@ -746,7 +765,9 @@ int bv__build_level(const bv_build_params *p, bv_slice_fn fn, void *ctx, const c
   b.out_fd = -1;
   b.view = p->view;
   b.ctx = ctx;
-  b.direct = p->codec == BV_CODEC_NONE;
+  b.tee = tee;
+  const int derived = tee != NULL && tee->derived;
+  b.direct = p->codec == BV_CODEC_NONE && !derived;
   pthread_mutex_init(&b.err_lock, NULL);
   switch (p->type) {
   case BV_TYPE_U8: b.bg[0] = (uint8_t)p->background; b.fine_bins = 256; break;
@@ -816,7 +837,9 @@ int bv__build_level(const bv_build_params *p, bv_slice_fn fn, void *ctx, const c
                   BV_PAGE_ALIGN;
   if (p->source) snprintf(h.source, sizeof h.source, "%s", p->source);
 
-  if (b.direct && b.view != NULL && p->type != BV_TYPE_F32)
+  if (derived)
+    ; /* no scan pass */
+  else if (b.direct && b.view != NULL && p->type != BV_TYPE_F32)
     rc = scan_lent(&b, nthreads, ws, d);
   else if (b.direct || p->type == BV_TYPE_F32)
     rc = scan(&b, nthreads, fn, ctx, d);
@@ -854,7 +877,7 @@ int bv__build_level(const bv_build_params *p, bv_slice_fn fn, void *ctx, const c
     }
   }
 
-  double p0 = b.direct || p->type == BV_TYPE_F32 ? 0.2 : 0.0;
+  double p0 = !derived && (b.direct || p->type == BV_TYPE_F32) ? 0.2 : 0.0;
   for (uint32_t bz = 0; bz < b.grid[2]; bz++) {
     if ((rc = load_layer(&b, bz, fn, ctx, d)) != 0) goto done;
     b.bz = bz;

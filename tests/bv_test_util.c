@@ -45,6 +45,16 @@ char *tu_path(const char *dir, const char *name) {
   return p;
 }
 
+int tu_count_files(const char *dir) {
+  DIR *dp = opendir(dir);
+  if (dp == NULL) return -1;
+  int n = 0;
+  for (struct dirent *e; (e = readdir(dp)) != NULL;)
+    n += strcmp(e->d_name, ".") != 0 && strcmp(e->d_name, "..") != 0;
+  closedir(dp);
+  return n;
+}
+
 static uint64_t rng(uint64_t *s) {
   uint64_t z = (*s += 0x9e3779b97f4a7c15ull);
   z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;

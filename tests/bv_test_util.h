@@ -13,6 +13,8 @@ char *tu_mkdtemp(void);
 void tu_rmdir(char *dir);
 /* dir/name, malloc'd. */
 char *tu_path(const char *dir, const char *name);
+/* Entries in dir (not counting . and ..), or -1 when it cannot be read. */
+int tu_count_files(const char *dir);
 
 /* An in-memory volume of native voxels; a bv_slice_fn reads from it. */
 typedef struct tu_vol {

@@ -238,8 +238,59 @@ static void test_malformed_levels_are_refused(void **state) {
   free(p);
 }
 
+/* A source that fails once asked for slice fail_at or later. */
+typedef struct failing {
+  tu_vol *v;
+  uint64_t fail_at;
+} failing;
+static int failing_slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
+  failing *f = ctx;
+  if (z0 + nz > f->fail_at) return bv_diag_set(d, BV_EIO, "source: slice %llu unreadable", (unsigned long long)f->fail_at);
+  return tu_vol_slices(f->v, z0, nz, dst, d);
+}
+
+/* The levels are written while the input streams: a source that fails at
+ * the start, in the middle or at its last slice ends every level's writer
+ * (none waits for slices that never come), with the source's error, and
+ * leaves no file behind, neither the output nor a level's. */
+static void test_failing_source_leaves_nothing(void **state) {
+  (void)state;
+  const uint64_t dims[3] = {45, 38, 70};
+  tu_vol *v = tu_vol_new(dims, BV_TYPE_U16, 3);
+  char *path = tu_path(dir, "fail.bv");
+  const uint64_t at[] = {0, 17, 35, 69};
+  for (int codec = 0; codec < 2; codec++)
+    for (size_t i = 0; i < sizeof at / sizeof at[0]; i++) {
+      failing f = {v, at[i]};
+      bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
+      memcpy(p.dims, dims, sizeof p.dims);
+      p.type = BV_TYPE_U16;
+      p.brick = 16;
+      p.codec = codec ? BV_CODEC_ZSTD : BV_CODEC_NONE;
+      p.levels = 0;
+      bv_diag d;
+      assert_int_equal(bv_build(&p, failing_slices, &f, path, NULL, &d), BV_EIO);
+      assert_non_null(strstr(d.msg, "unreadable"));
+      assert_int_equal(tu_count_files(dir), 0);
+    }
+  /* and the same source whole builds */
+  failing whole = {v, UINT64_MAX};
+  bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
+  memcpy(p.dims, dims, sizeof p.dims);
+  p.type = BV_TYPE_U16;
+  p.brick = 16;
+  p.levels = 0;
+  bv_diag d;
+  assert_int_equal(bv_build(&p, failing_slices, &whole, path, NULL, &d), 0);
+  assert_int_equal(tu_count_files(dir), 1);
+  remove(path);
+  free(path);
+  tu_vol_free(v);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_failing_source_leaves_nothing),
       cmocka_unit_test(test_levels_are_mean_reductions),
       cmocka_unit_test(test_one_level_is_version_1),
       cmocka_unit_test(test_malformed_levels_are_refused),
