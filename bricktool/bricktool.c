@@ -56,8 +56,7 @@ static int fail(const char *fmt, ...) {
 }
 
 static void on_signal(int sig) {
-  const char *tmp = bv_outfile_current_tmp();
-  if (tmp != NULL) unlink(tmp);
+  bv_tmp_unlink_all();
   signal(sig, SIG_DFL);
   raise(sig);
 }
@@ -156,6 +155,7 @@ static int cmd_gen(int argc, char **argv) {
   double value = 0;
   int c, quiet = 0, build_opt = 0;
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
+  p.levels = 0; /* levels of detail down to one brick unless asked otherwise */
   while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1) {
     switch (c) {
     case 'd': dims_s = optarg; break;
@@ -377,8 +377,8 @@ static const char build_help[] =
     "  --brick B           interior voxels per brick axis: 16, 32, 64 (default), 128\n"
     "  --codec C           none (default) | zstd | blosc-lz4 | blosc-zstd\n"
     "  --level N           compression level (default: the codec's)\n"
-    "  --levels N|auto     levels of detail: 1 (default: a version 1 file), N, or auto (down\n"
-    "                      to a level that fits one brick); each the mean of 2x2x2 voxels\n"
+    "  --levels N|auto     levels of detail: auto (default: down to a level that fits one\n"
+    "                      brick), N, or 1 (a version 1 file); each the mean of 2x2x2 voxels\n"
     "  --threads N         worker threads (default: one per CPU)\n"
     "  --quiet             no progress bar\n"
     "  -o, --output FILE   output brick file\n";
@@ -395,6 +395,7 @@ static int cmd_build(int argc, char **argv) {
       {"spacing-attr", required_argument, 0, 'A'}, {"levels", required_argument, 0, 'V'},
       {"help", no_argument, 0, 'h'},          {0, 0, 0, 0}};
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
+  p.levels = 0; /* levels of detail down to one brick unless asked otherwise */
   const char *dims_s = NULL, *type_s = NULL, *out = NULL, *grid = NULL, *format = NULL, *sattr = NULL;
   int spacing_set = 0, origin_set = 0;
   int big = 0, quiet = 0;

@@ -3,6 +3,8 @@
 #include "bv_io.h"
 
 #include <errno.h>
+#include <pthread.h>
+#include <signal.h>
 #include <fcntl.h>
 #include <libgen.h>
 #include <stdio.h>
@@ -72,15 +74,44 @@ void bv_swap_bytes(void *p, uint64_t n, unsigned ts) {
   }
 }
 
-/* Only one output file is written at a time by the command-line tools; the
- * name is kept so a SIGINT handler can remove it. */
-static char current_tmp[4096];
+/* The temporary files a signal handler removes: a slot's name is written
+ * before it is marked used, and unmarked before it is reused. */
+#define TMP_SLOTS 48
+static char tmp_name[TMP_SLOTS][4096];
+static volatile sig_atomic_t tmp_used[TMP_SLOTS];
+static pthread_mutex_t tmp_lock = PTHREAD_MUTEX_INITIALIZER;
 
-const char *bv_outfile_current_tmp(void) { return current_tmp[0] ? current_tmp : NULL; }
+int bv_tmp_register(const char *path) {
+  if (strlen(path) >= sizeof tmp_name[0]) return -1;
+  pthread_mutex_lock(&tmp_lock);
+  int slot = -1;
+  for (int i = 0; i < TMP_SLOTS && slot < 0; i++)
+    if (!tmp_used[i]) slot = i;
+  if (slot >= 0) {
+    strcpy(tmp_name[slot], path);
+    __atomic_thread_fence(__ATOMIC_SEQ_CST);
+    tmp_used[slot] = 1;
+  }
+  pthread_mutex_unlock(&tmp_lock);
+  return slot;
+}
+
+void bv_tmp_release(int slot) {
+  if (slot < 0 || slot >= TMP_SLOTS) return;
+  pthread_mutex_lock(&tmp_lock);
+  tmp_used[slot] = 0;
+  pthread_mutex_unlock(&tmp_lock);
+}
+
+void bv_tmp_unlink_all(void) {
+  for (int i = 0; i < TMP_SLOTS; i++)
+    if (tmp_used[i]) unlink(tmp_name[i]);
+}
 
 int bv_outfile_open(bv_outfile *o, const char *path, bv_diag *d) {
   memset(o, 0, sizeof *o);
   o->fd = -1;
+  o->slot = -1;
   size_t n = strlen(path);
   o->path = strdup(path);
   o->tmp_path = malloc(n + 16);
@@ -98,7 +129,7 @@ int bv_outfile_open(bv_outfile *o, const char *path, bv_diag *d) {
     return bv_diag_set(d, BV_EIO, "%s: cannot create output: %s", path, strerror(e));
   }
   fchmod(o->fd, 0644);
-  if (strlen(o->tmp_path) < sizeof current_tmp) strcpy(current_tmp, o->tmp_path);
+  o->slot = bv_tmp_register(o->tmp_path);
   return 0;
 }
 
@@ -120,7 +151,8 @@ int bv_outfile_commit(bv_outfile *o, bv_diag *d) {
     bv_outfile_abort(o);
     return bv_diag_set(d, BV_EIO, "%s: rename failed: %s", o->path, strerror(e));
   }
-  current_tmp[0] = '\0';
+  bv_tmp_release(o->slot);
+  o->slot = -1;
   /* Make the rename durable. */
   char *dirc = strdup(o->path);
   if (dirc != NULL) {
@@ -142,7 +174,8 @@ void bv_outfile_abort(bv_outfile *o) {
   o->fd = -1;
   if (o->tmp_path != NULL) {
     unlink(o->tmp_path);
-    current_tmp[0] = '\0';
+    bv_tmp_release(o->slot);
+    o->slot = -1;
   }
   free(o->tmp_path);
   free(o->path);

@@ -37,6 +37,7 @@ typedef struct bv_outfile {
   int fd;
   char *path;     /* final name */
   char *tmp_path; /* temporary name */
+  int slot;        /* bv_tmp_register's */
 } bv_outfile;
 
 /* Creates the temporary file. On failure nothing is left behind. */
@@ -47,9 +48,13 @@ int bv_outfile_commit(bv_outfile *o, bv_diag *d);
  * zeroed or already finished bv_outfile. */
 void bv_outfile_abort(bv_outfile *o);
 
-/* Name of the temporary file currently being written by this process, or
- * NULL; for signal handlers that clean up (async-signal-safe to read). */
-const char *bv_outfile_current_tmp(void);
+/* Temporary files of this process that a signal handler removes: every
+ * bv_outfile's while it is open, and any path registered (slot returned, -1
+ * when the table is full) until released. Register and release from any
+ * thread; bv_tmp_unlink_all is async-signal-safe. */
+int bv_tmp_register(const char *path);
+void bv_tmp_release(int slot);
+void bv_tmp_unlink_all(void);
 
 #ifdef __cplusplus
 }

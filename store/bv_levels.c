@@ -262,7 +262,11 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
                        (unsigned long long)p->dims[2], p->brick, most);
   if (L == 1) return bv__build_level(p, fn, ctx, out_path, stats, NULL, d);
   char tmp[BV_MAX_LEVELS][4200];
-  for (uint32_t l = 0; l < L; l++) snprintf(tmp[l], sizeof tmp[l], "%s.tmp.%d.l%u", out_path, (int)getpid(), l);
+  int slot[BV_MAX_LEVELS]; /* the levels' files, removed by a signal too */
+  for (uint32_t l = 0; l < L; l++) {
+    snprintf(tmp[l], sizeof tmp[l], "%s.tmp.%d.l%u", out_path, (int)getpid(), l);
+    slot[l] = bv_tmp_register(tmp[l]);
+  }
   bv_build_stats all = {0}, st;
   /* Every level in the one pass over the input: level l's writer, on its
    * own thread, takes the slices level l - 1's hands on as it reads them. */
@@ -370,6 +374,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   if (rc == 0 && rename(tmp[0], out_path) != 0)
     rc = bv_diag_set(d, BV_EIO, "%s: cannot rename into place: %s", out_path, strerror(errno));
   for (uint32_t l = rc == 0 ? 1 : 0; l < L; l++) unlink(tmp[l]); /* the levels' files (names of this process) */
+  for (uint32_t l = 0; l < L; l++) bv_tmp_release(slot[l]);
   if (rc == 0 && stats) {
     *stats = all;
     stats->file_bytes = h.file_size;

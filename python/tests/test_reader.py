@@ -124,7 +124,9 @@ def test_regions_equal_source(tmp_path, type_name, codec):
             assert np.array_equal(got, want), r
         assert f.range == (float(a.min()), float(a.max()))
         assert int(f.histogram.sum()) == a.size
-        assert f.verify() == info["stored"]
+        # every level's stored bricks (bricktool builds levels of detail by default)
+        assert f.levels > 1
+        assert f.verify() == sum(f.level(l).info()["stored"] for l in range(f.levels))
 
 
 def test_bricks_with_and_without_ghosts(tmp_path):
