@@ -240,10 +240,13 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
   }
   float *img = NULL;
   size_t img_cap = 0; /* pixels */
-  /* A file with levels of detail: interactive frames from level 1, an
-   * eighth of the bricks (collective; without it, level 0 throughout). */
+  /* A file with levels of detail: with levels chosen per brick (the store
+   * serves them all), interactive frames choose them too, at twice the
+   * projected voxel size; else from level 1, an eighth of the bricks
+   * (collective; without it, level 0 throughout). */
   bv_store *coarse = NULL;
-  if (rc == 0 && bv_store_level(s) == 0 && bv_file_levels(bv_store_file(s)) > 1) {
+  const int auto_lod = bv_store_at_level(s, 1) != NULL && bv_store_level(s) == 0;
+  if (rc == 0 && !auto_lod && bv_store_level(s) == 0 && bv_file_levels(bv_store_file(s)) > 1) {
     bv_store_options co = BV_STORE_OPTIONS_DEFAULTS;
     co.level = 1;
     co.cache_bytes = (size_t)64 << 20;
@@ -268,6 +271,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     sc.field = NULL, sc.field_ctx = NULL;
     if (c.interactive) {
       bv_scene_quality(&sc, "fast");
+      if (auto_lod) sc.lod_pixels = 2 * fmax(sc.lod_pixels, 1);
       sc.width = (uint32_t)fmax(16, lrint(sc.width * c.scale));
       sc.height = (uint32_t)fmax(16, lrint(sc.height * c.scale));
     }
@@ -307,7 +311,9 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
       continue;
     }
     const double enc_s = bv_now() - t1;
-    char *meta = frame_meta(++frame_no, &c, sc.width, sc.height, bv_store_level(rs), enc_s, figs, size, doc);
+    uint32_t level = bv_store_level(rs); /* the finest level sampled */
+    while (level < 15 && st.bricks_at_level[level] == 0 && st.bricks_visible > 0) level++;
+    char *meta = frame_meta(++frame_no, &c, sc.width, sc.height, level, enc_s, figs, size, doc);
     if (meta) bv_view_server_post(srv, enc, n, meta);
     free(meta);
     free(enc);
