@@ -2,6 +2,9 @@
  *
  * usage: bench_accuracy ml N OUT.dat [W [TF.json]]   Marschner-Lobb N^3 (u8), generated here
  *        bench_accuracy file STORE.bv OUT.dat [W [TF.json]]
+ *        bench_accuracy lod STORE.bv OUT.dat [W [TF.json]]  a file with levels of detail: levels
+ *            chosen per brick (lod_pixels 0.5, 1, 2, 4) and larger steps against level 0, the
+ *            balanced preset being the reference
  * W: image edge (default 256); TF: transfer function (default: from the histogram).
  *
  * Renders a reference (step 1/64, double precision, Catmull-Rom, no early
@@ -33,11 +36,13 @@ typedef struct setting {
   bv_precision prec;
   const char *preset;
   double adaptive; /* the adaptive step's tolerance; 0: a fixed step */
+  double lod;      /* levels chosen per brick: lod_pixels (0: level 0) */
 } setting;
 
 typedef struct result {
   double time_s, rmse, maxabs, psnr, rmse_fn;
   int pareto;
+  char levels[128]; /* lod mode: bricks sampled per level */
 } result;
 
 typedef struct ml_field {
@@ -99,25 +104,37 @@ static const char *interp_name(bv_interp i) {
   return i == BV_INTERP_NEAREST ? "nearest" : i == BV_INTERP_LINEAR ? "linear" : "cubic";
 }
 
+/* lod mode: the balanced preset at level 0 (the reference), larger steps,
+ * and levels chosen per brick at the preset's step. */
+static size_t lod_settings(setting *st) {
+  size_t n = 0;
+  const double steps[] = {1, 2, 4}, pix[] = {0.5, 1, 2, 4};
+  for (size_t i = 0; i < 3; i++)
+    st[n++] = (setting){"", steps[i], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0, 0};
+  for (size_t i = 0; i < 4; i++)
+    st[n++] = (setting){"", 1, 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0, pix[i]};
+  return n;
+}
+
 static size_t settings(setting *st) {
   size_t n = 0;
   const double steps[] = {4, 2, 1, 0.5, 0.25, 0.125};
   for (int ip = 0; ip < 3; ip++)
     for (size_t i = 0; i < sizeof steps / sizeof steps[0]; i++)
-      st[n++] = (setting){"", steps[i], 0.99, 0, (bv_interp)ip, BV_PRECISION_FLOAT, NULL, 0};
+      st[n++] = (setting){"", steps[i], 0.99, 0, (bv_interp)ip, BV_PRECISION_FLOAT, NULL, 0, 0};
   for (size_t i = 1; i < 5; i++)
-    st[n++] = (setting){"", steps[i], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_DOUBLE, NULL, 0};
+    st[n++] = (setting){"", steps[i], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_DOUBLE, NULL, 0, 0};
   const double erts[] = {0.9, 0.95, 0.999, 1};
-  for (size_t i = 0; i < 4; i++) st[n++] = (setting){"", 1, erts[i], 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0};
+  for (size_t i = 0; i < 4; i++) st[n++] = (setting){"", 1, erts[i], 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0, 0};
   for (size_t i = 0; i < 3; i++)
-    st[n++] = (setting){"", steps[i], 0.99, 1, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0};
+    st[n++] = (setting){"", steps[i], 0.99, 1, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0, 0};
   const double atol[] = {0.002, 0.004, 0.008, 0.016}; /* adaptive steps from a fine base step */
   for (size_t b = 2; b < 5; b++)
     for (size_t i = 0; i < 4; i++)
-      st[n++] = (setting){"", steps[b], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, atol[i]};
+      st[n++] = (setting){"", steps[b], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, atol[i], 0};
   const char *presets[] = {"fast", "balanced", "exact"};
   for (size_t i = 0; i < 3; i++) {
-    st[n] = (setting){"", 0, 0, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, presets[i], 0};
+    st[n] = (setting){"", 0, 0, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, presets[i], 0, 0};
     n++;
   }
   return n;
@@ -126,12 +143,12 @@ static size_t settings(setting *st) {
 int main(int argc, char **argv) {
   int provided; /* one rank: started alone, without the launcher's cost */
   bv_launch_init(&argc, &argv, &provided);
-  if (argc < 4 || (strcmp(argv[1], "ml") && strcmp(argv[1], "file"))) {
-    fprintf(stderr, "usage: bench_accuracy ml N OUT.dat [W [TF]] | file STORE.bv OUT.dat [W [TF]]\n");
+  if (argc < 4 || (strcmp(argv[1], "ml") && strcmp(argv[1], "file") && strcmp(argv[1], "lod"))) {
+    fprintf(stderr, "usage: bench_accuracy ml N OUT.dat [W [TF]] | file|lod STORE.bv OUT.dat [W [TF]]\n");
     MPI_Finalize();
     return 2;
   }
-  const int is_ml = !strcmp(argv[1], "ml");
+  const int is_ml = !strcmp(argv[1], "ml"), is_lod = !strcmp(argv[1], "lod");
   const uint32_t W = argc > 4 ? (uint32_t)atoi(argv[4]) : 256;
   bv_diag d;
   char path[4096];
@@ -149,10 +166,17 @@ int main(int argc, char **argv) {
     snprintf(path, sizeof path, "%s", argv[2]);
   }
   bv_store *s;
-  if (bv_store_open(path, MPI_COMM_WORLD, NULL, &s, &d) != 0) goto fail;
+  bv_store_options so = BV_STORE_OPTIONS_DEFAULTS;
+  so.all_levels = is_lod;
+  if (bv_store_open(path, MPI_COMM_WORLD, &so, &s, &d) != 0) goto fail;
+  if (is_lod && bv_file_levels(bv_store_file(s)) < 2) {
+    fprintf(stderr, "bench_accuracy: %s has no levels of detail\n", path);
+    goto fail_quiet;
+  }
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_scene base;
   bv_scene_defaults(&base);
+  base.lod_pixels = 0; /* level 0 unless a setting asks */
   base.width = base.height = W;
   base.tile = 16;
   if (argc > 5) {
@@ -170,6 +194,7 @@ int main(int argc, char **argv) {
   rs.interp = BV_INTERP_CUBIC;
   rs.precision = BV_PRECISION_DOUBLE;
   rs.ert = 1;
+  if (is_lod) rs = base; /* the balanced preset at level 0 */
   double t_ref, t_fn = 0;
   if (render(s, &rs, &cam, ref, 1, &t_ref)) goto fail_quiet;
   if (is_ml) {
@@ -181,13 +206,13 @@ int main(int argc, char **argv) {
   double e_ref_fn = 0, m_ref_fn = 0;
   if (is_ml) compare(ref, ref_fn, np, &e_ref_fn, &m_ref_fn);
   const char *base_name = strrchr(path, '/') ? strrchr(path, '/') + 1 : path;
-  printf("# %s, %ux%u, reference step 1/64 double cubic no-ert: %.2f s", is_ml ? "Marschner-Lobb" : base_name, W, W,
-         t_ref);
+  printf("# %s, %ux%u, reference %s: %.2f s", is_ml ? "Marschner-Lobb" : base_name, W, W,
+         is_lod ? "level 0, balanced preset (step 1, linear, float)" : "step 1/64 double cubic no-ert", t_ref);
   if (is_ml) printf("; analytic reference %.2f s; reference vs analytic RMSE %.3e", t_fn, e_ref_fn);
   printf("\n");
   setting st[64];
   result rr[64];
-  size_t ns = settings(st);
+  size_t ns = is_lod ? lod_settings(st) : settings(st);
   /* Interpolation error alone (ML): each filter at step 1/64 in double. */
   if (is_ml)
     for (int ip = 0; ip < 2; ip++) {
@@ -221,7 +246,10 @@ int main(int argc, char **argv) {
       sc.interp = st[i].interp;
       sc.precision = st[i].prec;
       sc.adaptive = st[i].adaptive > 0;
-      if (sc.adaptive) {
+      sc.lod_pixels = st[i].lod;
+      if (st[i].lod > 0) {
+        snprintf(st[i].label, sizeof st[i].label, "lod-p%g-s%g", st[i].lod, st[i].step);
+      } else if (sc.adaptive) {
         sc.adaptive_tolerance = st[i].adaptive;
         snprintf(st[i].label, sizeof st[i].label, "adaptive-s%g-t%g", st[i].step, st[i].adaptive);
       } else {
@@ -230,6 +258,16 @@ int main(int argc, char **argv) {
       }
     }
     if (render(s, &sc, &cam, img, 3, &rr[i].time_s)) goto fail_quiet;
+    if (is_lod) { /* which levels the setting sampled */
+      bv_frame_stats fs;
+      if (bv_render_frame(s, &sc, &cam, img, NULL, &fs, &d) != 0) goto fail;
+      size_t at = 0;
+      rr[i].levels[0] = '\0';
+      for (int l = 0; l < 16; l++)
+        if (fs.bricks_at_level[l] && at < sizeof rr[i].levels)
+          at += (size_t)snprintf(rr[i].levels + at, sizeof rr[i].levels - at, "%sL%d:%llu", at ? "," : "", l,
+                                 (unsigned long long)fs.bricks_at_level[l]);
+    }
     compare(img, ref, np, &rr[i].rmse, &rr[i].maxabs);
     rr[i].psnr = rr[i].rmse > 0 ? 20 * log10(1 / rr[i].rmse) : INFINITY;
     rr[i].rmse_fn = NAN;
@@ -240,9 +278,10 @@ int main(int argc, char **argv) {
   }
   /* Pareto front over (time, RMSE vs the reference), presets excluded. */
   for (size_t i = 0; i < ns; i++) {
-    rr[i].pareto = st[i].preset == NULL;
+    rr[i].pareto = st[i].preset == NULL && rr[i].rmse > 0;
     for (size_t j = 0; j < ns && rr[i].pareto; j++)
-      if (j != i && st[j].preset == NULL && rr[j].time_s <= rr[i].time_s && rr[j].rmse < rr[i].rmse) rr[i].pareto = 0;
+      if (j != i && st[j].preset == NULL && rr[j].rmse > 0 && rr[j].time_s <= rr[i].time_s && rr[j].rmse < rr[i].rmse)
+        rr[i].pareto = 0;
   }
   FILE *out = fopen(argv[3], "w");
   if (out == NULL) {
@@ -255,8 +294,8 @@ int main(int argc, char **argv) {
   for (size_t i = 0; i < ns; i++) {
     char fn[16] = "";
     if (is_ml) snprintf(fn, sizeof fn, "%.3e", rr[i].rmse_fn);
-    printf("%-26s %9.4f %10.3e %10.3e %8.2f %12s %s\n", st[i].label, rr[i].time_s, rr[i].rmse, rr[i].maxabs,
-           rr[i].psnr, fn, rr[i].pareto ? "*" : "");
+    printf("%-26s %9.4f %10.3e %10.3e %8.2f %12s %s%s%s\n", st[i].label, rr[i].time_s, rr[i].rmse, rr[i].maxabs,
+           rr[i].psnr, fn, rr[i].pareto ? "*" : "", is_lod ? "  bricks " : "", is_lod ? rr[i].levels : "");
     fprintf(out, "%s %.6f %.6e %.6e %.3f %.6e %d %g %s %s %g %g\n", st[i].label, rr[i].time_s, rr[i].rmse,
             rr[i].maxabs, rr[i].psnr, rr[i].rmse_fn, rr[i].pareto, st[i].step, interp_name(st[i].interp),
             st[i].prec == BV_PRECISION_DOUBLE ? "double" : "float", st[i].ert, st[i].jitter);

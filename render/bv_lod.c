@@ -87,13 +87,15 @@ int bv__lod_setup(frame *fr) {
   fr->lod.leaf = malloc(sizeof *fr->lod.leaf * fr->h->nbricks);
   fr->lod.key = malloc(sizeof *fr->lod.key * n);
   fr->lod.vlist = malloc(sizeof *fr->lod.vlist * (n ? n : 1));
-  return fr->lod.leaf && fr->lod.key && fr->lod.vlist ? 0 : BV_ENOMEM;
+  fr->lod.leaves = malloc(sizeof *fr->lod.leaves * fr->h->nbricks); /* at most one leaf per level-0 brick */
+  return fr->lod.leaf && fr->lod.key && fr->lod.vlist && fr->lod.leaves ? 0 : BV_ENOMEM;
 }
 
 void bv__lod_free(frame *fr) {
   free(fr->lod.leaf);
   free(fr->lod.key);
   free(fr->lod.vlist);
+  free(fr->lod.leaves);
   for (uint32_t l = 1; l < BV_MAX_LEVELS; l++) { /* [0] is fr_tf's */
     free(fr->lod.table[l]);
     free(fr->lod.table8[l]);
@@ -132,6 +134,10 @@ static void cut_leaf(cut_ctx *cc, uint32_t l, uint32_t x, uint32_t y, uint32_t z
   frame *fr = cc->fr;
   const uint32_t *g = fr->lod.grid[l];
   const uint64_t id = x + (uint64_t)g[0] * (y + (uint64_t)g[1] * z), gid = fr->lod.off[l] + id;
+  struct lod_leaf *lf = &fr->lod.leaves[cc->next_key];
+  for (int a = 0; a < 3; a++) lf->lo[a] = lo[a], lf->hi[a] = hi[a];
+  lf->level = (int32_t)l;
+  fr->lod.leaves_at[l]++;
   fr->lod.key[gid] = cc->next_key++;
   const uint32_t *g0 = fr->h->grid;
   for (int k = lo[2]; k < hi[2]; k++)
@@ -197,8 +203,14 @@ int bv__lod_cut(frame *fr, const bv_camera *cam) {
   for (int a = 0; a < 3; a++) cc.dir[a] = fr->view.fwd[a] / fr->h->spacing[a];
   fr->lod.nvlist = 0;
   memset(fr->lod.at_level, 0, sizeof fr->lod.at_level);
+  memset(fr->lod.leaves_at, 0, sizeof fr->lod.leaves_at);
   cut(&cc, fr->lod.top, 0, 0, 0);
   fr->lod.nleaves = cc.next_key;
+  /* Level 0 throughout: the frame without levels (its bricks' gids are
+   * their ids), the same picture without the walk from leaf to leaf. */
+  if (fr->lod.leaves_at[0] == fr->lod.nleaves) fr->lod.on = 0;
+  fr->lod.single = 0;
+  for (uint32_t l = 0; l < fr->lod.nl; l++) fr->lod.single |= fr->lod.leaves_at[l] == fr->lod.nleaves;
   return 0;
 }
 
@@ -245,7 +257,8 @@ static int step_leaf(const frame *fr, const ray *r, int lo[3], int hi[3], double
   }
   *g = fr->lod.leaf[n[0] + fr->vox.gstride[1] * n[1] + fr->vox.gstride[2] * n[2]];
   *ta = t;
-  gid_bricks(fr, *g, lo, hi);
+  const struct lod_leaf *lf = &fr->lod.leaves[fr->lod.key[*g]];
+  for (int b = 0; b < 3; b++) lo[b] = lf->lo[b], hi[b] = lf->hi[b];
   return 1;
 }
 
@@ -276,7 +289,7 @@ static void run_ahead(const frame *fr, ray *r, int l, double tb) {
     }
     te = fmin(box_exit(fr, r, lo, hi, NULL), r->tout0);
     if (te <= ta) continue;
-    if ((m = (int)gid_level(fr, g)) != l) break;
+    if ((m = fr->lod.leaves[fr->lod.key[g]].level) != l) break;
     if (first_k(r, ta) < first_k(r, te)) return; /* a later sample of the run */
   }
   r->tout = tb;
@@ -291,7 +304,7 @@ static void run_ahead(const frame *fr, ray *r, int l, double tb) {
       if (!step_leaf(fr, r, lo, hi, &ta, &g)) return; /* none: to the exit */
       te = fmin(box_exit(fr, r, lo, hi, NULL), r->tout0);
     } while (te <= ta);
-    const int n = (int)gid_level(fr, g);
+    const int n = fr->lod.leaves[fr->lod.key[g]].level;
     if (n != m) first = first_at(r, (uint32_t)(m = n), ta);
   }
 }
@@ -305,7 +318,8 @@ void bv__lod_next(const frame *fr, ray *r, int first) {
     r->s0 = r->s, r->t00 = r->t0, r->tin0 = r->tin, r->tout0 = r->tout, r->scale00 = r->scale0;
     r->lvl = -1;
     g = fr->lod.leaf[r->cid];
-    gid_bricks(fr, g, r->lo, r->hi);
+    const struct lod_leaf *lf = &fr->lod.leaves[fr->lod.key[g]];
+    for (int a = 0; a < 3; a++) r->lo[a] = lf->lo[a], r->hi[a] = lf->hi[a];
   }
   for (;;) {
     if (!first && !step_leaf(fr, r, r->lo, r->hi, &r->ta, &g)) {
@@ -316,7 +330,7 @@ void bv__lod_next(const frame *fr, ray *r, int first) {
     const double tb = fmin(box_exit(fr, r, r->lo, r->hi, NULL), r->tout0);
     if (tb <= r->ta) continue; /* grazing an edge or corner: nothing inside */
     r->tb = tb;
-    const int l = (int)gid_level(fr, g);
+    const int l = fr->lod.leaves[fr->lod.key[g]].level;
     if (l != r->lvl) { /* a run of another level begins at ta */
       const double from = r->lvl < 0 ? r->tin0 : r->t0 < r->ta ? r->ta : r->tin; /* a run without a sample
                                                                                      * hands its start on */
@@ -331,7 +345,8 @@ void bv__lod_next(const frame *fr, ray *r, int first) {
       r->lvl = l;
     }
     if (fr->vis.visible[g]) {
-      run_ahead(fr, r, l, tb);
+      if (fr->lod.single) r->tout = r->tcov = r->tout0; /* one run: it ends at the exit */
+      else run_ahead(fr, r, l, tb);
       r->cur = g;
       return;
     }

@@ -197,6 +197,12 @@ typedef struct fr_lod {
   uint64_t off[BV_MAX_LEVELS + 1];
   uint32_t *leaf;           /* per level-0 brick: the gid of the leaf holding it */
   uint32_t *key;            /* per gid: the leaf's place in a front-to-back order */
+  struct lod_leaf {         /* per key: the leaf's box in level 0's bricks, [lo, hi), its level */
+    int32_t lo[3], hi[3];
+    int32_t level;
+  } *leaves;
+  uint32_t leaves_at[BV_MAX_LEVELS]; /* leaves per level, visible or not */
+  int single;               /* every leaf of one level: a ray's samples are one run */
   uint32_t *vlist, nvlist;  /* the visible leaves */
   uint32_t nleaves;
   uint64_t ntotal;          /* every level's bricks when the store serves them all
