@@ -8,7 +8,10 @@
 # and f32 stores (the headsq CT and the LIDC2 chest CT where the shared data
 # folder BV_DATA holds them); the widest kernel, the 8-wide one (only where
 # NEW has --simd; it is compared with OLD's default picture, which the suite
-# proves equal bit for bit) and the scalar one; 1 and 2 ranks.
+# proves equal bit for bit) and the scalar one; 1 and 2 ranks. Stores are
+# version 1 files (--levels 1, as every store was before levels of detail),
+# and one with levels rendered at --lod 0 (NEW's default picks levels per
+# brick, another picture by design).
 # Prints one line per differing scene and a summary; exit 0 only if every
 # picture is identical.
 set -uo pipefail
@@ -20,12 +23,15 @@ trap 'rm -rf "$W"' EXIT
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
 
 stores=()
-mk() { # NAME SHAPE DIMS TYPE BRICK
+LV1=""
+"$BT" build --help 2>&1 | grep -q -- '--levels' && LV1="--levels 1"
+mk() { # NAME SHAPE DIMS TYPE BRICK [LEVELS]
   "$BT" gen "$2" --dims "$3" --type "$4" -o "$W/$1.raw" >/dev/null &&
-    "$BT" build "$W/$1.raw" --dims "$3" --type "$4" --brick "$5" --quiet -o "$W/$1.bv" &&
+    "$BT" build "$W/$1.raw" --dims "$3" --type "$4" --brick "$5" ${6:-$LV1} --quiet -o "$W/$1.bv" &&
     stores+=("$1") && rm -f "$W/$1.raw"
 }
 mk ml_u8 marschner-lobb 72x64x60 u8 16
+[ -n "$LV1" ] && mk ml_u8_levels marschner-lobb 72x64x60 u8 16 "--levels auto"  # rendered at --lod 0
 mk ml_u16 marschner-lobb 64x64x64 u16 32
 mk blobs_i16 blobs 80x72x64 i16 32
 mk sphere_f32 sphere 48x48x48 f32 16
@@ -36,7 +42,7 @@ fi
 if [ -f "$DATA/lidc2_chest_ct/LIDC2_256x256x133_uint8.raw.gz" ]; then
   gzip -dc "$DATA/lidc2_chest_ct/LIDC2_256x256x133_uint8.raw.gz" > "$W/ct.raw" &&
     "$BT" build "$W/ct.raw" --dims 256x256x133 --type u8 --spacing 1.40625,1.40625,2.5 \
-      --brick 32 --quiet -o "$W/ct.bv" && stores+=(ct) && rm -f "$W/ct.raw"
+      --brick 32 $LV1 --quiet -o "$W/ct.bv" && stores+=(ct) && rm -f "$W/ct.raw"
 fi
 
 scenes=(
@@ -78,6 +84,7 @@ for st in "${stores[@]}"; do
     name=${entry%%::*} args=${entry#*::}
     # shellcheck disable=SC2206
     a=($args --width 96 --height 80 --threads 2 --tile 16)
+    case $st in *_levels) a+=(--lod 0) ;; esac
     for np in 1 2; do
       [ "$np" = 2 ] && case $name in dvr|iso|mip|dvr-cubic) ;; *) continue ;; esac
       o="$W/o.npy" nw="$W/n.npy"

@@ -96,5 +96,24 @@ printf '{"width": 40, "height": 30, "simd": "avx2", "step": 0.5, "mode": "mip", 
 "$BR" "$W/s.bv" -o "$W/f1.png" --width 40 --height 30 --simd avx2 --step 0.5 --mode mip --azimuth 70 --float "$W/f1.npy" --quiet &&
   "$BR" "$W/s.bv" -o "$W/f2.png" --scene "$W/same.json" --float "$W/f2.npy" --quiet &&
   cmp -s "$W/f1.npy" "$W/f2.npy" && ok || bad "flags and scene file give the same picture"
+# Levels of detail: "auto" (the default) or a level, and lod_pixels, from a
+# flag or a scene file alike; at a size where each voxel spans over a pixel,
+# auto samples level 0: the picture --lod 0 gives; with large voxels allowed,
+# a coarser one (another picture); a level the file lacks, or a bad value,
+# is refused.
+"$BT" build "$W/s.raw" --dims 40x40x40 --type u8 --brick 16 --levels auto --quiet -o "$W/lv.bv" || bad "build with levels"
+"$BR" "$W/lv.bv" -o "$W/l0.png" --width 64 --height 64 --lod 0 --float "$W/l0.npy" --quiet &&
+  "$BR" "$W/lv.bv" -o "$W/la.png" --width 64 --height 64 --float "$W/la.npy" --quiet &&
+  "$BR" "$W/lv.bv" -o "$W/lb.png" --width 64 --height 64 --lod auto --lod-pixels 8 --float "$W/lb.npy" --stats "$W/lb.json" --quiet &&
+  cmp -s "$W/l0.npy" "$W/la.npy" && ! cmp -s "$W/l0.npy" "$W/lb.npy" &&
+  grep -q '"bricks_at_level":\[0' "$W/lb.json" && ok || bad "lod auto: level 0 where voxels are large on screen, coarser when allowed"
+printf '{"width": 64, "height": 64, "lod": "auto", "lod_pixels": 8}' > "$W/lod.json"
+"$BR" "$W/lv.bv" -o "$W/lc.png" --scene "$W/lod.json" --float "$W/lc.npy" --quiet &&
+  cmp -s "$W/lb.npy" "$W/lc.npy" && ok || bad "lod: flags and scene file agree"
+refuse "level of detail 7" "$W/lv.bv" -o "$W/out.png" --lod 7
+refuse "lod 'coarse': expected auto or a level" "$W/lv.bv" -o "$W/out.png" --lod coarse
+printf '{"lod": "fine"}' > "$W/badlod.json"
+refuse "lod 'fine': expected auto or a level" "$W/lv.bv" -o "$W/out.png" --scene "$W/badlod.json"
+refuse "field 'lod_pixels' = -1 out of range" "$W/lv.bv" -o "$W/out.png" --lod-pixels -1
 echo "$passes passed, $fails failed"
 [ "$fails" -eq 0 ]
