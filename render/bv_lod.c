@@ -228,38 +228,53 @@ static void ray_level(ray *r, uint32_t l) {
   r->invs = 1.0 / r->s;
 }
 
-/* Exit of the box [lo, hi) of level 0's bricks, in t; *axis the face's. */
-static double box_exit(const frame *fr, const ray *r, const int lo[3], const int hi[3], int *axis) {
+/* p at leaf g, entered at ta: its box, level and exit. */
+static void pos_enter(const frame *fr, const ray *r, uint32_t g, double ta, lod_pos *p) {
+  const struct lod_leaf *lf = &fr->lod.leaves[fr->lod.key[g]];
   const double B = fr->vox.B;
   double t[3];
-  for (int a = 0; a < 3; a++)
-    t[a] = r->st[a] ? ((double)(r->st[a] > 0 ? hi[a] : lo[a]) * B - 0.5 - r->o0[a]) * r->inv0[a] : INFINITY;
+  for (int a = 0; a < 3; a++) {
+    p->lo[a] = lf->lo[a], p->hi[a] = lf->hi[a];
+    t[a] = r->st[a] ? ((double)(r->st[a] > 0 ? lf->hi[a] : lf->lo[a]) * B - 0.5 - r->o0[a]) * r->inv0[a] : INFINITY;
+  }
   int a = 0;
   if (t[1] < t[a]) a = 1;
   if (t[2] < t[a]) a = 2;
-  if (axis) *axis = a;
-  return t[a];
+  p->axis = a;
+  p->te = t[a];
+  p->ta = ta;
+  p->level = lf->level;
+  p->g = g;
 }
 
-/* From the leaf in box [lo, hi), exited at *ta, to the next: its gid and box;
- * 0 when the ray leaves the volume. */
-static int step_leaf(const frame *fr, const ray *r, int lo[3], int hi[3], double *ta, uint32_t *g) {
-  int a;
-  const double t = box_exit(fr, r, lo, hi, &a);
+/* The leaf after the one at p, into q (q may be p); 0 when the ray leaves
+ * the volume there. */
+static int pos_step(const frame *fr, const ray *r, const lod_pos *p, lod_pos *q) {
+  const int a = p->axis;
+  const double t = p->te;
   int n[3];
-  n[a] = r->st[a] > 0 ? hi[a] : lo[a] - 1;
+  n[a] = r->st[a] > 0 ? p->hi[a] : p->lo[a] - 1;
   if (r->st[a] == 0 || n[a] < 0 || n[a] >= (int)fr->h->grid[a] || t >= r->tout0) return 0;
   for (int b = 0; b < 3; b++) {
     if (b == a) continue;
-    const double p = r->o0[b] + t * r->d0[b];
-    int c = (int)floor((p + 0.5) * fr->vox.invB);
-    n[b] = c < lo[b] ? lo[b] : c > hi[b] - 1 ? hi[b] - 1 : c;
+    const double x = r->o0[b] + t * r->d0[b];
+    const int c = (int)((x + 0.5) * fr->vox.invB); /* truncation: below 0 the clamp gives lo either way */
+    n[b] = c < p->lo[b] ? p->lo[b] : c > p->hi[b] - 1 ? p->hi[b] - 1 : c;
   }
-  *g = fr->lod.leaf[n[0] + fr->vox.gstride[1] * n[1] + fr->vox.gstride[2] * n[2]];
-  *ta = t;
-  const struct lod_leaf *lf = &fr->lod.leaves[fr->lod.key[*g]];
-  for (int b = 0; b < 3; b++) lo[b] = lf->lo[b], hi[b] = lf->hi[b];
+  pos_enter(fr, r, fr->lod.leaf[n[0] + fr->vox.gstride[1] * n[1] + fr->vox.gstride[2] * n[2]], t, q);
   return 1;
+}
+
+/* Whether a sample of the current run lies in [ta, tb) (first_k(ta) <
+ * first_k(tb), without the calls). */
+static inline int holds_sample(const ray *r, double ta, double tb) {
+  double a = (ta - r->t0) * r->invs, b = (tb - r->t0) * r->invs;
+  a = a < 0 ? 0 : a;
+  b = b < 0 ? 0 : b;
+  int64_t ka = (int64_t)a, kb = (int64_t)b;
+  ka += (double)ka < a;
+  kb += (double)kb < b;
+  return ka < kb;
 }
 
 /* The first sample at or after t of level l's sequence. */
@@ -268,69 +283,82 @@ static double first_at(const ray *r, uint32_t l, double t) {
   return r->t00 + (k > 0 ? k : 0) * s;
 }
 
-/* Where the samples of the current run (level l) end, seen from its leaf in
- * the ray's box exited at tb: when no later leaf of the run holds one of its
- * samples, this leaf's last sample is the run's last (tout = tb), and it
- * stands for the path to the run's end, or to the exit when no run after
+/* Where the samples of the current run (level l) end, seen from its leaf
+ * r->at, whose segment ends at tb: when no later leaf of the run holds one
+ * of its samples, this leaf's last sample is the run's last (tout = tb), and
+ * it stands for the path to the run's end, or to the exit when no run after
  * holds a sample before it (those runs are too short for one); else the run
- * goes on (tout and tcov the exit). */
+ * goes on (tout and tcov the exit). The next leaf is kept for the walk. */
 static void run_ahead(const frame *fr, ray *r, int l, double tb) {
-  int lo[3], hi[3];
-  memcpy(lo, r->lo, sizeof lo);
-  memcpy(hi, r->hi, sizeof hi);
+  lod_pos p;
   r->tout = r->tcov = r->tout0;
-  double ta = tb, te;
-  uint32_t g;
-  int m;
+  r->ahead_ok = 1;
+  if (!pos_step(fr, r, &r->at, &r->ahead)) {
+    r->ahead.g = UINT32_MAX;
+    r->tout = tb;
+    return;
+  }
+  p = r->ahead;
+  double te;
   for (;;) { /* the rest of the run */
-    if (!step_leaf(fr, r, lo, hi, &ta, &g)) {
+    te = min2(p.te, r->tout0);
+    if (te > p.ta) {
+      if (p.level != l) break;
+      if (holds_sample(r, p.ta, te)) return; /* a later sample of the run */
+    }
+    if (!pos_step(fr, r, &p, &p)) {
       r->tout = tb;
       return;
     }
-    te = fmin(box_exit(fr, r, lo, hi, NULL), r->tout0);
-    if (te <= ta) continue;
-    if ((m = fr->lod.leaves[fr->lod.key[g]].level) != l) break;
-    if (first_k(r, ta) < first_k(r, te)) return; /* a later sample of the run */
   }
   r->tout = tb;
-  const double end = ta;
-  double first = first_at(r, (uint32_t)m, ta);
+  const double end = p.ta;
+  int m = p.level;
+  double first = first_at(r, (uint32_t)m, p.ta);
   for (;;) { /* the runs after it */
     if (first < te) {
       r->tcov = end;
       return;
     }
     do {
-      if (!step_leaf(fr, r, lo, hi, &ta, &g)) return; /* none: to the exit */
-      te = fmin(box_exit(fr, r, lo, hi, NULL), r->tout0);
-    } while (te <= ta);
-    const int n = fr->lod.leaves[fr->lod.key[g]].level;
-    if (n != m) first = first_at(r, (uint32_t)(m = n), ta);
+      if (!pos_step(fr, r, &p, &p)) return; /* none: to the exit */
+      te = min2(p.te, r->tout0);
+    } while (te <= p.ta);
+    if (p.level != m) first = first_at(r, (uint32_t)(m = p.level), p.ta);
   }
 }
 
 void bv__lod_next(const frame *fr, ray *r, int first) {
-  uint32_t g;
   if (first) { /* bv__ray_init's ray, at its entry brick r->c */
     memcpy(r->o0, r->o, sizeof r->o0);
     memcpy(r->d0, r->d, sizeof r->d0);
     memcpy(r->inv0, r->inv, sizeof r->inv0);
     r->s0 = r->s, r->t00 = r->t0, r->tin0 = r->tin, r->tout0 = r->tout, r->scale00 = r->scale0;
     r->lvl = -1;
-    g = fr->lod.leaf[r->cid];
-    const struct lod_leaf *lf = &fr->lod.leaves[fr->lod.key[g]];
-    for (int a = 0; a < 3; a++) r->lo[a] = lf->lo[a], r->hi[a] = lf->hi[a];
+    r->ahead_ok = 0;
+    pos_enter(fr, r, fr->lod.leaf[r->cid], r->ta, &r->at);
   }
   for (;;) {
-    if (!first && !step_leaf(fr, r, r->lo, r->hi, &r->ta, &g)) {
-      r->cur = -1;
-      return;
+    if (!first) {
+      if (r->ahead_ok) {
+        r->ahead_ok = 0;
+        if (r->ahead.g == UINT32_MAX) {
+          r->cur = -1;
+          return;
+        }
+        r->at = r->ahead;
+      } else if (!pos_step(fr, r, &r->at, &r->at)) {
+        r->cur = -1;
+        return;
+      }
     }
     first = 0;
-    const double tb = fmin(box_exit(fr, r, r->lo, r->hi, NULL), r->tout0);
+    r->ta = r->at.ta;
+    const double tb = min2(r->at.te, r->tout0);
     if (tb <= r->ta) continue; /* grazing an edge or corner: nothing inside */
     r->tb = tb;
-    const int l = fr->lod.leaves[fr->lod.key[g]].level;
+    const uint32_t g = r->at.g;
+    const int l = r->at.level;
     if (l != r->lvl) { /* a run of another level begins at ta */
       const double from = r->lvl < 0 ? r->tin0 : r->t0 < r->ta ? r->ta : r->tin; /* a run without a sample
                                                                                      * hands its start on */

@@ -34,6 +34,16 @@ typedef struct tf_entry {
   float r, g, b, a; /* premultiplied colour and opacity for one step */
 } tf_entry;
 
+/* Where a ray's walk from leaf to leaf stands (bv_lod.c): a leaf, its box in
+ * level 0's bricks [lo, hi), the ray's entry into it and exit from the box. */
+typedef struct lod_pos {
+  int32_t lo[3], hi[3];
+  double ta, te;   /* entry, exit (not clamped to the ray's end) */
+  int32_t axis;    /* the exit's face: 0, 1, 2 */
+  int32_t level;
+  uint32_t g;      /* the leaf; UINT32_MAX: past the volume */
+} lod_pos;
+
 typedef struct ray {
   double o[3], d[3];   /* voxel space; |d| = 1 */
   double inv[3];       /* 1 / d (0 where d is 0: those axes are never stepped) */
@@ -59,7 +69,8 @@ typedef struct ray {
    * and scale0 above are the current level's (its voxel space, its step,
    * its run of samples); these are level 0's, as bv__ray_init made them. */
   int lvl;             /* level of the current run, -1 before the first */
-  int lo[3], hi[3];    /* the current brick's box in level 0's bricks [lo, hi) */
+  lod_pos at, ahead;   /* the current leaf; the next, when ahead_ok (looked at already) */
+  int ahead_ok;
   double o0[3], d0[3], inv0[3], s0, t00, tin0, tout0;
   int scale00;
 } ray;

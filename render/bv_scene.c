@@ -503,6 +503,8 @@ int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, cons
       it = cJSON_CreateString("auto");
       break;
     }
+    if (!strcmp(name, "lod") && (bv_parse_number(label, text, &v, &e) != 0 || v != floor(v)))
+      return bv_diag_set(d, BV_EINVAL, "%s '%s': expected auto or a level 0 .. 15", label, text);
     if (bv_parse_number(label, text, &v, &e) != 0) return bv_diag_set(d, BV_EINVAL, "%s", e.msg);
     if (bv_scene_field_check(name, v, &e) != 0) return bv_diag_set(d, BV_EINVAL, "%s %s: %s", label, text, e.msg);
     it = cJSON_CreateNumber(v);

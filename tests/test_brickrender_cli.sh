@@ -106,7 +106,7 @@ printf '{"width": 40, "height": 30, "simd": "avx2", "step": 0.5, "mode": "mip", 
   "$BR" "$W/lv.bv" -o "$W/la.png" --width 64 --height 64 --float "$W/la.npy" --quiet &&
   "$BR" "$W/lv.bv" -o "$W/lb.png" --width 64 --height 64 --lod auto --lod-pixels 8 --float "$W/lb.npy" --stats "$W/lb.json" --quiet &&
   cmp -s "$W/l0.npy" "$W/la.npy" && ! cmp -s "$W/l0.npy" "$W/lb.npy" &&
-  grep -q '"bricks_at_level":\[0' "$W/lb.json" && ok || bad "lod auto: level 0 where voxels are large on screen, coarser when allowed"
+  grep -q '"bricks_at_level":[[:space:]]*\[0' "$W/lb.json" && ok || bad "lod auto: level 0 where voxels are large on screen, coarser when allowed"
 printf '{"width": 64, "height": 64, "lod": "auto", "lod_pixels": 8}' > "$W/lod.json"
 "$BR" "$W/lv.bv" -o "$W/lc.png" --scene "$W/lod.json" --float "$W/lc.npy" --quiet &&
   cmp -s "$W/lb.npy" "$W/lc.npy" && ok || bad "lod: flags and scene file agree"
@@ -114,6 +114,6 @@ refuse "level of detail 7" "$W/lv.bv" -o "$W/out.png" --lod 7
 refuse "lod 'coarse': expected auto or a level" "$W/lv.bv" -o "$W/out.png" --lod coarse
 printf '{"lod": "fine"}' > "$W/badlod.json"
 refuse "lod 'fine': expected auto or a level" "$W/lv.bv" -o "$W/out.png" --scene "$W/badlod.json"
-refuse "field 'lod_pixels' = -1 out of range" "$W/lv.bv" -o "$W/out.png" --lod-pixels -1
+refuse "lod-pixels -1: expected \[0" "$W/lv.bv" -o "$W/out.png" --lod-pixels -1
 echo "$passes passed, $fails failed"
 [ "$fails" -eq 0 ]
