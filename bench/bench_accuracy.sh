@@ -6,6 +6,9 @@
 # the shared data folder: BV_DATA, default ../shared/data), prints the
 # tables, and writes OUT_DIR/results-accuracy.txt and the Pareto plot
 # OUT_DIR/accuracy-pareto.png (gnuplot). 256x256 images, all CPUs, one rank.
+# Then levels of detail chosen per brick (--lod-pixels 0.5, 1, 2, 4) against
+# level 0 and against larger steps, on Marschner-Lobb 256^3 and 1024^3 and
+# the LIDC2 chest CT (256x256x133), each with levels (bench_accuracy lod).
 set -euo pipefail
 BUILD=${1:-build}
 OUT=${2:-bench}
@@ -27,6 +30,26 @@ BA=$BUILD/bench/bench_accuracy
   else
     echo "(headsq not found under $DATA: CT sweep skipped)"
   fi
+  # Levels of detail chosen per brick against level 0 (the balanced preset the
+  # reference), on volumes with more voxels than the 256x256 view has pixels.
+  echo
+  echo "## levels of detail: Marschner-Lobb 256^3 u8 (bricks of 32), against level 0"
+  "$BUILD/bricktool/bricktool" gen marschner-lobb --dims 256x256x256 --brick 32 --levels auto --quiet -o "$W/ml256.bv"
+  "$BA" lod "$W/ml256.bv" "$W/lodml.dat" 256
+  echo
+  echo "## levels of detail: Marschner-Lobb 1024^3 u8 (bricks of 64), against level 0"
+  "$BUILD/bricktool/bricktool" gen marschner-lobb --dims 1024x1024x1024 --levels auto --quiet -o "$W/ml1024.bv"
+  "$BA" lod "$W/ml1024.bv" "$W/lodbig.dat" 256
+  rm -f "$W/ml1024.bv"
+  if [ -f "$DATA/lidc2_chest_ct/LIDC2_256x256x133_uint8.raw.gz" ]; then
+    gzip -dc "$DATA/lidc2_chest_ct/LIDC2_256x256x133_uint8.raw.gz" > "$W/ct.raw"
+    "$BUILD/bricktool/bricktool" build "$W/ct.raw" --dims 256x256x133 --type u8 --spacing 1.40625,1.40625,2.5 \
+      --brick 32 --levels auto --quiet -o "$W/lidc.bv"
+    rm -f "$W/ct.raw"
+    echo
+    echo "## levels of detail: LIDC2 chest CT 256x256x133 u8, spacing 1.40625/1.40625/2.5, against level 0"
+    "$BA" lod "$W/lidc.bv" "$W/lodct.dat" 256
+  fi
 } | tee "$W/results.txt"
 cp "$W/results.txt" "$OUT/results-accuracy.txt"
 
@@ -38,6 +61,8 @@ plot_panel() { # DAT TITLE: split the table by filter, front and presets, then p
   awk '$9=="cubic" && $1 !~ /^preset/' "$f" > "$f.cubic"
   awk '$7==1' "$f" | sort -g -k2 > "$f.front"
   awk '$1 ~ /^preset-/ { sub(/^preset-/, "", $1); print }' "$f" > "$f.presets"
+  awk '$1 ~ /^lod-/' "$f" > "$f.lod"
+  awk '$1 ~ /^lod-/ { sub(/^lod-p/, "P=", $1); sub(/-s1$/, "", $1); print }' "$f" > "$f.lodlab"
   cat <<GP
 set title "$2"
 plot '$f.nearest' u 2:3 w p pt 7 ps 0.9 lc rgb "#1b9e77" t 'nearest', \
@@ -46,19 +71,25 @@ plot '$f.nearest' u 2:3 w p pt 7 ps 0.9 lc rgb "#1b9e77" t 'nearest', \
      '$f.adaptive' u 2:3 w p pt 11 ps 1.1 lc rgb "#66a61e" t 'adaptive step (linear)', \
      '$f.front' u 2:3 w l lw 2 lc rgb "#444444" t 'Pareto front', \
      '$f.presets' u 2:3 w p pt 6 ps 2.4 lw 2 lc rgb "#e7298a" t 'presets', \
-     '$f.presets' u 2:3:1 w labels offset 0,1.6 tc rgb "#e7298a" notitle
+     '$f.presets' u 2:3:1 w labels offset 0,1.6 tc rgb "#e7298a" notitle, \
+     '$f.lod' u 2:3 w p pt 13 ps 1.8 lc rgb "#a6761d" t 'levels per brick (lod-pixels P)', \
+     '$f.lodlab' u 2:3:1 w labels offset 0,-1.4 tc rgb "#a6761d" notitle
 GP
 }
 if command -v gnuplot > /dev/null; then
   {
-    echo 'set terminal pngcairo size 1400,560 font "sans,11"'
+    echo 'set terminal pngcairo size 1400,1680 font "sans,11"'
     echo "set output '$OUT/accuracy-pareto.png'"
     echo 'set logscale xy; set grid; set key top right'
+    echo 'set multiplot layout 3,2'
     echo "set xlabel 'time per frame (s, 256x256, 2 threads)'; set ylabel 'RMSE vs reference (step 1/64, double, cubic)'"
-    [ -f "$W/ct.dat" ] && echo 'set multiplot layout 1,2'
     plot_panel "$W/ml.dat" "Marschner-Lobb 64^3"
-    [ -f "$W/ct.dat" ] && plot_panel "$W/ct.dat" "headsq CT 64x64x93"
-    [ -f "$W/ct.dat" ] && echo 'unset multiplot'
+    if [ -f "$W/ct.dat" ]; then plot_panel "$W/ct.dat" "headsq CT 64x64x93"; else echo 'set multiplot next'; fi
+    echo "set ylabel 'RMSE vs level 0 (balanced preset)'"
+    plot_panel "$W/lodml.dat" "levels of detail: Marschner-Lobb 256^3"
+    if [ -f "$W/lodct.dat" ]; then plot_panel "$W/lodct.dat" "levels of detail: LIDC2 chest CT 256x256x133"; else echo 'set multiplot next'; fi
+    plot_panel "$W/lodbig.dat" "levels of detail: Marschner-Lobb 1024^3"
+    echo 'unset multiplot'
   } > "$W/plot.gp"
   gnuplot "$W/plot.gp"
   echo "wrote $OUT/accuracy-pareto.png"
