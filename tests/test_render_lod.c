@@ -152,6 +152,19 @@ static void test_level_equals_its_extract(void **state) {
 
 /* ---- levels chosen per brick (lod auto) ---- */
 
+/* tu_dir/name: the shape at dims, with every level of detail (malloc'd path). */
+static char *with_levels(const char *name, bv_gen_shape shape, bv_type type) {
+  bv_gen *g;
+  bv_diag d;
+  assert_int_equal(bv_gen_new(shape, dims, type, 0, 1, &g, &d), 0);
+  char *lv = tu_path(tu_dir, name);
+  build_type = type;
+  build(lv, 0, bv_gen_slices, g, dims, sp, org);
+  build_type = BV_TYPE_U8;
+  bv_gen_free(g);
+  return lv;
+}
+
 static bv_store *open_all(const char *path) {
   bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
   o.all_levels = 1;
@@ -183,12 +196,8 @@ static double projected(const bv_header *h, const bv_camera *cam, uint32_t hpx, 
  * allowed; a forced level or a store without its levels, level 0. */
 static void test_auto_levels_follow_the_rule(void **state) {
   (void)state;
-  bv_gen *g;
   bv_diag d;
-  assert_int_equal(bv_gen_new(BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 1, &g, &d), 0);
-  char *lv = tu_path(tu_dir, "rule.bv");
-  build(lv, 0, bv_gen_slices, g, dims, sp, org);
-  bv_gen_free(g);
+  char *lv = with_levels("rule.bv", BV_GEN_MARSCHNER_LOBB, BV_TYPE_U8);
   bv_store *s = open_all(lv), *s0 = open_level(lv, 0);
   const bv_file *f = bv_store_file(s);
   const bv_header *h = bv_file_header(f);
@@ -259,14 +268,7 @@ static int mixed_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam) {
  * a linear ramp's means are the ramp. */
 static void test_auto_no_crack_on_a_ramp(void **state) {
   (void)state;
-  bv_gen *g;
-  bv_diag d;
-  assert_int_equal(bv_gen_new(BV_GEN_RAMP, dims, BV_TYPE_F32, 0, 1, &g, &d), 0);
-  char *lv = tu_path(tu_dir, "ramp.bv");
-  build_type = BV_TYPE_F32;
-  build(lv, 0, bv_gen_slices, g, dims, sp, org);
-  build_type = BV_TYPE_U8;
-  bv_gen_free(g);
+  char *lv = with_levels("ramp.bv", BV_GEN_RAMP, BV_TYPE_F32);
   bv_store *s = open_all(lv), *s0 = open_level(lv, 0);
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_camera cam;
@@ -304,12 +306,7 @@ static void test_auto_no_crack_on_a_ramp(void **state) {
  * MIP, iso). */
 static void test_auto_between_levels_on_ml(void **state) {
   (void)state;
-  bv_gen *g;
-  bv_diag d;
-  assert_int_equal(bv_gen_new(BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 1, &g, &d), 0);
-  char *lv = tu_path(tu_dir, "mlauto.bv");
-  build(lv, 0, bv_gen_slices, g, dims, sp, org);
-  bv_gen_free(g);
+  char *lv = with_levels("mlauto.bv", BV_GEN_MARSCHNER_LOBB, BV_TYPE_U8);
   bv_store *s = open_all(lv), *s0 = open_level(lv, 0), *s1 = open_level(lv, 1);
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_camera cam;
