@@ -210,6 +210,25 @@ static void frame_free(frame *fr, int rank) {
   pthread_mutex_destroy(&fr->count.lock);
 }
 
+/* The scene's clipping is in level 0's voxels; a store serving level l
+ * renders in level l's, where level 0's p is (p - (2^l - 1) / 2) / 2^l.
+ * Returns sc itself for level 0, else copy with the box and planes moved. */
+static const bv_scene *level_scene(const bv_scene *sc, uint32_t l, bv_scene *copy) {
+  if (l == 0 || (!sc->clip.box && sc->clip.nplanes == 0)) return sc;
+  *copy = *sc;
+  const double m = (double)(1u << l), c = 0.5 * (m - 1);
+  bv_clip *k = &copy->clip;
+  for (int a = 0; a < 3; a++) {
+    k->lo[a] = (k->lo[a] - c) / m;
+    k->hi[a] = (k->hi[a] - c) / m;
+  }
+  for (int i = 0; i < k->nplanes; i++) { /* n . (m q + c) <= d: n . q <= (d - n . c) / m */
+    double *p = k->plane[i];
+    p[3] = (p[3] - c * (p[0] + p[1] + p[2])) / m;
+  }
+  return copy;
+}
+
 int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
                     float *depth, bv_frame_stats *stats, bv_diag *d) {
   return bv_render_frame_cancellable(s, sc, cam, rgba, depth, stats, NULL, NULL, d);
@@ -227,7 +246,8 @@ int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera
   fr.s = s;
   fr.f = bv_store_file(s);
   fr.h = bv_file_header(fr.f);
-  fr.sc = sc;
+  bv_scene at_level; /* a store of level l > 0: the clipping in its voxels */
+  fr.sc = level_scene(sc, bv_store_level(s), &at_level);
   fr.sched.cancelled = cancelled;
   fr.sched.cancel_ctx = ctx;
   pthread_mutex_init(&fr.count.lock, NULL);

@@ -67,7 +67,8 @@ typedef struct bv_camera {
 
 /* Clipping (off unless asked): rays start and end at the region kept, and
  * bricks wholly outside it are neither sampled nor fetched; DVR, iso and
- * MIP alike. Voxel coordinates (voxel i's centre at i). */
+ * MIP alike. Voxel coordinates of level 0 (voxel i's centre at i), also
+ * when a level of detail is rendered. */
 #define BV_CLIP_PLANES 6
 typedef struct bv_clip {
   int box;                  /* the box below is set */

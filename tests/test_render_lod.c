@@ -80,13 +80,22 @@ static void test_level_equals_its_extract(void **state) {
   const bv_header *h0 = bv_file_header(bv_store_file(s0));
   bv_camera cam; /* one camera for every store: level 0's view */
   bv_camera_orbit(h0, 35, 20, 0, 30, 0, &cam);
-  for (int variant = 0; variant < 3; variant++) {
+  for (int variant = 0; variant < 4; variant++) {
     bv_scene sc;
     bv_scene_defaults(&sc);
     sc.width = W, sc.height = H, sc.tile = 16;
     bv_tf_default(h0, &sc.tf);
     sc.shade.on = variant == 1;
     sc.mode = variant == 2 ? BV_MODE_MIP : BV_MODE_DVR;
+    if (variant == 3) { /* clipping, in level 0's voxels at every level */
+      sc.clip.box = 1;
+      const double lo[3] = {9, 7, 5}, hi[3] = {50, 41, 30};
+      memcpy(sc.clip.lo, lo, sizeof lo);
+      memcpy(sc.clip.hi, hi, sizeof hi);
+      sc.clip.nplanes = 1;
+      const double pl[4] = {1, 1, 0, 80};
+      memcpy(sc.clip.plane[0], pl, sizeof pl);
+    }
     /* level 0 of the file with levels: the file without them */
     float *a = tu_render(s0, &sc, &cam, NULL), *b = tu_render(s1, &sc, &cam, NULL);
     assert_memory_equal(a, b, sizeof(float) * 4 * W * H);
@@ -113,6 +122,9 @@ static void test_level_equals_its_extract(void **state) {
       float *got = tu_render(sl, &sc, &cam, NULL);
       bv_scene su = sc;
       su.opacity_unit = fmin(sp[0], fmin(sp[1], sp[2])); /* level 0's voxel */
+      const double m = (double)(1u << l), c = 0.5 * (m - 1); /* the extract's voxels are level l's */
+      for (int q = 0; q < 3; q++) su.clip.lo[q] = (sc.clip.lo[q] - c) / m, su.clip.hi[q] = (sc.clip.hi[q] - c) / m;
+      if (su.clip.nplanes) su.clip.plane[0][3] = (sc.clip.plane[0][3] - 2 * c) / m;
       float *want = tu_render(sx, &su, &cam, NULL);
       double sum = 0, diff0 = 0;
       for (int i = 0; i < 4 * W * H; i++) sum += got[i], diff0 += fabs(got[i] - a[i]);
@@ -120,7 +132,7 @@ static void test_level_equals_its_extract(void **state) {
       assert_true(diff0 > 0); /* a coarser level is another picture */
       if (memcmp(got, want, sizeof(float) * 4 * W * H) != 0)
         fail_msg("variant %d level %u: the level and its extract differ", variant, l);
-      if (variant != 2) { /* without the unit, the extract is more transparent (MIP has no opacity) */
+      if (variant != 2 && variant != 3) { /* without the unit, the extract is more transparent (MIP has no opacity) */
         float *thin = tu_render(sx, &sc, &cam, NULL);
         double ag = 0, at = 0;
         for (int i = 0; i < W * H; i++) ag += got[4 * i + 3], at += thin[4 * i + 3];
