@@ -18,9 +18,11 @@
  * samples at level l are every 2^l-th of level 0's sequence, so they stay on
  * one sequence along the ray. A run of leaves of one level is sampled as a
  * ray of its own: its first sample stands for the path from the run's start
- * and its last for the path to the run's end (as the first and last sample
- * of a ray do for its entry and exit), so the samples of two levels meet
- * without a gap or an overlap; opacity is corrected for each level's step. */
+ * and its last for the path to where the next run holding a sample starts,
+ * or to the exit (as the first and last sample of a ray do for its entry and
+ * exit; a run too short for a sample of its level hands its path on), so the
+ * samples of two levels meet without a gap or an overlap; opacity is
+ * corrected for each level's step. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -37,24 +39,11 @@ const bv_file *bv__gid_file(const frame *fr, uint64_t g) {
 
 uint64_t bv__gid_id(const frame *fr, uint64_t g) { return g - fr->lod.off[gid_level(fr, g)]; }
 
-/* The box of leaf g in level 0's bricks, [lo, hi). */
-static void gid_bricks(const frame *fr, uint64_t g, int lo[3], int hi[3]) {
-  const uint32_t l = gid_level(fr, g);
-  uint32_t c[3];
-  bv_file_brick_coords(bv__gid_file(fr, g), g - fr->lod.off[l], c);
-  for (int a = 0; a < 3; a++) {
-    lo[a] = (int)(c[a] << l);
-    const uint64_t h = (uint64_t)(c[a] + 1) << l;
-    hi[a] = (int)(h < fr->h->grid[a] ? h : fr->h->grid[a]);
-  }
-}
-
 void bv__gid_box(const frame *fr, uint64_t g, double lo[3], double hi[3]) {
-  int bl[3], bh[3];
-  gid_bricks(fr, g, bl, bh);
+  const struct lod_leaf *lf = &fr->lod.leaves[fr->lod.key[g]]; /* g a leaf of this frame's cut */
   for (int a = 0; a < 3; a++) {
-    lo[a] = (double)bl[a] * fr->vox.B - 0.5;
-    hi[a] = (double)bh[a] * fr->vox.B - 0.5;
+    lo[a] = (double)lf->lo[a] * fr->vox.B - 0.5;
+    hi[a] = (double)lf->hi[a] * fr->vox.B - 0.5;
   }
 }
 

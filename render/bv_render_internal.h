@@ -350,7 +350,7 @@ void *bv__keep_scratch(fr_keep *k, size_t bytes);
 /* bv_lod.c: whether the frame chooses levels per brick (sets lod.on, the
  * stores and numbering; 0 or BV_ENOMEM); the octree cut for the camera
  * (replaces bv__classify); the ray's next leaf (bv__dda_next's, with levels);
- * gid's store, file, id there and box in level 0's voxels. */
+ * gid's store, file and id there; a leaf's box in level 0's voxels. */
 int bv__lod_setup(frame *fr);
 int bv__lod_cut(frame *fr, const bv_camera *cam);
 void bv__lod_next(const frame *fr, ray *r, int first);

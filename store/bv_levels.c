@@ -58,6 +58,8 @@ typedef struct stage {
   unsigned char *last;  /* the slice taken last, for the writer's repeat of the border */
   uint64_t head, tail;  /* slices taken, made */
   int up_failed, down_failed;
+  int stopped_above;    /* a push failed: this level's writer had failed (the producer's error) */
+  int failed_below;     /* a take failed: the level below had failed (this writer's error) */
   pthread_mutex_t m;
   pthread_cond_t cv;
   struct stage *next;   /* the level above (NULL: none) */
@@ -104,9 +106,6 @@ static void stage_fail(stage *sg, int up) {
   pthread_mutex_unlock(&sg->m);
 }
 
-static const char stopped_msg[] = "stopped: level of detail %u failed";
-static int stopped_by_level(const bv_diag *d) { return strncmp(d->msg, "stopped: level of detail", 24) == 0; }
-
 /* The level below's slice z (in order). */
 static int stage_push(void *ctx, uint64_t z, const unsigned char *v, bv_diag *d) {
   stage *sg = ctx;
@@ -120,7 +119,10 @@ static int stage_push(void *ctx, uint64_t z, const unsigned char *v, bv_diag *d)
   while (sg->tail - sg->head >= STAGE_QUEUE && !sg->down_failed) pthread_cond_wait(&sg->cv, &sg->m);
   const int failed = sg->down_failed;
   pthread_mutex_unlock(&sg->m);
-  if (failed) return bv_diag_set(d, BV_EIO, stopped_msg, sg->l);
+  if (failed) {
+    sg->stopped_above = 1;
+    return bv_diag_set(d, BV_EIO, "stopped: level of detail %u failed", sg->l);
+  }
   unsigned char *o = sg->queue + (sg->tail % STAGE_QUEUE) * sg->out_slice; /* a free slot: only we fill it */
   switch (sg->type) {
   case BV_TYPE_U8: reduce_u8(sg, a, v, o); break;
@@ -151,7 +153,10 @@ static int stage_slices(void *ctx, uint64_t z0, uint64_t n, void *dst, bv_diag *
     while (sg->tail == sg->head && !sg->up_failed) pthread_cond_wait(&sg->cv, &sg->m);
     const int failed = sg->tail == sg->head;
     pthread_mutex_unlock(&sg->m);
-    if (failed) return bv_diag_set(d, BV_EIO, "level of detail %u: the level below failed", sg->l);
+    if (failed) {
+      sg->failed_below = 1;
+      return bv_diag_set(d, BV_EIO, "level of detail %u: the level below failed", sg->l);
+    }
     memcpy(o, sg->queue + (z % STAGE_QUEUE) * sg->out_slice, sg->out_slice);
     memcpy(sg->last, o, sg->out_slice);
     pthread_mutex_lock(&sg->m);
@@ -261,6 +266,10 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
                        out_path, L, (unsigned long long)p->dims[0], (unsigned long long)p->dims[1],
                        (unsigned long long)p->dims[2], p->brick, most);
   if (L == 1) return bv__build_level(p, fn, ctx, out_path, stats, NULL, d);
+  /* Every level in the one pass over the input: level l's writer, on its
+   * own thread, takes the slices level l - 1's hands on as it reads them. */
+  stage *sg = calloc(L, sizeof *sg);
+  if (sg == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the levels of detail", out_path);
   char tmp[BV_MAX_LEVELS][4200];
   int slot[BV_MAX_LEVELS]; /* the levels' files, removed by a signal too */
   for (uint32_t l = 0; l < L; l++) {
@@ -268,11 +277,7 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
     slot[l] = bv_tmp_register(tmp[l]);
   }
   bv_build_stats all = {0}, st;
-  /* Every level in the one pass over the input: level l's writer, on its
-   * own thread, takes the slices level l - 1's hands on as it reads them. */
-  stage *sg = calloc(L, sizeof *sg);
   int rc = 0;
-  if (sg == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the levels of detail", out_path);
   uint64_t dims[3] = {p->dims[0], p->dims[1], p->dims[2]};
   double spacing[3] = {p->spacing[0], p->spacing[1], p->spacing[2]}, origin[3] = {p->origin[0], p->origin[1], p->origin[2]};
   const unsigned ts = bv_type_size(p->type);
@@ -321,15 +326,17 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
     else all = st;
   }
   if (rc != 0 && L > 1) stage_fail(&sg[1], 1);
+  /* The error to report is the first level's own (not one it took from the
+   * level below, nor its being stopped by the level above). */
+  int stopped = rc != 0 && L > 1 && sg[1].stopped_above;
   for (uint32_t l = 1; l < L; l++) {
-    /* A level's own failure (not its source's) is the cause to report,
-     * also when it stopped the levels below it. */
     if (sg[l].started) pthread_join(sg[l].thread, NULL);
-    const int own = sg[l].started && sg[l].rc != 0 && strstr(sg[l].d.msg, "the level below failed") == NULL;
-    if (own && (rc == 0 || stopped_by_level(d))) {
+    const int own = sg[l].started && sg[l].rc != 0 && !sg[l].failed_below;
+    if (own && (rc == 0 || stopped)) {
       rc = sg[l].rc;
       *d = sg[l].d;
       rename_in_message(d, tmp[l], out_path);
+      stopped = l + 1 < L && sg[l + 1].stopped_above;
     }
     if (sg[l].rc == 0 && sg[l].started) {
       all.nbricks += sg[l].st.nbricks, all.empty += sg[l].st.empty, all.homogeneous += sg[l].st.homogeneous;
