@@ -3,8 +3,9 @@
 
     bench/bench_viewer.py [BUILD_DIR] [EVENTS]
 
-For Marschner-Lobb 256^3 and 512^3 (u8; 512^3 also with levels of detail,
-whose interactive frames come from level 1) and the LIDC2 chest CT (from the
+For Marschner-Lobb 256^3 and 512^3 (u8, without levels of detail; 512^3 also
+with them, served with levels chosen per brick, interactive frames at twice
+the projected voxel size) and the LIDC2 chest CT (from the
 shared data folder, BV_DATA, when present), on 1 rank (2 threads) and 2
 ranks (1 thread each), at a 512x512 view: starts brickrender --serve, then
 a scripted drag of EVENTS (default 200) camera messages at 60 per second
@@ -118,10 +119,10 @@ def main():
         raw, bv = os.path.join(w, "ml%d.raw" % n), os.path.join(w, "ml%d.bv" % n)
         subprocess.run([BT, "gen", "marschner-lobb", "--dims", "%dx%dx%d" % (n, n, n), "--type", "u8", "-o", raw],
                        check=True, stdout=subprocess.DEVNULL)
-        subprocess.run([BT, "build", raw, "--dims", "%dx%dx%d" % (n, n, n), "--type", "u8", "--quiet", "-o", bv],
-                       check=True)
+        subprocess.run([BT, "build", raw, "--dims", "%dx%dx%d" % (n, n, n), "--type", "u8", "--levels", "1",
+                        "--quiet", "-o", bv], check=True)
         vols.append(("Marschner-Lobb %d^3" % n, bv))
-        if n == 512:  # the same with levels of detail: interactive frames from level 1
+        if n == 512:  # the same with levels of detail, chosen per brick
             lv = os.path.join(w, "ml%d_levels.bv" % n)
             subprocess.run([BT, "build", raw, "--dims", "%dx%dx%d" % (n, n, n), "--type", "u8", "--levels", "auto",
                             "--quiet", "-o", lv], check=True)
@@ -133,7 +134,7 @@ def main():
         with open(raw, "wb") as f:
             subprocess.run(["gzip", "-dc", ct], stdout=f, check=True)
         subprocess.run([BT, "build", raw, "--dims", "256x256x133", "--type", "u8", "--spacing",
-                        "1.40625,1.40625,2.5", "--quiet", "-o", bv], check=True)
+                        "1.40625,1.40625,2.5", "--levels", "1", "--quiet", "-o", bv], check=True)
         vols.append(("LIDC2 chest CT", bv))
     print("# bench_viewer.py: %d camera messages at 60/s, 512x512 view; latency from a message to the last"
           " byte of its frame (client, loopback)" % EVENTS)
