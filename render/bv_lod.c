@@ -246,6 +246,10 @@ static int pos_step(const frame *fr, const ray *r, const lod_pos *p, lod_pos *q)
   if (r->st[a] == 0 || n[a] < 0 || n[a] >= (int)fr->h->grid[a] || t >= r->tout0) return 0;
   for (int b = 0; b < 3; b++) {
     if (b == a) continue;
+    if (p->level == 0) { /* one brick wide: the clamp below gives lo */
+      n[b] = p->lo[b];
+      continue;
+    }
     const double x = r->o0[b] + t * r->d0[b];
     const int c = (int)((x + 0.5) * fr->vox.invB); /* truncation: below 0 the clamp gives lo either way */
     n[b] = c < p->lo[b] ? p->lo[b] : c > p->hi[b] - 1 ? p->hi[b] - 1 : c;
