@@ -69,6 +69,7 @@ static void classify(frame *fr, uint32_t level, uint32_t x, uint32_t y, uint32_t
 /* The transfer function tabulated per step over the data's range (and its
  * 8-float rows for the wide kernels), its count of non-zero opacities, and
  * the iso-surface's colour. */
+static void table_fill(const bv_scene *sc, double lo, double hi, double steps, tf_entry *table);
 static void table8_fill(const tf_entry *table, float *table8);
 
 void bv__tf_build(frame *fr) {
@@ -89,14 +90,8 @@ void bv__tf_build(frame *fr) {
   if (!(hi > lo)) hi = lo + 1;
   fr->tf.tlo = lo;
   fr->tf.tscale = (TF_TABLE - 1) / (hi - lo);
-  for (int i = 0; i < TF_TABLE; i++) {
-    double v = lo + (hi - lo) * i / (TF_TABLE - 1), rgb[3], a;
-    bv_tf_eval(&sc->tf, v, rgb, &a);
-    double as = bv_tf_alpha_step(a, sc->step * fr->vox.ounit);
-    fr->tf.table[i] = (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as),
-                              (float)as};
-    fr->tf.nzc[i + 1] = fr->tf.nzc[i] + (fr->tf.table[i].a > 0);
-  }
+  table_fill(sc, lo, hi, sc->step * fr->vox.ounit, fr->tf.table);
+  for (int i = 0; i < TF_TABLE; i++) fr->tf.nzc[i + 1] = fr->tf.nzc[i] + (fr->tf.table[i].a > 0);
   const tf_entry *e = fr->tf.table;
   for (fr->tf.zlo = 0; fr->tf.zlo < TF_TABLE && !(e[fr->tf.zlo].a != 0 || e[fr->tf.zlo].r != 0 ||
                                             e[fr->tf.zlo].g != 0 || e[fr->tf.zlo].b != 0); fr->tf.zlo++) {}
@@ -104,14 +99,19 @@ void bv__tf_build(frame *fr) {
   /* Levels chosen per brick: level l's samples are 2^l steps apart. Which
    * values show nothing is the same at every level (nzc, zlo: level 0's). */
   for (uint32_t l = 1; fr->lod.on && l < fr->lod.nl; l++) {
-    for (int i = 0; i < TF_TABLE; i++) {
-      double v = lo + (hi - lo) * i / (TF_TABLE - 1), rgb[3], a;
-      bv_tf_eval(&sc->tf, v, rgb, &a);
-      double as = bv_tf_alpha_step(a, sc->step * fr->vox.ounit * (double)(1u << l));
-      fr->lod.table[l][i] = (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as),
-                                       (float)as};
-    }
+    table_fill(sc, lo, hi, sc->step * fr->vox.ounit * (double)(1u << l), fr->lod.table[l]);
     table8_fill(fr->lod.table[l], fr->lod.table8[l]);
+  }
+}
+
+/* The transfer function over [lo, hi] as the opacity and premultiplied
+ * colour of one step of `steps` opacity units. */
+static void table_fill(const bv_scene *sc, double lo, double hi, double steps, tf_entry *table) {
+  for (int i = 0; i < TF_TABLE; i++) {
+    double v = lo + (hi - lo) * i / (TF_TABLE - 1), rgb[3], a;
+    bv_tf_eval(&sc->tf, v, rgb, &a);
+    double as = bv_tf_alpha_step(a, steps);
+    table[i] = (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as), (float)as};
   }
 }
 

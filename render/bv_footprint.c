@@ -82,16 +82,7 @@ int bv__tile_lists(frame *fr, const bv_camera *cam) {
     const uint64_t id = fr->lod.on ? fr->lod.vlist[i] : i;
     if (!fr->vis.visible[id]) continue;
     double lo[3], hi[3], rc[4];
-    if (fr->lod.on) {
-      bv__gid_box(fr, id, lo, hi);
-    } else {
-      uint32_t c[3];
-      bv_file_brick_coords(fr->f, id, c);
-      for (int a = 0; a < 3; a++) {
-        lo[a] = (double)c[a] * fr->vox.B - 0.5;
-        hi[a] = lo[a] + fr->vox.B;
-      }
-    }
+    bv__gid_box(fr, id, lo, hi);
     const int k = box_rect(fr, cam, lo, hi, rc);
     if (k < 0) continue;
     /* pixel x sits at sx = 2 (x + 1/2) / W - 1, row y at sy = 1 - 2 (y + 1/2) / H */

@@ -29,21 +29,20 @@
 
 #include "bv_render_internal.h"
 
-bv_store *bv__gid_store(const frame *fr, uint64_t g) {
-  return fr->lod.on ? fr->lod.ls[gid_level(fr, g)] : fr->s;
-}
-
-const bv_file *bv__gid_file(const frame *fr, uint64_t g) {
-  return fr->lod.on ? fr->lod.lf[gid_level(fr, g)] : fr->f;
-}
-
-uint64_t bv__gid_id(const frame *fr, uint64_t g) { return g - fr->lod.off[gid_level(fr, g)]; }
-
 void bv__gid_box(const frame *fr, uint64_t g, double lo[3], double hi[3]) {
-  const struct lod_leaf *lf = &fr->lod.leaves[fr->lod.key[g]]; /* g a leaf of this frame's cut */
+  int32_t bl[3], bh[3]; /* in level 0's bricks */
+  if (fr->lod.on) { /* g a leaf of this frame's cut */
+    const struct lod_leaf *lf = &fr->lod.leaves[fr->lod.key[g]];
+    memcpy(bl, lf->lo, sizeof bl);
+    memcpy(bh, lf->hi, sizeof bh);
+  } else {
+    uint32_t c[3];
+    bv_file_brick_coords(fr->f, g, c);
+    for (int a = 0; a < 3; a++) bl[a] = (int32_t)c[a], bh[a] = (int32_t)c[a] + 1;
+  }
   for (int a = 0; a < 3; a++) {
-    lo[a] = (double)lf->lo[a] * fr->vox.B - 0.5;
-    hi[a] = (double)lf->hi[a] * fr->vox.B - 0.5;
+    lo[a] = (double)bl[a] * fr->vox.B - 0.5;
+    hi[a] = (double)bh[a] * fr->vox.B - 0.5;
   }
 }
 

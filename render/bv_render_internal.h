@@ -335,6 +335,15 @@ static inline uint32_t gid_level(const frame *fr, uint64_t g) {
   return l;
 }
 
+/* The store, file and id there of gid g. */
+static inline bv_store *bv__gid_store(const frame *fr, uint64_t g) {
+  return fr->lod.on ? fr->lod.ls[gid_level(fr, g)] : fr->s;
+}
+static inline const bv_file *bv__gid_file(const frame *fr, uint64_t g) {
+  return fr->lod.on ? fr->lod.lf[gid_level(fr, g)] : fr->f;
+}
+static inline uint64_t bv__gid_id(const frame *fr, uint64_t g) { return g - fr->lod.off[gid_level(fr, g)]; }
+
 /* ---- the stages (one file each) ---- */
 
 /* bv_keep.c: the store's fr_keep, made on first use (NULL: out of memory);
@@ -350,13 +359,10 @@ void *bv__keep_scratch(fr_keep *k, size_t bytes);
 /* bv_lod.c: whether the frame chooses levels per brick (sets lod.on, the
  * stores and numbering; 0 or BV_ENOMEM); the octree cut for the camera
  * (replaces bv__classify); the ray's next leaf (bv__dda_next's, with levels);
- * gid's store, file and id there; a leaf's box in level 0's voxels. */
+ * a brick's box in level 0's voxels (a leaf's, with levels). */
 int bv__lod_setup(frame *fr);
 int bv__lod_cut(frame *fr, const bv_camera *cam);
 void bv__lod_next(const frame *fr, ray *r, int first);
-bv_store *bv__gid_store(const frame *fr, uint64_t g);
-const bv_file *bv__gid_file(const frame *fr, uint64_t g);
-uint64_t bv__gid_id(const frame *fr, uint64_t g);
 void bv__gid_box(const frame *fr, uint64_t g, double lo[3], double hi[3]);
 void bv__lod_free(frame *fr);
 
