@@ -1,5 +1,6 @@
 /* bv_cells.c - cells and leaps: per-brick value ranges of 4x4x4
  * cells and of fine cells, and the distances the wide kernels leap by. */
+#include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -122,28 +123,38 @@ uint64_t bv__brick_cells(const frame *fr, uint64_t id, const void *data) {
 }
 
 /* Chessboard distance transform of a K^3 grid of bytes (0: a cell that may
- * show something, 255: dark) in two raster passes over the 3x3x3 half
- * neighbourhoods: each dark cell gets its distance in cells to the nearest
- * 0 (cells outside the grid impose nothing), at most 255. */
+ * show something, 255: dark; K <= 32) in two raster passes over the 3x3x3
+ * half neighbourhoods: each dark cell gets its distance in cells to the
+ * nearest 0 (cells outside the grid impose nothing), at most 255. The grid
+ * sits in a border of 255s, which impose nothing either, so no position
+ * needs a bounds test; per row, the 12 neighbours in the rows already done
+ * are taken at once (minimum of the four rows, then of three columns), and
+ * only the row's own previous cell in sequence. */
+static inline uint8_t inc_sat(uint8_t v) { return v == 255 ? 255 : (uint8_t)(v + 1); }
+static inline uint8_t min8(uint8_t a, uint8_t b) { return a < b ? a : b; }
 static void chess_distance(uint8_t *d, uint32_t K) {
-  const int k = (int)K;
+  enum { PMAX = 32 + 2 };
+  uint8_t g[PMAX * PMAX * PMAX], m4[PMAX], t[PMAX];
+  const size_t P = K + 2, S = P * P;
+  memset(g, 255, P * S);
+  for (uint32_t z = 0; z < K; z++)
+    for (uint32_t y = 0; y < K; y++) memcpy(g + (z + 1) * S + (y + 1) * P + 1, d + ((size_t)z * K + y) * K, K);
   for (int s = 1; s >= -1; s -= 2)
-    for (int i = 0; i < k * k * k; i++) {
-      const int c = s > 0 ? i : k * k * k - 1 - i;
-      if (d[c] == 0) continue;
-      const int x = c % k, y = c / k % k, z = c / (k * k);
-      int m = d[c];
-      for (int dz = -1; dz <= 0; dz++)
-        for (int dy = -1; dy <= 1; dy++)
-          for (int dx = -1; dx <= 1; dx++) {
-            if (dz == 0 && (dy > 0 || (dy == 0 && dx >= 0))) continue;
-            const int nx = x + s * dx, ny = y + s * dy, nz = z + s * dz;
-            if (nx < 0 || ny < 0 || nz < 0 || nx >= k || ny >= k || nz >= k) continue;
-            const int v = d[(nz * k + ny) * k + nx] + 1;
-            m = v < m ? v : m;
-          }
-      d[c] = (uint8_t)m;
-    }
+    for (uint32_t i = 0; i < K; i++)
+      for (uint32_t j = 0; j < K; j++) {
+        const size_t z = s > 0 ? i + 1 : K - i, y = s > 0 ? j + 1 : K - j;
+        uint8_t *row = g + z * S + y * P;
+        /* the plane behind (three rows) and the row behind in this plane */
+        const uint8_t *p0 = row - s * (ptrdiff_t)S - P, *p1 = p0 + P, *p2 = p1 + P, *q = row - s * (ptrdiff_t)P;
+        for (uint32_t x = 0; x < P; x++) m4[x] = min8(min8(p0[x], p1[x]), min8(p2[x], q[x]));
+        for (uint32_t x = 1; x <= K; x++) t[x] = inc_sat(min8(min8(m4[x - 1], m4[x]), m4[x + 1]));
+        if (s > 0)
+          for (uint32_t x = 1; x <= K; x++) row[x] = min8(row[x], min8(t[x], inc_sat(row[x - 1])));
+        else
+          for (uint32_t x = K; x >= 1; x--) row[x] = min8(row[x], min8(t[x], inc_sat(row[x + 1])));
+      }
+  for (uint32_t z = 0; z < K; z++)
+    for (uint32_t y = 0; y < K; y++) memcpy(d + ((size_t)z * K + y) * K, g + (z + 1) * S + (y + 1) * P + 1, K);
 }
 
 /* The fine cells of brick id under this frame's transfer function, one byte

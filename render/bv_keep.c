@@ -4,6 +4,7 @@
  * as a store attachment, so bv_store_close releases it. */
 #include <stdlib.h>
 
+#include "bv_io.h"
 #include "bv_par.h"
 #include "bv_render_internal.h"
 
@@ -13,7 +14,7 @@ static void keep_free(void *p) {
   fr_keep *k = p;
   for (int i = 0; i < FR_KEEP_WINDOWS; i++)
     if (k->win_bytes[i]) MPI_Win_free(&k->win[i]); /* collective, as bv_store_close is */
-  free(k->scratch);
+  bv_big_free(k->scratch, k->scratch_bytes);
   free(k);
 }
 
@@ -63,9 +64,13 @@ int bv__keep_window(fr_keep *k, bv_store *s, int slot, size_t bytes_rank0, MPI_W
 void *bv__keep_scratch(fr_keep *k, size_t bytes) {
   if (bytes == 0) bytes = 1;
   if (k->scratch_bytes < bytes) {
-    void *p = calloc(1, bytes); /* pages nobody touches stay unmapped */
+    /* Zeroed; pages nobody touches stay unmapped. Huge pages: the cells of
+     * the bricks a first frame reaches are written all over this memory,
+     * and faulting it in 4 KiB at a time cost that frame more than making
+     * the cells (measured: bench/bench_first_frame.sh). */
+    void *p = bv_big_alloc(bytes);
     if (p == NULL) return NULL;
-    free(k->scratch);
+    bv_big_free(k->scratch, k->scratch_bytes);
     k->scratch = p;
     k->scratch_bytes = bytes;
   }
