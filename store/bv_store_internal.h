@@ -69,8 +69,10 @@ struct bv_store {
   uint64_t *first;       /* per rank: first Morton position; first[size] = nbricks */
   uint64_t *map_start;   /* per rank: file offset of its range */
   uint64_t *map_len;     /* per rank */
-  unsigned char *map;    /* this rank's mapping (NULL when map_len is 0) */
-  size_t map_bytes;      /* length of the mmap call (page rounded) */
+  unsigned char *map;    /* this rank's range, at file offset map_start[rank], in its
+                          * mapping (NULL when map_len is 0) */
+  void *map_base;        /* the mapping: from map_start rounded down to BV_MAP_ALIGN */
+  size_t map_bytes;      /* its length */
 
   /* cache */
   pthread_mutex_t lock;

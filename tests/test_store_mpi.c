@@ -179,8 +179,15 @@ static void test_ownership_and_mapping(void **state) {
     if (fo < map_off) map_off = fo;
   }
   fclose(m);
-  assert_int_equal(mapped, (len + 4095) / 4096 * 4096);
-  if (len) assert_int_equal(map_off, off);
+  /* The range, widened to the 2 MiB boundaries around it (huge pages),
+   * and no more. */
+  const uint64_t A = 2u << 20;
+  if (len) {
+    assert_int_equal(map_off, off / A * A);
+    assert_int_equal(mapped, (off + len + A - 1) / A * A - off / A * A);
+  } else {
+    assert_int_equal(mapped, 0);
+  }
   bv_store_close(s);
 }
 
