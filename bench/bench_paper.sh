@@ -7,7 +7,9 @@
 # each with the brick cache reduced to one brick and grown to hold a tile's
 # bricks. Beside each table: megabytes fetched per frame and the count the
 # paper's eq. (4) predicts, N^2 k RES/SUBRES SUBRES^3 voxels (k = 1).
-# One thread per rank, as in the paper (one CPU per node). After the 512^3
+# One thread per rank, as in the paper (one CPU per node), and, as there,
+# each rank holding only its own bricks (--no-share-node: ranks on this one
+# machine fetch from one another as nodes of a cluster do). After the 512^3
 # table: 2 ranks x 1 thread against 1 rank x 2 threads.
 set -euo pipefail
 BUILD=${1:-build}
@@ -37,7 +39,7 @@ run_case() { # RES N "RANKS" "SBS" "SSS"
           fi
           "${MPIRUN[@]}" -np "$p" "$BR" "$W/v$sb.bv" -o "$W/out.png" --width "$n" --height "$n" \
             --tile "$ss" --frames "$FRAMES" --rotate 5 --elevation 30 --ranks-only --cache-mb "$mb" \
-            --quiet --stats "$W/s.json"
+            --no-share-node --quiet --stats "$W/s.json"
           python3 - "$W/s.json" "$sb" "$ss" "$n" "$res" >> "$W/rows.txt" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1])); sb, ss, n, res = map(int, sys.argv[2:6])
@@ -76,7 +78,7 @@ hybrid() {
   echo "hybrid, 512^3 at 512^2, SB 32/SS 32: final seconds per frame"
   for run in 1 2 3; do
     "${MPIRUN[@]}" -np 2 "$BR" "$W/v32.bv" -o "$W/out.png" --width 512 --height 512 --tile 32 \
-      --frames "$FRAMES" --rotate 5 --elevation 30 --ranks-only --quiet --stats "$W/h2.json"
+      --frames "$FRAMES" --rotate 5 --elevation 30 --ranks-only --no-share-node --quiet --stats "$W/h2.json"
     "${MPIRUN[@]}" -np 1 --bind-to none "$BR" "$W/v32.bv" -o "$W/out.png" --width 512 --height 512 \
       --tile 32 --frames "$FRAMES" --rotate 5 --elevation 30 --threads 2 --quiet --stats "$W/h1.json"
     python3 - "$W/h2.json" "$W/h1.json" "$run" <<'PY'

@@ -65,6 +65,9 @@ static const char help[] =
     "  --ranks-only        one thread per rank\n"
     "  --cache-mb M        brick cache budget per rank in MiB (default 256)\n"
     "  --transport T       rma (default) | rr (request/reply with a helper thread)\n"
+    "  --no-share-node     each rank maps only its own bricks and fetches the rest, even\n"
+    "                      from ranks on its node (default: ranks on one node map one\n"
+    "                      another's bricks and share the page cache)\n"
     "  --frames N --rotate DEG   render N frames turning DEG about the vertical axis;\n"
     "                      with a printf pattern in -o (out_%03d.png) every frame is written\n"
     "  --stats FILE        per-frame, per-rank statistics as JSON\n"
@@ -107,6 +110,7 @@ typedef struct opts {
   bv_scene_doc doc; /* scene and camera settings: defaults, then the scene file, then flags */
   int quiet, quality_flag;
   bv_transport transport;
+  int no_share_node;
 } opts;
 
 /* Flags that set a scene field, by the field's name: the scene module checks
@@ -188,6 +192,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
   lo[n++] = (struct option){"scene", required_argument, 0, 'S'};
   lo[n++] = (struct option){"quality", required_argument, 0, 'Q'};
   lo[n++] = (struct option){"transport", required_argument, 0, 'x'};
+  lo[n++] = (struct option){"no-share-node", no_argument, 0, 'N'};
   lo[n++] = (struct option){"stats", required_argument, 0, 'j'};
   lo[n++] = (struct option){"float", required_argument, 0, 'p'};
   lo[n++] = (struct option){"quiet", no_argument, 0, 'q'};
@@ -232,6 +237,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
       else if (!strcmp(optarg, "rr")) o->transport = BV_TRANSPORT_RR;
       else return fail("--transport '%s': expected rma or rr", optarg);
       break;
+    case 'N': o->no_share_node = 1; break;
     case 'j': o->stats = optarg; break;
     case 'p': o->npy = optarg; break;
     case 'q': o->quiet = 1; break;
@@ -322,6 +328,7 @@ int main(int argc, char **argv) {
   so.level = o.doc.lod < 0 ? 0 : (uint32_t)o.doc.lod;
   so.all_levels = o.doc.lod < 0;
   so.transport = o.transport;
+  so.share_node = !o.no_share_node;
   bv_store *s;
   if ((rc = bv_store_open(o.store, MPI_COMM_WORLD, &so, &s, &d)) != 0) {
     fail("%s", d.msg); /* every rank holds the first failing rank's message */

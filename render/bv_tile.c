@@ -231,7 +231,7 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
   uint64_t remote = 0;
   if (fr->screen.tl_off != NULL) nu = acquired;
   for (size_t i = 0; fr->screen.tl_off == NULL && i < nu; i++) {
-    if (bv_store_owner(bv__gid_store(fr, ids[i]), bv__gid_id(fr, ids[i])) == bv_store_rank(fr->s)) continue;
+    if (bv_store_mapped(bv__gid_store(fr, ids[i]), bv__gid_id(fr, ids[i]))) continue;
     remote++;
     atomic_store(&fr->count.needed[ids[i]], 1);
   }

@@ -22,6 +22,8 @@ int bv_store_rank(const bv_store *s) { return s->rank; }
 MPI_Comm bv_store_comm(const bv_store *s) { return s->comm; }
 int bv_store_size(const bv_store *s) { return s->size; }
 int bv_store_owner(const bv_store *s, uint64_t id) { return s->owner[id]; }
+int bv_store_mapped(const bv_store *s, uint64_t id) { return s->near[s->owner[id]]; }
+int bv_store_shares_node(const bv_store *s) { return s->opt.share_node; }
 
 void bv_store_local(const bv_store *s, uint64_t *first, uint64_t *last, uint64_t *map_off,
                     uint64_t *map_len) {
@@ -89,6 +91,7 @@ static void free_store(bv_store *s) {
   free(s->slot_of);
   free(s->owner);
   free((void *)s->checked);
+  free(s->near);
   free(s->first);
   free(s->map_start);
   free(s->map_len);
@@ -97,6 +100,70 @@ static void free_store(bv_store *s) {
   pthread_cond_destroy(&s->cond);
   MPI_Comm_free(&s->comm);
   free(s);
+}
+
+/* near[r] = 1 for this rank and, with share_node, for every rank on its
+ * node. Collective over s->comm (MPI_Comm_split_type, then an allgather of
+ * the node's ranks), after every rank opened the file. */
+static int node_ranks(bv_store *s, bv_diag *d) {
+  s->near = calloc((size_t)s->size, 1);
+  int *ranks = s->opt.share_node ? malloc(sizeof *ranks * (size_t)s->size) : NULL;
+  int rc = s->near == NULL || (s->opt.share_node && ranks == NULL) ? bv_diag_set(d, BV_ENOMEM, "out of memory") : 0;
+  if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0 || !s->opt.share_node || s->size == 1) {
+    if (rc == 0) s->near[s->rank] = 1;
+    free(ranks);
+    return rc;
+  }
+  MPI_Comm node;
+  if (MPI_Comm_split_type(s->comm, MPI_COMM_TYPE_SHARED, s->rank, MPI_INFO_NULL, &node) != MPI_SUCCESS) {
+    free(ranks);
+    return bv_diag_set(d, BV_EMPI, "MPI_Comm_split_type failed");
+  }
+  int n = 0;
+  MPI_Comm_size(node, &n);
+  if (MPI_Allgather(&s->rank, 1, MPI_INT, ranks, 1, MPI_INT, node) != MPI_SUCCESS)
+    rc = bv_diag_set(d, BV_EMPI, "MPI_Allgather over the node's ranks failed");
+  for (int i = 0; rc == 0 && i < n; i++)
+    if (ranks[i] >= 0 && ranks[i] < s->size) s->near[ranks[i]] = 1;
+  s->near[s->rank] = 1;
+  free(ranks);
+  MPI_Comm_free(&node);
+  return rc;
+}
+
+/* Maps the ranges of the near ranks: one mapping from the lowest start to
+ * the highest end (what lies between them is never touched), from a 2 MiB
+ * boundary of the file, with huge-page advice, so that the kernel may read
+ * it in 2 MiB folios and map each with one page-table entry: first touches
+ * of 4 KiB pages cost more than reading them where page faults are dear
+ * (measured on a 1.3 GB file: the first frame's first touches 0.46 s of
+ * thread time, 0.05 s once mapped this way). Advice only: 4 KiB pages
+ * still work. */
+static int map_ranges(bv_store *s, const char *path, bv_diag *d) {
+  uint64_t lo = UINT64_MAX, hi = 0;
+  for (int r = 0; r < s->size; r++)
+    if (s->near[r] && s->map_len[r] > 0) {
+      lo = s->map_start[r] < lo ? s->map_start[r] : lo;
+      hi = s->map_start[r] + s->map_len[r] > hi ? s->map_start[r] + s->map_len[r] : hi;
+    }
+  if (lo == UINT64_MAX) return 0;
+  s->map_lo = lo / BV_MAP_ALIGN * BV_MAP_ALIGN;
+  s->map_bytes = (size_t)((hi + BV_MAP_ALIGN - 1) / BV_MAP_ALIGN * BV_MAP_ALIGN - s->map_lo);
+  void *mb = mmap(NULL, s->map_bytes, PROT_READ, MAP_SHARED, bv_file_fd(s->f), (off_t)s->map_lo);
+  if (mb == MAP_FAILED)
+    return bv_diag_set(d, BV_EIO, "%s: rank %d: cannot map bytes [%llu, +%llu): %s", path, s->rank,
+                       (unsigned long long)lo, (unsigned long long)(hi - lo), strerror(errno));
+#ifdef MADV_HUGEPAGE
+  (void)madvise(mb, s->map_bytes, MADV_HUGEPAGE);
+#endif
+  s->map_base = mb;
+  if (s->map_len[s->rank] > 0) s->map = (unsigned char *)mb + (s->map_start[s->rank] - s->map_lo);
+  return 0;
+}
+
+/* Where brick e's payload is in this rank's mapping (its owner near). */
+static const unsigned char *mapped(const bv_store *s, const bv_brick_entry *e) {
+  return (const unsigned char *)s->map_base + (e->offset - s->map_lo);
 }
 
 /* Opens the store of opt->level on the file base (NULL: opens path). */
@@ -142,30 +209,6 @@ static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_s
       if (!(e->flags & BV_BRICK_NO_PAYLOAD) && e->stored_size > s->max_stored)
         s->max_stored = (size_t)e->stored_size;
     }
-    uint64_t len = s->map_len[s->rank];
-    if (len > 0) {
-      /* Mapped from a 2 MiB boundary of the file, with huge-page advice, so
-       * that the kernel may read the range in 2 MiB folios and map each with
-       * one page-table entry: first touches of 4 KiB pages cost more than
-       * reading them where page faults are dear (measured on a 1.3 GB file:
-       * the first frame's first touches 0.46 s of thread time, 0.05 s
-       * once mapped this way). Advice only: 4 KiB pages still work. */
-      const uint64_t a0 = s->map_start[s->rank] / BV_MAP_ALIGN * BV_MAP_ALIGN;
-      const uint64_t a1 = (s->map_start[s->rank] + len + BV_MAP_ALIGN - 1) / BV_MAP_ALIGN * BV_MAP_ALIGN;
-      s->map_bytes = (size_t)(a1 - a0);
-      void *mb = mmap(NULL, s->map_bytes, PROT_READ, MAP_SHARED, bv_file_fd(s->f), (off_t)a0);
-      if (mb == MAP_FAILED) {
-        rc = bv_diag_set(d, BV_EIO, "%s: rank %d: cannot map bytes [%llu, +%llu): %s", path,
-                         s->rank, (unsigned long long)s->map_start[s->rank],
-                         (unsigned long long)len, strerror(errno));
-      } else {
-#ifdef MADV_HUGEPAGE
-        (void)madvise(mb, s->map_bytes, MADV_HUGEPAGE);
-#endif
-        s->map_base = mb;
-        s->map = (unsigned char *)mb + (s->map_start[s->rank] - a0);
-      }
-    }
     size_t budget = s->opt.cache_bytes;
     uint64_t want = budget / (s->brick_bytes ? s->brick_bytes : 1);
     if (want < 1) want = 1;
@@ -180,6 +223,12 @@ static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_s
       for (int i = 0; i < s->cap; i++) s->slots[i].id = -1;
     }
   }
+  if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0) {
+    free_store(s);
+    return rc;
+  }
+  /* Every rank got here: the collective steps of mapping. */
+  if ((rc = node_ranks(s, d)) == 0) rc = map_ranges(s, path, d);
   if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0) {
     free_store(s);
     return rc;
@@ -323,12 +372,11 @@ static int finish_load(bv_store *s, uint64_t id, bv_slot *sl, int started, bv_di
   const char *path = bv_file_path(s->f);
   int owner = s->owner[id], rc;
   double t0 = bv_now(), tw = 0, tz = 0;
-  if (owner == s->rank) {
-    /* Owned but compressed: decompress from the mapping. */
+  if (s->near[owner]) {
+    /* Mapped but compressed: decompress from the mapping. */
     if ((rc = ensure_buffers(s, sl, 0)) != 0)
       return bv_diag_set(d, rc, "%s: out of memory for brick %llu", path, (unsigned long long)id);
-    rc = bv_file_decode_payload(s->f, id, s->map + (e->offset - s->map_start[owner]), sl->data,
-                                s->opt.verify, d);
+    rc = bv_file_decode_payload(s->f, id, mapped(s, e), sl->data, s->opt.verify, d);
     tz = bv_now() - t0;
   } else {
     if (!started) {
@@ -356,7 +404,7 @@ static int finish_load(bv_store *s, uint64_t id, bv_slot *sl, int started, bv_di
                        (unsigned long long)id, owner,
                        rc == BV_ECHECKSUM ? "checksum mismatch" : "payload does not decode");
   }
-  if (rc == BV_ECHECKSUM && owner == s->rank)
+  if (rc == BV_ECHECKSUM && s->near[owner])
     rc = bv_diag_set(d, rc, "%s: brick %llu (owner rank %d): checksum mismatch", path,
                      (unsigned long long)id, owner);
   pthread_mutex_lock(&s->lock);
@@ -418,8 +466,8 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
     pthread_mutex_unlock(&s->lock);
     return 0;
   }
-  if (s->owner[id] == s->rank && e->codec == BV_CODEC_NONE) {
-    v->data = s->map + (e->offset - s->map_start[s->rank]);
+  if (s->near[s->owner[id]] && e->codec == BV_CODEC_NONE) {
+    v->data = mapped(s, e);
     /* Zero-copy bricks are hashed once, at their first use. */
     uint8_t st = s->opt.verify ? atomic_load(&s->checked[id]) : 1;
     if (st == 0) {
@@ -429,7 +477,7 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
     if (st == 2) {
       v->data = NULL;
       return bv_diag_set(d, BV_ECHECKSUM, "%s: brick %llu (owner rank %d): checksum mismatch",
-                         bv_file_path(s->f), (unsigned long long)id, s->rank);
+                         bv_file_path(s->f), (unsigned long long)id, s->owner[id]);
     }
     pthread_mutex_lock(&s->lock);
     s->c.local_hits++;
@@ -508,7 +556,7 @@ int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n) {
     uint64_t id = ids[k];
     if (id >= nb) continue;
     const bv_brick_entry *e = bv_file_entry(s->f, id);
-    if ((e->flags & BV_BRICK_NO_PAYLOAD) || s->owner[id] == s->rank || s->slot_of[id] >= 0)
+    if ((e->flags & BV_BRICK_NO_PAYLOAD) || s->near[s->owner[id]] || s->slot_of[id] >= 0)
       continue;
     int si = get_slot(s, 0);
     if (si < 0) break;

@@ -3,8 +3,8 @@
  * Every rank of a communicator opens the same brick file. Bricks are assigned
  * to ranks as contiguous Morton ranges balanced by stored bytes, so each
  * rank's share is one contiguous file range, and each rank memory-maps only
- * that range. Other bricks are fetched on demand from their owner through a
- * bounded cache. A process started without mpirun is a one-rank run that owns
+ * that range (with share_node, the ranges of every rank on its node). Other
+ * bricks are fetched on demand from their owner through a bounded cache. A process started without mpirun is a one-rank run that owns
  * everything.
  *
  * MPI must be initialised with MPI_THREAD_MULTIPLE if several threads use a
@@ -22,8 +22,9 @@
  *    plus the bricks pinned at one time, and a budget of one brick works with
  *    any number of threads.
  *  - Views of EMPTY/HOMOGENEOUS bricks carry no data (view.data == NULL): the
- *    value is view.value. Views of owned uncompressed bricks point into the
- *    rank's mapping (zero copy).
+ *    value is view.value. Views of owned uncompressed bricks (with
+ *    share_node, those of any rank on the node) point into the rank's
+ *    mapping (zero copy).
  *  - All bricks must be released before bv_store_close.
  */
 #ifndef BV_STORE_H
@@ -53,9 +54,13 @@ typedef struct bv_store_options {
   uint32_t level;         /* the level of detail to serve (0: the volume itself) */
   int all_levels;         /* level 0 of a file with levels: open every level, each a store
                            * of its own (bv_store_at_level) with this cache budget */
+  int share_node;         /* ranks on one node (MPI_COMM_TYPE_SHARED) also map one another's
+                           * ranges and serve those bricks from the mapping, as their own,
+                           * instead of fetching copies: the node's page cache holds the
+                           * file once either way. 0: each rank maps only its range */
 } bv_store_options;
 
-#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_RMA, 1, 0, 0}
+#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_RMA, 1, 0, 0, 0}
 
 typedef struct bv_store bv_store;
 
@@ -68,7 +73,8 @@ typedef struct bv_brick_view {
 } bv_brick_view;
 
 typedef struct bv_store_counters {
-  uint64_t local_hits;     /* owned uncompressed bricks served from the mapping */
+  uint64_t local_hits;     /* owned (or, with share_node, the node's) uncompressed bricks
+                            * served from the mapping */
   uint64_t constant_hits;  /* EMPTY/HOMOGENEOUS bricks served from the table */
   uint64_t cache_hits;     /* bricks found in the cache (prefetched ones included) */
   uint64_t remote_fetches; /* bricks transferred from another rank */
@@ -122,6 +128,11 @@ void *bv_store_attachment(const bv_store *s, const void *key);
 int bv_store_size(const bv_store *s);
 /* Rank that owns brick id. */
 int bv_store_owner(const bv_store *s, uint64_t id);
+/* 1 when brick id's owner's range is in this rank's mapping (the rank itself,
+ * or with share_node a rank on its node): its payload is never fetched. */
+int bv_store_mapped(const bv_store *s, uint64_t id);
+/* Whether the store was opened with share_node. */
+int bv_store_shares_node(const bv_store *s);
 /* This rank's Morton range [first, last) of positions in bv_file_morton_order,
  * and the file range it maps (len 0 when it maps nothing). */
 void bv_store_local(const bv_store *s, uint64_t *first, uint64_t *last, uint64_t *map_off,

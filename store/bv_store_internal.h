@@ -71,8 +71,12 @@ struct bv_store {
   uint64_t *map_len;     /* per rank */
   unsigned char *map;    /* this rank's range, at file offset map_start[rank], in its
                           * mapping (NULL when map_len is 0) */
-  void *map_base;        /* the mapping: from map_start rounded down to BV_MAP_ALIGN */
+  void *map_base;        /* the mapping: from map_lo, map_start rounded down to BV_MAP_ALIGN
+                          * (with share_node, the lowest of the node's ranks') */
+  uint64_t map_lo;       /* the file offset at map_base */
   size_t map_bytes;      /* its length */
+  uint8_t *near;         /* per rank: 1 where its range is in this rank's mapping (itself,
+                          * and with share_node every rank on the node) */
 
   /* cache */
   pthread_mutex_t lock;

@@ -24,6 +24,8 @@ printf '{"width": 24, "height": 24, "quality": "exact", "step": 0.5, "jitter": 1
 "$BR" "$W/s.bv" -o "$W/j1.png" --jitter 1 --seed 9 --step 2 --width 24 --height 24 --float "$W/j1.npy" --quiet &&
   "$BR" "$W/s.bv" -o "$W/j2.png" --jitter 1 --seed 9 --step 2 --width 24 --height 24 --float "$W/j2.npy" --threads 1 --quiet &&
   cmp -s "$W/j1.npy" "$W/j2.npy" && ok || bad "jitter reproducible from its seed"
+"$BR" "$W/s.bv" -o "$W/ns.png" --width 64 --height 48 --float "$W/ns.npy" --no-share-node --quiet &&
+  cmp -s "$W/ok.npy" "$W/ns.npy" && ok || bad "--no-share-node: the same picture"
 printf '{"quality": "best"}' > "$W/badq.json"
 printf '{"jitter": 3}' > "$W/badj.json"
 

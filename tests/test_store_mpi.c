@@ -25,7 +25,7 @@
 #include "tu_mpi.h"
 #include "bv_writer.h"
 
-static int rank, nranks;
+static int rank, nranks, one_node_all;
 static char dir[4096];
 static char f_raw[4200], f_zstd[4200], f_bad[4200];
 
@@ -81,10 +81,21 @@ static void check_view(const bv_file *f, const bv_brick_view *v, unsigned char *
   }
 }
 
-static void acquire_all(const char *path, bv_transport t, size_t budget) {
+/* Whether every rank runs on this rank's node (found apart from the store). */
+static int one_node(void) {
+  MPI_Comm node;
+  int n;
+  MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
+  MPI_Comm_size(node, &n);
+  MPI_Comm_free(&node);
+  return n == nranks;
+}
+
+static void acquire_all(const char *path, bv_transport t, size_t budget, int share) {
   bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
   o.transport = t;
   o.cache_bytes = budget;
+  o.share_node = share;
   bv_store *s;
   bv_diag d = {0};
   int rc = bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d);
@@ -102,7 +113,9 @@ static void acquire_all(const char *path, bv_transport t, size_t budget) {
     check_view(f, &v, want);
     const bv_brick_entry *e = bv_file_entry(f, id);
     if (e->flags & BV_BRICK_NO_PAYLOAD) constant++;
-    else if (bv_store_owner(s, id) != rank) remote++;
+    else if (!bv_store_mapped(s, id)) remote++;
+    /* mapped: its own bricks, and with share_node those of its node's ranks */
+    assert_int_equal(bv_store_mapped(s, id), bv_store_owner(s, id) == rank || (share && one_node_all));
     bv_store_release(s, &v);
   }
   bv_store_counters c;
@@ -112,7 +125,8 @@ static void acquire_all(const char *path, bv_transport t, size_t budget) {
    * with a small budget, at least once. */
   if (budget >= h->nbricks * bv_file_brick_bytes(f)) assert_int_equal(c.remote_fetches, remote);
   else assert_true(c.remote_fetches >= remote);
-  if (nranks > 1) assert_true(remote > 0);
+  if (nranks > 1 && !share) assert_true(remote > 0);
+  if (share && one_node_all) assert_int_equal(c.remote_fetches, 0); /* every brick from the mapping */
   char *js = bv_store_counters_json(&c, rank);
   assert_non_null(strstr(js, "\"remote_fetches\""));
   free(js);
@@ -122,11 +136,12 @@ static void acquire_all(const char *path, bv_transport t, size_t budget) {
 
 static void test_every_brick_every_rank(void **state) {
   (void)state;
-  for (int t = BV_TRANSPORT_RMA; t <= BV_TRANSPORT_RR; t++) {
-    acquire_all(f_raw, (bv_transport)t, (size_t)64 << 20);
-    acquire_all(f_zstd, (bv_transport)t, (size_t)64 << 20);
-    acquire_all(f_zstd, (bv_transport)t, 1); /* budget of one brick */
-  }
+  for (int share = 0; share <= 1; share++)
+    for (int t = BV_TRANSPORT_RMA; t <= BV_TRANSPORT_RR; t++) {
+      acquire_all(f_raw, (bv_transport)t, (size_t)64 << 20, share);
+      acquire_all(f_zstd, (bv_transport)t, (size_t)64 << 20, share);
+      acquire_all(f_zstd, (bv_transport)t, 1, share); /* budget of one brick */
+    }
 }
 
 /* Ownership is contiguous in Morton order, balanced, and each rank maps
@@ -188,6 +203,44 @@ static void test_ownership_and_mapping(void **state) {
   } else {
     assert_int_equal(mapped, 0);
   }
+  bv_store_close(s);
+}
+
+/* With share_node, each rank maps the ranges of its node's ranks: here every
+ * rank's, so from the lowest start to the highest end (widened to 2 MiB). */
+static void test_share_node_maps_node(void **state) {
+  (void)state;
+  bv_store *s;
+  bv_diag d;
+  bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+  o.share_node = 1;
+  assert_int_equal(bv_store_open(f_raw, MPI_COMM_WORLD, &o, &s, &d), 0);
+  assert_int_equal(bv_store_shares_node(s), 1);
+  uint64_t mine[2], *all = malloc(sizeof *all * 2 * (size_t)nranks);
+  bv_store_local(s, NULL, NULL, &mine[0], &mine[1]);
+  MPI_Allgather(mine, 2, MPI_UINT64_T, all, 2, MPI_UINT64_T, MPI_COMM_WORLD);
+  uint64_t lo = UINT64_MAX, hi = 0;
+  for (int r = 0; r < nranks; r++)
+    if (all[2 * r + 1] > 0) {
+      lo = all[2 * r] < lo ? all[2 * r] : lo;
+      hi = all[2 * r] + all[2 * r + 1] > hi ? all[2 * r] + all[2 * r + 1] : hi;
+    }
+  free(all);
+  FILE *m = fopen("/proc/self/maps", "r");
+  char line[8192];
+  uint64_t mapped = 0, map_off = UINT64_MAX;
+  while (fgets(line, sizeof line, m)) {
+    if (strstr(line, f_raw) == NULL) continue;
+    unsigned long long a, b, fo;
+    sscanf(line, "%llx-%llx %*s %llx", &a, &b, &fo);
+    mapped += b - a;
+    if (fo < map_off) map_off = fo;
+  }
+  fclose(m);
+  const uint64_t A = 2u << 20;
+  assert_true(lo != UINT64_MAX);
+  assert_int_equal(map_off, lo / A * A);
+  assert_int_equal(mapped, (hi + A - 1) / A * A - lo / A * A);
   bv_store_close(s);
 }
 
@@ -393,10 +446,12 @@ static void test_bad_file_all_ranks(void **state) {
 
 int main(int argc, char **argv) {
   tu_mpi_init(&argc, &argv, &rank, &nranks);
+  one_node_all = one_node();
   build_files();
   const struct CMUnitTest tests[] = {
       TU_MPI_TEST(test_every_brick_every_rank),
       TU_MPI_TEST(test_ownership_and_mapping),
+      TU_MPI_TEST(test_share_node_maps_node),
       TU_MPI_TEST(test_one_brick_cache_threads),
       TU_MPI_TEST(test_pinned_survives_eviction),
       TU_MPI_TEST(test_prefetch),

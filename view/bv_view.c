@@ -250,6 +250,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     bv_store_options co = BV_STORE_OPTIONS_DEFAULTS;
     co.level = 1;
     co.cache_bytes = (size_t)64 << 20;
+    co.share_node = bv_store_shares_node(s);
     bv_diag e;
     if (bv_store_open(bv_file_path(bv_store_file(s)), MPI_COMM_WORLD, &co, &coarse, &e) != 0) coarse = NULL;
   }
