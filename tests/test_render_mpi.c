@@ -221,83 +221,52 @@ static void test_levels_identical_to_single_rank(void **state) {
 
 /* Levels chosen per brick render the same on every rank count as on one
  * rank: a view that mixes levels (each rank owns a share of every level),
- * DVR, shaded and MIP. */
+ * DVR, shaded with shadows and MIP; and the same again with the ranks of
+ * one node mapping one another's bricks (share_node), which then fetch
+ * nothing. */
 static void test_auto_levels_identical_to_single_rank(void **state) {
   (void)state;
   const uint32_t W = 80, H = 64;
   float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
-  bv_store *s, *self = NULL;
-  bv_diag d;
-  bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
-  o.all_levels = 1;
-  assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
-  if (rank == 0) assert_int_equal(bv_store_open(path, MPI_COMM_SELF, &o, &self, &d), 0);
-  const bv_header *h = bv_file_header(bv_store_file(s));
-  uint8_t *lev = malloc(h->nbricks);
-  for (int variant = 0; variant < 3; variant++) {
-    bv_scene sc;
-    bv_scene_defaults(&sc);
-    sc.width = W, sc.height = H, sc.tile = 16, sc.threads = 2;
-    sc.shade.on = variant == 1;
-    sc.mode = variant == 2 ? BV_MODE_MIP : BV_MODE_DVR;
-    sc.lod_pixels = 2;
-    bv_tf_default(h, &sc.tf);
-    bv_camera cam;
-    bv_camera_orbit(h, 60, 20, 140, 30, 0, &cam);
-    assert_int_equal(bv_render_lod_levels(s, &sc, &cam, lev, &d), 0); /* local, the same everywhere */
-    uint32_t seen = 0;
-    for (uint64_t b = 0; b < h->nbricks; b++) seen |= 1u << lev[b];
-    assert_true((seen & (seen - 1)) != 0);
-    assert_int_equal(bv_render_frame(s, &sc, &cam, img, NULL, NULL, &d), 0);
-    if (rank == 0) same_as_one_rank(self, &sc, &cam, img, ref);
-  }
-  free(lev);
-  if (self) bv_store_close(self);
-  bv_store_close(s);
-  free(img);
-  free(ref);
-}
-
-/* Ranks on one node that map one another's bricks (share_node) render the
- * same as one rank, and fetch nothing: every level, DVR, shaded with
- * shadows, MIP. */
-static void test_share_node_identical_to_single_rank(void **state) {
-  (void)state;
-  const uint32_t W = 80, H = 64;
-  float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
-  bv_store *s, *self = NULL;
-  bv_diag d;
-  bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
-  o.all_levels = 1;
-  o.share_node = 1;
-  o.cache_bytes = 1; /* a fetch would need the cache: none happens */
-  assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
-  bv_store_options so = BV_STORE_OPTIONS_DEFAULTS;
-  so.all_levels = 1;
-  if (rank == 0) assert_int_equal(bv_store_open(path, MPI_COMM_SELF, &so, &self, &d), 0);
   MPI_Comm node;
   int on_node;
   MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
   MPI_Comm_size(node, &on_node);
   MPI_Comm_free(&node);
-  const bv_header *h = bv_file_header(bv_store_file(s));
-  for (int variant = 0; variant < 3; variant++) {
-    bv_scene sc;
-    bv_scene_defaults(&sc);
-    sc.width = W, sc.height = H, sc.tile = 16, sc.threads = 2;
-    sc.shade.on = sc.shadows = variant == 1;
-    sc.mode = variant == 2 ? BV_MODE_MIP : BV_MODE_DVR;
-    sc.lod_pixels = 2; /* levels mixed, as in the test above */
-    bv_tf_default(h, &sc.tf);
-    bv_camera cam;
-    bv_camera_orbit(h, 50, 20, 0, 30, 0, &cam);
-    bv_frame_stats st;
-    assert_int_equal(bv_render_frame(s, &sc, &cam, img, NULL, &st, &d), 0);
-    if (on_node == nranks) assert_int_equal(tu_mpi_sum(st.remote_fetches), 0);
-    if (rank == 0) same_as_one_rank(self, &sc, &cam, img, ref);
+  for (int share = 0; share <= 1; share++) {
+    bv_store *s, *self = NULL;
+    bv_diag d;
+    bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+    o.all_levels = 1;
+    o.share_node = share;
+    if (share) o.cache_bytes = 1; /* a fetch would need the cache: none happens */
+    assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
+    if (rank == 0) assert_int_equal(bv_store_open(path, MPI_COMM_SELF, &o, &self, &d), 0);
+    const bv_header *h = bv_file_header(bv_store_file(s));
+    uint8_t *lev = malloc(h->nbricks);
+    for (int variant = 0; variant < 3; variant++) {
+      bv_scene sc;
+      bv_scene_defaults(&sc);
+      sc.width = W, sc.height = H, sc.tile = 16, sc.threads = 2;
+      sc.shade.on = sc.shadows = variant == 1;
+      sc.mode = variant == 2 ? BV_MODE_MIP : BV_MODE_DVR;
+      sc.lod_pixels = 2;
+      bv_tf_default(h, &sc.tf);
+      bv_camera cam;
+      bv_camera_orbit(h, 60, 20, 140, 30, 0, &cam);
+      assert_int_equal(bv_render_lod_levels(s, &sc, &cam, lev, &d), 0); /* local, the same everywhere */
+      uint32_t seen = 0;
+      for (uint64_t b = 0; b < h->nbricks; b++) seen |= 1u << lev[b];
+      assert_true((seen & (seen - 1)) != 0);
+      bv_frame_stats st;
+      assert_int_equal(bv_render_frame(s, &sc, &cam, img, NULL, &st, &d), 0);
+      if (share && on_node == nranks) assert_int_equal(tu_mpi_sum(st.remote_fetches), 0);
+      if (rank == 0) same_as_one_rank(self, &sc, &cam, img, ref);
+    }
+    free(lev);
+    if (self) bv_store_close(self);
+    bv_store_close(s);
   }
-  if (self) bv_store_close(self);
-  bv_store_close(s);
   free(img);
   free(ref);
 }
@@ -325,8 +294,7 @@ int main(int argc, char **argv) {
                                      TU_MPI_TEST(test_fetches_match_tile_needs),
                                      TU_MPI_TEST(test_cancelled_frame_ends_everywhere),
                                      TU_MPI_TEST(test_levels_identical_to_single_rank),
-                                     TU_MPI_TEST(test_auto_levels_identical_to_single_rank),
-                                     TU_MPI_TEST(test_share_node_identical_to_single_rank)};
+                                     TU_MPI_TEST(test_auto_levels_identical_to_single_rank)};
   const int any = TU_MPI_RUN(tests);
   if (rank == 0) tu_rmdir(strdup(dir));
   MPI_Finalize();

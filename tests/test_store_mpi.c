@@ -144,6 +144,25 @@ static void test_every_brick_every_rank(void **state) {
     }
 }
 
+/* The kernel's view of this process's mappings of file path: the bytes
+ * mapped, and in *off the lowest file offset mapped (UINT64_MAX: none). */
+static uint64_t maps_of(const char *path, uint64_t *off) {
+  FILE *m = fopen("/proc/self/maps", "r");
+  assert_non_null(m);
+  char line[8192];
+  uint64_t mapped = 0;
+  *off = UINT64_MAX;
+  while (fgets(line, sizeof line, m)) {
+    if (strstr(line, path) == NULL) continue;
+    unsigned long long a, b, fo;
+    sscanf(line, "%llx-%llx %*s %llx", &a, &b, &fo);
+    mapped += b - a;
+    if (fo < *off) *off = fo;
+  }
+  fclose(m);
+  return mapped;
+}
+
 /* Ownership is contiguous in Morton order, balanced, and each rank maps
  * exactly its own file range (read from /proc/self/maps). */
 static void test_ownership_and_mapping(void **state) {
@@ -181,19 +200,7 @@ static void test_ownership_and_mapping(void **state) {
   MPI_Allreduce(&mine_bytes, &total, 1, MPI_UINT64_T, MPI_SUM, MPI_COMM_WORLD);
   MPI_Allreduce(&mine_bytes, &maxb, 1, MPI_UINT64_T, MPI_MAX, MPI_COMM_WORLD);
   assert_true(maxb <= total / (uint64_t)nranks + 2 * bv_file_brick_bytes(f));
-  /* The kernel's view of this process's mappings of the file. */
-  FILE *m = fopen("/proc/self/maps", "r");
-  char line[8192];
-  uint64_t mapped = 0, map_off = UINT64_MAX;
-  const char *path = f_raw;
-  while (fgets(line, sizeof line, m)) {
-    if (strstr(line, path) == NULL) continue;
-    unsigned long long a, b, fo;
-    sscanf(line, "%llx-%llx %*s %llx", &a, &b, &fo);
-    mapped += b - a;
-    if (fo < map_off) map_off = fo;
-  }
-  fclose(m);
+  uint64_t map_off, mapped = maps_of(f_raw, &map_off);
   /* The range, widened to the 2 MiB boundaries around it (huge pages),
    * and no more. */
   const uint64_t A = 2u << 20;
@@ -226,17 +233,7 @@ static void test_share_node_maps_node(void **state) {
       hi = all[2 * r] + all[2 * r + 1] > hi ? all[2 * r] + all[2 * r + 1] : hi;
     }
   free(all);
-  FILE *m = fopen("/proc/self/maps", "r");
-  char line[8192];
-  uint64_t mapped = 0, map_off = UINT64_MAX;
-  while (fgets(line, sizeof line, m)) {
-    if (strstr(line, f_raw) == NULL) continue;
-    unsigned long long a, b, fo;
-    sscanf(line, "%llx-%llx %*s %llx", &a, &b, &fo);
-    mapped += b - a;
-    if (fo < map_off) map_off = fo;
-  }
-  fclose(m);
+  uint64_t map_off, mapped = maps_of(f_raw, &map_off);
   const uint64_t A = 2u << 20;
   assert_true(lo != UINT64_MAX);
   assert_int_equal(map_off, lo / A * A);
