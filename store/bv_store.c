@@ -136,9 +136,9 @@ static int node_ranks(bv_store *s, bv_diag *d) {
  * boundary of the file, with huge-page advice, so that the kernel may read
  * it in 2 MiB folios and map each with one page-table entry: first touches
  * of 4 KiB pages cost more than reading them where page faults are dear
- * (measured on a 1.3 GB file: the first frame's first touches 0.46 s of
- * thread time, 0.05 s once mapped this way). Advice only: 4 KiB pages
- * still work. */
+ * (measured on a 1.5 GB file: a first frame's first touches and hashes
+ * 0.46-0.50 s of thread time, 0.07-0.08 s mapped this way; README, "First
+ * frame"). Advice only: 4 KiB pages still work. */
 static int map_ranges(bv_store *s, const char *path, bv_diag *d) {
   uint64_t lo = UINT64_MAX, hi = 0;
   for (int r = 0; r < s->size; r++)
