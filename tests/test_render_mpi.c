@@ -228,11 +228,7 @@ static void test_auto_levels_identical_to_single_rank(void **state) {
   (void)state;
   const uint32_t W = 80, H = 64;
   float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
-  MPI_Comm node;
-  int on_node;
-  MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
-  MPI_Comm_size(node, &on_node);
-  MPI_Comm_free(&node);
+  const int one_node = tu_mpi_one_node();
   for (int share = 0; share <= 1; share++) {
     bv_store *s, *self = NULL;
     bv_diag d;
@@ -260,7 +256,7 @@ static void test_auto_levels_identical_to_single_rank(void **state) {
       assert_true((seen & (seen - 1)) != 0);
       bv_frame_stats st;
       assert_int_equal(bv_render_frame(s, &sc, &cam, img, NULL, &st, &d), 0);
-      if (share && on_node == nranks) assert_int_equal(tu_mpi_sum(st.remote_fetches), 0);
+      if (share && one_node) assert_int_equal(tu_mpi_sum(st.remote_fetches), 0);
       if (rank == 0) same_as_one_rank(self, &sc, &cam, img, ref);
     }
     free(lev);

@@ -81,16 +81,6 @@ static void check_view(const bv_file *f, const bv_brick_view *v, unsigned char *
   }
 }
 
-/* Whether every rank runs on this rank's node (found apart from the store). */
-static int one_node(void) {
-  MPI_Comm node;
-  int n;
-  MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
-  MPI_Comm_size(node, &n);
-  MPI_Comm_free(&node);
-  return n == nranks;
-}
-
 static void acquire_all(const char *path, bv_transport t, size_t budget, int share) {
   bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
   o.transport = t;
@@ -443,7 +433,7 @@ static void test_bad_file_all_ranks(void **state) {
 
 int main(int argc, char **argv) {
   tu_mpi_init(&argc, &argv, &rank, &nranks);
-  one_node_all = one_node();
+  one_node_all = tu_mpi_one_node();
   build_files();
   const struct CMUnitTest tests[] = {
       TU_MPI_TEST(test_every_brick_every_rank),

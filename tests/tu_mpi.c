@@ -61,3 +61,14 @@ uint64_t tu_mpi_sum(uint64_t v) {
   MPI_Allreduce(&v, &s, 1, MPI_UINT64_T, MPI_SUM, MPI_COMM_WORLD);
   return s;
 }
+
+int tu_mpi_one_node(void) {
+  MPI_Comm node;
+  int n = 0, size = 0, rank = 0;
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+  MPI_Comm_size(MPI_COMM_WORLD, &size);
+  MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
+  MPI_Comm_size(node, &n);
+  MPI_Comm_free(&node);
+  return n == size;
+}

@@ -49,5 +49,9 @@ int tu_mpi_run_group(const struct CMUnitTest *tests, size_t n);
 
 /* The sum of v over all ranks of MPI_COMM_WORLD. */
 uint64_t tu_mpi_sum(uint64_t v);
+/* Whether every rank of MPI_COMM_WORLD runs on this rank's node (found with
+ * MPI_Comm_split_type, apart from the store); collective, the same answer
+ * on every rank. */
+int tu_mpi_one_node(void);
 
 #endif
