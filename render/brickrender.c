@@ -14,7 +14,11 @@
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <pthread.h>
+#include <stdatomic.h>
 #include <string.h>
+#include <time.h>
+#include <unistd.h>
 
 #include "bv_image.h"
 #include "bv_io.h"
@@ -64,7 +68,14 @@ static const char help[] =
     "  --threads N         threads per rank (default: one per CPU)\n"
     "  --ranks-only        one thread per rank\n"
     "  --cache-mb M        brick cache budget per rank in MiB (default 256)\n"
-    "  --transport T       rma (default) | rr (request/reply with a helper thread)\n"
+    "  --transport T       auto (default) | rma | rr: how bricks, tiles and the image travel\n"
+    "                      between ranks; rma: one-sided windows (shared memory, RDMA);\n"
+    "                      rr: two-sided messages (rank 0 hands out tiles and collects them,\n"
+    "                      a helper thread per rank serves bricks); auto: rma when every rank\n"
+    "                      is on one node, else rr\n"
+    "  --net-timeout S     end the job when a rank has made no progress for S seconds while\n"
+    "                      rendering (a node or its link lost; default 10; 0: never)\n"
+    "  --verbose           first line: ranks, nodes and the transport chosen\n"
     "  --no-share-node     each rank maps only its own bricks and fetches the rest, even\n"
     "                      from ranks on its node (default: ranks on one node map one\n"
     "                      another's bricks and share the page cache)\n"
@@ -108,7 +119,8 @@ typedef struct opts {
   char addr[64];
   const char *token;
   bv_scene_doc doc; /* scene and camera settings: defaults, then the scene file, then flags */
-  int quiet, quality_flag;
+  int quiet, verbose, quality_flag;
+  double net_timeout;
   bv_transport transport;
   int no_share_node;
 } opts;
@@ -196,6 +208,8 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
   lo[n++] = (struct option){"stats", required_argument, 0, 'j'};
   lo[n++] = (struct option){"float", required_argument, 0, 'p'};
   lo[n++] = (struct option){"quiet", no_argument, 0, 'q'};
+  lo[n++] = (struct option){"verbose", no_argument, 0, 'v'};
+  lo[n++] = (struct option){"net-timeout", required_argument, 0, 'X'};
   lo[n++] = (struct option){"serve", required_argument, 0, 'W'};
   lo[n++] = (struct option){"token", required_argument, 0, 'T'};
   lo[n++] = (struct option){"max-viewers", required_argument, 0, 'M'};
@@ -235,8 +249,18 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
     case 'x':
       if (!strcmp(optarg, "rma")) o->transport = BV_TRANSPORT_RMA;
       else if (!strcmp(optarg, "rr")) o->transport = BV_TRANSPORT_RR;
-      else return fail("--transport '%s': expected rma or rr", optarg);
+      else if (!strcmp(optarg, "auto")) o->transport = BV_TRANSPORT_AUTO;
+      else return fail("--transport '%s': expected auto, rma or rr", optarg);
       break;
+    case 'X': {
+      char *end;
+      errno = 0;
+      o->net_timeout = strtod(optarg, &end);
+      if (errno || end == optarg || *end || !(o->net_timeout >= 0) || o->net_timeout > 86400)
+        return fail("--net-timeout '%s': expected seconds in [0, 86400]", optarg);
+      break;
+    }
+    case 'v': o->verbose = 1; break;
     case 'N': o->no_share_node = 1; break;
     case 'j': o->stats = optarg; break;
     case 'p': o->npy = optarg; break;
@@ -299,6 +323,79 @@ static int write_frame(const opts *o, int frame, const float *img, bv_diag *d) {
   return rc;
 }
 
+/* Every rank's node name (MPI_Get_processor_name), on every rank. */
+static char (*node_names(int size))[MPI_MAX_PROCESSOR_NAME] {
+  char(*names)[MPI_MAX_PROCESSOR_NAME] = calloc((size_t)size, MPI_MAX_PROCESSOR_NAME);
+  char mine[MPI_MAX_PROCESSOR_NAME] = "";
+  int len = 0, ok = names != NULL, all = 0;
+  MPI_Get_processor_name(mine, &len);
+  MPI_Allreduce(&ok, &all, 1, MPI_INT, MPI_MIN, MPI_COMM_WORLD);
+  if (!all) {
+    free(names);
+    return NULL;
+  }
+  MPI_Allgather(mine, MPI_MAX_PROCESSOR_NAME, MPI_CHAR, names, MPI_MAX_PROCESSOR_NAME, MPI_CHAR, MPI_COMM_WORLD);
+  for (int r = 0; r < size; r++) names[r][MPI_MAX_PROCESSOR_NAME - 1] = '\0';
+  return names;
+}
+
+/* The watchdog: across nodes a lost link does not end TCP connections, so
+ * a rank waiting for another could wait for ever. While frames render
+ * (bv_progress_arm), a rank whose work has stood still for the timeout
+ * says which rank and node it waited for and ends the job (MPI_Abort,
+ * which mpirun carries to every node it still reaches; SIGALRM ends this
+ * process if MPI_Abort itself cannot). */
+static struct {
+  pthread_t tid;
+  int on;
+  atomic_int stop;
+  double limit;
+  char (*nodes)[MPI_MAX_PROCESSOR_NAME];
+  int size;
+} wd;
+
+static void *watchdog(void *p) {
+  (void)p;
+  while (!atomic_load(&wd.stop)) {
+    struct timespec ts = {0, 200000000};
+    nanosleep(&ts, NULL);
+    double age;
+    const char *what;
+    int r;
+    if (!bv_progress_stalled(wd.limit, &age, &what, &r)) continue;
+    char msg[512];
+    if (r >= 0 && r < wd.size)
+      snprintf(msg, sizeof msg, "rank %d on %s: no progress for %.0f s while waiting for %s from rank %d on %s "
+               "(a node or its link lost?); ending the job", rank, wd.nodes[rank], age, what ? what : "messages",
+               r, wd.nodes[r]);
+    else
+      snprintf(msg, sizeof msg, "rank %d on %s: no progress for %.0f s%s%s (a node or its link lost?); ending the job",
+               rank, wd.nodes[rank], age, what ? " while waiting for " : "", what ? what : "");
+    fprintf(stderr, "brickrender: %s\n", msg);
+    fflush(stderr);
+    bv_view_tell_clients(msg);
+    alarm(5);
+    MPI_Abort(MPI_COMM_WORLD, 2);
+    _exit(2);
+  }
+  return NULL;
+}
+
+static void watchdog_start(double limit, char (*nodes)[MPI_MAX_PROCESSOR_NAME], int size) {
+  if (limit <= 0 || size < 2) return;
+  wd.limit = limit;
+  wd.nodes = nodes;
+  wd.size = size;
+  wd.on = pthread_create(&wd.tid, NULL, watchdog, NULL) == 0;
+}
+
+static void watchdog_stop(void) {
+  if (!wd.on) return;
+  atomic_store(&wd.stop, 1);
+  pthread_join(wd.tid, NULL);
+  wd.on = 0;
+}
+
 int main(int argc, char **argv) {
   /* Arguments first: --help and bad flags answer before MPI starts (under a
    * launcher, only the first rank speaks). */
@@ -306,6 +403,8 @@ int main(int argc, char **argv) {
   opts o;
   memset(&o, 0, sizeof o);
   bv_scene_doc_defaults(&o.doc);
+  o.transport = BV_TRANSPORT_AUTO;
+  o.net_timeout = 10;
   bv_diag d = {0};
   int rc = parse(argc, argv, &o, &d);
   if (rc != 0) return rc == 1 ? 0 : 2;
@@ -337,11 +436,28 @@ int main(int argc, char **argv) {
   }
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_scene_doc_resolve(&o.doc, h);
+  char(*nodes)[MPI_MAX_PROCESSOR_NAME] = node_names(size);
+  if (nodes == NULL) {
+    fail("out of memory");
+    bv_store_close(s);
+    MPI_Finalize();
+    return 2;
+  }
+  if (o.verbose && rank == 0) {
+    printf("brickrender: %d rank%s on %d node%s (", size, size > 1 ? "s" : "", bv_store_nodes(s),
+           bv_store_nodes(s) > 1 ? "s" : "");
+    for (int r = 0; r < size; r++) printf("%s%d %s", r ? ", " : "", r, nodes[r]);
+    printf("), transport %s (%s)\n", bv_transport_name(bv_store_transport(s)), bv_store_transport_why(s));
+    fflush(stdout);
+  }
+  watchdog_start(o.net_timeout, nodes, size);
   if (o.serve) {
     const char *base = strrchr(o.store, '/');
     bv_view_opts vo = {o.addr, o.port, o.token, o.max_viewers, 0, base ? base + 1 : o.store};
     rc = bv_view_run(s, &o.doc, &vo, &d);
     if (rc != 0) fail("%s", d.msg);
+    watchdog_stop();
+    free(nodes);
     bv_store_close(s);
     MPI_Finalize();
     return rc == 0 ? 0 : 2;
@@ -354,6 +470,7 @@ int main(int argc, char **argv) {
     rc = bv_diag_set(&d, BV_ENOMEM, "out of memory for a %ux%u image", o.doc.sc.width, o.doc.sc.height);
   rc = bv_mpi_agree(MPI_COMM_WORLD, rc, &d);
   double total = 0;
+  bv_progress_arm(1);
   for (int fi = 0; fi < o.doc.frames && rc == 0; fi++) {
     bv_camera cam;
     bv_scene_doc_camera(&o.doc, h, fi, &cam);
@@ -408,7 +525,13 @@ int main(int argc, char **argv) {
     }
     MPI_Bcast(&rc, 1, MPI_INT, 0, MPI_COMM_WORLD);
   }
+  bv_progress_arm(0);
   if (rc == 0 && rank == 0) {
+    cJSON_AddStringToObject(js, "transport", bv_transport_name(bv_store_transport(s)));
+    cJSON_AddStringToObject(js, "transport_why", bv_store_transport_why(s));
+    cJSON_AddNumberToObject(js, "nodes", bv_store_nodes(s));
+    cJSON *jn = cJSON_AddArrayToObject(js, "rank_nodes");
+    for (int r = 0; r < size; r++) cJSON_AddItemToArray(jn, cJSON_CreateString(nodes[r]));
     bv_store_counters c;
     bv_store_get_counters(s, &c);
     char *cs = bv_store_counters_json(&c, 0);
@@ -429,13 +552,16 @@ int main(int argc, char **argv) {
       free(txt);
     }
     if (!o.quiet && rc == 0)
-      printf("%s: %ux%u, %d frame(s), %d rank(s), %.3f s per frame\n", o.out, o.doc.sc.width, o.doc.sc.height,
-             o.doc.frames, size, total / o.doc.frames);
+      printf("%s: %ux%u, %d frame(s), %d rank(s) on %d node(s), transport %s, %.3f s per frame\n", o.out,
+             o.doc.sc.width, o.doc.sc.height, o.doc.frames, size, bv_store_nodes(s),
+             bv_transport_name(bv_store_transport(s)), total / o.doc.frames);
   }
   if (rc != 0) fail("%s", d.msg); /* rank 0 holds the message of every failure it agreed on */
   cJSON_Delete(js);
   free(all);
   free(img);
+  watchdog_stop();
+  free(nodes);
   bv_store_close(s);
   MPI_Finalize();
   return rc == 0 ? 0 : 2;

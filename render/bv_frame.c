@@ -116,7 +116,9 @@ static int setup_kernel(frame *fr) {
 
 /* Tiles and the image. Rank 0's image is an RMA window the others put
  * finished tiles into (kept across frames, also on one rank, where it saves
- * faulting in a fresh image per frame; every tile writes all its pixels). */
+ * faulting in a fresh image per frame; every tile writes all its pixels);
+ * with the request/reply transport, memory kept the same way that rank 0's
+ * host queue fills from the others' messages. */
 static int setup_screen(frame *fr, bv_diag *d) {
   const bv_scene *sc = fr->sc;
   fr_screen *sn = &fr->screen;
@@ -124,6 +126,11 @@ static int setup_screen(frame *fr, bv_diag *d) {
   sn->ty = (sc->height + sc->tile - 1) / sc->tile;
   sn->ntiles = sn->tx * sn->ty;
   const size_t img_bytes = (size_t)sc->width * sc->height * NCH * sizeof(float);
+  if (bv_store_transport(fr->s) == BV_TRANSPORT_RR) { /* no window: tiles come as messages */
+    sn->img_kept = bv_store_rank(fr->s) == 0;
+    sn->img = sn->img_kept ? bv__keep_image(fr->keep, img_bytes) : calloc(1, img_bytes);
+    return sn->img != NULL ? 0 : BV_ENOMEM;
+  }
   void *base = NULL;
   if (bv__keep_window(fr->keep, fr->s, 1, img_bytes, &sn->imgwin, &base, d) != 0) return BV_EMPI;
   sn->imgwin_open = 1;
@@ -146,9 +153,16 @@ static int setup_schedule(frame *fr) {
 }
 
 /* The work counter: on one rank an atomic, on several rank 0's window
- * (collective). */
+ * (collective), or with the request/reply transport rank 0's atomics behind
+ * its host queue. */
 static int open_counter(frame *fr, MPI_Comm comm, int rank, int size, bv_diag *d) {
-  fr->sched.use_mpi = size > 1;
+  fr->sched.msg = size > 1 && bv_store_transport(fr->s) == BV_TRANSPORT_RR;
+  fr->sched.use_mpi = size > 1 && !fr->sched.msg;
+  if (fr->sched.msg) { /* rank 0's host queue (agreed: a rank that cannot start it stops all) */
+    int rc = bv__hostq_start(fr);
+    if (rc != 0) rc = bv_diag_set(d, rc, "cannot start the tile queue's thread");
+    return bv_mpi_agree(comm, rc, d);
+  }
   if (!fr->sched.use_mpi) return 0;
   void *base;
   const size_t bytes = 8 + 4 * (size_t)fr->screen.ntiles;
@@ -193,6 +207,7 @@ static void frame_free(frame *fr, int rank) {
     MPI_Win_unlock_all(fr->screen.imgwin);
     if (rank == 0) fr->screen.img = NULL; /* the window's memory */
   }
+  if (fr->screen.img_kept) fr->screen.img = NULL; /* fr_keep's */
   free(fr->vis.visible);
   bv__lod_free(fr);
   free(fr->light.T);
@@ -206,6 +221,7 @@ static void frame_free(frame *fr, int rank) {
   free(fr->sched.order);
   free(fr->sched.cost);
   free((void *)fr->sched.claimed);
+  free((void *)fr->sched.rank_done);
   free((void *)fr->count.needed);
   pthread_mutex_destroy(&fr->count.lock);
 }
@@ -290,21 +306,24 @@ int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera
   const int nthreads = bv__run_workers(&fr, cam);
 
   if (fr.sched.use_mpi) MPI_Win_unlock_all(fr.sched.counter);
-  /* The other ranks' tiles are in rank 0's window once their puts are
-   * flushed and every rank has passed the agreement below. */
+  /* The other ranks' tiles are in rank 0's image once their puts are
+   * flushed (or their messages received) and every rank has passed the
+   * agreement below. */
   const double tg = bv_now();
-  MPI_Win_flush_all(fr.screen.imgwin);
+  if (fr.sched.msg) bv__hostq_finish(&fr);
+  if (fr.screen.imgwin_open) MPI_Win_flush_all(fr.screen.imgwin);
   fr.count.comm_s += bv_now() - tg;
   rc = fr.sched.err;
   if (rc) *d = fr.sched.err_diag;
   if ((rc = bv_mpi_agree(comm, rc, d)) != 0) goto out;
   if (rank == 0) {
-    MPI_Win_sync(fr.screen.imgwin);
+    if (fr.screen.imgwin_open) MPI_Win_sync(fr.screen.imgwin);
     for (size_t i = 0; i < (size_t)sc->width * sc->height; i++) {
       if (rgba) memcpy(rgba + 4 * i, fr.screen.img + NCH * i, 4 * sizeof(float));
       if (depth) depth[i] = fr.screen.img[NCH * i + 4];
     }
   }
+  bv_progress();
   if (stats) fill_stats(&fr, t_start, nthreads, &c0, stats);
 out:
   frame_free(&fr, rank);

@@ -14,7 +14,9 @@ static void keep_free(void *p) {
   fr_keep *k = p;
   for (int i = 0; i < FR_KEEP_WINDOWS; i++)
     if (k->win_bytes[i]) MPI_Win_free(&k->win[i]); /* collective, as bv_store_close is */
+  if (k->qcomm != MPI_COMM_NULL) MPI_Comm_free(&k->qcomm);
   bv_big_free(k->scratch, k->scratch_bytes);
+  free(k->img);
   free(k);
 }
 
@@ -28,11 +30,19 @@ fr_keep *bv__keep(bv_store *s, bv_diag *d) {
   int rc = 0;
   if (k == NULL) {
     k = calloc(1, sizeof *k);
+    if (k != NULL) k->qcomm = MPI_COMM_NULL;
     rc = k != NULL ? bv_store_attach(s, &keep_key, k, keep_free, d) : bv_diag_set(d, BV_ENOMEM, "out of memory");
     if (rc != 0) {
       free(k);
       k = NULL;
     }
+    /* The host queue's communicator (collective: every rank is here). */
+    MPI_Comm q = MPI_COMM_NULL;
+    if (bv_store_transport(s) == BV_TRANSPORT_RR && bv_store_size(s) > 1 &&
+        MPI_Comm_dup(bv_store_comm(s), &q) != MPI_SUCCESS && rc == 0)
+      rc = bv_diag_set(d, BV_EMPI, "MPI_Comm_dup for the tile queue failed");
+    if (k != NULL) k->qcomm = q;
+    else if (q != MPI_COMM_NULL) MPI_Comm_free(&q);
   }
   if (bv_mpi_agree(bv_store_comm(s), rc, d) != 0) {
     if (k != NULL) k->unagreed = 1; /* attached: bv_store_close frees it */
@@ -75,4 +85,15 @@ void *bv__keep_scratch(fr_keep *k, size_t bytes) {
     k->scratch_bytes = bytes;
   }
   return k->scratch;
+}
+
+float *bv__keep_image(fr_keep *k, size_t bytes) {
+  if (k->img_bytes < bytes) {
+    float *p = malloc(bytes);
+    if (p == NULL) return NULL;
+    free(k->img);
+    k->img = p;
+    k->img_bytes = bytes;
+  }
+  return k->img;
 }

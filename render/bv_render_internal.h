@@ -115,6 +115,10 @@ typedef struct fr_keep {
   uint32_t serial;          /* the fine cells' serial (bv_cells.c), 0: none yet */
   uint64_t serial_key;      /* the hash of the transfer function it belongs to */
   int unagreed;             /* made here while another rank failed to make its own */
+  MPI_Comm qcomm;           /* request/reply transport on several ranks: the host
+                             * queue's messages (bv_hostq.c); MPI_COMM_NULL otherwise */
+  float *img;               /* request/reply transport, rank 0: the image */
+  size_t img_bytes;
 } fr_keep;
 
 typedef struct fr_vox {
@@ -232,6 +236,7 @@ typedef struct fr_screen {
                              * under MPI: the image window others put their tiles into) */
   MPI_Win imgwin;           /* rank 0's image, for the other ranks' MPI_Put of each tile */
   int imgwin_open;
+  int img_kept;             /* img is fr_keep.img (request/reply transport, rank 0) */
 } fr_screen;
 
 typedef struct fr_sched {
@@ -239,7 +244,15 @@ typedef struct fr_sched {
   double *cost;             /* estimated cost per tile */
   double min_cost;          /* the cost of a tile no ray of which meets a visible brick */
   MPI_Win counter;          /* rank 0: uint64 next index at 0, int32 claim flags from 8 */
-  int use_mpi;
+  int use_mpi;              /* several ranks, one-sided: the counter window and MPI_Put */
+  int msg;                  /* several ranks, request/reply: rank 0's host queue (bv_hostq.c);
+                             * rank 0 takes tiles from local_next and claimed as one rank does */
+  pthread_t server;         /* rank 0: the host queue's thread */
+  int server_on;
+  _Atomic uint8_t *rank_done; /* rank 0: per rank, said how many tiles it sent */
+  _Atomic int server_done;  /* rank 0: the server ended */
+  _Atomic unsigned qtag;    /* other ranks: the next reply tag */
+  _Atomic uint64_t tiles_sent;
   _Atomic uint64_t local_next;
   _Atomic uint8_t *claimed; /* single rank: claim flags */
   _Atomic int err;
@@ -355,6 +368,8 @@ fr_keep *bv__keep(bv_store *s, bv_diag *d);
 int bv__keep_window(fr_keep *k, bv_store *s, int slot, size_t bytes_rank0, MPI_Win *win,
                     void **base, bv_diag *d);
 void *bv__keep_scratch(fr_keep *k, size_t bytes);
+/* At least bytes of memory kept for rank 0's image (contents: the last frame's). */
+float *bv__keep_image(fr_keep *k, size_t bytes);
 
 /* bv_lod.c: whether the frame chooses levels per brick (sets lod.on, the
  * stores and numbering; 0 or BV_ENOMEM); the octree cut for the camera
@@ -436,5 +451,16 @@ void bv__estimate(frame *fr, const bv_camera *cam, int rank, int size);
 int bv__order_tiles(frame *fr, MPI_Comm comm, int size);
 int bv__run_workers(frame *fr, const bv_camera *cam);
 void bv__add_comm(frame *fr, double t);
+
+/* bv_hostq.c: the host queue of the request/reply transport (sched.msg).
+ * start: rank 0 starts the frame's server (BV_ENOMEM when it cannot);
+ * finish: after the workers, the other ranks say how many tiles they sent
+ * and rank 0 waits until every tile is in its image; ask: another rank's
+ * next tile (-1: none left) or claim of tile (1: it is this rank's);
+ * send_tile: another rank's finished tile to rank 0. */
+int bv__hostq_start(frame *fr);
+void bv__hostq_finish(frame *fr);
+int64_t bv__hostq_ask(frame *fr, int claim, uint32_t tile);
+void bv__hostq_send_tile(frame *fr, uint32_t tile);
 
 #endif

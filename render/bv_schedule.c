@@ -20,6 +20,7 @@ void bv__add_comm(frame *fr, double t) {
 
 /* Claims tile t for this thread; 1 if nobody had it. */
 static int claim(frame *fr, uint32_t t) {
+  if (fr->sched.msg && bv_store_rank(fr->s) != 0) return bv__hostq_ask(fr, 1, t) == 1;
   if (!fr->sched.use_mpi) {
     uint8_t zero = 0;
     return atomic_compare_exchange_strong(&fr->sched.claimed[t], &zero, 1);
@@ -47,6 +48,7 @@ static int64_t next_tile(frame *fr, int64_t prev) {
       if (fr->sched.cost[t] > fr->sched.min_cost && claim(fr, t)) return t;
     }
   }
+  if (fr->sched.msg && bv_store_rank(fr->s) != 0) return bv__hostq_ask(fr, 0, 0);
   for (;;) {
     uint64_t k;
     if (fr->sched.use_mpi) {
@@ -71,7 +73,7 @@ static void *worker(void *p) {
   tile_ws *ws = bv__tile_ws_new(fr);
   int rc = ws != NULL ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
   for (int64_t prev = -1, k; rc == 0 && (k = next_tile(fr, prev)) >= 0; prev = k) {
-    if (fr->sched.cancelled != NULL && (fr->sched.stop || fr->sched.cancelled(fr->sched.cancel_ctx))) {
+    if (fr->sched.stop || (fr->sched.cancelled != NULL && fr->sched.cancelled(fr->sched.cancel_ctx))) {
       fr->sched.stop = 1; /* claimed, not rendered: the counter still runs out */
       atomic_fetch_add(&fr->sched.tiles_cancelled, 1);
       continue;
@@ -79,6 +81,7 @@ static void *worker(void *p) {
     double t = bv_now();
     rc = bv__render_tile(fr, a->cam, (uint32_t)k, ws, &d);
     atomic_fetch_add(&fr->count.tiles_done, 1);
+    bv_progress();
     busy += bv_now() - t;
     if (fr->sched.err) break;
   }

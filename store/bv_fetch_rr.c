@@ -7,25 +7,10 @@
  * its mapping and answers with an empty message if it is out of range. */
 #include <limits.h>
 #include <stdatomic.h>
-#include <time.h>
 
 #include "bv_store_internal.h"
 
 enum { TAG_REQ = 1, TAG_FIRST_REPLY = 16, TAG_SPAN = 30000 };
-
-/* Waits for req by polling: a thread blocked inside MPI_Recv is not always
- * the one Open MPI progresses (measured: replies took milliseconds), so the
- * helper tests and naps briefly between tests instead. */
-static void poll_wait(MPI_Request *req, MPI_Status *st) {
-  int flag = 0;
-  for (unsigned spins = 0; !flag; spins++) {
-    MPI_Test(req, &flag, st);
-    if (!flag && spins > 64) {
-      struct timespec ts = {0, 20000};
-      nanosleep(&ts, NULL);
-    }
-  }
-}
 
 static void *rr_helper(void *arg) {
   bv_store *s = arg;
@@ -35,14 +20,14 @@ static void *rr_helper(void *arg) {
     MPI_Request rq;
     if (MPI_Irecv(msg, 3, MPI_UINT64_T, MPI_ANY_SOURCE, TAG_REQ, s->rr_comm, &rq) != MPI_SUCCESS)
       break;
-    poll_wait(&rq, &st);
+    bv_mpi_poll_wait(1, &rq, &st);
     if (msg[0] == UINT64_MAX && st.MPI_SOURCE == s->rank) break; /* stop */
     uint64_t disp = msg[0], n = msg[1], len = s->map_len[s->rank];
     int ok = disp <= len && n <= len - disp && n <= INT_MAX;
     MPI_Request sq;
     MPI_Isend(ok ? s->map + disp : NULL, ok ? (int)n : 0, MPI_BYTE, st.MPI_SOURCE, (int)msg[2],
               s->rr_comm, &sq);
-    poll_wait(&sq, MPI_STATUS_IGNORE);
+    bv_mpi_poll_wait(1, &sq, NULL);
   }
   return NULL;
 }

@@ -2,6 +2,7 @@
 #include "bv_par.h"
 
 #include <pthread.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -51,4 +52,37 @@ int bv_mpi_agree(MPI_Comm comm, int rc, bv_diag *d) {
   if (rank == first) return rc;
   const int code = e.code < 0 ? e.code : BV_EMPI;
   return bv_diag_set(d, code, "rank %d: %s", first, e.msg);
+}
+
+int bv_mpi_poll_wait(int n, MPI_Request *req, MPI_Status *st) {
+  int flag = 0, rc = MPI_SUCCESS;
+  for (unsigned spins = 0; !flag && rc == MPI_SUCCESS; spins++) {
+    rc = MPI_Testall(n, req, &flag, st ? st : MPI_STATUSES_IGNORE);
+    if (!flag && spins > 64) {
+      struct timespec ts = {0, 20000};
+      nanosleep(&ts, NULL);
+    }
+  }
+  return rc;
+}
+
+static _Atomic double last_progress = 0;
+static _Atomic int armed = 0, waiting_rank = -1;
+static const char *_Atomic waiting_what = NULL;
+
+void bv_progress_arm(int on) {
+  bv_progress();
+  atomic_store(&armed, on);
+}
+void bv_progress(void) { atomic_store_explicit(&last_progress, bv_now(), memory_order_relaxed); }
+void bv_progress_waiting(const char *what, int rank) {
+  atomic_store(&waiting_rank, rank);
+  atomic_store(&waiting_what, what);
+}
+int bv_progress_stalled(double limit, double *age, const char **what, int *rank) {
+  if (!atomic_load(&armed)) return 0;
+  *age = bv_now() - atomic_load_explicit(&last_progress, memory_order_relaxed);
+  *what = atomic_load(&waiting_what);
+  *rank = atomic_load(&waiting_rank);
+  return *age > limit;
 }

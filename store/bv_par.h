@@ -29,6 +29,24 @@ int bv_run_threads(int n, void *(*fn)(void *), void *args, size_t stride);
  * agreement itself fails. */
 int bv_mpi_agree(MPI_Comm comm, int rc, bv_diag *d);
 
+/* Completes n requests by testing them and napping briefly between tests:
+ * a thread blocked inside MPI_Wait is not always the one Open MPI
+ * progresses (measured: replies took milliseconds). Returns MPI_SUCCESS or
+ * the first error. */
+int bv_mpi_poll_wait(int n, MPI_Request *req, MPI_Status *st);
+
+/* Progress, for a watchdog over jobs across nodes (brickrender's): while
+ * armed, work that moves on (a tile rendered, a tile request answered, a
+ * frame finished) calls bv_progress(), and code about to wait on another
+ * rank names what it waits for and the rank (-1: several or unknown; what
+ * is a string that stays valid). bv_progress_stalled says, from any thread,
+ * whether armed progress has been still for more than limit seconds, and
+ * what the process last waited for. Arming counts from now. */
+void bv_progress_arm(int on);
+void bv_progress(void);
+void bv_progress_waiting(const char *what, int rank);
+int bv_progress_stalled(double limit, double *age, const char **what, int *rank);
+
 #ifdef __cplusplus
 }
 #endif

@@ -21,6 +21,13 @@ uint32_t bv_store_level(const bv_store *s) { return s->opt.level; }
 int bv_store_rank(const bv_store *s) { return s->rank; }
 MPI_Comm bv_store_comm(const bv_store *s) { return s->comm; }
 int bv_store_size(const bv_store *s) { return s->size; }
+bv_transport bv_store_transport(const bv_store *s) { return s->opt.transport; }
+int bv_store_nodes(const bv_store *s) { return s->nnodes; }
+const char *bv_store_transport_why(const bv_store *s) { return s->why; }
+
+const char *bv_transport_name(bv_transport t) {
+  return t == BV_TRANSPORT_RMA ? "rma" : t == BV_TRANSPORT_RR ? "rr" : t == BV_TRANSPORT_AUTO ? "auto" : "?";
+}
 int bv_store_owner(const bv_store *s, uint64_t id) { return s->owner[id]; }
 int bv_store_mapped(const bv_store *s, uint64_t id) { return s->near[s->owner[id]]; }
 int bv_store_shares_node(const bv_store *s) { return s->opt.share_node; }
@@ -166,6 +173,40 @@ static const unsigned char *mapped(const bv_store *s, const bv_brick_entry *e) {
   return (const unsigned char *)s->map_base + (e->offset - s->map_lo);
 }
 
+/* The number of nodes the ranks run on: the leaders of the
+ * MPI_COMM_TYPE_SHARED groups, counted. Collective over s->comm. */
+static int count_nodes(bv_store *s, bv_diag *d) {
+  s->nnodes = 1;
+  if (s->size == 1) return 0;
+  MPI_Comm node;
+  if (MPI_Comm_split_type(s->comm, MPI_COMM_TYPE_SHARED, s->rank, MPI_INFO_NULL, &node) != MPI_SUCCESS)
+    return bv_diag_set(d, BV_EMPI, "MPI_Comm_split_type failed");
+  int nr = 0, leader;
+  MPI_Comm_rank(node, &nr);
+  leader = nr == 0;
+  MPI_Comm_free(&node);
+  if (MPI_Allreduce(&leader, &s->nnodes, 1, MPI_INT, MPI_SUM, s->comm) != MPI_SUCCESS)
+    return bv_diag_set(d, BV_EMPI, "MPI_Allreduce counting the nodes failed");
+  return 0;
+}
+
+/* Resolves BV_TRANSPORT_AUTO (bv_store.h): the same answer on every rank. */
+static void choose_transport(bv_store *s) {
+  s->why = "asked";
+  if (s->opt.transport != BV_TRANSPORT_RMA && s->opt.transport != BV_TRANSPORT_RR) {
+    s->asked_auto = 1;
+    if (s->nnodes <= 1) {
+      s->opt.transport = BV_TRANSPORT_RMA;
+      s->why = "one node";
+    } else {
+      s->opt.transport = BV_TRANSPORT_RR;
+      snprintf(s->why_buf, sizeof s->why_buf, "%d nodes", s->nnodes);
+      s->why = s->why_buf;
+    }
+  }
+  s->ops = s->opt.transport == BV_TRANSPORT_RR ? &bv__fetch_rr_ops : &bv__fetch_rma_ops;
+}
+
 /* Opens the store of opt->level on the file base (NULL: opens path). */
 static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_store_options *opt, bv_store **out,
                       bv_diag *d) {
@@ -184,9 +225,9 @@ static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_s
   MPI_Comm_set_errhandler(s->comm, MPI_ERRORS_RETURN);
   MPI_Comm_rank(s->comm, &s->rank);
   MPI_Comm_size(s->comm, &s->size);
-  s->ops = s->opt.transport == BV_TRANSPORT_RR ? &bv__fetch_rr_ops : &bv__fetch_rma_ops;
+  int rc = count_nodes(s, d);
+  if (rc == 0) choose_transport(s);
 
-  int rc = 0;
   if (base != NULL) {
     s->base = base;
     s->base_shared = 1;
@@ -198,8 +239,6 @@ static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_s
                      bv_file_levels(s->base) > 1 ? "s" : "", bv_file_levels(s->base) > 1 ? " .. " : "",
                      bv_file_levels(s->base) > 1 ? bv_file_levels(s->base) - 1 : 0);
   if (rc == 0) s->f = bv_file_level(s->base, s->opt.level);
-  if (rc == 0 && s->opt.transport != BV_TRANSPORT_RMA && s->opt.transport != BV_TRANSPORT_RR)
-    rc = bv_diag_set(d, BV_EINVAL, "%s: unknown transport %d", path, (int)s->opt.transport);
   if (rc == 0 && assign_owners(s) != 0) rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
   if (rc == 0) {
     const bv_header *h = bv_file_header(s->f);
@@ -234,7 +273,15 @@ static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_s
     return rc;
   }
   rc = s->ops->init(s, d);
-  if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0) {
+  if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0 && s->asked_auto && s->ops == &bv__fetch_rma_ops) {
+    /* One node whose MPI cannot make the windows: messages instead. */
+    s->ops->fini(s);
+    s->opt.transport = BV_TRANSPORT_RR;
+    s->ops = &bv__fetch_rr_ops;
+    s->why = "windows failed";
+    rc = bv_mpi_agree(s->comm, s->ops->init(s, d), d);
+  }
+  if (rc != 0) {
     s->ops->fini(s);
     free_store(s);
     return rc;
@@ -260,6 +307,7 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
       *out = NULL;
       return rc;
     }
+    s->sub[l]->why = s->why;
   }
   return 0;
 }
@@ -387,6 +435,7 @@ static int finish_load(bv_store *s, uint64_t id, bv_slot *sl, int started, bv_di
         return bv_diag_set(d, rc, "%s: brick %llu: fetch from rank %d failed to start", path,
                            (unsigned long long)id, owner);
     }
+    bv_progress_waiting("a brick", owner);
     rc = s->ops->wait(s, &sl->req);
     tw = bv_now() - t0;
     if (rc != 0)

@@ -42,10 +42,20 @@
 extern "C" {
 #endif
 
+/* How bricks (and, in the renderer, tiles and images) travel between ranks.
+ * BV_TRANSPORT_AUTO probes at open: every rank on one node (shared memory,
+ * where Open MPI progresses one-sided operations passively) gives RMA, with
+ * RR if the windows cannot be made there; ranks on several nodes give RR
+ * (over TCP one-sided windows fail under MPI_THREAD_MULTIPLE, and where
+ * they exist their passive progress is not guaranteed). */
 typedef enum bv_transport {
-  BV_TRANSPORT_RMA = 0, /* MPI-3 one-sided: MPI_Rget under MPI_Win_lock_all (default) */
-  BV_TRANSPORT_RR = 1   /* request/reply messages answered by a helper thread */
+  BV_TRANSPORT_RMA = 0, /* MPI-3 one-sided: MPI_Rget under MPI_Win_lock_all */
+  BV_TRANSPORT_RR = 1,  /* two-sided request/reply messages answered by a helper thread */
+  BV_TRANSPORT_AUTO = 2 /* chosen at open (the default) */
 } bv_transport;
+
+/* "rma", "rr" or "auto". */
+const char *bv_transport_name(bv_transport t);
 
 typedef struct bv_store_options {
   size_t cache_bytes;     /* budget of the brick cache; at least one brick is kept */
@@ -60,7 +70,7 @@ typedef struct bv_store_options {
                            * file once either way. 0: each rank maps only its range */
 } bv_store_options;
 
-#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_RMA, 1, 0, 0, 0}
+#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_AUTO, 1, 0, 0, 0}
 
 typedef struct bv_store bv_store;
 
@@ -126,6 +136,12 @@ typedef void (*bv_store_detach_fn)(void *data);
 int bv_store_attach(bv_store *s, const void *key, void *data, bv_store_detach_fn detach, bv_diag *d);
 void *bv_store_attachment(const bv_store *s, const void *key);
 int bv_store_size(const bv_store *s);
+/* The transport the store uses (never AUTO), the number of nodes its ranks
+ * run on (distinct MPI_COMM_TYPE_SHARED groups), and why the transport was
+ * chosen ("asked", "one node", "2 nodes", "windows failed"). */
+bv_transport bv_store_transport(const bv_store *s);
+int bv_store_nodes(const bv_store *s);
+const char *bv_store_transport_why(const bv_store *s);
 /* Rank that owns brick id. */
 int bv_store_owner(const bv_store *s, uint64_t id);
 /* 1 when brick id's owner's range is in this rank's mapping (the rank itself,

@@ -56,6 +56,10 @@ struct bv_store {
   int rank, size;
   bv_store_options opt;
   const bv_fetch_ops *ops;
+  int nnodes;            /* nodes the ranks run on */
+  const char *why;       /* why opt.transport (resolved) was chosen */
+  int asked_auto;        /* opened with BV_TRANSPORT_AUTO */
+  char why_buf[32];
   size_t brick_bytes, max_stored;
 
   int32_t *owner;        /* per brick id */

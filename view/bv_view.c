@@ -12,6 +12,7 @@
 #include <string.h>
 #include <sys/random.h>
 #include <time.h>
+#include <time.h>
 #include <turbojpeg.h>
 
 #include "bv_image.h"
@@ -29,6 +30,14 @@ typedef struct cmd {
 } cmd;
 
 static volatile sig_atomic_t stop_asked = 0;
+static bv_view_server *_Atomic running; /* rank 0's, while bv_view_run serves */
+
+void bv_view_tell_clients(const char *why) {
+  bv_view_server *srv = atomic_load(&running);
+  if (srv == NULL) return;
+  bv_view_server_fatal(srv, why);
+  nanosleep(&(struct timespec){0, 500000000}, NULL); /* time to send it */
+}
 static void on_signal(int sig) {
   (void)sig;
   stop_asked = 1;
@@ -112,7 +121,7 @@ static int encode(const float *img, uint32_t w, uint32_t h, int jpeg, tjhandle t
 }
 
 static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, uint32_t level, double encode_s,
-                        const rank_fig *f, int size, const bv_scene_doc *doc) {
+                        const rank_fig *f, int size, const bv_store *s, const bv_scene_doc *doc) {
   cJSON *j = cJSON_CreateObject(), *st = cJSON_CreateObject(), *rk = cJSON_CreateArray();
   cJSON_AddNumberToObject(j, "frame", (double)no);
   cJSON_AddStringToObject(j, "quality", c->interactive ? "interactive" : "refined");
@@ -140,6 +149,8 @@ static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, uint3
   cJSON_AddNumberToObject(st, "render_s", rmax);
   cJSON_AddNumberToObject(st, "encode_s", encode_s);
   cJSON_AddNumberToObject(st, "ranks", size);
+  cJSON_AddNumberToObject(st, "nodes", bv_store_nodes(s));
+  cJSON_AddStringToObject(st, "transport", bv_transport_name(bv_store_transport(s)));
   cJSON_AddNumberToObject(st, "samples", samples);
   cJSON_AddNumberToObject(st, "bricks_fetched", fetched);
   cJSON_AddNumberToObject(st, "bytes_fetched", bytes);
@@ -223,16 +234,26 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
   MPI_Win win = MPI_WIN_NULL;
   bv_scene_doc *doc = NULL;
   rank_fig *figs = NULL;
+  /* The others read rank 0's scene generation from a window; with the
+   * request/reply transport rank 0's tile queue answers for them instead
+   * (bv_frame.h: the cancel callback runs on rank 0 only). */
+  const int gen_window = size > 1 && bv_store_transport(s) == BV_TRANSPORT_RMA;
   if (rc == 0) {
-    MPI_Win_allocate(rank == 0 ? 8 : 0, 8, MPI_INFO_NULL, MPI_COMM_WORLD, &genp, &win);
-    MPI_Win_lock_all(0, win);
+    if (gen_window) {
+      MPI_Win_allocate(rank == 0 ? 8 : 0, 8, MPI_INFO_NULL, MPI_COMM_WORLD, &genp, &win);
+      MPI_Win_lock_all(0, win);
+    } else if (rank == 0) {
+      genp = malloc(sizeof *genp);
+    }
     doc = malloc(sizeof *doc);
     figs = rank == 0 ? malloc(sizeof *figs * (size_t)size) : NULL;
-    if (doc == NULL || (rank == 0 && figs == NULL)) rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+    if (doc == NULL || (rank == 0 && (figs == NULL || genp == NULL)))
+      rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
     rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d);
     if (rc == 0 && rank == 0) {
       *genp = 0;
       bv_view_server_set_gen_mirror(srv, genp);
+      atomic_store(&running, srv);
       printf("brickrender: viewer at http://%s:%d/?token=%s (%d rank%s; Ctrl-C stops)\n", o->addr,
              bv_view_server_port(srv), tok, size, size > 1 ? "s" : "");
       fflush(stdout);
@@ -251,6 +272,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     co.level = 1;
     co.cache_bytes = (size_t)64 << 20;
     co.share_node = bv_store_shares_node(s);
+    co.transport = bv_store_transport(s);
     bv_diag e;
     if (bv_store_open(bv_file_path(bv_store_file(s)), MPI_COMM_WORLD, &co, &coarse, &e) != 0) coarse = NULL;
   }
@@ -267,6 +289,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
       wait_cmd(&c);
     }
     if (c.op == OP_STOP) break;
+    bv_progress_arm(1); /* a frame: every rank must move on (brickrender's watchdog) */
     MPI_Bcast(doc, sizeof *doc, MPI_BYTE, 0, MPI_COMM_WORLD);
     bv_scene sc = doc->sc;
     sc.field = NULL, sc.field_ctx = NULL;
@@ -296,6 +319,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
                      (double)st.remote_fetches, (double)st.bytes_fetched, (double)st.tiles_cancelled};
     MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, figs, sizeof mine / sizeof(double), MPI_DOUBLE, 0,
                MPI_COMM_WORLD);
+    bv_progress_arm(0);
     if (rank != 0) continue;
     int dropped = 0;
     for (int r = 0; r < size; r++) dropped |= figs[r].cancelled > 0;
@@ -314,7 +338,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     const double enc_s = bv_now() - t1;
     uint32_t level = bv_store_level(rs); /* the finest level sampled */
     while (level < 15 && st.bricks_at_level[level] == 0 && st.bricks_visible > 0) level++;
-    char *meta = frame_meta(++frame_no, &c, sc.width, sc.height, level, enc_s, figs, size, doc);
+    char *meta = frame_meta(++frame_no, &c, sc.width, sc.height, level, enc_s, figs, size, rs, doc);
     if (meta) bv_view_server_post(srv, enc, n, meta);
     free(meta);
     free(enc);
@@ -328,7 +352,10 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
   if (win != MPI_WIN_NULL) {
     MPI_Win_unlock_all(win);
     MPI_Win_free(&win);
+  } else {
+    free(genp);
   }
+  atomic_store(&running, NULL);
   if (srv) bv_view_server_set_gen_mirror(srv, NULL);
   bv_store_close(coarse); /* collective: every rank left the loop together */
   bv_view_server_stop(srv);

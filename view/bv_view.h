@@ -31,4 +31,8 @@ typedef struct bv_view_opts {
  * URL to open on rank 0's stdout. 0 on a clean stop. */
 int bv_view_run(bv_store *s, const bv_scene_doc *doc, const bv_view_opts *o, bv_diag *d);
 
+/* Tells the clients of the viewer this process serves (if any) why the
+ * job ends, and gives the message half a second to leave; from any thread. */
+void bv_view_tell_clients(const char *why);
+
 #endif

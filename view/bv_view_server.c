@@ -26,6 +26,7 @@ typedef struct session {
   struct lws *wsi;
   int refused;          /* over the client limit: told so, then closed */
   int hello_sent;
+  int fatal_sent;
   uint64_t sent;        /* the last frame sent (its number) */
   blob meta;            /* the text that follows the image just sent */
   blob q[OUTQ];         /* text messages to send */
@@ -56,6 +57,8 @@ struct bv_view_server {
   blob img, meta;       /* the newest frame */
   uint64_t frame_no;    /* its number (0: none yet) */
   _Atomic int nclients;
+  char fatal[512];      /* why the job ends (bv_view_server_fatal) */
+  _Atomic int fatal_on;
 };
 
 static blob blob_make(const void *p, size_t n) {
@@ -200,6 +203,11 @@ static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callb
     return 0;
   }
   case LWS_CALLBACK_SERVER_WRITEABLE: {
+    if (atomic_load(&s->fatal_on) && !ss->fatal_sent) { /* before anything else */
+      ss->fatal_sent = 1;
+      while (ss->nq > 0) free(ss->q[--ss->nq].p);
+      queue_error(ss, s->fatal);
+    }
     if (ss->nq > 0) { /* errors first, in order */
       blob b = ss->q[0];
       memmove(ss->q, ss->q + 1, sizeof ss->q[0] * (size_t)(ss->nq - 1));
@@ -427,6 +435,13 @@ int bv_view_server_post(bv_view_server *s, const uint8_t *img, size_t n, const c
   pthread_mutex_unlock(&s->lock);
   lws_cancel_service(s->ctx);
   return 0;
+}
+
+void bv_view_server_fatal(bv_view_server *s, const char *why) {
+  if (s == NULL || atomic_load(&s->fatal_on)) return;
+  snprintf(s->fatal, sizeof s->fatal, "%s", why);
+  atomic_store(&s->fatal_on, 1);
+  lws_cancel_service(s->ctx);
 }
 
 void bv_view_server_stop(bv_view_server *s) {

@@ -44,6 +44,9 @@ uint64_t bv_view_server_wait(bv_view_server *s, uint64_t seen, int ms);
 int bv_view_server_post(bv_view_server *s, const uint8_t *img, size_t n, const char *meta);
 /* Clients connected now. */
 int bv_view_server_clients(const bv_view_server *s);
+/* Tells every client why the job ends (an error message before any other);
+ * from any thread; the first call only. */
+void bv_view_server_fatal(bv_view_server *s, const char *why);
 void bv_view_server_stop(bv_view_server *s);
 
 #endif

@@ -84,7 +84,8 @@ function onMeta(m) {
   $('f-time').textContent = ((st.render_s || 0) * 1000).toFixed(1) + ' ms';
   $('f-size').textContent = m.width + '×' + m.height;
   $('f-level').textContent = m.level || 0;
-  $('f-ranks').textContent = st.ranks;
+  $('f-ranks').textContent = st.ranks + (st.nodes > 1 ? ' on ' + st.nodes + ' nodes' : '') +
+    (st.transport ? ' (' + st.transport + ')' : '');
   $('f-samples').textContent = (st.samples || 0).toLocaleString();
   $('f-fetched').textContent = (st.bricks_fetched || 0).toLocaleString();
   $('f-fps').textContent = (bv.fpsTimes.length / 2).toFixed(1);

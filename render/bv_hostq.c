@@ -1,0 +1,241 @@
+/* bv_hostq.c - the paper's host queue, for ranks that share no memory: with
+ * the request/reply transport rank 0 hands out tiles and collects finished
+ * ones as two-sided messages (no MPI window anywhere in the frame).
+ *
+ * Rank 0 runs a server thread for the frame, beside its own workers; they
+ * take tiles from the same counter and claim flags (atomics in rank 0's
+ * memory), so the order is the one every rank computed. Another rank's
+ * worker asks for its next tile (or to claim a neighbour) with one request
+ * and gets the tile and whether the frame was cancelled (rank 0 asks the
+ * frame's cancel callback: the other ranks never do). Finished tiles travel
+ * to rank 0 as one message each, overlapping the next tile's work; after its
+ * workers end, a rank says how many it sent, and the server ends when every
+ * rank has said so and that many tiles have arrived.
+ *
+ * Messages on the kept communicator (fr_keep.qcomm):
+ *   TAG_REQ   uint64 {op, arg, reply tag}   op: Q_NEXT, Q_CLAIM (arg: tile), Q_DONE (arg: tiles sent)
+ *   reply     int64 {tile or claimed, stop} on the reply tag (none for Q_DONE)
+ *   TAG_TILE  uint32 {tile, 0, 0, 0} then the tile's pixels row by row (NCH floats each);
+ *             the header alone when the tile could not be packed (the sender fails the frame) */
+#include <limits.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "bv_render_internal.h"
+
+enum { Q_NEXT = 1, Q_CLAIM = 2, Q_DONE = 3 };
+enum { TAG_REQ = 1, TAG_TILE = 2, TAG_FIRST_REPLY = 16, TAG_SPAN = 30000 };
+enum { HDR = 16 }; /* bytes before a tile's pixels */
+
+/* The tile's pixel box. */
+static void tile_box(const frame *fr, uint32_t t, uint32_t *x0, uint32_t *x1, uint32_t *y0, uint32_t *y1) {
+  const bv_scene *sc = fr->sc;
+  *x0 = (t % fr->screen.tx) * sc->tile;
+  *y0 = (t / fr->screen.tx) * sc->tile;
+  *x1 = *x0 + sc->tile < sc->width ? *x0 + sc->tile : sc->width;
+  *y1 = *y0 + sc->tile < sc->height ? *y0 + sc->tile : sc->height;
+}
+
+static int claim_local(frame *fr, uint32_t t) {
+  uint8_t zero = 0;
+  return atomic_compare_exchange_strong(&fr->sched.claimed[t], &zero, 1);
+}
+
+/* The next tile in cost order nobody has claimed, or -1. */
+static int64_t take_local(frame *fr) {
+  for (;;) {
+    uint64_t k = atomic_fetch_add(&fr->sched.local_next, 1);
+    if (k >= fr->screen.ntiles) return -1;
+    if (claim_local(fr, fr->sched.order[k])) return fr->sched.order[k];
+  }
+}
+
+static void fail(frame *fr, int rc, const char *msg) {
+  pthread_mutex_lock(&fr->count.lock);
+  if (fr->sched.err == 0) {
+    fr->sched.err = rc;
+    bv_diag_set(&fr->sched.err_diag, rc, "%s", msg);
+  }
+  pthread_mutex_unlock(&fr->count.lock);
+}
+
+/* A tile from another rank into rank 0's image; checked against the frame. */
+static void place_tile(frame *fr, const unsigned char *buf, size_t n) {
+  uint32_t t, x0, x1, y0, y1;
+  memcpy(&t, buf, sizeof t);
+  if (n == HDR) return; /* the sender could not pack it and fails the frame */
+  if (t >= fr->screen.ntiles) {
+    fail(fr, BV_EINTERNAL, "a tile message names no tile of the frame");
+    return;
+  }
+  tile_box(fr, t, &x0, &x1, &y0, &y1);
+  const size_t row = (size_t)(x1 - x0) * NCH;
+  if (n != HDR + (size_t)(y1 - y0) * row * sizeof(float)) {
+    fail(fr, BV_EINTERNAL, "a tile message's size does not match its tile");
+    return;
+  }
+  const float *px = (const float *)(buf + HDR);
+  for (uint32_t y = y0; y < y1; y++, px += row)
+    memcpy(fr->screen.img + ((size_t)y * fr->sc->width + x0) * NCH, px, row * sizeof(float));
+}
+
+static void answer(frame *fr, const uint64_t msg[3], int source) {
+  fr_sched *q = &fr->sched;
+  int64_t reply[2] = {-1, 0};
+  if (msg[0] == Q_NEXT) reply[0] = take_local(fr);
+  else if (msg[0] == Q_CLAIM) reply[0] = msg[1] < fr->screen.ntiles && claim_local(fr, (uint32_t)msg[1]);
+  if (!q->stop && q->cancelled != NULL && q->cancelled(q->cancel_ctx)) q->stop = 1;
+  reply[1] = q->stop;
+  if (msg[2] < TAG_FIRST_REPLY || msg[2] >= TAG_FIRST_REPLY + TAG_SPAN) {
+    fail(fr, BV_EINTERNAL, "a tile request carries no valid reply tag");
+    return;
+  }
+  MPI_Request r;
+  if (MPI_Isend(reply, 2, MPI_INT64_T, source, (int)msg[2], fr->keep->qcomm, &r) != MPI_SUCCESS ||
+      bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
+    fail(fr, BV_EMPI, "answering a tile request failed");
+}
+
+static void *server(void *p) {
+  frame *fr = p;
+  const int size = bv_store_size(fr->s);
+  MPI_Comm comm = fr->keep->qcomm;
+  int done = 0;
+  uint64_t expected = 0, got = 0;
+  unsigned char *buf = NULL;
+  size_t cap = 0;
+  for (unsigned idle = 0; done < size - 1 || got < expected;) {
+    int flag = 0;
+    MPI_Message m;
+    MPI_Status st;
+    if (MPI_Improbe(MPI_ANY_SOURCE, MPI_ANY_TAG, comm, &flag, &m, &st) != MPI_SUCCESS) {
+      fail(fr, BV_EMPI, "waiting for the other ranks' tiles failed");
+      break;
+    }
+    if (!flag) {
+      if (++idle > 64) nanosleep(&(struct timespec){0, 20000}, NULL);
+      continue;
+    }
+    idle = 0;
+    bv_progress();
+    int n = 0;
+    MPI_Get_count(&st, MPI_BYTE, &n);
+    if (st.MPI_TAG == TAG_REQ && n == 3 * (int)sizeof(uint64_t)) {
+      uint64_t msg[3];
+      MPI_Mrecv(msg, 3, MPI_UINT64_T, &m, MPI_STATUS_IGNORE);
+      if (msg[0] == Q_DONE) {
+        if (st.MPI_SOURCE > 0 && st.MPI_SOURCE < size) atomic_store(&fr->sched.rank_done[st.MPI_SOURCE], 1);
+        done++;
+        expected += msg[1];
+      } else {
+        answer(fr, msg, st.MPI_SOURCE);
+      }
+      continue;
+    }
+    if ((size_t)n > cap) {
+      unsigned char *b = realloc(buf, (size_t)n);
+      if (b == NULL) { /* drop it, but still count it, so the frame ends */
+        unsigned char hdr[HDR];
+        MPI_Mrecv(hdr, 0, MPI_BYTE, &m, MPI_STATUS_IGNORE);
+        fail(fr, BV_ENOMEM, "out of memory for a tile from another rank");
+        got++;
+        continue;
+      }
+      buf = b;
+      cap = (size_t)n;
+    }
+    MPI_Mrecv(buf, n, MPI_BYTE, &m, MPI_STATUS_IGNORE);
+    if (st.MPI_TAG != TAG_TILE || n < HDR) {
+      fail(fr, BV_EINTERNAL, "a message on the tile queue is neither a request nor a tile");
+      continue;
+    }
+    got++;
+    place_tile(fr, buf, (size_t)n);
+  }
+  free(buf);
+  atomic_store(&fr->sched.server_done, size - 1);
+  return NULL;
+}
+
+int bv__hostq_start(frame *fr) {
+  if (bv_store_rank(fr->s) != 0) return 0;
+  fr->sched.rank_done = calloc((size_t)bv_store_size(fr->s), 1);
+  if (fr->sched.rank_done == NULL) return BV_ENOMEM;
+  if (pthread_create(&fr->sched.server, NULL, server, fr) != 0) return BV_ENOMEM;
+  fr->sched.server_on = 1;
+  return 0;
+}
+
+void bv__hostq_finish(frame *fr) {
+  if (bv_store_rank(fr->s) == 0) {
+    if (fr->sched.server_on) {
+      /* Name the first rank still working, for a watchdog. */
+      const int size = bv_store_size(fr->s);
+      for (int r = 1; r < size;) {
+        if (atomic_load(&fr->sched.server_done) == size - 1) break;
+        if (r < size && atomic_load(&fr->sched.rank_done[r])) {
+          r++;
+          continue;
+        }
+        bv_progress_waiting("tiles", r);
+        nanosleep(&(struct timespec){0, 2000000}, NULL);
+      }
+      pthread_join(fr->sched.server, NULL);
+      bv_progress_waiting(NULL, -1);
+      fr->sched.server_on = 0;
+    }
+    return;
+  }
+  uint64_t msg[3] = {Q_DONE, atomic_load(&fr->sched.tiles_sent), 0};
+  MPI_Request r;
+  if (MPI_Isend(msg, 3, MPI_UINT64_T, 0, TAG_REQ, fr->keep->qcomm, &r) != MPI_SUCCESS ||
+      bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
+    fail(fr, BV_EMPI, "telling rank 0 the tiles sent failed");
+}
+
+int64_t bv__hostq_ask(frame *fr, int claim, uint32_t tile) {
+  const double t0 = bv_now();
+  const int tag = TAG_FIRST_REPLY + (int)(atomic_fetch_add(&fr->sched.qtag, 1u) % TAG_SPAN);
+  uint64_t msg[3] = {claim ? Q_CLAIM : Q_NEXT, tile, (uint64_t)tag};
+  int64_t reply[2] = {-1, 1};
+  MPI_Request r[2];
+  MPI_Comm comm = fr->keep->qcomm;
+  bv_progress_waiting("a tile from the tile queue", 0);
+  if (MPI_Irecv(reply, 2, MPI_INT64_T, 0, tag, comm, &r[1]) != MPI_SUCCESS ||
+      MPI_Isend(msg, 3, MPI_UINT64_T, 0, TAG_REQ, comm, &r[0]) != MPI_SUCCESS ||
+      bv_mpi_poll_wait(2, r, NULL) != MPI_SUCCESS) {
+    fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
+    return claim ? 0 : -1;
+  }
+  bv_progress();
+  if (reply[1]) fr->sched.stop = 1;
+  bv__add_comm(fr, bv_now() - t0);
+  return reply[0];
+}
+
+void bv__hostq_send_tile(frame *fr, uint32_t tile) {
+  const double t0 = bv_now();
+  uint32_t x0, x1, y0, y1;
+  tile_box(fr, tile, &x0, &x1, &y0, &y1);
+  const size_t row = (size_t)(x1 - x0) * NCH, n = HDR + (size_t)(y1 - y0) * row * sizeof(float);
+  unsigned char hdr[HDR] = {0};
+  unsigned char *buf = n <= INT_MAX ? malloc(n) : NULL;
+  memcpy(buf ? buf : hdr, &tile, sizeof tile);
+  if (buf == NULL) {
+    fail(fr, BV_ENOMEM, "out of memory for a tile's message");
+  } else {
+    memset(buf + sizeof tile, 0, HDR - sizeof tile);
+    float *px = (float *)(buf + HDR);
+    for (uint32_t y = y0; y < y1; y++, px += row)
+      memcpy(px, fr->screen.img + ((size_t)y * fr->sc->width + x0) * NCH, row * sizeof(float));
+  }
+  MPI_Request r;
+  if (MPI_Isend(buf ? buf : hdr, buf ? (int)n : HDR, MPI_BYTE, 0, TAG_TILE, fr->keep->qcomm, &r) != MPI_SUCCESS ||
+      bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
+    fail(fr, BV_EMPI, "sending a tile to rank 0 failed");
+  else
+    atomic_fetch_add(&fr->sched.tiles_sent, 1);
+  free(buf);
+  bv__add_comm(fr, bv_now() - t0);
+}

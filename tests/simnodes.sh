@@ -1,0 +1,138 @@
+#!/usr/bin/env bash
+# simnodes.sh - simulated nodes on one machine, for tests and benchmarks that
+# must cross a network: each node is a network namespace with a UTS
+# namespace and hostname of its own (node1 .. nodeN), joined to the others by
+# a bridge this script creates, with addresses from a private /24 that exist
+# only on that bridge. Open MPI starts ranks inside them through an rsh agent
+# (this script again), and between nodes it can only use TCP.
+#
+#   tests/simnodes.sh run [-n NODES] [--rate RATE] -- COMMAND [ARGS...]
+#
+# runs COMMAND (on the machine, outside the nodes) with, in its environment:
+#   SIMNODES_MPIRUN  mpirun and the flags that launch on the nodes: append
+#                    --host node1:K,node2:K,... -np N PROGRAM ...
+#   SIMNODES_HOSTS   node1,node2,...   SIMNODES_SUBNET  the bridge's /24
+#   SIMNODES_NS      the namespaces' prefix: "$SIMNODES_NS-node2" is node2's
+#                    (ip -n "$SIMNODES_NS-node2" link set eth0 down cuts it off)
+# and tears everything it made down when COMMAND ends, and on SIGINT, SIGTERM
+# and SIGHUP. RATE (tc's units: 10gbit, 1gbit, 500mbit) limits each node's link
+# in both directions with a token bucket (tbf; this kernel has no netem).
+# Names are unique per run (a random id), so two runs never collide.
+#
+#   tests/simnodes.sh check      exit 0 when simulated nodes can be made here,
+#                                else say why and exit 77 (ctest: skipped)
+#   tests/simnodes.sh [agent] HOST COMMAND...   the rsh agent mpirun calls
+#                                (inside a run, where SIMNODES_NS is set)
+#
+# Exit status: COMMAND's; 77 when nodes cannot be made (not root, no
+# namespaces, no bridge); 2 on bad usage.
+set -u
+SELF=$(readlink -f "$0")
+
+die() { echo "simnodes: $*" >&2; exit 2; }
+
+# Why simulated nodes cannot be made here (empty: they can).
+why_not() {
+  [ "$(id -u)" -eq 0 ] || { echo "not root (network namespaces and bridges need root)"; return; }
+  command -v ip > /dev/null || { echo "no 'ip' command (Debian's iproute2)"; return; }
+  command -v unshare > /dev/null || { echo "no 'unshare' command (util-linux)"; return; }
+  local t="bvchk$$"
+  ip netns add "$t" 2> /dev/null || { echo "cannot make a network namespace (ip netns add failed)"; return; }
+  ip netns del "$t"
+  ip link add "$t" type bridge 2> /dev/null || { echo "cannot make a bridge (ip link add type bridge failed)"; return; }
+  ip link del "$t"
+  unshare --uts true 2> /dev/null || { echo "cannot make a UTS namespace (unshare --uts failed)"; return; }
+}
+
+if [ "${1:-}" = agent ] || { [ -n "${SIMNODES_NS:-}" ] && [ "${1:-}" != run ] && [ "${1:-}" != check ]; }; then
+  # Called by mpirun as AGENT [OPTIONS] HOST COMMAND...: the command is meant
+  # for a remote shell (as ssh passes it), so it is joined and re-parsed.
+  [ "$1" = agent ] && shift
+  while [ $# -gt 0 ] && [ "${1#-}" != "$1" ]; do shift; done
+  host=${1:?simnodes agent: no host}
+  shift
+  [ -n "${SIMNODES_NS:-}" ] || die "agent: SIMNODES_NS is not set"
+  ns="$SIMNODES_NS-$host"
+  ip netns list | grep -q "^$ns\b" || die "agent: no simulated node '$host'"
+  exec ip netns exec "$ns" unshare --uts sh -c 'hostname "$1"; shift; eval "$*"' sh "$host" "$*"
+fi
+
+if [ "${1:-}" = check ]; then
+  w=$(why_not)
+  [ -z "$w" ] && exit 0
+  echo "simnodes: cannot simulate nodes here: $w" >&2
+  exit 77
+fi
+
+[ "${1:-}" = run ] || die "usage: simnodes.sh run [-n NODES] [--rate RATE] -- COMMAND... | check | agent HOST COMMAND..."
+shift
+N=2 RATE=""
+while [ $# -gt 0 ]; do
+  case $1 in
+    -n) N=${2:?}; shift 2 ;;
+    --rate) RATE=${2:?}; shift 2 ;;
+    --) shift; break ;;
+    *) die "unknown option '$1'" ;;
+  esac
+done
+[ $# -gt 0 ] || die "no command to run"
+[[ "$N" =~ ^[1-9][0-9]?$ ]] && [ "$N" -le 16 ] || die "-n $N: expected 1 to 16 nodes"
+w=$(why_not)
+if [ -n "$w" ]; then
+  echo "simnodes: cannot simulate nodes here: $w" >&2
+  exit 77
+fi
+
+ID=$(od -An -N3 -tx1 /dev/urandom | tr -d ' \n')
+PREFIX="bv$ID"
+BR="bvb$ID"
+# A private /24 no route here uses yet.
+for _ in $(seq 20); do
+  A=$(( $(od -An -N1 -tu1 /dev/urandom) )) B=$(( $(od -An -N1 -tu1 /dev/urandom) ))
+  SUBNET="10.$A.$B"
+  ip route | grep -q "^10\.$A\.$B\." || break
+done
+
+made_ns=() made_br=0
+teardown() {
+  trap '' INT TERM HUP
+  for ns in "${made_ns[@]}"; do
+    pids=$(ip netns pids "$ns" 2> /dev/null)
+    [ -n "$pids" ] && kill -9 $pids 2> /dev/null
+  done
+  sleep 0.2
+  for ns in "${made_ns[@]}"; do ip netns del "$ns" 2> /dev/null; done
+  [ $made_br -eq 1 ] && ip link del "$BR" 2> /dev/null
+}
+trap teardown EXIT
+trap 'exit 130' INT
+trap 'exit 143' TERM
+trap 'exit 129' HUP
+
+ip link add "$BR" type bridge || die "cannot make bridge $BR"
+made_br=1
+ip addr add "$SUBNET.254/24" dev "$BR"
+ip link set "$BR" up
+HOSTS=""
+for i in $(seq "$N"); do
+  ns="$PREFIX-node$i"
+  ip netns add "$ns" || die "cannot make namespace $ns"
+  made_ns+=("$ns")
+  ip link add "bv${ID}h$i" type veth peer name eth0 netns "$ns" || die "cannot make the link of node$i"
+  ip link set "bv${ID}h$i" master "$BR" up
+  ip -n "$ns" link set lo up
+  ip -n "$ns" addr add "$SUBNET.$i/24" dev eth0
+  ip -n "$ns" link set eth0 up
+  if [ -n "$RATE" ]; then
+    tc -n "$ns" qdisc add dev eth0 root tbf rate "$RATE" burst 256kb latency 50ms || die "tc: cannot limit node$i to $RATE"
+    tc qdisc add dev "bv${ID}h$i" root tbf rate "$RATE" burst 256kb latency 50ms || die "tc: cannot limit node$i to $RATE"
+  fi
+  HOSTS="${HOSTS:+$HOSTS,}node$i"
+done
+
+MPIEXEC=${MPIEXEC:-mpirun}
+export SIMNODES_NS="$PREFIX" SIMNODES_HOSTS="$HOSTS" SIMNODES_SUBNET="$SUBNET.0/24"
+export SIMNODES_MPIRUN="$MPIEXEC --mca plm_rsh_agent $SELF --mca plm_rsh_no_tree_spawn 1 --mca oob_tcp_if_include $SUBNET.0/24 --mca btl_tcp_if_include $SUBNET.0/24 --oversubscribe"
+[ "$(id -u)" -eq 0 ] && SIMNODES_MPIRUN="$SIMNODES_MPIRUN --allow-run-as-root"
+"$@"
+exit $?
