@@ -73,8 +73,9 @@ static const char help[] =
     "                      rr: two-sided messages (rank 0 hands out tiles and collects them,\n"
     "                      a helper thread per rank serves bricks); auto: rma when every rank\n"
     "                      is on one node, else rr\n"
-    "  --net-timeout S     end the job when a rank has made no progress for S seconds while\n"
-    "                      rendering (a node or its link lost; default 10; 0: never)\n"
+    "  --net-timeout S     a rank that has made no progress for S seconds while rendering\n"
+    "                      says which rank and node it waits for (a node or its link lost),\n"
+    "                      and ends the job at 2 S (default 10; 0: never)\n"
     "  --verbose           first line: ranks, nodes and the transport chosen\n"
     "  --no-share-node     each rank maps only its own bricks and fetches the rest, even\n"
     "                      from ranks on its node (default: ranks on one node map one\n"
@@ -342,9 +343,10 @@ static char (*node_names(int size))[MPI_MAX_PROCESSOR_NAME] {
 /* The watchdog: across nodes a lost link does not end TCP connections, so
  * a rank waiting for another could wait for ever. While frames render
  * (bv_progress_arm), a rank whose work has stood still for the timeout
- * says which rank and node it waited for and ends the job (MPI_Abort,
- * which mpirun carries to every node it still reaches; SIGALRM ends this
- * process if MPI_Abort itself cannot). */
+ * says which rank and node it waited for (and tells the viewer's clients),
+ * and at twice the timeout ends the job (MPI_Abort, which mpirun carries
+ * to every node it still reaches; SIGALRM ends this process if MPI_Abort
+ * itself cannot). */
 static struct {
   pthread_t tid;
   int on;
@@ -356,13 +358,27 @@ static struct {
 
 static void *watchdog(void *p) {
   (void)p;
+  int told = 0;
   while (!atomic_load(&wd.stop)) {
     struct timespec ts = {0, 200000000};
     nanosleep(&ts, NULL);
     double age;
     const char *what;
     int r;
-    if (!bv_progress_stalled(wd.limit, &age, &what, &r)) continue;
+    if (!bv_progress_stalled(wd.limit, &age, &what, &r)) {
+      told = 0;
+      continue;
+    }
+    /* Said once at the limit; mpirun, which loses the node's daemon too
+     * (README: keepalive), gets until twice the limit to end the job
+     * itself, since MPI_Abort can wait for a daemon it no longer reaches. */
+    if (told && age < 2 * wd.limit) continue;
+    if (told) {
+      alarm(5);
+      MPI_Abort(MPI_COMM_WORLD, 2);
+      _exit(2);
+    }
+    told = 1;
     char msg[512];
     if (r >= 0 && r < wd.size)
       snprintf(msg, sizeof msg, "rank %d on %s: no progress for %.0f s while waiting for %s from rank %d on %s "
@@ -374,9 +390,6 @@ static void *watchdog(void *p) {
     fprintf(stderr, "brickrender: %s\n", msg);
     fflush(stderr);
     bv_view_tell_clients(msg);
-    alarm(5);
-    MPI_Abort(MPI_COMM_WORLD, 2);
-    _exit(2);
   }
   return NULL;
 }

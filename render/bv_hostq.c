@@ -114,7 +114,7 @@ static void *server(void *p) {
       break;
     }
     if (!flag) {
-      if (++idle > 64) nanosleep(&(struct timespec){0, 20000}, NULL);
+      bv_mpi_nap(&idle);
       continue;
     }
     idle = 0;

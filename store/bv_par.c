@@ -54,14 +54,17 @@ int bv_mpi_agree(MPI_Comm comm, int rc, bv_diag *d) {
   return bv_diag_set(d, code, "rank %d: %s", first, e.msg);
 }
 
+void bv_mpi_nap(unsigned *idle) {
+  if (++*idle <= 16) return;
+  long ns = 10000L << (*idle - 16 < 7 ? *idle - 16 : 7); /* 20 us, doubling to 1.28 ms */
+  nanosleep(&(struct timespec){0, ns}, NULL);
+}
+
 int bv_mpi_poll_wait(int n, MPI_Request *req, MPI_Status *st) {
   int flag = 0, rc = MPI_SUCCESS;
-  for (unsigned spins = 0; !flag && rc == MPI_SUCCESS; spins++) {
+  for (unsigned idle = 0; !flag && rc == MPI_SUCCESS;) {
     rc = MPI_Testall(n, req, &flag, st ? st : MPI_STATUSES_IGNORE);
-    if (!flag && spins > 64) {
-      struct timespec ts = {0, 20000};
-      nanosleep(&ts, NULL);
-    }
+    if (!flag) bv_mpi_nap(&idle);
   }
   return rc;
 }

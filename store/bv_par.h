@@ -29,11 +29,16 @@ int bv_run_threads(int n, void *(*fn)(void *), void *args, size_t stride);
  * agreement itself fails. */
 int bv_mpi_agree(MPI_Comm comm, int rc, bv_diag *d);
 
-/* Completes n requests by testing them and napping briefly between tests:
+/* Completes n requests by testing them and napping between tests:
  * a thread blocked inside MPI_Wait is not always the one Open MPI
  * progresses (measured: replies took milliseconds). Returns MPI_SUCCESS or
  * the first error. */
 int bv_mpi_poll_wait(int n, MPI_Request *req, MPI_Status *st);
+/* One more idle turn of a polling loop (*idle counts them; 0 after work):
+ * the first turns return at once, later ones sleep, 20 us doubling to
+ * 1.28 ms, so that threads waiting on other ranks leave the cores to the
+ * ones that render. */
+void bv_mpi_nap(unsigned *idle);
 
 /* Progress, for a watchdog over jobs across nodes (brickrender's): while
  * armed, work that moves on (a tile rendered, a tile request answered, a

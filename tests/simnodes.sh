@@ -10,7 +10,9 @@
 #
 # runs COMMAND (on the machine, outside the nodes) with, in its environment:
 #   SIMNODES_MPIRUN  mpirun and the flags that launch on the nodes: append
-#                    --host node1:K,node2:K,... -np N PROGRAM ...
+#                    --host node1:K,node2:K,... -np N PROGRAM ... (TCP keepalive
+#                    on Open MPI's daemon connections, as on a cluster, so that
+#                    mpirun notices a lost node within seconds, not minutes)
 #   SIMNODES_HOSTS   node1,node2,...   SIMNODES_SUBNET  the bridge's /24
 #   SIMNODES_NS      the namespaces' prefix: "$SIMNODES_NS-node2" is node2's
 #                    (ip -n "$SIMNODES_NS-node2" link set eth0 down cuts it off)
@@ -66,31 +68,31 @@ fi
 
 [ "${1:-}" = run ] || die "usage: simnodes.sh run [-n NODES] [--rate RATE] -- COMMAND... | check | agent HOST COMMAND..."
 shift
-N=2 RATE=""
+SN_N=2 SN_RATE=""
 while [ $# -gt 0 ]; do
   case $1 in
-    -n) N=${2:?}; shift 2 ;;
-    --rate) RATE=${2:?}; shift 2 ;;
+    -n) SN_N=${2:?}; shift 2 ;;
+    --rate) SN_RATE=${2:?}; shift 2 ;;
     --) shift; break ;;
     *) die "unknown option '$1'" ;;
   esac
 done
 [ $# -gt 0 ] || die "no command to run"
-[[ "$N" =~ ^[1-9][0-9]?$ ]] && [ "$N" -le 16 ] || die "-n $N: expected 1 to 16 nodes"
+[[ "$SN_N" =~ ^[1-9][0-9]?$ ]] && [ "$SN_N" -le 16 ] || die "-n $SN_N: expected 1 to 16 nodes"
 w=$(why_not)
 if [ -n "$w" ]; then
   echo "simnodes: cannot simulate nodes here: $w" >&2
   exit 77
 fi
 
-ID=$(od -An -N3 -tx1 /dev/urandom | tr -d ' \n')
-PREFIX="bv$ID"
-BR="bvb$ID"
+SN_ID=$(od -An -N3 -tx1 /dev/urandom | tr -d ' \n')
+SN_PREFIX="bv$SN_ID"
+SN_BR="bvb$SN_ID"
 # A private /24 no route here uses yet.
 for _ in $(seq 20); do
-  A=$(( $(od -An -N1 -tu1 /dev/urandom) )) B=$(( $(od -An -N1 -tu1 /dev/urandom) ))
-  SUBNET="10.$A.$B"
-  ip route | grep -q "^10\.$A\.$B\." || break
+  SN_A=$(( $(od -An -N1 -tu1 /dev/urandom) )) SN_B=$(( $(od -An -N1 -tu1 /dev/urandom) ))
+  SN_SUBNET="10.$SN_A.$SN_B"
+  ip route | grep -q "^10\.$SN_A\.$SN_B\." || break
 done
 
 made_ns=() made_br=0
@@ -102,37 +104,41 @@ teardown() {
   done
   sleep 0.2
   for ns in "${made_ns[@]}"; do ip netns del "$ns" 2> /dev/null; done
-  [ $made_br -eq 1 ] && ip link del "$BR" 2> /dev/null
+  [ $made_br -eq 1 ] && ip link del "$SN_BR" 2> /dev/null
 }
 trap teardown EXIT
 trap 'exit 130' INT
 trap 'exit 143' TERM
 trap 'exit 129' HUP
 
-ip link add "$BR" type bridge || die "cannot make bridge $BR"
+ip link add "$SN_BR" type bridge || die "cannot make bridge $SN_BR"
 made_br=1
-ip addr add "$SUBNET.254/24" dev "$BR"
-ip link set "$BR" up
-HOSTS=""
-for i in $(seq "$N"); do
-  ns="$PREFIX-node$i"
+ip addr add "$SN_SUBNET.254/24" dev "$SN_BR"
+ip link set "$SN_BR" up
+SN_HOSTS=""
+for i in $(seq "$SN_N"); do
+  ns="$SN_PREFIX-node$i"
   ip netns add "$ns" || die "cannot make namespace $ns"
   made_ns+=("$ns")
-  ip link add "bv${ID}h$i" type veth peer name eth0 netns "$ns" || die "cannot make the link of node$i"
-  ip link set "bv${ID}h$i" master "$BR" up
+  ip link add "bv${SN_ID}h$i" type veth peer name eth0 netns "$ns" || die "cannot make the link of node$i"
+  ip link set "bv${SN_ID}h$i" master "$SN_BR" up
   ip -n "$ns" link set lo up
-  ip -n "$ns" addr add "$SUBNET.$i/24" dev eth0
+  # A node's kernel gives up on unacknowledged data after ~13 s, not Linux's
+  # default ~15 min (tcp_retries2 15): Open MPI's daemon on a node cut off
+  # otherwise waits that long for output it forwards to mpirun.
+  ip netns exec "$ns" sysctl -qw net.ipv4.tcp_retries2=5 || die "cannot set tcp_retries2 on node$i"
+  ip -n "$ns" addr add "$SN_SUBNET.$i/24" dev eth0
   ip -n "$ns" link set eth0 up
-  if [ -n "$RATE" ]; then
-    tc -n "$ns" qdisc add dev eth0 root tbf rate "$RATE" burst 256kb latency 50ms || die "tc: cannot limit node$i to $RATE"
-    tc qdisc add dev "bv${ID}h$i" root tbf rate "$RATE" burst 256kb latency 50ms || die "tc: cannot limit node$i to $RATE"
+  if [ -n "$SN_RATE" ]; then
+    tc -n "$ns" qdisc add dev eth0 root tbf rate "$SN_RATE" burst 256kb latency 50ms || die "tc: cannot limit node$i to $SN_RATE"
+    tc qdisc add dev "bv${SN_ID}h$i" root tbf rate "$SN_RATE" burst 256kb latency 50ms || die "tc: cannot limit node$i to $SN_RATE"
   fi
-  HOSTS="${HOSTS:+$HOSTS,}node$i"
+  SN_HOSTS="${SN_HOSTS:+$SN_HOSTS,}node$i"
 done
 
 MPIEXEC=${MPIEXEC:-mpirun}
-export SIMNODES_NS="$PREFIX" SIMNODES_HOSTS="$HOSTS" SIMNODES_SUBNET="$SUBNET.0/24"
-export SIMNODES_MPIRUN="$MPIEXEC --mca plm_rsh_agent $SELF --mca plm_rsh_no_tree_spawn 1 --mca oob_tcp_if_include $SUBNET.0/24 --mca btl_tcp_if_include $SUBNET.0/24 --oversubscribe"
+export SIMNODES_NS="$SN_PREFIX" SIMNODES_HOSTS="$SN_HOSTS" SIMNODES_SUBNET="$SN_SUBNET.0/24"
+export SIMNODES_MPIRUN="$MPIEXEC --mca plm_rsh_agent $SELF --mca plm_rsh_no_tree_spawn 1 --mca oob_tcp_if_include $SN_SUBNET.0/24 --mca btl_tcp_if_include $SN_SUBNET.0/24 --mca oob_tcp_keepalive_time 10 --mca oob_tcp_keepalive_intvl 2 --mca oob_tcp_keepalive_probes 3 --oversubscribe"
 [ "$(id -u)" -eq 0 ] && SIMNODES_MPIRUN="$SIMNODES_MPIRUN --allow-run-as-root"
 "$@"
 exit $?

@@ -2,7 +2,9 @@
  * for pixel, to the single-rank image of the same scene, for DVR, iso and
  * MIP with 1 and 2 threads per rank, clipped DVR, several iso-surfaces,
  * shaded DVR with shadows, shaded DVR alone (the wide kernels) and adaptive
- * steps; every tile is rendered exactly once. */
+ * steps; every tile is rendered exactly once. With BV_TEST_TRANSPORT (rma,
+ * rr, auto: the default) the stores use that transport; across simulated
+ * nodes (tests/test_nodes.sh) auto gives the two-sided one. */
 #include <math.h>
 #include <mpi.h>
 #include <setjmp.h>
@@ -43,6 +45,7 @@ static void test_identical_to_single_rank(void **state) {
   bv_store *s, *self = NULL;
   bv_diag d;
   bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+  o.transport = (bv_transport)tu_mpi_transport();
   o.cache_bytes = (size_t)2 << 20; /* small: bricks are evicted and fetched again */
   assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
   if (rank == 0) assert_int_equal(bv_store_open(path, MPI_COMM_SELF, NULL, &self, &d), 0);
@@ -112,6 +115,7 @@ static bv_store *open_view(size_t cache, uint32_t w, bv_scene *sc, bv_camera *ca
   bv_store *s;
   bv_diag d;
   bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+  o.transport = (bv_transport)tu_mpi_transport();
   o.cache_bytes = cache;
   assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
   const bv_header *h = bv_file_header(bv_store_file(s));
@@ -177,7 +181,10 @@ static void test_cancelled_frame_ends_everywhere(void **state) {
   bv_frame_stats st;
   assert_int_equal(bv_render_frame_cancellable(s, &sc, &cam, img, NULL, &st, cancel_after, &cc, &d), 0);
   const uint64_t rendered = tu_mpi_sum(st.tiles), cancelled = tu_mpi_sum(st.tiles_cancelled);
-  assert_true(st.tiles <= (uint64_t)cc.allow); /* every tile rendered was asked about first */
+  if (bv_store_transport(s) == BV_TRANSPORT_RR) /* rank 0's callback answers for every rank */
+    assert_true(rendered <= 3);
+  else
+    assert_true(st.tiles <= (uint64_t)cc.allow); /* every tile rendered was asked about first */
   assert_int_equal(rendered + cancelled, ntiles);
   assert_true(cancelled > 0);
   assert_int_equal(bv_render_frame_cancellable(s, &sc, &cam, img, NULL, &st, NULL, NULL, &d), 0);
@@ -197,6 +204,8 @@ static void test_levels_identical_to_single_rank(void **state) {
     bv_store *s, *self = NULL;
     bv_diag d;
     bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+    o.transport = (bv_transport)tu_mpi_transport();
+  o.transport = (bv_transport)tu_mpi_transport();
     o.level = l;
     assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
     if (rank == 0) assert_int_equal(bv_store_open(path, MPI_COMM_SELF, &o, &self, &d), 0);
@@ -233,6 +242,8 @@ static void test_auto_levels_identical_to_single_rank(void **state) {
     bv_store *s, *self = NULL;
     bv_diag d;
     bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+    o.transport = (bv_transport)tu_mpi_transport();
+  o.transport = (bv_transport)tu_mpi_transport();
     o.all_levels = 1;
     o.share_node = share;
     if (share) o.cache_bytes = 1; /* a fetch would need the cache: none happens */

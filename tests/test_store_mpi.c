@@ -26,6 +26,7 @@
 #include "bv_writer.h"
 
 static int rank, nranks, one_node_all;
+static int *node_of; /* per rank: the lowest rank of its node */
 static char dir[4096];
 static char f_raw[4200], f_zstd[4200], f_bad[4200];
 
@@ -105,7 +106,8 @@ static void acquire_all(const char *path, bv_transport t, size_t budget, int sha
     if (e->flags & BV_BRICK_NO_PAYLOAD) constant++;
     else if (!bv_store_mapped(s, id)) remote++;
     /* mapped: its own bricks, and with share_node those of its node's ranks */
-    assert_int_equal(bv_store_mapped(s, id), bv_store_owner(s, id) == rank || (share && one_node_all));
+    const int owner = bv_store_owner(s, id);
+    assert_int_equal(bv_store_mapped(s, id), owner == rank || (share && node_of[owner] == node_of[rank]));
     bv_store_release(s, &v);
   }
   bv_store_counters c;
@@ -127,7 +129,7 @@ static void acquire_all(const char *path, bv_transport t, size_t budget, int sha
 static void test_every_brick_every_rank(void **state) {
   (void)state;
   for (int share = 0; share <= 1; share++)
-    for (int t = BV_TRANSPORT_RMA; t <= BV_TRANSPORT_RR; t++) {
+    for (int t = tu_mpi_first_transport(); t <= BV_TRANSPORT_RR; t++) {
       acquire_all(f_raw, (bv_transport)t, (size_t)64 << 20, share);
       acquire_all(f_zstd, (bv_transport)t, (size_t)64 << 20, share);
       acquire_all(f_zstd, (bv_transport)t, 1, share); /* budget of one brick */
@@ -203,8 +205,9 @@ static void test_ownership_and_mapping(void **state) {
   bv_store_close(s);
 }
 
-/* With share_node, each rank maps the ranges of its node's ranks: here every
- * rank's, so from the lowest start to the highest end (widened to 2 MiB). */
+/* With share_node, each rank maps the ranges of its node's ranks (on one
+ * node every rank's), from the lowest start to the highest end (widened to
+ * 2 MiB). */
 static void test_share_node_maps_node(void **state) {
   (void)state;
   bv_store *s;
@@ -215,9 +218,14 @@ static void test_share_node_maps_node(void **state) {
   assert_int_equal(bv_store_shares_node(s), 1);
   uint64_t mine[2], *all = malloc(sizeof *all * 2 * (size_t)nranks);
   bv_store_local(s, NULL, NULL, &mine[0], &mine[1]);
-  MPI_Allgather(mine, 2, MPI_UINT64_T, all, 2, MPI_UINT64_T, MPI_COMM_WORLD);
+  MPI_Comm node;
+  int nn = 0;
+  MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
+  MPI_Comm_size(node, &nn);
+  MPI_Allgather(mine, 2, MPI_UINT64_T, all, 2, MPI_UINT64_T, node);
+  MPI_Comm_free(&node);
   uint64_t lo = UINT64_MAX, hi = 0;
-  for (int r = 0; r < nranks; r++)
+  for (int r = 0; r < nn; r++)
     if (all[2 * r + 1] > 0) {
       lo = all[2 * r] < lo ? all[2 * r] : lo;
       hi = all[2 * r] + all[2 * r + 1] > hi ? all[2 * r] + all[2 * r + 1] : hi;
@@ -261,7 +269,7 @@ static void *thread_body(void *p) {
 
 static void test_one_brick_cache_threads(void **state) {
   (void)state;
-  for (int t = BV_TRANSPORT_RMA; t <= BV_TRANSPORT_RR; t++) {
+  for (int t = tu_mpi_first_transport(); t <= BV_TRANSPORT_RR; t++) {
     bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
     o.cache_bytes = 1;
     o.transport = (bv_transport)t;
@@ -331,7 +339,7 @@ static void test_pinned_survives_eviction(void **state) {
 
 static void test_prefetch(void **state) {
   (void)state;
-  for (int t = BV_TRANSPORT_RMA; t <= BV_TRANSPORT_RR; t++) {
+  for (int t = tu_mpi_first_transport(); t <= BV_TRANSPORT_RR; t++) {
     bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
     o.transport = (bv_transport)t;
     bv_store *s;
@@ -397,6 +405,37 @@ static void test_corrupted_payload_named(void **state) {
   bv_store_close(s);
 }
 
+/* The transport chosen by default: one-sided windows on one node, two-sided
+ * messages across nodes, the same on every rank, with the nodes counted;
+ * windows asked for across nodes fail on every rank, saying so, and a store
+ * opens again afterwards. */
+static void test_transport_chosen(void **state) {
+  (void)state;
+  bv_store *s;
+  bv_diag d;
+  const int one = tu_mpi_one_node();
+  assert_int_equal(bv_store_open(f_raw, MPI_COMM_WORLD, NULL, &s, &d), 0);
+  assert_int_equal(bv_store_transport(s), one ? BV_TRANSPORT_RMA : BV_TRANSPORT_RR);
+  MPI_Comm node;
+  int nr = 0, leaders = 0;
+  MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
+  MPI_Comm_rank(node, &nr);
+  MPI_Comm_free(&node);
+  leaders = (int)tu_mpi_sum(nr == 0);
+  assert_int_equal(bv_store_nodes(s), leaders);
+  char why[32] = "one node";
+  if (!one) snprintf(why, sizeof why, "%d nodes", leaders);
+  assert_string_equal(bv_store_transport_why(s), why);
+  bv_store_close(s);
+  if (one) return;
+  bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
+  o.transport = BV_TRANSPORT_RMA;
+  assert_int_not_equal(bv_store_open(f_raw, MPI_COMM_WORLD, &o, &s, &d), 0);
+  if (strstr(d.msg, "MPI_Win_create") == NULL) fail_msg("'%s' does not name MPI_Win_create", d.msg);
+  assert_int_equal(bv_store_open(f_raw, MPI_COMM_WORLD, NULL, &s, &d), 0);
+  bv_store_close(s);
+}
+
 /* Bad files: every rank returns an error, none hangs. */
 static void test_bad_file_all_ranks(void **state) {
   (void)state;
@@ -434,6 +473,15 @@ static void test_bad_file_all_ranks(void **state) {
 int main(int argc, char **argv) {
   tu_mpi_init(&argc, &argv, &rank, &nranks);
   one_node_all = tu_mpi_one_node();
+  { /* which rank is on which node */
+    MPI_Comm node;
+    int lowest = rank;
+    MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
+    MPI_Allreduce(MPI_IN_PLACE, &lowest, 1, MPI_INT, MPI_MIN, node);
+    MPI_Comm_free(&node);
+    node_of = malloc(sizeof *node_of * (size_t)nranks);
+    MPI_Allgather(&lowest, 1, MPI_INT, node_of, 1, MPI_INT, MPI_COMM_WORLD);
+  }
   build_files();
   const struct CMUnitTest tests[] = {
       TU_MPI_TEST(test_every_brick_every_rank),
@@ -444,6 +492,7 @@ int main(int argc, char **argv) {
       TU_MPI_TEST(test_prefetch),
       TU_MPI_TEST(test_corrupted_payload_named),
       TU_MPI_TEST(test_bad_file_all_ranks),
+      TU_MPI_TEST(test_transport_chosen),
   };
   const int any = TU_MPI_RUN(tests);
   MPI_Barrier(MPI_COMM_WORLD);

@@ -3,8 +3,10 @@
 
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "bv_launch.h"
+#include "bv_store.h"
 
 static int finished;         /* the current test ran to its end on this rank */
 static const char *failed;   /* the test that did not, on this rank */
@@ -71,4 +73,12 @@ int tu_mpi_one_node(void) {
   MPI_Comm_size(node, &n);
   MPI_Comm_free(&node);
   return n == size;
+}
+
+int tu_mpi_first_transport(void) { return tu_mpi_one_node() ? BV_TRANSPORT_RMA : BV_TRANSPORT_RR; }
+
+int tu_mpi_transport(void) {
+  const char *t = getenv("BV_TEST_TRANSPORT");
+  if (t == NULL || !strcmp(t, "auto")) return BV_TRANSPORT_AUTO;
+  return !strcmp(t, "rma") ? BV_TRANSPORT_RMA : BV_TRANSPORT_RR;
 }

@@ -53,5 +53,12 @@ uint64_t tu_mpi_sum(uint64_t v);
  * MPI_Comm_split_type, apart from the store); collective, the same answer
  * on every rank. */
 int tu_mpi_one_node(void);
+/* The transports a job can use: one-sided windows (BV_TRANSPORT_RMA) only
+ * where every rank is on one node; the loop over transports runs from
+ * tu_mpi_first_transport() to BV_TRANSPORT_RR. Collective. */
+int tu_mpi_first_transport(void);
+/* The transport the tests of a program ask for: BV_TEST_TRANSPORT (rma, rr
+ * or auto) from the environment, auto without it. */
+int tu_mpi_transport(void);
 
 #endif
