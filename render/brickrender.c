@@ -354,6 +354,7 @@ static struct {
   double limit;
   char (*nodes)[MPI_MAX_PROCESSOR_NAME];
   int size;
+  bv_store *s;
 } wd;
 
 static void *watchdog(void *p) {
@@ -379,6 +380,10 @@ static void *watchdog(void *p) {
       _exit(2);
     }
     told = 1;
+    if (r < 0 && wd.s != NULL) { /* waiting in a collective: which rank is silent? */
+      r = bv_store_silent_rank(wd.s, 2.0);
+      if (r >= 0) what = "an answer";
+    }
     char msg[512];
     if (r >= 0 && r < wd.size)
       snprintf(msg, sizeof msg, "rank %d on %s: no progress for %.0f s while waiting for %s from rank %d on %s "
@@ -394,8 +399,9 @@ static void *watchdog(void *p) {
   return NULL;
 }
 
-static void watchdog_start(double limit, char (*nodes)[MPI_MAX_PROCESSOR_NAME], int size) {
+static void watchdog_start(double limit, char (*nodes)[MPI_MAX_PROCESSOR_NAME], int size, bv_store *s) {
   if (limit <= 0 || size < 2) return;
+  wd.s = s;
   wd.limit = limit;
   wd.nodes = nodes;
   wd.size = size;
@@ -463,7 +469,7 @@ int main(int argc, char **argv) {
     printf("), transport %s (%s)\n", bv_transport_name(bv_store_transport(s)), bv_store_transport_why(s));
     fflush(stdout);
   }
-  watchdog_start(o.net_timeout, nodes, size);
+  watchdog_start(o.net_timeout, nodes, size, s);
   if (o.serve) {
     const char *base = strrchr(o.store, '/');
     bv_view_opts vo = {o.addr, o.port, o.token, o.max_viewers, 0, base ? base + 1 : o.store};

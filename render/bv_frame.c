@@ -264,7 +264,9 @@ int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera
   fr.h = bv_file_header(fr.f);
   bv_scene at_level; /* a store of level l > 0: the clipping in its voxels */
   fr.sc = level_scene(sc, bv_store_level(s), &at_level);
-  fr.sched.cancelled = cancelled;
+  /* Request/reply on several ranks: rank 0's tile queue asks for all. */
+  const int queue_asks = size > 1 && bv_store_transport(s) == BV_TRANSPORT_RR && rank != 0;
+  fr.sched.cancelled = queue_asks ? NULL : cancelled;
   fr.sched.cancel_ctx = ctx;
   pthread_mutex_init(&fr.count.lock, NULL);
   setup_vox(&fr);

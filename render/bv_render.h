@@ -76,7 +76,10 @@ int bv_render_lod_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam, 
  * cancelled(ctx) before each tile it takes (so within one tile's time), and
  * once it answers non-zero the rank renders no more tiles; the frame still
  * ends collectively on every rank, its image then incomplete (the caller,
- * which knows why it cancelled, drops it). cancelled may be NULL. */
+ * which knows why it cancelled, drops it). cancelled may be NULL. With
+ * the request/reply transport on several ranks, rank 0's cancelled answers
+ * for every rank (its tile queue asks it before handing out each tile) and
+ * the others' is never called. */
 int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba, float *depth,
                                 bv_frame_stats *stats, int (*cancelled)(void *ctx), void *ctx, bv_diag *d);
 

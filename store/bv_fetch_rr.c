@@ -6,6 +6,7 @@
  * and receives the bytes with that tag; the helper checks the range against
  * its mapping and answers with an empty message if it is out of range. */
 #include <limits.h>
+#include <stdlib.h>
 #include <stdatomic.h>
 
 #include "bv_store_internal.h"
@@ -86,3 +87,42 @@ static void rr_fini(bv_store *s) {
 }
 
 const bv_fetch_ops bv__fetch_rr_ops = {"request-reply", rr_init, rr_start, rr_wait, rr_fini};
+
+int bv_store_silent_rank(bv_store *s, double timeout_s) {
+  if (!s->rr_on || s->size < 2) return -1;
+  const int n = s->size;
+  MPI_Request *rq = malloc(sizeof *rq * 2 * (size_t)n);
+  uint64_t(*msg)[3] = malloc(sizeof *msg * (size_t)n);
+  int *done = calloc((size_t)n, sizeof *done);
+  int silent = -1;
+  if (rq == NULL || msg == NULL || done == NULL) goto out;
+  /* An empty fetch from every other rank's helper, all at once. */
+  for (int r = 0; r < n; r++) {
+    rq[2 * r] = rq[2 * r + 1] = MPI_REQUEST_NULL;
+    if (r == s->rank) continue;
+    const int tag = TAG_FIRST_REPLY + (int)(atomic_fetch_add(&s->rr_tag, 1u) % TAG_SPAN);
+    msg[r][0] = 0, msg[r][1] = 0, msg[r][2] = (uint64_t)tag;
+    MPI_Irecv(NULL, 0, MPI_BYTE, r, tag, s->rr_comm, &rq[2 * r + 1]);
+    MPI_Isend(msg[r], 3, MPI_UINT64_T, r, TAG_REQ, s->rr_comm, &rq[2 * r]);
+  }
+  const double t0 = bv_now();
+  for (unsigned idle = 0; bv_now() - t0 < timeout_s;) {
+    int left = 0;
+    for (int r = 0; r < n; r++) {
+      if (r == s->rank || done[r]) continue;
+      int f = 0;
+      MPI_Testall(2, &rq[2 * r], &f, MPI_STATUSES_IGNORE);
+      done[r] = f;
+      left += !f;
+    }
+    if (left == 0) break;
+    bv_mpi_nap(&idle);
+  }
+  for (int r = 0; r < n && silent < 0; r++)
+    if (r != s->rank && !done[r]) silent = r; /* its requests are left: the job ends */
+out:
+  free(rq);
+  free(msg);
+  free(done);
+  return silent;
+}

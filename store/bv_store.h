@@ -154,6 +154,14 @@ int bv_store_shares_node(const bv_store *s);
 void bv_store_local(const bv_store *s, uint64_t *first, uint64_t *last, uint64_t *map_off,
                     uint64_t *map_len);
 
+/* With the request/reply transport: asks every other rank's helper thread
+ * for an empty brick range at once and returns the lowest rank that has not
+ * answered within timeout_s (a node lost, or its link), or -1 when all did
+ * (or the transport is RMA). For a watchdog that is about to end the job:
+ * the requests of a rank that did not answer are left in flight.
+ * Thread-safe; not collective. */
+int bv_store_silent_rank(bv_store *s, double timeout_s);
+
 /* Pins brick id and fills view. Thread-safe. */
 int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *view, bv_diag *d);
 /* Unpins a view from bv_store_acquire. Thread-safe. */

@@ -172,7 +172,7 @@ set_tests_properties(test_view_browser PROPERTIES TIMEOUT 300 FIXTURES_REQUIRED 
 # Across simulated nodes (tests/simnodes.sh: a network namespace, hostname
 # and TCP link per node): the MPI tests, brickrender's pictures and faults.
 # Skipped (exit 77), never passed, where namespaces cannot be made.
-foreach(part mpi cli faults)
+foreach(part mpi cli faults viewer)
   add_test(NAME test_nodes_${part}
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_nodes.sh ${part} ${PROJECT_BINARY_DIR})
   set_tests_properties(test_nodes_${part} PROPERTIES TIMEOUT 400 PROCESSORS 2 SKIP_RETURN_CODE 77

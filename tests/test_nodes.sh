@@ -12,7 +12,11 @@
 #   faults  a node whose link goes down mid-rotation, and a rank killed
 #           mid-rotation: the job ends within 30 s on every node with a
 #           message naming the rank and node, no output file is left, and no
-#           process is left on any node.
+#           process is left on any node;
+#   viewer  brickrender --serve with a rank on another node: a refined frame
+#           equal to brickrender's picture, the figures naming the nodes and
+#           the transport; that node's link down: the client is told why and
+#           the job ends within 30 s (tests/nodes_viewer.py).
 # Exit 77 (ctest: skipped, never passed) where simulated nodes cannot be made.
 set -u
 PART=$1 B=$(readlink -f "$2")
@@ -171,6 +175,13 @@ done
 exit $fails
 EOF
   "$SIM" run -n 2 -- bash "$W/faults.sh"
+  fails=$?
+  ;;
+viewer)
+  "$BT" gen marschner-lobb --dims 48x40x36 --type u8 -o "$W/ml.raw" > /dev/null || exit 1
+  "$BT" build "$W/ml.raw" --dims 48x40x36 --type u8 --brick 16 --quiet -o "$W/ml.bv" || exit 1
+  PY=$(command -v /usr/bin/python3 || command -v python3)
+  "$SIM" run -n 2 -- bash -c "ip netns exec \"\$SIMNODES_NS-node1\" env BRICKRENDER=$BR $PY $HERE/nodes_viewer.py $W/ml.bv $W"
   fails=$?
   ;;
 *)

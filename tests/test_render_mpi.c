@@ -181,8 +181,10 @@ static void test_cancelled_frame_ends_everywhere(void **state) {
   bv_frame_stats st;
   assert_int_equal(bv_render_frame_cancellable(s, &sc, &cam, img, NULL, &st, cancel_after, &cc, &d), 0);
   const uint64_t rendered = tu_mpi_sum(st.tiles), cancelled = tu_mpi_sum(st.tiles_cancelled);
-  if (bv_store_transport(s) == BV_TRANSPORT_RR) /* rank 0's callback answers for every rank */
+  if (bv_store_transport(s) == BV_TRANSPORT_RR && nranks > 1) { /* rank 0's callback answers for all */
     assert_true(rendered <= 3);
+    if (rank != 0) assert_int_equal(cc.calls, 0);
+  }
   else
     assert_true(st.tiles <= (uint64_t)cc.allow); /* every tile rendered was asked about first */
   assert_int_equal(rendered + cancelled, ntiles);
