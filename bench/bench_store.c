@@ -11,7 +11,8 @@
  * finally re-acquires cached bricks (hit cost). Each measured pass follows a
  * warm-up pass, so slot buffers are reused as in a rendering run. Rank 0
  * sleeps meanwhile, making no MPI call, as a rank busy rendering would.
- * Prints one table row per transport and B. */
+ * Prints one table row per transport and B (across nodes, request/reply
+ * only: bench/bench_nodes.sh runs it on simulated nodes). */
 #define _GNU_SOURCE
 #include <mpi.h>
 #include <stdio.h>
@@ -48,7 +49,13 @@ int main(int argc, char **argv) {
     printf("%-13s %4s %9s %7s %12s %12s %12s %12s %10s\n", "transport", "B", "brick_KiB",
            "bricks", "lat_med_us", "lat_MB/s", "pref_MB/s", "pref_us/brk", "hit_ns");
   }
-  for (int t = BV_TRANSPORT_RMA; t <= BV_TRANSPORT_RR; t++)
+  /* One-sided windows only where both ranks share a node. */
+  MPI_Comm node;
+  int nnode = 0;
+  MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
+  MPI_Comm_size(node, &nnode);
+  MPI_Comm_free(&node);
+  for (int t = nnode == size ? BV_TRANSPORT_RMA : BV_TRANSPORT_RR; t <= BV_TRANSPORT_RR; t++)
     for (size_t k = 0; k < sizeof Bs / sizeof Bs[0]; k++) {
       char path[512];
       snprintf(path, sizeof path, "%s/bench_store_%u.bv", dir, Bs[k]);

@@ -77,6 +77,8 @@ static const char help[] =
     "                      says which rank and node it waits for (a node or its link lost),\n"
     "                      and ends the job at 2 S (default 10; 0: never)\n"
     "  --verbose           first line: ranks, nodes and the transport chosen\n"
+    "  --no-prefetch       fetch other ranks' bricks only when a ray needs them (default: a\n"
+    "                      tile asks for all its remote bricks before it starts)\n"
     "  --no-share-node     each rank maps only its own bricks and fetches the rest, even\n"
     "                      from ranks on its node (default: ranks on one node map one\n"
     "                      another's bricks and share the page cache)\n"
@@ -123,7 +125,7 @@ typedef struct opts {
   int quiet, verbose, quality_flag;
   double net_timeout;
   bv_transport transport;
-  int no_share_node;
+  int no_share_node, no_prefetch;
 } opts;
 
 /* Flags that set a scene field, by the field's name: the scene module checks
@@ -206,6 +208,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
   lo[n++] = (struct option){"quality", required_argument, 0, 'Q'};
   lo[n++] = (struct option){"transport", required_argument, 0, 'x'};
   lo[n++] = (struct option){"no-share-node", no_argument, 0, 'N'};
+  lo[n++] = (struct option){"no-prefetch", no_argument, 0, 'P'};
   lo[n++] = (struct option){"stats", required_argument, 0, 'j'};
   lo[n++] = (struct option){"float", required_argument, 0, 'p'};
   lo[n++] = (struct option){"quiet", no_argument, 0, 'q'};
@@ -263,6 +266,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
     }
     case 'v': o->verbose = 1; break;
     case 'N': o->no_share_node = 1; break;
+    case 'P': o->no_prefetch = 1; break;
     case 'j': o->stats = optarg; break;
     case 'p': o->npy = optarg; break;
     case 'q': o->quiet = 1; break;
@@ -295,7 +299,7 @@ static int parse(int argc, char **argv, opts *o, bv_diag *d) {
 
 typedef struct rank_stats {
   double render_s, busy_s, comm_s, fetch_wait_s, samples, tiles, acquired, skipped, fetches, bytes,
-      idle_s, samples_leapt;
+      idle_s, samples_leapt, cache_hits;
 } rank_stats;
 
 /* Expands the first "%d" or "%0Nd" of pattern with n; other text is kept. */
@@ -447,6 +451,7 @@ int main(int argc, char **argv) {
   so.all_levels = o.doc.lod < 0;
   so.transport = o.transport;
   so.share_node = !o.no_share_node;
+  so.no_prefetch = o.no_prefetch;
   bv_store *s;
   if ((rc = bv_store_open(o.store, MPI_COMM_WORLD, &so, &s, &d)) != 0) {
     fail("%s", d.msg); /* every rank holds the first failing rank's message */
@@ -500,7 +505,7 @@ int main(int argc, char **argv) {
     rank_stats mine = {st.render_s, st.busy_s, st.comm_s, st.fetch_wait_s, (double)st.samples,
                        (double)st.tiles, (double)st.bricks_acquired, (double)st.bricks_skipped,
                        (double)st.remote_fetches, (double)st.bytes_fetched, st.idle_s,
-                       (double)st.samples_leapt};
+                       (double)st.samples_leapt, (double)st.cache_hits};
     MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, all, sizeof mine / sizeof(double),
                MPI_DOUBLE, 0, MPI_COMM_WORLD);
     if (rank == 0) {
@@ -535,6 +540,7 @@ int main(int argc, char **argv) {
         cJSON_AddNumberToObject(o1, "bricks_acquired", q->acquired);
         cJSON_AddNumberToObject(o1, "remote_fetches", q->fetches);
         cJSON_AddNumberToObject(o1, "bytes_fetched", q->bytes);
+        cJSON_AddNumberToObject(o1, "cache_hits", q->cache_hits);
         cJSON_AddItemToArray(jr, o1);
         maxb = fmax(maxb, q->busy_s);
         sumb += q->busy_s;

@@ -199,6 +199,7 @@ static void fill_stats(const frame *fr, double t_start, int nthreads, const bv_s
   st->tile_remote = fr->count.tile_remote;
   for (uint64_t i = 0; i < fr->nb; i++) st->remote_needed += fr->count.needed[i];
   st->bytes_fetched = c1.bytes_fetched - c0->bytes_fetched;
+  st->cache_hits = c1.cache_hits - c0->cache_hits;
   st->tiles_cancelled = fr->sched.tiles_cancelled;
 }
 

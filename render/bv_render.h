@@ -41,6 +41,7 @@ typedef struct bv_frame_stats {
   uint64_t samples_leapt; /* sample positions passed over in cells the transfer function hides */
   uint64_t bricks_acquired, bricks_skipped, bricks_visible;
   uint64_t remote_fetches, bytes_fetched;
+  uint64_t cache_hits;    /* bricks found in the cache (prefetched ones included), this frame */
   uint64_t tile_bricks;   /* sum over this rank's tiles of the visible bricks each lists
                            * (walking its rays; from projected lists, the bricks its
                            * rays entered) */

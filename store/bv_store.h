@@ -68,9 +68,11 @@ typedef struct bv_store_options {
                            * ranges and serve those bricks from the mapping, as their own,
                            * instead of fetching copies: the node's page cache holds the
                            * file once either way. 0: each rank maps only its range */
+  int no_prefetch;        /* bv_store_prefetch does nothing: every fetch waits on demand
+                           * (to measure what prefetching saves) */
 } bv_store_options;
 
-#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_AUTO, 1, 0, 0, 0}
+#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_AUTO, 1, 0, 0, 0, 0}
 
 typedef struct bv_store bv_store;
 

@@ -43,7 +43,7 @@ EOF
 
 case $PART in
 mpi)
-  for cfg in "2 1" "3 1" "4 1" "2 2"; do
+  for cfg in ${NODES_CONFIGS:-"2 1" "3 1" "4 1" "2 2"}; do
     set -- $cfg
     for prog in test_store_mpi test_render_mpi; do
       out=$("$SIM" run -n "$1" -- bash -c ". $W/on.sh; on $1 $2 $B/tests/$prog" 2>&1)
@@ -70,7 +70,7 @@ for cfg in "2 1" "2 2" "3 1"; do
   set -- $cfg
   for i in "${!scenes[@]}"; do
     sc=${scenes[$i]}
-    [ "$1" = 3 ] && [ $i -gt 2 ] && continue # 3 nodes: DVR, iso and MIP (test_render_mpi: the rest)
+    [ "$1" = 3 ] && [ $i -gt 0 ] && continue # 3 nodes: DVR (the mpi part: every mode on 3 and 4)
     common=("$W/ml.bv" --width 96 --height 80 --tile 16 --frames 3 --rotate 40 $sc)
     [ -f "$W/ref$i.npy" ] || "$BR" "${common[@]}" -o "$W/ref$i.png" --float "$W/ref$i.npy" --quiet || exit 1
     rm -f "$W/out.npy" "$W/stats.json"
