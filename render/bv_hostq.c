@@ -5,16 +5,20 @@
  * Rank 0 runs a server thread for the frame, beside its own workers; they
  * take tiles from the same counter and claim flags (atomics in rank 0's
  * memory), so the order is the one every rank computed. Another rank's
- * worker asks for its next tile (or to claim a neighbour) with one request
- * and gets the tile and whether the frame was cancelled (rank 0 asks the
- * frame's cancel callback: the other ranks never do). Finished tiles travel
+ * worker asks for its next tile with one request naming its previous tile,
+ * and gets a free neighbour of that tile (neighbour preference, decided
+ * here) or the next in cost order, and whether the frame was cancelled
+ * (rank 0 asks the frame's cancel callback: the other ranks never do). A
+ * worker asks for the next tile as soon as it has one, so the answer
+ * travels while it renders (one tile held ahead). Finished tiles travel
  * to rank 0 as one message each, overlapping the next tile's work; after its
  * workers end, a rank says how many it sent, and the server ends when every
  * rank has said so and that many tiles have arrived.
  *
  * Messages on the kept communicator (fr_keep.qcomm):
- *   TAG_REQ   uint64 {op, arg, reply tag}   op: Q_NEXT, Q_CLAIM (arg: tile), Q_DONE (arg: tiles sent)
- *   reply     int64 {tile or claimed, stop} on the reply tag (none for Q_DONE)
+ *   TAG_REQ   uint64 {op, arg, reply tag}   op: Q_NEXT (arg: the previous tile, or UINT64_MAX),
+ *                                           Q_DONE (arg: tiles sent)
+ *   reply     int64 {tile or -1, stop} on the reply tag (none for Q_DONE)
  *   TAG_TILE  uint32 {tile, 0, 0, 0} then the tile's pixels row by row (NCH floats each);
  *             the header alone when the tile could not be packed (the sender fails the frame) */
 #include <limits.h>
@@ -24,7 +28,7 @@
 
 #include "bv_render_internal.h"
 
-enum { Q_NEXT = 1, Q_CLAIM = 2, Q_DONE = 3 };
+enum { Q_NEXT = 1, Q_DONE = 3 };
 enum { TAG_REQ = 1, TAG_TILE = 2, TAG_FIRST_REPLY = 16, TAG_SPAN = 30000 };
 enum { HDR = 16 }; /* bytes before a tile's pixels */
 
@@ -80,11 +84,24 @@ static void place_tile(frame *fr, const unsigned char *buf, size_t n) {
     memcpy(fr->screen.img + ((size_t)y * fr->sc->width + x0) * NCH, px, row * sizeof(float));
 }
 
+/* A free neighbour of prev worth rendering, claimed, or -1. */
+static int64_t take_neighbour(frame *fr, uint64_t prev) {
+  if (!fr->sc->prefer_neighbors || prev >= fr->screen.ntiles) return -1;
+  const int64_t px = (int64_t)(prev % fr->screen.tx), py = (int64_t)(prev / fr->screen.tx);
+  const int dx[4] = {1, 0, -1, 0}, dy[4] = {0, 1, 0, -1};
+  for (int i = 0; i < 4; i++) {
+    const int64_t nx = px + dx[i], ny = py + dy[i];
+    if (nx < 0 || ny < 0 || nx >= fr->screen.tx || ny >= fr->screen.ty) continue;
+    const uint32_t t = (uint32_t)(ny * fr->screen.tx + nx);
+    if (fr->sched.cost[t] > fr->sched.min_cost && claim_local(fr, t)) return t;
+  }
+  return -1;
+}
+
 static void answer(frame *fr, const uint64_t msg[3], int source) {
   fr_sched *q = &fr->sched;
   int64_t reply[2] = {-1, 0};
-  if (msg[0] == Q_NEXT) reply[0] = take_local(fr);
-  else if (msg[0] == Q_CLAIM) reply[0] = msg[1] < fr->screen.ntiles && claim_local(fr, (uint32_t)msg[1]);
+  if (msg[0] == Q_NEXT && (reply[0] = take_neighbour(fr, msg[1])) < 0) reply[0] = take_local(fr);
   if (!q->stop && q->cancelled != NULL && q->cancelled(q->cancel_ctx)) q->stop = 1;
   reply[1] = q->stop;
   if (msg[2] < TAG_FIRST_REPLY || msg[2] >= TAG_FIRST_REPLY + TAG_SPAN) {
@@ -194,48 +211,78 @@ void bv__hostq_finish(frame *fr) {
     fail(fr, BV_EMPI, "telling rank 0 the tiles sent failed");
 }
 
-int64_t bv__hostq_ask(frame *fr, int claim, uint32_t tile) {
-  const double t0 = bv_now();
+/* Sends a's request for the tile after prev. */
+static void post(frame *fr, hostq_ask *a, int64_t prev) {
   const int tag = TAG_FIRST_REPLY + (int)(atomic_fetch_add(&fr->sched.qtag, 1u) % TAG_SPAN);
-  uint64_t msg[3] = {claim ? Q_CLAIM : Q_NEXT, tile, (uint64_t)tag};
-  int64_t reply[2] = {-1, 1};
-  MPI_Request r[2];
+  a->msg[0] = Q_NEXT;
+  a->msg[1] = prev >= 0 ? (uint64_t)prev : UINT64_MAX;
+  a->msg[2] = (uint64_t)tag;
+  a->reply[0] = -1, a->reply[1] = 1;
   MPI_Comm comm = fr->keep->qcomm;
-  bv_progress_waiting("a tile from the tile queue", 0);
-  if (MPI_Irecv(reply, 2, MPI_INT64_T, 0, tag, comm, &r[1]) != MPI_SUCCESS ||
-      MPI_Isend(msg, 3, MPI_UINT64_T, 0, TAG_REQ, comm, &r[0]) != MPI_SUCCESS ||
-      bv_mpi_poll_wait(2, r, NULL) != MPI_SUCCESS) {
-    fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
-    return claim ? 0 : -1;
-  }
-  bv_progress();
-  if (reply[1]) fr->sched.stop = 1;
-  bv__add_comm(fr, bv_now() - t0);
-  return reply[0];
+  a->pending = MPI_Irecv(a->reply, 2, MPI_INT64_T, 0, tag, comm, &a->r[1]) == MPI_SUCCESS &&
+               MPI_Isend(a->msg, 3, MPI_UINT64_T, 0, TAG_REQ, comm, &a->r[0]) == MPI_SUCCESS;
+  if (!a->pending) fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
 }
 
-void bv__hostq_send_tile(frame *fr, uint32_t tile) {
+int64_t bv__hostq_next(frame *fr, hostq_ask *a, int64_t prev) {
   const double t0 = bv_now();
+  if (!a->pending) post(fr, a, prev);
+  if (!a->pending) return -1;
+  bv_progress_waiting("a tile from the tile queue", 0);
+  a->pending = 0;
+  if (bv_mpi_poll_wait(2, a->r, NULL) != MPI_SUCCESS) {
+    fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
+    return -1;
+  }
+  bv_progress();
+  if (a->reply[1]) fr->sched.stop = 1;
+  const int64_t t = a->reply[0] < (int64_t)fr->screen.ntiles ? a->reply[0] : -1;
+  if (t >= 0) post(fr, a, t); /* the next one travels while this one renders */
+  bv__add_comm(fr, bv_now() - t0);
+  return t;
+}
+
+/* Completes a's tile message in flight, if any. */
+static void send_done(frame *fr, hostq_ask *a) {
+  if (a->sbuf == NULL) return;
+  if (bv_mpi_poll_wait(1, &a->sreq, NULL) != MPI_SUCCESS) fail(fr, BV_EMPI, "sending a tile to rank 0 failed");
+  free(a->sbuf);
+  a->sbuf = NULL;
+}
+
+void bv__hostq_send_tile(frame *fr, hostq_ask *a, uint32_t tile) {
+  const double t0 = bv_now();
+  send_done(fr, a); /* the previous tile's, sent while this one rendered */
   uint32_t x0, x1, y0, y1;
   tile_box(fr, tile, &x0, &x1, &y0, &y1);
   const size_t row = (size_t)(x1 - x0) * NCH, n = HDR + (size_t)(y1 - y0) * row * sizeof(float);
+  unsigned char *buf = n <= INT_MAX ? calloc(1, n < HDR ? HDR : n) : NULL;
   unsigned char hdr[HDR] = {0};
-  unsigned char *buf = n <= INT_MAX ? malloc(n) : NULL;
-  memcpy(buf ? buf : hdr, &tile, sizeof tile);
-  if (buf == NULL) {
+  if (buf == NULL) { /* the header alone: rank 0 counts it, this rank fails the frame */
     fail(fr, BV_ENOMEM, "out of memory for a tile's message");
-  } else {
-    memset(buf + sizeof tile, 0, HDR - sizeof tile);
-    float *px = (float *)(buf + HDR);
-    for (uint32_t y = y0; y < y1; y++, px += row)
-      memcpy(px, fr->screen.img + ((size_t)y * fr->sc->width + x0) * NCH, row * sizeof(float));
+    memcpy(hdr, &tile, sizeof tile);
+    MPI_Request r;
+    if (MPI_Isend(hdr, HDR, MPI_BYTE, 0, TAG_TILE, fr->keep->qcomm, &r) == MPI_SUCCESS &&
+        bv_mpi_poll_wait(1, &r, NULL) == MPI_SUCCESS)
+      atomic_fetch_add(&fr->sched.tiles_sent, 1);
+    return;
   }
-  MPI_Request r;
-  if (MPI_Isend(buf ? buf : hdr, buf ? (int)n : HDR, MPI_BYTE, 0, TAG_TILE, fr->keep->qcomm, &r) != MPI_SUCCESS ||
-      bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
+  memcpy(buf, &tile, sizeof tile);
+  float *px = (float *)(buf + HDR);
+  for (uint32_t y = y0; y < y1; y++, px += row)
+    memcpy(px, fr->screen.img + ((size_t)y * fr->sc->width + x0) * NCH, row * sizeof(float));
+  if (MPI_Isend(buf, (int)n, MPI_BYTE, 0, TAG_TILE, fr->keep->qcomm, &a->sreq) != MPI_SUCCESS) {
     fail(fr, BV_EMPI, "sending a tile to rank 0 failed");
-  else
+    free(buf);
+  } else {
+    a->sbuf = buf;
     atomic_fetch_add(&fr->sched.tiles_sent, 1);
-  free(buf);
+  }
+  bv__add_comm(fr, bv_now() - t0);
+}
+
+void bv__hostq_flush(frame *fr, hostq_ask *a) {
+  const double t0 = bv_now();
+  send_done(fr, a);
   bv__add_comm(fr, bv_now() - t0);
 }

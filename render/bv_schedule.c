@@ -20,7 +20,6 @@ void bv__add_comm(frame *fr, double t) {
 
 /* Claims tile t for this thread; 1 if nobody had it. */
 static int claim(frame *fr, uint32_t t) {
-  if (fr->sched.msg && bv_store_rank(fr->s) != 0) return bv__hostq_ask(fr, 1, t) == 1;
   if (!fr->sched.use_mpi) {
     uint8_t zero = 0;
     return atomic_compare_exchange_strong(&fr->sched.claimed[t], &zero, 1);
@@ -37,7 +36,8 @@ static int claim(frame *fr, uint32_t t) {
 /* Next tile for a thread whose previous tile was prev (-1: none): a free
  * neighbour of prev when neighbour preference is on (its bricks are likely
  * still cached), else the most expensive tile nobody has claimed. */
-static int64_t next_tile(frame *fr, int64_t prev) {
+static int64_t next_tile(frame *fr, int64_t prev, hostq_ask *q) {
+  if (fr->sched.msg && bv_store_rank(fr->s) != 0) return bv__hostq_next(fr, q, prev); /* rank 0 chooses */
   if (fr->sc->prefer_neighbors && prev >= 0) {
     int64_t px = prev % fr->screen.tx, py = prev / fr->screen.tx;
     const int dx[4] = {1, 0, -1, 0}, dy[4] = {0, 1, 0, -1};
@@ -48,7 +48,6 @@ static int64_t next_tile(frame *fr, int64_t prev) {
       if (fr->sched.cost[t] > fr->sched.min_cost && claim(fr, t)) return t;
     }
   }
-  if (fr->sched.msg && bv_store_rank(fr->s) != 0) return bv__hostq_ask(fr, 0, 0);
   for (;;) {
     uint64_t k;
     if (fr->sched.use_mpi) {
@@ -72,7 +71,8 @@ static void *worker(void *p) {
   bv_diag d = {0};
   tile_ws *ws = bv__tile_ws_new(fr);
   int rc = ws != NULL ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
-  for (int64_t prev = -1, k; rc == 0 && (k = next_tile(fr, prev)) >= 0; prev = k) {
+  hostq_ask q = {0};
+  for (int64_t prev = -1, k; rc == 0 && (k = next_tile(fr, prev, &q)) >= 0; prev = k) {
     if (fr->sched.stop || (fr->sched.cancelled != NULL && fr->sched.cancelled(fr->sched.cancel_ctx))) {
       fr->sched.stop = 1; /* claimed, not rendered: the counter still runs out */
       atomic_fetch_add(&fr->sched.tiles_cancelled, 1);
@@ -80,6 +80,7 @@ static void *worker(void *p) {
     }
     double t = bv_now();
     rc = bv__render_tile(fr, a->cam, (uint32_t)k, ws, &d);
+    if (rc == 0 && fr->sched.msg && bv_store_rank(fr->s) != 0) bv__hostq_send_tile(fr, &q, (uint32_t)k);
     atomic_fetch_add(&fr->count.tiles_done, 1);
     bv_progress();
     busy += bv_now() - t;
@@ -93,9 +94,10 @@ static void *worker(void *p) {
   }
   pthread_mutex_unlock(&fr->count.lock);
   /* After an error keep taking tiles so the shared counter still runs out. */
-  if (rc != 0)
-    while (next_tile(fr, -1) >= 0) {
+  if (rc != 0 || q.pending)
+    while (next_tile(fr, -1, &q) >= 0) {
     }
+  if (fr->sched.msg) bv__hostq_flush(fr, &q);
   bv__tile_ws_free(ws);
   return NULL;
 }

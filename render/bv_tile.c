@@ -254,10 +254,9 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
         for (int c = 0; c < 4; c++) px[c] = (float)r->acc[c];
       }
     }
-  /* Under MPI the tile goes to rank 0's image now, overlapping the next
-   * tiles' work: one message (request/reply), or row by row into its window
-   * (one-sided; the frame's end flushes). */
-  if (fr->sched.msg && bv_store_rank(fr->s) != 0) bv__hostq_send_tile(fr, tile);
+  /* Under one-sided MPI the tile goes to rank 0's window now, row by row,
+   * overlapping the next tiles' work; the frame's end flushes. (With
+   * request/reply its worker sends it: bv_schedule.c.) */
   if (fr->sched.use_mpi && bv_store_rank(fr->s) != 0) {
     double t0 = bv_now();
     for (uint32_t y = y0; y < y1; y++) {

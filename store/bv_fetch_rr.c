@@ -13,23 +13,49 @@
 
 enum { TAG_REQ = 1, TAG_FIRST_REPLY = 16, TAG_SPAN = 30000 };
 
+enum { SENDS = 16 }; /* replies in flight at once: their bytes are the mapping's */
+
+/* Completes whichever of the helper's replies are done, keeping the rest in
+ * order at the front; with wait, at least one. */
+static int reap(MPI_Request *sq, int n, int wait) {
+  int done = 0, idx[SENDS];
+  for (unsigned idle = 0;;) {
+    MPI_Testsome(n, sq, &done, idx, MPI_STATUSES_IGNORE);
+    if (done == MPI_UNDEFINED) done = 0;
+    if (done > 0 || !wait) break;
+    bv_mpi_nap(&idle);
+  }
+  int k = 0;
+  for (int i = 0; i < n; i++)
+    if (sq[i] != MPI_REQUEST_NULL) sq[k++] = sq[i];
+  return k;
+}
+
 static void *rr_helper(void *arg) {
   bv_store *s = arg;
+  MPI_Request sq[SENDS];
+  int ns = 0;
   for (;;) {
     uint64_t msg[3];
     MPI_Status st;
     MPI_Request rq;
-    if (MPI_Irecv(msg, 3, MPI_UINT64_T, MPI_ANY_SOURCE, TAG_REQ, s->rr_comm, &rq) != MPI_SUCCESS)
-      break;
-    bv_mpi_poll_wait(1, &rq, &st);
+    if (MPI_Irecv(msg, 3, MPI_UINT64_T, MPI_ANY_SOURCE, TAG_REQ, s->rr_comm, &rq) != MPI_SUCCESS) break;
+    for (unsigned idle = 0;;) { /* the next request, finishing replies meanwhile */
+      int flag = 0;
+      MPI_Test(&rq, &flag, &st);
+      if (flag) break;
+      if (ns > 0) ns = reap(sq, ns, 0);
+      bv_mpi_nap(&idle);
+    }
     if (msg[0] == UINT64_MAX && st.MPI_SOURCE == s->rank) break; /* stop */
     uint64_t disp = msg[0], n = msg[1], len = s->map_len[s->rank];
     int ok = disp <= len && n <= len - disp && n <= INT_MAX;
-    MPI_Request sq;
-    MPI_Isend(ok ? s->map + disp : NULL, ok ? (int)n : 0, MPI_BYTE, st.MPI_SOURCE, (int)msg[2],
-              s->rr_comm, &sq);
-    bv_mpi_poll_wait(1, &sq, NULL);
+    if (ns == SENDS) ns = reap(sq, ns, 1);
+    if (MPI_Isend(ok ? s->map + disp : NULL, ok ? (int)n : 0, MPI_BYTE, st.MPI_SOURCE, (int)msg[2], s->rr_comm,
+                  &sq[ns]) == MPI_SUCCESS)
+      ns++;
   }
+  if (ns > 0) bv_mpi_poll_wait(ns, sq, NULL);
   return NULL;
 }
 
