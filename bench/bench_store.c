@@ -55,11 +55,12 @@ int main(int argc, char **argv) {
   MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank, MPI_INFO_NULL, &node);
   MPI_Comm_size(node, &nnode);
   MPI_Comm_free(&node);
-  for (int t = nnode == size ? BV_TRANSPORT_RMA : BV_TRANSPORT_RR; t <= BV_TRANSPORT_RR; t++)
+  const int first = nnode == size ? BV_TRANSPORT_RMA : BV_TRANSPORT_RR;
+  for (int t = first; t <= BV_TRANSPORT_RR; t++)
     for (size_t k = 0; k < sizeof Bs / sizeof Bs[0]; k++) {
       char path[512];
       snprintf(path, sizeof path, "%s/bench_store_%u.bv", dir, Bs[k]);
-      if (rank == 0 && t == BV_TRANSPORT_RMA) {
+      if (rank == 0 && t == first) {
         uint64_t dims[3] = {n, n, n};
         bv_gen *g;
         bv_diag d;

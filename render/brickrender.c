@@ -73,9 +73,10 @@ static const char help[] =
     "                      rr: two-sided messages (rank 0 hands out tiles and collects them,\n"
     "                      a helper thread per rank serves bricks); auto: rma when every rank\n"
     "                      is on one node, else rr\n"
-    "  --net-timeout S     a rank that has made no progress for S seconds while rendering\n"
-    "                      says which rank and node it waits for (a node or its link lost),\n"
-    "                      and ends the job at 2 S (default 10; 0: never)\n"
+    "  --net-timeout S     ranks on several nodes: a rank that has made no progress for S\n"
+    "                      seconds while rendering says which rank and node it waits for\n"
+    "                      (a node or its link lost), and ends the job at 2 S (default 10;\n"
+    "                      0: never)\n"
     "  --verbose           first line: ranks, nodes and the transport chosen\n"
     "  --no-prefetch       fetch other ranks' bricks only when a ray needs them (default: a\n"
     "                      tile asks for all its remote bricks before it starts)\n"
@@ -404,7 +405,7 @@ static void *watchdog(void *p) {
 }
 
 static void watchdog_start(double limit, char (*nodes)[MPI_MAX_PROCESSOR_NAME], int size, bv_store *s) {
-  if (limit <= 0 || size < 2) return;
+  if (limit <= 0 || bv_store_nodes(s) < 2) return; /* on one node no link is lost */
   wd.s = s;
   wd.limit = limit;
   wd.nodes = nodes;

@@ -88,7 +88,7 @@ static void *shadow_worker(void *p) {
   int rc = 0;
   for (uint32_t k; rc == 0 && !j->err && (k = atomic_fetch_add(&j->next, 1)) < L->gd[2];) {
     if ((int)(k % (uint32_t)j->size) != j->rank) continue;
-    for (uint32_t y = 0; rc == 0 && y < L->gd[1]; y++)
+    for (uint32_t y = 0; rc == 0 && y < L->gd[1]; y++, bv_progress()) /* a row done: progress */
       for (uint32_t x = 0; rc == 0 && x < L->gd[0]; x++) {
         const double q[3] = {fmin(x * L->g, fr->vox.vhi[0] - 0.5), fmin(y * L->g, fr->vox.vhi[1] - 0.5),
                              fmin(k * L->g, fr->vox.vhi[2] - 0.5)};
