@@ -89,6 +89,16 @@ foreach(np 1 2 3 4)
     ENVIRONMENT "${BV_MPI_ENV}")
 endforeach()
 
+# The same with the two-sided transport on one node (across nodes it is the
+# one auto chooses: test_nodes_mpi).
+foreach(np 2 3)
+  add_test(NAME test_render_mpi_rr_np${np}
+           COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${BV_MPI_FLAGS}
+                   $<TARGET_FILE:test_render_mpi>)
+  set_tests_properties(test_render_mpi_rr_np${np} PROPERTIES TIMEOUT 180 PROCESSORS 2
+    ENVIRONMENT "${BV_MPI_ENV};BV_TEST_TRANSPORT=rr")
+endforeach()
+
 # The harness itself: a test that fails on the last rank while the others
 # wait in a barrier must end the job at once with that rank's message, not
 # hang until the timeout.
@@ -165,7 +175,7 @@ add_test(NAME test_view_browser
 add_test(NAME test_view_browser_store
          COMMAND sh -c "\"$1\" gen marschner-lobb --dims 64x64x64 --type u8 -o \"$2.raw\" > /dev/null && \"$1\" build \"$2.raw\" --dims 64x64x64 --type u8 --brick 16 --quiet -o \"$2\" && rm -f \"$2.raw\""
                  sh $<TARGET_FILE:bricktool> ${CMAKE_CURRENT_BINARY_DIR}/view_browser.bv)
-set_tests_properties(test_view_browser_store PROPERTIES FIXTURES_SETUP view_browser_store)
+set_tests_properties(test_view_browser_store PROPERTIES FIXTURES_SETUP view_browser_store TIMEOUT 60)
 set_tests_properties(test_view_browser PROPERTIES TIMEOUT 300 FIXTURES_REQUIRED view_browser_store
   ENVIRONMENT "${BV_MPI_ENV}")
 
