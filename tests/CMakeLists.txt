@@ -81,22 +81,22 @@ set_tests_properties(test_render_lod PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
 
 add_executable(test_render_mpi test_render_mpi.c)
 target_link_libraries(test_render_mpi PRIVATE bv_test_util bv_render bv_warnings)
-foreach(np 1 2 3 4)
-  add_test(NAME test_render_mpi_np${np}
+# test_render_mpi_np*: the transport auto chooses (one-sided on one node);
+# test_render_mpi_rr_np*: the two-sided one on one node too (across nodes,
+# where auto chooses it: test_nodes_mpi).
+foreach(case 1:auto 2:auto 3:auto 4:auto 2:rr 3:rr)
+  string(REPLACE ":" ";" c ${case})
+  list(GET c 0 np)
+  list(GET c 1 tr)
+  set(name test_render_mpi_np${np})
+  if(tr STREQUAL rr)
+    set(name test_render_mpi_rr_np${np})
+  endif()
+  add_test(NAME ${name}
            COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${BV_MPI_FLAGS}
                    $<TARGET_FILE:test_render_mpi>)
-  set_tests_properties(test_render_mpi_np${np} PROPERTIES TIMEOUT 180 PROCESSORS 2
-    ENVIRONMENT "${BV_MPI_ENV}")
-endforeach()
-
-# The same with the two-sided transport on one node (across nodes it is the
-# one auto chooses: test_nodes_mpi).
-foreach(np 2 3)
-  add_test(NAME test_render_mpi_rr_np${np}
-           COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${BV_MPI_FLAGS}
-                   $<TARGET_FILE:test_render_mpi>)
-  set_tests_properties(test_render_mpi_rr_np${np} PROPERTIES TIMEOUT 180 PROCESSORS 2
-    ENVIRONMENT "${BV_MPI_ENV};BV_TEST_TRANSPORT=rr")
+  set_tests_properties(${name} PROPERTIES TIMEOUT 180 PROCESSORS 2
+    ENVIRONMENT "${BV_MPI_ENV};BV_TEST_TRANSPORT=${tr}")
 endforeach()
 
 # The harness itself: a test that fails on the last rank while the others
@@ -182,7 +182,7 @@ set_tests_properties(test_view_browser PROPERTIES TIMEOUT 300 FIXTURES_REQUIRED 
 # Across simulated nodes (tests/simnodes.sh: a network namespace, hostname
 # and TCP link per node): the MPI tests, brickrender's pictures and faults.
 # Skipped (exit 77), never passed, where namespaces cannot be made.
-foreach(part mpi cli faults viewer)
+foreach(part mpi cli faults viewer slurm)
   add_test(NAME test_nodes_${part}
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_nodes.sh ${part} ${PROJECT_BINARY_DIR})
   set_tests_properties(test_nodes_${part} PROPERTIES TIMEOUT 400 PROCESSORS 2 SKIP_RETURN_CODE 77

@@ -16,7 +16,10 @@
 #   viewer  brickrender --serve with a rank on another node: a refined frame
 #           equal to brickrender's picture, the figures naming the nodes and
 #           the transport; that node's link down: the client is told why and
-#           the job ends within 30 s (tests/nodes_viewer.py).
+#           the job ends within 30 s (tests/nodes_viewer.py);
+#   slurm   a Slurm cluster on the nodes (tests/simslurm.sh): srun --mpi=pmix
+#           and mpirun inside sbatch give one rank's image (skipped without
+#           slurm-wlm and munge).
 # Exit 77 (ctest: skipped, never passed) where simulated nodes cannot be made.
 set -u
 PART=$1 B=$(readlink -f "$2")
@@ -26,6 +29,10 @@ SIM="$HERE/simnodes.sh"
 BT="$B/bricktool/bricktool" BR="$B/render/brickrender"
 W=$(mktemp -d "${TMPDIR:-/tmp}/bvnodes.XXXXXX")
 trap 'rm -rf "$W"' EXIT
+store() { # DIMS BRICK: a Marschner-Lobb u8 store at $W/ml.bv
+  "$BT" gen marschner-lobb --dims "$1" --type u8 -o "$W/ml.raw" > /dev/null &&
+    "$BT" build "$W/ml.raw" --dims "$1" --type u8 --brick "$2" --quiet -o "$W/ml.bv" && rm -f "$W/ml.raw"
+}
 export BT BR W HERE
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 fails=0
@@ -59,8 +66,7 @@ mpi)
   done
   ;;
 cli)
-  "$BT" gen marschner-lobb --dims 72x64x60 -o "$W/ml.raw" > /dev/null || exit 1
-  "$BT" build "$W/ml.raw" --dims 72x64x60 --type u8 --brick 16 --quiet -o "$W/ml.bv" || exit 1
+  store 72x64x60 16 || exit 1
   cat > "$W/cli.sh" <<'EOF'
 . "$W/on.sh"
 fails=0
@@ -117,8 +123,7 @@ EOF
   fails=$?
   ;;
 faults)
-  "$BT" gen marschner-lobb --dims 128x128x128 -o "$W/ml.raw" > /dev/null || exit 1
-  "$BT" build "$W/ml.raw" --dims 128x128x128 --type u8 --brick 16 --quiet -o "$W/ml.bv" || exit 1
+  store 128x128x128 16 || exit 1
   cat > "$W/faults.sh" <<'EOF'
 . "$W/on.sh"
 fails=0
@@ -178,10 +183,35 @@ EOF
   fails=$?
   ;;
 viewer)
-  "$BT" gen marschner-lobb --dims 48x40x36 --type u8 -o "$W/ml.raw" > /dev/null || exit 1
-  "$BT" build "$W/ml.raw" --dims 48x40x36 --type u8 --brick 16 --quiet -o "$W/ml.bv" || exit 1
+  store 48x40x36 16 || exit 1
   PY=$(command -v /usr/bin/python3 || command -v python3)
   "$SIM" run -n 2 -- bash -c "ip netns exec \"\$SIMNODES_NS-node1\" env BRICKRENDER=$BR $PY $HERE/nodes_viewer.py $W/ml.bv $W"
+  fails=$?
+  ;;
+slurm)
+  # Launched as users do on a Slurm cluster: srun --mpi=pmix, and mpirun in
+  # an sbatch job; skipped where Slurm is not installed.
+  command -v slurmd > /dev/null && command -v munged > /dev/null || { echo "no slurm-wlm and munge: skipped"; exit 77; }
+  store 72x64x60 16 || exit 1
+  "$BR" "$W/ml.bv" --width 96 --height 80 --shade -o "$W/ref.png" --float "$W/ref.npy" --quiet || exit 1
+  printf '%s\n' '#!/bin/sh' "#SBATCH -N 2 --ntasks-per-node=1 -o $W/job.out" \
+    "mpirun --allow-run-as-root --mca oob_tcp_keepalive_time 10 --mca oob_tcp_keepalive_intvl 2 --mca oob_tcp_keepalive_probes 3 $BR $W/ml.bv --width 96 --height 80 --shade -o $W/batch.png --float $W/batch.npy --verbose" \
+    > "$W/job.sh"
+  cat > "$W/slurm.sh" <<'EOF'
+export OMPI_MCA_oob_tcp_if_include=$SIMNODES_SUBNET OMPI_MCA_btl_tcp_if_include=$SIMNODES_SUBNET
+fails=0
+srun --mpi=pmix -N 2 -n 2 "$BR" "$W/ml.bv" --width 96 --height 80 --shade -o "$W/srun.png" \
+  --float "$W/srun.npy" --verbose > "$W/srun.out" 2>&1
+if cmp -s "$W/ref.npy" "$W/srun.npy" && grep -q "2 ranks on 2 nodes (0 node1, 1 node2), transport rr" "$W/srun.out"; then
+  echo "ok: srun --mpi=pmix on 2 nodes: the same image as one rank"
+else echo "FAIL: srun"; cat "$W/srun.out"; fails=$((fails + 1)); fi
+sbatch --wait "$W/job.sh" > /dev/null
+if cmp -s "$W/ref.npy" "$W/batch.npy" && grep -q "2 ranks on 2 nodes" "$W/job.out"; then
+  echo "ok: sbatch with mpirun on 2 nodes: the same image as one rank"
+else echo "FAIL: sbatch"; cat "$W/job.out"; fails=$((fails + 1)); fi
+exit $fails
+EOF
+  "$SIM" run -n 2 -- "$HERE/simslurm.sh" bash "$W/slurm.sh"
   fails=$?
   ;;
 *)
