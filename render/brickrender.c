@@ -376,7 +376,7 @@ static void *watchdog(void *p) {
       continue;
     }
     /* Said once at the limit; mpirun, which loses the node's daemon too
-     * (README: keepalive), gets until twice the limit to end the job
+     * (docs/cluster.md: keepalive), gets until twice the limit to end the job
      * itself, since MPI_Abort can wait for a daemon it no longer reaches. */
     if (told && age < 2 * wd.limit) continue;
     if (told) {

@@ -193,7 +193,7 @@ static int count_nodes(bv_store *s, bv_diag *d) {
 /* Resolves BV_TRANSPORT_AUTO (bv_store.h): the same answer on every rank. */
 static void choose_transport(bv_store *s) {
   s->why = "asked";
-  if (s->opt.transport != BV_TRANSPORT_RMA && s->opt.transport != BV_TRANSPORT_RR) {
+  if (s->opt.transport == BV_TRANSPORT_AUTO) {
     s->asked_auto = 1;
     if (s->nnodes <= 1) {
       s->opt.transport = BV_TRANSPORT_RMA;
@@ -225,7 +225,10 @@ static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_s
   MPI_Comm_set_errhandler(s->comm, MPI_ERRORS_RETURN);
   MPI_Comm_rank(s->comm, &s->rank);
   MPI_Comm_size(s->comm, &s->size);
+  s->ops = &bv__fetch_rma_ops; /* until choose_transport */
   int rc = count_nodes(s, d);
+  if (rc == 0 && (unsigned)s->opt.transport > BV_TRANSPORT_AUTO)
+    rc = bv_diag_set(d, BV_EINVAL, "%s: unknown transport %d", path, (int)s->opt.transport);
   if (rc == 0) choose_transport(s);
 
   if (base != NULL) {

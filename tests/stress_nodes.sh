@@ -10,7 +10,6 @@ N=${1:?runs} PART=${2:?part} BUILD=${3:-build}
 HERE=$(cd "$(dirname "$0")" && pwd)
 LIMIT=${STRESS_TIMEOUT:-600}
 command -v stress-ng > /dev/null || { echo "stress_nodes.sh: needs stress-ng"; exit 2; }
-[ -n "${NODES_CONFIGS:-}" ] && export NODES_CONFIGS="${NODES_CONFIGS//,/ }"
 stress-ng --cpu $((2 * $(nproc))) --timeout 0 --quiet &
 SPID=$!
 trap 'kill $SPID 2> /dev/null; wait $SPID 2> /dev/null' EXIT

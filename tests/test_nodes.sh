@@ -50,8 +50,8 @@ EOF
 
 case $PART in
 mpi)
-  for cfg in ${NODES_CONFIGS:-"2 1" "3 1" "4 1" "2 2"}; do
-    set -- $cfg
+  for cfg in ${NODES_CONFIGS:-2,1 3,1 4,1 2,2}; do # nodes,ranks per node
+    set -- ${cfg/,/ }
     for prog in test_store_mpi test_render_mpi; do
       out=$("$SIM" run -n "$1" -- bash -c ". $W/on.sh; on $1 $2 $B/tests/$prog" 2>&1)
       rc=$?

@@ -242,17 +242,16 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     if (gen_window) {
       MPI_Win_allocate(rank == 0 ? 8 : 0, 8, MPI_INFO_NULL, MPI_COMM_WORLD, &genp, &win);
       MPI_Win_lock_all(0, win);
-    } else if (rank == 0) {
-      genp = malloc(sizeof *genp);
     }
     doc = malloc(sizeof *doc);
     figs = rank == 0 ? malloc(sizeof *figs * (size_t)size) : NULL;
-    if (doc == NULL || (rank == 0 && (figs == NULL || genp == NULL)))
-      rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+    if (doc == NULL || (rank == 0 && figs == NULL)) rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
     rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d);
     if (rc == 0 && rank == 0) {
-      *genp = 0;
-      bv_view_server_set_gen_mirror(srv, genp);
+      if (gen_window) {
+        *genp = 0;
+        bv_view_server_set_gen_mirror(srv, genp);
+      }
       atomic_store(&running, srv);
       printf("brickrender: viewer at http://%s:%d/?token=%s (%d rank%s; Ctrl-C stops)\n", o->addr,
              bv_view_server_port(srv), tok, size, size > 1 ? "s" : "");
@@ -352,8 +351,6 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
   if (win != MPI_WIN_NULL) {
     MPI_Win_unlock_all(win);
     MPI_Win_free(&win);
-  } else {
-    free(genp);
   }
   atomic_store(&running, NULL);
   if (srv) bv_view_server_set_gen_mirror(srv, NULL);
