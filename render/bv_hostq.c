@@ -131,6 +131,12 @@ static void *server(void *p) {
       break;
     }
     if (!flag) {
+      if (idle == 16) /* about to nap: name the first rank not done, for a watchdog */
+        for (int r = 1; r < size; r++)
+          if (!atomic_load(&fr->sched.rank_done[r])) {
+            bv_progress_waiting("tiles", r);
+            break;
+          }
       bv_mpi_nap(&idle);
       continue;
     }
@@ -171,7 +177,6 @@ static void *server(void *p) {
     place_tile(fr, buf, (size_t)n);
   }
   free(buf);
-  atomic_store(&fr->sched.server_done, size - 1);
   return NULL;
 }
 
@@ -187,17 +192,6 @@ int bv__hostq_start(frame *fr) {
 void bv__hostq_finish(frame *fr) {
   if (bv_store_rank(fr->s) == 0) {
     if (fr->sched.server_on) {
-      /* Name the first rank still working, for a watchdog. */
-      const int size = bv_store_size(fr->s);
-      for (int r = 1; r < size;) {
-        if (atomic_load(&fr->sched.server_done) == size - 1) break;
-        if (r < size && atomic_load(&fr->sched.rank_done[r])) {
-          r++;
-          continue;
-        }
-        bv_progress_waiting("tiles", r);
-        nanosleep(&(struct timespec){0, 2000000}, NULL);
-      }
       pthread_join(fr->sched.server, NULL);
       bv_progress_waiting(NULL, -1);
       fr->sched.server_on = 0;

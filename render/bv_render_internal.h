@@ -250,7 +250,6 @@ typedef struct fr_sched {
   pthread_t server;         /* rank 0: the host queue's thread */
   int server_on;
   _Atomic uint8_t *rank_done; /* rank 0: per rank, said how many tiles it sent */
-  _Atomic int server_done;  /* rank 0: the server ended */
   _Atomic unsigned qtag;    /* other ranks: the next reply tag */
   _Atomic uint64_t tiles_sent;
   _Atomic uint64_t local_next;
