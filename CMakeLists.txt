@@ -58,11 +58,13 @@ if(BV_FUZZ)
   target_link_options(bv_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 
+add_subdirectory(common)
 add_subdirectory(store)
 add_subdirectory(formats)
 add_subdirectory(render)
 add_subdirectory(view)
 add_subdirectory(bricktool)
+add_subdirectory(brickrender)
 
 if(BV_BUILD_TESTS)
   enable_testing()

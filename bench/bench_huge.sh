@@ -20,7 +20,7 @@ N=${2:-3072}
 WORK=${3:-$(mktemp -d "${TMPDIR:-/tmp}/bvhuge.XXXXXX")}
 HERE=$(cd "$(dirname "$0")" && pwd)
 BT="$BUILD/bricktool/bricktool"
-BR="$BUILD/render/brickrender"
+BR="$BUILD/brickrender/brickrender"
 mkdir -p "$WORK"
 trap 'rm -f "$WORK/huge.bv"' EXIT
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1

@@ -25,7 +25,7 @@ FRAMES=12
 HERE=$(cd "$(dirname "$0")" && pwd)
 SIM="$HERE/../tests/simnodes.sh"
 "$SIM" check
-BT=$BUILD/bricktool/bricktool BR=$BUILD/render/brickrender
+BT=$BUILD/bricktool/bricktool BR=$BUILD/brickrender/brickrender
 W=${BV_BENCH_DIR:-$(mktemp -d "${TMPDIR:-/tmp}/bvnodes.XXXXXX")}
 trap 'rm -rf "$W"' EXIT
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 W BR FRAMES

@@ -12,7 +12,7 @@ BUILD=${1:-build}
 FRAMES=${2:-12}
 HERE=$(cd "$(dirname "$0")" && pwd)
 DATA=${BV_DATA:-$HERE/../../shared/data}
-BT=$BUILD/bricktool/bricktool BR=$BUILD/render/brickrender
+BT=$BUILD/bricktool/bricktool BR=$BUILD/brickrender/brickrender
 W=$(mktemp -d "${TMPDIR:-/tmp}/bvopt.XXXXXX")
 trap 'rm -rf "$W"' EXIT
 cat > "$W/tf.json" <<'TF'

@@ -15,7 +15,7 @@ set -euo pipefail
 BUILD=${1:-build}
 FRAMES=72
 [ "${2:-}" = "--quick" ] && FRAMES=6
-BT=$BUILD/bricktool/bricktool BR=$BUILD/render/brickrender
+BT=$BUILD/bricktool/bricktool BR=$BUILD/brickrender/brickrender
 W=${BV_BENCH_DIR:-$(mktemp -d "${TMPDIR:-/tmp}/bvpaper.XXXXXX")}
 trap 'rm -rf "$W"' EXIT
 MPIRUN=(mpirun --oversubscribe)

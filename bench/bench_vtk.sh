@@ -15,7 +15,7 @@ set -euo pipefail
 BUILD=${1:-build}
 FRAMES=${2:-72}
 HERE=$(cd "$(dirname "$0")" && pwd)
-BT=$BUILD/bricktool/bricktool BR=$BUILD/render/brickrender
+BT=$BUILD/bricktool/bricktool BR=$BUILD/brickrender/brickrender
 W=$(mktemp -d "${TMPDIR:-/tmp}/bvvtk.XXXXXX")
 trap 'rm -rf "$W"' EXIT
 cat > "$W/tf.json" <<'TF'

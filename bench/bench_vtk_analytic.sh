@@ -17,7 +17,7 @@
 set -euo pipefail
 BUILD=${1:-build}
 HERE=$(cd "$(dirname "$0")" && pwd)
-BT=$BUILD/bricktool/bricktool BR=$BUILD/render/brickrender
+BT=$BUILD/bricktool/bricktool BR=$BUILD/brickrender/brickrender
 W=$(mktemp -d "${TMPDIR:-/tmp}/bvvtka.XXXXXX")
 trap 'rm -rf "$W"' EXIT
 "$BT" gen constant --value 100 --dims 64x48x40 --type u8 -o "$W/const.raw"

@@ -10,7 +10,7 @@
 
 #include <cjson/cJSON.h>
 
-#include "bv_raw.h"
+#include "bv_parse.h"
 
 void bv_scene_defaults(bv_scene *sc) {
   memset(sc, 0, sizeof *sc);

@@ -11,7 +11,7 @@ cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)"
 mkdir -p demo
 BT=build/bricktool/bricktool
-BR=build/render/brickrender
+BR=build/brickrender/brickrender
 $BT gen marschner-lobb --dims 256x256x256 --type u8 -o demo/ml256.raw
 $BT build demo/ml256.raw --dims 256x256x256 --type u8 -o demo/ml256.bv
 $BT verify demo/ml256.bv

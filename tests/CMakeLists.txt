@@ -50,7 +50,7 @@ list(TRANSFORM BV_STORE_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/store/)
 add_library(bv_store_noblosc STATIC ${BV_STORE_SOURCES})
 target_include_directories(bv_store_noblosc PUBLIC ${PROJECT_SOURCE_DIR}/store)
 target_compile_definitions(bv_store_noblosc PRIVATE BV_HAVE_ZSTD)
-target_link_libraries(bv_store_noblosc PUBLIC Threads::Threads m MPI::MPI_C
+target_link_libraries(bv_store_noblosc PUBLIC bv_common
   PRIVATE bv_warnings PkgConfig::XXHASH PkgConfig::CJSON PkgConfig::ZSTD)
 add_executable(test_store_codec_missing test_store_codec_missing.c)
 add_library(tu_mpi_noblosc STATIC tu_mpi.c)

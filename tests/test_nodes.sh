@@ -26,7 +26,7 @@ PART=$1 B=$(readlink -f "$2")
 HERE=$(cd "$(dirname "$0")" && pwd)
 SIM="$HERE/simnodes.sh"
 "$SIM" check || exit 77
-BT="$B/bricktool/bricktool" BR="$B/render/brickrender"
+BT="$B/bricktool/bricktool" BR="$B/brickrender/brickrender"
 W=$(mktemp -d "${TMPDIR:-/tmp}/bvnodes.XXXXXX")
 trap 'rm -rf "$W"' EXIT
 store() { # DIMS BRICK: a Marschner-Lobb u8 store at $W/ml.bv

@@ -25,7 +25,7 @@ import pytest
 import websocket
 from PIL import Image
 
-BR = os.environ.get("BRICKRENDER", "build/render/brickrender")
+BR = os.environ.get("BRICKRENDER", "build/brickrender/brickrender")
 BT = os.environ.get("BRICKTOOL", "build/bricktool/bricktool")
 MPIEXEC = os.environ.get("MPIEXEC", "mpiexec")
 TOKEN = "prototoken42"

@@ -5,6 +5,7 @@
 #include <stdint.h>
 
 #include "bv_error.h"
+#include "bv_parse.h"
 #include "bv_format.h"
 
 #ifdef __cplusplus
@@ -35,14 +36,6 @@ const void *bv_raw_view_slices(void *raw, uint64_t z0, uint64_t nz, bv_diag *d);
 /* Swaps the bytes of n voxels of size ts in place. */
 void bv_raw_swap(void *p, uint64_t n, unsigned ts);
 
-/* Parses "XxYxZ" into dims; rejects zeros and products that overflow 64 bits
- * (also when multiplied by the voxel size ts). */
-int bv_parse_dims(const char *s, unsigned ts, uint64_t dims[3], bv_diag *d);
-/* A decimal non-negative integer, a finite number, and three comma-separated
- * finite numbers; messages name flag and the text. */
-int bv_parse_u64(const char *flag, const char *s, uint64_t *v, bv_diag *d);
-int bv_parse_number(const char *flag, const char *s, double *v, bv_diag *d);
-int bv_parse_vec3(const char *flag, const char *s, double v[3], bv_diag *d);
 
 #ifdef __cplusplus
 }

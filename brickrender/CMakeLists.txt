@@ -1,0 +1,3 @@
+add_executable(brickrender brickrender.c)
+target_link_libraries(brickrender PRIVATE bv_render bv_view bv_formats bv_store bv_common PkgConfig::CJSON
+  bv_warnings)
