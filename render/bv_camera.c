@@ -2,7 +2,7 @@
 #define _GNU_SOURCE /* M_PI */
 #include <math.h>
 
-#include "bv_render_internal.h"
+#include "bv_scene.h"
 
 static void world_box(const bv_header *h, double lo[3], double hi[3]) {
   for (int a = 0; a < 3; a++) {
@@ -40,7 +40,7 @@ void bv_camera_orbit(const bv_header *h, double az, double el, double dist, doub
   cam->ortho_height = 2 * r * 1.02;
 }
 
-void bv__camera_basis(const bv_camera *cam, double fwd[3], double right[3], double up[3]) {
+void bv_camera_basis(const bv_camera *cam, double fwd[3], double right[3], double up[3]) {
   double n = 0;
   for (int a = 0; a < 3; a++) {
     fwd[a] = cam->target[a] - cam->eye[a];
@@ -65,3 +65,27 @@ void bv__camera_basis(const bv_camera *cam, double fwd[3], double right[3], doub
   up[2] = right[0] * fwd[1] - right[1] * fwd[0];
 }
 
+
+void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_camera *cam) {
+  bv_camera_orbit(h, doc->azimuth + i * doc->rotate, doc->elevation, doc->distance, doc->fov,
+                  doc->ortho, cam);
+  if (doc->pan[0] == 0 && doc->pan[1] == 0) return;
+  double f[3], r[3], u[3], n = 0, m = 0;
+  for (int a = 0; a < 3; a++) f[a] = cam->target[a] - cam->eye[a];
+  r[0] = f[1] * cam->up[2] - f[2] * cam->up[1]; /* right = forward x up */
+  r[1] = f[2] * cam->up[0] - f[0] * cam->up[2];
+  r[2] = f[0] * cam->up[1] - f[1] * cam->up[0];
+  for (int a = 0; a < 3; a++) n += r[a] * r[a];
+  n = sqrt(n);
+  for (int a = 0; a < 3; a++) r[a] /= n;
+  u[0] = r[1] * f[2] - r[2] * f[1]; /* screen up = right x forward */
+  u[1] = r[2] * f[0] - r[0] * f[2];
+  u[2] = r[0] * f[1] - r[1] * f[0];
+  for (int a = 0; a < 3; a++) m += u[a] * u[a];
+  m = sqrt(m);
+  for (int a = 0; a < 3; a++) {
+    const double dv = doc->pan[0] * r[a] + doc->pan[1] * u[a] / m;
+    cam->eye[a] += dv;
+    cam->target[a] += dv;
+  }
+}

@@ -43,7 +43,7 @@ static void setup_vox(frame *fr) {
 static int setup_view(frame *fr, const bv_camera *cam) {
   const bv_scene *sc = fr->sc;
   fr_view *v = &fr->view;
-  bv__camera_basis(cam, v->fwd, v->right, v->up);
+  bv_camera_basis(cam, v->fwd, v->right, v->up);
   v->aspect = (double)sc->width / sc->height;
   v->tanh_ = tan(cam->fov_deg * M_PI / 360.0);
   bv__footprint(fr, cam);

@@ -380,9 +380,6 @@ void bv__lod_next(const frame *fr, ray *r, int first);
 void bv__gid_box(const frame *fr, uint64_t g, double lo[3], double hi[3]);
 void bv__lod_free(frame *fr);
 
-/* bv_camera.c: the world camera basis (fwd, right, up) of cam. */
-void bv__camera_basis(const bv_camera *cam, double fwd[3], double right[3], double up[3]);
-
 /* bv_classify.c: whether a brick or cell whose values span [lo, hi] may show
  * something; the transfer-function tables; the visible bricks, top-down
  * through the pyramid. */

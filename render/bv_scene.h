@@ -2,32 +2,19 @@
  * them in one place (defaults, quality presets, the names of modes and
  * filters, each field's type and range, and scene documents).
  *
- * A scene document is a JSON object of scene fields. Fields: width, height,
- * tile, threads, frames, seed (integers); step, ert, iso, jitter, azimuth,
- * elevation, distance, fov, rotate, cache_mb (numbers); mode, interp,
- * precision, quality, simd (names); ortho, skip, prefer_neighbors (booleans);
- * tf (a transfer-function object, or a file name); clip_box (six numbers:
- * x0, y0, z0, x1, y1, z1 in voxel coordinates) and clip_planes (up to
- * BV_CLIP_PLANES arrays of four numbers nx, ny, nz, d: keeps n.p <= d);
- * shade, gradient_opacity (booleans), ambient, diffuse, specular, shininess
- * (numbers) and light (three numbers, a world direction); isos (up to
- * BV_ISOS objects {"value": V, "color": [r, g, b], "opacity": A}; color and
- * opacity optional: the transfer function's colour, 1); adaptive (boolean)
- * and adaptive_tolerance (number); shadows (boolean); pan (two numbers: the
- * orbit centre moved along the view's right and up, world units);
- * opacity_unit (number, world units; 0: level 0's smallest spacing); lod
- * ("auto", the default: levels chosen per brick, or an integer: that level
- * throughout; opened with the store) and lod_pixels (number). A "quality" preset is
- * applied before the other fields, so they override it. Unknown fields,
- * wrong types and values out of range are refused with a message naming the
- * field. Command-line flags set the same fields through the same table
- * (bv_scene_doc_set), so a flag and a document field accept exactly the same
- * values.
+ * A scene document is a JSON object of scene fields. The fields, with their
+ * types, ranges, defaults, flags and who may set them, are the rows of one
+ * table (bv_scene_fields.c; `brickrender --help` lists them). A "quality"
+ * preset is applied before the other fields, so they override it. Unknown
+ * fields, wrong types and values out of range are refused with a message
+ * naming the field. Command-line flags set the same fields through the same
+ * table, so a flag and a document field accept exactly the same values.
  */
 #ifndef BV_SCENE_H
 #define BV_SCENE_H
 
 #include <stdint.h>
+#include <stdio.h>
 
 #include "bv_error.h"
 #include "bv_file.h"
@@ -151,6 +138,8 @@ typedef struct bv_scene {
    * voxel, projected at the brick's nearest point, spans at most lod_pixels
    * pixels (default 1; 0: level 0 throughout). */
   double lod_pixels;
+  /* The time step rendered (0 for a store of one volume). */
+  double time;
 } bv_scene;
 
 /* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the
@@ -169,6 +158,12 @@ int bv_scene_quality(bv_scene *sc, const char *name);
  * angle. */
 void bv_camera_orbit(const bv_header *h, double azimuth, double elevation, double distance,
                      double fov_deg, int ortho, bv_camera *cam);
+/* The world camera basis (forward, right, up; unit vectors) of cam. */
+void bv_camera_basis(const bv_camera *cam, double fwd[3], double right[3], double up[3]);
+
+/* Who sets a field: a scene file, the command line, a viewer over the
+ * network. Each field says which of them may. */
+enum { BV_FROM_FILE = 1, BV_FROM_CLI = 2, BV_FROM_NET = 4 };
 
 /* A scene with its orbit camera, its run (frames turning by rotate degrees)
  * and the cache budget: what a scene document or the command line holds. */
@@ -188,17 +183,17 @@ typedef struct bv_scene_doc {
 void bv_scene_doc_defaults(bv_scene_doc *doc);
 
 /* Applies the JSON text to doc. name labels messages (a file name).
- * keep_preset: ignore the document's "quality" (a flag chose one).
- * tf_files: whether "tf" may name a file (0: only an inline object, as for
- * documents from the network). */
-int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, int tf_files,
-                       bv_scene_doc *doc, bv_diag *d);
+ * keep_preset: ignore the document's "quality" (a flag chose one). from:
+ * BV_FROM_FILE (a scene file: "tf" may name a file, left in tf_path) or
+ * BV_FROM_NET (a viewer: the fields it may set, "tf" only inline). */
+int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, unsigned from, bv_scene_doc *doc,
+                       bv_diag *d);
 
 /* The same for a parsed cJSON object (every number as parsed; what the
  * viewer applies a message's scene with). */
 struct cJSON;
-int bv_scene_doc_apply(const struct cJSON *obj, const char *name, int keep_preset, int tf_files, bv_scene_doc *doc,
-                       bv_diag *d);
+int bv_scene_doc_apply(const struct cJSON *obj, const char *name, int keep_preset, unsigned from,
+                       bv_scene_doc *doc, bv_diag *d);
 
 /* Sets field name from text, as a command-line flag gives it: a number for
  * numeric fields, a name for named ones, "true"/"false" for booleans, a
@@ -209,10 +204,20 @@ int bv_scene_doc_apply(const struct cJSON *obj, const char *name, int keep_prese
 int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, const char *label,
                      bv_diag *d);
 
+/* The command line's scene flags, from the same table: flag i's name
+ * (without "--"; NULL past the last) and whether it takes a value; setting
+ * it (text: its value, ignored for flags that take none); and their --help
+ * entries. */
+int bv_scene_flag_count(void);
+const char *bv_scene_flag_name(int i, int *takes_value);
+int bv_scene_flag_apply(bv_scene_doc *doc, int i, const char *text, bv_diag *d);
+void bv_scene_help(FILE *out);
+
 /* What depends on the store, for fields nobody set: the transfer function
  * (bv_tf_default), iso mode for a level set, the iso value (0 for level
- * sets, else mid-range). */
-void bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h);
+ * sets, else mid-range); and the fields checked against the store (time
+ * against its steps). 0, or BV_EINVAL with d saying why. */
+int bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h, bv_diag *d);
 
 /* The document as JSON text (malloc'ed; NULL when out of memory): every
  * field that shapes the picture, the transfer function inline, so that
@@ -220,7 +225,7 @@ void bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h);
  * run's own fields (threads, frames, rotate, cache_mb). */
 char *bv_scene_doc_json(const bv_scene_doc *doc);
 
-/* The camera of frame i of the run. */
+/* The camera of frame i of the run (bv_camera.c). */
 void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_camera *cam);
 
 /* Checks value v for the numeric scene field name against the same type and

@@ -64,6 +64,7 @@ set_tests_properties(test_store_codec_missing PROPERTIES TIMEOUT 120 PROCESSORS 
 
 add_library(tu_render STATIC tu_render.c)
 target_link_libraries(tu_render PUBLIC bv_test_util bv_render PRIVATE bv_warnings)
+bv_add_test(test_scene bv_render)
 bv_add_test(test_render_analytic tu_render)
 set_tests_properties(test_render_analytic PROPERTIES ENVIRONMENT "${BV_MPI_ENV}")
 bv_add_test(test_render_accuracy tu_render)

@@ -113,9 +113,11 @@ printf '{"width": 64, "height": 64, "lod": "auto", "lod_pixels": 8}' > "$W/lod.j
 "$BR" "$W/lv.bv" -o "$W/lc.png" --scene "$W/lod.json" --float "$W/lc.npy" --quiet &&
   cmp -s "$W/lb.npy" "$W/lc.npy" && ok || bad "lod: flags and scene file agree"
 refuse "level of detail 7" "$W/lv.bv" -o "$W/out.png" --lod 7
-refuse "lod 'coarse': expected auto or a level" "$W/lv.bv" -o "$W/out.png" --lod coarse
+refuse "lod 'coarse': expected auto or an integer in \[0, 15\]" "$W/lv.bv" -o "$W/out.png" --lod coarse
 printf '{"lod": "fine"}' > "$W/badlod.json"
-refuse "lod 'fine': expected auto or a level" "$W/lv.bv" -o "$W/out.png" --scene "$W/badlod.json"
+refuse "lod 'fine': expected auto or an integer in \[0, 15\]" "$W/lv.bv" -o "$W/out.png" --scene "$W/badlod.json"
 refuse "lod-pixels -1: expected \[0" "$W/lv.bv" -o "$W/out.png" --lod-pixels -1
+refuse "time 1: the store holds one time step" "$W/s.bv" -o "$W/out.png" --time 1
+refuse "unknown option .--no-such-flag." "$W/s.bv" -o "$W/out.png" --no-such-flag
 echo "$passes passed, $fails failed"
 [ "$fails" -eq 0 ]

@@ -57,8 +57,6 @@ static int depth_of(const char *s, size_t len) {
 }
 
 /* Fields of a scene document that belong to a run, not a view. */
-static const char *const run_fields[] = {"threads", "frames", "rotate", "cache_mb", "lod", NULL};
-
 int bv_view_message(const char *buf, size_t len, bv_scene_doc *doc, bv_diag *d) {
   if (len > BV_VIEW_MSG_MAX)
     return bv_diag_set(d, BV_EINVAL, "message of %zu bytes is over the %u-byte limit", len, BV_VIEW_MSG_MAX);
@@ -83,14 +81,11 @@ int bv_view_message(const char *buf, size_t len, bv_scene_doc *doc, bv_diag *d) 
   }
   if (rc == 0 && scene == NULL) rc = bv_diag_set(d, BV_EINVAL, "message has no \"scene\" field");
   if (rc == 0 && !cJSON_IsObject(scene)) rc = bv_diag_set(d, BV_EINVAL, "field 'scene' must be an object");
-  for (int i = 0; rc == 0 && run_fields[i]; i++)
-    if (cJSON_GetObjectItemCaseSensitive(scene, run_fields[i]) != NULL)
-      rc = bv_diag_set(d, BV_EINVAL, "scene: field '%s' cannot be set from the viewer", run_fields[i]);
   bv_scene_doc *next = rc == 0 ? malloc(sizeof *next) : NULL;
   if (rc == 0 && next == NULL) rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
   if (rc == 0) {
     *next = *doc;
-    rc = bv_scene_doc_apply(scene, "scene", 0, 0, next, d); /* the numbers as sent */
+    rc = bv_scene_doc_apply(scene, "scene", 0, BV_FROM_NET, next, d); /* the numbers as sent; the fields a viewer may set */
   }
   cJSON_Delete(j);
   if (next == NULL) return rc;

@@ -12,7 +12,7 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   if (s == NULL) return BV_ENOMEM;
   bv_scene_doc doc;
   bv_scene_doc_defaults(&doc);
-  int rc = bv_scene_doc_parse(s, "scene", 0, 1, &doc, d);
+  int rc = bv_scene_doc_parse(s, "scene", 0, BV_FROM_FILE, &doc, d);
   free(s);
   if (rc != 0) return rc;
   const bv_scene *sc = &doc.sc;

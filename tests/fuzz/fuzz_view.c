@@ -30,7 +30,7 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   if (j1 == NULL) return BV_ENOMEM;
   bv_scene_doc_defaults(&back);
   bv_diag e;
-  if (bv_scene_doc_parse(j1, "json", 0, 0, &back, &e) != 0) {
+  if (bv_scene_doc_parse(j1, "json", 0, BV_FROM_NET, &back, &e) != 0) {
     fprintf(stderr, "the scene's JSON does not read back: %s\n%s\n", e.msg, j1);
     abort();
   }
