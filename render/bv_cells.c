@@ -6,7 +6,9 @@
 
 #include <xxhash.h>
 
-#include "bv_render_internal.h"
+#include "bv_cells.h"
+#include "bv_keep.h"
+#include "bv_tf_table.h"
 
 #define MAX_EDGE (128 + 4) /* the largest brick edge with its ghosts */
 

@@ -4,7 +4,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "bv_render_internal.h"
+#include "bv_footprint.h"
+#include "bv_lod.h"
 
 
 /* The screen rectangle (in the rays' screen coordinates) that holds every

@@ -9,7 +9,16 @@
 #include <string.h>
 
 #include "bv_par.h"
-#include "bv_render_internal.h"
+#include "bv_cells.h"
+#include "bv_classify.h"
+#include "bv_footprint.h"
+#include "bv_hostq.h"
+#include "bv_keep.h"
+#include "bv_lod.h"
+#include "bv_schedule.h"
+#include "bv_shadow.h"
+#include "bv_tf_table.h"
+#include "bv_wide.h"
 
 static int check_scene(const bv_scene *sc, bv_diag *d) {
   if (sc->width == 0 || sc->height == 0 || sc->tile == 0 || !(sc->step > 0) || !(sc->ert > 0))
@@ -291,7 +300,8 @@ int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera
   if (rc == 0) {
     bv__tf_build(&fr);
     bv__cells_prepare(&fr);
-    bv__classify(&fr, cam);
+    if (fr.lod.on) bv__lod_cut(&fr, cam); /* levels chosen per brick: the octree's cut */
+    else bv__classify(&fr);
     bv__estimate(&fr, cam, rank, size);
   }
   if ((rc = bv_mpi_agree(comm, rc, d)) != 0) goto out;

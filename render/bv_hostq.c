@@ -26,7 +26,8 @@
 #include <string.h>
 #include <time.h>
 
-#include "bv_render_internal.h"
+#include "bv_figures.h"
+#include "bv_hostq.h"
 
 enum { Q_NEXT = 1, Q_DONE = 3 };
 enum { TAG_REQ = 1, TAG_TILE = 2, TAG_FIRST_REPLY = 16, TAG_SPAN = 30000 };
@@ -55,28 +56,19 @@ static int64_t take_local(frame *fr) {
   }
 }
 
-static void fail(frame *fr, int rc, const char *msg) {
-  pthread_mutex_lock(&fr->count.lock);
-  if (fr->sched.err == 0) {
-    fr->sched.err = rc;
-    bv_diag_set(&fr->sched.err_diag, rc, "%s", msg);
-  }
-  pthread_mutex_unlock(&fr->count.lock);
-}
-
 /* A tile from another rank into rank 0's image; checked against the frame. */
 static void place_tile(frame *fr, const unsigned char *buf, size_t n) {
   uint32_t t, x0, x1, y0, y1;
   memcpy(&t, buf, sizeof t);
   if (n == HDR) return; /* the sender could not pack it and fails the frame */
   if (t >= fr->screen.ntiles) {
-    fail(fr, BV_EINTERNAL, "a tile message names no tile of the frame");
+    bv__frame_fail(fr, BV_EINTERNAL, "a tile message names no tile of the frame");
     return;
   }
   tile_box(fr, t, &x0, &x1, &y0, &y1);
   const size_t row = (size_t)(x1 - x0) * NCH;
   if (n != HDR + (size_t)(y1 - y0) * row * sizeof(float)) {
-    fail(fr, BV_EINTERNAL, "a tile message's size does not match its tile");
+    bv__frame_fail(fr, BV_EINTERNAL, "a tile message's size does not match its tile");
     return;
   }
   const float *px = (const float *)(buf + HDR);
@@ -105,13 +97,13 @@ static void answer(frame *fr, const uint64_t msg[3], int source) {
   if (!q->stop && q->cancelled != NULL && q->cancelled(q->cancel_ctx)) q->stop = 1;
   reply[1] = q->stop;
   if (msg[2] < TAG_FIRST_REPLY || msg[2] >= TAG_FIRST_REPLY + TAG_SPAN) {
-    fail(fr, BV_EINTERNAL, "a tile request carries no valid reply tag");
+    bv__frame_fail(fr, BV_EINTERNAL, "a tile request carries no valid reply tag");
     return;
   }
   MPI_Request r;
   if (MPI_Isend(reply, 2, MPI_INT64_T, source, (int)msg[2], fr->keep->qcomm, &r) != MPI_SUCCESS ||
       bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
-    fail(fr, BV_EMPI, "answering a tile request failed");
+    bv__frame_fail(fr, BV_EMPI, "answering a tile request failed");
 }
 
 static void *server(void *p) {
@@ -127,7 +119,7 @@ static void *server(void *p) {
     MPI_Message m;
     MPI_Status st;
     if (MPI_Improbe(MPI_ANY_SOURCE, MPI_ANY_TAG, comm, &flag, &m, &st) != MPI_SUCCESS) {
-      fail(fr, BV_EMPI, "waiting for the other ranks' tiles failed");
+      bv__frame_fail(fr, BV_EMPI, "waiting for the other ranks' tiles failed");
       break;
     }
     if (!flag) {
@@ -161,7 +153,7 @@ static void *server(void *p) {
       if (b == NULL) { /* drop it, but still count it, so the frame ends */
         unsigned char hdr[HDR];
         MPI_Mrecv(hdr, 0, MPI_BYTE, &m, MPI_STATUS_IGNORE);
-        fail(fr, BV_ENOMEM, "out of memory for a tile from another rank");
+        bv__frame_fail(fr, BV_ENOMEM, "out of memory for a tile from another rank");
         got++;
         continue;
       }
@@ -170,7 +162,7 @@ static void *server(void *p) {
     }
     MPI_Mrecv(buf, n, MPI_BYTE, &m, MPI_STATUS_IGNORE);
     if (st.MPI_TAG != TAG_TILE || n < HDR) {
-      fail(fr, BV_EINTERNAL, "a message on the tile queue is neither a request nor a tile");
+      bv__frame_fail(fr, BV_EINTERNAL, "a message on the tile queue is neither a request nor a tile");
       continue;
     }
     got++;
@@ -202,7 +194,7 @@ void bv__hostq_finish(frame *fr) {
   MPI_Request r;
   if (MPI_Isend(msg, 3, MPI_UINT64_T, 0, TAG_REQ, fr->keep->qcomm, &r) != MPI_SUCCESS ||
       bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
-    fail(fr, BV_EMPI, "telling rank 0 the tiles sent failed");
+    bv__frame_fail(fr, BV_EMPI, "telling rank 0 the tiles sent failed");
 }
 
 /* Sends a's request for the tile after prev. */
@@ -215,7 +207,7 @@ static void post(frame *fr, hostq_ask *a, int64_t prev) {
   MPI_Comm comm = fr->keep->qcomm;
   a->pending = MPI_Irecv(a->reply, 2, MPI_INT64_T, 0, tag, comm, &a->r[1]) == MPI_SUCCESS &&
                MPI_Isend(a->msg, 3, MPI_UINT64_T, 0, TAG_REQ, comm, &a->r[0]) == MPI_SUCCESS;
-  if (!a->pending) fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
+  if (!a->pending) bv__frame_fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
 }
 
 int64_t bv__hostq_next(frame *fr, hostq_ask *a, int64_t prev) {
@@ -225,7 +217,7 @@ int64_t bv__hostq_next(frame *fr, hostq_ask *a, int64_t prev) {
   bv_progress_waiting("a tile from the tile queue", 0);
   a->pending = 0;
   if (bv_mpi_poll_wait(2, a->r, NULL) != MPI_SUCCESS) {
-    fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
+    bv__frame_fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
     return -1;
   }
   bv_progress();
@@ -239,7 +231,7 @@ int64_t bv__hostq_next(frame *fr, hostq_ask *a, int64_t prev) {
 /* Completes a's tile message in flight, if any. */
 static void send_done(frame *fr, hostq_ask *a) {
   if (a->sbuf == NULL) return;
-  if (bv_mpi_poll_wait(1, &a->sreq, NULL) != MPI_SUCCESS) fail(fr, BV_EMPI, "sending a tile to rank 0 failed");
+  if (bv_mpi_poll_wait(1, &a->sreq, NULL) != MPI_SUCCESS) bv__frame_fail(fr, BV_EMPI, "sending a tile to rank 0 failed");
   free(a->sbuf);
   a->sbuf = NULL;
 }
@@ -253,7 +245,7 @@ void bv__hostq_send_tile(frame *fr, hostq_ask *a, uint32_t tile) {
   unsigned char *buf = n <= INT_MAX ? calloc(1, n < HDR ? HDR : n) : NULL;
   unsigned char hdr[HDR] = {0};
   if (buf == NULL) { /* the header alone: rank 0 counts it, this rank fails the frame */
-    fail(fr, BV_ENOMEM, "out of memory for a tile's message");
+    bv__frame_fail(fr, BV_ENOMEM, "out of memory for a tile's message");
     memcpy(hdr, &tile, sizeof tile);
     MPI_Request r;
     if (MPI_Isend(hdr, HDR, MPI_BYTE, 0, TAG_TILE, fr->keep->qcomm, &r) == MPI_SUCCESS &&
@@ -266,7 +258,7 @@ void bv__hostq_send_tile(frame *fr, hostq_ask *a, uint32_t tile) {
   for (uint32_t y = y0; y < y1; y++, px += row)
     memcpy(px, fr->screen.img + ((size_t)y * fr->sc->width + x0) * NCH, row * sizeof(float));
   if (MPI_Isend(buf, (int)n, MPI_BYTE, 0, TAG_TILE, fr->keep->qcomm, &a->sreq) != MPI_SUCCESS) {
-    fail(fr, BV_EMPI, "sending a tile to rank 0 failed");
+    bv__frame_fail(fr, BV_EMPI, "sending a tile to rank 0 failed");
     free(buf);
   } else {
     a->sbuf = buf;

@@ -6,7 +6,7 @@
 
 #include "bv_io.h"
 #include "bv_par.h"
-#include "bv_render_internal.h"
+#include "bv_keep.h"
 
 static const char keep_key = 0; /* its address names the attachment */
 

@@ -27,7 +27,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "bv_render_internal.h"
+#include "bv_clip.h"
+#include "bv_lod.h"
+#include "bv_tf_table.h"
 
 void bv__gid_box(const frame *fr, uint64_t g, double lo[3], double hi[3]) {
   int32_t bl[3], bh[3]; /* in level 0's bricks */

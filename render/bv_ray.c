@@ -4,7 +4,9 @@
 
 #include <xxhash.h>
 
-#include "bv_render_internal.h"
+#include "bv_clip.h"
+#include "bv_lod.h"
+#include "bv_ray.h"
 
 /* Advances r to its next visible brick with a non-empty segment, or ends it. */
 void bv__dda_next(const frame *fr, ray *r, int first) {
@@ -38,41 +40,6 @@ void bv__dda_next(const frame *fr, ray *r, int first) {
   }
 }
 
-/* Narrows [tin, tout] to the part of the ray the scene's clipping keeps
- * (a box and half-spaces n . p <= d, in voxel coordinates, as r->o, r->d). */
-static void clip_interval(const bv_clip *c, const ray *r, double *tin, double *tout) {
-  double t0 = *tin, t1 = *tout;
-  for (int a = 0; c->box && a < 3; a++) {
-    if (r->d[a] == 0) {
-      if (r->o[a] < c->lo[a] || r->o[a] > c->hi[a]) t1 = -INFINITY;
-      continue;
-    }
-    double u = (c->lo[a] - r->o[a]) * r->inv[a], v = (c->hi[a] - r->o[a]) * r->inv[a];
-    if (u > v) {
-      const double w = u;
-      u = v;
-      v = w;
-    }
-    t0 = u > t0 ? u : t0;
-    t1 = v < t1 ? v : t1;
-  }
-  for (int i = 0; i < c->nplanes; i++) {
-    const double *p = c->plane[i];
-    const double no = p[0] * r->o[0] + p[1] * r->o[1] + p[2] * r->o[2];
-    const double nd = p[0] * r->d[0] + p[1] * r->d[1] + p[2] * r->d[2];
-    if (nd == 0) {
-      if (no > p[3]) t1 = -INFINITY;
-    } else if (nd > 0) {
-      const double t = (p[3] - no) / nd;
-      t1 = t < t1 ? t : t1;
-    } else {
-      const double t = (p[3] - no) / nd;
-      t0 = t > t0 ? t : t0;
-    }
-  }
-  *tin = t0;
-  *tout = t1;
-}
 
 /* Sets up the ray through pixel (px, py); returns 0 if it misses the volume. */
 int bv__ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *cam, ray *r) {
@@ -130,7 +97,7 @@ int bv__ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *cam
     tin = tin > t1 ? tin : t1;
     tout = tout < t2 ? tout : t2;
   }
-  if (sc->clip.box || sc->clip.nplanes) clip_interval(&sc->clip, r, &tin, &tout);
+  if (sc->clip.box || sc->clip.nplanes) bv__clip_interval(&sc->clip, r, &tin, &tout);
   if (!(tin < tout)) return 0;
   r->hit = 1;
   r->tin = tin;

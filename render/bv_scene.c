@@ -41,15 +41,6 @@ int bv_scene_quality(bv_scene *sc, const char *name) {
 
 /* ---- names ---- */
 
-static int name_find(const bv_name *t, const char *s, int *v) {
-  for (; s && t && t->name; t++)
-    if (!strcmp(s, t->name)) {
-      *v = t->value;
-      return 0;
-    }
-  return -1;
-}
-
 static const char *name_of(const bv_name *t, int v) {
   for (; t->name; t++)
     if (t->value == v && !t->hidden) return t->name;
@@ -72,21 +63,21 @@ static const char *name_list(const bv_name *t, char *buf, size_t cap) {
 
 int bv_mode_parse(const char *s, bv_mode *m) {
   int v;
-  if (name_find(bv__mode_names, s, &v)) return -1;
+  if (bv__name_find(bv__mode_names, s, &v)) return -1;
   *m = (bv_mode)v;
   return 0;
 }
 
 int bv_interp_parse(const char *s, bv_interp *i) {
   int v;
-  if (name_find(bv__interp_names, s, &v)) return -1;
+  if (bv__name_find(bv__interp_names, s, &v)) return -1;
   *i = (bv_interp)v;
   return 0;
 }
 
 int bv_precision_parse(const char *s, bv_precision *p) {
   int v;
-  if (name_find(bv__precision_names, s, &v)) return -1;
+  if (bv__name_find(bv__precision_names, s, &v)) return -1;
   *p = (bv_precision)v;
   return 0;
 }
@@ -109,24 +100,13 @@ static const char *range_text(const bv_field *f, char *buf, size_t cap) {
   return buf;
 }
 
-int bv__check_numbers(const cJSON *a, int n, const char *name, const char *what, bv_diag *d) {
-  if (!cJSON_IsArray(a) || cJSON_GetArraySize(a) != n)
-    return bv_diag_set(d, BV_EINVAL, "%s: %s must be an array of %d numbers", name, what, n);
-  const cJSON *v;
-  cJSON_ArrayForEach(v, a) {
-    if (!cJSON_IsNumber(v) || !isfinite(v->valuedouble))
-      return bv_diag_set(d, BV_EINVAL, "%s: %s must hold finite numbers", name, what);
-  }
-  return 0;
-}
-
 static int check_name(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
   int v;
   char e[128];
   const char *s = cJSON_IsString(it) ? it->valuestring : cJSON_IsTrue(it) ? "true" : "false";
   if (!cJSON_IsString(it) && !cJSON_IsBool(it))
     return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be a string", name, f->name);
-  if (name_find(f->names, s, &v))
+  if (bv__name_find(f->names, s, &v))
     return bv_diag_set(d, BV_EINVAL, "%s: %s '%s': expected %s", name, f->name, s, name_list(f->names, e, sizeof e));
   return 0;
 }
@@ -135,7 +115,7 @@ static int check_number(const bv_field *f, const cJSON *it, const char *name, bv
   char r[96], e[128];
   int v;
   if (cJSON_IsString(it) && f->names) /* a name that stands for a value ("auto") */
-    return name_find(f->names, it->valuestring, &v) == 0
+    return bv__name_find(f->names, it->valuestring, &v) == 0
                ? 0
                : bv_diag_set(d, BV_EINVAL, "%s: %s '%s': expected %s or an integer in %s", name, f->name,
                              it->valuestring, name_list(f->names, e, sizeof e), range_text(f, r, sizeof r));
@@ -174,24 +154,6 @@ int bv_scene_field_check(const char *name, double v, bv_diag *d) {
 }
 
 /* ---- applying ---- */
-
-void bv__field_store(const bv_field *f, bv_scene_doc *doc, const cJSON *it) {
-  char *p = (char *)doc + f->off;
-  int named = 0;
-  double v = cJSON_IsNumber(it) ? it->valuedouble : cJSON_IsTrue(it) ? 1 : 0;
-  if (f->kind == BV_K_NAME || cJSON_IsString(it)) {
-    const char *s = cJSON_IsString(it) ? it->valuestring : cJSON_IsTrue(it) ? "true" : "false";
-    if (name_find(f->names, s, &named) == 0) v = named; /* checked */
-  }
-  switch (f->slot) {
-  case BV_S_U32: *(uint32_t *)p = (uint32_t)v; break;
-  case BV_S_INT: *(int *)p = (int)v; break;
-  case BV_S_U64: *(uint64_t *)p = (uint64_t)v; break;
-  case BV_S_DBL: *(double *)p = v; break;
-  case BV_S_ENUM: *(int *)p = (int)v; break; /* the scene's enums are int-sized */
-  case BV_S_NONE: break;
-  }
-}
 
 static const char *from_name(unsigned from) {
   return from == BV_FROM_NET ? "from the viewer" : from == BV_FROM_CLI ? "from the command line" : "in a scene file";
@@ -249,8 +211,8 @@ static int scalar_text(const bv_field *f, const char *text, const char *label, c
     tmp->type = !strcmp(text, "true") ? cJSON_True : cJSON_False;
     return 0;
   }
-  if (f->kind == BV_K_NAME || (f->names && name_find(f->names, text, &v) == 0)) {
-    if (name_find(f->names, text, &v) != 0)
+  if (f->kind == BV_K_NAME || (f->names && bv__name_find(f->names, text, &v) == 0)) {
+    if (bv__name_find(f->names, text, &v) != 0)
       return bv_diag_set(d, BV_EINVAL, "%s '%s': expected %s", label, text, name_list(f->names, e, sizeof e));
     tmp->type = cJSON_String;
     tmp->valuestring = (char *)text;
@@ -326,23 +288,6 @@ int bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h, bv_diag *d) {
 }
 
 /* ---- JSON out ---- */
-
-/* v as JSON text that reads back to exactly v (cJSON's own printing keeps
- * 15 digits when they are close): the shortest of 15 to 17 digits that does. */
-cJSON *bv__json_exact(double v) {
-  char b[40];
-  for (int p = 15; p <= 17; p++) {
-    snprintf(b, sizeof b, "%.*g", p, v);
-    if (strtod(b, NULL) == v) break;
-  }
-  return cJSON_CreateRaw(b);
-}
-
-cJSON *bv__json_exact_array(const double *v, int n) {
-  cJSON *a = cJSON_CreateArray();
-  for (int i = 0; a && i < n; i++) cJSON_AddItemToArray(a, bv__json_exact(v[i]));
-  return a;
-}
 
 static double slot_value(const bv_field *f, const bv_scene_doc *doc) {
   const char *p = (const char *)doc + f->off;

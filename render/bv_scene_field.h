@@ -70,6 +70,8 @@ extern const int bv__scene_naliases;
 
 extern const bv_name bv__mode_names[], bv__interp_names[], bv__precision_names[];
 
+/* bv_scene_value.c: name t's value (0), or -1 for a name it does not hold. */
+int bv__name_find(const bv_name *t, const char *s, int *v);
 /* Stores a checked scalar value in the field's slot (also for set
  * operations that add a side effect). */
 void bv__field_store(const bv_field *f, bv_scene_doc *doc, const cJSON *it);

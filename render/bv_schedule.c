@@ -5,18 +5,16 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "bv_render_internal.h"
+#include "bv_figures.h"
+#include "bv_hostq.h"
+#include "bv_ray.h"
+#include "bv_schedule.h"
+#include "bv_tile.h"
 
 typedef struct worker_arg {
   frame *fr;
   const bv_camera *cam;
 } worker_arg;
-
-void bv__add_comm(frame *fr, double t) {
-  pthread_mutex_lock(&fr->count.lock);
-  fr->count.comm_s += t;
-  pthread_mutex_unlock(&fr->count.lock);
-}
 
 /* Claims tile t for this thread; 1 if nobody had it. */
 static int claim(frame *fr, uint32_t t) {
@@ -86,13 +84,8 @@ static void *worker(void *p) {
     busy += bv_now() - t;
     if (fr->sched.err) break;
   }
-  pthread_mutex_lock(&fr->count.lock);
-  fr->count.busy_s += busy;
-  if (rc != 0 && fr->sched.err == 0) {
-    fr->sched.err = rc;
-    fr->sched.err_diag = d;
-  }
-  pthread_mutex_unlock(&fr->count.lock);
+  bv__add_busy(fr, busy);
+  if (rc != 0) bv__frame_fail(fr, rc, d.msg);
   /* After an error keep taking tiles so the shared counter still runs out. */
   if (rc != 0 || q.pending)
     while (next_tile(fr, -1, &q) >= 0) {

@@ -14,7 +14,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "bv_render_internal.h"
+#include "bv_sample.h"
+#include "bv_shadow.h"
+#include "bv_tf_table.h"
 
 typedef struct shadow_job {
   frame *fr;
@@ -70,7 +72,7 @@ static int light_ray(frame *fr, const double q[3], bv_brick_view *v, int64_t *he
       for (int a = 0; a < 3; a++) bc->base[a] = (double)c[a] * fr->vox.B - 2;
     }
     double a, col[3];
-    bv__tf_lookup(fr, bv__sample(bc, p), &a, col);
+    bv__tf_lookup(fr, sample(bc, p), &a, col);
     T *= 1 - a;
   }
   *out = (float)T;
@@ -84,6 +86,7 @@ static void *shadow_worker(void *p) {
   bv_brick_view v;
   int64_t held = -1;
   brick_ctx bc;
+  memset(&bc, 0, sizeof bc); /* set when a brick is held, before any sample */
   bv_diag d = {0};
   int rc = 0;
   for (uint32_t k; rc == 0 && !j->err && (k = atomic_fetch_add(&j->next, 1)) < L->gd[2];) {

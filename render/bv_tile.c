@@ -3,7 +3,12 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "bv_render_internal.h"
+#include "bv_cells.h"
+#include "bv_figures.h"
+#include "bv_footprint.h"
+#include "bv_march.h"
+#include "bv_ray.h"
+#include "bv_tile.h"
 
 typedef struct kb_pair {
   int64_t key, id;

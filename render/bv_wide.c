@@ -7,7 +7,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "bv_render_internal.h"
+#include "bv_march.h"
+#include "bv_wide.h"
 #include "bv_simd.h"
 
 #if BV_HAVE_AVX2

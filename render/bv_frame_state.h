@@ -1,23 +1,27 @@
-/* bv_render_internal.h - the renderer's shared types: one frame's state, a
- * ray, a held brick, and the small helpers every stage uses.
+/* bv_frame_state.h - the renderer's shared types: one frame's state, a
+ * ray, a held brick, and the small helpers every stage uses. Each stage has
+ * a header of its own (bv_<stage>.h) for the stages above it.
  *
  * A frame is the scene and camera applied to one store. Its state is split by
- * stage, so a reader sees which part each stage touches:
- *   vox     voxel geometry of the store                (set up by the frame)
- *   view    camera basis, ray screen coordinates       (bv_camera.c, bv_footprint.c)
- *   tf      transfer-function tables                   (bv_classify.c)
- *   vis     which bricks the scene makes visible       (bv_classify.c)
+ * stage, so a reader sees which part each stage touches (who sets it up):
+ *   keep    what the store keeps from frame to frame   (bv_keep.c)
+ *   vox     voxel geometry of the store                (bv_frame.c)
+ *   view    camera basis, ray screen coordinates       (bv_frame.c, bv_footprint.c)
+ *   tf      transfer-function tables                   (bv_tf_table.c)
+ *   light   shading terms and the shadow grid          (bv_frame.c, bv_shadow.c)
+ *   vis     which bricks the scene makes visible       (bv_classify.c, bv_lod.c)
  *   cells   per-brick cell ranges and fine-cell leaps  (bv_cells.c)
+ *   lod     levels of detail and the octree's cut      (bv_lod.c)
  *   screen  tiles, their brick lists, the image        (bv_footprint.c, bv_tile.c)
- *   sched   tile order, claims and errors              (bv_schedule.c)
- *   count   statistics the threads add to              (bv_tile.c, bv_schedule.c)
+ *   sched   tile order, claims and errors              (bv_schedule.c, bv_hostq.c)
+ *   count   statistics the threads add to              (bv_figures.c)
  * Stages run in the order bv_render_frame (bv_frame.c) lists them; after set-up
  * only sched and count change, from many threads (atomics or count.lock).
  *
  * Internal non-static functions are named bv__ (libuv's convention).
  */
-#ifndef BV_RENDER_INTERNAL_H
-#define BV_RENDER_INTERNAL_H
+#ifndef BV_FRAME_STATE_H
+#define BV_FRAME_STATE_H
 
 #include <math.h>
 #include <pthread.h>
@@ -355,120 +359,5 @@ static inline const bv_file *bv__gid_file(const frame *fr, uint64_t g) {
   return fr->lod.on ? fr->lod.lf[gid_level(fr, g)] : fr->f;
 }
 static inline uint64_t bv__gid_id(const frame *fr, uint64_t g) { return g - fr->lod.off[gid_level(fr, g)]; }
-
-/* ---- the stages (one file each) ---- */
-
-/* bv_keep.c: the store's fr_keep, made on first use (NULL: out of memory);
- * window slot of at least bytes_rank0 bytes on rank 0 and none elsewhere
- * (collective, the same slot and size on every rank; contents are what the
- * last frame left); at least bytes of zeroed memory that stays until the
- * store closes (asking for no more than before returns the same memory). */
-fr_keep *bv__keep(bv_store *s, bv_diag *d);
-int bv__keep_window(fr_keep *k, bv_store *s, int slot, size_t bytes_rank0, MPI_Win *win,
-                    void **base, bv_diag *d);
-void *bv__keep_scratch(fr_keep *k, size_t bytes);
-/* At least bytes of memory kept for rank 0's image (contents: the last frame's). */
-float *bv__keep_image(fr_keep *k, size_t bytes);
-
-/* bv_lod.c: whether the frame chooses levels per brick (sets lod.on, the
- * stores and numbering; 0 or BV_ENOMEM); the octree cut for the camera
- * (replaces bv__classify); the ray's next leaf (bv__dda_next's, with levels);
- * a brick's box in level 0's voxels (a leaf's, with levels). */
-int bv__lod_setup(frame *fr);
-int bv__lod_cut(frame *fr, const bv_camera *cam);
-void bv__lod_next(const frame *fr, ray *r, int first);
-void bv__gid_box(const frame *fr, uint64_t g, double lo[3], double hi[3]);
-void bv__lod_free(frame *fr);
-
-/* bv_classify.c: whether a brick or cell whose values span [lo, hi] may show
- * something; the transfer-function tables; the visible bricks, top-down
- * through the pyramid. */
-int bv__range_visible(const frame *fr, double lo, double hi);
-int bv__clipped_out(const bv_clip *c, const double lo[3], const double hi[3]);
-void bv__tf_build(frame *fr);
-void bv__classify(frame *fr, const bv_camera *cam);
-
-/* bv_ray.c: the ray through pixel (px, py), at its first visible brick
- * (0: it misses the volume); the DDA to the next visible brick (cur -1 at
- * the end). */
-int bv__ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *cam, ray *r);
-void bv__dda_next(const frame *fr, ray *r, int first);
-
-/* bv_footprint.c: the volume's screen footprint; per-tile brick lists from
- * projected boxes (one rank); the traversal-consistent sort key of a brick. */
-void bv__footprint(frame *fr, const bv_camera *cam);
-int bv__tile_lists(frame *fr, const bv_camera *cam);
-int64_t bv__brick_key(const frame *fr, const bv_camera *cam, int64_t id);
-
-/* bv_march.c: advances r through the held brick with the scalar kernels;
- * returns samples taken. The fast scalar DVR kernels by voxel type (the wide
- * kernels hand them the samples they do not take themselves). */
-uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r);
-uint64_t bv__dvr_u8(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
-uint64_t bv__dvr_u16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
-uint64_t bv__dvr_i16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
-uint64_t bv__dvr_f32(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
-/* Any filter, shading, shadows, adaptive steps, in double (what the shaded
- * wide kernels hand their first and last samples to). */
-uint64_t bv__dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
-/* The value at voxel-space p of the held brick; one step's opacity and
- * premultiplied colour at value v (the marcher's own, for bv_shadow.c). */
-double bv__sample(const brick_ctx *bc, const double p[3]);
-void bv__tf_lookup(const frame *fr, double v, double *a, double c[3]);
-
-/* bv_shadow.c: the light-transmittance grid of the frame (collective: every
- * rank calls it, with rc its outcome so far; returns the agreed one), and
- * the transmittance at voxel-space p. */
-int bv__shadow_build(frame *fr, const bv_camera *cam, MPI_Comm comm, int rank, int size, int rc, bv_diag *d);
-double bv__shadow_at(const frame *fr, const double p[3]);
-
-/* bv_cells.c: the cell ranges and fine-cell leaps of the wide kernels: their
- * memory (none when short of it: no leaps), then, once the transfer
- * function is tabulated, what it hides. */
-void bv__cells_setup(frame *fr);
-void bv__cells_prepare(frame *fr);
-uint64_t bv__brick_cells(const frame *fr, uint64_t id, const void *data);
-const uint8_t *bv__brick_fine(const frame *fr, uint64_t id);
-
-/* bv_wide.c: the wide kernel for this scene and voxel type, or NULL. */
-bv__wide_fn bv__wide_kernel(const bv_scene *sc, int type);
-
-/* bv_tile.c: one tile; a thread's workspace for tiles. */
-typedef struct tile_ws tile_ws;
-tile_ws *bv__tile_ws_new(const frame *fr);
-void bv__tile_ws_free(tile_ws *ws);
-int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d);
-
-/* bv_schedule.c: this rank's share of the per-tile cost estimates (the
- * paper's: a few rays per tile); the order they give, once every rank holds
- * every estimate (collective); the worker threads that claim and render
- * tiles until none is left (returns the threads used). */
-void bv__estimate(frame *fr, const bv_camera *cam, int rank, int size);
-int bv__order_tiles(frame *fr, MPI_Comm comm, int size);
-int bv__run_workers(frame *fr, const bv_camera *cam);
-void bv__add_comm(frame *fr, double t);
-
-/* bv_hostq.c: the host queue of the request/reply transport (sched.msg).
- * start: rank 0 starts the frame's server (BV_ENOMEM when it cannot);
- * finish: after the workers, the other ranks say how many tiles they sent
- * and rank 0 waits until every tile is in its image; next: another rank's
- * next tile after prev (-1: none left), asking at once for the one after
- * it (a worker's a starts zeroed; it is idle again once next returns -1);
- * send_tile: another rank's finished tile to rank 0, sent while the next
- * renders (the previous one's message completed first); flush: completes
- * a worker's last tile message before it ends. */
-typedef struct hostq_ask { /* a worker's messages in flight */
-  MPI_Request r[2];         /* the request for its next tile */
-  uint64_t msg[3];
-  int64_t reply[2];
-  int pending;
-  MPI_Request sreq;         /* its last finished tile, on its way to rank 0 */
-  unsigned char *sbuf;      /* (NULL: none) */
-} hostq_ask;
-int bv__hostq_start(frame *fr);
-void bv__hostq_finish(frame *fr);
-int64_t bv__hostq_next(frame *fr, hostq_ask *a, int64_t prev);
-void bv__hostq_send_tile(frame *fr, hostq_ask *a, uint32_t tile);
-void bv__hostq_flush(frame *fr, hostq_ask *a);
 
 #endif
