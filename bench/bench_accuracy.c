@@ -9,12 +9,11 @@
  *
  * Renders a reference (step 1/64, double precision, Catmull-Rom, no early
  * termination), then a sweep of step, filter, precision, termination,
- * jitter and the adaptive step's tolerance, and the three presets, each timed (median of 3 frames after one
- * warm-up frame) and compared with the reference: RMSE, maximum absolute
- * error and PSNR over the premultiplied RGBA float image. For Marschner-Lobb
- * a second reference samples the continuous function itself (same step and
- * precision), so the grid's interpolation error shows apart from the
- * integration error. Prints a table and writes OUT.dat (one row per setting,
+ * jitter and the adaptive step's tolerance, and the three presets, each timed (median of 3 frames
+ * after one warm-up frame) and compared with the reference: RMSE, maximum absolute error and PSNR
+ * over the premultiplied RGBA float image. For Marschner-Lobb a second reference samples the
+ * continuous function itself (same step and precision), so the grid's interpolation error shows
+ * apart from the integration error. Prints a table and writes OUT.dat (one row per setting,
  * Pareto-optimal rows marked) for bench_accuracy.sh to plot. */
 #include <math.h>
 #include <mpi.h>
@@ -73,7 +72,8 @@ static int cmp_double(const void *a, const void *b) {
   return (x > y) - (x < y);
 }
 
-static int render(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *img, int reps, double *t) {
+static int render(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *img, int reps,
+                  double *t) {
   bv_diag d;
   double ts[8];
   for (int r = 0; r <= reps; r++) {
@@ -125,13 +125,15 @@ static size_t settings(setting *st) {
   for (size_t i = 1; i < 5; i++)
     st[n++] = (setting){"", steps[i], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_DOUBLE, NULL, 0, 0};
   const double erts[] = {0.9, 0.95, 0.999, 1};
-  for (size_t i = 0; i < 4; i++) st[n++] = (setting){"", 1, erts[i], 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0, 0};
+  for (size_t i = 0; i < 4; i++)
+    st[n++] = (setting){"", 1, erts[i], 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0, 0};
   for (size_t i = 0; i < 3; i++)
     st[n++] = (setting){"", steps[i], 0.99, 1, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, 0, 0};
   const double atol[] = {0.002, 0.004, 0.008, 0.016}; /* adaptive steps from a fine base step */
   for (size_t b = 2; b < 5; b++)
     for (size_t i = 0; i < 4; i++)
-      st[n++] = (setting){"", steps[b], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, atol[i], 0};
+      st[n++] =
+          (setting){"", steps[b], 0.99, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, NULL, atol[i], 0};
   const char *presets[] = {"fast", "balanced", "exact"};
   for (size_t i = 0; i < 3; i++) {
     st[n] = (setting){"", 0, 0, 0, BV_INTERP_LINEAR, BV_PRECISION_FLOAT, presets[i], 0, 0};
@@ -144,7 +146,8 @@ int main(int argc, char **argv) {
   int provided; /* one rank: started alone, without the launcher's cost */
   bv_launch_init(&argc, &argv, &provided);
   if (argc < 4 || (strcmp(argv[1], "ml") && strcmp(argv[1], "file") && strcmp(argv[1], "lod"))) {
-    fprintf(stderr, "usage: bench_accuracy ml N OUT.dat [W [TF]] | file|lod STORE.bv OUT.dat [W [TF]]\n");
+    fprintf(stderr,
+            "usage: bench_accuracy ml N OUT.dat [W [TF]] | file|lod STORE.bv OUT.dat [W [TF]]\n");
     MPI_Finalize();
     return 2;
   }
@@ -206,8 +209,10 @@ int main(int argc, char **argv) {
   double e_ref_fn = 0, m_ref_fn = 0;
   if (is_ml) compare(ref, ref_fn, np, &e_ref_fn, &m_ref_fn);
   const char *base_name = strrchr(path, '/') ? strrchr(path, '/') + 1 : path;
-  printf("# %s, %ux%u, reference %s: %.2f s", is_ml ? "Marschner-Lobb" : base_name, W, W,
-         is_lod ? "level 0, balanced preset (step 1, linear, float)" : "step 1/64 double cubic no-ert", t_ref);
+  printf(
+      "# %s, %ux%u, reference %s: %.2f s", is_ml ? "Marschner-Lobb" : base_name, W, W,
+      is_lod ? "level 0, balanced preset (step 1, linear, float)" : "step 1/64 double cubic no-ert",
+      t_ref);
   if (is_ml) printf("; analytic reference %.2f s; reference vs analytic RMSE %.3e", t_fn, e_ref_fn);
   printf("\n");
   setting st[64];
@@ -228,7 +233,8 @@ int main(int argc, char **argv) {
              interp_name((bv_interp)ip), e, m);
     }
   if (is_ml)
-    printf("# interpolation only (step 1/64, double): cubic   RMSE vs analytic %.3e, max %.3e\n", e_ref_fn, m_ref_fn);
+    printf("# interpolation only (step 1/64, double): cubic   RMSE vs analytic %.3e, max %.3e\n",
+           e_ref_fn, m_ref_fn);
   for (size_t i = 0; i < ns; i++) {
     bv_scene sc = base;
     if (st[i].preset) {
@@ -254,7 +260,8 @@ int main(int argc, char **argv) {
         snprintf(st[i].label, sizeof st[i].label, "adaptive-s%g-t%g", st[i].step, st[i].adaptive);
       } else {
         snprintf(st[i].label, sizeof st[i].label, "%s-%s-s%g-e%g%s", interp_name(st[i].interp),
-                 st[i].prec == BV_PRECISION_DOUBLE ? "d" : "f", st[i].step, st[i].ert, st[i].jitter > 0 ? "-j" : "");
+                 st[i].prec == BV_PRECISION_DOUBLE ? "d" : "f", st[i].step, st[i].ert,
+                 st[i].jitter > 0 ? "-j" : "");
       }
     }
     if (render(s, &sc, &cam, img, 3, &rr[i].time_s)) goto fail_quiet;
@@ -265,8 +272,8 @@ int main(int argc, char **argv) {
       rr[i].levels[0] = '\0';
       for (int l = 0; l < 16; l++)
         if (fs.bricks_at_level[l] && at < sizeof rr[i].levels)
-          at += (size_t)snprintf(rr[i].levels + at, sizeof rr[i].levels - at, "%sL%d:%llu", at ? "," : "", l,
-                                 (unsigned long long)fs.bricks_at_level[l]);
+          at += (size_t)snprintf(rr[i].levels + at, sizeof rr[i].levels - at, "%sL%d:%llu",
+                                 at ? "," : "", l, (unsigned long long)fs.bricks_at_level[l]);
     }
     compare(img, ref, np, &rr[i].rmse, &rr[i].maxabs);
     rr[i].psnr = rr[i].rmse > 0 ? 20 * log10(1 / rr[i].rmse) : INFINITY;
@@ -280,7 +287,8 @@ int main(int argc, char **argv) {
   for (size_t i = 0; i < ns; i++) {
     rr[i].pareto = st[i].preset == NULL && rr[i].rmse > 0;
     for (size_t j = 0; j < ns && rr[i].pareto; j++)
-      if (j != i && st[j].preset == NULL && rr[j].rmse > 0 && rr[j].time_s <= rr[i].time_s && rr[j].rmse < rr[i].rmse)
+      if (j != i && st[j].preset == NULL && rr[j].rmse > 0 && rr[j].time_s <= rr[i].time_s &&
+          rr[j].rmse < rr[i].rmse)
         rr[i].pareto = 0;
   }
   FILE *out = fopen(argv[3], "w");
@@ -288,17 +296,21 @@ int main(int argc, char **argv) {
     perror(argv[3]);
     goto fail_quiet;
   }
-  fprintf(out, "# label time_s rmse maxabs psnr_db rmse_vs_analytic pareto step interp precision ert jitter\n");
+  fprintf(out,
+          "# label time_s rmse maxabs psnr_db rmse_vs_analytic pareto step interp precision ert "
+          "jitter\n");
   printf("%-26s %9s %10s %10s %8s %12s %s\n", "setting", "time_s", "rmse", "max_abs", "psnr_db",
          is_ml ? "rmse_analyt" : "", "pareto");
   for (size_t i = 0; i < ns; i++) {
     char fn[16] = "";
     if (is_ml) snprintf(fn, sizeof fn, "%.3e", rr[i].rmse_fn);
-    printf("%-26s %9.4f %10.3e %10.3e %8.2f %12s %s%s%s\n", st[i].label, rr[i].time_s, rr[i].rmse, rr[i].maxabs,
-           rr[i].psnr, fn, rr[i].pareto ? "*" : "", is_lod ? "  bricks " : "", is_lod ? rr[i].levels : "");
-    fprintf(out, "%s %.6f %.6e %.6e %.3f %.6e %d %g %s %s %g %g\n", st[i].label, rr[i].time_s, rr[i].rmse,
-            rr[i].maxabs, rr[i].psnr, rr[i].rmse_fn, rr[i].pareto, st[i].step, interp_name(st[i].interp),
-            st[i].prec == BV_PRECISION_DOUBLE ? "double" : "float", st[i].ert, st[i].jitter);
+    printf("%-26s %9.4f %10.3e %10.3e %8.2f %12s %s%s%s\n", st[i].label, rr[i].time_s, rr[i].rmse,
+           rr[i].maxabs, rr[i].psnr, fn, rr[i].pareto ? "*" : "", is_lod ? "  bricks " : "",
+           is_lod ? rr[i].levels : "");
+    fprintf(out, "%s %.6f %.6e %.6e %.3f %.6e %d %g %s %s %g %g\n", st[i].label, rr[i].time_s,
+            rr[i].rmse, rr[i].maxabs, rr[i].psnr, rr[i].rmse_fn, rr[i].pareto, st[i].step,
+            interp_name(st[i].interp), st[i].prec == BV_PRECISION_DOUBLE ? "double" : "float",
+            st[i].ert, st[i].jitter);
   }
   fclose(out);
   free(ref);

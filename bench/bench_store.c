@@ -46,8 +46,8 @@ int main(int argc, char **argv) {
   const uint32_t Bs[] = {16, 32, 64, 128};
   if (rank == 0) {
     printf("remote fetch, rank 1 <- rank 0, %llu^3 u8, codec none\n", (unsigned long long)n);
-    printf("%-13s %4s %9s %7s %12s %12s %12s %12s %10s\n", "transport", "B", "brick_KiB",
-           "bricks", "lat_med_us", "lat_MB/s", "pref_MB/s", "pref_us/brk", "hit_ns");
+    printf("%-13s %4s %9s %7s %12s %12s %12s %12s %10s\n", "transport", "B", "brick_KiB", "bricks",
+           "lat_med_us", "lat_MB/s", "pref_MB/s", "pref_us/brk", "hit_ns");
   }
   /* One-sided windows only where both ranks share a node. */
   MPI_Comm node;

@@ -14,8 +14,8 @@
 
 /* One rank's figures of a frame, gathered as doubles. */
 typedef struct rank_stats {
-  double render_s, busy_s, comm_s, fetch_wait_s, samples, tiles, acquired, skipped, fetches, bytes, idle_s,
-      samples_leapt, cache_hits;
+  double render_s, busy_s, comm_s, fetch_wait_s, samples, tiles, acquired, skipped, fetches, bytes,
+      idle_s, samples_leapt, cache_hits;
 } rank_stats;
 #define NSTAT (int)(sizeof(rank_stats) / sizeof(double))
 
@@ -86,7 +86,8 @@ static void frame_json(run *r, int fi, const bv_frame_stats *st) {
   for (int l = 0; l < 16; l++)
     if (st->bricks_at_level[l]) top = l + 1;
   cJSON *jl = cJSON_AddArrayToObject(jf, "bricks_at_level");
-  for (int l = 0; l < top; l++) cJSON_AddItemToArray(jl, cJSON_CreateNumber((double)st->bricks_at_level[l]));
+  for (int l = 0; l < top; l++)
+    cJSON_AddItemToArray(jl, cJSON_CreateNumber((double)st->bricks_at_level[l]));
   double maxb = 0, sumb = 0;
   for (int k = 0; k < r->size; k++) {
     cJSON_AddItemToArray(jr, rank_json(k, &r->all[k]));
@@ -106,9 +107,19 @@ static int one_frame(run *r, int fi, bv_diag *d) {
   int rc = bv_render_frame(r->s, &r->o->doc.sc, &cam, r->img, NULL, &st, d);
   if (rc != 0) return rc;
   r->total += st.render_s;
-  rank_stats mine = {st.render_s, st.busy_s, st.comm_s, st.fetch_wait_s, (double)st.samples, (double)st.tiles,
-                     (double)st.bricks_acquired, (double)st.bricks_skipped, (double)st.remote_fetches,
-                     (double)st.bytes_fetched, st.idle_s, (double)st.samples_leapt, (double)st.cache_hits};
+  rank_stats mine = {st.render_s,
+                     st.busy_s,
+                     st.comm_s,
+                     st.fetch_wait_s,
+                     (double)st.samples,
+                     (double)st.tiles,
+                     (double)st.bricks_acquired,
+                     (double)st.bricks_skipped,
+                     (double)st.remote_fetches,
+                     (double)st.bytes_fetched,
+                     st.idle_s,
+                     (double)st.samples_leapt,
+                     (double)st.cache_hits};
   MPI_Gather(&mine, NSTAT, MPI_DOUBLE, r->all, NSTAT, MPI_DOUBLE, 0, MPI_COMM_WORLD);
   if (br_rank == 0) {
     if (strchr(r->o->out, '%') || fi == r->o->doc.frames - 1) rc = write_frame(r->o, fi, r->img, d);
@@ -150,8 +161,8 @@ static int finish(run *r, br_node *nodes, bv_diag *d) {
     free(txt);
   }
   if (!o->quiet && rc == 0)
-    printf("%s: %ux%u, %d frame(s), %d rank(s) on %d node(s), transport %s, %.3f s per frame\n", o->out,
-           o->doc.sc.width, o->doc.sc.height, o->doc.frames, r->size, bv_store_nodes(r->s),
+    printf("%s: %ux%u, %d frame(s), %d rank(s) on %d node(s), transport %s, %.3f s per frame\n",
+           o->out, o->doc.sc.width, o->doc.sc.height, o->doc.frames, r->size, bv_store_nodes(r->s),
            bv_transport_name(bv_store_transport(r->s)), r->total / o->doc.frames);
   return rc;
 }
@@ -165,7 +176,8 @@ int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_di
     r.frames = r.js ? cJSON_AddArrayToObject(r.js, "frames") : NULL;
     r.all = malloc(sizeof *r.all * (size_t)size);
     if (r.img == NULL || r.frames == NULL || r.all == NULL)
-      rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u image", o->doc.sc.width, o->doc.sc.height);
+      rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u image", o->doc.sc.width,
+                       o->doc.sc.height);
   }
   rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d);
   bv_progress_arm(1);

@@ -42,25 +42,32 @@ static int set_serve(br_opts *o, const char *arg) {
   if (colon) {
     char a[64];
     struct in_addr ia;
-    if ((size_t)(colon - arg) >= sizeof a) return br_fail("--serve '%s': expected [ADDR:]PORT", arg);
+    if ((size_t)(colon - arg) >= sizeof a)
+      return br_fail("--serve '%s': expected [ADDR:]PORT", arg);
     memcpy(a, arg, (size_t)(colon - arg));
     a[colon - arg] = '\0';
-    if (inet_pton(AF_INET, a, &ia) != 1) return br_fail("--serve '%s': '%s' is not a numeric IPv4 address", arg, a);
+    if (inet_pton(AF_INET, a, &ia) != 1)
+      return br_fail("--serve '%s': '%s' is not a numeric IPv4 address", arg, a);
     snprintf(o->addr, sizeof o->addr, "%s", a);
   }
   char *end;
   long p = strtol(ps, &end, 10);
-  if (end == ps || *end || p < 0 || p > 65535) return br_fail("--serve '%s': expected a port in [0, 65535]", arg);
+  if (end == ps || *end || p < 0 || p > 65535)
+    return br_fail("--serve '%s': expected a port in [0, 65535]", arg);
   o->port = (int)p;
   o->serve = 1;
   return 0;
 }
 
 static int set_transport(br_opts *o, const char *v) {
-  if (!strcmp(v, "rma")) o->transport = BV_TRANSPORT_RMA;
-  else if (!strcmp(v, "rr")) o->transport = BV_TRANSPORT_RR;
-  else if (!strcmp(v, "auto")) o->transport = BV_TRANSPORT_AUTO;
-  else return br_fail("--transport '%s': expected auto, rma or rr", v);
+  if (!strcmp(v, "rma"))
+    o->transport = BV_TRANSPORT_RMA;
+  else if (!strcmp(v, "rr"))
+    o->transport = BV_TRANSPORT_RR;
+  else if (!strcmp(v, "auto"))
+    o->transport = BV_TRANSPORT_AUTO;
+  else
+    return br_fail("--transport '%s': expected auto, rma or rr", v);
   return 0;
 }
 
@@ -84,7 +91,8 @@ static int set_token(br_opts *o, const char *v) {
 static int set_max_viewers(br_opts *o, const char *v) {
   char *end;
   long n = strtol(v, &end, 10);
-  if (end == v || *end || n < 1 || n > 64) return br_fail("--max-viewers '%s': expected [1, 64]", v);
+  if (end == v || *end || n < 1 || n > 64)
+    return br_fail("--max-viewers '%s': expected [1, 64]", v);
   o->max_viewers = (int)n;
   return 0;
 }
@@ -96,7 +104,9 @@ static int set_quiet(br_opts *o, const char *v) { return (void)v, o->quiet = 1, 
 static int set_verbose(br_opts *o, const char *v) { return (void)v, o->verbose = 1, 0; }
 static int set_no_share(br_opts *o, const char *v) { return (void)v, o->no_share_node = 1, 0; }
 static int set_no_prefetch(br_opts *o, const char *v) { return (void)v, o->no_prefetch = 1, 0; }
-static int set_nothing(br_opts *o, const char *v) { return (void)o, (void)v, 0; } /* read before the rest */
+static int set_nothing(br_opts *o, const char *v) {
+  return (void)o, (void)v, 0;
+} /* read before the rest */
 
 /* The run's own flags: name, value (NULL: none), how it is set, help. */
 static const struct run_flag {
@@ -104,26 +114,34 @@ static const struct run_flag {
   int (*set)(br_opts *o, const char *v);
   const char *help;
 } run_flags[] = {
-    {"output", "OUT.png", set_output, "the picture (-o; a printf pattern such as out_%03d.png writes every frame)"},
+    {"output", "OUT.png", set_output,
+     "the picture (-o; a printf pattern such as out_%03d.png writes every frame)"},
     {"scene", "FILE", set_nothing, "a JSON scene document; flags override its fields"},
     {"stats", "FILE", set_stats, "per-frame, per-rank statistics as JSON"},
     {"float", "FILE", set_float, "premultiplied RGBA float32 image (.npy)"},
     {"transport", "T", set_transport,
-     "auto (default) | rma | rr: how bricks, tiles and the image travel between ranks; rma: one-sided windows "
-     "(shared memory, RDMA); rr: two-sided messages (rank 0 hands out tiles and collects them, a helper thread "
+     "auto (default) | rma | rr: how bricks, tiles and the image travel between ranks; rma: "
+     "one-sided windows "
+     "(shared memory, RDMA); rr: two-sided messages (rank 0 hands out tiles and collects them, a "
+     "helper thread "
      "per rank serves bricks); auto: rma when every rank is on one node, else rr"},
     {"net-timeout", "S", set_net_timeout,
-     "ranks on several nodes: a rank that has made no progress for S seconds while rendering says which rank "
-     "and node it waits for (a node or its link lost), and ends the job at 2 S (default 10; 0: never)"},
+     "ranks on several nodes: a rank that has made no progress for S seconds while rendering says "
+     "which rank "
+     "and node it waits for (a node or its link lost), and ends the job at 2 S (default 10; 0: "
+     "never)"},
     {"verbose", NULL, set_verbose, "first line: ranks, nodes and the transport chosen"},
     {"no-prefetch", NULL, set_no_prefetch,
-     "fetch other ranks' bricks only when a ray needs them (default: a tile asks for all its remote bricks "
+     "fetch other ranks' bricks only when a ray needs them (default: a tile asks for all its "
+     "remote bricks "
      "before it starts)"},
     {"no-share-node", NULL, set_no_share,
-     "each rank maps only its own bricks and fetches the rest, even from ranks on its node (default: ranks on "
+     "each rank maps only its own bricks and fetches the rest, even from ranks on its node "
+     "(default: ranks on "
      "one node map one another's bricks and share the page cache)"},
     {"serve", "[ADDR:]PORT", set_serve,
-     "serve the interactive viewer (a web page and its WebSocket) instead of writing pictures; ADDR 127.0.0.1 "
+     "serve the interactive viewer (a web page and its WebSocket) instead of writing pictures; "
+     "ADDR 127.0.0.1 "
      "unless given (port 0: any free one); prints the URL to open; SIGINT/SIGTERM stops it"},
     {"token", "T", set_token, "the viewer's access token (default: a random one, in the URL)"},
     {"max-viewers", "N", set_max_viewers, "viewer connections at once (default 4)"},
@@ -133,11 +151,13 @@ static const struct run_flag {
 #define NRUN (int)(sizeof run_flags / sizeof run_flags[0])
 
 static void help(void) {
-  puts("usage: brickrender STORE.bv -o OUT.png [options]\n"
-       "Scene (each flag sets the scene field of its name, as a --scene document does):");
+  puts(
+      "usage: brickrender STORE.bv -o OUT.png [options]\n"
+      "Scene (each flag sets the scene field of its name, as a --scene document does):");
   bv_scene_help(stdout);
   puts("Run:");
-  for (int i = 0; i < NRUN; i++) bv_help_item(stdout, run_flags[i].flag, run_flags[i].arg, run_flags[i].help);
+  for (int i = 0; i < NRUN; i++)
+    bv_help_item(stdout, run_flags[i].flag, run_flags[i].arg, run_flags[i].help);
 }
 
 /* Scene file fields, applied before the flags. */
@@ -157,7 +177,8 @@ static int load_scene(br_opts *o, bv_diag *d) {
   int rc = bv_scene_doc_parse(buf, o->scene, o->quality_flag, BV_FROM_FILE, &o->doc, d);
   free(buf);
   if (rc) return br_fail("%s", d->msg);
-  if (o->doc.tf_path[0] && bv_tf_load(o->doc.tf_path, &o->doc.sc.tf, d)) return br_fail("%s", d->msg);
+  if (o->doc.tf_path[0] && bv_tf_load(o->doc.tf_path, &o->doc.sc.tf, d))
+    return br_fail("%s", d->msg);
   return 0;
 }
 
@@ -171,10 +192,14 @@ static int first_pass(int argc, char **argv, br_opts *o, bv_diag *d) {
     }
   for (int i = 1; i < argc; i++) {
     const char *arg = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
-    if (!strncmp(arg, "--scene=", 8)) o->scene = arg + 8;
-    else if (!strcmp(arg, "--scene") && val) o->scene = val;
-    if (!strncmp(arg, "--quality=", 10)) val = arg + 10;
-    else if (strcmp(arg, "--quality") != 0) continue;
+    if (!strncmp(arg, "--scene=", 8))
+      o->scene = arg + 8;
+    else if (!strcmp(arg, "--scene") && val)
+      o->scene = val;
+    if (!strncmp(arg, "--quality=", 10))
+      val = arg + 10;
+    else if (strcmp(arg, "--quality") != 0)
+      continue;
     if (val == NULL) break; /* getopt reports the missing value */
     if (bv_scene_doc_set(&o->doc, "quality", val, "--quality", d)) return br_fail("%s", d->msg);
     o->quality_flag = 1;
@@ -191,16 +216,19 @@ static struct option *long_options(void) {
   int n = 0, takes;
   for (int i = 0; lo && i < ns; i++) {
     const char *name = bv_scene_flag_name(i, &takes);
-    if (name) lo[n++] = (struct option){name, takes ? required_argument : no_argument, 0, OPT_SCENE + i};
+    if (name)
+      lo[n++] = (struct option){name, takes ? required_argument : no_argument, 0, OPT_SCENE + i};
   }
   for (int i = 0; lo && i < NRUN; i++)
-    lo[n++] = (struct option){run_flags[i].flag, run_flags[i].arg ? required_argument : no_argument, 0, OPT_RUN + i};
+    lo[n++] = (struct option){run_flags[i].flag, run_flags[i].arg ? required_argument : no_argument,
+                              0, OPT_RUN + i};
   return lo;
 }
 
 static int one_option(int c, int argc, char **argv, br_opts *o, bv_diag *d) {
   int takes;
-  if (c >= OPT_SCENE && c < OPT_RUN && !strcmp(bv_scene_flag_name(c - OPT_SCENE, &takes), "quality"))
+  if (c >= OPT_SCENE && c < OPT_RUN &&
+      !strcmp(bv_scene_flag_name(c - OPT_SCENE, &takes), "quality"))
     return 0; /* applied first */
   if (c >= OPT_SCENE && c < OPT_RUN)
     return bv_scene_flag_apply(&o->doc, c - OPT_SCENE, optarg, d) ? br_fail("%s", d->msg) : 0;
@@ -218,7 +246,8 @@ int br_opts_parse(int argc, char **argv, br_opts *o, bv_diag *d) {
   if (lo == NULL) return br_fail("out of memory");
   opterr = 0;
   int c;
-  while (rc == 0 && (c = getopt_long(argc, argv, ":o:h", lo, NULL)) != -1) rc = one_option(c, argc, argv, o, d);
+  while (rc == 0 && (c = getopt_long(argc, argv, ":o:h", lo, NULL)) != -1)
+    rc = one_option(c, argc, argv, o, d);
   free(lo);
   if (rc) return 2;
   if (optind != argc - 1) return br_fail("expected one STORE.bv (see --help)");

@@ -23,7 +23,8 @@ br_node *br_node_names(int size) {
     free(names);
     return NULL;
   }
-  MPI_Allgather(mine, MPI_MAX_PROCESSOR_NAME, MPI_CHAR, names, MPI_MAX_PROCESSOR_NAME, MPI_CHAR, MPI_COMM_WORLD);
+  MPI_Allgather(mine, MPI_MAX_PROCESSOR_NAME, MPI_CHAR, names, MPI_MAX_PROCESSOR_NAME, MPI_CHAR,
+                MPI_COMM_WORLD);
   for (int r = 0; r < size; r++) names[r][MPI_MAX_PROCESSOR_NAME - 1] = '\0';
   return names;
 }
@@ -48,12 +49,14 @@ static struct {
 /* What a stalled rank says: whom it waited for, where. */
 static void stall_message(char *msg, size_t cap, double age, const char *what, int r) {
   if (r >= 0 && r < wd.size)
-      snprintf(msg, cap, "rank %d on %s: no progress for %.0f s while waiting for %s from rank %d on %s "
-               "(a node or its link lost?); ending the job", br_rank, wd.nodes[br_rank], age, what ? what : "messages",
-               r, wd.nodes[r]);
-    else
-      snprintf(msg, cap, "rank %d on %s: no progress for %.0f s%s%s (a node or its link lost?); ending the job",
-               br_rank, wd.nodes[br_rank], age, what ? " while waiting for " : "", what ? what : "");
+    snprintf(msg, cap,
+             "rank %d on %s: no progress for %.0f s while waiting for %s from rank %d on %s "
+             "(a node or its link lost?); ending the job",
+             br_rank, wd.nodes[br_rank], age, what ? what : "messages", r, wd.nodes[r]);
+  else
+    snprintf(msg, cap,
+             "rank %d on %s: no progress for %.0f s%s%s (a node or its link lost?); ending the job",
+             br_rank, wd.nodes[br_rank], age, what ? " while waiting for " : "", what ? what : "");
 }
 
 static void *watchdog(void *p) {
@@ -107,4 +110,3 @@ void br_watchdog_stop(void) {
   pthread_join(wd.tid, NULL);
   wd.on = 0;
 }
-

@@ -22,7 +22,8 @@ static int start_mpi(int *argc, char ***argv, const br_opts *o, int *size) {
   }
   MPI_Comm_rank(MPI_COMM_WORLD, &br_rank);
   MPI_Comm_size(MPI_COMM_WORLD, size);
-  if (provided < MPI_THREAD_MULTIPLE && (o->doc.sc.threads != 1 || o->transport == BV_TRANSPORT_RR) && *size > 1) {
+  if (provided < MPI_THREAD_MULTIPLE &&
+      (o->doc.sc.threads != 1 || o->transport == BV_TRANSPORT_RR) && *size > 1) {
     br_fail("MPI lacks MPI_THREAD_MULTIPLE: use --ranks-only and --transport rma");
     MPI_Finalize();
     return 2;
@@ -40,7 +41,8 @@ static int open_store(br_opts *o, bv_store **s, bv_diag *d) {
   so.no_prefetch = o->no_prefetch;
   int rc = bv_store_open(o->store, MPI_COMM_WORLD, &so, s, d);
   if (rc) return rc; /* every rank holds the first failing rank's message */
-  rc = bv_scene_doc_resolve(&o->doc, bv_file_header(bv_store_file(*s)), d); /* the same on every rank */
+  rc = bv_scene_doc_resolve(&o->doc, bv_file_header(bv_store_file(*s)),
+                            d); /* the same on every rank */
   if (rc) {
     bv_store_close(*s);
     *s = NULL;
@@ -52,7 +54,8 @@ static void say_where(const bv_store *s, br_node *nodes, int size) {
   printf("brickrender: %d rank%s on %d node%s (", size, size > 1 ? "s" : "", bv_store_nodes(s),
          bv_store_nodes(s) > 1 ? "s" : "");
   for (int r = 0; r < size; r++) printf("%s%d %s", r ? ", " : "", r, nodes[r]);
-  printf("), transport %s (%s)\n", bv_transport_name(bv_store_transport(s)), bv_store_transport_why(s));
+  printf("), transport %s (%s)\n", bv_transport_name(bv_store_transport(s)),
+         bv_store_transport_why(s));
   fflush(stdout);
 }
 
@@ -75,7 +78,8 @@ int main(int argc, char **argv) {
   bv_store *s = NULL;
   br_node *nodes = NULL;
   rc = open_store(&o, &s, &d);
-  if (rc == 0 && (nodes = br_node_names(size)) == NULL) rc = bv_diag_set(&d, BV_ENOMEM, "out of memory");
+  if (rc == 0 && (nodes = br_node_names(size)) == NULL)
+    rc = bv_diag_set(&d, BV_ENOMEM, "out of memory");
   if (rc == 0 && o.verbose && br_rank == 0) say_where(s, nodes, size);
   if (rc == 0) {
     br_watchdog_start(o.net_timeout, nodes, size, s);

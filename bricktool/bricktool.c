@@ -40,7 +40,7 @@
 #endif
 
 #define EXIT_DAMAGED 1
-#define EXIT_USAGE 2
+#define EXIT_USAGE   2
 
 static const char *cmd_name = "bricktool";
 
@@ -117,7 +117,8 @@ static const char gen_help[] =
     "  --value     value of the constant shape, in voxel units (default 0)\n"
     "  -o, --output  output file\n";
 
-static int run_build(bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out, int quiet, bv_diag *d);
+static int run_build(bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out, int quiet,
+                     bv_diag *d);
 
 /* --levels N|auto: N in 1 .. BV_MAX_LEVELS, auto 0. */
 static int parse_levels(const char *s, uint32_t *out) {
@@ -138,18 +139,13 @@ static int parse_levels(const char *s, uint32_t *out) {
 }
 
 static int cmd_gen(int argc, char **argv) {
-  static const struct option opts[] = {{"dims", required_argument, 0, 'd'},
-                                       {"type", required_argument, 0, 't'},
-                                       {"seed", required_argument, 0, 's'},
-                                       {"value", required_argument, 0, 'v'},
-                                       {"output", required_argument, 0, 'o'},
-                                       {"brick", required_argument, 0, 'b'},
-                                       {"codec", required_argument, 0, 'c'},
-                                       {"threads", required_argument, 0, 'T'},
-                                       {"quiet", no_argument, 0, 'q'},
-                                       {"levels", required_argument, 0, 'V'},
-                                       {"help", no_argument, 0, 'h'},
-                                       {0, 0, 0, 0}};
+  static const struct option opts[] = {
+      {"dims", required_argument, 0, 'd'},   {"type", required_argument, 0, 't'},
+      {"seed", required_argument, 0, 's'},   {"value", required_argument, 0, 'v'},
+      {"output", required_argument, 0, 'o'}, {"brick", required_argument, 0, 'b'},
+      {"codec", required_argument, 0, 'c'},  {"threads", required_argument, 0, 'T'},
+      {"quiet", no_argument, 0, 'q'},        {"levels", required_argument, 0, 'V'},
+      {"help", no_argument, 0, 'h'},         {0, 0, 0, 0}};
   const char *dims_s = NULL, *type_s = "u8", *out = NULL;
   uint64_t seed = 1, v;
   double value = 0;
@@ -160,19 +156,25 @@ static int cmd_gen(int argc, char **argv) {
     switch (c) {
     case 'd': dims_s = optarg; break;
     case 't': type_s = optarg; break;
-    case 's': if (parse_u64("--seed", optarg, &seed)) return EXIT_USAGE; break;
-    case 'v': if (parse_double("--value", optarg, &value)) return EXIT_USAGE; break;
+    case 's':
+      if (parse_u64("--seed", optarg, &seed)) return EXIT_USAGE;
+      break;
+    case 'v':
+      if (parse_double("--value", optarg, &value)) return EXIT_USAGE;
+      break;
     case 'o': out = optarg; break;
     case 'b':
       if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
-      if (v != 16 && v != 32 && v != 64 && v != 128) return fail("--brick %s: expected 16, 32, 64 or 128", optarg);
+      if (v != 16 && v != 32 && v != 64 && v != 128)
+        return fail("--brick %s: expected 16, 32, 64 or 128", optarg);
       p.brick = (uint32_t)v;
       build_opt = 1;
       break;
     case 'c':
       if (bv_codec_parse(optarg, &p.codec) != 0)
         return fail("--codec '%s': expected none, zstd, blosc-lz4 or blosc-zstd", optarg);
-      if (!bv_codec_available(p.codec)) return fail("--codec %s: not available in this build", optarg);
+      if (!bv_codec_available(p.codec))
+        return fail("--codec %s: not available in this build", optarg);
       build_opt = 1;
       break;
     case 'T':
@@ -195,10 +197,10 @@ static int cmd_gen(int argc, char **argv) {
   if (build_opt && !to_bv) return fail("--brick, --codec, --levels and --threads need an OUT.bv");
   bv_gen_shape shape;
   if (bv_gen_shape_parse(argv[optind], &shape) != 0)
-    return fail("unknown shape '%s' (marschner-lobb, sphere, blobs, ramp, constant)",
-                argv[optind]);
+    return fail("unknown shape '%s' (marschner-lobb, sphere, blobs, ramp, constant)", argv[optind]);
   bv_type type;
-  if (bv_type_parse(type_s, &type) != 0) return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
+  if (bv_type_parse(type_s, &type) != 0)
+    return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
   if (dims_s == NULL) return fail("--dims is required");
   if (out == NULL) return fail("-o OUT.raw is required");
   bv_diag d = {0};
@@ -208,7 +210,8 @@ static int cmd_gen(int argc, char **argv) {
   if (bv_gen_new(shape, dims, type, value, seed, &g, &d) != 0) return fail("%s", d.msg);
   if (to_bv) { /* straight into a brick file */
     char src[200];
-    snprintf(src, sizeof src, "bricktool gen %s --dims %" PRIu64 "x%" PRIu64 "x%" PRIu64 " --type %s", argv[optind],
+    snprintf(src, sizeof src,
+             "bricktool gen %s --dims %" PRIu64 "x%" PRIu64 "x%" PRIu64 " --type %s", argv[optind],
              dims[0], dims[1], dims[2], bv_type_name(type));
     memcpy(p.dims, dims, sizeof dims);
     p.type = type;
@@ -234,8 +237,10 @@ static int cmd_gen(int argc, char **argv) {
     if (rc == 0 && bv_pwrite_full(of.fd, buf, slice * n, z * slice) != 0)
       rc = bv_diag_set(&d, BV_EIO, "%s: write failed: %s", out, strerror(errno));
   }
-  if (rc == 0) rc = bv_outfile_commit(&of, &d);
-  else bv_outfile_abort(&of);
+  if (rc == 0)
+    rc = bv_outfile_commit(&of, &d);
+  else
+    bv_outfile_abort(&of);
   free(buf);
   bv_gen_free(g);
   return rc == 0 ? 0 : fail("%s", d.msg);
@@ -287,10 +292,11 @@ static struct {
 
 static int vdb_load(const char *path, bv_diag *d) {
   if (vdb.open != NULL) return 0;
-  static const char *const names[] = {"bv_vdb_open",   "bv_vdb_close",  "bv_vdb_grid_count",
-                                      "bv_vdb_grid",   "bv_vdb_select", "bv_vdb_read_slices"};
+  static const char *const names[] = {"bv_vdb_open", "bv_vdb_close",  "bv_vdb_grid_count",
+                                      "bv_vdb_grid", "bv_vdb_select", "bv_vdb_read_slices"};
   void *sym[6];
-  int rc = load_module(path, BV_VDB_MODULE_DIR, BV_VDB_MODULE, "OpenVDB importer", names, 6, sym, d);
+  int rc =
+      load_module(path, BV_VDB_MODULE_DIR, BV_VDB_MODULE, "OpenVDB importer", names, 6, sym, d);
   if (rc) return rc;
   /* POSIX guarantees that dlsym's object pointers convert to functions. */
   memcpy(&vdb.close, &sym[1], sizeof sym[1]);
@@ -317,7 +323,8 @@ static int import_load(const char *path, bv_diag *d) {
   static const char *const names[] = {"bv_source_open", "bv_source_close", "bv_source_get_info",
                                       "bv_source_read_slices", "bv_source_describe"};
   void *sym[5];
-  int rc = load_module(path, BV_IMPORT_MODULE_DIR, BV_IMPORT_MODULE, "format importers", names, 5, sym, d);
+  int rc = load_module(path, BV_IMPORT_MODULE_DIR, BV_IMPORT_MODULE, "format importers", names, 5,
+                       sym, d);
   if (rc) return rc;
   memcpy(&imp.close, &sym[1], sizeof sym[1]);
   memcpy(&imp.info, &sym[2], sizeof sym[2]);
@@ -345,9 +352,10 @@ static int run_build(bv_build_params *p, bv_slice_fn fn, void *ctx, const char *
     return rc;
   }
   if (!quiet)
-    fprintf(stderr, "%s: %" PRIu64 " bricks (%" PRIu64 " empty, %" PRIu64 " homogeneous, %" PRIu64
-            " stored), %" PRIu64 " bytes\n", out, st.nbricks, st.empty, st.homogeneous, st.stored,
-            st.file_bytes);
+    fprintf(stderr,
+            "%s: %" PRIu64 " bricks (%" PRIu64 " empty, %" PRIu64 " homogeneous, %" PRIu64
+            " stored), %" PRIu64 " bytes\n",
+            out, st.nbricks, st.empty, st.homogeneous, st.stored, st.file_bytes);
   return 0;
 }
 
@@ -384,19 +392,28 @@ static const char build_help[] =
     "  -o, --output FILE   output brick file\n";
 
 static int cmd_build(int argc, char **argv) {
-  static const struct option opts[] = {
-      {"dims", required_argument, 0, 'd'},    {"type", required_argument, 0, 't'},
-      {"endian", required_argument, 0, 'e'},  {"offset", required_argument, 0, 'O'},
-      {"spacing", required_argument, 0, 'S'}, {"origin", required_argument, 0, 'G'},
-      {"brick", required_argument, 0, 'b'},   {"codec", required_argument, 0, 'c'},
-      {"level", required_argument, 0, 'l'},   {"threads", required_argument, 0, 'T'},
-      {"quiet", no_argument, 0, 'q'},         {"output", required_argument, 0, 'o'},
-      {"grid", required_argument, 0, 'g'},    {"format", required_argument, 0, 'F'},
-      {"spacing-attr", required_argument, 0, 'A'}, {"levels", required_argument, 0, 'V'},
-      {"help", no_argument, 0, 'h'},          {0, 0, 0, 0}};
+  static const struct option opts[] = {{"dims", required_argument, 0, 'd'},
+                                       {"type", required_argument, 0, 't'},
+                                       {"endian", required_argument, 0, 'e'},
+                                       {"offset", required_argument, 0, 'O'},
+                                       {"spacing", required_argument, 0, 'S'},
+                                       {"origin", required_argument, 0, 'G'},
+                                       {"brick", required_argument, 0, 'b'},
+                                       {"codec", required_argument, 0, 'c'},
+                                       {"level", required_argument, 0, 'l'},
+                                       {"threads", required_argument, 0, 'T'},
+                                       {"quiet", no_argument, 0, 'q'},
+                                       {"output", required_argument, 0, 'o'},
+                                       {"grid", required_argument, 0, 'g'},
+                                       {"format", required_argument, 0, 'F'},
+                                       {"spacing-attr", required_argument, 0, 'A'},
+                                       {"levels", required_argument, 0, 'V'},
+                                       {"help", no_argument, 0, 'h'},
+                                       {0, 0, 0, 0}};
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
   p.levels = 0; /* levels of detail down to one brick unless asked otherwise */
-  const char *dims_s = NULL, *type_s = NULL, *out = NULL, *grid = NULL, *format = NULL, *sattr = NULL;
+  const char *dims_s = NULL, *type_s = NULL, *out = NULL, *grid = NULL, *format = NULL,
+             *sattr = NULL;
   int spacing_set = 0, origin_set = 0;
   int big = 0, quiet = 0;
   uint64_t offset = 0, v;
@@ -406,18 +423,26 @@ static int cmd_build(int argc, char **argv) {
     case 'd': dims_s = optarg; break;
     case 't': type_s = optarg; break;
     case 'e':
-      if (strcmp(optarg, "little") == 0) big = 0;
-      else if (strcmp(optarg, "big") == 0) big = 1;
-      else return fail("--endian '%s': expected little or big", optarg);
+      if (strcmp(optarg, "little") == 0)
+        big = 0;
+      else if (strcmp(optarg, "big") == 0)
+        big = 1;
+      else
+        return fail("--endian '%s': expected little or big", optarg);
       break;
-    case 'O': if (parse_u64("--offset", optarg, &offset)) return EXIT_USAGE; break;
+    case 'O':
+      if (parse_u64("--offset", optarg, &offset)) return EXIT_USAGE;
+      break;
     case 'S':
       if (parse_vec3("--spacing", optarg, p.spacing)) return EXIT_USAGE;
       spacing_set = 1;
       for (int a = 0; a < 3; a++)
         if (!(p.spacing[a] > 0)) return fail("--spacing '%s': must be positive", optarg);
       break;
-    case 'G': if (parse_vec3("--origin", optarg, p.origin)) return EXIT_USAGE; origin_set = 1; break;
+    case 'G':
+      if (parse_vec3("--origin", optarg, p.origin)) return EXIT_USAGE;
+      origin_set = 1;
+      break;
     case 'g': grid = optarg; break;
     case 'F':
       format = optarg;
@@ -490,7 +515,8 @@ static int cmd_build(int argc, char **argv) {
         gi = i;
         break;
       }
-    snprintf(src, sizeof src, "openvdb %.80s grid '%.60s' (%.20s, %.20s), bbox from (%lld, %lld, %lld)", base,
+    snprintf(src, sizeof src,
+             "openvdb %.80s grid '%.60s' (%.20s, %.20s), bbox from (%lld, %lld, %lld)", base,
              vdb.grid(vg, gi)->name, vdb.grid(vg, gi)->type, vdb.grid(vg, gi)->grid_class,
              (long long)m.bbox_min[0], (long long)m.bbox_min[1], (long long)m.bbox_min[2]);
     p.source = src;
@@ -509,9 +535,11 @@ static int cmd_build(int argc, char **argv) {
   uint64_t name_dims[3];
   bv_type name_type;
   const int by_name = bv_source_raw_name(in, name_dims, &name_type) == 0;
-  const int raw_input = (format && !strcmp(format, "raw")) || dims_s || type_s || (by_name && !format);
+  const int raw_input =
+      (format && !strcmp(format, "raw")) || dims_s || type_s || (by_name && !format);
   if (!raw_input) {
-    if (big || offset) return fail("--endian and --offset apply to raw input only; %s says its own layout", in);
+    if (big || offset)
+      return fail("--endian and --offset apply to raw input only; %s says its own layout", in);
     bv_source_opts so;
     memset(&so, 0, sizeof so);
     so.format = format;
@@ -539,7 +567,8 @@ static int cmd_build(int argc, char **argv) {
     type_s = bv_type_name(name_type);
   } else {
     if (dims_s == NULL)
-      return fail("--dims is required for raw input %s (or a name like vol_256x256x128_uint16.raw)", in);
+      return fail("--dims is required for raw input %s (or a name like vol_256x256x128_uint16.raw)",
+                  in);
     if (type_s == NULL && by_name) type_s = bv_type_name(name_type);
     if (type_s == NULL) return fail("--type is required for raw input %s", in);
     if (bv_type_parse(type_s, &p.type) != 0)
@@ -550,8 +579,9 @@ static int cmd_build(int argc, char **argv) {
   if (bv_raw_open(in, p.dims, p.type, big, offset, &raw, &d) != 0) return fail("%s", d.msg);
   char src[BV_SOURCE_MAX];
   const char *base = strrchr(in, '/') ? strrchr(in, '/') + 1 : in;
-  snprintf(src, sizeof src, "raw %s %" PRIu64 "x%" PRIu64 "x%" PRIu64 " %s %s-endian offset %" PRIu64,
-           base, p.dims[0], p.dims[1], p.dims[2], type_s, big ? "big" : "little", offset);
+  snprintf(src, sizeof src,
+           "raw %s %" PRIu64 "x%" PRIu64 "x%" PRIu64 " %s %s-endian offset %" PRIu64, base,
+           p.dims[0], p.dims[1], p.dims[2], type_s, big ? "big" : "little", offset);
   p.source = src;
   if (bv_raw_can_view(raw)) p.view = bv_raw_view_slices;
   int rc = run_build(&p, bv_raw_read_slices, raw, out, quiet, &d);
@@ -569,8 +599,8 @@ static int is_brick_file(const char *path) {
   size_t n = fp ? fread(head, 1, sizeof head, fp) : 0;
   if (fp) fclose(fp);
   size_t len = strlen(path);
-  return (n == 8 && memcmp(head, "BRICKVOL", 8) == 0) || (len > 3 && !strcmp(path + len - 3, ".bv")) ||
-         (fp == NULL && !strpbrk(path, "*?[,:"));
+  return (n == 8 && memcmp(head, "BRICKVOL", 8) == 0) ||
+         (len > 3 && !strcmp(path + len - 3, ".bv")) || (fp == NULL && !strpbrk(path, "*?[,:"));
 }
 
 /* What a volume file holds before it is built. */
@@ -605,14 +635,17 @@ static int info_source(const char *path, int json) {
     cJSON_Delete(o);
   } else {
     printf("file         %s (%s)\n", path, i->format);
-    printf("volume       %" PRIu64 " x %" PRIu64 " x %" PRIu64 " %s (stored as %s, %s-endian)\n", i->dims[0], i->dims[1],
-           i->dims[2], bv_type_name(i->type), i->file_type, i->big_endian ? "big" : "little");
+    printf("volume       %" PRIu64 " x %" PRIu64 " x %" PRIu64 " %s (stored as %s, %s-endian)\n",
+           i->dims[0], i->dims[1], i->dims[2], bv_type_name(i->type), i->file_type,
+           i->big_endian ? "big" : "little");
     printf("spacing      %g %g %g%s\n", i->spacing[0], i->spacing[1], i->spacing[2],
            i->spacing_known ? "" : " (not in the file)");
-    printf("origin       %g %g %g%s\n", i->origin[0], i->origin[1], i->origin[2], i->origin_known ? "" : " (not in the file)");
+    printf("origin       %g %g %g%s\n", i->origin[0], i->origin[1], i->origin[2],
+           i->origin_known ? "" : " (not in the file)");
     printf("encoding     %s%s\n", i->encoding, i->data_files > 1 ? "" : "");
     if (i->data_files > 1) printf("data files   %" PRIu64 "\n", i->data_files);
-    if (i->scale != 1 || i->inter != 0) printf("scaling      value = stored * %g + %g (applied)\n", i->scale, i->inter);
+    if (i->scale != 1 || i->inter != 0)
+      printf("scaling      value = stored * %g + %g (applied)\n", i->scale, i->inter);
     if (i->note[0]) printf("note         %s\n", i->note);
   }
   imp.close(src);
@@ -633,9 +666,13 @@ static int cmd_info(int argc, char **argv) {
   while ((c = getopt_long(argc, argv, ":h", opts, NULL)) != -1) {
     switch (c) {
     case 'j': json = 1; break;
-    case 'h': puts("usage: bricktool info FILE [--json]\nFor a brick file: the header, brick counts, sizes, "
-                   "compression ratio and value range.\nFor a volume to build (NRRD, NIfTI, TIFF, HDF5, MRC, raw): "
-                   "dims, type, byte order, spacing, origin and encoding."); return 0;
+    case 'h':
+      puts(
+          "usage: bricktool info FILE [--json]\nFor a brick file: the header, brick counts, sizes, "
+          "compression ratio and value range.\nFor a volume to build (NRRD, NIfTI, TIFF, HDF5, "
+          "MRC, raw): "
+          "dims, type, byte order, spacing, origin and encoding.");
+      return 0;
     default: return bad_option(c, argv);
     }
   }
@@ -681,8 +718,10 @@ static int cmd_info(int argc, char **argv) {
   uint64_t empty = 0, homog = 0, stored = 0, sbytes = 0;
   for (uint64_t i = 0; i < h->nbricks; i++) {
     const bv_brick_entry *e = bv_file_entry(f, i);
-    if (e->flags & BV_BRICK_EMPTY) empty++;
-    else if (e->flags & BV_BRICK_HOMOGENEOUS) homog++;
+    if (e->flags & BV_BRICK_EMPTY)
+      empty++;
+    else if (e->flags & BV_BRICK_HOMOGENEOUS)
+      homog++;
     else {
       stored++;
       sbytes += e->stored_size;
@@ -695,13 +734,17 @@ static int cmd_info(int argc, char **argv) {
     cJSON *o = cJSON_CreateObject();
     cJSON_AddStringToObject(o, "file", argv[optind]);
     cJSON_AddNumberToObject(o, "version", h->version);
-    cJSON_AddItemToObject(o, "dims", cJSON_CreateDoubleArray((double[]){(double)h->dims[0], (double)h->dims[1], (double)h->dims[2]}, 3));
+    cJSON_AddItemToObject(
+        o, "dims",
+        cJSON_CreateDoubleArray(
+            (double[]){(double)h->dims[0], (double)h->dims[1], (double)h->dims[2]}, 3));
     cJSON_AddStringToObject(o, "type", bv_type_name(h->type));
     cJSON_AddItemToObject(o, "spacing", cJSON_CreateDoubleArray(h->spacing, 3));
     cJSON_AddItemToObject(o, "origin", cJSON_CreateDoubleArray(h->origin, 3));
     cJSON_AddNumberToObject(o, "brick", h->brick);
     cJSON_AddNumberToObject(o, "ghost", h->ghost);
-    cJSON_AddItemToObject(o, "grid", cJSON_CreateDoubleArray((double[]){h->grid[0], h->grid[1], h->grid[2]}, 3));
+    cJSON_AddItemToObject(
+        o, "grid", cJSON_CreateDoubleArray((double[]){h->grid[0], h->grid[1], h->grid[2]}, 3));
     cJSON_AddStringToObject(o, "codec", bv_codec_name(h->codec));
     cJSON_AddBoolToObject(o, "level_set", (h->flags & BV_HDR_LEVEL_SET) != 0);
     cJSON_AddNumberToObject(o, "bricks", (double)h->nbricks);
@@ -719,7 +762,8 @@ static int cmd_info(int argc, char **argv) {
     cJSON_AddNumberToObject(o, "pyramid_levels", h->pyramid_levels);
     cJSON_AddNumberToObject(o, "data_offset", (double)h->data_offset);
     cJSON *hist = cJSON_AddArrayToObject(o, "histogram");
-    for (unsigned i = 0; i < BV_HIST_BINS; i++) cJSON_AddItemToArray(hist, cJSON_CreateNumber((double)h->hist[i]));
+    for (unsigned i = 0; i < BV_HIST_BINS; i++)
+      cJSON_AddItemToArray(hist, cJSON_CreateNumber((double)h->hist[i]));
     cJSON_AddStringToObject(o, "source", h->source);
     cJSON *lv = cJSON_AddArrayToObject(o, "levels");
     for (uint32_t l = 0; l < bv_file_levels(f); l++) {
@@ -729,8 +773,12 @@ static int cmd_info(int argc, char **argv) {
       level_stored(fl, &st_n, &st_b);
       cJSON *e = cJSON_CreateObject();
       cJSON_AddNumberToObject(e, "level", l);
-      cJSON_AddItemToObject(e, "dims", cJSON_CreateDoubleArray((double[]){(double)hl->dims[0], (double)hl->dims[1], (double)hl->dims[2]}, 3));
-      cJSON_AddItemToObject(e, "grid", cJSON_CreateDoubleArray((double[]){hl->grid[0], hl->grid[1], hl->grid[2]}, 3));
+      cJSON_AddItemToObject(
+          e, "dims",
+          cJSON_CreateDoubleArray(
+              (double[]){(double)hl->dims[0], (double)hl->dims[1], (double)hl->dims[2]}, 3));
+      cJSON_AddItemToObject(
+          e, "grid", cJSON_CreateDoubleArray((double[]){hl->grid[0], hl->grid[1], hl->grid[2]}, 3));
       cJSON_AddItemToObject(e, "spacing", cJSON_CreateDoubleArray(hl->spacing, 3));
       cJSON_AddNumberToObject(e, "bricks", (double)hl->nbricks);
       cJSON_AddNumberToObject(e, "stored", (double)st_n);
@@ -744,7 +792,8 @@ static int cmd_info(int argc, char **argv) {
     free(s);
     cJSON_Delete(o);
   } else {
-    printf("file         %s (%" PRIu64 " bytes, brick file v%u)\n", argv[optind], h->file_size, h->version);
+    printf("file         %s (%" PRIu64 " bytes, brick file v%u)\n", argv[optind], h->file_size,
+           h->version);
     printf("volume       %" PRIu64 " x %" PRIu64 " x %" PRIu64 " %s (%" PRIu64 " bytes raw)%s\n",
            h->dims[0], h->dims[1], h->dims[2], bv_type_name(h->type), vol,
            (h->flags & BV_HDR_LEVEL_SET) ? ", level set" : "");
@@ -764,9 +813,10 @@ static int cmd_info(int argc, char **argv) {
       const bv_header *hl = bv_file_header(fl);
       uint64_t st_n, st_b;
       level_stored(fl, &st_n, &st_b);
-      printf("level %-2u     %" PRIu64 " x %" PRIu64 " x %" PRIu64 ", grid %u x %u x %u, %" PRIu64 " stored (%" PRIu64
-             " bytes), values %g .. %g\n", l, hl->dims[0], hl->dims[1], hl->dims[2], hl->grid[0], hl->grid[1],
-             hl->grid[2], st_n, st_b, hl->vmin, hl->vmax);
+      printf("level %-2u     %" PRIu64 " x %" PRIu64 " x %" PRIu64 ", grid %u x %u x %u, %" PRIu64
+             " stored (%" PRIu64 " bytes), values %g .. %g\n",
+             l, hl->dims[0], hl->dims[1], hl->dims[2], hl->grid[0], hl->grid[1], hl->grid[2], st_n,
+             st_b, hl->vmin, hl->vmax);
     }
     printf("source       %s\n", h->source);
   }
@@ -780,8 +830,9 @@ static int cmd_verify(int argc, char **argv) {
   int c;
   while ((c = getopt_long(argc, argv, ":h", opts, NULL)) != -1) {
     if (c == 'h') {
-      puts("usage: bricktool verify FILE\nChecks the structure and every checksum; exit 0 when "
-           "intact, 1 naming the first bad part otherwise.");
+      puts(
+          "usage: bricktool verify FILE\nChecks the structure and every checksum; exit 0 when "
+          "intact, 1 naming the first bad part otherwise.");
       return 0;
     }
     return bad_option(c, argv);
@@ -821,9 +872,15 @@ static int cmd_extract(int argc, char **argv) {
   while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1) {
     switch (c) {
     case 'o': out = optarg; break;
-    case 'L': if (parse_u64("--level", optarg, &level)) return EXIT_USAGE; break;
-    case 'h': puts("usage: bricktool extract FILE [--level L] -o OUT.raw\nWrites the volume (or its level of "
-                   "detail L) back as a little-endian raw file (x fastest)."); return 0;
+    case 'L':
+      if (parse_u64("--level", optarg, &level)) return EXIT_USAGE;
+      break;
+    case 'h':
+      puts(
+          "usage: bricktool extract FILE [--level L] -o OUT.raw\nWrites the volume (or its level "
+          "of "
+          "detail L) back as a little-endian raw file (x fastest).");
+      return 0;
     default: return bad_option(c, argv);
     }
   }
@@ -835,8 +892,8 @@ static int cmd_extract(int argc, char **argv) {
   if (level >= bv_file_levels(f)) {
     const uint32_t n = bv_file_levels(f);
     bv_file_close(f);
-    return fail("%s: --level %" PRIu64 ": the file has level%s 0%s%u", argv[optind], level, n > 1 ? "s" : "",
-                n > 1 ? " .. " : "", n > 1 ? n - 1 : 0);
+    return fail("%s: --level %" PRIu64 ": the file has level%s 0%s%u", argv[optind], level,
+                n > 1 ? "s" : "", n > 1 ? " .. " : "", n > 1 ? n - 1 : 0);
   }
   int rc = bv_file_extract(bv_file_level(f, (uint32_t)level), out, &d);
   bv_file_close(f);

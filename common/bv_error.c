@@ -6,25 +6,21 @@
 
 const char *bv_strerror(int code) {
   switch (code) {
-#define BV_X_STR(name, value, desc) \
-  case value:                       \
-    return desc;
+#define BV_X_STR(name, value, desc)                                                                \
+  case value: return desc;
     BV_ERRNO_MAP(BV_X_STR)
 #undef BV_X_STR
-  default:
-    return "unknown error";
+  default: return "unknown error";
   }
 }
 
 const char *bv_err_name(int code) {
   switch (code) {
-#define BV_X_NAME(name, value, desc) \
-  case value:                        \
-    return "BV_E" #name;
+#define BV_X_NAME(name, value, desc)                                                               \
+  case value: return "BV_E" #name;
     BV_ERRNO_MAP(BV_X_NAME)
 #undef BV_X_NAME
-  default:
-    return "BV_E?";
+  default: return "BV_E?";
   }
 }
 

@@ -16,21 +16,21 @@ extern "C" {
 /* X(name, value, description). Values are pinned: -12 (once "busy", which
  * no function returned: an acquire with every cache slot pinned takes a slot
  * beyond the budget) stays unused. */
-#define BV_ERRNO_MAP(X)                                                     \
-  X(OK, 0, "success")                                                      \
-  X(IO, -1, "input/output error")                                          \
-  X(NOMEM, -2, "out of memory")                                            \
-  X(INVAL, -3, "invalid argument")                                         \
-  X(FORMAT, -4, "malformed brick file")                                    \
-  X(CHECKSUM, -5, "checksum mismatch")                                     \
-  X(TRUNCATED, -6, "file truncated")                                       \
-  X(VERSION, -7, "unsupported format version")                             \
-  X(CODEC, -8, "codec error or codec not available in this build")         \
-  X(RANGE, -9, "value out of range")                                       \
-  X(OVERFLOW, -10, "size overflow")                                        \
-  X(MPI, -11, "MPI error")                                                 \
-  X(UNSUPPORTED, -13, "unsupported input")                                 \
-  X(NOTFOUND, -14, "not found")                                            \
+#define BV_ERRNO_MAP(X)                                                                            \
+  X(OK, 0, "success")                                                                              \
+  X(IO, -1, "input/output error")                                                                  \
+  X(NOMEM, -2, "out of memory")                                                                    \
+  X(INVAL, -3, "invalid argument")                                                                 \
+  X(FORMAT, -4, "malformed brick file")                                                            \
+  X(CHECKSUM, -5, "checksum mismatch")                                                             \
+  X(TRUNCATED, -6, "file truncated")                                                               \
+  X(VERSION, -7, "unsupported format version")                                                     \
+  X(CODEC, -8, "codec error or codec not available in this build")                                 \
+  X(RANGE, -9, "value out of range")                                                               \
+  X(OVERFLOW, -10, "size overflow")                                                                \
+  X(MPI, -11, "MPI error")                                                                         \
+  X(UNSUPPORTED, -13, "unsupported input")                                                         \
+  X(NOTFOUND, -14, "not found")                                                                    \
   X(INTERNAL, -15, "internal error")
 
 typedef enum bv_errno {

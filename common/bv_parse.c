@@ -9,7 +9,8 @@
 int bv_parse_u64(const char *flag, const char *s, uint64_t *v, bv_diag *d) {
   char *end;
   errno = 0;
-  if (*s < '0' || *s > '9') return bv_diag_set(d, BV_EINVAL, "%s '%s': expected a non-negative integer", flag, s);
+  if (*s < '0' || *s > '9')
+    return bv_diag_set(d, BV_EINVAL, "%s '%s': expected a non-negative integer", flag, s);
   unsigned long long x = strtoull(s, &end, 10);
   if (errno == ERANGE) return bv_diag_set(d, BV_EOVERFLOW, "%s '%s': too large", flag, s);
   if (*end) return bv_diag_set(d, BV_EINVAL, "%s '%s': expected a non-negative integer", flag, s);

@@ -65,7 +65,6 @@ void bv_camera_basis(const bv_camera *cam, double fwd[3], double right[3], doubl
   up[2] = right[0] * fwd[1] - right[1] * fwd[0];
 }
 
-
 void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_camera *cam) {
   bv_camera_orbit(h, doc->azimuth + i * doc->rotate, doc->elevation, doc->distance, doc->fov,
                   doc->ortho, cam);

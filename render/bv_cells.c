@@ -41,50 +41,50 @@ static void blocks_range(const uint16_t *lo, const uint16_t *hi, uint32_t N, uin
 /* The 4x4x4-voxel block ranges in two steps that vectorize: per row of
  * blocks, the elementwise range of its 16 voxel rows (4 rows of 4
  * slices), then each block's 4 columns of it. */
-#define DEFINE_CELLS(NAME, T, OFF)                                                            \
-  static int NAME(const void *vb, uint32_t E, uint32_t B, uint16_t out[64][2], uint16_t *fine) { \
-    const T *b = (const T *)vb;                                                               \
-    const uint32_t G = B / 4, N = E / 4; /* blocks per axis */                                \
-    uint16_t *lo = malloc(sizeof *lo * 2 * N * N * N), *hi = lo + N * N * N;                  \
-    T rmn[MAX_EDGE], rmx[MAX_EDGE];                                                           \
-    if (lo == NULL) return -1;                                                                \
-    for (uint32_t kb = 0; kb < N; kb++)                                                       \
-      for (uint32_t jb = 0; jb < N; jb++) {                                                   \
-        const T *r0 = b + ((size_t)(4 * kb) * E + 4 * jb) * E;                                \
-        for (uint32_t i = 0; i < E; i++) rmn[i] = rmx[i] = r0[i];                             \
-        for (uint32_t k = 0; k < 4; k++)                                                      \
-          for (uint32_t j = 0; j < 4; j++) {                                                  \
-            const T *row = b + ((size_t)(4 * kb + k) * E + 4 * jb + j) * E;                   \
-            for (uint32_t i = 0; i < E; i++) {                                                \
-              rmn[i] = row[i] < rmn[i] ? row[i] : rmn[i];                                     \
-              rmx[i] = row[i] > rmx[i] ? row[i] : rmx[i];                                     \
-            }                                                                                 \
-          }                                                                                   \
-        uint16_t *l = lo + ((size_t)kb * N + jb) * N, *h = hi + (l - lo);                     \
-        for (uint32_t bx = 0; bx < N; bx++) {                                                 \
-          T mn = rmn[4 * bx], mx = rmx[4 * bx];                                               \
-          for (uint32_t i = 4 * bx + 1; i < 4 * bx + 4; i++) {                                \
-            mn = rmn[i] < mn ? rmn[i] : mn;                                                   \
-            mx = rmx[i] > mx ? rmx[i] : mx;                                                   \
-          }                                                                                   \
-          l[bx] = (uint16_t)((int32_t)mn + (OFF));                                            \
-          h[bx] = (uint16_t)((int32_t)mx + (OFF));                                            \
-        }                                                                                     \
-      }                                                                                       \
-    const uint32_t g = G / 4;                                                                 \
-    for (uint32_t cz = 0; cz < 4; cz++)                                                       \
-      for (uint32_t cy = 0; cy < 4; cy++)                                                     \
-        for (uint32_t cx = 0; cx < 4; cx++)                                                   \
-          blocks_range(lo, hi, N, g * cx, g * cy, g * cz, g, out[cx + 4 * cy + 16 * cz]);     \
-    /* Fine cell c (4 voxels a side, K = B / 4 per axis): voxels 4c .. 4c + 7,  \
-     * blocks c and c + 1 on each axis. */                                      \
-    const uint32_t K = B / 4;                                                                 \
-    for (uint32_t cz = 0; fine != NULL && cz < K; cz++)                                       \
-      for (uint32_t cy = 0; cy < K; cy++)                                                     \
-        for (uint32_t cx = 0; cx < K; cx++)                                                   \
-          blocks_range(lo, hi, N, cx, cy, cz, 1, fine + 2 * (((size_t)cz * K + cy) * K + cx)); \
-    free(lo);                                                                                 \
-    return 0;                                                                                 \
+#define DEFINE_CELLS(NAME, T, OFF)                                                                 \
+  static int NAME(const void *vb, uint32_t E, uint32_t B, uint16_t out[64][2], uint16_t *fine) {   \
+    const T *b = (const T *)vb;                                                                    \
+    const uint32_t G = B / 4, N = E / 4; /* blocks per axis */                                     \
+    uint16_t *lo = malloc(sizeof *lo * 2 * N * N * N), *hi = lo + N * N * N;                       \
+    T rmn[MAX_EDGE], rmx[MAX_EDGE];                                                                \
+    if (lo == NULL) return -1;                                                                     \
+    for (uint32_t kb = 0; kb < N; kb++)                                                            \
+      for (uint32_t jb = 0; jb < N; jb++) {                                                        \
+        const T *r0 = b + ((size_t)(4 * kb) * E + 4 * jb) * E;                                     \
+        for (uint32_t i = 0; i < E; i++) rmn[i] = rmx[i] = r0[i];                                  \
+        for (uint32_t k = 0; k < 4; k++)                                                           \
+          for (uint32_t j = 0; j < 4; j++) {                                                       \
+            const T *row = b + ((size_t)(4 * kb + k) * E + 4 * jb + j) * E;                        \
+            for (uint32_t i = 0; i < E; i++) {                                                     \
+              rmn[i] = row[i] < rmn[i] ? row[i] : rmn[i];                                          \
+              rmx[i] = row[i] > rmx[i] ? row[i] : rmx[i];                                          \
+            }                                                                                      \
+          }                                                                                        \
+        uint16_t *l = lo + ((size_t)kb * N + jb) * N, *h = hi + (l - lo);                          \
+        for (uint32_t bx = 0; bx < N; bx++) {                                                      \
+          T mn = rmn[4 * bx], mx = rmx[4 * bx];                                                    \
+          for (uint32_t i = 4 * bx + 1; i < 4 * bx + 4; i++) {                                     \
+            mn = rmn[i] < mn ? rmn[i] : mn;                                                        \
+            mx = rmx[i] > mx ? rmx[i] : mx;                                                        \
+          }                                                                                        \
+          l[bx] = (uint16_t)((int32_t)mn + (OFF));                                                 \
+          h[bx] = (uint16_t)((int32_t)mx + (OFF));                                                 \
+        }                                                                                          \
+      }                                                                                            \
+    const uint32_t g = G / 4;                                                                      \
+    for (uint32_t cz = 0; cz < 4; cz++)                                                            \
+      for (uint32_t cy = 0; cy < 4; cy++)                                                          \
+        for (uint32_t cx = 0; cx < 4; cx++)                                                        \
+          blocks_range(lo, hi, N, g *cx, g *cy, g *cz, g, out[cx + 4 * cy + 16 * cz]);             \
+    /* Fine cell c (4 voxels a side, K = B / 4 per axis): voxels 4c .. 4c + 7,                     \
+     * blocks c and c + 1 on each axis. */                                                         \
+    const uint32_t K = B / 4;                                                                      \
+    for (uint32_t cz = 0; fine != NULL && cz < K; cz++)                                            \
+      for (uint32_t cy = 0; cy < K; cy++)                                                          \
+        for (uint32_t cx = 0; cx < K; cx++)                                                        \
+          blocks_range(lo, hi, N, cx, cy, cz, 1, fine + 2 * (((size_t)cz * K + cy) * K + cx));     \
+    free(lo);                                                                                      \
+    return 0;                                                                                      \
   }
 DEFINE_CELLS(cells_u8, uint8_t, 0)
 DEFINE_CELLS(cells_u16, uint16_t, 0)
@@ -109,10 +109,14 @@ uint64_t bv__brick_cells(const frame *fr, uint64_t id, const void *data) {
     uint8_t zero = 0;
     if (state != 0 || !atomic_compare_exchange_strong(st, &zero, 1)) return ~0ull;
     int rc;
-    uint16_t *fine = fr->cells.fine_rng ? fr->cells.fine_rng + 2 * (size_t)id * fr->cells.K * fr->cells.K * fr->cells.K : NULL;
+    uint16_t *fine = fr->cells.fine_rng ? fr->cells.fine_rng + 2 * (size_t)id * fr->cells.K *
+                                                                   fr->cells.K * fr->cells.K
+                                        : NULL;
     switch (fr->vox.type) {
     case BV_TYPE_U8: rc = cells_u8(data, fr->vox.E, fr->vox.B, fr->cells.cell_rng[id], fine); break;
-    case BV_TYPE_U16: rc = cells_u16(data, fr->vox.E, fr->vox.B, fr->cells.cell_rng[id], fine); break;
+    case BV_TYPE_U16:
+      rc = cells_u16(data, fr->vox.E, fr->vox.B, fr->cells.cell_rng[id], fine);
+      break;
     default: rc = cells_i16(data, fr->vox.E, fr->vox.B, fr->cells.cell_rng[id], fine); break;
     }
     atomic_store_explicit(st, rc == 0 ? 2 : 0, memory_order_release); /* 0: try again later */
@@ -120,7 +124,8 @@ uint64_t bv__brick_cells(const frame *fr, uint64_t id, const void *data) {
   }
   uint64_t m = 0;
   for (int c = 0; c < 64; c++)
-    if (cell_visible(fr, fr->cells.cell_rng[id][c][0], fr->cells.cell_rng[id][c][1])) m |= 1ull << c;
+    if (cell_visible(fr, fr->cells.cell_rng[id][c][0], fr->cells.cell_rng[id][c][1]))
+      m |= 1ull << c;
   return m;
 }
 
@@ -140,14 +145,16 @@ static void chess_distance(uint8_t *d, uint32_t K) {
   const size_t P = K + 2, S = P * P;
   memset(g, 255, P * S);
   for (uint32_t z = 0; z < K; z++)
-    for (uint32_t y = 0; y < K; y++) memcpy(g + (z + 1) * S + (y + 1) * P + 1, d + ((size_t)z * K + y) * K, K);
+    for (uint32_t y = 0; y < K; y++)
+      memcpy(g + (z + 1) * S + (y + 1) * P + 1, d + ((size_t)z * K + y) * K, K);
   for (int s = 1; s >= -1; s -= 2)
     for (uint32_t i = 0; i < K; i++)
       for (uint32_t j = 0; j < K; j++) {
         const size_t z = s > 0 ? i + 1 : K - i, y = s > 0 ? j + 1 : K - j;
         uint8_t *row = g + z * S + y * P;
         /* the plane behind (three rows) and the row behind in this plane */
-        const uint8_t *p0 = row - s * (ptrdiff_t)S - P, *p1 = p0 + P, *p2 = p1 + P, *q = row - s * (ptrdiff_t)P;
+        const uint8_t *p0 = row - s * (ptrdiff_t)S - P, *p1 = p0 + P, *p2 = p1 + P,
+                      *q = row - s * (ptrdiff_t)P;
         for (uint32_t x = 0; x < P; x++) m4[x] = min8(min8(p0[x], p1[x]), min8(p2[x], q[x]));
         for (uint32_t x = 1; x <= K; x++) t[x] = inc_sat(min8(min8(m4[x - 1], m4[x]), m4[x + 1]));
         if (s > 0)
@@ -156,7 +163,8 @@ static void chess_distance(uint8_t *d, uint32_t K) {
           for (uint32_t x = K; x >= 1; x--) row[x] = min8(row[x], min8(t[x], inc_sat(row[x + 1])));
       }
   for (uint32_t z = 0; z < K; z++)
-    for (uint32_t y = 0; y < K; y++) memcpy(d + ((size_t)z * K + y) * K, g + (z + 1) * S + (y + 1) * P + 1, K);
+    for (uint32_t y = 0; y < K; y++)
+      memcpy(d + ((size_t)z * K + y) * K, g + (z + 1) * S + (y + 1) * P + 1, K);
 }
 
 /* The fine cells of brick id under this frame's transfer function, one byte
@@ -175,7 +183,8 @@ const uint8_t *bv__brick_fine(const frame *fr, uint64_t id) {
   const uint32_t mine = fr->cells.serial << 2;
   uint32_t tag = atomic_load_explicit(&fr->cells.fine_tag[id], memory_order_acquire);
   if ((tag & ~3u) != mine || (tag & 3) == 1) {
-    if ((tag & ~3u) == mine || !atomic_compare_exchange_strong(&fr->cells.fine_tag[id], &tag, mine | 1))
+    if ((tag & ~3u) == mine ||
+        !atomic_compare_exchange_strong(&fr->cells.fine_tag[id], &tag, mine | 1))
       return NULL; /* another thread is making them */
     const uint16_t *rg = fr->cells.fine_rng + 2 * (size_t)id * n;
     size_t nd = 0;
@@ -236,7 +245,8 @@ void bv__cells_prepare(frame *fr) {
   if (fr->cells.fine_rng == NULL) return;
   fr_keep *k = fr->keep;
   const double range[3] = {fr->tf.tlo, fr->tf.tscale, (double)fr->vox.type};
-  const uint64_t key = XXH3_64bits_withSeed(fr->tf.nzc, sizeof fr->tf.nzc, XXH3_64bits(range, sizeof range));
+  const uint64_t key =
+      XXH3_64bits_withSeed(fr->tf.nzc, sizeof fr->tf.nzc, XXH3_64bits(range, sizeof range));
   if (k->serial == 0 || key != k->serial_key) {
     k->serial = k->serial % 0x3fffffffu + 1;
     k->serial_key = key;

@@ -1,4 +1,5 @@
-/* bv_cells.h - the stage in bv_cells.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_cells.h - the stage in bv_cells.c, for the stages above it (bv_frame_state.h: the state they
+ * share). */
 #ifndef BV_CELLS_H
 #define BV_CELLS_H
 

@@ -7,8 +7,6 @@
 #include "bv_clip.h"
 #include "bv_tf_table.h"
 
-
-
 /* Marks the visible bricks below pyramid node (x, y, z) of level. */
 static void classify(frame *fr, uint32_t level, uint32_t x, uint32_t y, uint32_t z) {
   uint32_t dims[3];
@@ -30,7 +28,8 @@ static void classify(frame *fr, uint32_t level, uint32_t x, uint32_t y, uint32_t
   }
   for (uint32_t dz = 0; dz < 2; dz++)
     for (uint32_t dy = 0; dy < 2; dy++)
-      for (uint32_t dx = 0; dx < 2; dx++) classify(fr, level - 1, 2 * x + dx, 2 * y + dy, 2 * z + dz);
+      for (uint32_t dx = 0; dx < 2; dx++)
+        classify(fr, level - 1, 2 * x + dx, 2 * y + dy, 2 * z + dz);
 }
 
 void bv__classify(frame *fr) { classify(fr, fr->h->pyramid_levels - 1, 0, 0, 0); }

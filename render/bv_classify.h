@@ -1,4 +1,5 @@
-/* bv_classify.h - the stage in bv_classify.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_classify.h - the stage in bv_classify.c, for the stages above it (bv_frame_state.h: the state
+ * they share). */
 #ifndef BV_CLASSIFY_H
 #define BV_CLASSIFY_H
 

@@ -1,4 +1,5 @@
-/* bv_clip.h - the stage in bv_clip.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_clip.h - the stage in bv_clip.c, for the stages above it (bv_frame_state.h: the state they
+ * share). */
 #ifndef BV_CLIP_H
 #define BV_CLIP_H
 

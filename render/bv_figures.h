@@ -1,4 +1,5 @@
-/* bv_figures.h - the stage in bv_figures.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_figures.h - the stage in bv_figures.c, for the stages above it (bv_frame_state.h: the state
+ * they share). */
 #ifndef BV_FIGURES_H
 #define BV_FIGURES_H
 

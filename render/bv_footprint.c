@@ -7,7 +7,6 @@
 #include "bv_footprint.h"
 #include "bv_lod.h"
 
-
 /* The screen rectangle (in the rays' screen coordinates) that holds every
  * ray meeting the voxel box [lo, hi]: the bounding box of its projected
  * corners, widened by two pixels against rounding. Returns 0 with the
@@ -79,7 +78,8 @@ int bv__tile_lists(frame *fr, const bv_camera *cam) {
   uint32_t *off = calloc((size_t)fr->screen.ntiles + 1, sizeof *off);
   if (span == NULL || ids == NULL || off == NULL || fr->nb > UINT32_MAX) goto fail;
   size_t nb = 0, total = 0;
-  for (uint64_t i = 0; i < (fr->lod.on ? fr->lod.nvlist : h->nbricks) && nb < fr->vis.nvisible; i++) {
+  for (uint64_t i = 0; i < (fr->lod.on ? fr->lod.nvlist : h->nbricks) && nb < fr->vis.nvisible;
+       i++) {
     const uint64_t id = fr->lod.on ? fr->lod.vlist[i] : i;
     if (!fr->vis.visible[id]) continue;
     double lo[3], hi[3], rc[4];
@@ -96,7 +96,8 @@ int bv__tile_lists(frame *fr, const bv_camera *cam) {
       if (!(x0 <= x1 && y0 <= y1)) continue; /* off screen */
     }
     uint32_t *sp = span[nb];
-    sp[0] = (uint32_t)x0 / T, sp[1] = (uint32_t)x1 / T, sp[2] = (uint32_t)y0 / T, sp[3] = (uint32_t)y1 / T;
+    sp[0] = (uint32_t)x0 / T, sp[1] = (uint32_t)x1 / T, sp[2] = (uint32_t)y0 / T,
+    sp[3] = (uint32_t)y1 / T;
     total += (size_t)(sp[1] - sp[0] + 1) * (sp[3] - sp[2] + 1);
     if (total > ((size_t)1 << 26)) goto fail;
     for (uint32_t ty = sp[2]; ty <= sp[3]; ty++)
@@ -104,7 +105,8 @@ int bv__tile_lists(frame *fr, const bv_camera *cam) {
     ids[nb++] = id;
   }
   for (uint32_t t = 0; t < fr->screen.ntiles; t++) off[t + 1] += off[t];
-  uint32_t *tid = malloc(sizeof *tid * (total ? total : 1)), *fill = malloc(sizeof *fill * fr->screen.ntiles);
+  uint32_t *tid = malloc(sizeof *tid * (total ? total : 1)),
+           *fill = malloc(sizeof *fill * fr->screen.ntiles);
   if (tid == NULL || fill == NULL) {
     free(tid);
     free(fill);
@@ -113,7 +115,8 @@ int bv__tile_lists(frame *fr, const bv_camera *cam) {
   memcpy(fill, off, sizeof *fill * fr->screen.ntiles);
   for (size_t i = 0; i < nb; i++)
     for (uint32_t ty = span[i][2]; ty <= span[i][3]; ty++)
-      for (uint32_t tx = span[i][0]; tx <= span[i][1]; tx++) tid[fill[ty * fr->screen.tx + tx]++] = (uint32_t)ids[i];
+      for (uint32_t tx = span[i][0]; tx <= span[i][1]; tx++)
+        tid[fill[ty * fr->screen.tx + tx]++] = (uint32_t)ids[i];
   free(fill);
   free(span);
   free(ids);

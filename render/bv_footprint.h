@@ -1,4 +1,5 @@
-/* bv_footprint.h - the stage in bv_footprint.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_footprint.h - the stage in bv_footprint.c, for the stages above it (bv_frame_state.h: the
+ * state they share). */
 #ifndef BV_FOOTPRINT_H
 #define BV_FOOTPRINT_H
 

@@ -41,8 +41,9 @@ static void setup_vox(frame *fr) {
   fr->vox.gstride[2] = (int64_t)h->grid[0] * h->grid[1];
   fr->vox.invB = 1.0 / fr->vox.B;
   fr->vox.smin = fmin(h->spacing[0], fmin(h->spacing[1], h->spacing[2]));
-  const double unit = fr->sc->opacity_unit > 0 ? fr->sc->opacity_unit
-                                               : fr->vox.smin / (double)(1u << bv_store_level(fr->s));
+  const double unit = fr->sc->opacity_unit > 0
+                          ? fr->sc->opacity_unit
+                          : fr->vox.smin / (double)(1u << bv_store_level(fr->s));
   fr->vox.ounit = fr->vox.smin / unit; /* exactly 1 for level 0 without a scene's unit */
 }
 
@@ -70,7 +71,8 @@ static int setup_view(frame *fr, const bv_camera *cam) {
       v->colw[3 * x + a] = cam->ortho ? cam->eye[a] + v->sxs[x] * hh * v->aspect * v->right[a]
                                       : v->fwd[a] + v->sxs[x] * v->tanh_ * v->aspect * v->right[a];
   for (uint32_t y = 0; y < sc->height; y++)
-    for (int a = 0; a < 3; a++) v->roww[3 * y + a] = v->sys[y] * (cam->ortho ? hh : v->tanh_) * v->up[a];
+    for (int a = 0; a < 3; a++)
+      v->roww[3 * y + a] = v->sys[y] * (cam->ortho ? hh : v->tanh_) * v->up[a];
   return 0;
 }
 
@@ -83,7 +85,8 @@ static void setup_light(frame *fr) {
   if (!l->on && !l->shadows) return;
   l->ka = sh->ambient, l->kd = sh->diffuse, l->ks = sh->specular, l->shininess = sh->shininess;
   l->headlight = !sh->light_set;
-  const double n = sqrt(sh->light[0] * sh->light[0] + sh->light[1] * sh->light[1] + sh->light[2] * sh->light[2]);
+  const double n =
+      sqrt(sh->light[0] * sh->light[0] + sh->light[1] * sh->light[1] + sh->light[2] * sh->light[2]);
   for (int a = 0; a < 3 && !l->headlight; a++) l->l[a] = sh->light[a] / n;
   const double range = fr->h->vmax - fr->h->vmin;
   l->gscale = sh->gradient_opacity ? 1.0 / (0.1 * (range > 0 ? range : 1)) : 0;
@@ -156,7 +159,8 @@ static int setup_schedule(frame *fr) {
   fr->sched.claimed = calloc(fr->screen.ntiles, 1);
   fr->sched.cost = calloc(fr->screen.ntiles, sizeof *fr->sched.cost);
   fr->count.needed = calloc(nb, 1);
-  return fr->vis.visible && fr->sched.order && fr->sched.claimed && fr->sched.cost && fr->count.needed
+  return fr->vis.visible && fr->sched.order && fr->sched.claimed && fr->sched.cost &&
+                 fr->count.needed
              ? 0
              : BV_ENOMEM;
 }
@@ -201,8 +205,10 @@ static void fill_stats(const frame *fr, double t_start, int nthreads, const bv_s
   st->bricks_acquired = fr->count.bricks_acquired;
   st->bricks_visible = fr->vis.nvisible;
   st->bricks_skipped = (fr->lod.on ? fr->lod.nleaves : fr->h->nbricks) - fr->vis.nvisible;
-  if (fr->lod.on) memcpy(st->bricks_at_level, fr->lod.at_level, sizeof st->bricks_at_level);
-  else st->bricks_at_level[bv_store_level(fr->s)] = fr->vis.nvisible;
+  if (fr->lod.on)
+    memcpy(st->bricks_at_level, fr->lod.at_level, sizeof st->bricks_at_level);
+  else
+    st->bricks_at_level[bv_store_level(fr->s)] = fr->vis.nvisible;
   st->remote_fetches = c1.remote_fetches - c0->remote_fetches;
   st->tile_bricks = fr->count.tile_bricks;
   st->tile_remote = fr->count.tile_remote;
@@ -260,8 +266,9 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   return bv_render_frame_cancellable(s, sc, cam, rgba, depth, stats, NULL, NULL, d);
 }
 
-int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba, float *depth,
-                                bv_frame_stats *stats, int (*cancelled)(void *ctx), void *ctx, bv_diag *d) {
+int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
+                                float *depth, bv_frame_stats *stats, int (*cancelled)(void *ctx),
+                                void *ctx, bv_diag *d) {
   const double t_start = bv_now();
   int rc = check_scene(sc, d);
   if (rc != 0) return rc; /* the same scene on every rank: the same answer */
@@ -300,8 +307,10 @@ int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera
   if (rc == 0) {
     bv__tf_build(&fr);
     bv__cells_prepare(&fr);
-    if (fr.lod.on) bv__lod_cut(&fr, cam); /* levels chosen per brick: the octree's cut */
-    else bv__classify(&fr);
+    if (fr.lod.on)
+      bv__lod_cut(&fr, cam); /* levels chosen per brick: the octree's cut */
+    else
+      bv__classify(&fr);
     bv__estimate(&fr, cam, rank, size);
   }
   if ((rc = bv_mpi_agree(comm, rc, d)) != 0) goto out;
@@ -343,7 +352,8 @@ out:
   return rc;
 }
 
-int bv_render_lod_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam, uint8_t *levels, bv_diag *d) {
+int bv_render_lod_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam, uint8_t *levels,
+                         bv_diag *d) {
   bv_scene noskip = *sc; /* which level samples a brick does not depend on what it shows */
   noskip.skip = 0;
   frame fr;
@@ -354,11 +364,13 @@ int bv_render_lod_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam, 
   fr.sc = &noskip;
   setup_vox(&fr);
   int rc = check_scene(sc, d);
-  if (rc == 0 && (setup_view(&fr, cam) != 0 || bv__lod_setup(&fr) != 0 || (fr.vis.visible = calloc(fr.nb, 1)) == NULL))
+  if (rc == 0 && (setup_view(&fr, cam) != 0 || bv__lod_setup(&fr) != 0 ||
+                  (fr.vis.visible = calloc(fr.nb, 1)) == NULL))
     rc = bv_diag_set(d, BV_ENOMEM, "out of memory for the levels of detail");
   if (rc == 0) {
     if (fr.lod.on) bv__lod_cut(&fr, cam);
-    for (uint64_t b = 0; b < fr.h->nbricks; b++) levels[b] = fr.lod.on ? (uint8_t)gid_level(&fr, fr.lod.leaf[b]) : 0;
+    for (uint64_t b = 0; b < fr.h->nbricks; b++)
+      levels[b] = fr.lod.on ? (uint8_t)gid_level(&fr, fr.lod.leaf[b]) : 0;
   }
   free(fr.vis.visible);
   free(fr.view.sxs);

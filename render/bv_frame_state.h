@@ -32,7 +32,7 @@
 #include "bv_render.h"
 
 #define TF_TABLE 4096
-#define NCH 5 /* RGBA and depth per pixel */
+#define NCH      5 /* RGBA and depth per pixel */
 
 typedef struct tf_entry {
   float r, g, b, a; /* premultiplied colour and opacity for one step */
@@ -42,10 +42,10 @@ typedef struct tf_entry {
  * level 0's bricks [lo, hi), the ray's entry into it and exit from the box. */
 typedef struct lod_pos {
   int32_t lo[3], hi[3];
-  double ta, te;   /* entry, exit (not clamped to the ray's end) */
-  int32_t axis;    /* the exit's face: 0, 1, 2 */
+  double ta, te; /* entry, exit (not clamped to the ray's end) */
+  int32_t axis;  /* the exit's face: 0, 1, 2 */
   int32_t level;
-  uint32_t g;      /* the leaf; UINT32_MAX: past the volume */
+  uint32_t g; /* the leaf; UINT32_MAX: past the volume */
 } lod_pos;
 
 typedef struct ray {
@@ -63,17 +63,17 @@ typedef struct ray {
   float sd[3], rsd[3]; /* per sample, in float: s d, and 1 / (s d) (0 for 0) */
   int c[3], st[3];
   double tmax[3];
-  int64_t cid;         /* id of the brick at c, visible or not */
-  int64_t cur;         /* current brick id, -1 when done */
-  double acc[4];       /* premultiplied RGBA (DVR), or result */
-  double vmax;         /* MIP */
-  double thit;         /* iso: ray parameter (voxel units) of the hit, or NaN */
-  int hit;             /* entered the volume */
+  int64_t cid;   /* id of the brick at c, visible or not */
+  int64_t cur;   /* current brick id, -1 when done */
+  double acc[4]; /* premultiplied RGBA (DVR), or result */
+  double vmax;   /* MIP */
+  double thit;   /* iso: ray parameter (voxel units) of the hit, or NaN */
+  int hit;       /* entered the volume */
   /* Levels of detail chosen per brick (bv_lod.c): o, d, inv, s, t0, tin, tout
    * and scale0 above are the current level's (its voxel space, its step,
    * its run of samples); these are level 0's, as bv__ray_init made them. */
-  int lvl;             /* level of the current run, -1 before the first */
-  lod_pos at, ahead;   /* the current leaf; the next, when ahead_ok (looked at already) */
+  int lvl;           /* level of the current run, -1 before the first */
+  lod_pos at, ahead; /* the current leaf; the next, when ahead_ok (looked at already) */
   int ahead_ok;
   double o0[3], d0[3], inv0[3], s0, t00, tin0, tout0;
   int scale00;
@@ -83,19 +83,20 @@ typedef struct ray {
 typedef struct brick_ctx {
   const void *data; /* NULL: constant */
   double value;
-  double base[3];   /* voxel coordinate of local index 0 */
+  double base[3]; /* voxel coordinate of local index 0 */
   uint32_t E;
   int type;
   bv_interp interp;
   bv_field_fn field; /* set: sample this instead of the brick */
   void *field_ctx;
-  uint64_t cells;    /* bit c: cell c of the brick's 4x4x4 may be visible (wide kernels) */
-  const uint8_t *fine; /* byte c: fine cell c's distance to a visible one (bv__brick_fine); NULL: none */
-  double amax;       /* adaptive steps: the largest opacity of one step over the brick's range */
+  uint64_t cells; /* bit c: cell c of the brick's 4x4x4 may be visible (wide kernels) */
+  const uint8_t
+      *fine;   /* byte c: fine cell c's distance to a visible one (bv__brick_fine); NULL: none */
+  double amax; /* adaptive steps: the largest opacity of one step over the brick's range */
   const struct tf_entry *table; /* the transfer function per step of this brick's level */
   const float *table8;
-  double lscale;     /* 2^l at level of detail l: level 0's voxels per voxel here */
-  double ounit;      /* the opacity unit in steps here (fr_vox.ounit at level 0, x 2^l) */
+  double lscale; /* 2^l at level of detail l: level 0's voxels per voxel here */
+  double ounit;  /* the opacity unit in steps here (fr_vox.ounit at level 0, x 2^l) */
 } brick_ctx;
 
 struct frame;
@@ -114,46 +115,46 @@ typedef struct fr_keep {
   MPI_Win win[FR_KEEP_WINDOWS];
   void *win_base[FR_KEEP_WINDOWS];
   size_t win_bytes[FR_KEEP_WINDOWS]; /* 0: none allocated */
-  unsigned char *scratch;   /* the cells' memory: zeroed when allocated */
+  unsigned char *scratch;            /* the cells' memory: zeroed when allocated */
   size_t scratch_bytes;
-  uint32_t serial;          /* the fine cells' serial (bv_cells.c), 0: none yet */
-  uint64_t serial_key;      /* the hash of the transfer function it belongs to */
-  int unagreed;             /* made here while another rank failed to make its own */
-  MPI_Comm qcomm;           /* request/reply transport on several ranks: the host
-                             * queue's messages (bv_hostq.c); MPI_COMM_NULL otherwise */
-  float *img;               /* request/reply transport, rank 0: the image */
+  uint32_t serial;     /* the fine cells' serial (bv_cells.c), 0: none yet */
+  uint64_t serial_key; /* the hash of the transfer function it belongs to */
+  int unagreed;        /* made here while another rank failed to make its own */
+  MPI_Comm qcomm;      /* request/reply transport on several ranks: the host
+                        * queue's messages (bv_hostq.c); MPI_COMM_NULL otherwise */
+  float *img;          /* request/reply transport, rank 0: the image */
   size_t img_bytes;
 } fr_keep;
 
 typedef struct fr_vox {
-  uint32_t B, E;            /* brick interior and ghost-padded edge */
+  uint32_t B, E; /* brick interior and ghost-padded edge */
   int type;
-  double smin;              /* smallest voxel spacing: the step's unit length */
-  double ounit;             /* steps of smin per opacity unit length: 1, or 2^l at level of detail l
-                             * (opacity stays per unit of level 0's voxel), or the scene's */
+  double smin;  /* smallest voxel spacing: the step's unit length */
+  double ounit; /* steps of smin per opacity unit length: 1, or 2^l at level of detail l
+                 * (opacity stays per unit of level 0's voxel), or the scene's */
   double inv_spacing[3], invB;
-  double vhi[3];            /* dims - 0.5: the volume's box is [-0.5, vhi] in voxels */
-  int64_t gstride[3];       /* brick id steps along x, y, z: 1, gx, gx gy */
+  double vhi[3];      /* dims - 0.5: the volume's box is [-0.5, vhi] in voxels */
+  int64_t gstride[3]; /* brick id steps along x, y, z: 1, gx, gx gy */
 } fr_vox;
 
 typedef struct fr_view {
-  double eye_v[3];          /* eye in voxel coordinates */
+  double eye_v[3];                /* eye in voxel coordinates */
   double fwd[3], right[3], up[3]; /* world camera basis */
   double tanh_, aspect;
-  double *sxs, *sys;        /* per column and row: the rays' screen coordinates */
-  double *colw, *roww;      /* per column and row: the parts of a ray's world direction
-                             * (perspective) or origin (orthographic) that depend on it */
-  double foot[4];           /* the volume's screen footprint, [sx0, sx1] x [sy0, sy1]
-                             * in the rays' screen coordinates, widened by two
-                             * pixels: rays outside it miss the volume */
+  double *sxs, *sys;   /* per column and row: the rays' screen coordinates */
+  double *colw, *roww; /* per column and row: the parts of a ray's world direction
+                        * (perspective) or origin (orthographic) that depend on it */
+  double foot[4];      /* the volume's screen footprint, [sx0, sx1] x [sy0, sy1]
+                        * in the rays' screen coordinates, widened by two
+                        * pixels: rays outside it miss the volume */
 } fr_view;
 
 typedef struct fr_tf {
-  tf_entry *table;          /* DVR: TF per step over [tlo, thi] */
-  float *table8;            /* the same, 8 floats per entry: colour, opacity and the
-                             * differences to the next entry (the wide kernels) */
-  uint32_t nzc[TF_TABLE + 1]; /* nzc[i]: entries below i with non-zero opacity */
-  uint32_t zlo;             /* the table's leading entries of zero colour and opacity */
+  tf_entry *table;                   /* DVR: TF per step over [tlo, thi] */
+  float *table8;                     /* the same, 8 floats per entry: colour, opacity and the
+                                      * differences to the next entry (the wide kernels) */
+  uint32_t nzc[TF_TABLE + 1];        /* nzc[i]: entries below i with non-zero opacity */
+  uint32_t zlo;                      /* the table's leading entries of zero colour and opacity */
   uint32_t key_lo[256], key_hi[256]; /* u8 with cells: range_visible(lo, hi) is
                                       * key_hi[hi] > key_lo[lo] */
   double tlo, tscale;
@@ -161,22 +162,22 @@ typedef struct fr_tf {
   double isos_rgb[BV_ISOS][3]; /* several iso-surfaces: each one's colour */
 } fr_tf;
 
-typedef struct fr_light {   /* shaded DVR (bv_march.c): world-space terms */
+typedef struct fr_light { /* shaded DVR (bv_march.c): world-space terms */
   int on, headlight;
   double ka, kd, ks, shininess;
-  double l[3];              /* towards the light, unit length (not headlight) */
-  double gscale;            /* gradient opacity: 1 / (0.1 (vmax - vmin)), 0: off */
-  int shadows;              /* bv_shadow.c: the transmittance grid */
-  float *T;                 /* gd[0] x gd[1] x gd[2], x fastest; point i at voxel i g */
+  double l[3];   /* towards the light, unit length (not headlight) */
+  double gscale; /* gradient opacity: 1 / (0.1 (vmax - vmin)), 0: off */
+  int shadows;   /* bv_shadow.c: the transmittance grid */
+  float *T;      /* gd[0] x gd[1] x gd[2], x fastest; point i at voxel i g */
   uint32_t gd[3];
-  double g;                 /* voxels between grid points */
-  double lv[3], ds;         /* towards the light in voxel space (unit), the step along it */
-  float *spec;              /* the wide kernels: x^shininess at x = i / SPEC_N, i = 0 .. SPEC_N + 1 */
+  double g;         /* voxels between grid points */
+  double lv[3], ds; /* towards the light in voxel space (unit), the step along it */
+  float *spec;      /* the wide kernels: x^shininess at x = i / SPEC_N, i = 0 .. SPEC_N + 1 */
 } fr_light;
 enum { SPEC_N = 1024 };
 
 typedef struct fr_vis {
-  uint8_t *visible;         /* per brick */
+  uint8_t *visible; /* per brick */
   uint64_t nvisible;
 } fr_vis;
 
@@ -184,18 +185,18 @@ typedef struct fr_cells {
   _Atomic uint8_t *cell_state; /* per brick: cell ranges 0 unknown, 1 in the making, 2 ready */
   uint16_t (*cell_rng)[64][2]; /* per brick: value ranges of its 4x4x4 cells (kept across
                                 * frames with the store); NULL: no cells */
-  uint16_t *fine_rng;       /* per brick: value ranges of its K^3 fine cells of 4 voxels
-                             * a side (K = B / 4, 2 x K^3 values), made with the cells;
-                             * NULL: no fine cells (B 16, or too many bricks) */
-  uint32_t K, lgK;          /* fine cells per axis, log2 */
-  uint8_t *fine_dark;       /* per brick: K^3 bytes, 0 where the fine cell may show
-                             * something under this frame's transfer function, else
-                             * its chessboard distance in cells to the nearest such */
-  _Atomic uint32_t *fine_tag; /* per brick: 4 serial + 1 while a thread makes its
-                               * fine_dark for this serial, + 2 when made (too few
-                               * dark to use), + 3 when made and used */
-  uint32_t serial;          /* the fine cells' serial: one per run of frames whose
-                             * transfer function hides the same values (bv__vis_serial) */
+  uint16_t *fine_rng;          /* per brick: value ranges of its K^3 fine cells of 4 voxels
+                                * a side (K = B / 4, 2 x K^3 values), made with the cells;
+                                * NULL: no fine cells (B 16, or too many bricks) */
+  uint32_t K, lgK;             /* fine cells per axis, log2 */
+  uint8_t *fine_dark;          /* per brick: K^3 bytes, 0 where the fine cell may show
+                                * something under this frame's transfer function, else
+                                * its chessboard distance in cells to the nearest such */
+  _Atomic uint32_t *fine_tag;  /* per brick: 4 serial + 1 while a thread makes its
+                                * fine_dark for this serial, + 2 when made (too few
+                                * dark to use), + 3 when made and used */
+  uint32_t serial;             /* the fine cells' serial: one per run of frames whose
+                                * transfer function hides the same values (bv__vis_serial) */
 } fr_cells;
 
 /* Levels of detail chosen per brick (bv_lod.c). A brick of the frame is
@@ -206,28 +207,28 @@ typedef struct fr_cells {
  * whose voxel, projected at the leaf's nearest point, spans at most the
  * scene's lod_pixels pixels. */
 typedef struct fr_lod {
-  int on;                   /* off: one level, the store's own */
-  uint32_t nl;              /* levels */
-  uint32_t top;             /* the octree's root level (above nl - 1 when the top level
-                             * holds several bricks) */
+  int on;       /* off: one level, the store's own */
+  uint32_t nl;  /* levels */
+  uint32_t top; /* the octree's root level (above nl - 1 when the top level
+                 * holds several bricks) */
   bv_store *ls[BV_MAX_LEVELS];
   const bv_file *lf[BV_MAX_LEVELS];
   uint32_t grid[BV_MAX_LEVELS][3];
   uint64_t off[BV_MAX_LEVELS + 1];
-  uint32_t *leaf;           /* per level-0 brick: the gid of the leaf holding it */
-  uint32_t *key;            /* per gid: the leaf's place in a front-to-back order */
-  struct lod_leaf {         /* per key: the leaf's box in level 0's bricks, [lo, hi), its level */
+  uint32_t *leaf;   /* per level-0 brick: the gid of the leaf holding it */
+  uint32_t *key;    /* per gid: the leaf's place in a front-to-back order */
+  struct lod_leaf { /* per key: the leaf's box in level 0's bricks, [lo, hi), its level */
     int32_t lo[3], hi[3];
     int32_t level;
-  } *leaves;
+  } * leaves;
   uint32_t leaves_at[BV_MAX_LEVELS]; /* leaves per level, visible or not */
-  int single;               /* every leaf of one level: a ray's samples are one run */
-  uint32_t *vlist, nvlist;  /* the visible leaves */
+  int single;                        /* every leaf of one level: a ray's samples are one run */
+  uint32_t *vlist, nvlist;           /* the visible leaves */
   uint32_t nleaves;
-  uint64_t ntotal;          /* every level's bricks when the store serves them all
-                             * (the cells' numbering, whether or not on), else level 0's */
+  uint64_t ntotal;                  /* every level's bricks when the store serves them all
+                                     * (the cells' numbering, whether or not on), else level 0's */
   uint64_t at_level[BV_MAX_LEVELS]; /* visible leaves per level */
-  tf_entry *table[BV_MAX_LEVELS]; /* per level (level 0: fr_tf.table) */
+  tf_entry *table[BV_MAX_LEVELS];   /* per level (level 0: fr_tf.table) */
   float *table8[BV_MAX_LEVELS];
 } fr_lod;
 
@@ -240,21 +241,21 @@ typedef struct fr_screen {
                              * under MPI: the image window others put their tiles into) */
   MPI_Win imgwin;           /* rank 0's image, for the other ranks' MPI_Put of each tile */
   int imgwin_open;
-  int img_kept;             /* img is fr_keep.img (request/reply transport, rank 0) */
+  int img_kept; /* img is fr_keep.img (request/reply transport, rank 0) */
 } fr_screen;
 
 typedef struct fr_sched {
-  uint32_t *order;          /* tiles, most expensive first */
-  double *cost;             /* estimated cost per tile */
-  double min_cost;          /* the cost of a tile no ray of which meets a visible brick */
-  MPI_Win counter;          /* rank 0: uint64 next index at 0, int32 claim flags from 8 */
-  int use_mpi;              /* several ranks, one-sided: the counter window and MPI_Put */
-  int msg;                  /* several ranks, request/reply: rank 0's host queue (bv_hostq.c);
-                             * rank 0 takes tiles from local_next and claimed as one rank does */
-  pthread_t server;         /* rank 0: the host queue's thread */
+  uint32_t *order;  /* tiles, most expensive first */
+  double *cost;     /* estimated cost per tile */
+  double min_cost;  /* the cost of a tile no ray of which meets a visible brick */
+  MPI_Win counter;  /* rank 0: uint64 next index at 0, int32 claim flags from 8 */
+  int use_mpi;      /* several ranks, one-sided: the counter window and MPI_Put */
+  int msg;          /* several ranks, request/reply: rank 0's host queue (bv_hostq.c);
+                     * rank 0 takes tiles from local_next and claimed as one rank does */
+  pthread_t server; /* rank 0: the host queue's thread */
   int server_on;
   _Atomic uint8_t *rank_done; /* rank 0: per rank, said how many tiles it sent */
-  _Atomic unsigned qtag;    /* other ranks: the next reply tag */
+  _Atomic unsigned qtag;      /* other ranks: the next reply tag */
   _Atomic uint64_t tiles_sent;
   _Atomic uint64_t local_next;
   _Atomic uint8_t *claimed; /* single rank: claim flags */
@@ -262,16 +263,16 @@ typedef struct fr_sched {
   bv_diag err_diag;
   int (*cancelled)(void *ctx); /* a newer input made the frame stale (NULL: never) */
   void *cancel_ctx;
-  _Atomic int stop;         /* cancelled answered 1: no more tiles on this rank */
+  _Atomic int stop; /* cancelled answered 1: no more tiles on this rank */
   _Atomic uint64_t tiles_cancelled;
 } fr_sched;
 
 typedef struct fr_count {
-  _Atomic uint8_t *needed;  /* remote bricks some tile of this rank listed */
+  _Atomic uint8_t *needed; /* remote bricks some tile of this rank listed */
   _Atomic uint64_t tile_remote, tile_bricks;
   _Atomic uint64_t samples, bricks_acquired, tiles_done;
-  _Atomic uint64_t leapt;   /* samples the wide kernel leapt over in dark cells */
-  pthread_mutex_t lock;     /* busy_s, comm_s, sched.err */
+  _Atomic uint64_t leapt; /* samples the wide kernel leapt over in dark cells */
+  pthread_mutex_t lock;   /* busy_s, comm_s, sched.err */
   double busy_s, comm_s;
 } fr_count;
 
@@ -288,7 +289,7 @@ typedef struct frame {
   fr_vis vis;
   fr_cells cells;
   fr_lod lod;
-  uint64_t nb;              /* brick ids: level 0's bricks, or every level's (lod.on) */
+  uint64_t nb; /* brick ids: level 0's bricks, or every level's (lod.on) */
   fr_screen screen;
   fr_sched sched;
   fr_count count;
@@ -358,6 +359,8 @@ static inline bv_store *bv__gid_store(const frame *fr, uint64_t g) {
 static inline const bv_file *bv__gid_file(const frame *fr, uint64_t g) {
   return fr->lod.on ? fr->lod.lf[gid_level(fr, g)] : fr->f;
 }
-static inline uint64_t bv__gid_id(const frame *fr, uint64_t g) { return g - fr->lod.off[gid_level(fr, g)]; }
+static inline uint64_t bv__gid_id(const frame *fr, uint64_t g) {
+  return g - fr->lod.off[gid_level(fr, g)];
+}
 
 #endif

@@ -34,7 +34,8 @@ enum { TAG_REQ = 1, TAG_TILE = 2, TAG_FIRST_REPLY = 16, TAG_SPAN = 30000 };
 enum { HDR = 16 }; /* bytes before a tile's pixels */
 
 /* The tile's pixel box. */
-static void tile_box(const frame *fr, uint32_t t, uint32_t *x0, uint32_t *x1, uint32_t *y0, uint32_t *y1) {
+static void tile_box(const frame *fr, uint32_t t, uint32_t *x0, uint32_t *x1, uint32_t *y0,
+                     uint32_t *y1) {
   const bv_scene *sc = fr->sc;
   *x0 = (t % fr->screen.tx) * sc->tile;
   *y0 = (t / fr->screen.tx) * sc->tile;
@@ -140,7 +141,8 @@ static void *server(void *p) {
       uint64_t msg[3];
       MPI_Mrecv(msg, 3, MPI_UINT64_T, &m, MPI_STATUS_IGNORE);
       if (msg[0] == Q_DONE) {
-        if (st.MPI_SOURCE > 0 && st.MPI_SOURCE < size) atomic_store(&fr->sched.rank_done[st.MPI_SOURCE], 1);
+        if (st.MPI_SOURCE > 0 && st.MPI_SOURCE < size)
+          atomic_store(&fr->sched.rank_done[st.MPI_SOURCE], 1);
         done++;
         expected += msg[1];
       } else {
@@ -162,7 +164,8 @@ static void *server(void *p) {
     }
     MPI_Mrecv(buf, n, MPI_BYTE, &m, MPI_STATUS_IGNORE);
     if (st.MPI_TAG != TAG_TILE || n < HDR) {
-      bv__frame_fail(fr, BV_EINTERNAL, "a message on the tile queue is neither a request nor a tile");
+      bv__frame_fail(fr, BV_EINTERNAL,
+                     "a message on the tile queue is neither a request nor a tile");
       continue;
     }
     got++;
@@ -231,7 +234,8 @@ int64_t bv__hostq_next(frame *fr, hostq_ask *a, int64_t prev) {
 /* Completes a's tile message in flight, if any. */
 static void send_done(frame *fr, hostq_ask *a) {
   if (a->sbuf == NULL) return;
-  if (bv_mpi_poll_wait(1, &a->sreq, NULL) != MPI_SUCCESS) bv__frame_fail(fr, BV_EMPI, "sending a tile to rank 0 failed");
+  if (bv_mpi_poll_wait(1, &a->sreq, NULL) != MPI_SUCCESS)
+    bv__frame_fail(fr, BV_EMPI, "sending a tile to rank 0 failed");
   free(a->sbuf);
   a->sbuf = NULL;
 }

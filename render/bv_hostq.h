@@ -1,4 +1,5 @@
-/* bv_hostq.h - the stage in bv_hostq.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_hostq.h - the stage in bv_hostq.c, for the stages above it (bv_frame_state.h: the state they
+ * share). */
 #ifndef BV_HOSTQ_H
 #define BV_HOSTQ_H
 
@@ -14,12 +15,12 @@
  * renders (the previous one's message completed first); flush: completes
  * a worker's last tile message before it ends. */
 typedef struct hostq_ask { /* a worker's messages in flight */
-  MPI_Request r[2];         /* the request for its next tile */
+  MPI_Request r[2];        /* the request for its next tile */
   uint64_t msg[3];
   int64_t reply[2];
   int pending;
-  MPI_Request sreq;         /* its last finished tile, on its way to rank 0 */
-  unsigned char *sbuf;      /* (NULL: none) */
+  MPI_Request sreq;    /* its last finished tile, on its way to rank 0 */
+  unsigned char *sbuf; /* (NULL: none) */
 } hostq_ask;
 int bv__hostq_start(frame *fr);
 void bv__hostq_finish(frame *fr);

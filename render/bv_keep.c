@@ -31,7 +31,8 @@ fr_keep *bv__keep(bv_store *s, bv_diag *d) {
   if (k == NULL) {
     k = calloc(1, sizeof *k);
     if (k != NULL) k->qcomm = MPI_COMM_NULL;
-    rc = k != NULL ? bv_store_attach(s, &keep_key, k, keep_free, d) : bv_diag_set(d, BV_ENOMEM, "out of memory");
+    rc = k != NULL ? bv_store_attach(s, &keep_key, k, keep_free, d)
+                   : bv_diag_set(d, BV_ENOMEM, "out of memory");
     if (rc != 0) {
       free(k);
       k = NULL;
@@ -41,8 +42,10 @@ fr_keep *bv__keep(bv_store *s, bv_diag *d) {
     if (bv_store_transport(s) == BV_TRANSPORT_RR && bv_store_size(s) > 1 &&
         MPI_Comm_dup(bv_store_comm(s), &q) != MPI_SUCCESS && rc == 0)
       rc = bv_diag_set(d, BV_EMPI, "MPI_Comm_dup for the tile queue failed");
-    if (k != NULL) k->qcomm = q;
-    else if (q != MPI_COMM_NULL) MPI_Comm_free(&q);
+    if (k != NULL)
+      k->qcomm = q;
+    else if (q != MPI_COMM_NULL)
+      MPI_Comm_free(&q);
   }
   if (bv_mpi_agree(bv_store_comm(s), rc, d) != 0) {
     if (k != NULL) k->unagreed = 1; /* attached: bv_store_close frees it */

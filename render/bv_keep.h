@@ -1,4 +1,5 @@
-/* bv_keep.h - the stage in bv_keep.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_keep.h - the stage in bv_keep.c, for the stages above it (bv_frame_state.h: the state they
+ * share). */
 #ifndef BV_KEEP_H
 #define BV_KEEP_H
 

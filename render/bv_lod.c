@@ -33,7 +33,7 @@
 
 void bv__gid_box(const frame *fr, uint64_t g, double lo[3], double hi[3]) {
   int32_t bl[3], bh[3]; /* in level 0's bricks */
-  if (fr->lod.on) { /* g a leaf of this frame's cut */
+  if (fr->lod.on) {     /* g a leaf of this frame's cut */
     const struct lod_leaf *lf = &fr->lod.leaves[fr->lod.key[g]];
     memcpy(bl, lf->lo, sizeof bl);
     memcpy(bh, lf->hi, sizeof bh);
@@ -71,13 +71,15 @@ int bv__lod_setup(frame *fr) {
   fr->lod.on = 1;
   fr->lod.nl = nl;
   uint32_t top = 0;
-  while ((fr->h->grid[0] - 1) >> top || (fr->h->grid[1] - 1) >> top || (fr->h->grid[2] - 1) >> top) top++;
+  while ((fr->h->grid[0] - 1) >> top || (fr->h->grid[1] - 1) >> top || (fr->h->grid[2] - 1) >> top)
+    top++;
   fr->lod.top = top > nl - 1 ? top : nl - 1;
   fr->nb = n;
   fr->lod.leaf = malloc(sizeof *fr->lod.leaf * fr->h->nbricks);
   fr->lod.key = malloc(sizeof *fr->lod.key * n);
   fr->lod.vlist = malloc(sizeof *fr->lod.vlist * (n ? n : 1));
-  fr->lod.leaves = malloc(sizeof *fr->lod.leaves * fr->h->nbricks); /* at most one leaf per level-0 brick */
+  fr->lod.leaves =
+      malloc(sizeof *fr->lod.leaves * fr->h->nbricks); /* at most one leaf per level-0 brick */
   return fr->lod.leaf && fr->lod.key && fr->lod.vlist && fr->lod.leaves ? 0 : BV_ENOMEM;
 }
 
@@ -120,7 +122,8 @@ typedef struct cut_ctx {
   double dir[3]; /* orthographic: the view direction in voxels */
 } cut_ctx;
 
-static void cut_leaf(cut_ctx *cc, uint32_t l, uint32_t x, uint32_t y, uint32_t z, const int lo[3], const int hi[3]) {
+static void cut_leaf(cut_ctx *cc, uint32_t l, uint32_t x, uint32_t y, uint32_t z, const int lo[3],
+                     const int hi[3]) {
   frame *fr = cc->fr;
   const uint32_t *g = fr->lod.grid[l];
   const uint64_t id = x + (uint64_t)g[0] * (y + (uint64_t)g[1] * z), gid = fr->lod.off[l] + id;
@@ -132,7 +135,8 @@ static void cut_leaf(cut_ctx *cc, uint32_t l, uint32_t x, uint32_t y, uint32_t z
   const uint32_t *g0 = fr->h->grid;
   for (int k = lo[2]; k < hi[2]; k++)
     for (int j = lo[1]; j < hi[1]; j++)
-      for (int i = lo[0]; i < hi[0]; i++) fr->lod.leaf[i + (uint64_t)g0[0] * (j + (uint64_t)g0[1] * k)] = (uint32_t)gid;
+      for (int i = lo[0]; i < hi[0]; i++)
+        fr->lod.leaf[i + (uint64_t)g0[0] * (j + (uint64_t)g0[1] * k)] = (uint32_t)gid;
   const bv_brick_entry *e = bv_file_entry(fr->lod.lf[l], id);
   if (!bv__range_visible(fr, e->vmin, e->vmax)) return;
   const bv_clip *c = &fr->sc->clip;
@@ -200,7 +204,8 @@ int bv__lod_cut(frame *fr, const bv_camera *cam) {
    * their ids), the same picture without the walk from leaf to leaf. */
   if (fr->lod.leaves_at[0] == fr->lod.nleaves) fr->lod.on = 0;
   fr->lod.single = 0;
-  for (uint32_t l = 0; l < fr->lod.nl; l++) fr->lod.single |= fr->lod.leaves_at[l] == fr->lod.nleaves;
+  for (uint32_t l = 0; l < fr->lod.nl; l++)
+    fr->lod.single |= fr->lod.leaves_at[l] == fr->lod.nleaves;
   return 0;
 }
 
@@ -225,7 +230,9 @@ static void pos_enter(const frame *fr, const ray *r, uint32_t g, double ta, lod_
   double t[3];
   for (int a = 0; a < 3; a++) {
     p->lo[a] = lf->lo[a], p->hi[a] = lf->hi[a];
-    t[a] = r->st[a] ? ((double)(r->st[a] > 0 ? lf->hi[a] : lf->lo[a]) * B - 0.5 - r->o0[a]) * r->inv0[a] : INFINITY;
+    t[a] = r->st[a]
+               ? ((double)(r->st[a] > 0 ? lf->hi[a] : lf->lo[a]) * B - 0.5 - r->o0[a]) * r->inv0[a]
+               : INFINITY;
   }
   int a = 0;
   if (t[1] < t[a]) a = 1;
@@ -252,10 +259,12 @@ static int pos_step(const frame *fr, const ray *r, const lod_pos *p, lod_pos *q)
       continue;
     }
     const double x = r->o0[b] + t * r->d0[b];
-    const int c = (int)((x + 0.5) * fr->vox.invB); /* truncation: below 0 the clamp gives lo either way */
+    const int c =
+        (int)((x + 0.5) * fr->vox.invB); /* truncation: below 0 the clamp gives lo either way */
     n[b] = c < p->lo[b] ? p->lo[b] : c > p->hi[b] - 1 ? p->hi[b] - 1 : c;
   }
-  pos_enter(fr, r, fr->lod.leaf[n[0] + fr->vox.gstride[1] * n[1] + fr->vox.gstride[2] * n[2]], t, q);
+  pos_enter(fr, r, fr->lod.leaf[n[0] + fr->vox.gstride[1] * n[1] + fr->vox.gstride[2] * n[2]], t,
+            q);
   return 1;
 }
 
@@ -354,8 +363,10 @@ void bv__lod_next(const frame *fr, ray *r, int first) {
     const uint32_t g = r->at.g;
     const int l = r->at.level;
     if (l != r->lvl) { /* a run of another level begins at ta */
-      const double from = r->lvl < 0 ? r->tin0 : r->t0 < r->ta ? r->ta : r->tin; /* a run without a sample
-                                                                                     * hands its start on */
+      const double from = r->lvl < 0      ? r->tin0
+                          : r->t0 < r->ta ? r->ta
+                                          : r->tin; /* a run without a sample
+                                                     * hands its start on */
       ray_level(r, (uint32_t)l);
       if (r->lvl < 0 && l == 0) {
         r->t0 = r->t00, r->scale0 = r->scale00, r->tin = r->tin0;
@@ -367,8 +378,10 @@ void bv__lod_next(const frame *fr, ray *r, int first) {
       r->lvl = l;
     }
     if (fr->vis.visible[g]) {
-      if (fr->lod.single) r->tout = r->tcov = r->tout0; /* one run: it ends at the exit */
-      else run_ahead(fr, r, l, tb);
+      if (fr->lod.single)
+        r->tout = r->tcov = r->tout0; /* one run: it ends at the exit */
+      else
+        run_ahead(fr, r, l, tb);
       r->cur = g;
       return;
     }

@@ -1,4 +1,5 @@
-/* bv_lod.h - the stage in bv_lod.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_lod.h - the stage in bv_lod.c, for the stages above it (bv_frame_state.h: the state they
+ * share). */
 #ifndef BV_LOD_H
 #define BV_LOD_H
 

@@ -44,9 +44,8 @@ static void gradient(const brick_ctx *bc, const double p[3], double g[3]) {
       }
 }
 
-
-static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double t, const double rgb[3],
-                      double out[4]) {
+static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double t,
+                      const double rgb[3], double out[4]) {
   double p[3], g[3], n[3], l = 0;
   ray_at(r, t, p);
   gradient(bc, p, g);
@@ -66,14 +65,14 @@ static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double
     l = sqrt(l);
     for (int a = 0; a < 3; a++) ndl += n[a] / l * v[a] / vl;
   }
-  ndl = fabs(ndl); /* two-sided */
+  ndl = fabs(ndl);                                             /* two-sided */
   double diff = 0.25 + 0.65 * ndl, spec = 0.35 * pow(ndl, 40); /* H = L for a headlight */
   for (int k = 0; k < 3; k++) out[k] = fmin(1.0, rgb[k] * diff + spec);
   out[3] = 1;
 }
 
-
-static inline void tf_lookup(const frame *fr, const brick_ctx *bc, double v, double *a, double c[3]) {
+static inline void tf_lookup(const frame *fr, const brick_ctx *bc, double v, double *a,
+                             double c[3]) {
   tf_lookup_in(fr, bc->table, bc->ounit, v, a, c);
 }
 
@@ -85,113 +84,111 @@ static inline void tf_lookup(const frame *fr, const brick_ctx *bc, double v, dou
  * opacities does not lose its increments to rounding. Returns samples taken;
  * sets *done when the ray terminated. */
 #define DVR_BLOCK 64
-#define DEFINE_DVR(NAME, T, IT)                                                               \
-  uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,   \
-                       int *done) {                                                          \
-    const T *b = (const T *)bc->data;                                                        \
-    const int64_t E = bc->E, E2 = E * E;                                                     \
-    const double s = r->s;                                                                   \
-    const float ert = (float)fr->sc->ert;                                                    \
+#define DEFINE_DVR(NAME, T, IT)                                                                    \
+  uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done) {  \
+    const T *b = (const T *)bc->data;                                                              \
+    const int64_t E = bc->E, E2 = E * E;                                                           \
+    const double s = r->s;                                                                         \
+    const float ert = (float)fr->sc->ert;                                                          \
     const IT hi = (IT)E - (IT)1.001, tlo = (IT)fr->tf.tlo, tsc = (IT)fr->tf.tscale;                \
-    const double ox = r->o[0] - bc->base[0], oy = r->o[1] - bc->base[1],                     \
-                 oz = r->o[2] - bc->base[2];                                                 \
-    const int nearest = bc->interp == BV_INTERP_NEAREST;                                     \
-    const tf_entry *table = bc->table;                                                          \
-    const uint64_t n0 = kb > k ? (uint64_t)(kb - k) : 0;                                     \
-    float g0 = (float)r->acc[0], g1 = (float)r->acc[1], g2 = (float)r->acc[2],               \
-          g3 = (float)r->acc[3], gw = 1.0f - g3;                                             \
-    float l0 = 0, l1 = 0, l2 = 0, l3 = 0;                                                    \
-    int nb = 0;                                                                              \
-    /* Sample k sits at t0 + k s; within the brick its position is the first   \
-     * sample's plus (k - k0) steps, computed from k, never accumulated. */      \
-    const double t00 = r->t0 + (double)k * s;                                                \
-    const IT px0 = (IT)(ox + t00 * r->d[0]), py0 = (IT)(oy + t00 * r->d[1]),                 \
-             pz0 = (IT)(oz + t00 * r->d[2]);                                                 \
-    const IT sdx = (IT)(s * r->d[0]), sdy = (IT)(s * r->d[1]), sdz = (IT)(s * r->d[2]);      \
-    const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;            \
-    const int64_t kfirst = r->scale0 ? 0 : -1; /* sample 0: from the entry */               \
-    IT kf = 0;                                                                               \
-    for (; k < kb; k++, kf += (IT)1) {                                                       \
-      IT x = px0 + kf * sdx, y = py0 + kf * sdy, z = pz0 + kf * sdz;                         \
-      x = x < 0 ? 0 : x;                                                                     \
-      x = x > hi ? hi : x;                                                                   \
-      y = y < 0 ? 0 : y;                                                                     \
-      y = y > hi ? hi : y;                                                                   \
-      z = z < 0 ? 0 : z;                                                                     \
-      z = z > hi ? hi : z;                                                                   \
-      IT v;                                                                                  \
-      if (nearest) {                                                                         \
-        v = (IT)b[((int64_t)(z + (IT)0.5) * E + (int64_t)(y + (IT)0.5)) * E +                \
-                  (int64_t)(x + (IT)0.5)];                                                   \
-      } else {                                                                               \
-        const int64_t i = (int64_t)x, j = (int64_t)y, kk = (int64_t)z;                       \
-        const IT fx = x - (IT)i, fy = y - (IT)j, fz = z - (IT)kk;                            \
-        const T *c = b + (kk * E + j) * E + i;                                               \
-        IT c00 = (IT)c[0] + fx * ((IT)c[1] - (IT)c[0]);                                      \
-        IT c10 = (IT)c[E] + fx * ((IT)c[E + 1] - (IT)c[E]);                                  \
-        IT c01 = (IT)c[E2] + fx * ((IT)c[E2 + 1] - (IT)c[E2]);                               \
-        IT c11 = (IT)c[E2 + E] + fx * ((IT)c[E2 + E + 1] - (IT)c[E2 + E]);                   \
-        IT c0 = c00 + fy * (c10 - c00), c1 = c01 + fy * (c11 - c01);                         \
-        v = c0 + fz * (c1 - c0);                                                             \
-      }                                                                                      \
-      float xt = (float)((v - tlo) * tsc);                                                   \
-      xt = xt < 0 ? 0 : xt;                                                                  \
-      xt = xt > (float)(TF_TABLE - 1) ? (float)(TF_TABLE - 1) : xt;                          \
-      int ti = (int)xt;                                                                      \
-      ti = ti > TF_TABLE - 2 ? TF_TABLE - 2 : ti;                                            \
-      const float f = xt - (float)ti;                                                        \
-      const tf_entry *e0 = &table[ti], *e1 = e0 + 1;                                         \
-      /* Transparent samples composite as zeros: no branch to mispredict. */ \
-      float a = e0->a + f * (e1->a - e0->a);                                                 \
-      float cr = e0->r + f * (e1->r - e0->r), cg = e0->g + f * (e1->g - e0->g),              \
-            cb = e0->b + f * (e1->b - e0->b);                                                \
-      if (__builtin_expect(k == klast || k == kfirst, 0) && a > 0) {                         \
-        double ad = a, rd = cr, gd = cg, bd = cb;                                            \
-        scale_sample(steps_covered(r, k, k + 1, s), &ad, &rd, &gd, &bd);                     \
-        a = (float)ad;                                                                       \
-        cr = (float)rd;                                                                      \
-        cg = (float)gd;                                                                      \
-        cb = (float)bd;                                                                      \
-      }                                                                                      \
-      /* Over operator, block-local: the opacity's chain is one multiply-add. */ \
-      const float w = 1.0f - l3;                                                             \
-      l0 += w * cr;                                                                          \
-      l1 += w * cg;                                                                          \
-      l2 += w * cb;                                                                          \
-      l3 = l3 * (1.0f - a) + a;                                                              \
-      if (__builtin_expect(g3 + gw * l3 >= ert, 0)) {                                        \
-        *done = 1;                                                                           \
-        k++;                                                                                 \
-        break;                                                                               \
-      }                                                                                      \
-      if (__builtin_expect(++nb == DVR_BLOCK, 0)) {                                          \
-        g0 += gw * l0;                                                                       \
-        g1 += gw * l1;                                                                       \
-        g2 += gw * l2;                                                                       \
-        g3 += gw * l3;                                                                       \
-        gw = 1.0f - g3;                                                                      \
-        l0 = l1 = l2 = l3 = 0;                                                               \
-        nb = 0;                                                                              \
-      }                                                                                      \
-    }                                                                                        \
-    r->acc[0] = g0 + gw * l0;                                                                \
-    r->acc[1] = g1 + gw * l1;                                                                \
-    r->acc[2] = g2 + gw * l2;                                                                \
-    r->acc[3] = g3 + gw * l3;                                                                \
-    return *done ? n0 - (uint64_t)(kb - k) : n0;                                             \
+    const double ox = r->o[0] - bc->base[0], oy = r->o[1] - bc->base[1],                           \
+                 oz = r->o[2] - bc->base[2];                                                       \
+    const int nearest = bc->interp == BV_INTERP_NEAREST;                                           \
+    const tf_entry *table = bc->table;                                                             \
+    const uint64_t n0 = kb > k ? (uint64_t)(kb - k) : 0;                                           \
+    float g0 = (float)r->acc[0], g1 = (float)r->acc[1], g2 = (float)r->acc[2],                     \
+          g3 = (float)r->acc[3], gw = 1.0f - g3;                                                   \
+    float l0 = 0, l1 = 0, l2 = 0, l3 = 0;                                                          \
+    int nb = 0;                                                                                    \
+    /* Sample k sits at t0 + k s; within the brick its position is the first                       \
+     * sample's plus (k - k0) steps, computed from k, never accumulated. */                        \
+    const double t00 = r->t0 + (double)k * s;                                                      \
+    const IT px0 = (IT)(ox + t00 * r->d[0]), py0 = (IT)(oy + t00 * r->d[1]),                       \
+             pz0 = (IT)(oz + t00 * r->d[2]);                                                       \
+    const IT sdx = (IT)(s * r->d[0]), sdy = (IT)(s * r->d[1]), sdz = (IT)(s * r->d[2]);            \
+    const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;                  \
+    const int64_t kfirst = r->scale0 ? 0 : -1; /* sample 0: from the entry */                      \
+    IT kf = 0;                                                                                     \
+    for (; k < kb; k++, kf += (IT)1) {                                                             \
+      IT x = px0 + kf * sdx, y = py0 + kf * sdy, z = pz0 + kf * sdz;                               \
+      x = x < 0 ? 0 : x;                                                                           \
+      x = x > hi ? hi : x;                                                                         \
+      y = y < 0 ? 0 : y;                                                                           \
+      y = y > hi ? hi : y;                                                                         \
+      z = z < 0 ? 0 : z;                                                                           \
+      z = z > hi ? hi : z;                                                                         \
+      IT v;                                                                                        \
+      if (nearest) {                                                                               \
+        v = (IT)                                                                                   \
+            b[((int64_t)(z + (IT)0.5) * E + (int64_t)(y + (IT)0.5)) * E + (int64_t)(x + (IT)0.5)]; \
+      } else {                                                                                     \
+        const int64_t i = (int64_t)x, j = (int64_t)y, kk = (int64_t)z;                             \
+        const IT fx = x - (IT)i, fy = y - (IT)j, fz = z - (IT)kk;                                  \
+        const T *c = b + (kk * E + j) * E + i;                                                     \
+        IT c00 = (IT)c[0] + fx * ((IT)c[1] - (IT)c[0]);                                            \
+        IT c10 = (IT)c[E] + fx * ((IT)c[E + 1] - (IT)c[E]);                                        \
+        IT c01 = (IT)c[E2] + fx * ((IT)c[E2 + 1] - (IT)c[E2]);                                     \
+        IT c11 = (IT)c[E2 + E] + fx * ((IT)c[E2 + E + 1] - (IT)c[E2 + E]);                         \
+        IT c0 = c00 + fy * (c10 - c00), c1 = c01 + fy * (c11 - c01);                               \
+        v = c0 + fz * (c1 - c0);                                                                   \
+      }                                                                                            \
+      float xt = (float)((v - tlo) * tsc);                                                         \
+      xt = xt < 0 ? 0 : xt;                                                                        \
+      xt = xt > (float)(TF_TABLE - 1) ? (float)(TF_TABLE - 1) : xt;                                \
+      int ti = (int)xt;                                                                            \
+      ti = ti > TF_TABLE - 2 ? TF_TABLE - 2 : ti;                                                  \
+      const float f = xt - (float)ti;                                                              \
+      const tf_entry *e0 = &table[ti], *e1 = e0 + 1;                                               \
+      /* Transparent samples composite as zeros: no branch to mispredict. */                       \
+      float a = e0->a + f * (e1->a - e0->a);                                                       \
+      float cr = e0->r + f * (e1->r - e0->r), cg = e0->g + f * (e1->g - e0->g),                    \
+            cb = e0->b + f * (e1->b - e0->b);                                                      \
+      if (__builtin_expect(k == klast || k == kfirst, 0) && a > 0) {                               \
+        double ad = a, rd = cr, gd = cg, bd = cb;                                                  \
+        scale_sample(steps_covered(r, k, k + 1, s), &ad, &rd, &gd, &bd);                           \
+        a = (float)ad;                                                                             \
+        cr = (float)rd;                                                                            \
+        cg = (float)gd;                                                                            \
+        cb = (float)bd;                                                                            \
+      }                                                                                            \
+      /* Over operator, block-local: the opacity's chain is one multiply-add. */                   \
+      const float w = 1.0f - l3;                                                                   \
+      l0 += w * cr;                                                                                \
+      l1 += w * cg;                                                                                \
+      l2 += w * cb;                                                                                \
+      l3 = l3 * (1.0f - a) + a;                                                                    \
+      if (__builtin_expect(g3 + gw * l3 >= ert, 0)) {                                              \
+        *done = 1;                                                                                 \
+        k++;                                                                                       \
+        break;                                                                                     \
+      }                                                                                            \
+      if (__builtin_expect(++nb == DVR_BLOCK, 0)) {                                                \
+        g0 += gw * l0;                                                                             \
+        g1 += gw * l1;                                                                             \
+        g2 += gw * l2;                                                                             \
+        g3 += gw * l3;                                                                             \
+        gw = 1.0f - g3;                                                                            \
+        l0 = l1 = l2 = l3 = 0;                                                                     \
+        nb = 0;                                                                                    \
+      }                                                                                            \
+    }                                                                                              \
+    r->acc[0] = g0 + gw * l0;                                                                      \
+    r->acc[1] = g1 + gw * l1;                                                                      \
+    r->acc[2] = g2 + gw * l2;                                                                      \
+    r->acc[3] = g3 + gw * l3;                                                                      \
+    return *done ? n0 - (uint64_t)(kb - k) : n0;                                                   \
   }
 DEFINE_DVR(bv__dvr_u8, uint8_t, float)
 DEFINE_DVR(bv__dvr_u16, uint16_t, float)
 DEFINE_DVR(bv__dvr_i16, int16_t, float)
 DEFINE_DVR(bv__dvr_f32, float, double)
 
-
 /* Blinn-Phong at the sample at p of ray r with opacity *a and premultiplied
  * colour c: the gradient in world units, two-sided diffuse and specular
  * terms; a zero gradient is lit as facing the light, without a highlight.
  * With gradient opacity, *a (and c with it) scale by the gradient's size. */
-static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, const double p[3], double T, double *a,
-                         double c[3]) {
+static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, const double p[3],
+                         double T, double *a, double c[3]) {
   const fr_light *L = &fr->light;
   double g[3], n[3], gl = 0, v[3], vl = 0;
   gradient(bc, p, g);
@@ -234,7 +231,8 @@ static void light_sample(const frame *fr, const brick_ctx *bc, const ray *r, con
  * power of two up to 8 with m amax w <= tolerance (w the transparency left),
  * each sampled at its middle with its opacity corrected for m steps; the
  * first and last samples, which stand for fractions of a step, stay single. */
-uint64_t bv__dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done) {
+uint64_t bv__dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                       int *done) {
   const double s = r->s, ert = fr->sc->ert;
   const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;
   const int64_t kfirst = r->scale0 ? 0 : -1;
@@ -245,7 +243,8 @@ uint64_t bv__dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, 
     m = 1;
     if (adaptive && k != kfirst) {
       const double w = 1.0 - r->acc[3];
-      while (m < 8 && 2 * m * bc->amax * w <= tol && k + 2 * m <= kb && k + 2 * m - 1 < klast) m *= 2;
+      while (m < 8 && 2 * m * bc->amax * w <= tol && k + 2 * m <= kb && k + 2 * m - 1 < klast)
+        m *= 2;
     }
     double p[3], a, c[3];
     ray_at(r, r->t0 + ((double)k + 0.5 * (double)(m - 1)) * s, p);
@@ -254,14 +253,19 @@ uint64_t bv__dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, 
     double T = 1;
     if (fr->light.shadows) { /* the grid is in level 0's voxels */
       double p0[3];
-      for (int i = 0; i < 3; i++) p0[i] = bc->lscale == 1 ? p[i] : p[i] * bc->lscale + 0.5 * (bc->lscale - 1);
+      for (int i = 0; i < 3; i++)
+        p0[i] = bc->lscale == 1 ? p[i] : p[i] * bc->lscale + 0.5 * (bc->lscale - 1);
       T = bv__shadow_at(fr, p0);
     }
-    if (fr->light.on) light_sample(fr, bc, r, p, T, &a, c);
-    else for (int i = 0; i < 3; i++) c[i] *= T;
+    if (fr->light.on)
+      light_sample(fr, bc, r, p, T, &a, c);
+    else
+      for (int i = 0; i < 3; i++) c[i] *= T;
     if (a <= 0) continue;
-    if (m > 1) scale_sample((double)m, &a, &c[0], &c[1], &c[2]);
-    else if (k == klast || k == kfirst) scale_sample(steps_covered(r, k, k + 1, s), &a, &c[0], &c[1], &c[2]);
+    if (m > 1)
+      scale_sample((double)m, &a, &c[0], &c[1], &c[2]);
+    else if (k == klast || k == kfirst)
+      scale_sample(steps_covered(r, k, k + 1, s), &a, &c[0], &c[1], &c[2]);
     const double w = 1.0 - r->acc[3];
     r->acc[0] += w * c[0];
     r->acc[1] += w * c[1];
@@ -300,13 +304,15 @@ static uint64_t dvr_const(const frame *fr, const brick_ctx *bc, ray *r, int64_t 
 
 /* Where f crosses iso between tp (value fp) and tc, by bisection: far below
  * 0.01 voxel (the interval / 2^20). */
-static double bisect(const brick_ctx *bc, const ray *r, double iso, double tp, double fp, double tc) {
+static double bisect(const brick_ctx *bc, const ray *r, double iso, double tp, double fp,
+                     double tc) {
   double lo = tp, hi = tc, flo = fp, p[3];
   for (int it = 0; it < 20; it++) {
     const double mid = 0.5 * (lo + hi);
     ray_at(r, mid, p);
     const double fm = sample(bc, p);
-    if ((flo < iso) != (fm < iso)) hi = mid;
+    if ((flo < iso) != (fm < iso))
+      hi = mid;
     else {
       lo = mid;
       flo = fm;
@@ -319,7 +325,8 @@ static double bisect(const brick_ctx *bc, const ray *r, double iso, double tp, d
  * ends), every surface crossed is located, and the hits composite front to
  * back with their opacities; thit is the first. Returns 1 when the ray
  * ended (opaque), with *n the samples taken. */
-static int march_isos(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, uint64_t *n) {
+static int march_isos(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                      uint64_t *n) {
   const bv_scene *sc = fr->sc;
   double tp = r->ta, fp, p[3];
   ray_at(r, tp, p);
@@ -372,10 +379,13 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
   double p[3];
   if (sc->mode == BV_MODE_DVR) {
     int done = 0;
-    if ((bc->field || (bc->data != NULL && (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC))) ||
-        ((fr->light.on || sc->adaptive || fr->light.shadows) && (bc->data != NULL || fr->light.shadows)))
+    if ((bc->field || (bc->data != NULL &&
+                       (sc->precision == BV_PRECISION_DOUBLE || sc->interp == BV_INTERP_CUBIC))) ||
+        ((fr->light.on || sc->adaptive || fr->light.shadows) &&
+         (bc->data != NULL || fr->light.shadows)))
       n = bv__dvr_exact(fr, bc, r, k, kb, &done);
-    else if (bc->data == NULL) n = dvr_const(fr, bc, r, k, kb, &done);
+    else if (bc->data == NULL)
+      n = dvr_const(fr, bc, r, k, kb, &done);
     else
       switch (bc->type) {
       case BV_TYPE_U8: n = bv__dvr_u8(fr, bc, r, k, kb, &done); break;
@@ -414,7 +424,8 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
           double mid = 0.5 * (lo + hi);
           ray_at(r, mid, p);
           double fm = sample(bc, p);
-          if ((flo < iso) != (fm < iso)) hi = mid;
+          if ((flo < iso) != (fm < iso))
+            hi = mid;
           else {
             lo = mid;
             flo = fm;
@@ -433,4 +444,3 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
   bv__dda_next(fr, r, 0);
   return n;
 }
-

@@ -1,4 +1,5 @@
-/* bv_march.h - the stage in bv_march.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_march.h - the stage in bv_march.c, for the stages above it (bv_frame_state.h: the state they
+ * share). */
 #ifndef BV_MARCH_H
 #define BV_MARCH_H
 
@@ -9,12 +10,15 @@
  * kernels hand them the samples they do not take themselves). */
 uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r);
 uint64_t bv__dvr_u8(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
-uint64_t bv__dvr_u16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
-uint64_t bv__dvr_i16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
-uint64_t bv__dvr_f32(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
+uint64_t bv__dvr_u16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                     int *done);
+uint64_t bv__dvr_i16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                     int *done);
+uint64_t bv__dvr_f32(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                     int *done);
 /* Any filter, shading, shadows, adaptive steps, in double (what the shaded
  * wide kernels hand their first and last samples to). */
-uint64_t bv__dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done);
-
+uint64_t bv__dvr_exact(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                       int *done);
 
 #endif /* BV_MARCH_H */

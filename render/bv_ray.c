@@ -40,7 +40,6 @@ void bv__dda_next(const frame *fr, ray *r, int first) {
   }
 }
 
-
 /* Sets up the ray through pixel (px, py); returns 0 if it misses the volume. */
 int bv__ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *cam, ray *r) {
   const bv_header *h = fr->h;
@@ -51,7 +50,9 @@ int bv__ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *cam
   r->thit = NAN;
   memset(r->acc, 0, sizeof r->acc);
   r->vmax = -INFINITY;
-  if (sx < fr->view.foot[0] || sx > fr->view.foot[1] || sy < fr->view.foot[2] || sy > fr->view.foot[3]) return 0;
+  if (sx < fr->view.foot[0] || sx > fr->view.foot[1] || sy < fr->view.foot[2] ||
+      sy > fr->view.foot[3])
+    return 0;
   double ow[3], dw[3];
   const double *cw = fr->view.colw + 3 * (size_t)px, *rw = fr->view.roww + 3 * (size_t)py;
   for (int a = 0; a < 3; a++) {
@@ -133,7 +134,8 @@ int bv__ray_init(const frame *fr, uint32_t px, uint32_t py, const bv_camera *cam
     if (c >= (int)h->grid[a]) c = (int)h->grid[a] - 1;
     r->c[a] = c;
     r->st[a] = r->d[a] > 0 ? 1 : r->d[a] < 0 ? -1 : 0;
-    r->tmax[a] = r->st[a] ? ((double)(c + (r->st[a] > 0)) * B - 0.5 - r->o[a]) * r->inv[a] : INFINITY;
+    r->tmax[a] =
+        r->st[a] ? ((double)(c + (r->st[a] > 0)) * B - 0.5 - r->o[a]) * r->inv[a] : INFINITY;
   }
   r->cid = r->c[0] + fr->vox.gstride[1] * r->c[1] + fr->vox.gstride[2] * r->c[2];
   bv__dda_next(fr, r, 1);

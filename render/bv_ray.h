@@ -1,4 +1,5 @@
-/* bv_ray.h - the stage in bv_ray.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_ray.h - the stage in bv_ray.c, for the stages above it (bv_frame_state.h: the state they
+ * share). */
 #ifndef BV_RAY_H
 #define BV_RAY_H
 

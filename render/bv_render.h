@@ -31,23 +31,24 @@ extern "C" {
 #endif
 
 typedef struct bv_frame_stats {
-  double render_s;     /* wall time of the frame on this rank */
-  double busy_s;       /* thread-seconds this rank's threads spent in tiles */
-  double idle_s;       /* thread-seconds they did not (waiting for others, setup, gather) */
+  double render_s; /* wall time of the frame on this rank */
+  double busy_s;   /* thread-seconds this rank's threads spent in tiles */
+  double idle_s;   /* thread-seconds they did not (waiting for others, setup, gather) */
   int threads;
-  double comm_s;       /* work counter and gather */
-  double fetch_wait_s; /* from the store's counters, this frame */
+  double comm_s;                 /* work counter and gather */
+  double fetch_wait_s;           /* from the store's counters, this frame */
   uint64_t rays, samples, tiles; /* samples: taken (trilinear, transfer function, composite) */
   uint64_t samples_leapt; /* sample positions passed over in cells the transfer function hides */
   uint64_t bricks_acquired, bricks_skipped, bricks_visible;
   uint64_t remote_fetches, bytes_fetched;
-  uint64_t cache_hits;    /* bricks found in the cache (prefetched ones included), this frame */
-  uint64_t tile_bricks;   /* sum over this rank's tiles of the visible bricks each lists
-                           * (walking its rays; from projected lists, the bricks its
-                           * rays entered) */
-  uint64_t tile_remote;   /* the same, counting only bricks other ranks own */
-  uint64_t remote_needed; /* distinct remote bricks over this rank's tiles */
-  uint64_t tiles_cancelled; /* tiles this rank claimed and did not render (bv_render_frame_cancellable) */
+  uint64_t cache_hits;      /* bricks found in the cache (prefetched ones included), this frame */
+  uint64_t tile_bricks;     /* sum over this rank's tiles of the visible bricks each lists
+                             * (walking its rays; from projected lists, the bricks its
+                             * rays entered) */
+  uint64_t tile_remote;     /* the same, counting only bricks other ranks own */
+  uint64_t remote_needed;   /* distinct remote bricks over this rank's tiles */
+  uint64_t tiles_cancelled; /* tiles this rank claimed and did not render
+                               (bv_render_frame_cancellable) */
   uint64_t bricks_at_level[16]; /* levels of detail chosen per brick: the visible bricks
                                  * sampled at each level (else all at the store's own) */
 } bv_frame_stats;
@@ -71,7 +72,8 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
  * level 0's bricks b (its id) the level the brick is sampled at (0
  * throughout unless s serves every level, bv_store_options.all_levels).
  * Local: not collective. Returns 0 or BV_ENOMEM. */
-int bv_render_lod_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam, uint8_t *levels, bv_diag *d);
+int bv_render_lod_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam, uint8_t *levels,
+                         bv_diag *d);
 
 /* bv_render_frame that a newer input can make stale: each thread asks
  * cancelled(ctx) before each tile it takes (so within one tile's time), and
@@ -81,8 +83,9 @@ int bv_render_lod_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam, 
  * the request/reply transport on several ranks, rank 0's cancelled answers
  * for every rank (its tile queue asks it before handing out each tile) and
  * the others' is never called. */
-int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba, float *depth,
-                                bv_frame_stats *stats, int (*cancelled)(void *ctx), void *ctx, bv_diag *d);
+int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
+                                float *depth, bv_frame_stats *stats, int (*cancelled)(void *ctx),
+                                void *ctx, bv_diag *d);
 
 #ifdef __cplusplus
 }

@@ -8,11 +8,14 @@
 #include "bv_frame_state.h"
 
 /* Voxel (i, j, k) of a ghost-padded brick of edge E. */
-static inline double fetch(int type, const void *b, uint32_t E, uint32_t i, uint32_t j, uint32_t k) {
+static inline double fetch(int type, const void *b, uint32_t E, uint32_t i, uint32_t j,
+                           uint32_t k) {
   return bv_voxel_get(b, type, ((size_t)k * E + j) * E + i);
 }
 
-static inline double clamp_local(double x, double lo, double hi) { return x < lo ? lo : x > hi ? hi : x; }
+static inline double clamp_local(double x, double lo, double hi) {
+  return x < lo ? lo : x > hi ? hi : x;
+}
 
 /* Catmull-Rom weights for the voxels at -1, 0, 1, 2 around fraction t. */
 static inline void cr_weights(double t, double w[4]) {
@@ -25,29 +28,29 @@ static inline void cr_weights(double t, double w[4]) {
 
 /* Tricubic Catmull-Rom at local (x, y, z): 4^3 voxels, all inside the ghost
  * shell for any point of the brick's own cells. One per voxel type. */
-#define DEFINE_CUBIC(NAME, T)                                                         \
-  static double NAME(const void *data, uint32_t E, double x, double y, double z) {    \
-    const double hi = (double)E - 2.000001;                                           \
-    x = clamp_local(x, 1, hi);                                                        \
-    y = clamp_local(y, 1, hi);                                                        \
-    z = clamp_local(z, 1, hi);                                                        \
-    const size_t i = (size_t)x - 1, j = (size_t)y - 1, k = (size_t)z - 1;             \
-    double wx[4], wy[4], wz[4];                                                       \
-    cr_weights(x - floor(x), wx);                                                     \
-    cr_weights(y - floor(y), wy);                                                     \
-    cr_weights(z - floor(z), wz);                                                     \
-    const T *b = (const T *)data + (k * E + j) * E + i;                               \
-    double acc = 0;                                                                   \
-    for (size_t dz = 0; dz < 4; dz++) {                                               \
-      double az = 0;                                                                  \
-      for (size_t dy = 0; dy < 4; dy++) {                                             \
-        const T *row = b + (dz * E + dy) * E;                                         \
-        az += wy[dy] * (wx[0] * (double)row[0] + wx[1] * (double)row[1] +             \
-                        wx[2] * (double)row[2] + wx[3] * (double)row[3]);             \
-      }                                                                               \
-      acc += wz[dz] * az;                                                             \
-    }                                                                                 \
-    return acc;                                                                       \
+#define DEFINE_CUBIC(NAME, T)                                                                      \
+  static double NAME(const void *data, uint32_t E, double x, double y, double z) {                 \
+    const double hi = (double)E - 2.000001;                                                        \
+    x = clamp_local(x, 1, hi);                                                                     \
+    y = clamp_local(y, 1, hi);                                                                     \
+    z = clamp_local(z, 1, hi);                                                                     \
+    const size_t i = (size_t)x - 1, j = (size_t)y - 1, k = (size_t)z - 1;                          \
+    double wx[4], wy[4], wz[4];                                                                    \
+    cr_weights(x - floor(x), wx);                                                                  \
+    cr_weights(y - floor(y), wy);                                                                  \
+    cr_weights(z - floor(z), wz);                                                                  \
+    const T *b = (const T *)data + (k * E + j) * E + i;                                            \
+    double acc = 0;                                                                                \
+    for (size_t dz = 0; dz < 4; dz++) {                                                            \
+      double az = 0;                                                                               \
+      for (size_t dy = 0; dy < 4; dy++) {                                                          \
+        const T *row = b + (dz * E + dy) * E;                                                      \
+        az += wy[dy] * (wx[0] * (double)row[0] + wx[1] * (double)row[1] + wx[2] * (double)row[2] + \
+                        wx[3] * (double)row[3]);                                                   \
+      }                                                                                            \
+      acc += wz[dz] * az;                                                                          \
+    }                                                                                              \
+    return acc;                                                                                    \
   }
 DEFINE_CUBIC(cubic_u8, uint8_t)
 DEFINE_CUBIC(cubic_u16, uint16_t)
@@ -83,7 +86,8 @@ static inline double sample(const brick_ctx *bc, const double p[3]) {
   double c00 = fetch(t, b, E, i, j, k) * (1 - fx) + fetch(t, b, E, i + 1, j, k) * fx;
   double c10 = fetch(t, b, E, i, j + 1, k) * (1 - fx) + fetch(t, b, E, i + 1, j + 1, k) * fx;
   double c01 = fetch(t, b, E, i, j, k + 1) * (1 - fx) + fetch(t, b, E, i + 1, j, k + 1) * fx;
-  double c11 = fetch(t, b, E, i, j + 1, k + 1) * (1 - fx) + fetch(t, b, E, i + 1, j + 1, k + 1) * fx;
+  double c11 =
+      fetch(t, b, E, i, j + 1, k + 1) * (1 - fx) + fetch(t, b, E, i + 1, j + 1, k + 1) * fx;
   return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz;
 }
 

@@ -55,7 +55,11 @@ static const char *name_list(const bv_name *t, char *buf, size_t cap) {
   buf[0] = '\0';
   for (size_t i = 0; t->name && w >= 0 && (size_t)w < cap; t++) {
     if (t->hidden) continue;
-    w += snprintf(buf + w, cap - (size_t)w, "%s%s", i == 0 ? "" : i + 1 == n ? " or " : ", ", t->name);
+    w += snprintf(buf + w, cap - (size_t)w, "%s%s",
+                  i == 0       ? ""
+                  : i + 1 == n ? " or "
+                               : ", ",
+                  t->name);
     i++;
   }
   return buf;
@@ -91,7 +95,8 @@ static const bv_field *find_field(const char *name) {
 }
 
 static int in_range(const bv_field *f, double v) {
-  return v >= f->lo && v <= f->hi && !((f->open & 1) && v == f->lo) && !((f->open & 2) && v == f->hi);
+  return v >= f->lo && v <= f->hi && !((f->open & 1) && v == f->lo) &&
+         !((f->open & 2) && v == f->hi);
 }
 
 /* "[lo, hi]" with its open ends. */
@@ -107,7 +112,8 @@ static int check_name(const bv_field *f, const cJSON *it, const char *name, bv_d
   if (!cJSON_IsString(it) && !cJSON_IsBool(it))
     return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be a string", name, f->name);
   if (bv__name_find(f->names, s, &v))
-    return bv_diag_set(d, BV_EINVAL, "%s: %s '%s': expected %s", name, f->name, s, name_list(f->names, e, sizeof e));
+    return bv_diag_set(d, BV_EINVAL, "%s: %s '%s': expected %s", name, f->name, s,
+                       name_list(f->names, e, sizeof e));
   return 0;
 }
 
@@ -117,9 +123,11 @@ static int check_number(const bv_field *f, const cJSON *it, const char *name, bv
   if (cJSON_IsString(it) && f->names) /* a name that stands for a value ("auto") */
     return bv__name_find(f->names, it->valuestring, &v) == 0
                ? 0
-               : bv_diag_set(d, BV_EINVAL, "%s: %s '%s': expected %s or an integer in %s", name, f->name,
-                             it->valuestring, name_list(f->names, e, sizeof e), range_text(f, r, sizeof r));
-  if (!cJSON_IsNumber(it)) return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be a number", name, f->name);
+               : bv_diag_set(d, BV_EINVAL, "%s: %s '%s': expected %s or an integer in %s", name,
+                             f->name, it->valuestring, name_list(f->names, e, sizeof e),
+                             range_text(f, r, sizeof r));
+  if (!cJSON_IsNumber(it))
+    return bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be a number", name, f->name);
   const double x = it->valuedouble;
   if (!isfinite(x)) return bv_diag_set(d, BV_EINVAL, "%s: field '%s' is not finite", name, f->name);
   if (f->kind == BV_K_INT && x != floor(x))
@@ -135,7 +143,9 @@ static int check(const bv_field *f, const cJSON *it, const char *name, bv_diag *
   case BV_K_INT:
   case BV_K_NUM: return check_number(f, it, name, d);
   case BV_K_BOOL:
-    return cJSON_IsBool(it) ? 0 : bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be true or false", name, f->name);
+    return cJSON_IsBool(it)
+               ? 0
+               : bv_diag_set(d, BV_EINVAL, "%s: field '%s' must be true or false", name, f->name);
   case BV_K_NAME: return check_name(f, it, name, d);
   case BV_K_ANY: return f->ops->check(f, it, name, d);
   }
@@ -156,13 +166,16 @@ int bv_scene_field_check(const char *name, double v, bv_diag *d) {
 /* ---- applying ---- */
 
 static const char *from_name(unsigned from) {
-  return from == BV_FROM_NET ? "from the viewer" : from == BV_FROM_CLI ? "from the command line" : "in a scene file";
+  return from == BV_FROM_NET   ? "from the viewer"
+         : from == BV_FROM_CLI ? "from the command line"
+                               : "in a scene file";
 }
 
-static int apply(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name, unsigned from,
-                 bv_diag *d) {
+static int apply(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                 unsigned from, bv_diag *d) {
   if (!(f->who & from))
-    return bv_diag_set(d, BV_EINVAL, "%s: field '%s' cannot be set %s", name, f->name, from_name(from));
+    return bv_diag_set(d, BV_EINVAL, "%s: field '%s' cannot be set %s", name, f->name,
+                       from_name(from));
   int rc = check(f, it, name, d);
   if (rc) return rc;
   if (f->ops && f->ops->set) return f->ops->set(f, doc, it, name, from, d);
@@ -175,18 +188,22 @@ int bv_scene_doc_apply(const struct cJSON *j, const char *name, int keep_preset,
   if (!cJSON_IsObject(j)) return bv_diag_set(d, BV_EINVAL, "%s: not a JSON object", name);
   int rc = 0;
   const cJSON *q = cJSON_GetObjectItemCaseSensitive(j, "quality"), *it;
-  if (q && !keep_preset) rc = apply(find_field("quality"), doc, q, name, from, d); /* first: the rest overrides it */
+  if (q && !keep_preset)
+    rc = apply(find_field("quality"), doc, q, name, from, d); /* first: the rest overrides it */
   cJSON_ArrayForEach(it, j) {
     if (rc) break;
     const bv_field *f = find_field(it->string);
-    if (f == NULL) rc = bv_diag_set(d, BV_EINVAL, "%s: unknown scene field '%s'", name, it->string ? it->string : "");
-    else if (f != find_field("quality")) rc = apply(f, doc, it, name, from, d);
+    if (f == NULL)
+      rc = bv_diag_set(d, BV_EINVAL, "%s: unknown scene field '%s'", name,
+                       it->string ? it->string : "");
+    else if (f != find_field("quality"))
+      rc = apply(f, doc, it, name, from, d);
   }
   return rc;
 }
 
-int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, unsigned from, bv_scene_doc *doc,
-                       bv_diag *d) {
+int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, unsigned from,
+                       bv_scene_doc *doc, bv_diag *d) {
   cJSON *j = cJSON_Parse(json);
   if (j == NULL || !cJSON_IsObject(j)) {
     cJSON_Delete(j);
@@ -201,7 +218,8 @@ int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, unsi
 
 /* A scalar field's text as a JSON value in *tmp (no allocation; strings
  * point into text). 0, or BV_EINVAL with d naming label and text. */
-static int scalar_text(const bv_field *f, const char *text, const char *label, cJSON *tmp, bv_diag *d) {
+static int scalar_text(const bv_field *f, const char *text, const char *label, cJSON *tmp,
+                       bv_diag *d) {
   memset(tmp, 0, sizeof *tmp);
   int v;
   char e[128], r[96];
@@ -213,7 +231,8 @@ static int scalar_text(const bv_field *f, const char *text, const char *label, c
   }
   if (f->kind == BV_K_NAME || (f->names && bv__name_find(f->names, text, &v) == 0)) {
     if (bv__name_find(f->names, text, &v) != 0)
-      return bv_diag_set(d, BV_EINVAL, "%s '%s': expected %s", label, text, name_list(f->names, e, sizeof e));
+      return bv_diag_set(d, BV_EINVAL, "%s '%s': expected %s", label, text,
+                         name_list(f->names, e, sizeof e));
     tmp->type = cJSON_String;
     tmp->valuestring = (char *)text;
     return 0;
@@ -221,18 +240,20 @@ static int scalar_text(const bv_field *f, const char *text, const char *label, c
   double x;
   bv_diag pe;
   if (bv_parse_number(label, text, &x, &pe) != 0)
-    return f->names ? bv_diag_set(d, BV_EINVAL, "%s '%s': expected %s or an integer in %s", label, text,
-                                  name_list(f->names, e, sizeof e), range_text(f, r, sizeof r))
-                    : bv_diag_set(d, BV_EINVAL, "%s", pe.msg);
-  if (bv_scene_field_check(f->name, x, &pe) != 0) return bv_diag_set(d, BV_EINVAL, "%s %s: %s", label, text, pe.msg);
+    return f->names
+               ? bv_diag_set(d, BV_EINVAL, "%s '%s': expected %s or an integer in %s", label, text,
+                             name_list(f->names, e, sizeof e), range_text(f, r, sizeof r))
+               : bv_diag_set(d, BV_EINVAL, "%s", pe.msg);
+  if (bv_scene_field_check(f->name, x, &pe) != 0)
+    return bv_diag_set(d, BV_EINVAL, "%s %s: %s", label, text, pe.msg);
   tmp->type = cJSON_Number;
   tmp->valuedouble = x;
   return 0;
 }
 
 /* Sets f from text; from: who sets it. */
-static int set_text(const bv_field *f, bv_scene_doc *doc, const char *text, const char *label, unsigned from,
-                    bv_diag *d) {
+static int set_text(const bv_field *f, bv_scene_doc *doc, const char *text, const char *label,
+                    unsigned from, bv_diag *d) {
   if (f->kind != BV_K_ANY) {
     cJSON tmp;
     int rc = scalar_text(f, text, label, &tmp, d);
@@ -253,7 +274,8 @@ static int set_text(const bv_field *f, bv_scene_doc *doc, const char *text, cons
   return rc;
 }
 
-int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, const char *label, bv_diag *d) {
+int bv_scene_doc_set(bv_scene_doc *doc, const char *name, const char *text, const char *label,
+                     bv_diag *d) {
   if (!strcmp(name, "iso") && strpbrk(text, ",:")) name = "isos"; /* --iso V1,V2:A,... */
   const bv_field *f = find_field(name);
   if (f == NULL) return bv_diag_set(d, BV_EINVAL, "%s: '%s' is not a scene field", label, name);
@@ -266,9 +288,12 @@ void bv_scene_doc_defaults(bv_scene_doc *doc) {
   for (int i = 0; i < bv__scene_nfields; i++) { /* scalars only: no allocation, cannot fail */
     const bv_field *f = &bv__scene_fields[i];
     cJSON tmp;
-    if (f->def == NULL || f->kind == BV_K_ANY || scalar_text(f, f->def, f->name, &tmp, &d) != 0) continue;
-    if (f->slot != BV_S_NONE) bv__field_store(f, doc, &tmp); /* not "set": resolve still decides */
-    else f->ops->set(f, doc, &tmp, f->name, BV_FROM_FILE, &d);
+    if (f->def == NULL || f->kind == BV_K_ANY || scalar_text(f, f->def, f->name, &tmp, &d) != 0)
+      continue;
+    if (f->slot != BV_S_NONE)
+      bv__field_store(f, doc, &tmp); /* not "set": resolve still decides */
+    else
+      f->ops->set(f, doc, &tmp, f->name, BV_FROM_FILE, &d);
   }
 }
 
@@ -378,7 +403,8 @@ void bv_scene_help(FILE *out) {
     size_t n = strlen(f->help);
     const int paren = n > 0 && f->help[n - 1] == ')'; /* "(...; default X)" */
     if (f->def && !f->flag_value && f->kind != BV_K_BOOL)
-      snprintf(text, sizeof text, "%.*s%sdefault %s)", (int)(n - (size_t)paren), f->help, paren ? "; " : " (", f->def);
+      snprintf(text, sizeof text, "%.*s%sdefault %s)", (int)(n - (size_t)paren), f->help,
+               paren ? "; " : " (", f->def);
     else
       snprintf(text, sizeof text, "%s", f->help);
     const char *a = f->kind == BV_K_NAME ? name_bars(f->names, arg, sizeof arg) : f->arg;

@@ -27,7 +27,11 @@ extern "C" {
 typedef enum bv_mode { BV_MODE_DVR = 0, BV_MODE_ISO = 1, BV_MODE_MIP = 2 } bv_mode;
 /* Reconstruction filter. CUBIC is the Catmull-Rom spline (interpolating,
  * 4x4x4 voxels, within the two-voxel ghost shell). */
-typedef enum bv_interp { BV_INTERP_NEAREST = 0, BV_INTERP_LINEAR = 1, BV_INTERP_CUBIC = 2 } bv_interp;
+typedef enum bv_interp {
+  BV_INTERP_NEAREST = 0,
+  BV_INTERP_LINEAR = 1,
+  BV_INTERP_CUBIC = 2
+} bv_interp;
 /* FLOAT: positions, interpolation (trilinear/nearest), the tabulated transfer
  * function and compositing in single precision, compositing in blocks so
  * long thin rays keep their digits. DOUBLE: everything in double and the
@@ -49,7 +53,7 @@ typedef struct bv_camera {
   double eye[3], target[3], up[3]; /* world space */
   double fov_deg;                  /* vertical field of view (perspective) */
   int ortho;
-  double ortho_height;             /* world height of the view (orthographic) */
+  double ortho_height; /* world height of the view (orthographic) */
 } bv_camera;
 
 /* Clipping (off unless asked): rays start and end at the region kept, and
@@ -58,8 +62,8 @@ typedef struct bv_camera {
  * when a level of detail is rendered. */
 #define BV_CLIP_PLANES 6
 typedef struct bv_clip {
-  int box;                  /* the box below is set */
-  double lo[3], hi[3];      /* keeps lo <= p <= hi */
+  int box;             /* the box below is set */
+  double lo[3], hi[3]; /* keeps lo <= p <= hi */
   int nplanes;
   double plane[BV_CLIP_PLANES][4]; /* keeps n . p <= d: (nx, ny, nz, d) */
 } bv_clip;
@@ -96,21 +100,21 @@ typedef struct bv_scene {
   bv_mode mode;
   bv_tf tf;
   double iso;
-  double step;     /* sample distance in voxels */
+  double step; /* sample distance in voxels */
   bv_interp interp;
-  double ert;      /* early ray termination opacity; 1 disables */
-  uint32_t tile;   /* tile edge in pixels */
-  int threads;     /* per rank; 0: one per CPU */
-  int skip;        /* skip invisible bricks (1) or not (0) */
+  double ert;           /* early ray termination opacity; 1 disables */
+  uint32_t tile;        /* tile edge in pixels */
+  int threads;          /* per rank; 0: one per CPU */
+  int skip;             /* skip invisible bricks (1) or not (0) */
   int prefer_neighbors; /* take a free tile next to the previous one first (1) */
   bv_simd simd;
-  int walk_tiles;  /* find each tile's bricks by walking its rays through the grid, as
-                    * with several ranks (1), or on one rank from the bricks' projected
-                    * boxes (0, the default; the same picture) */
+  int walk_tiles; /* find each tile's bricks by walking its rays through the grid, as
+                   * with several ranks (1), or on one rank from the bricks' projected
+                   * boxes (0, the default; the same picture) */
   bv_precision precision;
-  double jitter;   /* 0..1: each ray's samples move by jitter * (u - 1/2) * step from the */
-                   /* step midpoints, */
-  uint64_t seed;   /* u in [0, 1) a hash of (seed, pixel): reproducible */
+  double jitter;     /* 0..1: each ray's samples move by jitter * (u - 1/2) * step from the */
+                     /* step midpoints, */
+  uint64_t seed;     /* u in [0, 1) a hash of (seed, pixel): reproducible */
   bv_field_fn field; /* NULL: the bricks */
   void *field_ctx;
   bv_clip clip;
@@ -170,12 +174,12 @@ enum { BV_FROM_FILE = 1, BV_FROM_CLI = 2, BV_FROM_NET = 4 };
 typedef struct bv_scene_doc {
   bv_scene sc;
   double azimuth, elevation, distance, fov, rotate, cache_mb;
-  double pan[2];                /* the orbit centre moved along the view's right and up (world) */
-  int lod;                      /* the level of detail the store serves, -1: auto, every level
-                                 * (a run's field, like cache_mb) */
+  double pan[2]; /* the orbit centre moved along the view's right and up (world) */
+  int lod;       /* the level of detail the store serves, -1: auto, every level
+                  * (a run's field, like cache_mb) */
   int ortho, frames;
-  int iso_set, mode_set;        /* the document set iso / mode */
-  char tf_path[1024];           /* "tf" named a file ("" otherwise) */
+  int iso_set, mode_set; /* the document set iso / mode */
+  char tf_path[1024];    /* "tf" named a file ("" otherwise) */
 } bv_scene_doc;
 
 /* The defaults: bv_scene_defaults, azimuth 30, elevation 25, a distance
@@ -186,8 +190,8 @@ void bv_scene_doc_defaults(bv_scene_doc *doc);
  * keep_preset: ignore the document's "quality" (a flag chose one). from:
  * BV_FROM_FILE (a scene file: "tf" may name a file, left in tf_path) or
  * BV_FROM_NET (a viewer: the fields it may set, "tf" only inline). */
-int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, unsigned from, bv_scene_doc *doc,
-                       bv_diag *d);
+int bv_scene_doc_parse(const char *json, const char *name, int keep_preset, unsigned from,
+                       bv_scene_doc *doc, bv_diag *d);
 
 /* The same for a parsed cJSON object (every number as parsed; what the
  * viewer applies a message's scene with). */

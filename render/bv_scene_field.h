@@ -37,22 +37,23 @@ typedef struct bv_field_ops {
   /* The field as JSON, NULL when it has nothing to say. */
   cJSON *(*put)(const bv_scene_doc *doc);
   /* A flag's text as the JSON value (BV_K_ANY fields). */
-  int (*text)(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out, bv_diag *d);
+  int (*text)(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
+              bv_diag *d);
 } bv_field_ops;
 
 struct bv_field {
-  const char *name;      /* in documents */
+  const char *name; /* in documents */
   bv_kind kind;
-  double lo, hi;         /* numbers: the range; BV_K_ANY arrays: how many numbers (lo) */
-  int open;              /* 1 excludes lo, 2 excludes hi */
-  const bv_name *names;  /* BV_K_NAME: the names; numbers: names that stand for a value */
+  double lo, hi;        /* numbers: the range; BV_K_ANY arrays: how many numbers (lo) */
+  int open;             /* 1 excludes lo, 2 excludes hi */
+  const bv_name *names; /* BV_K_NAME: the names; numbers: names that stand for a value */
   bv_slot slot;
-  size_t off;            /* offsetof(bv_scene_doc, ...) */
-  const char *def;       /* the default, as a flag writes it; NULL: zero or unset */
-  const char *flag;      /* without "--"; NULL: no flag */
+  size_t off;             /* offsetof(bv_scene_doc, ...) */
+  const char *def;        /* the default, as a flag writes it; NULL: zero or unset */
+  const char *flag;       /* without "--"; NULL: no flag */
   const char *flag_value; /* the flag takes no value and sets this */
-  const char *arg;       /* the value in --help */
-  unsigned who;          /* BV_FROM_* bits */
+  const char *arg;        /* the value in --help */
+  unsigned who;           /* BV_FROM_* bits */
   bv_out out;
   const bv_field_ops *ops;
   const char *help;

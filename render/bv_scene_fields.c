@@ -14,14 +14,19 @@
 
 /* ---- names ---- */
 
-const bv_name bv__mode_names[] = {{"dvr", BV_MODE_DVR, 0}, {"iso", BV_MODE_ISO, 0}, {"mip", BV_MODE_MIP, 0}, {0, 0, 0}};
-const bv_name bv__interp_names[] = {
-    {"nearest", BV_INTERP_NEAREST, 0}, {"linear", BV_INTERP_LINEAR, 0}, {"cubic", BV_INTERP_CUBIC, 0}, {0, 0, 0}};
+const bv_name bv__mode_names[] = {
+    {"dvr", BV_MODE_DVR, 0}, {"iso", BV_MODE_ISO, 0}, {"mip", BV_MODE_MIP, 0}, {0, 0, 0}};
+const bv_name bv__interp_names[] = {{"nearest", BV_INTERP_NEAREST, 0},
+                                    {"linear", BV_INTERP_LINEAR, 0},
+                                    {"cubic", BV_INTERP_CUBIC, 0},
+                                    {0, 0, 0}};
 const bv_name bv__precision_names[] = {
     {"float", BV_PRECISION_FLOAT, 0}, {"double", BV_PRECISION_DOUBLE, 0}, {0, 0, 0}};
-static const bv_name simd_names[] = {{"auto", BV_SIMD_AUTO, 0}, {"avx2", BV_SIMD_8, 0}, {"off", BV_SIMD_SCALAR, 0},
-                                     {"true", BV_SIMD_AUTO, 1}, {"false", BV_SIMD_SCALAR, 1}, {0, 0, 0}};
-static const bv_name quality_names[] = {{"fast", 0, 0}, {"balanced", 0, 0}, {"exact", 0, 0}, {0, 0, 0}};
+static const bv_name simd_names[] = {{"auto", BV_SIMD_AUTO, 0},    {"avx2", BV_SIMD_8, 0},
+                                     {"off", BV_SIMD_SCALAR, 0},   {"true", BV_SIMD_AUTO, 1},
+                                     {"false", BV_SIMD_SCALAR, 1}, {0, 0, 0}};
+static const bv_name quality_names[] = {
+    {"fast", 0, 0}, {"balanced", 0, 0}, {"exact", 0, 0}, {0, 0, 0}};
 static const bv_name lod_names[] = {{"auto", -1, 0}, {0, 0, 0}};
 
 /* ---- fields of a shape of their own ---- */
@@ -32,8 +37,8 @@ static int check_vec(const bv_field *f, const cJSON *it, const char *name, bv_di
   return bv__check_numbers(it, (int)f->lo, name, what, d);
 }
 
-static int set_vec(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name, unsigned from,
-                   bv_diag *d) {
+static int set_vec(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                   unsigned from, bv_diag *d) {
   (void)name, (void)from, (void)d;
   double *v = (double *)((char *)doc + f->off);
   for (int a = 0; a < (int)f->lo; a++) v[a] = cJSON_GetArrayItem(it, a)->valuedouble;
@@ -57,10 +62,12 @@ static int numbers_text(const char *text, const char *label, int n, cJSON **out,
     p = end + 1;
   }
   cJSON_Delete(arr);
-  return bv_diag_set(d, BV_EINVAL, "%s '%s': expected %d numbers separated by commas", label, text, n);
+  return bv_diag_set(d, BV_EINVAL, "%s '%s': expected %d numbers separated by commas", label, text,
+                     n);
 }
 
-static int text_pan(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out, bv_diag *d) {
+static int text_pan(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
+                    bv_diag *d) {
   (void)doc;
   return numbers_text(text, label, 2, out, d);
 }
@@ -73,16 +80,19 @@ static int check_light(const bv_field *f, const cJSON *it, const char *name, bv_
   int rc = check_vec(f, it, name, d);
   double n2 = 0;
   for (int a = 0; rc == 0 && a < 3; a++) n2 += pow(cJSON_GetArrayItem(it, a)->valuedouble, 2);
-  return rc ? rc : n2 > 0 ? 0 : bv_diag_set(d, BV_EINVAL, "%s: field 'light': the direction is zero", name);
+  return rc       ? rc
+         : n2 > 0 ? 0
+                  : bv_diag_set(d, BV_EINVAL, "%s: field 'light': the direction is zero", name);
 }
 
-static int set_light(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name, unsigned from,
-                     bv_diag *d) {
+static int set_light(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                     unsigned from, bv_diag *d) {
   doc->sc.shade.light_set = 1;
   return set_vec(f, doc, it, name, from, d);
 }
 
-static int text_light(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out, bv_diag *d) {
+static int text_light(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
+                      bv_diag *d) {
   (void)doc;
   return numbers_text(text, label, 3, out, d);
 }
@@ -97,13 +107,13 @@ static int check_box(const bv_field *f, const cJSON *it, const char *name, bv_di
   int rc = check_vec(f, it, name, d);
   for (int a = 0; rc == 0 && a < 3; a++)
     if (!(cJSON_GetArrayItem(it, a)->valuedouble <= cJSON_GetArrayItem(it, a + 3)->valuedouble))
-      rc = bv_diag_set(d, BV_EINVAL, "%s: field 'clip_box': %c0 > %c1 (expected x0,y0,z0,x1,y1,z1)", name, "xyz"[a],
-                       "xyz"[a]);
+      rc = bv_diag_set(d, BV_EINVAL, "%s: field 'clip_box': %c0 > %c1 (expected x0,y0,z0,x1,y1,z1)",
+                       name, "xyz"[a], "xyz"[a]);
   return rc;
 }
 
-static int set_box(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name, unsigned from,
-                   bv_diag *d) {
+static int set_box(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                   unsigned from, bv_diag *d) {
   (void)f, (void)name, (void)from, (void)d;
   doc->sc.clip.box = 1;
   for (int a = 0; a < 3; a++) {
@@ -113,7 +123,8 @@ static int set_box(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const 
   return 0;
 }
 
-static int text_box(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out, bv_diag *d) {
+static int text_box(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
+                    bv_diag *d) {
   (void)doc;
   return numbers_text(text, label, 6, out, d);
 }
@@ -129,7 +140,8 @@ static const bv_field_ops box_ops = {check_box, set_box, put_box, text_box};
 static int check_planes(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
   (void)f;
   if (!cJSON_IsArray(it) || cJSON_GetArraySize(it) > BV_CLIP_PLANES)
-    return bv_diag_set(d, BV_EINVAL, "%s: field 'clip_planes' must be an array of at most %d planes", name,
+    return bv_diag_set(d, BV_EINVAL,
+                       "%s: field 'clip_planes' must be an array of at most %d planes", name,
                        BV_CLIP_PLANES);
   const cJSON *p;
   cJSON_ArrayForEach(p, it) {
@@ -137,13 +149,14 @@ static int check_planes(const bv_field *f, const cJSON *it, const char *name, bv
     if (rc) return rc;
     double n2 = 0;
     for (int a = 0; a < 3; a++) n2 += pow(cJSON_GetArrayItem(p, a)->valuedouble, 2);
-    if (!(n2 > 0)) return bv_diag_set(d, BV_EINVAL, "%s: field 'clip_planes': a plane's normal is zero", name);
+    if (!(n2 > 0))
+      return bv_diag_set(d, BV_EINVAL, "%s: field 'clip_planes': a plane's normal is zero", name);
   }
   return 0;
 }
 
-static int set_planes(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name, unsigned from,
-                      bv_diag *d) {
+static int set_planes(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                      unsigned from, bv_diag *d) {
   (void)f, (void)name, (void)from, (void)d;
   bv_clip *c = &doc->sc.clip;
   c->nplanes = 0;
@@ -156,7 +169,8 @@ static int set_planes(const bv_field *f, bv_scene_doc *doc, const cJSON *it, con
 }
 
 /* A flag adds one plane to those set so far. */
-static int text_planes(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out, bv_diag *d) {
+static int text_planes(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
+                       bv_diag *d) {
   cJSON *arr = NULL;
   int rc = numbers_text(text, label, 4, &arr, d);
   if (rc) return rc;
@@ -193,7 +207,8 @@ static int check_iso_member(const cJSON *m, const char *name, bv_diag *d) {
                ? 0
                : bv_diag_set(d, BV_EINVAL, "%s: 'isos' opacity must lie in [0, 1]", name);
   if (strcmp(k, "color") != 0)
-    return bv_diag_set(d, BV_EINVAL, "%s: unknown field '%s' in 'isos' (value, color, opacity)", name, k);
+    return bv_diag_set(d, BV_EINVAL, "%s: unknown field '%s' in 'isos' (value, color, opacity)",
+                       name, k);
   int rc = bv__check_numbers(m, 3, name, "'isos' color", d);
   const cJSON *c;
   cJSON_ArrayForEach(c, m) {
@@ -206,10 +221,12 @@ static int check_iso_member(const cJSON *m, const char *name, bv_diag *d) {
 static int check_isos(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
   (void)f;
   if (!cJSON_IsArray(it) || cJSON_GetArraySize(it) < 1 || cJSON_GetArraySize(it) > BV_ISOS)
-    return bv_diag_set(d, BV_EINVAL, "%s: field 'isos' must be an array of 1 to %d iso-surfaces", name, BV_ISOS);
+    return bv_diag_set(d, BV_EINVAL, "%s: field 'isos' must be an array of 1 to %d iso-surfaces",
+                       name, BV_ISOS);
   const cJSON *e, *m;
   cJSON_ArrayForEach(e, it) {
-    if (!cJSON_IsObject(e)) return bv_diag_set(d, BV_EINVAL, "%s: each of 'isos' must be an object", name);
+    if (!cJSON_IsObject(e))
+      return bv_diag_set(d, BV_EINVAL, "%s: each of 'isos' must be an object", name);
     cJSON_ArrayForEach(m, e) {
       int rc = check_iso_member(m, name, d);
       if (rc) return rc;
@@ -220,15 +237,16 @@ static int check_isos(const bv_field *f, const cJSON *it, const char *name, bv_d
   return 0;
 }
 
-static int set_isos(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name, unsigned from,
-                    bv_diag *d) {
+static int set_isos(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                    unsigned from, bv_diag *d) {
   (void)f, (void)name, (void)from, (void)d;
   bv_scene *sc = &doc->sc;
   sc->nisos = 0;
   const cJSON *e;
   cJSON_ArrayForEach(e, it) {
     bv_isosurface *s = &sc->isos[sc->nisos++];
-    const cJSON *c = cJSON_GetObjectItemCaseSensitive(e, "color"), *o = cJSON_GetObjectItemCaseSensitive(e, "opacity");
+    const cJSON *c = cJSON_GetObjectItemCaseSensitive(e, "color"),
+                *o = cJSON_GetObjectItemCaseSensitive(e, "opacity");
     s->value = cJSON_GetObjectItemCaseSensitive(e, "value")->valuedouble;
     s->opacity = o ? o->valuedouble : 1;
     s->rgb_set = c != NULL;
@@ -257,12 +275,14 @@ static int iso_item(char *tok, cJSON *arr) {
 }
 
 /* A flag's "V[:A],..." as the "isos" array. */
-static int text_isos(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out, bv_diag *d) {
+static int text_isos(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
+                     bv_diag *d) {
   (void)doc;
   cJSON *arr = cJSON_CreateArray();
   char *copy = strdup(text), *save = NULL;
   int bad = arr == NULL || copy == NULL;
-  for (char *tok = bad ? NULL : strtok_r(copy, ",", &save); tok && !bad; tok = strtok_r(NULL, ",", &save))
+  for (char *tok = bad ? NULL : strtok_r(copy, ",", &save); tok && !bad;
+       tok = strtok_r(NULL, ",", &save))
     bad = iso_item(tok, arr) != 0;
   free(copy);
   if (!bad) {
@@ -270,7 +290,8 @@ static int text_isos(const bv_scene_doc *doc, const char *text, const char *labe
     return 0;
   }
   cJSON_Delete(arr);
-  return bv_diag_set(d, BV_EINVAL, "%s '%s': expected values V or V:OPACITY separated by commas", label, text);
+  return bv_diag_set(d, BV_EINVAL, "%s '%s': expected values V or V:OPACITY separated by commas",
+                     label, text);
 }
 
 static cJSON *put_isos(const bv_scene_doc *doc) {
@@ -280,7 +301,8 @@ static cJSON *put_isos(const bv_scene_doc *doc) {
   for (int i = 0; a && i < sc->nisos; i++) {
     cJSON *o = cJSON_CreateObject();
     cJSON_AddItemToObject(o, "value", bv__json_exact(sc->isos[i].value));
-    if (sc->isos[i].rgb_set) cJSON_AddItemToObject(o, "color", bv__json_exact_array(sc->isos[i].rgb, 3));
+    if (sc->isos[i].rgb_set)
+      cJSON_AddItemToObject(o, "color", bv__json_exact_array(sc->isos[i].rgb, 3));
     cJSON_AddItemToObject(o, "opacity", bv__json_exact(sc->isos[i].opacity));
     cJSON_AddItemToArray(a, o);
   }
@@ -298,8 +320,8 @@ static int check_tf(const bv_field *f, const cJSON *it, const char *name, bv_dia
 
 /* An inline object everywhere; a file name in a scene file (loaded by its
  * reader) or on the command line (loaded now), never from the network. */
-static int set_tf(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name, unsigned from,
-                  bv_diag *d) {
+static int set_tf(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                  unsigned from, bv_diag *d) {
   (void)f;
   bv_diag e;
   if (cJSON_IsObject(it)) {
@@ -307,14 +329,17 @@ static int set_tf(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const c
     return rc ? bv_diag_set(d, rc, "%s: tf: %s", name, e.msg) : 0;
   }
   if (from == BV_FROM_CLI) {
-    if (bv_tf_load(it->valuestring, &doc->sc.tf, &e) != 0) return bv_diag_set(d, e.code, "%s", e.msg);
+    if (bv_tf_load(it->valuestring, &doc->sc.tf, &e) != 0)
+      return bv_diag_set(d, e.code, "%s", e.msg);
     doc->tf_path[0] = '\0';
     return 0;
   }
   if (from != BV_FROM_FILE)
-    return bv_diag_set(d, BV_EINVAL, "%s: field 'tf' must be an inline transfer function here, not a file name",
+    return bv_diag_set(d, BV_EINVAL,
+                       "%s: field 'tf' must be an inline transfer function here, not a file name",
                        name);
-  if (strlen(it->valuestring) >= sizeof doc->tf_path) return bv_diag_set(d, BV_EINVAL, "%s: tf file name too long", name);
+  if (strlen(it->valuestring) >= sizeof doc->tf_path)
+    return bv_diag_set(d, BV_EINVAL, "%s: tf file name too long", name);
   snprintf(doc->tf_path, sizeof doc->tf_path, "%s", it->valuestring);
   return 0;
 }
@@ -322,7 +347,8 @@ static int set_tf(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const c
 static cJSON *put_tf(const bv_scene_doc *doc) {
   const bv_tf *tf = &doc->sc.tf;
   cJSON *o = cJSON_CreateObject();
-  cJSON *cs = o ? cJSON_AddArrayToObject(o, "colors") : NULL, *os = o ? cJSON_AddArrayToObject(o, "opacity") : NULL;
+  cJSON *cs = o ? cJSON_AddArrayToObject(o, "colors") : NULL,
+        *os = o ? cJSON_AddArrayToObject(o, "opacity") : NULL;
   for (int i = 0; cs && i < tf->ncolor; i++) {
     const double p[4] = {tf->cx[i], tf->c[i][0], tf->c[i][1], tf->c[i][2]};
     cJSON_AddItemToArray(cs, bv__json_exact_array(p, 4));
@@ -334,7 +360,8 @@ static cJSON *put_tf(const bv_scene_doc *doc) {
   return o;
 }
 
-static int text_tf(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out, bv_diag *d) {
+static int text_tf(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
+                   bv_diag *d) {
   (void)doc, (void)label;
   *out = cJSON_CreateString(text);
   return *out ? 0 : bv_diag_set(d, BV_ENOMEM, "out of memory");
@@ -343,24 +370,24 @@ static int text_tf(const bv_scene_doc *doc, const char *text, const char *label,
 static const bv_field_ops tf_ops = {check_tf, set_tf, put_tf, text_tf};
 
 /* Scalars with a side effect. */
-static int set_iso(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name, unsigned from,
-                   bv_diag *d) {
+static int set_iso(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                   unsigned from, bv_diag *d) {
   (void)name, (void)from, (void)d;
   bv__field_store(f, doc, it);
   doc->iso_set = 1;
   return 0;
 }
 
-static int set_mode(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name, unsigned from,
-                    bv_diag *d) {
+static int set_mode(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                    unsigned from, bv_diag *d) {
   (void)name, (void)from, (void)d;
   bv__field_store(f, doc, it);
   doc->mode_set = 1;
   return 0;
 }
 
-static int set_quality(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name, unsigned from,
-                       bv_diag *d) {
+static int set_quality(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                       unsigned from, bv_diag *d) {
   (void)f, (void)name, (void)from, (void)d;
   bv_scene_quality(&doc->sc, it->valuestring);
   return 0;
@@ -375,20 +402,20 @@ static const bv_field_ops quality_ops = {NULL, set_quality, NULL, NULL};
 #define D(m) offsetof(bv_scene_doc, m)
 #define S(m) offsetof(bv_scene_doc, sc.m)
 enum { ALL = BV_FROM_FILE | BV_FROM_CLI | BV_FROM_NET, RUN = BV_FROM_FILE | BV_FROM_CLI };
-#define INT BV_K_INT
-#define NUM BV_K_NUM
-#define BOOL BV_K_BOOL
-#define NAME BV_K_NAME
-#define ANY BV_K_ANY
-#define ALWAYS BV_OUT_ALWAYS
+#define INT     BV_K_INT
+#define NUM     BV_K_NUM
+#define BOOL    BV_K_BOOL
+#define NAME    BV_K_NAME
+#define ANY     BV_K_ANY
+#define ALWAYS  BV_OUT_ALWAYS
 #define CHANGED BV_OUT_CHANGED
-#define NEVER BV_OUT_NEVER
-#define U32 BV_S_U32
-#define I BV_S_INT
-#define U64 BV_S_U64
-#define DBL BV_S_DBL
-#define ENUM BV_S_ENUM
-#define NONE BV_S_NONE
+#define NEVER   BV_OUT_NEVER
+#define U32     BV_S_U32
+#define I       BV_S_INT
+#define U64     BV_S_U64
+#define DBL     BV_S_DBL
+#define ENUM    BV_S_ENUM
+#define NONE    BV_S_NONE
 
 /* clang-format off */
 const bv_field bv__scene_fields[] = {

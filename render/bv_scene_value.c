@@ -62,4 +62,3 @@ cJSON *bv__json_exact_array(const double *v, int n) {
   for (int i = 0; a && i < n; i++) cJSON_AddItemToArray(a, bv__json_exact(v[i]));
   return a;
 }
-

@@ -25,7 +25,8 @@ static int claim(frame *fr, uint32_t t) {
   const int32_t one = 1, zero = 0;
   int32_t old = 1;
   double t0 = bv_now();
-  MPI_Compare_and_swap(&one, &zero, &old, MPI_INT32_T, 0, (MPI_Aint)(8 + 4 * (uint64_t)t), fr->sched.counter);
+  MPI_Compare_and_swap(&one, &zero, &old, MPI_INT32_T, 0, (MPI_Aint)(8 + 4 * (uint64_t)t),
+                       fr->sched.counter);
   MPI_Win_flush(0, fr->sched.counter);
   bv__add_comm(fr, bv_now() - t0);
   return old == 0;
@@ -35,7 +36,8 @@ static int claim(frame *fr, uint32_t t) {
  * neighbour of prev when neighbour preference is on (its bricks are likely
  * still cached), else the most expensive tile nobody has claimed. */
 static int64_t next_tile(frame *fr, int64_t prev, hostq_ask *q) {
-  if (fr->sched.msg && bv_store_rank(fr->s) != 0) return bv__hostq_next(fr, q, prev); /* rank 0 chooses */
+  if (fr->sched.msg && bv_store_rank(fr->s) != 0)
+    return bv__hostq_next(fr, q, prev); /* rank 0 chooses */
   if (fr->sc->prefer_neighbors && prev >= 0) {
     int64_t px = prev % fr->screen.tx, py = prev / fr->screen.tx;
     const int dx[4] = {1, 0, -1, 0}, dy[4] = {0, 1, 0, -1};
@@ -71,14 +73,16 @@ static void *worker(void *p) {
   int rc = ws != NULL ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
   hostq_ask q = {0};
   for (int64_t prev = -1, k; rc == 0 && (k = next_tile(fr, prev, &q)) >= 0; prev = k) {
-    if (fr->sched.stop || (fr->sched.cancelled != NULL && fr->sched.cancelled(fr->sched.cancel_ctx))) {
+    if (fr->sched.stop ||
+        (fr->sched.cancelled != NULL && fr->sched.cancelled(fr->sched.cancel_ctx))) {
       fr->sched.stop = 1; /* claimed, not rendered: the counter still runs out */
       atomic_fetch_add(&fr->sched.tiles_cancelled, 1);
       continue;
     }
     double t = bv_now();
     rc = bv__render_tile(fr, a->cam, (uint32_t)k, ws, &d);
-    if (rc == 0 && fr->sched.msg && bv_store_rank(fr->s) != 0) bv__hostq_send_tile(fr, &q, (uint32_t)k);
+    if (rc == 0 && fr->sched.msg && bv_store_rank(fr->s) != 0)
+      bv__hostq_send_tile(fr, &q, (uint32_t)k);
     atomic_fetch_add(&fr->count.tiles_done, 1);
     bv_progress();
     busy += bv_now() - t;
@@ -88,8 +92,7 @@ static void *worker(void *p) {
   if (rc != 0) bv__frame_fail(fr, rc, d.msg);
   /* After an error keep taking tiles so the shared counter still runs out. */
   if (rc != 0 || q.pending)
-    while (next_tile(fr, -1, &q) >= 0) {
-    }
+    while (next_tile(fr, -1, &q) >= 0) {}
   if (fr->sched.msg) bv__hostq_flush(fr, &q);
   bv__tile_ws_free(ws);
   return NULL;
@@ -117,12 +120,14 @@ static double tile_cost(frame *fr, const bv_camera *cam, uint32_t tile) {
   const bv_scene *sc = fr->sc;
   const uint32_t T = sc->tile;
   uint32_t x0 = (tile % fr->screen.tx) * T, y0 = (tile / fr->screen.tx) * T;
-  uint32_t w = (x0 + T < sc->width ? T : sc->width - x0), hh = (y0 + T < sc->height ? T : sc->height - y0);
+  uint32_t w = (x0 + T < sc->width ? T : sc->width - x0),
+           hh = (y0 + T < sc->height ? T : sc->height - y0);
   static const double f[5][2] = {{0.5, 0.5}, {0.2, 0.2}, {0.8, 0.2}, {0.2, 0.8}, {0.8, 0.8}};
   double len = 0;
   for (int i = 0; i < 5; i++) {
     ray r;
-    if (!bv__ray_init(fr, x0 + (uint32_t)(f[i][0] * (w - 1)), y0 + (uint32_t)(f[i][1] * (hh - 1)), cam, &r))
+    if (!bv__ray_init(fr, x0 + (uint32_t)(f[i][0] * (w - 1)), y0 + (uint32_t)(f[i][1] * (hh - 1)),
+                      cam, &r))
       continue;
     while (r.cur >= 0) {
       len += r.tb - r.ta;
@@ -139,7 +144,8 @@ void bv__estimate(frame *fr, const bv_camera *cam, int rank, int size) {
 
 int bv__order_tiles(frame *fr, MPI_Comm comm, int size) {
   const uint32_t n = fr->screen.ntiles;
-  if (size > 1 && MPI_Allreduce(MPI_IN_PLACE, fr->sched.cost, (int)n, MPI_DOUBLE, MPI_SUM, comm) != MPI_SUCCESS)
+  if (size > 1 &&
+      MPI_Allreduce(MPI_IN_PLACE, fr->sched.cost, (int)n, MPI_DOUBLE, MPI_SUM, comm) != MPI_SUCCESS)
     return BV_EMPI;
   fr->sched.min_cost = 1e-3 * (double)fr->sc->tile * fr->sc->tile * 1.0001;
   for (uint32_t t = 0; t < n; t++) fr->sched.order[t] = t;

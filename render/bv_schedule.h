@@ -1,4 +1,5 @@
-/* bv_schedule.h - the stage in bv_schedule.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_schedule.h - the stage in bv_schedule.c, for the stages above it (bv_frame_state.h: the state
+ * they share). */
 #ifndef BV_SCHEDULE_H
 #define BV_SCHEDULE_H
 
@@ -11,6 +12,5 @@
 void bv__estimate(frame *fr, const bv_camera *cam, int rank, int size);
 int bv__order_tiles(frame *fr, MPI_Comm comm, int size);
 int bv__run_workers(frame *fr, const bv_camera *cam);
-
 
 #endif /* BV_SCHEDULE_H */

@@ -32,13 +32,14 @@ static int kept(const bv_clip *c, const double p[3]) {
   for (int a = 0; c->box && a < 3; a++)
     if (p[a] < c->lo[a] || p[a] > c->hi[a]) return 0;
   for (int i = 0; i < c->nplanes; i++)
-    if (c->plane[i][0] * p[0] + c->plane[i][1] * p[1] + c->plane[i][2] * p[2] > c->plane[i][3]) return 0;
+    if (c->plane[i][0] * p[0] + c->plane[i][1] * p[1] + c->plane[i][2] * p[2] > c->plane[i][3])
+      return 0;
   return 1;
 }
 
 /* Transmittance from voxel-space point q to the light. */
-static int light_ray(frame *fr, const double q[3], bv_brick_view *v, int64_t *held, brick_ctx *bc, float *out,
-                     bv_diag *d) {
+static int light_ray(frame *fr, const double q[3], bv_brick_view *v, int64_t *held, brick_ctx *bc,
+                     float *out, bv_diag *d) {
   const fr_light *L = &fr->light;
   double T = 1;
   const int clip = fr->sc->clip.box || fr->sc->clip.nplanes;
@@ -67,8 +68,21 @@ static int light_ray(frame *fr, const double q[3], bv_brick_view *v, int64_t *he
       int rc = bv_store_acquire(fr->s, (uint64_t)id, v, d);
       if (rc) return rc;
       *held = id;
-      *bc = (brick_ctx){v->data, v->value, {0, 0, 0}, fr->vox.E, fr->vox.type, fr->sc->interp, fr->sc->field,
-                        fr->sc->field_ctx, ~0ull, NULL, 1, fr->tf.table, fr->tf.table8, 1, fr->vox.ounit};
+      *bc = (brick_ctx){v->data,
+                        v->value,
+                        {0, 0, 0},
+                        fr->vox.E,
+                        fr->vox.type,
+                        fr->sc->interp,
+                        fr->sc->field,
+                        fr->sc->field_ctx,
+                        ~0ull,
+                        NULL,
+                        1,
+                        fr->tf.table,
+                        fr->tf.table8,
+                        1,
+                        fr->vox.ounit};
       for (int a = 0; a < 3; a++) bc->base[a] = (double)c[a] * fr->vox.B - 2;
     }
     double a, col[3];
@@ -93,7 +107,8 @@ static void *shadow_worker(void *p) {
     if ((int)(k % (uint32_t)j->size) != j->rank) continue;
     for (uint32_t y = 0; rc == 0 && y < L->gd[1]; y++, bv_progress()) /* a row done: progress */
       for (uint32_t x = 0; rc == 0 && x < L->gd[0]; x++) {
-        const double q[3] = {fmin(x * L->g, fr->vox.vhi[0] - 0.5), fmin(y * L->g, fr->vox.vhi[1] - 0.5),
+        const double q[3] = {fmin(x * L->g, fr->vox.vhi[0] - 0.5),
+                             fmin(y * L->g, fr->vox.vhi[1] - 0.5),
                              fmin(k * L->g, fr->vox.vhi[2] - 0.5)};
         rc = light_ray(fr, q, &v, &held, &bc, &L->T[((size_t)k * L->gd[1] + y) * L->gd[0] + x], &d);
       }
@@ -110,12 +125,14 @@ static void *shadow_worker(void *p) {
   return NULL;
 }
 
-int bv__shadow_build(frame *fr, const bv_camera *cam, MPI_Comm comm, int rank, int size, int rc, bv_diag *d) {
+int bv__shadow_build(frame *fr, const bv_camera *cam, MPI_Comm comm, int rank, int size, int rc,
+                     bv_diag *d) {
   fr_light *L = &fr->light;
   const bv_header *h = fr->h;
   /* the light's world direction: the scene's, or towards the camera */
   double lw[3], n = 0;
-  for (int a = 0; a < 3; a++) lw[a] = fr->sc->shade.light_set ? fr->sc->shade.light[a] : -fr->view.fwd[a];
+  for (int a = 0; a < 3; a++)
+    lw[a] = fr->sc->shade.light_set ? fr->sc->shade.light[a] : -fr->view.fwd[a];
   (void)cam;
   for (int a = 0; a < 3; a++) n += lw[a] * lw[a];
   double vn = 0;
@@ -153,7 +170,8 @@ int bv__shadow_build(frame *fr, const bv_camera *cam, MPI_Comm comm, int rank, i
   }
   /* every rank's share into every rank's grid (the same call on all) */
   if ((rc = bv_mpi_agree(comm, rc, d)) != 0) return rc;
-  if (size > 1 && MPI_Allreduce(MPI_IN_PLACE, L->T, (int)cells, MPI_FLOAT, MPI_SUM, comm) != MPI_SUCCESS)
+  if (size > 1 &&
+      MPI_Allreduce(MPI_IN_PLACE, L->T, (int)cells, MPI_FLOAT, MPI_SUM, comm) != MPI_SUCCESS)
     return bv_diag_set(d, BV_EMPI, "sharing the shadow grid failed");
   return 0;
 }
@@ -173,7 +191,8 @@ double bv__shadow_at(const frame *fr, const double p[3]) {
   const float *t = L->T + i[2] * sz + i[1] * sy + i[0];
   const size_t ox = L->gd[0] > 1 ? sx : 0, oy = L->gd[1] > 1 ? sy : 0, oz = L->gd[2] > 1 ? sz : 0;
   const double c00 = t[0] + f[0] * (t[ox] - t[0]), c10 = t[oy] + f[0] * (t[oy + ox] - t[oy]);
-  const double c01 = t[oz] + f[0] * (t[oz + ox] - t[oz]), c11 = t[oz + oy] + f[0] * (t[oz + oy + ox] - t[oz + oy]);
+  const double c01 = t[oz] + f[0] * (t[oz + ox] - t[oz]),
+               c11 = t[oz + oy] + f[0] * (t[oz + oy + ox] - t[oz + oy]);
   const double c0 = c00 + f[1] * (c10 - c00), c1 = c01 + f[1] * (c11 - c01);
   return c0 + f[2] * (c1 - c0);
 }

@@ -21,8 +21,10 @@ static double lerp_points(const double *x, const double *y, int n, int stride, d
   int lo = 0, hi = n - 1;
   while (hi - lo > 1) {
     int mid = (lo + hi) / 2;
-    if (x[mid] <= v) lo = mid;
-    else hi = mid;
+    if (x[mid] <= v)
+      lo = mid;
+    else
+      hi = mid;
   }
   double t = x[hi] > x[lo] ? (v - x[lo]) / (x[hi] - x[lo]) : 0;
   return y[(size_t)lo * stride] + t * (y[(size_t)hi * stride] - y[(size_t)lo * stride]);
@@ -60,8 +62,9 @@ static int num_array(const cJSON *a, double *out, int max, int *n) {
 int bv_tf_parse(const char *json, bv_tf *tf, bv_diag *d) {
   memset(tf, 0, sizeof *tf);
   cJSON *root = cJSON_Parse(json);
-  if (root == NULL) return bv_diag_set(d, BV_EINVAL, "transfer function: not valid JSON near '%.20s'",
-                                       cJSON_GetErrorPtr() ? cJSON_GetErrorPtr() : "");
+  if (root == NULL)
+    return bv_diag_set(d, BV_EINVAL, "transfer function: not valid JSON near '%.20s'",
+                       cJSON_GetErrorPtr() ? cJSON_GetErrorPtr() : "");
   int rc = bv_tf_from_json(root, tf, d);
   cJSON_Delete(root);
   return rc;
@@ -79,7 +82,8 @@ int bv_tf_from_json(const struct cJSON *root, bv_tf *tf, bv_diag *d) {
   const cJSON *opac = cJSON_GetObjectItemCaseSensitive(o, "opacity");
   if (rgbp) { /* ParaView */
     if (num_array(rgbp, buf, 4 * BV_TF_MAX_POINTS, &n) || n % 4 || n == 0) {
-      rc = bv_diag_set(d, BV_EINVAL, "transfer function: RGBPoints must hold x, r, g, b quadruples");
+      rc =
+          bv_diag_set(d, BV_EINVAL, "transfer function: RGBPoints must hold x, r, g, b quadruples");
       goto out;
     }
     for (int i = 0; i < n / 4; i++) {
@@ -89,7 +93,8 @@ int bv_tf_from_json(const struct cJSON *root, bv_tf *tf, bv_diag *d) {
     tf->ncolor = n / 4;
     if (pts) {
       if (num_array(pts, buf, 4 * BV_TF_MAX_POINTS, &n) || n % 4 || n == 0) {
-        rc = bv_diag_set(d, BV_EINVAL, "transfer function: Points must hold x, a, midpoint, sharpness");
+        rc = bv_diag_set(d, BV_EINVAL,
+                         "transfer function: Points must hold x, a, midpoint, sharpness");
         goto out;
       }
       /* Midpoint and sharpness are ignored: opacity is linear between points. */
@@ -134,13 +139,15 @@ int bv_tf_from_json(const struct cJSON *root, bv_tf *tf, bv_diag *d) {
     }
     tf->nalpha = n;
   } else {
-    rc = bv_diag_set(d, BV_EINVAL, "transfer function: expected \"colors\" and \"opacity\", or "
+    rc = bv_diag_set(d, BV_EINVAL,
+                     "transfer function: expected \"colors\" and \"opacity\", or "
                      "ParaView's \"RGBPoints\"");
     goto out;
   }
   if (tf->ncolor == 0 || tf->nalpha == 0 || !sorted(tf->cx, tf->ncolor) ||
       !sorted(tf->ax, tf->nalpha)) {
-    rc = bv_diag_set(d, BV_EINVAL, "transfer function: points must be present and in ascending order");
+    rc = bv_diag_set(d, BV_EINVAL,
+                     "transfer function: points must be present and in ascending order");
     goto out;
   }
   for (int i = 0; i < tf->ncolor || i < tf->nalpha; i++)
@@ -199,8 +206,11 @@ void bv_tf_default(const bv_header *h, bv_tf *tf) {
   tf->ax[2] = hi;
   tf->a[2] = 0.08;
   tf->nalpha = 3;
-  static const double cool_warm[5][3] = {
-      {0.23, 0.30, 0.75}, {0.55, 0.69, 0.99}, {0.87, 0.87, 0.87}, {0.96, 0.60, 0.48}, {0.71, 0.02, 0.15}};
+  static const double cool_warm[5][3] = {{0.23, 0.30, 0.75},
+                                         {0.55, 0.69, 0.99},
+                                         {0.87, 0.87, 0.87},
+                                         {0.96, 0.60, 0.48},
+                                         {0.71, 0.02, 0.15}};
   for (int i = 0; i < 5; i++) {
     tf->cx[i] = start + (hi - start) * i / 4.0;
     memcpy(tf->c[i], cool_warm[i], sizeof cool_warm[i]);

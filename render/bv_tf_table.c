@@ -44,9 +44,12 @@ void bv__tf_build(frame *fr) {
   }
   for (int i = 0; i < sc->nisos; i++) {
     double al;
-    if (sc->isos[i].rgb_set) memcpy(fr->tf.isos_rgb[i], sc->isos[i].rgb, sizeof fr->tf.isos_rgb[i]);
-    else if (sc->tf.ncolor == 0) fr->tf.isos_rgb[i][0] = fr->tf.isos_rgb[i][1] = fr->tf.isos_rgb[i][2] = 0.9;
-    else bv_tf_eval(&sc->tf, sc->isos[i].value, fr->tf.isos_rgb[i], &al);
+    if (sc->isos[i].rgb_set)
+      memcpy(fr->tf.isos_rgb[i], sc->isos[i].rgb, sizeof fr->tf.isos_rgb[i]);
+    else if (sc->tf.ncolor == 0)
+      fr->tf.isos_rgb[i][0] = fr->tf.isos_rgb[i][1] = fr->tf.isos_rgb[i][2] = 0.9;
+    else
+      bv_tf_eval(&sc->tf, sc->isos[i].value, fr->tf.isos_rgb[i], &al);
   }
   double lo = fr->h->vmin, hi = fr->h->vmax;
   if (!(hi > lo)) hi = lo + 1;
@@ -56,7 +59,8 @@ void bv__tf_build(frame *fr) {
   for (int i = 0; i < TF_TABLE; i++) fr->tf.nzc[i + 1] = fr->tf.nzc[i] + (fr->tf.table[i].a > 0);
   const tf_entry *e = fr->tf.table;
   for (fr->tf.zlo = 0; fr->tf.zlo < TF_TABLE && !(e[fr->tf.zlo].a != 0 || e[fr->tf.zlo].r != 0 ||
-                                            e[fr->tf.zlo].g != 0 || e[fr->tf.zlo].b != 0); fr->tf.zlo++) {}
+                                                  e[fr->tf.zlo].g != 0 || e[fr->tf.zlo].b != 0);
+       fr->tf.zlo++) {}
   table8_fill(fr->tf.table, fr->tf.table8);
   /* Levels chosen per brick: level l's samples are 2^l steps apart. Which
    * values show nothing is the same at every level (nzc, zlo: level 0's). */
@@ -73,7 +77,8 @@ static void table_fill(const bv_scene *sc, double lo, double hi, double steps, t
     double v = lo + (hi - lo) * i / (TF_TABLE - 1), rgb[3], a;
     bv_tf_eval(&sc->tf, v, rgb, &a);
     double as = bv_tf_alpha_step(a, steps);
-    table[i] = (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as), (float)as};
+    table[i] =
+        (tf_entry){(float)(rgb[0] * as), (float)(rgb[1] * as), (float)(rgb[2] * as), (float)as};
   }
 }
 

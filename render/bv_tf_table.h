@@ -1,4 +1,5 @@
-/* bv_tf_table.h - the stage in bv_tf_table.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_tf_table.h - the stage in bv_tf_table.c, for the stages above it (bv_frame_state.h: the state
+ * they share). */
 #ifndef BV_TF_TABLE_H
 #define BV_TF_TABLE_H
 
@@ -16,8 +17,8 @@ void bv__tf_lookup(const frame *fr, double v, double *a, double c[3]);
 /* Opacity and premultiplied colour of one step at value v: the transfer
  * function itself (double precision) or its table (for the level whose
  * table and opacity unit are given). */
-static inline void tf_lookup_in(const frame *fr, const tf_entry *table, double ounit, double v, double *a,
-                                double c[3]) {
+static inline void tf_lookup_in(const frame *fr, const tf_entry *table, double ounit, double v,
+                                double *a, double c[3]) {
   if (fr->sc->precision == BV_PRECISION_DOUBLE) {
     double rgb[3], al;
     bv_tf_eval(&fr->sc->tf, v, rgb, &al);

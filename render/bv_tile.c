@@ -74,8 +74,10 @@ static int list_reserve(tile_ws *ws, size_t n, bv_diag *d) {
 /* Prefetches (unreserve 0) or unreserves the bricks ids[0 .. n), each
  * level's on its store (ids comes back reordered). */
 static void store_op(bv_store *s, const uint64_t *ids, size_t n, int unreserve) {
-  if (unreserve) bv_store_unreserve(s, ids, n);
-  else bv_store_prefetch(s, ids, n);
+  if (unreserve)
+    bv_store_unreserve(s, ids, n);
+  else
+    bv_store_prefetch(s, ids, n);
 }
 static void each_level(const frame *fr, uint64_t *ids, size_t n, int unreserve) {
   if (!fr->lod.on) {
@@ -97,15 +99,16 @@ static void each_level(const frame *fr, uint64_t *ids, size_t n, int unreserve) 
 
 /* A ray reached a brick its tile did not list: a bug, reported, never drawn. */
 static int unlisted(bv_diag *d, int64_t id, uint32_t tile) {
-  return bv_diag_set(d, BV_EINTERNAL, "brick %lld missing from tile %u's list",
-                     (long long)id, tile);
+  return bv_diag_set(d, BV_EINTERNAL, "brick %lld missing from tile %u's list", (long long)id,
+                     tile);
 }
 
 int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d) {
   const bv_scene *sc = fr->sc;
   const uint32_t T = sc->tile;
   uint32_t x0 = (tile % fr->screen.tx) * T, y0 = (tile / fr->screen.tx) * T;
-  uint32_t x1 = x0 + T < sc->width ? x0 + T : sc->width, y1 = y0 + T < sc->height ? y0 + T : sc->height;
+  uint32_t x1 = x0 + T < sc->width ? x0 + T : sc->width,
+           y1 = y0 + T < sc->height ? y0 + T : sc->height;
   uint32_t nr = 0;
   size_t nl = 0;
   if (++ws->gen == 0) { /* generation wrapped: forget all marks */
@@ -123,23 +126,24 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
     for (uint32_t y = y0; y < y1; y++)
       for (uint32_t x = x0; x < x1; x++) bv__ray_init(fr, x, y, cam, &ws->rays[nr++]);
   } else
-  /* Pre-walk: the tile's visible bricks (each once) in a traversal-consistent order. */
-  for (uint32_t y = y0; y < y1; y++)
-    for (uint32_t x = x0; x < x1; x++) {
-      ray *r = &ws->rays[nr++];
-      bv__ray_init(fr, x, y, cam, r);
-      ray w = *r;
-      while (w.cur >= 0) {
-        if (ws->seen[w.cur] == ws->gen) {
+    /* Pre-walk: the tile's visible bricks (each once) in a traversal-consistent order. */
+    for (uint32_t y = y0; y < y1; y++)
+      for (uint32_t x = x0; x < x1; x++) {
+        ray *r = &ws->rays[nr++];
+        bv__ray_init(fr, x, y, cam, r);
+        ray w = *r;
+        while (w.cur >= 0) {
+          if (ws->seen[w.cur] == ws->gen) {
+            bv__dda_next(fr, &w, 0);
+            continue;
+          }
+          ws->seen[w.cur] = ws->gen;
+          if (nl == ws->cap && list_reserve(ws, ws->cap ? 2 * ws->cap : 4096, d) != 0)
+            return BV_ENOMEM;
+          ws->list[nl++] = (kb_pair){bv__brick_key(fr, cam, w.cur), w.cur};
           bv__dda_next(fr, &w, 0);
-          continue;
         }
-        ws->seen[w.cur] = ws->gen;
-        if (nl == ws->cap && list_reserve(ws, ws->cap ? 2 * ws->cap : 4096, d) != 0) return BV_ENOMEM;
-        ws->list[nl++] = (kb_pair){bv__brick_key(fr, cam, w.cur), w.cur};
-        bv__dda_next(fr, &w, 0);
       }
-    }
   if (nl > 1) qsort(ws->list, nl, sizeof *ws->list, cmp_kb);
   size_t nu = nl;
   /* Ask for the remote ones now so transfers overlap the first bricks' work. */
@@ -182,9 +186,21 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
     if (rc != 0) return rc;
     acquired++;
     const double m = (double)(1u << lv);
-    brick_ctx bc = {v.data,   v.value,       {0, 0, 0}, fr->vox.E, fr->vox.type, sc->interp, sc->field,
-                    sc->field_ctx, ~0ull, NULL, 1, fr->lod.on ? fr->lod.table[lv] : fr->tf.table,
-                    fr->lod.on ? fr->lod.table8[lv] : fr->tf.table8, m, fr->vox.ounit * m};
+    brick_ctx bc = {v.data,
+                    v.value,
+                    {0, 0, 0},
+                    fr->vox.E,
+                    fr->vox.type,
+                    sc->interp,
+                    sc->field,
+                    sc->field_ctx,
+                    ~0ull,
+                    NULL,
+                    1,
+                    fr->lod.on ? fr->lod.table[lv] : fr->tf.table,
+                    fr->lod.on ? fr->lod.table8[lv] : fr->tf.table8,
+                    m,
+                    fr->vox.ounit * m};
     if (sc->adaptive && sc->mode == BV_MODE_DVR) {
       const bv_brick_entry *e = bv_file_entry(lf, lid);
       bc.amax = bv_tf_alpha_step(bv_tf_max_alpha(&sc->tf, e->vmin, e->vmax), sc->step * bc.ounit);
@@ -226,10 +242,11 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
     bv_store_release(ls, &v);
   }
   each_level(fr, ids, nu, 1); /* bricks no live ray reached */
-  for (uint32_t i = 0; i < nr; i++) /* a ray put back at a brick already done: out of order, a bug */
+  for (uint32_t i = 0; i < nr;
+       i++) /* a ray put back at a brick already done: out of order, a bug */
     if (ws->rays[i].cur >= 0)
-      return bv_diag_set(d, BV_EINTERNAL, "tile %u: a ray reached brick %lld after it was done", tile,
-                         (long long)ws->rays[i].cur);
+      return bv_diag_set(d, BV_EINTERNAL, "tile %u: a ray reached brick %lld after it was done",
+                         tile, (long long)ws->rays[i].cur);
   /* This tile's needs, for the stats: its bricks and the remote ones (from
    * projected lists, which may hold more, the bricks its rays entered; all
    * local then). */
@@ -266,8 +283,8 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
     double t0 = bv_now();
     for (uint32_t y = y0; y < y1; y++) {
       const size_t at = ((size_t)y * sc->width + x0) * NCH;
-      MPI_Put(fr->screen.img + at, (int)((x1 - x0) * NCH), MPI_FLOAT, 0, (MPI_Aint)(at * sizeof(float)),
-              (int)((x1 - x0) * NCH), MPI_FLOAT, fr->screen.imgwin);
+      MPI_Put(fr->screen.img + at, (int)((x1 - x0) * NCH), MPI_FLOAT, 0,
+              (MPI_Aint)(at * sizeof(float)), (int)((x1 - x0) * NCH), MPI_FLOAT, fr->screen.imgwin);
     }
     bv__add_comm(fr, bv_now() - t0);
   }

@@ -1,4 +1,5 @@
-/* bv_tile.h - the stage in bv_tile.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_tile.h - the stage in bv_tile.c, for the stages above it (bv_frame_state.h: the state they
+ * share). */
 #ifndef BV_TILE_H
 #define BV_TILE_H
 

@@ -13,7 +13,8 @@
 
 #if BV_HAVE_AVX2
 typedef struct lanes {
-  _Alignas(64) float px[LANES_MAX], py[LANES_MAX], pz[LANES_MAX], dx[LANES_MAX], dy[LANES_MAX], dz[LANES_MAX];
+  _Alignas(64) float px[LANES_MAX], py[LANES_MAX], pz[LANES_MAX], dx[LANES_MAX], dy[LANES_MAX],
+      dz[LANES_MAX];
   _Alignas(64) float kf[LANES_MAX], cnt[LANES_MAX], gw[LANES_MAX];
   _Alignas(64) float rx[LANES_MAX], ry[LANES_MAX], rz[LANES_MAX]; /* 1 / (dx, dy, dz), 0 for 0 */
   _Alignas(64) float lp[LANES_MAX]; /* samples leapt over in dark cells */
@@ -49,9 +50,8 @@ static void lane_light(const frame *fr, const ray *r, lanes *L, int j) {
 
 /* Puts ray ri into lane j, or returns 0 when it needs no lane (nothing to
  * sample here, or the scalar kernel finished it). */
-static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32_t ri, lanes *L, int j,
-                     bv__scalar_fn scalar,
-                     uint64_t *samples) {
+static AVX2_FN int lane_load(const frame *fr, const brick_ctx *bc, ray *r, int32_t ri, lanes *L,
+                             int j, bv__scalar_fn scalar, uint64_t *samples) {
   const double s = r->s;
   int64_t k = first_k(r, r->ta), kb = first_k(r, r->tb);
   if (k >= kb) return 0;
@@ -112,8 +112,7 @@ static void lane_park(lanes *L, int j) {
 /* Gives lane j the next ray of list that needs one (parks it when none
  * does); returns 1 if the lane has a ray. */
 static AVX2_FN int lane_fill(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
-                             uint32_t nlist, uint32_t *next, lanes *L, int j,
-                             bv__scalar_fn scalar,
+                             uint32_t nlist, uint32_t *next, lanes *L, int j, bv__scalar_fn scalar,
                              uint64_t *samples) {
   lane_park(L, j);
   while (*next < nlist) {
@@ -127,9 +126,9 @@ static AVX2_FN int lane_fill(const frame *fr, const brick_ctx *bc, ray *rays, co
  * what is left to the exit instead of one step: scaled as the scalar kernel
  * scales it (scale_sample, in double), in the lanes' arrays (one copy for
  * both widths). */
-static AVX2_FN __attribute__((noinline)) void exit_scale(const ray *rays, const lanes *L, unsigned atx,
-                                                        float *va, float *vr, float *vg, float *vb,
-                                                        const float *vk) {
+static AVX2_FN __attribute__((noinline)) void exit_scale(const ray *rays, const lanes *L,
+                                                         unsigned atx, float *va, float *vr,
+                                                         float *vg, float *vb, const float *vk) {
   for (; atx; atx &= atx - 1) {
     const int j = __builtin_ctz(atx);
     if (!(va[j] > 0)) continue;
@@ -147,9 +146,8 @@ static AVX2_FN __attribute__((noinline)) void exit_scale(const ray *rays, const 
 /* Lane j's ray leaves it: its sums (its block joined), its samples counted,
  * the rest of its segment to the scalar kernel when the lane stopped short
  * of it (ended 0: terminated), or on to its next brick. */
-static AVX2_FN inline void lane_done(const frame *fr, const brick_ctx *bc, ray *rays, const lanes *L, int j,
-                                     int ended,
-                                     bv__scalar_fn scalar,
+static AVX2_FN inline void lane_done(const frame *fr, const brick_ctx *bc, ray *rays,
+                                     const lanes *L, int j, int ended, bv__scalar_fn scalar,
                                      uint64_t *samples, uint64_t *leapt) {
   ray *r = &rays[L->ray[j]];
   for (int c = 0; c < 4; c++) r->acc[c] = fmaf(L->gw[j], L->l[c][j], L->g[c][j]);
@@ -164,7 +162,7 @@ static AVX2_FN inline void lane_done(const frame *fr, const brick_ctx *bc, ray *
 /* A lane's block joins its ray's sum each time its sample count (kf) passes
  * a multiple of 64, so the sums do not depend on which lane a ray gets, nor
  * on leaps (the samples leapt over add nothing). */
-#define DVRW_MERGE(V, kf0, kf1)                                                                     \
+#define DVRW_MERGE(V, kf0, kf1)
 
 /* Marks the lanes done (terminated, or at their segment's end: ended) as
  * pending; returns 1 when the kernel should stop sampling and refill them
@@ -182,20 +180,20 @@ static inline int retire(unsigned done, unsigned ended, unsigned *pend, unsigned
  * a multiple of 64, so the sums do not depend on which lane a ray gets, nor
  * on leaps (the samples leapt over add nothing). A statement on the kernel's
  * accumulators (g0..g3, gw, l0..l3) and constants (one, zero). */
-#define WIDE_MERGE(kf0, kf1)                                                                        \
-  do {                                                                                              \
-    const VX(M) full = VX(ICMPGT)(VX(SRLI)(VX(CVTT)(kf1), 6), VX(SRLI)(VX(CVTT)(kf0), 6));          \
-    if (VX(BITS)(full)) {                                                                           \
-      g0 = VX(SEL)(full, g0, VX(FMA)(gw, l0, g0));                                                  \
-      g1 = VX(SEL)(full, g1, VX(FMA)(gw, l1, g1));                                                  \
-      g2 = VX(SEL)(full, g2, VX(FMA)(gw, l2, g2));                                                  \
-      g3 = VX(SEL)(full, g3, VX(FMA)(gw, l3, g3));                                                  \
-      gw = VX(SUB)(one, g3);                                                                        \
-      l0 = VX(SEL)(full, l0, zero);                                                                 \
-      l1 = VX(SEL)(full, l1, zero);                                                                 \
-      l2 = VX(SEL)(full, l2, zero);                                                                 \
-      l3 = VX(SEL)(full, l3, zero);                                                                 \
-    }                                                                                               \
+#define WIDE_MERGE(kf0, kf1)                                                                       \
+  do {                                                                                             \
+    const VX(M) full = VX(ICMPGT)(VX(SRLI)(VX(CVTT)(kf1), 6), VX(SRLI)(VX(CVTT)(kf0), 6));         \
+    if (VX(BITS)(full)) {                                                                          \
+      g0 = VX(SEL)(full, g0, VX(FMA)(gw, l0, g0));                                                 \
+      g1 = VX(SEL)(full, g1, VX(FMA)(gw, l1, g1));                                                 \
+      g2 = VX(SEL)(full, g2, VX(FMA)(gw, l2, g2));                                                 \
+      g3 = VX(SEL)(full, g3, VX(FMA)(gw, l3, g3));                                                 \
+      gw = VX(SUB)(one, g3);                                                                       \
+      l0 = VX(SEL)(full, l0, zero);                                                                \
+      l1 = VX(SEL)(full, l1, zero);                                                                \
+      l2 = VX(SEL)(full, l2, zero);                                                                \
+      l3 = VX(SEL)(full, l3, zero);                                                                \
+    }                                                                                              \
   } while (0)
 
 #define VW V8
@@ -210,10 +208,10 @@ static inline int retire(unsigned done, unsigned ended, unsigned *pend, unsigned
  * scene runs the kernel it ran before shading existed). A 16-lane set
  * refills when four lanes are pending, an 8-lane one at once. The shaded
  * kernels hand their single samples to the scalar kernel that shades. */
-#define WIDE_FN(NAME, W, TYPE, SCALAR, REFILL, SHADE)                                                    \
-  static W##_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,      \
-                              uint32_t nlist, uint64_t *leapt) {                                        \
-    return W##_dvr(fr, bc, rays, list, nlist, leapt, TYPE, SCALAR, REFILL, SHADE);                      \
+#define WIDE_FN(NAME, W, TYPE, SCALAR, REFILL, SHADE)                                              \
+  static W##_FN uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *rays,                     \
+                              const int32_t *list, uint32_t nlist, uint64_t *leapt) {              \
+    return W##_dvr(fr, bc, rays, list, nlist, leapt, TYPE, SCALAR, REFILL, SHADE);                 \
   }
 WIDE_FN(dvr8_u8, V8, BV_TYPE_U8, bv__dvr_u8, 1, 0)
 WIDE_FN(dvr8_u16, V8, BV_TYPE_U16, bv__dvr_u16, 1, 0)
@@ -231,11 +229,13 @@ WIDE_FN(lit16_i16, V16, BV_TYPE_I16, bv__dvr_exact, 4, 1)
 
 bv__wide_fn bv__wide_kernel(const bv_scene *sc, int type) {
 #if BV_HAVE_AVX2
-  if (sc->simd == BV_SIMD_SCALAR || sc->mode != BV_MODE_DVR || sc->interp != BV_INTERP_LINEAR || sc->adaptive ||
-      sc->shadows || sc->precision != BV_PRECISION_FLOAT || sc->field != NULL || !cpu_has_avx2())
+  if (sc->simd == BV_SIMD_SCALAR || sc->mode != BV_MODE_DVR || sc->interp != BV_INTERP_LINEAR ||
+      sc->adaptive || sc->shadows || sc->precision != BV_PRECISION_FLOAT || sc->field != NULL ||
+      !cpu_has_avx2())
     return NULL;
-  static const bv__wide_fn k[2][2][3] = {{{dvr8_u8, dvr8_u16, dvr8_i16}, {lit8_u8, lit8_u16, lit8_i16}},
-                                         {{dvr16_u8, dvr16_u16, dvr16_i16}, {lit16_u8, lit16_u16, lit16_i16}}};
+  static const bv__wide_fn k[2][2][3] = {
+      {{dvr8_u8, dvr8_u16, dvr8_i16}, {lit8_u8, lit8_u16, lit8_i16}},
+      {{dvr16_u8, dvr16_u16, dvr16_i16}, {lit16_u8, lit16_u16, lit16_i16}}};
   const int t = type == BV_TYPE_U8 ? 0 : type == BV_TYPE_U16 ? 1 : type == BV_TYPE_I16 ? 2 : -1;
   if (t < 0) return NULL;
   return k[sc->simd != BV_SIMD_8 && cpu_has_avx512()][sc->shade.on != 0][t];

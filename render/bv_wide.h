@@ -1,4 +1,5 @@
-/* bv_wide.h - the stage in bv_wide.c, for the stages above it (bv_frame_state.h: the state they share). */
+/* bv_wide.h - the stage in bv_wide.c, for the stages above it (bv_frame_state.h: the state they
+ * share). */
 #ifndef BV_WIDE_H
 #define BV_WIDE_H
 

@@ -84,8 +84,8 @@ static VX(FN) inline __attribute__((always_inline)) VX(F) VX(lerp)(VX(F) t, VX(F
 }
 
 /* Trilinear interpolation of corner values g[dx + 2 dy + 4 dz]. */
-static VX(FN) inline __attribute__((always_inline)) VX(F) VX(tri)(const VX(F) g[8], VX(F) fx, VX(F) fy,
-                                                                  VX(F) fz) {
+static VX(FN) inline __attribute__((always_inline)) VX(F)
+    VX(tri)(const VX(F) g[8], VX(F) fx, VX(F) fy, VX(F) fz) {
   const VX(F) e00 = VX(lerp)(fx, g[0], g[1]), e10 = VX(lerp)(fx, g[2], g[3]);
   const VX(F) e01 = VX(lerp)(fx, g[4], g[5]), e11 = VX(lerp)(fx, g[6], g[7]);
   return VX(lerp)(fz, VX(lerp)(fy, e00, e10), VX(lerp)(fy, e01, e11));
@@ -99,13 +99,17 @@ static VX(FN) inline __attribute__((always_inline)) VX(F) VX(tri)(const VX(F) g[
  * the highlight's power from the frame's table; a zero gradient lit as
  * facing the light, without a highlight; gradient opacity when asked. The
  * other rows come from inside the ghost shell: no seam at brick borders. */
-static VX(FN) inline __attribute__((always_inline)) void VX(light)(const frame *fr, const brick_ctx *bc, const lanes *L, const char *const *pj,
-                                                                   ptrdiff_t rE, ptrdiff_t rE2, int type, VX(F) fx,
-                                                                   VX(F) fy, VX(F) fz, const VX(F) q[8], VX(F) *a,
-                                                                   VX(F) *cr, VX(F) *cg, VX(F) *cb) {
-  const ptrdiff_t rows[4] = {0, rE, rE2, rE2 + rE};       /* (y, z), (y+1, z), (y, z+1), (y+1, z+1) */
-  const ptrdiff_t ym[2] = {-rE, rE2 - rE}, yp[2] = {2 * rE, rE2 + 2 * rE}; /* y - 1, y + 2 at z, z + 1 */
-  const ptrdiff_t zm[2] = {-rE2, rE - rE2}, zp[2] = {2 * rE2, 2 * rE2 + rE}; /* z - 1, z + 2 at y, y + 1 */
+static VX(FN) inline
+    __attribute__((always_inline)) void VX(light)(const frame *fr, const brick_ctx *bc,
+                                                  const lanes *L, const char *const *pj,
+                                                  ptrdiff_t rE, ptrdiff_t rE2, int type, VX(F) fx,
+                                                  VX(F) fy, VX(F) fz, const VX(F) q[8], VX(F) *a,
+                                                  VX(F) *cr, VX(F) *cg, VX(F) *cb) {
+  const ptrdiff_t rows[4] = {0, rE, rE2, rE2 + rE}; /* (y, z), (y+1, z), (y, z+1), (y+1, z+1) */
+  const ptrdiff_t ym[2] = {-rE, rE2 - rE},
+                  yp[2] = {2 * rE, rE2 + 2 * rE}; /* y - 1, y + 2 at z, z + 1 */
+  const ptrdiff_t zm[2] = {-rE2, rE - rE2},
+                  zp[2] = {2 * rE2, 2 * rE2 + rE}; /* z - 1, z + 2 at y, y + 1 */
   VX(F) gx[8], gy[8], gz[8];
   for (int r = 0; r < 4; r++) { /* row r is corner (dy, dz) = (r & 1, r >> 1) */
     VX(F) m1, p2;
@@ -131,22 +135,33 @@ static VX(FN) inline __attribute__((always_inline)) void VX(light)(const frame *
   }
   const fr_light *Lt = &fr->light;
   const VX(F) zero = VX(ZERO)(), one = VX(SET1)(1.0f);
-  const VX(F) nx = VX(MUL)(VX(tri)(gx, fx, fy, fz), VX(SET1)((float)(0.5 * fr->vox.inv_spacing[0])));
-  const VX(F) ny = VX(MUL)(VX(tri)(gy, fx, fy, fz), VX(SET1)((float)(0.5 * fr->vox.inv_spacing[1])));
-  const VX(F) nz = VX(MUL)(VX(tri)(gz, fx, fy, fz), VX(SET1)((float)(0.5 * fr->vox.inv_spacing[2])));
+  const VX(F) nx =
+      VX(MUL)(VX(tri)(gx, fx, fy, fz), VX(SET1)((float)(0.5 * fr->vox.inv_spacing[0])));
+  const VX(F) ny =
+      VX(MUL)(VX(tri)(gy, fx, fy, fz), VX(SET1)((float)(0.5 * fr->vox.inv_spacing[1])));
+  const VX(F) nz =
+      VX(MUL)(VX(tri)(gz, fx, fy, fz), VX(SET1)((float)(0.5 * fr->vox.inv_spacing[2])));
   const VX(F) gl2 = VX(FMA)(nx, nx, VX(FMA)(ny, ny, VX(MUL)(nz, nz)));
   const VX(M) has = VX(CMP)(gl2, zero, _CMP_GT_OQ);
   const VX(F) gl = VX(SQRT)(gl2);
   const VX(F) rg = VX(KEEP)(has, VX(DIV)(one, VX(SEL)(has, one, gl)));
-  const VX(F) ndl = VX(MUL)(VX(ABS)(VX(FMA)(nx, VX(LOAD)(L->lx), VX(FMA)(ny, VX(LOAD)(L->ly), VX(MUL)(nz, VX(LOAD)(L->lz))))), rg);
-  const VX(F) ndh = VX(MUL)(VX(ABS)(VX(FMA)(nx, VX(LOAD)(L->hx), VX(FMA)(ny, VX(LOAD)(L->hy), VX(MUL)(nz, VX(LOAD)(L->hz))))), rg);
+  const VX(F) ndl =
+      VX(MUL)(VX(ABS)(VX(FMA)(nx, VX(LOAD)(L->lx),
+                              VX(FMA)(ny, VX(LOAD)(L->ly), VX(MUL)(nz, VX(LOAD)(L->lz))))),
+              rg);
+  const VX(F) ndh =
+      VX(MUL)(VX(ABS)(VX(FMA)(nx, VX(LOAD)(L->hx),
+                              VX(FMA)(ny, VX(LOAD)(L->hy), VX(MUL)(nz, VX(LOAD)(L->hz))))),
+              rg);
   const VX(F) k = VX(FMA)(VX(SET1)((float)Lt->kd), VX(SEL)(has, one, ndl), VX(SET1)((float)Lt->ka));
   const VX(F) xs = VX(MUL)(VX(MIN)(ndh, one), VX(SET1)((float)SPEC_N));
   const VX(I) si = VX(CVTT)(xs);
   const VX(F) s0 = VX(GATHER)(Lt->spec, si), s1 = VX(GATHER)(Lt->spec + 1, si);
-  const VX(F) sp = VX(KEEP)(has, VX(MUL)(VX(SET1)((float)Lt->ks), VX(lerp)(VX(SUB)(xs, VX(CVT)(si)), s0, s1)));
+  const VX(F) sp =
+      VX(KEEP)(has, VX(MUL)(VX(SET1)((float)Lt->ks), VX(lerp)(VX(SUB)(xs, VX(CVT)(si)), s0, s1)));
   if (Lt->gscale > 0) {
-    const VX(F) f = VX(MIN)(VX(MUL)(gl, VX(SET1)((float)(fr->vox.smin * Lt->gscale / bc->lscale))), one);
+    const VX(F) f =
+        VX(MIN)(VX(MUL)(gl, VX(SET1)((float)(fr->vox.smin * Lt->gscale / bc->lscale))), one);
     *a = VX(MUL)(*a, f);
     *cr = VX(MUL)(*cr, f), *cg = VX(MUL)(*cg, f), *cb = VX(MUL)(*cb, f);
   }
@@ -160,8 +175,10 @@ static VX(FN) inline __attribute__((always_inline)) void VX(light)(const frame *
  * refill_at of them can take new rays at once (or none is left): a refill stores
  * and reloads every lane's state, and on the chest CT a lane is done every
  * ~12 samples. */
-static VX(FN) inline __attribute__((always_inline)) uint64_t VX(dvr)(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list, uint32_t nlist,
-            uint64_t *leapt, int type, bv__scalar_fn scalar, int refill_at, int shade) {
+static VX(FN) inline __attribute__((always_inline))
+uint64_t VX(dvr)(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
+                 uint32_t nlist, uint64_t *leapt, int type, bv__scalar_fn scalar, int refill_at,
+                 int shade) {
   lanes L;
   uint64_t samples = 0;
   uint32_t next = 0;
@@ -200,12 +217,10 @@ static VX(FN) inline __attribute__((always_inline)) uint64_t VX(dvr)(const frame
     VX(F) dx = VX(LOAD)(L.dx), dy = VX(LOAD)(L.dy), dz = VX(LOAD)(L.dz);
     VX(F) kf = VX(LOAD)(L.kf), cnt = VX(LOAD)(L.cnt);
     VX(F) gw = VX(LOAD)(L.gw);
-    VX(F)
-    l0 = VX(LOAD)(L.l[0]),
-    l1 = VX(LOAD)(L.l[1]), l2 = VX(LOAD)(L.l[2]), l3 = VX(LOAD)(L.l[3]);
-    VX(F)
-    g0 = VX(LOAD)(L.g[0]),
-    g1 = VX(LOAD)(L.g[1]), g2 = VX(LOAD)(L.g[2]), g3 = VX(LOAD)(L.g[3]);
+    VX(F) l0 = VX(LOAD)(L.l[0]), l1 = VX(LOAD)(L.l[1]);
+    VX(F) l2 = VX(LOAD)(L.l[2]), l3 = VX(LOAD)(L.l[3]);
+    VX(F) g0 = VX(LOAD)(L.g[0]), g1 = VX(LOAD)(L.g[1]);
+    VX(F) g2 = VX(LOAD)(L.g[2]), g3 = VX(LOAD)(L.g[3]);
     unsigned pend = 0, pend_end = 0; /* lanes done, and those at their segment's end */
     VX(M) act = VX(LANES)(active);
     for (;;) {
@@ -288,9 +303,9 @@ static VX(FN) inline __attribute__((always_inline)) uint64_t VX(dvr)(const frame
           VX(F) ch[8];
           VX(TF)(tab8, tj, ch);
           VX(F) a = VX(FMA)(f, ch[7], ch[3]);
-          VX(F)
-          cr = VX(FMA)(f, ch[4], ch[0]),
-          cg = VX(FMA)(f, ch[5], ch[1]), cb = VX(FMA)(f, ch[6], ch[2]);
+          VX(F) cr = VX(FMA)(f, ch[4], ch[0]);
+          VX(F) cg = VX(FMA)(f, ch[5], ch[1]);
+          VX(F) cb = VX(FMA)(f, ch[6], ch[2]);
           if (shade) { /* lit where the sample shows */
             const VX(F) q[8] = {a0, a1, b0, b1, c0, c1, d0, d1};
             if (VX(BITS)(VX(MAND)(VX(CMP)(a, zero, _CMP_GT_OQ), act)))

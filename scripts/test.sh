@@ -7,6 +7,7 @@ cd "$(dirname "$0")/.."
 scripts/deps.sh
 scripts/install_python.sh
 scripts/install_browser_test.sh
+scripts/check_format.sh
 JOBS=$(nproc)
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DBV_WERROR=ON
 cmake --build build -j"$JOBS"

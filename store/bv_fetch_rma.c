@@ -21,12 +21,13 @@ static int rma_init(bv_store *s, bv_diag *d) {
   return 0;
 }
 
-static int rma_start(bv_store *s, int owner, uint64_t disp, size_t n, void *dst, bv_fetch_req *req) {
+static int rma_start(bv_store *s, int owner, uint64_t disp, size_t n, void *dst,
+                     bv_fetch_req *req) {
   if (n > INT_MAX) return BV_EOVERFLOW;
   req->n = 1;
   req->bytes = n;
-  int rc = MPI_Rget(dst, (int)n, MPI_BYTE, owner, (MPI_Aint)disp, (int)n, MPI_BYTE, s->win,
-                    &req->r[0]);
+  int rc =
+      MPI_Rget(dst, (int)n, MPI_BYTE, owner, (MPI_Aint)disp, (int)n, MPI_BYTE, s->win, &req->r[0]);
   return rc == MPI_SUCCESS ? 0 : BV_EMPI;
 }
 

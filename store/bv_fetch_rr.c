@@ -39,7 +39,8 @@ static void *rr_helper(void *arg) {
     uint64_t msg[3];
     MPI_Status st;
     MPI_Request rq;
-    if (MPI_Irecv(msg, 3, MPI_UINT64_T, MPI_ANY_SOURCE, TAG_REQ, s->rr_comm, &rq) != MPI_SUCCESS) break;
+    if (MPI_Irecv(msg, 3, MPI_UINT64_T, MPI_ANY_SOURCE, TAG_REQ, s->rr_comm, &rq) != MPI_SUCCESS)
+      break;
     for (unsigned idle = 0;;) { /* the next request, finishing replies meanwhile */
       int flag = 0;
       MPI_Test(&rq, &flag, &st);
@@ -51,8 +52,8 @@ static void *rr_helper(void *arg) {
     uint64_t disp = msg[0], n = msg[1], len = s->map_len[s->rank];
     int ok = disp <= len && n <= len - disp && n <= INT_MAX;
     if (ns == SENDS) ns = reap(sq, ns, 1);
-    if (MPI_Isend(ok ? s->map + disp : NULL, ok ? (int)n : 0, MPI_BYTE, st.MPI_SOURCE, (int)msg[2], s->rr_comm,
-                  &sq[ns]) == MPI_SUCCESS)
+    if (MPI_Isend(ok ? s->map + disp : NULL, ok ? (int)n : 0, MPI_BYTE, st.MPI_SOURCE, (int)msg[2],
+                  s->rr_comm, &sq[ns]) == MPI_SUCCESS)
       ns++;
   }
   if (ns > 0) bv_mpi_poll_wait(ns, sq, NULL);

@@ -17,8 +17,8 @@
 
 struct bv_file {
   int fd;
-  int owns_fd;           /* 0 for a level of detail: it shares its file's descriptor */
-  uint32_t nlevels;      /* level 0 only: levels of detail, 1 .. BV_MAX_LEVELS */
+  int owns_fd;                       /* 0 for a level of detail: it shares its file's descriptor */
+  uint32_t nlevels;                  /* level 0 only: levels of detail, 1 .. BV_MAX_LEVELS */
   struct bv_file *lv[BV_MAX_LEVELS]; /* level 0 only: lv[0] = the file itself */
   char *path;
   bv_header h;
@@ -27,7 +27,7 @@ struct bv_file {
   bv_range *pyramid;
   uint64_t *level_start; /* node index of each pyramid level */
   size_t brick_bytes;
-  uint64_t payload_end;   /* where the last payload ends (data_offset without any) */
+  uint64_t payload_end; /* where the last payload ends (data_offset without any) */
 };
 
 const bv_header *bv_file_header(const bv_file *f) { return &f->h; }
@@ -77,11 +77,11 @@ static int check_header(const bv_file *f, uint64_t fsize, bv_diag *d) {
   const bv_header *h = &f->h;
   const char *p = f->path;
   if (h->version != BV_FORMAT_VERSION && h->version != BV_FORMAT_VERSION_LEVELS)
-    return bv_diag_set(d, BV_EVERSION, "%s: format version %u, this build reads versions %u and %u", p,
-                       h->version, BV_FORMAT_VERSION, BV_FORMAT_VERSION_LEVELS);
+    return bv_diag_set(d, BV_EVERSION, "%s: format version %u, this build reads versions %u and %u",
+                       p, h->version, BV_FORMAT_VERSION, BV_FORMAT_VERSION_LEVELS);
   if (h->version == BV_FORMAT_VERSION_LEVELS && (h->levels < 2 || h->levels > BV_MAX_LEVELS))
-    return bv_diag_set(d, BV_EFORMAT, "%s: %u levels of detail (a version 2 file has 2 .. %u)", p, h->levels,
-                       BV_MAX_LEVELS);
+    return bv_diag_set(d, BV_EFORMAT, "%s: %u levels of detail (a version 2 file has 2 .. %u)", p,
+                       h->levels, BV_MAX_LEVELS);
   unsigned ts = bv_type_size(h->type);
   if (ts == 0) return bv_diag_set(d, BV_EFORMAT, "%s: unknown voxel type %d", p, (int)h->type);
   if (h->brick != 16 && h->brick != 32 && h->brick != 64 && h->brick != 128)
@@ -99,11 +99,11 @@ static int check_header(const bv_file *f, uint64_t fsize, bv_diag *d) {
      * product below fits in 64 bits. */
     if (h->dims[a] == 0 || h->dims[a] > ((uint64_t)1 << 40))
       return bv_diag_set(d, BV_EFORMAT, "%s: volume dimension %c = %llu out of range", p, "xyz"[a],
-                         (unsigned long long)h->dims[a]);
+                         (unsigned long long)h -> dims[a]);
     uint64_t g = (h->dims[a] + h->brick - 1) / h->brick;
     if (g != h->grid[a] || g > ((uint64_t)1 << 21))
-      return bv_diag_set(d, BV_EFORMAT, "%s: brick grid %c = %u does not match dims %llu / B %u",
-                         p, "xyz"[a], h->grid[a], (unsigned long long)h->dims[a], h->brick);
+      return bv_diag_set(d, BV_EFORMAT, "%s: brick grid %c = %u does not match dims %llu / B %u", p,
+                         "xyz"[a], h -> grid[a], (unsigned long long)h -> dims[a], h -> brick);
     n *= g; /* <= 2^63 by the cap above */
   }
   if (h->nbricks != n)
@@ -127,8 +127,7 @@ static int check_header(const bv_file *f, uint64_t fsize, bv_diag *d) {
       h->pyramid_size != nodes * BV_NODE_SIZE)
     return bv_diag_set(d, BV_EFORMAT, "%s: min/max pyramid layout is inconsistent", p);
   if (h->pyramid_offset > fsize || h->pyramid_size > fsize - h->pyramid_offset)
-    return bv_diag_set(d, BV_ETRUNCATED, "%s: min/max pyramid extends past the end of the file",
-                       p);
+    return bv_diag_set(d, BV_ETRUNCATED, "%s: min/max pyramid extends past the end of the file", p);
   if (h->data_offset != align_up(h->pyramid_offset + h->pyramid_size, BV_PAGE_ALIGN))
     return bv_diag_set(d, BV_EFORMAT, "%s: payload area at %llu, expected page after pyramid", p,
                        (unsigned long long)h->data_offset);
@@ -148,8 +147,8 @@ static int check_entry(const bv_file *f, uint64_t id, const bv_brick_entry *e, b
   if (e->raw_size != f->brick_bytes)
     return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: raw size %llu, expected %zu", p,
                        (unsigned long long)id, (unsigned long long)e->raw_size, f->brick_bytes);
-  uint32_t known = BV_BRICK_NO_PAYLOAD | BV_BRICK_PARTIAL_X | BV_BRICK_PARTIAL_Y |
-                   BV_BRICK_PARTIAL_Z;
+  uint32_t known =
+      BV_BRICK_NO_PAYLOAD | BV_BRICK_PARTIAL_X | BV_BRICK_PARTIAL_Y | BV_BRICK_PARTIAL_Z;
   if ((e->flags & ~known) != 0 || (e->flags & BV_BRICK_NO_PAYLOAD) == BV_BRICK_NO_PAYLOAD)
     return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: bad flags 0x%x", p, (unsigned long long)id,
                        e->flags);
@@ -163,13 +162,13 @@ static int check_entry(const bv_file *f, uint64_t id, const bv_brick_entry *e, b
     return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: bad value range", p, (unsigned long long)id);
   if (e->flags & BV_BRICK_NO_PAYLOAD) {
     if (e->offset != 0 || e->stored_size != 0 || e->vmin != e->value || e->vmax != e->value)
-      return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: constant brick with a payload or range",
-                         p, (unsigned long long)id);
+      return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: constant brick with a payload or range", p,
+                         (unsigned long long)id);
     return 0;
   }
   if (bv_codec_name((int)e->codec) == NULL)
-    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: unknown codec %u", p,
-                       (unsigned long long)id, e->codec);
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: unknown codec %u", p, (unsigned long long)id,
+                       e->codec);
   if (!bv_codec_available((int)e->codec))
     return bv_diag_set(d, BV_ECODEC, "%s: brick %llu uses codec %s, which this build lacks", p,
                        (unsigned long long)id, bv_codec_name((int)e->codec));
@@ -177,12 +176,12 @@ static int check_entry(const bv_file *f, uint64_t id, const bv_brick_entry *e, b
     return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload offset %llu is misplaced", p,
                        (unsigned long long)id, (unsigned long long)e->offset);
   /* offset < file_size is checked first so the subtraction cannot wrap. */
-  if (e->stored_size == 0 || e->offset >= h->file_size ||
-      e->stored_size > h->file_size - e->offset)
-    return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload [%llu, +%llu) points past the end "
-                       "of the file (%llu bytes)", p, (unsigned long long)id,
-                       (unsigned long long)e->offset, (unsigned long long)e->stored_size,
-                       (unsigned long long)h->file_size);
+  if (e->stored_size == 0 || e->offset >= h->file_size || e->stored_size > h->file_size - e->offset)
+    return bv_diag_set(d, BV_EFORMAT,
+                       "%s: brick %llu: payload [%llu, +%llu) points past the end "
+                       "of the file (%llu bytes)",
+                       p, (unsigned long long)id, (unsigned long long)e->offset,
+                       (unsigned long long)e->stored_size, (unsigned long long)h->file_size);
   if (e->codec == BV_CODEC_NONE && e->stored_size != e->raw_size)
     return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: uncompressed payload of %llu bytes", p,
                        (unsigned long long)id, (unsigned long long)e->stored_size);
@@ -268,8 +267,10 @@ static int load_tables(bv_file *f, uint64_t *end_out, bv_diag *d) {
           }
           const bv_range *n = &par[x + (uint64_t)pd[0] * (y + (uint64_t)pd[1] * z)];
           if (n->vmin != lo || n->vmax != hi)
-            rc = bv_diag_set(d, BV_EFORMAT, "%s: pyramid level %u node (%u, %u, %u) disagrees with "
-                             "the level below", path, l, x, y, z);
+            rc = bv_diag_set(d, BV_EFORMAT,
+                             "%s: pyramid level %u node (%u, %u, %u) disagrees with "
+                             "the level below",
+                             path, l, x, y, z);
         }
   }
   if (rc != 0) goto out;
@@ -322,20 +323,24 @@ static int open_level(bv_file *f, uint32_t l, uint64_t fsize, uint64_t *end, bv_
   for (int a = 0; a < 3; a++) {
     const uint64_t want = (below->h.dims[a] + 1) / 2, gw = (want + h0->brick - 1) / h0->brick;
     if (r->dims[a] != want || r->grid[a] != gw)
-      return bv_diag_set(d, BV_EFORMAT, "%s: dims %c = %llu, grid %u; the level below gives %llu, %llu", p, "xyz"[a],
-                         (unsigned long long)r->dims[a], r->grid[a], (unsigned long long)want,
-                         (unsigned long long)gw);
+      return bv_diag_set(d, BV_EFORMAT,
+                         "%s: dims %c = %llu, grid %u; the level below gives %llu, %llu", p,
+                         "xyz"[a], (unsigned long long)r -> dims[a], r -> grid[a],
+                         (unsigned long long)want, (unsigned long long)gw);
     n *= gw;
   }
   const uint64_t start = align_up(*end, BV_PAGE_ALIGN), nodes = bv_pyramid_nodes(r->grid);
   if (r->nbricks != n || r->table_offset != start || r->table_size != n * BV_ENTRY_SIZE ||
-      r->pyramid_levels != bv_pyramid_levels(r->grid) || r->pyramid_offset != r->table_offset + r->table_size ||
+      r->pyramid_levels != bv_pyramid_levels(r->grid) ||
+      r->pyramid_offset != r->table_offset + r->table_size ||
       r->pyramid_size != nodes * BV_NODE_SIZE ||
       r->data_offset != align_up(r->pyramid_offset + r->pyramid_size, BV_PAGE_ALIGN))
-    return bv_diag_set(d, BV_EFORMAT, "%s: level table layout is inconsistent (section at %llu, expected %llu)", p,
+    return bv_diag_set(d, BV_EFORMAT,
+                       "%s: level table layout is inconsistent (section at %llu, expected %llu)", p,
                        (unsigned long long)r->table_offset, (unsigned long long)start);
   if (r->data_offset > fsize || n > fsize / BV_ENTRY_SIZE)
-    return bv_diag_set(d, BV_ETRUNCATED, "%s: the level's tables extend past the end of the file", p);
+    return bv_diag_set(d, BV_ETRUNCATED, "%s: the level's tables extend past the end of the file",
+                       p);
   g->h = *h0;
   bv_header *h = &g->h;
   memcpy(h->dims, r->dims, sizeof h->dims);
@@ -392,12 +397,14 @@ int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
   uint64_t fsize = (uint64_t)st.st_size;
   unsigned char hb[BV_HEADER_SIZE];
   if (fsize < BV_HEADER_SIZE) {
-    rc = bv_diag_set(d, fsize >= 8 && bv_pread_full(f->fd, hb, 8, 0) == 0 &&
-                                memcmp(hb, BV_MAGIC, 8) == 0
-                            ? BV_ETRUNCATED
-                            : BV_EFORMAT,
-                     "%s: %llu bytes is shorter than the %u-byte header: not a brick file or "
-                     "truncated", path, (unsigned long long)fsize, BV_HEADER_SIZE);
+    rc = bv_diag_set(
+        d,
+        fsize >= 8 && bv_pread_full(f->fd, hb, 8, 0) == 0 && memcmp(hb, BV_MAGIC, 8) == 0
+            ? BV_ETRUNCATED
+            : BV_EFORMAT,
+        "%s: %llu bytes is shorter than the %u-byte header: not a brick file or "
+        "truncated",
+        path, (unsigned long long)fsize, BV_HEADER_SIZE);
     goto fail;
   }
   if ((rc = bv_pread_full(f->fd, hb, BV_HEADER_SIZE, 0)) != 0) {
@@ -463,9 +470,10 @@ int bv_file_decode_payload(const bv_file *f, uint64_t id, const void *src, void 
                        f->path, (unsigned long long)id, bv_codec_name((int)e->codec),
                        (unsigned long long)e->stored_size, (unsigned long long)e->offset);
   if (verify && bv__hash(dst, f->brick_bytes) != e->checksum)
-    return bv_diag_set(d, BV_ECHECKSUM, "%s: brick %llu: checksum mismatch (payload at byte %llu "
-                       "damaged)", f->path, (unsigned long long)id,
-                       (unsigned long long)e->offset);
+    return bv_diag_set(d, BV_ECHECKSUM,
+                       "%s: brick %llu: checksum mismatch (payload at byte %llu "
+                       "damaged)",
+                       f->path, (unsigned long long)id, (unsigned long long)e->offset);
   return 0;
 }
 
@@ -482,9 +490,10 @@ int bv_file_read_brick(const bv_file *f, uint64_t id, void *dst, void *scratch, 
       return bv_diag_set(d, rc, "%s: brick %llu: cannot read payload", f->path,
                          (unsigned long long)id);
     if (verify && bv__hash(dst, f->brick_bytes) != e->checksum)
-      return bv_diag_set(d, BV_ECHECKSUM, "%s: brick %llu: checksum mismatch (payload at byte "
-                         "%llu damaged)", f->path, (unsigned long long)id,
-                         (unsigned long long)e->offset);
+      return bv_diag_set(d, BV_ECHECKSUM,
+                         "%s: brick %llu: checksum mismatch (payload at byte "
+                         "%llu damaged)",
+                         f->path, (unsigned long long)id, (unsigned long long)e->offset);
     return 0;
   }
   void *tmp = scratch;

@@ -60,8 +60,8 @@ int bv_file_read_brick(const bv_file *f, uint64_t id, void *dst, void *scratch, 
 
 /* Decodes a stored payload of brick id (stored_size bytes at src, from a
  * mapping or a remote fetch) into dst, checking the checksum if verify. */
-int bv_file_decode_payload(const bv_file *f, uint64_t id, const void *src, void *dst,
-                           int verify, bv_diag *d);
+int bv_file_decode_payload(const bv_file *f, uint64_t id, const void *src, void *dst, int verify,
+                           bv_diag *d);
 
 /* Fills dst with the constant value of an EMPTY or HOMOGENEOUS brick. */
 void bv_file_fill_constant(const bv_file *f, uint64_t id, void *dst);

@@ -251,7 +251,8 @@ void bv__image_reseal(unsigned char *b, size_t n) {
   uint64_t t = bv_get_u64(b + BV_H_TABLE_SIZE), p = bv_get_u64(b + BV_H_PYRAMID_SIZE);
   if (t <= n - BV_HEADER_SIZE && p <= n - BV_HEADER_SIZE - t)
     bv_put_u64(b + BV_H_TABLE_CHECKSUM, bv__hash(b + BV_HEADER_SIZE, (size_t)(t + p)));
-  const uint32_t levels = bv_get_u32(b + BV_H_VERSION) == BV_FORMAT_VERSION_LEVELS ? bv_get_u32(b + BV_H_LEVELS) : 1;
+  const uint32_t levels =
+      bv_get_u32(b + BV_H_VERSION) == BV_FORMAT_VERSION_LEVELS ? bv_get_u32(b + BV_H_LEVELS) : 1;
   for (uint32_t l = 1; l < levels && l < BV_MAX_LEVELS; l++) { /* each level's tables too */
     unsigned char *r = b + BV_H_LEVEL_RECS + (size_t)(l - 1) * BV_LEVEL_REC_SIZE;
     const uint64_t o = bv_get_u64(r + BV_L_TABLE_OFFSET), tl = bv_get_u64(r + BV_L_TABLE_SIZE),

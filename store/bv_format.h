@@ -13,24 +13,19 @@
 extern "C" {
 #endif
 
-#define BV_MAGIC "BRICKVOL"
-#define BV_FORMAT_VERSION 1u        /* one level */
+#define BV_MAGIC                 "BRICKVOL"
+#define BV_FORMAT_VERSION        1u /* one level */
 #define BV_FORMAT_VERSION_LEVELS 2u /* levels of detail after level 0 */
-#define BV_MAX_LEVELS 16u
-#define BV_HEADER_SIZE 4096u
-#define BV_ENTRY_SIZE 64u
-#define BV_NODE_SIZE 16u
-#define BV_PAGE_ALIGN 4096u
-#define BV_GHOST 2u
-#define BV_HIST_BINS 256u
-#define BV_SOURCE_MAX 256u
+#define BV_MAX_LEVELS            16u
+#define BV_HEADER_SIZE           4096u
+#define BV_ENTRY_SIZE            64u
+#define BV_NODE_SIZE             16u
+#define BV_PAGE_ALIGN            4096u
+#define BV_GHOST                 2u
+#define BV_HIST_BINS             256u
+#define BV_SOURCE_MAX            256u
 
-typedef enum bv_type {
-  BV_TYPE_U8 = 1,
-  BV_TYPE_U16 = 2,
-  BV_TYPE_I16 = 3,
-  BV_TYPE_F32 = 4
-} bv_type;
+typedef enum bv_type { BV_TYPE_U8 = 1, BV_TYPE_U16 = 2, BV_TYPE_I16 = 3, BV_TYPE_F32 = 4 } bv_type;
 
 typedef enum bv_codec {
   BV_CODEC_NONE = 0,
@@ -40,12 +35,12 @@ typedef enum bv_codec {
 } bv_codec;
 
 /* Brick flags (bv_brick_entry.flags). */
-#define BV_BRICK_EMPTY 0x1u       /* every voxel equals the background */
+#define BV_BRICK_EMPTY       0x1u /* every voxel equals the background */
 #define BV_BRICK_HOMOGENEOUS 0x2u /* every voxel equals entry.value */
-#define BV_BRICK_PARTIAL_X 0x4u   /* interior extends past the volume in x */
-#define BV_BRICK_PARTIAL_Y 0x8u
-#define BV_BRICK_PARTIAL_Z 0x10u
-#define BV_BRICK_NO_PAYLOAD (BV_BRICK_EMPTY | BV_BRICK_HOMOGENEOUS)
+#define BV_BRICK_PARTIAL_X   0x4u /* interior extends past the volume in x */
+#define BV_BRICK_PARTIAL_Y   0x8u
+#define BV_BRICK_PARTIAL_Z   0x10u
+#define BV_BRICK_NO_PAYLOAD  (BV_BRICK_EMPTY | BV_BRICK_HOMOGENEOUS)
 
 /* Header flags (bv_header.flags). */
 #define BV_HDR_LEVEL_SET 0x1u /* values are signed distances (OpenVDB level set) */
@@ -54,14 +49,14 @@ typedef struct bv_header {
   uint32_t version;
   uint64_t dims[3];
   bv_type type;
-  uint32_t brick;      /* B: interior voxels per axis */
-  uint32_t ghost;      /* always BV_GHOST */
-  uint32_t grid[3];    /* bricks per axis = ceil(dims / B) */
-  bv_codec codec;      /* codec requested at build time */
+  uint32_t brick;   /* B: interior voxels per axis */
+  uint32_t ghost;   /* always BV_GHOST */
+  uint32_t grid[3]; /* bricks per axis = ceil(dims / B) */
+  bv_codec codec;   /* codec requested at build time */
   uint32_t flags;
   double spacing[3];
   double origin[3];
-  double vmin, vmax;   /* over every voxel of the volume */
+  double vmin, vmax; /* over every voxel of the volume */
   double background;
   uint64_t nbricks;
   uint64_t table_offset, table_size;
@@ -94,9 +89,9 @@ typedef struct bv_brick_entry {
   uint64_t raw_size;    /* (B+4)^3 * voxel size, even when there is no payload */
   uint32_t codec;       /* codec of this payload (may be NONE if it did not shrink) */
   uint32_t flags;
-  double vmin, vmax;    /* over the interior plus one ghost voxel */
-  double value;         /* the value of a HOMOGENEOUS or EMPTY brick */
-  uint64_t checksum;    /* XXH3-64 of the raw payload; 0 if none */
+  double vmin, vmax; /* over the interior plus one ghost voxel */
+  double value;      /* the value of a HOMOGENEOUS or EMPTY brick */
+  uint64_t checksum; /* XXH3-64 of the raw payload; 0 if none */
 } bv_brick_entry;
 
 typedef struct bv_range {

@@ -37,7 +37,7 @@ typedef struct bv_outfile {
   int fd;
   char *path;     /* final name */
   char *tmp_path; /* temporary name */
-  int slot;        /* bv_tmp_register's */
+  int slot;       /* bv_tmp_register's */
 } bv_outfile;
 
 /* Creates the temporary file. On failure nothing is left behind. */

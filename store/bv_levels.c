@@ -53,16 +53,16 @@ typedef struct stage {
   uint64_t nx, ny, nz; /* the level below */
   uint64_t mx, my, mz; /* this level */
   size_t in_slice, out_slice;
-  unsigned char *even; /* the level below's pending slice 2z */
+  unsigned char *even;  /* the level below's pending slice 2z */
   unsigned char *queue; /* STAGE_QUEUE slices; slice z in slot z % STAGE_QUEUE */
   unsigned char *last;  /* the slice taken last, for the writer's repeat of the border */
   uint64_t head, tail;  /* slices taken, made */
   int up_failed, down_failed;
-  int stopped_above;    /* a push failed: this level's writer had failed (the producer's error) */
-  int failed_below;     /* a take failed: the level below had failed (this writer's error) */
+  int stopped_above; /* a push failed: this level's writer had failed (the producer's error) */
+  int failed_below;  /* a take failed: the level below had failed (this writer's error) */
   pthread_mutex_t m;
   pthread_cond_t cv;
-  struct stage *next;   /* the level above (NULL: none) */
+  struct stage *next; /* the level above (NULL: none) */
   /* the writer of this level */
   bv_build_params q;
   const char *tmp;
@@ -79,7 +79,7 @@ typedef struct stage {
  * 2x2x2 children, a coordinate past the edge repeating its neighbour;
  * integers rounded to nearest with ties up, floor(mean + 1/2). */
 #define DEFINE_REDUCE(NAME, T, ACC, ROUND)                                                         \
-  static void NAME(const stage *sg, const void *av, const void *bv, void *ov) {                   \
+  static void NAME(const stage *sg, const void *av, const void *bv, void *ov) {                    \
     const T *a = av, *b = bv;                                                                      \
     T *o = ov;                                                                                     \
     for (uint64_t y = 0; y < sg->my; y++) {                                                        \
@@ -100,8 +100,10 @@ DEFINE_REDUCE(reduce_f32, float, double, (float)(s / 8))
 
 static void stage_fail(stage *sg, int up) {
   pthread_mutex_lock(&sg->m);
-  if (up) sg->up_failed = 1;
-  else sg->down_failed = 1;
+  if (up)
+    sg->up_failed = 1;
+  else
+    sg->down_failed = 1;
   pthread_cond_broadcast(&sg->cv);
   pthread_mutex_unlock(&sg->m);
 }
@@ -123,7 +125,8 @@ static int stage_push(void *ctx, uint64_t z, const unsigned char *v, bv_diag *d)
     sg->stopped_above = 1;
     return bv_diag_set(d, BV_EIO, "stopped: level of detail %u failed", sg->l);
   }
-  unsigned char *o = sg->queue + (sg->tail % STAGE_QUEUE) * sg->out_slice; /* a free slot: only we fill it */
+  unsigned char *o =
+      sg->queue + (sg->tail % STAGE_QUEUE) * sg->out_slice; /* a free slot: only we fill it */
   switch (sg->type) {
   case BV_TYPE_U8: reduce_u8(sg, a, v, o); break;
   case BV_TYPE_U16: reduce_u16(sg, a, v, o); break;
@@ -147,8 +150,9 @@ static int stage_slices(void *ctx, uint64_t z0, uint64_t n, void *dst, bv_diag *
       memcpy(o, sg->last, sg->out_slice);
       continue;
     }
-    if (z != sg->head) return bv_diag_set(d, BV_EINTERNAL, "level of detail %u: slice %llu asked out of order", sg->l,
-                                          (unsigned long long)z);
+    if (z != sg->head)
+      return bv_diag_set(d, BV_EINTERNAL, "level of detail %u: slice %llu asked out of order",
+                         sg->l, (unsigned long long)z);
     pthread_mutex_lock(&sg->m);
     while (sg->tail == sg->head && !sg->up_failed) pthread_cond_wait(&sg->cv, &sg->m);
     const int failed = sg->tail == sg->head;
@@ -171,7 +175,7 @@ static void *stage_run(void *arg) {
   stage *sg = arg;
   sg->rc = bv__build_level(&sg->q, stage_slices, sg, sg->tmp, &sg->st, &sg->tee, &sg->d);
   if (sg->rc != 0) {
-    stage_fail(sg, 0);                  /* the level below stops handing on */
+    stage_fail(sg, 0);                     /* the level below stops handing on */
     if (sg->next) stage_fail(sg->next, 1); /* the level above stops waiting */
   }
   return NULL;
@@ -204,8 +208,8 @@ static int copy_range(int in, uint64_t from, int out, uint64_t to, uint64_t n) {
 
 /* Appends level l (the version 1 file at path) to the file fd whose content
  * ends at *end, filling record r; *end moves past it. */
-static int append_level(int fd, const char *path, const char *out, uint64_t *end, struct bv_level_rec *r,
-                        bv_diag *d) {
+static int append_level(int fd, const char *path, const char *out, uint64_t *end,
+                        struct bv_level_rec *r, bv_diag *d) {
   bv_file *f;
   int rc = bv_file_open(path, &f, d);
   if (rc != 0) return rc;
@@ -219,7 +223,8 @@ static int append_level(int fd, const char *path, const char *out, uint64_t *end
   r->table_size = h->table_size;
   r->pyramid_offset = start + h->table_size;
   r->pyramid_size = h->pyramid_size;
-  r->data_offset = (r->pyramid_offset + r->pyramid_size + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
+  r->data_offset =
+      (r->pyramid_offset + r->pyramid_size + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
   const uint64_t delta = r->data_offset - h->data_offset, pend = bv_file_payload_end(f);
   const size_t tb = (size_t)(h->table_size + h->pyramid_size);
   unsigned char *buf = malloc(tb);
@@ -241,7 +246,8 @@ static int append_level(int fd, const char *path, const char *out, uint64_t *end
   if (rc == 0 && pend > doff) rc = copy_range(bv_file_fd(f), doff, fd, r->data_offset, pend - doff);
   free(buf);
   bv_file_close(f);
-  if (rc != 0) return bv_diag_set(d, rc, "%s: cannot write a level of detail: %s", out, strerror(errno));
+  if (rc != 0)
+    return bv_diag_set(d, rc, "%s: cannot write a level of detail: %s", out, strerror(errno));
   *end = r->data_offset + (pend - doff);
   return 0;
 }
@@ -255,21 +261,23 @@ static void rename_in_message(bv_diag *d, const char *tmp, const char *out) {
   snprintf(p, sizeof d->msg - (size_t)(p - d->msg), "%s%s", out, rest);
 }
 
-int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out_path, bv_build_stats *stats,
-             bv_diag *d) {
+int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out_path,
+             bv_build_stats *stats, bv_diag *d) {
   if (p->levels == 1) return bv__build_level(p, fn, ctx, out_path, stats, NULL, d);
   if (p->brick != 16 && p->brick != 32 && p->brick != 64 && p->brick != 128)
     return bv__build_level(p, fn, ctx, out_path, stats, NULL, d); /* refused there */
   const uint32_t most = bv_levels_auto(p->dims, p->brick), L = p->levels == 0 ? most : p->levels;
   if (L > most)
-    return bv_diag_set(d, BV_EINVAL, "%s: %u levels asked for; a %llux%llux%llu volume in bricks of %u has %u",
+    return bv_diag_set(d, BV_EINVAL,
+                       "%s: %u levels asked for; a %llux%llux%llu volume in bricks of %u has %u",
                        out_path, L, (unsigned long long)p->dims[0], (unsigned long long)p->dims[1],
                        (unsigned long long)p->dims[2], p->brick, most);
   if (L == 1) return bv__build_level(p, fn, ctx, out_path, stats, NULL, d);
   /* Every level in the one pass over the input: level l's writer, on its
    * own thread, takes the slices level l - 1's hands on as it reads them. */
   stage *sg = calloc(L, sizeof *sg);
-  if (sg == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the levels of detail", out_path);
+  if (sg == NULL)
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the levels of detail", out_path);
   char tmp[BV_MAX_LEVELS][4200];
   int slot[BV_MAX_LEVELS]; /* the levels' files, removed by a signal too */
   for (uint32_t l = 0; l < L; l++) {
@@ -279,7 +287,8 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   bv_build_stats all = {0}, st;
   int rc = 0;
   uint64_t dims[3] = {p->dims[0], p->dims[1], p->dims[2]};
-  double spacing[3] = {p->spacing[0], p->spacing[1], p->spacing[2]}, origin[3] = {p->origin[0], p->origin[1], p->origin[2]};
+  double spacing[3] = {p->spacing[0], p->spacing[1], p->spacing[2]},
+         origin[3] = {p->origin[0], p->origin[1], p->origin[2]};
   const unsigned ts = bv_type_size(p->type);
   for (uint32_t l = 1; l < L && rc == 0; l++) {
     stage *g = &sg[l];
@@ -322,8 +331,10 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   if (rc == 0) {
     const bv__level_tee tee0 = {stage_push, &sg[1], 0};
     rc = bv__build_level(p, fn, ctx, tmp[0], &st, &tee0, d);
-    if (rc != 0) rename_in_message(d, tmp[0], out_path);
-    else all = st;
+    if (rc != 0)
+      rename_in_message(d, tmp[0], out_path);
+    else
+      all = st;
   }
   if (rc != 0 && L > 1) stage_fail(&sg[1], 1);
   /* The error to report is the first level's own (not one it took from the
@@ -339,7 +350,8 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
       stopped = l + 1 < L && sg[l + 1].stopped_above;
     }
     if (sg[l].rc == 0 && sg[l].started) {
-      all.nbricks += sg[l].st.nbricks, all.empty += sg[l].st.empty, all.homogeneous += sg[l].st.homogeneous;
+      all.nbricks += sg[l].st.nbricks, all.empty += sg[l].st.empty,
+          all.homogeneous += sg[l].st.homogeneous;
       all.stored += sg[l].st.stored, all.payload_bytes += sg[l].st.payload_bytes;
     }
   }
@@ -355,7 +367,8 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   free(sg);
   /* Join: level 0's file grows by each level's section, then becomes version 2. */
   int fd = rc == 0 ? open(tmp[0], O_RDWR | O_CLOEXEC) : -1;
-  if (rc == 0 && fd < 0) rc = bv_diag_set(d, BV_EIO, "%s: cannot reopen level 0: %s", out_path, strerror(errno));
+  if (rc == 0 && fd < 0)
+    rc = bv_diag_set(d, BV_EIO, "%s: cannot reopen level 0: %s", out_path, strerror(errno));
   unsigned char hb[BV_HEADER_SIZE];
   bv_header h;
   if (rc == 0 && bv_pread_full(fd, hb, BV_HEADER_SIZE, 0) != 0)
@@ -366,13 +379,15 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
     if ((rc = bv_file_open(tmp[0], &f0, d)) == 0) {
       uint64_t end = bv_file_payload_end(f0);
       bv_file_close(f0);
-      for (uint32_t l = 1; rc == 0 && l < L; l++) rc = append_level(fd, tmp[l], out_path, &end, &h.level[l], d);
+      for (uint32_t l = 1; rc == 0 && l < L; l++)
+        rc = append_level(fd, tmp[l], out_path, &end, &h.level[l], d);
       if (rc == 0) {
         h.version = BV_FORMAT_VERSION_LEVELS;
         h.levels = L;
         h.file_size = end;
         bv__header_encode(&h, hb);
-        if (ftruncate(fd, (off_t)end) != 0 || bv_pwrite_full(fd, hb, BV_HEADER_SIZE, 0) != 0 || fsync(fd) != 0)
+        if (ftruncate(fd, (off_t)end) != 0 || bv_pwrite_full(fd, hb, BV_HEADER_SIZE, 0) != 0 ||
+            fsync(fd) != 0)
           rc = bv_diag_set(d, BV_EIO, "%s: cannot write: %s", out_path, strerror(errno));
       }
     }
@@ -380,7 +395,8 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
   if (fd >= 0) close(fd);
   if (rc == 0 && rename(tmp[0], out_path) != 0)
     rc = bv_diag_set(d, BV_EIO, "%s: cannot rename into place: %s", out_path, strerror(errno));
-  for (uint32_t l = rc == 0 ? 1 : 0; l < L; l++) unlink(tmp[l]); /* the levels' files (names of this process) */
+  for (uint32_t l = rc == 0 ? 1 : 0; l < L; l++)
+    unlink(tmp[l]); /* the levels' files (names of this process) */
   for (uint32_t l = 0; l < L; l++) bv_tmp_release(slot[l]);
   if (rc == 0 && stats) {
     *stats = all;

@@ -26,7 +26,10 @@ int bv_store_nodes(const bv_store *s) { return s->nnodes; }
 const char *bv_store_transport_why(const bv_store *s) { return s->why; }
 
 const char *bv_transport_name(bv_transport t) {
-  return t == BV_TRANSPORT_RMA ? "rma" : t == BV_TRANSPORT_RR ? "rr" : t == BV_TRANSPORT_AUTO ? "auto" : "?";
+  return t == BV_TRANSPORT_RMA    ? "rma"
+         : t == BV_TRANSPORT_RR   ? "rr"
+         : t == BV_TRANSPORT_AUTO ? "auto"
+                                  : "?";
 }
 int bv_store_owner(const bv_store *s, uint64_t id) { return s->owner[id]; }
 int bv_store_mapped(const bv_store *s, uint64_t id) { return s->near[s->owner[id]]; }
@@ -63,8 +66,10 @@ static int assign_owners(bv_store *s) {
   for (uint64_t k = 0; k < n; k++) {
     const bv_brick_entry *e = bv_file_entry(s->f, order[k]);
     uint64_t c = stored_cost(e), r;
-    if (total == 0) r = k * P / n;
-    else r = (uint64_t)((2 * before + c) * P / (2 * total)); /* by the brick's midpoint */
+    if (total == 0)
+      r = k * P / n;
+    else
+      r = (uint64_t)((2 * before + c) * P / (2 * total)); /* by the brick's midpoint */
     if (r >= P) r = P - 1;
     if (r < cur) r = cur; /* monotone, so ranges stay contiguous */
     while (cur < r) s->first[++cur] = k;
@@ -115,14 +120,17 @@ static void free_store(bv_store *s) {
 static int node_ranks(bv_store *s, bv_diag *d) {
   s->near = calloc((size_t)s->size, 1);
   int *ranks = s->opt.share_node ? malloc(sizeof *ranks * (size_t)s->size) : NULL;
-  int rc = s->near == NULL || (s->opt.share_node && ranks == NULL) ? bv_diag_set(d, BV_ENOMEM, "out of memory") : 0;
+  int rc = s->near == NULL || (s->opt.share_node && ranks == NULL)
+               ? bv_diag_set(d, BV_ENOMEM, "out of memory")
+               : 0;
   if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0 || !s->opt.share_node || s->size == 1) {
     if (rc == 0) s->near[s->rank] = 1;
     free(ranks);
     return rc;
   }
   MPI_Comm node;
-  if (MPI_Comm_split_type(s->comm, MPI_COMM_TYPE_SHARED, s->rank, MPI_INFO_NULL, &node) != MPI_SUCCESS) {
+  if (MPI_Comm_split_type(s->comm, MPI_COMM_TYPE_SHARED, s->rank, MPI_INFO_NULL, &node) !=
+      MPI_SUCCESS) {
     free(ranks);
     return bv_diag_set(d, BV_EMPI, "MPI_Comm_split_type failed");
   }
@@ -179,7 +187,8 @@ static int count_nodes(bv_store *s, bv_diag *d) {
   s->nnodes = 1;
   if (s->size == 1) return 0;
   MPI_Comm node;
-  if (MPI_Comm_split_type(s->comm, MPI_COMM_TYPE_SHARED, s->rank, MPI_INFO_NULL, &node) != MPI_SUCCESS)
+  if (MPI_Comm_split_type(s->comm, MPI_COMM_TYPE_SHARED, s->rank, MPI_INFO_NULL, &node) !=
+      MPI_SUCCESS)
     return bv_diag_set(d, BV_EMPI, "MPI_Comm_split_type failed");
   int nr = 0, leader;
   MPI_Comm_rank(node, &nr);
@@ -208,8 +217,8 @@ static void choose_transport(bv_store *s) {
 }
 
 /* Opens the store of opt->level on the file base (NULL: opens path). */
-static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_store_options *opt, bv_store **out,
-                      bv_diag *d) {
+static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_store_options *opt,
+                      bv_store **out, bv_diag *d) {
   *out = NULL;
   bv_store *s = calloc(1, sizeof *s);
   if (s == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
@@ -238,8 +247,9 @@ static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_s
     rc = bv_file_open(path, &s->base, d);
   }
   if (rc == 0 && s->opt.level >= bv_file_levels(s->base))
-    rc = bv_diag_set(d, BV_EINVAL, "%s: level of detail %u: the file has level%s 0%s%u", path, s->opt.level,
-                     bv_file_levels(s->base) > 1 ? "s" : "", bv_file_levels(s->base) > 1 ? " .. " : "",
+    rc = bv_diag_set(d, BV_EINVAL, "%s: level of detail %u: the file has level%s 0%s%u", path,
+                     s->opt.level, bv_file_levels(s->base) > 1 ? "s" : "",
+                     bv_file_levels(s->base) > 1 ? " .. " : "",
                      bv_file_levels(s->base) > 1 ? bv_file_levels(s->base) - 1 : 0);
   if (rc == 0) s->f = bv_file_level(s->base, s->opt.level);
   if (rc == 0 && assign_owners(s) != 0) rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
@@ -320,7 +330,8 @@ bv_store *bv_store_at_level(const bv_store *s, uint32_t l) {
   return l < BV_MAX_LEVELS && s->opt.level == 0 ? s->sub[l] : NULL;
 }
 
-int bv_store_attach(bv_store *s, const void *key, void *data, bv_store_detach_fn detach, bv_diag *d) {
+int bv_store_attach(bv_store *s, const void *key, void *data, bv_store_detach_fn detach,
+                    bv_diag *d) {
   if (bv_store_attachment(s, key) != NULL || key == NULL)
     return bv_diag_set(d, BV_EINVAL, "store attachment key already in use");
   if (s->natt == BV_STORE_ATTACHMENTS)
@@ -504,8 +515,7 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
   const bv_header *h = bv_file_header(s->f);
   if (id >= h->nbricks)
     return bv_diag_set(d, BV_EINVAL, "%s: brick %llu out of range (%llu bricks)",
-                       bv_file_path(s->f), (unsigned long long)id,
-                       (unsigned long long)h->nbricks);
+                       bv_file_path(s->f), (unsigned long long)id, (unsigned long long)h->nbricks);
   const bv_brick_entry *e = bv_file_entry(s->f, id);
   v->id = id;
   v->flags = e->flags;
@@ -555,8 +565,7 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
       if (--sl->pins == 0) free_slot_locked(s, si);
       pthread_mutex_unlock(&s->lock);
       return bv_diag_set(d, rc, "%s: brick %llu (owner rank %d): load failed: %s",
-                         bv_file_path(s->f), (unsigned long long)id, s->owner[id],
-                         bv_strerror(rc));
+                         bv_file_path(s->f), (unsigned long long)id, s->owner[id], bv_strerror(rc));
     }
     s->c.cache_hits++;
     v->data = sl->data;
@@ -609,8 +618,7 @@ int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n) {
     uint64_t id = ids[k];
     if (id >= nb) continue;
     const bv_brick_entry *e = bv_file_entry(s->f, id);
-    if ((e->flags & BV_BRICK_NO_PAYLOAD) || s->near[s->owner[id]] || s->slot_of[id] >= 0)
-      continue;
+    if ((e->flags & BV_BRICK_NO_PAYLOAD) || s->near[s->owner[id]] || s->slot_of[id] >= 0) continue;
     int si = get_slot(s, 0);
     if (si < 0) break;
     bv_slot *sl = &s->slots[si];

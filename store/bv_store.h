@@ -4,8 +4,8 @@
  * to ranks as contiguous Morton ranges balanced by stored bytes, so each
  * rank's share is one contiguous file range, and each rank memory-maps only
  * that range (with share_node, the ranges of every rank on its node). Other
- * bricks are fetched on demand from their owner through a bounded cache. A process started without mpirun is a one-rank run that owns
- * everything.
+ * bricks are fetched on demand from their owner through a bounded cache. A process started without
+ * mpirun is a one-rank run that owns everything.
  *
  * MPI must be initialised with MPI_THREAD_MULTIPLE if several threads use a
  * store (bv_store_open checks the provided level and says so).
@@ -58,21 +58,22 @@ typedef enum bv_transport {
 const char *bv_transport_name(bv_transport t);
 
 typedef struct bv_store_options {
-  size_t cache_bytes;     /* budget of the brick cache; at least one brick is kept */
+  size_t cache_bytes; /* budget of the brick cache; at least one brick is kept */
   bv_transport transport;
-  int verify;             /* check fetched/decompressed bricks against their checksum */
-  uint32_t level;         /* the level of detail to serve (0: the volume itself) */
-  int all_levels;         /* level 0 of a file with levels: open every level, each a store
-                           * of its own (bv_store_at_level) with this cache budget */
-  int share_node;         /* ranks on one node (MPI_COMM_TYPE_SHARED) also map one another's
-                           * ranges and serve those bricks from the mapping, as their own,
-                           * instead of fetching copies: the node's page cache holds the
-                           * file once either way. 0: each rank maps only its range */
-  int no_prefetch;        /* bv_store_prefetch does nothing: every fetch waits on demand
-                           * (to measure what prefetching saves) */
+  int verify;      /* check fetched/decompressed bricks against their checksum */
+  uint32_t level;  /* the level of detail to serve (0: the volume itself) */
+  int all_levels;  /* level 0 of a file with levels: open every level, each a store
+                    * of its own (bv_store_at_level) with this cache budget */
+  int share_node;  /* ranks on one node (MPI_COMM_TYPE_SHARED) also map one another's
+                    * ranges and serve those bricks from the mapping, as their own,
+                    * instead of fetching copies: the node's page cache holds the
+                    * file once either way. 0: each rank maps only its range */
+  int no_prefetch; /* bv_store_prefetch does nothing: every fetch waits on demand
+                    * (to measure what prefetching saves) */
 } bv_store_options;
 
-#define BV_STORE_OPTIONS_DEFAULTS {(size_t)256 << 20, BV_TRANSPORT_AUTO, 1, 0, 0, 0, 0}
+#define BV_STORE_OPTIONS_DEFAULTS                                                                  \
+  { (size_t)256 << 20, BV_TRANSPORT_AUTO, 1, 0, 0, 0, 0 }
 
 typedef struct bv_store bv_store;
 
@@ -93,9 +94,9 @@ typedef struct bv_store_counters {
   uint64_t bytes_fetched;
   uint64_t decompressions;
   uint64_t evictions;
-  uint64_t prefetches;     /* fetches started by bv_store_prefetch */
-  uint64_t overflow;       /* acquires that needed a slot beyond the budget */
-  double fetch_wait_s;     /* time spent waiting for remote data */
+  uint64_t prefetches; /* fetches started by bv_store_prefetch */
+  uint64_t overflow;   /* acquires that needed a slot beyond the budget */
+  double fetch_wait_s; /* time spent waiting for remote data */
   double decompress_s;
 } bv_store_counters;
 
@@ -135,7 +136,8 @@ MPI_Comm bv_store_comm(const bv_store *s);
  * Call both from one thread at a time. */
 #define BV_STORE_ATTACHMENTS 8
 typedef void (*bv_store_detach_fn)(void *data);
-int bv_store_attach(bv_store *s, const void *key, void *data, bv_store_detach_fn detach, bv_diag *d);
+int bv_store_attach(bv_store *s, const void *key, void *data, bv_store_detach_fn detach,
+                    bv_diag *d);
 void *bv_store_attachment(const bv_store *s, const void *key);
 int bv_store_size(const bv_store *s);
 /* The transport the store uses (never AUTO), the number of nodes its ranks

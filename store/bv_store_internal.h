@@ -34,13 +34,13 @@ extern const bv_fetch_ops bv__fetch_rr_ops;
 enum { SLOT_FREE = 0, SLOT_LOADING, SLOT_READY, SLOT_FAILED };
 
 typedef struct bv_slot {
-  int64_t id;      /* -1 when free */
+  int64_t id; /* -1 when free */
   int state;
   int pins;
-  int ref;         /* CLOCK reference bit */
-  int overflow;    /* beyond the budget: freed when unpinned */
-  int pending;     /* a prefetch request is in flight, nobody completes it yet */
-  int reserved;    /* prefetched and not yet acquired: not evicted */
+  int ref;      /* CLOCK reference bit */
+  int overflow; /* beyond the budget: freed when unpinned */
+  int pending;  /* a prefetch request is in flight, nobody completes it yet */
+  int reserved; /* prefetched and not yet acquired: not evicted */
   int err;
   bv_fetch_req req;
   unsigned char *data;   /* decoded brick */
@@ -48,21 +48,21 @@ typedef struct bv_slot {
 } bv_slot;
 
 struct bv_store {
-  const bv_file *f;   /* the level of detail the store serves (level 0 unless asked) */
-  bv_file *base;      /* the file (level 0), which owns f */
-  int base_shared;    /* base belongs to the store of level 0 (a level's store) */
+  const bv_file *f; /* the level of detail the store serves (level 0 unless asked) */
+  bv_file *base;    /* the file (level 0), which owns f */
+  int base_shared;  /* base belongs to the store of level 0 (a level's store) */
   struct bv_store *sub[BV_MAX_LEVELS]; /* all_levels: the stores of levels 1 .. (NULL: none) */
   MPI_Comm comm;
   int rank, size;
   bv_store_options opt;
   const bv_fetch_ops *ops;
-  int nnodes;            /* nodes the ranks run on */
-  const char *why;       /* why opt.transport (resolved) was chosen */
-  int asked_auto;        /* opened with BV_TRANSPORT_AUTO */
+  int nnodes;      /* nodes the ranks run on */
+  const char *why; /* why opt.transport (resolved) was chosen */
+  int asked_auto;  /* opened with BV_TRANSPORT_AUTO */
   char why_buf[32];
   size_t brick_bytes, max_stored;
 
-  int32_t *owner;        /* per brick id */
+  int32_t *owner;           /* per brick id */
   _Atomic uint8_t *checked; /* per brick: owned uncompressed payload hashed (1 ok, 2 bad) */
   struct {
     const void *key;
@@ -70,26 +70,26 @@ struct bv_store {
     bv_store_detach_fn detach;
   } att[BV_STORE_ATTACHMENTS]; /* bv_store_attach, in the order attached */
   int natt;
-  uint64_t *first;       /* per rank: first Morton position; first[size] = nbricks */
-  uint64_t *map_start;   /* per rank: file offset of its range */
-  uint64_t *map_len;     /* per rank */
-  unsigned char *map;    /* this rank's range, at file offset map_start[rank], in its
-                          * mapping (NULL when map_len is 0) */
-  void *map_base;        /* the mapping: from map_lo, map_start rounded down to BV_MAP_ALIGN
-                          * (with share_node, the lowest of the node's ranks') */
-  uint64_t map_lo;       /* the file offset at map_base */
-  size_t map_bytes;      /* its length */
-  uint8_t *near;         /* per rank: 1 where its range is in this rank's mapping (itself,
-                          * and with share_node every rank on the node) */
+  uint64_t *first;     /* per rank: first Morton position; first[size] = nbricks */
+  uint64_t *map_start; /* per rank: file offset of its range */
+  uint64_t *map_len;   /* per rank */
+  unsigned char *map;  /* this rank's range, at file offset map_start[rank], in its
+                        * mapping (NULL when map_len is 0) */
+  void *map_base;      /* the mapping: from map_lo, map_start rounded down to BV_MAP_ALIGN
+                        * (with share_node, the lowest of the node's ranks') */
+  uint64_t map_lo;     /* the file offset at map_base */
+  size_t map_bytes;    /* its length */
+  uint8_t *near;       /* per rank: 1 where its range is in this rank's mapping (itself,
+                        * and with share_node every rank on the node) */
 
   /* cache */
   pthread_mutex_t lock;
   pthread_cond_t cond;
   bv_slot *slots;
-  int nslots;            /* within budget */
-  int cap;               /* allocated (budget + overflow) */
-  int hand;              /* CLOCK hand */
-  int32_t *slot_of;      /* per brick id, -1 if not cached */
+  int nslots;       /* within budget */
+  int cap;          /* allocated (budget + overflow) */
+  int hand;         /* CLOCK hand */
+  int32_t *slot_of; /* per brick id, -1 if not cached */
   bv_store_counters c;
 
   /* transport state */
@@ -100,6 +100,5 @@ struct bv_store {
   int rr_on;
   _Atomic unsigned rr_tag;
 };
-
 
 #endif

@@ -71,15 +71,15 @@ typedef struct build {
   brick_rec *recs;
   int spill_fd;
   _Atomic uint64_t spill_end;
-  int direct;          /* codec none: payloads written at their final offset */
+  int direct; /* codec none: payloads written at their final offset */
   int out_fd;
   uint32_t *kmin, *kmax; /* scan pass: per-brick bit-pattern range */
   uint32_t bgkey;
-  double fmin, fmax; /* f32: global range from the scan pass */
+  double fmin, fmax;   /* f32: global range from the scan pass */
   unsigned char bg[4]; /* background in voxel encoding */
   size_t fine_bins;    /* histogram bins per worker */
   /* per-layer work */
-  int scanning; /* workers only find constant bricks (scan_brick) */
+  int scanning;             /* workers only find constant bricks (scan_brick) */
   const bv__level_tee *tee; /* the main pass's slices handed on (NULL: none) */
   uint64_t tee_next;        /* the next slice to hand on */
   uint32_t bz;
@@ -117,23 +117,23 @@ static void set_error(build *b, const bv_diag *d) {
 #endif
 /* Copies the E x E rows of a brick that needs no clamping along x, rows of
  * N bytes: a copy of known size compiles to a few vector moves. */
-#define DEFINE_COPY_ROWS(N)                                                                 \
-  static void copy_rows_##N(const build *b, uint64_t x0, int64_t y0, unsigned char *dst) {  \
-    const uint64_t E = b->E, ny = b->ny, stride = b->nx * N / E;                            \
-    for (uint64_t k = 0; k < E; k++) {                                                       \
-      const unsigned char *slice = b->sp[k] + x0 * (N / E);                                  \
-      const unsigned char *ahead = b->sp[k + 1 < E ? k + 1 : k] + x0 * (N / E);              \
-      for (uint64_t j = 0; j < E; j++, dst += N) {                                           \
-        /* Rows are a slice row apart, a few to a page: too short a stride for   \
-         * the hardware to prefetch, so fetch rows PREFETCH_ROWS ahead. */        \
-        const uint64_t f = j + PREFETCH_ROWS;                                                \
-        const unsigned char *pf = f < E ? slice + clampu(y0 + (int64_t)f, ny) * stride       \
-                                        : ahead + clampu(y0 + (int64_t)(f - E), ny) * stride; \
-        __builtin_prefetch(pf);                                                              \
-        __builtin_prefetch(pf + N - 1);                                                      \
-        memcpy(dst, slice + clampu(y0 + (int64_t)j, ny) * stride, N);                        \
-      }                                                                                      \
-    }                                                                                        \
+#define DEFINE_COPY_ROWS(N)                                                                        \
+  static void copy_rows_##N(const build *b, uint64_t x0, int64_t y0, unsigned char *dst) {         \
+    const uint64_t E = b->E, ny = b->ny, stride = b->nx * N / E;                                   \
+    for (uint64_t k = 0; k < E; k++) {                                                             \
+      const unsigned char *slice = b->sp[k] + x0 * (N / E);                                        \
+      const unsigned char *ahead = b->sp[k + 1 < E ? k + 1 : k] + x0 * (N / E);                    \
+      for (uint64_t j = 0; j < E; j++, dst += N) {                                                 \
+        /* Rows are a slice row apart, a few to a page: too short a stride for                     \
+         * the hardware to prefetch, so fetch rows PREFETCH_ROWS ahead. */                         \
+        const uint64_t f = j + PREFETCH_ROWS;                                                      \
+        const unsigned char *pf = f < E ? slice + clampu(y0 + (int64_t)f, ny) * stride             \
+                                        : ahead + clampu(y0 + (int64_t)(f - E), ny) * stride;      \
+        __builtin_prefetch(pf);                                                                    \
+        __builtin_prefetch(pf + N - 1);                                                            \
+        memcpy(dst, slice + clampu(y0 + (int64_t)j, ny) * stride, N);                              \
+      }                                                                                            \
+    }                                                                                              \
   }
 /* E = 20, 36, 68, 132 times 1, 2 or 4 bytes. */
 DEFINE_COPY_ROWS(20)
@@ -159,12 +159,13 @@ static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *ds
   uint64_t ihi = (uint64_t)((int64_t)nx - x0) < E ? (uint64_t)((int64_t)nx - x0) : E;
   if (ilo == 0 && ihi == E) {
     switch (E * ts) {
+      // clang-format off
 #define ROWS_CASE(N) case N: copy_rows_##N(b, (uint64_t)x0, y0, dst); return;
-      ROWS_CASE(20) ROWS_CASE(36) ROWS_CASE(68) ROWS_CASE(132)
-      ROWS_CASE(40) ROWS_CASE(72) ROWS_CASE(136) ROWS_CASE(264)
-      ROWS_CASE(80) ROWS_CASE(144) ROWS_CASE(272) ROWS_CASE(528)
+      ROWS_CASE(20) ROWS_CASE(36) ROWS_CASE(68) ROWS_CASE(132) ROWS_CASE(40) ROWS_CASE(72)
+      ROWS_CASE(136) ROWS_CASE(264) ROWS_CASE(80) ROWS_CASE(144) ROWS_CASE(272) ROWS_CASE(528)
 #undef ROWS_CASE
-    default: break;
+      default: break;
+      // clang-format on
     }
   }
   for (uint64_t k = 0; k < E; k++) {
@@ -172,7 +173,8 @@ static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *ds
       uint64_t y = clampu(y0 + (int64_t)j, ny);
       const unsigned char *row = b->sp[k] + y * nx * ts;
       unsigned char *out = dst + ((k * E + j) * E) * ts;
-      if (ihi > ilo) memcpy(out + ilo * ts, row + (uint64_t)(x0 + (int64_t)ilo) * ts, (ihi - ilo) * ts);
+      if (ihi > ilo)
+        memcpy(out + ilo * ts, row + (uint64_t)(x0 + (int64_t)ilo) * ts, (ihi - ilo) * ts);
       /* Clamped ghosts, byte by byte: a call per voxel would cost more. */
       const unsigned char *last = row + (nx - 1) * ts;
       for (uint64_t i = 0; i < ilo * ts; i++) out[i] = row[i % ts];
@@ -182,40 +184,40 @@ static void assemble(const build *b, uint32_t bx, uint32_t by, unsigned char *ds
 }
 
 /* Min/max over [1, E-1)^3 and histogram counts over the valid interior. */
-#define DEFINE_STATS(NAME, T, BIN)                                                     \
-  __attribute__((target_clones("avx2", "default")))                                    \
-  static void NAME(const build *b, const void *vbuf, const uint64_t valid[3],          \
-                   uint64_t *hist, double *omin, double *omax) {                       \
-    const T *buf = vbuf;                                                               \
-    const uint64_t E = b->E;                                                           \
-    T mn = buf[(1 * E + 1) * E + 1], mx = mn;                                          \
-    /* Each row's E - 2 values as B (a power of two: vectorises whole) and 2. */      \
-    for (uint64_t k = 1; k < E - 1; k++)                                               \
-      for (uint64_t j = 1; j < E - 1; j++) {                                           \
-        const T *row = buf + (k * E + j) * E + 1;                                      \
-        T a = row[E - 4], c = row[E - 4];                                              \
-        for (uint64_t i = 0; i < E - 4; i++) {                                         \
-          a = row[i] < a ? row[i] : a;                                                 \
-          c = row[i] > c ? row[i] : c;                                                 \
-        }                                                                              \
-        a = row[E - 3] < a ? row[E - 3] : a;                                           \
-        c = row[E - 3] > c ? row[E - 3] : c;                                           \
-        mn = a < mn ? a : mn;                                                          \
-        mx = c > mx ? c : mx;                                                          \
-      }                                                                                \
-    *omin = (double)mn;                                                                \
-    *omax = (double)mx;                                                                \
-    const double lo = b->fmin, hi = b->fmax;                                           \
-    (void)lo;                                                                          \
-    (void)hi;                                                                          \
-    if (hist == NULL) return;                                                          \
-    for (uint64_t k = 2; k < 2 + valid[2]; k++)                                        \
-      for (uint64_t j = 2; j < 2 + valid[1]; j++) {                                    \
-        const T *row = buf + (k * E + j) * E + 2;                                      \
-        for (uint64_t i = 0; i < valid[0]; i++) hist[BIN(row[i])]++;                   \
-      }                                                                                \
+#define DEFINE_STATS(NAME, T, BIN)                                                                 \
+  __attribute__((target_clones("avx2", "default"))) static void NAME(                              \
+      const build *b, const void *vbuf, const uint64_t valid[3], uint64_t *hist, double *omin,     \
+      double *omax) {                                                                              \
+    const T *buf = vbuf;                                                                           \
+    const uint64_t E = b->E;                                                                       \
+    T mn = buf[(1 * E + 1) * E + 1], mx = mn;                                                      \
+    /* Each row's E - 2 values as B (a power of two: vectorises whole) and 2. */                   \
+    for (uint64_t k = 1; k < E - 1; k++)                                                           \
+      for (uint64_t j = 1; j < E - 1; j++) {                                                       \
+        const T *row = buf + (k * E + j) * E + 1;                                                  \
+        T a = row[E - 4], c = row[E - 4];                                                          \
+        for (uint64_t i = 0; i < E - 4; i++) {                                                     \
+          a = row[i] < a ? row[i] : a;                                                             \
+          c = row[i] > c ? row[i] : c;                                                             \
+        }                                                                                          \
+        a = row[E - 3] < a ? row[E - 3] : a;                                                       \
+        c = row[E - 3] > c ? row[E - 3] : c;                                                       \
+        mn = a < mn ? a : mn;                                                                      \
+        mx = c > mx ? c : mx;                                                                      \
+      }                                                                                            \
+    *omin = (double)mn;                                                                            \
+    *omax = (double)mx;                                                                            \
+    const double lo = b->fmin, hi = b->fmax;                                                       \
+    (void)lo;                                                                                      \
+    (void)hi;                                                                                      \
+    if (hist == NULL) return;                                                                      \
+    for (uint64_t k = 2; k < 2 + valid[2]; k++)                                                    \
+      for (uint64_t j = 2; j < 2 + valid[1]; j++) {                                                \
+        const T *row = buf + (k * E + j) * E + 2;                                                  \
+        for (uint64_t i = 0; i < valid[0]; i++) hist[BIN(row[i])]++;                               \
+      }                                                                                            \
   }
-#define BIN_U8(v) (v)
+#define BIN_U8(v)  (v)
 #define BIN_U16(v) (v)
 #define BIN_I16(v) ((int)(v) + 32768)
 #define BIN_F32(v) bv_hist_bin((double)(v), lo, hi)
@@ -373,19 +375,19 @@ static void ghost_span(uint64_t c0, uint64_t c1, uint64_t B, uint64_t n, uint64_
 /* Whether every voxel of the brick's clamped, ghost-extended region has the
  * bit pattern of its first; stops at the first that differs, so a brick
  * that varies costs a few rows. */
-#define DEFINE_REGION_CONSTANT(NAME, KT)                                                  \
-  static int NAME(const build *b, uint64_t x0, uint64_t x1, uint64_t y0, uint64_t y1,     \
-                  uint64_t k0, uint64_t k1, uint32_t *key) {                             \
-    const KT first = ((const KT *)(const void *)b->sp[k0])[y0 * b->nx + x0];              \
-    for (uint64_t k = k0; k < k1; k++)                                                    \
-      for (uint64_t y = y0; y < y1; y++) {                                                \
-        const KT *row = (const KT *)(const void *)b->sp[k] + y * b->nx;                   \
-        KT diff = 0;                                                                      \
-        for (uint64_t x = x0; x < x1; x++) diff |= (KT)(row[x] ^ first);                  \
-        if (diff != 0) return 0;                                                          \
-      }                                                                                   \
-    *key = first;                                                                         \
-    return 1;                                                                             \
+#define DEFINE_REGION_CONSTANT(NAME, KT)                                                           \
+  static int NAME(const build *b, uint64_t x0, uint64_t x1, uint64_t y0, uint64_t y1, uint64_t k0, \
+                  uint64_t k1, uint32_t *key) {                                                    \
+    const KT first = ((const KT *)(const void *)b->sp[k0])[y0 * b->nx + x0];                       \
+    for (uint64_t k = k0; k < k1; k++)                                                             \
+      for (uint64_t y = y0; y < y1; y++) {                                                         \
+        const KT *row = (const KT *)(const void *)b->sp[k] + y * b->nx;                            \
+        KT diff = 0;                                                                               \
+        for (uint64_t x = x0; x < x1; x++) diff |= (KT)(row[x] ^ first);                           \
+        if (diff != 0) return 0;                                                                   \
+      }                                                                                            \
+    *key = first;                                                                                  \
+    return 1;                                                                                      \
   }
 DEFINE_REGION_CONSTANT(region_constant_k8, uint8_t)
 DEFINE_REGION_CONSTANT(region_constant_k16, uint16_t)
@@ -452,48 +454,48 @@ typedef struct scan_job {
  * region holds it (keys are the voxels' unsigned bit patterns, so equal keys
  * mean equal bytes). Clamped ghosts repeat border voxels, so the range over
  * the clamped region is the range over its part inside the volume. */
-#define DEFINE_SCAN(NAME, KT)                                                              \
-  static void NAME(scan_job *j) {                                                          \
-    build *b = j->b;                                                                       \
-    const uint64_t nx = b->nx, ny = b->ny, B = b->B, gx = b->grid[0], gy = b->grid[1];      \
-    uint64_t y0, y1;                                                                       \
-    ghost_span(j->by0, j->by1, B, ny, &y0, &y1);                                           \
-    for (uint64_t s = 0; s < j->nz; s++) {                                                 \
-      for (uint64_t i = j->by0 * gx; i < j->by1 * gx; i++) {                               \
-        j->amin[i] = UINT32_MAX;                                                           \
-        j->amax[i] = 0;                                                                    \
-      }                                                                                    \
-      for (uint64_t y = y0; y < y1; y++) {                                                 \
-        const KT *row = (const KT *)(const void *)b->chunk + (s * ny + y) * nx;            \
-        uint32_t ylo, yhi;                                                                 \
-        covering(y, b->B, b->grid[1], &ylo, &yhi);                                         \
-        ylo = ylo < j->by0 ? j->by0 : ylo;                                                 \
-        yhi = yhi >= j->by1 ? j->by1 - 1 : yhi;                                            \
-        for (uint64_t bx = 0; bx < gx; bx++) {                                             \
-          uint64_t x0, x1;                                                                 \
-          ghost_span(bx, bx + 1, B, nx, &x0, &x1);                                         \
-          KT mn = row[x0], mx = row[x0];                                                   \
-          for (uint64_t x = x0 + 1; x < x1; x++) {                                         \
-            mn = row[x] < mn ? row[x] : mn;                                                \
-            mx = row[x] > mx ? row[x] : mx;                                                \
-          }                                                                                \
-          for (uint32_t by = ylo; by <= yhi; by++) {                                       \
-            uint64_t a = by * gx + bx;                                                     \
-            j->amin[a] = mn < j->amin[a] ? mn : j->amin[a];                                \
-            j->amax[a] = mx > j->amax[a] ? mx : j->amax[a];                                \
-          }                                                                                \
-        }                                                                                  \
-      }                                                                                    \
-      uint32_t zlo, zhi;                                                                   \
-      covering(j->z0 + s, b->B, b->grid[2], &zlo, &zhi);                                   \
-      for (uint32_t bz = zlo; bz <= zhi; bz++) {                                           \
-        uint32_t *kmn = b->kmin + bz * gx * gy, *kmx = b->kmax + bz * gx * gy;             \
-        for (uint64_t a = j->by0 * gx; a < j->by1 * gx; a++) {                             \
-          kmn[a] = j->amin[a] < kmn[a] ? j->amin[a] : kmn[a];                              \
-          kmx[a] = j->amax[a] > kmx[a] ? j->amax[a] : kmx[a];                              \
-        }                                                                                  \
-      }                                                                                    \
-    }                                                                                      \
+#define DEFINE_SCAN(NAME, KT)                                                                      \
+  static void NAME(scan_job *j) {                                                                  \
+    build *b = j->b;                                                                               \
+    const uint64_t nx = b->nx, ny = b->ny, B = b->B, gx = b->grid[0], gy = b->grid[1];             \
+    uint64_t y0, y1;                                                                               \
+    ghost_span(j->by0, j->by1, B, ny, &y0, &y1);                                                   \
+    for (uint64_t s = 0; s < j->nz; s++) {                                                         \
+      for (uint64_t i = j->by0 * gx; i < j->by1 * gx; i++) {                                       \
+        j->amin[i] = UINT32_MAX;                                                                   \
+        j->amax[i] = 0;                                                                            \
+      }                                                                                            \
+      for (uint64_t y = y0; y < y1; y++) {                                                         \
+        const KT *row = (const KT *)(const void *)b->chunk + (s * ny + y) * nx;                    \
+        uint32_t ylo, yhi;                                                                         \
+        covering(y, b->B, b->grid[1], &ylo, &yhi);                                                 \
+        ylo = ylo < j->by0 ? j->by0 : ylo;                                                         \
+        yhi = yhi >= j->by1 ? j->by1 - 1 : yhi;                                                    \
+        for (uint64_t bx = 0; bx < gx; bx++) {                                                     \
+          uint64_t x0, x1;                                                                         \
+          ghost_span(bx, bx + 1, B, nx, &x0, &x1);                                                 \
+          KT mn = row[x0], mx = row[x0];                                                           \
+          for (uint64_t x = x0 + 1; x < x1; x++) {                                                 \
+            mn = row[x] < mn ? row[x] : mn;                                                        \
+            mx = row[x] > mx ? row[x] : mx;                                                        \
+          }                                                                                        \
+          for (uint32_t by = ylo; by <= yhi; by++) {                                               \
+            uint64_t a = by * gx + bx;                                                             \
+            j->amin[a] = mn < j->amin[a] ? mn : j->amin[a];                                        \
+            j->amax[a] = mx > j->amax[a] ? mx : j->amax[a];                                        \
+          }                                                                                        \
+        }                                                                                          \
+      }                                                                                            \
+      uint32_t zlo, zhi;                                                                           \
+      covering(j->z0 + s, b->B, b->grid[2], &zlo, &zhi);                                           \
+      for (uint32_t bz = zlo; bz <= zhi; bz++) {                                                   \
+        uint32_t *kmn = b->kmin + bz * gx * gy, *kmx = b->kmax + bz * gx * gy;                     \
+        for (uint64_t a = j->by0 * gx; a < j->by1 * gx; a++) {                                     \
+          kmn[a] = j->amin[a] < kmn[a] ? j->amin[a] : kmn[a];                                      \
+          kmx[a] = j->amax[a] > kmx[a] ? j->amax[a] : kmx[a];                                      \
+        }                                                                                          \
+      }                                                                                            \
+    }                                                                                              \
   }
 DEFINE_SCAN(scan_k8, uint8_t)
 DEFINE_SCAN(scan_k16, uint16_t)
@@ -551,9 +553,11 @@ static int scan(build *b, int nthreads, bv_slice_fn fn, void *ctx, bv_diag *d) {
       for (uint64_t i = 0; i < cnt * slice; i++) {
         if (!isfinite(v[i])) {
           uint64_t x = i % b->nx, y = i / b->nx % b->ny, z = z0 + i / slice;
-          rc = bv_diag_set(d, BV_ERANGE, "voxel (%llu, %llu, %llu) is %s: NaN and infinite "
-                           "values are refused", (unsigned long long)x, (unsigned long long)y,
-                           (unsigned long long)z, isnan(v[i]) ? "NaN" : "infinite");
+          rc = bv_diag_set(d, BV_ERANGE,
+                           "voxel (%llu, %llu, %llu) is %s: NaN and infinite "
+                           "values are refused",
+                           (unsigned long long)x, (unsigned long long)y, (unsigned long long)z,
+                           isnan(v[i]) ? "NaN" : "infinite");
           break;
         }
         mn = v[i] < mn ? v[i] : mn;
@@ -566,7 +570,8 @@ static int scan(build *b, int nthreads, bv_slice_fn fn, void *ctx, bv_diag *d) {
       jobs[t].nz = cnt;
     }
     bv_run_threads(nthreads, scan_run, jobs, sizeof *jobs);
-    if (b->p->progress) b->p->progress(b->p->progress_ctx, 0.2 * (double)(z0 + cnt) / (double)b->nz);
+    if (b->p->progress)
+      b->p->progress(b->p->progress_ctx, 0.2 * (double)(z0 + cnt) / (double)b->nz);
   }
   b->fmin = mn;
   b->fmax = mx;
@@ -725,7 +730,7 @@ static int check_params(const bv_build_params *p, const char *out, bv_diag *d) {
   for (int a = 0; a < 3; a++) {
     if (p->dims[a] == 0 || p->dims[a] > ((uint64_t)1 << 40))
       return bv_diag_set(d, BV_EINVAL, "%s: dimension %c = %llu out of range", out, "xyz"[a],
-                         (unsigned long long)p->dims[a]);
+                         (unsigned long long)p -> dims[a]);
     if (!(p->spacing[a] > 0) || !isfinite(p->spacing[a]) || !isfinite(p->origin[a]))
       return bv_diag_set(d, BV_EINVAL, "%s: spacing must be positive and finite", out);
     if (vox > UINT64_MAX / p->dims[a])
@@ -770,10 +775,28 @@ int bv__build_level(const bv_build_params *p, bv_slice_fn fn, void *ctx, const c
   b.direct = p->codec == BV_CODEC_NONE && !derived;
   pthread_mutex_init(&b.err_lock, NULL);
   switch (p->type) {
-  case BV_TYPE_U8: b.bg[0] = (uint8_t)p->background; b.fine_bins = 256; break;
-  case BV_TYPE_U16: { uint16_t v = (uint16_t)p->background; memcpy(b.bg, &v, 2); b.fine_bins = 65536; break; }
-  case BV_TYPE_I16: { int16_t v = (int16_t)p->background; memcpy(b.bg, &v, 2); b.fine_bins = 65536; break; }
-  default: { float v = (float)p->background; memcpy(b.bg, &v, 4); b.fine_bins = BV_HIST_BINS; break; }
+  case BV_TYPE_U8:
+    b.bg[0] = (uint8_t)p->background;
+    b.fine_bins = 256;
+    break;
+  case BV_TYPE_U16: {
+    uint16_t v = (uint16_t)p->background;
+    memcpy(b.bg, &v, 2);
+    b.fine_bins = 65536;
+    break;
+  }
+  case BV_TYPE_I16: {
+    int16_t v = (int16_t)p->background;
+    memcpy(b.bg, &v, 2);
+    b.fine_bins = 65536;
+    break;
+  }
+  default: {
+    float v = (float)p->background;
+    memcpy(b.bg, &v, 4);
+    b.fine_bins = BV_HIST_BINS;
+    break;
+  }
   }
   int nthreads = p->threads > 0 ? p->threads : (int)sysconf(_SC_NPROCESSORS_ONLN);
   if (nthreads < 1) nthreads = 1;
@@ -788,8 +811,8 @@ int bv__build_level(const bv_build_params *p, bv_slice_fn fn, void *ctx, const c
   if (b.view == NULL) b.slab = bv_big_alloc(slab_bytes);
   b.recs = calloc(b.nbricks, sizeof *b.recs);
   order = malloc(sizeof *order * (b.nbricks ? b.nbricks : 1));
-  if (ws == NULL || (b.view == NULL && b.slab == NULL) || b.recs == NULL ||
-      order == NULL || bv_morton_order(b.grid, order) != 0) {
+  if (ws == NULL || (b.view == NULL && b.slab == NULL) || b.recs == NULL || order == NULL ||
+      bv_morton_order(b.grid, order) != 0) {
     rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory (slab of %zu bytes)", out_path, slab_bytes);
     goto done;
   }
@@ -833,8 +856,8 @@ int bv__build_level(const bv_build_params *p, bv_slice_fn fn, void *ctx, const c
   uint64_t nodes = bv_pyramid_nodes(b.grid);
   h.pyramid_offset = h.table_offset + h.table_size;
   h.pyramid_size = nodes * BV_NODE_SIZE;
-  h.data_offset = (h.pyramid_offset + h.pyramid_size + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN *
-                  BV_PAGE_ALIGN;
+  h.data_offset =
+      (h.pyramid_offset + h.pyramid_size + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
   if (p->source) snprintf(h.source, sizeof h.source, "%s", p->source);
 
   if (derived)
@@ -883,8 +906,8 @@ int bv__build_level(const bv_build_params *p, bv_slice_fn fn, void *ctx, const c
     b.bz = bz;
     rc = run_layer(&b, nthreads, ws, d);
     if (rc != 0) goto done;
-    /* Start writeback of what this layer wrote now, so the disk works while
-     * the next layers are assembled and the final fsync is short. */
+      /* Start writeback of what this layer wrote now, so the disk works while
+       * the next layers are assembled and the final fsync is short. */
 #ifdef SYNC_FILE_RANGE_WRITE
     if (b.direct) (void)sync_file_range(out.fd, 0, 0, SYNC_FILE_RANGE_WRITE);
 #endif

@@ -35,25 +35,25 @@ typedef void (*bv_progress_fn)(void *ctx, double done);
 typedef struct bv_build_params {
   uint64_t dims[3];
   bv_type type;
-  uint32_t brick;   /* 16, 32, 64 or 128 */
+  uint32_t brick; /* 16, 32, 64 or 128 */
   bv_codec codec;
-  int level;        /* codec level; <= 0 picks the codec's default */
+  int level; /* codec level; <= 0 picks the codec's default */
   double spacing[3];
   double origin[3];
-  double background; /* value of EMPTY bricks */
-  uint32_t flags;    /* BV_HDR_* */
+  double background;  /* value of EMPTY bricks */
+  uint32_t flags;     /* BV_HDR_* */
   const char *source; /* free text, truncated to BV_SOURCE_MAX - 1 bytes */
-  int threads;       /* 0: one per online CPU */
+  int threads;        /* 0: one per online CPU */
   bv_progress_fn progress;
   void *progress_ctx;
   bv_slice_view_fn view; /* NULL: slices are copied through fn; same ctx */
-  uint32_t levels;   /* levels of detail: 1 (a version 1 file), 0 for all down to one brick */
+  uint32_t levels;       /* levels of detail: 1 (a version 1 file), 0 for all down to one brick */
 } bv_build_params;
 
-#define BV_BUILD_PARAMS_DEFAULTS                                                        \
-  {                                                                                     \
-    {0, 0, 0}, BV_TYPE_U8, 64, BV_CODEC_NONE, 0, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}, 0.0, \
-        0, "", 0, NULL, NULL, NULL, 1                                                   \
+#define BV_BUILD_PARAMS_DEFAULTS                                                                   \
+  {                                                                                                \
+    {0, 0, 0}, BV_TYPE_U8, 64, BV_CODEC_NONE, 0, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}, 0.0, 0, "", 0,  \
+        NULL, NULL, NULL, 1                                                                        \
   }
 
 /* Summary of a finished build. */

@@ -81,10 +81,14 @@ tu_vol *tu_vol_new(const uint64_t dims[3], bv_type type, uint64_t seed) {
         switch (type) {
         case BV_TYPE_U8: ((uint8_t *)v->data)[i] = zero ? 0 : seven ? 7 : (uint8_t)r; break;
         case BV_TYPE_U16: ((uint16_t *)v->data)[i] = zero ? 0 : seven ? 7 : (uint16_t)r; break;
-        case BV_TYPE_I16: ((int16_t *)v->data)[i] = zero ? 0 : seven ? 7 : (int16_t)(uint16_t)r; break;
+        case BV_TYPE_I16:
+          ((int16_t *)v->data)[i] = zero ? 0 : seven ? 7 : (int16_t)(uint16_t)r;
+          break;
         default:
-          ((float *)v->data)[i] =
-              zero ? 0.0f : seven ? 7.0f : (float)((double)(r >> 11) * 0x1.0p-53 * 2000.0 - 1000.0);
+          ((float *)v->data)[i] = zero ? 0.0f
+                                  : seven
+                                      ? 7.0f
+                                      : (float)((double)(r >> 11) * 0x1.0p-53 * 2000.0 - 1000.0);
           break;
         }
       }

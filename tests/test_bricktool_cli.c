@@ -27,10 +27,10 @@ static int teardown(void **state) {
   return 0;
 }
 
-#define RUN(out, ...)                                                \
-  ({                                                                 \
-    char *argv_[] = {BRICKTOOL_PATH, __VA_ARGS__, NULL};             \
-    tu_run(argv_, out);                                              \
+#define RUN(out, ...)                                                                              \
+  ({                                                                                               \
+    char *argv_[] = {BRICKTOOL_PATH, __VA_ARGS__, NULL};                                           \
+    tu_run(argv_, out);                                                                            \
   })
 
 static char *P(const char *name) {
@@ -44,9 +44,13 @@ static char *P(const char *name) {
 static void test_gen_build_verify_extract(void **state) {
   (void)state;
   char *out = NULL;
-  assert_int_equal(RUN(&out, "gen", "marschner-lobb", "--dims", "70x40x33", "--type", "u16", "-o", P("ml.raw")), 0);
+  assert_int_equal(
+      RUN(&out, "gen", "marschner-lobb", "--dims", "70x40x33", "--type", "u16", "-o", P("ml.raw")),
+      0);
   free(out);
-  assert_int_equal(RUN(&out, "build", P("ml.raw"), "--dims", "70x40x33", "--type", "u16", "--brick", "16", "--codec", "zstd", "--quiet", "-o", P("ml.bv")), 0);
+  assert_int_equal(RUN(&out, "build", P("ml.raw"), "--dims", "70x40x33", "--type", "u16", "--brick",
+                       "16", "--codec", "zstd", "--quiet", "-o", P("ml.bv")),
+                   0);
   free(out);
   assert_int_equal(RUN(&out, "verify", P("ml.bv")), 0);
   assert_non_null(strstr(out, "OK"));
@@ -69,8 +73,8 @@ static void test_gen_build_verify_extract(void **state) {
 
   /* Straight from the generator into a brick file: byte for byte the file
    * that building the raw file gives, but for the source text. */
-  assert_int_equal(RUN(&out, "gen", "marschner-lobb", "--dims", "70x40x33", "--type", "u16", "--brick", "16",
-                       "--codec", "zstd", "--quiet", "-o", P("direct.bv")),
+  assert_int_equal(RUN(&out, "gen", "marschner-lobb", "--dims", "70x40x33", "--type", "u16",
+                       "--brick", "16", "--codec", "zstd", "--quiet", "-o", P("direct.bv")),
                    0);
   free(out);
   assert_int_equal(RUN(&out, "extract", P("direct.bv"), "-o", P("direct.raw")), 0);
@@ -128,10 +132,10 @@ static void expect_refusal(char *const argv[], const char *needle, const char *o
   assert_int_equal(tu_dir_entries(dir), before);
 }
 
-#define REFUSE(needle, outname, ...)                                 \
-  do {                                                               \
-    char *argv_[] = {BRICKTOOL_PATH, __VA_ARGS__, NULL};             \
-    expect_refusal(argv_, needle, outname);                          \
+#define REFUSE(needle, outname, ...)                                                               \
+  do {                                                                                             \
+    char *argv_[] = {BRICKTOOL_PATH, __VA_ARGS__, NULL};                                           \
+    expect_refusal(argv_, needle, outname);                                                        \
   } while (0)
 
 static void test_bad_inputs(void **state) {
@@ -139,25 +143,37 @@ static void test_bad_inputs(void **state) {
   unsigned char buf[4096] = {0};
   assert_int_equal(tu_write_file(P("in.raw"), buf, 4096), 0);
   char *in = strdup(P("in.raw")), *o = strdup(P("o.bv"));
-  REFUSE("unknown option '--frobnicate'", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--frobnicate", "-o", o);
+  REFUSE("unknown option '--frobnicate'", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8",
+         "--frobnicate", "-o", o);
   REFUSE("'--dims' needs a value", "o.bv", "build", in, "-o", o, "--type", "u8", "--dims");
   REFUSE("zero", "o.bv", "build", in, "--dims", "16x0x16", "--type", "u8", "-o", o);
-  REFUSE("overflow", "o.bv", "build", in, "--dims", "4294967296x4294967296x2", "--type", "u16", "-o", o);
+  REFUSE("overflow", "o.bv", "build", in, "--dims", "4294967296x4294967296x2", "--type", "u16",
+         "-o", o);
   REFUSE("4096 bytes", "o.bv", "build", in, "--dims", "16x16x17", "--type", "u8", "-o", o);
-  REFUSE("4096 bytes", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--offset", "1", "-o", o);
+  REFUSE("4096 bytes", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--offset", "1",
+         "-o", o);
   REFUSE("--type 'u7'", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u7", "-o", o);
-  REFUSE("--codec 'lzma'", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--codec", "lzma", "-o", o);
-  REFUSE("--brick 24", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--brick", "24", "-o", o);
-  REFUSE("--endian 'middle'", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--endian", "middle", "-o", o);
-  REFUSE("--spacing", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--spacing", "1,0,1", "-o", o);
-  REFUSE("cannot open", "o.bv", "build", P("missing.raw"), "--dims", "16x16x16", "--type", "u8", "-o", o);
-  REFUSE("cannot create output", NULL, "build", in, "--dims", "16x16x16", "--type", "u8", "-o", "/nonexistent-dir/o.bv");
+  REFUSE("--codec 'lzma'", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--codec",
+         "lzma", "-o", o);
+  REFUSE("--brick 24", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--brick", "24",
+         "-o", o);
+  REFUSE("--endian 'middle'", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--endian",
+         "middle", "-o", o);
+  REFUSE("--spacing", "o.bv", "build", in, "--dims", "16x16x16", "--type", "u8", "--spacing",
+         "1,0,1", "-o", o);
+  REFUSE("cannot open", "o.bv", "build", P("missing.raw"), "--dims", "16x16x16", "--type", "u8",
+         "-o", o);
+  REFUSE("cannot create output", NULL, "build", in, "--dims", "16x16x16", "--type", "u8", "-o",
+         "/nonexistent-dir/o.bv");
   REFUSE("-o OUT.bv is required", NULL, "build", in, "--dims", "16x16x16", "--type", "u8");
   REFUSE("unknown shape 'cube'", "g.raw", "gen", "cube", "--dims", "8x8x8", "-o", P("g.raw"));
-  REFUSE("need an OUT.bv", "g.raw", "gen", "sphere", "--dims", "8x8x8", "--brick", "32", "-o", P("g.raw"));
-  REFUSE("--brick 20", "g.bv", "gen", "sphere", "--dims", "8x8x8", "--brick", "20", "-o", P("g.bv"));
+  REFUSE("need an OUT.bv", "g.raw", "gen", "sphere", "--dims", "8x8x8", "--brick", "32", "-o",
+         P("g.raw"));
+  REFUSE("--brick 20", "g.bv", "gen", "sphere", "--dims", "8x8x8", "--brick", "20", "-o",
+         P("g.bv"));
   REFUSE("zero", "g.raw", "gen", "sphere", "--dims", "8x8x0", "-o", P("g.raw"));
-  REFUSE("does not fit", "g.raw", "gen", "constant", "--value", "256", "--dims", "8x8x8", "-o", P("g.raw"));
+  REFUSE("does not fit", "g.raw", "gen", "constant", "--value", "256", "--dims", "8x8x8", "-o",
+         P("g.raw"));
   REFUSE("not a brick file", "x.raw", "extract", in, "-o", P("x.raw"));
   REFUSE("unknown command", NULL, "frob");
   free(in);

@@ -107,7 +107,8 @@ static void check_file(const tu_vol *v, const char *path, uint32_t B) {
     smin = x < smin ? x : smin;
     smax = x > smax ? x : smax;
   }
-  for (uint64_t i = 0; i < n; i++) hist[bv_hist_bin(bv_voxel_get(v->data, v->type, i), smin, smax)]++;
+  for (uint64_t i = 0; i < n; i++)
+    hist[bv_hist_bin(bv_voxel_get(v->data, v->type, i), smin, smax)]++;
   assert_true(h->vmin == smin && h->vmax == smax);
   assert_memory_equal(hist, h->hist, sizeof hist);
   free(buf);

@@ -194,11 +194,14 @@ static void test_hostile_header_fields(void **state) {
   };
   for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
     unsigned char *c = copy(fx);
-    if (cases[k].width == 4) bv_put_u32(c + cases[k].off, (uint32_t)cases[k].value);
-    else bv_put_u64(c + cases[k].off, cases[k].value);
+    if (cases[k].width == 4)
+      bv_put_u32(c + cases[k].off, (uint32_t)cases[k].value);
+    else
+      bv_put_u64(c + cases[k].off, cases[k].value);
     bv_put_u64(c + BV_H_CHECKSUM, bv__hash(c, BV_H_CHECKSUM));
     int rc = open_copy(fx, c, fx->n, &d);
-    if (rc != cases[k].want) fail_msg("case %zu: got %d (%s), want %d", k, rc, d.msg, cases[k].want);
+    if (rc != cases[k].want)
+      fail_msg("case %zu: got %d (%s), want %d", k, rc, d.msg, cases[k].want);
     free(c);
   }
 }

@@ -18,8 +18,8 @@
 #include "bv_test_util.h"
 #include "bv_writer.h"
 
-static const uint64_t dims_set[][3] = {
-    {37, 20, 1}, {1, 1, 1}, {16, 16, 16}, {50, 33, 17}, {1, 40, 70}, {17, 1, 33}};
+static const uint64_t dims_set[][3] = {{37, 20, 1},  {1, 1, 1},   {16, 16, 16},
+                                       {50, 33, 17}, {1, 40, 70}, {17, 1, 33}};
 
 static void roundtrip(const char *dir, const uint64_t dims[3], bv_type t, int big, uint64_t offset,
                       bv_codec codec, uint32_t brick) {

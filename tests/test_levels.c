@@ -36,8 +36,8 @@ static int teardown(void **state) {
   return 0;
 }
 
-static void build(const char *path, const uint64_t dims[3], bv_type type, uint32_t B, bv_codec codec,
-                  uint32_t levels, tu_vol *v) {
+static void build(const char *path, const uint64_t dims[3], bv_type type, uint32_t B,
+                  bv_codec codec, uint32_t levels, tu_vol *v) {
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
   memcpy(p.dims, dims, sizeof p.dims);
   p.type = type;
@@ -63,12 +63,14 @@ static double *reduce(const double *a, const uint64_t n[3], const uint64_t m[3],
             if (c[q] >= n[q]) c[q] = n[q] - 1;
           s += a[(c[2] * n[1] + c[1]) * n[0] + c[0]];
         }
-        b[(z * m[1] + y) * m[0] + x] = type == BV_TYPE_F32 ? (double)(float)(s / 8) : floor(s / 8 + 0.5); /* as stored */
+        b[(z * m[1] + y) * m[0] + x] =
+            type == BV_TYPE_F32 ? (double)(float)(s / 8) : floor(s / 8 + 0.5); /* as stored */
       }
   return b;
 }
 
-static void check_levels(const char *name, bv_type type, uint32_t B, bv_codec codec, const uint64_t dims[3]) {
+static void check_levels(const char *name, bv_type type, uint32_t B, bv_codec codec,
+                         const uint64_t dims[3]) {
   if (!bv_codec_available(codec)) codec = BV_CODEC_NONE;
   tu_vol *v = tu_vol_new(dims, type, 11);
   char *path = tu_path(dir, name);
@@ -86,7 +88,8 @@ static void check_levels(const char *name, bv_type type, uint32_t B, bv_codec co
   double *ref = malloc(sizeof *ref * n[0] * n[1] * n[2]);
   for (uint64_t z = 0; z < n[2]; z++)
     for (uint64_t y = 0; y < n[1]; y++)
-      for (uint64_t x = 0; x < n[0]; x++) ref[(z * n[1] + y) * n[0] + x] = tu_vol_at(v, (int64_t)x, (int64_t)y, (int64_t)z);
+      for (uint64_t x = 0; x < n[0]; x++)
+        ref[(z * n[1] + y) * n[0] + x] = tu_vol_at(v, (int64_t)x, (int64_t)y, (int64_t)z);
   const bv_header *h0 = bv_file_header(f);
   for (uint32_t l = 0; l < L; l++) {
     if (l > 0) {
@@ -101,7 +104,8 @@ static void check_levels(const char *name, bv_type type, uint32_t B, bv_codec co
     for (int a = 0; a < 3; a++) {
       assert_int_equal(h->dims[a], n[a]);
       assert_true(h->spacing[a] == h0->spacing[a] * (double)(1u << l));
-      assert_true(fabs(h->origin[a] - (h0->origin[a] + 0.5 * ((1u << l) - 1) * h0->spacing[a])) < 1e-12);
+      assert_true(fabs(h->origin[a] - (h0->origin[a] + 0.5 * ((1u << l) - 1) * h0->spacing[a])) <
+                  1e-12);
     }
     char *raw = tu_path(dir, "level.raw");
     if (bv_file_extract(fl, raw, &d) != 0) fail_msg("extract level %u: %s", l, d.msg);
@@ -114,9 +118,11 @@ static void check_levels(const char *name, bv_type type, uint32_t B, bv_codec co
       const double g = bv_voxel_get(got, type, i), w = ref[i];
       lo = fmin(lo, w), hi = fmax(hi, w);
       const int ok = type == BV_TYPE_F32 ? fabs(g - w) <= 1e-6 * fmax(1, fabs(w)) : g == w;
-      if (!ok) fail_msg("%s level %u voxel %llu: %.9g, want %.9g", name, l, (unsigned long long)i, g, w);
+      if (!ok)
+        fail_msg("%s level %u voxel %llu: %.9g, want %.9g", name, l, (unsigned long long)i, g, w);
     }
-    assert_true(h->vmin <= lo + 1e-6 * fabs(lo) && h->vmax >= hi - 1e-6 * fabs(hi)); /* its own range holds it */
+    assert_true(h->vmin <= lo + 1e-6 * fabs(lo) &&
+                h->vmax >= hi - 1e-6 * fabs(hi)); /* its own range holds it */
     free(got);
     remove(raw);
     free(raw);
@@ -211,8 +217,10 @@ static void test_malformed_levels_are_refused(void **state) {
   for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
     c = malloc(n);
     memcpy(c, img, n);
-    if (cases[k].width == 4) bv_put_u32(c + cases[k].off, (uint32_t)cases[k].value);
-    else bv_put_u64(c + cases[k].off, cases[k].value);
+    if (cases[k].width == 4)
+      bv_put_u32(c + cases[k].off, (uint32_t)cases[k].value);
+    else
+      bv_put_u64(c + cases[k].off, cases[k].value);
     reseal(c);
     const int rc = open_copy(c, n, &d);
     if (rc != cases[k].want || strstr(d.msg, cases[k].text) == NULL)
@@ -245,7 +253,8 @@ typedef struct failing {
 } failing;
 static int failing_slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   failing *f = ctx;
-  if (z0 + nz > f->fail_at) return bv_diag_set(d, BV_EIO, "source: slice %llu unreadable", (unsigned long long)f->fail_at);
+  if (z0 + nz > f->fail_at)
+    return bv_diag_set(d, BV_EIO, "source: slice %llu unreadable", (unsigned long long)f->fail_at);
   return tu_vol_slices(f->v, z0, nz, dst, d);
 }
 

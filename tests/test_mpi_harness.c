@@ -12,7 +12,7 @@ static int rank, nranks;
 static void test_fails_on_the_last_rank(void **state) {
   (void)state;
   if (rank == nranks - 1) assert_int_equal(1, 2); /* the failure, on one rank only */
-  MPI_Barrier(MPI_COMM_WORLD);                   /* where the others wait */
+  MPI_Barrier(MPI_COMM_WORLD);                    /* where the others wait */
 }
 
 static void test_never_reached(void **state) {

@@ -30,7 +30,6 @@
 #include "bv_test_util.h"
 #include "tu_render.h"
 
-
 /* A ramp along x from lo to hi, stored as type. */
 typedef struct ramp_src {
   uint64_t dims[3];
@@ -119,7 +118,8 @@ static void test_convergence_second_order(void **state) {
     double order = log2(err[1][i] / err[1][i + 1]);
     printf("step 1/%-3d error %.3e (float %.3e), observed order %.3f\n", 2 << i, err[1][i],
            err[0][i], order);
-    if (!(order > 1.8 && order < 2.2)) fail_msg("step 1/%d: observed order %.3f, expected 2", 2 << i, order);
+    if (!(order > 1.8 && order < 2.2))
+      fail_msg("step 1/%d: observed order %.3f, expected 2", 2 << i, order);
     /* float accumulation adds nothing visible at these steps */
     if (fabs(err[0][i] - err[1][i]) > 2e-5 + 0.02 * err[1][i])
       fail_msg("step 1/%d: float error %.3e vs double %.3e", 2 << i, err[0][i], err[1][i]);
@@ -132,16 +132,17 @@ static void test_convergence_second_order(void **state) {
 static void test_sweep_nonconstant(void **state) {
   (void)state;
   const uint64_t dims[3] = {32, 32, 32};
-  bv_store *s = tu_make_store(tu_dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s =
+      tu_make_store(tu_dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   const struct {
     bv_precision prec;
     bv_interp interp;
     double jitter;
   } cfg[] = {
-      {BV_PRECISION_FLOAT, BV_INTERP_LINEAR, 0},  {BV_PRECISION_FLOAT, BV_INTERP_NEAREST, 0},
-      {BV_PRECISION_DOUBLE, BV_INTERP_LINEAR, 0}, {BV_PRECISION_FLOAT, BV_INTERP_CUBIC, 0},
-      {BV_PRECISION_DOUBLE, BV_INTERP_CUBIC, 0},  {BV_PRECISION_FLOAT, BV_INTERP_LINEAR, 1},
+      {BV_PRECISION_FLOAT, BV_INTERP_LINEAR, 0},   {BV_PRECISION_FLOAT, BV_INTERP_NEAREST, 0},
+      {BV_PRECISION_DOUBLE, BV_INTERP_LINEAR, 0},  {BV_PRECISION_FLOAT, BV_INTERP_CUBIC, 0},
+      {BV_PRECISION_DOUBLE, BV_INTERP_CUBIC, 0},   {BV_PRECISION_FLOAT, BV_INTERP_LINEAR, 1},
       {BV_PRECISION_DOUBLE, BV_INTERP_NEAREST, 1},
   };
   const double steps[] = {1.0 / 64, 0.3, 1, 8}, alphas[] = {1e-6, 0.01, 0.2, 1};
@@ -168,7 +169,8 @@ static void test_sweep_nonconstant(void **state) {
           double want = 1 - pow(1 - alphas[ai], 32);
           double e = max_alpha_error(img, 24 * 24, want, 0.7, &covered);
           if (e > 1e-4)
-            fail_msg("config %zu axis %d step %g alpha %g: off by %.2e", ci, axis, steps[si], alphas[ai], e);
+            fail_msg("config %zu axis %d step %g alpha %g: off by %.2e", ci, axis, steps[si],
+                     alphas[ai], e);
           if (alphas[ai] >= 0.01) assert_true(covered >= 100);
           free(img);
         }
@@ -180,7 +182,8 @@ static void test_sweep_nonconstant(void **state) {
 static void test_long_ray_float(void **state) {
   (void)state;
   const uint64_t dims[3] = {4096, 4, 4};
-  bv_store *s = tu_make_store(tu_dir, "long.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 32, NULL);
+  bv_store *s =
+      tu_make_store(tu_dir, "long.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 32, NULL);
   const double alphas[] = {1e-4, 1e-6}, step = 1.0 / 64;
   for (size_t ai = 0; ai < 2; ai++) {
     const double want = 1 - pow(1 - alphas[ai], 4096);
@@ -205,8 +208,10 @@ static void test_long_ray_float(void **state) {
     float acc = 0, as = (float)bv_tf_alpha_step(alphas[ai], step);
     for (int k = 0; k < 4096 * 64; k++) acc += (1 - acc) * as;
     double naive = fabs(acc - want);
-    printf("4096-voxel ray, alpha %g: want %.8f, float error %.2e, double %.2e, unblocked float %.2e\n",
-           alphas[ai], want, err[0], err[1], naive);
+    printf(
+        "4096-voxel ray, alpha %g: want %.8f, float error %.2e, double %.2e, unblocked float "
+        "%.2e\n",
+        alphas[ai], want, err[0], err[1], naive);
     if (err[0] > 1e-6 + 1e-5 * want) fail_msg("float error %.3e", err[0]);
     assert_true(err[1] < 1e-8); /* the image itself is float */
   }
@@ -222,8 +227,8 @@ static void test_data_extremes(void **state) {
     bv_type type;
     double lo, hi;
   } vol[] = {
-      {BV_TYPE_F32, 0, 1},       {BV_TYPE_F32, -1e30, 1e30}, {BV_TYPE_F32, -3e38, 3e38},
-      {BV_TYPE_F32, 1e-30, 2e-30}, {BV_TYPE_U16, 0, 65535},   {BV_TYPE_I16, -32768, 32767},
+      {BV_TYPE_F32, 0, 1},         {BV_TYPE_F32, -1e30, 1e30}, {BV_TYPE_F32, -3e38, 3e38},
+      {BV_TYPE_F32, 1e-30, 2e-30}, {BV_TYPE_U16, 0, 65535},    {BV_TYPE_I16, -32768, 32767},
   };
   const int W = 40, H = 32;
   float *ref[4] = {0}, *ref_depth = NULL;
@@ -231,7 +236,8 @@ static void test_data_extremes(void **state) {
     ramp_src src = {{dims[0], dims[1], dims[2]}, vol[vi].type, vol[vi].lo, vol[vi].hi};
     char name[32];
     snprintf(name, sizeof name, "extreme%zu.bv", vi);
-    bv_store *s = tu_make_store_fn(tu_dir, name, dims, vol[vi].type, 16, NULL, NULL, ramp_slices, &src);
+    bv_store *s =
+        tu_make_store_fn(tu_dir, name, dims, vol[vi].type, 16, NULL, NULL, ramp_slices, &src);
     const bv_header *h = bv_file_header(bv_store_file(s));
     assert_true(h->vmin == (double)(float)ramp_value(&src, 0) &&
                 h->vmax == (double)(float)ramp_value(&src, dims[0] - 1));
@@ -252,15 +258,18 @@ static void test_data_extremes(void **state) {
       tu_check_finite(img, (size_t)W * H);
       if (vi == 0) {
         ref[m] = img;
-        if (m == 3) ref_depth = depth;
-        else free(depth);
+        if (m == 3)
+          ref_depth = depth;
+        else
+          free(depth);
         continue;
       }
       double worst = 0, worst_depth = 0;
       for (int i = 0; i < W * H * 4; i++) worst = fmax(worst, fabs(img[i] - ref[m][i]));
       if (m == 3)
         for (int i = 0; i < W * H; i++) {
-          if (isnan(depth[i]) != isnan(ref_depth[i])) fail_msg("volume %zu: iso hit differs at %d", vi, i);
+          if (isnan(depth[i]) != isnan(ref_depth[i]))
+            fail_msg("volume %zu: iso hit differs at %d", vi, i);
           if (!isnan(depth[i])) worst_depth = fmax(worst_depth, fabs(depth[i] - ref_depth[i]));
         }
       if (worst > 2e-4 || worst_depth > 2e-3)
@@ -317,9 +326,11 @@ static void test_anisotropic_spacing(void **state) {
   bv_gen *g;
   bv_diag d;
   assert_int_equal(bv_gen_new(BV_GEN_MARSCHNER_LOBB, da, BV_TYPE_U8, 0, 1, &g, &d), 0);
-  bv_store *sa = tu_make_store_fn(tu_dir, "aniso.bv", da, BV_TYPE_U8, 16, sp, org, bv_gen_slices, g);
+  bv_store *sa =
+      tu_make_store_fn(tu_dir, "aniso.bv", da, BV_TYPE_U8, 16, sp, org, bv_gen_slices, g);
   bv_gen_free(g);
-  bv_store *si = tu_make_store(tu_dir, "iso.bv", BV_GEN_MARSCHNER_LOBB, di, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *si =
+      tu_make_store(tu_dir, "iso.bv", BV_GEN_MARSCHNER_LOBB, di, BV_TYPE_U8, 0, 16, NULL);
   const bv_header *ha = bv_file_header(bv_store_file(sa)), *hi = bv_file_header(bv_store_file(si));
   const double views[][3] = {{0, 0, 1}, {90, 0, 1}, {0, 90, 1}, {35, 25, 0}, {120, -60, 0}};
   for (size_t v = 0; v < sizeof views / sizeof views[0]; v++)
@@ -343,7 +354,9 @@ static void test_anisotropic_spacing(void **state) {
         sum += ii[4 * i + 3];
       }
       assert_true(sum > 10);
-      if (worst > 1e-4) fail_msg("view %zu precision %d: anisotropic vs isotropic alpha off by %.2e", v, prec, worst);
+      if (worst > 1e-4)
+        fail_msg("view %zu precision %d: anisotropic vs isotropic alpha off by %.2e", v, prec,
+                 worst);
       free(ia);
       free(ii);
     }
@@ -356,7 +369,8 @@ static void test_anisotropic_spacing(void **state) {
 static void test_camera_positions(void **state) {
   (void)state;
   const uint64_t dims[3] = {32, 32, 32};
-  bv_store *s = tu_make_store(tu_dir, "ml2.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s =
+      tu_make_store(tu_dir, "ml2.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   const double a = 0.05;
   const struct {
     double eye_x, fov, path;
@@ -383,7 +397,8 @@ static void test_camera_positions(void **state) {
       tu_check_finite(img, 33 * 33);
       if (mode == BV_MODE_DVR) {
         double want = 1 - pow(1 - a, cams[k].path), got = img[4 * (16 * 33 + 16) + 3];
-        if (fabs(got - want) > 1e-5) fail_msg("camera %zu: centre alpha %.7f, want %.7f", k, got, want);
+        if (fabs(got - want) > 1e-5)
+          fail_msg("camera %zu: centre alpha %.7f, want %.7f", k, got, want);
       }
       free(img);
     }
@@ -396,24 +411,26 @@ static void test_camera_positions(void **state) {
 static void test_rays_on_brick_boundaries(void **state) {
   (void)state;
   const uint64_t dims[3] = {32, 32, 32};
-  bv_store *s = tu_make_store(tu_dir, "ml4.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s =
+      tu_make_store(tu_dir, "ml4.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   const double a = 0.05, diag = 32 * sqrt(3.0);
   const struct {
     double o[3], d[3], path;
   } rays[] = {
-      {{15.5, 10, 100}, {0, 0, -1}, 32},       /* in the face between bricks */
-      {{15.5, 15.5, 100}, {0, 0, -1}, 32},     /* along the edge of four bricks */
-      {{-0.5, 10, 100}, {0, 0, -1}, 32},       /* in the volume's face */
-      {{-0.5, -0.5, 100}, {0, 0, -1}, 32},     /* along the volume's edge */
-      {{31.5, 31.5, -100}, {0, 0, 1}, 32},     /* the opposite edge, upwards */
-      {{100, 15.5, 15.5}, {-1, 0, 0}, 32},     /* along x through the centre edge */
-      {{-50, -50, -50}, {1, 1, 1}, diag},      /* through every brick corner on the diagonal */
+      {{15.5, 10, 100}, {0, 0, -1}, 32},        /* in the face between bricks */
+      {{15.5, 15.5, 100}, {0, 0, -1}, 32},      /* along the edge of four bricks */
+      {{-0.5, 10, 100}, {0, 0, -1}, 32},        /* in the volume's face */
+      {{-0.5, -0.5, 100}, {0, 0, -1}, 32},      /* along the volume's edge */
+      {{31.5, 31.5, -100}, {0, 0, 1}, 32},      /* the opposite edge, upwards */
+      {{100, 15.5, 15.5}, {-1, 0, 0}, 32},      /* along x through the centre edge */
+      {{-50, -50, -50}, {1, 1, 1}, diag},       /* through every brick corner on the diagonal */
       {{81.5, 81.5, -50.5}, {-1, -1, 1}, diag}, /* the other diagonal */
   };
   const struct {
     bv_precision prec;
     bv_interp interp;
-  } cfg[] = {{BV_PRECISION_FLOAT, BV_INTERP_LINEAR}, {BV_PRECISION_DOUBLE, BV_INTERP_CUBIC},
+  } cfg[] = {{BV_PRECISION_FLOAT, BV_INTERP_LINEAR},
+             {BV_PRECISION_DOUBLE, BV_INTERP_CUBIC},
              {BV_PRECISION_FLOAT, BV_INTERP_NEAREST}};
   for (size_t k = 0; k < sizeof rays / sizeof rays[0]; k++)
     for (size_t c = 0; c < 3; c++)
@@ -452,7 +469,8 @@ static void test_rays_on_brick_boundaries(void **state) {
 static void test_jitter_and_presets(void **state) {
   (void)state;
   const uint64_t dims[3] = {32, 32, 32};
-  bv_store *s = tu_make_store(tu_dir, "ml3.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s =
+      tu_make_store(tu_dir, "ml3.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_scene sc;
   bv_scene_defaults(&sc);
@@ -545,10 +563,14 @@ static void test_field_matches_grid(void **state) {
 
 int main(int argc, char **argv) {
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_convergence_second_order), cmocka_unit_test(test_sweep_nonconstant),
-      cmocka_unit_test(test_long_ray_float),          cmocka_unit_test(test_data_extremes),
-      cmocka_unit_test(test_one_voxel_thick),         cmocka_unit_test(test_anisotropic_spacing),
-      cmocka_unit_test(test_camera_positions),        cmocka_unit_test(test_rays_on_brick_boundaries),
+      cmocka_unit_test(test_convergence_second_order),
+      cmocka_unit_test(test_sweep_nonconstant),
+      cmocka_unit_test(test_long_ray_float),
+      cmocka_unit_test(test_data_extremes),
+      cmocka_unit_test(test_one_voxel_thick),
+      cmocka_unit_test(test_anisotropic_spacing),
+      cmocka_unit_test(test_camera_positions),
+      cmocka_unit_test(test_rays_on_brick_boundaries),
       cmocka_unit_test(test_jitter_and_presets),
       cmocka_unit_test(test_field_matches_grid),
   };

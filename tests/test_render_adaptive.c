@@ -49,8 +49,10 @@ static void within_tolerance(bv_store *s, const char *what) {
       double worst = 0;
       for (int i = 0; i < 4 * W * W; i++) worst = fmax(worst, fabs(img[i] - ref[i]));
       print_message("%s view %d tolerance %.3f: worst error %.5f, samples %llu of %llu\n", what, v,
-                    sc.adaptive_tolerance, worst, (unsigned long long)ad.samples, (unsigned long long)fixed.samples);
-      if (worst > sc.adaptive_tolerance) fail_msg("%s: error %.5f over the tolerance %.3f", what, worst, sc.adaptive_tolerance);
+                    sc.adaptive_tolerance, worst, (unsigned long long)ad.samples,
+                    (unsigned long long)fixed.samples);
+      if (worst > sc.adaptive_tolerance)
+        fail_msg("%s: error %.5f over the tolerance %.3f", what, worst, sc.adaptive_tolerance);
       assert_true(ad.samples < fixed.samples);
       free(ref);
       free(img);
@@ -60,7 +62,8 @@ static void within_tolerance(bv_store *s, const char *what) {
 static void test_marschner_lobb(void **state) {
   (void)state;
   const uint64_t dims[3] = {64, 64, 64};
-  bv_store *s = tu_make_store(tu_dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s =
+      tu_make_store(tu_dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   within_tolerance(s, "Marschner-Lobb");
   bv_store_close(s);
 }
@@ -100,7 +103,8 @@ static void test_constant_exact_and_off(void **state) {
 }
 
 int main(int argc, char **argv) {
-  const struct CMUnitTest tests[] = {cmocka_unit_test(test_marschner_lobb), cmocka_unit_test(test_blobs),
+  const struct CMUnitTest tests[] = {cmocka_unit_test(test_marschner_lobb),
+                                     cmocka_unit_test(test_blobs),
                                      cmocka_unit_test(test_constant_exact_and_off)};
   return TU_RENDER_MAIN(tests);
 }

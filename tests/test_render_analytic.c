@@ -23,7 +23,6 @@
 #include "bv_writer.h"
 #include "tu_render.h"
 
-
 static bv_store *make_store(const char *name, bv_gen_shape shape, const uint64_t dims[3],
                             bv_type type, double value, uint32_t B, const double spacing[3]) {
   return tu_make_store(tu_dir, name, shape, dims, type, value, B, spacing);
@@ -138,7 +137,8 @@ static void test_sphere_iso_radius(void **state) {
       hits++;
       /* ortho: every ray has direction fwd; its origin is on the eye plane. */
       int px = i % 64, py = i / 64;
-      double sx = 2.0 * (px + 0.5) / 64 - 1, sy = 1 - 2.0 * (py + 0.5) / 64, hh = cam.ortho_height / 2;
+      double sx = 2.0 * (px + 0.5) / 64 - 1, sy = 1 - 2.0 * (py + 0.5) / 64,
+             hh = cam.ortho_height / 2;
       double right[3], up[3], f[3] = {fwd[0] / fl, fwd[1] / fl, fwd[2] / fl};
       right[0] = f[1] * cam.up[2] - f[2] * cam.up[1];
       right[1] = f[2] * cam.up[0] - f[0] * cam.up[2];
@@ -157,7 +157,8 @@ static void test_sphere_iso_radius(void **state) {
       worst = fmax(worst, fabs(sqrt(r2) - R));
     }
     assert_true(hits > 200);
-    if (worst > 0.01) fail_msg("axis %d: iso-surface off the analytic radius by %.4f voxel", axis, worst);
+    if (worst > 0.01)
+      fail_msg("axis %d: iso-surface off the analytic radius by %.4f voxel", axis, worst);
     free(img);
     free(depth);
   }
@@ -239,15 +240,15 @@ static void test_awkward_cameras_finite(void **state) {
     double eye[3], target[3];
     int ortho;
   } cams[] = {
-      {{100, 23.5, 23.5}, {0, 23.5, 23.5}, 0},   /* along -x through the centre */
-      {{23.5, 23.5, 200}, {23.5, 23.5, 0}, 1},   /* straight down, ortho */
-      {{15.5, 15.5, 100}, {15.5, 15.5, 0}, 1},   /* along a brick edge (x = y = 15.5) */
-      {{15.5, -40, 15.5}, {15.5, 10, 15.5}, 0},  /* along a brick face line */
-      {{20, 20, 20}, {30, 25, 22}, 0},           /* camera inside the volume */
-      {{15.5, 20, 20}, {40, 20, 20}, 0},         /* camera on a brick face */
-      {{-0.5, -0.5, -0.5}, {47, 47, 47}, 0},     /* from a corner, through brick corners */
+      {{100, 23.5, 23.5}, {0, 23.5, 23.5}, 0},     /* along -x through the centre */
+      {{23.5, 23.5, 200}, {23.5, 23.5, 0}, 1},     /* straight down, ortho */
+      {{15.5, 15.5, 100}, {15.5, 15.5, 0}, 1},     /* along a brick edge (x = y = 15.5) */
+      {{15.5, -40, 15.5}, {15.5, 10, 15.5}, 0},    /* along a brick face line */
+      {{20, 20, 20}, {30, 25, 22}, 0},             /* camera inside the volume */
+      {{15.5, 20, 20}, {40, 20, 20}, 0},           /* camera on a brick face */
+      {{-0.5, -0.5, -0.5}, {47, 47, 47}, 0},       /* from a corner, through brick corners */
       {{5000, 4000, 3000}, {23.5, 23.5, 23.5}, 0}, /* far away */
-      {{60, -10, 47.5}, {-10, 60, 47.5}, 0},     /* grazing the top face */
+      {{60, -10, 47.5}, {-10, 60, 47.5}, 0},       /* grazing the top face */
   };
   for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP; mode++)
     for (size_t k = 0; k < sizeof cams / sizeof cams[0]; k++) {
@@ -307,7 +308,8 @@ static void test_tile_lists_match_walk(void **state) {
     bv_camera_orbit(h, 360 * u[0], 180 * u[1] - 90, 0, 20 + 60 * u[2], k % 4 == 3, &cam);
     if (k % 3 == 0) /* the eye inside the volume or near it, or on a brick face */
       for (int a3 = 0; a3 < 3; a3++)
-        cam.eye[a3] = k % 6 == 0 ? 16.0 * (1 + (int)(3 * u[3 + a3])) - 0.5 : (1.4 * u[3 + a3] - 0.2) * dims[a3];
+        cam.eye[a3] = k % 6 == 0 ? 16.0 * (1 + (int)(3 * u[3 + a3])) - 0.5
+                                 : (1.4 * u[3 + a3] - 0.2) * dims[a3];
     bv_frame_stats st1, st0;
     bv_diag d;
     assert_int_equal(bv_render_frame(s, &sc, &cam, a, NULL, &st1, &d), 0);
@@ -366,8 +368,8 @@ static void test_simd_matches_scalar(void **state) {
         }
         const double tol = sc.ert < 1 ? 2e-3 : 2e-5;
         if (worst > tol || sum / (4 * W * H) > 1e-5)
-          fail_msg("%s view %zu variant %d: 8-wide vs scalar differ by %.3g (mean %.3g)", names[t], v,
-                   variant, worst, sum / (4 * W * H));
+          fail_msg("%s view %zu variant %d: 8-wide vs scalar differ by %.3g (mean %.3g)", names[t],
+                   v, variant, worst, sum / (4 * W * H));
         assert_true(seen > 1); /* the volume is in the picture */
         free(a);
         free(b);
@@ -391,7 +393,8 @@ static void test_cell_leaps_change_nothing(void **state) {
   const double views[][3] = {{35, 20, 1}, {0, 0, 0.37}, {90, 0, 2.5}, {123, -47, 0.6}};
   const int W = 72, H = 64;
   for (size_t t = 0; t < 2 * 3; t++) {
-    bv_store *s = make_store(names[t % 2], BV_GEN_BLOBS, dims, types[t % 2], 0, bricks[t / 2], NULL);
+    bv_store *s =
+        make_store(names[t % 2], BV_GEN_BLOBS, dims, types[t % 2], 0, bricks[t / 2], NULL);
     const bv_header *h = bv_file_header(bv_store_file(s));
     for (size_t v = 0; v < sizeof views / sizeof views[0]; v++) {
       bv_scene sc;
@@ -430,8 +433,10 @@ static void test_cell_leaps_change_nothing(void **state) {
       for (int i = 0; i < W * H; i++) seen += b[4 * i + 3];
       assert_true(seen > 1); /* the band is in the picture */
       /* (Leaps two samples too far fail here, checked; one stays inside the margin.) */
-      if (bv_render_has_simd()) assert_true(st1.samples_leapt > 0); /* the leaps happened */
-      else assert_int_equal(st1.samples_leapt, 0);
+      if (bv_render_has_simd())
+        assert_true(st1.samples_leapt > 0); /* the leaps happened */
+      else
+        assert_int_equal(st1.samples_leapt, 0);
       free(a);
       free(b);
     }
@@ -441,10 +446,14 @@ static void test_cell_leaps_change_nothing(void **state) {
 
 int main(int argc, char **argv) {
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_constant_volume_any_step), cmocka_unit_test(test_ramp_closed_form),
-      cmocka_unit_test(test_sphere_iso_radius),        cmocka_unit_test(test_skip_threads_identical),
-      cmocka_unit_test(test_no_seams),                 cmocka_unit_test(test_awkward_cameras_finite),
-      cmocka_unit_test(test_simd_matches_scalar),      cmocka_unit_test(test_cell_leaps_change_nothing),
+      cmocka_unit_test(test_constant_volume_any_step),
+      cmocka_unit_test(test_ramp_closed_form),
+      cmocka_unit_test(test_sphere_iso_radius),
+      cmocka_unit_test(test_skip_threads_identical),
+      cmocka_unit_test(test_no_seams),
+      cmocka_unit_test(test_awkward_cameras_finite),
+      cmocka_unit_test(test_simd_matches_scalar),
+      cmocka_unit_test(test_cell_leaps_change_nothing),
       cmocka_unit_test(test_tile_lists_match_walk),
   };
   return TU_RENDER_MAIN(tests);

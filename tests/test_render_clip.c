@@ -23,7 +23,6 @@
 #include "bv_test_util.h"
 #include "tu_render.h"
 
-
 static void scene_for(bv_scene *sc, uint32_t w) {
   bv_scene_defaults(sc);
   sc->width = sc->height = w;
@@ -65,7 +64,8 @@ static void test_constant_volume_clipped(void **state) {
         covered++;
         const double tol = prec ? 1e-7 : 1e-6; /* the image is float either way */
         if (fabs(img[4 * i + 3] - want) > tol || fabs(img[4 * i] - 0.6 * want) > tol)
-          fail_msg("clip %d precision %d: pixel %d alpha %.9f, want %.9f", c, prec, i, img[4 * i + 3], want);
+          fail_msg("clip %d precision %d: pixel %d alpha %.9f, want %.9f", c, prec, i,
+                   img[4 * i + 3], want);
       }
       assert_true(covered > 200);
       free(img);
@@ -97,7 +97,8 @@ static void test_plane_equals_zeroed_volume(void **state) {
     zeroed z = {NULL, k};
     bv_diag d;
     assert_int_equal(bv_gen_new(BV_GEN_BLOBS, dims, BV_TYPE_U8, 0, 3, &z.g, &d), 0);
-    s[k] = tu_make_store_fn(tu_dir, k ? "zeroed.bv" : "blobs.bv", dims, BV_TYPE_U8, 16, NULL, NULL, zeroed_slices, &z);
+    s[k] = tu_make_store_fn(tu_dir, k ? "zeroed.bv" : "blobs.bv", dims, BV_TYPE_U8, 16, NULL, NULL,
+                            zeroed_slices, &z);
     bv_gen_free(z.g);
   }
   const bv_header *h = bv_file_header(bv_store_file(s[0]));
@@ -144,7 +145,8 @@ static void test_plane_equals_zeroed_volume(void **state) {
 static void test_bricks_outside_not_acquired(void **state) {
   (void)state;
   const uint64_t dims[3] = {64, 64, 64};
-  bv_store *s = tu_make_store(tu_dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *s =
+      tu_make_store(tu_dir, "ml.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
   const bv_header *h = bv_file_header(bv_store_file(s));
   bv_camera cam;
   bv_camera_orbit(h, 30, 25, 0, 30, 0, &cam);
@@ -211,8 +213,9 @@ static void test_iso_only_in_kept_region(void **state) {
 }
 
 int main(int argc, char **argv) {
-  const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_constant_volume_clipped), cmocka_unit_test(test_plane_equals_zeroed_volume),
-      cmocka_unit_test(test_bricks_outside_not_acquired), cmocka_unit_test(test_iso_only_in_kept_region)};
+  const struct CMUnitTest tests[] = {cmocka_unit_test(test_constant_volume_clipped),
+                                     cmocka_unit_test(test_plane_equals_zeroed_volume),
+                                     cmocka_unit_test(test_bricks_outside_not_acquired),
+                                     cmocka_unit_test(test_iso_only_in_kept_region)};
   return TU_RENDER_MAIN(tests);
 }

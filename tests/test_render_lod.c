@@ -32,8 +32,8 @@ static const double sp[3] = {1, 1.25, 1.5}, org[3] = {3, -1, 2};
 
 static bv_type build_type = BV_TYPE_U8; /* what build writes */
 
-static void build(const char *path, uint32_t levels, bv_slice_fn fn, void *ctx, const uint64_t *dd, const double *s,
-                  const double *o) {
+static void build(const char *path, uint32_t levels, bv_slice_fn fn, void *ctx, const uint64_t *dd,
+                  const double *s, const double *o) {
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
   p.type = build_type;
   memcpy(p.dims, dd, sizeof p.dims);
@@ -122,8 +122,10 @@ static void test_level_equals_its_extract(void **state) {
       float *got = tu_render(sl, &sc, &cam, NULL);
       bv_scene su = sc;
       su.opacity_unit = fmin(sp[0], fmin(sp[1], sp[2])); /* level 0's voxel */
-      const double m = (double)(1u << l), c = 0.5 * (m - 1); /* the extract's voxels are level l's */
-      for (int q = 0; q < 3; q++) su.clip.lo[q] = (sc.clip.lo[q] - c) / m, su.clip.hi[q] = (sc.clip.hi[q] - c) / m;
+      const double m = (double)(1u << l),
+                   c = 0.5 * (m - 1); /* the extract's voxels are level l's */
+      for (int q = 0; q < 3; q++)
+        su.clip.lo[q] = (sc.clip.lo[q] - c) / m, su.clip.hi[q] = (sc.clip.hi[q] - c) / m;
       if (su.clip.nplanes) su.clip.plane[0][3] = (sc.clip.plane[0][3] - 2 * c) / m;
       float *want = tu_render(sx, &su, &cam, NULL);
       double sum = 0, diff0 = 0;
@@ -132,7 +134,9 @@ static void test_level_equals_its_extract(void **state) {
       assert_true(diff0 > 0); /* a coarser level is another picture */
       if (memcmp(got, want, sizeof(float) * 4 * W * H) != 0)
         fail_msg("variant %d level %u: the level and its extract differ", variant, l);
-      if (variant != 2 && variant != 3) { /* without the unit, the extract is more transparent (MIP has no opacity) */
+      if (variant != 2 &&
+          variant !=
+              3) { /* without the unit, the extract is more transparent (MIP has no opacity) */
         float *thin = tu_render(sx, &sc, &cam, NULL);
         double ag = 0, at = 0;
         for (int i = 0; i < W * H; i++) ag += got[4 * i + 3], at += thin[4 * i + 3];
@@ -188,14 +192,16 @@ static bv_store *open_all(const char *path) {
 
 /* Pixels a voxel of level l spans at the nearest point of level l's brick x
  * (the rule, computed here from the header alone). */
-static double projected(const bv_header *h, const bv_camera *cam, uint32_t hpx, uint32_t l, const uint32_t x[3]) {
+static double projected(const bv_header *h, const bv_camera *cam, uint32_t hpx, uint32_t l,
+                        const uint32_t x[3]) {
   const double v = (double)(1u << l) * fmax(h->spacing[0], fmax(h->spacing[1], h->spacing[2]));
   if (cam->ortho) return hpx * v / cam->ortho_height;
   double d2 = 0;
   for (int a = 0; a < 3; a++) {
     const double span = (double)h->brick * (double)(1u << l);
     const double lo = h->origin[a] + (x[a] * span - 0.5) * h->spacing[a];
-    const double hi = h->origin[a] + (fmin((x[a] + 1) * span, (double)h->dims[a]) - 0.5) * h->spacing[a];
+    const double hi =
+        h->origin[a] + (fmin((x[a] + 1) * span, (double)h->dims[a]) - 0.5) * h->spacing[a];
     const double e = cam->eye[a], q = e < lo ? lo - e : e > hi ? e - hi : 0;
     d2 += q * q;
   }
@@ -217,7 +223,8 @@ static void test_auto_levels_follow_the_rule(void **state) {
   assert_true(nl >= 3);
   uint8_t *lev = malloc(h->nbricks);
   int mixed = 0;
-  const double dist[] = {300, 450, 600, 800, 1100, 1500, 2000}, pix[] = {0.5, 1, 1.5, 2, 3, 4, 6, 8};
+  const double dist[] = {300, 450, 600, 800, 1100, 1500, 2000},
+               pix[] = {0.5, 1, 1.5, 2, 3, 4, 6, 8};
   for (int ortho = 0; ortho < 2; ortho++)
     for (size_t di = 0; di < sizeof dist / sizeof dist[0]; di++)
       for (size_t pi = 0; pi < sizeof pix / sizeof pix[0]; pi++) {
@@ -242,11 +249,14 @@ static void test_auto_levels_follow_the_rule(void **state) {
           for (uint32_t m = l + 1; m < nl; m++) { /* each coarser level was too coarse here */
             for (int a = 0; a < 3; a++) x[a] = c[a] >> m;
             if (!(projected(h, &cam, sc.height, m, x) > sc.lod_pixels * (1 - 1e-12)))
-              fail_msg("brick %llu at level %u: level %u was fine enough", (unsigned long long)b, l, m);
+              fail_msg("brick %llu at level %u: level %u was fine enough", (unsigned long long)b, l,
+                       m);
           }
         }
-        if (ortho) assert_int_equal(seen & (seen - 1), 0); /* one level: the voxel spans alike everywhere */
-        else mixed += (seen & (seen - 1)) != 0;
+        if (ortho)
+          assert_int_equal(seen & (seen - 1), 0); /* one level: the voxel spans alike everywhere */
+        else
+          mixed += (seen & (seen - 1)) != 0;
         assert_int_equal(bv_render_lod_levels(s0, &sc, &cam, lev, &d), 0);
         for (uint64_t b = 0; b < h->nbricks; b++) assert_int_equal(lev[b], 0);
       }
@@ -292,8 +302,10 @@ static void test_auto_no_crack_on_a_ramp(void **state) {
     sc.ert = 1;
     sc.lod_pixels = 2;
     sc.jitter = variant & 1;
-    if (variant < 2) tu_tf_const(&sc.tf, 0.7, 0.05);
-    else bv_tf_default(h, &sc.tf);
+    if (variant < 2)
+      tu_tf_const(&sc.tf, 0.7, 0.05);
+    else
+      bv_tf_default(h, &sc.tf);
     assert_true(mixed_levels(s, &sc, &cam));
     float *a = tu_render(s0, &sc, &cam, NULL), *b = tu_render(s, &sc, &cam, NULL);
     double worst = 0, sum = 0;
@@ -302,7 +314,8 @@ static void test_auto_no_crack_on_a_ramp(void **state) {
       sum += a[i];
     }
     assert_true(sum > 100);
-    if (worst > (variant < 2 ? 1e-6 : 1e-3)) fail_msg("variant %d: largest difference %g", variant, worst);
+    if (worst > (variant < 2 ? 1e-6 : 1e-3))
+      fail_msg("variant %d: largest difference %g", variant, worst);
     free(a);
     free(b);
   }
@@ -341,7 +354,8 @@ static void test_auto_between_levels_on_ml(void **state) {
     float *m = tu_render(s, &sc, &cam, NULL), *c = tu_render(s1, &sc, &cam, NULL);
     double em = 0, ec = 0;
     for (size_t i = 0; i < n; i++) em += pow(m[i] - a[i], 2), ec += pow(c[i] - a[i], 2);
-    if (!(em > 0 && em < ec)) fail_msg("variant %d: squared error %g mixed, %g at level 1", variant, em, ec);
+    if (!(em > 0 && em < ec))
+      fail_msg("variant %d: squared error %g mixed, %g at level 1", variant, em, ec);
     free(a);
     free(same);
     free(m);

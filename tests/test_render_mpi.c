@@ -30,7 +30,8 @@ static char path[4200], dir[4000];
 
 /* Rank 0: the picture img of scene sc equals the single-rank one (one
  * thread, the store opened alone), which shows something. */
-static void same_as_one_rank(bv_store *self, bv_scene *sc, const bv_camera *cam, const float *img, float *ref) {
+static void same_as_one_rank(bv_store *self, bv_scene *sc, const bv_camera *cam, const float *img,
+                             float *ref) {
   bv_diag d;
   sc->threads = 1;
   assert_int_equal(bv_render_frame(self, sc, cam, ref, NULL, NULL, &d), 0);
@@ -53,12 +54,15 @@ static void test_identical_to_single_rank(void **state) {
   const uint32_t W = 120, H = 90;
   uint64_t fetched_local = 0;
   float *img = malloc(sizeof(float) * 4 * W * H), *ref = malloc(sizeof(float) * 4 * W * H);
-  /* + 1: DVR clipped, + 2: two isos, + 3: shaded, shadows, + 4: shaded (the wide kernels), + 5: adaptive */
+  /* + 1: DVR clipped, + 2: two isos, + 3: shaded, shadows, + 4: shaded (the wide kernels), + 5:
+   * adaptive */
   for (int mode = BV_MODE_DVR; mode <= BV_MODE_MIP + 5; mode++)
     for (int threads = 1; threads <= 2; threads++) {
       bv_scene sc;
       bv_scene_defaults(&sc);
-      sc.mode = mode == BV_MODE_MIP + 2 ? BV_MODE_ISO : mode > BV_MODE_MIP ? BV_MODE_DVR : (bv_mode)mode;
+      sc.mode = mode == BV_MODE_MIP + 2 ? BV_MODE_ISO
+                : mode > BV_MODE_MIP    ? BV_MODE_DVR
+                                        : (bv_mode)mode;
       if (mode == BV_MODE_MIP + 3) { /* the light grid's rays fetch remote bricks too */
         sc.shade.on = sc.shadows = 1;
         sc.shade.light_set = 1;
@@ -179,13 +183,14 @@ static void test_cancelled_frame_ends_everywhere(void **state) {
   float *img = rank == 0 ? malloc(sizeof(float) * 4 * 96 * 80) : NULL;
   cancel_count cc = {0, rank == 0 ? 3 : 0};
   bv_frame_stats st;
-  assert_int_equal(bv_render_frame_cancellable(s, &sc, &cam, img, NULL, &st, cancel_after, &cc, &d), 0);
+  assert_int_equal(bv_render_frame_cancellable(s, &sc, &cam, img, NULL, &st, cancel_after, &cc, &d),
+                   0);
   const uint64_t rendered = tu_mpi_sum(st.tiles), cancelled = tu_mpi_sum(st.tiles_cancelled);
-  if (bv_store_transport(s) == BV_TRANSPORT_RR && nranks > 1) { /* rank 0's callback answers for all */
+  if (bv_store_transport(s) == BV_TRANSPORT_RR &&
+      nranks > 1) { /* rank 0's callback answers for all */
     assert_true(rendered <= 3);
     if (rank != 0) assert_int_equal(cc.calls, 0);
-  }
-  else
+  } else
     assert_true(st.tiles <= (uint64_t)cc.allow); /* every tile rendered was asked about first */
   assert_int_equal(rendered + cancelled, ntiles);
   assert_true(cancelled > 0);
@@ -207,7 +212,7 @@ static void test_levels_identical_to_single_rank(void **state) {
     bv_diag d;
     bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
     o.transport = (bv_transport)tu_mpi_transport();
-  o.transport = (bv_transport)tu_mpi_transport();
+    o.transport = (bv_transport)tu_mpi_transport();
     o.level = l;
     assert_int_equal(bv_store_open(path, MPI_COMM_WORLD, &o, &s, &d), 0);
     if (rank == 0) assert_int_equal(bv_store_open(path, MPI_COMM_SELF, &o, &self, &d), 0);
@@ -245,7 +250,7 @@ static void test_auto_levels_identical_to_single_rank(void **state) {
     bv_diag d;
     bv_store_options o = BV_STORE_OPTIONS_DEFAULTS;
     o.transport = (bv_transport)tu_mpi_transport();
-  o.transport = (bv_transport)tu_mpi_transport();
+    o.transport = (bv_transport)tu_mpi_transport();
     o.all_levels = 1;
     o.share_node = share;
     if (share) o.cache_bytes = 1; /* a fetch would need the cache: none happens */
@@ -263,7 +268,8 @@ static void test_auto_levels_identical_to_single_rank(void **state) {
       bv_tf_default(h, &sc.tf);
       bv_camera cam;
       bv_camera_orbit(h, 60, 20, 140, 30, 0, &cam);
-      assert_int_equal(bv_render_lod_levels(s, &sc, &cam, lev, &d), 0); /* local, the same everywhere */
+      assert_int_equal(bv_render_lod_levels(s, &sc, &cam, lev, &d),
+                       0); /* local, the same everywhere */
       uint32_t seen = 0;
       for (uint64_t b = 0; b < h->nbricks; b++) seen |= 1u << lev[b];
       assert_true((seen & (seen - 1)) != 0);

@@ -105,7 +105,8 @@ static void highlight(bv_store *s, const double *light, double *u, double *v) {
 
 static void test_specular_where_blinn_phong_puts_it(void **state) {
   (void)state;
-  bv_store *s = tu_make_store(tu_dir, "sphere16b.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
+  bv_store *s =
+      tu_make_store(tu_dir, "sphere16b.bv", BV_GEN_SPHERE, dims, BV_TYPE_F32, 0, 16, NULL);
   const double px = 113.0 / W * 1.1; /* a pixel and a little, in voxels */
   double u, v;
   highlight(s, NULL, &u, &v); /* headlight: h = v, the sphere's centre */
@@ -116,15 +117,16 @@ static void test_specular_where_blinn_phong_puts_it(void **state) {
   const double l[3] = {1, 0, 1};
   highlight(s, l, &u, &v);
   const double want = R * sin(M_PI / 8);
-  if (fabs(u) > px || fabs(v - want) > px) fail_msg("highlight at (%.2f, %.2f), want (0, %.2f)", u, v, want);
+  if (fabs(u) > px || fabs(v - want) > px)
+    fail_msg("highlight at (%.2f, %.2f), want (0, %.2f)", u, v, want);
   bv_store_close(s);
 }
 
 /* Scene sc through stores a (bricks of 16) and b (one brick of 64) with the
  * same camera: the picture shows something (its sum over min_sum) and the
  * two differ by at most tol anywhere (no brightness step where bricks meet). */
-static void same_across_bricks(bv_store *a, bv_store *b, const bv_scene *sc, double min_sum, double tol,
-                               const char *what) {
+static void same_across_bricks(bv_store *a, bv_store *b, const bv_scene *sc, double min_sum,
+                               double tol, const char *what) {
   bv_camera cam;
   bv_camera_orbit(bv_file_header(bv_store_file(a)), 35, 20, 0, 30, 0, &cam);
   float *ia = tu_render(a, sc, &cam, NULL), *ib = tu_render(b, sc, &cam, NULL);
@@ -205,12 +207,15 @@ static void test_nested_isosurfaces(void **state) {
       if (rho < 0.5 * Ri) { /* red in front of blue, each lit as the iso-surfaces are (headlight) */
         centre++;
         const double co = sqrt(1 - rho * rho / (Ro * Ro)), ci = sqrt(1 - rho * rho / (Ri * Ri));
-        const double lo[3] = {fmin(1, 0.25 + 0.65 * co + 0.35 * pow(co, 40)), 0.35 * pow(co, 40), 0.35 * pow(co, 40)};
-        const double li[3] = {0.35 * pow(ci, 40), 0.35 * pow(ci, 40), fmin(1, 0.25 + 0.65 * ci + 0.35 * pow(ci, 40))};
+        const double lo[3] = {fmin(1, 0.25 + 0.65 * co + 0.35 * pow(co, 40)), 0.35 * pow(co, 40),
+                              0.35 * pow(co, 40)};
+        const double li[3] = {0.35 * pow(ci, 40), 0.35 * pow(ci, 40),
+                              fmin(1, 0.25 + 0.65 * ci + 0.35 * pow(ci, 40))};
         assert_float_equal(px[3], 1.0, 1e-6);
         for (int c = 0; c < 3; c++)
           if (fabs(px[c] - (0.5 * lo[c] + 0.5 * li[c])) > 0.02)
-            fail_msg("pixel (%d, %d) channel %d: %.4f, want %.4f", x, y, c, px[c], 0.5 * lo[c] + 0.5 * li[c]);
+            fail_msg("pixel (%d, %d) channel %d: %.4f, want %.4f", x, y, c, px[c],
+                     0.5 * lo[c] + 0.5 * li[c]);
         /* the first hit is the outer surface, Ro - sqrt(Ro^2 - rho^2) behind the sphere's front */
         const double front = depth[y * W + x] - depth[(W / 2) * W + W / 2];
         assert_true(fabs(front - (Ro - sqrt(Ro * Ro - rho * rho)) + 0) < 1.5);
@@ -274,8 +279,8 @@ static void test_wide_shading_matches_scalar(void **state) {
           seen += b[i];
         }
         if (worst > 2e-3 || sum / (4 * WW * HH) > 5e-5)
-          fail_msg("%s view %zu variant %d: wide vs scalar shading differ by %.3g (mean %.3g)", names[t], v,
-                   variant, worst, sum / (4 * WW * HH));
+          fail_msg("%s view %zu variant %d: wide vs scalar shading differ by %.3g (mean %.3g)",
+                   names[t], v, variant, worst, sum / (4 * WW * HH));
         assert_true(seen > 1);
         free(a);
         free(a8);
@@ -284,8 +289,10 @@ static void test_wide_shading_matches_scalar(void **state) {
     bv_store_close(s);
   }
   /* no seam: bricks of 16 and one brick of 64, u8, in the wide kernel */
-  bv_store *a = tu_make_store(tu_dir, "wsph16.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
-  bv_store *b = tu_make_store(tu_dir, "wsph64.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 64, NULL);
+  bv_store *a =
+      tu_make_store(tu_dir, "wsph16.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 16, NULL);
+  bv_store *b =
+      tu_make_store(tu_dir, "wsph64.bv", BV_GEN_MARSCHNER_LOBB, dims, BV_TYPE_U8, 0, 64, NULL);
   bv_scene sc;
   bv_scene_defaults(&sc);
   sc.width = sc.height = W;
@@ -296,9 +303,11 @@ static void test_wide_shading_matches_scalar(void **state) {
 }
 
 int main(int argc, char **argv) {
-  const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_lambert_sphere), cmocka_unit_test(test_specular_where_blinn_phong_puts_it),
-      cmocka_unit_test(test_no_seams_at_brick_borders), cmocka_unit_test(test_gradient_opacity_and_off),
-      cmocka_unit_test(test_nested_isosurfaces), cmocka_unit_test(test_wide_shading_matches_scalar)};
+  const struct CMUnitTest tests[] = {cmocka_unit_test(test_lambert_sphere),
+                                     cmocka_unit_test(test_specular_where_blinn_phong_puts_it),
+                                     cmocka_unit_test(test_no_seams_at_brick_borders),
+                                     cmocka_unit_test(test_gradient_opacity_and_off),
+                                     cmocka_unit_test(test_nested_isosurfaces),
+                                     cmocka_unit_test(test_wide_shading_matches_scalar)};
   return TU_RENDER_MAIN(tests);
 }

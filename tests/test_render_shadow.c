@@ -71,13 +71,16 @@ static void compare(const double light[3], double want) {
   int checked = 0;
   for (int py = 0; py < W; py++)
     for (int px = 0; px < W; px++) {
-      const double x = 31.5 + (2.0 * (px + 0.5) / W - 1) * hh, y = 15.5 + (1 - 2.0 * (py + 0.5) / W) * hh;
-      if (!(x > 9 && x < 22 && y > 1 && y < 30)) continue; /* inside the block, away from its faces */
+      const double x = 31.5 + (2.0 * (px + 0.5) / W - 1) * hh,
+                   y = 15.5 + (1 - 2.0 * (py + 0.5) / W) * hh;
+      if (!(x > 9 && x < 22 && y > 1 && y < 30))
+        continue; /* inside the block, away from its faces */
       const float *p = iw + 4 * (py * W + px), *q = io + 4 * (py * W + px);
       assert_true(q[0] > 0.01);
       assert_float_equal(p[3], q[3], 1e-6); /* shadows darken; they do not change opacity */
       if (fabs(p[0] / q[0] - want) > 1e-4 * want)
-        fail_msg("pixel (%d, %d) at x %.1f: shadowed / unshadowed %.6f, want %.6f", px, py, x, p[0] / q[0], want);
+        fail_msg("pixel (%d, %d) at x %.1f: shadowed / unshadowed %.6f, want %.6f", px, py, x,
+                 p[0] / q[0], want);
       checked++;
     }
   assert_true(checked > 100);

@@ -67,8 +67,8 @@ static void test_flags_equal_fields(void **state) {
 /* Who may set a field: the run's own fields not from the network. */
 static void test_who_may_set(void **state) {
   (void)state;
-  const char *run[] = {"{\"threads\": 2}", "{\"frames\": 2}", "{\"rotate\": 2}", "{\"cache_mb\": 2}",
-                       "{\"lod\": 1}"};
+  const char *run[] = {"{\"threads\": 2}", "{\"frames\": 2}", "{\"rotate\": 2}",
+                       "{\"cache_mb\": 2}", "{\"lod\": 1}"};
   for (size_t i = 0; i < sizeof run / sizeof run[0]; i++) {
     bv_scene_doc doc;
     bv_diag d;
@@ -80,9 +80,11 @@ static void test_who_may_set(void **state) {
   bv_scene_doc doc;
   bv_diag d;
   bv_scene_doc_defaults(&doc);
-  assert_int_equal(bv_scene_doc_parse("{\"tf\": \"x.json\"}", "scene", 0, BV_FROM_NET, &doc, &d), BV_EINVAL);
+  assert_int_equal(bv_scene_doc_parse("{\"tf\": \"x.json\"}", "scene", 0, BV_FROM_NET, &doc, &d),
+                   BV_EINVAL);
   assert_non_null(strstr(d.msg, "inline"));
-  assert_int_equal(bv_scene_doc_parse("{\"width\": 64, \"time\": 0}", "scene", 0, BV_FROM_NET, &doc, &d), 0);
+  assert_int_equal(
+      bv_scene_doc_parse("{\"width\": 64, \"time\": 0}", "scene", 0, BV_FROM_NET, &doc, &d), 0);
 }
 
 /* JSON out reads back to the same document, with every field changed. */
@@ -91,11 +93,12 @@ static void test_json_round_trip(void **state) {
   bv_scene_doc a, b;
   bv_diag d;
   bv_scene_doc_defaults(&a);
-  const char *doc = "{\"width\": 97, \"height\": 31, \"mode\": \"iso\", \"iso\": 0.1, \"azimuth\": 1e-3, "
-                    "\"step\": 0.3, \"interp\": \"cubic\", \"jitter\": 0.25, \"seed\": 7, \"simd\": false, "
-                    "\"clip_planes\": [[1,0,0,5]], \"light\": [1,2,3], \"pan\": [0.5, -1], \"lod_pixels\": 2, "
-                    "\"opacity_unit\": 0.7, \"isos\": [{\"value\": 3, \"color\": [1, 0, 0]}], \"time\": 0, "
-                    "\"tf\": {\"colors\": [[0, 1, 1, 1]], \"opacity\": [[0, 0], [1, 0.3]]}}";
+  const char *doc =
+      "{\"width\": 97, \"height\": 31, \"mode\": \"iso\", \"iso\": 0.1, \"azimuth\": 1e-3, "
+      "\"step\": 0.3, \"interp\": \"cubic\", \"jitter\": 0.25, \"seed\": 7, \"simd\": false, "
+      "\"clip_planes\": [[1,0,0,5]], \"light\": [1,2,3], \"pan\": [0.5, -1], \"lod_pixels\": 2, "
+      "\"opacity_unit\": 0.7, \"isos\": [{\"value\": 3, \"color\": [1, 0, 0]}], \"time\": 0, "
+      "\"tf\": {\"colors\": [[0, 1, 1, 1]], \"opacity\": [[0, 0], [1, 0.3]]}}";
   assert_int_equal(bv_scene_doc_parse(doc, "t", 0, BV_FROM_FILE, &a, &d), 0);
   char *j = bv_scene_doc_json(&a);
   assert_non_null(j);
@@ -150,9 +153,12 @@ static void test_help_lists_flags(void **state) {
 
 int main(void) {
   const struct CMUnitTest tests[] = {
-      cmocka_unit_test(test_defaults_are_balanced), cmocka_unit_test(test_flags_equal_fields),
-      cmocka_unit_test(test_who_may_set),          cmocka_unit_test(test_json_round_trip),
-      cmocka_unit_test(test_time_checked_against_store), cmocka_unit_test(test_help_lists_flags),
+      cmocka_unit_test(test_defaults_are_balanced),
+      cmocka_unit_test(test_flags_equal_fields),
+      cmocka_unit_test(test_who_may_set),
+      cmocka_unit_test(test_json_round_trip),
+      cmocka_unit_test(test_time_checked_against_store),
+      cmocka_unit_test(test_help_lists_flags),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

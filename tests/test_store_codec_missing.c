@@ -47,8 +47,8 @@ static void test_blosc_file_refused(void **state) {
     FILE *f = fopen(path, "r+b");
     unsigned char h[BV_HEADER_SIZE];
     assert_int_equal(fread(h, 1, sizeof h, f), sizeof h);
-    uint64_t n = bv_get_u64(h + BV_H_NBRICKS), tsz = bv_get_u64(h + BV_H_TABLE_SIZE) +
-                                                   bv_get_u64(h + BV_H_PYRAMID_SIZE);
+    uint64_t n = bv_get_u64(h + BV_H_NBRICKS),
+             tsz = bv_get_u64(h + BV_H_TABLE_SIZE) + bv_get_u64(h + BV_H_PYRAMID_SIZE);
     unsigned char *t = malloc(tsz);
     assert_int_equal(fread(t, 1, tsz, f), tsz);
     int relabelled = 0;

@@ -103,11 +103,14 @@ static void acquire_all(const char *path, bv_transport t, size_t budget, int sha
     if (rc != 0) fail_msg("rank %d: %s", rank, d.msg);
     check_view(f, &v, want);
     const bv_brick_entry *e = bv_file_entry(f, id);
-    if (e->flags & BV_BRICK_NO_PAYLOAD) constant++;
-    else if (!bv_store_mapped(s, id)) remote++;
+    if (e->flags & BV_BRICK_NO_PAYLOAD)
+      constant++;
+    else if (!bv_store_mapped(s, id))
+      remote++;
     /* mapped: its own bricks, and with share_node those of its node's ranks */
     const int owner = bv_store_owner(s, id);
-    assert_int_equal(bv_store_mapped(s, id), owner == rank || (share && node_of[owner] == node_of[rank]));
+    assert_int_equal(bv_store_mapped(s, id),
+                     owner == rank || (share && node_of[owner] == node_of[rank]));
     bv_store_release(s, &v);
   }
   bv_store_counters c;
@@ -115,10 +118,13 @@ static void acquire_all(const char *path, bv_transport t, size_t budget, int sha
   assert_int_equal(c.constant_hits, constant);
   /* Each remote brick was fetched once: the cache holds them all here or,
    * with a small budget, at least once. */
-  if (budget >= h->nbricks * bv_file_brick_bytes(f)) assert_int_equal(c.remote_fetches, remote);
-  else assert_true(c.remote_fetches >= remote);
+  if (budget >= h->nbricks * bv_file_brick_bytes(f))
+    assert_int_equal(c.remote_fetches, remote);
+  else
+    assert_true(c.remote_fetches >= remote);
   if (nranks > 1 && !share) assert_true(remote > 0);
-  if (share && one_node_all) assert_int_equal(c.remote_fetches, 0); /* every brick from the mapping */
+  if (share && one_node_all)
+    assert_int_equal(c.remote_fetches, 0); /* every brick from the mapping */
   char *js = bv_store_counters_json(&c, rank);
   assert_non_null(strstr(js, "\"remote_fetches\""));
   free(js);
@@ -484,14 +490,10 @@ int main(int argc, char **argv) {
   }
   build_files();
   const struct CMUnitTest tests[] = {
-      TU_MPI_TEST(test_every_brick_every_rank),
-      TU_MPI_TEST(test_ownership_and_mapping),
-      TU_MPI_TEST(test_share_node_maps_node),
-      TU_MPI_TEST(test_one_brick_cache_threads),
-      TU_MPI_TEST(test_pinned_survives_eviction),
-      TU_MPI_TEST(test_prefetch),
-      TU_MPI_TEST(test_corrupted_payload_named),
-      TU_MPI_TEST(test_bad_file_all_ranks),
+      TU_MPI_TEST(test_every_brick_every_rank),   TU_MPI_TEST(test_ownership_and_mapping),
+      TU_MPI_TEST(test_share_node_maps_node),     TU_MPI_TEST(test_one_brick_cache_threads),
+      TU_MPI_TEST(test_pinned_survives_eviction), TU_MPI_TEST(test_prefetch),
+      TU_MPI_TEST(test_corrupted_payload_named),  TU_MPI_TEST(test_bad_file_all_ranks),
       TU_MPI_TEST(test_transport_chosen),
   };
   const int any = TU_MPI_RUN(tests);

@@ -71,8 +71,8 @@ static void check_voxels(const char *vdb_path, const char *bv_path, int64_t stri
         active += on;
         float got = vals[(z * m.dims[1] + y) * m.dims[0] + x];
         if (got != want)
-          fail_msg("voxel (%lld, %lld, %lld): %g, grid %g (%s)", (long long)ijk[0], (long long)ijk[1],
-                   (long long)ijk[2], got, want, on ? "active" : "inactive");
+          fail_msg("voxel (%lld, %lld, %lld): %g, grid %g (%s)", (long long)ijk[0],
+                   (long long)ijk[1], (long long)ijk[2], got, want, on ? "active" : "inactive");
       }
   if (stride == 1) assert_int_equal(active, m.active_voxels);
   const bv_header *h = bv_file_header(f);
@@ -108,7 +108,8 @@ static void test_made_grids_roundtrip(void **state) {
     assert_true(fabs(m.origin[0] - (1.5 + 0.25 * (double)m.bbox_min[0])) < 1e-9);
     bv_file *f;
     assert_int_equal(bv_file_open(bp, &f, &d), 0);
-    assert_int_equal(!!(bv_file_header(f)->flags & BV_HDR_LEVEL_SET), strcmp(kinds[k], "level-set") == 0);
+    assert_int_equal(!!(bv_file_header(f)->flags & BV_HDR_LEVEL_SET),
+                     strcmp(kinds[k], "level-set") == 0);
     bv_file_close(f);
     if (!strcmp(kinds[k], "tile")) assert_true(st.homogeneous > 0); /* bricks inside the tile */
     if (!strcmp(kinds[k], "blobs")) {
@@ -139,8 +140,9 @@ static void expect_refusal(const char *vdb, const char *grid, int code, const ch
 static void test_bad_input_refused(void **state) {
   (void)state;
   bv_diag d;
-  char *fog = tu_path(dir, "fog.vdb"), *vec = tu_path(dir, "vec.vdb"), *emp = tu_path(dir, "empty.vdb"),
-       *rot = tu_path(dir, "rot.vdb"), *junk = tu_path(dir, "junk.vdb");
+  char *fog = tu_path(dir, "fog.vdb"), *vec = tu_path(dir, "vec.vdb"),
+       *emp = tu_path(dir, "empty.vdb"), *rot = tu_path(dir, "rot.vdb"),
+       *junk = tu_path(dir, "junk.vdb");
   assert_int_equal(bv_vdb_write_test_grid(fog, "fog-sphere", "density", 6, 1, &d), 0);
   assert_int_equal(bv_vdb_write_test_grid(vec, "vector", "velocity", 0, 1, &d), 0);
   assert_int_equal(bv_vdb_write_test_grid(emp, "empty", "nothing", 0, 1, &d), 0);

@@ -8,8 +8,8 @@
 #include "bv_launch.h"
 #include "bv_store.h"
 
-static int finished;         /* the current test ran to its end on this rank */
-static const char *failed;   /* the test that did not, on this rank */
+static int finished;       /* the current test ran to its end on this rank */
+static const char *failed; /* the test that did not, on this rank */
 
 /* Ends every rank: this one failed a test and may not reach the collective
  * calls the others wait in. */
@@ -17,7 +17,9 @@ static void end_job(void) {
   int rank = -1;
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
   fflush(stdout);
-  fprintf(stderr, "rank %d: a test failed here (%s, reported above); ending every rank so that none waits in a collective\n",
+  fprintf(stderr,
+          "rank %d: a test failed here (%s, reported above); ending every rank so that none waits "
+          "in a collective\n",
           rank, failed);
   fflush(stderr);
   MPI_Abort(MPI_COMM_WORLD, 1);

@@ -36,7 +36,10 @@ void tu_mpi_run(void **state);
 int tu_mpi_teardown(void **state);
 
 /* An entry of the CMUnitTest array, in place of cmocka_unit_test(f). */
-#define TU_MPI_TEST(f) {#f, tu_mpi_run, NULL, tu_mpi_teardown, &(tu_mpi_case){f, #f}}
+#define TU_MPI_TEST(f)                                                                             \
+  {                                                                                                \
+#f, tu_mpi_run, NULL, tu_mpi_teardown, &(tu_mpi_case) { f, #f }                                \
+  }
 
 /* Starts MPI for a test program (the launcher's way, bv_launch_init), with
  * MPI_THREAD_MULTIPLE or an abort saying it is missing; sets *rank and

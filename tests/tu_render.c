@@ -19,8 +19,8 @@
 #include "bv_writer.h"
 
 bv_store *tu_make_store_fn(const char *dir, const char *name, const uint64_t dims[3], bv_type type,
-                           uint32_t B, const double spacing[3], const double origin[3], bv_slice_fn fn,
-                           void *ctx) {
+                           uint32_t B, const double spacing[3], const double origin[3],
+                           bv_slice_fn fn, void *ctx) {
   char *path = tu_path(dir, name);
   bv_diag d;
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
@@ -36,8 +36,9 @@ bv_store *tu_make_store_fn(const char *dir, const char *name, const uint64_t dim
   return s;
 }
 
-bv_store *tu_make_store(const char *dir, const char *name, bv_gen_shape shape, const uint64_t dims[3],
-                        bv_type type, double value, uint32_t B, const double spacing[3]) {
+bv_store *tu_make_store(const char *dir, const char *name, bv_gen_shape shape,
+                        const uint64_t dims[3], bv_type type, double value, uint32_t B,
+                        const double spacing[3]) {
   bv_gen *g;
   bv_diag d;
   assert_int_equal(bv_gen_new(shape, dims, type, value, 7, &g, &d), 0);

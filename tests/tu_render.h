@@ -15,12 +15,13 @@
 
 /* Builds dir/name from a generated shape and opens it on MPI_COMM_SELF.
  * spacing may be NULL (1, 1, 1). Fails the test on error. */
-bv_store *tu_make_store(const char *dir, const char *name, bv_gen_shape shape, const uint64_t dims[3],
-                        bv_type type, double value, uint32_t B, const double spacing[3]);
+bv_store *tu_make_store(const char *dir, const char *name, bv_gen_shape shape,
+                        const uint64_t dims[3], bv_type type, double value, uint32_t B,
+                        const double spacing[3]);
 /* The same from any slice source; origin may be NULL (0, 0, 0). */
 bv_store *tu_make_store_fn(const char *dir, const char *name, const uint64_t dims[3], bv_type type,
-                           uint32_t B, const double spacing[3], const double origin[3], bv_slice_fn fn,
-                           void *ctx);
+                           uint32_t B, const double spacing[3], const double origin[3],
+                           bv_slice_fn fn, void *ctx);
 /* Colour c and opacity a at every value. */
 void tu_tf_const(bv_tf *tf, double c, double a);
 /* One frame (malloc'd RGBA); *depth too when depth is not NULL. */
@@ -37,6 +38,7 @@ extern char *tu_dir;
  * launcher's cost), tu_dir made, the group run, tu_dir removed, MPI ended.
  * Returns the number of failed tests. */
 int tu_render_main(int *argc, char ***argv, const struct CMUnitTest *tests, size_t n);
-#define TU_RENDER_MAIN(tests) tu_render_main(&argc, &argv, (tests), sizeof(tests) / sizeof((tests)[0]))
+#define TU_RENDER_MAIN(tests)                                                                      \
+  tu_render_main(&argc, &argv, (tests), sizeof(tests) / sizeof((tests)[0]))
 
 #endif

@@ -48,14 +48,16 @@ typedef struct cancel_ctx {
   bv_view_server *srv; /* rank 0 */
   MPI_Win win;         /* the others read rank 0's generation from it */
   uint64_t gen;
-  int interactive, smallest; /* smallest: an interactive frame at the smallest scale, never abandoned */
+  int interactive,
+      smallest; /* smallest: an interactive frame at the smallest scale, never abandoned */
   double t0, budget;
 } cancel_ctx;
 
 static int cancelled(void *p) {
   cancel_ctx *c = p;
   if (c->interactive && (c->smallest || bv_now() - c->t0 < 2 * c->budget))
-    return 0; /* an interactive frame within budget ends, and one at the smallest scale: something shows */
+    return 0; /* an interactive frame within budget ends, and one at the smallest scale: something
+                 shows */
   uint64_t g;
   if (c->srv) {
     g = bv_view_server_gen(c->srv);
@@ -66,7 +68,8 @@ static int cancelled(void *p) {
   return g != c->gen;
 }
 
-static char *hello_json(const bv_header *h, const bv_view_opts *o, const bv_scene_doc *doc, int size) {
+static char *hello_json(const bv_header *h, const bv_view_opts *o, const bv_scene_doc *doc,
+                        int size) {
   cJSON *j = cJSON_CreateObject();
   cJSON_AddStringToObject(j, "name", o->name ? o->name : "");
   const double dims[3] = {(double)h->dims[0], (double)h->dims[1], (double)h->dims[2]};
@@ -95,8 +98,8 @@ typedef struct rank_fig {
   double render_s, samples, tiles, acquired, fetches, bytes, cancelled;
 } rank_fig;
 
-static int encode(const float *img, uint32_t w, uint32_t h, int jpeg, tjhandle tj, uint8_t **out, size_t *n,
-                  bv_diag *d) {
+static int encode(const float *img, uint32_t w, uint32_t h, int jpeg, tjhandle tj, uint8_t **out,
+                  size_t *n, bv_diag *d) {
   uint8_t *rgb = malloc((size_t)w * h * 3);
   if (rgb == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   bv_rgb8_from_premul(img, (size_t)w * h, rgb);
@@ -104,12 +107,15 @@ static int encode(const float *img, uint32_t w, uint32_t h, int jpeg, tjhandle t
   if (jpeg) {
     unsigned char *jb = NULL;
     unsigned long js = 0;
-    if (tjCompress2(tj, rgb, (int)w, 0, (int)h, TJPF_RGB, &jb, &js, TJSAMP_420, 80, TJFLAG_FASTDCT) != 0) {
+    if (tjCompress2(tj, rgb, (int)w, 0, (int)h, TJPF_RGB, &jb, &js, TJSAMP_420, 80,
+                    TJFLAG_FASTDCT) != 0) {
       rc = bv_diag_set(d, BV_EIO, "JPEG encoding failed: %s", tjGetErrorStr2(tj));
     } else {
       *out = malloc(js);
-      if (*out) memcpy(*out, jb, js);
-      else rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+      if (*out)
+        memcpy(*out, jb, js);
+      else
+        rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
       *n = js;
     }
     tjFree(jb);
@@ -120,8 +126,9 @@ static int encode(const float *img, uint32_t w, uint32_t h, int jpeg, tjhandle t
   return rc;
 }
 
-static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, uint32_t level, double encode_s,
-                        const rank_fig *f, int size, const bv_store *s, const bv_scene_doc *doc) {
+static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, uint32_t level,
+                        double encode_s, const rank_fig *f, int size, const bv_store *s,
+                        const bv_scene_doc *doc) {
   cJSON *j = cJSON_CreateObject(), *st = cJSON_CreateObject(), *rk = cJSON_CreateArray();
   cJSON_AddNumberToObject(j, "frame", (double)no);
   cJSON_AddStringToObject(j, "quality", c->interactive ? "interactive" : "refined");
@@ -167,7 +174,8 @@ static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, uint3
 }
 
 /* Rank 0: the next command (blocking until there is something to do). */
-static cmd next_cmd(bv_view_server *srv, bv_scene_doc *doc, uint64_t shown, uint64_t refined, double scale) {
+static cmd next_cmd(bv_view_server *srv, bv_scene_doc *doc, uint64_t shown, uint64_t refined,
+                    double scale) {
   for (;;) {
     int flag = 0;
     MPI_Iprobe(MPI_ANY_SOURCE, TAG_STOP, MPI_COMM_WORLD, &flag, MPI_STATUS_IGNORE);
@@ -223,11 +231,15 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
   if (rank == 0) {
     char *hello = hello_json(h, o, doc0, size);
     bv_view_server_opts so = {o->addr, o->port, tok, o->max_clients, hello};
-    if (make_token(o, tok, sizeof tok) != 0) rc = bv_diag_set(d, BV_EIO, "cannot make a token (getrandom)");
-    else if (hello == NULL) rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
-    else rc = bv_view_server_start(&so, doc0, &srv, d);
+    if (make_token(o, tok, sizeof tok) != 0)
+      rc = bv_diag_set(d, BV_EIO, "cannot make a token (getrandom)");
+    else if (hello == NULL)
+      rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+    else
+      rc = bv_view_server_start(&so, doc0, &srv, d);
     free(hello);
-    if (rc == 0 && (tj = tjInitCompress()) == NULL) rc = bv_diag_set(d, BV_ENOMEM, "libturbojpeg could not start");
+    if (rc == 0 && (tj = tjInitCompress()) == NULL)
+      rc = bv_diag_set(d, BV_ENOMEM, "libturbojpeg could not start");
   }
   rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d);
   uint64_t *genp = NULL;
@@ -273,7 +285,8 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     co.share_node = bv_store_shares_node(s);
     co.transport = bv_store_transport(s);
     bv_diag e;
-    if (bv_store_open(bv_file_path(bv_store_file(s)), MPI_COMM_WORLD, &co, &coarse, &e) != 0) coarse = NULL;
+    if (bv_store_open(bv_file_path(bv_store_file(s)), MPI_COMM_WORLD, &co, &coarse, &e) != 0)
+      coarse = NULL;
   }
   uint64_t shown = UINT64_MAX, refined = UINT64_MAX, frame_no = 0;
   double scale = 0.5;
@@ -301,7 +314,8 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     const size_t px = (size_t)sc.width * sc.height;
     if (px > img_cap) { /* every rank knows rank 0 grows its image now, and agrees on the outcome */
       float *q = rank == 0 ? realloc(img, sizeof(float) * 4 * px) : NULL;
-      if (rank == 0 && q == NULL) rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u image", sc.width, sc.height);
+      if (rank == 0 && q == NULL)
+        rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u image", sc.width, sc.height);
       if (q) img = q;
       if ((rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d)) != 0) break;
       img_cap = px;
@@ -314,10 +328,15 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     bv_store *rs = c.interactive && coarse ? coarse : s;
     rc = bv_render_frame_cancellable(rs, &sc, &cam, img, NULL, &st, cancelled, &cc, d);
     if (rc != 0) break; /* agreed inside the frame */
-    rank_fig mine = {st.render_s, (double)st.samples, (double)st.tiles, (double)st.bricks_acquired,
-                     (double)st.remote_fetches, (double)st.bytes_fetched, (double)st.tiles_cancelled};
-    MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, figs, sizeof mine / sizeof(double), MPI_DOUBLE, 0,
-               MPI_COMM_WORLD);
+    rank_fig mine = {st.render_s,
+                     (double)st.samples,
+                     (double)st.tiles,
+                     (double)st.bricks_acquired,
+                     (double)st.remote_fetches,
+                     (double)st.bytes_fetched,
+                     (double)st.tiles_cancelled};
+    MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, figs, sizeof mine / sizeof(double),
+               MPI_DOUBLE, 0, MPI_COMM_WORLD);
     bv_progress_arm(0);
     if (rank != 0) continue;
     int dropped = 0;
@@ -342,7 +361,8 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
     free(meta);
     free(enc);
     shown = c.gen;
-    if (!c.interactive) refined = c.gen;
+    if (!c.interactive)
+      refined = c.gen;
     else { /* the next interactive frame's size, from this one's time */
       const double t = bv_now() - cc.t0, f = sqrt(budget / fmax(t, 1e-4));
       scale = fmin(1, fmax(MIN_SCALE, scale * fmin(1.4, fmax(0.7, f))));

@@ -30,7 +30,8 @@ int bv_view_utf8_valid(const char *buf, size_t len) {
       if ((s[i + k] & 0xc0) != 0x80) return 0;
       cp = cp << 6 | (s[i + k] & 0x3f);
     }
-    if ((n == 2 && cp < 0x800) || (n == 3 && cp < 0x10000) || cp > 0x10ffff || (cp >= 0xd800 && cp <= 0xdfff))
+    if ((n == 2 && cp < 0x800) || (n == 3 && cp < 0x10000) || cp > 0x10ffff ||
+        (cp >= 0xd800 && cp <= 0xdfff))
       return 0;
     i += n + 1;
   }
@@ -43,8 +44,10 @@ static int depth_of(const char *s, size_t len) {
   for (size_t i = 0; i < len; i++) {
     const char c = s[i];
     if (in_str) {
-      if (c == '\\') i++;
-      else if (c == '"') in_str = 0;
+      if (c == '\\')
+        i++;
+      else if (c == '"')
+        in_str = 0;
     } else if (c == '"') {
       in_str = 1;
     } else if (c == '{' || c == '[') {
@@ -59,7 +62,8 @@ static int depth_of(const char *s, size_t len) {
 /* Fields of a scene document that belong to a run, not a view. */
 int bv_view_message(const char *buf, size_t len, bv_scene_doc *doc, bv_diag *d) {
   if (len > BV_VIEW_MSG_MAX)
-    return bv_diag_set(d, BV_EINVAL, "message of %zu bytes is over the %u-byte limit", len, BV_VIEW_MSG_MAX);
+    return bv_diag_set(d, BV_EINVAL, "message of %zu bytes is over the %u-byte limit", len,
+                       BV_VIEW_MSG_MAX);
   if (!bv_view_utf8_valid(buf, len)) return bv_diag_set(d, BV_EINVAL, "message is not valid UTF-8");
   if (memchr(buf, '\0', len) != NULL) return bv_diag_set(d, BV_EINVAL, "message holds a NUL byte");
   if (depth_of(buf, len) > BV_VIEW_MSG_DEPTH)
@@ -76,22 +80,25 @@ int bv_view_message(const char *buf, size_t len, bv_scene_doc *doc, bv_diag *d) 
       scene = it;
       continue;
     }
-    rc = bv_diag_set(d, BV_EINVAL, "unknown message field '%s' (expected \"scene\")", it->string ? it->string : "");
+    rc = bv_diag_set(d, BV_EINVAL, "unknown message field '%s' (expected \"scene\")",
+                     it->string ? it->string : "");
     break;
   }
   if (rc == 0 && scene == NULL) rc = bv_diag_set(d, BV_EINVAL, "message has no \"scene\" field");
-  if (rc == 0 && !cJSON_IsObject(scene)) rc = bv_diag_set(d, BV_EINVAL, "field 'scene' must be an object");
+  if (rc == 0 && !cJSON_IsObject(scene))
+    rc = bv_diag_set(d, BV_EINVAL, "field 'scene' must be an object");
   bv_scene_doc *next = rc == 0 ? malloc(sizeof *next) : NULL;
   if (rc == 0 && next == NULL) rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
   if (rc == 0) {
     *next = *doc;
-    rc = bv_scene_doc_apply(scene, "scene", 0, BV_FROM_NET, next, d); /* the numbers as sent; the fields a viewer may set */
+    rc = bv_scene_doc_apply(scene, "scene", 0, BV_FROM_NET, next,
+                            d); /* the numbers as sent; the fields a viewer may set */
   }
   cJSON_Delete(j);
   if (next == NULL) return rc;
   if (rc == 0 && (uint64_t)next->sc.width * next->sc.height > BV_VIEW_MAX_PIXELS)
-    rc = bv_diag_set(d, BV_EINVAL, "scene: width x height = %u x %u is over the viewer's %u pixels", next->sc.width,
-                     next->sc.height, BV_VIEW_MAX_PIXELS);
+    rc = bv_diag_set(d, BV_EINVAL, "scene: width x height = %u x %u is over the viewer's %u pixels",
+                     next->sc.width, next->sc.height, BV_VIEW_MAX_PIXELS);
   if (rc == 0) *doc = *next;
   free(next);
   return rc;

@@ -20,8 +20,8 @@
 #include "bv_error.h"
 #include "bv_scene.h"
 
-#define BV_VIEW_MSG_MAX (1u << 20)
-#define BV_VIEW_MSG_DEPTH 16
+#define BV_VIEW_MSG_MAX    (1u << 20)
+#define BV_VIEW_MSG_DEPTH  16
 #define BV_VIEW_MAX_PIXELS (4096u * 4096u)
 
 /* 1 when buf[0 .. len) is valid UTF-8 (no overlongs, surrogates or code

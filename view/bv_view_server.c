@@ -24,16 +24,16 @@ typedef struct blob {
 
 typedef struct session {
   struct lws *wsi;
-  int refused;          /* over the client limit: told so, then closed */
+  int refused; /* over the client limit: told so, then closed */
   int hello_sent;
   int fatal_sent;
-  uint64_t sent;        /* the last frame sent (its number) */
-  blob meta;            /* the text that follows the image just sent */
-  blob q[OUTQ];         /* text messages to send */
+  uint64_t sent; /* the last frame sent (its number) */
+  blob meta;     /* the text that follows the image just sent */
+  blob q[OUTQ];  /* text messages to send */
   int nq;
-  char *rx;             /* the message being received */
+  char *rx; /* the message being received */
   size_t rxn;
-  int rx_over;          /* it grew past the limit: dropped to its end */
+  int rx_over; /* it grew past the limit: dropped to its end */
 } session;
 
 typedef struct http_session { /* one page request */
@@ -54,10 +54,10 @@ struct bv_view_server {
   bv_scene_doc doc;
   _Atomic uint64_t gen;
   volatile uint64_t *mirror;
-  blob img, meta;       /* the newest frame */
-  uint64_t frame_no;    /* its number (0: none yet) */
+  blob img, meta;    /* the newest frame */
+  uint64_t frame_no; /* its number (0: none yet) */
   _Atomic int nclients;
-  char fatal[512];      /* why the job ends (bv_view_server_fatal) */
+  char fatal[512]; /* why the job ends (bv_view_server_fatal) */
   _Atomic int fatal_on;
 };
 
@@ -148,8 +148,8 @@ static void on_message(bv_view_server *s, session *ss) {
   if (rc != 0) queue_error(ss, d.msg);
 }
 
-static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callback_reasons reason, void *in,
-                 size_t len) {
+static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callback_reasons reason,
+                 void *in, size_t len) {
   switch (reason) {
   case LWS_CALLBACK_ESTABLISHED:
     memset(ss, 0, sizeof *ss);
@@ -171,7 +171,8 @@ static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callb
   case LWS_CALLBACK_RECEIVE: {
     if (ss->refused) return 0;
     if (lws_frame_is_binary(wsi)) {
-      if (lws_is_final_fragment(wsi)) queue_error(ss, "binary messages are not understood (send JSON text)");
+      if (lws_is_final_fragment(wsi))
+        queue_error(ss, "binary messages are not understood (send JSON text)");
       return 0;
     }
     if (!ss->rx_over) {
@@ -252,20 +253,22 @@ static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callb
   }
 }
 
-static int http_reply(struct lws *wsi, const bv_view_server *s, int set_cookie, const char *type, size_t n) {
+static int http_reply(struct lws *wsi, const bv_view_server *s, int set_cookie, const char *type,
+                      size_t n) {
   unsigned char buf[LWS_PRE + 1024], *start = buf + LWS_PRE, *p = start, *end = buf + sizeof buf;
   char cookie[200];
   if (lws_add_http_common_headers(wsi, HTTP_STATUS_OK, type, n, &p, end)) return 1;
-  if (lws_add_http_header_by_name(wsi, (const unsigned char *)"cache-control:", (const unsigned char *)"no-store", 8,
-                                  &p, end))
+  if (lws_add_http_header_by_name(wsi, (const unsigned char *)"cache-control:",
+                                  (const unsigned char *)"no-store", 8, &p, end))
     return 1;
   if (lws_add_http_header_by_name(wsi, (const unsigned char *)"x-content-type-options:",
                                   (const unsigned char *)"nosniff", 7, &p, end))
     return 1;
   if (set_cookie) { /* the page's own files and socket then need no token in their URLs */
-    const int cn = snprintf(cookie, sizeof cookie, "bv_token=%s; HttpOnly; SameSite=Strict; Path=/", s->token);
-    if (lws_add_http_header_by_name(wsi, (const unsigned char *)"set-cookie:", (const unsigned char *)cookie, cn, &p,
-                                    end))
+    const int cn =
+        snprintf(cookie, sizeof cookie, "bv_token=%s; HttpOnly; SameSite=Strict; Path=/", s->token);
+    if (lws_add_http_header_by_name(
+            wsi, (const unsigned char *)"set-cookie:", (const unsigned char *)cookie, cn, &p, end))
       return 1;
   }
   if (lws_finalize_write_http_header(wsi, start, &p, end)) return 1;
@@ -275,7 +278,8 @@ static int http_reply(struct lws *wsi, const bv_view_server *s, int set_cookie, 
 
 static const struct lws_protocols protocols[];
 
-static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *user, void *in, size_t len) {
+static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *user, void *in,
+                    size_t len) {
   struct lws_vhost *vh = lws_get_vhost(wsi);
   bv_view_server *s = vh ? lws_vhost_user(vh) : NULL;
   switch (reason) {
@@ -284,7 +288,8 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
     return 0;
   case LWS_CALLBACK_FILTER_PROTOCOL_CONNECTION: {
     char uri[64];
-    if (lws_hdr_copy(wsi, uri, sizeof uri, WSI_TOKEN_GET_URI) < 0 || strcmp(uri, "/ws") != 0) return 1;
+    if (lws_hdr_copy(wsi, uri, sizeof uri, WSI_TOKEN_GET_URI) < 0 || strcmp(uri, "/ws") != 0)
+      return 1;
     if (!token_ok(wsi, s, NULL) || !origin_ok(wsi)) {
       lws_return_http_status(wsi, HTTP_STATUS_FORBIDDEN, "forbidden");
       return 1;
@@ -322,8 +327,8 @@ static int callback(struct lws *wsi, enum lws_callback_reasons reason, void *use
   default: break;
   }
   if (s == NULL || lws_get_protocol(wsi) == NULL) return 0;
-  if (reason == LWS_CALLBACK_ESTABLISHED || reason == LWS_CALLBACK_CLOSED || reason == LWS_CALLBACK_RECEIVE ||
-      reason == LWS_CALLBACK_SERVER_WRITEABLE)
+  if (reason == LWS_CALLBACK_ESTABLISHED || reason == LWS_CALLBACK_CLOSED ||
+      reason == LWS_CALLBACK_RECEIVE || reason == LWS_CALLBACK_SERVER_WRITEABLE)
     return cb_ws(wsi, s, user, reason, in, len);
   return 0;
 }
@@ -346,8 +351,8 @@ static void *service(void *p) {
   return NULL;
 }
 
-int bv_view_server_start(const bv_view_server_opts *o, const bv_scene_doc *doc, bv_view_server **out,
-                         bv_diag *d) {
+int bv_view_server_start(const bv_view_server_opts *o, const bv_scene_doc *doc,
+                         bv_view_server **out, bv_diag *d) {
   bv_view_server *s = calloc(1, sizeof *s);
   if (s == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   snprintf(s->token, sizeof s->token, "%s", o->token);
@@ -372,7 +377,8 @@ int bv_view_server_start(const bv_view_server_opts *o, const bv_scene_doc *doc, 
     if (s->ctx) lws_context_destroy(s->ctx);
     free(s->hello);
     free(s);
-    return bv_diag_set(d, BV_EIO, "--serve %s:%d: cannot listen there (in use, or not this machine's address)",
+    return bv_diag_set(d, BV_EIO,
+                       "--serve %s:%d: cannot listen there (in use, or not this machine's address)",
                        o->addr, o->port);
   }
   s->port = lws_get_vhost_listen_port(vh);
@@ -412,8 +418,7 @@ uint64_t bv_view_server_wait(bv_view_server *s, uint64_t seen, int ms) {
   t.tv_sec += t.tv_nsec / 1000000000L;
   t.tv_nsec %= 1000000000L;
   pthread_mutex_lock(&s->lock);
-  while (s->gen == seen && pthread_cond_timedwait(&s->changed, &s->lock, &t) == 0) {
-  }
+  while (s->gen == seen && pthread_cond_timedwait(&s->changed, &s->lock, &t) == 0) {}
   const uint64_t g = s->gen;
   pthread_mutex_unlock(&s->lock);
   return g;

@@ -21,15 +21,16 @@
 typedef struct bv_view_server bv_view_server;
 
 typedef struct bv_view_server_opts {
-  const char *addr;    /* the interface to bind (numeric IPv4) */
-  int port;            /* 0: any free port (bv_view_server_port says which) */
-  const char *token;   /* required of every request */
-  int max_clients;     /* WebSocket clients at once; more are told so and closed */
-  const char *hello;   /* JSON object sent to each client first (the volume, the ranks) */
+  const char *addr;  /* the interface to bind (numeric IPv4) */
+  int port;          /* 0: any free port (bv_view_server_port says which) */
+  const char *token; /* required of every request */
+  int max_clients;   /* WebSocket clients at once; more are told so and closed */
+  const char *hello; /* JSON object sent to each client first (the volume, the ranks) */
 } bv_view_server_opts;
 
 /* Starts serving doc (copied: the server's current scene). */
-int bv_view_server_start(const bv_view_server_opts *o, const bv_scene_doc *doc, bv_view_server **out, bv_diag *d);
+int bv_view_server_start(const bv_view_server_opts *o, const bv_scene_doc *doc,
+                         bv_view_server **out, bv_diag *d);
 int bv_view_server_port(const bv_view_server *s);
 /* The generation of the current scene: 0 at start, +1 per accepted message. */
 uint64_t bv_view_server_gen(const bv_view_server *s);

@@ -17,8 +17,8 @@ struct bv_gen {
   uint64_t dims[3];
   bv_type type;
   double value;
-  double *ax[3];   /* normalised coordinate of each index, per axis */
-  float *radial;   /* marschner-lobb: alpha (1 + rho_r) term per (x, y) */
+  double *ax[3]; /* normalised coordinate of each index, per axis */
+  float *radial; /* marschner-lobb: alpha (1 + rho_r) term per (x, y) */
   double bc[NBLOBS][3], bs[NBLOBS], ba[NBLOBS];
   double *bt[NBLOBS][3]; /* blobs: per-axis Gaussian factors */
 };
@@ -89,8 +89,14 @@ int bv_gen_new(bv_gen_shape shape, const uint64_t dims[3], bv_type type, double 
   *out = NULL;
   if (bv_type_size(type) == 0) return bv_diag_set(d, BV_EINVAL, "unknown voxel type");
   if (shape == BV_GEN_CONSTANT) {
-    double lo = type == BV_TYPE_U8 ? 0 : type == BV_TYPE_U16 ? 0 : type == BV_TYPE_I16 ? -32768 : -3.4e38;
-    double hi = type == BV_TYPE_U8 ? 255 : type == BV_TYPE_U16 ? 65535 : type == BV_TYPE_I16 ? 32767 : 3.4e38;
+    double lo = type == BV_TYPE_U8    ? 0
+                : type == BV_TYPE_U16 ? 0
+                : type == BV_TYPE_I16 ? -32768
+                                      : -3.4e38;
+    double hi = type == BV_TYPE_U8    ? 255
+                : type == BV_TYPE_U16 ? 65535
+                : type == BV_TYPE_I16 ? 32767
+                                      : 3.4e38;
     if (!(value >= lo && value <= hi) || (type != BV_TYPE_F32 && value != floor(value)))
       return bv_diag_set(d, BV_ERANGE, "--value %g does not fit type %s", value,
                          bv_type_name(type));
@@ -202,7 +208,8 @@ int bv_gen_slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
     }
     default: /* ramp */
       for (uint64_t j = 0; j < ny; j++)
-        for (uint64_t i = 0; i < nx; i++) store(g, dst, base + j * nx + i, (g->ax[0][i] + 1.0) / 2.0);
+        for (uint64_t i = 0; i < nx; i++)
+          store(g, dst, base + j * nx + i, (g->ax[0][i] + 1.0) / 2.0);
       break;
     }
   }

@@ -75,7 +75,8 @@ static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *
   if (dname == NULL || !*dname) {
     H5Ovisit2(h->file, H5_INDEX_NAME, H5_ITER_NATIVE, find_dataset, &fc, H5O_INFO_BASIC);
     if (fc.count != 1)
-      return bv_diag_set(d, BV_EINVAL, "%s: holds %d datasets: name one as %s:/path/to/dataset", file, fc.count, file);
+      return bv_diag_set(d, BV_EINVAL, "%s: holds %d datasets: name one as %s:/path/to/dataset",
+                         file, fc.count, file);
     dname = fc.path;
   }
   H5O_info_t oi;
@@ -85,11 +86,14 @@ static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *
     return bv_diag_set(d, BV_EINVAL, "%s: '%s' is a %s, not a dataset", file, dname,
                        oi.type == H5O_TYPE_GROUP ? "group" : "named datatype");
   if ((h->dset = H5Dopen2(h->file, dname, H5P_DEFAULT)) < 0)
-    return bv_diag_set(d, BV_EFORMAT, "%s: dataset '%s' does not open: %s", file, dname, h5_msg(msg));
+    return bv_diag_set(d, BV_EFORMAT, "%s: dataset '%s' does not open: %s", file, dname,
+                       h5_msg(msg));
   h->space = H5Dget_space(h->dset);
   const int nd = H5Sget_simple_extent_ndims(h->space);
   if (nd != 3)
-    return bv_diag_set(d, BV_EUNSUPPORTED, "%s: dataset '%s' has %d dimensions; brickvol reads 3-D ones", file, dname, nd);
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: dataset '%s' has %d dimensions; brickvol reads 3-D ones", file, dname,
+                       nd);
   hsize_t dd[3];
   H5Sget_simple_extent_dims(h->space, dd, NULL);
   bv_source_info *i = &s->info;
@@ -102,25 +106,41 @@ static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *
   const H5T_sign_t sg = cls == H5T_INTEGER ? H5Tget_sign(t) : H5T_SGN_NONE;
   i->big_endian = sz > 1 && H5Tget_order(t) == H5T_ORDER_BE;
   H5Tclose(t);
-  if (cls == H5T_INTEGER && sz == 1) h->elem = sg == H5T_SGN_NONE ? BV_ELEM_U8 : BV_ELEM_I8;
-  else if (cls == H5T_INTEGER && sz == 2) h->elem = sg == H5T_SGN_NONE ? BV_ELEM_U16 : BV_ELEM_I16;
-  else if (cls == H5T_FLOAT && sz == 4) h->elem = BV_ELEM_F32;
-  else if (cls == H5T_FLOAT && sz == 8) h->elem = BV_ELEM_F64;
-  snprintf(i->file_type, sizeof i->file_type, "%s%zu", cls == H5T_FLOAT ? "float" : cls == H5T_INTEGER ? (sg == H5T_SGN_NONE ? "uint" : "int") : "class", 8 * sz);
+  if (cls == H5T_INTEGER && sz == 1)
+    h->elem = sg == H5T_SGN_NONE ? BV_ELEM_U8 : BV_ELEM_I8;
+  else if (cls == H5T_INTEGER && sz == 2)
+    h->elem = sg == H5T_SGN_NONE ? BV_ELEM_U16 : BV_ELEM_I16;
+  else if (cls == H5T_FLOAT && sz == 4)
+    h->elem = BV_ELEM_F32;
+  else if (cls == H5T_FLOAT && sz == 8)
+    h->elem = BV_ELEM_F64;
+  snprintf(i->file_type, sizeof i->file_type, "%s%zu",
+           cls == H5T_FLOAT     ? "float"
+           : cls == H5T_INTEGER ? (sg == H5T_SGN_NONE ? "uint" : "int")
+                                : "class",
+           8 * sz);
   if (h->elem == BV_ELEM_NONE)
-    return bv_diag_set(d, BV_EUNSUPPORTED, "%s: dataset '%s' holds %s; brickvol reads u8, u16, i16, f32 and f64",
-                       file, dname, i->file_type);
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: dataset '%s' holds %s; brickvol reads u8, u16, i16, f32 and f64", file,
+                       dname, i->file_type);
   i->type = bv__elem_type(h->elem);
   hid_t plist = H5Dget_create_plist(h->dset);
   const H5D_layout_t lay = H5Pget_layout(plist);
-  int w = snprintf(i->encoding, sizeof i->encoding, "%s", lay == H5D_CHUNKED ? "chunked" : lay == H5D_COMPACT ? "compact" : "contiguous");
+  int w = snprintf(i->encoding, sizeof i->encoding, "%s",
+                   lay == H5D_CHUNKED   ? "chunked"
+                   : lay == H5D_COMPACT ? "compact"
+                                        : "contiguous");
   const int nf = H5Pget_nfilters(plist);
   for (int k = 0; k < nf && w < (int)sizeof i->encoding; k++) {
     char fname[32] = "";
     unsigned flags;
     size_t ne = 0;
-    H5Z_filter_t f = H5Pget_filter2(plist, (unsigned)k, &flags, &ne, NULL, sizeof fname, fname, NULL);
-    w += snprintf(i->encoding + w, sizeof i->encoding - (size_t)w, ", %s", f == H5Z_FILTER_DEFLATE ? "gzip" : fname[0] ? fname : "filter");
+    H5Z_filter_t f =
+        H5Pget_filter2(plist, (unsigned)k, &flags, &ne, NULL, sizeof fname, fname, NULL);
+    w += snprintf(i->encoding + w, sizeof i->encoding - (size_t)w, ", %s",
+                  f == H5Z_FILTER_DEFLATE ? "gzip"
+                  : fname[0]              ? fname
+                                          : "filter");
   }
   /* A chunked dataset's chunk index comes from the file: every chunk must
    * lie inside the file and be no larger than a chunk can be compressed to,
@@ -128,8 +148,11 @@ static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *
   if (lay == H5D_CHUNKED) {
     hsize_t cd[3] = {0, 0, 0}, nchunks = 0, fsize = 0;
     const int ok = H5Pget_chunk(plist, 3, cd) == 3 && cd[0] && cd[1] && cd[2] &&
-                   H5Sselect_all(h->space) >= 0 && H5Dget_num_chunks(h->dset, h->space, &nchunks) >= 0 && H5Fget_filesize(h->file, &fsize) >= 0;
-    const hsize_t most = (dd[0] + cd[0] - 1) / cd[0] * ((dd[1] + cd[1] - 1) / cd[1]) * ((dd[2] + cd[2] - 1) / cd[2]);
+                   H5Sselect_all(h->space) >= 0 &&
+                   H5Dget_num_chunks(h->dset, h->space, &nchunks) >= 0 &&
+                   H5Fget_filesize(h->file, &fsize) >= 0;
+    const hsize_t most =
+        (dd[0] + cd[0] - 1) / cd[0] * ((dd[1] + cd[1] - 1) / cd[1]) * ((dd[2] + cd[2] - 1) / cd[2]);
     const hsize_t raw = cd[0] * cd[1] * cd[2] * sz;
     int bad = !ok || nchunks > most;
     for (hsize_t c = 0; !bad && c < nchunks; c++) {
@@ -137,30 +160,40 @@ static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *
       unsigned mask;
       haddr_t addr;
       hsize_t csize;
-      bad = H5Dget_chunk_info(h->dset, h->space, c, off, &mask, &addr, &csize) < 0 || addr == HADDR_UNDEF ||
-            csize > raw + raw / 2 + 4096 || addr > fsize || csize > fsize - addr;
+      bad = H5Dget_chunk_info(h->dset, h->space, c, off, &mask, &addr, &csize) < 0 ||
+            addr == HADDR_UNDEF || csize > raw + raw / 2 + 4096 || addr > fsize ||
+            csize > fsize - addr;
     }
     if (bad) {
       H5Pclose(plist);
-      return bv_diag_set(d, BV_EFORMAT, "%s: dataset '%s': its chunk index is damaged (a chunk outside the file or too large)",
-                         file, dname);
+      return bv_diag_set(
+          d, BV_EFORMAT,
+          "%s: dataset '%s': its chunk index is damaged (a chunk outside the file or too large)",
+          file, dname);
     }
   }
   H5Pclose(plist);
   snprintf(i->note, sizeof i->note, "dataset %.200s", dname);
   if (o->spacing_attr) {
-    hid_t at = H5Aexists(h->dset, o->spacing_attr) > 0 ? H5Aopen(h->dset, o->spacing_attr, H5P_DEFAULT) : H5I_INVALID_HID;
-    if (at < 0) return bv_diag_set(d, BV_ENOTFOUND, "%s: dataset '%s' has no attribute '%s'", file, dname, o->spacing_attr);
+    hid_t at = H5Aexists(h->dset, o->spacing_attr) > 0
+                   ? H5Aopen(h->dset, o->spacing_attr, H5P_DEFAULT)
+                   : H5I_INVALID_HID;
+    if (at < 0)
+      return bv_diag_set(d, BV_ENOTFOUND, "%s: dataset '%s' has no attribute '%s'", file, dname,
+                         o->spacing_attr);
     hid_t as = H5Aget_space(at);
     const hssize_t n = H5Sget_simple_extent_npoints(as);
     double v[3] = {0, 0, 0};
     herr_t r = n == 3 ? H5Aread(at, H5T_NATIVE_DOUBLE, v) : -1;
     H5Sclose(as);
     H5Aclose(at);
-    if (r < 0) return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s' is not three numbers (x, y, z)", file, o->spacing_attr);
+    if (r < 0)
+      return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s' is not three numbers (x, y, z)", file,
+                         o->spacing_attr);
     for (int a = 0; a < 3; a++) {
       if (!(v[a] > 0) || !isfinite(v[a]))
-        return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s': spacing %g along %c is not positive", file, o->spacing_attr, v[a], "xyz"[a]);
+        return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s': spacing %g along %c is not positive",
+                           file, o->spacing_attr, v[a], "xyz"[a]);
       i->spacing[a] = v[a];
     }
     i->spacing_known = 1;
@@ -186,18 +219,21 @@ static int hdf5_open(bv_source *s, const char *path, const bv_source_opts *o, bv
     bv_diag e;
     const int rc = hdf5_open_here(&probe, path, o, &e);
     hdf5_close(&probe);
-    _exit(rc == 0 ? 0 : 3); /* 3: refused the file (anything else: died, e.g. a sanitizer's report) */
+    _exit(rc == 0 ? 0
+                  : 3); /* 3: refused the file (anything else: died, e.g. a sanitizer's report) */
   }
   if (pid > 0) {
     int status = 0;
-    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-    }
+    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {}
     if (WIFSIGNALED(status))
-      return bv_diag_set(d, BV_EFORMAT, "%s: libhdf5 crashed (signal %d) reading its metadata: the file is damaged", path,
-                         WTERMSIG(status));
+      return bv_diag_set(
+          d, BV_EFORMAT,
+          "%s: libhdf5 crashed (signal %d) reading its metadata: the file is damaged", path,
+          WTERMSIG(status));
     if (!WIFEXITED(status) || (WEXITSTATUS(status) != 0 && WEXITSTATUS(status) != 3))
-      return bv_diag_set(d, BV_EFORMAT, "%s: libhdf5 failed (exit %d) reading its metadata: the file is damaged", path,
-                         WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+      return bv_diag_set(d, BV_EFORMAT,
+                         "%s: libhdf5 failed (exit %d) reading its metadata: the file is damaged",
+                         path, WIFEXITED(status) ? WEXITSTATUS(status) : -1);
   } /* no child (fork failed): open it here, unprobed */
   return hdf5_open_here(s, path, o, d);
 }
@@ -235,9 +271,11 @@ static int hdf5_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag 
   herr_t r = H5Dread(h->dset, mt, mem, h->space, H5P_DEFAULT, out);
   H5Sclose(mem);
   if (r < 0)
-    return bv_diag_set(d, BV_EFORMAT, "%s: slices %" PRIu64 "..%" PRIu64 " unreadable: %s", s->path, z0, z0 + nz - 1, h5_msg(msg));
+    return bv_diag_set(d, BV_EFORMAT, "%s: slices %" PRIu64 "..%" PRIu64 " unreadable: %s", s->path,
+                       z0, z0 + nz - 1, h5_msg(msg));
   if (h->elem == BV_ELEM_F64) /* native doubles: range-checked into f32 */
-    return bv__convert(h->buf, BV_ELEM_F64, bv_host_big_endian(), 1, 0, n, dst, s->path, z0 * i->dims[0] * i->dims[1], d);
+    return bv__convert(h->buf, BV_ELEM_F64, bv_host_big_endian(), 1, 0, n, dst, s->path,
+                       z0 * i->dims[0] * i->dims[1], d);
   return 0;
 }
 

@@ -42,7 +42,8 @@ int bv_png_write(const char *path, uint32_t w, uint32_t h, int channels, const u
   png_set_IHDR(png, info, w, h, 8, channels == 4 ? PNG_COLOR_TYPE_RGBA : PNG_COLOR_TYPE_RGB,
                PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
   png_write_info(png, info);
-  for (uint32_t y = 0; y < h; y++) png_write_row(png, (png_const_bytep)(px + (size_t)y * w * channels));
+  for (uint32_t y = 0; y < h; y++)
+    png_write_row(png, (png_const_bytep)(px + (size_t)y * w * channels));
   png_write_end(png, NULL);
   png_destroy_write_struct(&png, &info);
   if (fclose(f) != 0) {
@@ -55,8 +56,9 @@ int bv_png_write(const char *path, uint32_t w, uint32_t h, int channels, const u
 int bv_npy_write(const char *path, uint32_t w, uint32_t h, int channels, const float *px,
                  bv_diag *d) {
   char hdr[128];
-  int n = snprintf(hdr, sizeof hdr, "{'descr': '<f4', 'fortran_order': False, 'shape': (%u, %u, %d), }",
-                   h, w, channels);
+  int n =
+      snprintf(hdr, sizeof hdr, "{'descr': '<f4', 'fortran_order': False, 'shape': (%u, %u, %d), }",
+               h, w, channels);
   /* magic(6) + version(2) + len(2) + header padded with spaces to 64 bytes, ending in \n */
   int total = 10 + n + 1;
   int pad = (64 - total % 64) % 64;
@@ -101,11 +103,13 @@ static void thresh_make(void) {
 
 static inline uint8_t byte_fast(float v) {
   if (!(v > 0)) return 0; /* also NaN, as lrint(255 * pow(0, ...)) */
-  int lo = 0, hi = 255; /* the largest k with thresh[k] <= v */
+  int lo = 0, hi = 255;   /* the largest k with thresh[k] <= v */
   while (lo < hi) {
     const int mid = (lo + hi + 1) >> 1;
-    if (thresh[mid] <= v) lo = mid;
-    else hi = mid - 1;
+    if (thresh[mid] <= v)
+      lo = mid;
+    else
+      hi = mid - 1;
   }
   return (uint8_t)lo;
 }
@@ -142,8 +146,8 @@ static void mem_write(png_structp png, png_bytep data, png_size_t len) {
 
 static void mem_flush(png_structp png) { (void)png; }
 
-int bv_png_encode(uint32_t w, uint32_t h, int channels, const uint8_t *px, int level, uint8_t **out, size_t *len,
-                  bv_diag *d) {
+int bv_png_encode(uint32_t w, uint32_t h, int channels, const uint8_t *px, int level, uint8_t **out,
+                  size_t *len, bv_diag *d) {
   membuf m = {NULL, 0, 0, 0};
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, NULL, NULL, NULL);
   png_infop info = png ? png_create_info_struct(png) : NULL;
@@ -158,10 +162,11 @@ int bv_png_encode(uint32_t w, uint32_t h, int channels, const uint8_t *px, int l
   }
   png_set_write_fn(png, &m, mem_write, mem_flush);
   png_set_compression_level(png, level);
-  png_set_IHDR(png, info, w, h, 8, channels == 4 ? PNG_COLOR_TYPE_RGBA : PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
-               PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  png_set_IHDR(png, info, w, h, 8, channels == 4 ? PNG_COLOR_TYPE_RGBA : PNG_COLOR_TYPE_RGB,
+               PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
   png_write_info(png, info);
-  for (uint32_t y = 0; y < h; y++) png_write_row(png, (png_const_bytep)(px + (size_t)y * w * channels));
+  for (uint32_t y = 0; y < h; y++)
+    png_write_row(png, (png_const_bytep)(px + (size_t)y * w * channels));
   png_write_end(png, NULL);
   png_destroy_write_struct(&png, &info);
   if (m.failed) {

@@ -23,8 +23,8 @@ void bv_rgb8_from_premul(const float *rgba, size_t n, uint8_t *rgb);
 
 /* Encodes 8-bit RGB (channels 3) or RGBA (4) pixels as PNG in memory at
  * zlib level (0-9): *out (malloc'ed) and *len. */
-int bv_png_encode(uint32_t w, uint32_t h, int channels, const uint8_t *px, int level, uint8_t **out, size_t *len,
-                  bv_diag *d);
+int bv_png_encode(uint32_t w, uint32_t h, int channels, const uint8_t *px, int level, uint8_t **out,
+                  size_t *len, bv_diag *d);
 
 /* Writes an array of float32 with shape (h, w, channels), little-endian,
  * as a NumPy .npy file (format version 1.0). */

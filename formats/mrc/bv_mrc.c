@@ -21,7 +21,7 @@
 
 typedef struct mrc_src {
   bv_elem elem;
-  bv_stream *st;   /* the voxels, after the header and the extended header */
+  bv_stream *st; /* the voxels, after the header and the extended header */
   char *files[1];
 } mrc_src;
 
@@ -33,7 +33,8 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
   struct stat sb;
   if (stat(path, &sb) != 0) return bv_diag_set(d, BV_EIO, "%s: cannot open", path);
   if (sb.st_size < 1024)
-    return bv_diag_set(d, BV_ETRUNCATED, "%s: %lld bytes, shorter than the 1024-byte MRC header", path, (long long)sb.st_size);
+    return bv_diag_set(d, BV_ETRUNCATED, "%s: %lld bytes, shorter than the 1024-byte MRC header",
+                       path, (long long)sb.st_size);
   unsigned char hd[1024];
   FILE *hf = fopen(path, "rb");
   const size_t got = hf ? fread(hd, 1, sizeof hd, hf) : 0;
@@ -46,8 +47,9 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
   float fw[56];
   for (int k2 = 0; k2 < 56; k2++) {
     const unsigned char *q = hd + 4 * k2;
-    const uint32_t u = be ? (uint32_t)q[0] << 24 | (uint32_t)q[1] << 16 | (uint32_t)q[2] << 8 | q[3]
-                          : (uint32_t)q[3] << 24 | (uint32_t)q[2] << 16 | (uint32_t)q[1] << 8 | q[0];
+    const uint32_t u =
+        be ? (uint32_t)q[0] << 24 | (uint32_t)q[1] << 16 | (uint32_t)q[2] << 8 | q[3]
+           : (uint32_t)q[3] << 24 | (uint32_t)q[2] << 16 | (uint32_t)q[1] << 8 | q[0];
     w[k2] = (int32_t)u;
     memcpy(&fw[k2], &u, sizeof u);
   }
@@ -62,32 +64,42 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
   case 6: r->elem = BV_ELEM_U16; break;
   default:
     return bv_diag_set(d, BV_EUNSUPPORTED,
-                       "%s: field 'mode' = %d: brickvol reads modes 0 (int8), 1 (int16), 2 (float32) and 6 (uint16)", path,
-                       mode);
+                       "%s: field 'mode' = %d: brickvol reads modes 0 (int8), 1 (int16), 2 "
+                       "(float32) and 6 (uint16)",
+                       path, mode);
   }
   for (int a = 0; a < 3; a++) {
-    if (w[a] < 1) return bv_diag_set(d, BV_EFORMAT, "%s: field 'n%c' = %d is not positive", path, "xyz"[a], w[a]);
+    if (w[a] < 1)
+      return bv_diag_set(d, BV_EFORMAT, "%s: field 'n%c' = %d is not positive", path, "xyz"[a],
+                         w[a]);
     i->dims[a] = (uint64_t)w[a];
   }
   if (!((w[16] == 1 || w[16] == 2 || w[16] == 3) && (w[17] == 1 || w[17] == 2 || w[17] == 3) &&
-        (w[18] == 1 || w[18] == 2 || w[18] == 3) && w[16] != w[17] && w[17] != w[18] && w[16] != w[18]))
-    return bv_diag_set(d, BV_EFORMAT, "%s: fields 'mapc/mapr/maps' = %d %d %d are not a permutation of 1 2 3", path,
-                       w[16], w[17], w[18]);
+        (w[18] == 1 || w[18] == 2 || w[18] == 3) && w[16] != w[17] && w[17] != w[18] &&
+        w[16] != w[18]))
+    return bv_diag_set(d, BV_EFORMAT,
+                       "%s: fields 'mapc/mapr/maps' = %d %d %d are not a permutation of 1 2 3",
+                       path, w[16], w[17], w[18]);
   if (w[16] != 1 || w[17] != 2 || w[18] != 3)
-    return bv_diag_set(d, BV_EUNSUPPORTED, "%s: fields 'mapc/mapr/maps' = %d %d %d: permuted axes are not supported",
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: fields 'mapc/mapr/maps' = %d %d %d: permuted axes are not supported",
                        path, w[16], w[17], w[18]);
   const int32_t nsym = w[23];
-  if (nsym < 0) return bv_diag_set(d, BV_EFORMAT, "%s: field 'nsymbt' = %d is negative", path, nsym);
+  if (nsym < 0)
+    return bv_diag_set(d, BV_EFORMAT, "%s: field 'nsymbt' = %d is negative", path, nsym);
   /* voxel size: cell lengths (words 11..13) over the grid (mx, my, mz: 8..10) */
   int known = 1;
   for (int a = 0; a < 3; a++) {
     const double v = w[7 + a] > 0 ? fw[10 + a] / w[7 + a] : 0;
-    if (v > 0 && isfinite(v)) i->spacing[a] = v;
-    else known = 0;
+    if (v > 0 && isfinite(v))
+      i->spacing[a] = v;
+    else
+      known = 0;
   }
   if (known) {
     i->spacing_known = 1;
-    for (int a = 0; a < 3; a++) i->origin[a] = w[4 + a] * i->spacing[a]; /* nxstart, nystart, nzstart */
+    for (int a = 0; a < 3; a++)
+      i->origin[a] = w[4 + a] * i->spacing[a]; /* nxstart, nystart, nzstart */
     i->origin_known = 1;
   } else {
     for (int a = 0; a < 3; a++) i->spacing[a] = 1;
@@ -97,11 +109,16 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
   i->big_endian = be;
   if ((r->st = NULL, bv__check_dims(path, i->dims, bv__elem_size(r->elem), d)) != 0) return d->code;
   const uint64_t bytes = i->dims[0] * i->dims[1] * i->dims[2] * bv__elem_size(r->elem);
-  if ((uint64_t)sb.st_size - 1024 < (uint64_t)nsym || (uint64_t)sb.st_size - 1024 - (uint64_t)nsym < bytes)
-    return bv_diag_set(d, BV_ETRUNCATED, "%s: field 'nsymbt' = %d: %lld bytes hold no room for the extended header and the %"
-                       PRIu64 " bytes of data", path, nsym, (long long)sb.st_size, bytes);
-  if (nsym) snprintf(i->note + strlen(i->note), sizeof i->note - strlen(i->note), "%sextended header of %d bytes",
-                     i->note[0] ? ", " : "", nsym);
+  if ((uint64_t)sb.st_size - 1024 < (uint64_t)nsym ||
+      (uint64_t)sb.st_size - 1024 - (uint64_t)nsym < bytes)
+    return bv_diag_set(
+        d, BV_ETRUNCATED,
+        "%s: field 'nsymbt' = %d: %lld bytes hold no room for the extended header and the %" PRIu64
+        " bytes of data",
+        path, nsym, (long long)sb.st_size, bytes);
+  if (nsym)
+    snprintf(i->note + strlen(i->note), sizeof i->note - strlen(i->note),
+             "%sextended header of %d bytes", i->note[0] ? ", " : "", nsym);
   snprintf(i->encoding, sizeof i->encoding, "raw");
   i->data_files = 1;
   if ((r->files[0] = strdup(path)) == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
@@ -111,7 +128,8 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
 
 static int mrc_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   mrc_src *r = s->impl;
-  return bv__stream_slices(r->st, s, r->elem, 1, 0, z0, nz, dst, NULL, NULL, d); /* never through a buffer */
+  return bv__stream_slices(r->st, s, r->elem, 1, 0, z0, nz, dst, NULL, NULL,
+                           d); /* never through a buffer */
 }
 
 static void mrc_close(bv_source *s) {

@@ -46,13 +46,19 @@ static int precheck(const char *path, bv_diag *d) {
   unsigned char h[540];
   const int n = gzread(g, h, sizeof h);
   gzclose(g);
-  if (n < 348) return bv_diag_set(d, BV_EFORMAT, "%s: %d bytes, shorter than a NIfTI header (348)", path, n < 0 ? 0 : n);
-  const uint32_t le = (uint32_t)h[0] | (uint32_t)h[1] << 8 | (uint32_t)h[2] << 16 | (uint32_t)h[3] << 24;
-  const uint32_t be = (uint32_t)h[3] | (uint32_t)h[2] << 8 | (uint32_t)h[1] << 16 | (uint32_t)h[0] << 24;
+  if (n < 348)
+    return bv_diag_set(d, BV_EFORMAT, "%s: %d bytes, shorter than a NIfTI header (348)", path,
+                       n < 0 ? 0 : n);
+  const uint32_t le =
+      (uint32_t)h[0] | (uint32_t)h[1] << 8 | (uint32_t)h[2] << 16 | (uint32_t)h[3] << 24;
+  const uint32_t be =
+      (uint32_t)h[3] | (uint32_t)h[2] << 8 | (uint32_t)h[1] << 16 | (uint32_t)h[0] << 24;
   const int big = le != 348 && le != 540, two = (big ? be : le) == 540;
   if ((big ? be : le) != 348 && (big ? be : le) != 540)
-    return bv_diag_set(d, BV_EFORMAT, "%s: field 'sizeof_hdr' is neither 348 (NIfTI-1) nor 540 (NIfTI-2)", path);
-  if (two && n < 540) return bv_diag_set(d, BV_EFORMAT, "%s: %d bytes, shorter than a NIfTI-2 header (540)", path, n);
+    return bv_diag_set(d, BV_EFORMAT,
+                       "%s: field 'sizeof_hdr' is neither 348 (NIfTI-1) nor 540 (NIfTI-2)", path);
+  if (two && n < 540)
+    return bv_diag_set(d, BV_EFORMAT, "%s: %d bytes, shorter than a NIfTI-2 header (540)", path, n);
   int64_t dim[8];
   for (int i = 0; i < 8; i++) {
     const unsigned char *p = h + (two ? 16 + 8 * i : 40 + 2 * i);
@@ -61,9 +67,13 @@ static int precheck(const char *path, bv_diag *d) {
     for (int k = 0; k < w; k++) v |= (uint64_t)p[big ? w - 1 - k : k] << (8 * k);
     dim[i] = two ? (int64_t)v : (int64_t)(int16_t)(uint16_t)v;
   }
-  if (dim[0] < 1 || dim[0] > 7) return bv_diag_set(d, BV_EFORMAT, "%s: field 'dim[0]' = %" PRId64 " is not 1 .. 7", path, dim[0]);
+  if (dim[0] < 1 || dim[0] > 7)
+    return bv_diag_set(d, BV_EFORMAT, "%s: field 'dim[0]' = %" PRId64 " is not 1 .. 7", path,
+                       dim[0]);
   for (int i = 1; i <= dim[0]; i++)
-    if (dim[i] < 1) return bv_diag_set(d, BV_EFORMAT, "%s: field 'dim[%d]' = %" PRId64 " is not positive", path, i, dim[i]);
+    if (dim[i] < 1)
+      return bv_diag_set(d, BV_EFORMAT, "%s: field 'dim[%d]' = %" PRId64 " is not positive", path,
+                         i, dim[i]);
   return 0;
 }
 
@@ -77,21 +87,24 @@ static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, b
   nifti_set_debug_level(0); /* its messages go to stderr; ours name the file */
   nifti_image *nim = nifti_image_read(path, 0);
   if (nim == NULL)
-    return bv_diag_set(d, BV_EFORMAT, "%s: not a NIfTI-1/2 file niftilib accepts (header unreadable or inconsistent)",
-                       path);
+    return bv_diag_set(
+        d, BV_EFORMAT,
+        "%s: not a NIfTI-1/2 file niftilib accepts (header unreadable or inconsistent)", path);
   int rc = 0;
   bv_source_info *i = &s->info;
   i->format = nim->nifti_type >= 4 ? "nifti-2" : nim->nifti_type >= 1 ? "nifti-1" : "analyze";
   snprintf(i->file_type, sizeof i->file_type, "%s", nifti_datatype_string(nim->datatype));
   for (int a = 4; a <= 7; a++)
     if (nim->dim[0] >= a && nim->dim[a] > 1) {
-      rc = bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'dim[%d]' = %" PRId64 ": brickvol reads 3-D volumes, not %d-D",
+      rc = bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: field 'dim[%d]' = %" PRId64 ": brickvol reads 3-D volumes, not %d-D",
                        path, a, nim->dim[a], (int)nim->dim[0]);
       goto out;
     }
   if (nim->nx < 1 || nim->ny < 1 || nim->nz < 1) {
-    rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'dim' = %" PRId64 " x %" PRId64 " x %" PRId64 " is not a volume", path,
-                     nim->nx, nim->ny, nim->nz);
+    rc = bv_diag_set(d, BV_EFORMAT,
+                     "%s: field 'dim' = %" PRId64 " x %" PRId64 " x %" PRId64 " is not a volume",
+                     path, nim->nx, nim->ny, nim->nz);
     goto out;
   }
   i->dims[0] = (uint64_t)nim->nx;
@@ -99,12 +112,14 @@ static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, b
   i->dims[2] = (uint64_t)nim->nz;
   n->elem = nifti_elem(nim->datatype);
   if (n->elem == BV_ELEM_NONE) {
-    rc = bv_diag_set(d, BV_EUNSUPPORTED,
-                     "%s: field 'datatype' = %s: brickvol reads (u)int8, (u)int16, float32 and float64 voxels", path,
-                     i->file_type);
+    rc = bv_diag_set(
+        d, BV_EUNSUPPORTED,
+        "%s: field 'datatype' = %s: brickvol reads (u)int8, (u)int16, float32 and float64 voxels",
+        path, i->file_type);
     goto out;
   }
-  i->big_endian = bv__elem_size(n->elem) > 1 && nim->byteorder == 2 /* MSB_FIRST, niftilib's private name */;
+  i->big_endian =
+      bv__elem_size(n->elem) > 1 && nim->byteorder == 2 /* MSB_FIRST, niftilib's private name */;
   /* scl_slope 0 means "no scaling" (NIfTI-1's rule) */
   n->slope = nim->scl_slope != 0 && isfinite(nim->scl_slope) ? nim->scl_slope : 1;
   n->inter = nim->scl_slope != 0 && isfinite(nim->scl_inter) ? nim->scl_inter : 0;
@@ -113,16 +128,19 @@ static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, b
   i->type = n->slope != 1 || n->inter != 0 ? BV_TYPE_F32 : bv__elem_type(n->elem);
   /* Spacing and origin from the sform (else the qform, else pixdim): an
    * axis-aligned frame only; a flip is kept as stored and reported. */
-  const nifti_dmat44 *m = nim->sform_code > 0 ? &nim->sto_xyz : nim->qform_code > 0 ? &nim->qto_xyz : NULL;
+  const nifti_dmat44 *m = nim->sform_code > 0   ? &nim->sto_xyz
+                          : nim->qform_code > 0 ? &nim->qto_xyz
+                                                : NULL;
   char flips[8] = "";
   if (m != NULL) {
     for (int r = 0; r < 3; r++)
       for (int c = 0; c < 3; c++)
         if (r != c && fabs(m->m[r][c]) > 1e-6 * (fabs(m->m[r][r]) + fabs(m->m[c][c]))) {
-          rc = bv_diag_set(d, BV_EUNSUPPORTED,
-                           "%s: field '%s': the voxel axes are rotated in world space; brickvol volumes are "
-                           "axis-aligned",
-                           path, nim->sform_code > 0 ? "srow" : "quatern");
+          rc = bv_diag_set(
+              d, BV_EUNSUPPORTED,
+              "%s: field '%s': the voxel axes are rotated in world space; brickvol volumes are "
+              "axis-aligned",
+              path, nim->sform_code > 0 ? "srow" : "quatern");
           goto out;
         }
     for (int a = 0; a < 3; a++) {
@@ -138,15 +156,21 @@ static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, b
   }
   for (int a = 0; a < 3; a++)
     if (!(i->spacing[a] > 0) || !isfinite(i->spacing[a])) {
-      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'pixdim[%d]' = %g: voxel sizes must be positive", path, a + 1,
-                       i->spacing[a]);
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'pixdim[%d]' = %g: voxel sizes must be positive",
+                       path, a + 1, i->spacing[a]);
       goto out;
     }
   i->spacing_known = 1;
-  int w = snprintf(i->note, sizeof i->note, "%s", nim->sform_code > 0 ? "sform" : nim->qform_code > 0 ? "qform" : "pixdim");
-  if (flips[0]) w += snprintf(i->note + w, sizeof i->note - (size_t)w, ", axes %s flipped in world space (kept as stored)", flips);
+  int w = snprintf(i->note, sizeof i->note, "%s",
+                   nim->sform_code > 0   ? "sform"
+                   : nim->qform_code > 0 ? "qform"
+                                         : "pixdim");
+  if (flips[0])
+    w += snprintf(i->note + w, sizeof i->note - (size_t)w,
+                  ", axes %s flipped in world space (kept as stored)", flips);
   if (i->type == BV_TYPE_F32 && n->elem != BV_ELEM_F32 && n->elem != BV_ELEM_F64)
-    snprintf(i->note + w, sizeof i->note - (size_t)w, ", scl_slope %g scl_inter %g applied", n->slope, n->inter);
+    snprintf(i->note + w, sizeof i->note - (size_t)w, ", scl_slope %g scl_inter %g applied",
+             n->slope, n->inter);
   const int gz = strlen(nim->iname) > 3 && !strcasecmp(nim->iname + strlen(nim->iname) - 3, ".gz");
   snprintf(i->encoding, sizeof i->encoding, "%s", gz ? "gzip" : "raw");
   if ((n->files[0] = strdup(nim->iname)) == NULL) {
@@ -159,7 +183,8 @@ static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, b
   const uint64_t bytes = i->dims[0] * i->dims[1] * i->dims[2] * es;
   const uint64_t at = (uint64_t)nim->iname_offset;
   const int64_t skip = gz ? (int64_t)at : 0;
-  rc = bv__stream_open(n->files, 1, gz ? NULL : &at, &skip, 0, gz ? BV_ENC_GZIP : BV_ENC_RAW, bytes, &n->st, d);
+  rc = bv__stream_open(n->files, 1, gz ? NULL : &at, &skip, 0, gz ? BV_ENC_GZIP : BV_ENC_RAW, bytes,
+                       &n->st, d);
 out:
   nifti_image_free(nim);
   return rc;

@@ -79,13 +79,17 @@ static int pattern_name(const char *fmt, int k, char *out, size_t cap) {
   if (p == NULL) return -1;
   const char *q = p + 1;
   int zero = 0, left = 0, width = 0;
-  for (; *q == '0' || *q == '-' || *q == ' ' || *q == '+'; q++) zero |= *q == '0', left |= *q == '-';
+  for (; *q == '0' || *q == '-' || *q == ' ' || *q == '+'; q++)
+    zero |= *q == '0', left |= *q == '-';
   for (; *q >= '0' && *q <= '9' && width < 20; q++) width = width * 10 + (*q - '0');
   if (width >= 20 || (*q != 'd' && *q != 'i' && *q != 'u') || strchr(q + 1, '%')) return -1;
   char num[32];
-  if (left) snprintf(num, sizeof num, "%-*d", width, k);
-  else if (zero) snprintf(num, sizeof num, "%0*d", width, k);
-  else snprintf(num, sizeof num, "%*d", width, k);
+  if (left)
+    snprintf(num, sizeof num, "%-*d", width, k);
+  else if (zero)
+    snprintf(num, sizeof num, "%0*d", width, k);
+  else
+    snprintf(num, sizeof num, "%*d", width, k);
   int n = snprintf(out, cap, "%.*s%s%s", (int)(p - fmt), fmt, num, q + 1);
   return n > 0 && (size_t)n < cap ? 0 : -1;
 }
@@ -115,17 +119,19 @@ static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv
   bv_source_info *i = &s->info;
   i->format = "nrrd";
   if (nr->dim != 3 && nr->dim != 2) {
-    rc = bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'dimension' = %u: brickvol reads 2- and 3-D volumes", path,
-                     nr->dim);
+    rc =
+        bv_diag_set(d, BV_EUNSUPPORTED,
+                    "%s: field 'dimension' = %u: brickvol reads 2- and 3-D volumes", path, nr->dim);
     goto out;
   }
   for (unsigned a = 0; a < 3; a++) i->dims[a] = a < nr->dim ? nr->axis[a].size : 1;
   n->elem = nrrd_elem(nr->type);
   snprintf(i->file_type, sizeof i->file_type, "%s", airEnumStr(nrrdType, nr->type));
   if (n->elem == BV_ELEM_NONE) {
-    rc = bv_diag_set(d, BV_EUNSUPPORTED,
-                     "%s: field 'type' = %s: brickvol reads (u)int8, (u)int16, float and double voxels", path,
-                     i->file_type);
+    rc = bv_diag_set(
+        d, BV_EUNSUPPORTED,
+        "%s: field 'type' = %s: brickvol reads (u)int8, (u)int16, float and double voxels", path,
+        i->file_type);
     goto out;
   }
   i->type = bv__elem_type(n->elem);
@@ -133,12 +139,16 @@ static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv
   const char *enc = nio->encoding ? nio->encoding->name : "?";
   snprintf(i->encoding, sizeof i->encoding, "%.40s", enc);
   bv_enc e;
-  if (!strcmp(enc, "raw")) e = BV_ENC_RAW;
-  else if (!strcmp(enc, "gzip")) e = BV_ENC_GZIP;
-  else if (!strcmp(enc, "bzip2")) e = BV_ENC_BZIP2;
+  if (!strcmp(enc, "raw"))
+    e = BV_ENC_RAW;
+  else if (!strcmp(enc, "gzip"))
+    e = BV_ENC_GZIP;
+  else if (!strcmp(enc, "bzip2"))
+    e = BV_ENC_BZIP2;
   else {
-    rc = bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'encoding' = %s: brickvol reads raw, gzip and bzip2 data",
-                     path, enc);
+    rc = bv_diag_set(d, BV_EUNSUPPORTED,
+                     "%s: field 'encoding' = %s: brickvol reads raw, gzip and bzip2 data", path,
+                     enc);
     goto out;
   }
   /* Spacing and origin: per-axis spacings, or axis-aligned space
@@ -149,24 +159,27 @@ static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv
     if (st == nrrdSpacingStatusDirection) {
       for (unsigned k = 0; k < nr->spaceDim; k++)
         if (k != a && vec[k] != 0) {
-          rc = bv_diag_set(d, BV_EUNSUPPORTED,
-                           "%s: field 'space directions': axis %u is rotated (not along %c); brickvol volumes "
-                           "are axis-aligned",
-                           path, a, "xyz"[a]);
+          rc = bv_diag_set(
+              d, BV_EUNSUPPORTED,
+              "%s: field 'space directions': axis %u is rotated (not along %c); brickvol volumes "
+              "are axis-aligned",
+              path, a, "xyz"[a]);
           goto out;
         }
       if (!(vec[a] > 0) || nr->spaceDim <= a) {
-        rc = bv_diag_set(d, BV_EUNSUPPORTED,
-                         "%s: field 'space directions': axis %u points against %c (a flipped axis); brickvol "
-                         "volumes are axis-aligned and not flipped",
-                         path, a, "xyz"[a]);
+        rc = bv_diag_set(
+            d, BV_EUNSUPPORTED,
+            "%s: field 'space directions': axis %u points against %c (a flipped axis); brickvol "
+            "volumes are axis-aligned and not flipped",
+            path, a, "xyz"[a]);
         goto out;
       }
     }
     if (st == nrrdSpacingStatusDirection || st == nrrdSpacingStatusScalarNoSpace ||
         st == nrrdSpacingStatusScalarWithSpace) {
       if (!(sp > 0) || !isfinite(sp)) {
-        rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'spacings': axis %u spacing %g is not positive", path, a, sp);
+        rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'spacings': axis %u spacing %g is not positive",
+                         path, a, sp);
         goto out;
       }
       i->spacing[a] = sp;
@@ -179,27 +192,30 @@ static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv
     i->origin_known = 1;
   }
   if (nr->spaceDim > 0)
-    snprintf(i->note, sizeof i->note, "space %s", nr->space ? airEnumStr(nrrdSpace, nr->space) : "(unnamed)");
+    snprintf(i->note, sizeof i->note, "space %s",
+             nr->space ? airEnumStr(nrrdSpace, nr->space) : "(unnamed)");
   /* The data files: a numbered pattern, a list, one detached file, or the
    * header's own file after its blank line. */
   uint64_t start0 = 0;
   if (nio->dataFNFormat) {
     const int step = nio->dataFNStep, lo = nio->dataFNMin, hi = nio->dataFNMax;
     if (step == 0 || (step > 0 ? lo > hi : lo < hi)) {
-      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': numbers %d .. %d by %d never end", path, lo, hi,
-                       step);
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': numbers %d .. %d by %d never end",
+                       path, lo, hi, step);
       goto out;
     }
     n->nfiles = (uint64_t)(((int64_t)(step > 0 ? hi - lo : lo - hi)) / (int64_t)abs(step)) + 1;
     if (n->nfiles > ((uint64_t)1 << 20)) {
-      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': %" PRIu64 " files is too many", path, n->nfiles);
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': %" PRIu64 " files is too many", path,
+                       n->nfiles);
       goto out;
     }
     n->files = calloc(n->nfiles, sizeof *n->files);
     for (uint64_t k = 0; n->files && k < n->nfiles; k++) {
       char name[4096];
       if (pattern_name(nio->dataFNFormat, lo + (int)k * step, name, sizeof name) != 0) {
-        rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': pattern '%.100s' is not a name with one %%d", path,
+        rc = bv_diag_set(d, BV_EFORMAT,
+                         "%s: field 'data file': pattern '%.100s' is not a name with one %%d", path,
                          nio->dataFNFormat);
         goto out;
       }
@@ -216,7 +232,8 @@ static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv
     if (n->files) n->files[0] = strdup(path);
     start0 = attached_data_offset(path);
     if (start0 == 0) {
-      rc = bv_diag_set(d, BV_ETRUNCATED, "%s: no data after the header (no blank line ends it)", path);
+      rc = bv_diag_set(d, BV_ETRUNCATED, "%s: no data after the header (no blank line ends it)",
+                       path);
       goto out;
     }
   }
@@ -230,12 +247,15 @@ static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv
   if ((rc = bv__check_dims(path, i->dims, es, d)) != 0) goto out;
   const uint64_t total = i->dims[0] * i->dims[1] * i->dims[2] * es;
   if (total % n->nfiles != 0) {
-    rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': %" PRIu64 " files do not split %" PRIu64 " bytes evenly",
+    rc = bv_diag_set(d, BV_EFORMAT,
+                     "%s: field 'data file': %" PRIu64 " files do not split %" PRIu64
+                     " bytes evenly",
                      path, n->nfiles, total);
     goto out;
   }
   if (nio->dataFSkip != NULL) {
-    rc = bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'data file': per-file skips are not supported", path);
+    rc = bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'data file': per-file skips are not supported",
+                     path);
     goto out;
   }
   uint64_t *starts = NULL;
@@ -248,7 +268,8 @@ static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv
     goto out;
   }
   for (uint64_t k = 0; k < n->nfiles; k++) skips[k] = nio->byteSkip;
-  rc = bv__stream_open(n->files, n->nfiles, starts, skips, nio->lineSkip, e, total / n->nfiles, &n->st, d);
+  rc = bv__stream_open(n->files, n->nfiles, starts, skips, nio->lineSkip, e, total / n->nfiles,
+                       &n->st, d);
   free(skips);
 out:
   nrrdIoStateNix(nio);

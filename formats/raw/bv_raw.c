@@ -89,8 +89,7 @@ int bv_raw_read_slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *
   if (z0 > r->dims[2] || nz > r->dims[2] - z0)
     return bv_diag_set(d, BV_EINVAL, "%s: slices [%llu, %llu) out of range", r->path,
                        (unsigned long long)z0, (unsigned long long)(z0 + nz));
-  int rc = bv_pread_full(r->fd, dst, (size_t)(slice * nz * r->ts),
-                         r->offset + z0 * slice * r->ts);
+  int rc = bv_pread_full(r->fd, dst, (size_t)(slice * nz * r->ts), r->offset + z0 * slice * r->ts);
   if (rc != 0)
     return bv_diag_set(d, rc, "%s: read of slices [%llu, %llu) failed%s", r->path,
                        (unsigned long long)z0, (unsigned long long)(z0 + nz),
@@ -102,8 +101,8 @@ int bv_raw_read_slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *
 int bv_raw_can_view(const bv_raw *r) {
   /* Voxels must need no swapping and lie at addresses aligned for their type
    * (the mapping starts on a page). */
-  return !r->swap && r->offset % r->ts == 0 && r->offset + r->dims[0] * r->dims[1] * r->dims[2] *
-                                                   r->ts <= (uint64_t)SIZE_MAX;
+  return !r->swap && r->offset % r->ts == 0 &&
+         r->offset + r->dims[0] * r->dims[1] * r->dims[2] * r->ts <= (uint64_t)SIZE_MAX;
 }
 
 const void *bv_raw_view_slices(void *ctx, uint64_t z0, uint64_t nz, bv_diag *d) {

@@ -36,7 +36,6 @@ const void *bv_raw_view_slices(void *raw, uint64_t z0, uint64_t nz, bv_diag *d);
 /* Swaps the bytes of n voxels of size ts in place. */
 void bv_raw_swap(void *p, uint64_t n, unsigned ts);
 
-
 #ifdef __cplusplus
 }
 #endif

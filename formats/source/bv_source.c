@@ -83,8 +83,8 @@ int bv__convert(const void *src, bv_elem e, int big_endian, double scale, double
     if (scaled || e == BV_ELEM_F64) {
       if (scaled) v = v * scale + inter;
       if (!isfinite(v) || fabs(v) > FLT_MAX)
-        return bv_diag_set(d, BV_ERANGE, "%s: voxel %" PRIu64 " = %g does not fit a 32-bit float", path,
-                           first + i, v);
+        return bv_diag_set(d, BV_ERANGE, "%s: voxel %" PRIu64 " = %g does not fit a 32-bit float",
+                           path, first + i, v);
       ((float *)dst)[i] = (float)v;
     } else if (e == BV_ELEM_U8) {
       ((uint8_t *)dst)[i] = (uint8_t)v;
@@ -103,11 +103,13 @@ int bv__check_dims(const char *path, const uint64_t dims[3], unsigned esize, bv_
   uint64_t prod = esize ? esize : 1;
   for (int a = 0; a < 3; a++) {
     if (dims[a] == 0 || dims[a] > ((uint64_t)1 << 40))
-      return bv_diag_set(d, BV_EFORMAT, "%s: size along %c = %" PRIu64 " is out of range (1 .. 2^40)",
-                         path, "xyz"[a], dims[a]);
+      return bv_diag_set(d, BV_EFORMAT,
+                         "%s: size along %c = %" PRIu64 " is out of range (1 .. 2^40)", path,
+                         "xyz"[a], dims[a]);
     if (prod > UINT64_MAX / dims[a])
-      return bv_diag_set(d, BV_EFORMAT, "%s: dims %" PRIu64 " x %" PRIu64 " x %" PRIu64 " overflow 64 bits",
-                         path, dims[0], dims[1], dims[2]);
+      return bv_diag_set(d, BV_EFORMAT,
+                         "%s: dims %" PRIu64 " x %" PRIu64 " x %" PRIu64 " overflow 64 bits", path,
+                         dims[0], dims[1], dims[2]);
     prod *= dims[a];
   }
   return 0;
@@ -118,21 +120,23 @@ int bv__check_dims(const char *path, const uint64_t dims[3], unsigned esize, bv_
 struct bv_stream {
   char **files;
   uint64_t nfiles, per_file, line_skip;
-  uint64_t *start;  /* per file: where its (encoded) data begin, before line and byte skips */
-  int64_t *skip;    /* per file: data bytes to skip (decoded for gzip/bzip2); -1: from the end */
+  uint64_t *start; /* per file: where its (encoded) data begin, before line and byte skips */
+  int64_t *skip;   /* per file: data bytes to skip (decoded for gzip/bzip2); -1: from the end */
   bv_enc enc;
-  uint64_t fi;      /* the open file's index, nfiles: none open */
-  uint64_t at;      /* compressed: data bytes before the open file's current position */
-  int fd;           /* raw */
-  uint64_t base;    /* raw: where the open file's data start */
+  uint64_t fi;   /* the open file's index, nfiles: none open */
+  uint64_t at;   /* compressed: data bytes before the open file's current position */
+  int fd;        /* raw */
+  uint64_t base; /* raw: where the open file's data start */
   gzFile gz;
   FILE *bzf;
   BZFILE *bz;
 };
 
 static void stream_close_file(bv_stream *st) {
-  if (st->gz) gzclose(st->gz); /* closes the fd it was given */
-  else if (st->fd >= 0) close(st->fd);
+  if (st->gz)
+    gzclose(st->gz); /* closes the fd it was given */
+  else if (st->fd >= 0)
+    close(st->fd);
   if (st->bz) {
     int e;
     BZ2_bzReadClose(&e, st->bz);
@@ -162,7 +166,8 @@ static int zread(bv_stream *st, void *dst, size_t n, bv_diag *d) {
       int e;
       got = BZ2_bzRead(&e, st->bz, p, (int)chunk);
       if (e != BZ_OK && e != BZ_STREAM_END)
-        return bv_diag_set(d, BV_EFORMAT, "%s: bzip2 data damaged (error %d)", st->files[st->fi], e);
+        return bv_diag_set(d, BV_EFORMAT, "%s: bzip2 data damaged (error %d)", st->files[st->fi],
+                           e);
       if (e == BZ_STREAM_END && (size_t)got < n) {
         p += got;
         n -= (size_t)got;
@@ -196,8 +201,8 @@ static int skip_lines(bv_stream *st, int fd, uint64_t *at, bv_diag *d) {
     for (;;) {
       unsigned char c;
       if (bv_pread_full(fd, &c, 1, (*at)++) != 0)
-        return bv_diag_set(d, BV_ETRUNCATED, "%s: ends within the %" PRIu64 " lines to skip", st->files[st->fi],
-                           st->line_skip);
+        return bv_diag_set(d, BV_ETRUNCATED, "%s: ends within the %" PRIu64 " lines to skip",
+                           st->files[st->fi], st->line_skip);
       if (c == '\n') break;
     }
   return 0;
@@ -209,7 +214,8 @@ static int stream_open_file(bv_stream *st, uint64_t i, bv_diag *d) {
   const int64_t skip = st->skip ? st->skip[i] : 0;
   st->fi = i;
   st->fd = open(f, O_RDONLY | O_CLOEXEC);
-  if (st->fd < 0) return bv_diag_set(d, BV_EIO, "%s: cannot open data file: %s", f, strerror(errno));
+  if (st->fd < 0)
+    return bv_diag_set(d, BV_EIO, "%s: cannot open data file: %s", f, strerror(errno));
   struct stat sb;
   if (fstat(st->fd, &sb) != 0) return bv_diag_set(d, BV_EIO, "%s: cannot stat", f);
   uint64_t at = st->start ? st->start[i] : 0;
@@ -219,19 +225,23 @@ static int stream_open_file(bv_stream *st, uint64_t i, bv_diag *d) {
   if (st->enc == BV_ENC_RAW) {
     if (skip < 0) { /* the data are the file's last per_file bytes */
       if (size < st->per_file)
-        return bv_diag_set(d, BV_ETRUNCATED, "%s: %" PRIu64 " bytes, shorter than the %" PRIu64
-                           " bytes of data the header says", f, size, st->per_file);
+        return bv_diag_set(d, BV_ETRUNCATED,
+                           "%s: %" PRIu64 " bytes, shorter than the %" PRIu64
+                           " bytes of data the header says",
+                           f, size, st->per_file);
       st->base = size - st->per_file;
     } else {
       st->base = at + (uint64_t)skip;
       if (size < st->base || size - st->base < st->per_file)
         return bv_diag_set(d, BV_ETRUNCATED,
-                           "%s: %" PRIu64 " bytes, shorter than the %" PRIu64 " bytes of data (from byte %" PRIu64
-                           ") the header says", f, size, st->per_file, st->base);
+                           "%s: %" PRIu64 " bytes, shorter than the %" PRIu64
+                           " bytes of data (from byte %" PRIu64 ") the header says",
+                           f, size, st->per_file, st->base);
     }
     return 0;
   }
-  if (skip < 0) return bv_diag_set(d, BV_EUNSUPPORTED, "%s: a byte skip of -1 needs raw encoding", f);
+  if (skip < 0)
+    return bv_diag_set(d, BV_EUNSUPPORTED, "%s: a byte skip of -1 needs raw encoding", f);
   if (lseek(st->fd, (off_t)at, SEEK_SET) < 0) return bv_diag_set(d, BV_EIO, "%s: cannot seek", f);
   if (st->enc == BV_ENC_GZIP) {
     st->gz = gzdopen(st->fd, "rb");
@@ -250,7 +260,8 @@ static int stream_open_file(bv_stream *st, uint64_t i, bv_diag *d) {
 }
 
 int bv__stream_open(char **files, uint64_t nfiles, const uint64_t *start, const int64_t *skip,
-                    uint64_t line_skip, bv_enc enc, uint64_t per_file, bv_stream **out, bv_diag *d) {
+                    uint64_t line_skip, bv_enc enc, uint64_t per_file, bv_stream **out,
+                    bv_diag *d) {
   bv_stream *st = calloc(1, sizeof *st);
   if (st == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   st->files = files;
@@ -291,8 +302,10 @@ int bv__stream_read(bv_stream *st, uint64_t pos, void *dst, size_t n, bv_diag *d
     if (st->enc == BV_ENC_RAW) {
       if (st->fi != fi && (rc = stream_open_file(st, fi, d)) != 0) return rc;
       rc = bv_pread_full(st->fd, p, k, st->base + off);
-      if (rc) return bv_diag_set(d, rc == BV_ETRUNCATED ? BV_ETRUNCATED : BV_EIO, "%s: %s", st->files[fi],
-                                 rc == BV_ETRUNCATED ? "ends before the data the header says" : "read error");
+      if (rc)
+        return bv_diag_set(
+            d, rc == BV_ETRUNCATED ? BV_ETRUNCATED : BV_EIO, "%s: %s", st->files[fi],
+            rc == BV_ETRUNCATED ? "ends before the data the header says" : "read error");
     } else {
       /* Sequential: (re)open the file when it is not the open one or the
        * position lies behind the stream's. */
@@ -319,8 +332,9 @@ void bv__stream_close(bv_stream *st) {
   free(st);
 }
 
-int bv__stream_slices(bv_stream *st, const bv_source *s, bv_elem e, double scale, double inter, uint64_t z0,
-                      uint64_t nz, void *dst, unsigned char **buf, size_t *cap, bv_diag *d) {
+int bv__stream_slices(bv_stream *st, const bv_source *s, bv_elem e, double scale, double inter,
+                      uint64_t z0, uint64_t nz, void *dst, unsigned char **buf, size_t *cap,
+                      bv_diag *d) {
   const bv_source_info *i = &s->info;
   const unsigned es = bv__elem_size(e), ts = bv_type_size(i->type);
   const uint64_t slice = i->dims[0] * i->dims[1], count = slice * nz;
@@ -331,28 +345,32 @@ int bv__stream_slices(bv_stream *st, const bv_source *s, bv_elem e, double scale
     if (*cap < count * es) {
       free(*buf);
       *cap = 0;
-      if ((*buf = malloc(count * es)) == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", s->path);
+      if ((*buf = malloc(count * es)) == NULL)
+        return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", s->path);
       *cap = count * es;
     }
     raw = *buf;
   }
   int rc = bv__stream_read(st, z0 * slice * es, raw, count * es, d);
-  return rc ? rc : bv__convert(raw, e, i->big_endian, scale, inter, count, dst, s->path, z0 * slice, d);
+  return rc ? rc
+            : bv__convert(raw, e, i->big_endian, scale, inter, count, dst, s->path, z0 * slice, d);
 }
 
 /* ---- detection ---- */
 
-static const bv_source_format *const formats[] = {&bv__nrrd_format, &bv__nifti_format, &bv__tiff_format,
-                                                  &bv__hdf5_format, &bv__mrc_format, &bv__rawname_format};
+static const bv_source_format *const formats[] = {&bv__nrrd_format, &bv__nifti_format,
+                                                  &bv__tiff_format, &bv__hdf5_format,
+                                                  &bv__mrc_format,  &bv__rawname_format};
 
 const char *bv_source_magic(const unsigned char *h, size_t n) {
   if (n >= 8 && memcmp(h, "BRICKVOL", 8) == 0) return "brickvol";
   if (n >= 7 && memcmp(h, "NRRD000", 7) == 0) return "nrrd";
   if (n >= 8 && memcmp(h, "\x89HDF\r\n\x1a\n", 8) == 0) return "hdf5";
-  if (n >= 4 && (memcmp(h, "II*\0", 4) == 0 || memcmp(h, "MM\0*", 4) == 0 || memcmp(h, "II+\0", 4) == 0 ||
-                 memcmp(h, "MM\0+", 4) == 0))
+  if (n >= 4 && (memcmp(h, "II*\0", 4) == 0 || memcmp(h, "MM\0*", 4) == 0 ||
+                 memcmp(h, "II+\0", 4) == 0 || memcmp(h, "MM\0+", 4) == 0))
     return "tiff";
-  if (n >= 348 && (memcmp(h + 344, "n+1\0", 4) == 0 || memcmp(h + 344, "ni1\0", 4) == 0)) return "nifti";
+  if (n >= 348 && (memcmp(h + 344, "n+1\0", 4) == 0 || memcmp(h + 344, "ni1\0", 4) == 0))
+    return "nifti";
   if (n >= 12 && (memcmp(h + 4, "n+2\0", 4) == 0 || memcmp(h + 4, "ni2\0", 4) == 0)) return "nifti";
   if (n >= 212 && memcmp(h + 208, "MAP ", 4) == 0) return "mrc";
   if (n >= 4 && memcmp(h, " BDV", 4) == 0) return "openvdb";
@@ -363,16 +381,18 @@ const char *bv_source_magic(const unsigned char *h, size_t n) {
 /* The format a file's name says, or NULL. */
 static const char *name_format(const char *path) {
   if (bv__ends_with(path, ".nrrd") || bv__ends_with(path, ".nhdr")) return "nrrd";
-  if (bv__ends_with(path, ".nii") || bv__ends_with(path, ".nii.gz") || bv__ends_with(path, ".hdr") ||
-      bv__ends_with(path, ".hdr.gz") || bv__ends_with(path, ".img") || bv__ends_with(path, ".img.gz"))
+  if (bv__ends_with(path, ".nii") || bv__ends_with(path, ".nii.gz") ||
+      bv__ends_with(path, ".hdr") || bv__ends_with(path, ".hdr.gz") ||
+      bv__ends_with(path, ".img") || bv__ends_with(path, ".img.gz"))
     return "nifti";
-  if (bv__ends_with(path, ".tif") || bv__ends_with(path, ".tiff") || bv__ends_with(path, ".btf") || strchr(path, '*') ||
-      strchr(path, ','))
+  if (bv__ends_with(path, ".tif") || bv__ends_with(path, ".tiff") || bv__ends_with(path, ".btf") ||
+      strchr(path, '*') || strchr(path, ','))
     return "tiff";
-  if (bv__ends_with(path, ".h5") || bv__ends_with(path, ".hdf5") || bv__ends_with(path, ".hdf") || strstr(path, ".h5:") ||
-      strstr(path, ".hdf5:"))
+  if (bv__ends_with(path, ".h5") || bv__ends_with(path, ".hdf5") || bv__ends_with(path, ".hdf") ||
+      strstr(path, ".h5:") || strstr(path, ".hdf5:"))
     return "hdf5";
-  if (bv__ends_with(path, ".mrc") || bv__ends_with(path, ".map") || bv__ends_with(path, ".ccp4") || bv__ends_with(path, ".mrcs"))
+  if (bv__ends_with(path, ".mrc") || bv__ends_with(path, ".map") || bv__ends_with(path, ".ccp4") ||
+      bv__ends_with(path, ".mrcs"))
     return "mrc";
   if (bv__ends_with(path, ".raw")) return "raw";
   if (bv__ends_with(path, ".vdb")) return "openvdb";
@@ -426,34 +446,44 @@ int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, b
     if (fp == NULL && !strchr(f, '*') && !(stat(f, &sb) == 0 && S_ISDIR(sb.st_mode)))
       return bv_diag_set(d, BV_EIO, "%s: cannot open: %s", f, strerror(errno));
     const char *magic = n ? bv_source_magic(head, n) : NULL;
-    if (by_name_fmt && !strcmp(by_name_fmt, "raw") && bv_source_raw_name(path, (uint64_t[3]){0}, &(bv_type){0}) == 0)
+    if (by_name_fmt && !strcmp(by_name_fmt, "raw") &&
+        bv_source_raw_name(path, (uint64_t[3]){0}, &(bv_type){0}) == 0)
       magic = NULL; /* named as raw with its layout: raw, whatever its first bytes look like */
     if (magic && !strcmp(magic, "gzip")) magic = NULL; /* the name says what is inside */
     if (magic && (!strcmp(magic, "brickvol") || !strcmp(magic, "openvdb")))
-      return bv_diag_set(d, BV_EUNSUPPORTED, "%s: a %s file, not a volume to import here", path, magic);
+      return bv_diag_set(d, BV_EUNSUPPORTED, "%s: a %s file, not a volume to import here", path,
+                         magic);
     if (magic && by_name_fmt && strcmp(magic, by_name_fmt) != 0 && strcmp(by_name_fmt, "raw") != 0)
-      return bv_diag_set(d, BV_EFORMAT, "%s: the name says %s but the content is %s (its first bytes)", path,
+      return bv_diag_set(d, BV_EFORMAT,
+                         "%s: the name says %s but the content is %s (its first bytes)", path,
                          by_name_fmt, magic);
     want = magic ? magic : by_name_fmt;
     struct stat ds;
-    if (want == NULL && stat(f, &ds) == 0 && S_ISDIR(ds.st_mode)) want = "tiff"; /* a stack, a file a page */
-    if (want && !strcmp(want, "nifti") && !magic && !bv__ends_with(path, ".gz") && !bv__ends_with(path, ".hdr") &&
-        !bv__ends_with(path, ".img"))
-      return bv_diag_set(d, BV_EFORMAT, "%s: the name says NIfTI but the content is not (no NIfTI magic)", path);
+    if (want == NULL && stat(f, &ds) == 0 && S_ISDIR(ds.st_mode))
+      want = "tiff"; /* a stack, a file a page */
+    if (want && !strcmp(want, "nifti") && !magic && !bv__ends_with(path, ".gz") &&
+        !bv__ends_with(path, ".hdr") && !bv__ends_with(path, ".img"))
+      return bv_diag_set(d, BV_EFORMAT,
+                         "%s: the name says NIfTI but the content is not (no NIfTI magic)", path);
     if (want && !strcmp(want, "nrrd") && !magic)
-      return bv_diag_set(d, BV_EFORMAT, "%s: the name says NRRD but the content is not (no NRRD000 magic)", path);
+      return bv_diag_set(d, BV_EFORMAT,
+                         "%s: the name says NRRD but the content is not (no NRRD000 magic)", path);
     if (want && (!strcmp(want, "hdf5") || !strcmp(want, "tiff")) && !magic && n > 0)
-      return bv_diag_set(d, BV_EFORMAT, "%s: the name says %s but the content is not (its first bytes)", path,
+      return bv_diag_set(d, BV_EFORMAT,
+                         "%s: the name says %s but the content is not (its first bytes)", path,
                          want);
-    if (want && !strcmp(want, "raw") && bv_source_raw_name(path, (uint64_t[3]){0}, &(bv_type){0}) != 0 &&
-        !o->dims_set)
-      return bv_diag_set(d, BV_EINVAL,
-                         "%s: a raw file needs --dims and --type (or a name like vol_256x256x128_uint16.raw)", path);
+    if (want && !strcmp(want, "raw") &&
+        bv_source_raw_name(path, (uint64_t[3]){0}, &(bv_type){0}) != 0 && !o->dims_set)
+      return bv_diag_set(
+          d, BV_EINVAL,
+          "%s: a raw file needs --dims and --type (or a name like vol_256x256x128_uint16.raw)",
+          path);
     if (want == NULL)
-      return bv_diag_set(d, BV_EUNSUPPORTED,
-                         "%s: unknown format (not NRRD, NIfTI, TIFF, HDF5, MRC, OpenVDB or a brick file by its "
-                         "first bytes or name); for raw data give --dims and --type",
-                         path);
+      return bv_diag_set(
+          d, BV_EUNSUPPORTED,
+          "%s: unknown format (not NRRD, NIfTI, TIFF, HDF5, MRC, OpenVDB or a brick file by its "
+          "first bytes or name); for raw data give --dims and --type",
+          path);
   }
   const bv_source_format *fmt = by_name(want);
   if (fmt == NULL) return bv_diag_set(d, BV_EINVAL, "--format '%s': unknown", want);
@@ -466,8 +496,7 @@ int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, b
   s->info.scale = 1;
   for (int a = 0; a < 3; a++) s->info.spacing[a] = 1;
   int rc = fmt->open(s, path, o, d);
-  if (rc == 0)
-    rc = bv__check_dims(path, s->info.dims, bv_type_size(s->info.type), d);
+  if (rc == 0) rc = bv__check_dims(path, s->info.dims, bv_type_size(s->info.type), d);
   if (rc != 0) {
     bv_source_close(s);
     return name_input(path, rc, d);
@@ -488,16 +517,20 @@ const bv_source_info *bv_source_get_info(const bv_source *s) { return &s->info; 
 int bv_source_read_slices(void *vs, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   bv_source *s = vs;
   if (z0 > s->info.dims[2] || nz > s->info.dims[2] - z0)
-    return bv_diag_set(d, BV_EINVAL, "%s: slices %" PRIu64 "+%" PRIu64 " past the volume", s->path, z0, nz);
+    return bv_diag_set(d, BV_EINVAL, "%s: slices %" PRIu64 "+%" PRIu64 " past the volume", s->path,
+                       z0, nz);
   return name_input(s->path, s->fmt->read(s, z0, nz, dst, d), d);
 }
 
 void bv_source_describe(const bv_source *s, char *out, size_t cap) {
   const bv_source_info *i = &s->info;
   const char *base = strrchr(s->path, '/') ? strrchr(s->path, '/') + 1 : s->path;
-  snprintf(out, cap, "%s %.100s %" PRIu64 "x%" PRIu64 "x%" PRIu64 " %s (%s, %s%s)%s%s", i->format, base,
-           i->dims[0], i->dims[1], i->dims[2], bv_type_name(i->type), i->file_type, i->encoding,
-           bv_type_size(i->type) > 1 || strcmp(i->file_type, "uint8") ? (i->big_endian ? ", big-endian" : ", little-endian") : "",
+  snprintf(out, cap, "%s %.100s %" PRIu64 "x%" PRIu64 "x%" PRIu64 " %s (%s, %s%s)%s%s", i->format,
+           base, i->dims[0], i->dims[1], i->dims[2], bv_type_name(i->type), i->file_type,
+           i->encoding,
+           bv_type_size(i->type) > 1 || strcmp(i->file_type, "uint8")
+               ? (i->big_endian ? ", big-endian" : ", little-endian")
+               : "",
            i->note[0] ? "; " : "", i->note);
 }
 
@@ -509,8 +542,9 @@ static int raw_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
   bv_type t = 0;
   uint64_t dims[3] = {0, 0, 0};
   if (bv_source_raw_name(path, dims, &t) != 0 && !o->dims_set)
-    return bv_diag_set(d, BV_EINVAL,
-                       "%s: a raw file needs --dims and --type (or a name like vol_256x256x128_uint16.raw)", path);
+    return bv_diag_set(
+        d, BV_EINVAL,
+        "%s: a raw file needs --dims and --type (or a name like vol_256x256x128_uint16.raw)", path);
   if (o->dims_set) memcpy(dims, o->dims, sizeof dims);
   if (o->type) t = (bv_type)o->type;
   if (t == 0) return bv_diag_set(d, BV_EINVAL, "%s: --type is required for raw input", path);

@@ -34,24 +34,24 @@ typedef struct bv_source_opts {
   const char *spacing_attr; /* HDF5: the attribute of the dataset holding (x, y, z) spacing */
   /* raw input: the layout when the name does not give it (flags win) */
   uint64_t dims[3];
-  int type;                 /* bv_type, 0: not given */
+  int type; /* bv_type, 0: not given */
   int big_endian;
   uint64_t offset;
   int dims_set, endian_set, offset_set;
 } bv_source_opts;
 
 typedef struct bv_source_info {
-  const char *format;       /* "raw", "nrrd", "nifti-1", "nifti-2", "tiff", "hdf5", "mrc" */
-  uint64_t dims[3];         /* x, y, z */
-  bv_type type;             /* the brick file's voxel type */
-  char file_type[24];       /* the type as the file names it ("int16", "float64", "mode 2") */
-  int big_endian;           /* the file's byte order (for 1-byte voxels: 0) */
+  const char *format; /* "raw", "nrrd", "nifti-1", "nifti-2", "tiff", "hdf5", "mrc" */
+  uint64_t dims[3];   /* x, y, z */
+  bv_type type;       /* the brick file's voxel type */
+  char file_type[24]; /* the type as the file names it ("int16", "float64", "mode 2") */
+  int big_endian;     /* the file's byte order (for 1-byte voxels: 0) */
   double spacing[3], origin[3];
   int spacing_known, origin_known; /* the file gave them (else 1 and 0) */
-  char encoding[48];        /* "raw", "gzip", "bzip2", "deflate chunks", ... */
-  double scale, inter;      /* value = stored * scale + inter applied (NIfTI); 1, 0 when none */
-  char note[256];           /* what else the file says that the build keeps or drops */
-  uint64_t data_files;      /* files the voxels come from (detached NRRD, TIFF lists) */
+  char encoding[48];               /* "raw", "gzip", "bzip2", "deflate chunks", ... */
+  double scale, inter; /* value = stored * scale + inter applied (NIfTI); 1, 0 when none */
+  char note[256];      /* what else the file says that the build keeps or drops */
+  uint64_t data_files; /* files the voxels come from (detached NRRD, TIFF lists) */
 } bv_source_info;
 
 /* The formats bv_source_open knows, by name, for --format and messages. */

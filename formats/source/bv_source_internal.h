@@ -8,7 +8,13 @@
 
 /* Element types as files hold them, before conversion to a bv_type. */
 typedef enum bv_elem {
-  BV_ELEM_NONE = 0, BV_ELEM_U8, BV_ELEM_I8, BV_ELEM_U16, BV_ELEM_I16, BV_ELEM_F32, BV_ELEM_F64
+  BV_ELEM_NONE = 0,
+  BV_ELEM_U8,
+  BV_ELEM_I8,
+  BV_ELEM_U16,
+  BV_ELEM_I16,
+  BV_ELEM_F32,
+  BV_ELEM_F64
 } bv_elem;
 
 /* Bytes of one element; the bv_type it becomes (i8 -> i16, f64 -> f32). */
@@ -42,8 +48,9 @@ struct bv_source;
  * fastest), as bv_source_read_slices gives them: converted (and scaled) to
  * s's voxel type, through *buf (grown as needed) where the conversion
  * cannot work in place. */
-int bv__stream_slices(bv_stream *st, const struct bv_source *s, bv_elem e, double scale, double inter, uint64_t z0,
-                      uint64_t nz, void *dst, unsigned char **buf, size_t *cap, bv_diag *d);
+int bv__stream_slices(bv_stream *st, const struct bv_source *s, bv_elem e, double scale,
+                      double inter, uint64_t z0, uint64_t nz, void *dst, unsigned char **buf,
+                      size_t *cap, bv_diag *d);
 void bv__stream_close(bv_stream *st);
 
 /* One format's reader. open fills s->info and s->impl; read fills whole
@@ -62,9 +69,8 @@ struct bv_source {
   void *impl;
 };
 
-extern const bv_source_format bv__nrrd_format, bv__nifti_format, bv__tiff_format,
-    bv__hdf5_format, bv__mrc_format, bv__rawname_format;
-
+extern const bv_source_format bv__nrrd_format, bv__nifti_format, bv__tiff_format, bv__hdf5_format,
+    bv__mrc_format, bv__rawname_format;
 
 /* Whether s ends with suffix, case aside (bv_source_name.c). */
 int bv__ends_with(const char *s, const char *suffix);

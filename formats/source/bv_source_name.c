@@ -24,9 +24,10 @@ int bv_source_raw_name(const char *path, uint64_t dims[3], bv_type *type) {
   static const struct {
     const char *name;
     bv_type t;
-  } types[] = {{"uint8", BV_TYPE_U8},   {"u8", BV_TYPE_U8},    {"uchar", BV_TYPE_U8},   {"uint16", BV_TYPE_U16},
-               {"u16", BV_TYPE_U16},    {"ushort", BV_TYPE_U16}, {"int16", BV_TYPE_I16}, {"i16", BV_TYPE_I16},
-               {"short", BV_TYPE_I16},  {"float32", BV_TYPE_F32}, {"f32", BV_TYPE_F32},  {"float", BV_TYPE_F32}};
+  } types[] = {{"uint8", BV_TYPE_U8},    {"u8", BV_TYPE_U8},   {"uchar", BV_TYPE_U8},
+               {"uint16", BV_TYPE_U16},  {"u16", BV_TYPE_U16}, {"ushort", BV_TYPE_U16},
+               {"int16", BV_TYPE_I16},   {"i16", BV_TYPE_I16}, {"short", BV_TYPE_I16},
+               {"float32", BV_TYPE_F32}, {"f32", BV_TYPE_F32}, {"float", BV_TYPE_F32}};
   const size_t len = strlen(base) - 4;
   /* ..._WxHxD_TYPE.raw, or ..._WxHxD_TYPE_le.raw (little-endian, as the
    * headsq copy names itself) */
@@ -51,4 +52,3 @@ int bv_source_raw_name(const char *path, uint64_t dims[3], bv_type *type) {
   bv_diag e;
   return bv_parse_dims(dp + 1, bv_type_size(*type), dims, &e) == 0 ? 0 : -1;
 }
-

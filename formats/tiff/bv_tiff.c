@@ -32,7 +32,8 @@ typedef struct tiff_src {
 
 static _Thread_local char tiff_msg[256];
 
-static void tiff_error(const char *module, const char *fmt, va_list ap) __attribute__((format(printf, 2, 0)));
+static void tiff_error(const char *module, const char *fmt, va_list ap)
+    __attribute__((format(printf, 2, 0)));
 static void tiff_error(const char *module, const char *fmt, va_list ap) {
   (void)module;
   vsnprintf(tiff_msg, sizeof tiff_msg, fmt, ap);
@@ -49,7 +50,9 @@ static TIFF *tiff_open_file(const char *path) {
   return tif;
 }
 
-static int cmp_str(const void *a, const void *b) { return strcmp(*(char *const *)a, *(char *const *)b); }
+static int cmp_str(const void *a, const void *b) {
+  return strcmp(*(char *const *)a, *(char *const *)b);
+}
 
 /* The files of a stack: one file, a directory's .tif/.tiff files, a glob,
  * or a comma-separated list; sorted by name except for an explicit list. */
@@ -57,15 +60,15 @@ static int stack_files(const char *path, char ***out, uint64_t *n, bv_diag *d) {
   char **f = NULL;
   size_t k = 0, cap = 0;
   struct stat sb;
-#define ADD(name)                                                                   \
-  do {                                                                              \
-    if (k == cap) {                                                                 \
-      char **nf = realloc(f, sizeof *f * (cap = cap ? 2 * cap : 64));               \
-      if (nf == NULL) goto nomem;                                                   \
-      f = nf;                                                                       \
-    }                                                                               \
-    if ((f[k] = strdup(name)) == NULL) goto nomem;                                  \
-    k++;                                                                            \
+#define ADD(name)                                                                                  \
+  do {                                                                                             \
+    if (k == cap) {                                                                                \
+      char **nf = realloc(f, sizeof *f * (cap = cap ? 2 * cap : 64));                              \
+      if (nf == NULL) goto nomem;                                                                  \
+      f = nf;                                                                                      \
+    }                                                                                              \
+    if ((f[k] = strdup(name)) == NULL) goto nomem;                                                 \
+    k++;                                                                                           \
   } while (0)
   if (strchr(path, ',')) {
     char *copy = strdup(path), *save = NULL;
@@ -99,7 +102,8 @@ static int stack_files(const char *path, char ***out, uint64_t *n, bv_diag *d) {
     struct dirent *e;
     while ((e = readdir(dir)) != NULL) {
       size_t l = strlen(e->d_name);
-      if ((l > 4 && !strcasecmp(e->d_name + l - 4, ".tif")) || (l > 5 && !strcasecmp(e->d_name + l - 5, ".tiff"))) {
+      if ((l > 4 && !strcasecmp(e->d_name + l - 4, ".tif")) ||
+          (l > 5 && !strcasecmp(e->d_name + l - 5, ".tiff"))) {
         char p[4096];
         snprintf(p, sizeof p, "%s/%s", path, e->d_name);
         ADD(p);
@@ -107,7 +111,8 @@ static int stack_files(const char *path, char ***out, uint64_t *n, bv_diag *d) {
     }
     closedir(dir);
     qsort(f, k, sizeof *f, cmp_str);
-    if (k == 0) return bv_diag_set(d, BV_EIO, "%s: the directory holds no .tif or .tiff file", path);
+    if (k == 0)
+      return bv_diag_set(d, BV_EIO, "%s: the directory holds no .tif or .tiff file", path);
   } else {
     ADD(path);
   }
@@ -123,7 +128,8 @@ nomem:
 
 /* A page's layout: 0 when it matches the stack's (w, h, elem; set from
  * the first page when elem is NONE). */
-static int page_layout(tiff_src *t, TIFF *tif, const char *file, uint64_t page, bv_source_info *i, bv_diag *d) {
+static int page_layout(tiff_src *t, TIFF *tif, const char *file, uint64_t page, bv_source_info *i,
+                       bv_diag *d) {
   uint32_t w = 0, h = 0;
   uint16_t bps = 0, spp = 1, fmt = SAMPLEFORMAT_UINT;
   TIFFGetField(tif, TIFFTAG_IMAGEWIDTH, &w);
@@ -131,33 +137,53 @@ static int page_layout(tiff_src *t, TIFF *tif, const char *file, uint64_t page, 
   TIFFGetFieldDefaulted(tif, TIFFTAG_BITSPERSAMPLE, &bps);
   TIFFGetFieldDefaulted(tif, TIFFTAG_SAMPLESPERPIXEL, &spp);
   TIFFGetFieldDefaulted(tif, TIFFTAG_SAMPLEFORMAT, &fmt);
-  if (w == 0 || h == 0) return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 ": no image width or length", file, page);
+  if (w == 0 || h == 0)
+    return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 ": no image width or length", file, page);
   if (spp != 1)
-    return bv_diag_set(d, BV_EUNSUPPORTED, "%s: page %" PRIu64 ": %u samples per pixel (colour); brickvol reads grayscale",
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: page %" PRIu64
+                       ": %u samples per pixel (colour); brickvol reads grayscale",
                        file, page, spp);
   bv_elem e = BV_ELEM_NONE;
-  if (bps == 8 && fmt == SAMPLEFORMAT_UINT) e = BV_ELEM_U8;
-  else if (bps == 8 && fmt == SAMPLEFORMAT_INT) e = BV_ELEM_I8;
-  else if (bps == 16 && fmt == SAMPLEFORMAT_UINT) e = BV_ELEM_U16;
-  else if (bps == 16 && fmt == SAMPLEFORMAT_INT) e = BV_ELEM_I16;
-  else if (bps == 32 && fmt == SAMPLEFORMAT_IEEEFP) e = BV_ELEM_F32;
+  if (bps == 8 && fmt == SAMPLEFORMAT_UINT)
+    e = BV_ELEM_U8;
+  else if (bps == 8 && fmt == SAMPLEFORMAT_INT)
+    e = BV_ELEM_I8;
+  else if (bps == 16 && fmt == SAMPLEFORMAT_UINT)
+    e = BV_ELEM_U16;
+  else if (bps == 16 && fmt == SAMPLEFORMAT_INT)
+    e = BV_ELEM_I16;
+  else if (bps == 32 && fmt == SAMPLEFORMAT_IEEEFP)
+    e = BV_ELEM_F32;
   if (e == BV_ELEM_NONE)
     return bv_diag_set(d, BV_EUNSUPPORTED,
-                       "%s: page %" PRIu64 ": %u-bit %s samples; brickvol reads 8- and 16-bit integer and 32-bit float",
-                       file, page, bps, fmt == SAMPLEFORMAT_IEEEFP ? "float" : fmt == SAMPLEFORMAT_INT ? "signed" : "unsigned");
+                       "%s: page %" PRIu64
+                       ": %u-bit %s samples; brickvol reads 8- and 16-bit integer and 32-bit float",
+                       file, page, bps,
+                       fmt == SAMPLEFORMAT_IEEEFP ? "float"
+                       : fmt == SAMPLEFORMAT_INT  ? "signed"
+                                                  : "unsigned");
   if (t->elem == BV_ELEM_NONE) {
     t->elem = e;
     i->dims[0] = w;
     i->dims[1] = h;
-    snprintf(i->file_type, sizeof i->file_type, "%s%u", fmt == SAMPLEFORMAT_IEEEFP ? "float" : fmt == SAMPLEFORMAT_INT ? "int" : "uint", bps);
+    snprintf(i->file_type, sizeof i->file_type, "%s%u",
+             fmt == SAMPLEFORMAT_IEEEFP ? "float"
+             : fmt == SAMPLEFORMAT_INT  ? "int"
+                                        : "uint",
+             bps);
     uint16_t comp = COMPRESSION_NONE;
     TIFFGetFieldDefaulted(tif, TIFFTAG_COMPRESSION, &comp);
     const TIFFCodec *c = TIFFFindCODEC(comp);
     snprintf(i->encoding, sizeof i->encoding, "%s%s", TIFFIsTiled(tif) ? "tiled, " : "",
-             comp == COMPRESSION_NONE ? "raw" : c ? c->name : "compressed");
+             comp == COMPRESSION_NONE ? "raw"
+             : c                      ? c->name
+                                      : "compressed");
     i->big_endian = TIFFIsBigEndian(tif) && bps > 8;
   } else if (e != t->elem || w != i->dims[0] || h != i->dims[1]) {
-    return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 " is %ux%u %u-bit, the stack's first is %" PRIu64 "x%" PRIu64 " %s",
+    return bv_diag_set(d, BV_EFORMAT,
+                       "%s: page %" PRIu64 " is %ux%u %u-bit, the stack's first is %" PRIu64
+                       "x%" PRIu64 " %s",
                        file, page, w, h, bps, i->dims[0], i->dims[1], i->file_type);
   }
   return 0;
@@ -167,10 +193,14 @@ static int page_layout(tiff_src *t, TIFF *tif, const char *file, uint64_t page, 
  * resolution tags (pixels per unit). */
 static void imagej_spacing(TIFF *tif, bv_source_info *i) {
   char *desc = NULL;
-  if (!TIFFGetField(tif, TIFFTAG_IMAGEDESCRIPTION, &desc) || desc == NULL || strncmp(desc, "ImageJ=", 7) != 0) return;
+  if (!TIFFGetField(tif, TIFFTAG_IMAGEDESCRIPTION, &desc) || desc == NULL ||
+      strncmp(desc, "ImageJ=", 7) != 0)
+    return;
   float xr = 0, yr = 0;
-  if (TIFFGetField(tif, TIFFTAG_XRESOLUTION, &xr) && xr > 0 && isfinite(xr)) i->spacing[0] = 1.0 / xr;
-  if (TIFFGetField(tif, TIFFTAG_YRESOLUTION, &yr) && yr > 0 && isfinite(yr)) i->spacing[1] = 1.0 / yr;
+  if (TIFFGetField(tif, TIFFTAG_XRESOLUTION, &xr) && xr > 0 && isfinite(xr))
+    i->spacing[0] = 1.0 / xr;
+  if (TIFFGetField(tif, TIFFTAG_YRESOLUTION, &yr) && yr > 0 && isfinite(yr))
+    i->spacing[1] = 1.0 / yr;
   const char *sp = strstr(desc, "\nspacing=");
   if (sp) {
     double z = strtod(sp + 9, NULL);
@@ -202,14 +232,16 @@ static int tiff_open(bv_source *s, const char *path, const bv_source_opts *o, bv
     tiff_msg[0] = '\0';
     TIFF *tif = tiff_open_file(t->files[f]);
     if (tif == NULL)
-      return bv_diag_set(d, BV_EFORMAT, "%s: not a TIFF libtiff reads%s%s", t->files[f], tiff_msg[0] ? ": " : "", tiff_msg);
+      return bv_diag_set(d, BV_EFORMAT, "%s: not a TIFF libtiff reads%s%s", t->files[f],
+                         tiff_msg[0] ? ": " : "", tiff_msg);
     uint64_t pages = 0;
     do {
       if ((rc = page_layout(t, tif, t->files[f], pages, i, d)) != 0) break;
       if (f == 0 && pages == 0) imagej_spacing(tif, i);
       pages++;
     } while (TIFFReadDirectory(tif));
-    if (rc == 0 && tiff_msg[0] && pages == 0) rc = bv_diag_set(d, BV_EFORMAT, "%s: %s", t->files[f], tiff_msg);
+    if (rc == 0 && tiff_msg[0] && pages == 0)
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: %s", t->files[f], tiff_msg);
     TIFFClose(tif);
     if (rc) return rc;
     t->first[f + 1] = t->first[f] + pages;
@@ -222,7 +254,8 @@ static int tiff_open(bv_source *s, const char *path, const bv_source_opts *o, bv
 }
 
 /* Reads page p of the open file into dst (w * h elements, native order). */
-static int read_page(tiff_src *t, const bv_source_info *i, const char *file, uint64_t page, unsigned char *dst, bv_diag *d) {
+static int read_page(tiff_src *t, const bv_source_info *i, const char *file, uint64_t page,
+                     unsigned char *dst, bv_diag *d) {
   TIFF *tif = t->tif;
   const unsigned es = bv__elem_size(t->elem);
   const uint32_t w = (uint32_t)i->dims[0], h = (uint32_t)i->dims[1];
@@ -235,22 +268,25 @@ static int read_page(tiff_src *t, const bv_source_info *i, const char *file, uin
     const tmsize_t tsize = TIFFTileSize(tif);
     /* a tile is at most 256 MiB and exactly its pixels (hostile sizes are
      * refused before anything is allocated for them) */
-    if (tw == 0 || th == 0 || tw > 65536 || th > 65536 || tsize <= 0 || (uint64_t)tsize != (uint64_t)tw * th * es ||
-        tsize > ((tmsize_t)1 << 28))
+    if (tw == 0 || th == 0 || tw > 65536 || th > 65536 || tsize <= 0 ||
+        (uint64_t)tsize != (uint64_t)tw * th * es || tsize > ((tmsize_t)1 << 28))
       return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 ": bad tile size", file, page);
     if (t->cap < (size_t)tsize) {
       free(t->buf);
       t->cap = 0;
-      if ((t->buf = malloc((size_t)tsize)) == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+      if ((t->buf = malloc((size_t)tsize)) == NULL)
+        return bv_diag_set(d, BV_ENOMEM, "out of memory");
       t->cap = (size_t)tsize;
     }
     for (uint32_t y = 0; y < h; y += th)
       for (uint32_t x = 0; x < w; x += tw) {
         if (TIFFReadTile(tif, t->buf, x, y, 0, 0) < 0)
-          return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 ": tile at (%u, %u) unreadable: %s", file, page, x, y, tiff_msg);
+          return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 ": tile at (%u, %u) unreadable: %s",
+                             file, page, x, y, tiff_msg);
         const uint32_t cw = x + tw > w ? w - x : tw, ch = y + th > h ? h - y : th;
         for (uint32_t r = 0; r < ch; r++)
-          memcpy(dst + (size_t)(y + r) * row + (size_t)x * es, t->buf + (size_t)r * tw * es, (size_t)cw * es);
+          memcpy(dst + (size_t)(y + r) * row + (size_t)x * es, t->buf + (size_t)r * tw * es,
+                 (size_t)cw * es);
       }
     return 0;
   }
@@ -260,12 +296,16 @@ static int read_page(tiff_src *t, const bv_source_info *i, const char *file, uin
   const uint32_t strips = TIFFNumberOfStrips(tif);
   for (uint32_t k = 0, y = 0; y < h; k++, y += rps) {
     const uint32_t rows = y + rps > h ? h - y : rps;
-    if (k >= strips) return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 ": %u strips, too few for %u rows", file, page, strips, h);
+    if (k >= strips)
+      return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 ": %u strips, too few for %u rows",
+                         file, page, strips, h);
     const tmsize_t want = (tmsize_t)rows * (tmsize_t)row;
     const tmsize_t got = TIFFReadEncodedStrip(tif, k, dst + (size_t)y * row, want);
     if (got != want)
-      return bv_diag_set(d, got < 0 ? BV_EFORMAT : BV_ETRUNCATED, "%s: page %" PRIu64 ": strip %u %s%s%s", file, page, k,
-                         got < 0 ? "unreadable" : "shorter than its rows", tiff_msg[0] ? ": " : "", tiff_msg);
+      return bv_diag_set(d, got < 0 ? BV_EFORMAT : BV_ETRUNCATED,
+                         "%s: page %" PRIu64 ": strip %u %s%s%s", file, page, k,
+                         got < 0 ? "unreadable" : "shorter than its rows", tiff_msg[0] ? ": " : "",
+                         tiff_msg);
   }
   return 0;
 }
@@ -275,7 +315,10 @@ static int tiff_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag 
   const bv_source_info *i = &s->info;
   const size_t slice = (size_t)(i->dims[0] * i->dims[1]) * bv__elem_size(t->elem);
   for (uint64_t z = z0; z < z0 + nz; z++) {
-    uint64_t f = t->open_file < t->nfiles && z >= t->first[t->open_file] && z < t->first[t->open_file + 1] ? t->open_file : 0;
+    uint64_t f =
+        t->open_file < t->nfiles && z >= t->first[t->open_file] && z < t->first[t->open_file + 1]
+            ? t->open_file
+            : 0;
     while (!(z >= t->first[f] && z < t->first[f + 1])) f++;
     const uint64_t page = z - t->first[f];
     if (f != t->open_file) {
@@ -288,8 +331,10 @@ static int tiff_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag 
       t->open_page = 0;
     }
     if (page != t->open_page) {
-      int ok = page == t->open_page + 1 ? TIFFReadDirectory(t->tif) : TIFFSetDirectory(t->tif, (tdir_t)page);
-      if (!ok) return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 " unreadable", t->files[f], page);
+      int ok = page == t->open_page + 1 ? TIFFReadDirectory(t->tif)
+                                        : TIFFSetDirectory(t->tif, (tdir_t)page);
+      if (!ok)
+        return bv_diag_set(d, BV_EFORMAT, "%s: page %" PRIu64 " unreadable", t->files[f], page);
       t->open_page = page;
     }
     int rc = read_page(t, i, t->files[f], page, (unsigned char *)dst + (z - z0) * slice, d);

@@ -32,7 +32,9 @@ struct Tile {
 
 std::once_flag init_once;
 
-void init() { std::call_once(init_once, [] { openvdb::initialize(); }); }
+void init() {
+  std::call_once(init_once, [] { openvdb::initialize(); });
+}
 
 template <typename GridT>
 void collect(const GridT &grid, const openvdb::CoordBBox &bb, std::vector<Leaf> &leaves,
@@ -70,7 +72,7 @@ float probe(const GridT &grid, const openvdb::Coord &c, int *active) {
   return *active ? static_cast<float>(acc.getValue(c)) : static_cast<float>(grid.background());
 }
 
-}  // namespace
+} // namespace
 
 struct bv_vdb {
   std::string path;
@@ -78,7 +80,7 @@ struct bv_vdb {
   openvdb::GridBase::Ptr grid;
   openvdb::CoordBBox bbox;
   bv_vdb_meta meta;
-  std::vector<Leaf> leaves;  // sorted by origin z
+  std::vector<Leaf> leaves; // sorted by origin z
   std::vector<Tile> tiles;
 };
 
@@ -89,7 +91,8 @@ int bv_vdb_open(const char *path, bv_vdb **out, bv_diag *d) {
   try {
     init();
     FILE *probe_f = std::fopen(path, "rb");
-    if (probe_f == nullptr) return bv_diag_set(d, BV_EIO, "%s: cannot open: %s", path, std::strerror(errno));
+    if (probe_f == nullptr)
+      return bv_diag_set(d, BV_EIO, "%s: cannot open: %s", path, std::strerror(errno));
     std::fclose(probe_f);
     std::unique_ptr<bv_vdb> v(new bv_vdb());
     v->path = path;
@@ -120,7 +123,9 @@ void bv_vdb_close(bv_vdb *v) { delete v; }
 
 int bv_vdb_grid_count(const bv_vdb *v) { return static_cast<int>(v->infos.size()); }
 
-const bv_vdb_grid_info *bv_vdb_grid(const bv_vdb *v, int i) { return &v->infos[static_cast<size_t>(i)]; }
+const bv_vdb_grid_info *bv_vdb_grid(const bv_vdb *v, int i) {
+  return &v->infos[static_cast<size_t>(i)];
+}
 
 int bv_vdb_select(bv_vdb *v, const char *name, bv_vdb_meta *meta, bv_diag *d) {
   const char *path = v->path.c_str();
@@ -132,16 +137,21 @@ int bv_vdb_select(bv_vdb *v, const char *name, bv_vdb_meta *meta, bv_diag *d) {
     }
   }
   if (index < 0) {
-    if (name) return bv_diag_set(d, BV_ENOTFOUND, "%s: no grid named '%s' (see bricktool info)", path, name);
+    if (name)
+      return bv_diag_set(d, BV_ENOTFOUND, "%s: no grid named '%s' (see bricktool info)", path,
+                         name);
     if (v->infos.empty()) return bv_diag_set(d, BV_EINVAL, "%s: the file holds no grids", path);
-    return bv_diag_set(d, BV_EUNSUPPORTED, "%s: no scalar grid: grid '%s' has type %s (only float, "
-                       "double, half and int32 grids can be bricked)", path, v->infos[0].name,
-                       v->infos[0].type);
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: no scalar grid: grid '%s' has type %s (only float, "
+                       "double, half and int32 grids can be bricked)",
+                       path, v->infos[0].name, v->infos[0].type);
   }
   const bv_vdb_grid_info &gi = v->infos[static_cast<size_t>(index)];
   if (!gi.scalar)
-    return bv_diag_set(d, BV_EUNSUPPORTED, "%s: grid '%s' has type %s: only scalar grids (float, "
-                       "double, half, int32) can be bricked", path, gi.name, gi.type);
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: grid '%s' has type %s: only scalar grids (float, "
+                       "double, half, int32) can be bricked",
+                       path, gi.name, gi.type);
   try {
     openvdb::io::File file(path);
     file.open(false);
@@ -153,7 +163,8 @@ int bv_vdb_select(bv_vdb *v, const char *name, bv_vdb_meta *meta, bv_diag *d) {
   openvdb::GridBase &g = *v->grid;
   const openvdb::math::Transform &xf = g.transform();
   openvdb::math::MapBase::ConstPtr map = xf.baseMap();
-  bool axis_aligned = map->isType<openvdb::math::ScaleMap>() || map->isType<openvdb::math::UniformScaleMap>() ||
+  bool axis_aligned = map->isType<openvdb::math::ScaleMap>() ||
+                      map->isType<openvdb::math::UniformScaleMap>() ||
                       map->isType<openvdb::math::ScaleTranslateMap>() ||
                       map->isType<openvdb::math::UniformScaleTranslateMap>() ||
                       map->isType<openvdb::math::TranslationMap>();
@@ -170,9 +181,10 @@ int bv_vdb_select(bv_vdb *v, const char *name, bv_vdb_meta *meta, bv_diag *d) {
     }
   }
   if (!axis_aligned)
-    return bv_diag_set(d, BV_EUNSUPPORTED, "%s: grid '%s' has a %s transform (rotated, sheared or "
-                       "non-linear), which a brick file cannot represent", path, gi.name,
-                       map->type().c_str());
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: grid '%s' has a %s transform (rotated, sheared or "
+                       "non-linear), which a brick file cannot represent",
+                       path, gi.name, map->type().c_str());
   openvdb::CoordBBox bb = g.evalActiveVoxelBoundingBox();
   if (bb.empty() || g.activeVoxelCount() == 0)
     return bv_diag_set(d, BV_EINVAL, "%s: grid '%s' has no active voxels", path, gi.name);
@@ -245,9 +257,12 @@ void bv_vdb__meta(const bv_vdb *v, bv_vdb_meta *m) { *m = v->meta; }
 
 float bv_vdb_value_at(const bv_vdb *v, const int64_t ijk[3], int *active) {
   openvdb::Coord c(static_cast<int>(ijk[0]), static_cast<int>(ijk[1]), static_cast<int>(ijk[2]));
-  if (auto fg = openvdb::gridConstPtrCast<openvdb::FloatGrid>(v->grid)) return probe(*fg, c, active);
-  if (auto dg = openvdb::gridConstPtrCast<openvdb::DoubleGrid>(v->grid)) return probe(*dg, c, active);
-  if (auto ig = openvdb::gridConstPtrCast<openvdb::Int32Grid>(v->grid)) return probe(*ig, c, active);
+  if (auto fg = openvdb::gridConstPtrCast<openvdb::FloatGrid>(v->grid))
+    return probe(*fg, c, active);
+  if (auto dg = openvdb::gridConstPtrCast<openvdb::DoubleGrid>(v->grid))
+    return probe(*dg, c, active);
+  if (auto ig = openvdb::gridConstPtrCast<openvdb::Int32Grid>(v->grid))
+    return probe(*ig, c, active);
   *active = 0;
   return 0;
 }
@@ -272,15 +287,17 @@ int bv_vdb_write_test_grid(const char *path, const char *kind, const char *name,
         int R = static_cast<int>(std::ceil(r));
         if (k == "blobs") {
           /* a few small blobs scattered over a large box: about 1% active */
-          const int centres[6][3] = {{0, 0, 0}, {90, 10, -60}, {-80, 70, 30},
+          const int centres[6][3] = {{0, 0, 0},     {90, 10, -60},   {-80, 70, 30},
                                      {40, -90, 80}, {-50, -40, -90}, {85, 85, 85}};
           for (const auto &c : centres)
             for (int x = -R; x <= R; x++)
               for (int y = -R; y <= R; y++)
                 for (int z = -R; z <= R; z++) {
                   double q = std::sqrt(double(x * x + y * y + z * z)) / r;
-                  if (q <= 1) acc.setValue(openvdb::Coord(c[0] + x, c[1] + y, c[2] + z),
-                                           static_cast<typename decltype(grid)::element_type::ValueType>(1 - q * q));
+                  if (q <= 1)
+                    acc.setValue(
+                        openvdb::Coord(c[0] + x, c[1] + y, c[2] + z),
+                        static_cast<typename decltype(grid)::element_type::ValueType>(1 - q * q));
                 }
           /* an active constant tile covering one leaf-sized 8^3 region */
           grid->tree().addTile(1, openvdb::Coord(-128, -128, 0), 0.5, true);
@@ -300,9 +317,12 @@ int bv_vdb_write_test_grid(const char *path, const char *kind, const char *name,
         grid->setGridClass(openvdb::GRID_FOG_VOLUME);
         grids.push_back(grid);
       };
-      if (k == "double-sphere") make(openvdb::DoubleGrid::create(0.0));
-      else if (k == "int-sphere") make(openvdb::Int32Grid::create(0));
-      else make(openvdb::FloatGrid::create(0.0f));
+      if (k == "double-sphere")
+        make(openvdb::DoubleGrid::create(0.0));
+      else if (k == "int-sphere")
+        make(openvdb::Int32Grid::create(0));
+      else
+        make(openvdb::FloatGrid::create(0.0f));
     } else if (k == "spread") {
       /* 27 spheres of radius r on a lattice of pitch 10 r: about 1 % of the
        * active bounding box is active. Values fall off from 1 to 0. */
@@ -366,4 +386,4 @@ int bv_vdb_write_test_grid(const char *path, const char *kind, const char *name,
   }
 }
 
-}  // extern "C"
+} // extern "C"

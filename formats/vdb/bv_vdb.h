@@ -41,9 +41,9 @@ typedef struct bv_vdb_meta {
 typedef struct bv_vdb_block {
   int64_t origin[3];
   int64_t dim;
-  const float *values;  /* NULL for a tile */
+  const float *values; /* NULL for a tile */
   const uint8_t *active;
-  float value;          /* a tile's value */
+  float value; /* a tile's value */
 } bv_vdb_block;
 
 /* Opens path and lists its grids (metadata only). */

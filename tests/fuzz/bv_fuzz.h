@@ -23,11 +23,11 @@ char *bv_fuzz_cstr(const uint8_t *data, size_t size);
  * ("/proc/self/fd/N"). Returns the descriptor, or -1. */
 int bv_fuzz_memfile(const uint8_t *data, size_t size, char path[64]);
 
-#define BV_FUZZ_MAIN                                                   \
-  int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {       \
-    bv_diag d;                                                         \
-    bv_fuzz_run(data, size, &d);                                       \
-    return 0;                                                          \
+#define BV_FUZZ_MAIN                                                                               \
+  int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {                                   \
+    bv_diag d;                                                                                     \
+    bv_fuzz_run(data, size, &d);                                                                   \
+    return 0;                                                                                      \
   }
 
 #endif

@@ -29,11 +29,13 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   int rc = dst && back && packed ? 0 : BV_ENOMEM;
   if (rc == 0) {
     rc = bv_codec_decompress(codec, src, n, dst, raw);
-    if (rc) bv_diag_set(d, rc, "codec %d: payload of %zu bytes does not decode to %zu", codec, n, raw);
+    if (rc)
+      bv_diag_set(d, rc, "codec %d: payload of %zu bytes does not decode to %zu", codec, n, raw);
     /* Round trip of the input as voxels (repeated to fill a brick). */
     for (size_t i = 0; i < rt; i++) dst[i] = n ? src[i % n] : 0;
     size_t out = 0;
-    if (bv_codec_compress(codec, 1, (unsigned)ts, dst, rt, packed, bv_codec_bound(codec, rt), &out) != 0 ||
+    if (bv_codec_compress(codec, 1, (unsigned)ts, dst, rt, packed, bv_codec_bound(codec, rt),
+                          &out) != 0 ||
         bv_codec_decompress(codec, packed, out, back, rt) != 0 || memcmp(dst, back, rt) != 0) {
       fprintf(stderr, "codec %d: round trip of %zu bytes failed\n", codec, rt);
       abort();

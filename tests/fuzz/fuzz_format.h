@@ -18,7 +18,8 @@
 
 int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   char path[96];
-  snprintf(path, sizeof path, "%s/bvfuzz-XXXXXX%s", getenv("TMPDIR") ? getenv("TMPDIR") : "/tmp", BV_FUZZ_SUFFIX);
+  snprintf(path, sizeof path, "%s/bvfuzz-XXXXXX%s", getenv("TMPDIR") ? getenv("TMPDIR") : "/tmp",
+           BV_FUZZ_SUFFIX);
   int fd = mkstemps(path, (int)strlen(BV_FUZZ_SUFFIX));
   if (fd < 0) return bv_diag_set(d, BV_EIO, "mkstemps");
   size_t done = 0;
@@ -37,9 +38,11 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
     const bv_source_info *i = bv_source_get_info(s);
     const uint64_t slice = i->dims[0] * i->dims[1] * bv_type_size(i->type);
     if (slice <= ((uint64_t)16 << 20)) {
-      const uint64_t nz = ((uint64_t)16 << 20) / slice < i->dims[2] ? ((uint64_t)16 << 20) / slice : i->dims[2];
+      const uint64_t nz =
+          ((uint64_t)16 << 20) / slice < i->dims[2] ? ((uint64_t)16 << 20) / slice : i->dims[2];
       void *buf = malloc(slice ? slice : 1);
-      for (uint64_t z = 0; buf && z < nz && rc == 0; z++) rc = bv_source_read_slices(s, z, 1, buf, d);
+      for (uint64_t z = 0; buf && z < nz && rc == 0; z++)
+        rc = bv_source_read_slices(s, z, 1, buf, d);
       free(buf);
     }
     bv_source_close(s);

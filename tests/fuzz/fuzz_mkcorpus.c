@@ -43,7 +43,9 @@ static void put(const char *sub, const char *name, const void *p, size_t n, int 
   fclose(f);
 }
 
-static void puts_(const char *sub, const char *name, const char *s) { put(sub, name, s, strlen(s), -1); }
+static void puts_(const char *sub, const char *name, const char *s) {
+  put(sub, name, s, strlen(s), -1);
+}
 
 static FILE *expect_list(const char *sub) {
   char path[4096];
@@ -68,22 +70,37 @@ static int slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   const vol *v = ctx;
   size_t ts = bv_type_size(v->type), n = (size_t)(v->dims[0] * v->dims[1] * nz);
   for (size_t i = 0; i < n; i++) {
-    uint64_t x = i % v->dims[0], y = i / v->dims[0] % v->dims[1], z = z0 + i / v->dims[0] / v->dims[1];
+    uint64_t x = i % v->dims[0], y = i / v->dims[0] % v->dims[1],
+             z = z0 + i / v->dims[0] / v->dims[1];
     double val = (double)((x * 7 + y * 13 + z * 29) % 200);
-    if (x >= 16 && y >= 16) val = 50;                                      /* a homogeneous brick */
+    if (x >= 16 && y >= 16) val = 50; /* a homogeneous brick */
     unsigned char *p = (unsigned char *)dst + i * ts;
     switch (v->type) {
     case BV_TYPE_U8: *p = (unsigned char)val; break;
-    case BV_TYPE_U16: { uint16_t u = (uint16_t)(val * 300); memcpy(p, &u, 2); break; }
-    case BV_TYPE_I16: { int16_t u = (int16_t)(val * 100 - 9000); memcpy(p, &u, 2); break; }
-    default: { float u = (float)(val * 0.01); memcpy(p, &u, 4); break; }
+    case BV_TYPE_U16: {
+      uint16_t u = (uint16_t)(val * 300);
+      memcpy(p, &u, 2);
+      break;
+    }
+    case BV_TYPE_I16: {
+      int16_t u = (int16_t)(val * 100 - 9000);
+      memcpy(p, &u, 2);
+      break;
+    }
+    default: {
+      float u = (float)(val * 0.01);
+      memcpy(p, &u, 4);
+      break;
+    }
     }
   }
   return 0;
 }
 
 static unsigned char *build_levels(bv_type t, int codec, uint32_t levels, size_t *n);
-static unsigned char *build(bv_type t, int codec, size_t *n) { return build_levels(t, codec, 1, n); }
+static unsigned char *build(bv_type t, int codec, size_t *n) {
+  return build_levels(t, codec, 1, n);
+}
 
 static unsigned char *build_levels(bv_type t, int codec, uint32_t levels, size_t *n) {
   char path[] = "/tmp/bvmkcorpusXXXXXX";
@@ -127,7 +144,9 @@ static void brickfiles(void) {
   static const char *tn[] = {"u8", "u16", "i16", "f32"};
   for (int t = 0; t < 4; t++)
     for (int c = 0; c < 4; c++) {
-      if (!bv_codec_available(c) || (t > 0 && c != BV_CODEC_ZSTD && !(t == 3 && c == BV_CODEC_NONE))) continue;
+      if (!bv_codec_available(c) ||
+          (t > 0 && c != BV_CODEC_ZSTD && !(t == 3 && c == BV_CODEC_NONE)))
+        continue;
       size_t n;
       unsigned char *b = build((bv_type)(t + 1), c, &n);
       char name[64];
@@ -146,16 +165,17 @@ static void brickfiles(void) {
    * structural check behind them is what refuses the file. */
   FILE *ex = expect_list("bad/brickfile");
   size_t n, nz;
-  unsigned char *good = build(BV_TYPE_U8, BV_CODEC_NONE, &n), *gz = build(BV_TYPE_U8, BV_CODEC_ZSTD, &nz);
+  unsigned char *good = build(BV_TYPE_U8, BV_CODEC_NONE, &n),
+                *gz = build(BV_TYPE_U8, BV_CODEC_ZSTD, &nz);
   unsigned char *b = malloc(n > nz ? n : nz);
-#define CASE(NAME, SRC, LEN, MODE, CODE, TEXT, EDIT)       \
-  do {                                                      \
-    memcpy(b, SRC, LEN);                                    \
-    size_t len = LEN;                                       \
-    EDIT;                                                   \
-    if ((MODE) & 1) bv__image_reseal(b, len);                              \
-    put("bad/brickfile", NAME, b, len, MODE);               \
-    fprintf(ex, "%s %s %s\n", NAME, CODE, TEXT);            \
+#define CASE(NAME, SRC, LEN, MODE, CODE, TEXT, EDIT)                                               \
+  do {                                                                                             \
+    memcpy(b, SRC, LEN);                                                                           \
+    size_t len = LEN;                                                                              \
+    EDIT;                                                                                          \
+    if ((MODE)&1) bv__image_reseal(b, len);                                                        \
+    put("bad/brickfile", NAME, b, len, MODE);                                                      \
+    fprintf(ex, "%s %s %s\n", NAME, CODE, TEXT);                                                   \
   } while (0)
   CASE("empty.in", good, n, 0, "BV_EFORMAT", "shorter than the 4096-byte header", len = 0);
   CASE("magic-only.in", good, n, 0, "BV_ETRUNCATED", "not a brick file or truncated", len = 8);
@@ -164,10 +184,13 @@ static void brickfiles(void) {
   CASE("header-checksum.in", good, n, 0, "BV_ECHECKSUM", "header checksum mismatch", b[300] ^= 1);
   CASE("table-checksum.in", good, n, 0, "BV_ECHECKSUM", "brick table checksum mismatch",
        b[BV_HEADER_SIZE + 20] ^= 1);
-  CASE("version-99.in", good, n, 1, "BV_EVERSION", "format version 99", bv_put_u32(b + BV_H_VERSION, 99));
+  CASE("version-99.in", good, n, 1, "BV_EVERSION", "format version 99",
+       bv_put_u32(b + BV_H_VERSION, 99));
   CASE("brick-17.in", good, n, 1, "BV_EFORMAT", "brick size 17", bv_put_u32(b + BV_H_BRICK, 17));
-  CASE("dims-huge.in", good, n, 1, "BV_EFORMAT", "out of range", bv_put_u64(b + BV_H_DIMS, (uint64_t)1 << 41));
-  CASE("grid-mismatch.in", good, n, 1, "BV_EFORMAT", "does not match dims", bv_put_u32(b + BV_H_GRID, 9));
+  CASE("dims-huge.in", good, n, 1, "BV_EFORMAT", "out of range",
+       bv_put_u64(b + BV_H_DIMS, (uint64_t)1 << 41));
+  CASE("grid-mismatch.in", good, n, 1, "BV_EFORMAT", "does not match dims",
+       bv_put_u32(b + BV_H_GRID, 9));
   CASE("nbricks-huge.in", good, n, 1, "BV_EFORMAT", "bricks, grid has",
        bv_put_u64(b + BV_H_NBRICKS, (uint64_t)1 << 60));
   CASE("table-past-end.in", good, n, 1, "BV_EFORMAT", "does not fit",
@@ -184,14 +207,17 @@ static void brickfiles(void) {
        bv_put_u64(b + stored_entry(b, 1), bv_get_u64(b + stored_entry(b, 0))));
   CASE("raw-size-bomb.in", gz, nz, 1, "BV_EFORMAT", "raw size",
        bv_put_u64(b + stored_entry(b, 0) + 16, (uint64_t)1 << 40));
-  CASE("unknown-codec.in", gz, nz, 1, "BV_EFORMAT", "unknown codec 9", bv_put_u32(b + stored_entry(b, 0) + 24, 9));
-  CASE("bad-flags.in", good, n, 1, "BV_EFORMAT", "bad flags", bv_put_u32(b + stored_entry(b, 0) + 28, 0x80));
+  CASE("unknown-codec.in", gz, nz, 1, "BV_EFORMAT", "unknown codec 9",
+       bv_put_u32(b + stored_entry(b, 0) + 24, 9));
+  CASE("bad-flags.in", good, n, 1, "BV_EFORMAT", "bad flags",
+       bv_put_u32(b + stored_entry(b, 0) + 28, 0x80));
   CASE("nan-range.in", good, n, 1, "BV_EFORMAT", "bad value range",
        bv_put_u64(b + stored_entry(b, 0) + 32, 0x7ff8000000000000ull));
   CASE("pyramid-level0.in", good, n, 1, "BV_EFORMAT", "pyramid level 0 disagrees",
        bv_put_f64(b + bv_get_u64(b + BV_H_PYRAMID_OFFSET) + 8, 1e9));
   CASE("pyramid-root.in", good, n, 1, "BV_EFORMAT", "disagrees with the level below",
-       bv_put_f64(b + bv_get_u64(b + BV_H_PYRAMID_OFFSET) + bv_get_u64(b + BV_H_PYRAMID_SIZE) - 16, -1e9));
+       bv_put_f64(b + bv_get_u64(b + BV_H_PYRAMID_OFFSET) + bv_get_u64(b + BV_H_PYRAMID_SIZE) - 16,
+                  -1e9));
   CASE("payload-byte.in", good, n, 3, "BV_ECHECKSUM", "checksum mismatch",
        b[bv_get_u64(b + stored_entry(b, 0)) + 100] ^= 0x40);
   CASE("zstd-garbage.in", gz, nz, 3, "BV_ECODEC", "does not decode",
@@ -212,7 +238,9 @@ static void decode(void) {
       size_t ts = bv_type_size((bv_type)(t + 1)), raw = E * E * E * ts, out = 0;
       unsigned char *src = malloc(raw), *dst = malloc(bv_codec_bound(c, raw) + 3);
       for (size_t i = 0; i < raw; i++) src[i] = (unsigned char)((i * 31) % 7 == 0 ? i : 0);
-      if (bv_codec_compress(c, 1, (unsigned)ts, src, raw, dst + 3, bv_codec_bound(c, raw), &out) != 0) exit(1);
+      if (bv_codec_compress(c, 1, (unsigned)ts, src, raw, dst + 3, bv_codec_bound(c, raw), &out) !=
+          0)
+        exit(1);
       dst[0] = (unsigned char)c;
       dst[1] = (unsigned char)t;
       dst[2] = 0; /* B = 16 */
@@ -243,7 +271,9 @@ static void decode(void) {
     /* A zstd frame of a larger brick: decoding would write past one brick. */
     size_t raw = 36 * 36 * 36, out = 0;
     unsigned char *src = calloc(raw, 1), *dst = malloc(bv_codec_bound(BV_CODEC_ZSTD, raw) + 3);
-    if (bv_codec_compress(BV_CODEC_ZSTD, 1, 1, src, raw, dst + 3, bv_codec_bound(BV_CODEC_ZSTD, raw), &out)) exit(1);
+    if (bv_codec_compress(BV_CODEC_ZSTD, 1, 1, src, raw, dst + 3,
+                          bv_codec_bound(BV_CODEC_ZSTD, raw), &out))
+      exit(1);
     dst[0] = BV_CODEC_ZSTD, dst[1] = 0, dst[2] = 0;
     put("bad/decode", "zstd-bomb.in", dst, out + 3, -1);
     fprintf(ex, "zstd-bomb.in BV_ECODEC does not decode\n");
@@ -264,17 +294,25 @@ static void texts(void) {
         "{\"colors\": [[0, 0.23, 0.30, 0.75], [128, 0.87, 0.87, 0.87], [255, 0.71, 0.02, 0.15]],\n"
         " \"opacity\": [[0, 0.0], [40, 0.0], [255, 0.08]]}\n");
   puts_("corpus/tf", "paraview.json",
-        "[{\"ColorSpace\": \"Diverging\", \"Name\": \"Cool to Warm\", \"RGBPoints\": [0, 0.23, 0.299, 0.754, "
+        "[{\"ColorSpace\": \"Diverging\", \"Name\": \"Cool to Warm\", \"RGBPoints\": [0, 0.23, "
+        "0.299, 0.754, "
         "1, 0.706, 0.016, 0.15], \"Points\": [0, 0, 0.5, 0, 1, 1, 0.5, 0]}]\n");
   puts_("corpus/tf", "single.json", "{\"colors\": [[5, 1, 1, 1]], \"opacity\": [[5, 0.5]]}");
   FILE *ex = expect_list("bad/tf");
-  const struct { const char *name, *text, *code, *msg; } tf_bad[] = {
+  const struct {
+    const char *name, *text, *code, *msg;
+  } tf_bad[] = {
       {"not-json.json", "colors: [", "BV_EINVAL", "not valid JSON"},
-      {"arity.json", "{\"colors\": [[0, 1, 1]], \"opacity\": [[0, 0]]}", "BV_EINVAL", "each colour is"},
-      {"unsorted.json", "{\"colors\": [[10,1,1,1],[0,1,1,1]], \"opacity\": [[0,0]]}", "BV_EINVAL", "ascending"},
-      {"opacity-range.json", "{\"colors\": [[0,1,1,1]], \"opacity\": [[0, 1.5]]}", "BV_EINVAL", "opacity"},
-      {"colour-range.json", "{\"colors\": [[0,1,-2,1]], \"opacity\": [[0, 0.5]]}", "BV_EINVAL", "colour"},
-      {"huge-number.json", "{\"colors\": [[1e999,1,1,1]], \"opacity\": [[0, 0.5]]}", "BV_EINVAL", "finite"},
+      {"arity.json", "{\"colors\": [[0, 1, 1]], \"opacity\": [[0, 0]]}", "BV_EINVAL",
+       "each colour is"},
+      {"unsorted.json", "{\"colors\": [[10,1,1,1],[0,1,1,1]], \"opacity\": [[0,0]]}", "BV_EINVAL",
+       "ascending"},
+      {"opacity-range.json", "{\"colors\": [[0,1,1,1]], \"opacity\": [[0, 1.5]]}", "BV_EINVAL",
+       "opacity"},
+      {"colour-range.json", "{\"colors\": [[0,1,-2,1]], \"opacity\": [[0, 0.5]]}", "BV_EINVAL",
+       "colour"},
+      {"huge-number.json", "{\"colors\": [[1e999,1,1,1]], \"opacity\": [[0, 0.5]]}", "BV_EINVAL",
+       "finite"},
       {"no-points.json", "{\"colors\": [], \"opacity\": []}", "BV_EINVAL", ""},
   };
   for (size_t i = 0; i < sizeof tf_bad / sizeof tf_bad[0]; i++) {
@@ -284,14 +322,20 @@ static void texts(void) {
   fclose(ex);
 
   puts_("corpus/scene", "full.json",
-        "{\"width\": 64, \"height\": 48, \"mode\": \"iso\", \"iso\": 100, \"quality\": \"exact\", \"step\": 0.5,\n"
-        " \"interp\": \"cubic\", \"ert\": 0.98, \"precision\": \"double\", \"jitter\": 1, \"seed\": 7, \"tile\": 16,\n"
-        " \"threads\": 2, \"azimuth\": 10, \"elevation\": -20, \"distance\": 300, \"fov\": 45, \"ortho\": true,\n"
-        " \"skip\": false, \"prefer_neighbors\": false, \"cache_mb\": 64, \"frames\": 3, \"rotate\": 5,\n"
+        "{\"width\": 64, \"height\": 48, \"mode\": \"iso\", \"iso\": 100, \"quality\": \"exact\", "
+        "\"step\": 0.5,\n"
+        " \"interp\": \"cubic\", \"ert\": 0.98, \"precision\": \"double\", \"jitter\": 1, "
+        "\"seed\": 7, \"tile\": 16,\n"
+        " \"threads\": 2, \"azimuth\": 10, \"elevation\": -20, \"distance\": 300, \"fov\": 45, "
+        "\"ortho\": true,\n"
+        " \"skip\": false, \"prefer_neighbors\": false, \"cache_mb\": 64, \"frames\": 3, "
+        "\"rotate\": 5,\n"
         " \"tf\": {\"colors\": [[0,1,1,1]], \"opacity\": [[0,0],[255,1]]}}\n");
   puts_("corpus/scene", "tf-file.json", "{\"tf\": \"ct.json\", \"mode\": \"mip\"}");
   ex = expect_list("bad/scene");
-  const struct { const char *name, *text, *msg; } sc_bad[] = {
+  const struct {
+    const char *name, *text, *msg;
+  } sc_bad[] = {
       {"not-object.json", "[1, 2]", "not a JSON object"},
       {"typo.json", "{\"widht\": 10}", "unknown scene field 'widht'"},
       {"width-string.json", "{\"width\": \"wide\"}", "field 'width' must be a number"},
@@ -303,7 +347,8 @@ static void texts(void) {
       {"jitter.json", "{\"jitter\": 3}", "field 'jitter' = 3 out of range"},
       {"seed-negative.json", "{\"seed\": -4}", "field 'seed' = -4 out of range"},
       {"fov-180.json", "{\"fov\": 180}", "field 'fov' = 180 out of range"},
-      {"fov-179.json", "{\"fov\": 179}", "field 'fov' = 179 out of range (0, 179)"}, /* found by fuzzing */
+      {"fov-179.json", "{\"fov\": 179}",
+       "field 'fov' = 179 out of range (0, 179)"}, /* found by fuzzing */
       {"mode.json", "{\"mode\": \"volume\"}", "mode 'volume'"},
       {"interp.json", "{\"interp\": \"spline\"}", "interp 'spline'"},
       {"precision.json", "{\"precision\": \"half\"}", "precision 'half'"},
@@ -322,22 +367,28 @@ static void texts(void) {
   puts_("corpus/raw", "i16-big-offset.txt", "64x64x93\ni16\nbig\n352\n3.2,3.2,1.5\n762208\n");
   puts_("corpus/raw", "f32.txt", "8x8x8\nf32\nlittle\n0\n0.5,0.5,2\n2048\n");
   ex = expect_list("bad/raw");
-  const struct { const char *name, *text, *code, *msg; } raw_bad[] = {
+  const struct {
+    const char *name, *text, *code, *msg;
+  } raw_bad[] = {
       {"dims-zero.txt", "0x4x4\nu8\nlittle\n0\n1,1,1\n0\n", "BV_EINVAL", "a dimension is zero"},
       {"dims-two.txt", "4x4\nu8\nlittle\n0\n1,1,1\n16\n", "BV_EINVAL", "expected XxYxZ"},
-      {"dims-trailing.txt", "4x4x4q\nu8\nlittle\n0\n1,1,1\n64\n", "BV_EINVAL", "trailing characters"},
-      {"dims-overflow.txt", "1099511627776x1099511627776x1099511627776\nu8\nlittle\n0\n1,1,1\n0\n", "BV_EOVERFLOW",
-       "overflows 64 bits"},
-      {"dims-too-large.txt", "99999999999999999999x1x1\nu8\nlittle\n0\n1,1,1\n0\n", "BV_EOVERFLOW", "too large"},
+      {"dims-trailing.txt", "4x4x4q\nu8\nlittle\n0\n1,1,1\n64\n", "BV_EINVAL",
+       "trailing characters"},
+      {"dims-overflow.txt", "1099511627776x1099511627776x1099511627776\nu8\nlittle\n0\n1,1,1\n0\n",
+       "BV_EOVERFLOW", "overflows 64 bits"},
+      {"dims-too-large.txt", "99999999999999999999x1x1\nu8\nlittle\n0\n1,1,1\n0\n", "BV_EOVERFLOW",
+       "too large"},
       {"type.txt", "4x4x4\nu32\nlittle\n0\n1,1,1\n64\n", "BV_EINVAL", "--type 'u32'"},
       {"endian.txt", "4x4x4\nu8\nmiddle\n0\n1,1,1\n64\n", "BV_EINVAL", "--endian 'middle'"},
       {"offset-negative.txt", "4x4x4\nu8\nlittle\n-5\n1,1,1\n64\n", "BV_EINVAL", "--offset '-5'"},
-      {"offset-overflow.txt", "4x4x4\nu8\nlittle\n18446744073709551615\n1,1,1\n64\n", "BV_EOVERFLOW",
-       "offset + volume size overflows"},
+      {"offset-overflow.txt", "4x4x4\nu8\nlittle\n18446744073709551615\n1,1,1\n64\n",
+       "BV_EOVERFLOW", "offset + volume size overflows"},
       {"spacing-two.txt", "4x4x4\nu8\nlittle\n0\n1,1\n64\n", "BV_EINVAL", "three comma-separated"},
       {"spacing-nan.txt", "4x4x4\nu8\nlittle\n0\n1,nan,1\n64\n", "BV_EINVAL", "finite number"},
-      {"file-short.txt", "4x4x4\nu16\nlittle\n0\n1,1,1\n100\n", "BV_EINVAL", "file is 100 bytes, but 4x4x4 u16 voxels need 128"},
-      {"file-long.txt", "4x4x4\nu8\nlittle\n0\n1,1,1\n65\n", "BV_EINVAL", "file is 65 bytes, but 4x4x4 u8 voxels need 64"},
+      {"file-short.txt", "4x4x4\nu16\nlittle\n0\n1,1,1\n100\n", "BV_EINVAL",
+       "file is 100 bytes, but 4x4x4 u16 voxels need 128"},
+      {"file-long.txt", "4x4x4\nu8\nlittle\n0\n1,1,1\n65\n", "BV_EINVAL",
+       "file is 65 bytes, but 4x4x4 u8 voxels need 64"},
   };
   for (size_t i = 0; i < sizeof raw_bad / sizeof raw_bad[0]; i++) {
     puts_("bad/raw", raw_bad[i].name, raw_bad[i].text);

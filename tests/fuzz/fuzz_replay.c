@@ -75,8 +75,10 @@ static int expect(const char *list) {
   char dir[4096];
   snprintf(dir, sizeof dir, "%s", list);
   char *slash = strrchr(dir, '/');
-  if (slash) *slash = '\0';
-  else snprintf(dir, sizeof dir, ".");
+  if (slash)
+    *slash = '\0';
+  else
+    snprintf(dir, sizeof dir, ".");
   char line[1024];
   int total = 0, bad = 0;
   while (fgets(line, sizeof line, f)) {
@@ -104,7 +106,8 @@ static int expect(const char *list) {
     int rc = bv_fuzz_run(b, n, &d);
     free(b);
     if (strcmp(bv_err_name(rc), code) != 0 || strstr(d.msg, text) == NULL) {
-      fprintf(stderr, "FAIL %s: got %s '%s', want %s '%s'\n", name, bv_err_name(rc), d.msg, code, text);
+      fprintf(stderr, "FAIL %s: got %s '%s', want %s '%s'\n", name, bv_err_name(rc), d.msg, code,
+              text);
       bad++;
     } else {
       printf("ok   %-32s %-14s %s\n", name, code, d.msg);

@@ -20,9 +20,10 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   if (rc != 0) return rc;
   const bv_scene *sc = &doc.sc;
   if ((uint64_t)sc->width * sc->height > BV_VIEW_MAX_PIXELS || sc->tile < 1 || !(sc->step > 0) ||
-      !(sc->ert > 0 && sc->ert <= 1) || !(sc->jitter >= 0 && sc->jitter <= 1) || !isfinite(sc->iso) ||
-      !(doc.fov > 0 && doc.fov < 179) || doc.frames != 1 || sc->threads != 0 || doc.tf_path[0] != '\0' ||
-      !isfinite(doc.pan[0]) || !isfinite(doc.pan[1])) {
+      !(sc->ert > 0 && sc->ert <= 1) || !(sc->jitter >= 0 && sc->jitter <= 1) ||
+      !isfinite(sc->iso) || !(doc.fov > 0 && doc.fov < 179) || doc.frames != 1 ||
+      sc->threads != 0 || doc.tf_path[0] != '\0' || !isfinite(doc.pan[0]) ||
+      !isfinite(doc.pan[1])) {
     fprintf(stderr, "accepted message leaves a value out of range\n");
     abort();
   }
@@ -36,7 +37,8 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   }
   char *j2 = bv_scene_doc_json(&back);
   if (j2 == NULL || strcmp(j1, j2) != 0) {
-    fprintf(stderr, "the scene's JSON reads back to another scene:\n%s\n%s\n", j1, j2 ? j2 : "(null)");
+    fprintf(stderr, "the scene's JSON reads back to another scene:\n%s\n%s\n", j1,
+            j2 ? j2 : "(null)");
     abort();
   }
   free(j1);
