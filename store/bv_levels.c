@@ -261,6 +261,161 @@ static void rename_in_message(bv_diag *d, const char *tmp, const char *out) {
   snprintf(p, sizeof d->msg - (size_t)(p - d->msg), "%s%s", out, rest);
 }
 
+/* Level l's stage (l >= 1), reading level l - 1 of dims as it is written:
+ * its sizes, buffers and build parameters (dims, spacing and origin become
+ * level l's). */
+static int stage_init(stage *sg, uint32_t l, uint32_t L, const bv_build_params *p, uint64_t dims[3],
+                      double spacing[3], double origin[3], char *tmp) {
+  stage *g = &sg[l];
+  const unsigned ts = bv_type_size(p->type);
+  g->l = l;
+  g->ts = ts;
+  g->type = p->type;
+  g->nx = dims[0], g->ny = dims[1], g->nz = dims[2];
+  for (int a = 0; a < 3; a++) {
+    dims[a] = (dims[a] + 1) / 2;
+    origin[a] += 0.5 * spacing[a];
+    spacing[a] *= 2;
+  }
+  g->mx = dims[0], g->my = dims[1], g->mz = dims[2];
+  g->in_slice = (size_t)(g->nx * g->ny * ts);
+  g->out_slice = (size_t)(g->mx * g->my * ts);
+  g->even = malloc(g->in_slice);
+  g->queue = malloc(STAGE_QUEUE * g->out_slice);
+  g->last = malloc(g->out_slice);
+  pthread_mutex_init(&g->m, NULL);
+  pthread_cond_init(&g->cv, NULL);
+  g->next = l + 1 < L ? &sg[l + 1] : NULL;
+  g->q = *p;
+  g->q.view = NULL;
+  g->q.progress = NULL;
+  memcpy(g->q.dims, dims, sizeof g->q.dims);
+  memcpy(g->q.spacing, spacing, sizeof g->q.spacing);
+  memcpy(g->q.origin, origin, sizeof g->q.origin);
+  g->tmp = tmp;
+  g->tee = (bv__level_tee){g->next ? stage_push : NULL, g->next, 1};
+  return g->even && g->queue && g->last ? 0 : BV_ENOMEM;
+}
+
+/* The stages of levels 1 .. L - 1, each writer on a thread of its own. */
+static int stages_start(stage *sg, uint32_t L, const bv_build_params *p, char (*tmp)[4200],
+                        const char *out_path, bv_diag *d) {
+  uint64_t dims[3] = {p->dims[0], p->dims[1], p->dims[2]};
+  double spacing[3] = {p->spacing[0], p->spacing[1], p->spacing[2]},
+         origin[3] = {p->origin[0], p->origin[1], p->origin[2]};
+  for (uint32_t l = 1; l < L; l++)
+    if (stage_init(sg, l, L, p, dims, spacing, origin, tmp[l]) != 0)
+      return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for level %u", out_path, l);
+  for (uint32_t l = 1; l < L; l++) {
+    if (pthread_create(&sg[l].thread, NULL, stage_run, &sg[l]) != 0)
+      return bv_diag_set(d, BV_ENOMEM, "%s: cannot start the writer of level %u", out_path, l);
+    sg[l].started = 1;
+  }
+  return 0;
+}
+
+/* Waits for the stages and frees them. The error to report is the first
+ * level's own (not one it took from the level below, nor its being stopped
+ * by the level above); all adds up every level's figures. */
+static int stages_end(stage *sg, uint32_t L, int rc, char (*tmp)[4200], const char *out_path,
+                      bv_build_stats *all, bv_diag *d) {
+  if (rc != 0) stage_fail(&sg[1], 1);
+  int stopped = rc != 0 && sg[1].stopped_above;
+  for (uint32_t l = 1; l < L; l++) {
+    stage *g = &sg[l];
+    if (g->started) pthread_join(g->thread, NULL);
+    const int own = g->started && g->rc != 0 && !g->failed_below;
+    if (own && (rc == 0 || stopped)) {
+      rc = g->rc;
+      *d = g->d;
+      rename_in_message(d, tmp[l], out_path);
+      stopped = l + 1 < L && sg[l + 1].stopped_above;
+    }
+    if (g->rc == 0 && g->started) {
+      all->nbricks += g->st.nbricks, all->empty += g->st.empty;
+      all->homogeneous += g->st.homogeneous, all->stored += g->st.stored;
+      all->payload_bytes += g->st.payload_bytes;
+    }
+    free(g->even);
+    free(g->queue);
+    free(g->last);
+    if (g->l) {
+      pthread_mutex_destroy(&g->m);
+      pthread_cond_destroy(&g->cv);
+    }
+  }
+  return rc;
+}
+
+/* Join: level 0's file grows by each level's section, then becomes
+ * version 2 (its size in *size). */
+static int join_levels(char (*tmp)[4200], uint32_t L, const char *out_path, uint64_t *size,
+                       bv_diag *d) {
+  int fd = open(tmp[0], O_RDWR | O_CLOEXEC), rc = 0;
+  if (fd < 0)
+    return bv_diag_set(d, BV_EIO, "%s: cannot reopen level 0: %s", out_path, strerror(errno));
+  unsigned char hb[BV_HEADER_SIZE];
+  bv_header h;
+  bv_file *f0;
+  if (bv_pread_full(fd, hb, BV_HEADER_SIZE, 0) != 0)
+    rc = bv_diag_set(d, BV_EIO, "%s: cannot read level 0's header", out_path);
+  if (rc == 0) bv__header_decode(hb, &h);
+  if (rc == 0 && (rc = bv_file_open(tmp[0], &f0, d)) == 0) {
+    uint64_t end = bv_file_payload_end(f0);
+    bv_file_close(f0);
+    for (uint32_t l = 1; rc == 0 && l < L; l++)
+      rc = append_level(fd, tmp[l], out_path, &end, &h.level[l], d);
+    h.version = BV_FORMAT_VERSION_LEVELS;
+    h.levels = L;
+    h.file_size = *size = end;
+    bv__header_encode(&h, hb);
+    if (rc == 0 && (ftruncate(fd, (off_t)end) != 0 ||
+                    bv_pwrite_full(fd, hb, BV_HEADER_SIZE, 0) != 0 || fsync(fd) != 0))
+      rc = bv_diag_set(d, BV_EIO, "%s: cannot write: %s", out_path, strerror(errno));
+  }
+  close(fd);
+  return rc;
+}
+
+/* Every level in the one pass over the input: level l's writer, on its own
+ * thread, takes the slices level l - 1's hands on as it reads them. */
+static int build_levels(const bv_build_params *p, uint32_t L, bv_slice_fn fn, void *ctx,
+                        const char *out_path, bv_build_stats *stats, bv_diag *d) {
+  stage *sg = calloc(L, sizeof *sg);
+  char(*tmp)[4200] = malloc(sizeof *tmp * L);
+  int slot[BV_MAX_LEVELS]; /* the levels' files, removed by a signal too */
+  if (sg == NULL || tmp == NULL) {
+    free(sg);
+    free(tmp);
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the levels of detail", out_path);
+  }
+  for (uint32_t l = 0; l < L; l++) {
+    snprintf(tmp[l], sizeof tmp[l], "%s.tmp.%d.l%u", out_path, (int)getpid(), l);
+    slot[l] = bv_tmp_register(tmp[l]);
+  }
+  bv_build_stats all = {0};
+  uint64_t size = 0;
+  int rc = stages_start(sg, L, p, tmp, out_path, d);
+  if (rc == 0) {
+    const bv__level_tee tee0 = {stage_push, &sg[1], 0};
+    if ((rc = bv__build_level(p, fn, ctx, tmp[0], &all, &tee0, d)) != 0)
+      rename_in_message(d, tmp[0], out_path);
+  }
+  rc = stages_end(sg, L, rc, tmp, out_path, &all, d);
+  free(sg);
+  if (rc == 0) rc = join_levels(tmp, L, out_path, &size, d);
+  if (rc == 0 && rename(tmp[0], out_path) != 0)
+    rc = bv_diag_set(d, BV_EIO, "%s: cannot rename into place: %s", out_path, strerror(errno));
+  for (uint32_t l = rc == 0 ? 1 : 0; l < L; l++) unlink(tmp[l]); /* names of this process */
+  for (uint32_t l = 0; l < L; l++) bv_tmp_release(slot[l]);
+  free(tmp);
+  if (rc == 0 && stats) {
+    *stats = all;
+    stats->file_bytes = size;
+  }
+  return rc;
+}
+
 int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out_path,
              bv_build_stats *stats, bv_diag *d) {
   if (p->levels == 1) return bv__build_level(p, fn, ctx, out_path, stats, NULL, d);
@@ -273,134 +428,5 @@ int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *ou
                        out_path, L, (unsigned long long)p->dims[0], (unsigned long long)p->dims[1],
                        (unsigned long long)p->dims[2], p->brick, most);
   if (L == 1) return bv__build_level(p, fn, ctx, out_path, stats, NULL, d);
-  /* Every level in the one pass over the input: level l's writer, on its
-   * own thread, takes the slices level l - 1's hands on as it reads them. */
-  stage *sg = calloc(L, sizeof *sg);
-  if (sg == NULL)
-    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the levels of detail", out_path);
-  char tmp[BV_MAX_LEVELS][4200];
-  int slot[BV_MAX_LEVELS]; /* the levels' files, removed by a signal too */
-  for (uint32_t l = 0; l < L; l++) {
-    snprintf(tmp[l], sizeof tmp[l], "%s.tmp.%d.l%u", out_path, (int)getpid(), l);
-    slot[l] = bv_tmp_register(tmp[l]);
-  }
-  bv_build_stats all = {0}, st;
-  int rc = 0;
-  uint64_t dims[3] = {p->dims[0], p->dims[1], p->dims[2]};
-  double spacing[3] = {p->spacing[0], p->spacing[1], p->spacing[2]},
-         origin[3] = {p->origin[0], p->origin[1], p->origin[2]};
-  const unsigned ts = bv_type_size(p->type);
-  for (uint32_t l = 1; l < L && rc == 0; l++) {
-    stage *g = &sg[l];
-    g->l = l;
-    g->ts = ts;
-    g->type = p->type;
-    g->nx = dims[0], g->ny = dims[1], g->nz = dims[2];
-    for (int a = 0; a < 3; a++) {
-      dims[a] = (dims[a] + 1) / 2;
-      origin[a] += 0.5 * spacing[a];
-      spacing[a] *= 2;
-    }
-    g->mx = dims[0], g->my = dims[1], g->mz = dims[2];
-    g->in_slice = (size_t)(g->nx * g->ny * ts);
-    g->out_slice = (size_t)(g->mx * g->my * ts);
-    g->even = malloc(g->in_slice);
-    g->queue = malloc(STAGE_QUEUE * g->out_slice);
-    g->last = malloc(g->out_slice);
-    pthread_mutex_init(&g->m, NULL);
-    pthread_cond_init(&g->cv, NULL);
-    g->next = l + 1 < L ? &sg[l + 1] : NULL;
-    g->q = *p;
-    g->q.view = NULL;
-    g->q.progress = NULL;
-    memcpy(g->q.dims, dims, sizeof dims);
-    memcpy(g->q.spacing, spacing, sizeof spacing);
-    memcpy(g->q.origin, origin, sizeof origin);
-    g->tmp = tmp[l];
-    g->tee = (bv__level_tee){g->next ? stage_push : NULL, g->next, 1};
-    if (g->even == NULL || g->queue == NULL || g->last == NULL)
-      rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for level %u", out_path, l);
-  }
-  for (uint32_t l = 1; l < L && rc == 0; l++) {
-    if (pthread_create(&sg[l].thread, NULL, stage_run, &sg[l]) != 0) {
-      rc = bv_diag_set(d, BV_ENOMEM, "%s: cannot start the writer of level %u", out_path, l);
-      break;
-    }
-    sg[l].started = 1;
-  }
-  if (rc == 0) {
-    const bv__level_tee tee0 = {stage_push, &sg[1], 0};
-    rc = bv__build_level(p, fn, ctx, tmp[0], &st, &tee0, d);
-    if (rc != 0)
-      rename_in_message(d, tmp[0], out_path);
-    else
-      all = st;
-  }
-  if (rc != 0 && L > 1) stage_fail(&sg[1], 1);
-  /* The error to report is the first level's own (not one it took from the
-   * level below, nor its being stopped by the level above). */
-  int stopped = rc != 0 && L > 1 && sg[1].stopped_above;
-  for (uint32_t l = 1; l < L; l++) {
-    if (sg[l].started) pthread_join(sg[l].thread, NULL);
-    const int own = sg[l].started && sg[l].rc != 0 && !sg[l].failed_below;
-    if (own && (rc == 0 || stopped)) {
-      rc = sg[l].rc;
-      *d = sg[l].d;
-      rename_in_message(d, tmp[l], out_path);
-      stopped = l + 1 < L && sg[l + 1].stopped_above;
-    }
-    if (sg[l].rc == 0 && sg[l].started) {
-      all.nbricks += sg[l].st.nbricks, all.empty += sg[l].st.empty,
-          all.homogeneous += sg[l].st.homogeneous;
-      all.stored += sg[l].st.stored, all.payload_bytes += sg[l].st.payload_bytes;
-    }
-  }
-  for (uint32_t l = 1; l < L; l++) {
-    free(sg[l].even);
-    free(sg[l].queue);
-    free(sg[l].last);
-    if (sg[l].l) {
-      pthread_mutex_destroy(&sg[l].m);
-      pthread_cond_destroy(&sg[l].cv);
-    }
-  }
-  free(sg);
-  /* Join: level 0's file grows by each level's section, then becomes version 2. */
-  int fd = rc == 0 ? open(tmp[0], O_RDWR | O_CLOEXEC) : -1;
-  if (rc == 0 && fd < 0)
-    rc = bv_diag_set(d, BV_EIO, "%s: cannot reopen level 0: %s", out_path, strerror(errno));
-  unsigned char hb[BV_HEADER_SIZE];
-  bv_header h;
-  if (rc == 0 && bv_pread_full(fd, hb, BV_HEADER_SIZE, 0) != 0)
-    rc = bv_diag_set(d, BV_EIO, "%s: cannot read level 0's header", out_path);
-  if (rc == 0) {
-    bv__header_decode(hb, &h);
-    bv_file *f0;
-    if ((rc = bv_file_open(tmp[0], &f0, d)) == 0) {
-      uint64_t end = bv_file_payload_end(f0);
-      bv_file_close(f0);
-      for (uint32_t l = 1; rc == 0 && l < L; l++)
-        rc = append_level(fd, tmp[l], out_path, &end, &h.level[l], d);
-      if (rc == 0) {
-        h.version = BV_FORMAT_VERSION_LEVELS;
-        h.levels = L;
-        h.file_size = end;
-        bv__header_encode(&h, hb);
-        if (ftruncate(fd, (off_t)end) != 0 || bv_pwrite_full(fd, hb, BV_HEADER_SIZE, 0) != 0 ||
-            fsync(fd) != 0)
-          rc = bv_diag_set(d, BV_EIO, "%s: cannot write: %s", out_path, strerror(errno));
-      }
-    }
-  }
-  if (fd >= 0) close(fd);
-  if (rc == 0 && rename(tmp[0], out_path) != 0)
-    rc = bv_diag_set(d, BV_EIO, "%s: cannot rename into place: %s", out_path, strerror(errno));
-  for (uint32_t l = rc == 0 ? 1 : 0; l < L; l++)
-    unlink(tmp[l]); /* the levels' files (names of this process) */
-  for (uint32_t l = 0; l < L; l++) bv_tmp_release(slot[l]);
-  if (rc == 0 && stats) {
-    *stats = all;
-    stats->file_bytes = h.file_size;
-  }
-  return rc;
+  return build_levels(p, L, fn, ctx, out_path, stats, d);
 }
