@@ -77,111 +77,35 @@ static inline void tf_lookup(const frame *fr, const brick_ctx *bc, double v, dou
 }
 
 /* Fast DVR kernels, one per voxel type, for float precision with nearest or
- * trilinear interpolation: positions, interpolation (in IT: float, or double
- * where float values could overflow a difference), the tabulated transfer
- * function and compositing in float. Samples composite into a block
- * accumulator that joins the ray's every 64 samples, so a long ray of tiny
- * opacities does not lose its increments to rounding. Returns samples taken;
- * sets *done when the ray terminated. */
-#define DVR_BLOCK 64
-#define DEFINE_DVR(NAME, T, IT)                                                                    \
-  uint64_t NAME(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb, int *done) {  \
-    const T *b = (const T *)bc->data;                                                              \
-    const int64_t E = bc->E, E2 = E * E;                                                           \
-    const double s = r->s;                                                                         \
-    const float ert = (float)fr->sc->ert;                                                          \
-    const IT hi = (IT)E - (IT)1.001, tlo = (IT)fr->tf.tlo, tsc = (IT)fr->tf.tscale;                \
-    const double ox = r->o[0] - bc->base[0], oy = r->o[1] - bc->base[1],                           \
-                 oz = r->o[2] - bc->base[2];                                                       \
-    const int nearest = bc->interp == BV_INTERP_NEAREST;                                           \
-    const tf_entry *table = bc->table;                                                             \
-    const uint64_t n0 = kb > k ? (uint64_t)(kb - k) : 0;                                           \
-    float g0 = (float)r->acc[0], g1 = (float)r->acc[1], g2 = (float)r->acc[2],                     \
-          g3 = (float)r->acc[3], gw = 1.0f - g3;                                                   \
-    float l0 = 0, l1 = 0, l2 = 0, l3 = 0;                                                          \
-    int nb = 0;                                                                                    \
-    /* Sample k sits at t0 + k s; within the brick its position is the first                       \
-     * sample's plus (k - k0) steps, computed from k, never accumulated. */                        \
-    const double t00 = r->t0 + (double)k * s;                                                      \
-    const IT px0 = (IT)(ox + t00 * r->d[0]), py0 = (IT)(oy + t00 * r->d[1]),                       \
-             pz0 = (IT)(oz + t00 * r->d[2]);                                                       \
-    const IT sdx = (IT)(s * r->d[0]), sdy = (IT)(s * r->d[1]), sdz = (IT)(s * r->d[2]);            \
-    const int64_t klast = r->tout <= r->t0 + (double)kb * s ? kb - 1 : INT64_MAX;                  \
-    const int64_t kfirst = r->scale0 ? 0 : -1; /* sample 0: from the entry */                      \
-    IT kf = 0;                                                                                     \
-    for (; k < kb; k++, kf += (IT)1) {                                                             \
-      IT x = px0 + kf * sdx, y = py0 + kf * sdy, z = pz0 + kf * sdz;                               \
-      x = x < 0 ? 0 : x;                                                                           \
-      x = x > hi ? hi : x;                                                                         \
-      y = y < 0 ? 0 : y;                                                                           \
-      y = y > hi ? hi : y;                                                                         \
-      z = z < 0 ? 0 : z;                                                                           \
-      z = z > hi ? hi : z;                                                                         \
-      IT v;                                                                                        \
-      if (nearest) {                                                                               \
-        v = (IT)                                                                                   \
-            b[((int64_t)(z + (IT)0.5) * E + (int64_t)(y + (IT)0.5)) * E + (int64_t)(x + (IT)0.5)]; \
-      } else {                                                                                     \
-        const int64_t i = (int64_t)x, j = (int64_t)y, kk = (int64_t)z;                             \
-        const IT fx = x - (IT)i, fy = y - (IT)j, fz = z - (IT)kk;                                  \
-        const T *c = b + (kk * E + j) * E + i;                                                     \
-        IT c00 = (IT)c[0] + fx * ((IT)c[1] - (IT)c[0]);                                            \
-        IT c10 = (IT)c[E] + fx * ((IT)c[E + 1] - (IT)c[E]);                                        \
-        IT c01 = (IT)c[E2] + fx * ((IT)c[E2 + 1] - (IT)c[E2]);                                     \
-        IT c11 = (IT)c[E2 + E] + fx * ((IT)c[E2 + E + 1] - (IT)c[E2 + E]);                         \
-        IT c0 = c00 + fy * (c10 - c00), c1 = c01 + fy * (c11 - c01);                               \
-        v = c0 + fz * (c1 - c0);                                                                   \
-      }                                                                                            \
-      float xt = (float)((v - tlo) * tsc);                                                         \
-      xt = xt < 0 ? 0 : xt;                                                                        \
-      xt = xt > (float)(TF_TABLE - 1) ? (float)(TF_TABLE - 1) : xt;                                \
-      int ti = (int)xt;                                                                            \
-      ti = ti > TF_TABLE - 2 ? TF_TABLE - 2 : ti;                                                  \
-      const float f = xt - (float)ti;                                                              \
-      const tf_entry *e0 = &table[ti], *e1 = e0 + 1;                                               \
-      /* Transparent samples composite as zeros: no branch to mispredict. */                       \
-      float a = e0->a + f * (e1->a - e0->a);                                                       \
-      float cr = e0->r + f * (e1->r - e0->r), cg = e0->g + f * (e1->g - e0->g),                    \
-            cb = e0->b + f * (e1->b - e0->b);                                                      \
-      if (__builtin_expect(k == klast || k == kfirst, 0) && a > 0) {                               \
-        double ad = a, rd = cr, gd = cg, bd = cb;                                                  \
-        scale_sample(steps_covered(r, k, k + 1, s), &ad, &rd, &gd, &bd);                           \
-        a = (float)ad;                                                                             \
-        cr = (float)rd;                                                                            \
-        cg = (float)gd;                                                                            \
-        cb = (float)bd;                                                                            \
-      }                                                                                            \
-      /* Over operator, block-local: the opacity's chain is one multiply-add. */                   \
-      const float w = 1.0f - l3;                                                                   \
-      l0 += w * cr;                                                                                \
-      l1 += w * cg;                                                                                \
-      l2 += w * cb;                                                                                \
-      l3 = l3 * (1.0f - a) + a;                                                                    \
-      if (__builtin_expect(g3 + gw * l3 >= ert, 0)) {                                              \
-        *done = 1;                                                                                 \
-        k++;                                                                                       \
-        break;                                                                                     \
-      }                                                                                            \
-      if (__builtin_expect(++nb == DVR_BLOCK, 0)) {                                                \
-        g0 += gw * l0;                                                                             \
-        g1 += gw * l1;                                                                             \
-        g2 += gw * l2;                                                                             \
-        g3 += gw * l3;                                                                             \
-        gw = 1.0f - g3;                                                                            \
-        l0 = l1 = l2 = l3 = 0;                                                                     \
-        nb = 0;                                                                                    \
-      }                                                                                            \
-    }                                                                                              \
-    r->acc[0] = g0 + gw * l0;                                                                      \
-    r->acc[1] = g1 + gw * l1;                                                                      \
-    r->acc[2] = g2 + gw * l2;                                                                      \
-    r->acc[3] = g3 + gw * l3;                                                                      \
-    return *done ? n0 - (uint64_t)(kb - k) : n0;                                                   \
-  }
-DEFINE_DVR(bv__dvr_u8, uint8_t, float)
-DEFINE_DVR(bv__dvr_u16, uint16_t, float)
-DEFINE_DVR(bv__dvr_i16, int16_t, float)
-DEFINE_DVR(bv__dvr_f32, float, double)
+ * trilinear interpolation (bv_dvr_kernel.h): interpolation in float, or in
+ * double for f32 voxels, whose differences could overflow a float. */
+#define DVR_IT    float
+#define DVR_FN(x) x##_float
+#include "bv_dvr_kernel.h"
+#undef DVR_IT
+#undef DVR_FN
+#define DVR_IT    double
+#define DVR_FN(x) x##_double
+#include "bv_dvr_kernel.h"
+#undef DVR_IT
+#undef DVR_FN
+
+uint64_t bv__dvr_u8(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                    int *done) {
+  return dvr_float(fr, bc, r, k, kb, done, BV_TYPE_U8);
+}
+uint64_t bv__dvr_u16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                     int *done) {
+  return dvr_float(fr, bc, r, k, kb, done, BV_TYPE_U16);
+}
+uint64_t bv__dvr_i16(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                     int *done) {
+  return dvr_float(fr, bc, r, k, kb, done, BV_TYPE_I16);
+}
+uint64_t bv__dvr_f32(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, int64_t kb,
+                     int *done) {
+  return dvr_double(fr, bc, r, k, kb, done, BV_TYPE_F32);
+}
 
 /* Blinn-Phong at the sample at p of ray r with opacity *a and premultiplied
  * colour c: the gradient in world units, two-sided diffuse and specular

@@ -103,18 +103,29 @@ static int unlisted(bv_diag *d, int64_t id, uint32_t tile) {
                      tile);
 }
 
-int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d) {
-  const bv_scene *sc = fr->sc;
-  const uint32_t T = sc->tile;
-  uint32_t x0 = (tile % fr->screen.tx) * T, y0 = (tile / fr->screen.tx) * T;
-  uint32_t x1 = x0 + T < sc->width ? x0 + T : sc->width,
-           y1 = y0 + T < sc->height ? y0 + T : sc->height;
+/* A tile's pixels: [x0, x1) x [y0, y1). */
+typedef struct tile_box {
+  uint32_t x0, y0, x1, y1;
+} tile_box;
+
+/* Ray i on to the brick it now stands in, later in the list; a brick not in
+ * the list is a bug (unlisted). */
+static inline int requeue(tile_ws *ws, int32_t i, uint32_t tile, bv_diag *d) {
+  const ray *r = &ws->rays[i];
+  if (r->cur < 0) return 0;
+  if (ws->seen[r->cur] != ws->gen) return unlisted(d, r->cur, tile);
+  uint32_t q = ws->slot[r->cur];
+  ws->next[i] = ws->head[q];
+  ws->head[q] = i;
+  return 0;
+}
+
+/* The tile's rays, and its bricks (each once, *nl of them) from the
+ * projected lists, or by walking every ray through the grid. */
+static int gather(frame *fr, const bv_camera *cam, uint32_t tile, const tile_box *b, tile_ws *ws,
+                  uint32_t *nrays, size_t *nlist, bv_diag *d) {
   uint32_t nr = 0;
   size_t nl = 0;
-  if (++ws->gen == 0) { /* generation wrapped: forget all marks */
-    memset(ws->seen, 0, sizeof *ws->seen * fr->nb);
-    ws->gen = 1;
-  }
   if (fr->screen.tl_off != NULL) { /* the bricks whose projection meets the tile */
     nl = fr->screen.tl_off[tile + 1] - fr->screen.tl_off[tile];
     if (list_reserve(ws, nl, d) != 0) return BV_ENOMEM;
@@ -123,37 +134,36 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
       ws->seen[id] = ws->gen;
       ws->list[i] = (kb_pair){bv__brick_key(fr, cam, id), id};
     }
-    for (uint32_t y = y0; y < y1; y++)
-      for (uint32_t x = x0; x < x1; x++) bv__ray_init(fr, x, y, cam, &ws->rays[nr++]);
-  } else
-    /* Pre-walk: the tile's visible bricks (each once) in a traversal-consistent order. */
-    for (uint32_t y = y0; y < y1; y++)
-      for (uint32_t x = x0; x < x1; x++) {
+    for (uint32_t y = b->y0; y < b->y1; y++)
+      for (uint32_t x = b->x0; x < b->x1; x++) bv__ray_init(fr, x, y, cam, &ws->rays[nr++]);
+  } else {
+    for (uint32_t y = b->y0; y < b->y1; y++) /* pre-walk, in a traversal-consistent order */
+      for (uint32_t x = b->x0; x < b->x1; x++) {
         ray *r = &ws->rays[nr++];
         bv__ray_init(fr, x, y, cam, r);
-        ray w = *r;
-        while (w.cur >= 0) {
-          if (ws->seen[w.cur] == ws->gen) {
-            bv__dda_next(fr, &w, 0);
-            continue;
-          }
+        for (ray w = *r; w.cur >= 0; bv__dda_next(fr, &w, 0)) {
+          if (ws->seen[w.cur] == ws->gen) continue;
           ws->seen[w.cur] = ws->gen;
           if (nl == ws->cap && list_reserve(ws, ws->cap ? 2 * ws->cap : 4096, d) != 0)
             return BV_ENOMEM;
           ws->list[nl++] = (kb_pair){bv__brick_key(fr, cam, w.cur), w.cur};
-          bv__dda_next(fr, &w, 0);
         }
       }
-  if (nl > 1) qsort(ws->list, nl, sizeof *ws->list, cmp_kb);
-  size_t nu = nl;
-  /* Ask for the remote ones now so transfers overlap the first bricks' work. */
+  }
+  *nrays = nr;
+  *nlist = nl;
+  return 0;
+}
+
+/* The remote bricks asked for now, so transfers overlap the first bricks'
+ * work; then the rays in per-brick buckets, so each brick's rays are found
+ * at once. */
+static int bucket(frame *fr, tile_ws *ws, size_t nu, uint32_t nr, uint32_t tile, bv_diag *d) {
   uint64_t *ids = realloc(ws->ids, (nu ? nu : 1) * sizeof *ids);
   if (ids == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   ws->ids = ids;
   for (size_t i = 0; i < nu; i++) ids[i] = (uint64_t)ws->list[i].id;
   each_level(fr, ids, nu, 0);
-
-  /* Rays wait in per-brick buckets, so each brick's rays are found at once. */
   if (nu > ws->head_cap) {
     int32_t *nh = realloc(ws->head, nu * sizeof *nh);
     if (nh == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
@@ -164,30 +174,20 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
     ws->slot[ws->list[i].id] = (uint32_t)i;
     ws->head[i] = -1;
   }
-  for (uint32_t i = 0; i < nr; i++) {
-    ray *r = &ws->rays[i];
-    if (r->cur < 0) continue;
-    if (ws->seen[r->cur] != ws->gen) return unlisted(d, r->cur, tile);
-    uint32_t q = ws->slot[r->cur];
-    ws->next[i] = ws->head[q];
-    ws->head[q] = (int32_t)i;
-  }
-  uint64_t samples = 0, acquired = 0, leapt = 0;
-  const bv_header *h = fr->h;
-  for (size_t bi = 0; bi < nu; bi++) {
-    if (ws->head[bi] < 0) continue; /* every ray that needed it has terminated */
-    int64_t id = ws->list[bi].id;
-    const uint32_t lv = gid_level(fr, (uint64_t)id);
-    bv_store *ls = bv__gid_store(fr, (uint64_t)id);
-    const bv_file *lf = bv__gid_file(fr, (uint64_t)id);
-    const uint64_t lid = bv__gid_id(fr, (uint64_t)id);
-    bv_brick_view v;
-    int rc = bv_store_acquire(ls, lid, &v, d);
-    if (rc != 0) return rc;
-    acquired++;
-    const double m = (double)(1u << lv);
-    brick_ctx bc = {v.data,
-                    v.value,
+  int rc = 0;
+  for (uint32_t i = 0; i < nr && rc == 0; i++) rc = requeue(ws, (int32_t)i, tile, d);
+  return rc;
+}
+
+/* What the marchers need of held brick id (view v). */
+static void brick_context(const frame *fr, const bv_brick_view *v, uint64_t id, brick_ctx *bc) {
+  const bv_scene *sc = fr->sc;
+  const uint32_t lv = gid_level(fr, id);
+  const bv_file *lf = bv__gid_file(fr, id);
+  const uint64_t lid = bv__gid_id(fr, id);
+  const double m = (double)(1u << lv);
+  *bc = (brick_ctx){v->data,
+                    v->value,
                     {0, 0, 0},
                     fr->vox.E,
                     fr->vox.type,
@@ -201,55 +201,71 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
                     fr->lod.on ? fr->lod.table8[lv] : fr->tf.table8,
                     m,
                     fr->vox.ounit * m};
-    if (sc->adaptive && sc->mode == BV_MODE_DVR) {
-      const bv_brick_entry *e = bv_file_entry(lf, lid);
-      bc.amax = bv_tf_alpha_step(bv_tf_max_alpha(&sc->tf, e->vmin, e->vmax), sc->step * bc.ounit);
+  if (sc->adaptive && sc->mode == BV_MODE_DVR) {
+    const bv_brick_entry *e = bv_file_entry(lf, lid);
+    bc->amax = bv_tf_alpha_step(bv_tf_max_alpha(&sc->tf, e->vmin, e->vmax), sc->step * bc->ounit);
+  }
+  uint32_t bcrd[3];
+  bv_file_brick_coords(lf, lid, bcrd);
+  for (int a = 0; a < 3; a++) bc->base[a] = (double)bcrd[a] * fr->vox.B - 2;
+  if (fr->wide != NULL && v->data != NULL) {
+    bc->cells = bv__brick_cells(fr, id, v->data);
+    bc->fine = bv__brick_fine(fr, id);
+  }
+}
+
+/* Every ray waiting at list entry bi through the held brick: a lane set at a
+ * time with the wide kernel, else one by one; each then on to its next. */
+static int march_bucket(const frame *fr, tile_ws *ws, size_t bi, const brick_ctx *bc, uint32_t tile,
+                        uint64_t *samples, uint64_t *leapt, bv_diag *d) {
+  int rc = 0;
+  if (fr->wide != NULL && bc->data != NULL) {
+    uint32_t nb = 0;
+    for (int32_t i = ws->head[bi]; i >= 0; i = ws->next[i]) ws->batch[nb++] = i;
+    *samples += fr->wide(fr, bc, ws->rays, ws->batch, nb, leapt);
+    for (uint32_t q = 0; q < nb && rc == 0; q++) {
+      ray *r = &ws->rays[ws->batch[q]];
+      if (r->cur < 0) continue; /* terminated */
+      bv__dda_next(fr, r, 0);
+      rc = requeue(ws, ws->batch[q], tile, d);
     }
-    uint32_t bcrd[3];
-    bv_file_brick_coords(lf, lid, bcrd);
-    for (int a = 0; a < 3; a++) bc.base[a] = (double)bcrd[a] * fr->vox.B - 2;
-    if (fr->wide != NULL && v.data != NULL) { /* the brick's rays, a lane set at a time */
-      bc.cells = bv__brick_cells(fr, (uint64_t)id, v.data);
-      bc.fine = bv__brick_fine(fr, (uint64_t)id);
-      uint32_t nb = 0;
-      for (int32_t i = ws->head[bi]; i >= 0; i = ws->next[i]) ws->batch[nb++] = i;
-      samples += fr->wide(fr, &bc, ws->rays, ws->batch, nb, &leapt);
-      for (uint32_t q = 0; q < nb; q++) {
-        int32_t i = ws->batch[q];
-        ray *r = &ws->rays[i];
-        if (r->cur < 0) continue; /* terminated */
-        bv__dda_next(fr, r, 0);
-        if (r->cur >= 0) {
-          if (ws->seen[r->cur] != ws->gen) return unlisted(d, r->cur, tile);
-          uint32_t sl = ws->slot[r->cur];
-          ws->next[i] = ws->head[sl];
-          ws->head[sl] = i;
-        }
-      }
-    } else
-      for (int32_t i = ws->head[bi], nxt; i >= 0; i = nxt) {
-        ray *r = &ws->rays[i];
-        nxt = ws->next[i];
-        samples += bv__march(fr, &bc, r);
-        if (r->cur >= 0) { /* on to its next brick, later in the list */
-          if (ws->seen[r->cur] != ws->gen) return unlisted(d, r->cur, tile);
-          uint32_t q = ws->slot[r->cur];
-          ws->next[i] = ws->head[q];
-          ws->head[q] = i;
-        }
-      }
-    ws->head[bi] = -1;
+  } else {
+    for (int32_t i = ws->head[bi], nxt; i >= 0 && rc == 0; i = nxt) {
+      nxt = ws->next[i];
+      *samples += bv__march(fr, bc, &ws->rays[i]);
+      rc = requeue(ws, i, tile, d);
+    }
+  }
+  ws->head[bi] = -1;
+  return rc;
+}
+
+/* The bricks in list order, each acquired once while rays wait at it. */
+static int march_all(frame *fr, tile_ws *ws, size_t nu, uint32_t tile, uint64_t *acquired,
+                     bv_diag *d) {
+  uint64_t samples = 0, leapt = 0;
+  int rc = 0;
+  for (size_t bi = 0; bi < nu && rc == 0; bi++) {
+    if (ws->head[bi] < 0) continue; /* every ray that needed it has terminated */
+    const uint64_t id = (uint64_t)ws->list[bi].id;
+    bv_store *ls = bv__gid_store(fr, id);
+    bv_brick_view v;
+    if ((rc = bv_store_acquire(ls, bv__gid_id(fr, id), &v, d)) != 0) break;
+    (*acquired)++;
+    brick_ctx bc;
+    brick_context(fr, &v, id, &bc);
+    rc = march_bucket(fr, ws, bi, &bc, tile, &samples, &leapt, d);
     bv_store_release(ls, &v);
   }
-  each_level(fr, ids, nu, 1); /* bricks no live ray reached */
-  for (uint32_t i = 0; i < nr;
-       i++) /* a ray put back at a brick already done: out of order, a bug */
-    if (ws->rays[i].cur >= 0)
-      return bv_diag_set(d, BV_EINTERNAL, "tile %u: a ray reached brick %lld after it was done",
-                         tile, (long long)ws->rays[i].cur);
-  /* This tile's needs, for the stats: its bricks and the remote ones (from
-   * projected lists, which may hold more, the bricks its rays entered; all
-   * local then). */
+  atomic_fetch_add(&fr->count.samples, samples);
+  atomic_fetch_add(&fr->count.leapt, leapt);
+  return rc;
+}
+
+/* This tile's needs, for the stats: its bricks and the remote ones (from
+ * projected lists, which may hold more, the bricks its rays entered; all
+ * local then). */
+static void count_needs(frame *fr, const uint64_t *ids, size_t nu, uint64_t acquired) {
   uint64_t remote = 0;
   if (fr->screen.tl_off != NULL) nu = acquired;
   for (size_t i = 0; fr->screen.tl_off == NULL && i < nu; i++) {
@@ -259,11 +275,18 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
   }
   atomic_fetch_add(&fr->count.tile_remote, remote);
   atomic_fetch_add(&fr->count.tile_bricks, (uint64_t)nu);
-  /* Write the tile. */
+}
+
+/* The rays' results into the frame's image; under one-sided MPI the tile
+ * goes to rank 0's window now, row by row, overlapping the next tiles' work
+ * (the frame's end flushes; with request/reply its worker sends it). */
+static void write_tile(frame *fr, const tile_ws *ws, const tile_box *b) {
+  const bv_scene *sc = fr->sc;
+  const bv_header *h = fr->h;
   uint32_t i = 0;
-  for (uint32_t y = y0; y < y1; y++)
-    for (uint32_t x = x0; x < x1; x++, i++) {
-      ray *r = &ws->rays[i];
+  for (uint32_t y = b->y0; y < b->y1; y++)
+    for (uint32_t x = b->x0; x < b->x1; x++, i++) {
+      const ray *r = &ws->rays[i];
       float *px = fr->screen.img + ((size_t)y * sc->width + x) * NCH;
       px[4] = (float)r->thit;
       if (sc->mode == BV_MODE_MIP) {
@@ -276,20 +299,41 @@ int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws,
         for (int c = 0; c < 4; c++) px[c] = (float)r->acc[c];
       }
     }
-  /* Under one-sided MPI the tile goes to rank 0's window now, row by row,
-   * overlapping the next tiles' work; the frame's end flushes. (With
-   * request/reply its worker sends it: bv_schedule.c.) */
-  if (fr->sched.use_mpi && bv_store_rank(fr->s) != 0) {
-    double t0 = bv_now();
-    for (uint32_t y = y0; y < y1; y++) {
-      const size_t at = ((size_t)y * sc->width + x0) * NCH;
-      MPI_Put(fr->screen.img + at, (int)((x1 - x0) * NCH), MPI_FLOAT, 0,
-              (MPI_Aint)(at * sizeof(float)), (int)((x1 - x0) * NCH), MPI_FLOAT, fr->screen.imgwin);
-    }
-    bv__add_comm(fr, bv_now() - t0);
+  if (!fr->sched.use_mpi || bv_store_rank(fr->s) == 0) return;
+  double t0 = bv_now();
+  for (uint32_t y = b->y0; y < b->y1; y++) {
+    const size_t at = ((size_t)y * sc->width + b->x0) * NCH;
+    MPI_Put(fr->screen.img + at, (int)((b->x1 - b->x0) * NCH), MPI_FLOAT, 0,
+            (MPI_Aint)(at * sizeof(float)), (int)((b->x1 - b->x0) * NCH), MPI_FLOAT,
+            fr->screen.imgwin);
   }
-  atomic_fetch_add(&fr->count.samples, samples);
-  atomic_fetch_add(&fr->count.leapt, leapt);
+  bv__add_comm(fr, bv_now() - t0);
+}
+
+int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d) {
+  const bv_scene *sc = fr->sc;
+  const uint32_t T = sc->tile, x0 = (tile % fr->screen.tx) * T, y0 = (tile / fr->screen.tx) * T;
+  const tile_box box = {x0, y0, x0 + T < sc->width ? x0 + T : sc->width,
+                        y0 + T < sc->height ? y0 + T : sc->height};
+  uint32_t nr = 0;
+  size_t nl = 0;
+  uint64_t acquired = 0;
+  if (++ws->gen == 0) { /* generation wrapped: forget all marks */
+    memset(ws->seen, 0, sizeof *ws->seen * fr->nb);
+    ws->gen = 1;
+  }
+  int rc = gather(fr, cam, tile, &box, ws, &nr, &nl, d);
+  if (rc) return rc;
+  if (nl > 1) qsort(ws->list, nl, sizeof *ws->list, cmp_kb);
+  if ((rc = bucket(fr, ws, nl, nr, tile, d)) != 0) return rc;
+  if ((rc = march_all(fr, ws, nl, tile, &acquired, d)) != 0) return rc;
+  each_level(fr, ws->ids, nl, 1);   /* bricks no live ray reached */
+  for (uint32_t i = 0; i < nr; i++) /* a ray put back at a brick already done: a bug */
+    if (ws->rays[i].cur >= 0)
+      return bv_diag_set(d, BV_EINTERNAL, "tile %u: a ray reached brick %lld after it was done",
+                         tile, (long long)ws->rays[i].cur);
+  count_needs(fr, ws->ids, nl, acquired);
+  write_tile(fr, ws, &box);
   atomic_fetch_add(&fr->count.bricks_acquired, acquired);
   return 0;
 }

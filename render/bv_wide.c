@@ -159,11 +159,6 @@ static AVX2_FN inline void lane_done(const frame *fr, const brick_ctx *bc, ray *
   if (done) r->cur = -1;
 }
 
-/* A lane's block joins its ray's sum each time its sample count (kf) passes
- * a multiple of 64, so the sums do not depend on which lane a ray gets, nor
- * on leaps (the samples leapt over add nothing). */
-#define DVRW_MERGE(V, kf0, kf1)
-
 /* Marks the lanes done (terminated, or at their segment's end: ended) as
  * pending; returns 1 when the kernel should stop sampling and refill them
  * now: no lane is active, or refill_at of them are pending and rays are
@@ -175,26 +170,6 @@ static inline int retire(unsigned done, unsigned ended, unsigned *pend, unsigned
   *active &= ~done;
   return *active == 0 || (__builtin_popcount(*pend) >= refill_at && more);
 }
-
-/* A lane's block joins its ray's sum each time its sample count (kf) passes
- * a multiple of 64, so the sums do not depend on which lane a ray gets, nor
- * on leaps (the samples leapt over add nothing). A statement on the kernel's
- * accumulators (g0..g3, gw, l0..l3) and constants (one, zero). */
-#define WIDE_MERGE(kf0, kf1)                                                                       \
-  do {                                                                                             \
-    const VX(M) full = VX(ICMPGT)(VX(SRLI)(VX(CVTT)(kf1), 6), VX(SRLI)(VX(CVTT)(kf0), 6));         \
-    if (VX(BITS)(full)) {                                                                          \
-      g0 = VX(SEL)(full, g0, VX(FMA)(gw, l0, g0));                                                 \
-      g1 = VX(SEL)(full, g1, VX(FMA)(gw, l1, g1));                                                 \
-      g2 = VX(SEL)(full, g2, VX(FMA)(gw, l2, g2));                                                 \
-      g3 = VX(SEL)(full, g3, VX(FMA)(gw, l3, g3));                                                 \
-      gw = VX(SUB)(one, g3);                                                                       \
-      l0 = VX(SEL)(full, l0, zero);                                                                \
-      l1 = VX(SEL)(full, l1, zero);                                                                \
-      l2 = VX(SEL)(full, l2, zero);                                                                \
-      l3 = VX(SEL)(full, l3, zero);                                                                \
-    }                                                                                              \
-  } while (0)
 
 #define VW V8
 #include "bv_wide_kernel.h"

@@ -170,15 +170,246 @@ static VX(FN) inline
   *cb = VX(FMA)(*cb, k, VX(MUL)(sp, *a));
 }
 
+#define VX_INLINE static VX(FN) inline __attribute__((always_inline))
+
+/* What the kernel holds in vector registers for its VX(N) lanes while it
+ * samples: positions and steps, sample counts, and the colour sums (g, the
+ * ray's, with gw = 1 - its opacity; l, the block's). */
+typedef struct VX(st) {
+  VX(F) px, py, pz, dx, dy, dz, kf, cnt, gw, l[4], g[4];
+} VX(st);
+
+/* What stays the same over one brick. */
+typedef struct VX(kc) {
+  VX(F) lo1, hi1, fE, fE2, tlo, tsc, tmax, zero, ert, one;
+  VX(I) timax, km1, vlo, vhi, zlo;
+  const char *b;
+  ptrdiff_t ts, rE, rE2; /* bytes per voxel, row, slice */
+  int lgK, leap;
+  const uint8_t *fine;
+  const float *tab8;
+} VX(kc);
+
+VX_INLINE void VX(consts)(const frame *fr, const brick_ctx *bc, int type, VX(kc) *K) {
+  const int E = (int)bc->E;
+  const uint64_t vis = bc->cells;
+  K->b = bc->data;
+  K->lo1 = VX(SET1)(1.0f), K->hi1 = VX(SET1)((float)E - 2.001f);
+  K->fE = VX(SET1)((float)E), K->fE2 = VX(SET1)((float)E * (float)E);
+  K->ts = type == BV_TYPE_U8 ? 1 : 2;
+  K->rE = (ptrdiff_t)E * K->ts, K->rE2 = K->rE * E;
+  K->tlo = VX(SET1)((float)fr->tf.tlo), K->tsc = VX(SET1)((float)fr->tf.tscale);
+  K->tmax = VX(SET1)((float)(TF_TABLE - 1)), K->zero = VX(ZERO)();
+  K->timax = VX(SET1I)(TF_TABLE - 2);
+  K->ert = VX(SET1)((float)fr->sc->ert), K->one = VX(SET1)(1.0f);
+  K->fine = bc->fine;                        /* some fine cell is dark */
+  K->leap = vis != ~0ull || K->fine != NULL; /* some cell is dark */
+  K->km1 = VX(SET1I)((int)fr->cells.K - 1);
+  K->lgK = (int)fr->cells.lgK;
+  K->vlo = VX(SET1I)((int32_t)(uint32_t)vis), K->vhi = VX(SET1I)((int32_t)(uint32_t)(vis >> 32));
+  K->tab8 = bc->table8;
+  K->zlo = VX(SET1I)((int)fr->tf.zlo - 1);
+}
+
+VX_INLINE void VX(load)(VX(st) *S, const lanes *L) {
+  S->px = VX(LOAD)(L->px), S->py = VX(LOAD)(L->py), S->pz = VX(LOAD)(L->pz);
+  S->dx = VX(LOAD)(L->dx), S->dy = VX(LOAD)(L->dy), S->dz = VX(LOAD)(L->dz);
+  S->kf = VX(LOAD)(L->kf), S->cnt = VX(LOAD)(L->cnt), S->gw = VX(LOAD)(L->gw);
+  for (int c = 0; c < 4; c++) S->l[c] = VX(LOAD)(L->l[c]), S->g[c] = VX(LOAD)(L->g[c]);
+}
+
+VX_INLINE void VX(store)(const VX(st) *S, lanes *L) {
+  VX(STORE)(L->kf, S->kf);
+  VX(STORE)(L->gw, S->gw);
+  for (int c = 0; c < 4; c++) VX(STORE)(L->l[c], S->l[c]);
+  for (int c = 0; c < 4; c++) VX(STORE)(L->g[c], S->g[c]);
+}
+
+/* A lane's block joins its ray's sum each time its sample count (kf) passes
+ * a multiple of 64 (from kf0), so the sums do not depend on which lane a
+ * ray gets, nor on leaps (the samples leapt over add nothing). */
+VX_INLINE void VX(merge)(VX(st) *S, VX(F) kf0, VX(F) one, VX(F) zero) {
+  const VX(M) full = VX(ICMPGT)(VX(SRLI)(VX(CVTT)(S->kf), 6), VX(SRLI)(VX(CVTT)(kf0), 6));
+  if (!VX(BITS)(full)) return;
+  for (int c = 0; c < 4; c++) S->g[c] = VX(SEL)(full, S->g[c], VX(FMA)(S->gw, S->l[c], S->g[c]));
+  S->gw = VX(SUB)(one, S->g[3]);
+  for (int c = 0; c < 4; c++) S->l[c] = VX(SEL)(full, S->l[c], zero);
+}
+
+/* The lanes' sample positions at kf, clamped inside the ghost shell. */
+VX_INLINE void VX(at)(const VX(st) *S, const VX(kc) *K, VX(F) *x, VX(F) *y, VX(F) *z) {
+  *x = VX(MIN)(VX(MAX)(VX(FMA)(S->kf, S->dx, S->px), K->lo1), K->hi1);
+  *y = VX(MIN)(VX(MAX)(VX(FMA)(S->kf, S->dy, S->py), K->lo1), K->hi1);
+  *z = VX(MIN)(VX(MAX)(VX(FMA)(S->kf, S->dz, S->pz), K->lo1), K->hi1);
+}
+
+/* A lane in a cell the transfer function hides leaps to its first sample
+ * past the face of the dark box around it (the fine cells' distance, or the
+ * 4x4x4 cell without them) before it samples: the samples leapt over would
+ * add nothing. Returns the lanes that reached their segment's end. */
+VX_INLINE unsigned VX(leap)(const frame *fr, const VX(kc) *K, lanes *L, VX(st) *S, VX(M) act,
+                            unsigned active, VX(F) *x, VX(F) *y, VX(F) *z) {
+  const VX(F) c15 = VX(SET1)(1.5f);
+  const VX(F) xs = VX(SUB)(*x, c15), ys = VX(SUB)(*y, c15), zs = VX(SUB)(*z, c15);
+  VX(M) dark;
+  VX(F) G, h;
+  VX(I) cx, cy, cz;
+  if (K->fine != NULL) {
+    const VX(I) dd =
+        VX(fine_dist)(VX(fine_cell)(xs, ys, zs, K->km1, K->lgK, &cx, &cy, &cz), K->fine);
+    dark = VX(ICMPGT)(dd, VX(ZEROI)());
+    h = VX(CVT)(VX(IMAX)(VX(ISUB)(dd, VX(SET1I)(1)), VX(ZEROI)()));
+    G = VX(SET1)(4.0f);
+  } else {
+    dark = VX(coarse)(xs, ys, zs, VX(SET1)(4.0f / (float)fr->vox.B), K->vlo, K->vhi, &cx, &cy, &cz);
+    h = K->zero;
+    G = VX(SET1)((float)(fr->vox.B / 4));
+  }
+  dark = VX(MAND)(dark, act);
+  if (!VX(BITS)(dark)) return 0;
+  const VX(F) n = VX(MIN)(VX(exit_steps)(cx, h, *x, S->dx, VX(LOAD)(L->rx), G),
+                          VX(MIN)(VX(exit_steps)(cy, h, *y, S->dy, VX(LOAD)(L->ry), G),
+                                  VX(exit_steps)(cz, h, *z, S->dz, VX(LOAD)(L->rz), G)));
+  VX(F) adv = VX(KEEP)(dark, VX(MAX)(VX(CEIL)(n), K->one));
+  adv = VX(MIN)(adv, VX(SUB)(S->cnt, S->kf));
+  VX(STORE)(L->lp, VX(ADD)(VX(LOAD)(L->lp), adv));
+  const VX(F) kf0 = S->kf;
+  S->kf = VX(ADD)(S->kf, adv);
+  VX(merge)(S, kf0, K->one, K->zero);
+  const unsigned ended = VX(BITS)(VX(CMP)(S->kf, S->cnt, _CMP_GE_OQ)) & active;
+  VX(at)(S, K, x, y, z);
+  return ended;
+}
+
+/* The trilinear value at (x, y, z) in every lane, with its fractions f,
+ * the lanes' voxel addresses pj and the eight corners q (for shading). */
+VX_INLINE VX(F) VX(value)(const VX(kc) *K, int type, VX(F) x, VX(F) y, VX(F) z, VX(F) f[3],
+                          const char **pj, VX(F) q[8]) {
+  const VX(F) xi = VX(TRUNC)(x), yi = VX(TRUNC)(y), zi = VX(TRUNC)(z);
+  f[0] = VX(SUB)(x, xi), f[1] = VX(SUB)(y, yi), f[2] = VX(SUB)(z, zi);
+  const VX(I) idx = VX(CVTT)(VX(FMA)(zi, K->fE2, VX(FMA)(yi, K->fE, xi)));
+  _Alignas(64) int32_t ix[VX(N)];
+  VX(STOREI)(ix, idx);
+  for (int j = 0; j < VX(N); j++) pj[j] = K->b + ix[j] * K->ts;
+  VX(pairs)(pj, 0, &q[0], &q[1], type);
+  VX(pairs)(pj, K->rE, &q[2], &q[3], type);
+  VX(pairs)(pj, K->rE2, &q[4], &q[5], type);
+  VX(pairs)(pj, K->rE2 + K->rE, &q[6], &q[7], type);
+  const VX(F) fx = f[0];
+  const VX(F) c00 = VX(FMA)(fx, VX(SUB)(q[1], q[0]), q[0]),
+              c10 = VX(FMA)(fx, VX(SUB)(q[3], q[2]), q[2]),
+              c01 = VX(FMA)(fx, VX(SUB)(q[5], q[4]), q[4]),
+              c11 = VX(FMA)(fx, VX(SUB)(q[7], q[6]), q[6]);
+  const VX(F) e0 = VX(FMA)(f[1], VX(SUB)(c10, c00), c00),
+              e1 = VX(FMA)(f[1], VX(SUB)(c11, c01), c01);
+  return VX(FMA)(f[2], VX(SUB)(e1, e0), e0);
+}
+
+/* Lanes at the sample before the volume's exit: their opacity and colour
+ * scaled by the part of the step inside (exit_scale). */
+VX_INLINE void VX(exit)(ray *rays, const lanes *L, unsigned atx, VX(F) kf, VX(F) *a, VX(F) *cr,
+                        VX(F) *cg, VX(F) *cb) {
+  _Alignas(64) float va[VX(N)], vr[VX(N)], vg[VX(N)], vb[VX(N)], vk[VX(N)];
+  VX(STORE)(va, *a);
+  VX(STORE)(vr, *cr);
+  VX(STORE)(vg, *cg);
+  VX(STORE)(vb, *cb);
+  VX(STORE)(vk, kf);
+  exit_scale(rays, L, atx, va, vr, vg, vb, vk);
+  *a = VX(LOAD)(va);
+  *cr = VX(LOAD)(vr);
+  *cg = VX(LOAD)(vg);
+  *cb = VX(LOAD)(vb);
+}
+
+/* The sample of value v (table position ti, fraction f) in the active
+ * lanes: looked up, lit when shaded, and composited into the block. */
+VX_INLINE void VX(over)(const frame *fr, const brick_ctx *bc, const VX(kc) *K, const lanes *L,
+                        ray *rays, VX(st) *S, VX(M) act, unsigned active, VX(F) xt, VX(I) ti,
+                        const VX(F) fr3[3], const char *const *pj, const VX(F) q[8], int type,
+                        int shade) {
+  const VX(F) f = VX(SUB)(xt, VX(CVT)(ti));
+  _Alignas(64) int32_t tj[VX(N)];
+  VX(STOREI)(tj, ti);
+  VX(F) ch[8];
+  VX(TF)(K->tab8, tj, ch);
+  VX(F) a = VX(FMA)(f, ch[7], ch[3]);
+  VX(F) cr = VX(FMA)(f, ch[4], ch[0]);
+  VX(F) cg = VX(FMA)(f, ch[5], ch[1]);
+  VX(F) cb = VX(FMA)(f, ch[6], ch[2]);
+  if (shade && VX(BITS)(VX(MAND)(VX(CMP)(a, K->zero, _CMP_GT_OQ), act))) /* lit where it shows */
+    VX(light)(fr, bc, L, pj, K->rE, K->rE2, type, fr3[0], fr3[1], fr3[2], q, &a, &cr, &cg, &cb);
+  const unsigned atx = VX(BITS)(VX(CMP)(S->kf, VX(LOAD)(L->xk), _CMP_EQ_OQ)) & active;
+  if (__builtin_expect(atx != 0, 0)) VX(exit)(rays, L, atx, S->kf, &a, &cr, &cg, &cb);
+  const VX(F) w = VX(SUB)(K->one, S->l[3]);
+  S->l[0] = VX(SEL)(act, S->l[0], VX(FMA)(w, cr, S->l[0]));
+  S->l[1] = VX(SEL)(act, S->l[1], VX(FMA)(w, cg, S->l[1]));
+  S->l[2] = VX(SEL)(act, S->l[2], VX(FMA)(w, cb, S->l[2]));
+  S->l[3] = VX(SEL)(act, S->l[3], VX(FMA)(S->l[3], VX(SUB)(K->one, a), a));
+}
+
+/* One sample in every active lane at (x, y, z), then one step on. Returns
+ * the lanes done (terminated or at their segment's end; *ended: the
+ * latter). */
+VX_INLINE unsigned VX(step)(const frame *fr, const brick_ctx *bc, const VX(kc) *K, const lanes *L,
+                            ray *rays, VX(st) *S, VX(M) act, unsigned active, VX(F) x, VX(F) y,
+                            VX(F) z, int type, int shade, unsigned *ended) {
+  VX(F) f[3], q[8];
+  const char *pj[VX(N)];
+  const VX(F) v = VX(value)(K, type, x, y, z, f, pj, q);
+  VX(F) xt = VX(MUL)(VX(SUB)(v, K->tlo), K->tsc);
+  xt = VX(MIN)(VX(MAX)(xt, K->zero), K->tmax);
+  const VX(I) ti = VX(IMIN)(VX(CVTT)(xt), K->timax);
+  /* Lanes below the table's first entry that shows anything (and its
+   * neighbour) add exactly nothing: when all do, no lookup. */
+  if ((VX(BITS)(VX(ICMPGT)(K->zlo, ti)) & active) != active)
+    VX(over)(fr, bc, K, L, rays, S, act, active, xt, ti, f, pj, q, type, shade);
+  const VX(F) kf0 = S->kf;
+  S->kf = VX(SEL)(act, S->kf, VX(ADD)(S->kf, K->one));
+  const unsigned term =
+      VX(BITS)(VX(CMP)(VX(FMA)(S->gw, S->l[3], S->g[3]), K->ert, _CMP_GE_OQ)) & active;
+  const unsigned end = VX(BITS)(VX(CMP)(S->kf, S->cnt, _CMP_GE_OQ)) & active;
+  VX(merge)(S, kf0, K->one, K->zero);
+  *ended = end & ~term;
+  return term | end;
+}
+
+/* The lanes sample until refill_at of them are done (or all, or no ray is
+ * left to take their place): *pend, the lanes done, *pend_end those at
+ * their segment's end. */
+VX_INLINE void VX(run)(const frame *fr, const brick_ctx *bc, const VX(kc) *K, lanes *L, ray *rays,
+                       unsigned *active, int more, int type, int refill_at, int shade,
+                       unsigned *pend, unsigned *pend_end) {
+  VX(st) S;
+  VX(load)(&S, L);
+  VX(M) act = VX(LANES)(*active);
+  for (;;) {
+    VX(F) x, y, z;
+    VX(at)(&S, K, &x, &y, &z);
+    unsigned ended = K->leap ? VX(leap)(fr, K, L, &S, act, *active, &x, &y, &z) : 0;
+    /* Lanes done (terminated, or at their segment's end) wait, masked. */
+    if (ended) {
+      if (retire(ended, ended, pend, pend_end, active, refill_at, more)) break;
+      act = VX(LANES)(*active);
+    }
+    const unsigned done =
+        VX(step)(fr, bc, K, L, rays, &S, act, *active, x, y, z, type, shade, &ended);
+    if (done) {
+      if (retire(done, ended, pend, pend_end, active, refill_at, more)) break;
+      act = VX(LANES)(*active);
+    }
+  }
+  VX(store)(&S, L);
+}
+
 /* The kernel over the rays of list at one brick, VX(N) at a time. Lanes done
  * (terminated, or at their segment's end) keep their state, masked, until
  * refill_at of them can take new rays at once (or none is left): a refill stores
  * and reloads every lane's state, and on the chest CT a lane is done every
  * ~12 samples. */
-static VX(FN) inline __attribute__((always_inline))
-uint64_t VX(dvr)(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
-                 uint32_t nlist, uint64_t *leapt, int type, bv__scalar_fn scalar, int refill_at,
-                 int shade) {
+VX_INLINE uint64_t VX(dvr)(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t *list,
+                           uint32_t nlist, uint64_t *leapt, int type, bv__scalar_fn scalar,
+                           int refill_at, int shade) {
   lanes L;
   uint64_t samples = 0;
   uint32_t next = 0;
@@ -192,168 +423,11 @@ uint64_t VX(dvr)(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t 
       active |= 1u << j;
       if (shade) lane_light(fr, &rays[L.ray[j]], &L, j);
     }
-  const char *b = bc->data;
-  const int E = (int)bc->E;
-  const VX(F) lo1 = VX(SET1)(1.0f), hi1 = VX(SET1)((float)E - 2.001f);
-  const VX(F) fE = VX(SET1)((float)E), fE2 = VX(SET1)((float)E * (float)E);
-  const ptrdiff_t ts = type == BV_TYPE_U8 ? 1 : 2; /* bytes per voxel */
-  const ptrdiff_t rE = (ptrdiff_t)E * ts, rE2 = rE * E;
-  const VX(F) tlo = VX(SET1)((float)fr->tf.tlo), tsc = VX(SET1)((float)fr->tf.tscale);
-  const VX(F) tmax = VX(SET1)((float)(TF_TABLE - 1)), zero = VX(ZERO)();
-  const VX(I) timax = VX(SET1I)(TF_TABLE - 2);
-  const VX(F) ert = VX(SET1)((float)fr->sc->ert), one = VX(SET1)(1.0f);
-  const uint64_t vis = bc->cells;
-  const int leapc = vis != ~0ull; /* some cell is dark */
-  const uint8_t *fine = bc->fine; /* some fine cell is dark */
-  const int leap = leapc || fine != NULL;
-  const VX(I) km1 = VX(SET1I)((int)fr->cells.K - 1);
-  const int lgK = (int)fr->cells.lgK;
-  const VX(I) vlo = VX(SET1I)((int32_t)(uint32_t)vis),
-              vhi = VX(SET1I)((int32_t)(uint32_t)(vis >> 32));
-  const float *tab8 = bc->table8;
-  const VX(I) zlo = VX(SET1I)((int)fr->tf.zlo - 1);
+  VX(kc) K;
+  VX(consts)(fr, bc, type, &K);
   while (active) {
-    VX(F) px = VX(LOAD)(L.px), py = VX(LOAD)(L.py), pz = VX(LOAD)(L.pz);
-    VX(F) dx = VX(LOAD)(L.dx), dy = VX(LOAD)(L.dy), dz = VX(LOAD)(L.dz);
-    VX(F) kf = VX(LOAD)(L.kf), cnt = VX(LOAD)(L.cnt);
-    VX(F) gw = VX(LOAD)(L.gw);
-    VX(F) l0 = VX(LOAD)(L.l[0]), l1 = VX(LOAD)(L.l[1]);
-    VX(F) l2 = VX(LOAD)(L.l[2]), l3 = VX(LOAD)(L.l[3]);
-    VX(F) g0 = VX(LOAD)(L.g[0]), g1 = VX(LOAD)(L.g[1]);
-    VX(F) g2 = VX(LOAD)(L.g[2]), g3 = VX(LOAD)(L.g[3]);
-    unsigned pend = 0, pend_end = 0; /* lanes done, and those at their segment's end */
-    VX(M) act = VX(LANES)(active);
-    for (;;) {
-      VX(F) x = VX(FMA)(kf, dx, px), y = VX(FMA)(kf, dy, py), z = VX(FMA)(kf, dz, pz);
-      x = VX(MIN)(VX(MAX)(x, lo1), hi1);
-      y = VX(MIN)(VX(MAX)(y, lo1), hi1);
-      z = VX(MIN)(VX(MAX)(z, lo1), hi1);
-      /* A lane in a cell the transfer function hides leaps to its first
-       * sample past the face of the dark box around it (the fine cells'
-       * distance, or the 4x4x4 cell without them) before it samples: the
-       * samples leapt over would add nothing. */
-      unsigned done = 0, ended = 0;
-      if (leap) {
-        const VX(F) c15 = VX(SET1)(1.5f);
-        const VX(F) xs = VX(SUB)(x, c15), ys = VX(SUB)(y, c15), zs = VX(SUB)(z, c15);
-        VX(M) dark;
-        VX(F) G, h;
-        VX(I) cx, cy, cz;
-        if (fine != NULL) {
-          const VX(I) dd = VX(fine_dist)(VX(fine_cell)(xs, ys, zs, km1, lgK, &cx, &cy, &cz), fine);
-          dark = VX(ICMPGT)(dd, VX(ZEROI)());
-          h = VX(CVT)(VX(IMAX)(VX(ISUB)(dd, VX(SET1I)(1)), VX(ZEROI)()));
-          G = VX(SET1)(4.0f);
-        } else {
-          dark = VX(coarse)(xs, ys, zs, VX(SET1)(4.0f / (float)fr->vox.B), vlo, vhi, &cx, &cy, &cz);
-          h = zero;
-          G = VX(SET1)((float)(fr->vox.B / 4));
-        }
-        dark = VX(MAND)(dark, act);
-        if (VX(BITS)(dark)) {
-          const VX(F) n = VX(MIN)(VX(exit_steps)(cx, h, x, dx, VX(LOAD)(L.rx), G),
-                                  VX(MIN)(VX(exit_steps)(cy, h, y, dy, VX(LOAD)(L.ry), G),
-                                          VX(exit_steps)(cz, h, z, dz, VX(LOAD)(L.rz), G)));
-          VX(F) adv = VX(KEEP)(dark, VX(MAX)(VX(CEIL)(n), one));
-          adv = VX(MIN)(adv, VX(SUB)(cnt, kf));
-          VX(STORE)(L.lp, VX(ADD)(VX(LOAD)(L.lp), adv));
-          const VX(F) kf0 = kf;
-          kf = VX(ADD)(kf, adv);
-          WIDE_MERGE(kf0, kf);
-          ended = VX(BITS)(VX(CMP)(kf, cnt, _CMP_GE_OQ)) & active;
-          done = ended;
-          x = VX(MIN)(VX(MAX)(VX(FMA)(kf, dx, px), lo1), hi1);
-          y = VX(MIN)(VX(MAX)(VX(FMA)(kf, dy, py), lo1), hi1);
-          z = VX(MIN)(VX(MAX)(VX(FMA)(kf, dz, pz), lo1), hi1);
-        }
-      }
-      /* Lanes done (terminated, or at their segment's end) wait, masked. */
-      if (done) {
-        if (retire(done, ended, &pend, &pend_end, &active, refill_at, next < nlist)) break;
-        act = VX(LANES)(active);
-        done = ended = 0;
-      }
-      {
-        const VX(F) xi = VX(TRUNC)(x), yi = VX(TRUNC)(y), zi = VX(TRUNC)(z);
-        const VX(F) fx = VX(SUB)(x, xi), fy = VX(SUB)(y, yi), fz = VX(SUB)(z, zi);
-        const VX(I) idx = VX(CVTT)(VX(FMA)(zi, fE2, VX(FMA)(yi, fE, xi)));
-        _Alignas(64) int32_t ix[VX(N)];
-        VX(STOREI)(ix, idx);
-        const char *pj[VX(N)];
-        for (int j = 0; j < VX(N); j++) pj[j] = b + ix[j] * ts;
-        VX(F) a0, a1, b0, b1, c0, c1, d0, d1;
-        VX(pairs)(pj, 0, &a0, &a1, type);
-        VX(pairs)(pj, rE, &b0, &b1, type);
-        VX(pairs)(pj, rE2, &c0, &c1, type);
-        VX(pairs)(pj, rE2 + rE, &d0, &d1, type);
-        const VX(F) c00 = VX(FMA)(fx, VX(SUB)(a1, a0), a0), c10 = VX(FMA)(fx, VX(SUB)(b1, b0), b0),
-                    c01 = VX(FMA)(fx, VX(SUB)(c1, c0), c0), c11 = VX(FMA)(fx, VX(SUB)(d1, d0), d0);
-        const VX(F) e0 = VX(FMA)(fy, VX(SUB)(c10, c00), c00),
-                    e1 = VX(FMA)(fy, VX(SUB)(c11, c01), c01);
-        const VX(F) v = VX(FMA)(fz, VX(SUB)(e1, e0), e0);
-        VX(F) xt = VX(MUL)(VX(SUB)(v, tlo), tsc);
-        xt = VX(MIN)(VX(MAX)(xt, zero), tmax);
-        const VX(I) ti = VX(IMIN)(VX(CVTT)(xt), timax);
-        /* Lanes below the table's first entry that shows anything (and its
-         * neighbour) add exactly nothing: when all do, no lookup. */
-        if ((VX(BITS)(VX(ICMPGT)(zlo, ti)) & active) != active) {
-          const VX(F) f = VX(SUB)(xt, VX(CVT)(ti));
-          _Alignas(64) int32_t tj[VX(N)];
-          VX(STOREI)(tj, ti);
-          VX(F) ch[8];
-          VX(TF)(tab8, tj, ch);
-          VX(F) a = VX(FMA)(f, ch[7], ch[3]);
-          VX(F) cr = VX(FMA)(f, ch[4], ch[0]);
-          VX(F) cg = VX(FMA)(f, ch[5], ch[1]);
-          VX(F) cb = VX(FMA)(f, ch[6], ch[2]);
-          if (shade) { /* lit where the sample shows */
-            const VX(F) q[8] = {a0, a1, b0, b1, c0, c1, d0, d1};
-            if (VX(BITS)(VX(MAND)(VX(CMP)(a, zero, _CMP_GT_OQ), act)))
-              VX(light)(fr, bc, &L, pj, rE, rE2, type, fx, fy, fz, q, &a, &cr, &cg, &cb);
-          }
-          const unsigned atx = VX(BITS)(VX(CMP)(kf, VX(LOAD)(L.xk), _CMP_EQ_OQ)) & active;
-          if (__builtin_expect(atx != 0, 0)) {
-            _Alignas(64) float va[VX(N)], vr[VX(N)], vg[VX(N)], vb[VX(N)], vk[VX(N)];
-            VX(STORE)(va, a);
-            VX(STORE)(vr, cr);
-            VX(STORE)(vg, cg);
-            VX(STORE)(vb, cb);
-            VX(STORE)(vk, kf);
-            exit_scale(rays, &L, atx, va, vr, vg, vb, vk);
-            a = VX(LOAD)(va);
-            cr = VX(LOAD)(vr);
-            cg = VX(LOAD)(vg);
-            cb = VX(LOAD)(vb);
-          }
-          const VX(F) w = VX(SUB)(one, l3);
-          l0 = VX(SEL)(act, l0, VX(FMA)(w, cr, l0));
-          l1 = VX(SEL)(act, l1, VX(FMA)(w, cg, l1));
-          l2 = VX(SEL)(act, l2, VX(FMA)(w, cb, l2));
-          l3 = VX(SEL)(act, l3, VX(FMA)(l3, VX(SUB)(one, a), a));
-        }
-        const VX(F) kf0 = kf;
-        kf = VX(SEL)(act, kf, VX(ADD)(kf, one));
-        const unsigned term = VX(BITS)(VX(CMP)(VX(FMA)(gw, l3, g3), ert, _CMP_GE_OQ)) & active;
-        ended = VX(BITS)(VX(CMP)(kf, cnt, _CMP_GE_OQ)) & active;
-        WIDE_MERGE(kf0, kf);
-        done = term | ended;
-        ended &= ~term;
-      }
-      if (done) {
-        if (retire(done, ended, &pend, &pend_end, &active, refill_at, next < nlist)) break;
-        act = VX(LANES)(active);
-      }
-    }
-    VX(STORE)(L.kf, kf);
-    VX(STORE)(L.gw, gw);
-    VX(STORE)(L.l[0], l0);
-    VX(STORE)(L.l[1], l1);
-    VX(STORE)(L.l[2], l2);
-    VX(STORE)(L.l[3], l3);
-    VX(STORE)(L.g[0], g0);
-    VX(STORE)(L.g[1], g1);
-    VX(STORE)(L.g[2], g2);
-    VX(STORE)(L.g[3], g3);
+    unsigned pend = 0, pend_end = 0;
+    VX(run)(fr, bc, &K, &L, rays, &active, next < nlist, type, refill_at, shade, &pend, &pend_end);
     for (; pend; pend &= pend - 1) {
       const int j = __builtin_ctz(pend);
       lane_done(fr, bc, rays, &L, j, pend_end >> j & 1, scalar, &samples, leapt);
@@ -365,3 +439,5 @@ uint64_t VX(dvr)(const frame *fr, const brick_ctx *bc, ray *rays, const int32_t 
   }
   return samples;
 }
+
+#undef VX_INLINE
