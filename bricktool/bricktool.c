@@ -138,6 +138,77 @@ static int parse_levels(const char *s, uint32_t *out) {
   return 0;
 }
 
+/* What `bricktool gen` was asked. */
+typedef struct gen_opts {
+  const char *dims_s, *type_s, *out;
+  uint64_t seed;
+  double value;
+  int quiet, build_opt;
+  bv_build_params p;
+} gen_opts;
+
+/* One option of `gen`: 0, -1 for --help (printed), or an exit status. */
+static int gen_option(int c, char **argv, gen_opts *o) {
+  uint64_t v;
+  switch (c) {
+  case 'd': o->dims_s = optarg; return 0;
+  case 't': o->type_s = optarg; return 0;
+  case 's': return parse_u64("--seed", optarg, &o->seed) ? EXIT_USAGE : 0;
+  case 'v': return parse_double("--value", optarg, &o->value) ? EXIT_USAGE : 0;
+  case 'o': o->out = optarg; return 0;
+  case 'q': o->quiet = 1; return 0;
+  case 'h': fputs(gen_help, stdout); return -1;
+  case 'b':
+  case 'c':
+  case 'T':
+  case 'V': break;
+  default: return bad_option(c, argv);
+  }
+  o->build_opt = 1; /* the options that shape a brick file */
+  if (c == 'b') {
+    if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
+    if (v != 16 && v != 32 && v != 64 && v != 128)
+      return fail("--brick %s: expected 16, 32, 64 or 128", optarg);
+    o->p.brick = (uint32_t)v;
+  } else if (c == 'c') {
+    if (bv_codec_parse(optarg, &o->p.codec) != 0)
+      return fail("--codec '%s': expected none, zstd, blosc-lz4 or blosc-zstd", optarg);
+    if (!bv_codec_available(o->p.codec))
+      return fail("--codec %s: not available in this build", optarg);
+  } else if (c == 'T') {
+    if (parse_u64("--threads", optarg, &v)) return EXIT_USAGE;
+    if (v > 1024) return fail("--threads %s: expected 0..1024", optarg);
+    o->p.threads = (int)v;
+  } else if (parse_levels(optarg, &o->p.levels)) {
+    return EXIT_USAGE;
+  }
+  return 0;
+}
+
+/* The generated volume as a raw file, in chunks of at most 64 MiB. */
+static int gen_raw(bv_gen *g, const uint64_t dims[3], bv_type type, const char *out, bv_diag *d) {
+  size_t slice = (size_t)(dims[0] * dims[1] * bv_type_size(type));
+  uint64_t chunk = (64u << 20) / slice;
+  if (chunk < 1) chunk = 1;
+  if (chunk > dims[2]) chunk = dims[2];
+  void *buf = malloc(slice * chunk);
+  if (buf == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory for %" PRIu64 " slices", chunk);
+  bv_outfile of;
+  int rc = bv_outfile_open(&of, out, d);
+  for (uint64_t z = 0; rc == 0 && z < dims[2]; z += chunk) {
+    uint64_t n = dims[2] - z < chunk ? dims[2] - z : chunk;
+    rc = bv_gen_slices(g, z, n, buf, d);
+    if (rc == 0 && bv_pwrite_full(of.fd, buf, slice * n, z * slice) != 0)
+      rc = bv_diag_set(d, BV_EIO, "%s: write failed: %s", out, strerror(errno));
+  }
+  if (rc == 0)
+    rc = bv_outfile_commit(&of, d);
+  else
+    bv_outfile_abort(&of);
+  free(buf);
+  return rc;
+}
+
 static int cmd_gen(int argc, char **argv) {
   static const struct option opts[] = {
       {"dims", required_argument, 0, 'd'},   {"type", required_argument, 0, 't'},
@@ -146,102 +217,40 @@ static int cmd_gen(int argc, char **argv) {
       {"codec", required_argument, 0, 'c'},  {"threads", required_argument, 0, 'T'},
       {"quiet", no_argument, 0, 'q'},        {"levels", required_argument, 0, 'V'},
       {"help", no_argument, 0, 'h'},         {0, 0, 0, 0}};
-  const char *dims_s = NULL, *type_s = "u8", *out = NULL;
-  uint64_t seed = 1, v;
-  double value = 0;
-  int c, quiet = 0, build_opt = 0;
-  bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
-  p.levels = 0; /* levels of detail down to one brick unless asked otherwise */
-  while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1) {
-    switch (c) {
-    case 'd': dims_s = optarg; break;
-    case 't': type_s = optarg; break;
-    case 's':
-      if (parse_u64("--seed", optarg, &seed)) return EXIT_USAGE;
-      break;
-    case 'v':
-      if (parse_double("--value", optarg, &value)) return EXIT_USAGE;
-      break;
-    case 'o': out = optarg; break;
-    case 'b':
-      if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
-      if (v != 16 && v != 32 && v != 64 && v != 128)
-        return fail("--brick %s: expected 16, 32, 64 or 128", optarg);
-      p.brick = (uint32_t)v;
-      build_opt = 1;
-      break;
-    case 'c':
-      if (bv_codec_parse(optarg, &p.codec) != 0)
-        return fail("--codec '%s': expected none, zstd, blosc-lz4 or blosc-zstd", optarg);
-      if (!bv_codec_available(p.codec))
-        return fail("--codec %s: not available in this build", optarg);
-      build_opt = 1;
-      break;
-    case 'T':
-      if (parse_u64("--threads", optarg, &v)) return EXIT_USAGE;
-      if (v > 1024) return fail("--threads %s: expected 0..1024", optarg);
-      p.threads = (int)v;
-      build_opt = 1;
-      break;
-    case 'q': quiet = 1; break;
-    case 'V':
-      if (parse_levels(optarg, &p.levels)) return EXIT_USAGE;
-      build_opt = 1;
-      break;
-    case 'h': fputs(gen_help, stdout); return 0;
-    default: return bad_option(c, argv);
-    }
-  }
+  gen_opts o = {NULL, "u8", NULL, 1, 0, 0, 0, BV_BUILD_PARAMS_DEFAULTS};
+  o.p.levels = 0; /* levels of detail down to one brick unless asked otherwise */
+  int c, rc;
+  while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1)
+    if ((rc = gen_option(c, argv, &o)) != 0) return rc == -1 ? 0 : rc;
   if (optind != argc - 1) return fail("expected one SHAPE (see --help)");
+  const char *out = o.out;
   const int to_bv = out != NULL && strlen(out) > 3 && !strcmp(out + strlen(out) - 3, ".bv");
-  if (build_opt && !to_bv) return fail("--brick, --codec, --levels and --threads need an OUT.bv");
+  if (o.build_opt && !to_bv) return fail("--brick, --codec, --levels and --threads need an OUT.bv");
   bv_gen_shape shape;
   if (bv_gen_shape_parse(argv[optind], &shape) != 0)
     return fail("unknown shape '%s' (marschner-lobb, sphere, blobs, ramp, constant)", argv[optind]);
   bv_type type;
-  if (bv_type_parse(type_s, &type) != 0)
-    return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
-  if (dims_s == NULL) return fail("--dims is required");
+  if (bv_type_parse(o.type_s, &type) != 0)
+    return fail("--type '%s': expected u8, u16, i16 or f32", o.type_s);
+  if (o.dims_s == NULL) return fail("--dims is required");
   if (out == NULL) return fail("-o OUT.raw is required");
   bv_diag d = {0};
   uint64_t dims[3];
-  if (bv_parse_dims(dims_s, bv_type_size(type), dims, &d) != 0) return fail("%s", d.msg);
+  if (bv_parse_dims(o.dims_s, bv_type_size(type), dims, &d) != 0) return fail("%s", d.msg);
   bv_gen *g;
-  if (bv_gen_new(shape, dims, type, value, seed, &g, &d) != 0) return fail("%s", d.msg);
+  if (bv_gen_new(shape, dims, type, o.value, o.seed, &g, &d) != 0) return fail("%s", d.msg);
   if (to_bv) { /* straight into a brick file */
     char src[200];
     snprintf(src, sizeof src,
              "bricktool gen %s --dims %" PRIu64 "x%" PRIu64 "x%" PRIu64 " --type %s", argv[optind],
              dims[0], dims[1], dims[2], bv_type_name(type));
-    memcpy(p.dims, dims, sizeof dims);
-    p.type = type;
-    p.source = src;
-    int rc = run_build(&p, bv_gen_slices, g, out, quiet, &d);
-    bv_gen_free(g);
-    return rc == 0 ? 0 : fail("%s", d.msg);
+    memcpy(o.p.dims, dims, sizeof dims);
+    o.p.type = type;
+    o.p.source = src;
+    rc = run_build(&o.p, bv_gen_slices, g, out, o.quiet, &d);
+  } else {
+    rc = gen_raw(g, dims, type, out, &d);
   }
-  size_t slice = (size_t)(dims[0] * dims[1] * bv_type_size(type));
-  uint64_t chunk = (64u << 20) / slice;
-  if (chunk < 1) chunk = 1;
-  if (chunk > dims[2]) chunk = dims[2];
-  void *buf = malloc(slice * chunk);
-  if (buf == NULL) {
-    bv_gen_free(g);
-    return fail("out of memory for %" PRIu64 " slices", chunk);
-  }
-  bv_outfile of;
-  int rc = bv_outfile_open(&of, out, &d);
-  for (uint64_t z = 0; rc == 0 && z < dims[2]; z += chunk) {
-    uint64_t n = dims[2] - z < chunk ? dims[2] - z : chunk;
-    rc = bv_gen_slices(g, z, n, buf, &d);
-    if (rc == 0 && bv_pwrite_full(of.fd, buf, slice * n, z * slice) != 0)
-      rc = bv_diag_set(&d, BV_EIO, "%s: write failed: %s", out, strerror(errno));
-  }
-  if (rc == 0)
-    rc = bv_outfile_commit(&of, &d);
-  else
-    bv_outfile_abort(&of);
-  free(buf);
   bv_gen_free(g);
   return rc == 0 ? 0 : fail("%s", d.msg);
 }
@@ -391,6 +400,178 @@ static const char build_help[] =
     "  --quiet             no progress bar\n"
     "  -o, --output FILE   output brick file\n";
 
+/* What `bricktool build` was asked. */
+typedef struct build_opts {
+  bv_build_params p;
+  const char *dims_s, *type_s, *out, *grid, *format, *sattr;
+  int spacing_set, origin_set, big, quiet;
+  uint64_t offset;
+} build_opts;
+
+/* One option of `build`: 0, -1 for --help (printed), or an exit status. */
+static int build_option(int c, char **argv, build_opts *o) {
+  bv_build_params *p = &o->p;
+  uint64_t v;
+  switch (c) {
+  case 'd': o->dims_s = optarg; return 0;
+  case 't': o->type_s = optarg; return 0;
+  case 'e':
+    if (strcmp(optarg, "little") != 0 && strcmp(optarg, "big") != 0)
+      return fail("--endian '%s': expected little or big", optarg);
+    o->big = strcmp(optarg, "big") == 0;
+    return 0;
+  case 'O': return parse_u64("--offset", optarg, &o->offset) ? EXIT_USAGE : 0;
+  case 'S':
+    if (parse_vec3("--spacing", optarg, p->spacing)) return EXIT_USAGE;
+    o->spacing_set = 1;
+    for (int a = 0; a < 3; a++)
+      if (!(p->spacing[a] > 0)) return fail("--spacing '%s': must be positive", optarg);
+    return 0;
+  case 'G': o->origin_set = 1; return parse_vec3("--origin", optarg, p->origin) ? EXIT_USAGE : 0;
+  case 'g': o->grid = optarg; return 0;
+  case 'F':
+    o->format = optarg;
+    for (const char *const *f = bv_source_formats(); *f; f++)
+      if (!strcmp(*f, optarg)) return 0;
+    return fail("--format '%s': expected nrrd, nifti, tiff, hdf5, mrc or raw", optarg);
+  case 'A': o->sattr = optarg; return 0;
+  case 'V': return parse_levels(optarg, &p->levels) ? EXIT_USAGE : 0;
+  case 'b':
+    if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
+    if (v != 16 && v != 32 && v != 64 && v != 128)
+      return fail("--brick %s: expected 16, 32, 64 or 128", optarg);
+    p->brick = (uint32_t)v;
+    return 0;
+  case 'c':
+    if (bv_codec_parse(optarg, &p->codec) != 0)
+      return fail("--codec '%s': expected none, zstd, blosc-lz4 or blosc-zstd", optarg);
+    if (!bv_codec_available(p->codec))
+      return fail("--codec %s: not available in this build", optarg);
+    return 0;
+  case 'l':
+    if (parse_u64("--level", optarg, &v)) return EXIT_USAGE;
+    if (v < 1 || v > 22) return fail("--level %s: expected 1..22", optarg);
+    p->level = (int)v;
+    return 0;
+  case 'T':
+    if (parse_u64("--threads", optarg, &v)) return EXIT_USAGE;
+    if (v < 1 || v > 64) return fail("--threads %s: expected 1..64", optarg);
+    p->threads = (int)v;
+    return 0;
+  case 'q': o->quiet = 1; return 0;
+  case 'o': o->out = optarg; return 0;
+  case 'h': fputs(build_help, stdout); return -1;
+  default: return bad_option(c, argv);
+  }
+}
+
+/* An OpenVDB grid as the volume (its dims, spacing and origin unless set). */
+static int build_vdb(build_opts *o, const char *in) {
+#ifdef BV_HAVE_OPENVDB
+  bv_build_params *p = &o->p;
+  if (o->dims_s || o->type_s || o->big || o->offset)
+    return fail("--dims, --type, --endian and --offset do not apply to OpenVDB input %s", in);
+  bv_diag d = {0};
+  bv_vdb *vg;
+  if (vdb_load(in, &d) != 0 || vdb.open(in, &vg, &d) != 0) return fail("%s", d.msg);
+  bv_vdb_meta m;
+  if (vdb.select(vg, o->grid, &m, &d) != 0) {
+    vdb.close(vg);
+    return fail("%s", d.msg);
+  }
+  p->type = BV_TYPE_F32;
+  for (int a = 0; a < 3; a++) {
+    p->dims[a] = (uint64_t)m.dims[a];
+    if (!o->spacing_set) p->spacing[a] = m.spacing[a];
+    if (!o->origin_set) p->origin[a] = m.origin[a];
+  }
+  p->background = m.background;
+  p->flags = m.level_set ? BV_HDR_LEVEL_SET : 0;
+  char src[BV_SOURCE_MAX];
+  const char *base = strrchr(in, '/') ? strrchr(in, '/') + 1 : in;
+  int gi = 0;
+  for (int i = 0; i < vdb.grid_count(vg); i++)
+    if (o->grid ? !strcmp(vdb.grid(vg, i)->name, o->grid) : vdb.grid(vg, i)->scalar) {
+      gi = i;
+      break;
+    }
+  snprintf(src, sizeof src,
+           "openvdb %.80s grid '%.60s' (%.20s, %.20s), bbox from (%lld, %lld, %lld)", base,
+           vdb.grid(vg, gi)->name, vdb.grid(vg, gi)->type, vdb.grid(vg, gi)->grid_class,
+           (long long)m.bbox_min[0], (long long)m.bbox_min[1], (long long)m.bbox_min[2]);
+  p->source = src;
+  int rc = run_build(p, vdb.read_slices, vg, o->out, o->quiet, &d);
+  vdb.close(vg);
+  return rc == 0 ? 0 : fail("%s", d.msg);
+#else
+  (void)o;
+  return fail("%s: this build has no OpenVDB support", in);
+#endif
+}
+
+/* A file the importers read (NRRD, NIfTI, TIFF, HDF5, MRC), which says its
+ * own layout. */
+static int build_source(build_opts *o, const char *in) {
+  bv_build_params *p = &o->p;
+  bv_diag d = {0};
+  if (o->big || o->offset)
+    return fail("--endian and --offset apply to raw input only; %s says its own layout", in);
+  bv_source_opts so;
+  memset(&so, 0, sizeof so);
+  so.format = o->format;
+  so.spacing_attr = o->sattr;
+  bv_source *src;
+  if (import_load(in, &d) != 0 || imp.open(in, &so, &src, &d) != 0) return fail("%s", d.msg);
+  const bv_source_info *si = imp.info(src);
+  p->type = si->type;
+  for (int a = 0; a < 3; a++) {
+    p->dims[a] = si->dims[a];
+    if (!o->spacing_set) p->spacing[a] = si->spacing[a];
+    if (!o->origin_set) p->origin[a] = si->origin[a];
+  }
+  char src_line[BV_SOURCE_MAX];
+  imp.describe(src, src_line, sizeof src_line);
+  p->source = src_line;
+  int rc = run_build(p, imp.read_slices, src, o->out, o->quiet, &d);
+  imp.close(src);
+  return rc == 0 ? 0 : fail("%s", d.msg);
+}
+
+/* Raw input: flags give the layout, or the file's name does. */
+static int build_raw(build_opts *o, const char *in, int by_name, const uint64_t name_dims[3],
+                     bv_type name_type) {
+  bv_build_params *p = &o->p;
+  bv_diag d = {0};
+  const char *type_s = o->type_s;
+  if (o->sattr) return fail("--spacing-attr applies to HDF5 input only");
+  if (o->dims_s == NULL && by_name) {
+    memcpy(p->dims, name_dims, sizeof p->dims);
+    p->type = name_type;
+    type_s = bv_type_name(name_type);
+  } else {
+    if (o->dims_s == NULL)
+      return fail("--dims is required for raw input %s (or a name like vol_256x256x128_uint16.raw)",
+                  in);
+    if (type_s == NULL && by_name) type_s = bv_type_name(name_type);
+    if (type_s == NULL) return fail("--type is required for raw input %s", in);
+    if (bv_type_parse(type_s, &p->type) != 0)
+      return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
+    if (bv_parse_dims(o->dims_s, bv_type_size(p->type), p->dims, &d) != 0) return fail("%s", d.msg);
+  }
+  bv_raw *raw;
+  if (bv_raw_open(in, p->dims, p->type, o->big, o->offset, &raw, &d) != 0) return fail("%s", d.msg);
+  char src[BV_SOURCE_MAX];
+  const char *base = strrchr(in, '/') ? strrchr(in, '/') + 1 : in;
+  snprintf(src, sizeof src,
+           "raw %s %" PRIu64 "x%" PRIu64 "x%" PRIu64 " %s %s-endian offset %" PRIu64, base,
+           p->dims[0], p->dims[1], p->dims[2], type_s, o->big ? "big" : "little", o->offset);
+  p->source = src;
+  if (bv_raw_can_view(raw)) p->view = bv_raw_view_slices;
+  int rc = run_build(p, bv_raw_read_slices, raw, o->out, o->quiet, &d);
+  bv_raw_close(raw);
+  return rc == 0 ? 0 : fail("%s", d.msg);
+}
+
 static int cmd_build(int argc, char **argv) {
   static const struct option opts[] = {{"dims", required_argument, 0, 'd'},
                                        {"type", required_argument, 0, 't'},
@@ -410,183 +591,25 @@ static int cmd_build(int argc, char **argv) {
                                        {"levels", required_argument, 0, 'V'},
                                        {"help", no_argument, 0, 'h'},
                                        {0, 0, 0, 0}};
-  bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
-  p.levels = 0; /* levels of detail down to one brick unless asked otherwise */
-  const char *dims_s = NULL, *type_s = NULL, *out = NULL, *grid = NULL, *format = NULL,
-             *sattr = NULL;
-  int spacing_set = 0, origin_set = 0;
-  int big = 0, quiet = 0;
-  uint64_t offset = 0, v;
-  int c;
-  while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1) {
-    switch (c) {
-    case 'd': dims_s = optarg; break;
-    case 't': type_s = optarg; break;
-    case 'e':
-      if (strcmp(optarg, "little") == 0)
-        big = 0;
-      else if (strcmp(optarg, "big") == 0)
-        big = 1;
-      else
-        return fail("--endian '%s': expected little or big", optarg);
-      break;
-    case 'O':
-      if (parse_u64("--offset", optarg, &offset)) return EXIT_USAGE;
-      break;
-    case 'S':
-      if (parse_vec3("--spacing", optarg, p.spacing)) return EXIT_USAGE;
-      spacing_set = 1;
-      for (int a = 0; a < 3; a++)
-        if (!(p.spacing[a] > 0)) return fail("--spacing '%s': must be positive", optarg);
-      break;
-    case 'G':
-      if (parse_vec3("--origin", optarg, p.origin)) return EXIT_USAGE;
-      origin_set = 1;
-      break;
-    case 'g': grid = optarg; break;
-    case 'F':
-      format = optarg;
-      for (const char *const *f = bv_source_formats(); *f; f++)
-        if (!strcmp(*f, optarg)) goto known;
-      return fail("--format '%s': expected nrrd, nifti, tiff, hdf5, mrc or raw", optarg);
-    known:
-      break;
-    case 'A': sattr = optarg; break;
-    case 'V':
-      if (parse_levels(optarg, &p.levels)) return EXIT_USAGE;
-      break;
-    case 'b':
-      if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
-      if (v != 16 && v != 32 && v != 64 && v != 128)
-        return fail("--brick %s: expected 16, 32, 64 or 128", optarg);
-      p.brick = (uint32_t)v;
-      break;
-    case 'c':
-      if (bv_codec_parse(optarg, &p.codec) != 0)
-        return fail("--codec '%s': expected none, zstd, blosc-lz4 or blosc-zstd", optarg);
-      if (!bv_codec_available(p.codec))
-        return fail("--codec %s: not available in this build", optarg);
-      break;
-    case 'l':
-      if (parse_u64("--level", optarg, &v)) return EXIT_USAGE;
-      if (v < 1 || v > 22) return fail("--level %s: expected 1..22", optarg);
-      p.level = (int)v;
-      break;
-    case 'T':
-      if (parse_u64("--threads", optarg, &v)) return EXIT_USAGE;
-      if (v < 1 || v > 64) return fail("--threads %s: expected 1..64", optarg);
-      p.threads = (int)v;
-      break;
-    case 'q': quiet = 1; break;
-    case 'o': out = optarg; break;
-    case 'h': fputs(build_help, stdout); return 0;
-    default: return bad_option(c, argv);
-    }
-  }
+  build_opts o;
+  memset(&o, 0, sizeof o);
+  o.p = (bv_build_params)BV_BUILD_PARAMS_DEFAULTS;
+  o.p.levels = 0; /* levels of detail down to one brick unless asked otherwise */
+  int c, rc;
+  while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1)
+    if ((rc = build_option(c, argv, &o)) != 0) return rc == -1 ? 0 : rc;
   if (optind != argc - 1) return fail("expected one input file (see --help)");
   const char *in = argv[optind];
-  if (out == NULL) return fail("-o OUT.bv is required");
-  if (strcmp(in, out) == 0) return fail("output %s is the input", out);
-  if (is_vdb(in)) {
-#ifdef BV_HAVE_OPENVDB
-    if (dims_s || type_s || big || offset)
-      return fail("--dims, --type, --endian and --offset do not apply to OpenVDB input %s", in);
-    bv_diag d = {0};
-    bv_vdb *vg;
-    if (vdb_load(in, &d) != 0 || vdb.open(in, &vg, &d) != 0) return fail("%s", d.msg);
-    bv_vdb_meta m;
-    if (vdb.select(vg, grid, &m, &d) != 0) {
-      vdb.close(vg);
-      return fail("%s", d.msg);
-    }
-    p.type = BV_TYPE_F32;
-    for (int a = 0; a < 3; a++) {
-      p.dims[a] = (uint64_t)m.dims[a];
-      if (!spacing_set) p.spacing[a] = m.spacing[a];
-      if (!origin_set) p.origin[a] = m.origin[a];
-    }
-    p.background = m.background;
-    p.flags = m.level_set ? BV_HDR_LEVEL_SET : 0;
-    char src[BV_SOURCE_MAX];
-    const char *base = strrchr(in, '/') ? strrchr(in, '/') + 1 : in;
-    int gi = 0;
-    for (int i = 0; i < vdb.grid_count(vg); i++)
-      if (grid ? !strcmp(vdb.grid(vg, i)->name, grid) : vdb.grid(vg, i)->scalar) {
-        gi = i;
-        break;
-      }
-    snprintf(src, sizeof src,
-             "openvdb %.80s grid '%.60s' (%.20s, %.20s), bbox from (%lld, %lld, %lld)", base,
-             vdb.grid(vg, gi)->name, vdb.grid(vg, gi)->type, vdb.grid(vg, gi)->grid_class,
-             (long long)m.bbox_min[0], (long long)m.bbox_min[1], (long long)m.bbox_min[2]);
-    p.source = src;
-    int rc = run_build(&p, vdb.read_slices, vg, out, quiet, &d);
-    vdb.close(vg);
-    return rc == 0 ? 0 : fail("%s", d.msg);
-#else
-    (void)spacing_set;
-    (void)origin_set;
-    return fail("%s: this build has no OpenVDB support", in);
-#endif
-  }
-  if (grid) return fail("--grid applies to OpenVDB input only");
-  bv_diag d = {0};
-  /* Raw input: flags give the layout, or the file's name does. */
+  if (o.out == NULL) return fail("-o OUT.bv is required");
+  if (strcmp(in, o.out) == 0) return fail("output %s is the input", o.out);
+  if (is_vdb(in)) return build_vdb(&o, in);
+  if (o.grid) return fail("--grid applies to OpenVDB input only");
   uint64_t name_dims[3];
   bv_type name_type;
   const int by_name = bv_source_raw_name(in, name_dims, &name_type) == 0;
   const int raw_input =
-      (format && !strcmp(format, "raw")) || dims_s || type_s || (by_name && !format);
-  if (!raw_input) {
-    if (big || offset)
-      return fail("--endian and --offset apply to raw input only; %s says its own layout", in);
-    bv_source_opts so;
-    memset(&so, 0, sizeof so);
-    so.format = format;
-    so.spacing_attr = sattr;
-    bv_source *src;
-    if (import_load(in, &d) != 0 || imp.open(in, &so, &src, &d) != 0) return fail("%s", d.msg);
-    const bv_source_info *si = imp.info(src);
-    p.type = si->type;
-    for (int a = 0; a < 3; a++) {
-      p.dims[a] = si->dims[a];
-      if (!spacing_set) p.spacing[a] = si->spacing[a];
-      if (!origin_set) p.origin[a] = si->origin[a];
-    }
-    char src_line[BV_SOURCE_MAX];
-    imp.describe(src, src_line, sizeof src_line);
-    p.source = src_line;
-    int rc = run_build(&p, imp.read_slices, src, out, quiet, &d);
-    imp.close(src);
-    return rc == 0 ? 0 : fail("%s", d.msg);
-  }
-  if (sattr) return fail("--spacing-attr applies to HDF5 input only");
-  if (dims_s == NULL && by_name) {
-    memcpy(p.dims, name_dims, sizeof name_dims);
-    p.type = name_type;
-    type_s = bv_type_name(name_type);
-  } else {
-    if (dims_s == NULL)
-      return fail("--dims is required for raw input %s (or a name like vol_256x256x128_uint16.raw)",
-                  in);
-    if (type_s == NULL && by_name) type_s = bv_type_name(name_type);
-    if (type_s == NULL) return fail("--type is required for raw input %s", in);
-    if (bv_type_parse(type_s, &p.type) != 0)
-      return fail("--type '%s': expected u8, u16, i16 or f32", type_s);
-    if (bv_parse_dims(dims_s, bv_type_size(p.type), p.dims, &d) != 0) return fail("%s", d.msg);
-  }
-  bv_raw *raw;
-  if (bv_raw_open(in, p.dims, p.type, big, offset, &raw, &d) != 0) return fail("%s", d.msg);
-  char src[BV_SOURCE_MAX];
-  const char *base = strrchr(in, '/') ? strrchr(in, '/') + 1 : in;
-  snprintf(src, sizeof src,
-           "raw %s %" PRIu64 "x%" PRIu64 "x%" PRIu64 " %s %s-endian offset %" PRIu64, base,
-           p.dims[0], p.dims[1], p.dims[2], type_s, big ? "big" : "little", offset);
-  p.source = src;
-  if (bv_raw_can_view(raw)) p.view = bv_raw_view_slices;
-  int rc = run_build(&p, bv_raw_read_slices, raw, out, quiet, &d);
-  bv_raw_close(raw);
-  return rc == 0 ? 0 : fail("%s", d.msg);
+      (o.format && !strcmp(o.format, "raw")) || o.dims_s || o.type_s || (by_name && !o.format);
+  return raw_input ? build_raw(&o, in, by_name, name_dims, name_type) : build_source(&o, in);
 }
 
 /* ---- info ---- */
@@ -659,6 +682,167 @@ static void level_stored(const bv_file *fl, uint64_t *n, uint64_t *bytes) {
     if (bv_file_entry(fl, i)->stored_size) ++*n, *bytes += bv_file_entry(fl, i)->stored_size;
 }
 
+/* Prints a JSON document and frees it. */
+static void print_json(cJSON *j) {
+  char *s = cJSON_Print(j);
+  if (s) puts(s);
+  free(s);
+  cJSON_Delete(j);
+}
+
+/* An OpenVDB file's grids. */
+static int info_vdb(const char *path, int json) {
+#ifdef BV_HAVE_OPENVDB
+  bv_diag d = {0};
+  bv_vdb *v;
+  if (vdb_load(path, &d) != 0 || vdb.open(path, &v, &d) != 0) return fail("%s", d.msg);
+  cJSON *arr = json ? cJSON_CreateArray() : NULL;
+  if (!json) printf("%-24s %-14s %-12s %s\n", "grid", "type", "class", "bricks");
+  for (int i = 0; i < vdb.grid_count(v); i++) {
+    const bv_vdb_grid_info *g = vdb.grid(v, i);
+    if (!json) {
+      printf("%-24s %-14s %-12s %s\n", g->name, g->type, g->grid_class,
+             g->scalar ? "yes" : "no (not a scalar grid)");
+      continue;
+    }
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "name", g->name);
+    cJSON_AddStringToObject(o, "type", g->type);
+    cJSON_AddStringToObject(o, "class", g->grid_class);
+    cJSON_AddBoolToObject(o, "scalar", g->scalar);
+    cJSON_AddItemToArray(arr, o);
+  }
+  if (json) print_json(arr);
+  vdb.close(v);
+  return 0;
+#else
+  (void)json;
+  return fail("%s: this build has no OpenVDB support", path);
+#endif
+}
+
+/* A brick file's counts: bricks empty, homogeneous and stored, and the
+ * stored bytes. */
+typedef struct brick_counts {
+  uint64_t empty, homog, stored, sbytes, rawp, vol;
+  double ratio;
+} brick_counts;
+
+static void count_bricks(const bv_file *f, brick_counts *n) {
+  const bv_header *h = bv_file_header(f);
+  memset(n, 0, sizeof *n);
+  for (uint64_t i = 0; i < h->nbricks; i++) {
+    const bv_brick_entry *e = bv_file_entry(f, i);
+    if (e->flags & BV_BRICK_EMPTY) {
+      n->empty++;
+    } else if (e->flags & BV_BRICK_HOMOGENEOUS) {
+      n->homog++;
+    } else {
+      n->stored++;
+      n->sbytes += e->stored_size;
+    }
+  }
+  n->rawp = n->stored * bv_file_brick_bytes(f);
+  n->vol = h->dims[0] * h->dims[1] * h->dims[2] * bv_type_size(h->type);
+  n->ratio = n->sbytes ? (double)n->rawp / (double)n->sbytes : 1.0;
+}
+
+static cJSON *json_dims(const uint64_t d[3]) {
+  return cJSON_CreateDoubleArray((double[]){(double)d[0], (double)d[1], (double)d[2]}, 3);
+}
+static cJSON *json_grid(const uint32_t g[3]) {
+  return cJSON_CreateDoubleArray((double[]){g[0], g[1], g[2]}, 3);
+}
+
+/* Each level of detail as JSON. */
+static cJSON *levels_json(const bv_file *f) {
+  cJSON *lv = cJSON_CreateArray();
+  for (uint32_t l = 0; l < bv_file_levels(f); l++) {
+    const bv_file *fl = bv_file_level(f, l);
+    const bv_header *hl = bv_file_header(fl);
+    uint64_t st_n, st_b;
+    level_stored(fl, &st_n, &st_b);
+    cJSON *e = cJSON_CreateObject();
+    cJSON_AddNumberToObject(e, "level", l);
+    cJSON_AddItemToObject(e, "dims", json_dims(hl->dims));
+    cJSON_AddItemToObject(e, "grid", json_grid(hl->grid));
+    cJSON_AddItemToObject(e, "spacing", cJSON_CreateDoubleArray(hl->spacing, 3));
+    cJSON_AddNumberToObject(e, "bricks", (double)hl->nbricks);
+    cJSON_AddNumberToObject(e, "stored", (double)st_n);
+    cJSON_AddNumberToObject(e, "payload_bytes", (double)st_b);
+    cJSON_AddNumberToObject(e, "min", hl->vmin);
+    cJSON_AddNumberToObject(e, "max", hl->vmax);
+    cJSON_AddItemToArray(lv, e);
+  }
+  return lv;
+}
+
+static void info_brick_json(const char *path, const bv_file *f, const brick_counts *n) {
+  const bv_header *h = bv_file_header(f);
+  cJSON *o = cJSON_CreateObject();
+  cJSON_AddStringToObject(o, "file", path);
+  cJSON_AddNumberToObject(o, "version", h->version);
+  cJSON_AddItemToObject(o, "dims", json_dims(h->dims));
+  cJSON_AddStringToObject(o, "type", bv_type_name(h->type));
+  cJSON_AddItemToObject(o, "spacing", cJSON_CreateDoubleArray(h->spacing, 3));
+  cJSON_AddItemToObject(o, "origin", cJSON_CreateDoubleArray(h->origin, 3));
+  cJSON_AddNumberToObject(o, "brick", h->brick);
+  cJSON_AddNumberToObject(o, "ghost", h->ghost);
+  cJSON_AddItemToObject(o, "grid", json_grid(h->grid));
+  cJSON_AddStringToObject(o, "codec", bv_codec_name(h->codec));
+  cJSON_AddBoolToObject(o, "level_set", (h->flags & BV_HDR_LEVEL_SET) != 0);
+  cJSON_AddNumberToObject(o, "bricks", (double)h->nbricks);
+  cJSON_AddNumberToObject(o, "empty", (double)n->empty);
+  cJSON_AddNumberToObject(o, "homogeneous", (double)n->homog);
+  cJSON_AddNumberToObject(o, "stored", (double)n->stored);
+  cJSON_AddNumberToObject(o, "file_bytes", (double)h->file_size);
+  cJSON_AddNumberToObject(o, "volume_bytes", (double)n->vol);
+  cJSON_AddNumberToObject(o, "payload_bytes", (double)n->sbytes);
+  cJSON_AddNumberToObject(o, "payload_raw_bytes", (double)n->rawp);
+  cJSON_AddNumberToObject(o, "compression_ratio", n->ratio);
+  cJSON_AddNumberToObject(o, "min", h->vmin);
+  cJSON_AddNumberToObject(o, "max", h->vmax);
+  cJSON_AddNumberToObject(o, "background", h->background);
+  cJSON_AddNumberToObject(o, "pyramid_levels", h->pyramid_levels);
+  cJSON_AddNumberToObject(o, "data_offset", (double)h->data_offset);
+  cJSON *hist = cJSON_AddArrayToObject(o, "histogram");
+  for (unsigned i = 0; i < BV_HIST_BINS; i++)
+    cJSON_AddItemToArray(hist, cJSON_CreateNumber((double)h->hist[i]));
+  cJSON_AddStringToObject(o, "source", h->source);
+  cJSON_AddItemToObject(o, "levels", levels_json(f));
+  print_json(o);
+}
+
+static void info_brick_text(const char *path, const bv_file *f, const brick_counts *n) {
+  const bv_header *h = bv_file_header(f);
+  printf("file         %s (%" PRIu64 " bytes, brick file v%u)\n", path, h->file_size, h->version);
+  printf("volume       %" PRIu64 " x %" PRIu64 " x %" PRIu64 " %s (%" PRIu64 " bytes raw)%s\n",
+         h->dims[0], h->dims[1], h->dims[2], bv_type_name(h->type), n->vol,
+         (h->flags & BV_HDR_LEVEL_SET) ? ", level set" : "");
+  printf("spacing      %g %g %g\norigin       %g %g %g\n", h->spacing[0], h->spacing[1],
+         h->spacing[2], h->origin[0], h->origin[1], h->origin[2]);
+  printf("bricks       %u^3 + %u ghost, grid %u x %u x %u = %" PRIu64 "\n", h->brick, h->ghost,
+         h->grid[0], h->grid[1], h->grid[2], h->nbricks);
+  printf("             %" PRIu64 " empty, %" PRIu64 " homogeneous, %" PRIu64 " stored\n", n->empty,
+         n->homog, n->stored);
+  printf("payload      %s: %" PRIu64 " bytes stored for %" PRIu64 " raw (ratio %.2f)\n",
+         bv_codec_name(h->codec), n->sbytes, n->rawp, n->ratio);
+  printf("file/volume  %.3f\n", n->vol ? (double)h->file_size / (double)n->vol : 0.0);
+  printf("values       min %g, max %g, background %g\n", h->vmin, h->vmax, h->background);
+  printf("pyramid      %u levels\n", h->pyramid_levels);
+  for (uint32_t l = 1; l < bv_file_levels(f); l++) {
+    const bv_file *fl = bv_file_level(f, l);
+    const bv_header *hl = bv_file_header(fl);
+    uint64_t st_n, st_b;
+    level_stored(fl, &st_n, &st_b);
+    printf("level %-2u     %" PRIu64 " x %" PRIu64 " x %" PRIu64 ", grid %u x %u x %u, %" PRIu64
+           " stored (%" PRIu64 " bytes), values %g .. %g\n",
+           l, hl->dims[0], hl->dims[1], hl->dims[2], hl->grid[0], hl->grid[1], hl->grid[2], st_n,
+           st_b, hl->vmin, hl->vmax);
+  }
+  printf("source       %s\n", h->source);
+}
+
 static int cmd_info(int argc, char **argv) {
   static const struct option opts[] = {
       {"json", no_argument, 0, 'j'}, {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
@@ -677,149 +861,18 @@ static int cmd_info(int argc, char **argv) {
     }
   }
   if (optind != argc - 1) return fail("expected one FILE (see --help)");
+  const char *path = argv[optind];
+  if (is_vdb(path)) return info_vdb(path, json);
+  if (!is_brick_file(path)) return info_source(path, json);
   bv_diag d = {0};
-  if (is_vdb(argv[optind])) {
-#ifdef BV_HAVE_OPENVDB
-    bv_vdb *v;
-    if (vdb_load(argv[optind], &d) != 0 || vdb.open(argv[optind], &v, &d) != 0)
-      return fail("%s", d.msg);
-    cJSON *arr = json ? cJSON_CreateArray() : NULL;
-    if (!json) printf("%-24s %-14s %-12s %s\n", "grid", "type", "class", "bricks");
-    for (int i = 0; i < vdb.grid_count(v); i++) {
-      const bv_vdb_grid_info *g = vdb.grid(v, i);
-      if (json) {
-        cJSON *o = cJSON_CreateObject();
-        cJSON_AddStringToObject(o, "name", g->name);
-        cJSON_AddStringToObject(o, "type", g->type);
-        cJSON_AddStringToObject(o, "class", g->grid_class);
-        cJSON_AddBoolToObject(o, "scalar", g->scalar);
-        cJSON_AddItemToArray(arr, o);
-      } else {
-        printf("%-24s %-14s %-12s %s\n", g->name, g->type, g->grid_class,
-               g->scalar ? "yes" : "no (not a scalar grid)");
-      }
-    }
-    if (json) {
-      char *s = cJSON_Print(arr);
-      puts(s);
-      free(s);
-      cJSON_Delete(arr);
-    }
-    vdb.close(v);
-    return 0;
-#else
-    return fail("%s: this build has no OpenVDB support", argv[optind]);
-#endif
-  }
-  if (!is_brick_file(argv[optind])) return info_source(argv[optind], json);
   bv_file *f;
-  if (bv_file_open(argv[optind], &f, &d) != 0) return fail("%s", d.msg);
-  const bv_header *h = bv_file_header(f);
-  uint64_t empty = 0, homog = 0, stored = 0, sbytes = 0;
-  for (uint64_t i = 0; i < h->nbricks; i++) {
-    const bv_brick_entry *e = bv_file_entry(f, i);
-    if (e->flags & BV_BRICK_EMPTY)
-      empty++;
-    else if (e->flags & BV_BRICK_HOMOGENEOUS)
-      homog++;
-    else {
-      stored++;
-      sbytes += e->stored_size;
-    }
-  }
-  uint64_t rawp = stored * bv_file_brick_bytes(f);
-  uint64_t vol = h->dims[0] * h->dims[1] * h->dims[2] * bv_type_size(h->type);
-  double ratio = sbytes ? (double)rawp / (double)sbytes : 1.0;
-  if (json) {
-    cJSON *o = cJSON_CreateObject();
-    cJSON_AddStringToObject(o, "file", argv[optind]);
-    cJSON_AddNumberToObject(o, "version", h->version);
-    cJSON_AddItemToObject(
-        o, "dims",
-        cJSON_CreateDoubleArray(
-            (double[]){(double)h->dims[0], (double)h->dims[1], (double)h->dims[2]}, 3));
-    cJSON_AddStringToObject(o, "type", bv_type_name(h->type));
-    cJSON_AddItemToObject(o, "spacing", cJSON_CreateDoubleArray(h->spacing, 3));
-    cJSON_AddItemToObject(o, "origin", cJSON_CreateDoubleArray(h->origin, 3));
-    cJSON_AddNumberToObject(o, "brick", h->brick);
-    cJSON_AddNumberToObject(o, "ghost", h->ghost);
-    cJSON_AddItemToObject(
-        o, "grid", cJSON_CreateDoubleArray((double[]){h->grid[0], h->grid[1], h->grid[2]}, 3));
-    cJSON_AddStringToObject(o, "codec", bv_codec_name(h->codec));
-    cJSON_AddBoolToObject(o, "level_set", (h->flags & BV_HDR_LEVEL_SET) != 0);
-    cJSON_AddNumberToObject(o, "bricks", (double)h->nbricks);
-    cJSON_AddNumberToObject(o, "empty", (double)empty);
-    cJSON_AddNumberToObject(o, "homogeneous", (double)homog);
-    cJSON_AddNumberToObject(o, "stored", (double)stored);
-    cJSON_AddNumberToObject(o, "file_bytes", (double)h->file_size);
-    cJSON_AddNumberToObject(o, "volume_bytes", (double)vol);
-    cJSON_AddNumberToObject(o, "payload_bytes", (double)sbytes);
-    cJSON_AddNumberToObject(o, "payload_raw_bytes", (double)rawp);
-    cJSON_AddNumberToObject(o, "compression_ratio", ratio);
-    cJSON_AddNumberToObject(o, "min", h->vmin);
-    cJSON_AddNumberToObject(o, "max", h->vmax);
-    cJSON_AddNumberToObject(o, "background", h->background);
-    cJSON_AddNumberToObject(o, "pyramid_levels", h->pyramid_levels);
-    cJSON_AddNumberToObject(o, "data_offset", (double)h->data_offset);
-    cJSON *hist = cJSON_AddArrayToObject(o, "histogram");
-    for (unsigned i = 0; i < BV_HIST_BINS; i++)
-      cJSON_AddItemToArray(hist, cJSON_CreateNumber((double)h->hist[i]));
-    cJSON_AddStringToObject(o, "source", h->source);
-    cJSON *lv = cJSON_AddArrayToObject(o, "levels");
-    for (uint32_t l = 0; l < bv_file_levels(f); l++) {
-      const bv_file *fl = bv_file_level(f, l);
-      const bv_header *hl = bv_file_header(fl);
-      uint64_t st_n, st_b;
-      level_stored(fl, &st_n, &st_b);
-      cJSON *e = cJSON_CreateObject();
-      cJSON_AddNumberToObject(e, "level", l);
-      cJSON_AddItemToObject(
-          e, "dims",
-          cJSON_CreateDoubleArray(
-              (double[]){(double)hl->dims[0], (double)hl->dims[1], (double)hl->dims[2]}, 3));
-      cJSON_AddItemToObject(
-          e, "grid", cJSON_CreateDoubleArray((double[]){hl->grid[0], hl->grid[1], hl->grid[2]}, 3));
-      cJSON_AddItemToObject(e, "spacing", cJSON_CreateDoubleArray(hl->spacing, 3));
-      cJSON_AddNumberToObject(e, "bricks", (double)hl->nbricks);
-      cJSON_AddNumberToObject(e, "stored", (double)st_n);
-      cJSON_AddNumberToObject(e, "payload_bytes", (double)st_b);
-      cJSON_AddNumberToObject(e, "min", hl->vmin);
-      cJSON_AddNumberToObject(e, "max", hl->vmax);
-      cJSON_AddItemToArray(lv, e);
-    }
-    char *s = cJSON_Print(o);
-    puts(s);
-    free(s);
-    cJSON_Delete(o);
-  } else {
-    printf("file         %s (%" PRIu64 " bytes, brick file v%u)\n", argv[optind], h->file_size,
-           h->version);
-    printf("volume       %" PRIu64 " x %" PRIu64 " x %" PRIu64 " %s (%" PRIu64 " bytes raw)%s\n",
-           h->dims[0], h->dims[1], h->dims[2], bv_type_name(h->type), vol,
-           (h->flags & BV_HDR_LEVEL_SET) ? ", level set" : "");
-    printf("spacing      %g %g %g\norigin       %g %g %g\n", h->spacing[0], h->spacing[1],
-           h->spacing[2], h->origin[0], h->origin[1], h->origin[2]);
-    printf("bricks       %u^3 + %u ghost, grid %u x %u x %u = %" PRIu64 "\n", h->brick, h->ghost,
-           h->grid[0], h->grid[1], h->grid[2], h->nbricks);
-    printf("             %" PRIu64 " empty, %" PRIu64 " homogeneous, %" PRIu64 " stored\n", empty,
-           homog, stored);
-    printf("payload      %s: %" PRIu64 " bytes stored for %" PRIu64 " raw (ratio %.2f)\n",
-           bv_codec_name(h->codec), sbytes, rawp, ratio);
-    printf("file/volume  %.3f\n", vol ? (double)h->file_size / (double)vol : 0.0);
-    printf("values       min %g, max %g, background %g\n", h->vmin, h->vmax, h->background);
-    printf("pyramid      %u levels\n", h->pyramid_levels);
-    for (uint32_t l = 1; l < bv_file_levels(f); l++) {
-      const bv_file *fl = bv_file_level(f, l);
-      const bv_header *hl = bv_file_header(fl);
-      uint64_t st_n, st_b;
-      level_stored(fl, &st_n, &st_b);
-      printf("level %-2u     %" PRIu64 " x %" PRIu64 " x %" PRIu64 ", grid %u x %u x %u, %" PRIu64
-             " stored (%" PRIu64 " bytes), values %g .. %g\n",
-             l, hl->dims[0], hl->dims[1], hl->dims[2], hl->grid[0], hl->grid[1], hl->grid[2], st_n,
-             st_b, hl->vmin, hl->vmax);
-    }
-    printf("source       %s\n", h->source);
-  }
+  if (bv_file_open(path, &f, &d) != 0) return fail("%s", d.msg);
+  brick_counts n;
+  count_bricks(f, &n);
+  if (json)
+    info_brick_json(path, f, &n);
+  else
+    info_brick_text(path, f, &n);
   bv_file_close(f);
   return 0;
 }
