@@ -99,92 +99,60 @@ static void free_files(char **f, uint64_t n) {
   free(f);
 }
 
-static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
-  (void)o;
-  nrrd_src *n = calloc(1, sizeof *n);
-  if (n == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
-  s->impl = n;
-  Nrrd *nr = nrrdNew();
-  NrrdIoState *nio = nrrdIoStateNew();
-  int rc = 0;
-  if (nr == NULL || nio == NULL) {
-    rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
-    goto out;
-  }
-  nio->skipData = AIR_TRUE; /* the header only; the voxels are streamed below */
-  if (nrrdLoad(nr, path, nio)) {
-    rc = teem_fail(d, BV_EFORMAT, path, "not a NRRD file teem accepts");
-    goto out;
-  }
-  bv_source_info *i = &s->info;
-  i->format = "nrrd";
-  if (nr->dim != 3 && nr->dim != 2) {
-    rc =
-        bv_diag_set(d, BV_EUNSUPPORTED,
-                    "%s: field 'dimension' = %u: brickvol reads 2- and 3-D volumes", path, nr->dim);
-    goto out;
-  }
-  for (unsigned a = 0; a < 3; a++) i->dims[a] = a < nr->dim ? nr->axis[a].size : 1;
+/* The voxel type, byte order and encoding the header names. */
+static int nrrd_layout(const Nrrd *nr, const NrrdIoState *nio, nrrd_src *n, bv_source_info *i,
+                       bv_enc *e, const char *path, bv_diag *d) {
   n->elem = nrrd_elem(nr->type);
   snprintf(i->file_type, sizeof i->file_type, "%s", airEnumStr(nrrdType, nr->type));
-  if (n->elem == BV_ELEM_NONE) {
-    rc = bv_diag_set(
+  if (n->elem == BV_ELEM_NONE)
+    return bv_diag_set(
         d, BV_EUNSUPPORTED,
         "%s: field 'type' = %s: brickvol reads (u)int8, (u)int16, float and double voxels", path,
         i->file_type);
-    goto out;
-  }
   i->type = bv__elem_type(n->elem);
   i->big_endian = bv__elem_size(n->elem) > 1 && nio->endian == airEndianBig;
   const char *enc = nio->encoding ? nio->encoding->name : "?";
   snprintf(i->encoding, sizeof i->encoding, "%.40s", enc);
-  bv_enc e;
   if (!strcmp(enc, "raw"))
-    e = BV_ENC_RAW;
+    *e = BV_ENC_RAW;
   else if (!strcmp(enc, "gzip"))
-    e = BV_ENC_GZIP;
+    *e = BV_ENC_GZIP;
   else if (!strcmp(enc, "bzip2"))
-    e = BV_ENC_BZIP2;
-  else {
-    rc = bv_diag_set(d, BV_EUNSUPPORTED,
-                     "%s: field 'encoding' = %s: brickvol reads raw, gzip and bzip2 data", path,
-                     enc);
-    goto out;
-  }
-  /* Spacing and origin: per-axis spacings, or axis-aligned space
-   * directions; a rotated or flipped frame is refused by name. */
+    *e = BV_ENC_BZIP2;
+  else
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: field 'encoding' = %s: brickvol reads raw, gzip and bzip2 data", path,
+                       enc);
+  return 0;
+}
+
+/* Spacing and origin: per-axis spacings, or axis-aligned space directions;
+ * a rotated or flipped frame is refused by name. */
+static int nrrd_frame(const Nrrd *nr, bv_source_info *i, const char *path, bv_diag *d) {
   for (unsigned a = 0; a < nr->dim; a++) {
     double sp, vec[NRRD_SPACE_DIM_MAX];
     int st = nrrdSpacingCalculate(nr, a, &sp, vec);
-    if (st == nrrdSpacingStatusDirection) {
-      for (unsigned k = 0; k < nr->spaceDim; k++)
-        if (k != a && vec[k] != 0) {
-          rc = bv_diag_set(
-              d, BV_EUNSUPPORTED,
-              "%s: field 'space directions': axis %u is rotated (not along %c); brickvol volumes "
-              "are axis-aligned",
-              path, a, "xyz"[a]);
-          goto out;
-        }
-      if (!(vec[a] > 0) || nr->spaceDim <= a) {
-        rc = bv_diag_set(
+    for (unsigned k = 0; st == nrrdSpacingStatusDirection && k < nr->spaceDim; k++)
+      if (k != a && vec[k] != 0)
+        return bv_diag_set(
             d, BV_EUNSUPPORTED,
-            "%s: field 'space directions': axis %u points against %c (a flipped axis); brickvol "
-            "volumes are axis-aligned and not flipped",
+            "%s: field 'space directions': axis %u is rotated (not along %c); brickvol volumes "
+            "are axis-aligned",
             path, a, "xyz"[a]);
-        goto out;
-      }
-    }
-    if (st == nrrdSpacingStatusDirection || st == nrrdSpacingStatusScalarNoSpace ||
-        st == nrrdSpacingStatusScalarWithSpace) {
-      if (!(sp > 0) || !isfinite(sp)) {
-        rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'spacings': axis %u spacing %g is not positive",
+    if (st == nrrdSpacingStatusDirection && (!(vec[a] > 0) || nr->spaceDim <= a))
+      return bv_diag_set(
+          d, BV_EUNSUPPORTED,
+          "%s: field 'space directions': axis %u points against %c (a flipped axis); brickvol "
+          "volumes are axis-aligned and not flipped",
+          path, a, "xyz"[a]);
+    if (st != nrrdSpacingStatusDirection && st != nrrdSpacingStatusScalarNoSpace &&
+        st != nrrdSpacingStatusScalarWithSpace)
+      continue;
+    if (!(sp > 0) || !isfinite(sp))
+      return bv_diag_set(d, BV_EFORMAT, "%s: field 'spacings': axis %u spacing %g is not positive",
                          path, a, sp);
-        goto out;
-      }
-      i->spacing[a] = sp;
-      i->spacing_known = 1;
-    }
+    i->spacing[a] = sp;
+    i->spacing_known = 1;
   }
   if (nr->spaceDim >= 3 && isfinite(nr->spaceOrigin[0]) && isfinite(nr->spaceOrigin[1]) &&
       isfinite(nr->spaceOrigin[2])) {
@@ -194,33 +162,38 @@ static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv
   if (nr->spaceDim > 0)
     snprintf(i->note, sizeof i->note, "space %s",
              nr->space ? airEnumStr(nrrdSpace, nr->space) : "(unnamed)");
-  /* The data files: a numbered pattern, a list, one detached file, or the
-   * header's own file after its blank line. */
-  uint64_t start0 = 0;
-  if (nio->dataFNFormat) {
-    const int step = nio->dataFNStep, lo = nio->dataFNMin, hi = nio->dataFNMax;
-    if (step == 0 || (step > 0 ? lo > hi : lo < hi)) {
-      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': numbers %d .. %d by %d never end",
+  return 0;
+}
+
+/* The files of a numbered data file pattern ("data file: NAME%d LO HI STEP"). */
+static int pattern_files(const NrrdIoState *nio, nrrd_src *n, const char *path, bv_diag *d) {
+  const int step = nio->dataFNStep, lo = nio->dataFNMin, hi = nio->dataFNMax;
+  if (step == 0 || (step > 0 ? lo > hi : lo < hi))
+    return bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': numbers %d .. %d by %d never end",
                        path, lo, hi, step);
-      goto out;
-    }
-    n->nfiles = (uint64_t)(((int64_t)(step > 0 ? hi - lo : lo - hi)) / (int64_t)abs(step)) + 1;
-    if (n->nfiles > ((uint64_t)1 << 20)) {
-      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': %" PRIu64 " files is too many", path,
+  n->nfiles = (uint64_t)(((int64_t)(step > 0 ? hi - lo : lo - hi)) / (int64_t)abs(step)) + 1;
+  if (n->nfiles > ((uint64_t)1 << 20))
+    return bv_diag_set(d, BV_EFORMAT, "%s: field 'data file': %" PRIu64 " files is too many", path,
                        n->nfiles);
-      goto out;
-    }
-    n->files = calloc(n->nfiles, sizeof *n->files);
-    for (uint64_t k = 0; n->files && k < n->nfiles; k++) {
-      char name[4096];
-      if (pattern_name(nio->dataFNFormat, lo + (int)k * step, name, sizeof name) != 0) {
-        rc = bv_diag_set(d, BV_EFORMAT,
+  n->files = calloc(n->nfiles, sizeof *n->files);
+  for (uint64_t k = 0; n->files && k < n->nfiles; k++) {
+    char name[4096];
+    if (pattern_name(nio->dataFNFormat, lo + (int)k * step, name, sizeof name) != 0)
+      return bv_diag_set(d, BV_EFORMAT,
                          "%s: field 'data file': pattern '%.100s' is not a name with one %%d", path,
                          nio->dataFNFormat);
-        goto out;
-      }
-      if ((n->files[k] = data_path(nio, name)) == NULL) break;
-    }
+    if ((n->files[k] = data_path(nio, name)) == NULL) break;
+  }
+  return 0;
+}
+
+/* The data files: a numbered pattern, a list, one detached file, or the
+ * header's own file after its blank line (*start0: where its data start). */
+static int nrrd_files(const NrrdIoState *nio, nrrd_src *n, const char *path, uint64_t *start0,
+                      bv_diag *d) {
+  int rc = 0;
+  if (nio->dataFNFormat) {
+    rc = pattern_files(nio, n, path, d);
   } else if (nio->dataFNArr && nio->dataFNArr->len > 0) {
     n->nfiles = nio->dataFNArr->len;
     n->files = calloc(n->nfiles, sizeof *n->files);
@@ -230,48 +203,68 @@ static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv
     n->nfiles = 1;
     n->files = calloc(1, sizeof *n->files);
     if (n->files) n->files[0] = strdup(path);
-    start0 = attached_data_offset(path);
-    if (start0 == 0) {
-      rc = bv_diag_set(d, BV_ETRUNCATED, "%s: no data after the header (no blank line ends it)",
-                       path);
-      goto out;
-    }
+    if ((*start0 = attached_data_offset(path)) == 0)
+      return bv_diag_set(d, BV_ETRUNCATED, "%s: no data after the header (no blank line ends it)",
+                         path);
   }
-  for (uint64_t k = 0; k < n->nfiles; k++)
-    if (n->files == NULL || n->files[k] == NULL) {
-      rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
-      goto out;
-    }
+  for (uint64_t k = 0; rc == 0 && k < n->nfiles; k++)
+    if (n->files == NULL || n->files[k] == NULL) rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+  return rc;
+}
+
+/* The voxels streamed from the data files, split evenly between them. */
+static int nrrd_stream(const NrrdIoState *nio, nrrd_src *n, bv_source_info *i, bv_enc e,
+                       uint64_t start0, const char *path, bv_diag *d) {
   i->data_files = n->nfiles;
   const unsigned es = bv__elem_size(n->elem);
-  if ((rc = bv__check_dims(path, i->dims, es, d)) != 0) goto out;
+  int rc = bv__check_dims(path, i->dims, es, d);
+  if (rc != 0) return rc;
   const uint64_t total = i->dims[0] * i->dims[1] * i->dims[2] * es;
-  if (total % n->nfiles != 0) {
-    rc = bv_diag_set(d, BV_EFORMAT,
-                     "%s: field 'data file': %" PRIu64 " files do not split %" PRIu64
-                     " bytes evenly",
-                     path, n->nfiles, total);
-    goto out;
-  }
-  if (nio->dataFSkip != NULL) {
-    rc = bv_diag_set(d, BV_EUNSUPPORTED, "%s: field 'data file': per-file skips are not supported",
-                     path);
-    goto out;
-  }
-  uint64_t *starts = NULL;
-  if (start0) {
-    starts = &start0;
-  }
+  if (total % n->nfiles != 0)
+    return bv_diag_set(d, BV_EFORMAT,
+                       "%s: field 'data file': %" PRIu64 " files do not split %" PRIu64
+                       " bytes evenly",
+                       path, n->nfiles, total);
+  if (nio->dataFSkip != NULL)
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: field 'data file': per-file skips are not supported", path);
   int64_t *skips = malloc(sizeof *skips * n->nfiles);
-  if (skips == NULL) {
-    rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
-    goto out;
-  }
+  if (skips == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   for (uint64_t k = 0; k < n->nfiles; k++) skips[k] = nio->byteSkip;
-  rc = bv__stream_open(n->files, n->nfiles, starts, skips, nio->lineSkip, e, total / n->nfiles,
-                       &n->st, d);
+  rc = bv__stream_open(n->files, n->nfiles, start0 ? &start0 : NULL, skips, nio->lineSkip, e,
+                       total / n->nfiles, &n->st, d);
   free(skips);
-out:
+  return rc;
+}
+
+static int nrrd_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
+  (void)o;
+  nrrd_src *n = calloc(1, sizeof *n);
+  if (n == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  s->impl = n;
+  Nrrd *nr = nrrdNew();
+  NrrdIoState *nio = nrrdIoStateNew();
+  bv_source_info *i = &s->info;
+  bv_enc e = BV_ENC_RAW;
+  uint64_t start0 = 0;
+  int rc = 0;
+  if (nr == NULL || nio == NULL) {
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+  } else {
+    nio->skipData = AIR_TRUE; /* the header only; the voxels are streamed below */
+    if (nrrdLoad(nr, path, nio))
+      rc = teem_fail(d, BV_EFORMAT, path, "not a NRRD file teem accepts");
+  }
+  i->format = "nrrd";
+  if (rc == 0 && nr->dim != 3 && nr->dim != 2)
+    rc =
+        bv_diag_set(d, BV_EUNSUPPORTED,
+                    "%s: field 'dimension' = %u: brickvol reads 2- and 3-D volumes", path, nr->dim);
+  for (unsigned a = 0; rc == 0 && a < 3; a++) i->dims[a] = a < nr->dim ? nr->axis[a].size : 1;
+  if (rc == 0) rc = nrrd_layout(nr, nio, n, i, &e, path, d);
+  if (rc == 0) rc = nrrd_frame(nr, i, path, d);
+  if (rc == 0) rc = nrrd_files(nio, n, path, &start0, d);
+  if (rc == 0) rc = nrrd_stream(nio, n, i, e, start0, path, d);
   nrrdIoStateNix(nio);
   nrrdNuke(nr);
   return rc;
