@@ -214,86 +214,223 @@ static int make_token(const bv_view_opts *o, char *tok, size_t cap) {
   return 0;
 }
 
-int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv_diag *d) {
-  const int rank = bv_store_rank(s), size = bv_store_size(s);
-  const bv_header *h = bv_file_header(bv_store_file(s));
-  const double budget = o->budget_s > 0 ? o->budget_s : 0.05;
+/* One viewer session's state, on every rank (the server, the encoder and
+ * the figures on rank 0 only). */
+typedef struct view_run {
+  bv_store *s, *coarse;
+  const bv_view_opts *o;
+  const bv_header *h;
+  int rank, size, auto_lod;
+  double budget, scale;
+  bv_view_server *srv;
+  char tok[80];
+  tjhandle tj;
+  MPI_Win win;
+  uint64_t *genp;
+  bv_scene_doc *doc;
+  rank_fig *figs;
+  float *img;
+  size_t img_cap; /* pixels */
+  uint64_t shown, refined, frame_no;
+} view_run;
+
+static void catch_signals(void) {
   struct sigaction sa;
   memset(&sa, 0, sizeof sa);
   sa.sa_handler = on_signal;
   sigaction(SIGINT, &sa, NULL);
   sigaction(SIGTERM, &sa, NULL);
   sigaction(SIGUSR1, &sa, NULL); /* what mpirun forwards to every rank */
-  bv_view_server *srv = NULL;
-  char tok[80] = "";
+}
+
+/* Rank 0: the token, the server and the JPEG encoder. */
+static int start_server(view_run *v, const bv_scene_doc *doc0, bv_diag *d) {
+  const bv_view_opts *o = v->o;
+  char *hello = hello_json(v->h, o, doc0, v->size);
+  bv_view_server_opts so = {o->addr, o->port, v->tok, o->max_clients, hello};
+  int rc;
+  if (make_token(o, v->tok, sizeof v->tok) != 0)
+    rc = bv_diag_set(d, BV_EIO, "cannot make a token (getrandom)");
+  else if (hello == NULL)
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+  else
+    rc = bv_view_server_start(&so, doc0, &v->srv, d);
+  free(hello);
+  if (rc == 0 && (v->tj = tjInitCompress()) == NULL)
+    rc = bv_diag_set(d, BV_ENOMEM, "libturbojpeg could not start");
+  return rc;
+}
+
+/* Everything a session needs, agreed on every rank. The others read rank
+ * 0's scene generation from a window; with the request/reply transport rank
+ * 0's tile queue answers for them instead (bv_render.h: the cancel callback
+ * runs on rank 0 only). */
+static int start(view_run *v, const bv_scene_doc *doc0, bv_diag *d) {
+  int rc = v->rank == 0 ? start_server(v, doc0, d) : 0;
+  if ((rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d)) != 0) return rc;
+  const int gen_window = v->size > 1 && bv_store_transport(v->s) == BV_TRANSPORT_RMA;
+  if (gen_window) {
+    MPI_Win_allocate(v->rank == 0 ? 8 : 0, 8, MPI_INFO_NULL, MPI_COMM_WORLD, &v->genp, &v->win);
+    MPI_Win_lock_all(0, v->win);
+  }
+  v->doc = malloc(sizeof *v->doc);
+  v->figs = v->rank == 0 ? malloc(sizeof *v->figs * (size_t)v->size) : NULL;
+  if (v->doc == NULL || (v->rank == 0 && v->figs == NULL))
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
+  if ((rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d)) != 0 || v->rank != 0) return rc;
+  if (gen_window) {
+    *v->genp = 0;
+    bv_view_server_set_gen_mirror(v->srv, v->genp);
+  }
+  atomic_store(&running, v->srv);
+  printf("brickrender: viewer at http://%s:%d/?token=%s (%d rank%s; Ctrl-C stops)\n", v->o->addr,
+         bv_view_server_port(v->srv), v->tok, v->size, v->size > 1 ? "s" : "");
+  fflush(stdout);
+  return 0;
+}
+
+/* A file with levels of detail: with levels chosen per brick (the store
+ * serves them all), interactive frames choose them too, at twice the
+ * projected voxel size; else from level 1, an eighth of the bricks
+ * (collective; without it, level 0 throughout). */
+static void open_coarse(view_run *v) {
+  bv_store *s = v->s;
+  v->auto_lod = bv_store_at_level(s, 1) != NULL && bv_store_level(s) == 0;
+  if (v->auto_lod || bv_store_level(s) != 0 || bv_file_levels(bv_store_file(s)) <= 1) return;
+  bv_store_options co = BV_STORE_OPTIONS_DEFAULTS;
+  co.level = 1;
+  co.cache_bytes = (size_t)64 << 20;
+  co.share_node = bv_store_shares_node(s);
+  co.transport = bv_store_transport(s);
+  bv_diag e;
+  if (bv_store_open(bv_file_path(bv_store_file(s)), MPI_COMM_WORLD, &co, &v->coarse, &e) != 0)
+    v->coarse = NULL;
+}
+
+/* The scene of command c: interactive frames fast and scaled. */
+static bv_scene frame_scene(const view_run *v, const cmd *c) {
+  bv_scene sc = v->doc->sc;
+  sc.field = NULL, sc.field_ctx = NULL;
+  if (c->interactive) {
+    bv_scene_quality(&sc, "fast");
+    if (v->auto_lod) sc.lod_pixels = 2 * fmax(sc.lod_pixels, 1);
+    sc.width = (uint32_t)fmax(16, lrint(sc.width * c->scale));
+    sc.height = (uint32_t)fmax(16, lrint(sc.height * c->scale));
+  }
+  return sc;
+}
+
+/* Every rank knows rank 0 grows its image now, and agrees on the outcome. */
+static int grow_image(view_run *v, const bv_scene *sc, bv_diag *d) {
+  const size_t px = (size_t)sc->width * sc->height;
+  if (px <= v->img_cap) return 0;
+  float *q = v->rank == 0 ? realloc(v->img, sizeof(float) * 4 * px) : NULL;
   int rc = 0;
-  tjhandle tj = NULL;
-  if (rank == 0) {
-    char *hello = hello_json(h, o, doc0, size);
-    bv_view_server_opts so = {o->addr, o->port, tok, o->max_clients, hello};
-    if (make_token(o, tok, sizeof tok) != 0)
-      rc = bv_diag_set(d, BV_EIO, "cannot make a token (getrandom)");
-    else if (hello == NULL)
-      rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
-    else
-      rc = bv_view_server_start(&so, doc0, &srv, d);
-    free(hello);
-    if (rc == 0 && (tj = tjInitCompress()) == NULL)
-      rc = bv_diag_set(d, BV_ENOMEM, "libturbojpeg could not start");
+  if (v->rank == 0 && q == NULL)
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u image", sc->width, sc->height);
+  if (q) v->img = q;
+  if ((rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d)) == 0) v->img_cap = px;
+  return rc;
+}
+
+/* Rank 0: a frame no rank dropped, encoded and posted; the next
+ * interactive frame's size from this one's time. */
+static void post(view_run *v, const cmd *c, const bv_scene *sc, const bv_frame_stats *st,
+                 bv_store *rs, double t0) {
+  int dropped = 0;
+  for (int r = 0; r < v->size; r++) dropped |= v->figs[r].cancelled > 0;
+  if (dropped) { /* stale: the next command has its successor */
+    if (c->interactive) v->scale = fmax(MIN_SCALE, v->scale * 0.7); /* it overran: smaller next */
+    return;
   }
-  rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d);
-  uint64_t *genp = NULL;
-  MPI_Win win = MPI_WIN_NULL;
-  bv_scene_doc *doc = NULL;
-  rank_fig *figs = NULL;
-  /* The others read rank 0's scene generation from a window; with the
-   * request/reply transport rank 0's tile queue answers for them instead
-   * (bv_frame.h: the cancel callback runs on rank 0 only). */
-  const int gen_window = size > 1 && bv_store_transport(s) == BV_TRANSPORT_RMA;
-  if (rc == 0) {
-    if (gen_window) {
-      MPI_Win_allocate(rank == 0 ? 8 : 0, 8, MPI_INFO_NULL, MPI_COMM_WORLD, &genp, &win);
-      MPI_Win_lock_all(0, win);
-    }
-    doc = malloc(sizeof *doc);
-    figs = rank == 0 ? malloc(sizeof *figs * (size_t)size) : NULL;
-    if (doc == NULL || (rank == 0 && figs == NULL)) rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
-    rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d);
-    if (rc == 0 && rank == 0) {
-      if (gen_window) {
-        *genp = 0;
-        bv_view_server_set_gen_mirror(srv, genp);
-      }
-      atomic_store(&running, srv);
-      printf("brickrender: viewer at http://%s:%d/?token=%s (%d rank%s; Ctrl-C stops)\n", o->addr,
-             bv_view_server_port(srv), tok, size, size > 1 ? "s" : "");
-      fflush(stdout);
-    }
+  const double t1 = bv_now();
+  uint8_t *enc = NULL;
+  size_t n = 0;
+  bv_diag e = {0};
+  if (encode(v->img, sc->width, sc->height, c->interactive, v->tj, &enc, &n, &e) != 0) {
+    fprintf(stderr, "brickrender: viewer: %s\n", e.msg); /* this frame only */
+    return;
   }
-  float *img = NULL;
-  size_t img_cap = 0; /* pixels */
-  /* A file with levels of detail: with levels chosen per brick (the store
-   * serves them all), interactive frames choose them too, at twice the
-   * projected voxel size; else from level 1, an eighth of the bricks
-   * (collective; without it, level 0 throughout). */
-  bv_store *coarse = NULL;
-  const int auto_lod = bv_store_at_level(s, 1) != NULL && bv_store_level(s) == 0;
-  if (rc == 0 && !auto_lod && bv_store_level(s) == 0 && bv_file_levels(bv_store_file(s)) > 1) {
-    bv_store_options co = BV_STORE_OPTIONS_DEFAULTS;
-    co.level = 1;
-    co.cache_bytes = (size_t)64 << 20;
-    co.share_node = bv_store_shares_node(s);
-    co.transport = bv_store_transport(s);
-    bv_diag e;
-    if (bv_store_open(bv_file_path(bv_store_file(s)), MPI_COMM_WORLD, &co, &coarse, &e) != 0)
-      coarse = NULL;
+  const double enc_s = bv_now() - t1;
+  uint32_t level = bv_store_level(rs); /* the finest level sampled */
+  while (level < 15 && st->bricks_at_level[level] == 0 && st->bricks_visible > 0) level++;
+  char *meta = frame_meta(++v->frame_no, c, sc->width, sc->height, level, enc_s, v->figs, v->size,
+                          rs, v->doc);
+  if (meta) bv_view_server_post(v->srv, enc, n, meta);
+  free(meta);
+  free(enc);
+  v->shown = c->gen;
+  if (!c->interactive) {
+    v->refined = c->gen;
+  } else {
+    const double t = bv_now() - t0, f = sqrt(v->budget / fmax(t, 1e-4));
+    v->scale = fmin(1, fmax(MIN_SCALE, v->scale * fmin(1.4, fmax(0.7, f))));
   }
-  uint64_t shown = UINT64_MAX, refined = UINT64_MAX, frame_no = 0;
-  double scale = 0.5;
+}
+
+/* The frame of command c on every rank, posted by rank 0. */
+static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
+  bv_progress_arm(1); /* a frame: every rank must move on (brickrender's watchdog) */
+  MPI_Bcast(v->doc, sizeof *v->doc, MPI_BYTE, 0, MPI_COMM_WORLD);
+  bv_scene sc = frame_scene(v, c);
+  int rc = grow_image(v, &sc, d);
+  if (rc != 0) return rc;
+  bv_camera cam;
+  bv_scene_doc_camera(v->doc, v->h, 0, &cam);
+  cancel_ctx cc = {v->srv,   v->win,   c->gen, c->interactive, c->scale <= MIN_SCALE,
+                   bv_now(), v->budget};
+  bv_frame_stats st;
+  memset(&st, 0, sizeof st);
+  bv_store *rs = c->interactive && v->coarse ? v->coarse : v->s;
+  rc = bv_render_frame_cancellable(rs, &sc, &cam, v->img, NULL, &st, cancelled, &cc, d);
+  if (rc != 0) return rc; /* agreed inside the frame */
+  rank_fig mine = {st.render_s,
+                   (double)st.samples,
+                   (double)st.tiles,
+                   (double)st.bricks_acquired,
+                   (double)st.remote_fetches,
+                   (double)st.bytes_fetched,
+                   (double)st.tiles_cancelled};
+  MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, v->figs, sizeof mine / sizeof(double),
+             MPI_DOUBLE, 0, MPI_COMM_WORLD);
+  bv_progress_arm(0);
+  if (v->rank == 0) post(v, c, &sc, &st, rs, cc.t0);
+  return 0;
+}
+
+static void finish(view_run *v) {
+  if (v->win != MPI_WIN_NULL) {
+    MPI_Win_unlock_all(v->win);
+    MPI_Win_free(&v->win);
+  }
+  atomic_store(&running, NULL);
+  if (v->srv) bv_view_server_set_gen_mirror(v->srv, NULL);
+  bv_store_close(v->coarse); /* collective: every rank left the loop together */
+  bv_view_server_stop(v->srv);
+  if (v->tj) tjDestroy(v->tj);
+  free(v->doc);
+  free(v->img);
+  free(v->figs);
+}
+
+int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv_diag *d) {
+  view_run v;
+  memset(&v, 0, sizeof v);
+  v.s = s;
+  v.o = o;
+  v.h = bv_file_header(bv_store_file(s));
+  v.rank = bv_store_rank(s), v.size = bv_store_size(s);
+  v.budget = o->budget_s > 0 ? o->budget_s : 0.05;
+  v.win = MPI_WIN_NULL;
+  v.shown = v.refined = UINT64_MAX;
+  v.scale = 0.5;
+  catch_signals();
+  int rc = start(&v, doc0, d);
+  if (rc == 0) open_coarse(&v);
   while (rc == 0) {
     cmd c;
-    if (rank == 0) {
-      c = next_cmd(srv, doc, shown, refined, scale);
+    if (v.rank == 0) {
+      c = next_cmd(v.srv, v.doc, v.shown, v.refined, v.scale);
       MPI_Request rq;
       MPI_Ibcast(&c, sizeof c, MPI_BYTE, 0, MPI_COMM_WORLD, &rq);
       MPI_Wait(&rq, MPI_STATUS_IGNORE);
@@ -301,84 +438,8 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
       wait_cmd(&c);
     }
     if (c.op == OP_STOP) break;
-    bv_progress_arm(1); /* a frame: every rank must move on (brickrender's watchdog) */
-    MPI_Bcast(doc, sizeof *doc, MPI_BYTE, 0, MPI_COMM_WORLD);
-    bv_scene sc = doc->sc;
-    sc.field = NULL, sc.field_ctx = NULL;
-    if (c.interactive) {
-      bv_scene_quality(&sc, "fast");
-      if (auto_lod) sc.lod_pixels = 2 * fmax(sc.lod_pixels, 1);
-      sc.width = (uint32_t)fmax(16, lrint(sc.width * c.scale));
-      sc.height = (uint32_t)fmax(16, lrint(sc.height * c.scale));
-    }
-    const size_t px = (size_t)sc.width * sc.height;
-    if (px > img_cap) { /* every rank knows rank 0 grows its image now, and agrees on the outcome */
-      float *q = rank == 0 ? realloc(img, sizeof(float) * 4 * px) : NULL;
-      if (rank == 0 && q == NULL)
-        rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u image", sc.width, sc.height);
-      if (q) img = q;
-      if ((rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d)) != 0) break;
-      img_cap = px;
-    }
-    bv_camera cam;
-    bv_scene_doc_camera(doc, h, 0, &cam);
-    cancel_ctx cc = {srv, win, c.gen, c.interactive, c.scale <= MIN_SCALE, bv_now(), budget};
-    bv_frame_stats st;
-    memset(&st, 0, sizeof st);
-    bv_store *rs = c.interactive && coarse ? coarse : s;
-    rc = bv_render_frame_cancellable(rs, &sc, &cam, img, NULL, &st, cancelled, &cc, d);
-    if (rc != 0) break; /* agreed inside the frame */
-    rank_fig mine = {st.render_s,
-                     (double)st.samples,
-                     (double)st.tiles,
-                     (double)st.bricks_acquired,
-                     (double)st.remote_fetches,
-                     (double)st.bytes_fetched,
-                     (double)st.tiles_cancelled};
-    MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, figs, sizeof mine / sizeof(double),
-               MPI_DOUBLE, 0, MPI_COMM_WORLD);
-    bv_progress_arm(0);
-    if (rank != 0) continue;
-    int dropped = 0;
-    for (int r = 0; r < size; r++) dropped |= figs[r].cancelled > 0;
-    if (dropped) { /* stale: the next command has its successor */
-      if (c.interactive) scale = fmax(MIN_SCALE, scale * 0.7); /* it overran: smaller next time */
-      continue;
-    }
-    const double t1 = bv_now();
-    uint8_t *enc = NULL;
-    size_t n = 0;
-    bv_diag e = {0};
-    if (encode(img, sc.width, sc.height, c.interactive, tj, &enc, &n, &e) != 0) {
-      fprintf(stderr, "brickrender: viewer: %s\n", e.msg); /* this frame only */
-      continue;
-    }
-    const double enc_s = bv_now() - t1;
-    uint32_t level = bv_store_level(rs); /* the finest level sampled */
-    while (level < 15 && st.bricks_at_level[level] == 0 && st.bricks_visible > 0) level++;
-    char *meta = frame_meta(++frame_no, &c, sc.width, sc.height, level, enc_s, figs, size, rs, doc);
-    if (meta) bv_view_server_post(srv, enc, n, meta);
-    free(meta);
-    free(enc);
-    shown = c.gen;
-    if (!c.interactive)
-      refined = c.gen;
-    else { /* the next interactive frame's size, from this one's time */
-      const double t = bv_now() - cc.t0, f = sqrt(budget / fmax(t, 1e-4));
-      scale = fmin(1, fmax(MIN_SCALE, scale * fmin(1.4, fmax(0.7, f))));
-    }
+    rc = one_frame(&v, &c, d);
   }
-  if (win != MPI_WIN_NULL) {
-    MPI_Win_unlock_all(win);
-    MPI_Win_free(&win);
-  }
-  atomic_store(&running, NULL);
-  if (srv) bv_view_server_set_gen_mirror(srv, NULL);
-  bv_store_close(coarse); /* collective: every rank left the loop together */
-  bv_view_server_stop(srv);
-  if (tj) tjDestroy(tj);
-  free(doc);
-  free(img);
-  free(figs);
+  finish(&v);
   return rc;
 }

@@ -148,107 +148,118 @@ static void on_message(bv_view_server *s, session *ss) {
   if (rc != 0) queue_error(ss, d.msg);
 }
 
+/* A new connection: a session, or a refusal when the server is full. */
+static int ws_established(struct lws *wsi, bv_view_server *s, session *ss) {
+  memset(ss, 0, sizeof *ss);
+  ss->wsi = wsi;
+  if (atomic_fetch_add(&s->nclients, 1) >= s->max_clients) {
+    char m[96];
+    snprintf(m, sizeof m, "too many viewers: this server takes %d at once", s->max_clients);
+    ss->refused = 1;
+    queue_error(ss, m);
+  }
+  lws_callback_on_writable(wsi);
+  return 0;
+}
+
+/* A fragment of a message: gathered up to the limit, handled once whole. */
+static int ws_receive(struct lws *wsi, bv_view_server *s, session *ss, const void *in, size_t len) {
+  if (ss->refused) return 0;
+  if (lws_frame_is_binary(wsi)) {
+    if (lws_is_final_fragment(wsi))
+      queue_error(ss, "binary messages are not understood (send JSON text)");
+    return 0;
+  }
+  if (!ss->rx_over && ss->rxn + len > BV_VIEW_MSG_MAX) ss->rx_over = 1;
+  if (!ss->rx_over) {
+    char *p = realloc(ss->rx, ss->rxn + len + 1);
+    if (p == NULL) {
+      ss->rx_over = 1;
+    } else {
+      ss->rx = p;
+      memcpy(ss->rx + ss->rxn, in, len);
+      ss->rxn += len;
+    }
+  }
+  if (!lws_is_final_fragment(wsi) || lws_remaining_packet_payload(wsi) > 0) return 0;
+  if (ss->rx_over) {
+    char m[96];
+    snprintf(m, sizeof m, "message over the %u-byte limit", BV_VIEW_MSG_MAX);
+    queue_error(ss, m);
+  } else {
+    on_message(s, ss);
+  }
+  free(ss->rx);
+  ss->rx = NULL;
+  ss->rxn = 0;
+  ss->rx_over = 0;
+  return 0;
+}
+
+/* The greeting: what the server shows and the scene as it is. */
+static int send_hello(struct lws *wsi, bv_view_server *s, session *ss) {
+  ss->hello_sent = 1;
+  pthread_mutex_lock(&s->lock);
+  char *doc = bv_scene_doc_json(&s->doc);
+  pthread_mutex_unlock(&s->lock);
+  size_t n = strlen(s->hello) + (doc ? strlen(doc) : 4) + 32;
+  char *t = malloc(n);
+  if (t) snprintf(t, n, "{\"hello\":%s,\"scene\":%s}", s->hello, doc ? doc : "null");
+  free(doc);
+  blob b = t ? blob_make(t, strlen(t)) : (blob){NULL, 0};
+  free(t);
+  if (b.p && send_text(wsi, &b)) return -1;
+  lws_callback_on_writable(wsi);
+  return 0;
+}
+
+/* The socket can take more: a fatal message first, then errors in order,
+ * the greeting, an image's text, then the newest image. */
+static int ws_writeable(struct lws *wsi, bv_view_server *s, session *ss) {
+  if (atomic_load(&s->fatal_on) && !ss->fatal_sent) { /* before anything else */
+    ss->fatal_sent = 1;
+    while (ss->nq > 0) free(ss->q[--ss->nq].p);
+    queue_error(ss, s->fatal);
+  }
+  if (ss->nq > 0) {
+    blob b = ss->q[0];
+    memmove(ss->q, ss->q + 1, sizeof ss->q[0] * (size_t)(ss->nq - 1));
+    ss->nq--;
+    if (send_text(wsi, &b)) return -1;
+    lws_callback_on_writable(wsi);
+    return 0;
+  }
+  if (ss->refused) return -1; /* told; now closed */
+  if (!ss->hello_sent) return send_hello(wsi, s, ss);
+  if (ss->meta.p) { /* the text that goes with the image just sent */
+    if (send_text(wsi, &ss->meta)) return -1;
+    lws_callback_on_writable(wsi);
+    return 0;
+  }
+  pthread_mutex_lock(&s->lock);
+  int rc = 0;
+  if (s->frame_no > ss->sent && s->img.p) {
+    ss->sent = s->frame_no;
+    ss->meta = blob_make(s->meta.p + LWS_PRE, s->meta.n);
+    rc = lws_write(wsi, s->img.p + LWS_PRE, s->img.n, LWS_WRITE_BINARY) < 0;
+    lws_callback_on_writable(wsi);
+  }
+  pthread_mutex_unlock(&s->lock);
+  return rc ? -1 : 0;
+}
+
 static int cb_ws(struct lws *wsi, bv_view_server *s, session *ss, enum lws_callback_reasons reason,
                  void *in, size_t len) {
   switch (reason) {
-  case LWS_CALLBACK_ESTABLISHED:
-    memset(ss, 0, sizeof *ss);
-    ss->wsi = wsi;
-    if (atomic_fetch_add(&s->nclients, 1) >= s->max_clients) {
-      char m[96];
-      snprintf(m, sizeof m, "too many viewers: this server takes %d at once", s->max_clients);
-      ss->refused = 1;
-      queue_error(ss, m);
-    }
-    lws_callback_on_writable(wsi);
-    return 0;
+  case LWS_CALLBACK_ESTABLISHED: return ws_established(wsi, s, ss);
   case LWS_CALLBACK_CLOSED: /* also for upgrades refused before they were established */
     if (ss->wsi != wsi) return 0;
     session_free(ss);
     ss->wsi = NULL;
     atomic_fetch_sub(&s->nclients, 1);
     return 0;
-  case LWS_CALLBACK_RECEIVE: {
-    if (ss->refused) return 0;
-    if (lws_frame_is_binary(wsi)) {
-      if (lws_is_final_fragment(wsi))
-        queue_error(ss, "binary messages are not understood (send JSON text)");
-      return 0;
-    }
-    if (!ss->rx_over) {
-      if (ss->rxn + len > BV_VIEW_MSG_MAX) {
-        ss->rx_over = 1;
-      } else {
-        char *p = realloc(ss->rx, ss->rxn + len + 1);
-        if (p == NULL) {
-          ss->rx_over = 1;
-        } else {
-          ss->rx = p;
-          memcpy(ss->rx + ss->rxn, in, len);
-          ss->rxn += len;
-        }
-      }
-    }
-    if (!lws_is_final_fragment(wsi) || lws_remaining_packet_payload(wsi) > 0) return 0;
-    if (ss->rx_over) {
-      char m[96];
-      snprintf(m, sizeof m, "message over the %u-byte limit", BV_VIEW_MSG_MAX);
-      queue_error(ss, m);
-    } else {
-      on_message(s, ss);
-    }
-    free(ss->rx);
-    ss->rx = NULL;
-    ss->rxn = 0;
-    ss->rx_over = 0;
-    return 0;
-  }
-  case LWS_CALLBACK_SERVER_WRITEABLE: {
-    if (atomic_load(&s->fatal_on) && !ss->fatal_sent) { /* before anything else */
-      ss->fatal_sent = 1;
-      while (ss->nq > 0) free(ss->q[--ss->nq].p);
-      queue_error(ss, s->fatal);
-    }
-    if (ss->nq > 0) { /* errors first, in order */
-      blob b = ss->q[0];
-      memmove(ss->q, ss->q + 1, sizeof ss->q[0] * (size_t)(ss->nq - 1));
-      ss->nq--;
-      if (send_text(wsi, &b)) return -1;
-      lws_callback_on_writable(wsi);
-      return 0;
-    }
-    if (ss->refused) return -1; /* told; now closed */
-    if (!ss->hello_sent) {
-      ss->hello_sent = 1;
-      pthread_mutex_lock(&s->lock);
-      char *doc = bv_scene_doc_json(&s->doc);
-      pthread_mutex_unlock(&s->lock);
-      size_t n = strlen(s->hello) + (doc ? strlen(doc) : 4) + 32;
-      char *t = malloc(n);
-      if (t) snprintf(t, n, "{\"hello\":%s,\"scene\":%s}", s->hello, doc ? doc : "null");
-      free(doc);
-      blob b = t ? blob_make(t, strlen(t)) : (blob){NULL, 0};
-      free(t);
-      if (b.p && send_text(wsi, &b)) return -1;
-      lws_callback_on_writable(wsi);
-      return 0;
-    }
-    if (ss->meta.p) { /* the text that goes with the image just sent */
-      if (send_text(wsi, &ss->meta)) return -1;
-      lws_callback_on_writable(wsi);
-      return 0;
-    }
-    pthread_mutex_lock(&s->lock);
-    int rc = 0;
-    if (s->frame_no > ss->sent && s->img.p) {
-      ss->sent = s->frame_no;
-      ss->meta = blob_make(s->meta.p + LWS_PRE, s->meta.n);
-      rc = lws_write(wsi, s->img.p + LWS_PRE, s->img.n, LWS_WRITE_BINARY) < 0;
-      lws_callback_on_writable(wsi);
-    }
-    pthread_mutex_unlock(&s->lock);
-    return rc ? -1 : 0;
-  }
+  case LWS_CALLBACK_RECEIVE: return ws_receive(wsi, s, ss, in, len);
+  case LWS_CALLBACK_SERVER_WRITEABLE: return ws_writeable(wsi, s, ss);
   default: return 0;
   }
 }
