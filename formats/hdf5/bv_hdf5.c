@@ -52,57 +52,37 @@ static herr_t find_dataset(hid_t obj, const char *name, const H5O_info_t *info, 
   return 0;
 }
 
-static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
-  hdf5_src *h = calloc(1, sizeof *h);
-  if (h == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
-  h->file = h->dset = h->space = H5I_INVALID_HID;
-  s->impl = h;
-  H5Eset_auto2(H5E_DEFAULT, NULL, NULL); /* errors come back to us, not to stderr */
-  char file[4096], msg[256];
-  snprintf(file, sizeof file, "%s", path);
-  char *ds = strstr(file, ".h5:");
-  if (ds == NULL) ds = strstr(file, ".hdf5:");
-  if (ds == NULL) ds = strstr(file, ".hdf:");
-  const char *dname = NULL;
-  if (ds) {
-    ds = strchr(ds, ':');
-    *ds = '\0';
-    dname = ds + 1;
-  }
-  if ((h->file = H5Fopen(file, H5F_ACC_RDONLY, H5P_DEFAULT)) < 0)
-    return bv_diag_set(d, BV_EFORMAT, "%s: not an HDF5 file libhdf5 opens: %s", file, h5_msg(msg));
+/* The dataset named after "file.h5:" (or the file's only one), opened. */
+static int open_dataset(hdf5_src *h, char *file, const char **dname, char *path_buf, bv_diag *d) {
+  char msg[256];
   find_ctx fc = {"", 0};
-  if (dname == NULL || !*dname) {
+  if (*dname == NULL || !**dname) {
     H5Ovisit2(h->file, H5_INDEX_NAME, H5_ITER_NATIVE, find_dataset, &fc, H5O_INFO_BASIC);
     if (fc.count != 1)
       return bv_diag_set(d, BV_EINVAL, "%s: holds %d datasets: name one as %s:/path/to/dataset",
                          file, fc.count, file);
-    dname = fc.path;
+    snprintf(path_buf, sizeof fc.path, "%s", fc.path);
+    *dname = path_buf;
   }
   H5O_info_t oi;
-  if (H5Oget_info_by_name2(h->file, dname, &oi, H5O_INFO_BASIC, H5P_DEFAULT) < 0)
-    return bv_diag_set(d, BV_ENOTFOUND, "%s: no object '%s' in the file", file, dname);
+  if (H5Oget_info_by_name2(h->file, *dname, &oi, H5O_INFO_BASIC, H5P_DEFAULT) < 0)
+    return bv_diag_set(d, BV_ENOTFOUND, "%s: no object '%s' in the file", file, *dname);
   if (oi.type != H5O_TYPE_DATASET)
-    return bv_diag_set(d, BV_EINVAL, "%s: '%s' is a %s, not a dataset", file, dname,
+    return bv_diag_set(d, BV_EINVAL, "%s: '%s' is a %s, not a dataset", file, *dname,
                        oi.type == H5O_TYPE_GROUP ? "group" : "named datatype");
-  if ((h->dset = H5Dopen2(h->file, dname, H5P_DEFAULT)) < 0)
-    return bv_diag_set(d, BV_EFORMAT, "%s: dataset '%s' does not open: %s", file, dname,
+  if ((h->dset = H5Dopen2(h->file, *dname, H5P_DEFAULT)) < 0)
+    return bv_diag_set(d, BV_EFORMAT, "%s: dataset '%s' does not open: %s", file, *dname,
                        h5_msg(msg));
   h->space = H5Dget_space(h->dset);
-  const int nd = H5Sget_simple_extent_ndims(h->space);
-  if (nd != 3)
-    return bv_diag_set(d, BV_EUNSUPPORTED,
-                       "%s: dataset '%s' has %d dimensions; brickvol reads 3-D ones", file, dname,
-                       nd);
-  hsize_t dd[3];
-  H5Sget_simple_extent_dims(h->space, dd, NULL);
-  bv_source_info *i = &s->info;
-  i->format = "hdf5";
-  /* C order: the last dimension varies fastest, so it is x. */
-  for (int a = 0; a < 3; a++) i->dims[a] = dd[2 - a];
+  return 0;
+}
+
+/* The voxel type and byte order of the dataset; *sz: its element's bytes. */
+static int dataset_type(hdf5_src *h, bv_source_info *i, size_t *size, const char *file,
+                        const char *dname, bv_diag *d) {
   hid_t t = H5Dget_type(h->dset);
   const H5T_class_t cls = H5Tget_class(t);
-  const size_t sz = H5Tget_size(t);
+  const size_t sz = *size = H5Tget_size(t);
   const H5T_sign_t sg = cls == H5T_INTEGER ? H5Tget_sign(t) : H5T_SGN_NONE;
   i->big_endian = sz > 1 && H5Tget_order(t) == H5T_ORDER_BE;
   H5Tclose(t);
@@ -124,7 +104,11 @@ static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *
                        "%s: dataset '%s' holds %s; brickvol reads u8, u16, i16, f32 and f64", file,
                        dname, i->file_type);
   i->type = bv__elem_type(h->elem);
-  hid_t plist = H5Dget_create_plist(h->dset);
+  return 0;
+}
+
+/* The layout and filters, as info's encoding. */
+static void describe_layout(hid_t plist, bv_source_info *i) {
   const H5D_layout_t lay = H5Pget_layout(plist);
   int w = snprintf(i->encoding, sizeof i->encoding, "%s",
                    lay == H5D_CHUNKED   ? "chunked"
@@ -142,62 +126,102 @@ static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *
                   : fname[0]              ? fname
                                           : "filter");
   }
-  /* A chunked dataset's chunk index comes from the file: every chunk must
-   * lie inside the file and be no larger than a chunk can be compressed to,
-   * or libhdf5 reads through freed memory (found by fuzzing). */
-  if (lay == H5D_CHUNKED) {
-    hsize_t cd[3] = {0, 0, 0}, nchunks = 0, fsize = 0;
-    const int ok = H5Pget_chunk(plist, 3, cd) == 3 && cd[0] && cd[1] && cd[2] &&
-                   H5Sselect_all(h->space) >= 0 &&
-                   H5Dget_num_chunks(h->dset, h->space, &nchunks) >= 0 &&
-                   H5Fget_filesize(h->file, &fsize) >= 0;
-    const hsize_t most =
-        (dd[0] + cd[0] - 1) / cd[0] * ((dd[1] + cd[1] - 1) / cd[1]) * ((dd[2] + cd[2] - 1) / cd[2]);
-    const hsize_t raw = cd[0] * cd[1] * cd[2] * sz;
-    int bad = !ok || nchunks > most;
-    for (hsize_t c = 0; !bad && c < nchunks; c++) {
-      hsize_t off[3];
-      unsigned mask;
-      haddr_t addr;
-      hsize_t csize;
-      bad = H5Dget_chunk_info(h->dset, h->space, c, off, &mask, &addr, &csize) < 0 ||
-            addr == HADDR_UNDEF || csize > raw + raw / 2 + 4096 || addr > fsize ||
-            csize > fsize - addr;
-    }
-    if (bad) {
-      H5Pclose(plist);
-      return bv_diag_set(
-          d, BV_EFORMAT,
-          "%s: dataset '%s': its chunk index is damaged (a chunk outside the file or too large)",
-          file, dname);
-    }
+}
+
+/* A chunked dataset's chunk index comes from the file: every chunk must lie
+ * inside the file and be no larger than a chunk can be compressed to, or
+ * libhdf5 reads through freed memory (found by fuzzing). 1: damaged. */
+static int chunks_damaged(const hdf5_src *h, hid_t plist, const hsize_t dd[3], size_t sz) {
+  hsize_t cd[3] = {0, 0, 0}, nchunks = 0, fsize = 0;
+  const int ok =
+      H5Pget_chunk(plist, 3, cd) == 3 && cd[0] && cd[1] && cd[2] && H5Sselect_all(h->space) >= 0 &&
+      H5Dget_num_chunks(h->dset, h->space, &nchunks) >= 0 && H5Fget_filesize(h->file, &fsize) >= 0;
+  if (!ok) return 1;
+  const hsize_t most =
+      (dd[0] + cd[0] - 1) / cd[0] * ((dd[1] + cd[1] - 1) / cd[1]) * ((dd[2] + cd[2] - 1) / cd[2]);
+  const hsize_t raw = cd[0] * cd[1] * cd[2] * sz;
+  int bad = nchunks > most;
+  for (hsize_t c = 0; !bad && c < nchunks; c++) {
+    hsize_t off[3], csize;
+    unsigned mask;
+    haddr_t addr;
+    bad = H5Dget_chunk_info(h->dset, h->space, c, off, &mask, &addr, &csize) < 0 ||
+          addr == HADDR_UNDEF || csize > raw + raw / 2 + 4096 || addr > fsize ||
+          csize > fsize - addr;
   }
+  return bad;
+}
+
+/* The spacing from the dataset's attribute attr (three numbers, x y z). */
+static int spacing_attr(const hdf5_src *h, const char *attr, bv_source_info *i, const char *file,
+                        const char *dname, bv_diag *d) {
+  hid_t at = H5Aexists(h->dset, attr) > 0 ? H5Aopen(h->dset, attr, H5P_DEFAULT) : H5I_INVALID_HID;
+  if (at < 0)
+    return bv_diag_set(d, BV_ENOTFOUND, "%s: dataset '%s' has no attribute '%s'", file, dname,
+                       attr);
+  hid_t as = H5Aget_space(at);
+  const hssize_t n = H5Sget_simple_extent_npoints(as);
+  double v[3] = {0, 0, 0};
+  herr_t r = n == 3 ? H5Aread(at, H5T_NATIVE_DOUBLE, v) : -1;
+  H5Sclose(as);
+  H5Aclose(at);
+  if (r < 0)
+    return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s' is not three numbers (x, y, z)", file,
+                       attr);
+  for (int a = 0; a < 3; a++) {
+    if (!(v[a] > 0) || !isfinite(v[a]))
+      return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s': spacing %g along %c is not positive",
+                         file, attr, v[a], "xyz"[a]);
+    i->spacing[a] = v[a];
+  }
+  i->spacing_known = 1;
+  return 0;
+}
+
+static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
+  hdf5_src *h = calloc(1, sizeof *h);
+  if (h == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  h->file = h->dset = h->space = H5I_INVALID_HID;
+  s->impl = h;
+  H5Eset_auto2(H5E_DEFAULT, NULL, NULL); /* errors come back to us, not to stderr */
+  char file[4096], msg[256], found[sizeof(((find_ctx *)0)->path)];
+  snprintf(file, sizeof file, "%s", path);
+  char *ds = strstr(file, ".h5:");
+  if (ds == NULL) ds = strstr(file, ".hdf5:");
+  if (ds == NULL) ds = strstr(file, ".hdf:");
+  const char *dname = NULL;
+  if (ds) {
+    ds = strchr(ds, ':');
+    *ds = '\0';
+    dname = ds + 1;
+  }
+  if ((h->file = H5Fopen(file, H5F_ACC_RDONLY, H5P_DEFAULT)) < 0)
+    return bv_diag_set(d, BV_EFORMAT, "%s: not an HDF5 file libhdf5 opens: %s", file, h5_msg(msg));
+  int rc = open_dataset(h, file, &dname, found, d);
+  if (rc) return rc;
+  const int nd = H5Sget_simple_extent_ndims(h->space);
+  if (nd != 3)
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: dataset '%s' has %d dimensions; brickvol reads 3-D ones", file, dname,
+                       nd);
+  hsize_t dd[3];
+  H5Sget_simple_extent_dims(h->space, dd, NULL);
+  bv_source_info *i = &s->info;
+  i->format = "hdf5";
+  for (int a = 0; a < 3; a++) i->dims[a] = dd[2 - a]; /* C order: the last dimension is x */
+  size_t sz;
+  if ((rc = dataset_type(h, i, &sz, file, dname, d)) != 0) return rc;
+  hid_t plist = H5Dget_create_plist(h->dset);
+  describe_layout(plist, i);
+  const int bad = H5Pget_layout(plist) == H5D_CHUNKED && chunks_damaged(h, plist, dd, sz);
   H5Pclose(plist);
+  if (bad)
+    return bv_diag_set(
+        d, BV_EFORMAT,
+        "%s: dataset '%s': its chunk index is damaged (a chunk outside the file or too large)",
+        file, dname);
   snprintf(i->note, sizeof i->note, "dataset %.200s", dname);
-  if (o->spacing_attr) {
-    hid_t at = H5Aexists(h->dset, o->spacing_attr) > 0
-                   ? H5Aopen(h->dset, o->spacing_attr, H5P_DEFAULT)
-                   : H5I_INVALID_HID;
-    if (at < 0)
-      return bv_diag_set(d, BV_ENOTFOUND, "%s: dataset '%s' has no attribute '%s'", file, dname,
-                         o->spacing_attr);
-    hid_t as = H5Aget_space(at);
-    const hssize_t n = H5Sget_simple_extent_npoints(as);
-    double v[3] = {0, 0, 0};
-    herr_t r = n == 3 ? H5Aread(at, H5T_NATIVE_DOUBLE, v) : -1;
-    H5Sclose(as);
-    H5Aclose(at);
-    if (r < 0)
-      return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s' is not three numbers (x, y, z)", file,
-                         o->spacing_attr);
-    for (int a = 0; a < 3; a++) {
-      if (!(v[a] > 0) || !isfinite(v[a]))
-        return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s': spacing %g along %c is not positive",
-                           file, o->spacing_attr, v[a], "xyz"[a]);
-      i->spacing[a] = v[a];
-    }
-    i->spacing_known = 1;
-  }
+  if (o->spacing_attr && (rc = spacing_attr(h, o->spacing_attr, i, file, dname, d)) != 0) return rc;
   i->data_files = 1;
   return 0;
 }
