@@ -25,36 +25,25 @@ typedef struct mrc_src {
   char *files[1];
 } mrc_src;
 
-static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
-  (void)o;
-  mrc_src *r = calloc(1, sizeof *r);
-  if (r == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
-  s->impl = r;
-  struct stat sb;
-  if (stat(path, &sb) != 0) return bv_diag_set(d, BV_EIO, "%s: cannot open", path);
-  if (sb.st_size < 1024)
-    return bv_diag_set(d, BV_ETRUNCATED, "%s: %lld bytes, shorter than the 1024-byte MRC header",
-                       path, (long long)sb.st_size);
-  unsigned char hd[1024];
-  FILE *hf = fopen(path, "rb");
-  const size_t got = hf ? fread(hd, 1, sizeof hd, hf) : 0;
-  if (hf) fclose(hf);
-  if (got != sizeof hd) return bv_diag_set(d, BV_EIO, "%s: cannot read the header", path);
-  /* The machine stamp (bytes 212..213: 0x44 0x41 little-endian, 0x11 0x11
-   * big-endian; older files may have none: little-endian). */
+/* The header's 56 words as integers and as floats, in the byte order of
+ * its machine stamp (bytes 212..213: 0x44 0x41 little-endian, 0x11 0x11
+ * big-endian; older files may have none: little-endian). */
+static int mrc_words(const unsigned char hd[1024], int32_t w[56], float fw[56]) {
   const int be = hd[212] == 0x11 && hd[213] == 0x11;
-  int32_t w[56];
-  float fw[56];
-  for (int k2 = 0; k2 < 56; k2++) {
-    const unsigned char *q = hd + 4 * k2;
+  for (int k = 0; k < 56; k++) {
+    const unsigned char *q = hd + 4 * k;
     const uint32_t u =
         be ? (uint32_t)q[0] << 24 | (uint32_t)q[1] << 16 | (uint32_t)q[2] << 8 | q[3]
            : (uint32_t)q[3] << 24 | (uint32_t)q[2] << 16 | (uint32_t)q[1] << 8 | q[0];
-    w[k2] = (int32_t)u;
-    memcpy(&fw[k2], &u, sizeof u);
+    w[k] = (int32_t)u;
+    memcpy(&fw[k], &u, sizeof u);
   }
-  bv_source_info *i = &s->info;
-  i->format = "mrc";
+  return be;
+}
+
+/* Mode, dims and axis order. */
+static int mrc_layout(const int32_t w[56], mrc_src *r, bv_source_info *i, const char *path,
+                      bv_diag *d) {
   const int mode = w[3];
   snprintf(i->file_type, sizeof i->file_type, "mode %d", mode);
   switch (mode) {
@@ -74,9 +63,9 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
                          w[a]);
     i->dims[a] = (uint64_t)w[a];
   }
-  if (!((w[16] == 1 || w[16] == 2 || w[16] == 3) && (w[17] == 1 || w[17] == 2 || w[17] == 3) &&
-        (w[18] == 1 || w[18] == 2 || w[18] == 3) && w[16] != w[17] && w[17] != w[18] &&
-        w[16] != w[18]))
+  int seen = 0;
+  for (int a = 16; a < 19; a++) seen |= w[a] >= 1 && w[a] <= 3 ? 1 << w[a] : 16;
+  if (seen != 14)
     return bv_diag_set(d, BV_EFORMAT,
                        "%s: fields 'mapc/mapr/maps' = %d %d %d are not a permutation of 1 2 3",
                        path, w[16], w[17], w[18]);
@@ -84,10 +73,14 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
     return bv_diag_set(d, BV_EUNSUPPORTED,
                        "%s: fields 'mapc/mapr/maps' = %d %d %d: permuted axes are not supported",
                        path, w[16], w[17], w[18]);
-  const int32_t nsym = w[23];
-  if (nsym < 0)
-    return bv_diag_set(d, BV_EFORMAT, "%s: field 'nsymbt' = %d is negative", path, nsym);
-  /* voxel size: cell lengths (words 11..13) over the grid (mx, my, mz: 8..10) */
+  if (w[23] < 0)
+    return bv_diag_set(d, BV_EFORMAT, "%s: field 'nsymbt' = %d is negative", path, w[23]);
+  return 0;
+}
+
+/* Voxel size: cell lengths (words 11..13) over the grid (mx, my, mz: 8..10);
+ * the origin from nxstart, nystart, nzstart. */
+static void mrc_frame(const int32_t w[56], const float fw[56], bv_source_info *i) {
   int known = 1;
   for (int a = 0; a < 3; a++) {
     const double v = w[7 + a] > 0 ? fw[10 + a] / w[7 + a] : 0;
@@ -96,17 +89,41 @@ static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_
     else
       known = 0;
   }
-  if (known) {
-    i->spacing_known = 1;
-    for (int a = 0; a < 3; a++)
-      i->origin[a] = w[4 + a] * i->spacing[a]; /* nxstart, nystart, nzstart */
-    i->origin_known = 1;
-  } else {
+  if (!known) {
     for (int a = 0; a < 3; a++) i->spacing[a] = 1;
     snprintf(i->note, sizeof i->note, "no cell size: voxel size 1");
+    return;
   }
+  i->spacing_known = 1;
+  for (int a = 0; a < 3; a++) i->origin[a] = w[4 + a] * i->spacing[a];
+  i->origin_known = 1;
+}
+
+static int mrc_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
+  (void)o;
+  mrc_src *r = calloc(1, sizeof *r);
+  if (r == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  s->impl = r;
+  struct stat sb;
+  if (stat(path, &sb) != 0) return bv_diag_set(d, BV_EIO, "%s: cannot open", path);
+  if (sb.st_size < 1024)
+    return bv_diag_set(d, BV_ETRUNCATED, "%s: %lld bytes, shorter than the 1024-byte MRC header",
+                       path, (long long)sb.st_size);
+  unsigned char hd[1024];
+  FILE *hf = fopen(path, "rb");
+  const size_t got = hf ? fread(hd, 1, sizeof hd, hf) : 0;
+  if (hf) fclose(hf);
+  if (got != sizeof hd) return bv_diag_set(d, BV_EIO, "%s: cannot read the header", path);
+  int32_t w[56];
+  float fw[56];
+  bv_source_info *i = &s->info;
+  i->format = "mrc";
+  i->big_endian = mrc_words(hd, w, fw);
+  int rc = mrc_layout(w, r, i, path, d);
+  if (rc) return rc;
+  mrc_frame(w, fw, i);
+  const int32_t nsym = w[23];
   i->type = bv__elem_type(r->elem);
-  i->big_endian = be;
   if ((r->st = NULL, bv__check_dims(path, i->dims, bv__elem_size(r->elem), d)) != 0) return d->code;
   const uint64_t bytes = i->dims[0] * i->dims[1] * i->dims[2] * bv__elem_size(r->elem);
   if ((uint64_t)sb.st_size - 1024 < (uint64_t)nsym ||

@@ -77,47 +77,27 @@ static int precheck(const char *path, bv_diag *d) {
   return 0;
 }
 
-static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
-  (void)o;
-  nifti_src *n = calloc(1, sizeof *n);
-  if (n == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
-  s->impl = n;
-  int pre = precheck(path, d);
-  if (pre) return pre;
-  nifti_set_debug_level(0); /* its messages go to stderr; ours name the file */
-  nifti_image *nim = nifti_image_read(path, 0);
-  if (nim == NULL)
-    return bv_diag_set(
-        d, BV_EFORMAT,
-        "%s: not a NIfTI-1/2 file niftilib accepts (header unreadable or inconsistent)", path);
-  int rc = 0;
-  bv_source_info *i = &s->info;
-  i->format = nim->nifti_type >= 4 ? "nifti-2" : nim->nifti_type >= 1 ? "nifti-1" : "analyze";
-  snprintf(i->file_type, sizeof i->file_type, "%s", nifti_datatype_string(nim->datatype));
+/* Dims, voxel type, byte order and scaling from the header. */
+static int nifti_layout(const nifti_image *nim, nifti_src *n, bv_source_info *i, const char *path,
+                        bv_diag *d) {
   for (int a = 4; a <= 7; a++)
-    if (nim->dim[0] >= a && nim->dim[a] > 1) {
-      rc = bv_diag_set(d, BV_EUNSUPPORTED,
-                       "%s: field 'dim[%d]' = %" PRId64 ": brickvol reads 3-D volumes, not %d-D",
-                       path, a, nim->dim[a], (int)nim->dim[0]);
-      goto out;
-    }
-  if (nim->nx < 1 || nim->ny < 1 || nim->nz < 1) {
-    rc = bv_diag_set(d, BV_EFORMAT,
-                     "%s: field 'dim' = %" PRId64 " x %" PRId64 " x %" PRId64 " is not a volume",
-                     path, nim->nx, nim->ny, nim->nz);
-    goto out;
-  }
+    if (nim->dim[0] >= a && nim->dim[a] > 1)
+      return bv_diag_set(d, BV_EUNSUPPORTED,
+                         "%s: field 'dim[%d]' = %" PRId64 ": brickvol reads 3-D volumes, not %d-D",
+                         path, a, nim->dim[a], (int)nim->dim[0]);
+  if (nim->nx < 1 || nim->ny < 1 || nim->nz < 1)
+    return bv_diag_set(d, BV_EFORMAT,
+                       "%s: field 'dim' = %" PRId64 " x %" PRId64 " x %" PRId64 " is not a volume",
+                       path, nim->nx, nim->ny, nim->nz);
   i->dims[0] = (uint64_t)nim->nx;
   i->dims[1] = (uint64_t)nim->ny;
   i->dims[2] = (uint64_t)nim->nz;
   n->elem = nifti_elem(nim->datatype);
-  if (n->elem == BV_ELEM_NONE) {
-    rc = bv_diag_set(
+  if (n->elem == BV_ELEM_NONE)
+    return bv_diag_set(
         d, BV_EUNSUPPORTED,
         "%s: field 'datatype' = %s: brickvol reads (u)int8, (u)int16, float32 and float64 voxels",
         path, i->file_type);
-    goto out;
-  }
   i->big_endian =
       bv__elem_size(n->elem) > 1 && nim->byteorder == 2 /* MSB_FIRST, niftilib's private name */;
   /* scl_slope 0 means "no scaling" (NIfTI-1's rule) */
@@ -126,41 +106,43 @@ static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, b
   i->scale = n->slope;
   i->inter = n->inter;
   i->type = n->slope != 1 || n->inter != 0 ? BV_TYPE_F32 : bv__elem_type(n->elem);
-  /* Spacing and origin from the sform (else the qform, else pixdim): an
-   * axis-aligned frame only; a flip is kept as stored and reported. */
+  return 0;
+}
+
+/* Spacing and origin from the sform (else the qform, else pixdim): an
+ * axis-aligned frame only; a flip is kept as stored and reported (flips:
+ * the flipped axes' letters). */
+static int nifti_frame(const nifti_image *nim, bv_source_info *i, char flips[8], const char *path,
+                       bv_diag *d) {
   const nifti_dmat44 *m = nim->sform_code > 0   ? &nim->sto_xyz
                           : nim->qform_code > 0 ? &nim->qto_xyz
                                                 : NULL;
-  char flips[8] = "";
-  if (m != NULL) {
-    for (int r = 0; r < 3; r++)
-      for (int c = 0; c < 3; c++)
-        if (r != c && fabs(m->m[r][c]) > 1e-6 * (fabs(m->m[r][r]) + fabs(m->m[c][c]))) {
-          rc = bv_diag_set(
-              d, BV_EUNSUPPORTED,
-              "%s: field '%s': the voxel axes are rotated in world space; brickvol volumes are "
-              "axis-aligned",
-              path, nim->sform_code > 0 ? "srow" : "quatern");
-          goto out;
-        }
-    for (int a = 0; a < 3; a++) {
-      i->spacing[a] = fabs(m->m[a][a]);
-      i->origin[a] = m->m[a][3];
-      if (m->m[a][a] < 0) strncat(flips, (const char[]){"xyz"[a], 0}, 2);
-    }
-    i->origin_known = 1;
-  } else {
-    i->spacing[0] = nim->dx;
-    i->spacing[1] = nim->dy;
-    i->spacing[2] = nim->dz;
+  for (int r = 0; m && r < 3; r++)
+    for (int c = 0; c < 3; c++)
+      if (r != c && fabs(m->m[r][c]) > 1e-6 * (fabs(m->m[r][r]) + fabs(m->m[c][c])))
+        return bv_diag_set(
+            d, BV_EUNSUPPORTED,
+            "%s: field '%s': the voxel axes are rotated in world space; brickvol volumes are "
+            "axis-aligned",
+            path, nim->sform_code > 0 ? "srow" : "quatern");
+  const double pixdim[3] = {nim->dx, nim->dy, nim->dz};
+  for (int a = 0; a < 3; a++) {
+    i->spacing[a] = m ? fabs(m->m[a][a]) : pixdim[a];
+    if (m) i->origin[a] = m->m[a][3];
+    if (m && m->m[a][a] < 0) strncat(flips, (const char[]){"xyz"[a], 0}, 2);
   }
+  i->origin_known = m != NULL;
   for (int a = 0; a < 3; a++)
-    if (!(i->spacing[a] > 0) || !isfinite(i->spacing[a])) {
-      rc = bv_diag_set(d, BV_EFORMAT, "%s: field 'pixdim[%d]' = %g: voxel sizes must be positive",
-                       path, a + 1, i->spacing[a]);
-      goto out;
-    }
+    if (!(i->spacing[a] > 0) || !isfinite(i->spacing[a]))
+      return bv_diag_set(d, BV_EFORMAT, "%s: field 'pixdim[%d]' = %g: voxel sizes must be positive",
+                         path, a + 1, i->spacing[a]);
   i->spacing_known = 1;
+  return 0;
+}
+
+/* What info says of the frame and the scaling. */
+static void nifti_note(const nifti_image *nim, const nifti_src *n, bv_source_info *i,
+                       const char *flips) {
   int w = snprintf(i->note, sizeof i->note, "%s",
                    nim->sform_code > 0   ? "sform"
                    : nim->qform_code > 0 ? "qform"
@@ -171,21 +153,46 @@ static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, b
   if (i->type == BV_TYPE_F32 && n->elem != BV_ELEM_F32 && n->elem != BV_ELEM_F64)
     snprintf(i->note + w, sizeof i->note - (size_t)w, ", scl_slope %g scl_inter %g applied",
              n->slope, n->inter);
+}
+
+/* The voxels streamed from the image file (gzip or raw, from vox_offset). */
+static int nifti_stream(const nifti_image *nim, nifti_src *n, bv_source_info *i, const char *path,
+                        bv_diag *d) {
   const int gz = strlen(nim->iname) > 3 && !strcasecmp(nim->iname + strlen(nim->iname) - 3, ".gz");
   snprintf(i->encoding, sizeof i->encoding, "%s", gz ? "gzip" : "raw");
-  if ((n->files[0] = strdup(nim->iname)) == NULL) {
-    rc = bv_diag_set(d, BV_ENOMEM, "out of memory");
-    goto out;
-  }
+  if ((n->files[0] = strdup(nim->iname)) == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   i->data_files = 1;
   const unsigned es = bv__elem_size(n->elem);
-  if ((rc = bv__check_dims(path, i->dims, es, d)) != 0) goto out;
+  int rc = bv__check_dims(path, i->dims, es, d);
+  if (rc != 0) return rc;
   const uint64_t bytes = i->dims[0] * i->dims[1] * i->dims[2] * es;
   const uint64_t at = (uint64_t)nim->iname_offset;
   const int64_t skip = gz ? (int64_t)at : 0;
-  rc = bv__stream_open(n->files, 1, gz ? NULL : &at, &skip, 0, gz ? BV_ENC_GZIP : BV_ENC_RAW, bytes,
-                       &n->st, d);
-out:
+  return bv__stream_open(n->files, 1, gz ? NULL : &at, &skip, 0, gz ? BV_ENC_GZIP : BV_ENC_RAW,
+                         bytes, &n->st, d);
+}
+
+static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
+  (void)o;
+  nifti_src *n = calloc(1, sizeof *n);
+  if (n == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  s->impl = n;
+  int rc = precheck(path, d);
+  if (rc) return rc;
+  nifti_set_debug_level(0); /* its messages go to stderr; ours name the file */
+  nifti_image *nim = nifti_image_read(path, 0);
+  if (nim == NULL)
+    return bv_diag_set(
+        d, BV_EFORMAT,
+        "%s: not a NIfTI-1/2 file niftilib accepts (header unreadable or inconsistent)", path);
+  bv_source_info *i = &s->info;
+  i->format = nim->nifti_type >= 4 ? "nifti-2" : nim->nifti_type >= 1 ? "nifti-1" : "analyze";
+  snprintf(i->file_type, sizeof i->file_type, "%s", nifti_datatype_string(nim->datatype));
+  char flips[8] = "";
+  rc = nifti_layout(nim, n, i, path, d);
+  if (rc == 0) rc = nifti_frame(nim, i, flips, path, d);
+  if (rc == 0) nifti_note(nim, n, i, flips);
+  if (rc == 0) rc = nifti_stream(nim, n, i, path, d);
   nifti_image_free(nim);
   return rc;
 }
