@@ -196,37 +196,14 @@ static int check_entry(const bv_file *f, uint64_t id, const bv_brick_entry *e, b
  * entry, the pyramid against the table and itself, payloads in Morton order
  * without overlap. *end: where the last payload ends (data_offset when
  * there is none). */
-static int load_tables(bv_file *f, uint64_t *end_out, bv_diag *d) {
-  const char *path = f->path;
-  int rc = 0;
-  unsigned char *buf = NULL;
+/* The brick table and the pyramid decoded from buf (as stored), each
+ * entry checked, and the pyramid's level 0 against the bricks. */
+static int decode_tables(bv_file *f, const unsigned char *buf, uint64_t nodes, bv_diag *d) {
   const bv_header *h = &f->h;
-  uint64_t e3 = (uint64_t)(h->brick + 2 * BV_GHOST);
-  f->brick_bytes = (size_t)(e3 * e3 * e3 * bv_type_size(h->type));
-
-  /* Table and pyramid are contiguous; both fit in the file (checked). */
-  size_t tbytes = (size_t)(h->table_size + h->pyramid_size);
-  buf = malloc(tbytes);
-  uint64_t nodes = bv_pyramid_nodes(h->grid);
-  f->entries = malloc(sizeof *f->entries * h->nbricks);
-  f->pyramid = malloc(sizeof *f->pyramid * nodes);
-  f->level_start = malloc(sizeof *f->level_start * h->pyramid_levels);
-  if (buf == NULL || f->entries == NULL || f->pyramid == NULL || f->level_start == NULL) {
-    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a table of %llu bricks", path,
-                     (unsigned long long)h->nbricks);
-    goto out;
-  }
-  if ((rc = bv_pread_full(f->fd, buf, tbytes, h->table_offset)) != 0) {
-    rc = bv_diag_set(d, rc, "%s: cannot read brick table", path);
-    goto out;
-  }
-  if (bv__hash(buf, tbytes) != h->table_checksum) {
-    rc = bv_diag_set(d, BV_ECHECKSUM, "%s: brick table checksum mismatch (table damaged)", path);
-    goto out;
-  }
   for (uint64_t i = 0; i < h->nbricks; i++) {
     bv__entry_decode(buf + i * BV_ENTRY_SIZE, &f->entries[i]);
-    if ((rc = check_entry(f, i, &f->entries[i], d)) != 0) goto out;
+    int rc = check_entry(f, i, &f->entries[i], d);
+    if (rc != 0) return rc;
   }
   const unsigned char *pb = buf + h->table_size;
   for (uint64_t i = 0; i < nodes; i++) {
@@ -239,24 +216,25 @@ static int load_tables(bv_file *f, uint64_t *end_out, bv_diag *d) {
     f->level_start[l] = s;
     s += dd[0] * dd[1] * dd[2];
   }
-  for (uint64_t i = 0; i < h->nbricks; i++) {
-    if (f->pyramid[i].vmin != f->entries[i].vmin || f->pyramid[i].vmax != f->entries[i].vmax) {
-      rc = bv_diag_set(d, BV_EFORMAT, "%s: pyramid level 0 disagrees with brick %llu", path,
-                       (unsigned long long)i);
-      goto out;
-    }
-  }
+  for (uint64_t i = 0; i < h->nbricks; i++)
+    if (f->pyramid[i].vmin != f->entries[i].vmin || f->pyramid[i].vmax != f->entries[i].vmax)
+      return bv_diag_set(d, BV_EFORMAT, "%s: pyramid level 0 disagrees with brick %llu", f->path,
+                         (unsigned long long)i);
+  return 0;
+}
 
-  /* Every upper node is the min/max of its children, so skipping by the
-   * pyramid never hides a visible brick. */
-  for (uint32_t l = 1; l < h->pyramid_levels && rc == 0; l++) {
+/* Every upper node is the min/max of its children, so skipping by the
+ * pyramid never hides a visible brick. */
+static int check_pyramid(const bv_file *f, bv_diag *d) {
+  const bv_header *h = &f->h;
+  for (uint32_t l = 1; l < h->pyramid_levels; l++) {
     uint32_t pd[3], cd[3];
     bv_pyramid_dims(h->grid, l, pd);
     bv_pyramid_dims(h->grid, l - 1, cd);
     const bv_range *par = f->pyramid + f->level_start[l], *ch = f->pyramid + f->level_start[l - 1];
-    for (uint32_t z = 0; z < pd[2] && rc == 0; z++)
-      for (uint32_t y = 0; y < pd[1] && rc == 0; y++)
-        for (uint32_t x = 0; x < pd[0] && rc == 0; x++) {
+    for (uint32_t z = 0; z < pd[2]; z++)
+      for (uint32_t y = 0; y < pd[1]; y++)
+        for (uint32_t x = 0; x < pd[0]; x++) {
           double lo = INFINITY, hi = -INFINITY;
           for (uint32_t k = 0; k < 8; k++) {
             uint32_t cx = 2 * x + (k & 1), cy = 2 * y + (k >> 1 & 1), cz = 2 * z + (k >> 2);
@@ -267,34 +245,59 @@ static int load_tables(bv_file *f, uint64_t *end_out, bv_diag *d) {
           }
           const bv_range *n = &par[x + (uint64_t)pd[0] * (y + (uint64_t)pd[1] * z)];
           if (n->vmin != lo || n->vmax != hi)
-            rc = bv_diag_set(d, BV_EFORMAT,
-                             "%s: pyramid level %u node (%u, %u, %u) disagrees with "
-                             "the level below",
-                             path, l, x, y, z);
+            return bv_diag_set(d, BV_EFORMAT,
+                               "%s: pyramid level %u node (%u, %u, %u) disagrees with "
+                               "the level below",
+                               f->path, l, x, y, z);
         }
   }
-  if (rc != 0) goto out;
+  return 0;
+}
 
-  /* Payloads must lie in Morton order without overlap. */
+/* Payloads must lie in Morton order without overlap; *end: the last one's. */
+static int check_payloads(bv_file *f, uint64_t *end_out, bv_diag *d) {
+  const bv_header *h = &f->h;
   f->morton = malloc(sizeof *f->morton * (h->nbricks ? h->nbricks : 1));
-  if (f->morton == NULL || bv_morton_order(h->grid, f->morton) != 0) {
-    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
-    goto out;
-  }
+  if (f->morton == NULL || bv_morton_order(h->grid, f->morton) != 0)
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", f->path);
   uint64_t end = h->data_offset;
   for (uint64_t i = 0; i < h->nbricks; i++) {
     const bv_brick_entry *e = &f->entries[f->morton[i]];
     if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
-    if (e->offset < end) {
-      rc = bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload overlaps or is out of Morton order",
-                       path, (unsigned long long)f->morton[i]);
-      goto out;
-    }
+    if (e->offset < end)
+      return bv_diag_set(d, BV_EFORMAT,
+                         "%s: brick %llu: payload overlaps or is out of Morton order", f->path,
+                         (unsigned long long)f->morton[i]);
     end = e->offset + e->stored_size;
   }
   *end_out = f->payload_end = end;
-out:
+  return 0;
+}
+
+static int load_tables(bv_file *f, uint64_t *end_out, bv_diag *d) {
+  const char *path = f->path;
+  const bv_header *h = &f->h;
+  uint64_t e3 = (uint64_t)(h->brick + 2 * BV_GHOST);
+  f->brick_bytes = (size_t)(e3 * e3 * e3 * bv_type_size(h->type));
+  /* Table and pyramid are contiguous; both fit in the file (checked). */
+  size_t tbytes = (size_t)(h->table_size + h->pyramid_size);
+  unsigned char *buf = malloc(tbytes);
+  uint64_t nodes = bv_pyramid_nodes(h->grid);
+  f->entries = malloc(sizeof *f->entries * h->nbricks);
+  f->pyramid = malloc(sizeof *f->pyramid * nodes);
+  f->level_start = malloc(sizeof *f->level_start * h->pyramid_levels);
+  int rc = 0;
+  if (buf == NULL || f->entries == NULL || f->pyramid == NULL || f->level_start == NULL)
+    rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a table of %llu bricks", path,
+                     (unsigned long long)h->nbricks);
+  else if ((rc = bv_pread_full(f->fd, buf, tbytes, h->table_offset)) != 0)
+    rc = bv_diag_set(d, rc, "%s: cannot read brick table", path);
+  else if (bv__hash(buf, tbytes) != h->table_checksum)
+    rc = bv_diag_set(d, BV_ECHECKSUM, "%s: brick table checksum mismatch (table damaged)", path);
+  if (rc == 0) rc = decode_tables(f, buf, nodes, d);
   free(buf);
+  if (rc == 0) rc = check_pyramid(f, d);
+  if (rc == 0) rc = check_payloads(f, end_out, d);
   return rc;
 }
 
