@@ -217,6 +217,61 @@ static void choose_transport(bv_store *s) {
 }
 
 /* Opens the store of opt->level on the file base (NULL: opens path). */
+/* The largest stored brick and the cache's slots, within the budget. */
+static int setup_cache(bv_store *s, const char *path, bv_diag *d) {
+  const bv_header *h = bv_file_header(s->f);
+  s->brick_bytes = bv_file_brick_bytes(s->f);
+  for (uint64_t i = 0; i < h->nbricks; i++) {
+    const bv_brick_entry *e = bv_file_entry(s->f, i);
+    if (!(e->flags & BV_BRICK_NO_PAYLOAD) && e->stored_size > s->max_stored)
+      s->max_stored = (size_t)e->stored_size;
+  }
+  uint64_t want = s->opt.cache_bytes / (s->brick_bytes ? s->brick_bytes : 1);
+  if (want < 1) want = 1;
+  if (want > h->nbricks) want = h->nbricks;
+  s->nslots = s->cap = (int)want;
+  s->slots = calloc((size_t)s->cap, sizeof *s->slots);
+  s->slot_of = malloc(sizeof *s->slot_of * h->nbricks);
+  if (s->slots == NULL || s->slot_of == NULL)
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the cache", path);
+  for (uint64_t i = 0; i < h->nbricks; i++) s->slot_of[i] = -1;
+  for (int i = 0; i < s->cap; i++) s->slots[i].id = -1;
+  return 0;
+}
+
+/* The file (or base's level), its owners and the cache, on this rank. */
+static int open_local(bv_store *s, const char *path, bv_file *base, bv_diag *d) {
+  int rc = 0;
+  if (base != NULL) {
+    s->base = base;
+    s->base_shared = 1;
+  } else {
+    rc = bv_file_open(path, &s->base, d);
+  }
+  const uint32_t nl = rc == 0 ? bv_file_levels(s->base) : 0;
+  if (rc == 0 && s->opt.level >= nl)
+    rc = bv_diag_set(d, BV_EINVAL, "%s: level of detail %u: the file has level%s 0%s%u", path,
+                     s->opt.level, nl > 1 ? "s" : "", nl > 1 ? " .. " : "", nl > 1 ? nl - 1 : 0);
+  if (rc == 0) s->f = bv_file_level(s->base, s->opt.level);
+  if (rc == 0 && assign_owners(s) != 0) rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
+  return rc == 0 ? setup_cache(s, path, d) : rc;
+}
+
+/* The transport's start, agreed; on one node whose MPI cannot make the
+ * windows, messages instead (when the transport was left to choose). */
+static int start_transport(bv_store *s, bv_diag *d) {
+  int rc = bv_mpi_agree(s->comm, s->ops->init(s, d), d);
+  if (rc != 0 && s->asked_auto && s->ops == &bv__fetch_rma_ops) {
+    s->ops->fini(s);
+    s->opt.transport = BV_TRANSPORT_RR;
+    s->ops = &bv__fetch_rr_ops;
+    s->why = "windows failed";
+    rc = bv_mpi_agree(s->comm, s->ops->init(s, d), d);
+  }
+  if (rc != 0) s->ops->fini(s);
+  return rc;
+}
+
 static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_store_options *opt,
                       bv_store **out, bv_diag *d) {
   *out = NULL;
@@ -239,63 +294,12 @@ static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_s
   if (rc == 0 && (unsigned)s->opt.transport > BV_TRANSPORT_AUTO)
     rc = bv_diag_set(d, BV_EINVAL, "%s: unknown transport %d", path, (int)s->opt.transport);
   if (rc == 0) choose_transport(s);
-
-  if (base != NULL) {
-    s->base = base;
-    s->base_shared = 1;
-  } else {
-    rc = bv_file_open(path, &s->base, d);
-  }
-  if (rc == 0 && s->opt.level >= bv_file_levels(s->base))
-    rc = bv_diag_set(d, BV_EINVAL, "%s: level of detail %u: the file has level%s 0%s%u", path,
-                     s->opt.level, bv_file_levels(s->base) > 1 ? "s" : "",
-                     bv_file_levels(s->base) > 1 ? " .. " : "",
-                     bv_file_levels(s->base) > 1 ? bv_file_levels(s->base) - 1 : 0);
-  if (rc == 0) s->f = bv_file_level(s->base, s->opt.level);
-  if (rc == 0 && assign_owners(s) != 0) rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
-  if (rc == 0) {
-    const bv_header *h = bv_file_header(s->f);
-    s->brick_bytes = bv_file_brick_bytes(s->f);
-    for (uint64_t i = 0; i < h->nbricks; i++) {
-      const bv_brick_entry *e = bv_file_entry(s->f, i);
-      if (!(e->flags & BV_BRICK_NO_PAYLOAD) && e->stored_size > s->max_stored)
-        s->max_stored = (size_t)e->stored_size;
-    }
-    size_t budget = s->opt.cache_bytes;
-    uint64_t want = budget / (s->brick_bytes ? s->brick_bytes : 1);
-    if (want < 1) want = 1;
-    if (want > h->nbricks) want = h->nbricks;
-    s->nslots = s->cap = (int)want;
-    s->slots = calloc((size_t)s->cap, sizeof *s->slots);
-    s->slot_of = malloc(sizeof *s->slot_of * h->nbricks);
-    if (rc == 0 && (s->slots == NULL || s->slot_of == NULL))
-      rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the cache", path);
-    if (rc == 0) {
-      for (uint64_t i = 0; i < h->nbricks; i++) s->slot_of[i] = -1;
-      for (int i = 0; i < s->cap; i++) s->slots[i].id = -1;
-    }
-  }
-  if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0) {
-    free_store(s);
-    return rc;
-  }
-  /* Every rank got here: the collective steps of mapping. */
-  if ((rc = node_ranks(s, d)) == 0) rc = map_ranges(s, path, d);
-  if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0) {
-    free_store(s);
-    return rc;
-  }
-  rc = s->ops->init(s, d);
-  if ((rc = bv_mpi_agree(s->comm, rc, d)) != 0 && s->asked_auto && s->ops == &bv__fetch_rma_ops) {
-    /* One node whose MPI cannot make the windows: messages instead. */
-    s->ops->fini(s);
-    s->opt.transport = BV_TRANSPORT_RR;
-    s->ops = &bv__fetch_rr_ops;
-    s->why = "windows failed";
-    rc = bv_mpi_agree(s->comm, s->ops->init(s, d), d);
+  if (rc == 0) rc = open_local(s, path, base, d);
+  if ((rc = bv_mpi_agree(s->comm, rc, d)) == 0) { /* every rank got here: the collective steps */
+    if ((rc = node_ranks(s, d)) == 0) rc = map_ranges(s, path, d);
+    if ((rc = bv_mpi_agree(s->comm, rc, d)) == 0) rc = start_transport(s, d);
   }
   if (rc != 0) {
-    s->ops->fini(s);
     free_store(s);
     return rc;
   }
@@ -511,6 +515,83 @@ static int load_into_slot(bv_store *s, int si, uint64_t id, int started, bv_diag
   return rc;
 }
 
+/* A brick this rank maps, uncompressed: lent in place. Zero-copy bricks
+ * are hashed once, at their first use. */
+static int acquire_mapped(bv_store *s, const bv_brick_entry *e, uint64_t id, bv_brick_view *v,
+                          bv_diag *d) {
+  v->data = mapped(s, e);
+  uint8_t st = s->opt.verify ? atomic_load(&s->checked[id]) : 1;
+  if (st == 0) {
+    st = bv__hash(v->data, s->brick_bytes) == e->checksum ? 1 : 2;
+    atomic_store(&s->checked[id], st);
+  }
+  if (st == 2) {
+    v->data = NULL;
+    return bv_diag_set(d, BV_ECHECKSUM, "%s: brick %llu (owner rank %d): checksum mismatch",
+                       bv_file_path(s->f), (unsigned long long)id, s->owner[id]);
+  }
+  pthread_mutex_lock(&s->lock);
+  s->c.local_hits++;
+  pthread_mutex_unlock(&s->lock);
+  return 0;
+}
+
+/* A brick in cache slot si (s->lock held; released on return): pinned, and
+ * its load completed or waited for. */
+static int acquire_cached(bv_store *s, int si, uint64_t id, bv_brick_view *v, bv_diag *d) {
+  bv_slot *sl = &s->slots[si];
+  sl->pins++;
+  sl->ref = 1;
+  sl->reserved = 0;
+  if (sl->state == SLOT_LOADING && sl->pending) {
+    /* A prefetch is in flight and nobody completes it: this thread does. */
+    sl->pending = 0;
+    load_into_slot(s, si, id, 1, d);
+  }
+  while (s->slots[si].state == SLOT_LOADING) pthread_cond_wait(&s->cond, &s->lock);
+  sl = &s->slots[si];
+  if (sl->state == SLOT_FAILED) {
+    int rc = sl->err;
+    if (--sl->pins == 0) free_slot_locked(s, si);
+    pthread_mutex_unlock(&s->lock);
+    return bv_diag_set(d, rc, "%s: brick %llu (owner rank %d): load failed: %s", bv_file_path(s->f),
+                       (unsigned long long)id, s->owner[id], bv_strerror(rc));
+  }
+  s->c.cache_hits++;
+  v->data = sl->data;
+  v->slot = si;
+  pthread_mutex_unlock(&s->lock);
+  return 0;
+}
+
+/* A brick in no slot (s->lock held; released on return): a slot taken and
+ * the brick loaded into it. */
+static int acquire_load(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
+  int si = get_slot(s, 1);
+  if (si < 0) {
+    pthread_mutex_unlock(&s->lock);
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a cache slot", bv_file_path(s->f));
+  }
+  if (si >= s->nslots) s->c.overflow++;
+  bv_slot *sl = &s->slots[si];
+  sl->id = (int64_t)id;
+  sl->state = SLOT_LOADING;
+  sl->pins = 1;
+  sl->ref = 1;
+  sl->pending = 0;
+  s->slot_of[id] = si;
+  int rc = load_into_slot(s, si, id, 0, d);
+  sl = &s->slots[si];
+  if (rc != 0) {
+    if (--sl->pins == 0) free_slot_locked(s, si);
+  } else {
+    v->data = sl->data;
+    v->slot = si;
+  }
+  pthread_mutex_unlock(&s->lock);
+  return rc;
+}
+
 int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
   const bv_header *h = bv_file_header(s->f);
   if (id >= h->nbricks)
@@ -528,75 +609,10 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
     pthread_mutex_unlock(&s->lock);
     return 0;
   }
-  if (s->near[s->owner[id]] && e->codec == BV_CODEC_NONE) {
-    v->data = mapped(s, e);
-    /* Zero-copy bricks are hashed once, at their first use. */
-    uint8_t st = s->opt.verify ? atomic_load(&s->checked[id]) : 1;
-    if (st == 0) {
-      st = bv__hash(v->data, s->brick_bytes) == e->checksum ? 1 : 2;
-      atomic_store(&s->checked[id], st);
-    }
-    if (st == 2) {
-      v->data = NULL;
-      return bv_diag_set(d, BV_ECHECKSUM, "%s: brick %llu (owner rank %d): checksum mismatch",
-                         bv_file_path(s->f), (unsigned long long)id, s->owner[id]);
-    }
-    pthread_mutex_lock(&s->lock);
-    s->c.local_hits++;
-    pthread_mutex_unlock(&s->lock);
-    return 0;
-  }
+  if (s->near[s->owner[id]] && e->codec == BV_CODEC_NONE) return acquire_mapped(s, e, id, v, d);
   pthread_mutex_lock(&s->lock);
-  int si = s->slot_of[id];
-  if (si >= 0) {
-    bv_slot *sl = &s->slots[si];
-    sl->pins++;
-    sl->ref = 1;
-    sl->reserved = 0;
-    if (sl->state == SLOT_LOADING && sl->pending) {
-      /* A prefetch is in flight and nobody completes it: this thread does. */
-      sl->pending = 0;
-      load_into_slot(s, si, id, 1, d);
-    }
-    while (s->slots[si].state == SLOT_LOADING) pthread_cond_wait(&s->cond, &s->lock);
-    sl = &s->slots[si];
-    if (sl->state == SLOT_FAILED) {
-      int rc = sl->err;
-      if (--sl->pins == 0) free_slot_locked(s, si);
-      pthread_mutex_unlock(&s->lock);
-      return bv_diag_set(d, rc, "%s: brick %llu (owner rank %d): load failed: %s",
-                         bv_file_path(s->f), (unsigned long long)id, s->owner[id], bv_strerror(rc));
-    }
-    s->c.cache_hits++;
-    v->data = sl->data;
-    v->slot = si;
-    pthread_mutex_unlock(&s->lock);
-    return 0;
-  }
-  si = get_slot(s, 1);
-  if (si < 0) {
-    pthread_mutex_unlock(&s->lock);
-    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a cache slot", bv_file_path(s->f));
-  }
-  if (si >= s->nslots) s->c.overflow++;
-  bv_slot *sl = &s->slots[si];
-  sl->id = (int64_t)id;
-  sl->state = SLOT_LOADING;
-  sl->pins = 1;
-  sl->ref = 1;
-  sl->pending = 0;
-  s->slot_of[id] = si;
-  int rc = load_into_slot(s, si, id, 0, d);
-  sl = &s->slots[si];
-  if (rc != 0) {
-    if (--sl->pins == 0) free_slot_locked(s, si);
-    pthread_mutex_unlock(&s->lock);
-    return rc;
-  }
-  v->data = sl->data;
-  v->slot = si;
-  pthread_mutex_unlock(&s->lock);
-  return 0;
+  const int si = s->slot_of[id];
+  return si >= 0 ? acquire_cached(s, si, id, v, d) : acquire_load(s, id, v, d);
 }
 
 void bv_store_release(bv_store *s, bv_brick_view *v) {
