@@ -70,105 +70,104 @@ int bv_tf_parse(const char *json, bv_tf *tf, bv_diag *d) {
   return rc;
 }
 
+/* ParaView's colour map: RGBPoints (x, r, g, b) and Points (x, a,
+ * midpoint, sharpness), or a colour map alone, whose opacity ramps over its
+ * range. Midpoint and sharpness are ignored: opacity is linear between
+ * points. */
+static int from_paraview(const cJSON *rgbp, const cJSON *pts, bv_tf *tf, bv_diag *d) {
+  double buf[4 * BV_TF_MAX_POINTS];
+  int n;
+  if (num_array(rgbp, buf, 4 * BV_TF_MAX_POINTS, &n) || n % 4 || n == 0)
+    return bv_diag_set(d, BV_EINVAL,
+                       "transfer function: RGBPoints must hold x, r, g, b quadruples");
+  for (int i = 0; i < n / 4; i++) {
+    tf->cx[i] = buf[4 * i];
+    for (int k = 0; k < 3; k++) tf->c[i][k] = buf[4 * i + 1 + k];
+  }
+  tf->ncolor = n / 4;
+  if (pts == NULL) {
+    tf->ax[0] = tf->cx[0];
+    tf->a[0] = 0;
+    tf->ax[1] = tf->cx[tf->ncolor - 1];
+    tf->a[1] = 0.05;
+    tf->nalpha = 2;
+    return 0;
+  }
+  if (num_array(pts, buf, 4 * BV_TF_MAX_POINTS, &n) || n % 4 || n == 0)
+    return bv_diag_set(d, BV_EINVAL,
+                       "transfer function: Points must hold x, a, midpoint, sharpness");
+  for (int i = 0; i < n / 4; i++) {
+    tf->ax[i] = buf[4 * i];
+    tf->a[i] = buf[4 * i + 1];
+  }
+  tf->nalpha = n / 4;
+  return 0;
+}
+
+/* The project's own: "colors" of [x, r, g, b] and "opacity" of [x, a]. */
+static int from_project(const cJSON *colors, const cJSON *opac, bv_tf *tf, bv_diag *d) {
+  const cJSON *it;
+  int n = 0;
+  cJSON_ArrayForEach(it, colors) {
+    double q[4];
+    int m;
+    if (n >= BV_TF_MAX_POINTS || num_array(it, q, 4, &m) || m != 4)
+      return bv_diag_set(d, BV_EINVAL, "transfer function: each colour is [x, r, g, b]");
+    tf->cx[n] = q[0];
+    for (int k = 0; k < 3; k++) tf->c[n][k] = q[1 + k];
+    n++;
+  }
+  tf->ncolor = n;
+  n = 0;
+  cJSON_ArrayForEach(it, opac) {
+    double q[2];
+    int m;
+    if (n >= BV_TF_MAX_POINTS || num_array(it, q, 2, &m) || m != 2)
+      return bv_diag_set(d, BV_EINVAL, "transfer function: each opacity point is [x, a]");
+    tf->ax[n] = q[0];
+    tf->a[n] = q[1];
+    n++;
+  }
+  tf->nalpha = n;
+  return 0;
+}
+
+/* Points present, ascending and finite; opacities and colours in [0, 1]. */
+static int check_points(const bv_tf *tf, bv_diag *d) {
+  if (tf->ncolor == 0 || tf->nalpha == 0 || !sorted(tf->cx, tf->ncolor) ||
+      !sorted(tf->ax, tf->nalpha))
+    return bv_diag_set(d, BV_EINVAL,
+                       "transfer function: points must be present and in ascending order");
+  for (int i = 0; i < tf->ncolor || i < tf->nalpha; i++)
+    if ((i < tf->ncolor && !isfinite(tf->cx[i])) || (i < tf->nalpha && !isfinite(tf->ax[i])))
+      return bv_diag_set(d, BV_EINVAL, "transfer function: a point's value is not finite");
+  for (int i = 0; i < tf->nalpha; i++)
+    if (!(tf->a[i] >= 0 && tf->a[i] <= 1))
+      return bv_diag_set(d, BV_EINVAL, "transfer function: opacity %g outside [0, 1]", tf->a[i]);
+  for (int i = 0; i < tf->ncolor; i++)
+    for (int k = 0; k < 3; k++)
+      if (!(tf->c[i][k] >= 0 && tf->c[i][k] <= 1))
+        return bv_diag_set(d, BV_EINVAL, "transfer function: colour component %g outside [0, 1]",
+                           tf->c[i][k]);
+  return 0;
+}
+
 int bv_tf_from_json(const struct cJSON *root, bv_tf *tf, bv_diag *d) {
   memset(tf, 0, sizeof *tf);
   const cJSON *o = cJSON_IsArray(root) ? cJSON_GetArrayItem(root, 0) : root;
-  int rc = 0;
-  double buf[4 * BV_TF_MAX_POINTS];
-  int n;
   const cJSON *rgbp = cJSON_GetObjectItemCaseSensitive(o, "RGBPoints");
-  const cJSON *pts = cJSON_GetObjectItemCaseSensitive(o, "Points");
   const cJSON *colors = cJSON_GetObjectItemCaseSensitive(o, "colors");
   const cJSON *opac = cJSON_GetObjectItemCaseSensitive(o, "opacity");
-  if (rgbp) { /* ParaView */
-    if (num_array(rgbp, buf, 4 * BV_TF_MAX_POINTS, &n) || n % 4 || n == 0) {
-      rc =
-          bv_diag_set(d, BV_EINVAL, "transfer function: RGBPoints must hold x, r, g, b quadruples");
-      goto out;
-    }
-    for (int i = 0; i < n / 4; i++) {
-      tf->cx[i] = buf[4 * i];
-      for (int k = 0; k < 3; k++) tf->c[i][k] = buf[4 * i + 1 + k];
-    }
-    tf->ncolor = n / 4;
-    if (pts) {
-      if (num_array(pts, buf, 4 * BV_TF_MAX_POINTS, &n) || n % 4 || n == 0) {
-        rc = bv_diag_set(d, BV_EINVAL,
-                         "transfer function: Points must hold x, a, midpoint, sharpness");
-        goto out;
-      }
-      /* Midpoint and sharpness are ignored: opacity is linear between points. */
-      for (int i = 0; i < n / 4; i++) {
-        tf->ax[i] = buf[4 * i];
-        tf->a[i] = buf[4 * i + 1];
-      }
-      tf->nalpha = n / 4;
-    } else { /* a colour map alone: opacity ramps over its range */
-      tf->ax[0] = tf->cx[0];
-      tf->a[0] = 0;
-      tf->ax[1] = tf->cx[tf->ncolor - 1];
-      tf->a[1] = 0.05;
-      tf->nalpha = 2;
-    }
-  } else if (colors && opac) {
-    const cJSON *it;
-    n = 0;
-    cJSON_ArrayForEach(it, colors) {
-      double q[4];
-      int m;
-      if (n >= BV_TF_MAX_POINTS || num_array(it, q, 4, &m) || m != 4) {
-        rc = bv_diag_set(d, BV_EINVAL, "transfer function: each colour is [x, r, g, b]");
-        goto out;
-      }
-      tf->cx[n] = q[0];
-      for (int k = 0; k < 3; k++) tf->c[n][k] = q[1 + k];
-      n++;
-    }
-    tf->ncolor = n;
-    n = 0;
-    cJSON_ArrayForEach(it, opac) {
-      double q[2];
-      int m;
-      if (n >= BV_TF_MAX_POINTS || num_array(it, q, 2, &m) || m != 2) {
-        rc = bv_diag_set(d, BV_EINVAL, "transfer function: each opacity point is [x, a]");
-        goto out;
-      }
-      tf->ax[n] = q[0];
-      tf->a[n] = q[1];
-      n++;
-    }
-    tf->nalpha = n;
-  } else {
+  int rc;
+  if (rgbp)
+    rc = from_paraview(rgbp, cJSON_GetObjectItemCaseSensitive(o, "Points"), tf, d);
+  else if (colors && opac)
+    rc = from_project(colors, opac, tf, d);
+  else
     rc = bv_diag_set(d, BV_EINVAL,
                      "transfer function: expected \"colors\" and \"opacity\", or "
                      "ParaView's \"RGBPoints\"");
-    goto out;
-  }
-  if (tf->ncolor == 0 || tf->nalpha == 0 || !sorted(tf->cx, tf->ncolor) ||
-      !sorted(tf->ax, tf->nalpha)) {
-    rc = bv_diag_set(d, BV_EINVAL,
-                     "transfer function: points must be present and in ascending order");
-    goto out;
-  }
-  for (int i = 0; i < tf->ncolor || i < tf->nalpha; i++)
-    if ((i < tf->ncolor && !isfinite(tf->cx[i])) || (i < tf->nalpha && !isfinite(tf->ax[i]))) {
-      rc = bv_diag_set(d, BV_EINVAL, "transfer function: a point's value is not finite");
-      goto out;
-    }
-  for (int i = 0; i < tf->nalpha; i++)
-    if (!(tf->a[i] >= 0 && tf->a[i] <= 1)) {
-      rc = bv_diag_set(d, BV_EINVAL, "transfer function: opacity %g outside [0, 1]", tf->a[i]);
-      goto out;
-    }
-  for (int i = 0; i < tf->ncolor; i++)
-    for (int k = 0; k < 3; k++)
-      if (!(tf->c[i][k] >= 0 && tf->c[i][k] <= 1)) {
-        rc = bv_diag_set(d, BV_EINVAL, "transfer function: colour component %g outside [0, 1]",
-                         tf->c[i][k]);
-        goto out;
-      }
-out:
-  return rc;
+  return rc ? rc : check_points(tf, d);
 }
 
 int bv_tf_load(const char *path, bv_tf *tf, bv_diag *d) {

@@ -218,26 +218,26 @@ static void brick_context(const frame *fr, const bv_brick_view *v, uint64_t id, 
  * time with the wide kernel, else one by one; each then on to its next. */
 static int march_bucket(const frame *fr, tile_ws *ws, size_t bi, const brick_ctx *bc, uint32_t tile,
                         uint64_t *samples, uint64_t *leapt, bv_diag *d) {
-  int rc = 0;
+  const int32_t first = ws->head[bi];
+  ws->head[bi] = -1;
   if (fr->wide != NULL && bc->data != NULL) {
     uint32_t nb = 0;
-    for (int32_t i = ws->head[bi]; i >= 0; i = ws->next[i]) ws->batch[nb++] = i;
+    for (int32_t i = first; i >= 0; i = ws->next[i]) ws->batch[nb++] = i;
     *samples += fr->wide(fr, bc, ws->rays, ws->batch, nb, leapt);
-    for (uint32_t q = 0; q < nb && rc == 0; q++) {
+    for (uint32_t q = 0; q < nb; q++) {
       ray *r = &ws->rays[ws->batch[q]];
       if (r->cur < 0) continue; /* terminated */
       bv__dda_next(fr, r, 0);
-      rc = requeue(ws, ws->batch[q], tile, d);
+      if (__builtin_expect(requeue(ws, ws->batch[q], tile, d) != 0, 0)) return BV_EINTERNAL;
     }
-  } else {
-    for (int32_t i = ws->head[bi], nxt; i >= 0 && rc == 0; i = nxt) {
-      nxt = ws->next[i];
-      *samples += bv__march(fr, bc, &ws->rays[i]);
-      rc = requeue(ws, i, tile, d);
-    }
+    return 0;
   }
-  ws->head[bi] = -1;
-  return rc;
+  for (int32_t i = first, nxt; i >= 0; i = nxt) {
+    nxt = ws->next[i];
+    *samples += bv__march(fr, bc, &ws->rays[i]);
+    if (__builtin_expect(requeue(ws, i, tile, d) != 0, 0)) return BV_EINTERNAL;
+  }
+  return 0;
 }
 
 /* The bricks in list order, each acquired once while rays wait at it. */
