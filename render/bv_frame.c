@@ -266,6 +266,68 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
   return bv_render_frame_cancellable(s, sc, cam, rgba, depth, stats, NULL, NULL, d);
 }
 
+/* Set-up; every rank then agrees, so an error anywhere stops all. The kept
+ * state (collective when first made) and the image window (collective) come
+ * first, on every rank. Then what the scene shows: the transfer function's
+ * tables, the cells it hides, the visible bricks (by the octree's cut where
+ * levels are chosen per brick, else through the pyramid) and this rank's
+ * share of the tile estimates. */
+static int frame_setup(frame *fr, const bv_camera *cam, int rank, int size, bv_diag *d) {
+  const bv_scene *sc = fr->sc;
+  if ((fr->keep = bv__keep(fr->s, d)) == NULL)
+    return BV_ENOMEM; /* on every rank: bv__keep agrees */
+  int rc = setup_screen(fr, d);
+  if (rc == 0 && (setup_view(fr, cam) != 0 || bv__lod_setup(fr) != 0 || setup_kernel(fr) != 0 ||
+                  setup_schedule(fr) != 0))
+    rc = BV_ENOMEM;
+  if (rc == BV_ENOMEM)
+    rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u frame", sc->width, sc->height);
+  if (rc == 0) {
+    bv__tf_build(fr);
+    bv__cells_prepare(fr);
+    if (fr->lod.on)
+      bv__lod_cut(fr, cam);
+    else
+      bv__classify(fr);
+    bv__estimate(fr, cam, rank, size);
+  }
+  return bv_mpi_agree(bv_store_comm(fr->s), rc, d);
+}
+
+/* The shadow grid, the tile order (every rank holds every estimate; tiles
+ * go most expensive first), the tile lists of one rank, and the counter. */
+static int frame_schedule(frame *fr, const bv_camera *cam, int rank, int size, bv_diag *d) {
+  MPI_Comm comm = bv_store_comm(fr->s);
+  int rc = 0;
+  if (fr->light.shadows && (rc = bv__shadow_build(fr, cam, comm, rank, size, 0, d)) != 0) return rc;
+  if ((rc = bv__order_tiles(fr, comm, size)) != 0)
+    return bv_diag_set(d, rc, "sharing the tile estimates failed");
+  if (size == 1 && !fr->sc->walk_tiles && bv__tile_lists(fr, cam) != 0)
+    fr->screen.tl_off = fr->screen.tl_id = NULL;
+  return open_counter(fr, comm, rank, size, d);
+}
+
+/* After the workers: the other ranks' tiles are in rank 0's image once
+ * their puts are flushed (or their messages received) and every rank has
+ * passed the agreement; rank 0 then copies its image out. */
+static int frame_gather(frame *fr, int rank, float *rgba, float *depth, bv_diag *d) {
+  if (fr->sched.use_mpi) MPI_Win_unlock_all(fr->sched.counter);
+  const double tg = bv_now();
+  if (fr->sched.msg) bv__hostq_finish(fr);
+  if (fr->screen.imgwin_open) MPI_Win_flush_all(fr->screen.imgwin);
+  fr->count.comm_s += bv_now() - tg;
+  int rc = fr->sched.err;
+  if (rc) *d = fr->sched.err_diag;
+  if ((rc = bv_mpi_agree(bv_store_comm(fr->s), rc, d)) != 0 || rank != 0) return rc;
+  if (fr->screen.imgwin_open) MPI_Win_sync(fr->screen.imgwin);
+  const size_t n = (size_t)fr->sc->width * fr->sc->height;
+  for (size_t i = 0; i < n; i++) {
+    if (rgba) memcpy(rgba + 4 * i, fr->screen.img + NCH * i, 4 * sizeof(float));
+    if (depth) depth[i] = fr->screen.img[NCH * i + 4];
+  }
+  return 0;
+}
+
 int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera *cam, float *rgba,
                                 float *depth, bv_frame_stats *stats, int (*cancelled)(void *ctx),
                                 void *ctx, bv_diag *d) {
@@ -273,7 +335,6 @@ int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera
   int rc = check_scene(sc, d);
   if (rc != 0) return rc; /* the same scene on every rank: the same answer */
   const int rank = bv_store_rank(s), size = bv_store_size(s);
-  MPI_Comm comm = bv_store_comm(s);
   frame fr;
   memset(&fr, 0, sizeof fr);
   fr.s = s;
@@ -288,66 +349,14 @@ int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera
   pthread_mutex_init(&fr.count.lock, NULL);
   setup_vox(&fr);
   setup_light(&fr);
-
-  /* Set-up; every rank then agrees, so an error anywhere stops all. The
-   * kept state (collective when first made) and the image window
-   * (collective) come first, on every rank. */
-  if ((fr.keep = bv__keep(s, d)) == NULL) {
-    rc = BV_ENOMEM; /* on every rank: bv__keep agrees */
-    goto out;
-  }
-  rc = setup_screen(&fr, d);
-  if (rc == 0 && (setup_view(&fr, cam) != 0 || bv__lod_setup(&fr) != 0 || setup_kernel(&fr) != 0 ||
-                  setup_schedule(&fr) != 0))
-    rc = BV_ENOMEM;
-  if (rc == BV_ENOMEM)
-    rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u frame", sc->width, sc->height);
   bv_store_counters c0;
   bv_store_get_counters(s, &c0);
-  if (rc == 0) {
-    bv__tf_build(&fr);
-    bv__cells_prepare(&fr);
-    if (fr.lod.on)
-      bv__lod_cut(&fr, cam); /* levels chosen per brick: the octree's cut */
-    else
-      bv__classify(&fr);
-    bv__estimate(&fr, cam, rank, size);
-  }
-  if ((rc = bv_mpi_agree(comm, rc, d)) != 0) goto out;
-  if (fr.light.shadows && (rc = bv__shadow_build(&fr, cam, comm, rank, size, 0, d)) != 0) goto out;
-
-  /* Every rank holds every estimate; tiles go most expensive first. */
-  if ((rc = bv__order_tiles(&fr, comm, size)) != 0) {
-    rc = bv_diag_set(d, rc, "sharing the tile estimates failed");
-    goto out;
-  }
-  if (size == 1 && !sc->walk_tiles && bv__tile_lists(&fr, cam) != 0)
-    fr.screen.tl_off = fr.screen.tl_id = NULL;
-  if ((rc = open_counter(&fr, comm, rank, size, d)) != 0) goto out;
-
-  const int nthreads = bv__run_workers(&fr, cam);
-
-  if (fr.sched.use_mpi) MPI_Win_unlock_all(fr.sched.counter);
-  /* The other ranks' tiles are in rank 0's image once their puts are
-   * flushed (or their messages received) and every rank has passed the
-   * agreement below. */
-  const double tg = bv_now();
-  if (fr.sched.msg) bv__hostq_finish(&fr);
-  if (fr.screen.imgwin_open) MPI_Win_flush_all(fr.screen.imgwin);
-  fr.count.comm_s += bv_now() - tg;
-  rc = fr.sched.err;
-  if (rc) *d = fr.sched.err_diag;
-  if ((rc = bv_mpi_agree(comm, rc, d)) != 0) goto out;
-  if (rank == 0) {
-    if (fr.screen.imgwin_open) MPI_Win_sync(fr.screen.imgwin);
-    for (size_t i = 0; i < (size_t)sc->width * sc->height; i++) {
-      if (rgba) memcpy(rgba + 4 * i, fr.screen.img + NCH * i, 4 * sizeof(float));
-      if (depth) depth[i] = fr.screen.img[NCH * i + 4];
-    }
-  }
-  bv_progress();
-  if (stats) fill_stats(&fr, t_start, nthreads, &c0, stats);
-out:
+  rc = frame_setup(&fr, cam, rank, size, d);
+  if (rc == 0) rc = frame_schedule(&fr, cam, rank, size, d);
+  const int nthreads = rc == 0 ? bv__run_workers(&fr, cam) : 0;
+  if (rc == 0) rc = frame_gather(&fr, rank, rgba, depth, d);
+  if (rc == 0) bv_progress();
+  if (rc == 0 && stats) fill_stats(&fr, t_start, nthreads, &c0, stats);
   frame_free(&fr, rank);
   return rc;
 }
