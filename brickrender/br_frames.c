@@ -24,7 +24,7 @@ typedef struct run {
   const br_opts *o;
   bv_store *s;
   int size;
-  float *img;
+  float *img, *values; /* values: a slice's, for --float */
   cJSON *js, *frames;
   rank_stats *all;
   double total;
@@ -43,7 +43,8 @@ static void frame_path(const char *pattern, int n, char *out, size_t cap) {
   snprintf(out, cap, "%.*s%0*d%s", (int)(p - pattern), pattern, width, n, q + 1);
 }
 
-static int write_frame(const br_opts *o, int frame, const float *img, bv_diag *d) {
+static int write_frame(const br_opts *o, int frame, const float *img, const float *values,
+                       bv_diag *d) {
   char path[4096];
   frame_path(o->out, frame, path, sizeof path);
   uint32_t w = o->doc.sc.width, h = o->doc.sc.height;
@@ -52,7 +53,8 @@ static int write_frame(const br_opts *o, int frame, const float *img, bv_diag *d
   bv_rgb8_from_premul(img, (size_t)w * h, px); /* premultiplied: over black */
   int rc = bv_png_write(path, w, h, 3, px, d);
   free(px);
-  if (rc == 0 && o->npy) rc = bv_npy_write(o->npy, w, h, 4, img, d);
+  if (rc == 0 && o->npy)
+    rc = values ? bv_npy_write(o->npy, w, h, 1, values, d) : bv_npy_write(o->npy, w, h, 4, img, d);
   return rc;
 }
 
@@ -101,10 +103,17 @@ static void frame_json(run *r, int fi, const bv_frame_stats *st) {
 /* Renders frame fi and gathers its figures; rank 0 writes it. Collective. */
 static int one_frame(run *r, int fi, bv_diag *d) {
   const bv_header *h = bv_file_header(bv_store_file(r->s));
-  bv_camera cam;
-  bv_scene_doc_camera(&r->o->doc, h, fi, &cam);
   bv_frame_stats st;
-  int rc = bv_render_frame(r->s, &r->o->doc.sc, &cam, r->img, NULL, &st, d);
+  int rc;
+  if (r->o->doc.sc.slice.on) {
+    bv_slice_view view; /* in level 0's voxels, whichever level the store serves */
+    bv_scene_doc_slice_view(&r->o->doc, bv_file_header(bv_store_base(r->s)), &view);
+    rc = bv_render_slice(r->s, &r->o->doc.sc, &view, r->img, r->values, &st, d);
+  } else {
+    bv_camera cam;
+    bv_scene_doc_camera(&r->o->doc, h, fi, &cam);
+    rc = bv_render_frame(r->s, &r->o->doc.sc, &cam, r->img, NULL, &st, d);
+  }
   if (rc != 0) return rc;
   r->total += st.render_s;
   rank_stats mine = {st.render_s,
@@ -122,7 +131,8 @@ static int one_frame(run *r, int fi, bv_diag *d) {
                      (double)st.cache_hits};
   MPI_Gather(&mine, NSTAT, MPI_DOUBLE, r->all, NSTAT, MPI_DOUBLE, 0, MPI_COMM_WORLD);
   if (br_rank == 0) {
-    if (strchr(r->o->out, '%') || fi == r->o->doc.frames - 1) rc = write_frame(r->o, fi, r->img, d);
+    if (strchr(r->o->out, '%') || fi == r->o->doc.frames - 1)
+      rc = write_frame(r->o, fi, r->img, r->values, d);
     frame_json(r, fi, &st);
   }
   MPI_Bcast(&rc, 1, MPI_INT, 0, MPI_COMM_WORLD);
@@ -168,14 +178,16 @@ static int finish(run *r, br_node *nodes, bv_diag *d) {
 }
 
 int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_diag *d) {
-  run r = {o, s, size, NULL, NULL, NULL, NULL, 0};
+  run r = {o, s, size, NULL, NULL, NULL, NULL, NULL, 0};
   int rc = 0;
   if (br_rank == 0) {
     r.img = malloc((size_t)o->doc.sc.width * o->doc.sc.height * 4 * sizeof(float));
     r.js = cJSON_CreateObject();
     r.frames = r.js ? cJSON_AddArrayToObject(r.js, "frames") : NULL;
     r.all = malloc(sizeof *r.all * (size_t)size);
-    if (r.img == NULL || r.frames == NULL || r.all == NULL)
+    const int want_values = o->doc.sc.slice.on && o->npy;
+    if (want_values) r.values = malloc(sizeof *r.values * o->doc.sc.width * o->doc.sc.height);
+    if (r.img == NULL || r.frames == NULL || r.all == NULL || (want_values && r.values == NULL))
       rc = bv_diag_set(d, BV_ENOMEM, "out of memory for a %ux%u image", o->doc.sc.width,
                        o->doc.sc.height);
   }
@@ -187,5 +199,6 @@ int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_di
   cJSON_Delete(r.js);
   free(r.all);
   free(r.img);
+  free(r.values);
   return rc;
 }

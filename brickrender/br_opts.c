@@ -254,5 +254,7 @@ int br_opts_parse(int argc, char **argv, br_opts *o, bv_diag *d) {
   o->store = argv[optind];
   if (o->out == NULL && !o->serve) return br_fail("-o OUT.png is required (or --serve PORT)");
   if (o->token && !o->serve) return br_fail("--token needs --serve");
+  if (o->serve && o->doc.sc.slice.on)
+    return br_fail("--serve shows 3-D views; --slice and --slice-plane render pictures");
   return 0;
 }

@@ -88,3 +88,67 @@ void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_
     cam->target[a] += dv;
   }
 }
+
+static double dot3(const double a[3], const double b[3]) {
+  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static void unit3(double a[3]) {
+  const double n = sqrt(dot3(a, a));
+  for (int i = 0; i < 3; i++) a[i] /= n;
+}
+
+/* The slice's plane in world units: a point c on it, nearest the volume's
+ * centre, and its axes u (along the image's rows) and v (down its columns). */
+static void slice_plane(const bv_slice *sl, const bv_header *h, double c[3], double u[3],
+                        double v[3]) {
+  double mid[3], n[3];
+  for (int a = 0; a < 3; a++)
+    mid[a] = h->origin[a] + 0.5 * ((double)h->dims[a] - 1) * h->spacing[a];
+  if (sl->axis >= 0) { /* the other two axes in order */
+    const int a = sl->axis, au = a == 0 ? 1 : 0, av = a == 2 ? 1 : 2;
+    for (int i = 0; i < 3; i++) c[i] = mid[i], u[i] = i == au, v[i] = i == av;
+    c[a] = sl->world ? sl->pos : h->origin[a] + sl->pos * h->spacing[a];
+    return;
+  }
+  /* n . p = d in voxels: (n / spacing) . w = d + (n / spacing) . origin in world */
+  double dw = sl->plane[3];
+  for (int a = 0; a < 3; a++) {
+    n[a] = sl->plane[a] / h->spacing[a];
+    dw += n[a] * h->origin[a];
+  }
+  const double nn = dot3(n, n), t = (dw - dot3(n, mid)) / nn;
+  for (int a = 0; a < 3; a++) c[a] = mid[a] + t * n[a];
+  unit3(n);
+  const double ref[3] = {fabs(n[0]) < 0.9 ? 1 : 0, fabs(n[0]) < 0.9 ? 0 : 1, 0};
+  const double k = dot3(ref, n); /* world x (or y) projected onto the plane */
+  for (int a = 0; a < 3; a++) u[a] = ref[a] - k * n[a];
+  unit3(u);
+  v[0] = n[1] * u[2] - n[2] * u[1];
+  v[1] = n[2] * u[0] - n[0] * u[2];
+  v[2] = n[0] * u[1] - n[1] * u[0];
+}
+
+void bv_scene_doc_slice_view(const bv_scene_doc *doc, const bv_header *h, bv_slice_view *view) {
+  const bv_slice *sl = &doc->sc.slice;
+  double c[3], u[3], v[3], lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
+  slice_plane(sl, h, c, u, v);
+  for (int k = 0; k < 8; k++) { /* the volume's box seen along the plane's axes */
+    double q[3];
+    for (int a = 0; a < 3; a++)
+      q[a] = h->origin[a] + ((k >> a & 1) ? (double)h->dims[a] - 0.5 : -0.5) * h->spacing[a] - c[a];
+    lo[0] = fmin(lo[0], dot3(q, u)), hi[0] = fmax(hi[0], dot3(q, u));
+    lo[1] = fmin(lo[1], dot3(q, v)), hi[1] = fmax(hi[1], dot3(q, v));
+  }
+  const double W = doc->sc.width, H = doc->sc.height, zoom = sl->zoom > 0 ? sl->zoom : 1;
+  const double ps = fmax((hi[0] - lo[0]) / W, (hi[1] - lo[1]) / H) / zoom;
+  const double cu = 0.5 * (lo[0] + hi[0]) + doc->pan[0], cv = 0.5 * (lo[1] + hi[1]) - doc->pan[1];
+  for (int a = 0; a < 3; a++) {
+    const double w0 =
+        c[a] + (cu + (0.5 - 0.5 * W) * ps) * u[a] + (cv + (0.5 - 0.5 * H) * ps) * v[a];
+    view->o[a] = (w0 - h->origin[a]) / h->spacing[a];
+    view->du[a] = ps * u[a] / h->spacing[a];
+    view->dv[a] = ps * v[a] / h->spacing[a];
+  }
+  view->pixel = ps;
+}

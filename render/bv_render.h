@@ -75,6 +75,15 @@ int bv_render_frame(bv_store *s, const bv_scene *sc, const bv_camera *cam, float
 int bv_render_lod_levels(bv_store *s, const bv_scene *sc, const bv_camera *cam, uint8_t *levels,
                          bv_diag *d);
 
+/* Renders the scene's slice (sc->slice, placed by view: bv_scene_doc_slice_view)
+ * into rgba (width*height*4 floats, premultiplied: opaque inside the volume,
+ * zero outside) and, if values is not NULL, the sampled values (NaN
+ * outside). Collective; outputs on rank 0 only. stats (may be NULL): this
+ * rank's figures (bricks_at_level: the bricks it acquired, at the one level
+ * the slice samples). */
+int bv_render_slice(bv_store *s, const bv_scene *sc, const bv_slice_view *view, float *rgba,
+                    float *values, bv_frame_stats *stats, bv_diag *d);
+
 /* bv_render_frame that a newer input can make stale: each thread asks
  * cancelled(ctx) before each tile it takes (so within one tile's time), and
  * once it answers non-zero the rank renders no more tiles; the frame still

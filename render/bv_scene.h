@@ -95,6 +95,28 @@ typedef struct bv_isosurface {
   int rgb_set;
 } bv_isosurface;
 
+/* A slice instead of a 3-D view (off unless asked): a plane through the
+ * volume, each pixel the value at its point (the scene's filter: nearest or
+ * trilinear) at the level of detail whose voxel the pixel covers, shown in
+ * grey through a window (centre, width) or in the transfer function's
+ * colours. Axis-aligned planes ("slice": x=, y= or z= a position in voxels,
+ * or world units with world) show the other two axes in order, the first
+ * along the image's rows, the second down its columns (z=k is the array
+ * vol[k] of a C-ordered volume); an oblique plane (n . p = d in level 0's
+ * voxel coordinates) shows world x projected on it along the rows. The
+ * image shows the plane's extent over the volume, zoom times larger, moved
+ * by the scene's pan. */
+typedef struct bv_slice {
+  int on;
+  int axis;        /* 0, 1, 2; -1: the oblique plane */
+  double pos;      /* axis-aligned: the position as given */
+  int world;       /* pos in world units (else voxels of level 0) */
+  double plane[4]; /* oblique: nx, ny, nz, d */
+  int window_set;
+  double window[2]; /* centre, width: grey from centre - width / 2 to centre + width / 2 */
+  double zoom;
+} bv_slice;
+
 typedef struct bv_scene {
   uint32_t width, height;
   bv_mode mode;
@@ -144,6 +166,7 @@ typedef struct bv_scene {
   double lod_pixels;
   /* The time step rendered (0 for a store of one volume). */
   double time;
+  bv_slice slice;
 } bv_scene;
 
 /* Defaults: 512x512 DVR, the "balanced" quality, tile 32, skip on; the
@@ -228,6 +251,14 @@ int bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h, bv_diag *d);
  * bv_scene_doc_parse of it on the defaults gives the same picture. Not the
  * run's own fields (threads, frames, rotate, cache_mb). */
 char *bv_scene_doc_json(const bv_scene_doc *doc);
+
+/* Where a slice's pixels lie: pixel (i, j)'s centre at o + i du + j dv in
+ * level 0's voxel coordinates (bv_camera.c). */
+typedef struct bv_slice_view {
+  double o[3], du[3], dv[3];
+  double pixel; /* a pixel's size in world units */
+} bv_slice_view;
+void bv_scene_doc_slice_view(const bv_scene_doc *doc, const bv_header *h, bv_slice_view *v);
 
 /* The camera of frame i of the run (bv_camera.c). */
 void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_camera *cam);

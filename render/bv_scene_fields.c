@@ -369,6 +369,99 @@ static int text_tf(const bv_scene_doc *doc, const char *text, const char *label,
 
 static const bv_field_ops tf_ops = {check_tf, set_tf, put_tf, text_tf};
 
+/* "x=12", "y=3.5", "z=1200": an axis-aligned slice. */
+static int parse_slice(const char *t, int *axis, double *pos) {
+  if (t == NULL || (t[0] != 'x' && t[0] != 'y' && t[0] != 'z') || t[1] != '=') return -1;
+  char *end;
+  errno = 0;
+  *pos = strtod(t + 2, &end);
+  *axis = t[0] - 'x';
+  return end == t + 2 || *end || errno || !isfinite(*pos) ? -1 : 0;
+}
+
+static int check_slice(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
+  (void)f;
+  int a;
+  double v;
+  if (!cJSON_IsString(it) || parse_slice(it->valuestring, &a, &v) != 0)
+    return bv_diag_set(d, BV_EINVAL,
+                       "%s: field 'slice' must be x=, y= or z= a position, e.g. \"z=120\"", name);
+  return 0;
+}
+
+static int set_slice(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                     unsigned from, bv_diag *d) {
+  (void)f, (void)name, (void)from, (void)d;
+  bv_slice *sl = &doc->sc.slice;
+  sl->on = 1;
+  return parse_slice(it->valuestring, &sl->axis, &sl->pos);
+}
+
+static cJSON *put_slice(const bv_scene_doc *doc) {
+  const bv_slice *sl = &doc->sc.slice;
+  if (!sl->on || sl->axis < 0) return NULL;
+  char b[64];
+  snprintf(b, sizeof b, "%c=%.17g", "xyz"[sl->axis], sl -> pos);
+  return cJSON_CreateString(b);
+}
+
+static const bv_field_ops slice_ops = {check_slice, set_slice, put_slice, text_tf};
+
+static int check_plane(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
+  int rc = check_vec(f, it, name, d);
+  double n2 = 0;
+  for (int a = 0; rc == 0 && a < 3; a++) n2 += pow(cJSON_GetArrayItem(it, a)->valuedouble, 2);
+  return rc       ? rc
+         : n2 > 0 ? 0
+                  : bv_diag_set(d, BV_EINVAL, "%s: field 'slice_plane': the normal is zero", name);
+}
+
+static int set_plane(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                     unsigned from, bv_diag *d) {
+  doc->sc.slice.on = 1;
+  doc->sc.slice.axis = -1;
+  return set_vec(f, doc, it, name, from, d);
+}
+
+static int text_plane(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
+                      bv_diag *d) {
+  (void)doc;
+  return numbers_text(text, label, 4, out, d);
+}
+
+static cJSON *put_plane(const bv_scene_doc *doc) {
+  const bv_slice *sl = &doc->sc.slice;
+  return sl->on && sl->axis < 0 ? bv__json_exact_array(sl->plane, 4) : NULL;
+}
+
+static const bv_field_ops plane_ops = {check_plane, set_plane, put_plane, text_plane};
+
+static int check_window(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
+  int rc = check_vec(f, it, name, d);
+  if (rc == 0 && !(cJSON_GetArrayItem(it, 1)->valuedouble > 0))
+    rc = bv_diag_set(d, BV_EINVAL, "%s: field 'window': the width must be positive", name);
+  return rc;
+}
+
+static int set_window(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                      unsigned from, bv_diag *d) {
+  doc->sc.slice.window_set = 1;
+  return set_vec(f, doc, it, name, from, d);
+}
+
+static int text_window(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
+                       bv_diag *d) {
+  (void)doc;
+  return numbers_text(text, label, 2, out, d);
+}
+
+static cJSON *put_window(const bv_scene_doc *doc) {
+  const bv_slice *sl = &doc->sc.slice;
+  return sl->window_set ? bv__json_exact_array(sl->window, 2) : NULL;
+}
+
+static const bv_field_ops window_ops = {check_window, set_window, put_window, text_window};
+
 /* Scalars with a side effect. */
 static int set_iso(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
                    unsigned from, bv_diag *d) {
@@ -462,6 +555,11 @@ const bv_field bv__scene_fields[] = {
 {"lod", INT, 0, 15, 0, lod_names, I, D(lod), "auto", "lod", NULL, "auto|N", RUN, CHANGED, NULL, "levels of detail of a file with levels (bricktool build --levels): auto samples each brick at the coarsest level whose voxel spans at most --lod-pixels pixels; N: level N throughout. Opacity stays per level 0's voxel"},
 {"lod_pixels", NUM, 0, 1e6, 0, NULL, DBL, S(lod_pixels), "1", "lod-pixels", NULL, "P", ALL, CHANGED, NULL, "levels chosen per brick: the largest projected voxel in pixels (0: level 0 throughout)"},
 {"time", NUM, 0, 1e6, 0, NULL, DBL, S(time), "0", "time", NULL, "T", ALL, CHANGED, NULL, "the time step rendered, counted from 0 (a store of one volume has step 0 alone)"},
+{"slice", ANY, 0, 0, 0, NULL, NONE, 0, NULL, "slice", NULL, "x=|y=|z=POS", RUN, ALWAYS, &slice_ops, "render a slice instead of a 3-D view: the plane at POS along an axis (voxels of level 0; world units with --slice-world)"},
+{"slice_world", BOOL, 0, 0, 0, NULL, I, S(slice.world), "false", "slice-world", "true", NULL, RUN, CHANGED, NULL, "--slice's position in world units"},
+{"slice_plane", ANY, 4, 0, 0, NULL, NONE, S(slice.plane), NULL, "slice-plane", NULL, "nx,ny,nz,d", RUN, ALWAYS, &plane_ops, "render an oblique slice: the plane n.p = d (voxel coordinates of level 0)"},
+{"window", ANY, 2, 0, 0, NULL, NONE, S(slice.window), NULL, "window", NULL, "C,W", RUN, ALWAYS, &window_ops, "slices in grey from C - W/2 to C + W/2 (default: the transfer function's colours)"},
+{"zoom", NUM, 0, 1e6, 1, NULL, DBL, S(slice.zoom), "1", "zoom", NULL, "Z", RUN, CHANGED, NULL, "slices: magnification of the plane's extent over the volume"},
 {"tf", ANY, 0, 0, 0, NULL, NONE, 0, NULL, "tf", NULL, "FILE", ALL, ALWAYS, &tf_ops, "transfer function (project JSON or ParaView colour map; default: from the store's histogram)"},
 };
 const int bv__scene_nfields = (int)(sizeof bv__scene_fields / sizeof bv__scene_fields[0]);

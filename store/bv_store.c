@@ -17,6 +17,7 @@
 #define BV_MAP_ALIGN (2u << 20) /* a huge page of x86-64 and arm64 (4 KiB base pages) */
 
 const bv_file *bv_store_file(const bv_store *s) { return s->f; }
+const bv_file *bv_store_base(const bv_store *s) { return s->base; }
 uint32_t bv_store_level(const bv_store *s) { return s->opt.level; }
 int bv_store_rank(const bv_store *s) { return s->rank; }
 MPI_Comm bv_store_comm(const bv_store *s) { return s->comm; }

@@ -109,6 +109,8 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
 void bv_store_close(bv_store *s);
 
 const bv_file *bv_store_file(const bv_store *s);
+/* The whole file, level 0 (the same as bv_store_file unless the store serves a coarser level). */
+const bv_file *bv_store_base(const bv_store *s);
 /* The level of detail the store serves (bv_store_options.level); its
  * bv_store_file is that level (bv_file_level). */
 uint32_t bv_store_level(const bv_store *s);
