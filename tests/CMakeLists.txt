@@ -191,6 +191,13 @@ set_tests_properties(test_view_browser PROPERTIES TIMEOUT 300 FIXTURES_REQUIRED 
 foreach(part mpi cli faults viewer slurm)
   add_test(NAME test_nodes_${part}
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_nodes.sh ${part} ${PROJECT_BINARY_DIR})
+  # Under the sanitizers (CI's second pass, several times slower) the node
+  # layouts are 2 nodes of 1 rank and 2 nodes of 2 ranks; the Release pass
+  # runs all four.
+  set(bv_nodes_env "${BV_MPI_ENV};MPIEXEC=${MPIEXEC_EXECUTABLE}")
+  if(BV_ENABLE_ASAN)
+    list(APPEND bv_nodes_env "NODES_CONFIGS=2,1 2,2")
+  endif()
   set_tests_properties(test_nodes_${part} PROPERTIES TIMEOUT 400 PROCESSORS 2 SKIP_RETURN_CODE 77
-    RESOURCE_LOCK simnodes ENVIRONMENT "${BV_MPI_ENV};MPIEXEC=${MPIEXEC_EXECUTABLE}")
+    RESOURCE_LOCK simnodes ENVIRONMENT "${bv_nodes_env}")
 endforeach()
