@@ -44,7 +44,6 @@ uint32_t bv_levels_auto(const uint64_t dims[3], uint32_t brick) {
  * writer, on a thread of its own, takes through stage_slices. Either side
  * failing ends the other: the producer's push and the consumer's take
  * return an error instead of waiting. */
-#define STAGE_QUEUE 4
 
 typedef struct stage {
   uint32_t l;
@@ -53,10 +52,12 @@ typedef struct stage {
   uint64_t nx, ny, nz; /* the level below */
   uint64_t mx, my, mz; /* this level */
   size_t in_slice, out_slice;
-  unsigned char *even;  /* the level below's pending slice 2z */
-  unsigned char *queue; /* STAGE_QUEUE slices; slice z in slot z % STAGE_QUEUE */
-  unsigned char *last;  /* the slice taken last, for the writer's repeat of the border */
-  uint64_t head, tail;  /* slices taken, made */
+  unsigned char *even;          /* the level below's pending slice 2z, when it was not kept */
+  const unsigned char *even_at; /* where that slice is */
+  unsigned char *queue;         /* nq slices; slice z in slot z % nq */
+  uint64_t nq;
+  unsigned char *last; /* the slice taken last, for the writer's repeat of the border */
+  uint64_t head, tail; /* slices taken, made */
   int up_failed, down_failed;
   int stopped_above; /* a push failed: this level's writer had failed (the producer's error) */
   int failed_below;  /* a take failed: the level below had failed (this writer's error) */
@@ -74,29 +75,77 @@ typedef struct stage {
   int started;
 } stage;
 
-/* Out slice y of the new level from rows of the slices a and b below (b
+/* Output row y of the new level from the rows of slices a and b below (b
  * the slice after a, or a again at an odd end): each voxel the mean of its
  * 2x2x2 children, a coordinate past the edge repeating its neighbour;
- * integers rounded to nearest with ties up, floor(mean + 1/2). */
-#define DEFINE_REDUCE(NAME, T, ACC, ROUND)                                                         \
-  static void NAME(const stage *sg, const void *av, const void *bv, void *ov) {                    \
-    const T *a = av, *b = bv;                                                                      \
-    T *o = ov;                                                                                     \
-    for (uint64_t y = 0; y < sg->my; y++) {                                                        \
-      const uint64_t y0 = 2 * y, y1 = 2 * y + 1 < sg->ny ? 2 * y + 1 : sg->ny - 1;                 \
-      const T *r[4] = {a + y0 * sg->nx, a + y1 * sg->nx, b + y0 * sg->nx, b + y1 * sg->nx};        \
-      for (uint64_t x = 0; x < sg->mx; x++) {                                                      \
-        const uint64_t c0 = 2 * x, c1 = 2 * x + 1 < sg->nx ? 2 * x + 1 : sg->nx - 1;               \
-        ACC s = 0;                                                                                 \
-        for (int k = 0; k < 4; k++) s += (ACC)r[k][c0] + (ACC)r[k][c1];                            \
-        o[y * sg->mx + x] = ROUND;                                                                 \
-      }                                                                                            \
-    }                                                                                              \
+ * integers rounded to nearest with ties up, floor(mean + 1/2). The columns
+ * whose children all lie inside go through a loop of plain sums the
+ * compiler vectorizes; the last, at an odd width, repeats its edge. */
+#define REDUCE_INLINE static inline __attribute__((always_inline))
+
+REDUCE_INLINE double voxel_at(const void *p, int type, uint64_t i) {
+  switch (type) {
+  case BV_TYPE_U8: return ((const uint8_t *)p)[i];
+  case BV_TYPE_U16: return ((const uint16_t *)p)[i];
+  case BV_TYPE_I16: return ((const int16_t *)p)[i];
+  default: return ((const float *)p)[i];
   }
-DEFINE_REDUCE(reduce_u8, uint8_t, int32_t, (uint8_t)((s + 4) >> 3))
-DEFINE_REDUCE(reduce_u16, uint16_t, int32_t, (uint16_t)((s + 4) >> 3))
-DEFINE_REDUCE(reduce_i16, int16_t, int32_t, (int16_t)((s + 4) >> 3)) /* >> 3 floors negatives too */
-DEFINE_REDUCE(reduce_f32, float, double, (float)(s / 8))
+}
+
+REDUCE_INLINE void store_mean(void *o, int type, uint64_t i, double s) {
+  switch (type) { /* s: the sum of eight, exact for the integer types */
+  case BV_TYPE_U8: ((uint8_t *)o)[i] = (uint8_t)(((int32_t)s + 4) >> 3); break;
+  case BV_TYPE_U16: ((uint16_t *)o)[i] = (uint16_t)(((int32_t)s + 4) >> 3); break;
+  case BV_TYPE_I16:
+    ((int16_t *)o)[i] = (int16_t)(((int32_t)s + 4) >> 3);
+    break; /* floors negatives too */
+  default: ((float *)o)[i] = (float)(s / 8); break;
+  }
+}
+
+/* The interior columns of row y for u8: sums in 16 bits, which the
+ * compiler vectorizes. */
+static void reduce_row_u8(const uint8_t *const r[4], uint8_t *o, uint64_t n) {
+  for (uint64_t x = 0; x < n; x++) {
+    uint16_t s = 4;
+    for (int k = 0; k < 4; k++) s = (uint16_t)(s + r[k][2 * x] + r[k][2 * x + 1]);
+    o[x] = (uint8_t)(s >> 3);
+  }
+}
+
+REDUCE_INLINE void reduce_slice(const stage *sg, const void *a, const void *b, void *o, int type) {
+  const unsigned ts = sg->ts;
+  const uint64_t inner = sg->nx / 2; /* columns whose two children both exist */
+  for (uint64_t y = 0; y < sg->my; y++) {
+    const uint64_t y0 = 2 * y, y1 = 2 * y + 1 < sg->ny ? 2 * y + 1 : sg->ny - 1;
+    const uint64_t rows[4] = {y0 * sg->nx, y1 * sg->nx, y0 * sg->nx, y1 * sg->nx};
+    const void *src[4] = {a, a, b, b};
+    uint64_t x = 0;
+    if (type == BV_TYPE_U8) {
+      const uint8_t *r[4];
+      for (int k = 0; k < 4; k++) r[k] = (const uint8_t *)src[k] + rows[k];
+      reduce_row_u8(r, (uint8_t *)o + y * sg->mx, inner);
+      x = inner;
+    }
+    for (; x < sg->mx; x++) {
+      const uint64_t c0 = 2 * x, c1 = 2 * x + 1 < sg->nx ? 2 * x + 1 : sg->nx - 1;
+      double s = 0;
+      for (int k = 0; k < 4; k++)
+        s += voxel_at(src[k], type, rows[k] + c0) + voxel_at(src[k], type, rows[k] + c1);
+      store_mean(o, type, y * sg->mx + x, s);
+    }
+  }
+  (void)ts;
+}
+
+static void reduce(const stage *sg, const void *a, const void *b, void *o) {
+  switch (sg->type) { /* one copy per type: the branches on it fold away */
+  case BV_TYPE_U8: reduce_slice(sg, a, b, o, BV_TYPE_U8); break;
+  case BV_TYPE_U16: reduce_slice(sg, a, b, o, BV_TYPE_U16); break;
+  case BV_TYPE_I16: reduce_slice(sg, a, b, o, BV_TYPE_I16); break;
+  default: reduce_slice(sg, a, b, o, BV_TYPE_F32); break;
+  }
+}
 
 static void stage_fail(stage *sg, int up) {
   pthread_mutex_lock(&sg->m);
@@ -109,16 +158,20 @@ static void stage_fail(stage *sg, int up) {
 }
 
 /* The level below's slice z (in order). */
-static int stage_push(void *ctx, uint64_t z, const unsigned char *v, bv_diag *d) {
+static int stage_push(void *ctx, uint64_t z, const unsigned char *v, int kept, bv_diag *d) {
   stage *sg = ctx;
-  const unsigned char *a;
-  if (z % 2 == 0 && z + 1 < sg->nz) { /* wait for its pair */
-    memcpy(sg->even, v, sg->in_slice);
+  if (z % 2 == 0 && z + 1 < sg->nz) { /* wait for its pair: kept where it is, or copied */
+    if (kept) {
+      sg->even_at = v;
+    } else {
+      memcpy(sg->even, v, sg->in_slice);
+      sg->even_at = sg->even;
+    }
     return 0;
   }
-  a = z % 2 == 0 ? v : sg->even;
+  const unsigned char *a = z % 2 == 0 ? v : sg->even_at;
   pthread_mutex_lock(&sg->m);
-  while (sg->tail - sg->head >= STAGE_QUEUE && !sg->down_failed) pthread_cond_wait(&sg->cv, &sg->m);
+  while (sg->tail - sg->head >= sg->nq && !sg->down_failed) pthread_cond_wait(&sg->cv, &sg->m);
   const int failed = sg->down_failed;
   pthread_mutex_unlock(&sg->m);
   if (failed) {
@@ -126,13 +179,8 @@ static int stage_push(void *ctx, uint64_t z, const unsigned char *v, bv_diag *d)
     return bv_diag_set(d, BV_EIO, "stopped: level of detail %u failed", sg->l);
   }
   unsigned char *o =
-      sg->queue + (sg->tail % STAGE_QUEUE) * sg->out_slice; /* a free slot: only we fill it */
-  switch (sg->type) {
-  case BV_TYPE_U8: reduce_u8(sg, a, v, o); break;
-  case BV_TYPE_U16: reduce_u16(sg, a, v, o); break;
-  case BV_TYPE_I16: reduce_i16(sg, a, v, o); break;
-  default: reduce_f32(sg, a, v, o); break;
-  }
+      sg->queue + (sg->tail % sg->nq) * sg->out_slice; /* a free slot: only we fill it */
+  reduce(sg, a, v, o);
   pthread_mutex_lock(&sg->m);
   sg->tail++;
   pthread_cond_broadcast(&sg->cv);
@@ -161,7 +209,7 @@ static int stage_slices(void *ctx, uint64_t z0, uint64_t n, void *dst, bv_diag *
       sg->failed_below = 1;
       return bv_diag_set(d, BV_EIO, "level of detail %u: the level below failed", sg->l);
     }
-    memcpy(o, sg->queue + (z % STAGE_QUEUE) * sg->out_slice, sg->out_slice);
+    memcpy(o, sg->queue + (z % sg->nq) * sg->out_slice, sg->out_slice);
     memcpy(sg->last, o, sg->out_slice);
     pthread_mutex_lock(&sg->m);
     sg->head++;
@@ -183,27 +231,21 @@ static void *stage_run(void *arg) {
 
 /* ---- joining the levels ---- */
 
+/* n bytes of in at from to out at to, through a buffer of 8 MiB: on tmpfs
+ * copy_file_range splices page by page and took four times as long
+ * (bench/RESULTS.md, "Building levels of detail"). */
 static int copy_range(int in, uint64_t from, int out, uint64_t to, uint64_t n) {
   static const size_t chunk = 8u << 20;
-  unsigned char *buf = NULL;
-  while (n > 0) {
-    loff_t a = (loff_t)from, b = (loff_t)to;
-    ssize_t k = copy_file_range(in, &a, out, &b, n < (1u << 30) ? n : (1u << 30), 0);
-    if (k <= 0) { /* not supported here: by hand */
-      if (buf == NULL && (buf = malloc(chunk)) == NULL) return BV_ENOMEM;
-      size_t m = n < chunk ? (size_t)n : chunk;
-      if (bv_pread_full(in, buf, m, from) != 0 || bv_pwrite_full(out, buf, m, to) != 0) {
-        free(buf);
-        return BV_EIO;
-      }
-      k = (ssize_t)m;
-    }
-    from += (uint64_t)k;
-    to += (uint64_t)k;
-    n -= (uint64_t)k;
+  unsigned char *buf = malloc(n < chunk ? (size_t)n : chunk);
+  if (buf == NULL) return BV_ENOMEM;
+  int rc = 0;
+  while (rc == 0 && n > 0) {
+    const size_t m = n < chunk ? (size_t)n : chunk;
+    if (bv_pread_full(in, buf, m, from) != 0 || bv_pwrite_full(out, buf, m, to) != 0) rc = BV_EIO;
+    from += m, to += m, n -= m;
   }
   free(buf);
-  return 0;
+  return rc;
 }
 
 /* Appends level l (the version 1 file at path) to the file fd whose content
@@ -281,12 +323,15 @@ static int stage_init(stage *sg, uint32_t l, uint32_t L, const bv_build_params *
   g->in_slice = (size_t)(g->nx * g->ny * ts);
   g->out_slice = (size_t)(g->mx * g->my * ts);
   g->even = malloc(g->in_slice);
-  g->queue = malloc(STAGE_QUEUE * g->out_slice);
+  g->nq = 4; /* measured: a whole layer's worth (B + 4) made the build slower on 2 cores */
+  g->queue = malloc(g->nq * g->out_slice);
   g->last = malloc(g->out_slice);
   pthread_mutex_init(&g->m, NULL);
   pthread_cond_init(&g->cv, NULL);
   g->next = l + 1 < L ? &sg[l + 1] : NULL;
   g->q = *p;
+  g->q.threads =
+      1; /* an eighth of the level below's work: one worker, so that level 0's keep the cores */
   g->q.view = NULL;
   g->q.progress = NULL;
   memcpy(g->q.dims, dims, sizeof g->q.dims);

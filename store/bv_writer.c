@@ -540,7 +540,9 @@ int bv__w_load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *
   for (uint64_t s = 0; s < b->E && rc == 0; s++) {
     const int64_t z = z0 + (int64_t)s;
     if (z < 0 || (uint64_t)z >= b->nz || (uint64_t)z < b->tee_next) continue;
-    rc = b->tee->slice(b->tee->ctx, (uint64_t)z, b->sp[s], d);
+    /* The layer's slices stay in place until the next layer's load, and z + 1,
+     * if there is one, is handed on in this call unless z is its last. */
+    rc = b->tee->slice(b->tee->ctx, (uint64_t)z, b->sp[s], s + 1 < b->E, d);
     b->tee_next = (uint64_t)z + 1;
   }
   return rc;

@@ -8,8 +8,10 @@
 /* What one level's writer hands on, and how it is fed (NULL: nothing). */
 typedef struct bv__level_tee {
   /* The main pass's slices, each once in order z = 0 .. nz - 1, as read
-   * (v: nx * ny voxels); non-zero stops the build with that error. */
-  int (*slice)(void *ctx, uint64_t z, const unsigned char *v, bv_diag *d);
+   * (v: nx * ny voxels); kept: v stays valid until the next slice has been
+   * handed on (else only during the call). Non-zero stops the build with
+   * that error. */
+  int (*slice)(void *ctx, uint64_t z, const unsigned char *v, int kept, bv_diag *d);
   void *ctx;
   /* A level made from the one below as it streams: its slices come once, so
    * no scan pass (payloads go through the spill file whatever the codec;
