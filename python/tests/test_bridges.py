@@ -92,3 +92,24 @@ def test_zarr_export_refuses_and_leaves_nothing(store, tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2 and "bad.bv" in r.stderr
     assert not os.path.exists(out2) and not os.path.exists(out2 + ".partial")
+
+
+@pytest.mark.parametrize("codec", ["zstd", "blosc", "none"])
+def test_zarr_export_read_by_zarrita(store, codec, tmp_path):
+    """npm's zarrita in node (tests/browser: scripts/install_browser_test.sh)
+    reads the export: the same values as bricktool extract, the metadata NGFF
+    readers expect."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    script = os.path.join(here, "..", "..", "tests", "browser", "read_zarr.mjs")
+    out = str(tmp_path / "x.zarr")
+    with brickvol.open(store["bv"]) as f:
+        f.export_zarr(out, codec=codec)
+    r = subprocess.run(["node", script, out, str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout)
+    assert got["multiscales"]["version"] == "0.4"
+    for l, a in enumerate(got["arrays"]):
+        want = store["levels"][l]
+        assert a["shape"] == list(want.shape) and a["chunks"] == [16, 16, 16] and a["dtype"] == "uint16"
+        data = np.fromfile(str(tmp_path / f"{a['path']}.raw"), dtype="<u2").reshape(want.shape)
+        assert np.array_equal(data, want)
