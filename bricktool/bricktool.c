@@ -433,7 +433,7 @@ static int build_option(int c, char **argv, build_opts *o) {
     o->format = optarg;
     for (const char *const *f = bv_source_formats(); *f; f++)
       if (!strcmp(*f, optarg)) return 0;
-    return fail("--format '%s': expected nrrd, nifti, tiff, hdf5, mrc or raw", optarg);
+    return fail("--format '%s': expected nrrd, nifti, tiff, hdf5, mrc, zarr or raw", optarg);
   case 'A': o->sattr = optarg; return 0;
   case 'V': return parse_levels(optarg, &p->levels) ? EXIT_USAGE : 0;
   case 'b':

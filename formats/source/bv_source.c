@@ -358,9 +358,9 @@ int bv__stream_slices(bv_stream *st, const bv_source *s, bv_elem e, double scale
 
 /* ---- detection ---- */
 
-static const bv_source_format *const formats[] = {&bv__nrrd_format, &bv__nifti_format,
-                                                  &bv__tiff_format, &bv__hdf5_format,
-                                                  &bv__mrc_format,  &bv__rawname_format};
+static const bv_source_format *const formats[] = {
+    &bv__nrrd_format, &bv__nifti_format, &bv__tiff_format,   &bv__hdf5_format,
+    &bv__mrc_format,  &bv__zarr_format,  &bv__rawname_format};
 
 const char *bv_source_magic(const unsigned char *h, size_t n) {
   if (n >= 8 && memcmp(h, "BRICKVOL", 8) == 0) return "brickvol";
@@ -394,6 +394,7 @@ static const char *name_format(const char *path) {
   if (bv__ends_with(path, ".mrc") || bv__ends_with(path, ".map") || bv__ends_with(path, ".ccp4") ||
       bv__ends_with(path, ".mrcs"))
     return "mrc";
+  if (bv__ends_with(path, ".zarr") || bv__ends_with(path, ".zarr/")) return "zarr";
   if (bv__ends_with(path, ".raw")) return "raw";
   if (bv__ends_with(path, ".vdb")) return "openvdb";
   return NULL;
@@ -424,6 +425,16 @@ static int name_input(const char *path, int rc, bv_diag *d) {
     bv_diag_set(d, rc, "%s: %s", path, m);
   }
   return rc;
+}
+
+/* Whether directory dir is a Zarr array or group (its .zarray or .zgroup). */
+static int has_zarr_metadata(const char *dir) {
+  char p[4200];
+  struct stat st;
+  snprintf(p, sizeof p, "%s/.zarray", dir);
+  if (stat(p, &st) == 0) return 1;
+  snprintf(p, sizeof p, "%s/.zgroup", dir);
+  return stat(p, &st) == 0;
 }
 
 int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, bv_diag *d) {
@@ -460,7 +471,7 @@ int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, b
     want = magic ? magic : by_name_fmt;
     struct stat ds;
     if (want == NULL && stat(f, &ds) == 0 && S_ISDIR(ds.st_mode))
-      want = "tiff"; /* a stack, a file a page */
+      want = has_zarr_metadata(f) ? "zarr" : "tiff"; /* a Zarr store, or a stack of pages */
     if (want && !strcmp(want, "nifti") && !magic && !bv__ends_with(path, ".gz") &&
         !bv__ends_with(path, ".hdr") && !bv__ends_with(path, ".img"))
       return bv_diag_set(d, BV_EFORMAT,

@@ -7,7 +7,8 @@
 #include "bv_raw.h"
 #include "bv_source_internal.h"
 
-static const char *const format_names[] = {"nrrd", "nifti", "tiff", "hdf5", "mrc", "raw", NULL};
+static const char *const format_names[] = {"nrrd", "nifti", "tiff", "hdf5",
+                                           "mrc",  "zarr",  "raw",  NULL};
 
 const char *const *bv_source_formats(void) { return format_names; }
 

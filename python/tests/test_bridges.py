@@ -113,3 +113,81 @@ def test_zarr_export_read_by_zarrita(store, codec, tmp_path):
         assert a["shape"] == list(want.shape) and a["chunks"] == [16, 16, 16] and a["dtype"] == "uint16"
         data = np.fromfile(str(tmp_path / f"{a['path']}.raw"), dtype="<u2").reshape(want.shape)
         assert np.array_equal(data, want)
+
+
+def build_zarr(src, out, *flags):
+    return subprocess.run([BT, "build", src, "-o", out, "--quiet"] + list(flags),
+                          capture_output=True, text=True)
+
+
+def extract(bv, out):
+    subprocess.run([BT, "extract", bv, "-o", out], check=True)
+
+
+def test_zarr_round_trip_loses_nothing(store, tmp_path):
+    """export, then bricktool build of the export: the same voxels, spacing and origin."""
+    z, bv, raw = str(tmp_path / "a.zarr"), str(tmp_path / "a.bv"), str(tmp_path / "a.raw")
+    with brickvol.open(store["bv"]) as f:
+        f.export_zarr(z, codec="blosc")
+    r = build_zarr(z, bv, "--brick", "16")
+    assert r.returncode == 0, r.stderr
+    extract(bv, raw)
+    assert np.array_equal(np.fromfile(raw, dtype="<u2").reshape(37, 45, 70), store["data"])
+    with brickvol.open(bv) as g:
+        assert g.spacing == (0.5, 0.5, 2.0) and g.origin == (10.0, -4.0, 3.0)
+
+
+@pytest.mark.parametrize("dtype,codec", [("<u2", "zstd"), (">f8", "blosc"), ("|i1", None),
+                                         ("<i2", "blosc")])
+def test_zarr_arrays_from_python_zarr(tmp_path, dtype, codec):
+    """Arrays python3-zarr writes (not through brickvol): odd chunks that do not
+    divide the shape, an absent chunk (the fill value), both byte orders."""
+    import numcodecs
+    rng = np.random.default_rng(7)
+    a = (rng.random((23, 19, 31)) * 100 - (50 if dtype[1] in "if" else 0)).astype(dtype)
+    comp = {"zstd": numcodecs.Zstd(), "blosc": numcodecs.Blosc(), None: None}[codec]
+    z = str(tmp_path / "b.zarr")
+    arr = zarr.open_array(z, mode="w", shape=a.shape, chunks=(7, 11, 13), dtype=dtype,
+                          compressor=comp, fill_value=5)
+    arr[...] = a
+    os.remove(os.path.join(z, "1.0.1"))  # the store no longer holds it: the fill value there
+    a[7:14, 0:11, 13:26] = 5
+    bv, raw = str(tmp_path / "b.bv"), str(tmp_path / "b.raw")
+    r = build_zarr(z, bv, "--brick", "16")
+    assert r.returncode == 0, r.stderr
+    extract(bv, raw)
+    want = a.astype({"|i1": "<i2", ">f8": "<f4"}.get(dtype, dtype.replace(">", "<")))
+    got = np.fromfile(raw, dtype=want.dtype).reshape(a.shape)
+    assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("edit,message", [
+    ({"order": "F"}, "order must be C"),
+    ({"filters": [{"id": "delta", "dtype": "<u2"}]}, "filters are not supported"),
+    ({"compressor": {"id": "lzma"}}, "compressor 'lzma'"),
+    ({"dtype": "<c8"}, "dtype <c8"),
+    ({"shape": [4, 4]}, "must be 3-D"),
+])
+def test_zarr_refused(tmp_path, edit, message):
+    z = str(tmp_path / "c.zarr")
+    zarr.open_array(z, mode="w", shape=(4, 4, 4), chunks=(4, 4, 4), dtype="<u2")[...] = 1
+    meta = json.load(open(os.path.join(z, ".zarray")))
+    meta.update(edit)
+    json.dump(meta, open(os.path.join(z, ".zarray"), "w"))
+    out = str(tmp_path / "c.bv")
+    r = build_zarr(z, out)
+    assert r.returncode == 2 and message in r.stderr and "c.zarr" in r.stderr, r.stderr
+    assert not os.path.exists(out)
+
+
+def test_zarr_damaged_chunk_is_named(tmp_path):
+    z = str(tmp_path / "d.zarr")
+    import numcodecs
+    zarr.open_array(z, mode="w", shape=(8, 8, 8), chunks=(4, 8, 8), dtype="<u2",
+                    compressor=numcodecs.Zstd())[...] = 3
+    with open(os.path.join(z, "1.0.0"), "r+b") as fh:
+        fh.truncate(9)
+    out = str(tmp_path / "d.bv")
+    r = build_zarr(z, out)
+    assert r.returncode == 2 and "1.0.0" in r.stderr and "does not decode" in r.stderr, r.stderr
+    assert not os.path.exists(out)
