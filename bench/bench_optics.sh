@@ -5,7 +5,7 @@
 # shaded + shadows, adaptive (--adaptive, with its largest pixel error
 # against the fixed step, both in double precision), and VTK 9.1's
 # vtkFixedPointVolumeRayCastMapper with ShadeOn() on the same scene
-# (bench_vtk.py; needs python3-vtk9 and xvfb). Median seconds per frame over
+# (bench_vtk.py; needs python3-vtk9, or the VTK of python3-paraview, which conflicts with it and which scripts/deps.sh installs; and xvfb). Median seconds per frame over
 # a FRAMES-frame rotation (default 12) at 5 degrees, frame 0 excluded.
 set -euo pipefail
 BUILD=${1:-build}

@@ -9,7 +9,8 @@
 # (default 72) at 5 degrees, frame 0 excluded. brickrender runs on one rank
 # with 2 threads, on stores of 32^3 bricks and of 64^3 bricks (the default);
 # the ratio columns are VTK's time over brickrender's. Last, brickrender
-# alone on a 1024^3 store at 1024^2 (12 frames). Needs Debian's python3-vtk9
+# alone on a 1024^3 store at 1024^2 (12 frames). Needs Debian's python3-vtk9 or python3-paraview (its VTK
+# has every class bench_vtk.py uses; the two packages conflict and scripts/deps.sh installs the latter)
 # and xvfb.
 set -euo pipefail
 BUILD=${1:-build}

@@ -13,7 +13,7 @@
 # (VTK's). Both references are printed, each renderer's error against its
 # own convention is the figure that counts. brickrender's error is taken
 # from its float image (--float) and from that image rounded to 8 bits as a
-# PNG would be. Needs Debian's python3-vtk9 and xvfb.
+# PNG would be. Needs Debian's python3-vtk9 or python3-paraview's VTK, and xvfb.
 set -euo pipefail
 BUILD=${1:-build}
 HERE=$(cd "$(dirname "$0")" && pwd)

@@ -145,8 +145,8 @@ if(NOT BV_PYTHON3)
 endif()
 add_test(NAME test_python_reader
          COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/python/tests)
-set_tests_properties(test_python_reader PROPERTIES TIMEOUT 300
-  ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/python;BRICKTOOL=$<TARGET_FILE:bricktool>;BV_FUZZ_DIR=${CMAKE_CURRENT_SOURCE_DIR}/fuzz;PYTHONDONTWRITEBYTECODE=1")
+set_tests_properties(test_python_reader PROPERTIES TIMEOUT 300 PROCESSORS 2
+  ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR}/python;BRICKTOOL=$<TARGET_FILE:bricktool>;BV_FUZZ_DIR=${CMAKE_CURRENT_SOURCE_DIR}/fuzz;PYTHONDONTWRITEBYTECODE=1;MPIEXEC=${MPIEXEC_EXECUTABLE};${BV_MPI_ENV}")
 
 # Users' formats: bricktool build against each format's own Python library.
 set(BV_SHARED_DATA ${PROJECT_SOURCE_DIR}/../shared/data)
