@@ -3,7 +3,8 @@
 (vtkFixedPointVolumeRayCastMapper, 2 threads) on the same volume, image size,
 camera and transfer function as brickrender in bench_vtk.sh: median seconds
 per frame over a rotation of FRAMES frames at 5 degrees (frame 0 excluded).
-Run under xvfb-run with Debian's python3 (python3-vtk9)."""
+Run under xvfb-run with Debian's python3 (python3-vtk9, or the VTK python3-paraview
+brings, measured to run this unchanged)."""
 import json, sys, time
 
 import vtk_common
