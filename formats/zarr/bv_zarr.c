@@ -206,8 +206,21 @@ static int zarr_open(bv_source *s, const char *path, const bv_source_opts *o, bv
   i->data_files = (z->shape[0] + z->chunk[0] - 1) / z->chunk[0] *
                   ((z->shape[1] + z->chunk[1] - 1) / z->chunk[1]) *
                   ((z->shape[2] + z->chunk[2] - 1) / z->chunk[2]);
-  const size_t es = bv__elem_size(z->elem), cbytes = z->chunk[0] * z->chunk[1] * z->chunk[2] * es;
-  z->layer = malloc(z->chunk[0] * z->shape[1] * z->shape[2] * es);
+  const uint64_t es = bv__elem_size(z->elem);
+  for (int a = 0; a < 3; a++) /* a chunk larger than the array holds only the array */
+    if (z->chunk[a] > (uint64_t)1 << 20)
+      return bv_diag_set(d, BV_EUNSUPPORTED,
+                         "%s/.zarray: chunks of %llu along an axis (at most 2^20)", z->dir,
+                         (unsigned long long)z->chunk[a]);
+  const uint64_t cbytes = z->chunk[0] * z->chunk[1] * z->chunk[2] * es;
+  const uint64_t lbytes = z->chunk[0] * z->shape[1] * z->shape[2] * es;
+  if (cbytes > ((uint64_t)1 << 30) || lbytes > ((uint64_t)4 << 30))
+    return bv_diag_set(
+        d, BV_EUNSUPPORTED,
+        "%s/.zarray: a chunk of %llu bytes or a layer of chunks of %llu bytes is over "
+        "brickvol's limits (1 GiB, 4 GiB)",
+        z->dir, (unsigned long long)cbytes, (unsigned long long)lbytes);
+  z->layer = malloc(lbytes);
   z->raw = malloc(cbytes);
   if (z->layer == NULL || z->raw == NULL)
     return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a layer of chunks", path);

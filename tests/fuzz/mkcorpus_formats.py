@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """mkcorpus_formats.py - writes the seed corpora and must-fail inputs of the
-users'-format fuzz targets (nrrd, nifti, tiff, hdf5, mrc) into
+users'-format fuzz targets (nrrd, nifti, tiff, hdf5, mrc, zarr) into
 tests/fuzz/corpus/<target>/ and tests/fuzz/bad/<target>/ (with EXPECT:
 "FILE CODE TEXT", checked by fuzz_replay --expect). Run with Debian's python3
-(numpy, nibabel, tifffile, h5py, mrcfile)."""
+(numpy, nibabel, tifffile, h5py, mrcfile, numcodecs)."""
 import bz2
 import gzip
 import io
@@ -182,9 +182,45 @@ def main():
     mb = bytearray(m)
     struct.pack_into("<iii", mb, 64, 2, 1, 3)  # permuted axes
     bad("mrc", "axes-permuted.in", bytes(mb), "BV_EUNSUPPORTED", "permuted axes")
+    zarr_inputs(bad)
     for target, lines in exp.items():
         with open(os.path.join(HERE, "bad", target, "EXPECT"), "w") as f:
             f.write("# FILE  CODE  message text (fuzz_replay --expect)\n" + "\n".join(lines) + "\n")
+
+
+def zarr_inputs(bad):
+    """fuzz_zarr: a .zarray, a NUL byte, then chunk 0.0.0's bytes (numcodecs encodes them)."""
+    import json
+    import numcodecs
+
+    def meta(shape=(4, 5, 6), chunks=(4, 5, 6), dtype="<u2", comp=None, **kw):
+        m = {"zarr_format": 2, "shape": list(shape), "chunks": list(chunks), "dtype": dtype,
+             "compressor": comp, "fill_value": 0, "order": "C", "filters": None}
+        m.update(kw)
+        return json.dumps(m).encode()
+    a = np.arange(120, dtype="<u2").reshape(4, 5, 6)
+    zstd = numcodecs.Zstd(1).encode(a.tobytes())
+    put("corpus", "zarr", "raw_u2.in", meta() + b"\0" + a.tobytes())
+    put("corpus", "zarr", "zstd_u2.in", meta(comp={"id": "zstd", "level": 1}) + b"\0" + zstd)
+    blosc = {"id": "blosc", "cname": "lz4", "clevel": 5, "shuffle": 1, "blocksize": 0}
+    put("corpus", "zarr", "blosc_f8_be.in", meta(dtype=">f8", comp=blosc) + b"\0"
+        + numcodecs.Blosc().encode(a.astype(">f8").tobytes()))
+    put("corpus", "zarr", "fill_chunks_i1.in", meta(shape=(9, 5, 6), dtype="|i1", fill_value=-3)
+        + b"\0" + a.astype("i1").tobytes())
+    put("corpus", "zarr", "slash_sep.in", meta(dimension_separator="/") + b"\0")
+    bad("zarr", "not-json.in", b'{"zarr_format": 2, "shape"', "BV_EFORMAT", "no readable .zarray")
+    bad("zarr", "order-f.in", meta(order="F") + b"\0" + a.tobytes(), "BV_EUNSUPPORTED", "order must be C")
+    bad("zarr", "filters.in", meta(filters=[{"id": "delta", "dtype": "<u2"}]), "BV_EUNSUPPORTED",
+        "filters are not supported")
+    bad("zarr", "dtype-c8.in", meta(dtype="<c8"), "BV_EUNSUPPORTED", "dtype <c8")
+    bad("zarr", "two-d.in", meta(shape=(4, 5), chunks=(4, 5)), "BV_EUNSUPPORTED", "must be 3-D")
+    bad("zarr", "v3.in", meta(zarr_format=3), "BV_EUNSUPPORTED", "zarr_format is not 2")
+    bad("zarr", "lzma.in", meta(comp={"id": "lzma"}), "BV_EUNSUPPORTED", "compressor 'lzma'")
+    bad("zarr", "short-chunk.in", meta(comp={"id": "zstd"}) + b"\0" + zstd[:9], "BV_EFORMAT",
+        "does not decode")
+    bad("zarr", "huge-chunk.in", meta(shape=(4096,) * 3, chunks=(4096,) * 3), "BV_EUNSUPPORTED",
+        "over brickvol's limits")
+    bad("zarr", "zero-shape.in", meta(shape=(0, 5, 6)), "BV_EUNSUPPORTED", "must be 3-D")
 
 
 if __name__ == "__main__":
