@@ -23,6 +23,11 @@ char *bv_fuzz_cstr(const uint8_t *data, size_t size);
  * ("/proc/self/fd/N"). Returns the descriptor, or -1. */
 int bv_fuzz_memfile(const uint8_t *data, size_t size, char path[64]);
 
+/* An opened users'-format source read slice by slice (at most 16 MiB of
+ * it), then closed: 0, or the first read's error. */
+struct bv_source;
+int bv_fuzz_read_source(struct bv_source *s, bv_diag *d);
+
 #define BV_FUZZ_MAIN                                                                               \
   int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {                                   \
     bv_diag d;                                                                                     \

@@ -34,19 +34,7 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   o.format = BV_FUZZ_FORMAT;
   bv_source *s;
   int rc = bv_source_open(path, &o, &s, d);
-  if (rc == 0) {
-    const bv_source_info *i = bv_source_get_info(s);
-    const uint64_t slice = i->dims[0] * i->dims[1] * bv_type_size(i->type);
-    if (slice <= ((uint64_t)16 << 20)) {
-      const uint64_t nz =
-          ((uint64_t)16 << 20) / slice < i->dims[2] ? ((uint64_t)16 << 20) / slice : i->dims[2];
-      void *buf = malloc(slice ? slice : 1);
-      for (uint64_t z = 0; buf && z < nz && rc == 0; z++)
-        rc = bv_source_read_slices(s, z, 1, buf, d);
-      free(buf);
-    }
-    bv_source_close(s);
-  }
+  if (rc == 0) rc = bv_fuzz_read_source(s, d);
   unlink(path);
   return rc;
 }
