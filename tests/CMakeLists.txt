@@ -188,7 +188,7 @@ set_tests_properties(test_view_browser PROPERTIES TIMEOUT 300 FIXTURES_REQUIRED 
 # Across simulated nodes (tests/simnodes.sh: a network namespace, hostname
 # and TCP link per node): the MPI tests, brickrender's pictures and faults.
 # Skipped (exit 77), never passed, where namespaces cannot be made.
-foreach(part mpi cli faults viewer slurm)
+foreach(part mpi cli slices faults viewer slurm)
   add_test(NAME test_nodes_${part}
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_nodes.sh ${part} ${PROJECT_BINARY_DIR})
   # Under the sanitizers (CI's second pass, several times slower) the node

@@ -9,6 +9,8 @@
 #           levels chosen per brick, each --float image equal byte for byte
 #           to one rank's; --stats and --verbose name the transport and the
 #           nodes; windows asked for across nodes fail at open, clearly;
+#   slices  brickrender --slice / --slice-plane across nodes (2 x 1, 2 x 2 ranks):
+#           each --float image equal to one rank's, bricks fetched between nodes;
 #   faults  a node whose link goes down mid-rotation, and a rank killed
 #           mid-rotation: the job ends within 30 s on every node with a
 #           message naming the rank and node, no output file is left, and no
@@ -120,6 +122,43 @@ fi
 exit $fails
 EOF
   "$SIM" run -n 3 -- bash "$W/cli.sh"
+  fails=$?
+  ;;
+slices)
+  store 72x64x60 16 || exit 1
+  cat > "$W/slices.sh" <<'EOF'
+. "$W/on.sh"
+fails=0
+scenes=("--slice z=30.5" "--slice-plane 1,1,0,60 --interp nearest" "--slice y=20 --lod 1 --window 100,200")
+for cfg in "2 1" "2 2"; do
+  set -- $cfg
+  for i in "${!scenes[@]}"; do
+    sc=${scenes[$i]}
+    common=("$W/ml.bv" --width 96 --height 80 --tile 16 $sc)
+    [ -f "$W/ref$i.npy" ] || "$BR" "${common[@]}" -o "$W/ref$i.png" --float "$W/ref$i.npy" --quiet || exit 1
+    rm -f "$W/out.npy" "$W/stats.json"
+    if ! on "$1" "$2" "$BR" "${common[@]}" -o "$W/out.png" --float "$W/out.npy" --stats "$W/stats.json" \
+        --quiet > "$W/log" 2>&1; then
+      echo "FAIL: '$sc' on $1 nodes x $2 ranks: exit non-zero"; cat "$W/log"; fails=$((fails + 1)); continue
+    fi
+    if ! cmp -s "$W/ref$i.npy" "$W/out.npy" || ! cmp -s "$W/ref$i.png" "$W/out.png"; then
+      echo "FAIL: '$sc' on $1 nodes x $2 ranks: the slice differs from one rank's"; fails=$((fails + 1)); continue
+    fi
+    if ! python3 - "$W/stats.json" "$1" "$2" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1])); n, k = int(sys.argv[2]), int(sys.argv[3])
+assert j["transport"] == "rr" and j["nodes"] == n, (j["transport"], j["nodes"])
+fr = j["frames"][0]
+assert all(r["tiles"] > 0 for r in fr["ranks"]), "a rank rendered no tile"
+assert sum(r["remote_fetches"] for r in fr["ranks"]) > 0, "no brick crossed the network"
+PY
+    then echo "FAIL: '$sc' on $1 nodes x $2 ranks: stats"; fails=$((fails + 1)); continue; fi
+    echo "ok: '$sc' on $1 nodes x $2 ranks, the same slice as one rank"
+  done
+done
+exit $fails
+EOF
+  "$SIM" run -n 2 -- bash "$W/slices.sh"
   fails=$?
   ;;
 faults)
