@@ -17,10 +17,17 @@ file. Every payload's XXH3-64 checksum is checked when it is first read
 BrickFileError naming the file and the problem: wrong data is never returned.
 
 numpy arrays become brick files through bricktool: see to_brick_file.
+f.to_dask(level) gives a lazy dask array a chunk per brick, and
+f.export_zarr(out) (or python -m brickvol export) an OME-Zarr image.
 """
 
+from ._bridges import export_zarr, to_dask
 from ._reader import BrickFile, BrickFileError, open
 from ._write import to_brick_file
 
-__all__ = ["BrickFile", "BrickFileError", "open", "to_brick_file"]
+# The bridges as methods: f.to_dask(level), f.export_zarr(out) (docs/python.md).
+BrickFile.to_dask = to_dask
+BrickFile.export_zarr = export_zarr
+
+__all__ = ["BrickFile", "BrickFileError", "open", "to_brick_file", "to_dask", "export_zarr"]
 __version__ = "0.1.0"

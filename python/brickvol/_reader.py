@@ -538,19 +538,6 @@ class BrickFile:
                                  lo[0] + g[0]:hi[0] + g[0]]
         return out
 
-    def to_dask(self, level=0):
-        """Level `level` as a lazy dask.array (z, y, x), a chunk per brick
-        (without its ghosts), read when a computation needs it (python3-dask)."""
-        from ._bridges import to_dask
-        return to_dask(self, level)
-
-    def export_zarr(self, out, codec="zstd", levels=None):
-        """Writes the file as an OME-NGFF 0.4 multiscale image (OME-Zarr) at
-        out, a new directory: an array per level of detail, a chunk per
-        brick (python3-zarr). See python -m brickvol export."""
-        from ._bridges import export_zarr
-        return export_zarr(self, out, codec, levels)
-
     def read(self):
         """The whole volume as a (z, y, x) array."""
         return self.read_region(0, self.dims[0], 0, self.dims[1], 0, self.dims[2])
