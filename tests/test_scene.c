@@ -84,7 +84,13 @@ static void test_who_may_set(void **state) {
                    BV_EINVAL);
   assert_non_null(strstr(d.msg, "inline"));
   assert_int_equal(
-      bv_scene_doc_parse("{\"width\": 64, \"time\": 0}", "scene", 0, BV_FROM_NET, &doc, &d), 0);
+      bv_scene_doc_parse("{\"width\": 64, \"mode\": \"mip\"}", "scene", 0, BV_FROM_NET, &doc, &d),
+      0);
+  /* what the viewer does not render yet (time steps, slices) it may not set */
+  assert_int_equal(bv_scene_doc_parse("{\"time\": 0}", "scene", 0, BV_FROM_NET, &doc, &d),
+                   BV_EINVAL);
+  assert_int_equal(bv_scene_doc_parse("{\"zoom\": 2}", "scene", 0, BV_FROM_NET, &doc, &d),
+                   BV_EINVAL);
 }
 
 /* JSON out reads back to the same document, with every field changed. */
