@@ -20,6 +20,8 @@ typedef struct slice_level {
   const bv_file *f;
   const bv_header *h;
   double scale; /* level 0 voxels per voxel of this level: 2^l */
+  double n0[3]; /* level 0's dims */
+  double hi[3]; /* this level's last voxel per axis */
 } slice_level;
 
 typedef struct slice_job {
@@ -50,29 +52,33 @@ static void choose_level(bv_store *s, const bv_scene *sc, const bv_slice_view *v
   lv->f = bv_store_file(lv->s);
   lv->h = bv_file_header(lv->f);
   lv->scale = (double)(1u << lv->l);
+  for (int a = 0; a < 3; a++) {
+    lv->n0[a] = (double)h0->dims[a];
+    lv->hi[a] = (double)lv->h->dims[a] - 1;
+  }
 }
 
 /* Pixel (i, j)'s point in the level's voxels; 0 when it lies outside the
  * volume. */
 static int pixel_point(const slice_job *j, uint32_t i, uint32_t k, double p[3]) {
   const bv_slice_view *v = j->view;
-  const bv_header *h = j->lv.h;
+  const slice_level *lv = &j->lv;
   for (int a = 0; a < 3; a++) {
     const double p0 = v->o[a] + i * v->du[a] + k * v->dv[a];
-    const double n0 = (double)bv_file_header(bv_store_base(j->lv.s))->dims[a];
-    if (!(p0 >= -0.5 && p0 <= n0 - 0.5)) return 0;
-    p[a] = fmin(fmax((p0 + 0.5) / j->lv.scale - 0.5, 0), (double)h->dims[a] - 1);
+    if (!(p0 >= -0.5 && p0 <= lv->n0[a] - 0.5)) return 0;
+    p[a] = fmin(fmax((p0 + 0.5) / lv->scale - 0.5, 0), lv->hi[a]);
   }
   return 1;
 }
 
 /* The brick holding level point p (its interior, or the ghost shell a
- * trilinear sample reaches into). */
-static uint64_t brick_of(const bv_header *h, const double p[3]) {
+ * trilinear sample reaches into), and its grid coordinates c. */
+static uint64_t brick_of(const bv_header *h, const double p[3], uint32_t c[3]) {
   uint64_t id = 0;
   for (int a = 2; a >= 0; a--) {
     uint64_t b = (uint64_t)((p[a] + 0.5) / h->brick);
     if (b >= h->grid[a]) b = h->grid[a] - 1;
+    c[a] = (uint32_t)b;
     id = id * h->grid[a] + b;
   }
   return id;
@@ -87,14 +93,13 @@ static double voxel(const void *data, int type, size_t i) {
   }
 }
 
-/* The value at level point p of held brick v (id): nearest or trilinear. */
-static double sample(const slice_level *lv, const bv_brick_view *v, uint64_t id, const double p[3],
-                     int nearest) {
+/* The value at level point p of held brick v (grid coordinates c): nearest
+ * or trilinear. */
+static double sample(const slice_level *lv, const bv_brick_view *v, const uint32_t c[3],
+                     const double p[3], int nearest) {
   if (v->data == NULL) return v->value;
   const bv_header *h = lv->h;
   const size_t E = h->brick + 2 * BV_GHOST;
-  uint32_t c[3];
-  bv_file_brick_coords(lv->f, id, c);
   double q[3];
   for (int a = 0; a < 3; a++) q[a] = p[a] - (double)c[a] * h->brick + BV_GHOST;
   if (nearest)
@@ -142,8 +147,9 @@ static size_t tile_bricks(const slice_job *j, const uint32_t b[4], uint64_t *ids
   for (uint32_t y = b[1]; y < b[3]; y++)
     for (uint32_t x = b[0]; x < b[2]; x++) {
       double p[3];
+      uint32_t c[3];
       if (!pixel_point(j, x, y, p)) continue;
-      const uint64_t id = brick_of(j->lv.h, p);
+      const uint64_t id = brick_of(j->lv.h, p, c);
       size_t k = 0;
       while (k < n && ids[k] != id) k++;
       if (k == n && n < cap) ids[n++] = id;
@@ -167,23 +173,25 @@ static int slice_tile(slice_job *j, uint32_t t, float *out, bv_diag *d) {
   if (rc) held--;
   atomic_fetch_add(&j->acquired, held);
   const int nearest = j->sc->interp == BV_INTERP_NEAREST;
+  size_t k = 0;
   for (uint32_t y = b[1]; y < b[3] && rc == 0; y++)
     for (uint32_t x = b[0]; x < b[2] && rc == 0; x++, out += 5) {
       double p[3];
       memset(out, 0, 4 * sizeof *out);
       out[4] = NAN;
+      uint32_t c[3];
       if (!pixel_point(j, x, y, p)) continue;
-      const uint64_t id = brick_of(j->lv.h, p);
-      size_t k = 0;
-      while (k < held && ids[k] != id) k++;
+      const uint64_t id = brick_of(j->lv.h, p, c);
+      if (k >= held || ids[k] != id) /* the last pixel's brick, or a search */
+        for (k = 0; k < held && ids[k] != id;) k++;
       bv_brick_view extra;
       if (k == held && (rc = bv_store_acquire(j->lv.s, id, &extra, d)) != 0) break;
-      const double v = sample(&j->lv, k < held ? &views[k] : &extra, id, p, nearest);
+      const double v = sample(&j->lv, k < held ? &views[k] : &extra, c, p, nearest);
       if (k == held) bv_store_release(j->lv.s, &extra);
       out[4] = (float)v;
       colour(j->sc, v, out);
     }
-  for (size_t k = 0; k < held; k++) bv_store_release(j->lv.s, &views[k]);
+  for (size_t i = 0; i < held; i++) bv_store_release(j->lv.s, &views[i]);
   return rc;
 }
 
@@ -238,6 +246,11 @@ static void unpack(const slice_job *j, const float *all, int *cursor, float *rgb
 
 /* The tiles gathered on rank 0 (collective). */
 static int gather(slice_job *j, MPI_Comm comm, float *rgba, float *values, bv_diag *d) {
+  if (j->size == 1) { /* one rank: its tiles are all of them */
+    int cursor = 0;
+    unpack(j, j->px, &cursor, rgba, values);
+    return 0;
+  }
   const int mine =
       (int)(5 * j->at[j->ntiles > (uint32_t)j->rank ? (j->ntiles - 1 - j->rank) / j->size + 1 : 0]);
   int *counts = j->rank == 0 ? malloc(sizeof *counts * 2 * (size_t)j->size) : NULL;
