@@ -260,7 +260,7 @@ static int set_text(const bv_field *f, bv_scene_doc *doc, const char *text, cons
     return rc ? rc : apply(f, doc, &tmp, label, from, d);
   }
   cJSON *it = NULL;
-  int rc = f->ops->text(doc, text, label, &it, d);
+  int rc = f->ops->text(f, doc, text, label, &it, d);
   if (rc) return rc;
   bv_diag e;
   rc = check(f, it, label, &e);

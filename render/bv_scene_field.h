@@ -37,8 +37,8 @@ typedef struct bv_field_ops {
   /* The field as JSON, NULL when it has nothing to say. */
   cJSON *(*put)(const bv_scene_doc *doc);
   /* A flag's text as the JSON value (BV_K_ANY fields). */
-  int (*text)(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
-              bv_diag *d);
+  int (*text)(const bv_field *f, const bv_scene_doc *doc, const char *text, const char *label,
+              cJSON **out, bv_diag *d);
 } bv_field_ops;
 
 struct bv_field {

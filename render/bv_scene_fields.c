@@ -66,15 +66,17 @@ static int numbers_text(const char *text, const char *label, int n, cJSON **out,
                      n);
 }
 
-static int text_pan(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
-                    bv_diag *d) {
+/* A flag's numbers for a field of f->lo of them (pan, light, clip_box,
+ * slice_plane, window). */
+static int text_vec(const bv_field *f, const bv_scene_doc *doc, const char *text, const char *label,
+                    cJSON **out, bv_diag *d) {
   (void)doc;
-  return numbers_text(text, label, 2, out, d);
+  return numbers_text(text, label, (int)f->lo, out, d);
 }
 
 static cJSON *put_pan(const bv_scene_doc *doc) { return bv__json_exact_array(doc->pan, 2); }
 
-static const bv_field_ops pan_ops = {check_vec, set_vec, put_pan, text_pan};
+static const bv_field_ops pan_ops = {check_vec, set_vec, put_pan, text_vec};
 
 static int check_light(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
   int rc = check_vec(f, it, name, d);
@@ -91,17 +93,11 @@ static int set_light(const bv_field *f, bv_scene_doc *doc, const cJSON *it, cons
   return set_vec(f, doc, it, name, from, d);
 }
 
-static int text_light(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
-                      bv_diag *d) {
-  (void)doc;
-  return numbers_text(text, label, 3, out, d);
-}
-
 static cJSON *put_light(const bv_scene_doc *doc) {
   return doc->sc.shade.light_set ? bv__json_exact_array(doc->sc.shade.light, 3) : NULL;
 }
 
-static const bv_field_ops light_ops = {check_light, set_light, put_light, text_light};
+static const bv_field_ops light_ops = {check_light, set_light, put_light, text_vec};
 
 static int check_box(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
   int rc = check_vec(f, it, name, d);
@@ -123,19 +119,13 @@ static int set_box(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const 
   return 0;
 }
 
-static int text_box(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
-                    bv_diag *d) {
-  (void)doc;
-  return numbers_text(text, label, 6, out, d);
-}
-
 static cJSON *put_box(const bv_scene_doc *doc) {
   const bv_clip *c = &doc->sc.clip;
   const double b[6] = {c->lo[0], c->lo[1], c->lo[2], c->hi[0], c->hi[1], c->hi[2]};
   return c->box ? bv__json_exact_array(b, 6) : NULL;
 }
 
-static const bv_field_ops box_ops = {check_box, set_box, put_box, text_box};
+static const bv_field_ops box_ops = {check_box, set_box, put_box, text_vec};
 
 static int check_planes(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
   (void)f;
@@ -169,10 +159,10 @@ static int set_planes(const bv_field *f, bv_scene_doc *doc, const cJSON *it, con
 }
 
 /* A flag adds one plane to those set so far. */
-static int text_planes(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
-                       bv_diag *d) {
+static int text_planes(const bv_field *f, const bv_scene_doc *doc, const char *text,
+                       const char *label, cJSON **out, bv_diag *d) {
   cJSON *arr = NULL;
-  int rc = numbers_text(text, label, 4, &arr, d);
+  int rc = text_vec(f, doc, text, label, &arr, d);
   if (rc) return rc;
   cJSON *all = cJSON_CreateArray();
   for (int i = 0; all && i < doc->sc.clip.nplanes; i++)
@@ -275,9 +265,9 @@ static int iso_item(char *tok, cJSON *arr) {
 }
 
 /* A flag's "V[:A],..." as the "isos" array. */
-static int text_isos(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
-                     bv_diag *d) {
-  (void)doc;
+static int text_isos(const bv_field *f, const bv_scene_doc *doc, const char *text,
+                     const char *label, cJSON **out, bv_diag *d) {
+  (void)f, (void)doc;
   cJSON *arr = cJSON_CreateArray();
   char *copy = strdup(text), *save = NULL;
   int bad = arr == NULL || copy == NULL;
@@ -360,9 +350,9 @@ static cJSON *put_tf(const bv_scene_doc *doc) {
   return o;
 }
 
-static int text_tf(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
-                   bv_diag *d) {
-  (void)doc, (void)label;
+static int text_tf(const bv_field *f, const bv_scene_doc *doc, const char *text, const char *label,
+                   cJSON **out, bv_diag *d) {
+  (void)f, (void)doc, (void)label;
   *out = cJSON_CreateString(text);
   return *out ? 0 : bv_diag_set(d, BV_ENOMEM, "out of memory");
 }
@@ -423,18 +413,12 @@ static int set_plane(const bv_field *f, bv_scene_doc *doc, const cJSON *it, cons
   return set_vec(f, doc, it, name, from, d);
 }
 
-static int text_plane(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
-                      bv_diag *d) {
-  (void)doc;
-  return numbers_text(text, label, 4, out, d);
-}
-
 static cJSON *put_plane(const bv_scene_doc *doc) {
   const bv_slice *sl = &doc->sc.slice;
   return sl->on && sl->axis < 0 ? bv__json_exact_array(sl->plane, 4) : NULL;
 }
 
-static const bv_field_ops plane_ops = {check_plane, set_plane, put_plane, text_plane};
+static const bv_field_ops plane_ops = {check_plane, set_plane, put_plane, text_vec};
 
 static int check_window(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
   int rc = check_vec(f, it, name, d);
@@ -449,18 +433,12 @@ static int set_window(const bv_field *f, bv_scene_doc *doc, const cJSON *it, con
   return set_vec(f, doc, it, name, from, d);
 }
 
-static int text_window(const bv_scene_doc *doc, const char *text, const char *label, cJSON **out,
-                       bv_diag *d) {
-  (void)doc;
-  return numbers_text(text, label, 2, out, d);
-}
-
 static cJSON *put_window(const bv_scene_doc *doc) {
   const bv_slice *sl = &doc->sc.slice;
   return sl->window_set ? bv__json_exact_array(sl->window, 2) : NULL;
 }
 
-static const bv_field_ops window_ops = {check_window, set_window, put_window, text_window};
+static const bv_field_ops window_ops = {check_window, set_window, put_window, text_vec};
 
 /* Scalars with a side effect. */
 static int set_iso(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,

@@ -84,15 +84,6 @@ static uint64_t brick_of(const bv_header *h, const double p[3], uint32_t c[3]) {
   return id;
 }
 
-static double voxel(const void *data, int type, size_t i) {
-  switch (type) {
-  case BV_TYPE_U8: return ((const uint8_t *)data)[i];
-  case BV_TYPE_U16: return ((const uint16_t *)data)[i];
-  case BV_TYPE_I16: return ((const int16_t *)data)[i];
-  default: return ((const float *)data)[i];
-  }
-}
-
 /* The value at level point p of held brick v (grid coordinates c): nearest
  * or trilinear. */
 static double sample(const slice_level *lv, const bv_brick_view *v, const uint32_t c[3],
@@ -103,15 +94,16 @@ static double sample(const slice_level *lv, const bv_brick_view *v, const uint32
   double q[3];
   for (int a = 0; a < 3; a++) q[a] = p[a] - (double)c[a] * h->brick + BV_GHOST;
   if (nearest)
-    return voxel(v->data, h->type,
-                 ((size_t)lround(q[2]) * E + (size_t)lround(q[1])) * E + (size_t)lround(q[0]));
+    return bv_voxel_get(
+        v->data, h->type,
+        ((size_t)lround(q[2]) * E + (size_t)lround(q[1])) * E + (size_t)lround(q[0]));
   const size_t x = (size_t)q[0], y = (size_t)q[1], z = (size_t)q[2];
   const double fx = q[0] - x, fy = q[1] - y, fz = q[2] - z;
   double s[2];
   for (int dz = 0; dz < 2; dz++) {
     const size_t r0 = ((z + dz) * E + y) * E + x, r1 = r0 + E;
-    const double a = voxel(v->data, h->type, r0), b = voxel(v->data, h->type, r0 + 1);
-    const double e = voxel(v->data, h->type, r1), f = voxel(v->data, h->type, r1 + 1);
+    const double a = bv_voxel_get(v->data, h->type, r0), b = bv_voxel_get(v->data, h->type, r0 + 1);
+    const double e = bv_voxel_get(v->data, h->type, r1), f = bv_voxel_get(v->data, h->type, r1 + 1);
     const double lo = a + fx * (b - a), hi = e + fx * (f - e);
     s[dz] = lo + fy * (hi - lo);
   }

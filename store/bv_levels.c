@@ -83,15 +83,6 @@ typedef struct stage {
  * compiler vectorizes; the last, at an odd width, repeats its edge. */
 #define REDUCE_INLINE static inline __attribute__((always_inline))
 
-REDUCE_INLINE double voxel_at(const void *p, int type, uint64_t i) {
-  switch (type) {
-  case BV_TYPE_U8: return ((const uint8_t *)p)[i];
-  case BV_TYPE_U16: return ((const uint16_t *)p)[i];
-  case BV_TYPE_I16: return ((const int16_t *)p)[i];
-  default: return ((const float *)p)[i];
-  }
-}
-
 REDUCE_INLINE void store_mean(void *o, int type, uint64_t i, double s) {
   switch (type) { /* s: the sum of eight, exact for the integer types */
   case BV_TYPE_U8: ((uint8_t *)o)[i] = (uint8_t)(((int32_t)s + 4) >> 3); break;
@@ -131,7 +122,7 @@ REDUCE_INLINE void reduce_slice(const stage *sg, const void *a, const void *b, v
       const uint64_t c0 = 2 * x, c1 = 2 * x + 1 < sg->nx ? 2 * x + 1 : sg->nx - 1;
       double s = 0;
       for (int k = 0; k < 4; k++)
-        s += voxel_at(src[k], type, rows[k] + c0) + voxel_at(src[k], type, rows[k] + c1);
+        s += bv_voxel_get(src[k], type, rows[k] + c0) + bv_voxel_get(src[k], type, rows[k] + c1);
       store_mean(o, type, y * sg->mx + x, s);
     }
   }
