@@ -39,10 +39,19 @@ static int open_store(br_opts *o, bv_store **s, bv_diag *d) {
   so.transport = o->transport;
   so.share_node = !o->no_share_node;
   so.no_prefetch = o->no_prefetch;
+  so.step = o->doc.sc.time >= 0 && o->doc.sc.time < BV_MAX_STEPS ? (uint32_t)o->doc.sc.time : 0;
   int rc = bv_store_open(o->store, MPI_COMM_WORLD, &so, s, d);
   if (rc) return rc; /* every rank holds the first failing rank's message */
-  rc = bv_scene_doc_resolve(&o->doc, bv_file_header(bv_store_file(*s)),
-                            d); /* the same on every rank */
+  const bv_file *top = bv_store_top(*s);
+  bv_header h; /* the range over every step: one scene for the whole series */
+  bv_file_series_header(top, so.step, &h);
+  if (bv_store_level(*s) > 0) { /* a forced level: its own geometry */
+    const bv_header *lh = bv_file_header(bv_store_file(*s));
+    const double lo = h.vmin, hi = h.vmax;
+    h = *lh;
+    if (bv_file_steps(top) > 1) h.vmin = lo, h.vmax = hi;
+  }
+  rc = bv_scene_doc_resolve(&o->doc, &h, bv_file_steps(top), d); /* the same on every rank */
   if (rc) {
     bv_store_close(*s);
     *s = NULL;

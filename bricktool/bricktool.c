@@ -34,6 +34,7 @@
 #include "bv_raw.h"
 #include "bv_source.h"
 #include "bv_writer.h"
+#include "bt_series.h"
 #ifdef BV_HAVE_OPENVDB
 
 #include "bv_vdb.h"
@@ -115,6 +116,8 @@ static const char gen_help[] =
     "  --type      u8 | u16 | i16 | f32 (default u8)\n"
     "  --seed      seed of the blobs shape (default 1)\n"
     "  --value     value of the constant shape, in voxel units (default 0)\n"
+    "  --steps N   a time series of N steps into OUT.bv: the shape plus a cone of radius\n"
+    "              0.2 (in [-1, 1] units) moving along x; unchanged bricks are stored once\n"
     "  -o, --output  output file\n";
 
 static int run_build(bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out, int quiet,
@@ -141,7 +144,7 @@ static int parse_levels(const char *s, uint32_t *out) {
 /* What `bricktool gen` was asked. */
 typedef struct gen_opts {
   const char *dims_s, *type_s, *out;
-  uint64_t seed;
+  uint64_t seed, steps;
   double value;
   int quiet, build_opt;
   bv_build_params p;
@@ -157,6 +160,11 @@ static int gen_option(int c, char **argv, gen_opts *o) {
   case 'v': return parse_double("--value", optarg, &o->value) ? EXIT_USAGE : 0;
   case 'o': o->out = optarg; return 0;
   case 'q': o->quiet = 1; return 0;
+  case 'P':
+    if (parse_u64("--steps", optarg, &o->steps)) return EXIT_USAGE;
+    if (o->steps < 1 || o->steps > BV_MAX_STEPS)
+      return fail("--steps %s: expected 1 .. %u", optarg, BV_MAX_STEPS);
+    return 0;
   case 'h': fputs(gen_help, stdout); return -1;
   case 'b':
   case 'c':
@@ -209,15 +217,57 @@ static int gen_raw(bv_gen *g, const uint64_t dims[3], bv_type type, const char *
   return rc;
 }
 
+/* gen --steps: step t of the shape with its moving marker. */
+typedef struct gen_series {
+  bv_gen_shape shape;
+  uint64_t dims[3];
+  bv_type type;
+  double value;
+  uint64_t seed;
+  uint32_t steps;
+  char line[200];
+} gen_series;
+
+static int gen_step_open(void *ctx, uint32_t t, bv_build_params *p, bv_slice_fn *fn, void **out,
+                         char *name, size_t cap, bv_diag *d) {
+  gen_series *gs = ctx;
+  bv_gen *g;
+  int rc = bv_gen_new(gs->shape, gs->dims, gs->type, gs->value, gs->seed, &g, d);
+  if (rc != 0) return rc;
+  bv_gen_set_step(g, t, gs->steps);
+  snprintf(name, cap, "step %u", t);
+  snprintf(gs->line, sizeof gs->line,
+           "bricktool gen %s --dims %" PRIu64 "x%" PRIu64 "x%" PRIu64 " --type %s --steps %u",
+           bv_gen_shape_name(gs->shape), gs->dims[0], gs->dims[1], gs->dims[2],
+           bv_type_name(gs->type), gs->steps);
+  memcpy(p->dims, gs->dims, sizeof p->dims);
+  p->type = gs->type;
+  p->source = gs->line;
+  *fn = bv_gen_slices;
+  *out = g;
+  return 0;
+}
+
+static void gen_step_close(void *ctx, void *g) {
+  (void)ctx;
+  bv_gen_free(g);
+}
+
 static int cmd_gen(int argc, char **argv) {
-  static const struct option opts[] = {
-      {"dims", required_argument, 0, 'd'},   {"type", required_argument, 0, 't'},
-      {"seed", required_argument, 0, 's'},   {"value", required_argument, 0, 'v'},
-      {"output", required_argument, 0, 'o'}, {"brick", required_argument, 0, 'b'},
-      {"codec", required_argument, 0, 'c'},  {"threads", required_argument, 0, 'T'},
-      {"quiet", no_argument, 0, 'q'},        {"levels", required_argument, 0, 'V'},
-      {"help", no_argument, 0, 'h'},         {0, 0, 0, 0}};
-  gen_opts o = {NULL, "u8", NULL, 1, 0, 0, 0, BV_BUILD_PARAMS_DEFAULTS};
+  static const struct option opts[] = {{"dims", required_argument, 0, 'd'},
+                                       {"type", required_argument, 0, 't'},
+                                       {"seed", required_argument, 0, 's'},
+                                       {"value", required_argument, 0, 'v'},
+                                       {"output", required_argument, 0, 'o'},
+                                       {"brick", required_argument, 0, 'b'},
+                                       {"codec", required_argument, 0, 'c'},
+                                       {"threads", required_argument, 0, 'T'},
+                                       {"quiet", no_argument, 0, 'q'},
+                                       {"levels", required_argument, 0, 'V'},
+                                       {"steps", required_argument, 0, 'P'},
+                                       {"help", no_argument, 0, 'h'},
+                                       {0, 0, 0, 0}};
+  gen_opts o = {NULL, "u8", NULL, 1, 1, 0, 0, 0, BV_BUILD_PARAMS_DEFAULTS};
   o.p.levels = 0; /* levels of detail down to one brick unless asked otherwise */
   int c, rc;
   while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1)
@@ -225,7 +275,8 @@ static int cmd_gen(int argc, char **argv) {
   if (optind != argc - 1) return fail("expected one SHAPE (see --help)");
   const char *out = o.out;
   const int to_bv = out != NULL && strlen(out) > 3 && !strcmp(out + strlen(out) - 3, ".bv");
-  if (o.build_opt && !to_bv) return fail("--brick, --codec, --levels and --threads need an OUT.bv");
+  if ((o.build_opt || o.steps > 1) && !to_bv)
+    return fail("--brick, --codec, --levels, --threads and --steps need an OUT.bv");
   bv_gen_shape shape;
   if (bv_gen_shape_parse(argv[optind], &shape) != 0)
     return fail("unknown shape '%s' (marschner-lobb, sphere, blobs, ramp, constant)", argv[optind]);
@@ -237,6 +288,13 @@ static int cmd_gen(int argc, char **argv) {
   bv_diag d = {0};
   uint64_t dims[3];
   if (bv_parse_dims(o.dims_s, bv_type_size(type), dims, &d) != 0) return fail("%s", d.msg);
+  if (o.steps > 1) {
+    gen_series gs = {shape,  {dims[0], dims[1], dims[2]}, type, o.value,
+                     o.seed, (uint32_t)o.steps,           ""};
+    const bt_step_src st = {gen_step_open, gen_step_close, &gs};
+    rc = bt_build_series(&o.p, gs.steps, &st, out, 1, o.quiet, &d);
+    return rc == 0 ? 0 : fail("%s", d.msg);
+  }
   bv_gen *g;
   if (bv_gen_new(shape, dims, type, o.value, o.seed, &g, &d) != 0) return fail("%s", d.msg);
   if (to_bv) { /* straight into a brick file */
@@ -397,14 +455,18 @@ static const char build_help[] =
     "  --levels N|auto     levels of detail: auto (default: down to a level that fits one\n"
     "                      brick), N, or 1 (a version 1 file); each the mean of 2x2x2 voxels\n"
     "  --threads N         worker threads (default: one per CPU)\n"
+    "  --steps 'PATTERN'   a time series: the 3-D files PATTERN matches (a glob, in natural\n"
+    "                      order: t2 before t10), one step each, all of one grid and type;\n"
+    "                      a 4-D NIfTI IN is a time series by itself (dim[4] steps)\n"
+    "  --no-dedup          a series: store every brick, also those equal to an earlier one\n"
     "  --quiet             no progress bar\n"
     "  -o, --output FILE   output brick file\n";
 
 /* What `bricktool build` was asked. */
 typedef struct build_opts {
   bv_build_params p;
-  const char *dims_s, *type_s, *out, *grid, *format, *sattr;
-  int spacing_set, origin_set, big, quiet;
+  const char *dims_s, *type_s, *out, *grid, *format, *sattr, *steps;
+  int spacing_set, origin_set, big, quiet, no_dedup;
   uint64_t offset;
 } build_opts;
 
@@ -459,6 +521,8 @@ static int build_option(int c, char **argv, build_opts *o) {
     p->threads = (int)v;
     return 0;
   case 'q': o->quiet = 1; return 0;
+  case 'P': o->steps = optarg; return 0;
+  case 'N': o->no_dedup = 1; return 0;
   case 'o': o->out = optarg; return 0;
   case 'h': fputs(build_help, stdout); return -1;
   default: return bad_option(c, argv);
@@ -509,6 +573,78 @@ static int build_vdb(build_opts *o, const char *in) {
 #endif
 }
 
+/* The build's layout from what the file says (flags win for the frame). */
+static void source_params(const build_opts *o, const bv_source_info *si, bv_build_params *p) {
+  p->type = si->type;
+  for (int a = 0; a < 3; a++) {
+    p->dims[a] = si->dims[a];
+    if (!o->spacing_set) p->spacing[a] = si->spacing[a];
+    if (!o->origin_set) p->origin[a] = si->origin[a];
+  }
+}
+
+/* A series read through the importers: the t-th file of a list, or step t
+ * of one 4-D file (in). */
+typedef struct src_series {
+  const build_opts *o;
+  char **files;
+  const char *in;
+  char line[BV_SOURCE_MAX];
+} src_series;
+
+static int src_step_open(void *ctx, uint32_t t, bv_build_params *p, bv_slice_fn *fn, void **out,
+                         char *name, size_t cap, bv_diag *d) {
+  src_series *ss = ctx;
+  bv_source_opts so;
+  memset(&so, 0, sizeof so);
+  so.format = ss->o->format;
+  so.spacing_attr = ss->o->sattr;
+  const char *path = ss->files ? ss->files[t] : ss->in;
+  so.step = ss->files ? 0 : t;
+  snprintf(name, cap, ss->files ? "%s" : "%s (step %u)", path, t);
+  bv_source *src;
+  int rc = import_load(path, d);
+  if (rc == 0 && (rc = imp.open(path, &so, &src, d)) != 0) return rc;
+  if (rc != 0) return rc;
+  if (ss->files && imp.info(src)->steps > 1) {
+    imp.close(src);
+    return bv_diag_set(d, BV_EINVAL, "%s: a 4-D file in a --steps list (build it alone)", path);
+  }
+  source_params(ss->o, imp.info(src), p);
+  imp.describe(src, ss->line, sizeof ss->line);
+  p->source = ss->line;
+  *fn = imp.read_slices;
+  *out = src;
+  return 0;
+}
+
+static void src_step_close(void *ctx, void *src) {
+  (void)ctx;
+  imp.close(src);
+}
+
+/* --steps 'PATTERN': the files it matches, one step each. */
+static int build_steps(build_opts *o, const char *in) {
+  if (in) return fail("--steps gives the inputs; %s is one too many", in);
+  if (o->out == NULL) return fail("-o OUT.bv is required");
+  if (o->dims_s || o->type_s || o->big || o->offset || o->grid)
+    return fail("--steps: each file says its own layout (raw files by their names)");
+  bv_diag d = {0};
+  char **files;
+  uint32_t n;
+  if (bt_glob_steps(o->steps, &files, &n, &d) != 0) return fail("%s", d.msg);
+  for (uint32_t i = 0; i < n; i++)
+    if (!strcmp(files[i], o->out)) {
+      bt_free_list(files, n);
+      return fail("output %s is one of the inputs", o->out);
+    }
+  src_series ss = {o, files, NULL, ""};
+  const bt_step_src st = {src_step_open, src_step_close, &ss};
+  int rc = bt_build_series(&o->p, n, &st, o->out, !o->no_dedup, o->quiet, &d);
+  bt_free_list(files, n);
+  return rc ? fail("%s", d.msg) : 0;
+}
+
 /* A file the importers read (NRRD, NIfTI, TIFF, HDF5, MRC), which says its
  * own layout. */
 static int build_source(build_opts *o, const char *in) {
@@ -523,12 +659,15 @@ static int build_source(build_opts *o, const char *in) {
   bv_source *src;
   if (import_load(in, &d) != 0 || imp.open(in, &so, &src, &d) != 0) return fail("%s", d.msg);
   const bv_source_info *si = imp.info(src);
-  p->type = si->type;
-  for (int a = 0; a < 3; a++) {
-    p->dims[a] = si->dims[a];
-    if (!o->spacing_set) p->spacing[a] = si->spacing[a];
-    if (!o->origin_set) p->origin[a] = si->origin[a];
+  if (si->steps > 1) { /* a 4-D file: a time series */
+    const uint32_t T = (uint32_t)(si->steps < BV_MAX_STEPS ? si->steps : BV_MAX_STEPS + 1);
+    imp.close(src);
+    if (T > BV_MAX_STEPS) return fail("%s: more than %u time steps", in, BV_MAX_STEPS);
+    src_series ss = {o, NULL, in, ""};
+    const bt_step_src st = {src_step_open, src_step_close, &ss};
+    return bt_build_series(p, T, &st, o->out, !o->no_dedup, o->quiet, &d) ? fail("%s", d.msg) : 0;
   }
+  source_params(o, si, p);
   char src_line[BV_SOURCE_MAX];
   imp.describe(src, src_line, sizeof src_line);
   p->source = src_line;
@@ -589,6 +728,8 @@ static int cmd_build(int argc, char **argv) {
                                        {"format", required_argument, 0, 'F'},
                                        {"spacing-attr", required_argument, 0, 'A'},
                                        {"levels", required_argument, 0, 'V'},
+                                       {"steps", required_argument, 0, 'P'},
+                                       {"no-dedup", no_argument, 0, 'N'},
                                        {"help", no_argument, 0, 'h'},
                                        {0, 0, 0, 0}};
   build_opts o;
@@ -598,6 +739,7 @@ static int cmd_build(int argc, char **argv) {
   int c, rc;
   while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1)
     if ((rc = build_option(c, argv, &o)) != 0) return rc == -1 ? 0 : rc;
+  if (o.steps) return build_steps(&o, optind == argc ? NULL : argv[optind]);
   if (optind != argc - 1) return fail("expected one input file (see --help)");
   const char *in = argv[optind];
   if (o.out == NULL) return fail("-o OUT.bv is required");
@@ -747,6 +889,60 @@ static void count_bricks(const bv_file *f, brick_counts *n) {
   n->ratio = n->sbytes ? (double)n->rawp / (double)n->sbytes : 1.0;
 }
 
+/* A file of time steps: payloads stored and referenced over every step and
+ * level, the references' bytes (what storing them again would cost), and
+ * the value range over every step. */
+typedef struct step_counts {
+  uint32_t steps;
+  uint64_t stored, sbytes, refs, rbytes;
+  double vmin, vmax;
+} step_counts;
+
+static void count_steps(const bv_file *f, step_counts *c) {
+  memset(c, 0, sizeof *c);
+  c->steps = bv_file_steps(f);
+  bv_header sh;
+  bv_file_series_header(f, 0, &sh);
+  c->vmin = sh.vmin, c->vmax = sh.vmax;
+  for (uint32_t t = 0; t < c->steps; t++)
+    for (uint32_t l = 0; l < bv_file_levels(f); l++) {
+      const bv_file *g = bv_file_level(bv_file_step(f, t), l);
+      const bv_header *h = bv_file_header(g);
+      for (uint64_t i = 0; i < h->nbricks; i++) {
+        const bv_brick_entry *e = bv_file_entry(g, i);
+        if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
+        const int ref = e->offset < h->data_offset;
+        c->refs += ref, c->rbytes += ref ? e->stored_size : 0;
+        c->stored += !ref, c->sbytes += ref ? 0 : e->stored_size;
+      }
+    }
+}
+
+static cJSON *steps_json(const bv_file *f) {
+  step_counts c;
+  count_steps(f, &c);
+  cJSON *o = cJSON_CreateObject();
+  cJSON_AddNumberToObject(o, "steps", c.steps);
+  cJSON_AddNumberToObject(o, "stored", (double)c.stored);
+  cJSON_AddNumberToObject(o, "stored_bytes", (double)c.sbytes);
+  cJSON_AddNumberToObject(o, "referenced", (double)c.refs);
+  cJSON_AddNumberToObject(o, "referenced_bytes", (double)c.rbytes);
+  cJSON_AddNumberToObject(o, "min", c.vmin);
+  cJSON_AddNumberToObject(o, "max", c.vmax);
+  return o;
+}
+
+static void steps_text(const bv_file *f) {
+  step_counts c;
+  count_steps(f, &c);
+  printf("time steps   %u (every level): %" PRIu64 " payloads stored (%" PRIu64 " bytes), %" PRIu64
+         " kept once and referenced (%" PRIu64 " bytes saved, %.1f%%)\n",
+         c.steps, c.stored, c.sbytes, c.refs, c.rbytes,
+         c.sbytes + c.rbytes ? 100.0 * (double)c.rbytes / (double)(c.sbytes + c.rbytes) : 0.0);
+  printf("             values over every step: min %g, max %g; the figures above are step 0's\n",
+         c.vmin, c.vmax);
+}
+
 static cJSON *json_dims(const uint64_t d[3]) {
   return cJSON_CreateDoubleArray((double[]){(double)d[0], (double)d[1], (double)d[2]}, 3);
 }
@@ -810,6 +1006,7 @@ static void info_brick_json(const char *path, const bv_file *f, const brick_coun
     cJSON_AddItemToArray(hist, cJSON_CreateNumber((double)h->hist[i]));
   cJSON_AddStringToObject(o, "source", h->source);
   cJSON_AddItemToObject(o, "levels", levels_json(f));
+  cJSON_AddItemToObject(o, "time_steps", steps_json(f));
   print_json(o);
 }
 
@@ -840,6 +1037,7 @@ static void info_brick_text(const char *path, const bv_file *f, const brick_coun
            l, hl->dims[0], hl->dims[1], hl->dims[2], hl->grid[0], hl->grid[1], hl->grid[2], st_n,
            st_b, hl->vmin, hl->vmax);
   }
+  if (bv_file_steps(f) > 1) steps_text(f);
   printf("source       %s\n", h->source);
 }
 
@@ -900,10 +1098,16 @@ static int cmd_verify(int argc, char **argv) {
   }
   rc = bv_file_verify(f, &d);
   uint64_t n = 0;
-  const uint32_t nl = bv_file_levels(f);
-  for (uint32_t l = 0; l < nl; l++) n += bv_file_header(bv_file_level(f, l))->nbricks;
-  char levels_note[48] = "";
-  if (nl > 1) snprintf(levels_note, sizeof levels_note, " in %u levels", nl);
+  const uint32_t nl = bv_file_levels(f), T = bv_file_steps(f);
+  for (uint32_t t = 0; t < T; t++)
+    for (uint32_t l = 0; l < nl; l++)
+      n += bv_file_header(bv_file_level(bv_file_step(f, t), l))->nbricks;
+  char levels_note[80] = "";
+  int w = 0;
+  if (nl > 1) w = snprintf(levels_note, sizeof levels_note, " in %u levels", nl);
+  if (T > 1)
+    snprintf(levels_note + w, sizeof levels_note - (size_t)w, "%s %u steps", nl > 1 ? "," : " in",
+             T);
   bv_file_close(f);
   if (rc != 0) {
     fail("%s", d.msg);
@@ -917,10 +1121,11 @@ static int cmd_verify(int argc, char **argv) {
 static int cmd_extract(int argc, char **argv) {
   static const struct option opts[] = {{"output", required_argument, 0, 'o'},
                                        {"level", required_argument, 0, 'L'},
+                                       {"step", required_argument, 0, 'S'},
                                        {"help", no_argument, 0, 'h'},
                                        {0, 0, 0, 0}};
   const char *out = NULL;
-  uint64_t level = 0;
+  uint64_t level = 0, step = 0;
   int c;
   while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1) {
     switch (c) {
@@ -928,11 +1133,14 @@ static int cmd_extract(int argc, char **argv) {
     case 'L':
       if (parse_u64("--level", optarg, &level)) return EXIT_USAGE;
       break;
+    case 'S':
+      if (parse_u64("--step", optarg, &step)) return EXIT_USAGE;
+      break;
     case 'h':
       puts(
-          "usage: bricktool extract FILE [--level L] -o OUT.raw\nWrites the volume (or its level "
-          "of "
-          "detail L) back as a little-endian raw file (x fastest).");
+          "usage: bricktool extract FILE [--level L] [--step T] -o OUT.raw\nWrites the volume "
+          "(or its level of detail L, of time step T) back as a little-endian raw file (x "
+          "fastest).");
       return 0;
     default: return bad_option(c, argv);
     }
@@ -942,14 +1150,22 @@ static int cmd_extract(int argc, char **argv) {
   bv_diag d = {0};
   bv_file *f;
   if (bv_file_open(argv[optind], &f, &d) != 0) return fail("%s", d.msg);
+  if (step >= bv_file_steps(f)) {
+    const uint32_t n = bv_file_steps(f);
+    bv_file_close(f);
+    return fail("%s: --step %" PRIu64 ": the file holds %u step%s", argv[optind], step, n,
+                n > 1 ? "s" : "");
+  }
+  const bv_file *top = f;
+  f = (bv_file *)bv_file_step(top, (uint32_t)step);
   if (level >= bv_file_levels(f)) {
     const uint32_t n = bv_file_levels(f);
-    bv_file_close(f);
+    bv_file_close((bv_file *)top);
     return fail("%s: --level %" PRIu64 ": the file has level%s 0%s%u", argv[optind], level,
                 n > 1 ? "s" : "", n > 1 ? " .. " : "", n > 1 ? n - 1 : 0);
   }
   int rc = bv_file_extract(bv_file_level(f, (uint32_t)level), out, &d);
-  bv_file_close(f);
+  bv_file_close((bv_file *)top);
   return rc == 0 ? 0 : fail("%s", d.msg);
 }
 

@@ -244,7 +244,7 @@ void bv_scene_help(FILE *out);
  * (bv_tf_default), iso mode for a level set, the iso value (0 for level
  * sets, else mid-range); and the fields checked against the store (time
  * against its steps). 0, or BV_EINVAL with d saying why. */
-int bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h, bv_diag *d);
+int bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h, uint32_t steps, bv_diag *d);
 
 /* The document as JSON text (malloc'ed; NULL when out of memory): every
  * field that shapes the picture, the transfer function inline, so that

@@ -28,6 +28,15 @@ struct bv_file {
   uint64_t *level_start; /* node index of each pyramid level */
   size_t brick_bytes;
   uint64_t payload_end; /* where the last payload ends (data_offset without any) */
+  /* Version 3. base: where the step's header lies (0 for step 0); section_end:
+   * where its last level's section ends, page-aligned (the next step's header
+   * or the step directory); first_data: steps after the first only, step 0's
+   * data offset (a payload before the section's data offset is a reference
+   * to an earlier one, at or after first_data); nsteps, step: step 0 only. */
+  uint64_t base, section_end, first_data;
+  uint32_t nsteps;
+  struct bv_file **step;
+  uint64_t *dir; /* step 0 only: each step's header offset */
 };
 
 const bv_header *bv_file_header(const bv_file *f) { return &f->h; }
@@ -53,6 +62,41 @@ uint64_t bv_file_payload_end(const bv_file *f) { return f->payload_end; }
 
 uint32_t bv_file_levels(const bv_file *f) { return f->nlevels ? f->nlevels : 1; }
 
+uint32_t bv_file_steps(const bv_file *f) { return f->nsteps ? f->nsteps : 1; }
+
+const bv_file *bv_file_step(const bv_file *f, uint32_t t) {
+  if (t == 0) return f;
+  return t < f->nsteps ? f->step[t] : NULL;
+}
+
+void bv_file_series_header(const bv_file *f, uint32_t t, bv_header *out) {
+  *out = bv_file_step(f, t)->h;
+  const uint32_t T = bv_file_steps(f);
+  if (T == 1) return;
+  double lo = f->h.vmin, hi = f->h.vmax;
+  for (uint32_t s = 1; s < T; s++) {
+    lo = f->step[s]->h.vmin < lo ? f->step[s]->h.vmin : lo;
+    hi = f->step[s]->h.vmax > hi ? f->step[s]->h.vmax : hi;
+  }
+  out->vmin = lo, out->vmax = hi;
+  memset(out->hist, 0, sizeof out->hist);
+  for (uint32_t s = 0; s < T; s++) {
+    const bv_header *h = &bv_file_step(f, s)->h;
+    for (unsigned i = 0; i < BV_HIST_BINS; i++) {
+      const double v = h->vmin + (h->vmax - h->vmin) * (i + 0.5) / BV_HIST_BINS;
+      out->hist[bv_hist_bin(v, lo, hi)] += h->hist[i];
+    }
+  }
+}
+
+uint64_t bv_file_references(const bv_file *f) {
+  uint64_t n = 0;
+  for (uint64_t i = 0; f->first_data && i < f->h.nbricks; i++)
+    if (!(f->entries[i].flags & BV_BRICK_NO_PAYLOAD) && f->entries[i].offset < f->h.data_offset)
+      n++;
+  return n;
+}
+
 const bv_file *bv_file_level(const bv_file *f, uint32_t l) {
   if (l == 0) return f;
   return l < f->nlevels ? f->lv[l] : NULL;
@@ -61,6 +105,9 @@ const bv_file *bv_file_level(const bv_file *f, uint32_t l) {
 void bv_file_close(bv_file *f) {
   if (f == NULL) return;
   for (uint32_t l = 1; l < f->nlevels; l++) bv_file_close(f->lv[l]);
+  for (uint32_t t = 1; f->step && t < f->nsteps; t++) bv_file_close(f->step[t]);
+  free(f->step);
+  free(f->dir);
   if (f->fd >= 0 && f->owns_fd) close(f->fd);
   free(f->path);
   free(f->entries);
@@ -76,12 +123,18 @@ static uint64_t align_up(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
 static int check_header(const bv_file *f, uint64_t fsize, bv_diag *d) {
   const bv_header *h = &f->h;
   const char *p = f->path;
-  if (h->version != BV_FORMAT_VERSION && h->version != BV_FORMAT_VERSION_LEVELS)
-    return bv_diag_set(d, BV_EVERSION, "%s: format version %u, this build reads versions %u and %u",
-                       p, h->version, BV_FORMAT_VERSION, BV_FORMAT_VERSION_LEVELS);
+  if (h->version < BV_FORMAT_VERSION || h->version > BV_FORMAT_VERSION_STEPS)
+    return bv_diag_set(d, BV_EVERSION, "%s: format version %u, this build reads versions %u to %u",
+                       p, h->version, BV_FORMAT_VERSION, BV_FORMAT_VERSION_STEPS);
   if (h->version == BV_FORMAT_VERSION_LEVELS && (h->levels < 2 || h->levels > BV_MAX_LEVELS))
     return bv_diag_set(d, BV_EFORMAT, "%s: %u levels of detail (a version 2 file has 2 .. %u)", p,
                        h->levels, BV_MAX_LEVELS);
+  if (h->version == BV_FORMAT_VERSION_STEPS && (h->levels < 1 || h->levels > BV_MAX_LEVELS))
+    return bv_diag_set(d, BV_EFORMAT, "%s: %u levels of detail (a version 3 file has 1 .. %u)", p,
+                       h->levels, BV_MAX_LEVELS);
+  if (h->version == BV_FORMAT_VERSION_STEPS && (h->steps < 2 || h->steps > BV_MAX_STEPS))
+    return bv_diag_set(d, BV_EFORMAT, "%s: %u time steps (a version 3 file has 2 .. %u)", p,
+                       h->steps, BV_MAX_STEPS);
   unsigned ts = bv_type_size(h->type);
   if (ts == 0) return bv_diag_set(d, BV_EFORMAT, "%s: unknown voxel type %d", p, (int)h->type);
   if (h->brick != 16 && h->brick != 32 && h->brick != 64 && h->brick != 128)
@@ -114,9 +167,10 @@ static int check_header(const bv_file *f, uint64_t fsize, bv_diag *d) {
                        "%s: file is %llu bytes, header says %llu%s", p, (unsigned long long)fsize,
                        (unsigned long long)h->file_size,
                        fsize < h->file_size ? " (truncated)" : "");
-  if (h->table_offset != BV_HEADER_SIZE)
-    return bv_diag_set(d, BV_EFORMAT, "%s: brick table at %llu, expected %u", p,
-                       (unsigned long long)h->table_offset, BV_HEADER_SIZE);
+  if (h->table_offset != f->base + BV_HEADER_SIZE)
+    return bv_diag_set(d, BV_EFORMAT, "%s: brick table at %llu, expected %llu", p,
+                       (unsigned long long)h->table_offset,
+                       (unsigned long long)(f->base + BV_HEADER_SIZE));
   /* n <= fsize / 64 keeps every size below in range before multiplying. */
   if (n > fsize / BV_ENTRY_SIZE || h->table_size != n * BV_ENTRY_SIZE)
     return bv_diag_set(d, BV_EFORMAT, "%s: brick table of %llu bytes for %llu bricks does not fit",
@@ -172,7 +226,11 @@ static int check_entry(const bv_file *f, uint64_t id, const bv_brick_entry *e, b
   if (!bv_codec_available((int)e->codec))
     return bv_diag_set(d, BV_ECODEC, "%s: brick %llu uses codec %s, which this build lacks", p,
                        (unsigned long long)id, bv_codec_name((int)e->codec));
-  if (e->offset % BV_PAGE_ALIGN != 0 || e->offset < h->data_offset)
+  /* Before the data offset: a reference to an earlier step's payload (or
+   * the step's finer level's), which must end before this section begins. */
+  const int ref = e->offset < h->data_offset;
+  if (e->offset % BV_PAGE_ALIGN != 0 || (ref && (f->first_data == 0 || e->offset < f->first_data ||
+                                                 e->stored_size > h->table_offset - e->offset)))
     return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload offset %llu is misplaced", p,
                        (unsigned long long)id, (unsigned long long)e->offset);
   /* offset < file_size is checked first so the subtraction cannot wrap. */
@@ -263,7 +321,7 @@ static int check_payloads(bv_file *f, uint64_t *end_out, bv_diag *d) {
   uint64_t end = h->data_offset;
   for (uint64_t i = 0; i < h->nbricks; i++) {
     const bv_brick_entry *e = &f->entries[f->morton[i]];
-    if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
+    if ((e->flags & BV_BRICK_NO_PAYLOAD) || e->offset < h->data_offset) continue; /* references */
     if (e->offset < end)
       return bv_diag_set(d, BV_EFORMAT,
                          "%s: brick %llu: payload overlaps or is out of Morton order", f->path,
@@ -317,6 +375,7 @@ static int open_level(bv_file *f, uint32_t l, uint64_t fsize, uint64_t *end, bv_
   if (g == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", f->path);
   f->lv[l] = g; /* closed with f */
   g->fd = f->fd;
+  g->first_data = f->first_data;
   g->path = malloc(strlen(f->path) + sizeof name);
   if (g->path == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", f->path);
   strcpy(g->path, f->path);
@@ -357,7 +416,7 @@ static int open_level(bv_file *f, uint32_t l, uint64_t fsize, uint64_t *end, bv_
   h->data_offset = r->data_offset;
   h->table_checksum = r->table_checksum;
   /* payloads end before the next level's section (or the file's end) */
-  h->file_size = l + 1 < h0->levels ? h0->level[l + 1].table_offset : fsize;
+  h->file_size = l + 1 < h0->levels ? h0->level[l + 1].table_offset : f->section_end;
   if (h->file_size > fsize || h->file_size < h->data_offset)
     return bv_diag_set(d, BV_EFORMAT, "%s: the next level's section starts inside this one", p);
   const double f2 = (double)(1u << l);
@@ -370,10 +429,122 @@ static int open_level(bv_file *f, uint32_t l, uint64_t fsize, uint64_t *end, bv_
   const bv_range *top = g->pyramid + g->level_start[h->pyramid_levels - 1];
   h->vmin = top->vmin;
   h->vmax = top->vmax;
-  if (l + 1 == h0->levels && h0->file_size != *end)
+  if (l + 1 == h0->levels && h0->version < BV_FORMAT_VERSION_STEPS && h0->file_size != *end)
     return bv_diag_set(d, BV_EFORMAT, "%s: file is %llu bytes, its last level ends at %llu", p,
                        (unsigned long long)h0->file_size, (unsigned long long)*end);
   return 0;
+}
+
+static int read_steps(const bv_file *f, uint64_t fsize, uint64_t *dir, bv_diag *d);
+
+/* Step 0 of a version 3 file: its directory read, so that step 0's section
+ * ends where step 1's header begins. */
+static int start_steps(bv_file *f, uint64_t fsize, bv_diag *d) {
+  f->dir = malloc(sizeof *f->dir * f->h.steps);
+  f->step = calloc(f->h.steps, sizeof *f->step);
+  if (f->dir == NULL || f->step == NULL)
+    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for %u steps", f->path, f->h.steps);
+  f->nsteps = f->h.steps;
+  f->step[0] = f;
+  int rc = read_steps(f, fsize, f->dir, d);
+  if (rc == 0) f->section_end = f->dir[1];
+  return rc;
+}
+
+/* The section whose header is hb (at f->base, ending at f->section_end):
+ * checked, its tables and levels loaded. */
+static int open_section(bv_file *f, const unsigned char *hb, uint64_t fsize, bv_diag *d) {
+  const char *path = f->path;
+  if (bv_get_u64(hb + BV_H_CHECKSUM) != bv__hash(hb, BV_H_CHECKSUM))
+    return bv_diag_set(d, BV_ECHECKSUM, "%s: header checksum mismatch (header damaged)", path);
+  if (bv_get_u32(hb + BV_H_HEADER_SIZE) != BV_HEADER_SIZE)
+    return bv_diag_set(d, BV_EFORMAT, "%s: header size %u, expected %u", path,
+                       bv_get_u32(hb + BV_H_HEADER_SIZE), BV_HEADER_SIZE);
+  bv__header_decode(hb, &f->h);
+  int rc = check_header(f, fsize, d);
+  if (rc == 0 && f->h.version == BV_FORMAT_VERSION_STEPS && f->base == 0)
+    rc = start_steps(f, fsize, d);
+  if (rc != 0) return rc;
+  uint64_t end;
+  if ((rc = load_tables(f, &end, d)) != 0) return rc;
+  f->nlevels = f->h.levels;
+  f->lv[0] = f;
+  for (uint32_t l = 1; l < f->nlevels; l++)
+    if ((rc = open_level(f, l, fsize, &end, d)) != 0) return rc;
+  if (f->h.version == BV_FORMAT_VERSION_STEPS && align_up(end, BV_PAGE_ALIGN) != f->section_end)
+    return bv_diag_set(d, BV_EFORMAT, "%s: the step ends at %llu, the next section begins at %llu",
+                       path, (unsigned long long)end, (unsigned long long)f->section_end);
+  return 0;
+}
+
+/* The step directory of a version 3 file (steps_offset: T header offsets,
+ * then their XXH3-64), checked: step 0 at 0, each on a page, in order. */
+static int read_steps(const bv_file *f, uint64_t fsize, uint64_t *dir, bv_diag *d) {
+  const bv_header *h = &f->h;
+  const uint64_t T = h->steps, off = h->steps_offset;
+  if (off % BV_PAGE_ALIGN != 0 || off < BV_HEADER_SIZE || off > fsize || fsize - off != 8 * T + 8)
+    return bv_diag_set(d, BV_EFORMAT, "%s: step directory at %llu does not end the file", f->path,
+                       (unsigned long long)off);
+  unsigned char *buf = malloc(8 * T + 8);
+  if (buf == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", f->path);
+  int rc = bv_pread_full(f->fd, buf, 8 * T + 8, off);
+  if (rc != 0)
+    rc = bv_diag_set(d, rc, "%s: cannot read the step directory", f->path);
+  else if (bv__hash(buf, 8 * T) != bv_get_u64(buf + 8 * T))
+    rc = bv_diag_set(d, BV_ECHECKSUM, "%s: step directory checksum mismatch", f->path);
+  for (uint64_t t = 0; rc == 0 && t < T; t++) {
+    dir[t] = bv_get_u64(buf + 8 * t);
+    const int bad = t == 0 ? dir[0] != 0
+                           : dir[t] % BV_PAGE_ALIGN != 0 || dir[t] <= dir[t - 1] ||
+                                 dir[t] > off - BV_HEADER_SIZE;
+    if (bad)
+      rc = bv_diag_set(d, BV_EFORMAT, "%s: step %llu's header at %llu is misplaced", f->path,
+                       (unsigned long long)t, (unsigned long long)dir[t]);
+  }
+  free(buf);
+  return rc;
+}
+
+/* Step t (>= 1) of f at dir[t], a bv_file of its own sharing f's
+ * descriptor, named "PATH (step t)": the same grid, type and frame as step
+ * 0, payloads of its own or references to earlier ones. */
+static int open_step(bv_file *f, uint32_t t, const uint64_t *dir, uint64_t fsize, bv_diag *d) {
+  bv_file *g = calloc(1, sizeof *g);
+  if (g == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", f->path);
+  f->step[t] = g; /* closed with f */
+  g->fd = f->fd;
+  g->base = dir[t];
+  g->section_end = t + 1 < f->nsteps ? dir[t + 1] : f->h.steps_offset;
+  g->first_data = f->h.data_offset;
+  char name[40];
+  snprintf(name, sizeof name, " (step %u)", t);
+  g->path = malloc(strlen(f->path) + sizeof name);
+  if (g->path == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", f->path);
+  strcpy(g->path, f->path);
+  strcat(g->path, name);
+  unsigned char hb[BV_HEADER_SIZE];
+  int rc = bv_pread_full(f->fd, hb, BV_HEADER_SIZE, dir[t]);
+  if (rc != 0) return bv_diag_set(d, rc, "%s: cannot read its header", g->path);
+  if (memcmp(hb, BV_MAGIC, 8) != 0)
+    return bv_diag_set(d, BV_EFORMAT, "%s: no header at %llu (bad magic)", g->path,
+                       (unsigned long long)dir[t]);
+  if ((rc = open_section(g, hb, fsize, d)) != 0) return rc;
+  const bv_header *a = &f->h, *b = &g->h;
+  if (b->version != a->version || b->steps != a->steps || b->steps_offset != a->steps_offset)
+    return bv_diag_set(d, BV_EFORMAT, "%s: its header disagrees with step 0's on the steps",
+                       g->path);
+  if (memcmp(a->dims, b->dims, sizeof a->dims) || a->type != b->type || a->brick != b->brick ||
+      memcmp(a->spacing, b->spacing, sizeof a->spacing) ||
+      memcmp(a->origin, b->origin, sizeof a->origin) || a->flags != b->flags)
+    return bv_diag_set(d, BV_EFORMAT, "%s: its grid, type or frame differs from step 0's", g->path);
+  return 0;
+}
+
+/* Steps 1 .. T - 1 of a version 3 file whose step 0 is open. */
+static int open_steps(bv_file *f, uint64_t fsize, bv_diag *d) {
+  int rc = 0;
+  for (uint32_t t = 1; rc == 0 && t < f->nsteps; t++) rc = open_step(f, t, f->dir, fsize, d);
+  return rc;
 }
 
 int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
@@ -418,24 +589,11 @@ int bv_file_open(const char *path, bv_file **out, bv_diag *d) {
     rc = bv_diag_set(d, BV_EFORMAT, "%s: not a brick file (bad magic)", path);
     goto fail;
   }
-  if (bv_get_u64(hb + BV_H_CHECKSUM) != bv__hash(hb, BV_H_CHECKSUM)) {
-    rc = bv_diag_set(d, BV_ECHECKSUM, "%s: header checksum mismatch (header damaged)", path);
-    goto fail;
-  }
-  if (bv_get_u32(hb + BV_H_HEADER_SIZE) != BV_HEADER_SIZE) {
-    rc = bv_diag_set(d, BV_EFORMAT, "%s: header size %u, expected %u", path,
-                     bv_get_u32(hb + BV_H_HEADER_SIZE), BV_HEADER_SIZE);
-    goto fail;
-  }
-  bv__header_decode(hb, &f->h);
-  if ((rc = check_header(f, fsize, d)) != 0) goto fail;
   f->owns_fd = 1;
-  uint64_t end;
-  if ((rc = load_tables(f, &end, d)) != 0) goto fail;
-  f->nlevels = f->h.levels;
-  f->lv[0] = f;
-  for (uint32_t l = 1; l < f->nlevels; l++)
-    if ((rc = open_level(f, l, fsize, &end, d)) != 0) goto fail;
+  f->section_end = fsize;
+  if ((rc = open_section(f, hb, fsize, d)) == 0 && f->h.version == BV_FORMAT_VERSION_STEPS)
+    rc = open_steps(f, fsize, d);
+  if (rc != 0) goto fail;
   *out = f;
   return 0;
 fail:
@@ -514,8 +672,12 @@ int bv_file_read_brick(const bv_file *f, uint64_t id, void *dst, void *scratch, 
 static int verify_level(const bv_file *f, bv_diag *d);
 
 int bv_file_verify(const bv_file *f, bv_diag *d) {
-  int rc = verify_level(f, d);
-  for (uint32_t l = 1; rc == 0 && l < f->nlevels; l++) rc = verify_level(f->lv[l], d);
+  int rc = 0;
+  for (uint32_t t = 0; rc == 0 && t < bv_file_steps(f); t++) {
+    const bv_file *g = bv_file_step(f, t);
+    rc = verify_level(g, d);
+    for (uint32_t l = 1; rc == 0 && l < g->nlevels; l++) rc = verify_level(g->lv[l], d);
+  }
   return rc;
 }
 

@@ -39,6 +39,19 @@ uint32_t bv_file_levels(const bv_file *f);
 /* Where f's last payload ends (its data offset when it has none). */
 uint64_t bv_file_payload_end(const bv_file *f);
 const bv_file *bv_file_level(const bv_file *f, uint32_t l);
+/* Time steps (1 unless a version 3 file), and step t as a bv_file of its own
+ * (step 0: f itself; NULL past the last), with its own levels, tables and
+ * value range, the same grid, type and frame, named "PATH (step t)" in
+ * messages; it lives as long as f. Call on level 0 of step 0. */
+uint32_t bv_file_steps(const bv_file *f);
+const bv_file *bv_file_step(const bv_file *f, uint32_t t);
+/* Bricks of f (a step's level) whose payload is a reference to one stored
+ * earlier in the file (0 in step 0 and in versions 1 and 2). */
+uint64_t bv_file_references(const bv_file *f);
+/* Step t's header with the value range and histogram over every step (each
+ * step's bins counted at their centres in the whole range): what a series
+ * is rendered against, the same in every step. */
+void bv_file_series_header(const bv_file *f, uint32_t t, bv_header *out);
 const char *bv_file_path(const bv_file *f);
 int bv_file_fd(const bv_file *f);
 /* Entry of brick id (0 <= id < nbricks; id = x + gx*(y + gy*z)). */
@@ -66,8 +79,9 @@ int bv_file_decode_payload(const bv_file *f, uint64_t id, const void *src, void 
 /* Fills dst with the constant value of an EMPTY or HOMOGENEOUS brick. */
 void bv_file_fill_constant(const bv_file *f, uint64_t id, void *dst);
 
-/* Reads and checks every brick (of every level, when f is level 0); on the
- * first bad one returns its error with d naming the brick and its level. */
+/* Reads and checks every brick (of every level and step, when f is the
+ * file itself); on the first bad one returns its error with d naming the
+ * brick, its level and its step. */
 int bv_file_verify(const bv_file *f, bv_diag *d);
 
 /* Writes the volume as a little-endian raw file (x fastest) to out,

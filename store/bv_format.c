@@ -149,6 +149,10 @@ void bv__header_encode(const bv_header *h, unsigned char *b) {
   for (unsigned i = 0; i < BV_HIST_BINS; i++) bv_put_u64(b + BV_H_HIST + 8 * i, h->hist[i]);
   size_t n = strnlen(h->source, BV_SOURCE_MAX - 1);
   memcpy(b + BV_H_SOURCE, h->source, n);
+  if (h->version >= BV_FORMAT_VERSION_STEPS) {
+    bv_put_u32(b + BV_H_STEPS, h->steps);
+    bv_put_u64(b + BV_H_STEPS_OFFSET, h->steps_offset);
+  }
   if (h->version >= BV_FORMAT_VERSION_LEVELS) {
     bv_put_u32(b + BV_H_LEVELS, h->levels);
     for (uint32_t l = 1; l < h->levels && l < BV_MAX_LEVELS; l++) {
@@ -202,6 +206,11 @@ void bv__header_decode(const unsigned char *b, bv_header *h) {
   memcpy(h->source, b + BV_H_SOURCE, BV_SOURCE_MAX - 1);
   h->source[BV_SOURCE_MAX - 1] = '\0';
   h->levels = 1;
+  h->steps = 1;
+  if (h->version >= BV_FORMAT_VERSION_STEPS) { /* checked by the reader */
+    h->steps = bv_get_u32(b + BV_H_STEPS);
+    h->steps_offset = bv_get_u64(b + BV_H_STEPS_OFFSET);
+  }
   if (h->version < BV_FORMAT_VERSION_LEVELS) return;
   h->levels = bv_get_u32(b + BV_H_LEVELS); /* checked by the reader */
   for (uint32_t l = 1; l < h->levels && l < BV_MAX_LEVELS; l++) {
@@ -252,7 +261,7 @@ void bv__image_reseal(unsigned char *b, size_t n) {
   if (t <= n - BV_HEADER_SIZE && p <= n - BV_HEADER_SIZE - t)
     bv_put_u64(b + BV_H_TABLE_CHECKSUM, bv__hash(b + BV_HEADER_SIZE, (size_t)(t + p)));
   const uint32_t levels =
-      bv_get_u32(b + BV_H_VERSION) == BV_FORMAT_VERSION_LEVELS ? bv_get_u32(b + BV_H_LEVELS) : 1;
+      bv_get_u32(b + BV_H_VERSION) >= BV_FORMAT_VERSION_LEVELS ? bv_get_u32(b + BV_H_LEVELS) : 1;
   for (uint32_t l = 1; l < levels && l < BV_MAX_LEVELS; l++) { /* each level's tables too */
     unsigned char *r = b + BV_H_LEVEL_RECS + (size_t)(l - 1) * BV_LEVEL_REC_SIZE;
     const uint64_t o = bv_get_u64(r + BV_L_TABLE_OFFSET), tl = bv_get_u64(r + BV_L_TABLE_SIZE),

@@ -16,6 +16,8 @@ extern "C" {
 #define BV_MAGIC                 "BRICKVOL"
 #define BV_FORMAT_VERSION        1u /* one level */
 #define BV_FORMAT_VERSION_LEVELS 2u /* levels of detail after level 0 */
+#define BV_FORMAT_VERSION_STEPS  3u /* time steps after step 0 */
+#define BV_MAX_STEPS             (1u << 20)
 #define BV_MAX_LEVELS            16u
 #define BV_HEADER_SIZE           4096u
 #define BV_ENTRY_SIZE            64u
@@ -81,6 +83,10 @@ typedef struct bv_header {
     uint64_t data_offset;
     uint64_t table_checksum;
   } level[BV_MAX_LEVELS];
+  /* Version 3: time steps. steps >= 2 (1 for versions 1 and 2), the step
+   * directory at steps_offset; every step's header carries both. */
+  uint32_t steps;
+  uint64_t steps_offset;
 } bv_header;
 
 typedef struct bv_brick_entry {

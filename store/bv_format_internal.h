@@ -35,9 +35,11 @@ enum {
   BV_H_DATA_OFFSET = 192,
   BV_H_FILE_SIZE = 200,
   BV_H_TABLE_CHECKSUM = 208,
+  BV_H_STEPS_OFFSET = 216, /* version 3 */
   BV_H_HIST = 224,
   BV_H_SOURCE = 2272,
   BV_H_LEVELS = 2528,     /* version 2 */
+  BV_H_STEPS = 2532,      /* version 3 */
   BV_H_LEVEL_RECS = 2536, /* levels - 1 records of BV_LEVEL_REC_SIZE bytes, for levels 1 .. */
   BV_H_CHECKSUM = 4088
 };

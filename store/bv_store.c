@@ -18,6 +18,8 @@
 
 const bv_file *bv_store_file(const bv_store *s) { return s->f; }
 const bv_file *bv_store_base(const bv_store *s) { return s->base; }
+uint32_t bv_store_step(const bv_store *s) { return s->opt.step; }
+const bv_file *bv_store_top(const bv_store *s) { return s->top ? s->top : s->top_shared; }
 uint32_t bv_store_level(const bv_store *s) { return s->opt.level; }
 int bv_store_rank(const bv_store *s) { return s->rank; }
 MPI_Comm bv_store_comm(const bv_store *s) { return s->comm; }
@@ -83,8 +85,9 @@ static int assign_owners(bv_store *s) {
     for (uint64_t k = s->first[r]; k < s->first[r + 1]; k++) {
       const bv_brick_entry *e = bv_file_entry(s->f, order[k]);
       if (e->flags & BV_BRICK_NO_PAYLOAD) continue;
-      if (lo == UINT64_MAX) lo = e->offset;
-      hi = e->offset + e->stored_size;
+      /* payloads lie in Morton order, except references to earlier steps' */
+      lo = e->offset < lo ? e->offset : lo;
+      hi = e->offset + e->stored_size > hi ? e->offset + e->stored_size : hi;
     }
     s->map_start[r] = lo == UINT64_MAX ? 0 : lo;
     s->map_len[r] = lo == UINT64_MAX ? 0 : hi - lo;
@@ -108,7 +111,7 @@ static void free_store(bv_store *s) {
   free(s->first);
   free(s->map_start);
   free(s->map_len);
-  if (!s->base_shared) bv_file_close(s->base);
+  if (!s->base_shared) bv_file_close(s->top);
   pthread_mutex_destroy(&s->lock);
   pthread_cond_destroy(&s->cond);
   MPI_Comm_free(&s->comm);
@@ -241,14 +244,19 @@ static int setup_cache(bv_store *s, const char *path, bv_diag *d) {
 }
 
 /* The file (or base's level), its owners and the cache, on this rank. */
-static int open_local(bv_store *s, const char *path, bv_file *base, bv_diag *d) {
+static int open_local(bv_store *s, const char *path, const bv_file *top, bv_diag *d) {
   int rc = 0;
-  if (base != NULL) {
-    s->base = base;
+  if (top != NULL) {
+    s->top_shared = top;
     s->base_shared = 1;
-  } else {
-    rc = bv_file_open(path, &s->base, d);
+  } else if ((rc = bv_file_open(path, &s->top, d)) == 0) {
+    top = s->top;
   }
+  const uint32_t T = rc == 0 ? bv_file_steps(top) : 0;
+  if (rc == 0 && s->opt.step >= T)
+    rc = bv_diag_set(d, BV_EINVAL, "%s: time step %u: the file holds %u step%s (0%s%u)", path,
+                     s->opt.step, T, T > 1 ? "s" : "", T > 1 ? " .. " : "", T - 1);
+  if (rc == 0) s->base = bv_file_step(top, s->opt.step);
   const uint32_t nl = rc == 0 ? bv_file_levels(s->base) : 0;
   if (rc == 0 && s->opt.level >= nl)
     rc = bv_diag_set(d, BV_EINVAL, "%s: level of detail %u: the file has level%s 0%s%u", path,
@@ -273,8 +281,8 @@ static int start_transport(bv_store *s, bv_diag *d) {
   return rc;
 }
 
-static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_store_options *opt,
-                      bv_store **out, bv_diag *d) {
+static int open_store(const char *path, const bv_file *top, MPI_Comm comm,
+                      const bv_store_options *opt, bv_store **out, bv_diag *d) {
   *out = NULL;
   bv_store *s = calloc(1, sizeof *s);
   if (s == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
@@ -295,7 +303,7 @@ static int open_store(const char *path, bv_file *base, MPI_Comm comm, const bv_s
   if (rc == 0 && (unsigned)s->opt.transport > BV_TRANSPORT_AUTO)
     rc = bv_diag_set(d, BV_EINVAL, "%s: unknown transport %d", path, (int)s->opt.transport);
   if (rc == 0) choose_transport(s);
-  if (rc == 0) rc = open_local(s, path, base, d);
+  if (rc == 0) rc = open_local(s, path, top, d);
   if ((rc = bv_mpi_agree(s->comm, rc, d)) == 0) { /* every rank got here: the collective steps */
     if ((rc = node_ranks(s, d)) == 0) rc = map_ranges(s, path, d);
     if ((rc = bv_mpi_agree(s->comm, rc, d)) == 0) rc = start_transport(s, d);
@@ -320,7 +328,7 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
     bv_store_options lo = s->opt;
     lo.level = l;
     lo.all_levels = 0;
-    if ((rc = open_store(path, s->base, comm, &lo, &s->sub[l], d)) != 0) {
+    if ((rc = open_store(path, bv_store_top(s), comm, &lo, &s->sub[l], d)) != 0) {
       bv_store_close(s);
       *out = NULL;
       return rc;

@@ -70,10 +70,12 @@ typedef struct bv_store_options {
                     * file once either way. 0: each rank maps only its range */
   int no_prefetch; /* bv_store_prefetch does nothing: every fetch waits on demand
                     * (to measure what prefetching saves) */
+  uint32_t step;   /* the time step to serve (a file of time steps; 0 otherwise): its
+                    * levels, owners and cache; bv_store_base is the step's level 0 */
 } bv_store_options;
 
 #define BV_STORE_OPTIONS_DEFAULTS                                                                  \
-  { (size_t)256 << 20, BV_TRANSPORT_AUTO, 1, 0, 0, 0, 0 }
+  { (size_t)256 << 20, BV_TRANSPORT_AUTO, 1, 0, 0, 0, 0, 0 }
 
 typedef struct bv_store bv_store;
 
@@ -109,8 +111,12 @@ int bv_store_open(const char *path, MPI_Comm comm, const bv_store_options *opt, 
 void bv_store_close(bv_store *s);
 
 const bv_file *bv_store_file(const bv_store *s);
-/* The whole file, level 0 (the same as bv_store_file unless the store serves a coarser level). */
+/* The step's level 0 (the same as bv_store_file unless the store serves a coarser level). */
 const bv_file *bv_store_base(const bv_store *s);
+/* The whole file (step 0's level 0): bv_file_steps, bv_file_step. */
+const bv_file *bv_store_top(const bv_store *s);
+/* The time step the store serves (bv_store_options.step). */
+uint32_t bv_store_step(const bv_store *s);
 /* The level of detail the store serves (bv_store_options.level); its
  * bv_store_file is that level (bv_file_level). */
 uint32_t bv_store_level(const bv_store *s);

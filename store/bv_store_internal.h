@@ -48,9 +48,11 @@ typedef struct bv_slot {
 } bv_slot;
 
 struct bv_store {
-  const bv_file *f; /* the level of detail the store serves (level 0 unless asked) */
-  bv_file *base;    /* the file (level 0), which owns f */
-  int base_shared;  /* base belongs to the store of level 0 (a level's store) */
+  const bv_file *f;    /* the level of detail the store serves (level 0 unless asked) */
+  bv_file *top;        /* the file (step 0's level 0), which owns base and f; NULL when shared */
+  const bv_file *base; /* the step's level 0 */
+  const bv_file *top_shared;           /* a level's store: the level 0 store's top */
+  int base_shared;                     /* top belongs to the store of level 0 (a level's store) */
   struct bv_store *sub[BV_MAX_LEVELS]; /* all_levels: the stores of levels 1 .. (NULL: none) */
   MPI_Comm comm;
   int rank, size;

@@ -71,6 +71,30 @@ typedef struct bv_build_stats {
 int bv_build(const bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out_path,
              bv_build_stats *stats, bv_diag *d);
 
+/* Time steps joined into one file (store/FORMAT.md, "Time steps"): build
+ * each step with bv_build into bv_steps_next_path(w), in order, then call
+ * bv_steps_add; bv_steps_finish publishes out_path atomically. Every step has
+ * step 0's grid, type and levels (the caller checks spacing and origin).
+ * With dedup, a payload equal byte for byte to one stored before (an earlier
+ * step's, or a finer level's of the same step) is stored once and
+ * referenced. One step gives exactly the file bv_build would (version 1 or
+ * 2); more give version 3. On any error, or bv_steps_abort, nothing is left
+ * under out_path nor under the temporary names. */
+typedef struct bv_steps bv_steps;
+typedef struct bv_steps_stats {
+  uint32_t steps;
+  uint64_t stored;      /* payloads stored, every step and level */
+  uint64_t referenced;  /* payloads kept as references to equal stored ones */
+  uint64_t saved_bytes; /* the references' stored bytes */
+  uint64_t file_bytes;
+} bv_steps_stats;
+int bv_steps_begin(const char *out_path, int dedup, bv_steps **out, bv_diag *d);
+const char *bv_steps_next_path(const bv_steps *w);
+int bv_steps_add(bv_steps *w, bv_diag *d);
+/* Frees w either way. */
+int bv_steps_finish(bv_steps *w, bv_steps_stats *st, bv_diag *d);
+void bv_steps_abort(bv_steps *w);
+
 /* The number of levels down to the first whose every axis fits one brick. */
 uint32_t bv_levels_auto(const uint64_t dims[3], uint32_t brick);
 

@@ -128,11 +128,11 @@ static void test_time_checked_against_store(void **state) {
   bv_diag d;
   bv_scene_doc_defaults(&doc);
   assert_int_equal(bv_scene_doc_set(&doc, "time", "1.5", "--time", &d), 0);
-  assert_int_equal(bv_scene_doc_resolve(&doc, &h, &d), BV_EINVAL);
+  assert_int_equal(bv_scene_doc_resolve(&doc, &h, 1, &d), BV_EINVAL);
   assert_non_null(strstr(d.msg, "one time step"));
   assert_int_equal(bv_scene_doc_set(&doc, "time", "-1", "--time", &d), BV_EINVAL);
   bv_scene_doc_defaults(&doc);
-  assert_int_equal(bv_scene_doc_resolve(&doc, &h, &d), 0);
+  assert_int_equal(bv_scene_doc_resolve(&doc, &h, 1, &d), 0);
   assert_true(doc.sc.iso == 0.5);
 }
 

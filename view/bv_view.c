@@ -302,8 +302,9 @@ static void open_coarse(view_run *v) {
   co.cache_bytes = (size_t)64 << 20;
   co.share_node = bv_store_shares_node(s);
   co.transport = bv_store_transport(s);
+  co.step = bv_store_step(s);
   bv_diag e;
-  if (bv_store_open(bv_file_path(bv_store_file(s)), MPI_COMM_WORLD, &co, &v->coarse, &e) != 0)
+  if (bv_store_open(bv_file_path(bv_store_top(s)), MPI_COMM_WORLD, &co, &v->coarse, &e) != 0)
     v->coarse = NULL;
 }
 

@@ -21,7 +21,38 @@ struct bv_gen {
   float *radial; /* marschner-lobb: alpha (1 + rho_r) term per (x, y) */
   double bc[NBLOBS][3], bs[NBLOBS], ba[NBLOBS];
   double *bt[NBLOBS][3]; /* blobs: per-axis Gaussian factors */
+  int marker;            /* a series' step: the moving cone at mc */
+  double mc[3];
 };
+
+static const double MARK_R = 0.2;
+
+void bv_gen_set_step(bv_gen *g, uint32_t t, uint32_t T) {
+  g->marker = T > 1;
+  g->mc[0] = T > 1 ? -0.7 + 1.4 * t / (T - 1) : 0;
+  g->mc[1] = g->mc[2] = 0.1;
+}
+
+/* The marker over slices [z0, z0 + nz) already filled with the shape. */
+static void store(const bv_gen *g, void *dst, uint64_t i, double f);
+static void add_marker(const bv_gen *g, uint64_t z0, uint64_t nz, void *dst) {
+  const uint64_t nx = g->dims[0], ny = g->dims[1];
+  for (uint64_t k = 0; k < nz; k++) {
+    const double pz = g->ax[2][z0 + k] - g->mc[2];
+    if (fabs(pz) >= MARK_R) continue;
+    for (uint64_t j = 0; j < ny; j++) {
+      const double py = g->ax[1][j] - g->mc[1];
+      if (fabs(py) >= MARK_R) continue;
+      for (uint64_t i = 0; i < nx; i++) {
+        const double px = g->ax[0][i] - g->mc[0];
+        const double m = 1.0 - sqrt(px * px + py * py + pz * pz) / MARK_R;
+        if (m <= 0) continue;
+        const double f = bv_gen_eval(g, g->ax[0][i], g->ax[1][j], g->ax[2][z0 + k]);
+        if (m > f) store(g, dst, (k * ny + j) * nx + i, m);
+      }
+    }
+  }
+}
 
 static const char *const shape_names[] = {"marschner-lobb", "sphere", "blobs", "ramp", "constant"};
 
@@ -213,5 +244,6 @@ int bv_gen_slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
       break;
     }
   }
+  if (g->marker) add_marker(g, z0, nz, dst);
   return 0;
 }

@@ -38,6 +38,12 @@ void bv_gen_free(bv_gen *g);
 
 /* The continuous function at normalised coordinates p (before quantising). */
 double bv_gen_eval(const bv_gen *g, double px, double py, double pz);
+/* Step t of a series of T (bricktool gen --steps): the shape plus a
+ * moving marker, a cone f = 1 - |p - c| / 0.2 (where positive, and where it
+ * exceeds the shape) whose centre c moves along x from (-0.7, 0.1, 0.1) to
+ * (0.7, 0.1, 0.1): most of the volume is the same in every step. T = 1: no
+ * marker. */
+void bv_gen_set_step(bv_gen *g, uint32_t t, uint32_t T);
 /* A bv_slice_fn: fills slices [z0, z0+nz). */
 int bv_gen_slices(void *g, uint64_t z0, uint64_t nz, void *dst, bv_diag *d);
 

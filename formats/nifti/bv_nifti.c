@@ -80,11 +80,13 @@ static int precheck(const char *path, bv_diag *d) {
 /* Dims, voxel type, byte order and scaling from the header. */
 static int nifti_layout(const nifti_image *nim, nifti_src *n, bv_source_info *i, const char *path,
                         bv_diag *d) {
-  for (int a = 4; a <= 7; a++)
+  for (int a = 5; a <= 7; a++)
     if (nim->dim[0] >= a && nim->dim[a] > 1)
       return bv_diag_set(d, BV_EUNSUPPORTED,
-                         "%s: field 'dim[%d]' = %" PRId64 ": brickvol reads 3-D volumes, not %d-D",
-                         path, a, nim->dim[a], (int)nim->dim[0]);
+                         "%s: field 'dim[%d]' = %" PRId64
+                         ": brickvol reads 3-D volumes and 4-D time series (dim[4]), not %d-D",
+                         path, a, nim->dim[a], a);
+  i->steps = nim->dim[0] >= 4 && nim->dim[4] > 1 ? (uint64_t)nim->dim[4] : 1;
   if (nim->nx < 1 || nim->ny < 1 || nim->nz < 1)
     return bv_diag_set(d, BV_EFORMAT,
                        "%s: field 'dim' = %" PRId64 " x %" PRId64 " x %" PRId64 " is not a volume",
@@ -156,8 +158,8 @@ static void nifti_note(const nifti_image *nim, const nifti_src *n, bv_source_inf
 }
 
 /* The voxels streamed from the image file (gzip or raw, from vox_offset). */
-static int nifti_stream(const nifti_image *nim, nifti_src *n, bv_source_info *i, const char *path,
-                        bv_diag *d) {
+static int nifti_stream(const nifti_image *nim, nifti_src *n, bv_source_info *i, uint32_t step,
+                        const char *path, bv_diag *d) {
   const int gz = strlen(nim->iname) > 3 && !strcasecmp(nim->iname + strlen(nim->iname) - 3, ".gz");
   snprintf(i->encoding, sizeof i->encoding, "%s", gz ? "gzip" : "raw");
   if ((n->files[0] = strdup(nim->iname)) == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
@@ -166,14 +168,17 @@ static int nifti_stream(const nifti_image *nim, nifti_src *n, bv_source_info *i,
   int rc = bv__check_dims(path, i->dims, es, d);
   if (rc != 0) return rc;
   const uint64_t bytes = i->dims[0] * i->dims[1] * i->dims[2] * es;
-  const uint64_t at = (uint64_t)nim->iname_offset;
+  if (step >= i->steps) return 0; /* refused by the caller, naming the file */
+  if (i->steps > 1 && bytes > (UINT64_MAX - (uint64_t)nim->iname_offset) / i->steps)
+    return bv_diag_set(d, BV_EFORMAT, "%s: field 'dim[4]' = %" PRIu64 ": too many time steps", path,
+                       i->steps);
+  const uint64_t at = (uint64_t)nim->iname_offset + step * bytes; /* step t after t volumes */
   const int64_t skip = gz ? (int64_t)at : 0;
   return bv__stream_open(n->files, 1, gz ? NULL : &at, &skip, 0, gz ? BV_ENC_GZIP : BV_ENC_RAW,
                          bytes, &n->st, d);
 }
 
 static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
-  (void)o;
   nifti_src *n = calloc(1, sizeof *n);
   if (n == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   s->impl = n;
@@ -192,7 +197,7 @@ static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, b
   rc = nifti_layout(nim, n, i, path, d);
   if (rc == 0) rc = nifti_frame(nim, i, flips, path, d);
   if (rc == 0) nifti_note(nim, n, i, flips);
-  if (rc == 0) rc = nifti_stream(nim, n, i, path, d);
+  if (rc == 0) rc = nifti_stream(nim, n, i, o ? o->step : 0, path, d);
   nifti_image_free(nim);
   return rc;
 }

@@ -38,6 +38,7 @@ typedef struct bv_source_opts {
   int big_endian;
   uint64_t offset;
   int dims_set, endian_set, offset_set;
+  uint32_t step; /* a time series (4-D NIfTI): the step to read, from 0 */
 } bv_source_opts;
 
 typedef struct bv_source_info {
@@ -52,6 +53,7 @@ typedef struct bv_source_info {
   double scale, inter; /* value = stored * scale + inter applied (NIfTI); 1, 0 when none */
   char note[256];      /* what else the file says that the build keeps or drops */
   uint64_t data_files; /* files the voxels come from (detached NRRD, TIFF lists) */
+  uint64_t steps;      /* time steps the file holds (4-D NIfTI: dim[4]); 1 for a volume */
 } bv_source_info;
 
 /* The formats bv_source_open knows, by name, for --format and messages. */

@@ -1,4 +1,4 @@
-"""The brick file reader (store/FORMAT.md, versions 1 and 2)."""
+"""The brick file reader (store/FORMAT.md, versions 1 to 3)."""
 
 import builtins
 import collections
@@ -17,6 +17,8 @@ GHOST = 2
 MAGIC = b"BRICKVOL"
 VERSION = 1
 VERSION_LEVELS = 2  # levels of detail
+VERSION_STEPS = 3  # time steps
+MAX_STEPS = 1 << 20
 MAX_LEVELS = 16
 
 TYPES = {1: ("u8", np.dtype("<u1")), 2: ("u16", np.dtype("<u2")),
@@ -105,9 +107,13 @@ class BrickFile:
         try:
             self._size = os.fstat(self._fh.fileno()).st_size
             self._map = mmap.mmap(self._fh.fileno(), 0, access=mmap.ACCESS_READ) if self._size else None
+            self._step_of, self._first_data, self._base = None, 0, 0
+            self._section_end = self._size
             self._read_header()
+            self._read_dir()
             self._read_table()
             self._open_levels()
+            self._open_steps()
         except BaseException:
             self.close()
             raise
@@ -118,26 +124,33 @@ class BrickFile:
         raise BrickFileError(self.path, kind, message)
 
     def _read_header(self):
-        size = self._size
+        size, at = self._size, self._base
         if size < HEADER_SIZE:
             head = bytes(self._map[:8]) if self._map is not None else b""
             self._fail("truncated" if size >= 8 and head == MAGIC else "format",
                        f"{size} bytes is shorter than the {HEADER_SIZE}-byte header: "
                        "not a brick file or truncated")
-        hb = bytes(self._map[:HEADER_SIZE])
+        hb = bytes(self._map[at:at + HEADER_SIZE])
         if hb[:8] != MAGIC:
-            self._fail("format", "not a brick file (bad magic)")
+            self._fail("format", "not a brick file (bad magic)" if at == 0 else
+                       f"no header at {at} (bad magic)")
         if struct.unpack_from("<Q", hb, 4088)[0] != _xxh3(hb[:4088]):
             self._fail("checksum", "header checksum mismatch (header damaged)")
         version, header_size = struct.unpack_from("<II", hb, 8)
         if header_size != HEADER_SIZE:
             self._fail("format", f"header size {header_size}, expected {HEADER_SIZE}")
-        if version not in (VERSION, VERSION_LEVELS):
+        if version not in (VERSION, VERSION_LEVELS, VERSION_STEPS):
             self._fail("version", f"format version {version}, this reader reads versions "
-                                  f"{VERSION} and {VERSION_LEVELS}")
-        (nlevels,) = struct.unpack_from("<I", hb, 2528) if version == VERSION_LEVELS else (1,)
+                                  f"{VERSION} to {VERSION_STEPS}")
+        (nlevels,) = struct.unpack_from("<I", hb, 2528) if version >= VERSION_LEVELS else (1,)
         if version == VERSION_LEVELS and not 2 <= nlevels <= MAX_LEVELS:
             self._fail("format", f"{nlevels} levels of detail (a version 2 file has 2 .. {MAX_LEVELS})")
+        if version == VERSION_STEPS and not 1 <= nlevels <= MAX_LEVELS:
+            self._fail("format", f"{nlevels} levels of detail (a version 3 file has 1 .. {MAX_LEVELS})")
+        (nsteps,) = struct.unpack_from("<I", hb, 2532) if version == VERSION_STEPS else (1,)
+        (steps_offset,) = struct.unpack_from("<Q", hb, 216) if version == VERSION_STEPS else (0,)
+        if version == VERSION_STEPS and not 2 <= nsteps <= MAX_STEPS:
+            self._fail("format", f"{nsteps} time steps (a version 3 file has 2 .. {MAX_STEPS})")
         dims = struct.unpack_from("<3Q", hb, 16)
         vtype, brick, ghost, codec = struct.unpack_from("<4I", hb, 40)
         grid = struct.unpack_from("<3I", hb, 56)
@@ -173,8 +186,8 @@ class BrickFile:
             self._fail("truncated" if size < file_size else "format",
                        f"file is {size} bytes, header says {file_size}"
                        + (" (truncated)" if size < file_size else ""))
-        if table_offset != HEADER_SIZE:
-            self._fail("format", f"brick table at {table_offset}, expected {HEADER_SIZE}")
+        if table_offset != at + HEADER_SIZE:
+            self._fail("format", f"brick table at {table_offset}, expected {at + HEADER_SIZE}")
         if table_size != n * ENTRY_SIZE or n > size // ENTRY_SIZE:
             self._fail("format", f"brick table of {table_size} bytes for {n} bricks does not fit")
         levels = pyramid_dims(grid)
@@ -206,12 +219,13 @@ class BrickFile:
         self.histogram = np.frombuffer(hb, dtype="<u8", count=256, offset=224).copy()
         self.source = hb[2272:2528].split(b"\0", 1)[0].decode("utf-8", "replace")
         self.levels = nlevels  # levels of detail: version 1 files hold one
+        self.steps, self._steps_offset = nsteps, steps_offset  # time steps: 1 but in version 3
         self._records = [None] + [struct.unpack_from("<3Q3II7Q", hb, 2536 + 96 * (l - 1))
                                   for l in range(1, nlevels)]
         self._level, self._parent, self._sub = 0, None, {}
         self._table_offset = table_offset
-        # level 0's payloads end before level 1's section
-        self._limit = self._records[1][8] if nlevels > 1 else size
+        # level 0's payloads end before level 1's section (or the step's end)
+        self._limit = self._records[1][8] if nlevels > 1 else self._section_end
         self.data_offset = data_offset
         self.pyramid_levels = pyramid_levels
         self._table_checksum = table_checksum
@@ -253,7 +267,12 @@ class BrickFile:
         stored = ~const
         bad(stored & ~np.isin(t["codec"], list(CODECS)),
             lambda i: f"unknown codec {t['codec'][i]}")
-        bad(stored & ((t["offset"] % PAGE != 0) | (t["offset"] < self.data_offset)),
+        # before the data offset: a reference to an earlier step's payload
+        ref = stored & (t["offset"] < self.data_offset)
+        ref_ok = ((t["offset"] >= self._first_data) & (t["offset"] + t["stored_size"]
+                                                       <= self._table_offset)
+                  if self._first_data else np.zeros(n, dtype=bool))
+        bad(stored & ((t["offset"] % PAGE != 0) | (ref & ~ref_ok)),
             lambda i: f"payload offset {t['offset'][i]} is misplaced")
         size = np.uint64(self._limit)
         bad(stored & ((t["stored_size"] == 0) | (t["offset"] >= size)
@@ -267,7 +286,8 @@ class BrickFile:
             lambda i: f"stored size {t['stored_size'][i]} exceeds codec bound")
         # Payloads in Morton order, without overlap.
         order = np.argsort(morton3(*c), kind="stable")
-        so = order[stored[order]]
+        own = stored & ~ref
+        so = order[own[order]]
         off, sz = t["offset"][so], t["stored_size"][so]
         if len(so) > 1:
             clash = off[1:] < off[:-1] + sz[:-1]
@@ -305,8 +325,67 @@ class BrickFile:
             sub = below._make_level(l)
             self._sub[l] = sub
             below = sub
-        if self.levels > 1 and below._end != self._size:
+        if self.version == VERSION_STEPS:
+            if -(-below._end // PAGE) * PAGE != self._section_end:
+                self._fail("format", f"the step ends at {below._end}, the next section begins "
+                                     f"at {self._section_end}")
+        elif self.levels > 1 and below._end != self._size:
             self._fail("format", f"file is {self._size} bytes, its last level ends at {below._end}")
+
+    def _read_dir(self):
+        """Version 3: the step directory (each step's header offset), so that
+        step 0's section ends where step 1's begins."""
+        self._where = [0]
+        if self.version != VERSION_STEPS:
+            return
+        T, off = self.steps, self._steps_offset
+        if off % PAGE or off < HEADER_SIZE or off > self._size or self._size - off != 8 * T + 8:
+            self._fail("format", f"step directory at {off} does not end the file")
+        raw = bytes(self._map[off:off + 8 * T + 8])
+        if _xxh3(raw[:8 * T]) != struct.unpack_from("<Q", raw, 8 * T)[0]:
+            self._fail("checksum", "step directory checksum mismatch")
+        where = struct.unpack_from(f"<{T}Q", raw, 0)
+        for t in range(T):
+            bad = where[0] != 0 if t == 0 else (where[t] % PAGE or where[t] <= where[t - 1]
+                                                or where[t] > off - HEADER_SIZE)
+            if bad:
+                self._fail("format", f"step {t}'s header at {where[t]} is misplaced")
+        self._where, self._section_end = where, where[1]
+        if self.levels == 1:
+            self._limit = where[1]
+
+    def _open_steps(self):
+        """Version 3: each step after the first as a BrickFile of its own."""
+        self._step_list = [self]
+        if self.version != VERSION_STEPS:
+            return
+        T, off, where = self.steps, self._steps_offset, self._where
+        for t in range(1, T):
+            sub = BrickFile.__new__(BrickFile)
+            sub.__dict__.update({k: self.__dict__[k] for k in (
+                "_verify", "_fh", "_size", "_map", "_zstd", "_cache_cap")})
+            sub.path = f"{self.path} (step {t})"
+            sub._checked, sub._cache, sub._cache_bytes = set(), collections.OrderedDict(), 0
+            sub._step_of, sub._first_data, sub._base = self, self.data_offset, where[t]
+            sub._section_end = where[t + 1] if t + 1 < T else off
+            sub._read_header()
+            sub._limit = sub._records[1][8] if sub.levels > 1 else sub._section_end
+            sub._read_table()
+            sub._open_levels()
+            if (sub.version, sub.steps, sub._steps_offset) != (self.version, T, off):
+                sub._fail("format", "its header disagrees with step 0's on the steps")
+            if (sub.dims, sub.dtype, sub.brick_size, sub.spacing, sub.origin, sub.level_set) != (
+                    self.dims, self.dtype, self.brick_size, self.spacing, self.origin, self.level_set):
+                sub._fail("format", "its grid, type or frame differs from step 0's")
+            self._step_list.append(sub)
+
+    def step(self, t):
+        """Time step t as a BrickFile of its own (step 0: this one): the same grid,
+        type and frame, its own levels, tables and value range."""
+        top = self._step_of or self
+        if not 0 <= t < top.steps:
+            raise IndexError(f"time step {t}: the file has steps 0 .. {top.steps - 1}")
+        return top._step_list[t]
 
     def _make_level(self, l):
         r = self._records[l]
@@ -332,7 +411,7 @@ class BrickFile:
             sub._fail("format", f"level table layout is inconsistent (section at {toff}, expected {start})")
         if doff > self._size:
             sub._fail("truncated", "the level's tables extend past the end of the file")
-        nxt = self._records[l + 1][8] if l + 1 < self.levels else self._size
+        nxt = self._records[l + 1][8] if l + 1 < self.levels else self._section_end
         if nxt > self._size or nxt < doff:
             sub._fail("format", "the next level's section starts inside this one")
         f = float(1 << l)
@@ -384,7 +463,8 @@ class BrickFile:
         stored = int(t["stored_size"][~const].sum())
         raw = int(t["raw_size"][~const].sum())
         return {
-            "file": self.path, "version": self.version, "dims": list(self.dims),
+            "file": self.path, "version": self.version, "steps": (self._step_of or self).steps,
+            "dims": list(self.dims),
             "type": self.type_name, "spacing": list(self.spacing), "origin": list(self.origin),
             "brick": self.brick_size, "ghost": self.ghost, "grid": list(self.grid),
             "codec": self.codec, "level_set": self.level_set, "bricks": self.nbricks,
@@ -484,6 +564,10 @@ class BrickFile:
         the region overlaps."""
         if not isinstance(key, tuple):
             key = (key,)
+        if len(key) == 4 and isinstance(key[0], (int, np.integer)):  # f[t, z, y, x]
+            top = self._step_of or self
+            t = int(key[0]) + top.steps if key[0] < 0 else int(key[0])
+            return self.step(t)[key[1:]]
         if any(k is Ellipsis for k in key):
             i = next(j for j, k in enumerate(key) if k is Ellipsis)
             key = key[:i] + (slice(None),) * (3 - len(key) + 1) + key[i + 1:]
@@ -546,6 +630,11 @@ class BrickFile:
         """Decodes every stored brick (of every level, on level 0) and checks its
         checksum (raising BrickFileError at the first bad one, naming its level);
         returns the number checked."""
+        if self._level == 0 and self._step_of is None and self.steps > 1:
+            return sum(st._verify_one() for st in self._step_list)
+        return self._verify_one()
+
+    def _verify_one(self):
         n = self._verify_level()
         if self._level == 0:
             n += sum(sub._verify_level() for sub in self._sub.values())
@@ -570,6 +659,12 @@ class BrickFile:
     def close(self):
         if getattr(self, "_parent", None) is not None:  # a level: its file closes the mapping
             return
+        if getattr(self, "_step_of", None) is not None:  # a step: likewise
+            return
+        for st in getattr(self, "_step_list", [])[1:]:
+            for sub in st._sub.values():
+                sub._map, sub.table, sub.pyramid = None, None, None
+            st._map, st.table, st.pyramid = None, None, None
         for sub in getattr(self, "_sub", {}).values():
             sub._map, sub.table, sub.pyramid = None, None, None
         m, self._map = getattr(self, "_map", None), None
