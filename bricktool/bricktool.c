@@ -794,6 +794,7 @@ static int info_source(const char *path, int json) {
     cJSON_AddNumberToObject(o, "inter", i->inter);
     cJSON_AddNumberToObject(o, "data_files", (double)i->data_files);
     cJSON_AddStringToObject(o, "note", i->note);
+    cJSON_AddNumberToObject(o, "steps", (double)i->steps);
     char *s = cJSON_Print(o);
     puts(s ? s : "{}");
     free(s);
@@ -811,6 +812,7 @@ static int info_source(const char *path, int json) {
     if (i->data_files > 1) printf("data files   %" PRIu64 "\n", i->data_files);
     if (i->scale != 1 || i->inter != 0)
       printf("scaling      value = stored * %g + %g (applied)\n", i->scale, i->inter);
+    if (i->steps > 1) printf("time steps   %" PRIu64 " (built into one file of steps)\n", i->steps);
     if (i->note[0]) printf("note         %s\n", i->note);
   }
   imp.close(src);

@@ -43,7 +43,7 @@ void bt_free_list(char **files, uint32_t n) {
 int bt_glob_steps(const char *pattern, char ***files, uint32_t *n, bv_diag *d) {
   *files = NULL, *n = 0;
   glob_t g;
-  const int r = glob(pattern, GLOB_ERR, NULL, &g);
+  const int r = glob(pattern, 0, NULL, &g);
   if (r == GLOB_NOMATCH || (r == 0 && g.gl_pathc == 0)) {
     if (r == 0) globfree(&g);
     return bv_diag_set(d, BV_EINVAL, "--steps '%s': no file matches", pattern);

@@ -1,0 +1,189 @@
+"""Time steps in one brick file (store/FORMAT.md, "Time steps"): a real 4-D
+NIfTI (the fMRI run Debian's python3-nibabel ships) and lists of 3-D files
+build step by step, each step's voxels equal to what nibabel and numpy read,
+each step's picture equal to that step built and rendered alone; unchanged
+bricks stored once; bad series refused with nothing written."""
+import json
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+BT = os.environ.get("BRICKTOOL", "build/bricktool/bricktool")
+BR = os.environ.get("BRICKRENDER", "build/brickrender/brickrender")
+MPIEXEC = os.environ.get("MPIEXEC", "mpiexec")
+nb = pytest.importorskip("nibabel")
+FUNCTIONAL = os.path.join(os.path.dirname(nb.__file__), "tests", "data", "functional.nii")
+
+
+def run(*cmd, ok=True):
+    p = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
+    if ok:
+        assert p.returncode == 0, p.stderr
+    return p
+
+
+def info(path):
+    return json.loads(run(BT, "info", "--json", path).stdout)
+
+
+def extract(bv, tmp, step, dtype, shape, level=0):
+    out = tmp / f"x{step}_{level}.raw"
+    run(BT, "extract", bv, "--step", step, "--level", level, "-o", out)
+    return np.fromfile(out, dtype=dtype).reshape(shape)
+
+
+def picture(bv, tmp, *flags, np_=1):
+    npy = tmp / "p.npy"
+    cmd = [BR, bv, "-o", tmp / "p.png", "--float", npy, "--width", 48, "--height", 40, "--quiet",
+           "--tf", tmp / "tf.json"] + list(flags)
+    if np_ > 1:
+        cmd = [MPIEXEC, "-n", np_] + cmd
+    run(*cmd)
+    return npy.read_bytes()
+
+
+def write_tf(tmp, lo, hi):
+    (tmp / "tf.json").write_text(json.dumps({
+        "colors": [[lo, 0.2, 0.3, 0.8], [hi, 0.9, 0.4, 0.1]],
+        "opacity": [[lo, 0.0], [lo + 0.2 * (hi - lo), 0.0], [hi, 0.3]]}))
+
+
+@pytest.fixture(scope="module")
+def functional():
+    if not os.path.exists(FUNCTIONAL):
+        pytest.skip("python3-nibabel's test data is not installed")
+    img = nb.load(FUNCTIONAL)
+    return img, np.asarray(img.dataobj, dtype=np.float64)  # (x, y, z, t), scaled
+
+
+def test_4d_nifti_steps_equal_nibabel(functional, tmp_path):
+    img, data = functional
+    bv = tmp_path / "f.bv"
+    run(BT, "build", FUNCTIONAL, "--brick", 16, "--quiet", "-o", bv)
+    i = info(bv)
+    T = data.shape[3]
+    assert i["version"] == 3 and i["time_steps"]["steps"] == T == 20
+    assert run(BT, "info", FUNCTIONAL).stdout.count("time steps   20") == 1
+    shape = data.shape[:3][::-1]
+    for t in (0, 7, T - 1):
+        got = extract(bv, tmp_path, t, "<f4", shape)
+        want = data[..., t].transpose(2, 1, 0).astype(np.float32)
+        np.testing.assert_allclose(got, want, rtol=1e-6)
+    assert run(BT, "verify", bv).stdout.endswith(f"{T} steps)\n")
+    p = run(BT, "extract", bv, "--step", T, "-o", tmp_path / "no.raw", ok=False)
+    assert p.returncode == 2 and f"holds {T} steps" in p.stderr
+    assert not (tmp_path / "no.raw").exists()
+
+
+def test_4d_steps_render_as_each_step_alone(functional, tmp_path):
+    img, data = functional
+    bv = tmp_path / "f.bv"
+    run(BT, "build", FUNCTIONAL, "--brick", 16, "--quiet", "-o", bv)
+    write_tf(tmp_path, float(data.min()), float(data.max()))
+    raw = np.asarray(img.dataobj.get_unscaled())
+    for t in (0, 11, 19):
+        one = tmp_path / f"s{t}.nii"
+        step = nb.Nifti1Image(raw[..., t], img.affine, img.header.copy())
+        step.header.set_data_shape(raw.shape[:3])
+        step.header["scl_slope"], step.header["scl_inter"] = img.dataobj.slope, img.dataobj.inter
+        nb.save(step, one)
+        run(BT, "build", one, "--brick", 16, "--quiet", "-o", tmp_path / "one.bv")
+        alone = picture(tmp_path / "one.bv", tmp_path, "--mode", "dvr")
+        assert picture(bv, tmp_path, "--mode", "dvr", "--time", t) == alone
+        assert picture(bv, tmp_path, "--mode", "dvr", "--time", t, np_=2) == alone
+    assert picture(bv, tmp_path, "--time", 3) != picture(bv, tmp_path, "--time", 4)
+    p = run(BR, bv, "-o", tmp_path / "x.png", "--time", 20, ok=False)
+    assert p.returncode == 2 and "0 .. 19" in p.stderr and not (tmp_path / "x.png").exists()
+    p = run(BR, bv, "-o", tmp_path / "x.png", "--time", 2.5, ok=False)
+    assert p.returncode == 2 and "whole step" in p.stderr
+
+
+def series(tmp, names, dims=(40, 36, 20), seed=1):
+    """3-D raw files named by the convention, each the blobs of one seed with
+    one corner changed per file; returns {name: array (z, y, x)}."""
+    rng = np.random.default_rng(seed)
+    base = rng.integers(0, 255, size=dims[::-1], dtype=np.uint8)
+    out = {}
+    for k, n in enumerate(names):
+        a = base.copy()
+        a[:4, :4, : 4 + k] = 255 - k  # a small change: most bricks as in the first
+        (tmp / n).parent.mkdir(parents=True, exist_ok=True)
+        a.tofile(tmp / n)
+        out[n] = a
+    return out
+
+
+def test_steps_list_natural_order_and_dedup(tmp_path):
+    names = [f"run/t{k}_40x36x20_uint8.raw" for k in (10, 2, 1, 33)]
+    vols = series(tmp_path, names)
+    order = sorted(names, key=lambda n: int(n.split("/t")[1].split("_")[0]))
+    bv = tmp_path / "s.bv"
+    run(BT, "build", "--steps", tmp_path / "run" / "*.raw", "--brick", 16, "--levels", 2, "--quiet",
+        "-o", bv)
+    for t, n in enumerate(order):
+        assert np.array_equal(extract(bv, tmp_path, t, np.uint8, vols[n].shape), vols[n])
+    st = info(bv)["time_steps"]
+    # 3x3x2 bricks + 2x2x1 at level 1 per step; each later step changes one brick of level 0 and one of level 1
+    assert st["steps"] == 4 and st["referenced"] == 3 * (18 + 4 - 2)
+    nd = tmp_path / "nd.bv"
+    run(BT, "build", "--steps", tmp_path / "run" / "*.raw", "--brick", 16, "--levels", 2, "--quiet",
+        "--no-dedup", "-o", nd)
+    assert info(nd)["time_steps"]["referenced"] == 0
+    assert nd.stat().st_size > bv.stat().st_size + 3 * 18 * 20 ** 3 * 0.9
+    write_tf(tmp_path, 0, 255)
+    for t in range(4):
+        assert picture(bv, tmp_path, "--time", t) == picture(nd, tmp_path, "--time", t)
+    import sys
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "python"))
+    import brickvol
+    with brickvol.open(bv) as f:
+        assert f.steps == 4 and f.verify() > 0
+        assert np.array_equal(f[3, 2:9, :, 5], vols[order[3]][2:9, :, 5])
+        assert np.array_equal(f.step(1).read(), vols[order[1]])
+        assert np.array_equal(f.step(2).level(1).read(), extract(bv, tmp_path, 2, np.uint8,
+                                                                 (10, 18, 20), level=1))
+
+
+def test_one_step_is_the_plain_file(tmp_path):
+    (tmp_path / "one").mkdir()
+    a = np.random.default_rng(3).integers(0, 4000, size=(37, 29, 23), dtype=np.int16)
+    nb.save(nb.Nifti1Image(a, np.diag([1.5, 2, 2.5, 1])), tmp_path / "one/a.nii")
+    run(BT, "build", tmp_path / "one/a.nii", "--brick", 16, "--quiet", "-o", tmp_path / "plain.bv")
+    run(BT, "build", "--steps", tmp_path / "one/*.nii", "--brick", 16, "--quiet", "-o",
+        tmp_path / "s.bv")
+    assert info(tmp_path / "s.bv")["version"] == 2
+    assert (tmp_path / "plain.bv").read_bytes() == (tmp_path / "s.bv").read_bytes()
+
+
+def test_bad_series_refused_nothing_written(tmp_path):
+    series(tmp_path, ["bad/a1_40x36x20_uint8.raw", "bad/a2_40x36x20_uint8.raw"])
+    np.zeros((20, 36, 41), np.uint8).tofile(tmp_path / "bad/a3_41x36x20_uint8.raw")
+    out = tmp_path / "x.bv"
+    p = run(BT, "build", "--steps", tmp_path / "bad/*.raw", "--quiet", "-o", out, ok=False)
+    assert p.returncode == 2 and "a3_41x36x20_uint8.raw" in p.stderr and "same grid" in p.stderr
+    p = run(BT, "build", "--steps", tmp_path / "none/*.nrrd", "-o", out, ok=False)
+    assert p.returncode == 2 and "no file matches" in p.stderr
+    assert not out.exists() and sorted(os.listdir(tmp_path)) == ["bad"]
+    five = tmp_path / "five.nii"
+    nb.save(nb.Nifti1Image(np.zeros((4, 4, 4, 2, 3), np.uint8), np.eye(4)), five)
+    p = run(BT, "build", five, "-o", out, ok=False)
+    assert p.returncode == 2 and "dim[5]" in p.stderr and not out.exists()
+
+
+def test_damaged_step_found(tmp_path):
+    bv = tmp_path / "g.bv"
+    run(BT, "gen", "blobs", "--dims", "48x40x36", "--steps", 3, "--brick", 16, "--quiet", "-o", bv)
+    i = info(bv)
+    assert i["time_steps"]["referenced"] > 0 and i["time_steps"]["stored"] > 0
+    b = bytearray(bv.read_bytes())
+    import struct
+    off = struct.unpack_from("<Q", b, 216)[0]
+    step2 = struct.unpack_from("<3Q", b, off)[2]
+    data2 = struct.unpack_from("<Q", b, step2 + 192)[0]  # step 2's own payloads start here
+    b[data2 + 100] ^= 0xFF
+    bad = tmp_path / "bad.bv"
+    bad.write_bytes(bytes(b))
+    p = run(BT, "verify", bad, ok=False)
+    assert p.returncode == 1 and "(step 2)" in p.stderr and "checksum" in p.stderr
