@@ -11,6 +11,7 @@
 #           nodes; windows asked for across nodes fail at open, clearly;
 #   slices  brickrender --slice / --slice-plane across nodes (2 x 1, 2 x 2 ranks):
 #           each --float image equal to one rank's, bricks fetched between nodes;
+#           and a step of a store of time steps, as a picture and as a slice;
 #   faults  a node whose link goes down mid-rotation, and a rank killed
 #           mid-rotation: the job ends within 30 s on every node with a
 #           message naming the rank and node, no output file is left, and no
@@ -156,8 +157,20 @@ PY
     echo "ok: '$sc' on $1 nodes x $2 ranks, the same slice as one rank"
   done
 done
+# A store of time steps (unchanged bricks referenced): a step rendered across nodes.
+for sc in "--time 2" "--time 3 --lod auto --slice x=40"; do
+  common=("$W/steps.bv" --width 64 --height 48 --tile 16 $sc)
+  "$BR" "${common[@]}" -o "$W/sref.png" --float "$W/sref.npy" --quiet || exit 1
+  if on 2 2 "$BR" "${common[@]}" -o "$W/out.png" --float "$W/out.npy" --quiet > "$W/log" 2>&1 &&
+      cmp -s "$W/sref.npy" "$W/out.npy"; then
+    echo "ok: steps '$sc' on 2 nodes x 2 ranks, the same image as one rank"
+  else
+    echo "FAIL: steps '$sc' on 2 nodes x 2 ranks"; cat "$W/log"; fails=$((fails + 1))
+  fi
+done
 exit $fails
 EOF
+  "$BT" gen blobs --dims 60x52x44 --steps 4 --brick 16 --quiet -o "$W/steps.bv" || exit 1
   "$SIM" run -n 2 -- bash "$W/slices.sh"
   fails=$?
   ;;
