@@ -437,6 +437,15 @@ static int has_zarr_metadata(const char *dir) {
   return stat(p, &st) == 0;
 }
 
+/* The time step asked for against those the file holds (1 for a volume). */
+static int check_step(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
+  if (s->info.steps == 0) s->info.steps = 1;
+  if (o && o->step >= s->info.steps)
+    return bv_diag_set(d, BV_EINVAL, "%s: time step %u: the file holds %llu step%s", path, o->step,
+                       (unsigned long long)s->info.steps, s->info.steps > 1 ? "s" : "");
+  return 0;
+}
+
 int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, bv_diag *d) {
   *out = NULL;
   bv_source_opts none;
@@ -507,10 +516,7 @@ int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, b
   s->info.scale = 1;
   for (int a = 0; a < 3; a++) s->info.spacing[a] = 1;
   int rc = fmt->open(s, path, o, d);
-  if (rc == 0 && s->info.steps == 0) s->info.steps = 1;
-  if (rc == 0 && o && o->step >= s->info.steps)
-    rc = bv_diag_set(d, BV_EINVAL, "%s: time step %u: the file holds %llu step%s", path, o->step,
-                     (unsigned long long)s->info.steps, s->info.steps > 1 ? "s" : "");
+  if (rc == 0) rc = check_step(s, path, o, d);
   if (rc == 0) rc = bv__check_dims(path, s->info.dims, bv_type_size(s->info.type), d);
   if (rc != 0) {
     bv_source_close(s);
