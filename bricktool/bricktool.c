@@ -115,6 +115,7 @@ static const char gen_help[] =
     "  --value     value of the constant shape, in voxel units (default 0)\n"
     "  --steps N   a time series of N steps into OUT.bv: the shape plus a cone of radius\n"
     "              0.2 (in [-1, 1] units) moving along x; unchanged bricks are stored once\n"
+    "  --no-dedup  with --steps: store every brick, also those equal to an earlier one\n"
     "  -o, --output  output file\n";
 
 static int run_build(bv_build_params *p, bv_slice_fn fn, void *ctx, const char *out, int quiet,
@@ -143,7 +144,7 @@ typedef struct gen_opts {
   const char *dims_s, *type_s, *out;
   uint64_t seed, steps;
   double value;
-  int quiet, build_opt;
+  int quiet, build_opt, no_dedup;
   bv_build_params p;
 } gen_opts;
 
@@ -162,6 +163,7 @@ static int gen_option(int c, char **argv, gen_opts *o) {
     if (o->steps < 1 || o->steps > BV_MAX_STEPS)
       return fail("--steps %s: expected 1 .. %u", optarg, BV_MAX_STEPS);
     return 0;
+  case 'N': o->no_dedup = 1; return 0;
   case 'h': fputs(gen_help, stdout); return -1;
   case 'b':
   case 'c':
@@ -262,9 +264,10 @@ static int cmd_gen(int argc, char **argv) {
                                        {"quiet", no_argument, 0, 'q'},
                                        {"levels", required_argument, 0, 'V'},
                                        {"steps", required_argument, 0, 'P'},
+                                       {"no-dedup", no_argument, 0, 'N'},
                                        {"help", no_argument, 0, 'h'},
                                        {0, 0, 0, 0}};
-  gen_opts o = {NULL, "u8", NULL, 1, 1, 0, 0, 0, BV_BUILD_PARAMS_DEFAULTS};
+  gen_opts o = {NULL, "u8", NULL, 1, 1, 0, 0, 0, 0, BV_BUILD_PARAMS_DEFAULTS};
   o.p.levels = 0; /* levels of detail down to one brick unless asked otherwise */
   int c, rc;
   while ((c = getopt_long(argc, argv, ":o:h", opts, NULL)) != -1)
@@ -289,7 +292,7 @@ static int cmd_gen(int argc, char **argv) {
     gen_series gs = {shape,  {dims[0], dims[1], dims[2]}, type, o.value,
                      o.seed, (uint32_t)o.steps,           ""};
     const bt_step_src st = {gen_step_open, gen_step_close, &gs};
-    rc = bt_build_series(&o.p, gs.steps, &st, out, 1, o.quiet, &d);
+    rc = bt_build_series(&o.p, gs.steps, &st, out, !o.no_dedup, o.quiet, &d);
     return rc == 0 ? 0 : fail("%s", d.msg);
   }
   bv_gen *g;

@@ -19,6 +19,7 @@
 const bv_file *bv_store_file(const bv_store *s) { return s->f; }
 const bv_file *bv_store_base(const bv_store *s) { return s->base; }
 uint32_t bv_store_step(const bv_store *s) { return s->opt.step; }
+void bv_store_get_options(const bv_store *s, bv_store_options *o) { *o = s->opt; }
 const bv_file *bv_store_top(const bv_store *s) { return s->top ? s->top : s->top_shared; }
 uint32_t bv_store_level(const bv_store *s) { return s->opt.level; }
 int bv_store_rank(const bv_store *s) { return s->rank; }
@@ -254,8 +255,10 @@ static int open_local(bv_store *s, const char *path, const bv_file *top, bv_diag
   }
   const uint32_t T = rc == 0 ? bv_file_steps(top) : 0;
   if (rc == 0 && s->opt.step >= T)
-    rc = bv_diag_set(d, BV_EINVAL, "%s: time step %u: the file holds %u step%s (0%s%u)", path,
-                     s->opt.step, T, T > 1 ? "s" : "", T > 1 ? " .. " : "", T - 1);
+    rc = T == 1 ? bv_diag_set(d, BV_EINVAL, "%s: time %u: the store holds one time step (0)", path,
+                              s->opt.step)
+                : bv_diag_set(d, BV_EINVAL, "%s: time %u: the store holds time steps 0 .. %u", path,
+                              s->opt.step, T - 1);
   if (rc == 0) s->base = bv_file_step(top, s->opt.step);
   const uint32_t nl = rc == 0 ? bv_file_levels(s->base) : 0;
   if (rc == 0 && s->opt.level >= nl)

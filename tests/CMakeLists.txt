@@ -184,7 +184,7 @@ add_test(NAME test_view_browser
                  $<TARGET_FILE:brickrender> ${CMAKE_CURRENT_BINARY_DIR}/view_browser.bv
                  ${CMAKE_CURRENT_BINARY_DIR}/view_browser)
 add_test(NAME test_view_browser_store
-         COMMAND sh -c "\"$1\" gen marschner-lobb --dims 64x64x64 --type u8 -o \"$2.raw\" > /dev/null && \"$1\" build \"$2.raw\" --dims 64x64x64 --type u8 --brick 16 --quiet -o \"$2\" && rm -f \"$2.raw\""
+         COMMAND sh -c "\"$1\" gen marschner-lobb --dims 64x64x64 --type u8 --steps 6 --brick 16 --quiet -o \"$2\""
                  sh $<TARGET_FILE:bricktool> ${CMAKE_CURRENT_BINARY_DIR}/view_browser.bv)
 set_tests_properties(test_view_browser_store PROPERTIES FIXTURES_SETUP view_browser_store TIMEOUT 60)
 set_tests_properties(test_view_browser PROPERTIES TIMEOUT 300 FIXTURES_REQUIRED view_browser_store

@@ -179,7 +179,8 @@ static void test_hostile_header_fields(void **state) {
     uint64_t value;
     int want;
   } cases[] = {
-      {BV_H_VERSION, 4, 3, BV_EVERSION},
+      {BV_H_VERSION, 4, 4, BV_EVERSION},
+      {BV_H_VERSION, 4, 3, BV_EFORMAT}, /* version 3 without its levels and steps */
       {BV_H_VERSION, 4, 2, BV_EFORMAT}, /* version 2 without its levels */
       {BV_H_NBRICKS, 8, UINT64_MAX, BV_EFORMAT},
       {BV_H_DIMS, 8, (uint64_t)1 << 62, BV_EFORMAT},

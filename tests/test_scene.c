@@ -86,9 +86,10 @@ static void test_who_may_set(void **state) {
   assert_int_equal(
       bv_scene_doc_parse("{\"width\": 64, \"mode\": \"mip\"}", "scene", 0, BV_FROM_NET, &doc, &d),
       0);
-  /* what the viewer does not render yet (time steps, slices) it may not set */
-  assert_int_equal(bv_scene_doc_parse("{\"time\": 0}", "scene", 0, BV_FROM_NET, &doc, &d),
-                   BV_EINVAL);
+  /* the time slider sets the step (the server checks it against the store);
+   * what the viewer does not render yet (slices) it may not set */
+  assert_int_equal(bv_scene_doc_parse("{\"time\": 3}", "scene", 0, BV_FROM_NET, &doc, &d), 0);
+  assert_true(doc.sc.time == 3);
   assert_int_equal(bv_scene_doc_parse("{\"zoom\": 2}", "scene", 0, BV_FROM_NET, &doc, &d),
                    BV_EINVAL);
 }

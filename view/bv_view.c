@@ -69,8 +69,9 @@ static int cancelled(void *p) {
 }
 
 static char *hello_json(const bv_header *h, const bv_view_opts *o, const bv_scene_doc *doc,
-                        int size) {
+                        int size, uint32_t steps) {
   cJSON *j = cJSON_CreateObject();
+  cJSON_AddNumberToObject(j, "steps", steps);
   cJSON_AddStringToObject(j, "name", o->name ? o->name : "");
   const double dims[3] = {(double)h->dims[0], (double)h->dims[1], (double)h->dims[2]};
   cJSON_AddItemToObject(j, "dims", cJSON_CreateDoubleArray(dims, 3));
@@ -163,6 +164,7 @@ static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, uint3
   cJSON_AddNumberToObject(st, "bytes_fetched", bytes);
   cJSON_AddItemToObject(st, "per_rank", rk);
   cJSON_AddItemToObject(j, "stats", st);
+  cJSON_AddNumberToObject(j, "time", doc->sc.time);
   if (!c->interactive) {
     char *sj = bv_scene_doc_json(doc); /* as it is, every number exact */
     if (sj) cJSON_AddItemToObject(j, "scene", cJSON_CreateRaw(sj));
@@ -217,9 +219,12 @@ static int make_token(const bv_view_opts *o, char *tok, size_t cap) {
 /* One viewer session's state, on every rank (the server, the encoder and
  * the figures on rank 0 only). */
 typedef struct view_run {
-  bv_store *s, *coarse;
+  bv_store *s, *coarse; /* brickrender's store (its step), and a coarse level's */
+  bv_store *cur, *own;  /* the step shown: s, or own, a store of another step the viewer opened */
+  uint32_t step, steps;
   const bv_view_opts *o;
   const bv_header *h;
+  bv_header series; /* the step's header with the range over every step */
   int rank, size, auto_lod;
   double budget, scale;
   bv_view_server *srv;
@@ -246,8 +251,8 @@ static void catch_signals(void) {
 /* Rank 0: the token, the server and the JPEG encoder. */
 static int start_server(view_run *v, const bv_scene_doc *doc0, bv_diag *d) {
   const bv_view_opts *o = v->o;
-  char *hello = hello_json(v->h, o, doc0, v->size);
-  bv_view_server_opts so = {o->addr, o->port, v->tok, o->max_clients, hello};
+  char *hello = hello_json(v->h, o, doc0, v->size, v->steps);
+  bv_view_server_opts so = {o->addr, o->port, v->tok, o->max_clients, hello, v->steps};
   int rc;
   if (make_token(o, v->tok, sizeof v->tok) != 0)
     rc = bv_diag_set(d, BV_EIO, "cannot make a token (getrandom)");
@@ -294,7 +299,7 @@ static int start(view_run *v, const bv_scene_doc *doc0, bv_diag *d) {
  * projected voxel size; else from level 1, an eighth of the bricks
  * (collective; without it, level 0 throughout). */
 static void open_coarse(view_run *v) {
-  bv_store *s = v->s;
+  bv_store *s = v->cur;
   v->auto_lod = bv_store_at_level(s, 1) != NULL && bv_store_level(s) == 0;
   if (v->auto_lod || bv_store_level(s) != 0 || bv_file_levels(bv_store_file(s)) <= 1) return;
   bv_store_options co = BV_STORE_OPTIONS_DEFAULTS;
@@ -369,12 +374,38 @@ static void post(view_run *v, const cmd *c, const bv_scene *sc, const bv_frame_s
   }
 }
 
+/* The time step the scene asks for, on every rank (collective): its store
+ * (brickrender's for its own step, else one opened with the same options)
+ * and its coarse level. The server accepts whole steps of the store only. */
+static int use_step(view_run *v, bv_diag *d) {
+  const uint32_t want = (uint32_t)v->doc->sc.time;
+  if (want == v->step) return 0;
+  bv_store_close(v->coarse);
+  bv_store_close(v->own);
+  v->coarse = v->own = NULL;
+  v->cur = v->s;
+  v->step = bv_store_step(v->s);
+  if (want != v->step) {
+    bv_store_options so;
+    bv_store_get_options(v->s, &so);
+    so.step = want;
+    int rc = bv_store_open(bv_file_path(bv_store_top(v->s)), MPI_COMM_WORLD, &so, &v->own, d);
+    if (rc != 0) return rc; /* agreed: every rank */
+    v->cur = v->own;
+    v->step = want;
+  }
+  open_coarse(v);
+  return 0;
+}
+
 /* The frame of command c on every rank, posted by rank 0. */
 static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
   bv_progress_arm(1); /* a frame: every rank must move on (brickrender's watchdog) */
   MPI_Bcast(v->doc, sizeof *v->doc, MPI_BYTE, 0, MPI_COMM_WORLD);
+  int rc = use_step(v, d);
+  if (rc != 0) return rc;
   bv_scene sc = frame_scene(v, c);
-  int rc = grow_image(v, &sc, d);
+  rc = grow_image(v, &sc, d);
   if (rc != 0) return rc;
   bv_camera cam;
   bv_scene_doc_camera(v->doc, v->h, 0, &cam);
@@ -382,7 +413,7 @@ static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
                    bv_now(), v->budget};
   bv_frame_stats st;
   memset(&st, 0, sizeof st);
-  bv_store *rs = c->interactive && v->coarse ? v->coarse : v->s;
+  bv_store *rs = c->interactive && v->coarse ? v->coarse : v->cur;
   rc = bv_render_frame_cancellable(rs, &sc, &cam, v->img, NULL, &st, cancelled, &cc, d);
   if (rc != 0) return rc; /* agreed inside the frame */
   rank_fig mine = {st.render_s,
@@ -407,6 +438,7 @@ static void finish(view_run *v) {
   atomic_store(&running, NULL);
   if (v->srv) bv_view_server_set_gen_mirror(v->srv, NULL);
   bv_store_close(v->coarse); /* collective: every rank left the loop together */
+  bv_store_close(v->own);
   bv_view_server_stop(v->srv);
   if (v->tj) tjDestroy(v->tj);
   free(v->doc);
@@ -417,9 +449,12 @@ static void finish(view_run *v) {
 int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv_diag *d) {
   view_run v;
   memset(&v, 0, sizeof v);
-  v.s = s;
+  v.s = v.cur = s;
   v.o = o;
-  v.h = bv_file_header(bv_store_file(s));
+  v.step = bv_store_step(s);
+  v.steps = bv_file_steps(bv_store_top(s));
+  bv_file_series_header(bv_store_top(s), v.step, &v.series);
+  v.h = &v.series;
   v.rank = bv_store_rank(s), v.size = bv_store_size(s);
   v.budget = o->budget_s > 0 ? o->budget_s : 0.05;
   v.win = MPI_WIN_NULL;

@@ -6,6 +6,7 @@
 #include <libwebsockets.h>
 #include <pthread.h>
 #include <stdatomic.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -48,6 +49,7 @@ struct bv_view_server {
   int port;
   char token[128];
   int max_clients;
+  uint32_t steps;
   char *hello;
   pthread_mutex_t lock; /* everything below */
   pthread_cond_t changed;
@@ -138,8 +140,13 @@ static int send_text(struct lws *wsi, blob *b) {
 static void on_message(bv_view_server *s, session *ss) {
   bv_diag d = {0};
   pthread_mutex_lock(&s->lock);
-  int rc = bv_view_message(ss->rx, ss->rxn, &s->doc, &d);
+  bv_scene_doc next = s->doc;
+  int rc = bv_view_message(ss->rx, ss->rxn, &next, &d);
+  if (rc == 0 && (next.sc.time >= s->steps || next.sc.time != floor(next.sc.time)))
+    rc = bv_diag_set(&d, BV_EINVAL, "time %g: the store holds time steps 0 .. %u", next.sc.time,
+                     s->steps - 1);
   if (rc == 0) {
+    s->doc = next;
     const uint64_t g = atomic_fetch_add(&s->gen, 1) + 1;
     if (s->mirror) *s->mirror = g;
     pthread_cond_broadcast(&s->changed);
@@ -368,6 +375,7 @@ int bv_view_server_start(const bv_view_server_opts *o, const bv_scene_doc *doc,
   if (s == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   snprintf(s->token, sizeof s->token, "%s", o->token);
   s->max_clients = o->max_clients > 0 ? o->max_clients : 4;
+  s->steps = o->steps > 0 ? o->steps : 1;
   s->hello = strdup(o->hello ? o->hello : "{}");
   s->doc = *doc;
   pthread_mutex_init(&s->lock, NULL);

@@ -26,6 +26,7 @@ typedef struct bv_view_server_opts {
   const char *token; /* required of every request */
   int max_clients;   /* WebSocket clients at once; more are told so and closed */
   const char *hello; /* JSON object sent to each client first (the volume, the ranks) */
+  uint32_t steps;    /* the store's time steps: a scene's time must be a whole step below */
 } bv_view_server_opts;
 
 /* Starts serving doc (copied: the server's current scene). */

@@ -379,10 +379,15 @@ class BrickFile:
                 sub._fail("format", "its grid, type or frame differs from step 0's")
             self._step_list.append(sub)
 
+    def _top(self):
+        """The file itself (step 0's level 0), from any step or level."""
+        f = self._parent or self
+        return f._step_of or f
+
     def step(self, t):
         """Time step t as a BrickFile of its own (step 0: this one): the same grid,
         type and frame, its own levels, tables and value range."""
-        top = self._step_of or self
+        top = self._top()
         if not 0 <= t < top.steps:
             raise IndexError(f"time step {t}: the file has steps 0 .. {top.steps - 1}")
         return top._step_list[t]
@@ -463,8 +468,7 @@ class BrickFile:
         stored = int(t["stored_size"][~const].sum())
         raw = int(t["raw_size"][~const].sum())
         return {
-            "file": self.path, "version": self.version, "steps": (self._step_of or self).steps,
-            "dims": list(self.dims),
+            "file": self.path, "version": self.version, "dims": list(self.dims),
             "type": self.type_name, "spacing": list(self.spacing), "origin": list(self.origin),
             "brick": self.brick_size, "ghost": self.ghost, "grid": list(self.grid),
             "codec": self.codec, "level_set": self.level_set, "bricks": self.nbricks,
@@ -483,7 +487,26 @@ class BrickFile:
                         "payload_bytes": int(self.level(l).table["stored_size"].sum()),
                         "min": self.level(l).range[0], "max": self.level(l).range[1]}
                        for l in range((self._parent or self).levels)],
+            "time_steps": self._time_steps(),
         }
+
+    def _time_steps(self):
+        """Payloads stored and referenced over every step and level, and the
+        value range over every step (as bricktool info --json)."""
+        top = self._top()
+        out = {"steps": top.steps, "stored": 0, "stored_bytes": 0, "referenced": 0,
+               "referenced_bytes": 0, "min": min(s.range[0] for s in top._step_list),
+               "max": max(s.range[1] for s in top._step_list)}
+        for st in top._step_list:
+            for l in range(st.levels):
+                t = st.level(l).table
+                stored = (t["flags"] & 3) == 0
+                ref = stored & (t["offset"] < st.level(l).data_offset)
+                out["stored"] += int((stored & ~ref).sum())
+                out["stored_bytes"] += int(t["stored_size"][stored & ~ref].sum())
+                out["referenced"] += int(ref.sum())
+                out["referenced_bytes"] += int(t["stored_size"][ref].sum())
+        return out
 
     # ---- bricks ----
 
@@ -565,7 +588,7 @@ class BrickFile:
         if not isinstance(key, tuple):
             key = (key,)
         if len(key) == 4 and isinstance(key[0], (int, np.integer)):  # f[t, z, y, x]
-            top = self._step_of or self
+            top = self._top()
             t = int(key[0]) + top.steps if key[0] < 0 else int(key[0])
             return self.step(t)[key[1:]]
         if any(k is Ellipsis for k in key):

@@ -2,7 +2,9 @@
 // real browser (Debian's chromium, headless, driven by puppeteer-core): the
 // first frame shows the volume; a drag turns the camera and changes the
 // picture, with interactive frames while dragging and a refined one after;
-// the colour map and the mode change the picture; "copy scene" gives the
+// the colour map and the mode change the picture; on a store of time steps
+// the slider shows another step and play advances the steps, pause refines
+// the step shown; "copy scene" gives the
 // scene of the refined frame; "save PNG" downloads a PNG; a screenshot of
 // the page shows the volume. Exits 1 on the first failed check.
 import { spawn } from 'node:child_process';
@@ -136,6 +138,34 @@ try {
   const mode = await page.evaluate(() => window.bv.lastRefined.scene.mode);
   const p3 = await pixels(page);
   check(mode === 'mip' && p3.hash !== p2.hash && p3.lit > 0.05 * p3.total, 'MIP mode shows a different picture');
+
+  // time steps: the slider, then play and pause
+  const steps = await page.evaluate(() => window.bv.info.steps);
+  const shown = await page.evaluate(() => !document.getElementById('time-row').hidden);
+  check(steps === 6 && shown, `the time row shows the store's steps (${steps})`);
+  const n4 = await page.evaluate(() => window.bv.lastRefined.frame);
+  await page.$eval('#time', (el) => { el.value = 4; el.dispatchEvent(new Event('input')); });
+  await until(page, (k) => window.bv.lastRefined.frame > k && window.bv.lastRefined.scene.time === 4 &&
+    window.bv.lastMeta.quality === 'refined', n4, 'a refined frame of step 4');
+  const p4 = await pixels(page);
+  const fig = await page.evaluate(() => document.getElementById('f-step').textContent);
+  check(p4.hash !== p3.hash && fig === '4 of 6', `the slider shows step 4 (figures: '${fig}'), a different picture`);
+  await page.select('#speed', '10');
+  const i4 = await page.evaluate(() => window.bv.counts.interactive);
+  await page.click('#play');
+  const seenSteps = new Set();
+  for (let k = 0; k < 40; k++) {
+    seenSteps.add(await page.evaluate(() => window.bv.lastMeta.time));
+    await new Promise((r) => setTimeout(r, 50));
+  }
+  await page.click('#play');
+  const i5 = await page.evaluate(() => window.bv.counts.interactive);
+  check(seenSteps.size >= 3 && i5 > i4, `playing advanced the steps (frames of ${seenSteps.size} steps, ${i5 - i4} interactive)`);
+  const at = await page.evaluate(() => +document.getElementById('time').value);
+  const n5 = await page.evaluate(() => window.bv.lastRefined.frame);
+  await until(page, (a) => window.bv.lastRefined.frame > a[0] && window.bv.lastRefined.scene.time === a[1] &&
+    window.bv.lastMeta.quality === 'refined', [n5, at], 'a refined frame of the step paused at');
+  check(true, `paused at step ${at}: refined`);
 
   // copy scene
   await page.click('#copy-scene');

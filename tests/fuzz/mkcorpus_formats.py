@@ -102,8 +102,10 @@ def main():
     bad("nifti", "short.in", good[:200], "BV_EFORMAT", "shorter than a NIfTI header")
     bad("nifti", "cut-data.in", good[:-20], "BV_ETRUNCATED", "shorter")
     bad("nifti", "int32.in", nii(vol((2, 2, 2), np.int32)), "BV_EUNSUPPORTED", "field 'datatype' = INT32")
-    bad("nifti", "four-d.in", via_file(".nii", lambda p: nb.save(nb.Nifti1Image(np.zeros((2, 2, 2, 2), np.uint8), np.eye(4)), p)),
-        "BV_EUNSUPPORTED", "field 'dim[4]'")
+    put("corpus", "nifti", "four-d.in",
+        via_file(".nii", lambda p: nb.save(nb.Nifti1Image(np.zeros((2, 2, 2, 2), np.uint8), np.eye(4)), p)))
+    bad("nifti", "five-d.in", via_file(".nii", lambda p: nb.save(nb.Nifti1Image(np.zeros((2, 2, 2, 1, 2), np.uint8), np.eye(4)), p)),
+        "BV_EUNSUPPORTED", "field 'dim[5]'")
     c, s = np.cos(0.5), np.sin(0.5)
     bad("nifti", "rotated.in", nii(vol((2, 2, 2), np.uint8), aff=np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])),
         "BV_EUNSUPPORTED", "rotated")

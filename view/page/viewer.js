@@ -80,6 +80,7 @@ function onMeta(m) {
   }
   const st = m.stats || {};
   $('f-frame').textContent = m.frame;
+  $('f-step').textContent = (m.time || 0) + (bv.info && bv.info.steps > 1 ? ' of ' + bv.info.steps : '');
   $('f-quality').textContent = m.quality;
   $('f-time').textContent = ((st.render_s || 0) * 1000).toFixed(1) + ' ms';
   $('f-size').textContent = m.width + '×' + m.height;
@@ -131,6 +132,11 @@ function onHello(info, scene) {
   $('mode').value = scene.mode;
   $('shade').checked = !!scene.shade;
   $('iso-row').hidden = scene.mode !== 'iso';
+  const steps = info.steps || 1;
+  $('time-row').hidden = steps < 2;
+  $('time').max = steps - 1;
+  $('time').value = scene.time || 0;
+  $('time-out').textContent = (scene.time || 0) + ' / ' + (steps - 1);
   bv.tf = { colors: scene.tf.colors.map((p) => p.slice()), opacity: scene.tf.opacity.map((p) => p.slice()) };
   if (scene.distance > 0 && bv.autoDistance > 0) bv.zoom = scene.distance / bv.autoDistance;
   drawTf();
@@ -194,6 +200,30 @@ $('iso').addEventListener('input', (e) => {
   queueScene({ iso: +e.target.value });
 });
 $('quality').addEventListener('change', (e) => queueScene({ quality: e.target.value }));
+
+// ---- time steps: the slider, play and pause ----
+
+function setStep(t) {
+  $('time').value = t;
+  $('time-out').textContent = t + ' / ' + $('time').max;
+  queueScene({ time: t });
+}
+$('time').addEventListener('input', (e) => setStep(+e.target.value));
+bv.playing = null;
+function playTick() { // the next step at the chosen speed; frames come at the interactive budget
+  setStep((+$('time').value + 1) % (+$('time').max + 1));
+  bv.playing = setTimeout(playTick, 1000 / +$('speed').value);
+}
+$('play').addEventListener('click', () => {
+  if (bv.playing) { // paused: the step shown is refined
+    clearTimeout(bv.playing);
+    bv.playing = null;
+    $('play').textContent = 'play';
+  } else {
+    $('play').textContent = 'pause';
+    playTick();
+  }
+});
 $('shade').addEventListener('change', (e) => queueScene({ shade: e.target.checked }));
 
 for (const name of Object.keys(CMAPS)) {
