@@ -253,20 +253,14 @@ static void gen_step_close(void *ctx, void *g) {
 }
 
 static int cmd_gen(int argc, char **argv) {
-  static const struct option opts[] = {{"dims", required_argument, 0, 'd'},
-                                       {"type", required_argument, 0, 't'},
-                                       {"seed", required_argument, 0, 's'},
-                                       {"value", required_argument, 0, 'v'},
-                                       {"output", required_argument, 0, 'o'},
-                                       {"brick", required_argument, 0, 'b'},
-                                       {"codec", required_argument, 0, 'c'},
-                                       {"threads", required_argument, 0, 'T'},
-                                       {"quiet", no_argument, 0, 'q'},
-                                       {"levels", required_argument, 0, 'V'},
-                                       {"steps", required_argument, 0, 'P'},
-                                       {"no-dedup", no_argument, 0, 'N'},
-                                       {"help", no_argument, 0, 'h'},
-                                       {0, 0, 0, 0}};
+  static const struct option opts[] = {
+      {"dims", required_argument, 0, 'd'},   {"type", required_argument, 0, 't'},
+      {"seed", required_argument, 0, 's'},   {"value", required_argument, 0, 'v'},
+      {"output", required_argument, 0, 'o'}, {"brick", required_argument, 0, 'b'},
+      {"codec", required_argument, 0, 'c'},  {"threads", required_argument, 0, 'T'},
+      {"quiet", no_argument, 0, 'q'},        {"levels", required_argument, 0, 'V'},
+      {"steps", required_argument, 0, 'P'},  {"no-dedup", no_argument, 0, 'N'},
+      {"help", no_argument, 0, 'h'},         {0, 0, 0, 0}};
   gen_opts o = {NULL, "u8", NULL, 1, 1, 0, 0, 0, 0, BV_BUILD_PARAMS_DEFAULTS};
   o.p.levels = 0; /* levels of detail down to one brick unless asked otherwise */
   int c, rc;
