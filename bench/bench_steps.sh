@@ -4,9 +4,8 @@
 # (blobs plus a cone of radius 0.2 moving along x). Prints, for the build
 # with and without dedup (alternating, twice each): wall seconds, file bytes,
 # and the payloads stored and referenced; then one step's frame at 512^2
-# (brickrender --stats, median of 5 frames) for a few steps, and every step
-# rendered in one run of --frames with a printf -o pattern is not what a
-# series player does, so each step is its own run here (store open included).
+# (brickrender --stats render time, median of frames 2-5) for a few steps;
+# then the series played in the viewer (bench/bench_view_steps.py).
 set -eu
 B=$(readlink -f "${1:?build dir}") N=${2:-256} T=${3:-64}
 BT="$B/bricktool/bricktool" BR="$B/brickrender/brickrender"
@@ -21,7 +20,7 @@ for rep in 1 2; do
     t0=$(date +%s.%N)
     "$BT" gen blobs --dims "$dims" --steps "$T" --brick 32 --quiet "${flag[@]}" -o "$W/s.bv"
     t1=$(date +%s.%N)
-    read -r stored refs saved < <("$BT" info --json "$W/s.bv" | python3 -c '
+    read -r stored refs saved < <("$BT" info --json "$W/s.bv" | "${PYTHON:-python3}" -c '
 import json, sys; s = json.load(sys.stdin)["time_steps"]
 print(s["stored"], s["referenced"], s["referenced_bytes"])')
     printf "%-9s run %d: %6.2f s, %12d bytes, %6d payloads stored, %6d referenced (%d bytes)\n" \
@@ -34,10 +33,11 @@ echo "one volume alone (no marker): $(stat -c %s "$W/one.bv") bytes; ${T} such f
 for t in 0 $((T / 2)) $((T - 1)); do
   "$BR" "$W/s.bv" --time "$t" --width 512 --height 512 --frames 5 --rotate 0 -o "$W/f%d.png" \
     --stats "$W/st.json" --quiet
-  python3 - "$W/st.json" "$t" <<'PY'
+  "${PYTHON:-python3}" - "$W/st.json" "$t" <<'PY'
 import json, statistics, sys
 j = json.load(open(sys.argv[1]))
-ts = [f["time_s"] for f in j["frames"]]
+ts = [max(r["render_s"] for r in f["ranks"]) for f in j["frames"]]
 print("step %s at 512^2: median %.4f s per frame (first %.4f)" % (sys.argv[2], statistics.median(ts[1:]), ts[0]))
 PY
 done
+"${PYTHON:-python3}" "$(dirname "$0")/bench_view_steps.py" "$BR" "$W/s.bv" 512
