@@ -417,12 +417,15 @@ static const char build_help[] =
     "  TIFF stacks (a multi-page file, a directory, a glob 'dir/*.tif', or a,b,c)\n"
     "  HDF5 (FILE.h5:/path/to/dataset, or FILE.h5 holding one dataset)\n"
     "  MRC/CCP4 maps (.mrc, .map)\n"
+    "  DICOM: a directory of a series' slices (sorted by position), or one file of\n"
+    "    one or many frames (enhanced CT/MR, RT dose); any transfer syntax GDCM decodes\n"
     "  OpenVDB (.vdb): the grid's active bounding box, f32, the grid's background\n"
     "  raw: --dims and --type, or a name like ct_512x512x300_uint16.raw\n"
     "Dims, type, byte order, spacing and origin come from the file; flags override\n"
     "spacing and origin. Run `bricktool info IN` to see what a file holds.\n"
     "  --format F          nrrd | nifti | tiff | hdf5 | mrc | raw: skip detection\n"
     "  --spacing-attr A    HDF5: the dataset's attribute holding the spacing (x,y,z)\n"
+    "  --series N|UID      DICOM: the series of a directory holding several (info lists them)\n"
     "  --grid NAME         OpenVDB grid to import (default: the first scalar grid)\n"
     "  --dims XxYxZ        raw: volume size in voxels\n"
     "  --type T            raw: u8 | u16 | i16 | f32\n"
@@ -446,7 +449,7 @@ static const char build_help[] =
 /* What `bricktool build` was asked. */
 typedef struct build_opts {
   bv_build_params p;
-  const char *dims_s, *type_s, *out, *grid, *format, *sattr, *steps;
+  const char *dims_s, *type_s, *out, *grid, *format, *sattr, *steps, *series;
   int spacing_set, origin_set, big, quiet, no_dedup;
   uint64_t offset;
 } build_opts;
@@ -504,6 +507,7 @@ static int build_option(int c, char **argv, build_opts *o) {
   case 'q': o->quiet = 1; return 0;
   case 'P': o->steps = optarg; return 0;
   case 'N': o->no_dedup = 1; return 0;
+  case 'E': o->series = optarg; return 0;
   case 'o': o->out = optarg; return 0;
   case 'h': fputs(build_help, stdout); return -1;
   default: return bad_option(c, argv);
@@ -582,6 +586,7 @@ static int src_step_open(void *ctx, uint32_t t, bv_build_params *p, bv_slice_fn 
   so.spacing_attr = ss->o->sattr;
   const char *path = ss->files ? ss->files[t] : ss->in;
   so.step = ss->files ? 0 : t;
+  so.series = ss->o->series;
   snprintf(name, cap, ss->files ? "%s" : "%s (step %u)", path, t);
   bv_source *src;
   int rc = import_load(path, d);
@@ -637,6 +642,7 @@ static int build_source(build_opts *o, const char *in) {
   memset(&so, 0, sizeof so);
   so.format = o->format;
   so.spacing_attr = o->sattr;
+  so.series = o->series;
   bv_source *src;
   if (import_load(in, &d) != 0 || imp.open(in, &so, &src, &d) != 0) return fail("%s", d.msg);
   const bv_source_info *si = imp.info(src);
@@ -711,6 +717,7 @@ static int cmd_build(int argc, char **argv) {
                                        {"levels", required_argument, 0, 'V'},
                                        {"steps", required_argument, 0, 'P'},
                                        {"no-dedup", no_argument, 0, 'N'},
+                                       {"series", required_argument, 0, 'E'},
                                        {"help", no_argument, 0, 'h'},
                                        {0, 0, 0, 0}};
   build_opts o;

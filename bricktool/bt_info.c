@@ -26,10 +26,13 @@ static int is_brick_file(const char *path) {
 }
 
 /* What a volume file holds before it is built. */
-static int info_source(const char *path, int json) {
+static int info_source(const char *path, const char *series, int json) {
   bv_diag d = {0};
   bv_source *src;
-  if (import_load(path, &d) != 0 || imp.open(path, NULL, &src, &d) != 0) return fail("%s", d.msg);
+  bv_source_opts so;
+  memset(&so, 0, sizeof so);
+  so.series = series;
+  if (import_load(path, &d) != 0 || imp.open(path, &so, &src, &d) != 0) return fail("%s", d.msg);
   const bv_source_info *i = imp.info(src);
   if (json) {
     cJSON *o = cJSON_CreateObject(), *a;
@@ -301,18 +304,22 @@ static void info_brick_text(const char *path, const bv_file *f, const brick_coun
 }
 
 int cmd_info(int argc, char **argv) {
-  static const struct option opts[] = {
-      {"json", no_argument, 0, 'j'}, {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
+  static const struct option opts[] = {{"json", no_argument, 0, 'j'},
+                                       {"series", required_argument, 0, 'E'},
+                                       {"help", no_argument, 0, 'h'},
+                                       {0, 0, 0, 0}};
   int json = 0, c;
+  const char *series = NULL;
   while ((c = getopt_long(argc, argv, ":h", opts, NULL)) != -1) {
     switch (c) {
     case 'j': json = 1; break;
+    case 'E': series = optarg; break;
     case 'h':
       puts(
-          "usage: bricktool info FILE [--json]\nFor a brick file: the header, brick counts, sizes, "
-          "compression ratio and value range.\nFor a volume to build (NRRD, NIfTI, TIFF, HDF5, "
-          "MRC, raw): "
-          "dims, type, byte order, spacing, origin and encoding.");
+          "usage: bricktool info FILE [--json] [--series N|UID]\nFor a brick file: the header, "
+          "brick counts, sizes, compression ratio and value range.\nFor a volume to build (NRRD, "
+          "NIfTI, TIFF, HDF5, MRC, DICOM, raw): dims, type, byte order, spacing, origin and "
+          "encoding (DICOM: modality and series; a directory of several series lists them).");
       return 0;
     default: return bad_option(c, argv);
     }
@@ -320,7 +327,7 @@ int cmd_info(int argc, char **argv) {
   if (optind != argc - 1) return fail("expected one FILE (see --help)");
   const char *path = argv[optind];
   if (is_vdb(path)) return info_vdb(path, json);
-  if (!is_brick_file(path)) return info_source(path, json);
+  if (!is_brick_file(path)) return info_source(path, series, json);
   bv_diag d = {0};
   bv_file *f;
   if (bv_file_open(path, &f, &d) != 0) return fail("%s", d.msg);

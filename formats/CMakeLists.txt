@@ -21,14 +21,18 @@ target_link_libraries(bv_formats PUBLIC bv_store PRIVATE bv_warnings PkgConfig::
 # that is neither raw nor a brick file: linking teem, libhdf5, libtiff,
 # and niftilib into bricktool would cost every run of it some 20 ms
 # of loading 50 more libraries before main.
+# GDCM (Debian's libgdcm-dev) reads DICOM: headers, every transfer syntax it
+# decodes, series scanning.
+find_package(GDCM REQUIRED)
 add_library(bv_import SHARED
   source/bv_source.c nrrd/bv_nrrd.c nifti/bv_nifti.c tiff/bv_tiff.c hdf5/bv_hdf5.c mrc/bv_mrc.c
-  zarr/bv_zarr.c)
+  zarr/bv_zarr.c dicom/bv_dicom.cc)
 target_include_directories(bv_import PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/source)
 target_include_directories(bv_import SYSTEM PRIVATE /usr/include/nifti)
 target_link_libraries(bv_import PUBLIC bv_formats bv_store PRIVATE bv_warnings
   ${BV_TEEM_LIB} ${BV_NIFTI2_LIB} ${BV_ZNZ_LIB} ${BV_BZ2_LIB} PkgConfig::TIFF PkgConfig::HDF5
-  PkgConfig::ZLIB PkgConfig::CJSON PkgConfig::ZSTD PkgConfig::BLOSC m)
+  PkgConfig::ZLIB PkgConfig::CJSON PkgConfig::ZSTD PkgConfig::BLOSC gdcmMSFF m)
+target_include_directories(bv_import SYSTEM PRIVATE ${GDCM_INCLUDE_DIRS})
 target_link_options(bv_import PRIVATE -Wl,--exclude-libs,ALL)
 
 if(BV_WITH_OPENVDB)

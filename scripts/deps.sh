@@ -8,7 +8,7 @@ PKGS=(cmake make gcc g++ pkg-config bc time python3 procps
       python3-numpy python3-pytest python3-zstandard python3-blosc python3-xxhash
       libteem-dev libnifti2-dev libtiff-dev libhdf5-dev zlib1g-dev libbz2-dev
       python3-h5py python3-tifffile python3-mrcfile python3-nibabel python3-dask python3-zarr
-      python3-paraview
+      python3-paraview libgdcm-dev python3-pydicom
       libwebsockets-dev libturbojpeg0-dev chromium python3-websocket python3-pil
       libopenvdb-dev libtbb-dev libboost-iostreams-dev libimath-dev)
 missing=()

@@ -160,6 +160,11 @@ add_test(NAME test_slices
 set_tests_properties(test_slices PROPERTIES TIMEOUT 300 PROCESSORS 2
   ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;MPIEXEC=${MPIEXEC_EXECUTABLE};PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
 
+add_test(NAME test_dicom
+         COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_dicom.py)
+set_tests_properties(test_dicom PROPERTIES TIMEOUT 300
+  ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
+
 add_test(NAME test_steps
          COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_steps.py)
 set_tests_properties(test_steps PROPERTIES TIMEOUT 300 PROCESSORS 2

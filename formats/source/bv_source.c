@@ -5,6 +5,7 @@
 
 #include <bzlib.h>
 #include <ctype.h>
+#include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <float.h>
@@ -359,11 +360,13 @@ int bv__stream_slices(bv_stream *st, const bv_source *s, bv_elem e, double scale
 /* ---- detection ---- */
 
 static const bv_source_format *const formats[] = {
-    &bv__nrrd_format, &bv__nifti_format, &bv__tiff_format,   &bv__hdf5_format,
-    &bv__mrc_format,  &bv__zarr_format,  &bv__rawname_format};
+    &bv__nrrd_format, &bv__nifti_format, &bv__tiff_format,    &bv__hdf5_format,
+    &bv__mrc_format,  &bv__zarr_format,  &bv__rawname_format, &bv__dicom_format};
 
 const char *bv_source_magic(const unsigned char *h, size_t n) {
   if (n >= 8 && memcmp(h, "BRICKVOL", 8) == 0) return "brickvol";
+  /* first: DICOM's 128-byte preamble may hold a TIFF header (dual-format files) */
+  if (n >= 132 && memcmp(h + 128, "DICM", 4) == 0) return "dicom";
   if (n >= 7 && memcmp(h, "NRRD000", 7) == 0) return "nrrd";
   if (n >= 8 && memcmp(h, "\x89HDF\r\n\x1a\n", 8) == 0) return "hdf5";
   if (n >= 4 && (memcmp(h, "II*\0", 4) == 0 || memcmp(h, "MM\0*", 4) == 0 ||
@@ -395,6 +398,7 @@ static const char *name_format(const char *path) {
       bv__ends_with(path, ".mrcs"))
     return "mrc";
   if (bv__ends_with(path, ".zarr") || bv__ends_with(path, ".zarr/")) return "zarr";
+  if (bv__ends_with(path, ".dcm") || bv__ends_with(path, ".dicom")) return "dicom";
   if (bv__ends_with(path, ".raw")) return "raw";
   if (bv__ends_with(path, ".vdb")) return "openvdb";
   return NULL;
@@ -435,6 +439,31 @@ static int has_zarr_metadata(const char *dir) {
   if (stat(p, &st) == 0) return 1;
   snprintf(p, sizeof p, "%s/.zgroup", dir);
   return stat(p, &st) == 0;
+}
+
+/* A directory of TIFF pages ("tiff", also when it holds neither), or of
+ * DICOM files: one whose name ends in .dcm, or with the DICM magic. */
+static const char *dir_kind(const char *dir) {
+  DIR *dp = opendir(dir);
+  if (dp == NULL) return "tiff";
+  int tif = 0, dcm = 0;
+  struct dirent *e;
+  while ((e = readdir(dp)) != NULL && !tif) {
+    if (e->d_name[0] == '.') continue;
+    if (bv__ends_with(e->d_name, ".tif") || bv__ends_with(e->d_name, ".tiff")) tif = 1;
+    if (dcm || bv__ends_with(e->d_name, ".dcm")) {
+      dcm = 1;
+      continue;
+    }
+    char p[4400];
+    unsigned char h[132];
+    snprintf(p, sizeof p, "%s/%s", dir, e->d_name);
+    FILE *fp = fopen(p, "rb");
+    if (fp && fread(h, 1, sizeof h, fp) == sizeof h && memcmp(h + 128, "DICM", 4) == 0) dcm = 1;
+    if (fp) fclose(fp);
+  }
+  closedir(dp);
+  return dcm && !tif ? "dicom" : "tiff";
 }
 
 /* The time step asked for against those the file holds (1 for a volume). */
@@ -480,7 +509,7 @@ int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, b
     want = magic ? magic : by_name_fmt;
     struct stat ds;
     if (want == NULL && stat(f, &ds) == 0 && S_ISDIR(ds.st_mode))
-      want = has_zarr_metadata(f) ? "zarr" : "tiff"; /* a Zarr store, or a stack of pages */
+      want = has_zarr_metadata(f) ? "zarr" : dir_kind(f); /* Zarr, DICOM slices or TIFF pages */
     if (want && !strcmp(want, "nifti") && !magic && !bv__ends_with(path, ".gz") &&
         !bv__ends_with(path, ".hdr") && !bv__ends_with(path, ".img"))
       return bv_diag_set(d, BV_EFORMAT,
@@ -499,11 +528,11 @@ int bv_source_open(const char *path, const bv_source_opts *o, bv_source **out, b
           "%s: a raw file needs --dims and --type (or a name like vol_256x256x128_uint16.raw)",
           path);
     if (want == NULL)
-      return bv_diag_set(
-          d, BV_EUNSUPPORTED,
-          "%s: unknown format (not NRRD, NIfTI, TIFF, HDF5, MRC, OpenVDB or a brick file by its "
-          "first bytes or name); for raw data give --dims and --type",
-          path);
+      return bv_diag_set(d, BV_EUNSUPPORTED,
+                         "%s: unknown format (not NRRD, NIfTI, TIFF, HDF5, MRC, DICOM, OpenVDB or "
+                         "a brick file by its "
+                         "first bytes or name); for raw data give --dims and --type",
+                         path);
   }
   const bv_source_format *fmt = by_name(want);
   if (fmt == NULL) return bv_diag_set(d, BV_EINVAL, "--format '%s': unknown", want);

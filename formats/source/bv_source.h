@@ -38,11 +38,12 @@ typedef struct bv_source_opts {
   int big_endian;
   uint64_t offset;
   int dims_set, endian_set, offset_set;
-  uint32_t step; /* a time series (4-D NIfTI): the step to read, from 0 */
+  uint32_t step;      /* a time series (4-D NIfTI): the step to read, from 0 */
+  const char *series; /* DICOM: the series of a directory, by number (1 ..) or UID */
 } bv_source_opts;
 
 typedef struct bv_source_info {
-  const char *format; /* "raw", "nrrd", "nifti-1", "nifti-2", "tiff", "hdf5", "mrc" */
+  const char *format; /* "raw", "nrrd", "nifti-1", "nifti-2", "tiff", "hdf5", "mrc", "dicom" */
   uint64_t dims[3];   /* x, y, z */
   bv_type type;       /* the brick file's voxel type */
   char file_type[24]; /* the type as the file names it ("int16", "float64", "mode 2") */

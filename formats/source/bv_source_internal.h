@@ -70,7 +70,7 @@ struct bv_source {
 };
 
 extern const bv_source_format bv__nrrd_format, bv__nifti_format, bv__tiff_format, bv__hdf5_format,
-    bv__mrc_format, bv__zarr_format, bv__rawname_format;
+    bv__mrc_format, bv__zarr_format, bv__rawname_format, bv__dicom_format;
 
 /* Whether s ends with suffix, case aside (bv_source_name.c). */
 int bv__ends_with(const char *s, const char *suffix);

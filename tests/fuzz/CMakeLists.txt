@@ -2,7 +2,7 @@
 # ctest runs over its seed corpus and over the inputs that must fail with a
 # given error; with clang and BV_FUZZ=ON each also builds as a libFuzzer
 # program (bench/fuzz.sh runs them).
-set(BV_FUZZ_TARGETS brickfile decode tf scene raw nrrd nifti tiff hdf5 mrc zarr view)
+set(BV_FUZZ_TARGETS brickfile decode tf scene raw nrrd nifti tiff hdf5 mrc zarr dicom view)
 add_library(bv_fuzz_util STATIC bv_fuzz_util.c)
 target_include_directories(bv_fuzz_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/store)
 target_link_libraries(bv_fuzz_util PUBLIC bv_render bv_view_msg bv_import bv_formats bv_store PRIVATE bv_warnings)
