@@ -187,3 +187,24 @@ def test_damaged_step_found(tmp_path):
     bad.write_bytes(bytes(b))
     p = run(BT, "verify", bad, ok=False)
     assert p.returncode == 1 and "(step 2)" in p.stderr and "checksum" in p.stderr
+
+
+def test_hdf5_time_axis(tmp_path):
+    """A 4-D HDF5 dataset (t, z, y, x): its steps, each equal to h5py's."""
+    h5py = pytest.importorskip("h5py")
+    a = np.random.default_rng(5).integers(0, 60000, size=(3, 20, 18, 17), dtype=np.uint16)
+    a[1:, 5:] = a[0, 5:]  # most of the later steps as the first
+    f = tmp_path / "t.h5"
+    with h5py.File(f, "w") as h:
+        h.create_dataset("run/data", data=a, chunks=(1, 8, 8, 8), compression="gzip")
+    i = json.loads(run(BT, "info", "--json", f"{f}:/run/data").stdout)
+    assert i["steps"] == 3 and i["dims"] == [17, 18, 20]
+    bv = tmp_path / "t.bv"
+    run(BT, "build", f"{f}:/run/data", "--brick", 16, "--levels", 1, "--quiet", "-o", bv)
+    for t in range(3):
+        assert np.array_equal(extract(bv, tmp_path, t, "<u2", a.shape[1:]), a[t])
+    assert info(bv)["time_steps"]["referenced"] > 0
+    with h5py.File(tmp_path / "five.h5", "w") as h:
+        h.create_dataset("d", data=np.zeros((2, 2, 2, 2, 2), np.uint8))
+    p = run(BT, "build", tmp_path / "five.h5", "-o", tmp_path / "x.bv", ok=False)
+    assert p.returncode == 2 and "5 dimensions" in p.stderr and not (tmp_path / "x.bv").exists()

@@ -22,7 +22,9 @@
 typedef struct hdf5_src {
   hid_t file, dset, space;
   bv_elem elem;
-  double *buf; /* f64 slabs, converted to f32 */
+  int nd;       /* 3, or 4: a leading time axis */
+  hsize_t step; /* the time step read (nd 4) */
+  double *buf;  /* f64 slabs, converted to f32 */
   size_t cap;
 } hdf5_src;
 
@@ -131,18 +133,20 @@ static void describe_layout(hid_t plist, bv_source_info *i) {
 /* A chunked dataset's chunk index comes from the file: every chunk must lie
  * inside the file and be no larger than a chunk can be compressed to, or
  * libhdf5 reads through freed memory (found by fuzzing). 1: damaged. */
-static int chunks_damaged(const hdf5_src *h, hid_t plist, const hsize_t dd[3], size_t sz) {
-  hsize_t cd[3] = {0, 0, 0}, nchunks = 0, fsize = 0;
-  const int ok =
-      H5Pget_chunk(plist, 3, cd) == 3 && cd[0] && cd[1] && cd[2] && H5Sselect_all(h->space) >= 0 &&
-      H5Dget_num_chunks(h->dset, h->space, &nchunks) >= 0 && H5Fget_filesize(h->file, &fsize) >= 0;
+static int chunks_damaged(const hdf5_src *h, hid_t plist, const hsize_t dd[4], size_t sz) {
+  const int nd = h->nd;
+  hsize_t cd[4] = {0, 0, 0, 0}, nchunks = 0, fsize = 0, most = 1, raw = sz;
+  int ok = H5Pget_chunk(plist, nd, cd) == nd && H5Sselect_all(h->space) >= 0 &&
+           H5Dget_num_chunks(h->dset, h->space, &nchunks) >= 0 &&
+           H5Fget_filesize(h->file, &fsize) >= 0;
+  for (int k = 0; ok && k < nd; k++) {
+    ok = cd[k] > 0;
+    if (ok) most *= (dd[k] + cd[k] - 1) / cd[k], raw *= cd[k];
+  }
   if (!ok) return 1;
-  const hsize_t most =
-      (dd[0] + cd[0] - 1) / cd[0] * ((dd[1] + cd[1] - 1) / cd[1]) * ((dd[2] + cd[2] - 1) / cd[2]);
-  const hsize_t raw = cd[0] * cd[1] * cd[2] * sz;
   int bad = nchunks > most;
   for (hsize_t c = 0; !bad && c < nchunks; c++) {
-    hsize_t off[3], csize;
+    hsize_t off[4], csize;
     unsigned mask;
     haddr_t addr;
     bad = H5Dget_chunk_info(h->dset, h->space, c, off, &mask, &addr, &csize) < 0 ||
@@ -200,15 +204,22 @@ static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *
   int rc = open_dataset(h, file, &dname, found, d);
   if (rc) return rc;
   const int nd = H5Sget_simple_extent_ndims(h->space);
-  if (nd != 3)
+  if (nd != 3 && nd != 4)
     return bv_diag_set(d, BV_EUNSUPPORTED,
-                       "%s: dataset '%s' has %d dimensions; brickvol reads 3-D ones", file, dname,
-                       nd);
-  hsize_t dd[3];
+                       "%s: dataset '%s' has %d dimensions; brickvol reads 3-D ones and 4-D "
+                       "ones whose first axis is time",
+                       file, dname, nd);
+  hsize_t dd[4];
   H5Sget_simple_extent_dims(h->space, dd, NULL);
   bv_source_info *i = &s->info;
   i->format = "hdf5";
-  for (int a = 0; a < 3; a++) i->dims[a] = dd[2 - a]; /* C order: the last dimension is x */
+  h->nd = nd;
+  const hsize_t *sp = dd + (nd - 3);                  /* a 4-D dataset: (t, z, y, x) */
+  for (int a = 0; a < 3; a++) i->dims[a] = sp[2 - a]; /* C order: the last dimension is x */
+  i->steps = nd == 4 ? dd[0] : 1;
+  h->step = o ? o->step : 0;
+  if (nd == 4 && dd[0] == 0)
+    return bv_diag_set(d, BV_EFORMAT, "%s: dataset '%s' has no time step", file, dname);
   size_t sz;
   if ((rc = dataset_type(h, i, &sz, file, dname, d)) != 0) return rc;
   hid_t plist = H5Dget_create_plist(h->dset);
@@ -265,10 +276,12 @@ static int hdf5_open(bv_source *s, const char *path, const bv_source_opts *o, bv
 static int hdf5_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   hdf5_src *h = s->impl;
   const bv_source_info *i = &s->info;
-  const hsize_t start[3] = {z0, 0, 0}, count[3] = {nz, i->dims[1], i->dims[0]};
+  const hsize_t count[3] = {nz, i->dims[1], i->dims[0]};
+  const hsize_t start4[4] = {h->step, z0, 0, 0}, count4[4] = {1, nz, i->dims[1], i->dims[0]};
+  const hsize_t *start = h->nd == 4 ? start4 : start4 + 1, *fcount = h->nd == 4 ? count4 : count;
   const uint64_t n = nz * i->dims[1] * i->dims[0];
   char msg[256];
-  if (H5Sselect_hyperslab(h->space, H5S_SELECT_SET, start, NULL, count, NULL) < 0)
+  if (H5Sselect_hyperslab(h->space, H5S_SELECT_SET, start, NULL, fcount, NULL) < 0)
     return bv_diag_set(d, BV_EINTERNAL, "%s: hyperslab selection failed", s->path);
   hid_t mem = H5Screate_simple(3, count, NULL);
   hid_t mt;
