@@ -22,7 +22,7 @@ typedef struct rank_stats {
 /* A run's state on rank 0: the image and the statistics document. */
 typedef struct run {
   const br_opts *o;
-  bv_store *s;
+  bv_store *s, *base, *own; /* the frame's store; brickrender's; one of another step (--steps) */
   int size;
   float *img, *values; /* values: a slice's, for --float */
   cJSON *js, *frames;
@@ -81,6 +81,7 @@ static void frame_json(run *r, int fi, const bv_frame_stats *st) {
   cJSON *jf = cJSON_CreateObject(), *jr = cJSON_AddArrayToObject(jf, "ranks");
   cJSON_AddNumberToObject(jf, "frame", fi);
   cJSON_AddNumberToObject(jf, "azimuth", r->o->doc.azimuth + fi * r->o->doc.rotate);
+  cJSON_AddNumberToObject(jf, "time", bv_store_step(r->s));
   cJSON_AddNumberToObject(jf, "rays", (double)st->rays);
   cJSON_AddNumberToObject(jf, "bricks_visible", (double)st->bricks_visible);
   cJSON_AddNumberToObject(jf, "bricks_skipped", (double)st->bricks_skipped);
@@ -177,8 +178,30 @@ static int finish(run *r, br_node *nodes, bv_diag *d) {
   return rc;
 }
 
+/* --steps A:B: frame fi's step, its store opened on every rank (with
+ * brickrender's options) unless it is the one open. */
+static int frame_step(run *r, int fi, bv_diag *d) {
+  const br_opts *o = r->o;
+  if (!o->steps_on) return 0;
+  const uint32_t n = (uint32_t)o->doc.frames, span = o->steps_b - o->steps_a;
+  const uint32_t want =
+      o->steps_a +
+      (n > 1 ? (uint32_t)(((uint64_t)span * (uint32_t)fi + (n - 1) / 2) / (n - 1)) : 0);
+  if (want == bv_store_step(r->s)) return 0;
+  bv_store_close(r->own);
+  r->own = NULL;
+  r->s = r->base;
+  if (want == bv_store_step(r->base)) return 0;
+  bv_store_options so;
+  bv_store_get_options(r->base, &so);
+  so.step = want;
+  int rc = bv_store_open(bv_file_path(bv_store_top(r->base)), MPI_COMM_WORLD, &so, &r->own, d);
+  if (rc == 0) r->s = r->own;
+  return rc; /* agreed inside the open */
+}
+
 int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_diag *d) {
-  run r = {o, s, size, NULL, NULL, NULL, NULL, NULL, 0};
+  run r = {o, s, s, NULL, size, NULL, NULL, NULL, NULL, NULL, 0};
   int rc = 0;
   if (br_rank == 0) {
     r.img = malloc((size_t)o->doc.sc.width * o->doc.sc.height * 4 * sizeof(float));
@@ -193,7 +216,10 @@ int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_di
   }
   rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d);
   bv_progress_arm(1);
-  for (int fi = 0; fi < o->doc.frames && rc == 0; fi++) rc = one_frame(&r, fi, d);
+  for (int fi = 0; fi < o->doc.frames && rc == 0; fi++)
+    if ((rc = frame_step(&r, fi, d)) == 0) rc = one_frame(&r, fi, d);
+  bv_store_close(r.own); /* collective: every rank leaves the loop together */
+  r.s = r.base;
   bv_progress_arm(0);
   if (rc == 0 && br_rank == 0) rc = finish(&r, nodes, d);
   cJSON_Delete(r.js);

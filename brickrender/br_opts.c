@@ -97,6 +97,17 @@ static int set_max_viewers(br_opts *o, const char *v) {
   return 0;
 }
 
+static int set_steps(br_opts *o, const char *v) {
+  char *end, *e2;
+  errno = 0;
+  const unsigned long a = strtoul(v, &end, 10);
+  const unsigned long b = *end == ':' ? strtoul(end + 1, &e2, 10) : 0;
+  if (errno || end == v || *end != ':' || e2 == end + 1 || *e2 || a > b || b >= BV_MAX_STEPS)
+    return br_fail("--steps '%s': expected A:B, whole steps with A <= B", v);
+  o->steps_on = 1, o->steps_a = (uint32_t)a, o->steps_b = (uint32_t)b;
+  return 0;
+}
+
 static int set_output(br_opts *o, const char *v) { return o->out = v, 0; }
 static int set_stats(br_opts *o, const char *v) { return o->stats = v, 0; }
 static int set_float(br_opts *o, const char *v) { return o->npy = v, 0; }
@@ -118,6 +129,10 @@ static const struct run_flag {
      "the picture (-o; a printf pattern such as out_%03d.png writes every frame)"},
     {"scene", "FILE", set_nothing, "a JSON scene document; flags override its fields"},
     {"stats", "FILE", set_stats, "per-frame, per-rank statistics as JSON"},
+    {"steps", "A:B", set_steps,
+     "a store of time steps: the frames (--frames, default B - A + 1) go through steps A to B, "
+     "evenly, one picture each (a printf pattern in -o numbers them); with --rotate the camera "
+     "turns too"},
     {"float", "FILE", set_float, "premultiplied RGBA float32 image (.npy)"},
     {"transport", "T", set_transport,
      "auto (default) | rma | rr: how bricks, tiles and the image travel between ranks; rma: "
@@ -256,5 +271,11 @@ int br_opts_parse(int argc, char **argv, br_opts *o, bv_diag *d) {
   if (o->token && !o->serve) return br_fail("--token needs --serve");
   if (o->serve && o->doc.sc.slice.on)
     return br_fail("--serve shows 3-D views; --slice and --slice-plane render pictures");
+  if (o->steps_on) {
+    if (o->serve) return br_fail("--steps renders pictures (the viewer has a time slider)");
+    if (o->doc.sc.time != 0) return br_fail("--steps A:B names the steps; drop --time");
+    if (o->doc.frames == 1) o->doc.frames = (int)(o->steps_b - o->steps_a + 1);
+    o->doc.sc.time = o->steps_a;
+  }
   return 0;
 }

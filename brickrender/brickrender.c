@@ -52,6 +52,9 @@ static int open_store(br_opts *o, bv_store **s, bv_diag *d) {
     if (bv_file_steps(top) > 1) h.vmin = lo, h.vmax = hi;
   }
   rc = bv_scene_doc_resolve(&o->doc, &h, bv_file_steps(top), d); /* the same on every rank */
+  if (rc == 0 && o->steps_on && o->steps_b >= bv_file_steps(top))
+    rc = bv_diag_set(d, BV_EINVAL, "--steps %u:%u: the store holds time steps 0 .. %u", o->steps_a,
+                     o->steps_b, bv_file_steps(top) - 1);
   if (rc) {
     bv_store_close(*s);
     *s = NULL;

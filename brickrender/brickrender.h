@@ -19,6 +19,8 @@ typedef struct br_opts {
   double net_timeout;
   bv_transport transport;
   int no_share_node, no_prefetch;
+  int steps_on; /* --steps A:B: a time series, frame i at step A + (B - A) i / (frames - 1) */
+  uint32_t steps_a, steps_b;
 } br_opts;
 
 typedef char br_node[MPI_MAX_PROCESSOR_NAME];

@@ -208,3 +208,21 @@ def test_hdf5_time_axis(tmp_path):
         h.create_dataset("d", data=np.zeros((2, 2, 2, 2, 2), np.uint8))
     p = run(BT, "build", tmp_path / "five.h5", "-o", tmp_path / "x.bv", ok=False)
     assert p.returncode == 2 and "5 dimensions" in p.stderr and not (tmp_path / "x.bv").exists()
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_series_render_steps(tmp_path, ranks):
+    """--steps A:B: numbered pictures, frame i at step A + (B - A) i / (frames - 1), each equal
+    to that step rendered alone with --time; bad ranges refused."""
+    bv = tmp_path / "g.bv"
+    run(BT, "gen", "blobs", "--dims", "40x36x30", "--steps", 6, "--brick", 16, "--quiet", "-o", bv)
+    cmd = [BR, bv, "--steps", "1:5", "--frames", 3, "--width", 40, "--height", 32, "--quiet",
+           "-o", tmp_path / "f_%d.png", "--stats", tmp_path / "st.json"]
+    run(*([MPIEXEC, "-n", ranks] if ranks > 1 else []), *cmd)
+    assert [f["time"] for f in json.loads((tmp_path / "st.json").read_text())["frames"]] == [1, 3, 5]
+    for i, t in enumerate((1, 3, 5)):
+        run(BR, bv, "--time", t, "--width", 40, "--height", 32, "--quiet", "-o", tmp_path / "one.png")
+        assert (tmp_path / f"f_{i}.png").read_bytes() == (tmp_path / "one.png").read_bytes()
+    for bad, why in (("2:6", "0 .. 5"), ("3:1", "A <= B")):
+        p = run(BR, bv, "--steps", bad, "-o", tmp_path / "x.png", ok=False)
+        assert p.returncode == 2 and why in p.stderr and not (tmp_path / "x.png").exists()
