@@ -1,4 +1,4 @@
-// bv_vdb.cc - the OpenVDB shim: the only C++ translation unit of brickvol.
+// bv_vdb.cc - the OpenVDB shim (with formats/dicom, brickvol's C++).
 // It reads grids with OpenVDB and hands leaf nodes and tiles to C through the
 // extern "C" API of bv_vdb.h. Every OpenVDB exception is caught here and
 // becomes a BV_E* code with a message; none crosses into C.
