@@ -3,7 +3,7 @@ tests/test_nodes.sh inside node1's namespace (where rank 0 serves on
 127.0.0.1): brickrender --serve on node1 with a rank on node2; a scene sent
 over the WebSocket comes back as a refined frame equal to brickrender's
 picture of it, with both ranks' figures, two nodes and the two-sided
-transport in them; then node2's link goes down, the client is told why
+transport in them; another time step of the store, equal too; then node2's link goes down, the client is told why
 (an error naming rank 1 and node2) and the job ends within 30 s."""
 import json
 import os
@@ -46,6 +46,16 @@ try:
     want = brickrender_png(store, meta["scene"], work)
     assert np.array_equal(pixels(img), pixels(want)), "the refined frame differs from brickrender's picture"
     print("ok: viewer across 2 nodes: refined frame equals brickrender's, figures say 2 nodes, rr")
+
+    # another time step: both ranks open it together, across the nodes
+    ws.send(json.dumps({"scene": {"time": 2}}))
+    for _ in range(50):
+        img, meta = next_frame(ws)
+        if meta["time"] == 2 and meta["scene"].get("time") == 2:
+            break
+    want = brickrender_png(store, meta["scene"], work)
+    assert np.array_equal(pixels(img), pixels(want)), "step 2's refined frame differs from brickrender's"
+    print("ok: time step 2 across 2 nodes: the refined frame equals brickrender --time 2")
 
     # node2 cut off: the next frame cannot finish; the client hears why.
     subprocess.run(["ip", "-n", os.environ["SIMNODES_NS"] + "-node2", "link", "set", "eth0", "down"], check=True)

@@ -235,7 +235,7 @@ EOF
   fails=$?
   ;;
 viewer)
-  store 48x40x36 16 || exit 1
+  "$BT" gen marschner-lobb --dims 48x40x36 --steps 3 --brick 16 --quiet -o "$W/ml.bv" || exit 1
   PY=$(command -v /usr/bin/python3 || command -v python3)
   "$SIM" run -n 2 -- bash -c "ip netns exec \"\$SIMNODES_NS-node1\" env BRICKRENDER=$BR $PY $HERE/nodes_viewer.py $W/ml.bv $W"
   fails=$?
