@@ -433,6 +433,9 @@ static const char build_help[] =
     "  --offset BYTES      bytes to skip at the start of IN (a header)\n"
     "  --spacing sx,sy,sz  voxel size (default 1,1,1)\n"
     "  --origin ox,oy,oz   world position of voxel (0,0,0) (default 0,0,0)\n"
+    "  --direction 9 numbers  the voxel axes' world directions as the columns of a\n"
+    "                      rotation or reflection, row major (a file's own frame otherwise)\n"
+    "  --space ras|lps     the world's axes the direction and origin are given in\n"
     "  --brick B           interior voxels per brick axis: 16, 32, 64 (default), 128\n"
     "  --codec C           none (default) | zstd | blosc-lz4 | blosc-zstd\n"
     "  --level N           compression level (default: the codec's)\n"
@@ -450,9 +453,26 @@ static const char build_help[] =
 typedef struct build_opts {
   bv_build_params p;
   const char *dims_s, *type_s, *out, *grid, *format, *sattr, *steps, *series;
-  int spacing_set, origin_set, big, quiet, no_dedup;
+  int spacing_set, origin_set, big, quiet, no_dedup, direction_flag;
   uint64_t offset;
 } build_opts;
+
+/* --direction: nine numbers, row major, the voxel axes' world directions
+ * as columns (a rotation or reflection). */
+static int parse_direction(const char *s, bv_build_params *p) {
+  const char *q = s;
+  for (int k = 0; k < 9; k++) {
+    char *end;
+    p->direction[k] = strtod(q, &end);
+    if (end == q || (k < 8 && *end != ',') || (k == 8 && *end))
+      return fail("--direction '%s': expected 9 numbers separated by commas (row major)", s);
+    q = end + 1;
+  }
+  if (!bv_direction_valid(p->direction))
+    return fail("--direction '%s': not a rotation or reflection (orthonormal columns)", s);
+  p->direction_set = 1;
+  return 0;
+}
 
 /* One option of `build`: 0, -1 for --help (printed), or an exit status. */
 static int build_option(int c, char **argv, build_opts *o) {
@@ -508,6 +528,12 @@ static int build_option(int c, char **argv, build_opts *o) {
   case 'P': o->steps = optarg; return 0;
   case 'N': o->no_dedup = 1; return 0;
   case 'E': o->series = optarg; return 0;
+  case 'R': o->direction_flag = 1; return parse_direction(optarg, p);
+  case 'W':
+    if (strcasecmp(optarg, "ras") && strcasecmp(optarg, "lps"))
+      return fail("--space '%s': expected ras or lps", optarg);
+    p->space = strcasecmp(optarg, "ras") ? BV_SPACE_LPS : BV_SPACE_RAS;
+    return 0;
   case 'o': o->out = optarg; return 0;
   case 'h': fputs(build_help, stdout); return -1;
   default: return bad_option(c, argv);
@@ -561,6 +587,11 @@ static int build_vdb(build_opts *o, const char *in) {
 /* The build's layout from what the file says (flags win for the frame). */
 static void source_params(const build_opts *o, const bv_source_info *si, bv_build_params *p) {
   p->type = si->type;
+  if (!o->direction_flag) { /* the file's frame, unless --direction gives one */
+    p->direction_set = si->direction_known;
+    memcpy(p->direction, si->direction, sizeof p->direction);
+    p->space = (bv_space)si->space;
+  }
   for (int a = 0; a < 3; a++) {
     p->dims[a] = si->dims[a];
     if (!o->spacing_set) p->spacing[a] = si->spacing[a];
@@ -718,6 +749,8 @@ static int cmd_build(int argc, char **argv) {
                                        {"steps", required_argument, 0, 'P'},
                                        {"no-dedup", no_argument, 0, 'N'},
                                        {"series", required_argument, 0, 'E'},
+                                       {"direction", required_argument, 0, 'R'},
+                                       {"space", required_argument, 0, 'W'},
                                        {"help", no_argument, 0, 'h'},
                                        {0, 0, 0, 0}};
   build_opts o;

@@ -80,7 +80,8 @@ static int same_grid(const bv_build_params *a, const bv_build_params *b, const c
                        name, b->dims[0], b->dims[1], b->dims[2], bv_type_name(b->type), first,
                        a->dims[0], a->dims[1], a->dims[2], bv_type_name(a->type));
   if (memcmp(a->spacing, b->spacing, sizeof a->spacing) ||
-      memcmp(a->origin, b->origin, sizeof a->origin))
+      memcmp(a->origin, b->origin, sizeof a->origin) || a->direction_set != b->direction_set ||
+      memcmp(a->direction, b->direction, sizeof a->direction))
     return bv_diag_set(d, BV_EINVAL,
                        "%s: spacing or origin differ from the first step's (%s): every step "
                        "needs the same frame",

@@ -11,6 +11,12 @@ static void world_box(const bv_header *h, double lo[3], double hi[3]) {
   }
 }
 
+/* v (a world direction) into the index frame of direction matrix d. */
+static void to_index(const double d[9], double v[3]) {
+  const double w[3] = {v[0], v[1], v[2]};
+  for (int a = 0; a < 3; a++) v[a] = d[a] * w[0] + d[3 + a] * w[1] + d[6 + a] * w[2];
+}
+
 void bv_camera_orbit(const bv_header *h, double az, double el, double dist, double fov, int ortho,
                      bv_camera *cam) {
   double lo[3], hi[3], c[3], r2 = 0;
@@ -23,17 +29,21 @@ void bv_camera_orbit(const bv_header *h, double az, double el, double dist, doub
   if (!(fov > 0 && fov < 179)) fov = 30;
   if (!(dist > 0)) dist = ortho ? 2 * r : r / sin(fov * M_PI / 360.0) * 1.02;
   double ar = az * M_PI / 180, er = el * M_PI / 180;
-  double dir[3] = {cos(er) * cos(ar), cos(er) * sin(ar), sin(er)};
+  double dir[3] = {cos(er) * cos(ar), cos(er) * sin(ar), sin(er)}, up[3] = {0, 0, 1};
+  if (fabs(cos(er)) < 1e-9) { /* looking straight down or up: +y is up on screen */
+    up[1] = 1;
+    up[2] = 0;
+  }
+  cam->mirror = 0;
+  if (h->flags & BV_HDR_DIRECTION) { /* world directions into the index frame: D^T v */
+    to_index(h->direction, dir);
+    to_index(h->direction, up);
+    cam->mirror = bv_direction_det(h->direction) < 0;
+  }
   for (int a = 0; a < 3; a++) {
     cam->eye[a] = c[a] + dist * dir[a];
     cam->target[a] = c[a];
-  }
-  cam->up[0] = 0;
-  cam->up[1] = 0;
-  cam->up[2] = 1;
-  if (fabs(cos(er)) < 1e-9) { /* looking straight down or up: +y is up on screen */
-    cam->up[1] = 1;
-    cam->up[2] = 0;
+    cam->up[a] = up[a];
   }
   cam->fov_deg = fov;
   cam->ortho = ortho;
@@ -63,6 +73,8 @@ void bv_camera_basis(const bv_camera *cam, double fwd[3], double right[3], doubl
   up[0] = right[1] * fwd[2] - right[2] * fwd[1];
   up[1] = right[2] * fwd[0] - right[0] * fwd[2];
   up[2] = right[0] * fwd[1] - right[1] * fwd[0];
+  if (cam->mirror)
+    for (int a = 0; a < 3; a++) right[a] = -right[a];
 }
 
 void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_camera *cam) {
@@ -76,7 +88,7 @@ void bv_scene_doc_camera(const bv_scene_doc *doc, const bv_header *h, int i, bv_
   r[2] = f[0] * cam->up[1] - f[1] * cam->up[0];
   for (int a = 0; a < 3; a++) n += r[a] * r[a];
   n = sqrt(n);
-  for (int a = 0; a < 3; a++) r[a] /= n;
+  for (int a = 0; a < 3; a++) r[a] /= cam->mirror ? -n : n;
   u[0] = r[1] * f[2] - r[2] * f[1]; /* screen up = right x forward */
   u[1] = r[2] * f[0] - r[0] * f[2];
   u[2] = r[0] * f[1] - r[1] * f[0];

@@ -54,6 +54,11 @@ typedef struct bv_camera {
   double fov_deg;                  /* vertical field of view (perspective) */
   int ortho;
   double ortho_height; /* world height of the view (orthographic) */
+  /* The camera is in the volume's index frame (origin + spacing * i): a
+   * volume with a direction matrix (BV_HDR_DIRECTION) turns the world's
+   * camera into it; mirror: that matrix is a reflection, so the screen's
+   * right is the other way round (bv_camera_basis). */
+  int mirror;
 } bv_camera;
 
 /* Clipping (off unless asked): rays start and end at the region kept, and

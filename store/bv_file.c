@@ -190,6 +190,9 @@ static int check_header(const bv_file *f, uint64_t fsize, bv_diag *d) {
   for (int a = 0; a < 3; a++)
     if (!(h->spacing[a] > 0) || !isfinite(h->spacing[a]) || !isfinite(h->origin[a]))
       return bv_diag_set(d, BV_EFORMAT, "%s: bad spacing or origin along %c", p, "xyz"[a]);
+  if ((h->flags & BV_HDR_DIRECTION) && (!bv_direction_valid(h->direction) || h->space > 2))
+    return bv_diag_set(d, BV_EFORMAT, "%s: the direction matrix is not a rotation or reflection",
+                       p);
   return 0;
 }
 
@@ -535,7 +538,8 @@ static int open_step(bv_file *f, uint32_t t, const uint64_t *dir, uint64_t fsize
                        g->path);
   if (memcmp(a->dims, b->dims, sizeof a->dims) || a->type != b->type || a->brick != b->brick ||
       memcmp(a->spacing, b->spacing, sizeof a->spacing) ||
-      memcmp(a->origin, b->origin, sizeof a->origin) || a->flags != b->flags)
+      memcmp(a->origin, b->origin, sizeof a->origin) || a->flags != b->flags ||
+      memcmp(a->direction, b->direction, sizeof a->direction))
     return bv_diag_set(d, BV_EFORMAT, "%s: its grid, type or frame differs from step 0's", g->path);
   return 0;
 }

@@ -2,6 +2,7 @@
 #include "bv_format.h"
 
 #include <stdlib.h>
+#include <math.h>
 #include <string.h>
 #include <xxhash.h>
 
@@ -149,6 +150,10 @@ void bv__header_encode(const bv_header *h, unsigned char *b) {
   for (unsigned i = 0; i < BV_HIST_BINS; i++) bv_put_u64(b + BV_H_HIST + 8 * i, h->hist[i]);
   size_t n = strnlen(h->source, BV_SOURCE_MAX - 1);
   memcpy(b + BV_H_SOURCE, h->source, n);
+  if (h->flags & BV_HDR_DIRECTION) {
+    for (int k = 0; k < 9; k++) bv_put_f64(b + BV_H_DIRECTION + 8 * k, h->direction[k]);
+    bv_put_u32(b + BV_H_SPACE, h->space);
+  }
   if (h->version >= BV_FORMAT_VERSION_STEPS) {
     bv_put_u32(b + BV_H_STEPS, h->steps);
     bv_put_u64(b + BV_H_STEPS_OFFSET, h->steps_offset);
@@ -207,6 +212,11 @@ void bv__header_decode(const unsigned char *b, bv_header *h) {
   h->source[BV_SOURCE_MAX - 1] = '\0';
   h->levels = 1;
   h->steps = 1;
+  for (int k = 0; k < 9; k++) h->direction[k] = k % 4 == 0 ? 1.0 : 0.0;
+  if (h->flags & BV_HDR_DIRECTION) { /* checked by the reader */
+    for (int k = 0; k < 9; k++) h->direction[k] = bv_get_f64(b + BV_H_DIRECTION + 8 * k);
+    h->space = bv_get_u32(b + BV_H_SPACE);
+  }
   if (h->version >= BV_FORMAT_VERSION_STEPS) { /* checked by the reader */
     h->steps = bv_get_u32(b + BV_H_STEPS);
     h->steps_offset = bv_get_u64(b + BV_H_STEPS_OFFSET);
@@ -270,4 +280,32 @@ void bv__image_reseal(unsigned char *b, size_t n) {
       bv_put_u64(r + BV_L_TABLE_CHECKSUM, bv__hash(b + o, (size_t)(tl + pl)));
   }
   bv_put_u64(b + BV_H_CHECKSUM, bv__hash(b, BV_H_CHECKSUM));
+}
+
+int bv_direction_valid(const double d[9]) {
+  for (int k = 0; k < 9; k++)
+    if (!isfinite(d[k])) return 0;
+  for (int a = 0; a < 3; a++)
+    for (int b = a; b < 3; b++) {
+      const double dot = d[a] * d[b] + d[3 + a] * d[3 + b] + d[6 + a] * d[6 + b];
+      if (fabs(dot - (a == b)) > 1e-6) return 0;
+    }
+  return 1;
+}
+
+double bv_direction_det(const double d[9]) {
+  return d[0] * (d[4] * d[8] - d[5] * d[7]) - d[1] * (d[3] * d[8] - d[5] * d[6]) +
+         d[2] * (d[3] * d[7] - d[4] * d[6]);
+}
+
+char bv_axis_code(const double d[9], bv_space space, int a) {
+  static const char ras[2][3] = {{'R', 'A', 'S'}, {'L', 'P', 'I'}},
+                    lps[2][3] = {{'L', 'P', 'S'}, {'R', 'A', 'I'}};
+  int w = 0;
+  for (int k = 1; k < 3; k++)
+    if (fabs(d[3 * k + a]) > fabs(d[3 * w + a])) w = k;
+  const int neg = d[3 * w + a] < 0;
+  if (space == BV_SPACE_RAS) return ras[neg][w];
+  if (space == BV_SPACE_LPS) return lps[neg][w];
+  return '?';
 }

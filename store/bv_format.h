@@ -46,6 +46,10 @@ typedef enum bv_codec {
 
 /* Header flags (bv_header.flags). */
 #define BV_HDR_LEVEL_SET 0x1u /* values are signed distances (OpenVDB level set) */
+#define BV_HDR_DIRECTION 0x2u /* direction[] holds the voxel axes' world directions */
+
+/* The world frame a file's direction and origin are given in (axis codes). */
+typedef enum bv_space { BV_SPACE_UNKNOWN = 0, BV_SPACE_RAS = 1, BV_SPACE_LPS = 2 } bv_space;
 
 typedef struct bv_header {
   uint32_t version;
@@ -87,7 +91,21 @@ typedef struct bv_header {
    * directory at steps_offset; every step's header carries both. */
   uint32_t steps;
   uint64_t steps_offset;
+  /* The frame (with BV_HDR_DIRECTION; else the identity): voxel i's centre
+   * is at origin + direction (spacing * i) in world space; direction is a
+   * rotation or a reflection (orthonormal columns: the voxel axes' world
+   * directions), row major. space names the world's axes. */
+  double direction[9];
+  uint32_t space;
 } bv_header;
+
+/* Whether d (row major) has orthonormal columns (to 1e-6), every entry finite. */
+int bv_direction_valid(const double d[9]);
+/* The determinant of d: +1 a rotation, -1 a reflection (a flipped axis). */
+double bv_direction_det(const double d[9]);
+/* Voxel axis a's code in space (RAS or LPS): the letter of the world axis it
+ * runs along most, toward its positive end ('?' for an unknown space). */
+char bv_axis_code(const double d[9], bv_space space, int a);
 
 typedef struct bv_brick_entry {
   uint64_t offset;      /* payload offset in the file; 0 if none */

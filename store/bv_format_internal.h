@@ -41,6 +41,8 @@ enum {
   BV_H_LEVELS = 2528,     /* version 2 */
   BV_H_STEPS = 2532,      /* version 3 */
   BV_H_LEVEL_RECS = 2536, /* levels - 1 records of BV_LEVEL_REC_SIZE bytes, for levels 1 .. */
+  BV_H_DIRECTION = 3976,  /* 9 f64, with BV_HDR_DIRECTION (after the last level record) */
+  BV_H_SPACE = 4048,      /* u32 bv_space, with BV_HDR_DIRECTION */
   BV_H_CHECKSUM = 4088
 };
 /* Byte offsets inside a level record. */

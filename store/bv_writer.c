@@ -685,6 +685,9 @@ int bv__w_check_params(const bv_build_params *p, const char *out, bv_diag *d) {
       return bv_diag_set(d, BV_EOVERFLOW, "%s: voxel count overflows", out);
     vox *= p->dims[a];
   }
+  if (p->direction_set && (!bv_direction_valid(p->direction) || (unsigned)p->space > 2))
+    return bv_diag_set(d, BV_EINVAL, "%s: the direction matrix is not a rotation or reflection",
+                       out);
   /* The slab of B+4 slices must be addressable. */
   uint64_t slice = p->dims[0] * p->dims[1];
   if (slice > (UINT64_MAX / 4) / (p->brick + 4))

@@ -48,12 +48,17 @@ typedef struct bv_build_params {
   void *progress_ctx;
   bv_slice_view_fn view; /* NULL: slices are copied through fn; same ctx */
   uint32_t levels;       /* levels of detail: 1 (a version 1 file), 0 for all down to one brick */
+  /* The frame: with direction_set, direction (row major, orthonormal) and
+   * space as bv_header keeps them (BV_HDR_DIRECTION); else axis-aligned. */
+  int direction_set;
+  double direction[9];
+  bv_space space;
 } bv_build_params;
 
 #define BV_BUILD_PARAMS_DEFAULTS                                                                   \
   {                                                                                                \
     {0, 0, 0}, BV_TYPE_U8, 64, BV_CODEC_NONE, 0, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}, 0.0, 0, "", 0,  \
-        NULL, NULL, NULL, 1                                                                        \
+        NULL, NULL, NULL, 1, 0, {1, 0, 0, 0, 1, 0, 0, 0, 1}, BV_SPACE_UNKNOWN                      \
   }
 
 /* Summary of a finished build. */

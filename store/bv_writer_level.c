@@ -129,7 +129,9 @@ static void job_header(level_job *j) {
   h->brick = b->B;
   h->ghost = BV_GHOST;
   h->codec = p->codec;
-  h->flags = p->flags;
+  h->flags = p->flags | (p->direction_set ? BV_HDR_DIRECTION : 0);
+  for (int k = 0; k < 9; k++) h->direction[k] = p->direction_set ? p->direction[k] : k % 4 == 0;
+  h->space = p->direction_set ? (uint32_t)p->space : 0;
   h->background = p->background;
   h->nbricks = b->nbricks;
   h->page_align = BV_PAGE_ALIGN;

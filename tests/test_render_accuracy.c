@@ -197,7 +197,7 @@ static void test_long_ray_float(void **state) {
       sc.ert = 1;
       sc.precision = prec ? BV_PRECISION_DOUBLE : BV_PRECISION_FLOAT;
       tu_tf_const(&sc.tf, 1, alphas[ai]);
-      bv_camera cam = {{5000, 1.5, 1.5}, {0, 1.5, 1.5}, {0, 0, 1}, 30, 1, 2.0};
+      bv_camera cam = {{5000, 1.5, 1.5}, {0, 1.5, 1.5}, {0, 0, 1}, 30, 1, 2.0, 0};
       float *img = tu_render(s, &sc, &cam, NULL);
       int covered;
       err[prec] = max_alpha_error(img, 16, want, 1, &covered);
@@ -392,7 +392,7 @@ static void test_camera_positions(void **state) {
       sc.ert = 1;
       sc.step = 0.25;
       tu_tf_const(&sc.tf, 1, a);
-      bv_camera cam = {{cams[k].eye_x, 15.5, 15.5}, {40, 15.5, 15.5}, {0, 0, 1}, cams[k].fov, 0, 0};
+      bv_camera cam = {{cams[k].eye_x, 15.5, 15.5}, {40, 15.5, 15.5}, {0, 0, 1}, cams[k].fov, 0, 0, 0};
       float *img = tu_render(s, &sc, &cam, NULL);
       tu_check_finite(img, 33 * 33);
       if (mode == BV_MODE_DVR) {
@@ -446,7 +446,7 @@ static void test_rays_on_brick_boundaries(void **state) {
         sc.precision = cfg[c].prec;
         sc.interp = cfg[c].interp;
         tu_tf_const(&sc.tf, 1, a);
-        bv_camera cam = {{0}, {0}, {0, 1, 0}, 30, 1, 1e-6};
+        bv_camera cam = {{0}, {0}, {0, 1, 0}, 30, 1, 1e-6, 0};
         for (int i = 0; i < 3; i++) {
           cam.eye[i] = rays[k].o[i];
           cam.target[i] = rays[k].o[i] + rays[k].d[i];

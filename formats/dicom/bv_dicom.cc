@@ -233,28 +233,26 @@ int voxel_type(const gdcm::PixelFormat &pf, bool rescaled, bv_source_info *i, co
   return 0;
 }
 
-// Spacing, origin and the frame from the orientation: axis-aligned only
-// (rows along x, columns along y, slices along z, each possibly flipped:
-// kept as stored and named in the note).
+// Spacing, origin and the frame from the orientation: rows, columns and the
+// slice normal as the voxel axes (LPS, DICOM's patient space).
 int frame(const double iop[6], const double ipp0[3], const double sp[3], bv_source_info *i,
-          std::string &flips, const char *path, bv_diag *d) {
+          const char *path, bv_diag *d) {
   const double n[3] = {iop[1] * iop[5] - iop[2] * iop[4], iop[2] * iop[3] - iop[0] * iop[5],
                        iop[0] * iop[4] - iop[1] * iop[3]};
-  const double *axes[3] = {iop, iop + 3, n};
+  const double c[3][3] = {{iop[0], iop[1], iop[2]}, {iop[3], iop[4], iop[5]}, {n[0], n[1], n[2]}};
+  if (bv__frame_direction(c, i->direction) != 0)
+    return bv_diag_set(d, BV_EFORMAT,
+                       "%s: image orientation (0020,0037) %g\\%g\\%g\\%g\\%g\\%g: rows and columns "
+                       "are not perpendicular unit vectors",
+                       path, iop[0], iop[1], iop[2], iop[3], iop[4], iop[5]);
   for (int a = 0; a < 3; a++) {
-    for (int b = 0; b < 3; b++)
-      if (b != a && std::fabs(axes[a][b]) > 1e-4)
-        return bv_diag_set(d, BV_EUNSUPPORTED,
-                           "%s: image orientation (0020,0037) %g\\%g\\%g\\%g\\%g\\%g: the voxel "
-                           "axes are rotated in world space; brickvol volumes are axis-aligned",
-                           path, iop[0], iop[1], iop[2], iop[3], iop[4], iop[5]);
-    if (axes[a][a] < 0) flips += "xyz"[a];
     i->spacing[a] = sp[a];
     i->origin[a] = ipp0[a];
     if (!(sp[a] > 0) || !std::isfinite(sp[a]))
       return bv_diag_set(d, BV_EFORMAT, "%s: voxel spacing %g along %c", path, sp[a], "xyz"[a]);
   }
-  i->spacing_known = i->origin_known = 1;
+  i->spacing_known = i->origin_known = i->direction_known = 1;
+  i->space = BV_SPACE_LPS;
   return 0;
 }
 
@@ -277,17 +275,14 @@ int decode(const std::string &file, gdcm::ImageReader &r, const char *path, bv_d
   return 0;
 }
 
-void note(Dicom *m, bv_source_info *i, size_t nfiles, const std::string &flips, double slope,
-          double inter) {
+void note(Dicom *m, bv_source_info *i, size_t nfiles, double slope, double inter) {
   int w = snprintf(i->note, sizeof i->note, "modality %s, series '%.60s', %zu file%s",
                    m->modality.empty() ? "?" : m->modality.c_str(), m->desc.c_str(), nfiles,
                    nfiles > 1 ? "s" : "");
   if (m->rescaled)
     w += snprintf(i->note + w, sizeof i->note - size_t(w), ", rescale slope %g intercept %g applied%s",
                   slope, inter, m->multiframe ? "" : " (per file)");
-  if (!flips.empty())
-    snprintf(i->note + w, sizeof i->note - size_t(w),
-             ", axes %s flipped in world space (LPS, kept as stored)", flips.c_str());
+  w += bv__frame_note(i, i->note + w, sizeof i->note - size_t(w));
 }
 
 int open_series(Dicom *m, bv_source_info *i, const gdcm::Scanner &sc, const Series &se,
@@ -299,6 +294,7 @@ int open_series(Dicom *m, bv_source_info *i, const gdcm::Scanner &sc, const Seri
   m->pf = im.GetPixelFormat();
   m->modality = se.modality, m->desc = se.desc;
   double iop[6], dz = 1, ipp0[3];
+  bool no_frame = false;
   m->multiframe = se.files.size() == 1 && im.GetNumberOfDimensions() == 3 && im.GetDimension(2) > 1;
   if (m->multiframe) {
     m->slices.push_back(Slice{se.files[0], 0, im.GetSlope(), im.GetIntercept()});
@@ -311,6 +307,7 @@ int open_series(Dicom *m, bv_source_info *i, const gdcm::Scanner &sc, const Seri
     const double id[6] = {1, 0, 0, 0, 1, 0};
     std::copy(id, id + 6, iop);
     ipp0[0] = ipp0[1] = ipp0[2] = 0;
+    no_frame = true;
   } else {
     if ((rc = sort_slices(sc, se, m, &dz, iop, path, d)) != 0) return rc;
     gdcm::ImageReader r0;
@@ -322,8 +319,8 @@ int open_series(Dicom *m, bv_source_info *i, const gdcm::Scanner &sc, const Seri
   for (const Slice &s : m->slices) m->rescaled |= s.slope != 1 || s.inter != 0;
   if ((rc = voxel_type(m->pf, m->rescaled, i, path, d)) != 0) return rc;
   const double sp[3] = {im.GetSpacing(0), im.GetSpacing(1), dz};
-  std::string flips;
-  if ((rc = frame(iop, ipp0, sp, i, flips, path, d)) != 0) return rc;
+  if ((rc = frame(iop, ipp0, sp, i, path, d)) != 0) return rc;
+  if (no_frame) i->direction_known = i->origin_known = 0; /* axis-aligned, as stored */
   for (int a = 0; a < 3; a++) i->dims[a] = m->dims[a];
   i->format = "dicom";
   i->data_files = se.files.size();
@@ -331,7 +328,7 @@ int open_series(Dicom *m, bv_source_info *i, const gdcm::Scanner &sc, const Seri
   const char *tn = gdcm::TransferSyntax::GetTSString(tsx);
   snprintf(i->encoding, sizeof i->encoding, "%s", tn ? tn : "DICOM");
   i->big_endian = m->pf.GetPixelSize() > 1 && tsx == gdcm::TransferSyntax::ExplicitVRBigEndian;
-  note(m, i, se.files.size(), flips, m->slices[0].slope, m->slices[0].inter);
+  note(m, i, se.files.size(), m->slices[0].slope, m->slices[0].inter);
   return 0;
 }
 

@@ -111,47 +111,46 @@ static int nifti_layout(const nifti_image *nim, nifti_src *n, bv_source_info *i,
   return 0;
 }
 
-/* Spacing and origin from the sform (else the qform, else pixdim): an
- * axis-aligned frame only; a flip is kept as stored and reported (flips:
- * the flipped axes' letters). */
-static int nifti_frame(const nifti_image *nim, bv_source_info *i, char flips[8], const char *path,
-                       bv_diag *d) {
+/* Spacing, origin and direction from the sform (else the qform, else
+ * pixdim: axis-aligned, no frame): each voxel axis's world vector gives its
+ * spacing (its length) and direction; a sheared frame is refused. */
+static int nifti_frame(const nifti_image *nim, bv_source_info *i, const char *path, bv_diag *d) {
   const nifti_dmat44 *m = nim->sform_code > 0   ? &nim->sto_xyz
                           : nim->qform_code > 0 ? &nim->qto_xyz
                                                 : NULL;
-  for (int r = 0; m && r < 3; r++)
-    for (int c = 0; c < 3; c++)
-      if (r != c && fabs(m->m[r][c]) > 1e-6 * (fabs(m->m[r][r]) + fabs(m->m[c][c])))
-        return bv_diag_set(
-            d, BV_EUNSUPPORTED,
-            "%s: field '%s': the voxel axes are rotated in world space; brickvol volumes are "
-            "axis-aligned",
-            path, nim->sform_code > 0 ? "srow" : "quatern");
   const double pixdim[3] = {nim->dx, nim->dy, nim->dz};
+  double c[3][3]; /* c[a]: voxel axis a in world space */
   for (int a = 0; a < 3; a++) {
-    i->spacing[a] = m ? fabs(m->m[a][a]) : pixdim[a];
-    if (m) i->origin[a] = m->m[a][3];
-    if (m && m->m[a][a] < 0) strncat(flips, (const char[]){"xyz"[a], 0}, 2);
-  }
-  i->origin_known = m != NULL;
-  for (int a = 0; a < 3; a++)
+    double n = 0;
+    for (int r = 0; r < 3; r++) n += m ? m->m[r][a] * m->m[r][a] : 0;
+    i->spacing[a] = m ? sqrt(n) : pixdim[a];
     if (!(i->spacing[a] > 0) || !isfinite(i->spacing[a]))
-      return bv_diag_set(d, BV_EFORMAT, "%s: field 'pixdim[%d]' = %g: voxel sizes must be positive",
-                         path, a + 1, i->spacing[a]);
+      return bv_diag_set(d, BV_EFORMAT, "%s: field '%s': voxel axis %d has size %g", path,
+                         m ? (nim->sform_code > 0 ? "srow" : "quatern") : "pixdim", a + 1,
+                         i->spacing[a]);
+    for (int r = 0; m && r < 3; r++) c[a][r] = m->m[r][a] / i->spacing[a];
+    if (m) i->origin[a] = m->m[a][3];
+  }
   i->spacing_known = 1;
+  i->origin_known = m != NULL;
+  if (m == NULL) return 0;
+  if (bv__frame_direction(c, i->direction) != 0)
+    return bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: field '%s': the voxel axes are sheared (not "
+                       "perpendicular in world space)",
+                       path, nim->sform_code > 0 ? "srow" : "quatern");
+  i->direction_known = 1;
+  i->space = BV_SPACE_RAS;
   return 0;
 }
 
 /* What info says of the frame and the scaling. */
-static void nifti_note(const nifti_image *nim, const nifti_src *n, bv_source_info *i,
-                       const char *flips) {
+static void nifti_note(const nifti_image *nim, const nifti_src *n, bv_source_info *i) {
   int w = snprintf(i->note, sizeof i->note, "%s",
                    nim->sform_code > 0   ? "sform"
                    : nim->qform_code > 0 ? "qform"
                                          : "pixdim");
-  if (flips[0])
-    w += snprintf(i->note + w, sizeof i->note - (size_t)w,
-                  ", axes %s flipped in world space (kept as stored)", flips);
+  if (i->direction_known) w += bv__frame_note(i, i->note + w, sizeof i->note - (size_t)w);
   if (i->type == BV_TYPE_F32 && n->elem != BV_ELEM_F32 && n->elem != BV_ELEM_F64)
     snprintf(i->note + w, sizeof i->note - (size_t)w, ", scl_slope %g scl_inter %g applied",
              n->slope, n->inter);
@@ -193,10 +192,9 @@ static int nifti_open(bv_source *s, const char *path, const bv_source_opts *o, b
   bv_source_info *i = &s->info;
   i->format = nim->nifti_type >= 4 ? "nifti-2" : nim->nifti_type >= 1 ? "nifti-1" : "analyze";
   snprintf(i->file_type, sizeof i->file_type, "%s", nifti_datatype_string(nim->datatype));
-  char flips[8] = "";
   rc = nifti_layout(nim, n, i, path, d);
-  if (rc == 0) rc = nifti_frame(nim, i, flips, path, d);
-  if (rc == 0) nifti_note(nim, n, i, flips);
+  if (rc == 0) rc = nifti_frame(nim, i, path, d);
+  if (rc == 0) nifti_note(nim, n, i);
   if (rc == 0) rc = nifti_stream(nim, n, i, o ? o->step : 0, path, d);
   nifti_image_free(nim);
   return rc;

@@ -126,25 +126,22 @@ static int nrrd_layout(const Nrrd *nr, const NrrdIoState *nio, nrrd_src *n, bv_s
   return 0;
 }
 
-/* Spacing and origin: per-axis spacings, or axis-aligned space directions;
- * a rotated or flipped frame is refused by name. */
+/* Spacing, origin and direction: per-axis spacings, or space directions
+ * (any perpendicular axes: flipped and rotated ones kept as the frame). */
 static int nrrd_frame(const Nrrd *nr, bv_source_info *i, const char *path, bv_diag *d) {
-  for (unsigned a = 0; a < nr->dim; a++) {
+  double c[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+  int dirs = 0;
+  for (unsigned a = 0; a < nr->dim && a < 3; a++) {
     double sp, vec[NRRD_SPACE_DIM_MAX];
     int st = nrrdSpacingCalculate(nr, a, &sp, vec);
-    for (unsigned k = 0; st == nrrdSpacingStatusDirection && k < nr->spaceDim; k++)
-      if (k != a && vec[k] != 0)
-        return bv_diag_set(
-            d, BV_EUNSUPPORTED,
-            "%s: field 'space directions': axis %u is rotated (not along %c); brickvol volumes "
-            "are axis-aligned",
-            path, a, "xyz"[a]);
-    if (st == nrrdSpacingStatusDirection && (!(vec[a] > 0) || nr->spaceDim <= a))
-      return bv_diag_set(
-          d, BV_EUNSUPPORTED,
-          "%s: field 'space directions': axis %u points against %c (a flipped axis); brickvol "
-          "volumes are axis-aligned and not flipped",
-          path, a, "xyz"[a]);
+    if (st == nrrdSpacingStatusDirection) {
+      if (nr->spaceDim != 3)
+        return bv_diag_set(d, BV_EUNSUPPORTED,
+                           "%s: field 'space directions': a %u-D space; brickvol reads 3-D ones",
+                           path, nr->spaceDim);
+      for (int r = 0; r < 3; r++) c[a][r] = vec[r];
+      dirs++;
+    }
     if (st != nrrdSpacingStatusDirection && st != nrrdSpacingStatusScalarNoSpace &&
         st != nrrdSpacingStatusScalarWithSpace)
       continue;
@@ -154,14 +151,26 @@ static int nrrd_frame(const Nrrd *nr, bv_source_info *i, const char *path, bv_di
     i->spacing[a] = sp;
     i->spacing_known = 1;
   }
+  if (dirs == 3) {
+    if (bv__frame_direction(c, i->direction) != 0)
+      return bv_diag_set(d, BV_EUNSUPPORTED,
+                         "%s: field 'space directions': the axes are sheared (not perpendicular)",
+                         path);
+    i->direction_known = 1;
+    i->space = nr->space == nrrdSpaceRightAnteriorSuperior   ? BV_SPACE_RAS
+               : nr->space == nrrdSpaceLeftPosteriorSuperior ? BV_SPACE_LPS
+                                                             : BV_SPACE_UNKNOWN;
+  }
   if (nr->spaceDim >= 3 && isfinite(nr->spaceOrigin[0]) && isfinite(nr->spaceOrigin[1]) &&
       isfinite(nr->spaceOrigin[2])) {
     for (int a = 0; a < 3; a++) i->origin[a] = nr->spaceOrigin[a];
     i->origin_known = 1;
   }
-  if (nr->spaceDim > 0)
-    snprintf(i->note, sizeof i->note, "space %s",
-             nr->space ? airEnumStr(nrrdSpace, nr->space) : "(unnamed)");
+  if (nr->spaceDim > 0) {
+    int w = snprintf(i->note, sizeof i->note, "space %s",
+                     nr->space ? airEnumStr(nrrdSpace, nr->space) : "(unnamed)");
+    if (i->direction_known) bv__frame_note(i, i->note + w, sizeof i->note - (size_t)w);
+  }
   return 0;
 }
 

@@ -55,6 +55,11 @@ typedef struct bv_source_info {
   char note[256];      /* what else the file says that the build keeps or drops */
   uint64_t data_files; /* files the voxels come from (detached NRRD, TIFF lists) */
   uint64_t steps;      /* time steps the file holds (4-D NIfTI: dim[4]); 1 for a volume */
+  /* The frame, where the file gives one: voxel i at origin + direction (spacing * i),
+   * direction orthonormal (row major); space: the world's axes (bv_space). */
+  int direction_known;
+  double direction[9];
+  int space;
 } bv_source_info;
 
 /* The formats bv_source_open knows, by name, for --format and messages. */

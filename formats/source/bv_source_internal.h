@@ -72,6 +72,14 @@ struct bv_source {
 extern const bv_source_format bv__nrrd_format, bv__nifti_format, bv__tiff_format, bv__hdf5_format,
     bv__mrc_format, bv__zarr_format, bv__rawname_format, bv__dicom_format;
 
+/* The direction matrix (row major) from the voxel axes' world vectors c[a]
+ * (unit length): 0, or -1 when they are not perpendicular (to 1e-4); the
+ * result is made orthonormal to rounding. */
+int bv__frame_direction(const double c[3][3], double direction[9]);
+/* ", frame RAS, axes LPS" (the world's axes and the voxel axes' codes) into
+ * out; the characters written. */
+int bv__frame_note(const bv_source_info *i, char *out, size_t cap);
+
 /* Whether s ends with suffix, case aside (bv_source_name.c). */
 int bv__ends_with(const char *s, const char *suffix);
 

@@ -1,6 +1,8 @@
 /* bv_source_name.c - what bricktool needs of bv_source.h before it loads the
  * importers (bv_import, a module loaded on demand): the format names and the
  * raw naming convention. */
+#include <math.h>
+#include <stdio.h>
 #include <string.h>
 #include <strings.h>
 
@@ -52,4 +54,36 @@ int bv_source_raw_name(const char *path, uint64_t dims[3], bv_type *type) {
   if (dp == NULL) return -1;
   bv_diag e;
   return bv_parse_dims(dp + 1, bv_type_size(*type), dims, &e) == 0 ? 0 : -1;
+}
+
+int bv__frame_direction(const double c[3][3], double dir[9]) {
+  for (int a = 0; a < 3; a++)
+    for (int b = a + 1; b < 3; b++)
+      if (fabs(c[a][0] * c[b][0] + c[a][1] * c[b][1] + c[a][2] * c[b][2]) > 1e-4) return -1;
+  double u[3][3]; /* Gram-Schmidt, in axis order */
+  for (int a = 0; a < 3; a++) {
+    double v[3] = {c[a][0], c[a][1], c[a][2]};
+    for (int b = 0; b < a; b++) {
+      const double t = v[0] * u[b][0] + v[1] * u[b][1] + v[2] * u[b][2];
+      for (int r = 0; r < 3; r++) v[r] -= t * u[b][r];
+    }
+    const double n = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    if (!(n > 0.5)) return -1;
+    for (int r = 0; r < 3; r++) u[a][r] = v[r] / n;
+  }
+  for (int r = 0; r < 3; r++)
+    for (int a = 0; a < 3; a++) dir[3 * r + a] = u[a][r];
+  return 0;
+}
+
+int bv__frame_note(const bv_source_info *i, char *out, size_t cap) {
+  const bv_space sp = (bv_space)i->space;
+  int w = snprintf(out, cap, ", frame %s, axes %c%c%c%s",
+                   sp == BV_SPACE_RAS   ? "RAS"
+                   : sp == BV_SPACE_LPS ? "LPS"
+                                        : "?",
+                   bv_axis_code(i->direction, sp, 0), bv_axis_code(i->direction, sp, 1),
+                   bv_axis_code(i->direction, sp, 2),
+                   bv_direction_det(i->direction) < 0 ? " (a reflection)" : "");
+  return w < 0 ? 0 : (size_t)w >= cap ? (int)cap - 1 : w;
 }

@@ -212,6 +212,17 @@ class BrickFile:
         self.ghost = ghost
         self.codec = CODECS[codec]
         self.level_set = bool(flags & 1)
+        self._has_direction = bool(flags & 2)
+        d = np.eye(3)
+        space = 0
+        if flags & 2:
+            d = np.array(struct.unpack_from("<9d", hb, 3976), dtype=np.float64).reshape(3, 3)
+            (space,) = struct.unpack_from("<I", hb, 4048)
+            if (not np.isfinite(d).all() or np.abs(d.T @ d - np.eye(3)).max() > 1e-6
+                    or space > 2):
+                self._fail("format", "the direction matrix is not a rotation or reflection")
+        self.direction = d  # rows: world x, y, z; columns: the voxel axes x, y, z
+        self.space = ("", "RAS", "LPS")[space] if flags & 2 else ""
         self.spacing, self.origin = tuple(spacing), tuple(origin)
         self.range = (vmin, vmax)
         self.background = background
@@ -431,6 +442,31 @@ class BrickFile:
         sub.range = (float(top[0]), float(top[1]))
         return sub
 
+    @property
+    def affine(self):
+        """The 4x4 matrix taking a voxel index (x, y, z, 1) to its centre in
+        world space (self.space names the world's axes: "RAS", "LPS", or ""
+        for a file without a frame), as nibabel's affine does; levels of
+        detail included (their voxels are 2^l times larger)."""
+        base = self._parent or self
+        a = np.eye(4)
+        a[:3, :3] = self.direction * np.asarray(self.spacing)[None, :]
+        a[:3, 3] = np.asarray(base.origin) + self.direction @ (np.asarray(self.origin)
+                                                              - np.asarray(base.origin))
+        return a
+
+    @property
+    def axes(self):
+        """The voxel axes' codes in self.space ("LAS", ...), "" without a frame."""
+        if not self.space:
+            return ""
+        letters = {"RAS": ("RAS", "LPI"), "LPS": ("LPS", "RAI")}[self.space]
+        out = ""
+        for a in range(3):
+            w = int(np.argmax(np.abs(self.direction[:, a])))
+            out += letters[1 if self.direction[w, a] < 0 else 0][w]
+        return out
+
     def level(self, l):
         """Level of detail l as a BrickFile of its own (level 0: this one): its
         dims halved l times (rounding up), spacing 2^l times, origin at the centre
@@ -469,6 +505,8 @@ class BrickFile:
         raw = int(t["raw_size"][~const].sum())
         return {
             "file": self.path, "version": self.version, "dims": list(self.dims),
+            "direction": [float(v) for v in self.direction.reshape(-1)], "space": self.space,
+            "axes": self.axes,
             "type": self.type_name, "spacing": list(self.spacing), "origin": list(self.origin),
             "brick": self.brick_size, "ghost": self.ghost, "grid": list(self.grid),
             "codec": self.codec, "level_set": self.level_set, "bricks": self.nbricks,
