@@ -1,4 +1,4 @@
-add_executable(bricktool bricktool.c bt_info.c bt_series.c)
+add_executable(bricktool bricktool.c bt_common.c bt_info.c bt_series.c)
 target_link_libraries(bricktool PRIVATE bv_formats bv_store PkgConfig::CJSON bv_warnings ${CMAKE_DL_LIBS})
 # The importers (formats/), loaded with dlopen on the first NRRD, NIfTI, TIFF,
 # HDF5 or MRC input, from beside bricktool's build directory.
