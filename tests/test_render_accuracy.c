@@ -392,7 +392,8 @@ static void test_camera_positions(void **state) {
       sc.ert = 1;
       sc.step = 0.25;
       tu_tf_const(&sc.tf, 1, a);
-      bv_camera cam = {{cams[k].eye_x, 15.5, 15.5}, {40, 15.5, 15.5}, {0, 0, 1}, cams[k].fov, 0, 0, 0};
+      bv_camera cam = {
+          {cams[k].eye_x, 15.5, 15.5}, {40, 15.5, 15.5}, {0, 0, 1}, cams[k].fov, 0, 0, 0};
       float *img = tu_render(s, &sc, &cam, NULL);
       tu_check_finite(img, 33 * 33);
       if (mode == BV_MODE_DVR) {

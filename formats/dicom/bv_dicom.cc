@@ -56,8 +56,8 @@ struct Dicom {
   bool multiframe = false, rescaled = false;
   uint64_t dims[3] = {0, 0, 0};
   gdcm::PixelFormat pf;
-  std::vector<char> whole;   // a multi-frame file, decoded on first read
-  std::vector<char> buf;     // one slice's decoded bytes
+  std::vector<char> whole; // a multi-frame file, decoded on first read
+  std::vector<char> buf;   // one slice's decoded bytes
   std::string modality, desc;
 };
 
@@ -200,11 +200,12 @@ int sort_slices(const gdcm::Scanner &sc, const Series &se, Dicom *m, double *dz,
   for (size_t i = 0; i + 1 < N; i++) {
     const double g = m->slices[i + 1].pos - m->slices[i].pos;
     if (!(g > 1e-6) || std::fabs(g - *dz) > 0.01 * *dz)
-      return bv_diag_set(d, BV_EFORMAT,
-                         "%s: slices %zu and %zu (at %g and %g mm along the normal) are %g mm "
-                         "apart, the series' spacing is %g mm: %s",
-                         path, i, i + 1, m->slices[i].pos, m->slices[i + 1].pos, g, *dz,
-                         g <= 1e-6 ? "two slices at one position" : "a slice missing or uneven gaps");
+      return bv_diag_set(
+          d, BV_EFORMAT,
+          "%s: slices %zu and %zu (at %g and %g mm along the normal) are %g mm "
+          "apart, the series' spacing is %g mm: %s",
+          path, i, i + 1, m->slices[i].pos, m->slices[i + 1].pos, g, *dz,
+          g <= 1e-6 ? "two slices at one position" : "a slice missing or uneven gaps");
   }
   return 0;
 }
@@ -280,8 +281,9 @@ void note(Dicom *m, bv_source_info *i, size_t nfiles, double slope, double inter
                    m->modality.empty() ? "?" : m->modality.c_str(), m->desc.c_str(), nfiles,
                    nfiles > 1 ? "s" : "");
   if (m->rescaled)
-    w += snprintf(i->note + w, sizeof i->note - size_t(w), ", rescale slope %g intercept %g applied%s",
-                  slope, inter, m->multiframe ? "" : " (per file)");
+    w += snprintf(i->note + w, sizeof i->note - size_t(w),
+                  ", rescale slope %g intercept %g applied%s", slope, inter,
+                  m->multiframe ? "" : " (per file)");
   w += bv__frame_note(i, i->note + w, sizeof i->note - size_t(w));
 }
 
@@ -406,8 +408,7 @@ int checked_in_child(const char *path, const bv_source_opts *o, bv_diag *d) {
   }
   close(fds[0]);
   int status = 0;
-  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
+  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {}
   if (got != sizeof res || !WIFEXITED(status))
     return bv_diag_set(d, BV_EFORMAT,
                        "%s: GDCM gave up reading it (%s %d): a damaged or truncated DICOM file",
@@ -485,12 +486,12 @@ int dicom_read_impl(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *
       if (m->whole.empty() &&
           (rc = pixels(m, m->slices[0].file, m->whole, px * es * m->dims[2], s->path, d)) != 0)
         return rc;
-      rc = convert(m, m->whole.data() + z * px * es, px, i, m->slices[0].slope,
-                   m->slices[0].inter, out, s->path, d);
+      rc = convert(m, m->whole.data() + z * px * es, px, i, m->slices[0].slope, m->slices[0].inter,
+                   out, s->path, d);
     } else {
       if ((rc = pixels(m, m->slices[z].file, m->buf, px * es, s->path, d)) != 0) return rc;
-      rc = convert(m, m->buf.data(), px, i, m->slices[z].slope, m->slices[z].inter, out, s->path,
-                   d);
+      rc =
+          convert(m, m->buf.data(), px, i, m->slices[z].slope, m->slices[z].inter, out, s->path, d);
     }
     if (rc) return rc;
   }
