@@ -165,6 +165,11 @@ add_test(NAME test_dicom
 set_tests_properties(test_dicom PROPERTIES TIMEOUT 300
   ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
 
+add_test(NAME test_frame
+         COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_frame.py)
+set_tests_properties(test_frame PROPERTIES TIMEOUT 300
+  ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
+
 add_test(NAME test_steps
          COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_steps.py)
 set_tests_properties(test_steps PROPERTIES TIMEOUT 300 PROCESSORS 2

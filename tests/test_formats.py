@@ -131,8 +131,8 @@ def test_nrrd_data_file_list(tmp_path):
 def test_nrrd_bad_headers(tmp_path):
     a = rng_volume((8, 8, 8), np.uint8)
     rot = tmp_path / "rot.nrrd"
-    write_nrrd(rot, a, "uchar", extra="space: 3D-right-handed\nspace directions: (0.7,0.7,0) (-0.7,0.7,0) (0,0,1)\n")
-    refused(rot, tmp_path, "space directions", "rotated")
+    write_nrrd(rot, a, "uchar", extra="space: 3D-right-handed\nspace directions: (0.7,0.7,0) (0,1,0) (0,0,1)\n")
+    refused(rot, tmp_path, "space directions", "sheared")  # rotated frames: tests/test_frame.py
     big = tmp_path / "big.nrrd"
     big.write_bytes(b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 4294967296 4294967296 4294967296\n"
                     b"encoding: raw\n\n")
@@ -190,8 +190,8 @@ def test_nifti_refused(tmp_path):
     import nibabel as nb
     a = rng_volume((6, 7, 8), np.uint8)
     c, s = np.cos(0.3), np.sin(0.3)
-    nifti(tmp_path / "rot.nii", a, affine=np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]))
-    refused(tmp_path / "rot.nii", tmp_path, "rotated")
+    nifti(tmp_path / "rot.nii", a, affine=np.array([[c, 0.4, 0, 0], [s, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]))
+    refused(tmp_path / "rot.nii", tmp_path, "sheared")  # rotated frames: tests/test_frame.py
     nb.save(nb.Nifti1Image(np.zeros((4, 4, 4, 3, 2), np.uint8), np.eye(4)), str(tmp_path / "t.nii"))
     refused(tmp_path / "t.nii", tmp_path, "dim[5]")  # 4-D is a time series (tests/test_steps.py)
     nb.save(nb.Nifti1Image(np.zeros((4, 4, 4), np.int32), np.eye(4)), str(tmp_path / "i32.nii"))

@@ -80,10 +80,10 @@ def main():
     bad("nrrd", "gzip-cut.in", nrrd(vol((8, 8, 8), np.uint8), "uchar", "gzip")[:-60], "BV_ETRUNCATED", "gzip stream ends")
     bad("nrrd", "ascii.in", b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 1 1 2\nencoding: ascii\n\n1 2\n",
         "BV_EUNSUPPORTED", "field 'encoding' = ASCII")
-    bad("nrrd", "rotated.in", nrrd(a, "uchar", extra="space: right-anterior-superior\nspace directions: (0.7,0.7,0) (-0.7,0.7,0) (0,0,1)"),
-        "BV_EUNSUPPORTED", "rotated")
-    bad("nrrd", "flipped.in", nrrd(a, "uchar", extra="space: right-anterior-superior\nspace directions: (-1,0,0) (0,1,0) (0,0,1)"),
-        "BV_EUNSUPPORTED", "flipped")
+    put("corpus", "nrrd", "rotated.in", nrrd(a, "uchar", extra="space: right-anterior-superior\nspace directions: (0.7,0.7,0) (-0.7,0.7,0) (0,0,1)"))
+    put("corpus", "nrrd", "flipped.in", nrrd(a, "uchar", extra="space: right-anterior-superior\nspace directions: (-1,0,0) (0,1,0) (0,0,1)"))
+    bad("nrrd", "sheared.in", nrrd(a, "uchar", extra="space: right-anterior-superior\nspace directions: (0.7,0.7,0) (0,1,0) (0,0,1)"),
+        "BV_EUNSUPPORTED", "sheared")
     bad("nrrd", "pattern-printf.in", b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: %s%n%d 1 2 1 2\n\n",
         "BV_EFORMAT", "couldn't open")
     bad("nrrd", "no-data-file.in", b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: ./no-such-file.raw\n\n",
@@ -107,8 +107,9 @@ def main():
     bad("nifti", "five-d.in", via_file(".nii", lambda p: nb.save(nb.Nifti1Image(np.zeros((2, 2, 2, 1, 2), np.uint8), np.eye(4)), p)),
         "BV_EUNSUPPORTED", "field 'dim[5]'")
     c, s = np.cos(0.5), np.sin(0.5)
-    bad("nifti", "rotated.in", nii(vol((2, 2, 2), np.uint8), aff=np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])),
-        "BV_EUNSUPPORTED", "rotated")
+    put("corpus", "nifti", "rotated.in", nii(vol((2, 2, 2), np.uint8), aff=np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])))
+    bad("nifti", "sheared.in", nii(vol((2, 2, 2), np.uint8), aff=np.array([[1, 0.5, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])),
+        "BV_EUNSUPPORTED", "sheared")
     hb = bytearray(good)
     struct.pack_into("<hhhh", hb, 40, 3, 0, 4, 4)  # dim[1] = 0
     bad("nifti", "dim-zero.in", bytes(hb), "BV_EFORMAT", "")
