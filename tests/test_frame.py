@@ -86,6 +86,10 @@ def test_frame_renders_as_the_world(tmp_path, case):
     nb.save(nb.Nifti1Image(np.ascontiguousarray(b), aff2), tmp_path / "world.nii")
     _, want = picture(tmp_path / "world.nii", tmp_path, "world")
     assert np.abs(got - want).max() < 2e-3, "differs by %g" % np.abs(got - want).max()
+    lit = ("--shade", "--light", "1,0.4,0.8")  # a light fixed in the world lights both alike
+    _, got_lit = picture(tmp_path / "framed.nii", tmp_path, "framed_lit", *lit)
+    _, want_lit = picture(tmp_path / "world.nii", tmp_path, "world_lit", *lit)
+    assert np.abs(got_lit - want_lit).max() < 2e-3, "shaded: %g" % np.abs(got_lit - want_lit).max()
     if case != "turn-z":  # a mirror is not a turn: the unframed data look different
         run(BT, "build", tmp_path / "framed.nii", "--direction", "1,0,0,0,1,0,0,0,1", "--brick", 16,
             "--levels", 1, "--quiet", "-o", tmp_path / "forced.bv")
