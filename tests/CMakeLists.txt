@@ -160,20 +160,26 @@ add_test(NAME test_slices
 set_tests_properties(test_slices PROPERTIES TIMEOUT 300 PROCESSORS 2
   ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;MPIEXEC=${MPIEXEC_EXECUTABLE};PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
 
+# The sanitizer pass (several times slower) runs a subset of the time-step,
+# DICOM and frame cases (BV_QUICK); the Release pass runs them all.
+set(BV_QUICK_ENV "")
+if(BV_ENABLE_ASAN)
+  set(BV_QUICK_ENV "BV_QUICK=1")
+endif()
 add_test(NAME test_dicom
          COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_dicom.py)
 set_tests_properties(test_dicom PROPERTIES TIMEOUT 300
-  ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
+  ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV};${BV_QUICK_ENV}")
 
 add_test(NAME test_frame
          COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_frame.py)
 set_tests_properties(test_frame PROPERTIES TIMEOUT 300
-  ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
+  ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV};${BV_QUICK_ENV}")
 
 add_test(NAME test_steps
          COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_steps.py)
 set_tests_properties(test_steps PROPERTIES TIMEOUT 300 PROCESSORS 2
-  ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;MPIEXEC=${MPIEXEC_EXECUTABLE};PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV}")
+  ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;MPIEXEC=${MPIEXEC_EXECUTABLE};PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV};${BV_QUICK_ENV}")
 
 add_subdirectory(fuzz)
 
@@ -207,11 +213,12 @@ foreach(part mpi cli slices faults viewer slurm)
   add_test(NAME test_nodes_${part}
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_nodes.sh ${part} ${PROJECT_BINARY_DIR})
   # Under the sanitizers (CI's second pass, several times slower) the node
-  # layouts are 2 nodes of 1 rank and 2 nodes of 2 ranks; the Release pass
-  # runs all four.
+  # layouts are 2 nodes of 1 rank and 2 nodes of 2 ranks (the cli part: 2
+  # nodes of 2 ranks, which crosses the network and shares a node); the
+  # Release pass runs all of them.
   set(bv_nodes_env "${BV_MPI_ENV};MPIEXEC=${MPIEXEC_EXECUTABLE}")
   if(BV_ENABLE_ASAN)
-    list(APPEND bv_nodes_env "NODES_CONFIGS=2,1 2,2")
+    list(APPEND bv_nodes_env "NODES_CONFIGS=2,1 2,2" "CLI_CONFIGS=2,2")
   endif()
   set_tests_properties(test_nodes_${part} PROPERTIES TIMEOUT 400 PROCESSORS 2 SKIP_RETURN_CODE 77
     RESOURCE_LOCK simnodes ENVIRONMENT "${bv_nodes_env}")

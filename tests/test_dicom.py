@@ -18,6 +18,7 @@ from pydicom.uid import generate_uid  # noqa: E402
 
 BT = os.environ.get("BRICKTOOL", "build/bricktool/bricktool")
 BR = os.environ.get("BRICKRENDER", "build/brickrender/brickrender")
+QUICK = bool(os.environ.get("BV_QUICK"))  # the sanitizer pass: one file per decoder path
 PHI = ["CompressedSamples", "1CT1", "Lastname", "Firstname", "id11111", "19700101", "Doe^Jane"]
 
 
@@ -142,10 +143,12 @@ def pydicom_values(name):
     return a if a.ndim == 3 else a[None]
 
 
-@pytest.mark.parametrize("name,dtype", [("rtdose.dcm", "<f4"), ("rtdose_rle.dcm", "<f4"),
-                                        ("MR_small.dcm", "<i2"), ("MR_small_RLE.dcm", "<i2"),
-                                        ("MR_small_bigendian.dcm", "<i2"), ("MR_small_jp2klossless.dcm", "<i2"),
-                                        ("CT_small.dcm", "<f4")])
+REAL = [("rtdose.dcm", "<f4"), ("rtdose_rle.dcm", "<f4"), ("MR_small.dcm", "<i2"),
+        ("MR_small_RLE.dcm", "<i2"), ("MR_small_bigendian.dcm", "<i2"), ("MR_small_jp2klossless.dcm", "<i2"),
+        ("CT_small.dcm", "<f4")]
+
+
+@pytest.mark.parametrize("name,dtype", REAL[1:4] + REAL[5:6] if QUICK else REAL)
 def test_real_files_equal_pydicom(tmp_path, name, dtype):
     bv = tmp_path / "r.bv"
     run(BT, "build", get_testdata_file(name), "--brick", 16, "--quiet", "-o", bv)

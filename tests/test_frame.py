@@ -17,6 +17,7 @@ import brickvol  # noqa: E402
 
 BT = os.environ.get("BRICKTOOL", "build/bricktool/bricktool")
 BR = os.environ.get("BRICKRENDER", "build/brickrender/brickrender")
+QUICK = bool(os.environ.get("BV_QUICK"))  # the sanitizer pass: a flip and a turn, the Release pass all
 EXAMPLE4D = os.path.join(os.path.dirname(nb.__file__), "tests", "data", "example4d.nii.gz")
 
 
@@ -47,7 +48,7 @@ def picture(src, tmp, name, *flags, build=()):
     return bv, np.load(npy)
 
 
-@pytest.mark.parametrize("case", ["flip-x", "flip-xz", "turn-z", "oblique"])
+@pytest.mark.parametrize("case", ["flip-x", "oblique"] if QUICK else ["flip-x", "flip-xz", "turn-z", "oblique"])
 def test_frame_renders_as_the_world(tmp_path, case):
     """The file's data in a frame, against the same world resampled onto the
     axes (exactly, for flips and quarter turns): the same picture."""

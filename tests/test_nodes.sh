@@ -75,8 +75,8 @@ cli)
 fails=0
 scenes=("--mode dvr" "--mode iso --iso 120" "--mode mip" "--shade --shadows --light 1,-0.5,0.7"
         "--gradient-opacity --shade" "--adaptive" "--lod 1" "--lod auto --lod-pixels 3")
-for cfg in "2 1" "2 2" "3 1"; do
-  set -- $cfg
+for cfg in ${CLI_CONFIGS:-2,1 2,2 3,1}; do # nodes,ranks per node
+  set -- ${cfg/,/ }
   for i in "${!scenes[@]}"; do
     sc=${scenes[$i]}
     [ "$1" = 3 ] && [ $i -gt 0 ] && continue # 3 nodes: DVR (the mpi part: every mode on 3 and 4)

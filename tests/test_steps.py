@@ -14,6 +14,7 @@ BT = os.environ.get("BRICKTOOL", "build/bricktool/bricktool")
 BR = os.environ.get("BRICKRENDER", "build/brickrender/brickrender")
 MPIEXEC = os.environ.get("MPIEXEC", "mpiexec")
 nb = pytest.importorskip("nibabel")
+QUICK = bool(os.environ.get("BV_QUICK"))  # the sanitizer pass: fewer steps compared
 FUNCTIONAL = os.path.join(os.path.dirname(nb.__file__), "tests", "data", "functional.nii")
 
 
@@ -83,7 +84,7 @@ def test_4d_steps_render_as_each_step_alone(functional, tmp_path):
     run(BT, "build", FUNCTIONAL, "--brick", 16, "--quiet", "-o", bv)
     write_tf(tmp_path, float(data.min()), float(data.max()))
     raw = np.asarray(img.dataobj.get_unscaled())
-    for t in (0, 11, 19):
+    for t in (11,) if QUICK else (0, 11, 19):
         one = tmp_path / f"s{t}.nii"
         step = nb.Nifti1Image(raw[..., t], img.affine, img.header.copy())
         step.header.set_data_shape(raw.shape[:3])
@@ -210,7 +211,7 @@ def test_hdf5_time_axis(tmp_path):
     assert p.returncode == 2 and "5 dimensions" in p.stderr and not (tmp_path / "x.bv").exists()
 
 
-@pytest.mark.parametrize("ranks", [1, 2])
+@pytest.mark.parametrize("ranks", [2] if QUICK else [1, 2])
 def test_series_render_steps(tmp_path, ranks):
     """--steps A:B: numbered pictures, frame i at step A + (B - A) i / (frames - 1), each equal
     to that step rendered alone with --time; bad ranges refused."""
