@@ -232,8 +232,10 @@ static int check_entry(const bv_file *f, uint64_t id, const bv_brick_entry *e, b
   /* Before the data offset: a reference to an earlier step's payload (or
    * the step's finer level's), which must end before this section begins. */
   const int ref = e->offset < h->data_offset;
-  if (e->offset % BV_PAGE_ALIGN != 0 || (ref && (f->first_data == 0 || e->offset < f->first_data ||
-                                                 e->stored_size > h->table_offset - e->offset)))
+  const int bad_ref =
+      ref && (f->first_data == 0 || e->offset < f->first_data || e->offset >= h->table_offset ||
+              e->stored_size > h->table_offset - e->offset);
+  if (e->offset % BV_PAGE_ALIGN != 0 || bad_ref)
     return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: payload offset %llu is misplaced", p,
                        (unsigned long long)id, (unsigned long long)e->offset);
   /* offset < file_size is checked first so the subtraction cannot wrap. */

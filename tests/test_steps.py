@@ -227,3 +227,32 @@ def test_series_render_steps(tmp_path, ranks):
     for bad, why in (("2:6", "0 .. 5"), ("3:1", "A <= B")):
         p = run(BR, bv, "--steps", bad, "-o", tmp_path / "x.png", ok=False)
         assert p.returncode == 2 and why in p.stderr and not (tmp_path / "x.png").exists()
+
+
+def test_misplaced_reference_refused(tmp_path):
+    """A step's reference that runs into its own section (past where earlier
+    payloads end) is refused by the C and the Python reader alike."""
+    xxhash = pytest.importorskip("xxhash")
+    import struct
+    import sys
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "python"))
+    import brickvol
+    bv = tmp_path / "g.bv"
+    run(BT, "gen", "blobs", "--dims", "48x40x36", "--steps", 2, "--brick", 16, "--levels", 1,
+        "--quiet", "-o", bv)
+    b = bytearray(bv.read_bytes())
+    off = struct.unpack_from("<Q", b, 216)[0]
+    base = struct.unpack_from("<2Q", b, off)[1]  # step 1's header
+    n, toff, tsize, poff, psize = struct.unpack_from("<5Q", b, base + 144)
+    doff = struct.unpack_from("<Q", b, base + 192)[0]
+    refs = [i for i in range(n) if 0 < struct.unpack_from("<Q", b, toff + 64 * i)[0] < doff]
+    assert refs, "the series holds no reference"
+    struct.pack_into("<Q", b, toff + 64 * refs[0], base)  # now it overlaps step 1's own tables
+    struct.pack_into("<Q", b, base + 208, xxhash.xxh3_64_intdigest(bytes(b[toff:poff + psize])))
+    struct.pack_into("<Q", b, base + 4088, xxhash.xxh3_64_intdigest(bytes(b[base:base + 4088])))
+    bad = tmp_path / "bad.bv"
+    bad.write_bytes(bytes(b))
+    p = run(BT, "info", bad, ok=False)
+    assert p.returncode == 2 and "(step 1)" in p.stderr and "misplaced" in p.stderr, p.stderr
+    with pytest.raises(brickvol.BrickFileError, match="misplaced"):
+        brickvol.open(bad)
