@@ -192,10 +192,7 @@ static int frame_step(run *r, int fi, bv_diag *d) {
   r->own = NULL;
   r->s = r->base;
   if (want == bv_store_step(r->base)) return 0;
-  bv_store_options so;
-  bv_store_get_options(r->base, &so);
-  so.step = want;
-  int rc = bv_store_open(bv_file_path(bv_store_top(r->base)), MPI_COMM_WORLD, &so, &r->own, d);
+  int rc = bv_store_open_step(r->base, want, &r->own, d);
   if (rc == 0) r->s = r->own;
   return rc; /* agreed inside the open */
 }

@@ -245,15 +245,11 @@ static void info_brick_json(const char *path, const bv_file *f, const brick_coun
   cJSON_AddItemToObject(o, "spacing", cJSON_CreateDoubleArray(h->spacing, 3));
   cJSON_AddItemToObject(o, "origin", cJSON_CreateDoubleArray(h->origin, 3));
   cJSON_AddItemToObject(o, "direction", cJSON_CreateDoubleArray(h->direction, 9));
-  const bv_space sp = (bv_space)h->space;
-  char codes[4] = {bv_axis_code(h->direction, sp, 0), bv_axis_code(h->direction, sp, 1),
-                   bv_axis_code(h->direction, sp, 2), 0};
-  cJSON_AddStringToObject(o, "space",
-                          !(h->flags & BV_HDR_DIRECTION) ? ""
-                          : sp == BV_SPACE_RAS           ? "RAS"
-                          : sp == BV_SPACE_LPS           ? "LPS"
-                                                         : "?");
-  cJSON_AddStringToObject(o, "axes", (h->flags & BV_HDR_DIRECTION) ? codes : "");
+  const int framed = (h->flags & BV_HDR_DIRECTION) != 0;
+  char codes[4];
+  bv_axis_codes(h->direction, (bv_space)h->space, codes);
+  cJSON_AddStringToObject(o, "space", framed ? bv_space_name((bv_space)h->space) : "");
+  cJSON_AddStringToObject(o, "axes", framed ? codes : "");
   cJSON_AddNumberToObject(o, "brick", h->brick);
   cJSON_AddNumberToObject(o, "ghost", h->ghost);
   cJSON_AddItemToObject(o, "grid", json_grid(h->grid));
@@ -292,12 +288,9 @@ static void info_brick_text(const char *path, const bv_file *f, const brick_coun
          h->spacing[2], h->origin[0], h->origin[1], h->origin[2]);
   if (h->flags & BV_HDR_DIRECTION) {
     const bv_space sp = (bv_space)h->space;
-    printf("frame        %s, voxel axes %c%c%c%s; direction",
-           sp == BV_SPACE_RAS   ? "RAS"
-           : sp == BV_SPACE_LPS ? "LPS"
-                                : "unnamed",
-           bv_axis_code(h->direction, sp, 0), bv_axis_code(h->direction, sp, 1),
-           bv_axis_code(h->direction, sp, 2),
+    char codes[4];
+    bv_axis_codes(h->direction, sp, codes);
+    printf("frame        %s, voxel axes %s%s; direction", sp ? bv_space_name(sp) : "unnamed", codes,
            bv_direction_det(h->direction) < 0 ? " (a reflection)" : "");
     for (int k = 0; k < 9; k++) printf("%s%g", k % 3 ? " " : k ? " / " : " ", h->direction[k]);
     printf("\n");

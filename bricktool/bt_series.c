@@ -89,15 +89,6 @@ static int same_grid(const bv_build_params *a, const bv_build_params *b, const c
   return 0;
 }
 
-/* d's message with the temporary name replaced by the output's. */
-static void name_output(bv_diag *d, const char *tmp, const char *out) {
-  char *p = strstr(d->msg, tmp);
-  if (p == NULL) return;
-  char rest[sizeof d->msg];
-  snprintf(rest, sizeof rest, "%s", p + strlen(tmp));
-  snprintf(p, sizeof d->msg - (size_t)(p - d->msg), "%s%s", out, rest);
-}
-
 /* One step built into where w wants it, and joined. */
 static int one_step(bv_steps *w, const bv_build_params *p0, bv_build_params *first, uint32_t t,
                     const bt_step_src *s, char first_name[512], const char *out, bv_diag *d) {
@@ -114,9 +105,9 @@ static int one_step(bv_steps *w, const bv_build_params *p0, bv_build_params *fir
   rc = t ? same_grid(first, &p, name, first_name, d) : 0;
   char tmp[4200];
   snprintf(tmp, sizeof tmp, "%s", bv_steps_next_path(w));
-  if (rc == 0 && (rc = bv_build(&p, fn, src, tmp, NULL, d)) != 0) name_output(d, tmp, out);
+  if (rc == 0 && (rc = bv_build(&p, fn, src, tmp, NULL, d)) != 0) bv_diag_rename(d, tmp, out);
   s->close(s->ctx, src);
-  if (rc == 0 && (rc = bv_steps_add(w, d)) != 0) name_output(d, tmp, out);
+  if (rc == 0 && (rc = bv_steps_add(w, d)) != 0) bv_diag_rename(d, tmp, out);
   return rc;
 }
 

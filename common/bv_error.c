@@ -3,6 +3,7 @@
 
 #include <stdarg.h>
 #include <stdio.h>
+#include <string.h>
 
 const char *bv_strerror(int code) {
   switch (code) {
@@ -33,4 +34,12 @@ int bv_diag_set(bv_diag *d, int code, const char *fmt, ...) {
     d->code = code;
   }
   return code;
+}
+
+void bv_diag_rename(bv_diag *d, const char *from, const char *to) {
+  char *p = d ? strstr(d->msg, from) : NULL;
+  if (p == NULL) return;
+  char rest[sizeof d->msg];
+  snprintf(rest, sizeof rest, "%s", p + strlen(from));
+  snprintf(p, sizeof d->msg - (size_t)(p - d->msg), "%s%s", to, rest);
 }

@@ -50,6 +50,10 @@ typedef struct bv_diag {
   char msg[512];
 } bv_diag;
 
+/* Replaces the first from in d's message with to (a temporary file's name
+ * with the output's, say); nothing when from is not in it. */
+void bv_diag_rename(bv_diag *d, const char *from, const char *to);
+
 /* Records code and a printf-style message in d (d may be NULL). Returns code,
  * so callers can write `return bv_diag_set(d, BV_EFORMAT, "...")`. */
 int bv_diag_set(bv_diag *d, int code, const char *fmt, ...)

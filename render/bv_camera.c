@@ -11,12 +11,6 @@ static void world_box(const bv_header *h, double lo[3], double hi[3]) {
   }
 }
 
-/* v (a world direction) into the index frame of direction matrix d. */
-static void to_index(const double d[9], double v[3]) {
-  const double w[3] = {v[0], v[1], v[2]};
-  for (int a = 0; a < 3; a++) v[a] = d[a] * w[0] + d[3 + a] * w[1] + d[6 + a] * w[2];
-}
-
 void bv_camera_orbit(const bv_header *h, double az, double el, double dist, double fov, int ortho,
                      bv_camera *cam) {
   double lo[3], hi[3], c[3], r2 = 0;
@@ -36,8 +30,8 @@ void bv_camera_orbit(const bv_header *h, double az, double el, double dist, doub
   }
   cam->mirror = 0;
   if (h->flags & BV_HDR_DIRECTION) { /* world directions into the index frame: D^T v */
-    to_index(h->direction, dir);
-    to_index(h->direction, up);
+    bv_direction_to_index(h->direction, dir);
+    bv_direction_to_index(h->direction, up);
     cam->mirror = bv_direction_det(h->direction) < 0;
   }
   for (int a = 0; a < 3; a++) {

@@ -88,10 +88,8 @@ static void setup_light(frame *fr) {
   const double n =
       sqrt(sh->light[0] * sh->light[0] + sh->light[1] * sh->light[1] + sh->light[2] * sh->light[2]);
   for (int a = 0; a < 3 && !l->headlight; a++) l->l[a] = sh->light[a] / n;
-  if (!l->headlight && (fr->h->flags & BV_HDR_DIRECTION)) { /* a world direction, to the voxels' */
-    const double *d = fr->h->direction, w[3] = {l->l[0], l->l[1], l->l[2]};
-    for (int a = 0; a < 3; a++) l->l[a] = d[a] * w[0] + d[3 + a] * w[1] + d[6 + a] * w[2];
-  }
+  if (!l->headlight && (fr->h->flags & BV_HDR_DIRECTION)) /* a world direction, to the voxels' */
+    bv_direction_to_index(fr->h->direction, l->l);
   const double range = fr->h->vmax - fr->h->vmin;
   l->gscale = sh->gradient_opacity ? 1.0 / (0.1 * (range > 0 ? range : 1)) : 0;
 }

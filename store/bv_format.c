@@ -309,3 +309,17 @@ char bv_axis_code(const double d[9], bv_space space, int a) {
   if (space == BV_SPACE_LPS) return lps[neg][w];
   return '?';
 }
+
+void bv_axis_codes(const double d[9], bv_space space, char out[4]) {
+  for (int a = 0; a < 3; a++) out[a] = bv_axis_code(d, space, a);
+  out[3] = '\0';
+}
+
+const char *bv_space_name(bv_space space) {
+  return space == BV_SPACE_RAS ? "RAS" : space == BV_SPACE_LPS ? "LPS" : "";
+}
+
+void bv_direction_to_index(const double d[9], double v[3]) {
+  const double w[3] = {v[0], v[1], v[2]};
+  for (int a = 0; a < 3; a++) v[a] = d[a] * w[0] + d[3 + a] * w[1] + d[6 + a] * w[2];
+}

@@ -106,6 +106,12 @@ double bv_direction_det(const double d[9]);
 /* Voxel axis a's code in space (RAS or LPS): the letter of the world axis it
  * runs along most, toward its positive end ('?' for an unknown space). */
 char bv_axis_code(const double d[9], bv_space space, int a);
+/* The three voxel axes' codes ("LAS"), NUL-terminated. */
+void bv_axis_codes(const double d[9], bv_space space, char out[4]);
+/* "RAS", "LPS", or "" for an unnamed space. */
+const char *bv_space_name(bv_space space);
+/* v, a world direction, into the voxel axes' frame of d: d^T v. */
+void bv_direction_to_index(const double d[9], double v[3]);
 
 typedef struct bv_brick_entry {
   uint64_t offset;      /* payload offset in the file; 0 if none */

@@ -285,15 +285,6 @@ static int append_level(int fd, const char *path, const char *out, uint64_t *end
   return 0;
 }
 
-/* d's message with the temporary name tmp replaced by the output's. */
-static void rename_in_message(bv_diag *d, const char *tmp, const char *out) {
-  char *p = strstr(d->msg, tmp);
-  if (p == NULL) return;
-  char rest[sizeof d->msg];
-  snprintf(rest, sizeof rest, "%s", p + strlen(tmp));
-  snprintf(p, sizeof d->msg - (size_t)(p - d->msg), "%s%s", out, rest);
-}
-
 /* Level l's stage (l >= 1), reading level l - 1 of dims as it is written:
  * its sizes, buffers and build parameters (dims, spacing and origin become
  * level l's). */
@@ -364,7 +355,7 @@ static int stages_end(stage *sg, uint32_t L, int rc, char (*tmp)[4200], const ch
     if (own && (rc == 0 || stopped)) {
       rc = g->rc;
       *d = g->d;
-      rename_in_message(d, tmp[l], out_path);
+      bv_diag_rename(d, tmp[l], out_path);
       stopped = l + 1 < L && sg[l + 1].stopped_above;
     }
     if (g->rc == 0 && g->started) {
@@ -435,7 +426,7 @@ static int build_levels(const bv_build_params *p, uint32_t L, bv_slice_fn fn, vo
   if (rc == 0) {
     const bv__level_tee tee0 = {stage_push, &sg[1], 0};
     if ((rc = bv__build_level(p, fn, ctx, tmp[0], &all, &tee0, d)) != 0)
-      rename_in_message(d, tmp[0], out_path);
+      bv_diag_rename(d, tmp[0], out_path);
   }
   rc = stages_end(sg, L, rc, tmp, out_path, &all, d);
   free(sg);

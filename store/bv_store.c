@@ -19,7 +19,12 @@
 const bv_file *bv_store_file(const bv_store *s) { return s->f; }
 const bv_file *bv_store_base(const bv_store *s) { return s->base; }
 uint32_t bv_store_step(const bv_store *s) { return s->opt.step; }
-void bv_store_get_options(const bv_store *s, bv_store_options *o) { *o = s->opt; }
+
+int bv_store_open_step(const bv_store *s, uint32_t step, bv_store **out, bv_diag *d) {
+  bv_store_options so = s->opt;
+  so.step = step;
+  return bv_store_open(bv_file_path(bv_store_top(s)), s->comm, &so, out, d);
+}
 const bv_file *bv_store_top(const bv_store *s) { return s->top ? s->top : s->top_shared; }
 uint32_t bv_store_level(const bv_store *s) { return s->opt.level; }
 int bv_store_rank(const bv_store *s) { return s->rank; }

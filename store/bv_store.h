@@ -117,8 +117,9 @@ const bv_file *bv_store_base(const bv_store *s);
 const bv_file *bv_store_top(const bv_store *s);
 /* The time step the store serves (bv_store_options.step). */
 uint32_t bv_store_step(const bv_store *s);
-/* The options s was opened with (transport: the one chosen). */
-void bv_store_get_options(const bv_store *s, bv_store_options *o);
+/* Collective: the store of time step `step` of s's file, opened with s's
+ * options (its cache, transport, levels), on s's ranks. */
+int bv_store_open_step(const bv_store *s, uint32_t step, bv_store **out, bv_diag *d);
 /* The level of detail the store serves (bv_store_options.level); its
  * bv_store_file is that level (bv_file_level). */
 uint32_t bv_store_level(const bv_store *s);

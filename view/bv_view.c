@@ -386,10 +386,7 @@ static int use_step(view_run *v, bv_diag *d) {
   v->cur = v->s;
   v->step = bv_store_step(v->s);
   if (want != v->step) {
-    bv_store_options so;
-    bv_store_get_options(v->s, &so);
-    so.step = want;
-    int rc = bv_store_open(bv_file_path(bv_store_top(v->s)), MPI_COMM_WORLD, &so, &v->own, d);
+    int rc = bv_store_open_step(v->s, want, &v->own, d);
     if (rc != 0) return rc; /* agreed: every rank */
     v->cur = v->own;
     v->step = want;

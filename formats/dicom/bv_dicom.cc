@@ -28,11 +28,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
-#include <cerrno>
-#include <fcntl.h>
 #include <sys/stat.h>
-#include <sys/wait.h>
-#include <unistd.h>
 #include <vector>
 
 extern "C" {
@@ -362,60 +358,35 @@ int dicom_open_impl(bv_source *s, const char *path, const bv_source_opts *o, bv_
 
 // Debian's GDCM asserts (aborts) on a file cut short inside its header, in
 // the scanner and the readers alike. So the whole open runs first in a
-// child process, every file of the series read whole there; only when it
-// succeeds does this process read them, and a child killed by a signal is
-// a damaged file, not a crash. The child leaves with _exit (no handlers of
-// this process run in it); its result travels through a pipe.
-struct ChildResult {
-  int code;
-  char msg[sizeof(bv_diag::msg)];
+// child process (bv__probe_in_child), every file of the series read whole
+// there; only when it succeeds does this process read them, and a child
+// killed by a signal is a damaged file, not a crash.
+struct Probe {
+  const char *path;
+  const bv_source_opts *o;
 };
 
+int probe_open(void *ctx, bv_diag *d) {
+  const Probe *p = static_cast<const Probe *>(ctx);
+  bv_source tmp{};
+  try {
+    const int rc = dicom_open_impl(&tmp, p->path, p->o, d, true);
+    delete static_cast<Dicom *>(tmp.impl);
+    return rc;
+  } catch (...) {
+    return bv_diag_set(d, BV_EFORMAT, "%s: DICOM: GDCM failed", p->path);
+  }
+}
+
 int checked_in_child(const char *path, const bv_source_opts *o, bv_diag *d) {
-  int fds[2];
-  if (pipe(fds) != 0) return bv_diag_set(d, BV_EIO, "%s: cannot make a pipe", path);
-  fflush(nullptr);
-  const pid_t pid = fork();
-  if (pid < 0) {
-    close(fds[0]);
-    close(fds[1]);
-    return bv_diag_set(d, BV_EIO, "%s: cannot fork to check the DICOM files", path);
-  }
-  if (pid == 0) {
-    close(fds[0]);
-    const int null = open("/dev/null", O_WRONLY); // GDCM's assertion text is not ours to print
-    if (null >= 0) dup2(null, 2);
-    ChildResult res{};
-    bv_diag cd{};
-    bv_source tmp{};
-    try {
-      res.code = dicom_open_impl(&tmp, path, o, &cd, true);
-    } catch (...) {
-      res.code = bv_diag_set(&cd, BV_EFORMAT, "%s: DICOM: GDCM failed", path);
-    }
-    snprintf(res.msg, sizeof res.msg, "%s", cd.msg);
-    ssize_t w = write(fds[1], &res, sizeof res);
-    (void)w;
-    _exit(0);
-  }
-  close(fds[1]);
-  ChildResult res{};
-  size_t got = 0;
-  while (got < sizeof res) {
-    const ssize_t n = read(fds[0], reinterpret_cast<char *>(&res) + got, sizeof res - got);
-    if (n <= 0) break;
-    got += size_t(n);
-  }
-  close(fds[0]);
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {}
-  if (got != sizeof res || !WIFEXITED(status))
+  Probe p{path, o};
+  int sig = -1;
+  const int rc = bv__probe_in_child(probe_open, &p, 1, &sig, d);
+  if (rc == BV_ECHILD)
     return bv_diag_set(d, BV_EFORMAT,
                        "%s: GDCM gave up reading it (%s %d): a damaged or truncated DICOM file",
-                       path, WIFSIGNALED(status) ? "signal" : "status",
-                       WIFSIGNALED(status) ? WTERMSIG(status) : WEXITSTATUS(status));
-  if (res.code != 0) return bv_diag_set(d, res.code, "%s", res.msg);
-  return 0;
+                       path, sig > 0 ? "signal" : "status", sig);
+  return rc;
 }
 
 // n decoded voxels of the pixel format as the source's type, rescaled.

@@ -10,9 +10,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <errno.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <hdf5.h>
 
@@ -245,32 +242,29 @@ static void hdf5_close(bv_source *s);
  * metadata are first read in a child process, exactly as below; when the
  * child dies of a signal the file is refused, and only a file that libhdf5
  * opened in the child is opened here (the same reads, the same outcome). */
+typedef struct hdf5_probe {
+  const char *path;
+  const bv_source_opts *o;
+} hdf5_probe;
+
+static int hdf5_probe_open(void *ctx, bv_diag *d) {
+  const hdf5_probe *p = ctx;
+  bv_source probe;
+  memset(&probe, 0, sizeof probe);
+  const int rc = hdf5_open_here(&probe, p->path, p->o, d);
+  hdf5_close(&probe);
+  return rc;
+}
+
 static int hdf5_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
-  fflush(NULL);
-  const pid_t pid = fork();
-  if (pid == 0) {
-    bv_source probe;
-    memset(&probe, 0, sizeof probe);
-    bv_diag e;
-    const int rc = hdf5_open_here(&probe, path, o, &e);
-    hdf5_close(&probe);
-    _exit(rc == 0 ? 0
-                  : 3); /* 3: refused the file (anything else: died, e.g. a sanitizer's report) */
-  }
-  if (pid > 0) {
-    int status = 0;
-    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {}
-    if (WIFSIGNALED(status))
-      return bv_diag_set(
-          d, BV_EFORMAT,
-          "%s: libhdf5 crashed (signal %d) reading its metadata: the file is damaged", path,
-          WTERMSIG(status));
-    if (!WIFEXITED(status) || (WEXITSTATUS(status) != 0 && WEXITSTATUS(status) != 3))
-      return bv_diag_set(d, BV_EFORMAT,
-                         "%s: libhdf5 failed (exit %d) reading its metadata: the file is damaged",
-                         path, WIFEXITED(status) ? WEXITSTATUS(status) : -1);
-  } /* no child (fork failed): open it here, unprobed */
-  return hdf5_open_here(s, path, o, d);
+  hdf5_probe p = {path, o};
+  int sig;
+  const int rc = bv__probe_in_child(hdf5_probe_open, &p, 0, &sig, d);
+  if (rc == BV_ECHILD)
+    return bv_diag_set(d, BV_EFORMAT,
+                       "%s: libhdf5 crashed (%s %d) reading its metadata: the file is damaged",
+                       path, sig > 0 ? "signal" : "status", sig);
+  return rc != 0 ? rc : hdf5_open_here(s, path, o, d);
 }
 
 static int hdf5_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {

@@ -15,6 +15,7 @@
 #include <string.h>
 #include <strings.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 #include <zlib.h>
 
@@ -355,6 +356,55 @@ int bv__stream_slices(bv_stream *st, const bv_source *s, bv_elem e, double scale
   int rc = bv__stream_read(st, z0 * slice * es, raw, count * es, d);
   return rc ? rc
             : bv__convert(raw, e, i->big_endian, scale, inter, count, dst, s->path, z0 * slice, d);
+}
+
+/* ---- a library's first look, in a child ---- */
+
+typedef struct probe_result {
+  int code;
+  char msg[sizeof(((bv_diag *)0)->msg)];
+} probe_result;
+
+int bv__probe_in_child(int (*fn)(void *ctx, bv_diag *d), void *ctx, int quiet, int *status,
+                       bv_diag *d) {
+  int fds[2];
+  *status = -1;
+  if (pipe(fds) != 0) return 0;
+  fflush(NULL);
+  const pid_t pid = fork();
+  if (pid < 0) {
+    close(fds[0]);
+    close(fds[1]);
+    return 0;
+  }
+  if (pid == 0) {
+    close(fds[0]);
+    const int null = quiet ? open("/dev/null", O_WRONLY) : -1;
+    if (null >= 0) dup2(null, 2);
+    probe_result res = {0, ""};
+    bv_diag cd = {0, ""};
+    res.code = fn(ctx, &cd);
+    snprintf(res.msg, sizeof res.msg, "%s", cd.msg);
+    ssize_t w = write(fds[1], &res, sizeof res);
+    (void)w;
+    _exit(0);
+  }
+  close(fds[1]);
+  probe_result res = {0, ""};
+  size_t got = 0;
+  while (got < sizeof res) {
+    const ssize_t n = read(fds[0], (char *)&res + got, sizeof res - got);
+    if (n <= 0) break;
+    got += (size_t)n;
+  }
+  close(fds[0]);
+  int st = 0;
+  while (waitpid(pid, &st, 0) < 0 && errno == EINTR) {}
+  if (got != sizeof res || !WIFEXITED(st) || WEXITSTATUS(st) != 0) {
+    *status = WIFSIGNALED(st) ? WTERMSIG(st) : -1;
+    return BV_ECHILD;
+  }
+  return res.code ? bv_diag_set(d, res.code, "%s", res.msg) : 0;
 }
 
 /* ---- detection ---- */

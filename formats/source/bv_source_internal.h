@@ -80,6 +80,18 @@ int bv__frame_direction(const double c[3][3], double direction[9]);
  * out; the characters written. */
 int bv__frame_note(const bv_source_info *i, char *out, size_t cap);
 
+/* Runs fn(ctx, d) in a child process first, for libraries that crash or
+ * abort on damaged files (libhdf5's metadata, GDCM's headers): 0 when it
+ * succeeded there; its own code and message when it refused the file; a
+ * child that died (or did not report) gives *status (a signal number, or
+ * -1) and BV_ECHILD for the caller to name. quiet: the child's stderr goes
+ * to /dev/null (a library's assertion text). The child leaves with _exit,
+ * so no handler of this process runs in it. Where fork fails: 0, as if the
+ * probe had passed. */
+enum { BV_ECHILD = -1000 };
+int bv__probe_in_child(int (*fn)(void *ctx, bv_diag *d), void *ctx, int quiet, int *status,
+                       bv_diag *d);
+
 /* Whether s ends with suffix, case aside (bv_source_name.c). */
 int bv__ends_with(const char *s, const char *suffix);
 

@@ -78,12 +78,9 @@ int bv__frame_direction(const double c[3][3], double dir[9]) {
 
 int bv__frame_note(const bv_source_info *i, char *out, size_t cap) {
   const bv_space sp = (bv_space)i->space;
-  int w = snprintf(out, cap, ", frame %s, axes %c%c%c%s",
-                   sp == BV_SPACE_RAS   ? "RAS"
-                   : sp == BV_SPACE_LPS ? "LPS"
-                                        : "?",
-                   bv_axis_code(i->direction, sp, 0), bv_axis_code(i->direction, sp, 1),
-                   bv_axis_code(i->direction, sp, 2),
+  char codes[4];
+  bv_axis_codes(i->direction, sp, codes);
+  int w = snprintf(out, cap, ", frame %s, axes %s%s", sp ? bv_space_name(sp) : "?", codes,
                    bv_direction_det(i->direction) < 0 ? " (a reflection)" : "");
   return w < 0 ? 0 : (size_t)w >= cap ? (int)cap - 1 : w;
 }
