@@ -32,12 +32,15 @@ d = src.GetClientSideObject().GetOutputDataObject(0)
 a = d.GetPointData().GetScalars()
 if "npy" in args and pm.GetPartitionId() == 0:
     np.save(args["npy"], numpy_support.vtk_to_numpy(a))
-print(json.dumps({"rank": pm.GetPartitionId(), "extent": d.GetExtent(), "spacing": d.GetSpacing(),
-                  "origin": d.GetOrigin(), "name": a.GetName(), "range": a.GetRange(),
-                  "points": d.GetNumberOfPoints(),
-                  "memory": r.GetProperty("LevelMemoryMiB").GetData(),
-                  "bricks_read": r.GetProperty("BricksRead").GetData()}))
+fig = {"rank": pm.GetPartitionId(), "extent": d.GetExtent(), "spacing": d.GetSpacing(),
+       "origin": d.GetOrigin(), "name": a.GetName(), "range": a.GetRange(),
+       "points": d.GetNumberOfPoints(), "memory": r.GetProperty("LevelMemoryMiB").GetData(),
+       "bricks_read": r.GetProperty("BricksRead").GetData()}
+with open(args["out"] + ".%%d.json" %% fig["rank"], "w") as out:
+    json.dump(fig, out)
 """
+
+RUNS = iter(range(1 << 30))
 
 
 @pytest.fixture(scope="module")
@@ -59,14 +62,20 @@ def store(tmp_path_factory):
 
 
 def pv(store, np_=1, **args):
+    """Runs the script; each rank writes its figures to a file of its own (the
+    ranks' stdout lines interleave under mpiexec)."""
     args["file"] = store["bv"]
+    args["out"] = out = str(store["dir"] / f"run{next(RUNS)}")
     cmd = ["pvpython", store["script"], json.dumps(args)]
     if np_ > 1:
         cmd = [MPIEXEC, "-n", str(np_), "pvbatch", "--symmetric", store["script"], json.dumps(args)]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
-    return sorted((json.loads(l) for l in r.stdout.splitlines() if l.startswith("{")),
-                  key=lambda o: o["rank"])
+    got = []
+    for rank in range(np_):
+        with open(f"{out}.{rank}.json") as f:
+            got.append(json.load(f))
+    return got
 
 
 def test_values_spacing_origin(store):
