@@ -60,10 +60,16 @@ void bv_mpi_nap(unsigned *idle) {
   nanosleep(&(struct timespec){0, ns}, NULL);
 }
 
+static pthread_mutex_t mpi_lock = PTHREAD_MUTEX_INITIALIZER;
+void bv_mpi_lock(void) { pthread_mutex_lock(&mpi_lock); }
+void bv_mpi_unlock(void) { pthread_mutex_unlock(&mpi_lock); }
+
 int bv_mpi_poll_wait(int n, MPI_Request *req, MPI_Status *st) {
   int flag = 0, rc = MPI_SUCCESS;
   for (unsigned idle = 0; !flag && rc == MPI_SUCCESS;) {
+    bv_mpi_lock();
     rc = MPI_Testall(n, req, &flag, st ? st : MPI_STATUSES_IGNORE);
+    bv_mpi_unlock();
     if (!flag) bv_mpi_nap(&idle);
   }
   return rc;

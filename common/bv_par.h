@@ -34,6 +34,14 @@ int bv_mpi_agree(MPI_Comm comm, int rc, bv_diag *d);
  * progresses (measured: replies took milliseconds). Returns MPI_SUCCESS or
  * the first error. */
 int bv_mpi_poll_wait(int n, MPI_Request *req, MPI_Status *st);
+/* One lock for the point-to-point calls of brickvol's threads (the
+ * request/reply helper, the tile queue, the renderer's fetches): Open MPI
+ * 4.1's TCP path, called from several threads at once under
+ * MPI_THREAD_MULTIPLE, can lose a message's progress (open-mpi/ompi#11428);
+ * under the lock one thread at a time is inside MPI, and no thread blocks
+ * inside MPI while holding it (bv_mpi_poll_wait tests and naps). */
+void bv_mpi_lock(void);
+void bv_mpi_unlock(void);
 /* One more idle turn of a polling loop (*idle counts them; 0 after work):
  * the first turns return at once, later ones sleep, 20 us doubling to
  * 1.28 ms, so that threads waiting on other ranks leave the cores to the

@@ -102,9 +102,19 @@ static void answer(frame *fr, const uint64_t msg[3], int source) {
     return;
   }
   MPI_Request r;
-  if (MPI_Isend(reply, 2, MPI_INT64_T, source, (int)msg[2], fr->keep->qcomm, &r) != MPI_SUCCESS ||
-      bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
+  bv_mpi_lock();
+  int rc = MPI_Isend(reply, 2, MPI_INT64_T, source, (int)msg[2], fr->keep->qcomm, &r);
+  bv_mpi_unlock();
+  if (rc != MPI_SUCCESS || bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
     bv__frame_fail(fr, BV_EMPI, "answering a tile request failed");
+}
+
+/* A matched message: its bytes are on their way, so the lock is held for
+ * no longer than they take. */
+static void mrecv(void *buf, int n, MPI_Datatype t, MPI_Message *m) {
+  bv_mpi_lock();
+  MPI_Mrecv(buf, n, t, m, MPI_STATUS_IGNORE);
+  bv_mpi_unlock();
 }
 
 static void *server(void *p) {
@@ -119,7 +129,10 @@ static void *server(void *p) {
     int flag = 0;
     MPI_Message m;
     MPI_Status st;
-    if (MPI_Improbe(MPI_ANY_SOURCE, MPI_ANY_TAG, comm, &flag, &m, &st) != MPI_SUCCESS) {
+    bv_mpi_lock();
+    int rc = MPI_Improbe(MPI_ANY_SOURCE, MPI_ANY_TAG, comm, &flag, &m, &st);
+    bv_mpi_unlock();
+    if (rc != MPI_SUCCESS) {
       bv__frame_fail(fr, BV_EMPI, "waiting for the other ranks' tiles failed");
       break;
     }
@@ -139,7 +152,7 @@ static void *server(void *p) {
     MPI_Get_count(&st, MPI_BYTE, &n);
     if (st.MPI_TAG == TAG_REQ && n == 3 * (int)sizeof(uint64_t)) {
       uint64_t msg[3];
-      MPI_Mrecv(msg, 3, MPI_UINT64_T, &m, MPI_STATUS_IGNORE);
+      mrecv(msg, 3, MPI_UINT64_T, &m);
       if (msg[0] == Q_DONE) {
         if (st.MPI_SOURCE > 0 && st.MPI_SOURCE < size)
           atomic_store(&fr->sched.rank_done[st.MPI_SOURCE], 1);
@@ -154,7 +167,7 @@ static void *server(void *p) {
       unsigned char *b = realloc(buf, (size_t)n);
       if (b == NULL) { /* drop it, but still count it, so the frame ends */
         unsigned char hdr[HDR];
-        MPI_Mrecv(hdr, 0, MPI_BYTE, &m, MPI_STATUS_IGNORE);
+        mrecv(hdr, 0, MPI_BYTE, &m);
         bv__frame_fail(fr, BV_ENOMEM, "out of memory for a tile from another rank");
         got++;
         continue;
@@ -162,7 +175,7 @@ static void *server(void *p) {
       buf = b;
       cap = (size_t)n;
     }
-    MPI_Mrecv(buf, n, MPI_BYTE, &m, MPI_STATUS_IGNORE);
+    mrecv(buf, n, MPI_BYTE, &m);
     if (st.MPI_TAG != TAG_TILE || n < HDR) {
       bv__frame_fail(fr, BV_EINTERNAL,
                      "a message on the tile queue is neither a request nor a tile");
@@ -195,8 +208,10 @@ void bv__hostq_finish(frame *fr) {
   }
   uint64_t msg[3] = {Q_DONE, atomic_load(&fr->sched.tiles_sent), 0};
   MPI_Request r;
-  if (MPI_Isend(msg, 3, MPI_UINT64_T, 0, TAG_REQ, fr->keep->qcomm, &r) != MPI_SUCCESS ||
-      bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
+  bv_mpi_lock();
+  int rc = MPI_Isend(msg, 3, MPI_UINT64_T, 0, TAG_REQ, fr->keep->qcomm, &r);
+  bv_mpi_unlock();
+  if (rc != MPI_SUCCESS || bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
     bv__frame_fail(fr, BV_EMPI, "telling rank 0 the tiles sent failed");
 }
 
@@ -208,8 +223,10 @@ static void post(frame *fr, hostq_ask *a, int64_t prev) {
   a->msg[2] = (uint64_t)tag;
   a->reply[0] = -1, a->reply[1] = 1;
   MPI_Comm comm = fr->keep->qcomm;
+  bv_mpi_lock();
   a->pending = MPI_Irecv(a->reply, 2, MPI_INT64_T, 0, tag, comm, &a->r[1]) == MPI_SUCCESS &&
                MPI_Isend(a->msg, 3, MPI_UINT64_T, 0, TAG_REQ, comm, &a->r[0]) == MPI_SUCCESS;
+  bv_mpi_unlock();
   if (!a->pending) bv__frame_fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
 }
 
@@ -252,8 +269,10 @@ void bv__hostq_send_tile(frame *fr, hostq_ask *a, uint32_t tile) {
     bv__frame_fail(fr, BV_ENOMEM, "out of memory for a tile's message");
     memcpy(hdr, &tile, sizeof tile);
     MPI_Request r;
-    if (MPI_Isend(hdr, HDR, MPI_BYTE, 0, TAG_TILE, fr->keep->qcomm, &r) == MPI_SUCCESS &&
-        bv_mpi_poll_wait(1, &r, NULL) == MPI_SUCCESS)
+    bv_mpi_lock();
+    int rc = MPI_Isend(hdr, HDR, MPI_BYTE, 0, TAG_TILE, fr->keep->qcomm, &r);
+    bv_mpi_unlock();
+    if (rc == MPI_SUCCESS && bv_mpi_poll_wait(1, &r, NULL) == MPI_SUCCESS)
       atomic_fetch_add(&fr->sched.tiles_sent, 1);
     return;
   }
@@ -261,7 +280,10 @@ void bv__hostq_send_tile(frame *fr, hostq_ask *a, uint32_t tile) {
   float *px = (float *)(buf + HDR);
   for (uint32_t y = y0; y < y1; y++, px += row)
     memcpy(px, fr->screen.img + ((size_t)y * fr->sc->width + x0) * NCH, row * sizeof(float));
-  if (MPI_Isend(buf, (int)n, MPI_BYTE, 0, TAG_TILE, fr->keep->qcomm, &a->sreq) != MPI_SUCCESS) {
+  bv_mpi_lock();
+  int rc = MPI_Isend(buf, (int)n, MPI_BYTE, 0, TAG_TILE, fr->keep->qcomm, &a->sreq);
+  bv_mpi_unlock();
+  if (rc != MPI_SUCCESS) {
     bv__frame_fail(fr, BV_EMPI, "sending a tile to rank 0 failed");
     free(buf);
   } else {

@@ -20,7 +20,9 @@ enum { SENDS = 16 }; /* replies in flight at once: their bytes are the mapping's
 static int reap(MPI_Request *sq, int n, int wait) {
   int done = 0, idx[SENDS];
   for (unsigned idle = 0;;) {
+    bv_mpi_lock();
     MPI_Testsome(n, sq, &done, idx, MPI_STATUSES_IGNORE);
+    bv_mpi_unlock();
     if (done == MPI_UNDEFINED) done = 0;
     if (done > 0 || !wait) break;
     bv_mpi_nap(&idle);
@@ -39,11 +41,15 @@ static void *rr_helper(void *arg) {
     uint64_t msg[3];
     MPI_Status st;
     MPI_Request rq;
-    if (MPI_Irecv(msg, 3, MPI_UINT64_T, MPI_ANY_SOURCE, TAG_REQ, s->rr_comm, &rq) != MPI_SUCCESS)
-      break;
+    bv_mpi_lock();
+    int posted = MPI_Irecv(msg, 3, MPI_UINT64_T, MPI_ANY_SOURCE, TAG_REQ, s->rr_comm, &rq);
+    bv_mpi_unlock();
+    if (posted != MPI_SUCCESS) break;
     for (unsigned idle = 0;;) { /* the next request, finishing replies meanwhile */
       int flag = 0;
+      bv_mpi_lock();
       MPI_Test(&rq, &flag, &st);
+      bv_mpi_unlock();
       if (flag) break;
       if (ns > 0) ns = reap(sq, ns, 0);
       bv_mpi_nap(&idle);
@@ -52,9 +58,11 @@ static void *rr_helper(void *arg) {
     uint64_t disp = msg[0], n = msg[1], len = s->map_len[s->rank];
     int ok = disp <= len && n <= len - disp && n <= INT_MAX;
     if (ns == SENDS) ns = reap(sq, ns, 1);
+    bv_mpi_lock();
     if (MPI_Isend(ok ? s->map + disp : NULL, ok ? (int)n : 0, MPI_BYTE, st.MPI_SOURCE, (int)msg[2],
                   s->rr_comm, &sq[ns]) == MPI_SUCCESS)
       ns++;
+    bv_mpi_unlock();
   }
   if (ns > 0) bv_mpi_poll_wait(ns, sq, NULL);
   return NULL;
@@ -84,17 +92,20 @@ static int rr_start(bv_store *s, int owner, uint64_t disp, size_t n, void *dst, 
   req->msg[2] = (uint64_t)tag;
   req->bytes = n;
   req->n = 2;
-  if (MPI_Irecv(dst, (int)n, MPI_BYTE, owner, tag, s->rr_comm, &req->r[1]) != MPI_SUCCESS)
-    return BV_EMPI;
-  if (MPI_Isend(req->msg, 3, MPI_UINT64_T, owner, TAG_REQ, s->rr_comm, &req->r[0]) != MPI_SUCCESS)
-    return BV_EMPI;
-  return 0;
+  bv_mpi_lock();
+  int rc = MPI_Irecv(dst, (int)n, MPI_BYTE, owner, tag, s->rr_comm, &req->r[1]) != MPI_SUCCESS ||
+                   MPI_Isend(req->msg, 3, MPI_UINT64_T, owner, TAG_REQ, s->rr_comm,
+                             &req->r[0]) != MPI_SUCCESS
+               ? BV_EMPI
+               : 0;
+  bv_mpi_unlock();
+  return rc;
 }
 
 static int rr_wait(bv_store *s, bv_fetch_req *req) {
   (void)s;
   MPI_Status st[2];
-  int rc = MPI_Waitall(req->n, req->r, st);
+  int rc = bv_mpi_poll_wait(req->n, req->r, st);
   req->n = 0;
   if (rc != MPI_SUCCESS) return BV_EMPI;
   int got = 0;
@@ -129,8 +140,10 @@ int bv_store_silent_rank(bv_store *s, double timeout_s) {
     if (r == s->rank) continue;
     const int tag = TAG_FIRST_REPLY + (int)(atomic_fetch_add(&s->rr_tag, 1u) % TAG_SPAN);
     msg[r][0] = 0, msg[r][1] = 0, msg[r][2] = (uint64_t)tag;
+    bv_mpi_lock();
     MPI_Irecv(NULL, 0, MPI_BYTE, r, tag, s->rr_comm, &rq[2 * r + 1]);
     MPI_Isend(msg[r], 3, MPI_UINT64_T, r, TAG_REQ, s->rr_comm, &rq[2 * r]);
+    bv_mpi_unlock();
   }
   const double t0 = bv_now();
   for (unsigned idle = 0; bv_now() - t0 < timeout_s;) {
@@ -138,7 +151,9 @@ int bv_store_silent_rank(bv_store *s, double timeout_s) {
     for (int r = 0; r < n; r++) {
       if (r == s->rank || done[r]) continue;
       int f = 0;
+      bv_mpi_lock();
       MPI_Testall(2, &rq[2 * r], &f, MPI_STATUSES_IGNORE);
+      bv_mpi_unlock();
       done[r] = f;
       left += !f;
     }

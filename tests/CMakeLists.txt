@@ -218,7 +218,8 @@ foreach(part mpi cli slices faults viewer slurm)
   # Release pass runs all of them.
   set(bv_nodes_env "${BV_MPI_ENV};MPIEXEC=${MPIEXEC_EXECUTABLE}")
   if(BV_ENABLE_ASAN)
-    list(APPEND bv_nodes_env "NODES_CONFIGS=2,1 2,2" "CLI_CONFIGS=2,2")
+    # the watchdog's limit scaled as the sanitizers slow every rank
+    list(APPEND bv_nodes_env "NODES_CONFIGS=2,1 2,2" "CLI_CONFIGS=2,2" "NET_TIMEOUT=30")
   endif()
   set_tests_properties(test_nodes_${part} PROPERTIES TIMEOUT 400 PROCESSORS 2 SKIP_RETURN_CODE 77
     RESOURCE_LOCK simnodes ENVIRONMENT "${bv_nodes_env}")

@@ -83,7 +83,7 @@ for cfg in ${CLI_CONFIGS:-2,1 2,2 3,1}; do # nodes,ranks per node
     common=("$W/ml.bv" --width 96 --height 80 --tile 16 --frames 3 --rotate 40 $sc)
     [ -f "$W/ref$i.npy" ] || "$BR" "${common[@]}" -o "$W/ref$i.png" --float "$W/ref$i.npy" --quiet || exit 1
     rm -f "$W/out.npy" "$W/stats.json"
-    if ! on "$1" "$2" "$BR" "${common[@]}" -o "$W/out.png" --float "$W/out.npy" --stats "$W/stats.json" \
+    if ! on "$1" "$2" "$BR" "${common[@]}" -o "$W/out.png" --float "$W/out.npy" --stats "$W/stats.json" --net-timeout "${NET_TIMEOUT:-10}" \
         --quiet > "$W/log" 2>&1; then
       echo "FAIL: '$sc' on $1 nodes x $2 ranks: exit non-zero"; cat "$W/log"; fails=$((fails + 1)); continue
     fi
@@ -138,7 +138,7 @@ for cfg in "2 1" "2 2"; do
     common=("$W/ml.bv" --width 96 --height 80 --tile 16 $sc)
     [ -f "$W/ref$i.npy" ] || "$BR" "${common[@]}" -o "$W/ref$i.png" --float "$W/ref$i.npy" --quiet || exit 1
     rm -f "$W/out.npy" "$W/stats.json"
-    if ! on "$1" "$2" "$BR" "${common[@]}" -o "$W/out.png" --float "$W/out.npy" --stats "$W/stats.json" \
+    if ! on "$1" "$2" "$BR" "${common[@]}" -o "$W/out.png" --float "$W/out.npy" --stats "$W/stats.json" --net-timeout "${NET_TIMEOUT:-10}" \
         --quiet > "$W/log" 2>&1; then
       echo "FAIL: '$sc' on $1 nodes x $2 ranks: exit non-zero"; cat "$W/log"; fails=$((fails + 1)); continue
     fi
