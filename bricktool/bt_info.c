@@ -267,6 +267,7 @@ static void info_brick_json(const char *path, const bv_file *f, const brick_coun
   cJSON_AddNumberToObject(o, "min", h->vmin);
   cJSON_AddNumberToObject(o, "max", h->vmax);
   cJSON_AddNumberToObject(o, "background", h->background);
+  cJSON_AddNumberToObject(o, "missing", (double)h->missing);
   cJSON_AddNumberToObject(o, "pyramid_levels", h->pyramid_levels);
   cJSON_AddNumberToObject(o, "data_offset", (double)h->data_offset);
   cJSON *hist = cJSON_AddArrayToObject(o, "histogram");
@@ -303,6 +304,10 @@ static void info_brick_text(const char *path, const bv_file *f, const brick_coun
          bv_codec_name(h->codec), n->sbytes, n->rawp, n->ratio);
   printf("file/volume  %.3f\n", n->vol ? (double)h->file_size / (double)n->vol : 0.0);
   printf("values       min %g, max %g, background %g\n", h->vmin, h->vmax, h->background);
+  if (h->flags & BV_HDR_MISSING)
+    printf("missing      %" PRIu64
+           " voxels (%.3g %%) hold no value (NaN or infinite in the input)\n",
+           h->missing, 100.0 * (double)h->missing / (double)(h->dims[0] * h->dims[1] * h->dims[2]));
   printf("pyramid      %u levels\n", h->pyramid_levels);
   for (uint32_t l = 1; l < bv_file_levels(f); l++) {
     const bv_file *fl = bv_file_level(f, l);

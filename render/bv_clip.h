@@ -11,6 +11,11 @@
  * it keeps (inline, for every ray). */
 int bv__clipped_out(const bv_clip *c, const double lo[3], const double hi[3]);
 
+/* bv_clip.c: clipping given in world coordinates (c->world) as level 0's
+ * voxel coordinates, through h's frame (voxel i at origin + D S i): the box
+ * as six planes, each plane n . w <= d as (S D^T n) . i <= d - n . origin. */
+void bv__clip_world(const bv_clip *c, const bv_header *h, bv_clip *out);
+
 /* Narrows [tin, tout] to the part of the ray the scene's clipping keeps
  * (a box and half-spaces n . p <= d, in voxel coordinates, as r->o, r->d). */
 static inline void bv__clip_interval(const bv_clip *c, const ray *r, double *tin, double *tout) {

@@ -120,7 +120,13 @@ DVR_INLINE uint64_t DVR_FN(dvr)(const frame *fr, const brick_ctx *bc, ray *r, in
     const DVR_IT v = DVR_FN(value)(bc->data, type, E, nearest, hi, px0 + kf * sdx, py0 + kf * sdy,
                                    pz0 + kf * sdz);
     float c[4];
-    DVR_FN(lookup)(bc->table, v, tlo, tsc, c);
+    if (type == BV_TYPE_F32 && __builtin_expect(v != v, 0)) { /* missing */
+      double a, cc[3];
+      tf_missing(fr, bc->ounit, &a, cc);
+      c[0] = (float)cc[0], c[1] = (float)cc[1], c[2] = (float)cc[2], c[3] = (float)a;
+    } else {
+      DVR_FN(lookup)(bc->table, v, tlo, tsc, c);
+    }
     if (__builtin_expect(k == klast || k == kfirst, 0) && c[3] > 0) {
       double ad = c[3], rd = c[0], gd = c[1], bd = c[2];
       scale_sample(steps_covered(r, k, k + 1, s), &ad, &rd, &gd, &bd);

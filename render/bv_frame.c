@@ -11,6 +11,7 @@
 #include "bv_par.h"
 #include "bv_cells.h"
 #include "bv_classify.h"
+#include "bv_clip.h"
 #include "bv_footprint.h"
 #include "bv_hostq.h"
 #include "bv_keep.h"
@@ -342,7 +343,13 @@ int bv_render_frame_cancellable(bv_store *s, const bv_scene *sc, const bv_camera
   fr.s = s;
   fr.f = bv_store_file(s);
   fr.h = bv_file_header(fr.f);
-  bv_scene at_level; /* a store of level l > 0: the clipping in its voxels */
+  bv_scene in_voxels, at_level; /* world clipping in level 0's voxels; a store of level l > 0:
+                                 * the clipping in its voxels */
+  if (sc->clip.world && (sc->clip.box || sc->clip.nplanes)) {
+    in_voxels = *sc;
+    bv__clip_world(&sc->clip, bv_file_header(bv_store_base(s)), &in_voxels.clip);
+    sc = &in_voxels;
+  }
   fr.sc = level_scene(sc, bv_store_level(s), &at_level);
   /* Request/reply on several ranks: rank 0's tile queue asks for all. */
   const int queue_asks = size > 1 && bv_store_transport(s) == BV_TRANSPORT_RR && rank != 0;

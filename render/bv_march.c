@@ -9,6 +9,26 @@
 #include "bv_shadow.h"
 #include "bv_tf_table.h"
 
+/* gradient()'s sum again for f32 voxels of which some are missing: the
+ * differences that meet one left out, so the gradient stays finite. */
+static __attribute__((noinline)) void gradient_missing(const void *b, uint32_t E, uint32_t i,
+                                                       uint32_t j, uint32_t k, const double f[3],
+                                                       double g[3]) {
+  g[0] = g[1] = g[2] = 0;
+  for (uint32_t dz = 0; dz < 2; dz++)
+    for (uint32_t dy = 0; dy < 2; dy++)
+      for (uint32_t dx = 0; dx < 2; dx++) {
+        uint32_t a = i + dx, bb = j + dy, c = k + dz;
+        double w = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+        const double d[3] = {
+            fetch(BV_TYPE_F32, b, E, a + 1, bb, c) - fetch(BV_TYPE_F32, b, E, a - 1, bb, c),
+            fetch(BV_TYPE_F32, b, E, a, bb + 1, c) - fetch(BV_TYPE_F32, b, E, a, bb - 1, c),
+            fetch(BV_TYPE_F32, b, E, a, bb, c + 1) - fetch(BV_TYPE_F32, b, E, a, bb, c - 1)};
+        for (int q = 0; q < 3; q++)
+          if (!isnan(d[q])) g[q] += w * 0.5 * d[q];
+      }
+}
+
 /* Gradient at p: central differences at the 8 surrounding voxels (eqs. 5-7),
  * interpolated trilinearly; for a field, central differences one voxel
  * apart. Voxel-space units. */
@@ -42,6 +62,8 @@ static void gradient(const brick_ctx *bc, const double p[3], double g[3]) {
         g[1] += w * 0.5 * (fetch(t, b, E, a, bb + 1, c) - fetch(t, b, E, a, bb - 1, c));
         g[2] += w * 0.5 * (fetch(t, b, E, a, bb, c + 1) - fetch(t, b, E, a, bb, c - 1));
       }
+  if (__builtin_expect(t == BV_TYPE_F32 && isnan(g[0] + g[1] + g[2]), 0))
+    gradient_missing(b, E, i, j, k, f, g);
 }
 
 static void shade_hit(const frame *fr, const brick_ctx *bc, const ray *r, double t,
@@ -264,7 +286,7 @@ static int march_isos(const frame *fr, const brick_ctx *bc, ray *r, int64_t k, i
     double th[BV_ISOS];
     int which[BV_ISOS], nh = 0;
     for (int i = 0; i < sc->nisos; i++)
-      if ((fp < sc->isos[i].value) != (fc < sc->isos[i].value)) {
+      if ((fp < sc->isos[i].value) != (fc < sc->isos[i].value) && !isnan(fp) && !isnan(fc)) {
         const double t = bisect(bc, r, sc->isos[i].value, tp, fp, tc);
         int j = nh++; /* in ray order */
         while (j > 0 && th[j - 1] > t) {
@@ -342,7 +364,7 @@ uint64_t bv__march(const frame *fr, const brick_ctx *bc, ray *r) {
       ray_at(r, tc, p);
       fc = sample(bc, p);
       n++;
-      if ((fp < iso) != (fc < iso)) {
+      if ((fp < iso) != (fc < iso) && !isnan(fp) && !isnan(fc)) { /* missing: never a hit */
         double lo = tp, hi = tc, flo = fp;
         for (int it = 0; it < 20; it++) { /* interval / 2^20: far below 0.01 voxel */
           double mid = 0.5 * (lo + hi);

@@ -70,7 +70,9 @@ typedef struct bv_clip {
   int box;             /* the box below is set */
   double lo[3], hi[3]; /* keeps lo <= p <= hi */
   int nplanes;
-  double plane[BV_CLIP_PLANES][4]; /* keeps n . p <= d: (nx, ny, nz, d) */
+  double plane[BV_CLIP_PLANES + 6][4]; /* keeps n . p <= d: (nx, ny, nz, d); the 6 more
+                                        * are a world box's (bv__clip_world) */
+  int world; /* box and planes in world coordinates (the file's frame), else level 0's voxels */
 } bv_clip;
 
 /* Shaded DVR (off unless asked): Blinn-Phong at every sample that adds
@@ -171,6 +173,10 @@ typedef struct bv_scene {
   double lod_pixels;
   /* The time step rendered (0 for a store of one volume). */
   double time;
+  /* Missing samples (a f32 store's NaN): transparent, or with nan_color_set
+   * this colour and opacity per opacity unit (DVR). */
+  int nan_color_set;
+  double nan_color[4];
   bv_slice slice;
 } bv_scene;
 

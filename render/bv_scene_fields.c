@@ -440,6 +440,28 @@ static cJSON *put_window(const bv_scene_doc *doc) {
 
 static const bv_field_ops window_ops = {check_window, set_window, put_window, text_vec};
 
+static int check_nan_color(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
+  int rc = check_vec(f, it, name, d);
+  for (int a = 0; rc == 0 && a < 4; a++) {
+    const double v = cJSON_GetArrayItem(it, a)->valuedouble;
+    if (!(v >= 0 && v <= 1))
+      rc = bv_diag_set(d, BV_EINVAL, "%s: field 'nan_color': %g is outside [0, 1]", name, v);
+  }
+  return rc;
+}
+
+static int set_nan_color(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                         unsigned from, bv_diag *d) {
+  doc->sc.nan_color_set = 1;
+  return set_vec(f, doc, it, name, from, d);
+}
+
+static cJSON *put_nan_color(const bv_scene_doc *doc) {
+  return doc->sc.nan_color_set ? bv__json_exact_array(doc->sc.nan_color, 4) : NULL;
+}
+
+static const bv_field_ops nan_color_ops = {check_nan_color, set_nan_color, put_nan_color, text_vec};
+
 /* Scalars with a side effect. */
 static int set_iso(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
                    unsigned from, bv_diag *d) {
@@ -517,8 +539,9 @@ const bv_field bv__scene_fields[] = {
 {"skip", BOOL, 0, 0, 0, NULL, I, S(skip), "true", "no-skip", "false", NULL, ALL, ALWAYS, NULL, "sample every brick (for checking that skipping changes nothing)"},
 {"prefer_neighbors", BOOL, 0, 0, 0, NULL, I, S(prefer_neighbors), "true", "no-neighbors", "false", NULL, ALL, ALWAYS, NULL, "take tiles strictly in cost order (no preference for the neighbour of the previous tile, whose bricks are cached)"},
 {"simd", NAME, 0, 0, 0, simd_names, ENUM, S(simd), "auto", "simd", NULL, "K", ALL, ALWAYS, NULL, "auto: the 16-wide AVX-512 or 8-wide AVX2 kernel where the CPU has it; avx2: the 8-wide one; off: scalar only. The widths agree bit for bit, scalar to float rounding"},
-{"clip_box", ANY, 6, 0, 0, NULL, NONE, 0, NULL, "clip-box", NULL, "x0,y0,z0,x1,y1,z1", ALL, ALWAYS, &box_ops, "keep only this box (voxel coordinates)"},
-{"clip_planes", ANY, 4, 0, 0, NULL, NONE, 0, NULL, "clip-plane", NULL, "nx,ny,nz,d", ALL, ALWAYS, &planes_ops, "keep n.p <= d (voxel coordinates; up to 6, repeatable)"},
+{"clip_box", ANY, 6, 0, 0, NULL, NONE, 0, NULL, "clip-box", NULL, "x0,y0,z0,x1,y1,z1", ALL, ALWAYS, &box_ops, "keep only this box (voxel coordinates of level 0; world ones with --clip-world)"},
+{"clip_planes", ANY, 4, 0, 0, NULL, NONE, 0, NULL, "clip-plane", NULL, "nx,ny,nz,d", ALL, ALWAYS, &planes_ops, "keep n.p <= d (voxel coordinates of level 0, world ones with --clip-world; up to 6, repeatable)"},
+{"clip_world", BOOL, 0, 0, 0, NULL, I, S(clip.world), "false", "clip-world", "true", NULL, ALL, CHANGED, NULL, "--clip-box and --clip-plane in world coordinates: the file's origin, spacing and direction (a box along the world's axes, oblique in a rotated volume)"},
 {"shade", BOOL, 0, 0, 0, NULL, I, S(shade.on), "false", "shade", "true", NULL, ALL, ALWAYS, NULL, "shaded DVR (Blinn-Phong on the central-difference gradient)"},
 {"gradient_opacity", BOOL, 0, 0, 0, NULL, I, S(shade.gradient_opacity), "false", "gradient-opacity", "true", NULL, ALL, ALWAYS, NULL, "opacity scaled by the gradient's magnitude"},
 {"ambient", NUM, 0, 1, 0, NULL, DBL, S(shade.ambient), "0.25", "ambient", NULL, "A", ALL, ALWAYS, NULL, "shading: the ambient term"},
@@ -538,6 +561,7 @@ const bv_field bv__scene_fields[] = {
 {"slice_plane", ANY, 4, 0, 0, NULL, NONE, S(slice.plane), NULL, "slice-plane", NULL, "nx,ny,nz,d", RUN, ALWAYS, &plane_ops, "render an oblique slice: the plane n.p = d (voxel coordinates of level 0)"},
 {"window", ANY, 2, 0, 0, NULL, NONE, S(slice.window), NULL, "window", NULL, "C,W", RUN, ALWAYS, &window_ops, "slices in grey from C - W/2 to C + W/2 (default: the transfer function's colours)"},
 {"zoom", NUM, 0, 1e6, 1, NULL, DBL, S(slice.zoom), "1", "zoom", NULL, "Z", RUN, CHANGED, NULL, "slices: magnification of the plane's extent over the volume"},
+{"nan_color", ANY, 4, 0, 0, NULL, NONE, S(nan_color), NULL, "nan-color", NULL, "r,g,b,a", ALL, ALWAYS, &nan_color_ops, "DVR: missing samples (NaN in a f32 store) in this colour, a its opacity per opacity unit (default: transparent; turns empty-space skipping off on a store with missing values)"},
 {"tf", ANY, 0, 0, 0, NULL, NONE, 0, NULL, "tf", NULL, "FILE", ALL, ALWAYS, &tf_ops, "transfer function (project JSON or ParaView colour map; default: from the store's histogram)"},
 };
 const int bv__scene_nfields = (int)(sizeof bv__scene_fields / sizeof bv__scene_fields[0]);

@@ -111,9 +111,16 @@ static double sample(const slice_level *lv, const bv_brick_view *v, const uint32
 }
 
 /* A value as its colour: grey through the window, else the transfer
- * function's colour map (opaque). */
+ * function's colour map (opaque); a missing one (NaN) transparent, or in
+ * the scene's nan_color (premultiplied). */
 static void colour(const bv_scene *sc, double v, float px[4]) {
   double rgb[3], a;
+  if (isnan(v)) {
+    const double al = sc->nan_color_set ? sc->nan_color[3] : 0;
+    for (int c = 0; c < 3; c++) px[c] = (float)(sc->nan_color_set ? sc->nan_color[c] * al : 0);
+    px[3] = (float)al;
+    return;
+  }
   if (sc->slice.window_set) {
     const double g = (v - (sc->slice.window[0] - 0.5 * sc->slice.window[1])) / sc->slice.window[1];
     rgb[0] = rgb[1] = rgb[2] = g < 0 ? 0 : g > 1 ? 1 : g;

@@ -12,6 +12,9 @@
 int bv__range_visible(const frame *fr, double lo, double hi) {
   const bv_scene *sc = fr->sc;
   if (!sc->skip) return 1;
+  /* Missing samples in a colour: any brick may show them. */
+  if (sc->nan_color_set && sc->mode == BV_MODE_DVR && (fr->h->flags & BV_HDR_MISSING)) return 1;
+  if (!(lo <= hi)) return 0; /* nothing but missing values (a NaN range), or no values */
   switch (sc->mode) {
   case BV_MODE_DVR: {
     /* The sampler interpolates the table linearly, so its largest opacity

@@ -3,6 +3,8 @@
 #ifndef BV_TF_TABLE_H
 #define BV_TF_TABLE_H
 
+#include <math.h>
+
 #include "bv_frame_state.h"
 
 /* bv_tf_table.c: the transfer function as frames apply it (tf): its tables
@@ -17,8 +19,20 @@ void bv__tf_lookup(const frame *fr, double v, double *a, double c[3]);
 /* Opacity and premultiplied colour of one step at value v: the transfer
  * function itself (double precision) or its table (for the level whose
  * table and opacity unit are given). */
+/* A missing sample (NaN): transparent, or the scene's nan_color for one
+ * step of `ounit` opacity units. */
+static inline void tf_missing(const frame *fr, double ounit, double *a, double c[3]) {
+  const bv_scene *sc = fr->sc;
+  *a = sc->nan_color_set ? bv_tf_alpha_step(sc->nan_color[3], sc->step * ounit) : 0;
+  for (int i = 0; i < 3; i++) c[i] = sc->nan_color_set ? sc->nan_color[i] * *a : 0;
+}
+
 static inline void tf_lookup_in(const frame *fr, const tf_entry *table, double ounit, double v,
                                 double *a, double c[3]) {
+  if (__builtin_expect(isnan(v), 0)) {
+    tf_missing(fr, ounit, a, c);
+    return;
+  }
   if (fr->sc->precision == BV_PRECISION_DOUBLE) {
     double rgb[3], al;
     bv_tf_eval(&fr->sc->tf, v, rgb, &al);

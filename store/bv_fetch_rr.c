@@ -94,8 +94,8 @@ static int rr_start(bv_store *s, int owner, uint64_t disp, size_t n, void *dst, 
   req->n = 2;
   bv_mpi_lock();
   int rc = MPI_Irecv(dst, (int)n, MPI_BYTE, owner, tag, s->rr_comm, &req->r[1]) != MPI_SUCCESS ||
-                   MPI_Isend(req->msg, 3, MPI_UINT64_T, owner, TAG_REQ, s->rr_comm,
-                             &req->r[0]) != MPI_SUCCESS
+                   MPI_Isend(req->msg, 3, MPI_UINT64_T, owner, TAG_REQ, s->rr_comm, &req->r[0]) !=
+                       MPI_SUCCESS
                ? BV_EMPI
                : 0;
   bv_mpi_unlock();

@@ -73,11 +73,14 @@ void bv_file_series_header(const bv_file *f, uint32_t t, bv_header *out) {
   *out = bv_file_step(f, t)->h;
   const uint32_t T = bv_file_steps(f);
   if (T == 1) return;
-  double lo = f->h.vmin, hi = f->h.vmax;
-  for (uint32_t s = 1; s < T; s++) {
-    lo = f->step[s]->h.vmin < lo ? f->step[s]->h.vmin : lo;
-    hi = f->step[s]->h.vmax > hi ? f->step[s]->h.vmax : hi;
+  double lo = INFINITY, hi = -INFINITY;
+  for (uint32_t s = 0; s < T; s++) { /* (a step of nothing but missing values has no range) */
+    const bv_header *h = &bv_file_step(f, s)->h;
+    if (h->missing == h->dims[0] * h->dims[1] * h->dims[2]) continue;
+    lo = h->vmin < lo ? h->vmin : lo;
+    hi = h->vmax > hi ? h->vmax : hi;
   }
+  if (!(lo <= hi)) lo = hi = 0;
   out->vmin = lo, out->vmax = hi;
   memset(out->hist, 0, sizeof out->hist);
   for (uint32_t s = 0; s < T; s++) {
@@ -190,6 +193,9 @@ static int check_header(const bv_file *f, uint64_t fsize, bv_diag *d) {
   for (int a = 0; a < 3; a++)
     if (!(h->spacing[a] > 0) || !isfinite(h->spacing[a]) || !isfinite(h->origin[a]))
       return bv_diag_set(d, BV_EFORMAT, "%s: bad spacing or origin along %c", p, "xyz"[a]);
+  if ((h->flags & BV_HDR_MISSING) && (h->type != BV_TYPE_F32 || h->missing == 0 ||
+                                      h->missing > h->dims[0] * h->dims[1] * h->dims[2]))
+    return bv_diag_set(d, BV_EFORMAT, "%s: the count of missing voxels is wrong", p);
   if ((h->flags & BV_HDR_DIRECTION) && (!bv_direction_valid(h->direction) || h->space > 2))
     return bv_diag_set(d, BV_EFORMAT, "%s: the direction matrix is not a rotation or reflection",
                        p);
@@ -204,9 +210,11 @@ static int check_entry(const bv_file *f, uint64_t id, const bv_brick_entry *e, b
   if (e->raw_size != f->brick_bytes)
     return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: raw size %llu, expected %zu", p,
                        (unsigned long long)id, (unsigned long long)e->raw_size, f->brick_bytes);
-  uint32_t known =
-      BV_BRICK_NO_PAYLOAD | BV_BRICK_PARTIAL_X | BV_BRICK_PARTIAL_Y | BV_BRICK_PARTIAL_Z;
-  if ((e->flags & ~known) != 0 || (e->flags & BV_BRICK_NO_PAYLOAD) == BV_BRICK_NO_PAYLOAD)
+  uint32_t known = BV_BRICK_NO_PAYLOAD | BV_BRICK_PARTIAL_X | BV_BRICK_PARTIAL_Y |
+                   BV_BRICK_PARTIAL_Z | BV_BRICK_MISSING;
+  if ((e->flags & ~known) != 0 || (e->flags & BV_BRICK_NO_PAYLOAD) == BV_BRICK_NO_PAYLOAD ||
+      ((e->flags & BV_BRICK_MISSING) && !(h->flags & BV_HDR_MISSING)) ||
+      ((e->flags & BV_BRICK_MISSING) && (e->flags & BV_BRICK_HOMOGENEOUS)))
     return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: bad flags 0x%x", p, (unsigned long long)id,
                        e->flags);
   for (int a = 0; a < 3; a++) {
@@ -214,6 +222,13 @@ static int check_entry(const bv_file *f, uint64_t id, const bv_brick_entry *e, b
     if (partial != !!(e->flags & (BV_BRICK_PARTIAL_X << a)))
       return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: partial flag along %c is wrong", p,
                          (unsigned long long)id, "xyz"[a]);
+  }
+  if ((e->flags & BV_BRICK_MISSING) && (e->flags & BV_BRICK_EMPTY)) { /* nothing but missing */
+    if (e->offset != 0 || e->stored_size != 0 || !isnan(e->value) || !isnan(e->vmin) ||
+        !isnan(e->vmax))
+      return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: a missing brick with a payload or range",
+                         p, (unsigned long long)id);
+    return 0;
   }
   if (!(e->vmin <= e->vmax) || !isfinite(e->vmin) || !isfinite(e->vmax))
     return bv_diag_set(d, BV_EFORMAT, "%s: brick %llu: bad value range", p, (unsigned long long)id);
@@ -279,10 +294,14 @@ static int decode_tables(bv_file *f, const unsigned char *buf, uint64_t nodes, b
     f->level_start[l] = s;
     s += dd[0] * dd[1] * dd[2];
   }
+  /* (a brick of nothing but missing values has a NaN range, equal to itself here) */
+#define SAME(a, b) ((a) == (b) || (isnan(a) && isnan(b)))
   for (uint64_t i = 0; i < h->nbricks; i++)
-    if (f->pyramid[i].vmin != f->entries[i].vmin || f->pyramid[i].vmax != f->entries[i].vmax)
+    if (!SAME(f->pyramid[i].vmin, f->entries[i].vmin) ||
+        !SAME(f->pyramid[i].vmax, f->entries[i].vmax))
       return bv_diag_set(d, BV_EFORMAT, "%s: pyramid level 0 disagrees with brick %llu", f->path,
                          (unsigned long long)i);
+#undef SAME
   return 0;
 }
 
@@ -434,6 +453,7 @@ static int open_level(bv_file *f, uint32_t l, uint64_t fsize, uint64_t *end, bv_
   const bv_range *top = g->pyramid + g->level_start[h->pyramid_levels - 1];
   h->vmin = top->vmin;
   h->vmax = top->vmax;
+  if (!(h->vmin <= h->vmax)) h->vmin = h->vmax = 0; /* every voxel missing */
   if (l + 1 == h0->levels && h0->version < BV_FORMAT_VERSION_STEPS && h0->file_size != *end)
     return bv_diag_set(d, BV_EFORMAT, "%s: file is %llu bytes, its last level ends at %llu", p,
                        (unsigned long long)h0->file_size, (unsigned long long)*end);
@@ -540,7 +560,8 @@ static int open_step(bv_file *f, uint32_t t, const uint64_t *dir, uint64_t fsize
                        g->path);
   if (memcmp(a->dims, b->dims, sizeof a->dims) || a->type != b->type || a->brick != b->brick ||
       memcmp(a->spacing, b->spacing, sizeof a->spacing) ||
-      memcmp(a->origin, b->origin, sizeof a->origin) || a->flags != b->flags ||
+      memcmp(a->origin, b->origin, sizeof a->origin) ||
+      (a->flags & ~BV_HDR_MISSING) != (b->flags & ~BV_HDR_MISSING) ||
       memcmp(a->direction, b->direction, sizeof a->direction))
     return bv_diag_set(d, BV_EFORMAT, "%s: its grid, type or frame differs from step 0's", g->path);
   return 0;

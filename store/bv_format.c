@@ -154,6 +154,7 @@ void bv__header_encode(const bv_header *h, unsigned char *b) {
     for (int k = 0; k < 9; k++) bv_put_f64(b + BV_H_DIRECTION + 8 * k, h->direction[k]);
     bv_put_u32(b + BV_H_SPACE, h->space);
   }
+  if (h->flags & BV_HDR_MISSING) bv_put_u64(b + BV_H_MISSING, h->missing);
   if (h->version >= BV_FORMAT_VERSION_STEPS) {
     bv_put_u32(b + BV_H_STEPS, h->steps);
     bv_put_u64(b + BV_H_STEPS_OFFSET, h->steps_offset);
@@ -217,6 +218,7 @@ void bv__header_decode(const unsigned char *b, bv_header *h) {
     for (int k = 0; k < 9; k++) h->direction[k] = bv_get_f64(b + BV_H_DIRECTION + 8 * k);
     h->space = bv_get_u32(b + BV_H_SPACE);
   }
+  h->missing = h->flags & BV_HDR_MISSING ? bv_get_u64(b + BV_H_MISSING) : 0;
   if (h->version >= BV_FORMAT_VERSION_STEPS) { /* checked by the reader */
     h->steps = bv_get_u32(b + BV_H_STEPS);
     h->steps_offset = bv_get_u64(b + BV_H_STEPS_OFFSET);

@@ -42,11 +42,15 @@ typedef enum bv_codec {
 #define BV_BRICK_PARTIAL_X   0x4u /* interior extends past the volume in x */
 #define BV_BRICK_PARTIAL_Y   0x8u
 #define BV_BRICK_PARTIAL_Z   0x10u
-#define BV_BRICK_NO_PAYLOAD  (BV_BRICK_EMPTY | BV_BRICK_HOMOGENEOUS)
+#define BV_BRICK_MISSING                                                                           \
+  0x20u /* f32: a voxel of the payload is missing (NaN); with                                      \
+         * EMPTY, every one is (value, vmin, vmax NaN) */
+#define BV_BRICK_NO_PAYLOAD (BV_BRICK_EMPTY | BV_BRICK_HOMOGENEOUS)
 
 /* Header flags (bv_header.flags). */
 #define BV_HDR_LEVEL_SET 0x1u /* values are signed distances (OpenVDB level set) */
 #define BV_HDR_DIRECTION 0x2u /* direction[] holds the voxel axes' world directions */
+#define BV_HDR_MISSING   0x4u /* f32: `missing` voxels hold no data (NaN) */
 
 /* The world frame a file's direction and origin are given in (axis codes). */
 typedef enum bv_space { BV_SPACE_UNKNOWN = 0, BV_SPACE_RAS = 1, BV_SPACE_LPS = 2 } bv_space;
@@ -97,6 +101,10 @@ typedef struct bv_header {
    * directions), row major. space names the world's axes. */
   double direction[9];
   uint32_t space;
+  /* With BV_HDR_MISSING: voxels without a value (NaN in the payloads; the
+   * input's NaN and infinities). They enter no range or histogram; vmin =
+   * vmax = 0 when every voxel is missing. */
+  uint64_t missing;
 } bv_header;
 
 /* Whether d (row major) has orthonormal columns (to 1e-6), every entry finite. */

@@ -43,6 +43,7 @@ enum {
   BV_H_LEVEL_RECS = 2536, /* levels - 1 records of BV_LEVEL_REC_SIZE bytes, for levels 1 .. */
   BV_H_DIRECTION = 3976,  /* 9 f64, with BV_HDR_DIRECTION (after the last level record) */
   BV_H_SPACE = 4048,      /* u32 bv_space, with BV_HDR_DIRECTION */
+  BV_H_MISSING = 4056,    /* u64 missing voxels, with BV_HDR_MISSING */
   BV_H_CHECKSUM = 4088
 };
 /* Byte offsets inside a level record. */

@@ -13,6 +13,7 @@
  * any error every temporary file is removed and nothing is left under the
  * output's name. */
 #define _GNU_SOURCE
+#include <math.h>
 #include <errno.h>
 #include <pthread.h>
 #include <fcntl.h>
@@ -121,6 +122,21 @@ REDUCE_INLINE void reduce_slice(const stage *sg, const void *a, const void *b, v
     for (; x < sg->mx; x++) {
       const uint64_t c0 = 2 * x, c1 = 2 * x + 1 < sg->nx ? 2 * x + 1 : sg->nx - 1;
       double s = 0;
+      if (type == BV_TYPE_F32) { /* the mean of the children present; NaN if none is */
+        int n = 0;
+        for (int k = 0; k < 4; k++) {
+          const float *r = (const float *)src[k] + rows[k];
+          n += isfinite(r[c0]) + isfinite(r[c1]);
+        }
+        if (n < 8) {
+          for (int k = 0; k < 4; k++) {
+            const float *r = (const float *)src[k] + rows[k];
+            s += (isfinite(r[c0]) ? r[c0] : 0.0) + (isfinite(r[c1]) ? r[c1] : 0.0);
+          }
+          ((float *)o)[y * sg->mx + x] = n ? (float)(s / n) : NAN;
+          continue;
+        }
+      }
       for (int k = 0; k < 4; k++)
         s += bv_voxel_get(src[k], type, rows[k] + c0) + bv_voxel_get(src[k], type, rows[k] + c1);
       store_mean(o, type, y * sg->mx + x, s);

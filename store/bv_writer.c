@@ -172,6 +172,47 @@ DEFINE_STATS(stats_u16, uint16_t, BIN_U16)
 DEFINE_STATS(stats_i16, int16_t, BIN_I16)
 DEFINE_STATS(stats_f32, float, BIN_F32)
 
+/* f32 payloads holding missing voxels: min/max of the values present over
+ * [1, E-1)^3 (over the whole payload if none is there), the histogram of
+ * the present ones, and the interior's missing ones in *seen; returns
+ * whether any voxel of the payload is missing. */
+static int stats_f32_missing(const build *b, const float *buf, const uint64_t valid[3],
+                             uint64_t *hist, double *omin, double *omax, uint64_t *seen) {
+  const uint64_t E = b->E;
+  double mn = INFINITY, mx = -INFINITY, amn = INFINITY, amx = -INFINITY;
+  int any = 0;
+  for (uint64_t k = 0; k < E; k++)
+    for (uint64_t j = 0; j < E; j++) {
+      const float *row = buf + (k * E + j) * E;
+      const int inner = k >= 1 && k < E - 1 && j >= 1 && j < E - 1;
+      for (uint64_t i = 0; i < E; i++) {
+        const double v = row[i];
+        if (isnan(v)) {
+          any = 1;
+          continue;
+        }
+        amn = v < amn ? v : amn;
+        amx = v > amx ? v : amx;
+        if (inner && i >= 1 && i < E - 1) {
+          mn = v < mn ? v : mn;
+          mx = v > mx ? v : mx;
+        }
+      }
+    }
+  *omin = mn <= mx ? mn : amn;
+  *omax = mn <= mx ? mx : amx;
+  for (uint64_t k = 2; k < 2 + valid[2]; k++)
+    for (uint64_t j = 2; j < 2 + valid[1]; j++) {
+      const float *row = buf + (k * E + j) * E + 2;
+      for (uint64_t i = 0; i < valid[0]; i++)
+        if (isnan(row[i]))
+          ++*seen;
+        else
+          hist[bv_hist_bin(row[i], b->fmin, b->fmax)]++;
+    }
+  return any;
+}
+
 /* u8 histogram over the valid interior, counted by pairs of neighbouring
  * voxels: one 16-bit load and one increment count two voxels. Two tables,
  * alternating, keep a run of equal pairs from chaining every increment on
@@ -252,6 +293,7 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
     if (valid[a] < b->B) e->flags |= BV_BRICK_PARTIAL_X << a;
   }
   assemble(b, bx, by, w->buf);
+  if (b->nan_aware) bv__w_canon_missing(w->buf, (size_t)b->E * b->E * b->E);
   const unsigned ts = b->ts;
   int constant = memcmp(w->buf, w->buf + ts, b->brick_bytes - ts) == 0;
   if (b->direct && constant != (b->kmin[id] == b->kmax[id])) {
@@ -263,12 +305,26 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
   }
   if (constant) {
     double v = bv_voxel_get(w->buf, b->p->type, 0);
+    if (isnan(v)) { /* nothing but missing values: EMPTY */
+      e->flags |= BV_BRICK_EMPTY | BV_BRICK_MISSING;
+      e->value = e->vmin = e->vmax = NAN;
+      atomic_fetch_add(&b->missing_seen, valid[0] * valid[1] * valid[2]);
+      return;
+    }
     e->flags |= memcmp(w->buf, b->bg, ts) == 0 ? BV_BRICK_EMPTY : BV_BRICK_HOMOGENEOUS;
     e->value = e->vmin = e->vmax = v;
     hist_constant(b, v, valid[0] * valid[1] * valid[2], w->hist);
     return;
   }
-  brick_stats(w, w->buf, valid, &e->vmin, &e->vmax);
+  if (b->nan_aware) {
+    uint64_t seen = 0;
+    if (stats_f32_missing(b, (const float *)(const void *)w->buf, valid, w->hist, &e->vmin,
+                          &e->vmax, &seen))
+      e->flags |= BV_BRICK_MISSING;
+    if (seen) atomic_fetch_add(&b->missing_seen, seen);
+  } else {
+    brick_stats(w, w->buf, valid, &e->vmin, &e->vmax);
+  }
   e->checksum = bv__hash(w->buf, b->brick_bytes);
   const unsigned char *out = w->buf;
   size_t stored = b->brick_bytes;
@@ -394,13 +450,14 @@ typedef struct scan_job {
   uint64_t z0, nz;
   uint32_t by0, by1;
   uint32_t *amin, *amax; /* per (bx, by) of one slice */
+  int missing;           /* f32: the slices hold missing values */
 } scan_job;
 
 /* Merges the bit-pattern range of each slice into the bricks whose extended
  * region holds it (keys are the voxels' unsigned bit patterns, so equal keys
  * mean equal bytes). Clamped ghosts repeat border voxels, so the range over
  * the clamped region is the range over its part inside the volume. */
-#define DEFINE_SCAN(NAME, KT)                                                                      \
+#define DEFINE_SCAN(NAME, KT, KEY)                                                                 \
   static void NAME(scan_job *j) {                                                                  \
     build *b = j->b;                                                                               \
     const uint64_t nx = b->nx, ny = b->ny, B = b->B, gx = b->grid[0], gy = b->grid[1];             \
@@ -420,10 +477,11 @@ typedef struct scan_job {
         for (uint64_t bx = 0; bx < gx; bx++) {                                                     \
           uint64_t x0, x1;                                                                         \
           ghost_span(bx, bx + 1, B, nx, &x0, &x1);                                                 \
-          KT mn = row[x0], mx = row[x0];                                                           \
+          KT mn = KEY(row[x0]), mx = mn;                                                           \
           for (uint64_t x = x0 + 1; x < x1; x++) {                                                 \
-            mn = row[x] < mn ? row[x] : mn;                                                        \
-            mx = row[x] > mx ? row[x] : mx;                                                        \
+            const KT k = KEY(row[x]);                                                              \
+            mn = k < mn ? k : mn;                                                                  \
+            mx = k > mx ? k : mx;                                                                  \
           }                                                                                        \
           for (uint32_t by = ylo; by <= yhi; by++) {                                               \
             uint64_t a = by * gx + bx;                                                             \
@@ -443,18 +501,39 @@ typedef struct scan_job {
       }                                                                                            \
     }                                                                                              \
   }
-DEFINE_SCAN(scan_k8, uint8_t)
-DEFINE_SCAN(scan_k16, uint16_t)
-DEFINE_SCAN(scan_k32, uint32_t)
+#define KEY_BITS(k) (k)
+/* f32 slices holding missing values: every NaN and infinity has the key of
+ * the one NaN the payloads hold (bv__w_canon_missing). */
+#define KEY_MISSING(k) (((k)&0x7f800000u) == 0x7f800000u ? BV_MISSING_BITS : (k))
+DEFINE_SCAN(scan_k8, uint8_t, KEY_BITS)
+DEFINE_SCAN(scan_k16, uint16_t, KEY_BITS)
+DEFINE_SCAN(scan_k32, uint32_t, KEY_BITS)
+DEFINE_SCAN(scan_k32_missing, uint32_t, KEY_MISSING)
 
 static void *scan_run(void *arg) {
   scan_job *j = arg;
   switch (j->b->ts) {
   case 1: scan_k8(j); break;
   case 2: scan_k16(j); break;
-  default: scan_k32(j); break;
+  default:
+    if (j->missing)
+      scan_k32_missing(j);
+    else
+      scan_k32(j);
+    break;
   }
   return NULL;
+}
+
+void bv__w_canon_missing(unsigned char *buf, size_t n) {
+  for (size_t i = 0; i < n; i++) {
+    uint32_t k;
+    memcpy(&k, buf + 4 * i, 4);
+    if ((k & 0x7f800000u) == 0x7f800000u) {
+      k = BV_MISSING_BITS;
+      memcpy(buf + 4 * i, &k, 4);
+    }
+  }
 }
 
 /* Scan pass: per-brick bit-pattern ranges (constant bricks) and, for f32,
@@ -494,26 +573,23 @@ int bv__w_scan(build *b, int nthreads, bv_slice_fn fn, void *ctx, bv_diag *d) {
       if ((rc = fn(ctx, z0, cnt, b->slab, d)) != 0) break;
       b->chunk = b->slab;
     }
-    if (b->p->type == BV_TYPE_F32) {
+    uint64_t missing = 0;
+    if (b->p->type == BV_TYPE_F32) { /* the range of the values present */
       const float *v = (const float *)(const void *)b->chunk;
       for (uint64_t i = 0; i < cnt * slice; i++) {
-        if (!isfinite(v[i])) {
-          uint64_t x = i % b->nx, y = i / b->nx % b->ny, z = z0 + i / slice;
-          rc = bv_diag_set(d, BV_ERANGE,
-                           "voxel (%llu, %llu, %llu) is %s: NaN and infinite "
-                           "values are refused",
-                           (unsigned long long)x, (unsigned long long)y, (unsigned long long)z,
-                           isnan(v[i]) ? "NaN" : "infinite");
-          break;
+        if (!isfinite(v[i])) { /* NaN and infinities: no data */
+          missing++;
+          continue;
         }
         mn = v[i] < mn ? v[i] : mn;
         mx = v[i] > mx ? v[i] : mx;
       }
-      if (rc != 0) break;
+      b->missing += missing;
     }
     for (int t = 0; t < nthreads; t++) {
       jobs[t].z0 = z0;
       jobs[t].nz = cnt;
+      jobs[t].missing = missing != 0;
     }
     bv_run_threads(nthreads, scan_run, jobs, sizeof *jobs);
     if (b->p->progress)

@@ -42,9 +42,12 @@ typedef struct build {
   int out_fd;
   uint32_t *kmin, *kmax; /* scan pass: per-brick bit-pattern range */
   uint32_t bgkey;
-  double fmin, fmax;   /* f32: global range from the scan pass */
-  unsigned char bg[4]; /* background in voxel encoding */
-  size_t fine_bins;    /* histogram bins per worker */
+  double fmin, fmax;             /* f32: global range from the scan pass (of the values present) */
+  uint64_t missing;              /* f32: voxels without a value (NaN, infinities), from the scan */
+  int nan_aware;                 /* f32 payloads may hold missing voxels: canonical, counted */
+  _Atomic uint64_t missing_seen; /* the interiors' missing voxels, counted by the workers */
+  unsigned char bg[4];           /* background in voxel encoding */
+  size_t fine_bins;              /* histogram bins per worker */
   /* per-layer work */
   int scanning;             /* workers only find constant bricks (scan_brick) */
   const bv__level_tee *tee; /* the main pass's slices handed on (NULL: none) */
@@ -75,6 +78,10 @@ int bv__w_scan_lent(build *b, int nthreads, worker *ws, bv_diag *d);
 /* Layer bz's slices (read or lent), then its bricks made by the workers. */
 int bv__w_load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d);
 int bv__w_run_layer(build *b, int nthreads, worker *ws, bv_diag *d);
+/* The bits every missing voxel has in a payload (a quiet NaN). */
+#define BV_MISSING_BITS 0x7fc00000u
+/* n f32 voxels at buf: NaN and infinities become BV_MISSING_BITS. */
+void bv__w_canon_missing(unsigned char *buf, size_t n);
 /* A worker's u8 pair counts into its histogram. */
 void bv__w_flush_pairs(worker *w);
 /* Payload offsets in Morton order from data_offset (returns the end); the

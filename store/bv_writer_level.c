@@ -174,6 +174,8 @@ static int job_open(level_job *j, bv_slice_fn fn, void *ctx, bv_diag *d) {
   else if (b->direct || type == BV_TYPE_F32)
     rc = bv__w_scan(b, j->nthreads, fn, ctx, d);
   if (rc != 0 || (rc = bv_outfile_open(&j->out, j->out_path, d)) != 0) return rc;
+  /* A level made from the one below has no scan: it may hold missing values. */
+  b->nan_aware = type == BV_TYPE_F32 && (b->missing > 0 || j->derived);
   b->out_fd = j->out.fd;
   if (!b->direct) return open_spill(j, d);
   for (uint64_t i = 0; i < b->nbricks; i++) { /* every non-constant brick stored raw */
@@ -211,11 +213,17 @@ static int job_layers(level_job *j, bv_slice_fn fn, void *ctx, bv_diag *d) {
 static void job_figures(level_job *j) {
   build *b = &j->b;
   bv_header *h = &j->h;
-  h->vmin = b->recs[0].e.vmin;
-  h->vmax = b->recs[0].e.vmax;
-  for (uint64_t i = 0; i < b->nbricks; i++) {
+  h->vmin = INFINITY;
+  h->vmax = -INFINITY;
+  for (uint64_t i = 0; i < b->nbricks; i++) { /* (a missing brick's NaN range counts for nothing) */
     h->vmin = b->recs[i].e.vmin < h->vmin ? b->recs[i].e.vmin : h->vmin;
     h->vmax = b->recs[i].e.vmax > h->vmax ? b->recs[i].e.vmax : h->vmax;
+  }
+  if (!(h->vmin <= h->vmax)) h->vmin = h->vmax = 0; /* every voxel missing */
+  const uint64_t missing = atomic_load(&b->missing_seen);
+  if (missing) {
+    h->flags |= BV_HDR_MISSING;
+    h->missing = missing;
   }
   worker *ws = j->ws;
   for (int t = 0; t < j->nthreads; t++)

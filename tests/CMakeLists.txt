@@ -176,6 +176,11 @@ add_test(NAME test_frame
 set_tests_properties(test_frame PROPERTIES TIMEOUT 300
   ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV};${BV_QUICK_ENV}")
 
+add_test(NAME test_missing
+         COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_missing.py)
+set_tests_properties(test_missing PROPERTIES TIMEOUT 300
+  ENVIRONMENT "BRICKTOOL=$<TARGET_FILE:bricktool>;BRICKRENDER=$<TARGET_FILE:brickrender>;PYTHONDONTWRITEBYTECODE=1;${BV_MPI_ENV};${BV_QUICK_ENV}")
+
 add_test(NAME test_steps
          COMMAND ${BV_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_steps.py)
 set_tests_properties(test_steps PROPERTIES TIMEOUT 300 PROCESSORS 2

@@ -1,5 +1,6 @@
 /* test_build_bruteforce.c - ghosts, flags, per-brick min/max, the pyramid and
  * the histogram equal what a brute-force pass over the source computes. */
+#include <float.h>
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -7,6 +8,7 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include <cmocka.h>
 
@@ -217,23 +219,57 @@ static void test_generators(void **state) {
   free(buf);
 }
 
-/* A NaN in a f32 volume is refused with its coordinate. */
-static void test_nan_refused(void **state) {
+/* f32 voxels without a value (NaN, +-Inf) are missing: counted in the
+ * header, in no range, NaN in the payloads; a brick of nothing else is
+ * EMPTY with a NaN range; finite extremes (FLT_MAX, denormals) stay values. */
+static void test_missing_values(void **state) {
   (void)state;
   const uint64_t dims[3] = {20, 20, 20};
   tu_vol *v = tu_vol_new(dims, BV_TYPE_F32, 1);
-  ((float *)v->data)[3 + 20 * (4 + 20 * 5)] = NAN;
+  float *fv = (float *)(void *)v->data;
+  for (uint64_t i = 0; i < 20 * 20 * 20; i++) fv[i] = 0.25f;
+  for (uint64_t z = 0; z < 20; z++) /* x >= 18 (brick x 1's own voxels 16 .. 19, partly) */
+    for (uint64_t y = 0; y < 20; y++) fv[18 + 20 * (y + 20 * z)] = fv[19 + 20 * (y + 20 * z)] = NAN;
+  fv[3 + 20 * (4 + 20 * 5)] = INFINITY;
+  fv[4 + 20 * (4 + 20 * 5)] = -INFINITY;
+  fv[5 + 20 * (4 + 20 * 5)] = FLT_MAX;
+  fv[6 + 20 * (4 + 20 * 5)] = -FLT_MAX;
+  fv[7 + 20 * (4 + 20 * 5)] = 1e-42f; /* a denormal */
   char *dir = tu_mkdtemp();
   char *out = tu_path(dir, "n.bv");
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
   memcpy(p.dims, dims, sizeof p.dims);
   p.type = BV_TYPE_F32;
   p.brick = 16;
+  p.levels = 1;
   bv_diag d = {0};
-  assert_int_equal(bv_build(&p, tu_vol_slices, v, out, NULL, &d), BV_ERANGE);
-  assert_non_null(strstr(d.msg, "(3, 4, 5)"));
-  assert_false(tu_file_exists(out));
-  assert_int_equal(tu_dir_entries(dir), 0);
+  if (bv_build(&p, tu_vol_slices, v, out, NULL, &d) != 0) fail_msg("%s", d.msg);
+  bv_file *f;
+  if (bv_file_open(out, &f, &d) != 0) fail_msg("%s", d.msg);
+  const bv_header *h = bv_file_header(f);
+  assert_true(h->flags & BV_HDR_MISSING);
+  assert_int_equal(h->missing, 2 * 20 * 20 + 2);
+  assert_true(h->vmin == -FLT_MAX && h->vmax == FLT_MAX);
+  const bv_brick_entry *e = bv_file_entry(f, 0); /* brick (0, 0, 0): the infinities, as NaN */
+  assert_true(e->flags & BV_BRICK_MISSING);
+  assert_true(e->vmin == -FLT_MAX && e->vmax == FLT_MAX);
+  assert_int_equal(bv_file_verify(f, &d), 0);
+  bv_file_close(f);
+  /* Nothing but missing values: every brick EMPTY, no range. */
+  for (uint64_t i = 0; i < 20 * 20 * 20; i++) fv[i] = i % 3 ? NAN : i % 2 ? INFINITY : -INFINITY;
+  unlink(out);
+  if (bv_build(&p, tu_vol_slices, v, out, NULL, &d) != 0) fail_msg("%s", d.msg);
+  if (bv_file_open(out, &f, &d) != 0) fail_msg("%s", d.msg);
+  h = bv_file_header(f);
+  assert_int_equal(h->missing, 20 * 20 * 20);
+  assert_true(h->vmin == 0 && h->vmax == 0);
+  for (uint64_t id = 0; id < h->nbricks; id++) {
+    e = bv_file_entry(f, id);
+    assert_true((e->flags & BV_BRICK_EMPTY) && (e->flags & BV_BRICK_MISSING));
+    assert_true(isnan(e->value) && isnan(e->vmin) && isnan(e->vmax) && e->stored_size == 0);
+  }
+  bv_file_close(f);
+  unlink(out);
   free(out);
   tu_rmdir(dir);
   tu_vol_free(v);
@@ -245,7 +281,7 @@ int main(void) {
       cmocka_unit_test(test_bruteforce_thin_and_large_bricks),
       cmocka_unit_test(test_threads_identical),
       cmocka_unit_test(test_generators),
-      cmocka_unit_test(test_nan_refused),
+      cmocka_unit_test(test_missing_values),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

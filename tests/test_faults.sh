@@ -4,8 +4,8 @@
 #  1. bricktool build past RLIMIT_FSIZE (a full disk): exit 2, "File too
 #     large", no output, no temporary file, an existing output untouched;
 #  2. SIGTERM, SIGINT and SIGHUP in the middle of a build: the same;
-#  3. bad input found late (NaN in the last slice): the same, and the message
-#     names the voxel;
+#  3. bad input found late (a gzip NIfTI cut short in its last slice): the
+#     same, and the message names the file and what is wrong;
 #  4. a corrupt brick met during a frame, on 1, 2 and 4 ranks: every rank
 #     stops within seconds, the message names the brick, no image, no stats;
 #  5. one of 4 ranks killed with SIGKILL in the middle of a rotation: the job
@@ -25,7 +25,7 @@ MPI=("$MPIEXEC" --oversubscribe)
 # No output and no temporary file beside it; an existing output unchanged.
 clean_dir() { # DIR WHAT [EXPECTED_SUM]
   local extra
-  extra=$(ls -A "$1" | grep -v -e '^in\.raw$' -e '^out\.bv$' || true)
+  extra=$(ls -A "$1" | grep -v -e '^in\.raw$' -e '^in\.nii\.gz$' -e '^out\.bv$' || true)
   [ -z "$extra" ] || { bad "$2: left behind: $extra"; return; }
   if [ -n "${3:-}" ]; then
     [ "$(cksum < "$1/out.bv")" = "$3" ] || { bad "$2: existing output changed"; return; }
@@ -65,18 +65,24 @@ for sig in TERM INT HUP; do
   done
 done
 
-# 3. A NaN in the very last voxel: found after everything else was written.
+# 3. A gzip NIfTI cut short in its last slice: found after everything else was written.
 mkdir -p "$W/n"
-python3 - "$W/n/in.raw" <<'PY'
-import struct, sys
-n = 64 * 64 * 64
-with open(sys.argv[1], "wb") as f:
-    f.write(struct.pack("<%df" % (n - 1), *([0.5] * (n - 1))))
-    f.write(struct.pack("<I", 0x7fc00000))
+python3 - "$W/n/in.nii.gz" <<'PY'
+import gzip, struct, sys
+h = bytearray(352)  # a NIfTI-1 header: 64^3 float32, the data at 352
+struct.pack_into("<i", h, 0, 348)
+struct.pack_into("<8h", h, 40, 3, 64, 64, 64, 1, 1, 1, 1)
+struct.pack_into("<hh", h, 70, 16, 32)
+struct.pack_into("<8f", h, 76, 1, 1, 1, 1, 1, 1, 1, 1)
+struct.pack_into("<f", h, 108, 352)
+struct.pack_into("<f", h, 112, 1)
+h[344:348] = b"n+1\0"
+d = gzip.compress(bytes(h) + struct.pack("<f", 0.5) * 64 ** 3)
+open(sys.argv[1], "wb").write(d[:-40])
 PY
-out=$("$BT" build "$W/n/in.raw" --dims 64x64x64 --type f32 --brick 16 --quiet -o "$W/n/out.bv" 2>&1); rc=$?
-{ [ $rc -eq 2 ] && grep -q "(63, 63, 63)" <<< "$out"; } && ok || bad "late NaN: exit $rc, '$out'"
-clean_dir "$W/n" "late NaN"
+out=$("$BT" build "$W/n/in.nii.gz" --brick 16 --quiet -o "$W/n/out.bv" 2>&1); rc=$?
+{ [ $rc -eq 2 ] && grep -q "in.nii.gz: gzip stream ends" <<< "$out"; } && ok || bad "late end of input: exit $rc, '$out'"
+clean_dir "$W/n" "late end of input"
 
 # 4. A corrupt payload byte: found when the brick is first used.
 mkdir -p "$W/c"

@@ -91,6 +91,15 @@ def test_frame_renders_as_the_world(tmp_path, case):
     _, got_lit = picture(tmp_path / "framed.nii", tmp_path, "framed_lit", *lit)
     _, want_lit = picture(tmp_path / "world.nii", tmp_path, "world_lit", *lit)
     assert np.abs(got_lit - want_lit).max() < 2e-3, "shaded: %g" % np.abs(got_lit - want_lit).max()
+    # clipping in world coordinates cuts both alike: a box keeping world x above the middle, a plane
+    lo, hi = corner[:3].min(axis=1) - 1, corner[:3].max(axis=1) + 1
+    lo[0] = 0.5 * (lo[0] + hi[0])
+    for clip in (("--clip-box", ",".join("%g" % v for v in list(lo) + list(hi))),
+                 ("--clip-plane", "0.6,-0.8,0,%g" % (0.6 * lo[0] - 0.8 * 0.5 * (lo[1] + hi[1])))):
+        _, got_c = picture(tmp_path / "framed.nii", tmp_path, "framed_c", "--clip-world", *clip)
+        _, want_c = picture(tmp_path / "world.nii", tmp_path, "world_c", "--clip-world", *clip)
+        assert np.abs(got_c - want_c).max() < 2e-3, "%s: %g" % (clip[0], np.abs(got_c - want_c).max())
+        assert np.abs(got_c - got).max() > 0.05  # it clipped something
     if case != "turn-z":  # a mirror is not a turn: the unframed data look different
         run(BT, "build", tmp_path / "framed.nii", "--direction", "1,0,0,0,1,0,0,0,1", "--brick", 16,
             "--levels", 1, "--quiet", "-o", tmp_path / "forced.bv")

@@ -211,6 +211,27 @@ def test_hdf5_time_axis(tmp_path):
     assert p.returncode == 2 and "5 dimensions" in p.stderr and not (tmp_path / "x.bv").exists()
 
 
+def test_tiff_time_lapse(tmp_path):
+    """A microscopy time-lapse: an ImageJ hyperstack (t, z, y, x) in one TIFF,
+    its frames the steps, each equal to tifffile's; channels are refused."""
+    tifffile = pytest.importorskip("tifffile")
+    a = np.random.default_rng(7).integers(0, 4000, size=(4, 9, 20, 18), dtype=np.uint16)
+    a[1:, :4] = a[0, :4]  # the lower slices stand still
+    f = tmp_path / "lapse.tif"
+    tifffile.imwrite(f, a, imagej=True, metadata={"axes": "TZYX", "spacing": 2.0, "unit": "um"},
+                     resolution=(2.0, 2.0))
+    i = json.loads(run(BT, "info", "--json", f).stdout)
+    assert i["steps"] == 4 and i["dims"] == [18, 20, 9] and i["spacing"] == [0.5, 0.5, 2.0]
+    bv = tmp_path / "lapse.bv"
+    run(BT, "build", f, "--brick", 16, "--levels", 1, "--quiet", "-o", bv)
+    for t in range(4):
+        assert np.array_equal(extract(bv, tmp_path, t, "<u2", a.shape[1:]), a[t])
+    tifffile.imwrite(tmp_path / "c.tif", np.zeros((2, 3, 2, 8, 8), np.uint8), imagej=True,
+                     metadata={"axes": "TZCYX"})
+    p = run(BT, "build", tmp_path / "c.tif", "-o", tmp_path / "c.bv", ok=False)
+    assert p.returncode == 2 and "2 channels" in p.stderr and not (tmp_path / "c.bv").exists()
+
+
 @pytest.mark.parametrize("ranks", [2] if QUICK else [1, 2])
 def test_series_render_steps(tmp_path, ranks):
     """--steps A:B: numbered pictures, frame i at step A + (B - A) i / (frames - 1), each equal

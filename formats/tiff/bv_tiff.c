@@ -28,6 +28,7 @@ typedef struct tiff_src {
   bv_elem elem;
   unsigned char *buf;
   size_t cap;
+  uint64_t page0; /* an ImageJ hyperstack's step: its first page */
 } tiff_src;
 
 static _Thread_local char tiff_msg[256];
@@ -215,8 +216,51 @@ static void imagej_spacing(TIFF *tif, bv_source_info *i) {
   i->spacing_known = 1;
 }
 
+/* An ImageJ description's "\nkey=N" (0 when absent or not a count). */
+static uint64_t imagej_count(const char *desc, const char *key) {
+  char k[32];
+  snprintf(k, sizeof k, "\n%s=", key);
+  const char *p = strstr(desc, k);
+  if (p == NULL) return 0;
+  char *end;
+  const unsigned long long v = strtoull(p + strlen(k), &end, 10);
+  return end != p + strlen(k) && (*end == '\n' || *end == '\0') && v <= UINT32_MAX ? v : 0;
+}
+
+/* An ImageJ hyperstack of one file (frames=T > 1): T time steps of slices=Z
+ * pages each, in ImageJ's order (z within t); one channel only. */
+static int imagej_frames(tiff_src *t, const bv_source_opts *o, bv_source_info *i, bv_diag *d) {
+  TIFF *tif = tiff_open_file(t->files[0]);
+  char *desc = NULL;
+  int rc = 0;
+  if (tif != NULL && TIFFGetField(tif, TIFFTAG_IMAGEDESCRIPTION, &desc) && desc != NULL &&
+      strncmp(desc, "ImageJ=", 7) == 0) {
+    const uint64_t frames = imagej_count(desc, "frames"), slices = imagej_count(desc, "slices"),
+                   channels = imagej_count(desc, "channels"), pages = t->first[1];
+    if (channels > 1)
+      rc = bv_diag_set(d, BV_EUNSUPPORTED,
+                       "%s: an ImageJ hyperstack of %" PRIu64 " channels: brickvol reads one",
+                       t->files[0], channels);
+    else if (frames > 1 && (slices ? slices : 1) * frames != pages)
+      rc = bv_diag_set(d, BV_EFORMAT,
+                       "%s: the ImageJ description says %" PRIu64 " frames of %" PRIu64
+                       " slices, the file has %" PRIu64 " pages",
+                       t->files[0], frames, slices ? slices : 1, pages);
+    else if (frames > 1) {
+      i->steps = frames;
+      t->first[1] = slices ? slices : 1;
+      t->page0 = (o ? o->step : 0) * t->first[1]; /* a step past the last: refused by the caller */
+      if (t->page0 >= pages) t->page0 = 0;
+      const int w = (int)strlen(i->note);
+      snprintf(i->note + w, sizeof i->note - (size_t)w, "%s%" PRIu64 " frames (time steps)",
+               w ? ", " : "ImageJ description, ", frames);
+    }
+  }
+  if (tif != NULL) TIFFClose(tif);
+  return rc;
+}
+
 static int tiff_open(bv_source *s, const char *path, const bv_source_opts *o, bv_diag *d) {
-  (void)o;
   tiff_src *t = calloc(1, sizeof *t);
   if (t == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   s->impl = t;
@@ -246,6 +290,8 @@ static int tiff_open(bv_source *s, const char *path, const bv_source_opts *o, bv
     if (rc) return rc;
     t->first[f + 1] = t->first[f] + pages;
   }
+  i->steps = 1;
+  if (t->nfiles == 1 && (rc = imagej_frames(t, o, i, d)) != 0) return rc;
   i->dims[2] = t->first[t->nfiles];
   i->type = bv__elem_type(t->elem);
   i->data_files = t->nfiles;
@@ -320,7 +366,7 @@ static int tiff_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag 
             ? t->open_file
             : 0;
     while (!(z >= t->first[f] && z < t->first[f + 1])) f++;
-    const uint64_t page = z - t->first[f];
+    const uint64_t page = z - t->first[f] + t->page0;
     if (f != t->open_file) {
       if (t->tif) TIFFClose(t->tif);
       t->open_file = t->nfiles;

@@ -28,7 +28,8 @@ BRICKS = (16, 32, 64, 128)
 
 EMPTY, HOMOGENEOUS = 1, 2
 PARTIAL = (4, 8, 16)
-KNOWN_FLAGS = EMPTY | HOMOGENEOUS | PARTIAL[0] | PARTIAL[1] | PARTIAL[2]
+MISSING = 0x20  # f32: a payload voxel is missing (NaN); with EMPTY every one is
+KNOWN_FLAGS = EMPTY | HOMOGENEOUS | PARTIAL[0] | PARTIAL[1] | PARTIAL[2] | MISSING
 
 ENTRY = np.dtype([("offset", "<u8"), ("stored_size", "<u8"), ("raw_size", "<u8"),
                   ("codec", "<u4"), ("flags", "<u4"), ("vmin", "<f8"), ("vmax", "<f8"),
@@ -222,6 +223,11 @@ class BrickFile:
                     or space > 2):
                 self._fail("format", "the direction matrix is not a rotation or reflection")
         self.direction = d  # rows: world x, y, z; columns: the voxel axes x, y, z
+        # f32 voxels without a value (NaN here; the input's NaN and infinities)
+        self.missing = struct.unpack_from("<Q", hb, 4056)[0] if flags & 4 else 0
+        if flags & 4 and (vtype != 4 or self.missing == 0
+                          or self.missing > dims[0] * dims[1] * dims[2]):
+            self._fail("format", "the count of missing voxels is wrong")
         self.space = ("", "RAS", "LPS")[space] if flags & 2 else ""
         self.spacing, self.origin = tuple(spacing), tuple(origin)
         self.range = (vmin, vmax)
@@ -263,16 +269,22 @@ class BrickFile:
         bad(t["raw_size"] != self.brick_bytes,
             lambda i: f"raw size {t['raw_size'][i]}, expected {self.brick_bytes}")
         fl = t["flags"]
-        bad(((fl & ~np.uint32(KNOWN_FLAGS)) != 0) | ((fl & 3) == 3),
+        miss = (fl & np.uint32(MISSING)) != 0
+        bad(((fl & ~np.uint32(KNOWN_FLAGS)) != 0) | ((fl & 3) == 3)
+            | (miss & (not self.missing)) | (miss & ((fl & HOMOGENEOUS) != 0)),
             lambda i: f"bad flags 0x{int(fl[i]):x}")
+        gone = miss & ((fl & EMPTY) != 0)  # nothing but missing values: NaN range and value
+        bad(gone & ((t["offset"] != 0) | (t["stored_size"] != 0) | ~np.isnan(t["value"])
+                    | ~np.isnan(t["vmin"]) | ~np.isnan(t["vmax"])),
+            lambda i: "a missing brick with a payload or range")
         for a in range(3):
             partial = (c[a] + np.uint64(1)) * np.uint64(B) > np.uint64(self.dims[a])
             bad(partial != ((fl & np.uint32(PARTIAL[a])) != 0),
                 lambda i, a=a: f"partial flag along {'xyz'[a]} is wrong")
-        bad(~(np.isfinite(t["vmin"]) & np.isfinite(t["vmax"]) & (t["vmin"] <= t["vmax"])),
+        bad(~gone & ~(np.isfinite(t["vmin"]) & np.isfinite(t["vmax"]) & (t["vmin"] <= t["vmax"])),
             lambda i: "bad value range")
         const = (fl & 3) != 0
-        bad(const & ((t["offset"] != 0) | (t["stored_size"] != 0) | (t["vmin"] != t["value"])
+        bad(const & ~gone & ((t["offset"] != 0) | (t["stored_size"] != 0) | (t["vmin"] != t["value"])
                      | (t["vmax"] != t["value"])),
             lambda i: "constant brick with a payload or range")
         stored = ~const
@@ -312,7 +324,10 @@ class BrickFile:
             nodes.append(a.reshape(z, y, x, 2))
             at += x * y * z * NODE_SIZE
         lvl0 = nodes[0].reshape(-1, 2)
-        bad((lvl0[:, 0] != t["vmin"]) | (lvl0[:, 1] != t["vmax"]),
+        def differ(a, b):  # (a missing brick's NaN range equals itself)
+            return (a != b) & ~(np.isnan(a) & np.isnan(b))
+
+        bad(differ(lvl0[:, 0], t["vmin"]) | differ(lvl0[:, 1], t["vmax"]),
             lambda i: "pyramid level 0 disagrees with the table")
         for l in range(1, len(nodes)):
             ch, par = nodes[l - 1], nodes[l]
@@ -321,7 +336,10 @@ class BrickFile:
             pad[..., 0], pad[..., 1] = np.inf, -np.inf
             pad[:z, :y, :x] = ch
             blk = pad.reshape(par.shape[0], 2, par.shape[1], 2, par.shape[2], 2, 2)
-            lo, hi = blk[..., 0].min(axis=(1, 3, 5)), blk[..., 1].max(axis=(1, 3, 5))
+            # (fmin/fmax: a missing brick's NaN counts for nothing)
+            b0, b1 = blk[..., 0], blk[..., 1]
+            lo = np.where(np.isnan(b0), np.inf, b0).min(axis=(1, 3, 5))
+            hi = np.where(np.isnan(b1), -np.inf, b1).max(axis=(1, 3, 5))
             if (lo != par[..., 0]).any() or (hi != par[..., 1]).any():
                 self._fail("format", f"pyramid level {l} disagrees with the level below")
         self.table = t
@@ -439,7 +457,7 @@ class BrickFile:
         sub._table_checksum, sub._pyramid, sub._limit = tsum, (poff, levels), nxt
         sub._read_table()
         top = sub.pyramid[-1].reshape(-1, 2)[0]
-        sub.range = (float(top[0]), float(top[1]))
+        sub.range = (float(top[0]), float(top[1])) if top[0] <= top[1] else (0.0, 0.0)
         return sub
 
     @property
@@ -510,6 +528,7 @@ class BrickFile:
             "type": self.type_name, "spacing": list(self.spacing), "origin": list(self.origin),
             "brick": self.brick_size, "ghost": self.ghost, "grid": list(self.grid),
             "codec": self.codec, "level_set": self.level_set, "bricks": self.nbricks,
+            "missing": self.missing,
             "empty": int(((t["flags"] & EMPTY) != 0).sum()),
             "homogeneous": int(((t["flags"] & HOMOGENEOUS) != 0).sum()),
             "stored": int((~const).sum()), "file_bytes": self._size,

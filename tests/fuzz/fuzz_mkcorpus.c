@@ -5,6 +5,7 @@
  *                             committed output)
  * Brick-file inputs start with the fuzz target's mode byte (bv_fuzz.h). */
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -63,6 +64,7 @@ static FILE *expect_list(const char *sub) {
 typedef struct vol {
   uint64_t dims[3];
   bv_type type;
+  int missing; /* f32: NaN in a column and bricks of nothing else */
 } vol;
 
 static int slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
@@ -89,6 +91,7 @@ static int slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
     }
     default: {
       float u = (float)(val * 0.01);
+      if (v->missing && (x >= 12 || (x == 3 && y == 5))) u = NAN;
       memcpy(p, &u, 4);
       break;
     }
@@ -97,17 +100,20 @@ static int slices(void *ctx, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   return 0;
 }
 
-static unsigned char *build_levels(bv_type t, int codec, uint32_t levels, size_t *n);
+static unsigned char *build_vol(bv_type t, int codec, uint32_t levels, int missing, size_t *n);
 static unsigned char *build(bv_type t, int codec, size_t *n) {
-  return build_levels(t, codec, 1, n);
+  return build_vol(t, codec, 1, 0, n);
+}
+static unsigned char *build_levels(bv_type t, int codec, uint32_t levels, size_t *n) {
+  return build_vol(t, codec, levels, 0, n);
 }
 
-static unsigned char *build_levels(bv_type t, int codec, uint32_t levels, size_t *n) {
+static unsigned char *build_vol(bv_type t, int codec, uint32_t levels, int missing, size_t *n) {
   char path[] = "/tmp/bvmkcorpusXXXXXX";
   int fd = mkstemp(path);
   if (fd < 0) exit(1);
   close(fd);
-  vol v = {{20, 17, 9}, t};
+  vol v = {{20, 17, 9}, t, missing};
   bv_build_params p = BV_BUILD_PARAMS_DEFAULTS;
   memcpy(p.dims, v.dims, sizeof v.dims);
   p.type = t;
@@ -158,6 +164,12 @@ static void brickfiles(void) {
     size_t n;
     unsigned char *b = build_levels(BV_TYPE_U8, BV_CODEC_ZSTD, 0, &n);
     put("corpus/brickfile", "u8-zstd-levels.in", b, n, 3);
+    free(b);
+  }
+  { /* missing values (NaN), levels of detail */
+    size_t n;
+    unsigned char *b = build_vol(BV_TYPE_F32, BV_CODEC_ZSTD, 0, 1, &n);
+    put("corpus/brickfile", "f32-zstd-missing.in", b, n, 3);
     free(b);
   }
   /* Inputs that must fail, each from a good u8 file (zstd where a payload
@@ -211,6 +223,11 @@ static void brickfiles(void) {
        bv_put_u32(b + stored_entry(b, 0) + 24, 9));
   CASE("bad-flags.in", good, n, 1, "BV_EFORMAT", "bad flags",
        bv_put_u32(b + stored_entry(b, 0) + 28, 0x80));
+  CASE("missing-u8.in", good, n, 1, "BV_EFORMAT", "count of missing voxels is wrong",
+       bv_put_u32(b + BV_H_FLAGS, BV_HDR_MISSING);
+       bv_put_u64(b + BV_H_MISSING, 5));
+  CASE("missing-flag.in", good, n, 1, "BV_EFORMAT", "bad flags",
+       bv_put_u32(b + stored_entry(b, 0) + 28, BV_BRICK_MISSING));
   CASE("nan-range.in", good, n, 1, "BV_EFORMAT", "bad value range",
        bv_put_u64(b + stored_entry(b, 0) + 32, 0x7ff8000000000000ull));
   CASE("pyramid-level0.in", good, n, 1, "BV_EFORMAT", "pyramid level 0 disagrees",
