@@ -347,6 +347,8 @@ static const char build_help[] =
     "                      order: t2 before t10), one step each, all of one grid and type;\n"
     "                      a 4-D NIfTI IN is a time series by itself (dim[4] steps)\n"
     "  --no-dedup          a series: store every brick, also those equal to an earlier one\n"
+    "  --inf missing|max   f32: infinities are missing values as NaN is (default), or the\n"
+    "                      largest finite values (+-FLT_MAX)\n"
     "  --quiet             no progress bar\n"
     "  -o, --output FILE   output brick file\n";
 
@@ -434,6 +436,11 @@ static int build_option(int c, char **argv, build_opts *o) {
     if (strcasecmp(optarg, "ras") && strcasecmp(optarg, "lps"))
       return fail("--space '%s': expected ras or lps", optarg);
     p->space = strcasecmp(optarg, "ras") ? BV_SPACE_LPS : BV_SPACE_RAS;
+    return 0;
+  case 'I':
+    if (strcmp(optarg, "missing") && strcmp(optarg, "max"))
+      return fail("--inf '%s': expected missing or max", optarg);
+    p->inf_values = !strcmp(optarg, "max");
     return 0;
   case 'o': o->out = optarg; return 0;
   case 'h': fputs(build_help, stdout); return -1;
@@ -652,6 +659,7 @@ static int cmd_build(int argc, char **argv) {
                                        {"series", required_argument, 0, 'E'},
                                        {"direction", required_argument, 0, 'R'},
                                        {"space", required_argument, 0, 'W'},
+                                       {"inf", required_argument, 0, 'I'},
                                        {"help", no_argument, 0, 'h'},
                                        {0, 0, 0, 0}};
   build_opts o;

@@ -13,6 +13,7 @@
  * any error every temporary file is removed and nothing is left under the
  * output's name. */
 #define _GNU_SOURCE
+#include <float.h>
 #include <math.h>
 #include <errno.h>
 #include <pthread.h>
@@ -84,6 +85,14 @@ typedef struct stage {
  * compiler vectorizes; the last, at an odd width, repeats its edge. */
 #define REDUCE_INLINE static inline __attribute__((always_inline))
 
+/* A f32 child's value in a mean: 0 for a missing one (NaN; an infinity
+ * unless inf_values, else +-FLT_MAX), counting those present in *n. */
+static double value_of(float v, int inf_values, int *n) {
+  if (isnan(v) || (isinf(v) && !inf_values)) return 0;
+  ++*n;
+  return isinf(v) ? (v > 0 ? FLT_MAX : -FLT_MAX) : v;
+}
+
 REDUCE_INLINE void store_mean(void *o, int type, uint64_t i, double s) {
   switch (type) { /* s: the sum of eight, exact for the integer types */
   case BV_TYPE_U8: ((uint8_t *)o)[i] = (uint8_t)(((int32_t)s + 4) >> 3); break;
@@ -129,9 +138,10 @@ REDUCE_INLINE void reduce_slice(const stage *sg, const void *a, const void *b, v
           n += isfinite(r[c0]) + isfinite(r[c1]);
         }
         if (n < 8) {
+          n = 0;
           for (int k = 0; k < 4; k++) {
             const float *r = (const float *)src[k] + rows[k];
-            s += (isfinite(r[c0]) ? r[c0] : 0.0) + (isfinite(r[c1]) ? r[c1] : 0.0);
+            s += value_of(r[c0], sg->q.inf_values, &n) + value_of(r[c1], sg->q.inf_values, &n);
           }
           ((float *)o)[y * sg->mx + x] = n ? (float)(s / n) : NAN;
           continue;

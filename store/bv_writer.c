@@ -26,6 +26,7 @@
 #include "bv_writer.h"
 
 #include <errno.h>
+#include <float.h>
 #include <fcntl.h>
 #include <math.h>
 #include <pthread.h>
@@ -293,7 +294,7 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
     if (valid[a] < b->B) e->flags |= BV_BRICK_PARTIAL_X << a;
   }
   assemble(b, bx, by, w->buf);
-  if (b->nan_aware) bv__w_canon_missing(w->buf, (size_t)b->E * b->E * b->E);
+  if (b->nan_aware) bv__w_canon_missing(w->buf, (size_t)b->E * b->E * b->E, b->p->inf_values);
   const unsigned ts = b->ts;
   int constant = memcmp(w->buf, w->buf + ts, b->brick_bytes - ts) == 0;
   if (b->direct && constant != (b->kmin[id] == b->kmax[id])) {
@@ -505,10 +506,14 @@ typedef struct scan_job {
 /* f32 slices holding missing values: every NaN and infinity has the key of
  * the one NaN the payloads hold (bv__w_canon_missing). */
 #define KEY_MISSING(k) (((k)&0x7f800000u) == 0x7f800000u ? BV_MISSING_BITS : (k))
+/* ... and with inf_values, the infinities the keys of +-FLT_MAX. */
+#define KEY_INF(k)                                                                                 \
+  ((k) == 0x7f800000u ? 0x7f7fffffu : (k) == 0xff800000u ? 0xff7fffffu : KEY_MISSING(k))
 DEFINE_SCAN(scan_k8, uint8_t, KEY_BITS)
 DEFINE_SCAN(scan_k16, uint16_t, KEY_BITS)
 DEFINE_SCAN(scan_k32, uint32_t, KEY_BITS)
 DEFINE_SCAN(scan_k32_missing, uint32_t, KEY_MISSING)
+DEFINE_SCAN(scan_k32_inf, uint32_t, KEY_INF)
 
 static void *scan_run(void *arg) {
   scan_job *j = arg;
@@ -516,7 +521,9 @@ static void *scan_run(void *arg) {
   case 1: scan_k8(j); break;
   case 2: scan_k16(j); break;
   default:
-    if (j->missing)
+    if (j->missing && j->b->p->inf_values)
+      scan_k32_inf(j);
+    else if (j->missing)
       scan_k32_missing(j);
     else
       scan_k32(j);
@@ -525,12 +532,12 @@ static void *scan_run(void *arg) {
   return NULL;
 }
 
-void bv__w_canon_missing(unsigned char *buf, size_t n) {
+void bv__w_canon_missing(unsigned char *buf, size_t n, int inf_values) {
   for (size_t i = 0; i < n; i++) {
     uint32_t k;
     memcpy(&k, buf + 4 * i, 4);
     if ((k & 0x7f800000u) == 0x7f800000u) {
-      k = BV_MISSING_BITS;
+      k = inf_values ? KEY_INF(k) : BV_MISSING_BITS;
       memcpy(buf + 4 * i, &k, 4);
     }
   }
@@ -573,23 +580,31 @@ int bv__w_scan(build *b, int nthreads, bv_slice_fn fn, void *ctx, bv_diag *d) {
       if ((rc = fn(ctx, z0, cnt, b->slab, d)) != 0) break;
       b->chunk = b->slab;
     }
-    uint64_t missing = 0;
+    uint64_t missing = 0, nonfinite = 0;
     if (b->p->type == BV_TYPE_F32) { /* the range of the values present */
       const float *v = (const float *)(const void *)b->chunk;
       for (uint64_t i = 0; i < cnt * slice; i++) {
-        if (!isfinite(v[i])) { /* NaN and infinities: no data */
-          missing++;
+        if (!isfinite(v[i])) { /* NaN and infinities: no data (or, inf_values, +-FLT_MAX) */
+          nonfinite++;
+          if (isnan(v[i]) || !b->p->inf_values) {
+            missing++;
+            continue;
+          }
+          const double x = v[i] > 0 ? FLT_MAX : -FLT_MAX;
+          mn = x < mn ? x : mn;
+          mx = x > mx ? x : mx;
           continue;
         }
         mn = v[i] < mn ? v[i] : mn;
         mx = v[i] > mx ? v[i] : mx;
       }
       b->missing += missing;
+      b->nonfinite += nonfinite;
     }
     for (int t = 0; t < nthreads; t++) {
       jobs[t].z0 = z0;
       jobs[t].nz = cnt;
-      jobs[t].missing = missing != 0;
+      jobs[t].missing = nonfinite != 0;
     }
     bv_run_threads(nthreads, scan_run, jobs, sizeof *jobs);
     if (b->p->progress)

@@ -53,12 +53,15 @@ typedef struct bv_build_params {
   int direction_set;
   double direction[9];
   bv_space space;
+  /* f32: infinities become the largest finite values (+-FLT_MAX) instead of
+   * missing values as NaN is (store/FORMAT.md, "Missing values"). */
+  int inf_values;
 } bv_build_params;
 
 #define BV_BUILD_PARAMS_DEFAULTS                                                                   \
   {                                                                                                \
     {0, 0, 0}, BV_TYPE_U8, 64, BV_CODEC_NONE, 0, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}, 0.0, 0, "", 0,  \
-        NULL, NULL, NULL, 1, 0, {1, 0, 0, 0, 1, 0, 0, 0, 1}, BV_SPACE_UNKNOWN                      \
+        NULL, NULL, NULL, 1, 0, {1, 0, 0, 0, 1, 0, 0, 0, 1}, BV_SPACE_UNKNOWN, 0                   \
   }
 
 /* Summary of a finished build. */
@@ -67,8 +70,8 @@ typedef struct bv_build_stats {
   uint64_t payload_bytes, file_bytes;
 } bv_build_stats;
 
-/* Builds out_path from the slices read through fn. A f32 volume holding a NaN
- * or an infinity is refused with its first coordinate. On any error nothing
+/* Builds out_path from the slices read through fn. In a f32 volume NaN (and,
+ * unless p->inf_values, infinities) are missing values. On any error nothing
  * is left under out_path. stats may be NULL (its figures: every level).
  * With levels other than 1, level l + 1 is made from level l as written
  * (each voxel the mean of its 2x2x2 children, store/FORMAT.md), bricked the

@@ -44,6 +44,7 @@ typedef struct build {
   uint32_t bgkey;
   double fmin, fmax;             /* f32: global range from the scan pass (of the values present) */
   uint64_t missing;              /* f32: voxels without a value (NaN, infinities), from the scan */
+  uint64_t nonfinite;            /* f32: NaN and infinities (inf_values: more than missing) */
   int nan_aware;                 /* f32 payloads may hold missing voxels: canonical, counted */
   _Atomic uint64_t missing_seen; /* the interiors' missing voxels, counted by the workers */
   unsigned char bg[4];           /* background in voxel encoding */
@@ -80,8 +81,9 @@ int bv__w_load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *
 int bv__w_run_layer(build *b, int nthreads, worker *ws, bv_diag *d);
 /* The bits every missing voxel has in a payload (a quiet NaN). */
 #define BV_MISSING_BITS 0x7fc00000u
-/* n f32 voxels at buf: NaN and infinities become BV_MISSING_BITS. */
-void bv__w_canon_missing(unsigned char *buf, size_t n);
+/* n f32 voxels at buf: NaN (and infinities unless inf_values) become
+ * BV_MISSING_BITS; with inf_values infinities become +-FLT_MAX. */
+void bv__w_canon_missing(unsigned char *buf, size_t n, int inf_values);
 /* A worker's u8 pair counts into its histogram. */
 void bv__w_flush_pairs(worker *w);
 /* Payload offsets in Morton order from data_offset (returns the end); the

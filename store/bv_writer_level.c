@@ -175,7 +175,7 @@ static int job_open(level_job *j, bv_slice_fn fn, void *ctx, bv_diag *d) {
     rc = bv__w_scan(b, j->nthreads, fn, ctx, d);
   if (rc != 0 || (rc = bv_outfile_open(&j->out, j->out_path, d)) != 0) return rc;
   /* A level made from the one below has no scan: it may hold missing values. */
-  b->nan_aware = type == BV_TYPE_F32 && (b->missing > 0 || j->derived);
+  b->nan_aware = type == BV_TYPE_F32 && (b->nonfinite > 0 || j->derived);
   b->out_fd = j->out.fd;
   if (!b->direct) return open_spill(j, d);
   for (uint64_t i = 0; i < b->nbricks; i++) { /* every non-constant brick stored raw */

@@ -199,3 +199,17 @@ def test_slices_keep_missing_values(tmp_path):
     for extra in (["--window", "0.5,1"], ["--nan-color", "1,0,0,1"]):
         run(BR, bv, "--slice", "z=7", "-o", tmp_path / "w.png", "--quiet", *extra)
         assert (tmp_path / "w.png").stat().st_size > 0
+
+
+def test_inf_max_keeps_infinities_as_the_largest_values(tmp_path):
+    v = field((20, 20, 20))
+    v[3, 4, 5], v[3, 4, 6], v[12:, 12:, 12:] = np.inf, -np.inf, np.nan
+    fmax = np.finfo(np.float32).max
+    f = brickvol.open(str(build(tmp_path, "i", v, "--inf", "max", "--levels", "2")))
+    want = np.where(np.isinf(v), np.sign(v) * fmax, v).astype(np.float32)
+    assert np.array_equal(f[:], want, equal_nan=True)
+    assert f.missing == int(np.isnan(v).sum()) and f.range == (-float(fmax), float(fmax))
+    assert np.isfinite(picture(tmp_path, tmp_path / "i.bv", "i", "--shade")).all()
+    bad = run(BT, "build", tmp_path / "i.raw", "--dims", "20x20x20", "--type", "f32", "--inf", "big",
+              "-o", tmp_path / "x.bv", ok=False)
+    assert bad.returncode != 0 and "--inf" in bad.stderr and not (tmp_path / "x.bv").exists()

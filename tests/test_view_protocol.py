@@ -167,6 +167,7 @@ def test_hello_and_first_frame(server):
     h = hello(ws)
     assert h["hello"]["dims"] == [48, 40, 36] and h["hello"]["ranks"] == 1 and h["hello"]["type"] == "u8"
     assert len(h["hello"]["histogram"]) > 0 and h["hello"]["vmax"] > h["hello"]["vmin"]
+    assert h["hello"]["space"] == "" and h["hello"]["axes"] == ""  # a store without a frame
     assert h["scene"]["width"] == 96 and "tf" in h["scene"]
     img, meta = next_frame(ws)
     assert img[:8] == b"\x89PNG\r\n\x1a\n" and meta["format"] == "png"

@@ -77,6 +77,12 @@ static char *hello_json(const bv_header *h, const bv_view_opts *o, const bv_scen
   cJSON_AddItemToObject(j, "dims", cJSON_CreateDoubleArray(dims, 3));
   cJSON_AddStringToObject(j, "type", bv_type_name(h->type));
   cJSON_AddItemToObject(j, "spacing", cJSON_CreateDoubleArray(h->spacing, 3));
+  /* The world the camera turns in: its axes' names and the voxel axes' codes. */
+  char codes[4] = "";
+  if (h->flags & BV_HDR_DIRECTION) bv_axis_codes(h->direction, (bv_space)h->space, codes);
+  cJSON_AddStringToObject(j, "space",
+                          h->flags & BV_HDR_DIRECTION ? bv_space_name((bv_space)h->space) : "");
+  cJSON_AddStringToObject(j, "axes", codes);
   cJSON_AddNumberToObject(j, "vmin", h->vmin);
   cJSON_AddNumberToObject(j, "vmax", h->vmax);
   double hist[BV_HIST_BINS];

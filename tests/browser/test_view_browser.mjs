@@ -113,6 +113,25 @@ try {
   check(Math.abs(refinedScene.azimuth - az1) < 1e-9, 'the refined frame is of the view the drag left');
   const p1 = await pixels(page);
   check(p1.hash !== p0.hash && p1.lit > 0.05 * p1.total, 'the picture changed with the camera');
+  // the world's axes drawn as the camera shows them: from +x at the horizon, +y points right,
+  // +z up and x at the viewer
+  const na = await page.evaluate(() => window.bv.lastRefined.frame);
+  await page.evaluate(() => window.queueSceneForTests({ azimuth: 0, elevation: 0 }));
+  await refinedAfter(page, na, 'a refined frame seen from +x');
+  const axes = await page.evaluate(() => window.bv.axes);
+  const inked = await page.evaluate(() => {
+    const c = document.getElementById('axes'), d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let i = 3; i < d.length; i += 4) n += d[i] > 0;
+    return n;
+  });
+  check(axes.map((a) => a.label).join('') === 'xyz' && Math.abs(axes[1].right - 1) < 1e-9 &&
+    Math.abs(axes[2].up - 1) < 1e-9 && Math.hypot(axes[0].right, axes[0].up) < 1e-9 && inked > 50,
+  `the axes show y to the right and z up from +x (${JSON.stringify(axes)}, ${inked} pixels)`);
+  await page.evaluate(() => window.queueSceneForTests({ azimuth: 90, elevation: 30 }));
+  const ax2 = await page.evaluate(() => window.bv.axes);
+  check(Math.abs(ax2[0].right + 1) < 1e-9 && Math.abs(ax2[1].right) < 1e-9,
+    `from +y, x points left (${JSON.stringify(ax2)})`);
 
   // the colour map
   const n1 = await page.evaluate(() => window.bv.lastRefined.frame);

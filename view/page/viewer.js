@@ -8,6 +8,7 @@ const bv = {
   errors: [], counts: { interactive: 0, refined: 0 }, pending: {}, sendQueued: false, zoom: 1, fpsTimes: [], gotImage: null,
 };
 window.bv = bv; // for scripts and tests
+window.queueSceneForTests = (fields) => { queueScene(fields); drawAxes(); };
 
 const $ = (id) => document.getElementById(id);
 const canvas = $('image'), ctx2d = canvas.getContext('2d');
@@ -67,6 +68,52 @@ async function onImage(buf) {
   bmp.close();
 }
 
+// ---- the world's axes as the frame shows them ----
+
+// Screen directions (right, up) of the world's x, y and z for the orbit
+// camera at azimuth az and elevation el (degrees): the camera looks at the
+// centre from (cos el cos az, cos el sin az, sin el); right = forward x z,
+// up = right x forward (brickrender's camera, in the world before the
+// volume's frame turns it).
+function worldAxes(az, el) {
+  const a = (az * Math.PI) / 180, e = (el * Math.PI) / 180;
+  const f = [-Math.cos(e) * Math.cos(a), -Math.cos(e) * Math.sin(a), -Math.sin(e)];
+  const up = Math.abs(Math.cos(e)) < 1e-9 ? [0, 1, 0] : [0, 0, 1];
+  const cross = (p, q) => [p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0]];
+  let r = cross(f, up);
+  const n = Math.hypot(r[0], r[1], r[2]);
+  r = r.map((v) => v / n);
+  const u = cross(r, f);
+  return [0, 1, 2].map((k) => [r[k], u[k]]);
+}
+
+function drawAxes() {
+  const c = $('axes'), g = c.getContext('2d');
+  if (!bv.scene || !bv.info) return;
+  const names = { RAS: ['R', 'A', 'S'], LPS: ['L', 'P', 'S'] }[bv.info.space] || ['x', 'y', 'z'];
+  const colours = ['#ef5350', '#66bb6a', '#42a5f5'];
+  const ax = worldAxes(bv.scene.azimuth, bv.scene.elevation);
+  bv.axes = ax.map((d, k) => ({ label: names[k], right: d[0], up: d[1] }));
+  g.clearRect(0, 0, c.width, c.height);
+  const cx = c.width / 2, cy = c.height / 2, len = c.width * 0.36;
+  g.font = 'bold 12px system-ui, sans-serif';
+  g.textAlign = 'center';
+  g.textBaseline = 'middle';
+  // the axis pointing most away from the viewer first, so nearer ones draw over it
+  const order = [0, 1, 2].sort((p, q) => Math.hypot(ax[p][0], ax[p][1]) - Math.hypot(ax[q][0], ax[q][1]));
+  for (const k of order) {
+    const x = cx + len * ax[k][0], y = cy - len * ax[k][1];
+    g.strokeStyle = colours[k];
+    g.lineWidth = 2;
+    g.beginPath();
+    g.moveTo(cx, cy);
+    g.lineTo(x, y);
+    g.stroke();
+    g.fillStyle = colours[k];
+    g.fillText(names[k], cx + (len + 9) * ax[k][0], cy - (len + 9) * ax[k][1]);
+  }
+}
+
 function onMeta(m) {
   bv.frames++;
   bv.counts[m.quality] = (bv.counts[m.quality] || 0) + 1;
@@ -91,6 +138,7 @@ function onMeta(m) {
   $('f-fetched').textContent = (st.bricks_fetched || 0).toLocaleString();
   $('f-fps').textContent = (bv.fpsTimes.length / 2).toFixed(1);
   setStatus(m.quality === 'refined' ? 'refined' : 'moving');
+  drawAxes();
 }
 
 function connect() {
@@ -140,6 +188,7 @@ function onHello(info, scene) {
   bv.tf = { colors: scene.tf.colors.map((p) => p.slice()), opacity: scene.tf.opacity.map((p) => p.slice()) };
   if (scene.distance > 0 && bv.autoDistance > 0) bv.zoom = scene.distance / bv.autoDistance;
   drawTf();
+  drawAxes();
   resize();
 }
 
