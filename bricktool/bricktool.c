@@ -326,6 +326,9 @@ static const char build_help[] =
     "spacing and origin. Run `bricktool info IN` to see what a file holds.\n"
     "  --format F          nrrd | nifti | tiff | hdf5 | mrc | raw: skip detection\n"
     "  --spacing-attr A    HDF5: the dataset's attribute holding the spacing (x,y,z)\n"
+    "  --origin-attr A     HDF5: ... the world position of voxel (0,0,0) (x,y,z)\n"
+    "  --direction-attr A  HDF5: ... the voxel axes' world directions, 9 numbers as for\n"
+    "                      --direction\n"
     "  --series N|UID      DICOM: the series of a directory holding several (info lists them)\n"
     "  --grid NAME         OpenVDB grid to import (default: the first scalar grid)\n"
     "  --dims XxYxZ        raw: volume size in voxels\n"
@@ -355,8 +358,8 @@ static const char build_help[] =
 /* What `bricktool build` was asked. */
 typedef struct build_opts {
   bv_build_params p;
-  const char *dims_s, *type_s, *out, *grid, *format, *sattr, *steps, *series;
-  int spacing_set, origin_set, big, quiet, no_dedup, direction_flag;
+  const char *dims_s, *type_s, *out, *grid, *format, *sattr, *oattr, *dattr, *steps, *series;
+  int spacing_set, origin_set, big, quiet, no_dedup, direction_flag, space_flag;
   uint64_t offset;
 } build_opts;
 
@@ -404,6 +407,8 @@ static int build_option(int c, char **argv, build_opts *o) {
       if (!strcmp(*f, optarg)) return 0;
     return fail("--format '%s': expected nrrd, nifti, tiff, hdf5, mrc, zarr or raw", optarg);
   case 'A': o->sattr = optarg; return 0;
+  case 'Y': o->oattr = optarg; return 0;
+  case 'X': o->dattr = optarg; return 0;
   case 'V': return parse_levels(optarg, &p->levels) ? EXIT_USAGE : 0;
   case 'b':
     if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
@@ -436,6 +441,7 @@ static int build_option(int c, char **argv, build_opts *o) {
     if (strcasecmp(optarg, "ras") && strcasecmp(optarg, "lps"))
       return fail("--space '%s': expected ras or lps", optarg);
     p->space = strcasecmp(optarg, "ras") ? BV_SPACE_LPS : BV_SPACE_RAS;
+    o->space_flag = 1;
     return 0;
   case 'I':
     if (strcmp(optarg, "missing") && strcmp(optarg, "max"))
@@ -498,7 +504,7 @@ static void source_params(const build_opts *o, const bv_source_info *si, bv_buil
   if (!o->direction_flag) { /* the file's frame, unless --direction gives one */
     p->direction_set = si->direction_known;
     memcpy(p->direction, si->direction, sizeof p->direction);
-    p->space = (bv_space)si->space;
+    if (!o->space_flag) p->space = (bv_space)si->space; /* a file that names none: --space */
   }
   for (int a = 0; a < 3; a++) {
     p->dims[a] = si->dims[a];
@@ -523,6 +529,8 @@ static int src_step_open(void *ctx, uint32_t t, bv_build_params *p, bv_slice_fn 
   memset(&so, 0, sizeof so);
   so.format = ss->o->format;
   so.spacing_attr = ss->o->sattr;
+  so.origin_attr = ss->o->oattr;
+  so.direction_attr = ss->o->dattr;
   const char *path = ss->files ? ss->files[t] : ss->in;
   so.step = ss->files ? 0 : t;
   so.series = ss->o->series;
@@ -581,6 +589,8 @@ static int build_source(build_opts *o, const char *in) {
   memset(&so, 0, sizeof so);
   so.format = o->format;
   so.spacing_attr = o->sattr;
+  so.origin_attr = o->oattr;
+  so.direction_attr = o->dattr;
   so.series = o->series;
   bv_source *src;
   if (import_load(in, &d) != 0 || imp.open(in, &so, &src, &d) != 0) return fail("%s", d.msg);
@@ -608,7 +618,8 @@ static int build_raw(build_opts *o, const char *in, int by_name, const uint64_t 
   bv_build_params *p = &o->p;
   bv_diag d = {0};
   const char *type_s = o->type_s;
-  if (o->sattr) return fail("--spacing-attr applies to HDF5 input only");
+  if (o->sattr || o->oattr || o->dattr)
+    return fail("--spacing-attr, --origin-attr and --direction-attr apply to HDF5 input only");
   if (o->dims_s == NULL && by_name) {
     memcpy(p->dims, name_dims, sizeof p->dims);
     p->type = name_type;
@@ -653,6 +664,8 @@ static int cmd_build(int argc, char **argv) {
                                        {"grid", required_argument, 0, 'g'},
                                        {"format", required_argument, 0, 'F'},
                                        {"spacing-attr", required_argument, 0, 'A'},
+                                       {"origin-attr", required_argument, 0, 'Y'},
+                                       {"direction-attr", required_argument, 0, 'X'},
                                        {"levels", required_argument, 0, 'V'},
                                        {"steps", required_argument, 0, 'P'},
                                        {"no-dedup", no_argument, 0, 'N'},

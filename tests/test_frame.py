@@ -144,3 +144,25 @@ def test_nrrd_and_dicom_frames(tmp_path):
     run(BT, "build", tmp_path / "sag.dcm", "--quiet", "-o", tmp_path / "sag.bv")
     with brickvol.open(tmp_path / "sag.bv") as f:
         assert f.axes == "PIR" and f.space == "LPS"
+
+
+def test_hdf5_frame_attributes(tmp_path):
+    """HDF5 has no frame of its own: --origin-attr and --direction-attr name the dataset's
+    attributes that hold one; a sheared matrix and a missing attribute are refused by name."""
+    h5py = pytest.importorskip("h5py")
+    a = volume().transpose(2, 1, 0)  # (z, y, x)
+    with h5py.File(tmp_path / "f.h5", "w") as h:
+        d = h.create_dataset("v", data=a)
+        d.attrs["sp"], d.attrs["org"] = [0.5, 1, 2], [10, -5, 3]
+        d.attrs["dir"] = [0, -1, 0, 1, 0, 0, 0, 0, 1]
+        d.attrs["shear"] = [1, 0.5, 0, 0, 1, 0, 0, 0, 1]
+    src = f"{tmp_path / 'f.h5'}:/v"
+    run(BT, "build", src, "--spacing-attr", "sp", "--origin-attr", "org", "--direction-attr", "dir",
+        "--space", "lps", "--brick", 16, "--quiet", "-o", tmp_path / "f.bv")
+    with brickvol.open(tmp_path / "f.bv") as f:
+        np.testing.assert_allclose(f.affine, [[0, -1, 0, 10], [0.5, 0, 0, -5], [0, 0, 2, 3], [0, 0, 0, 1]])
+        assert f.space == "LPS" and f.axes == "PRS"
+    for attr, text in (("shear", "'shear': the voxel axes are not perpendicular"),
+                       ("nope", "has no attribute 'nope'")):
+        p = run(BT, "build", src, "--direction-attr", attr, "-o", tmp_path / "x.bv", ok=False)
+        assert p.returncode == 2 and text in p.stderr and not (tmp_path / "x.bv").exists()

@@ -153,22 +153,55 @@ static int chunks_damaged(const hdf5_src *h, hid_t plist, const hsize_t dd[4], s
   return bad;
 }
 
-/* The spacing from the dataset's attribute attr (three numbers, x y z). */
-static int spacing_attr(const hdf5_src *h, const char *attr, bv_source_info *i, const char *file,
-                        const char *dname, bv_diag *d) {
+/* n numbers (finite) from the dataset's attribute attr into v. */
+static int attr_numbers(const hdf5_src *h, const char *attr, int n, double *v, const char *what,
+                        const char *file, const char *dname, bv_diag *d) {
   hid_t at = H5Aexists(h->dset, attr) > 0 ? H5Aopen(h->dset, attr, H5P_DEFAULT) : H5I_INVALID_HID;
   if (at < 0)
     return bv_diag_set(d, BV_ENOTFOUND, "%s: dataset '%s' has no attribute '%s'", file, dname,
                        attr);
   hid_t as = H5Aget_space(at);
-  const hssize_t n = H5Sget_simple_extent_npoints(as);
-  double v[3] = {0, 0, 0};
-  herr_t r = n == 3 ? H5Aread(at, H5T_NATIVE_DOUBLE, v) : -1;
+  const hssize_t got = H5Sget_simple_extent_npoints(as);
+  herr_t r = got == n ? H5Aread(at, H5T_NATIVE_DOUBLE, v) : -1;
   H5Sclose(as);
   H5Aclose(at);
+  for (int k = 0; r >= 0 && k < n; k++)
+    if (!isfinite(v[k])) r = -1;
   if (r < 0)
-    return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s' is not three numbers (x, y, z)", file,
-                       attr);
+    return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s' is not %d finite numbers (%s)", file,
+                       attr, n, what);
+  return 0;
+}
+
+/* The frame from the attributes --origin-attr and --direction-attr name. */
+static int frame_attrs(const hdf5_src *h, const bv_source_opts *o, bv_source_info *i,
+                       const char *file, const char *dname, bv_diag *d) {
+  int rc = 0;
+  if (o->origin_attr &&
+      (rc = attr_numbers(h, o->origin_attr, 3, i->origin, "x, y, z", file, dname, d)) == 0)
+    i->origin_known = 1;
+  double m[9], c[3][3];
+  if (rc == 0 && o->direction_attr &&
+      (rc = attr_numbers(h, o->direction_attr, 9, m, "a 3x3 matrix, row major", file, dname, d)) ==
+          0) {
+    for (int a = 0; a < 3; a++)
+      for (int r = 0; r < 3; r++) c[a][r] = m[3 * r + a]; /* column a: voxel axis a */
+    if (bv__frame_direction(c, i->direction) != 0)
+      return bv_diag_set(d, BV_EUNSUPPORTED,
+                         "%s: attribute '%s': the voxel axes are not perpendicular unit "
+                         "vectors (a rotation or reflection)",
+                         file, o->direction_attr);
+    i->direction_known = 1;
+  }
+  return rc;
+}
+
+/* The spacing from the dataset's attribute attr (three numbers, x y z). */
+static int spacing_attr(const hdf5_src *h, const char *attr, bv_source_info *i, const char *file,
+                        const char *dname, bv_diag *d) {
+  double v[3];
+  int rc = attr_numbers(h, attr, 3, v, "x, y, z", file, dname, d);
+  if (rc) return rc;
   for (int a = 0; a < 3; a++) {
     if (!(v[a] > 0) || !isfinite(v[a]))
       return bv_diag_set(d, BV_EFORMAT, "%s: attribute '%s': spacing %g along %c is not positive",
@@ -230,6 +263,7 @@ static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *
         file, dname);
   snprintf(i->note, sizeof i->note, "dataset %.200s", dname);
   if (o->spacing_attr && (rc = spacing_attr(h, o->spacing_attr, i, file, dname, d)) != 0) return rc;
+  if ((rc = frame_attrs(h, o, i, file, dname, d)) != 0) return rc;
   i->data_files = 1;
   return 0;
 }
