@@ -30,9 +30,9 @@ typedef struct bv_source bv_source;
 /* What the user may say beyond the file (flags of bricktool build). Unset
  * fields are 0 / NULL. */
 typedef struct bv_source_opts {
-  const char *format;       /* force a format by name ("nrrd", "raw", ...); NULL: detect */
-  const char *spacing_attr; /* HDF5: the attribute of the dataset holding (x, y, z) spacing */
-  const char *origin_attr;  /* HDF5: ... the world position of voxel (0, 0, 0) */
+  const char *format;         /* force a format by name ("nrrd", "raw", ...); NULL: detect */
+  const char *spacing_attr;   /* HDF5: the attribute of the dataset holding (x, y, z) spacing */
+  const char *origin_attr;    /* HDF5: ... the world position of voxel (0, 0, 0) */
   const char *direction_attr; /* HDF5: ... the voxel axes' world directions (9, row major) */
   /* raw input: the layout when the name does not give it (flags win) */
   uint64_t dims[3];
