@@ -188,12 +188,12 @@ static int frame_step(run *r, int fi, bv_diag *d) {
       o->steps_a +
       (n > 1 ? (uint32_t)(((uint64_t)span * (uint32_t)fi + (n - 1) / 2) / (n - 1)) : 0);
   if (want == bv_store_step(r->s)) return 0;
+  bv_store *next = r->base;
+  int rc = want == bv_store_step(r->base) ? 0 : bv_store_open_step(r->base, want, &next, d);
+  if (rc == 0 && !o->no_adopt) bv_store_adopt(next, r->s); /* unchanged bricks stay */
   bv_store_close(r->own);
-  r->own = NULL;
-  r->s = r->base;
-  if (want == bv_store_step(r->base)) return 0;
-  int rc = bv_store_open_step(r->base, want, &r->own, d);
-  if (rc == 0) r->s = r->own;
+  r->own = next == r->base ? NULL : next;
+  r->s = next;
   return rc; /* agreed inside the open */
 }
 

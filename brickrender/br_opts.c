@@ -115,6 +115,7 @@ static int set_quiet(br_opts *o, const char *v) { return (void)v, o->quiet = 1, 
 static int set_verbose(br_opts *o, const char *v) { return (void)v, o->verbose = 1, 0; }
 static int set_no_share(br_opts *o, const char *v) { return (void)v, o->no_share_node = 1, 0; }
 static int set_no_prefetch(br_opts *o, const char *v) { return (void)v, o->no_prefetch = 1, 0; }
+static int set_no_adopt(br_opts *o, const char *v) { return (void)v, o->no_adopt = 1, 0; }
 static int set_nothing(br_opts *o, const char *v) {
   return (void)o, (void)v, 0;
 } /* read before the rest */
@@ -146,6 +147,9 @@ static const struct run_flag {
      "and node it waits for (a node or its link lost), and ends the job at 2 S (default 10; 0: "
      "never)"},
     {"verbose", NULL, set_verbose, "first line: ranks, nodes and the transport chosen"},
+    {"no-step-reuse", NULL, set_no_adopt,
+     "--steps: every step's bricks fetched anew (default: a brick the next step stores once with "
+     "this one's, unchanged, stays in the cache)"},
     {"no-prefetch", NULL, set_no_prefetch,
      "fetch other ranks' bricks only when a ray needs them (default: a tile asks for all its "
      "remote bricks "

@@ -673,6 +673,47 @@ int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n) {
   return started;
 }
 
+/* dst's slot for brick id, holding a copy of src's decoded sl (both locks held). */
+static int adopt_one(bv_store *dst, uint64_t id, const bv_slot *sl) {
+  const int si = get_slot(dst, 0);
+  if (si < 0) return 0;
+  bv_slot *t = &dst->slots[si];
+  if (ensure_buffers(dst, t, 0) != 0) return 0;
+  memcpy(t->data, sl->data, dst->brick_bytes);
+  t->id = (int64_t)id;
+  t->state = SLOT_READY;
+  t->pins = t->pending = t->reserved = t->err = 0;
+  t->ref = 1;
+  dst->slot_of[id] = si;
+  dst->c.adopted++;
+  return 1;
+}
+
+uint64_t bv_store_adopt(bv_store *dst, bv_store *src) {
+  if (dst == NULL || src == NULL || dst == src) return 0;
+  const bv_header *hd = bv_file_header(dst->f), *hs = bv_file_header(src->f);
+  uint64_t n = 0;
+  if (hd->nbricks == hs->nbricks && dst->brick_bytes == src->brick_bytes) {
+    pthread_mutex_lock(&src->lock);
+    pthread_mutex_lock(&dst->lock);
+    for (int i = 0; i < src->cap; i++) {
+      const bv_slot *sl = &src->slots[i];
+      if (sl->state != SLOT_READY || sl->id < 0 || sl->data == NULL) continue;
+      const uint64_t id = (uint64_t)sl->id;
+      const bv_brick_entry *a = bv_file_entry(src->f, id), *b = bv_file_entry(dst->f, id);
+      if ((b->flags & BV_BRICK_NO_PAYLOAD) || a->offset != b->offset ||
+          a->stored_size != b->stored_size || dst->slot_of[id] >= 0)
+        continue;
+      if (!adopt_one(dst, id, sl)) break; /* dst's budget is full */
+      n++;
+    }
+    pthread_mutex_unlock(&dst->lock);
+    pthread_mutex_unlock(&src->lock);
+  }
+  for (uint32_t l = 1; l < BV_MAX_LEVELS; l++) n += bv_store_adopt(dst->sub[l], src->sub[l]);
+  return n;
+}
+
 void bv_store_unreserve(bv_store *s, const uint64_t *ids, size_t n) {
   const uint64_t nb = bv_file_header(s->f)->nbricks;
   pthread_mutex_lock(&s->lock);

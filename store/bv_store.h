@@ -98,6 +98,7 @@ typedef struct bv_store_counters {
   uint64_t evictions;
   uint64_t prefetches; /* fetches started by bv_store_prefetch */
   uint64_t overflow;   /* acquires that needed a slot beyond the budget */
+  uint64_t adopted;    /* bricks taken over from another step's store (bv_store_adopt) */
   double fetch_wait_s; /* time spent waiting for remote data */
   double decompress_s;
 } bv_store_counters;
@@ -187,6 +188,13 @@ void bv_store_release(bv_store *s, bv_brick_view *view);
  * bv_store_unreserve lists it, so prefetching never makes the same brick
  * travel twice. Returns the number of fetches started. Thread-safe. */
 int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n);
+/* A step change that moves only what changed: copies into dst's cache the
+ * decoded bricks src's cache holds whose payload dst's file stores at the
+ * same place (an unchanged brick of a series, stored once and referenced;
+ * store/FORMAT.md, "Time steps"), level by level, as far as dst's budget
+ * goes. src and dst: stores of two steps of one file, same options. Local
+ * (no rank waits for another). Returns the bricks taken over. */
+uint64_t bv_store_adopt(bv_store *dst, bv_store *src);
 /* Lets prefetched bricks that were never acquired be evicted again. */
 void bv_store_unreserve(bv_store *s, const uint64_t *ids, size_t n);
 

@@ -250,6 +250,25 @@ def test_series_render_steps(tmp_path, ranks):
         assert p.returncode == 2 and why in p.stderr and not (tmp_path / "x.png").exists()
 
 
+def test_step_change_keeps_unchanged_bricks(tmp_path):
+    """Across a step change a rank keeps the bricks the next step stores once
+    with this one's (unchanged, referenced): fewer fetched, the same pictures."""
+    bv = tmp_path / "g.bv"
+    run(BT, "gen", "blobs", "--dims", "64x64x64", "--steps", 6, "--brick", 16, "--levels", 1,
+        "--codec", "zstd", "--quiet", "-o", bv)
+    fetched, pics = {}, {}
+    for name, extra in (("reuse", []), ("anew", ["--no-step-reuse"])):
+        out = tmp_path / name
+        out.mkdir()
+        run(MPIEXEC, "-n", 2, BR, bv, "--steps", "0:5", "--frames", 6, "--width", 48, "--height", 40,
+            "--no-share-node", "--quiet", "-o", out / "f_%d.png", "--stats", out / "st.json", *extra)
+        frames = json.loads((out / "st.json").read_text())["frames"]
+        fetched[name] = sum(r["remote_fetches"] for f in frames[1:] for r in f["ranks"])
+        pics[name] = [(out / f"f_{i}.png").read_bytes() for i in range(6)]
+    assert pics["reuse"] == pics["anew"]
+    assert fetched["anew"] > 0 and fetched["reuse"] < 0.8 * fetched["anew"], fetched
+
+
 def test_misplaced_reference_refused(tmp_path):
     """A step's reference that runs into its own section (past where earlier
     payloads end) is refused by the C and the Python reader alike."""

@@ -386,18 +386,23 @@ static void post(view_run *v, const cmd *c, const bv_scene *sc, const bv_frame_s
 static int use_step(view_run *v, bv_diag *d) {
   const uint32_t want = (uint32_t)v->doc->sc.time;
   if (want == v->step) return 0;
-  bv_store_close(v->coarse);
+  bv_store *next = v->s, *old_coarse = v->coarse;
+  int rc = want == bv_store_step(v->s) ? 0 : bv_store_open_step(v->s, want, &next, d);
+  if (rc == 0) bv_store_adopt(next, v->cur); /* the bricks the step kept stay in the cache */
   bv_store_close(v->own);
   v->coarse = v->own = NULL;
   v->cur = v->s;
   v->step = bv_store_step(v->s);
-  if (want != v->step) {
-    int rc = bv_store_open_step(v->s, want, &v->own, d);
-    if (rc != 0) return rc; /* agreed: every rank */
-    v->cur = v->own;
-    v->step = want;
+  if (rc != 0) {
+    bv_store_close(old_coarse);
+    return rc; /* agreed: every rank */
   }
+  v->own = next == v->s ? NULL : next;
+  v->cur = next;
+  v->step = want;
   open_coarse(v);
+  bv_store_adopt(v->coarse, old_coarse);
+  bv_store_close(old_coarse);
   return 0;
 }
 
