@@ -23,6 +23,10 @@ typedef struct rank_stats {
 typedef struct run {
   const br_opts *o;
   bv_store *s, *base, *own; /* the frame's store; brickrender's; one of another step (--steps) */
+  bv_store *ahead;          /* --steps: the next frame's store, opened a frame ahead */
+  uint64_t *ahead_ids;      /* the bricks fetched into it ahead, reserved until that frame */
+  size_t ahead_n;
+  const bv_store *ahead_of; /* the store they were fetched into */
   int size;
   float *img, *values; /* values: a slice's, for --float */
   cJSON *js, *frames;
@@ -178,18 +182,50 @@ static int finish(run *r, br_node *nodes, bv_diag *d) {
   return rc;
 }
 
+/* --steps A:B: frame fi's step. */
+static uint32_t step_of(const br_opts *o, int fi) {
+  const uint32_t n = (uint32_t)o->doc.frames, span = o->steps_b - o->steps_a;
+  return o->steps_a +
+         (n > 1 ? (uint32_t)(((uint64_t)span * (uint32_t)fi + (n - 1) / 2) / (n - 1)) : 0);
+}
+
+/* Before frame fi renders: the next frame's store, when its step is another
+ * (collective), with the bricks that changed fetched ahead while fi renders. */
+static int open_ahead(run *r, int fi, bv_diag *d) {
+  const br_opts *o = r->o;
+  if (!o->steps_on || o->no_adopt || o->no_ahead || fi + 1 >= o->doc.frames || r->ahead) return 0;
+  const uint32_t want = step_of(o, fi + 1);
+  if (want == bv_store_step(r->s) || want == bv_store_step(r->base)) return 0;
+  int rc = bv_store_open_step(r->base, want, &r->ahead, d);
+  if (rc == 0) bv_store_prefetch_changed(r->ahead, r->s, &r->ahead_ids, &r->ahead_n);
+  r->ahead_of = r->ahead;
+  return rc; /* agreed inside the open */
+}
+
+/* After the frame that used them: the bricks fetched ahead may go. */
+static void ahead_done(run *r) {
+  if (r->ahead_ids == NULL || r->ahead_of != r->s) return;
+  bv_store_unreserve(r->s, r->ahead_ids, r->ahead_n);
+  free(r->ahead_ids);
+  r->ahead_ids = NULL;
+  r->ahead_n = 0;
+}
+
 /* --steps A:B: frame fi's step, its store opened on every rank (with
- * brickrender's options) unless it is the one open. */
+ * brickrender's options) unless it is the one open, or the one opened ahead. */
 static int frame_step(run *r, int fi, bv_diag *d) {
   const br_opts *o = r->o;
   if (!o->steps_on) return 0;
-  const uint32_t n = (uint32_t)o->doc.frames, span = o->steps_b - o->steps_a;
-  const uint32_t want =
-      o->steps_a +
-      (n > 1 ? (uint32_t)(((uint64_t)span * (uint32_t)fi + (n - 1) / 2) / (n - 1)) : 0);
+  const uint32_t want = step_of(o, fi);
   if (want == bv_store_step(r->s)) return 0;
   bv_store *next = r->base;
-  int rc = want == bv_store_step(r->base) ? 0 : bv_store_open_step(r->base, want, &next, d);
+  int rc = 0;
+  if (r->ahead && bv_store_step(r->ahead) == want) {
+    next = r->ahead;
+    r->ahead = NULL;
+  } else if (want != bv_store_step(r->base)) {
+    rc = bv_store_open_step(r->base, want, &next, d);
+  }
   if (rc == 0 && !o->no_adopt) bv_store_adopt(next, r->s); /* unchanged bricks stay */
   bv_store_close(r->own);
   r->own = next == r->base ? NULL : next;
@@ -198,7 +234,7 @@ static int frame_step(run *r, int fi, bv_diag *d) {
 }
 
 int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_diag *d) {
-  run r = {o, s, s, NULL, size, NULL, NULL, NULL, NULL, NULL, 0};
+  run r = {o, s, s, NULL, NULL, NULL, 0, NULL, size, NULL, NULL, NULL, NULL, NULL, 0};
   int rc = 0;
   if (br_rank == 0) {
     r.img = malloc((size_t)o->doc.sc.width * o->doc.sc.height * 4 * sizeof(float));
@@ -213,9 +249,14 @@ int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_di
   }
   rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d);
   bv_progress_arm(1);
-  for (int fi = 0; fi < o->doc.frames && rc == 0; fi++)
-    if ((rc = frame_step(&r, fi, d)) == 0) rc = one_frame(&r, fi, d);
-  bv_store_close(r.own); /* collective: every rank leaves the loop together */
+  for (int fi = 0; fi < o->doc.frames && rc == 0; fi++) {
+    if ((rc = frame_step(&r, fi, d)) == 0 && (rc = open_ahead(&r, fi, d)) == 0)
+      rc = one_frame(&r, fi, d);
+    ahead_done(&r);
+  }
+  free(r.ahead_ids);
+  bv_store_close(r.ahead); /* collective: every rank leaves the loop together */
+  bv_store_close(r.own);
   r.s = r.base;
   bv_progress_arm(0);
   if (rc == 0 && br_rank == 0) rc = finish(&r, nodes, d);

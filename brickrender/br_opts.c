@@ -116,6 +116,7 @@ static int set_verbose(br_opts *o, const char *v) { return (void)v, o->verbose =
 static int set_no_share(br_opts *o, const char *v) { return (void)v, o->no_share_node = 1, 0; }
 static int set_no_prefetch(br_opts *o, const char *v) { return (void)v, o->no_prefetch = 1, 0; }
 static int set_no_adopt(br_opts *o, const char *v) { return (void)v, o->no_adopt = 1, 0; }
+static int set_no_ahead(br_opts *o, const char *v) { return (void)v, o->no_ahead = 1, 0; }
 static int set_nothing(br_opts *o, const char *v) {
   return (void)o, (void)v, 0;
 } /* read before the rest */
@@ -150,6 +151,9 @@ static const struct run_flag {
     {"no-step-reuse", NULL, set_no_adopt,
      "--steps: every step's bricks fetched anew (default: a brick the next step stores once with "
      "this one's, unchanged, stays in the cache)"},
+    {"no-step-ahead", NULL, set_no_ahead,
+     "--steps: the next frame's step opened only when it comes (default: a frame ahead, its "
+     "changed bricks fetched while this frame renders)"},
     {"no-prefetch", NULL, set_no_prefetch,
      "fetch other ranks' bricks only when a ray needs them (default: a tile asks for all its "
      "remote bricks "

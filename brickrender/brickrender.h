@@ -18,7 +18,7 @@ typedef struct br_opts {
   int quiet, verbose, quality_flag;
   double net_timeout;
   bv_transport transport;
-  int no_share_node, no_prefetch, no_adopt;
+  int no_share_node, no_prefetch, no_adopt, no_ahead;
   int steps_on; /* --steps A:B: a time series, frame i at step A + (B - A) i / (frames - 1) */
   uint32_t steps_a, steps_b;
 } br_opts;

@@ -714,6 +714,28 @@ uint64_t bv_store_adopt(bv_store *dst, bv_store *src) {
   return n;
 }
 
+int bv_store_prefetch_changed(bv_store *next, bv_store *cur, uint64_t **ids, size_t *n) {
+  *ids = NULL, *n = 0;
+  if (next == NULL || cur == NULL || next == cur ||
+      bv_file_header(next->f)->nbricks != bv_file_header(cur->f)->nbricks)
+    return 0;
+  pthread_mutex_lock(&cur->lock);
+  uint64_t *v = malloc(sizeof *v * (size_t)(cur->cap > 0 ? cur->cap : 1));
+  size_t k = 0;
+  for (int i = 0; v != NULL && i < cur->cap; i++) {
+    const bv_slot *sl = &cur->slots[i];
+    if (sl->state != SLOT_READY || sl->id < 0) continue;
+    const bv_brick_entry *a = bv_file_entry(cur->f, (uint64_t)sl->id),
+                         *b = bv_file_entry(next->f, (uint64_t)sl->id);
+    if (!(b->flags & BV_BRICK_NO_PAYLOAD) &&
+        (a->offset != b->offset || a->stored_size != b->stored_size))
+      v[k++] = (uint64_t)sl->id;
+  }
+  pthread_mutex_unlock(&cur->lock);
+  *ids = v, *n = k;
+  return k ? bv_store_prefetch(next, v, k) : 0;
+}
+
 void bv_store_unreserve(bv_store *s, const uint64_t *ids, size_t n) {
   const uint64_t nb = bv_file_header(s->f)->nbricks;
   pthread_mutex_lock(&s->lock);

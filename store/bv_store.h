@@ -195,6 +195,13 @@ int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n);
  * goes. src and dst: stores of two steps of one file, same options. Local
  * (no rank waits for another). Returns the bricks taken over. */
 uint64_t bv_store_adopt(bv_store *dst, bv_store *src);
+/* While cur's step plays, the next step's changed bricks ahead: starts
+ * fetching (bv_store_prefetch) into next the bricks cur's cache holds whose
+ * payload next's file stores elsewhere (they changed), at level 0. Their
+ * ids go to *ids (malloc'd, *n of them; bv_store_unreserve them once the
+ * frame that needs them has rendered, then free). Local. Returns the
+ * fetches started. */
+int bv_store_prefetch_changed(bv_store *next, bv_store *cur, uint64_t **ids, size_t *n);
 /* Lets prefetched bricks that were never acquired be evicted again. */
 void bv_store_unreserve(bv_store *s, const uint64_t *ids, size_t n);
 

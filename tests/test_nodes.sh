@@ -11,7 +11,8 @@
 #           nodes; windows asked for across nodes fail at open, clearly;
 #   slices  brickrender --slice / --slice-plane across nodes (2 x 1, 2 x 2 ranks):
 #           each --float image equal to one rank's, bricks fetched between nodes;
-#           and a step of a store of time steps, as a picture and as a slice;
+#           and a step of a store of time steps, as a picture and as a slice, and
+#           the series played (--steps);
 #   faults  a node whose link goes down mid-rotation, and a rank killed
 #           mid-rotation: the job ends within 30 s on every node with a
 #           message naming the rank and node, no output file is left, and no
@@ -168,6 +169,16 @@ for sc in "--time 2" "--time 3 --lod auto --slice x=40"; do
     echo "FAIL: steps '$sc' on 2 nodes x 2 ranks"; cat "$W/log"; fails=$((fails + 1))
   fi
 done
+# The series played (--steps: unchanged bricks kept, the next step's fetched ahead): every
+# frame as one rank renders it.
+common=("$W/steps.bv" --width 64 --height 48 --tile 16 --steps 0:3 --frames 4 --no-share-node)
+"$BR" "${common[@]}" -o "$W/pref_%d.png" --quiet || exit 1
+same() { for i in 0 1 2 3; do cmp -s "$W/pref_$i.png" "$W/pout_$i.png" || return 1; done; }
+if on 2 2 "$BR" "${common[@]}" -o "$W/pout_%d.png" --quiet > "$W/log" 2>&1 && same; then
+  echo "ok: --steps 0:3 on 2 nodes x 2 ranks, every frame as one rank's"
+else
+  echo "FAIL: --steps 0:3 on 2 nodes x 2 ranks"; cat "$W/log"; fails=$((fails + 1))
+fi
 exit $fails
 EOF
   "$BT" gen blobs --dims 60x52x44 --steps 4 --brick 16 --quiet -o "$W/steps.bv" || exit 1

@@ -252,12 +252,14 @@ def test_series_render_steps(tmp_path, ranks):
 
 def test_step_change_keeps_unchanged_bricks(tmp_path):
     """Across a step change a rank keeps the bricks the next step stores once
-    with this one's (unchanged, referenced): fewer fetched, the same pictures."""
+    with this one's (unchanged, referenced): fewer fetched, the same pictures;
+    the next step opened a frame ahead (its changed bricks fetched early) or
+    not: the same pictures too."""
     bv = tmp_path / "g.bv"
     run(BT, "gen", "blobs", "--dims", "64x64x64", "--steps", 6, "--brick", 16, "--levels", 1,
         "--codec", "zstd", "--quiet", "-o", bv)
     fetched, pics = {}, {}
-    for name, extra in (("reuse", []), ("anew", ["--no-step-reuse"])):
+    for name, extra in (("reuse", []), ("no-ahead", ["--no-step-ahead"]), ("anew", ["--no-step-reuse"])):
         out = tmp_path / name
         out.mkdir()
         run(MPIEXEC, "-n", 2, BR, bv, "--steps", "0:5", "--frames", 6, "--width", 48, "--height", 40,
@@ -265,7 +267,7 @@ def test_step_change_keeps_unchanged_bricks(tmp_path):
         frames = json.loads((out / "st.json").read_text())["frames"]
         fetched[name] = sum(r["remote_fetches"] for f in frames[1:] for r in f["ranks"])
         pics[name] = [(out / f"f_{i}.png").read_bytes() for i in range(6)]
-    assert pics["reuse"] == pics["anew"]
+    assert pics["reuse"] == pics["anew"] == pics["no-ahead"]
     assert fetched["anew"] > 0 and fetched["reuse"] < 0.8 * fetched["anew"], fetched
 
 
