@@ -277,6 +277,53 @@ static void hist_constant(const build *b, double v, uint64_t count, uint64_t *hi
   }
 }
 
+/* Brick id's payload in w->buf (its entry's checksum set): compressed where
+ * it shrinks, written at its planned offset (codec none) or to the spill file. */
+static void store_payload(worker *w, uint64_t id, uint64_t planned) {
+  build *b = w->b;
+  brick_rec *r = &b->recs[id];
+  bv_brick_entry *e = &r->e;
+  const unsigned ts = b->ts;
+  const unsigned char *out = w->buf;
+  size_t stored = b->brick_bytes;
+  e->codec = BV_CODEC_NONE;
+  if (b->p->codec != BV_CODEC_NONE) {
+    size_t csize = 0;
+    int rc = bv_codec_compress(b->p->codec, b->level, ts, w->buf, b->brick_bytes, w->cbuf, w->cap,
+                               &csize);
+    if (rc != 0) {
+      bv_diag d;
+      bv_diag_set(&d, rc, "%s: brick %llu: %s compression failed", b->out_path,
+                  (unsigned long long)id, bv_codec_name(b->p->codec));
+      set_error(b, &d);
+      return;
+    }
+    /* A payload that does not shrink is stored raw, so it can be mapped. */
+    if (csize < b->brick_bytes) {
+      out = w->cbuf;
+      stored = csize;
+      e->codec = b->p->codec;
+    }
+  }
+  e->stored_size = stored;
+  if (b->direct) {
+    e->offset = planned;
+    if (bv_pwrite_full(b->out_fd, out, stored, planned) != 0) {
+      bv_diag d;
+      bv_diag_set(&d, BV_EIO, "%s: write failed: %s", b->out_path, strerror(errno));
+      set_error(b, &d);
+    }
+    return;
+  }
+  r->spill_off = atomic_fetch_add(&b->spill_end, (uint64_t)stored);
+  if (bv_pwrite_full(b->spill_fd, out, stored, r->spill_off) != 0) {
+    bv_diag d;
+    bv_diag_set(&d, BV_EIO, "%s: write to temporary spill file failed: %s", b->out_path,
+                strerror(errno));
+    set_error(b, &d);
+  }
+}
+
 static void process_brick(worker *w, uint32_t bx, uint32_t by) {
   build *b = w->b;
   const uint32_t bz = b->bz;
@@ -327,44 +374,7 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
     brick_stats(w, w->buf, valid, &e->vmin, &e->vmax);
   }
   e->checksum = bv__hash(w->buf, b->brick_bytes);
-  const unsigned char *out = w->buf;
-  size_t stored = b->brick_bytes;
-  e->codec = BV_CODEC_NONE;
-  if (b->p->codec != BV_CODEC_NONE) {
-    size_t csize = 0;
-    int rc = bv_codec_compress(b->p->codec, b->level, ts, w->buf, b->brick_bytes, w->cbuf, w->cap,
-                               &csize);
-    if (rc != 0) {
-      bv_diag d;
-      bv_diag_set(&d, rc, "%s: brick %llu: %s compression failed", b->out_path,
-                  (unsigned long long)id, bv_codec_name(b->p->codec));
-      set_error(b, &d);
-      return;
-    }
-    /* A payload that does not shrink is stored raw, so it can be mapped. */
-    if (csize < b->brick_bytes) {
-      out = w->cbuf;
-      stored = csize;
-      e->codec = b->p->codec;
-    }
-  }
-  e->stored_size = stored;
-  if (b->direct) {
-    e->offset = planned;
-    if (bv_pwrite_full(b->out_fd, out, stored, planned) != 0) {
-      bv_diag d;
-      bv_diag_set(&d, BV_EIO, "%s: write failed: %s", b->out_path, strerror(errno));
-      set_error(b, &d);
-    }
-    return;
-  }
-  r->spill_off = atomic_fetch_add(&b->spill_end, (uint64_t)stored);
-  if (bv_pwrite_full(b->spill_fd, out, stored, r->spill_off) != 0) {
-    bv_diag d;
-    bv_diag_set(&d, BV_EIO, "%s: write to temporary spill file failed: %s", b->out_path,
-                strerror(errno));
-    set_error(b, &d);
-  }
+  store_payload(w, id, planned);
 }
 
 /* Voxels [lo, hi) along one axis of n that bricks [c0, c1) of edge B cover
