@@ -228,7 +228,8 @@ static uint64_t imagej_count(const char *desc, const char *key) {
 }
 
 /* An ImageJ hyperstack of one file (frames=T > 1): T time steps of slices=Z
- * pages each, in ImageJ's order (z within t); one channel only. */
+ * pages each, in ImageJ's order (z within t); one channel only. (Pages that
+ * ImageJ calls channels, without frames, stay slices, as before.) */
 static int imagej_frames(tiff_src *t, const bv_source_opts *o, bv_source_info *i, bv_diag *d) {
   TIFF *tif = tiff_open_file(t->files[0]);
   char *desc = NULL;
@@ -237,7 +238,7 @@ static int imagej_frames(tiff_src *t, const bv_source_opts *o, bv_source_info *i
       strncmp(desc, "ImageJ=", 7) == 0) {
     const uint64_t frames = imagej_count(desc, "frames"), slices = imagej_count(desc, "slices"),
                    channels = imagej_count(desc, "channels"), pages = t->first[1];
-    if (channels > 1)
+    if (channels > 1 && frames > 1)
       rc = bv_diag_set(d, BV_EUNSUPPORTED,
                        "%s: an ImageJ hyperstack of %" PRIu64 " channels: brickvol reads one",
                        t->files[0], channels);
