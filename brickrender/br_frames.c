@@ -26,7 +26,8 @@ typedef struct run {
   bv_store *ahead;          /* --steps: the next frame's store, opened a frame ahead */
   uint64_t *ahead_ids;      /* the bricks fetched into it ahead, reserved until that frame */
   size_t ahead_n;
-  const bv_store *ahead_of; /* the store they were fetched into */
+  uint64_t *used_ids; /* those of the frame's store (s), once it was the one ahead */
+  size_t used_n;
   int size;
   float *img, *values; /* values: a slice's, for --float */
   cJSON *js, *frames;
@@ -198,17 +199,16 @@ static int open_ahead(run *r, int fi, bv_diag *d) {
   if (want == bv_store_step(r->s) || want == bv_store_step(r->base)) return 0;
   int rc = bv_store_open_step(r->base, want, &r->ahead, d);
   if (rc == 0) bv_store_prefetch_changed(r->ahead, r->s, &r->ahead_ids, &r->ahead_n);
-  r->ahead_of = r->ahead;
   return rc; /* agreed inside the open */
 }
 
 /* After the frame that used them: the bricks fetched ahead may go. */
 static void ahead_done(run *r) {
-  if (r->ahead_ids == NULL || r->ahead_of != r->s) return;
-  bv_store_unreserve(r->s, r->ahead_ids, r->ahead_n);
-  free(r->ahead_ids);
-  r->ahead_ids = NULL;
-  r->ahead_n = 0;
+  if (r->used_ids == NULL) return;
+  bv_store_unreserve(r->s, r->used_ids, r->used_n);
+  free(r->used_ids);
+  r->used_ids = NULL;
+  r->used_n = 0;
 }
 
 /* --steps A:B: frame fi's step, its store opened on every rank (with
@@ -223,6 +223,9 @@ static int frame_step(run *r, int fi, bv_diag *d) {
   if (r->ahead && bv_store_step(r->ahead) == want) {
     next = r->ahead;
     r->ahead = NULL;
+    free(r->used_ids); /* (the previous frame's, unreserved after it) */
+    r->used_ids = r->ahead_ids, r->used_n = r->ahead_n;
+    r->ahead_ids = NULL, r->ahead_n = 0;
   } else if (want != bv_store_step(r->base)) {
     rc = bv_store_open_step(r->base, want, &next, d);
   }
@@ -234,7 +237,7 @@ static int frame_step(run *r, int fi, bv_diag *d) {
 }
 
 int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_diag *d) {
-  run r = {o, s, s, NULL, NULL, NULL, 0, NULL, size, NULL, NULL, NULL, NULL, NULL, 0};
+  run r = {o, s, s, NULL, NULL, NULL, 0, NULL, 0, size, NULL, NULL, NULL, NULL, NULL, 0};
   int rc = 0;
   if (br_rank == 0) {
     r.img = malloc((size_t)o->doc.sc.width * o->doc.sc.height * 4 * sizeof(float));
@@ -255,6 +258,7 @@ int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_di
     ahead_done(&r);
   }
   free(r.ahead_ids);
+  free(r.used_ids);
   bv_store_close(r.ahead); /* collective: every rank leaves the loop together */
   bv_store_close(r.own);
   r.s = r.base;
