@@ -170,8 +170,10 @@ for sc in "--time 2" "--time 3 --lod auto --slice x=40"; do
   fi
 done
 # The series played (--steps: unchanged bricks kept, the next step's fetched ahead): every
-# frame as one rank renders it.
-common=("$W/steps.bv" --width 64 --height 48 --tile 16 --steps 0:3 --frames 4 --no-share-node)
+# frame as one rank renders it. (A step change opens the step's store on every rank; across
+# simulated nodes some frames then take seconds, so the watchdog gets a minute here.)
+common=("$W/steps.bv" --width 64 --height 48 --tile 16 --steps 0:3 --frames 4 --no-share-node
+        --net-timeout 60)
 "$BR" "${common[@]}" -o "$W/pref_%d.png" --quiet || exit 1
 same() { for i in 0 1 2 3; do cmp -s "$W/pref_$i.png" "$W/pout_$i.png" || return 1; done; }
 if on 2 2 "$BR" "${common[@]}" -o "$W/pout_%d.png" --quiet > "$W/log" 2>&1 && same; then
