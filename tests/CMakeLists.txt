@@ -221,10 +221,12 @@ foreach(part mpi cli slices faults viewer slurm)
   # layouts are 2 nodes of 1 rank and 2 nodes of 2 ranks (the cli part: 2
   # nodes of 2 ranks, which crosses the network and shares a node); the
   # Release pass runs all of them.
-  set(bv_nodes_env "${BV_MPI_ENV};MPIEXEC=${MPIEXEC_EXECUTABLE}")
+  # The pictures' runs give the watchdog 30 s: across simulated nodes on 2
+  # cores some frames take seconds (bench/RESULTS.md); the faults part
+  # checks the watchdog itself with its own limits.
+  set(bv_nodes_env "${BV_MPI_ENV};MPIEXEC=${MPIEXEC_EXECUTABLE};NET_TIMEOUT=30")
   if(BV_ENABLE_ASAN)
-    # the watchdog's limit scaled as the sanitizers slow every rank
-    list(APPEND bv_nodes_env "NODES_CONFIGS=2,1 2,2" "CLI_CONFIGS=2,2" "NET_TIMEOUT=30")
+    list(APPEND bv_nodes_env "NODES_CONFIGS=2,1 2,2" "CLI_CONFIGS=2,2")
   endif()
   set_tests_properties(test_nodes_${part} PROPERTIES TIMEOUT 400 PROCESSORS 2 SKIP_RETURN_CODE 77
     RESOURCE_LOCK simnodes ENVIRONMENT "${bv_nodes_env}")
