@@ -673,6 +673,12 @@ int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n) {
   return started;
 }
 
+/* Whether two steps' entries of a brick name the same payload (a brick the
+ * later step kept, stored once and referenced). */
+static int same_payload(const bv_brick_entry *a, const bv_brick_entry *b) {
+  return a->offset == b->offset && a->stored_size == b->stored_size;
+}
+
 /* dst's slot for brick id, holding a copy of src's decoded sl (both locks held). */
 static int adopt_one(bv_store *dst, uint64_t id, const bv_slot *sl) {
   const int si = get_slot(dst, 0);
@@ -701,8 +707,7 @@ uint64_t bv_store_adopt(bv_store *dst, bv_store *src) {
       if (sl->state != SLOT_READY || sl->id < 0 || sl->data == NULL) continue;
       const uint64_t id = (uint64_t)sl->id;
       const bv_brick_entry *a = bv_file_entry(src->f, id), *b = bv_file_entry(dst->f, id);
-      if ((b->flags & BV_BRICK_NO_PAYLOAD) || a->offset != b->offset ||
-          a->stored_size != b->stored_size || dst->slot_of[id] >= 0)
+      if ((b->flags & BV_BRICK_NO_PAYLOAD) || !same_payload(a, b) || dst->slot_of[id] >= 0)
         continue;
       if (!adopt_one(dst, id, sl)) break; /* dst's budget is full */
       n++;
@@ -727,9 +732,7 @@ int bv_store_prefetch_changed(bv_store *next, bv_store *cur, uint64_t **ids, siz
     if (sl->state != SLOT_READY || sl->id < 0) continue;
     const bv_brick_entry *a = bv_file_entry(cur->f, (uint64_t)sl->id),
                          *b = bv_file_entry(next->f, (uint64_t)sl->id);
-    if (!(b->flags & BV_BRICK_NO_PAYLOAD) &&
-        (a->offset != b->offset || a->stored_size != b->stored_size))
-      v[k++] = (uint64_t)sl->id;
+    if (!(b->flags & BV_BRICK_NO_PAYLOAD) && !same_payload(a, b)) v[k++] = (uint64_t)sl->id;
   }
   pthread_mutex_unlock(&cur->lock);
   *ids = v, *n = k;

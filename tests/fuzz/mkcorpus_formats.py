@@ -121,6 +121,14 @@ def main():
     put("corpus", "tiff", "f32-bigtiff.in", via_file(".tif", lambda p: tifffile.imwrite(p, vol((2, 5, 6), np.float32), bigtiff=True, photometric="minisblack")))
     put("corpus", "tiff", "i16-imagej.in", via_file(".tif", lambda p: tifffile.imwrite(
         p, vol((2, 5, 6), np.int16), imagej=True, metadata={"spacing": 2.5})))
+    lapse = via_file(".tif", lambda p: tifffile.imwrite(  # a time-lapse: 2 frames of 3 slices
+        p, vol((2, 3, 5, 6), np.uint8), imagej=True, metadata={"axes": "TZYX"}))
+    put("corpus", "tiff", "u8-imagej-frames.in", lapse)
+    bad("tiff", "imagej-frames-lie.in", lapse.replace(b"frames=2", b"frames=3"), "BV_EFORMAT",
+        "the ImageJ description says 3 frames")
+    bad("tiff", "imagej-channels.in", via_file(".tif", lambda p: tifffile.imwrite(
+        p, vol((2, 2, 2, 5, 6), np.uint8), imagej=True, metadata={"axes": "TZCYX"})),
+        "BV_EUNSUPPORTED", "2 channels")
     t = via_file(".tif", lambda p: tifffile.imwrite(p, vol((3, 32, 32), np.uint16), photometric="minisblack"))
     bad("tiff", "cut.in", t[:400], "BV_EFORMAT", "strip 0 unreadable")
     bad("tiff", "rgb.in", via_file(".tif", lambda p: tifffile.imwrite(p, np.zeros((4, 4, 3), np.uint8), photometric="rgb")),
