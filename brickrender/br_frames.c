@@ -24,6 +24,8 @@ typedef struct run {
   const br_opts *o;
   bv_store *s, *base, *own; /* the frame's store; brickrender's; one of another step (--steps) */
   bv_store *ahead;          /* --steps: the next frame's store, opened a frame ahead */
+  bv_store *pair;           /* a time between two steps: the later step's store */
+  bv_store *blend;          /* the frame's blend of s and pair (between two steps) */
   uint64_t *ahead_ids;      /* the bricks fetched into it ahead, reserved until that frame */
   size_t ahead_n;
   uint64_t *used_ids; /* those of the frame's store (s), once it was the one ahead */
@@ -86,7 +88,7 @@ static void frame_json(run *r, int fi, const bv_frame_stats *st) {
   cJSON *jf = cJSON_CreateObject(), *jr = cJSON_AddArrayToObject(jf, "ranks");
   cJSON_AddNumberToObject(jf, "frame", fi);
   cJSON_AddNumberToObject(jf, "azimuth", r->o->doc.azimuth + fi * r->o->doc.rotate);
-  cJSON_AddNumberToObject(jf, "time", bv_store_step(r->s));
+  cJSON_AddNumberToObject(jf, "time", bv_store_time(r->blend ? r->blend : r->s));
   cJSON_AddNumberToObject(jf, "rays", (double)st->rays);
   cJSON_AddNumberToObject(jf, "bricks_visible", (double)st->bricks_visible);
   cJSON_AddNumberToObject(jf, "bricks_skipped", (double)st->bricks_skipped);
@@ -108,17 +110,18 @@ static void frame_json(run *r, int fi, const bv_frame_stats *st) {
 
 /* Renders frame fi and gathers its figures; rank 0 writes it. Collective. */
 static int one_frame(run *r, int fi, bv_diag *d) {
-  const bv_header *h = bv_file_header(bv_store_file(r->s));
+  bv_store *fs = r->blend ? r->blend : r->s;
+  const bv_header *h = bv_file_header(bv_store_file(fs));
   bv_frame_stats st;
   int rc;
   if (r->o->doc.sc.slice.on) {
     bv_slice_view view; /* in level 0's voxels, whichever level the store serves */
-    bv_scene_doc_slice_view(&r->o->doc, bv_file_header(bv_store_base(r->s)), &view);
-    rc = bv_render_slice(r->s, &r->o->doc.sc, &view, r->img, r->values, &st, d);
+    bv_scene_doc_slice_view(&r->o->doc, bv_file_header(bv_store_base(fs)), &view);
+    rc = bv_render_slice(fs, &r->o->doc.sc, &view, r->img, r->values, &st, d);
   } else {
     bv_camera cam;
     bv_scene_doc_camera(&r->o->doc, h, fi, &cam);
-    rc = bv_render_frame(r->s, &r->o->doc.sc, &cam, r->img, NULL, &st, d);
+    rc = bv_render_frame(fs, &r->o->doc.sc, &cam, r->img, NULL, &st, d);
   }
   if (rc != 0) return rc;
   r->total += st.render_s;
@@ -183,12 +186,15 @@ static int finish(run *r, br_node *nodes, bv_diag *d) {
   return rc;
 }
 
-/* --steps A:B: frame fi's step. */
-static uint32_t step_of(const br_opts *o, int fi) {
-  const uint32_t n = (uint32_t)o->doc.frames, span = o->steps_b - o->steps_a;
-  return o->steps_a +
-         (n > 1 ? (uint32_t)(((uint64_t)span * (uint32_t)fi + (n - 1) / 2) / (n - 1)) : 0);
+/* Frame fi's time: --time, or with --steps A:B, A + (B - A) fi / (frames - 1). */
+static double time_of(const br_opts *o, int fi) {
+  if (!o->steps_on) return o->doc.sc.time;
+  const int n = o->doc.frames;
+  return o->steps_a + (n > 1 ? (double)(o->steps_b - o->steps_a) * fi / (n - 1) : 0);
 }
+
+/* The step frame fi's time lies in (the earlier of two it blends). */
+static uint32_t step_of(const br_opts *o, int fi) { return (uint32_t)floor(time_of(o, fi)); }
 
 /* Before frame fi renders: the next frame's store, when its step is another
  * (collective), with the bricks that changed fetched ahead while fi renders. */
@@ -196,7 +202,9 @@ static int open_ahead(run *r, int fi, bv_diag *d) {
   const br_opts *o = r->o;
   if (!o->steps_on || o->no_adopt || o->no_ahead || fi + 1 >= o->doc.frames || r->ahead) return 0;
   const uint32_t want = step_of(o, fi + 1);
-  if (want == bv_store_step(r->s) || want == bv_store_step(r->base)) return 0;
+  if (want == bv_store_step(r->s) || want == bv_store_step(r->base) ||
+      (r->pair && want == bv_store_step(r->pair)))
+    return 0;
   int rc = bv_store_open_step(r->base, want, &r->ahead, d);
   if (rc == 0) bv_store_prefetch_changed(r->ahead, r->s, &r->ahead_ids, &r->ahead_n);
   return rc; /* agreed inside the open */
@@ -211,11 +219,11 @@ static void ahead_done(run *r) {
   r->used_n = 0;
 }
 
-/* --steps A:B: frame fi's step, its store opened on every rank (with
- * brickrender's options) unless it is the one open, or the one opened ahead. */
+/* Frame fi's step's store, opened on every rank (with brickrender's
+ * options) unless it is the one open, the one opened ahead or the later
+ * step of the last frame's blend. */
 static int frame_step(run *r, int fi, bv_diag *d) {
   const br_opts *o = r->o;
-  if (!o->steps_on) return 0;
   const uint32_t want = step_of(o, fi);
   if (want == bv_store_step(r->s)) return 0;
   bv_store *next = r->base;
@@ -226,6 +234,9 @@ static int frame_step(run *r, int fi, bv_diag *d) {
     free(r->used_ids); /* (the previous frame's, unreserved after it) */
     r->used_ids = r->ahead_ids, r->used_n = r->ahead_n;
     r->ahead_ids = NULL, r->ahead_n = 0;
+  } else if (r->pair && bv_store_step(r->pair) == want) {
+    next = r->pair;
+    r->pair = NULL;
   } else if (want != bv_store_step(r->base)) {
     rc = bv_store_open_step(r->base, want, &next, d);
   }
@@ -236,8 +247,26 @@ static int frame_step(run *r, int fi, bv_diag *d) {
   return rc; /* agreed inside the open */
 }
 
+/* Frame fi at a time between two steps: the later step's store (kept while
+ * frames need it, with the bricks it shares with the earlier one taken
+ * over) and the frame's blend of the two (local). Collective. */
+static int frame_blend(run *r, int fi, bv_diag *d) {
+  const double t = time_of(r->o, fi);
+  const uint32_t s0 = bv_store_step(r->s);
+  if (t == (double)s0) return 0;
+  int rc = 0;
+  if (r->pair == NULL || bv_store_step(r->pair) != s0 + 1) {
+    bv_store_close(r->pair); /* collective, as every rank's frames are the same */
+    r->pair = NULL;
+    if ((rc = bv_store_open_step(r->base, s0 + 1, &r->pair, d)) != 0) return rc;
+    if (!r->o->no_adopt) bv_store_adopt(r->pair, r->s);
+  }
+  rc = bv_store_open_blend(r->s, r->pair, t - s0, &r->blend, d);
+  return bv_mpi_agree(MPI_COMM_WORLD, rc, d);
+}
+
 int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_diag *d) {
-  run r = {o, s, s, NULL, NULL, NULL, 0, NULL, 0, size, NULL, NULL, NULL, NULL, NULL, 0};
+  run r = {.o = o, .s = s, .base = s, .size = size};
   int rc = 0;
   if (br_rank == 0) {
     r.img = malloc((size_t)o->doc.sc.width * o->doc.sc.height * 4 * sizeof(float));
@@ -253,13 +282,17 @@ int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_di
   rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d);
   bv_progress_arm(1);
   for (int fi = 0; fi < o->doc.frames && rc == 0; fi++) {
-    if ((rc = frame_step(&r, fi, d)) == 0 && (rc = open_ahead(&r, fi, d)) == 0)
+    if ((rc = frame_step(&r, fi, d)) == 0 && (rc = frame_blend(&r, fi, d)) == 0 &&
+        (rc = open_ahead(&r, fi, d)) == 0)
       rc = one_frame(&r, fi, d);
+    bv_store_close(r.blend); /* local */
+    r.blend = NULL;
     ahead_done(&r);
   }
   free(r.ahead_ids);
   free(r.used_ids);
-  bv_store_close(r.ahead); /* collective: every rank leaves the loop together */
+  bv_store_close(r.pair); /* collective: every rank leaves the loop together */
+  bv_store_close(r.ahead);
   bv_store_close(r.own);
   r.s = r.base;
   bv_progress_arm(0);

@@ -133,8 +133,8 @@ static const struct run_flag {
     {"stats", "FILE", set_stats, "per-frame, per-rank statistics as JSON"},
     {"steps", "A:B", set_steps,
      "a store of time steps: the frames (--frames, default B - A + 1) go through steps A to B, "
-     "evenly, one picture each (a printf pattern in -o numbers them); with --rotate the camera "
-     "turns too"},
+     "evenly, one picture each (a printf pattern in -o numbers them), a frame between two steps "
+     "blending them as --time does; with --rotate the camera turns too"},
     {"float", "FILE", set_float, "premultiplied RGBA float32 image (.npy)"},
     {"transport", "T", set_transport,
      "auto (default) | rma | rr: how bricks, tiles and the image travel between ranks; rma: "

@@ -306,12 +306,9 @@ void bv_scene_defaults(bv_scene *sc) {
 int bv_scene_doc_resolve(bv_scene_doc *doc, const bv_header *h, uint32_t steps, bv_diag *d) {
   if (steps <= 1 && doc->sc.time != 0)
     return bv_diag_set(d, BV_EINVAL, "time %g: the store holds one time step (0)", doc->sc.time);
-  if (doc->sc.time >= steps)
+  if (doc->sc.time > steps - 1)
     return bv_diag_set(d, BV_EINVAL, "time %g: the store holds time steps 0 .. %u", doc->sc.time,
                        steps - 1);
-  if (doc->sc.time != floor(doc->sc.time))
-    return bv_diag_set(d, BV_EINVAL, "time %g: a whole step (blending two steps is not rendered)",
-                       doc->sc.time);
   if (doc->sc.tf.ncolor == 0) bv_tf_default(h, &doc->sc.tf);
   if (!doc->mode_set && (h->flags & BV_HDR_LEVEL_SET)) doc->sc.mode = BV_MODE_ISO;
   if (!doc->iso_set) doc->sc.iso = (h->flags & BV_HDR_LEVEL_SET) ? 0.0 : 0.5 * (h->vmin + h->vmax);

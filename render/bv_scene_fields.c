@@ -555,7 +555,7 @@ const bv_field bv__scene_fields[] = {
 {"opacity_unit", NUM, 0, 1e300, 0, NULL, DBL, S(opacity_unit), NULL, "opacity-unit", NULL, "U", ALL, CHANGED, NULL, "the length opacity is per (world units; default: level 0's smallest voxel spacing)"},
 {"lod", INT, 0, 15, 0, lod_names, I, D(lod), "auto", "lod", NULL, "auto|N", RUN, CHANGED, NULL, "levels of detail of a file with levels (bricktool build --levels): auto samples each brick at the coarsest level whose voxel spans at most --lod-pixels pixels; N: level N throughout. Opacity stays per level 0's voxel"},
 {"lod_pixels", NUM, 0, 1e6, 0, NULL, DBL, S(lod_pixels), "1", "lod-pixels", NULL, "P", ALL, CHANGED, NULL, "levels chosen per brick: the largest projected voxel in pixels (0: level 0 throughout)"},
-{"time", NUM, 0, 1e6, 0, NULL, DBL, S(time), "0", "time", NULL, "T", ALL, CHANGED, NULL, "the time step rendered, counted from 0 (a store of one volume has step 0 alone)"},
+{"time", NUM, 0, 1e6, 0, NULL, DBL, S(time), "0", "time", NULL, "T", ALL, CHANGED, NULL, "the time rendered, in steps from 0; a fraction blends the two steps around it, sample by sample (a store of one volume has step 0 alone)"},
 {"slice", ANY, 0, 0, 0, NULL, NONE, 0, NULL, "slice", NULL, "x=|y=|z=POS", RUN, ALWAYS, &slice_ops, "render a slice instead of a 3-D view: the plane at POS along an axis (voxels of level 0; world units with --slice-world)"},
 {"slice_world", BOOL, 0, 0, 0, NULL, I, S(slice.world), "false", "slice-world", "true", NULL, RUN, CHANGED, NULL, "--slice's position in world units"},
 {"slice_plane", ANY, 4, 0, 0, NULL, NONE, S(slice.plane), NULL, "slice-plane", NULL, "nx,ny,nz,d", RUN, ALWAYS, &plane_ops, "render an oblique slice: the plane n.p = d (voxel coordinates of level 0)"},

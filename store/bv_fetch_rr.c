@@ -127,6 +127,7 @@ static void rr_fini(bv_store *s) {
 const bv_fetch_ops bv__fetch_rr_ops = {"request-reply", rr_init, rr_start, rr_wait, rr_fini};
 
 int bv_store_silent_rank(bv_store *s, double timeout_s) {
+  if (s->blend_a) return bv_store_silent_rank(s->blend_a, timeout_s);
   if (!s->rr_on || s->size < 2) return -1;
   const int n = s->size;
   MPI_Request *rq = malloc(sizeof *rq * 2 * (size_t)n);

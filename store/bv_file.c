@@ -120,6 +120,89 @@ void bv_file_close(bv_file *f) {
   free(f);
 }
 
+/* Brick id of a time between two steps: a constant brick where both are
+ * constant (EMPTY only if both are: the background), else a payload whose
+ * range is the union of theirs, which holds every blend of their values. */
+static bv_brick_entry blend_entry(const bv_brick_entry *a, const bv_brick_entry *b, float w,
+                                  size_t bytes) {
+  bv_brick_entry e;
+  memset(&e, 0, sizeof e);
+  e.raw_size = bytes;
+  e.codec = BV_CODEC_NONE;
+  e.flags = (a->flags | b->flags) & (BV_BRICK_PARTIAL_X | BV_BRICK_PARTIAL_Y |
+                                     BV_BRICK_PARTIAL_Z | BV_BRICK_MISSING);
+  if ((a->flags & BV_BRICK_NO_PAYLOAD) && (b->flags & BV_BRICK_NO_PAYLOAD)) {
+    const float va = (float)a->value, vb = (float)b->value;
+    e.value = (double)(va + w * (vb - va)); /* as bv_store blends a voxel */
+    e.flags |= (a->flags & b->flags & BV_BRICK_EMPTY) ? BV_BRICK_EMPTY : BV_BRICK_HOMOGENEOUS;
+    e.vmin = e.vmax = e.value;
+    return e;
+  }
+  e.vmin = fmin(a->vmin, b->vmin); /* (fmin: a brick of missing values has a NaN range) */
+  e.vmax = fmax(a->vmax, b->vmax);
+  return e;
+}
+
+/* One level of the blend: a's geometry, f32 voxels, the tables combined. */
+static int blend_level(const bv_file *a, const bv_file *b, float w, const char *suffix,
+                       bv_file **out) {
+  bv_file *g = calloc(1, sizeof *g);
+  if (g == NULL) return BV_ENOMEM;
+  *out = g;
+  g->fd = -1;
+  g->h = a->h;
+  g->h.type = BV_TYPE_F32;
+  g->h.codec = BV_CODEC_NONE;
+  g->h.vmin = fmin(a->h.vmin, b->h.vmin);
+  g->h.vmax = fmax(a->h.vmax, b->h.vmax);
+  g->h.missing = a->h.missing > b->h.missing ? a->h.missing : b->h.missing;
+  g->h.flags |= b->h.flags & BV_HDR_MISSING;
+  const uint64_t e3 = (uint64_t)(a->h.brick + 2 * BV_GHOST);
+  g->brick_bytes = (size_t)(e3 * e3 * e3 * sizeof(float));
+  const uint64_t n = a->h.nbricks, nodes = bv_pyramid_nodes(a->h.grid);
+  g->path = malloc(strlen(a->path) + strlen(suffix) + 1);
+  g->entries = malloc(sizeof *g->entries * (n ? n : 1));
+  g->morton = malloc(sizeof *g->morton * (n ? n : 1));
+  g->pyramid = malloc(sizeof *g->pyramid * nodes);
+  g->level_start = malloc(sizeof *g->level_start * a->h.pyramid_levels);
+  if (!g->path || !g->entries || !g->morton || !g->pyramid || !g->level_start) return BV_ENOMEM;
+  strcat(strcpy(g->path, a->path), suffix);
+  memcpy(g->morton, a->morton, sizeof *g->morton * n);
+  memcpy(g->level_start, a->level_start, sizeof *g->level_start * a->h.pyramid_levels);
+  for (uint64_t i = 0; i < nodes; i++) {
+    g->pyramid[i].vmin = fmin(a->pyramid[i].vmin, b->pyramid[i].vmin);
+    g->pyramid[i].vmax = fmax(a->pyramid[i].vmax, b->pyramid[i].vmax);
+  }
+  for (uint64_t i = 0; i < n; i++)
+    g->entries[i] = blend_entry(&a->entries[i], &b->entries[i], w, g->brick_bytes);
+  return 0;
+}
+
+int bv_file_blend(const bv_file *a, const bv_file *b, double w, bv_file **out, bv_diag *d) {
+  *out = NULL;
+  if (a->h.nbricks != b->h.nbricks || a->h.brick != b->h.brick ||
+      bv_file_levels(a) != bv_file_levels(b) || !(w > 0 && w < 1))
+    return bv_diag_set(d, BV_EINVAL, "%s: cannot blend it with %s at %g: not two steps of one file",
+                       a->path, b->path, w);
+  char suffix[64];
+  snprintf(suffix, sizeof suffix, " (blended %.6g of the way to the next step)", w);
+  bv_file *g = NULL;
+  int rc = blend_level(a, b, (float)w, suffix, &g);
+  if (rc == 0) g->nlevels = bv_file_levels(a);
+  for (uint32_t l = 1; rc == 0 && l < g->nlevels; l++) {
+    char ls[96];
+    snprintf(ls, sizeof ls, "%s (level %u)", suffix, l);
+    rc = blend_level(bv_file_level(a, l), bv_file_level(b, l), (float)w, ls, &g->lv[l]);
+  }
+  if (rc != 0) {
+    bv_file_close(g);
+    return bv_diag_set(d, rc, "%s: out of memory for a blend of two steps", a->path);
+  }
+  g->lv[0] = g;
+  *out = g;
+  return 0;
+}
+
 static uint64_t align_up(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
 
 /* Checks the decoded header against itself and the file size. */

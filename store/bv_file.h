@@ -45,6 +45,14 @@ const bv_file *bv_file_level(const bv_file *f, uint32_t l);
  * messages; it lives as long as f. Call on level 0 of step 0. */
 uint32_t bv_file_steps(const bv_file *f);
 const bv_file *bv_file_step(const bv_file *f, uint32_t t);
+/* A time w (0 < w < 1) of the way from step a to step b (each a step's
+ * level 0, of one file): a bv_file in memory, without payloads, with a's
+ * grid and frame and f32 voxels, whose bricks bv_store_open_blend makes as
+ * a + w (b - a), voxel by voxel. Its tables combine theirs: a brick
+ * constant in both is constant (EMPTY where both are), any other holds the
+ * union of their ranges, as do the pyramid and the value range; its levels
+ * combine theirs the same way. Close with bv_file_close. */
+int bv_file_blend(const bv_file *a, const bv_file *b, double w, bv_file **out, bv_diag *d);
 /* Bricks of f (a step's level) whose payload is a reference to one stored
  * earlier in the file (0 in step 0 and in versions 1 and 2). */
 uint64_t bv_file_references(const bv_file *f);

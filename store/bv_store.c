@@ -41,11 +41,15 @@ const char *bv_transport_name(bv_transport t) {
                                   : "?";
 }
 int bv_store_owner(const bv_store *s, uint64_t id) { return s->owner[id]; }
-int bv_store_mapped(const bv_store *s, uint64_t id) { return s->near[s->owner[id]]; }
+int bv_store_mapped(const bv_store *s, uint64_t id) {
+  if (s->blend_a) return bv_store_mapped(s->blend_a, id) && bv_store_mapped(s->blend_b, id);
+  return s->near[s->owner[id]];
+}
 int bv_store_shares_node(const bv_store *s) { return s->opt.share_node; }
 
 void bv_store_local(const bv_store *s, uint64_t *first, uint64_t *last, uint64_t *map_off,
                     uint64_t *map_len) {
+  if (s->blend_a) s = s->blend_a;
   if (first) *first = s->first[s->rank];
   if (last) *last = s->first[s->rank + 1];
   if (map_off) *map_off = s->map_start[s->rank];
@@ -101,7 +105,7 @@ static int assign_owners(bv_store *s) {
   return 0;
 }
 
-static void free_store(bv_store *s) {
+void bv__store_free(bv_store *s) {
   if (s->map_base) munmap(s->map_base, s->map_bytes);
   if (s->slots) {
     for (int i = 0; i < s->cap; i++) {
@@ -118,9 +122,10 @@ static void free_store(bv_store *s) {
   free(s->map_start);
   free(s->map_len);
   if (!s->base_shared) bv_file_close(s->top);
+  bv_file_close(s->blend_file);
   pthread_mutex_destroy(&s->lock);
   pthread_cond_destroy(&s->cond);
-  MPI_Comm_free(&s->comm);
+  if (s->blend_a == NULL) MPI_Comm_free(&s->comm); /* (a blend's is its first step's) */
   free(s);
 }
 
@@ -228,7 +233,7 @@ static void choose_transport(bv_store *s) {
 
 /* Opens the store of opt->level on the file base (NULL: opens path). */
 /* The largest stored brick and the cache's slots, within the budget. */
-static int setup_cache(bv_store *s, const char *path, bv_diag *d) {
+int bv__store_setup_cache(bv_store *s, const char *path, bv_diag *d) {
   const bv_header *h = bv_file_header(s->f);
   s->brick_bytes = bv_file_brick_bytes(s->f);
   for (uint64_t i = 0; i < h->nbricks; i++) {
@@ -271,7 +276,7 @@ static int open_local(bv_store *s, const char *path, const bv_file *top, bv_diag
                      s->opt.level, nl > 1 ? "s" : "", nl > 1 ? " .. " : "", nl > 1 ? nl - 1 : 0);
   if (rc == 0) s->f = bv_file_level(s->base, s->opt.level);
   if (rc == 0 && assign_owners(s) != 0) rc = bv_diag_set(d, BV_ENOMEM, "%s: out of memory", path);
-  return rc == 0 ? setup_cache(s, path, d) : rc;
+  return rc == 0 ? bv__store_setup_cache(s, path, d) : rc;
 }
 
 /* The transport's start, agreed; on one node whose MPI cannot make the
@@ -317,7 +322,7 @@ static int open_store(const char *path, const bv_file *top, MPI_Comm comm,
     if ((rc = bv_mpi_agree(s->comm, rc, d)) == 0) rc = start_transport(s, d);
   }
   if (rc != 0) {
-    free_store(s);
+    bv__store_free(s);
     return rc;
   }
   *out = s;
@@ -353,6 +358,7 @@ bv_store *bv_store_at_level(const bv_store *s, uint32_t l) {
 
 int bv_store_attach(bv_store *s, const void *key, void *data, bv_store_detach_fn detach,
                     bv_diag *d) {
+  if (s->blend_a) return bv_store_attach(s->blend_a, key, data, detach, d);
   if (bv_store_attachment(s, key) != NULL || key == NULL)
     return bv_diag_set(d, BV_EINVAL, "store attachment key already in use");
   if (s->natt == BV_STORE_ATTACHMENTS)
@@ -365,6 +371,7 @@ int bv_store_attach(bv_store *s, const void *key, void *data, bv_store_detach_fn
 }
 
 void *bv_store_attachment(const bv_store *s, const void *key) {
+  if (s->blend_a) return bv_store_attachment(s->blend_a, key);
   for (int i = 0; i < s->natt; i++)
     if (s->att[i].key == key) return s->att[i].data;
   return NULL;
@@ -379,6 +386,10 @@ void bv_store_close(bv_store *s) {
     bv_store_close(s->sub[l]);
     s->sub[l] = NULL;
   }
+  if (s->blend_a) { /* local: its steps' stores stay open, and fetch for them */
+    bv__store_free(s);
+    return;
+  }
   /* Complete prefetches nobody consumed, so no transfer outlives the window. */
   for (int i = 0; i < s->cap; i++)
     if (s->slots[i].pending) {
@@ -387,7 +398,7 @@ void bv_store_close(bv_store *s) {
     }
   MPI_Barrier(s->comm);
   s->ops->fini(s);
-  free_store(s);
+  bv__store_free(s);
 }
 
 /* Finds a slot for a new brick, lock held. Evicts the next unpinned,
@@ -455,6 +466,11 @@ static int finish_load(bv_store *s, uint64_t id, bv_slot *sl, int started, bv_di
   const char *path = bv_file_path(s->f);
   int owner = s->owner[id], rc;
   double t0 = bv_now(), tw = 0, tz = 0;
+  if (s->blend_a) {
+    if ((rc = ensure_buffers(s, sl, 0)) != 0)
+      return bv_diag_set(d, rc, "%s: out of memory for brick %llu", path, (unsigned long long)id);
+    return bv__blend_brick(s, id, sl->data, d);
+  }
   if (s->near[owner]) {
     /* Mapped but compressed: decompress from the mapping. */
     if ((rc = ensure_buffers(s, sl, 0)) != 0)
@@ -645,6 +661,7 @@ void bv_store_release(bv_store *s, bv_brick_view *v) {
 int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n) {
   int started = 0;
   if (s->opt.no_prefetch) return 0;
+  if (s->blend_a) return bv_store_prefetch(s->blend_a, ids, n) + bv_store_prefetch(s->blend_b, ids, n);
   const uint64_t nb = bv_file_header(s->f)->nbricks;
   pthread_mutex_lock(&s->lock);
   for (size_t k = 0; k < n; k++) {
@@ -696,7 +713,7 @@ static int adopt_one(bv_store *dst, uint64_t id, const bv_slot *sl) {
 }
 
 uint64_t bv_store_adopt(bv_store *dst, bv_store *src) {
-  if (dst == NULL || src == NULL || dst == src) return 0;
+  if (dst == NULL || src == NULL || dst == src || dst->blend_a || src->blend_a) return 0;
   const bv_header *hd = bv_file_header(dst->f), *hs = bv_file_header(src->f);
   uint64_t n = 0;
   if (hd->nbricks == hs->nbricks && dst->brick_bytes == src->brick_bytes) {
@@ -721,7 +738,7 @@ uint64_t bv_store_adopt(bv_store *dst, bv_store *src) {
 
 int bv_store_prefetch_changed(bv_store *next, bv_store *cur, uint64_t **ids, size_t *n) {
   *ids = NULL, *n = 0;
-  if (next == NULL || cur == NULL || next == cur ||
+  if (next == NULL || cur == NULL || next == cur || next->blend_a || cur->blend_a ||
       bv_file_header(next->f)->nbricks != bv_file_header(cur->f)->nbricks)
     return 0;
   pthread_mutex_lock(&cur->lock);
@@ -740,6 +757,11 @@ int bv_store_prefetch_changed(bv_store *next, bv_store *cur, uint64_t **ids, siz
 }
 
 void bv_store_unreserve(bv_store *s, const uint64_t *ids, size_t n) {
+  if (s->blend_a) {
+    bv_store_unreserve(s->blend_a, ids, n);
+    bv_store_unreserve(s->blend_b, ids, n);
+    return;
+  }
   const uint64_t nb = bv_file_header(s->f)->nbricks;
   pthread_mutex_lock(&s->lock);
   for (size_t k = 0; k < n; k++) {
@@ -750,25 +772,34 @@ void bv_store_unreserve(bv_store *s, const uint64_t *ids, size_t n) {
   pthread_mutex_unlock(&s->lock);
 }
 
+static void add_counters(bv_store_counters *c, const bv_store_counters *e) {
+  c->local_hits += e->local_hits;
+  c->constant_hits += e->constant_hits;
+  c->cache_hits += e->cache_hits;
+  c->remote_fetches += e->remote_fetches;
+  c->bytes_fetched += e->bytes_fetched;
+  c->decompressions += e->decompressions;
+  c->evictions += e->evictions;
+  c->prefetches += e->prefetches;
+  c->overflow += e->overflow;
+  c->adopted += e->adopted;
+  c->fetch_wait_s += e->fetch_wait_s;
+  c->decompress_s += e->decompress_s;
+}
+
 void bv_store_get_counters(bv_store *s, bv_store_counters *c) {
   pthread_mutex_lock(&s->lock);
   *c = s->c;
   pthread_mutex_unlock(&s->lock);
+  bv_store_counters e;
   for (uint32_t l = 1; l < BV_MAX_LEVELS; l++) {
     if (s->sub[l] == NULL) continue;
-    bv_store_counters e;
     bv_store_get_counters(s->sub[l], &e);
-    c->local_hits += e.local_hits;
-    c->constant_hits += e.constant_hits;
-    c->cache_hits += e.cache_hits;
-    c->remote_fetches += e.remote_fetches;
-    c->bytes_fetched += e.bytes_fetched;
-    c->decompressions += e.decompressions;
-    c->evictions += e.evictions;
-    c->prefetches += e.prefetches;
-    c->overflow += e.overflow;
-    c->fetch_wait_s += e.fetch_wait_s;
-    c->decompress_s += e.decompress_s;
+    add_counters(c, &e);
+  }
+  for (int k = 0; s->blend_file != NULL && k < 2; k++) { /* what its steps fetched for it */
+    bv_store_get_counters(k ? s->blend_b : s->blend_a, &e);
+    add_counters(c, &e);
   }
 }
 

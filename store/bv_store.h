@@ -121,6 +121,20 @@ uint32_t bv_store_step(const bv_store *s);
 /* Collective: the store of time step `step` of s's file, opened with s's
  * options (its cache, transport, levels), on s's ranks. */
 int bv_store_open_step(const bv_store *s, uint32_t step, bv_store **out, bv_diag *d);
+/* A time between two steps, as OpenVKL's time: the store of a time w
+ * (0 < w < 1) of the way from a's step to b's (two stores of steps of one
+ * file, opened with the same options), whose voxels are a + w (b - a) in
+ * f32 (bv_file_blend gives its file; a missing voxel in either step is
+ * missing), so a sample of it blends the two steps' samples. Its bricks
+ * are made on a miss from a's and b's (acquired from their caches, which
+ * fetch them from their owners) and kept in a cache of its own with a's
+ * budget; prefetching goes to a and b, its counters add theirs, and its
+ * communicator, transport and attachments are a's. With all_levels, its
+ * levels blend theirs. Local (not collective): open one per time shown,
+ * close it (bv_store_close, local too) before a and b. */
+int bv_store_open_blend(bv_store *a, bv_store *b, double w, bv_store **out, bv_diag *d);
+/* The time the store serves: its step, or a blend's step + w. */
+double bv_store_time(const bv_store *s);
 /* The level of detail the store serves (bv_store_options.level); its
  * bv_store_file is that level (bv_file_level). */
 uint32_t bv_store_level(const bv_store *s);

@@ -101,6 +101,20 @@ struct bv_store {
   pthread_t rr_thread;
   int rr_on;
   _Atomic unsigned rr_tag;
+
+  /* bv_store_open_blend: a time blend_w of the way from blend_a's step to
+   * blend_b's, its bricks made from theirs on a miss (bv_blend.c); comm,
+   * transport and attachments are blend_a's. blend_file: the blended file,
+   * owned by the store of the blend's own level (NULL for its levels'). */
+  struct bv_store *blend_a, *blend_b;
+  float blend_w;
+  bv_file *blend_file;
 };
+
+/* bv_store.c's pieces the blend's store uses. */
+int bv__store_setup_cache(bv_store *s, const char *path, bv_diag *d);
+void bv__store_free(bv_store *s);
+/* Makes brick id of a blend's store into dst (bv_blend.c). */
+int bv__blend_brick(bv_store *s, uint64_t id, void *dst, bv_diag *d);
 
 #endif

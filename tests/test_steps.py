@@ -298,3 +298,94 @@ def test_misplaced_reference_refused(tmp_path):
     assert p.returncode == 2 and "(step 1)" in p.stderr and "misplaced" in p.stderr, p.stderr
     with pytest.raises(brickvol.BrickFileError, match="misplaced"):
         brickvol.open(bad)
+
+
+def blend_series(tmp, dtype, nan=False):
+    """Two steps of 40x36x30 (raw files) and what a time of 0.25 between
+    them is, voxel by voxel, as numpy makes it in float32: a + 0.25 (b - a)."""
+    g = np.mgrid[0:30, 0:36, 0:40].astype(np.float32)
+    a = 120 + 100 * np.sin(g[2] / 5) * np.cos(g[1] / 7)
+    b = 120 + 100 * np.sin(g[2] / 5 + 1.0) * np.cos(g[0] / 6)
+    a[:, :, :8] = b[:, :, :8] = 0  # bricks constant in both steps
+    a[1, 1, 1] = b[1, 1, 1] = 255
+    a, b = a.astype(dtype), b.astype(dtype)
+    if nan:
+        a[10:14, 12:20, 20:30] = np.nan  # missing in one step: missing in the blend
+    (tmp / "run").mkdir(exist_ok=True)
+    name = {np.uint8: "uint8", np.float32: "float32"}[dtype]
+    for i, v in enumerate((a, b)):
+        v.tofile(tmp / "run" / f"s{i}_40x36x30_{name}.raw")
+    af, bf = a.astype(np.float32), b.astype(np.float32)
+    mid = af + np.float32(0.25) * (bf - af)
+    mid.astype("<f4").tofile(tmp / "mid_40x36x30_float32.raw")
+    levels = ["--levels", "auto"]
+    run(BT, "build", "--steps", tmp / "run" / "*.raw", "--brick", 16, *levels, "--quiet", "-o",
+        tmp / "series.bv")
+    run(BT, "build", tmp / "mid_40x36x30_float32.raw", "--brick", 16, *levels, "--quiet", "-o",
+        tmp / "mid.bv")
+    write_tf(tmp, 0, 255)
+    return tmp / "series.bv", tmp / "mid.bv"
+
+
+SCENES = [[], ["--mode", "mip"], ["--mode", "iso", "--iso", 130], ["--shade", "--shadows"],
+          ["--interp", "nearest"], ["--interp", "cubic"]]
+
+
+@pytest.mark.parametrize("flags", SCENES[:2] if QUICK else SCENES, ids=lambda f: "-".join(map(str, f)) or "dvr")
+def test_fractional_time_blends_each_sample(tmp_path, flags):
+    """--time 0.25 renders each sample as a + 0.25 (b - a) of the two steps
+    around it (OpenVKL's time): bit for bit the picture of a store holding
+    numpy's blend of the voxels, for u8 steps (blended in float) and f32
+    ones; on 1 rank and 2 (both transports)."""
+    for dtype in (np.uint8, np.float32):
+        sub = tmp_path / np.dtype(dtype).name
+        sub.mkdir()
+        series, mid = blend_series(sub, dtype)
+        want = picture(mid, sub, *flags)
+        assert picture(series, sub, "--time", 0.25, *flags) == want, dtype
+        assert picture(series, sub, "--time", 0, *flags) != want  # the blend is not a step
+    for tr in ("rma", "rr"):
+        assert picture(series, sub, "--time", 0.25, "--transport", tr, "--no-share-node", *flags,
+                       np_=2) == want, tr
+
+
+def test_fractional_time_levels_and_slices(tmp_path):
+    """A time between steps at every level of detail (f32 steps: each level
+    the blend of the steps' levels, as a level of the blended voxels to float
+    rounding), with adaptive steps (within their tolerance: a blended brick's
+    range is the union of the steps', wider than its own), in a slice (values
+    NaN outside, equal), and with a voxel missing in one step (missing in the
+    blend)."""
+    series, mid = blend_series(tmp_path, np.float32)
+    for flags in (["--lod", "1"], ["--lod", "2"], ["--lod", "auto"], ["--adaptive"]):
+        p = np.frombuffer(picture(series, tmp_path, "--time", 0.25, *flags)[128:], np.float32)
+        q = np.frombuffer(picture(mid, tmp_path, *flags)[128:], np.float32)
+        assert p.size == q.size and np.abs(p - q).max() < (0.01 if flags == ["--adaptive"] else 1e-4), flags
+    sl = ["--slice", "z=13", "--interp", "linear"]
+    assert picture(series, tmp_path, "--time", 0.25, *sl) == picture(mid, tmp_path, *sl)
+    nan = tmp_path / "nan"
+    nan.mkdir()
+    series, mid = blend_series(nan, np.float32, nan=True)
+    assert info(mid)["missing"] > 0
+    assert picture(series, nan, "--time", 0.25) == picture(mid, nan)
+    assert picture(series, nan, "--time", 0.25, "--nan-color", "1,0,0,1") == \
+        picture(mid, nan, "--nan-color", "1,0,0,1")
+
+
+def test_series_frames_between_steps(tmp_path):
+    """--steps 0:2 over 5 frames: frames at times 0, 0.5, 1, 1.5, 2, those
+    between steps blending them, each equal to --time T alone; a time past
+    the last step is refused."""
+    bv = tmp_path / "g.bv"
+    run(BT, "gen", "blobs", "--dims", "40x36x30", "--steps", 3, "--brick", 16, "--quiet", "-o", bv)
+    run(MPIEXEC, "-n", 2, BR, bv, "--steps", "0:2", "--frames", 5, "--width", 40, "--height", 32,
+        "--quiet", "-o", tmp_path / "f_%d.png", "--stats", tmp_path / "st.json")
+    times = [f["time"] for f in json.loads((tmp_path / "st.json").read_text())["frames"]]
+    assert times == [0, 0.5, 1, 1.5, 2]
+    for i, t in enumerate(times):
+        run(BR, bv, "--time", t, "--width", 40, "--height", 32, "--quiet", "-o", tmp_path / "one.png")
+        assert (tmp_path / f"f_{i}.png").read_bytes() == (tmp_path / "one.png").read_bytes(), t
+    assert (tmp_path / "f_1.png").read_bytes() not in ((tmp_path / "f_0.png").read_bytes(),
+                                                      (tmp_path / "f_2.png").read_bytes())
+    p = run(BR, bv, "--time", 2.5, "-o", tmp_path / "x.png", ok=False)
+    assert p.returncode == 2 and "0 .. 2" in p.stderr and not (tmp_path / "x.png").exists()
