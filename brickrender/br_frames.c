@@ -10,6 +10,7 @@
 #include "bv_image.h"
 #include "bv_io.h"
 #include "bv_par.h"
+#include "bv_series.h"
 #include "brickrender.h"
 
 /* One rank's figures of a frame, gathered as doubles. */
@@ -22,14 +23,8 @@ typedef struct rank_stats {
 /* A run's state on rank 0: the image and the statistics document. */
 typedef struct run {
   const br_opts *o;
-  bv_store *s, *base, *own; /* the frame's store; brickrender's; one of another step (--steps) */
-  bv_store *ahead;          /* --steps: the next frame's store, opened a frame ahead */
-  bv_store *pair;           /* a time between two steps: the later step's store */
-  bv_store *blend;          /* the frame's blend of s and pair (between two steps) */
-  uint64_t *ahead_ids;      /* the bricks fetched into it ahead, reserved until that frame */
-  size_t ahead_n;
-  uint64_t *used_ids; /* those of the frame's store (s), once it was the one ahead */
-  size_t used_n;
+  bv_store *s, *base; /* the frame's store (a step's, or a blend); brickrender's */
+  bv_series *ser;     /* the steps' stores */
   int size;
   float *img, *values; /* values: a slice's, for --float */
   cJSON *js, *frames;
@@ -88,7 +83,7 @@ static void frame_json(run *r, int fi, const bv_frame_stats *st) {
   cJSON *jf = cJSON_CreateObject(), *jr = cJSON_AddArrayToObject(jf, "ranks");
   cJSON_AddNumberToObject(jf, "frame", fi);
   cJSON_AddNumberToObject(jf, "azimuth", r->o->doc.azimuth + fi * r->o->doc.rotate);
-  cJSON_AddNumberToObject(jf, "time", bv_store_time(r->blend ? r->blend : r->s));
+  cJSON_AddNumberToObject(jf, "time", bv_store_time(r->s));
   cJSON_AddNumberToObject(jf, "rays", (double)st->rays);
   cJSON_AddNumberToObject(jf, "bricks_visible", (double)st->bricks_visible);
   cJSON_AddNumberToObject(jf, "bricks_skipped", (double)st->bricks_skipped);
@@ -110,7 +105,7 @@ static void frame_json(run *r, int fi, const bv_frame_stats *st) {
 
 /* Renders frame fi and gathers its figures; rank 0 writes it. Collective. */
 static int one_frame(run *r, int fi, bv_diag *d) {
-  bv_store *fs = r->blend ? r->blend : r->s;
+  bv_store *fs = r->s;
   const bv_header *h = bv_file_header(bv_store_file(fs));
   bv_frame_stats st;
   int rc;
@@ -193,76 +188,14 @@ static double time_of(const br_opts *o, int fi) {
   return o->steps_a + (n > 1 ? (double)(o->steps_b - o->steps_a) * fi / (n - 1) : 0);
 }
 
-/* The step frame fi's time lies in (the earlier of two it blends). */
-static uint32_t step_of(const br_opts *o, int fi) { return (uint32_t)floor(time_of(o, fi)); }
-
-/* Before frame fi renders: the next frame's store, when its step is another
- * (collective), with the bricks that changed fetched ahead while fi renders. */
-static int open_ahead(run *r, int fi, bv_diag *d) {
+/* Frame fi's store, on every rank: its step's, or a blend of two; the next
+ * frame's step opened ahead (its changed bricks fetched while fi renders). */
+static int frame_store(run *r, int fi, bv_diag *d) {
   const br_opts *o = r->o;
-  if (!o->steps_on || o->no_adopt || o->no_ahead || fi + 1 >= o->doc.frames || r->ahead) return 0;
-  const uint32_t want = step_of(o, fi + 1);
-  if (want == bv_store_step(r->s) || want == bv_store_step(r->base) ||
-      (r->pair && want == bv_store_step(r->pair)))
-    return 0;
-  int rc = bv_store_open_step(r->base, want, &r->ahead, d);
-  if (rc == 0) bv_store_prefetch_changed(r->ahead, r->s, &r->ahead_ids, &r->ahead_n);
-  return rc; /* agreed inside the open */
-}
-
-/* After the frame that used them: the bricks fetched ahead may go. */
-static void ahead_done(run *r) {
-  if (r->used_ids == NULL) return;
-  bv_store_unreserve(r->s, r->used_ids, r->used_n);
-  free(r->used_ids);
-  r->used_ids = NULL;
-  r->used_n = 0;
-}
-
-/* Frame fi's step's store, opened on every rank (with brickrender's
- * options) unless it is the one open, the one opened ahead or the later
- * step of the last frame's blend. */
-static int frame_step(run *r, int fi, bv_diag *d) {
-  const br_opts *o = r->o;
-  const uint32_t want = step_of(o, fi);
-  if (want == bv_store_step(r->s)) return 0;
-  bv_store *next = r->base;
-  int rc = 0;
-  if (r->ahead && bv_store_step(r->ahead) == want) {
-    next = r->ahead;
-    r->ahead = NULL;
-    free(r->used_ids); /* (the previous frame's, unreserved after it) */
-    r->used_ids = r->ahead_ids, r->used_n = r->ahead_n;
-    r->ahead_ids = NULL, r->ahead_n = 0;
-  } else if (r->pair && bv_store_step(r->pair) == want) {
-    next = r->pair;
-    r->pair = NULL;
-  } else if (want != bv_store_step(r->base)) {
-    rc = bv_store_open_step(r->base, want, &next, d);
-  }
-  if (rc == 0 && !o->no_adopt) bv_store_adopt(next, r->s); /* unchanged bricks stay */
-  bv_store_close(r->own);
-  r->own = next == r->base ? NULL : next;
-  r->s = next;
-  return rc; /* agreed inside the open */
-}
-
-/* Frame fi at a time between two steps: the later step's store (kept while
- * frames need it, with the bricks it shares with the earlier one taken
- * over) and the frame's blend of the two (local). Collective. */
-static int frame_blend(run *r, int fi, bv_diag *d) {
-  const double t = time_of(r->o, fi);
-  const uint32_t s0 = bv_store_step(r->s);
-  if (t == (double)s0) return 0;
-  int rc = 0;
-  if (r->pair == NULL || bv_store_step(r->pair) != s0 + 1) {
-    bv_store_close(r->pair); /* collective, as every rank's frames are the same */
-    r->pair = NULL;
-    if ((rc = bv_store_open_step(r->base, s0 + 1, &r->pair, d)) != 0) return rc;
-    if (!r->o->no_adopt) bv_store_adopt(r->pair, r->s);
-  }
-  rc = bv_store_open_blend(r->s, r->pair, t - s0, &r->blend, d);
-  return bv_mpi_agree(MPI_COMM_WORLD, rc, d);
+  int rc = bv_series_seek(r->ser, time_of(o, fi), &r->s, d);
+  if (rc == 0 && o->steps_on && !o->no_ahead && fi + 1 < o->doc.frames)
+    rc = bv_series_ahead(r->ser, (uint32_t)floor(time_of(o, fi + 1)), d);
+  return rc;
 }
 
 int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_diag *d) {
@@ -280,20 +213,13 @@ int br_frames_run(const br_opts *o, bv_store *s, br_node *nodes, int size, bv_di
                        o->doc.sc.height);
   }
   rc = bv_mpi_agree(MPI_COMM_WORLD, rc, d);
+  if (rc == 0) rc = bv_series_open(s, !o->no_adopt, &r.ser, d);
   bv_progress_arm(1);
   for (int fi = 0; fi < o->doc.frames && rc == 0; fi++) {
-    if ((rc = frame_step(&r, fi, d)) == 0 && (rc = frame_blend(&r, fi, d)) == 0 &&
-        (rc = open_ahead(&r, fi, d)) == 0)
-      rc = one_frame(&r, fi, d);
-    bv_store_close(r.blend); /* local */
-    r.blend = NULL;
-    ahead_done(&r);
+    if ((rc = frame_store(&r, fi, d)) == 0) rc = one_frame(&r, fi, d);
+    bv_series_done(r.ser);
   }
-  free(r.ahead_ids);
-  free(r.used_ids);
-  bv_store_close(r.pair); /* collective: every rank leaves the loop together */
-  bv_store_close(r.ahead);
-  bv_store_close(r.own);
+  bv_series_close(r.ser); /* collective: every rank leaves the loop together */
   r.s = r.base;
   bv_progress_arm(0);
   if (rc == 0 && br_rank == 0) rc = finish(&r, nodes, d);

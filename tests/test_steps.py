@@ -97,8 +97,10 @@ def test_4d_steps_render_as_each_step_alone(functional, tmp_path):
     assert picture(bv, tmp_path, "--time", 3) != picture(bv, tmp_path, "--time", 4)
     p = run(BR, bv, "-o", tmp_path / "x.png", "--time", 20, ok=False)
     assert p.returncode == 2 and "0 .. 19" in p.stderr and not (tmp_path / "x.png").exists()
-    p = run(BR, bv, "-o", tmp_path / "x.png", "--time", 2.5, ok=False)
-    assert p.returncode == 2 and "whole step" in p.stderr
+    half = picture(bv, tmp_path, "--time", 2.5)  # between two steps: a blend of both
+    assert half not in (picture(bv, tmp_path, "--time", 2), picture(bv, tmp_path, "--time", 3))
+    p = run(BR, bv, "-o", tmp_path / "x.png", "--time", 19.5, ok=False)
+    assert p.returncode == 2 and "0 .. 19" in p.stderr and not (tmp_path / "x.png").exists()
 
 
 def series(tmp, names, dims=(40, 36, 20), seed=1):

@@ -383,10 +383,12 @@ def test_interactive_frames_from_a_coarser_level(tmp_path):
 
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_time_steps(tmp_path, ranks):
-    """A store of time steps: hello names them; a step the store lacks (or a
-    fraction) is refused and the server goes on; a step set gives a refined
-    frame equal to brickrender --time of its scene (2 ranks: every rank opens
-    the step together); "time" is in every frame's figures."""
+    """A store of time steps: hello names them; a time the store lacks is
+    refused and the server goes on; a time set gives a refined frame equal to
+    brickrender --time of its scene (2 ranks: every rank opens the step
+    together): a step, a time between two (their blend), and steps played
+    forward (each next step opened, and its changed bricks fetched, ahead);
+    "time" is in every frame's figures."""
     bv = tmp_path / "steps.bv"
     subprocess.run([BT, "gen", "blobs", "--dims", "40x36x32", "--steps", "4", "--brick", "16", "--quiet",
                     "-o", str(bv)], check=True)
@@ -394,14 +396,14 @@ def test_time_steps(tmp_path, ranks):
     try:
         ws = s.ws()
         assert hello(ws)["hello"]["steps"] == 4
-        for bad in (4, 2.5, -1):
+        for bad in (4, 3.5, -1):
             ws.send(json.dumps({"scene": {"time": bad}}))
             j = recv_json(ws)
             while "error" not in j:
                 j = recv_json(ws)
             assert "time" in j["error"], j
         seen = {}
-        for t in (2, 0, 3):
+        for t in (2, 2.5, 0, 1, 2, 3):
             ws.send(json.dumps({"scene": {"time": t}}))
             for _ in range(50):
                 img, meta = next_frame(ws)
@@ -409,9 +411,10 @@ def test_time_steps(tmp_path, ranks):
                     break
             assert meta["time"] == t
             want = brickrender_png(bv, meta["scene"], str(tmp_path))
-            assert np.array_equal(pixels(img), pixels(want)), "step %d differs from brickrender's" % t
+            assert np.array_equal(pixels(img), pixels(want)), "time %g differs from brickrender's" % t
             seen[t] = pixels(img)
         assert not np.array_equal(seen[2], seen[3])
+        assert not np.array_equal(seen[2.5], seen[2]) and not np.array_equal(seen[2.5], seen[3])
         ws.close()
     finally:
         assert s.stop() == 0

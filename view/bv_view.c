@@ -12,11 +12,11 @@
 #include <string.h>
 #include <sys/random.h>
 #include <time.h>
-#include <time.h>
 #include <turbojpeg.h>
 
 #include "bv_image.h"
 #include "bv_par.h"
+#include "bv_series.h"
 #include "bv_render.h"
 #include "bv_view_server.h"
 
@@ -226,8 +226,10 @@ static int make_token(const bv_view_opts *o, char *tok, size_t cap) {
  * the figures on rank 0 only). */
 typedef struct view_run {
   bv_store *s, *coarse; /* brickrender's store (its step), and a coarse level's */
-  bv_store *cur, *own;  /* the step shown: s, or own, a store of another step the viewer opened */
-  uint32_t step, steps;
+  bv_series *ser;       /* the steps' stores */
+  bv_store *cur, *rs;   /* the step shown's store; the frame's (cur, or a blend of two steps) */
+  int forward;          /* the last step change was to the next step (playing) */
+  uint32_t steps;
   const bv_view_opts *o;
   const bv_header *h;
   bv_header series; /* the step's header with the range over every step */
@@ -380,26 +382,20 @@ static void post(view_run *v, const cmd *c, const bv_scene *sc, const bv_frame_s
   }
 }
 
-/* The time step the scene asks for, on every rank (collective): its store
- * (brickrender's for its own step, else one opened with the same options)
- * and its coarse level. The server accepts whole steps of the store only. */
-static int use_step(view_run *v, bv_diag *d) {
-  const uint32_t want = (uint32_t)v->doc->sc.time;
-  if (want == v->step) return 0;
-  bv_store *next = v->s, *old_coarse = v->coarse;
-  int rc = want == bv_store_step(v->s) ? 0 : bv_store_open_step(v->s, want, &next, d);
-  if (rc == 0) bv_store_adopt(next, v->cur); /* the bricks the step kept stay in the cache */
-  bv_store_close(v->own);
-  v->coarse = v->own = NULL;
-  v->cur = v->s;
-  v->step = bv_store_step(v->s);
-  if (rc != 0) {
-    bv_store_close(old_coarse);
-    return rc; /* agreed: every rank */
-  }
-  v->own = next == v->s ? NULL : next;
-  v->cur = next;
-  v->step = want;
+/* The time the scene asks for, on every rank (collective): its step's
+ * store (brickrender's for its own step, else one opened with the same
+ * options), for a time between two steps their blend, and the step's
+ * coarse level. */
+static int use_time(view_run *v, bv_diag *d) {
+  const uint32_t was = bv_store_step(v->cur);
+  int rc = bv_series_seek(v->ser, v->doc->sc.time, &v->rs, d);
+  if (rc != 0) return rc; /* agreed: every rank */
+  v->cur = bv_series_store(v->ser);
+  const uint32_t now = bv_store_step(v->cur);
+  if (now == was) return 0;
+  v->forward = now == was + 1;
+  bv_store *old_coarse = v->coarse;
+  v->coarse = NULL;
   open_coarse(v);
   bv_store_adopt(v->coarse, old_coarse);
   bv_store_close(old_coarse);
@@ -410,7 +406,7 @@ static int use_step(view_run *v, bv_diag *d) {
 static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
   bv_progress_arm(1); /* a frame: every rank must move on (brickrender's watchdog) */
   MPI_Bcast(v->doc, sizeof *v->doc, MPI_BYTE, 0, MPI_COMM_WORLD);
-  int rc = use_step(v, d);
+  int rc = use_time(v, d);
   if (rc != 0) return rc;
   bv_scene sc = frame_scene(v, c);
   rc = grow_image(v, &sc, d);
@@ -421,7 +417,7 @@ static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
                    bv_now(), v->budget};
   bv_frame_stats st;
   memset(&st, 0, sizeof st);
-  bv_store *rs = c->interactive && v->coarse ? v->coarse : v->cur;
+  bv_store *rs = c->interactive && v->coarse && v->rs == v->cur ? v->coarse : v->rs;
   rc = bv_render_frame_cancellable(rs, &sc, &cam, v->img, NULL, &st, cancelled, &cc, d);
   if (rc != 0) return rc; /* agreed inside the frame */
   rank_fig mine = {st.render_s,
@@ -435,7 +431,13 @@ static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
              MPI_DOUBLE, 0, MPI_COMM_WORLD);
   bv_progress_arm(0);
   if (v->rank == 0) post(v, c, &sc, &st, rs, cc.t0);
-  return 0;
+  bv_series_done(v->ser);
+  /* Playing: the next step's changed bricks fetched while the page asks for it. */
+  if (!v->forward || v->rs != v->cur) return 0;
+  bv_progress_arm(1);
+  rc = bv_series_ahead(v->ser, bv_store_step(v->cur) + 1, d);
+  bv_progress_arm(0);
+  return rc;
 }
 
 static void finish(view_run *v) {
@@ -446,7 +448,7 @@ static void finish(view_run *v) {
   atomic_store(&running, NULL);
   if (v->srv) bv_view_server_set_gen_mirror(v->srv, NULL);
   bv_store_close(v->coarse); /* collective: every rank left the loop together */
-  bv_store_close(v->own);
+  bv_series_close(v->ser);
   bv_view_server_stop(v->srv);
   if (v->tj) tjDestroy(v->tj);
   free(v->doc);
@@ -457,11 +459,10 @@ static void finish(view_run *v) {
 int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv_diag *d) {
   view_run v;
   memset(&v, 0, sizeof v);
-  v.s = v.cur = s;
+  v.s = v.cur = v.rs = s;
   v.o = o;
-  v.step = bv_store_step(s);
   v.steps = bv_file_steps(bv_store_top(s));
-  bv_file_series_header(bv_store_top(s), v.step, &v.series);
+  bv_file_series_header(bv_store_top(s), bv_store_step(s), &v.series);
   v.h = &v.series;
   v.rank = bv_store_rank(s), v.size = bv_store_size(s);
   v.budget = o->budget_s > 0 ? o->budget_s : 0.05;
@@ -470,6 +471,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
   v.scale = 0.5;
   catch_signals();
   int rc = start(&v, doc0, d);
+  if (rc == 0) rc = bv_series_open(s, 1, &v.ser, d);
   if (rc == 0) open_coarse(&v);
   while (rc == 0) {
     cmd c;

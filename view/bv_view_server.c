@@ -142,7 +142,7 @@ static void on_message(bv_view_server *s, session *ss) {
   pthread_mutex_lock(&s->lock);
   bv_scene_doc next = s->doc;
   int rc = bv_view_message(ss->rx, ss->rxn, &next, &d);
-  if (rc == 0 && (next.sc.time >= s->steps || next.sc.time != floor(next.sc.time)))
+  if (rc == 0 && next.sc.time > s->steps - 1.0)
     rc = bv_diag_set(&d, BV_EINVAL, "time %g: the store holds time steps 0 .. %u", next.sc.time,
                      s->steps - 1);
   if (rc == 0) {
