@@ -329,6 +329,8 @@ static const char build_help[] =
     "  --origin-attr A     HDF5: ... the world position of voxel (0,0,0) (x,y,z)\n"
     "  --direction-attr A  HDF5: ... the voxel axes' world directions, 9 numbers as for\n"
     "                      --direction\n"
+    "  --time-axis K       HDF5: axis K (0 .. 3, C order) of a 4-D dataset is time (default 0:\n"
+    "                      (t, z, y, x)); the others are z, y, x in their order\n"
     "  --series N|UID      DICOM: the series of a directory holding several (info lists them)\n"
     "  --grid NAME         OpenVDB grid to import (default: the first scalar grid)\n"
     "  --dims XxYxZ        raw: volume size in voxels\n"
@@ -359,7 +361,7 @@ static const char build_help[] =
 typedef struct build_opts {
   bv_build_params p;
   const char *dims_s, *type_s, *out, *grid, *format, *sattr, *oattr, *dattr, *steps, *series;
-  int spacing_set, origin_set, big, quiet, no_dedup, direction_flag, space_flag;
+  int spacing_set, origin_set, big, quiet, no_dedup, direction_flag, space_flag, time_axis;
   uint64_t offset;
 } build_opts;
 
@@ -409,6 +411,11 @@ static int build_option(int c, char **argv, build_opts *o) {
   case 'A': o->sattr = optarg; return 0;
   case 'Y': o->oattr = optarg; return 0;
   case 'X': o->dattr = optarg; return 0;
+  case 'K':
+    if (parse_u64("--time-axis", optarg, &v)) return EXIT_USAGE;
+    if (v > 3) return fail("--time-axis %s: expected an axis of a 4-D dataset, 0 .. 3", optarg);
+    o->time_axis = (int)v + 1;
+    return 0;
   case 'V': return parse_levels(optarg, &p->levels) ? EXIT_USAGE : 0;
   case 'b':
     if (parse_u64("--brick", optarg, &v)) return EXIT_USAGE;
@@ -531,6 +538,7 @@ static int src_step_open(void *ctx, uint32_t t, bv_build_params *p, bv_slice_fn 
   so.spacing_attr = ss->o->sattr;
   so.origin_attr = ss->o->oattr;
   so.direction_attr = ss->o->dattr;
+  so.time_axis = ss->o->time_axis;
   const char *path = ss->files ? ss->files[t] : ss->in;
   so.step = ss->files ? 0 : t;
   so.series = ss->o->series;
@@ -591,6 +599,7 @@ static int build_source(build_opts *o, const char *in) {
   so.spacing_attr = o->sattr;
   so.origin_attr = o->oattr;
   so.direction_attr = o->dattr;
+  so.time_axis = o->time_axis;
   so.series = o->series;
   bv_source *src;
   if (import_load(in, &d) != 0 || imp.open(in, &so, &src, &d) != 0) return fail("%s", d.msg);
@@ -618,8 +627,10 @@ static int build_raw(build_opts *o, const char *in, int by_name, const uint64_t 
   bv_build_params *p = &o->p;
   bv_diag d = {0};
   const char *type_s = o->type_s;
-  if (o->sattr || o->oattr || o->dattr)
-    return fail("--spacing-attr, --origin-attr and --direction-attr apply to HDF5 input only");
+  if (o->sattr || o->oattr || o->dattr || o->time_axis)
+    return fail(
+        "--spacing-attr, --origin-attr, --direction-attr and --time-axis apply to HDF5 "
+        "input only");
   if (o->dims_s == NULL && by_name) {
     memcpy(p->dims, name_dims, sizeof p->dims);
     p->type = name_type;
@@ -666,6 +677,7 @@ static int cmd_build(int argc, char **argv) {
                                        {"spacing-attr", required_argument, 0, 'A'},
                                        {"origin-attr", required_argument, 0, 'Y'},
                                        {"direction-attr", required_argument, 0, 'X'},
+                                       {"time-axis", required_argument, 0, 'K'},
                                        {"levels", required_argument, 0, 'V'},
                                        {"steps", required_argument, 0, 'P'},
                                        {"no-dedup", no_argument, 0, 'N'},

@@ -129,8 +129,8 @@ static bv_brick_entry blend_entry(const bv_brick_entry *a, const bv_brick_entry 
   memset(&e, 0, sizeof e);
   e.raw_size = bytes;
   e.codec = BV_CODEC_NONE;
-  e.flags = (a->flags | b->flags) & (BV_BRICK_PARTIAL_X | BV_BRICK_PARTIAL_Y |
-                                     BV_BRICK_PARTIAL_Z | BV_BRICK_MISSING);
+  e.flags = (a->flags | b->flags) &
+            (BV_BRICK_PARTIAL_X | BV_BRICK_PARTIAL_Y | BV_BRICK_PARTIAL_Z | BV_BRICK_MISSING);
   if ((a->flags & BV_BRICK_NO_PAYLOAD) && (b->flags & BV_BRICK_NO_PAYLOAD)) {
     const float va = (float)a->value, vb = (float)b->value;
     e.value = (double)(va + w * (vb - va)); /* as bv_store blends a voxel */

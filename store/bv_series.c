@@ -81,7 +81,7 @@ static int move_to(bv_series *p, uint32_t want, bv_diag *d) {
     rc = bv_store_open_step(p->base, want, &next, d); /* agreed inside */
   }
   if (rc != 0) return rc;
-  if (p->ahead != NULL) close_ahead(p); /* a guess that did not come */
+  if (p->ahead != NULL) close_ahead(p);      /* a guess that did not come */
   if (p->keep) bv_store_adopt(next, p->cur); /* unchanged bricks stay */
   bv_store_close(p->own);
   p->own = next == p->base ? NULL : next;
@@ -123,8 +123,7 @@ int bv_series_seek(bv_series *p, double t, bv_store **render, bv_diag *d) {
 int bv_series_ahead(bv_series *p, uint32_t step, bv_diag *d) {
   if (!p->keep || step == bv_store_step(p->cur) || step == bv_store_step(p->base) ||
       (p->pair && step == bv_store_step(p->pair)) ||
-      (p->ahead && step == bv_store_step(p->ahead)) ||
-      step >= bv_file_steps(bv_store_top(p->base)))
+      (p->ahead && step == bv_store_step(p->ahead)) || step >= bv_file_steps(bv_store_top(p->base)))
     return 0;
   close_ahead(p);
   int rc = bv_store_open_step(p->base, step, &p->ahead, d);

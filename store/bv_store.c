@@ -661,7 +661,8 @@ void bv_store_release(bv_store *s, bv_brick_view *v) {
 int bv_store_prefetch(bv_store *s, const uint64_t *ids, size_t n) {
   int started = 0;
   if (s->opt.no_prefetch) return 0;
-  if (s->blend_a) return bv_store_prefetch(s->blend_a, ids, n) + bv_store_prefetch(s->blend_b, ids, n);
+  if (s->blend_a)
+    return bv_store_prefetch(s->blend_a, ids, n) + bv_store_prefetch(s->blend_b, ids, n);
   const uint64_t nb = bv_file_header(s->f)->nbricks;
   pthread_mutex_lock(&s->lock);
   for (size_t k = 0; k < n; k++) {

@@ -193,7 +193,10 @@ def test_damaged_step_found(tmp_path):
 
 
 def test_hdf5_time_axis(tmp_path):
-    """A 4-D HDF5 dataset (t, z, y, x): its steps, each equal to h5py's."""
+    """A 4-D HDF5 dataset (t, z, y, x): its steps, each equal to h5py's; with
+    --time-axis K time is another axis ((z, y, x, t) as many simulation codes
+    write): the same steps; --time-axis on a 3-D dataset or past the 4th axis,
+    or on input that is not HDF5, refused."""
     h5py = pytest.importorskip("h5py")
     a = np.random.default_rng(5).integers(0, 60000, size=(3, 20, 18, 17), dtype=np.uint16)
     a[1:, 5:] = a[0, 5:]  # most of the later steps as the first
@@ -207,6 +210,21 @@ def test_hdf5_time_axis(tmp_path):
     for t in range(3):
         assert np.array_equal(extract(bv, tmp_path, t, "<u2", a.shape[1:]), a[t])
     assert info(bv)["time_steps"]["referenced"] > 0
+    with h5py.File(tmp_path / "last.h5", "w") as h:
+        h.create_dataset("d", data=np.moveaxis(a, 0, 3), chunks=(8, 8, 8, 1))  # (z, y, x, t)
+        h.create_dataset("three", data=a[0])
+    (tmp_path / "r_4x4x4_uint8.raw").write_bytes(bytes(64))
+    bl = tmp_path / "last.bv"
+    run(BT, "build", f"{tmp_path / 'last.h5'}:/d", "--time-axis", 3, "--brick", 16, "--levels", 1,
+        "--quiet", "-o", bl)
+    assert info(bl)["time_steps"]["steps"] == 3
+    for t in range(3):
+        assert np.array_equal(extract(bl, tmp_path, t, "<u2", a.shape[1:]), a[t])
+    for bad, why in (((f"{tmp_path / 'last.h5'}:/three", "--time-axis", 0), "3 dimensions"),
+                     ((f"{tmp_path / 'last.h5'}:/d", "--time-axis", 4), "0 .. 3"),
+                     ((tmp_path / "r_4x4x4_uint8.raw", "--time-axis", 0), "HDF5")):
+        p = run(BT, "build", *bad, "-o", tmp_path / "x.bv", ok=False)
+        assert p.returncode == 2 and why in p.stderr and not (tmp_path / "x.bv").exists(), p.stderr
     with h5py.File(tmp_path / "five.h5", "w") as h:
         h.create_dataset("d", data=np.zeros((2, 2, 2, 2, 2), np.uint8))
     p = run(BT, "build", tmp_path / "five.h5", "-o", tmp_path / "x.bv", ok=False)

@@ -19,7 +19,8 @@
 typedef struct hdf5_src {
   hid_t file, dset, space;
   bv_elem elem;
-  int nd;       /* 3, or 4: a leading time axis */
+  int nd;       /* 3, or 4: with a time axis */
+  int taxis;    /* nd 4: the dataset's axis (C order) that is time */
   hsize_t step; /* the time step read (nd 4) */
   double *buf;  /* f64 slabs, converted to f32 */
   size_t cap;
@@ -237,18 +238,26 @@ static int hdf5_open_here(bv_source *s, const char *path, const bv_source_opts *
   if (nd != 3 && nd != 4)
     return bv_diag_set(d, BV_EUNSUPPORTED,
                        "%s: dataset '%s' has %d dimensions; brickvol reads 3-D ones and 4-D "
-                       "ones whose first axis is time",
+                       "ones with a time axis",
+                       file, dname, nd);
+  if (o && o->time_axis && nd != 4)
+    return bv_diag_set(d, BV_EINVAL,
+                       "%s: dataset '%s' has %d dimensions: --time-axis names an "
+                       "axis of a 4-D one",
                        file, dname, nd);
   hsize_t dd[4];
   H5Sget_simple_extent_dims(h->space, dd, NULL);
   bv_source_info *i = &s->info;
   i->format = "hdf5";
   h->nd = nd;
-  const hsize_t *sp = dd + (nd - 3);                  /* a 4-D dataset: (t, z, y, x) */
+  h->taxis = nd == 4 && o && o->time_axis ? o->time_axis - 1 : 0;
+  hsize_t sp[3]; /* the spatial axes, (z, y, x) in C order, time left out */
+  for (int k = 0, a = 0; k < nd; k++)
+    if (nd == 3 || k != h->taxis) sp[a++] = dd[k];
   for (int a = 0; a < 3; a++) i->dims[a] = sp[2 - a]; /* C order: the last dimension is x */
-  i->steps = nd == 4 ? dd[0] : 1;
+  i->steps = nd == 4 ? dd[h->taxis] : 1;
   h->step = o ? o->step : 0;
-  if (nd == 4 && dd[0] == 0)
+  if (nd == 4 && dd[h->taxis] == 0)
     return bv_diag_set(d, BV_EFORMAT, "%s: dataset '%s' has no time step", file, dname);
   size_t sz;
   if ((rc = dataset_type(h, i, &sz, file, dname, d)) != 0) return rc;
@@ -304,9 +313,15 @@ static int hdf5_open(bv_source *s, const char *path, const bv_source_opts *o, bv
 static int hdf5_read(bv_source *s, uint64_t z0, uint64_t nz, void *dst, bv_diag *d) {
   hdf5_src *h = s->impl;
   const bv_source_info *i = &s->info;
-  const hsize_t count[3] = {nz, i->dims[1], i->dims[0]};
-  const hsize_t start4[4] = {h->step, z0, 0, 0}, count4[4] = {1, nz, i->dims[1], i->dims[0]};
-  const hsize_t *start = h->nd == 4 ? start4 : start4 + 1, *fcount = h->nd == 4 ? count4 : count;
+  const hsize_t count[3] = {nz, i->dims[1], i->dims[0]}, start3[3] = {z0, 0, 0};
+  hsize_t start4[4], count4[4]; /* the time axis one step wide, at the step read */
+  for (int k = 0, a = 0; k < 4; k++) {
+    const int t = k == h->taxis;
+    start4[k] = t ? h->step : start3[a];
+    count4[k] = t ? 1 : count[a];
+    a += !t;
+  }
+  const hsize_t *start = h->nd == 4 ? start4 : start3, *fcount = h->nd == 4 ? count4 : count;
   const uint64_t n = nz * i->dims[1] * i->dims[0];
   char msg[256];
   if (H5Sselect_hyperslab(h->space, H5S_SELECT_SET, start, NULL, fcount, NULL) < 0)

@@ -34,6 +34,8 @@ typedef struct bv_source_opts {
   const char *spacing_attr;   /* HDF5: the attribute of the dataset holding (x, y, z) spacing */
   const char *origin_attr;    /* HDF5: ... the world position of voxel (0, 0, 0) */
   const char *direction_attr; /* HDF5: ... the voxel axes' world directions (9, row major) */
+  int time_axis;              /* HDF5: 1 + the axis (C order, 0 .. 3) of a 4-D dataset that is time;
+                               * 0: the first */
   /* raw input: the layout when the name does not give it (flags win) */
   uint64_t dims[3];
   int type; /* bv_type, 0: not given */
