@@ -149,11 +149,11 @@ static const struct run_flag {
      "never)"},
     {"verbose", NULL, set_verbose, "first line: ranks, nodes and the transport chosen"},
     {"no-step-reuse", NULL, set_no_adopt,
-     "--steps: every step's bricks fetched anew (default: a brick the next step stores once with "
-     "this one's, unchanged, stays in the cache)"},
+     "--steps and the viewer's steps: every step's bricks fetched anew (default: a brick the next "
+     "step stores once with this one's, unchanged, stays in the cache)"},
     {"no-step-ahead", NULL, set_no_ahead,
-     "--steps: the next frame's step opened only when it comes (default: a frame ahead, its "
-     "changed bricks fetched while this frame renders)"},
+     "--steps and the viewer's play: the next step opened only when it comes (default: a frame "
+     "ahead, its changed bricks fetched while this frame renders)"},
     {"no-prefetch", NULL, set_no_prefetch,
      "fetch other ranks' bricks only when a ray needs them (default: a tile asks for all its "
      "remote bricks "

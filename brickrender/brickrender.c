@@ -73,7 +73,9 @@ static void say_where(const bv_store *s, br_node *nodes, int size) {
 
 static int serve(const br_opts *o, bv_store *s, bv_diag *d) {
   const char *base = strrchr(o->store, '/');
-  bv_view_opts vo = {o->addr, o->port, o->token, o->max_viewers, 0, base ? base + 1 : o->store};
+  bv_view_opts vo = {o->addr,        o->port,    o->token,
+                     o->max_viewers, 0,          base ? base + 1 : o->store,
+                     o->no_adopt,    o->no_ahead};
   return bv_view_run(s, &o->doc, &vo, d);
 }
 

@@ -93,7 +93,7 @@ def recv_json(ws):
 
 
 def next_frame(ws, gen=None, quality="refined", limit=400):
-    """The next (image, meta) of the given quality (and generation)."""
+    """The next (image, meta) of the given quality (None: any) and generation."""
     img = None
     for _ in range(limit):
         m = ws.recv()
@@ -101,7 +101,7 @@ def next_frame(ws, gen=None, quality="refined", limit=400):
             img = m
             continue
         j = json.loads(m)
-        if "frame" in j and j["quality"] == quality and (gen is None or j["gen"] == gen) and img is not None:
+        if "frame" in j and quality in (None, j["quality"]) and (gen is None or j["gen"] == gen) and img is not None:
             return img, j
     raise AssertionError("no %s frame%s" % (quality, "" if gen is None else " of generation %d" % gen))
 
@@ -370,8 +370,16 @@ def test_interactive_frames_from_a_coarser_level(tmp_path):
         ws = s.ws()
         hello(ws)
         next_frame(ws)
-        ws.send(json.dumps({"scene": {"azimuth": 140}}))
-        _, meta = next_frame(ws, quality="interactive")
+        # While moving: an interactive frame (one that overran the budget on a
+        # busy machine is dropped, so the camera keeps moving until one comes).
+        meta = None
+        for k in range(40):
+            ws.send(json.dumps({"scene": {"azimuth": 140 + k}}))
+            _, j = next_frame(ws, quality=None)
+            if j["quality"] == "interactive":
+                meta = j
+                break
+        assert meta is not None, "no interactive frame while the camera moved"
         assert meta["level"] == 1  # an eighth of the bricks while moving
         img, meta = next_frame(ws, gen=meta["gen"])
         assert meta["level"] == 0 and "lod" not in meta["scene"]

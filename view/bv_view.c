@@ -433,7 +433,7 @@ static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
   if (v->rank == 0) post(v, c, &sc, &st, rs, cc.t0);
   bv_series_done(v->ser);
   /* Playing: the next step's changed bricks fetched while the page asks for it. */
-  if (!v->forward || v->rs != v->cur) return 0;
+  if (!v->forward || v->rs != v->cur || v->o->no_ahead) return 0;
   bv_progress_arm(1);
   rc = bv_series_ahead(v->ser, bv_store_step(v->cur) + 1, d);
   bv_progress_arm(0);
@@ -471,7 +471,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
   v.scale = 0.5;
   catch_signals();
   int rc = start(&v, doc0, d);
-  if (rc == 0) rc = bv_series_open(s, 1, &v.ser, d);
+  if (rc == 0) rc = bv_series_open(s, !o->no_keep, &v.ser, d);
   if (rc == 0) open_coarse(&v);
   while (rc == 0) {
     cmd c;

@@ -25,6 +25,8 @@ typedef struct bv_view_opts {
   int max_clients;   /* 0: 4 */
   double budget_s;   /* an interactive frame's target time (0: 1/20 s) */
   const char *name;  /* the store's name, for the page */
+  int no_keep;       /* a step change fetches every brick anew (brickrender --no-step-reuse) */
+  int no_ahead;      /* playing opens no step ahead (--no-step-ahead) */
 } bv_view_opts;
 
 /* Serves until SIGINT or SIGTERM reaches any rank; collective. Prints the
