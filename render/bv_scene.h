@@ -214,7 +214,16 @@ typedef struct bv_scene_doc {
   int ortho, frames;
   int iso_set, mode_set; /* the document set iso / mode */
   char tf_path[1024];    /* "tf" named a file ("" otherwise) */
+  /* The viewer's layout: the 3-D view alone (BV_LAYOUT_3D) or beside three
+   * slices (BV_LAYOUT_QUAD) across x, y and z through cursor (voxels of level
+   * 0; the volume's centre unless cursor_set), each fitted to its view and
+   * magnified by sc.slice.zoom, in sc.slice.window's grey or the transfer
+   * function's colours. */
+  int layout;
+  double cursor[3];
+  int cursor_set;
 } bv_scene_doc;
+enum { BV_LAYOUT_3D = 0, BV_LAYOUT_QUAD = 1 };
 
 /* The defaults: bv_scene_defaults, azimuth 30, elevation 25, a distance
  * that frames the volume, fov 30, one frame, a 256 MiB cache. */

@@ -28,6 +28,8 @@ static const bv_name simd_names[] = {{"auto", BV_SIMD_AUTO, 0},    {"avx2", BV_S
 static const bv_name quality_names[] = {
     {"fast", 0, 0}, {"balanced", 0, 0}, {"exact", 0, 0}, {0, 0, 0}};
 static const bv_name lod_names[] = {{"auto", -1, 0}, {0, 0, 0}};
+static const bv_name layout_names[] = {
+    {"3d", BV_LAYOUT_3D, 0}, {"quad", BV_LAYOUT_QUAD, 0}, {0, 0, 0}};
 
 /* ---- fields of a shape of their own ---- */
 
@@ -77,6 +79,18 @@ static int text_vec(const bv_field *f, const bv_scene_doc *doc, const char *text
 static cJSON *put_pan(const bv_scene_doc *doc) { return bv__json_exact_array(doc->pan, 2); }
 
 static const bv_field_ops pan_ops = {check_vec, set_vec, put_pan, text_vec};
+
+static int set_cursor(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
+                      unsigned from, bv_diag *d) {
+  doc->cursor_set = 1;
+  return set_vec(f, doc, it, name, from, d);
+}
+
+static cJSON *put_cursor(const bv_scene_doc *doc) {
+  return doc->cursor_set ? bv__json_exact_array(doc->cursor, 3) : NULL;
+}
+
+static const bv_field_ops cursor_ops = {check_vec, set_cursor, put_cursor, text_vec};
 
 static int check_light(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
   int rc = check_vec(f, it, name, d);
@@ -559,8 +573,10 @@ const bv_field bv__scene_fields[] = {
 {"slice", ANY, 0, 0, 0, NULL, NONE, 0, NULL, "slice", NULL, "x=|y=|z=POS", RUN, ALWAYS, &slice_ops, "render a slice instead of a 3-D view: the plane at POS along an axis (voxels of level 0; world units with --slice-world)"},
 {"slice_world", BOOL, 0, 0, 0, NULL, I, S(slice.world), "false", "slice-world", "true", NULL, RUN, CHANGED, NULL, "--slice's position in world units"},
 {"slice_plane", ANY, 4, 0, 0, NULL, NONE, S(slice.plane), NULL, "slice-plane", NULL, "nx,ny,nz,d", RUN, ALWAYS, &plane_ops, "render an oblique slice: the plane n.p = d (voxel coordinates of level 0)"},
-{"window", ANY, 2, 0, 0, NULL, NONE, S(slice.window), NULL, "window", NULL, "C,W", RUN, ALWAYS, &window_ops, "slices in grey from C - W/2 to C + W/2 (default: the transfer function's colours)"},
-{"zoom", NUM, 0, 1e6, 1, NULL, DBL, S(slice.zoom), "1", "zoom", NULL, "Z", RUN, CHANGED, NULL, "slices: magnification of the plane's extent over the volume"},
+{"window", ANY, 2, 0, 0, NULL, NONE, S(slice.window), NULL, "window", NULL, "C,W", ALL, ALWAYS, &window_ops, "slices in grey from C - W/2 to C + W/2 (default: the transfer function's colours)"},
+{"zoom", NUM, 0, 1e6, 1, NULL, DBL, S(slice.zoom), "1", "zoom", NULL, "Z", ALL, CHANGED, NULL, "slices: magnification of the plane's extent over the volume"},
+{"layout", NAME, 0, 0, 0, layout_names, ENUM, D(layout), "3d", "layout", NULL, "L", ALL, CHANGED, NULL, "the viewer (--serve): 3d, the 3-D view alone, or quad, beside three slices across x, y and z through the cursor, linked"},
+{"cursor", ANY, 3, 0, 0, NULL, NONE, D(cursor), NULL, "cursor", NULL, "X,Y,Z", ALL, ALWAYS, &cursor_ops, "the viewer's slices: the point they go through (voxels of level 0; default: the volume's centre)"},
 {"nan_color", ANY, 4, 0, 0, NULL, NONE, S(nan_color), NULL, "nan-color", NULL, "r,g,b,a", ALL, ALWAYS, &nan_color_ops, "DVR: missing samples (NaN in a f32 store) in this colour, a its opacity per opacity unit (default: transparent; turns empty-space skipping off on a store with missing values)"},
 {"tf", ANY, 0, 0, 0, NULL, NONE, 0, NULL, "tf", NULL, "FILE", ALL, ALWAYS, &tf_ops, "transfer function (project JSON or ParaView colour map; default: from the store's histogram)"},
 };

@@ -648,6 +648,26 @@ int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *v, bv_diag *d) {
   return si >= 0 ? acquire_cached(s, si, id, v, d) : acquire_load(s, id, v, d);
 }
 
+int bv_store_voxel(bv_store *s, const uint64_t ijk[3], double *value, bv_diag *d) {
+  const bv_header *h = bv_file_header(s->f);
+  uint64_t id = 0, at = 0;
+  const uint64_t E = h->brick + 2 * BV_GHOST;
+  for (int a = 2; a >= 0; a--) {
+    if (ijk[a] >= h->dims[a])
+      return bv_diag_set(d, BV_EINVAL, "%s: voxel %llu,%llu,%llu outside the volume",
+                         bv_file_path(s->f), (unsigned long long)ijk[0], (unsigned long long)ijk[1],
+                         (unsigned long long)ijk[2]);
+    id = id * h->grid[a] + ijk[a] / h->brick;
+    at = at * E + ijk[a] % h->brick + BV_GHOST;
+  }
+  bv_brick_view v;
+  const int rc = bv_store_acquire(s, id, &v, d);
+  if (rc != 0) return rc;
+  *value = v.data ? bv_voxel_get(v.data, (int)bv_file_header(s->f)->type, at) : v.value;
+  bv_store_release(s, &v);
+  return 0;
+}
+
 void bv_store_release(bv_store *s, bv_brick_view *v) {
   if (v->slot < 0) return;
   pthread_mutex_lock(&s->lock);

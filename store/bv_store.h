@@ -194,6 +194,9 @@ int bv_store_silent_rank(bv_store *s, double timeout_s);
 
 /* Pins brick id and fills view. Thread-safe. */
 int bv_store_acquire(bv_store *s, uint64_t id, bv_brick_view *view, bv_diag *d);
+/* The value of voxel ijk (x, y, z) of the store's level (NaN where it is
+ * missing), its brick acquired and released. Thread-safe, not collective. */
+int bv_store_voxel(bv_store *s, const uint64_t ijk[3], double *value, bv_diag *d);
 /* Unpins a view from bv_store_acquire. Thread-safe. */
 void bv_store_release(bv_store *s, bv_brick_view *view);
 /* Starts fetching the listed bricks without waiting (a hint: bricks that are

@@ -87,10 +87,19 @@ static void test_who_may_set(void **state) {
       bv_scene_doc_parse("{\"width\": 64, \"mode\": \"mip\"}", "scene", 0, BV_FROM_NET, &doc, &d),
       0);
   /* the time slider sets the step (the server checks it against the store);
-   * what the viewer does not render yet (slices) it may not set */
+   * the slice views their cursor, zoom and window, but a 3-D view does not
+   * become a single slice */
   assert_int_equal(bv_scene_doc_parse("{\"time\": 3}", "scene", 0, BV_FROM_NET, &doc, &d), 0);
   assert_true(doc.sc.time == 3);
-  assert_int_equal(bv_scene_doc_parse("{\"zoom\": 2}", "scene", 0, BV_FROM_NET, &doc, &d),
+  assert_int_equal(bv_scene_doc_parse("{\"layout\": \"quad\", \"cursor\": [1, 2, 3.5], "
+                                      "\"zoom\": 2}",
+                                      "scene", 0, BV_FROM_NET, &doc, &d),
+                   0);
+  assert_true(doc.layout == BV_LAYOUT_QUAD && doc.cursor_set && doc.cursor[2] == 3.5);
+  assert_true(doc.sc.slice.zoom == 2);
+  assert_int_equal(bv_scene_doc_parse("{\"slice\": \"z=3\"}", "scene", 0, BV_FROM_NET, &doc, &d),
+                   BV_EINVAL);
+  assert_int_equal(bv_scene_doc_parse("{\"cursor\": [1, 2]}", "scene", 0, BV_FROM_NET, &doc, &d),
                    BV_EINVAL);
 }
 

@@ -426,3 +426,86 @@ def test_time_steps(tmp_path, ranks):
         ws.close()
     finally:
         assert s.stop() == 0
+
+
+def slice_frames(ws, gen, views=("x", "y", "z")):
+    """The refined frames of the slice views of generation gen: {view: (image, meta)},
+    and the views of every frame of that generation seen on the way."""
+    got, seen, img = {}, [], None
+    for _ in range(400):
+        m = ws.recv()
+        if isinstance(m, bytes):
+            img = m
+            continue
+        j = json.loads(m)
+        if "frame" not in j or j["gen"] != gen:
+            continue
+        seen.append(j["view"])
+        if j["quality"] == "refined" and j["view"] in views:
+            got[j["view"]] = (img, j)
+            if len(got) == len(views):
+                return got, seen
+    raise AssertionError("no refined slices of generation %d (saw %r)" % (gen, seen))
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_slice_views(tmp_path, ranks):
+    """The quad layout: three slices across x, y and z through the cursor,
+    each centred on it, equal to brickrender --slice of the same plane, size
+    and pan; a cursor move renders the slices again, not the 3-D view; a
+    probe answers the voxel, world point and value numpy holds there; a
+    cursor or probe outside the volume is refused."""
+    vol = (np.arange(40 * 36 * 30, dtype=np.uint32) * 2654435761 % 251).astype(np.uint8).reshape(30, 36, 40)
+    raw = tmp_path / "v_40x36x30_uint8.raw"
+    vol.tofile(raw)
+    bv = tmp_path / "v.bv"
+    subprocess.run([BT, "build", str(raw), "--brick", "16", "--spacing", "1,1.5,2", "--origin", "10,20,30",
+                    "--quiet", "-o", str(bv)], check=True)
+    s = Server(bv, ranks=ranks)
+    try:
+        ws = s.ws()
+        hello(ws)
+        next_frame(ws)
+        cursor = [12.0, 20.0, 7.0]
+        ws.send(json.dumps({"scene": {"layout": "quad", "cursor": cursor}}))
+        got, seen = slice_frames(ws, 1)
+        assert "3d" not in seen  # the 3-D view shows nothing new
+        dims, sp = (40, 36, 30), (1, 1.5, 2)
+        for a, name in enumerate("xyz"):
+            img, meta = got[name]
+            assert meta["cursor"] == cursor
+            g, w, h = meta["slice"], meta["width"], meta["height"]
+            centre = [g["o"][k] + (w - 1) / 2 * g["du"][k] + (h - 1) / 2 * g["dv"][k] for k in range(3)]
+            assert np.allclose(centre, cursor), (name, centre)
+            au, av = (1, 2) if a == 0 else (0, 2) if a == 1 else (0, 1)
+            pan = [(cursor[au] - (dims[au] - 1) / 2) * sp[au], -(cursor[av] - (dims[av] - 1) / 2) * sp[av]]
+            want = subprocess.run([BR, str(bv), "--slice", "%s=%r" % (name, cursor[a]), "--width", str(w),
+                                   "--height", str(h), "--pan", "%r,%r" % tuple(pan), "-o",
+                                   str(tmp_path / "s.png"), "--quiet"], check=True)
+            assert want.returncode == 0
+            assert np.array_equal(pixels(img), pixels((tmp_path / "s.png").read_bytes())), name
+        ws.send(json.dumps({"scene": {"cursor": [30, 5, 29]}}))
+        got2, seen = slice_frames(ws, 2)
+        assert "3d" not in seen and got2["z"][1]["cursor"] == [30, 5, 29]
+        assert not np.array_equal(pixels(got2["z"][0]), pixels(got["z"][0]))
+        ws.send(json.dumps({"scene": {"azimuth": 50}}))  # the 3-D view again
+        next_frame(ws, gen=3)
+        for p in ([3, 4, 5], [39.4, 0, 29], [17.6, 33.2, 0.4]):
+            ws.send(json.dumps({"probe": p}))
+            j = recv_json(ws)
+            while "probe" not in j:
+                j = recv_json(ws)
+            r = j["probe"]
+            v = [int(np.floor(c + 0.5)) for c in p]
+            assert r["voxel"] == v and r["value"] == int(vol[v[2], v[1], v[0]]), (p, r)
+            assert np.allclose(r["world"], [10 + v[0], 20 + 1.5 * v[1], 30 + 2 * v[2]])
+        for bad in ({"probe": [40, 0, 0]}, {"probe": [1, 2]}, {"scene": {"cursor": [0, -1, 0]}},
+                    {"scene": {"layout": "grid"}}):
+            ws.send(json.dumps(bad))
+            j = recv_json(ws)
+            while "error" not in j:
+                j = recv_json(ws)
+            assert ("probe" in j["error"]) or ("cursor" in j["error"]) or ("layout" in j["error"]), j
+        ws.close()
+    finally:
+        assert s.stop() == 0

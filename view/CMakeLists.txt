@@ -16,7 +16,7 @@ add_library(bv_view_msg STATIC bv_view_msg.c)
 target_include_directories(bv_view_msg PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bv_view_msg PUBLIC bv_render PRIVATE PkgConfig::CJSON bv_warnings)
 
-add_library(bv_view STATIC bv_view.c bv_view_server.c ${CMAKE_CURRENT_BINARY_DIR}/bv_view_page.c)
+add_library(bv_view STATIC bv_view.c bv_view_slices.c bv_view_server.c ${CMAKE_CURRENT_BINARY_DIR}/bv_view_page.c)
 target_include_directories(bv_view PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bv_view PUBLIC bv_view_msg bv_render bv_store bv_formats
   PRIVATE PkgConfig::LWS PkgConfig::TURBOJPEG PkgConfig::CJSON MPI::MPI_C Threads::Threads bv_warnings)

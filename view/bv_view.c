@@ -18,16 +18,10 @@
 #include "bv_par.h"
 #include "bv_series.h"
 #include "bv_render.h"
-#include "bv_view_server.h"
+#include "bv_view_run.h"
 
 enum { OP_RENDER = 1, OP_STOP = 2, TAG_STOP = 4711 };
 #define MIN_SCALE 0.125 /* the interactive image's smallest edge, of the scene's */
-
-typedef struct cmd {
-  int32_t op, interactive;
-  uint64_t gen;
-  double scale;
-} cmd;
 
 static volatile sig_atomic_t stop_asked = 0;
 static bv_view_server *_Atomic running; /* rank 0's, while bv_view_run serves */
@@ -100,13 +94,8 @@ static char *hello_json(const bv_header *h, const bv_view_opts *o, const bv_scen
   return t;
 }
 
-/* Per-rank figures of one frame, gathered on rank 0. */
-typedef struct rank_fig {
-  double render_s, samples, tiles, acquired, fetches, bytes, cancelled;
-} rank_fig;
-
-static int encode(const float *img, uint32_t w, uint32_t h, int jpeg, tjhandle tj, uint8_t **out,
-                  size_t *n, bv_diag *d) {
+int bv__view_encode(const float *img, uint32_t w, uint32_t h, int jpeg, tjhandle tj, uint8_t **out,
+                    size_t *n, bv_diag *d) {
   uint8_t *rgb = malloc((size_t)w * h * 3);
   if (rgb == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   bv_rgb8_from_premul(img, (size_t)w * h, rgb);
@@ -138,6 +127,7 @@ static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, uint3
                         const bv_scene_doc *doc) {
   cJSON *j = cJSON_CreateObject(), *st = cJSON_CreateObject(), *rk = cJSON_CreateArray();
   cJSON_AddNumberToObject(j, "frame", (double)no);
+  cJSON_AddStringToObject(j, "view", "3d");
   cJSON_AddStringToObject(j, "quality", c->interactive ? "interactive" : "refined");
   cJSON_AddStringToObject(j, "format", c->interactive ? "jpeg" : "png");
   cJSON_AddNumberToObject(j, "gen", (double)c->gen);
@@ -181,17 +171,25 @@ static char *frame_meta(uint64_t no, const cmd *c, uint32_t w, uint32_t h, uint3
   return t;
 }
 
-/* Rank 0: the next command (blocking until there is something to do). */
-static cmd next_cmd(bv_view_server *srv, bv_scene_doc *doc, uint64_t shown, uint64_t refined,
-                    double scale) {
+/* Rank 0: the next command (blocking until there is something to do;
+ * probes answered meanwhile). */
+static cmd next_cmd(view_run *v) {
   for (;;) {
     int flag = 0;
     MPI_Iprobe(MPI_ANY_SOURCE, TAG_STOP, MPI_COMM_WORLD, &flag, MPI_STATUS_IGNORE);
-    if (stop_asked || flag) return (cmd){OP_STOP, 0, 0, 1};
-    const uint64_t g = bv_view_server_scene(srv, doc);
-    if (g != shown) return (cmd){OP_RENDER, shown != UINT64_MAX, g, scale};
-    if (g != refined) return (cmd){OP_RENDER, 0, g, 1};
-    bv_view_server_wait(srv, g, 50);
+    if (stop_asked || flag) return (cmd){OP_STOP, 0, 0, 0, 0, 1};
+    double p[3];
+    if (bv_view_server_take_probe(v->srv, p)) bv__view_probe(v, p);
+    uint64_t g3;
+    const uint64_t g = bv_view_server_scene(v->srv, v->doc, &g3);
+    const int quad = v->doc->layout == BV_LAYOUT_QUAD;
+    if (g != v->shown) {
+      const int inter = v->shown != UINT64_MAX;
+      return (cmd){OP_RENDER, inter, !quad || g3 != (inter ? v->shown3 : v->refined3),
+                   g,         g3,    v->scale};
+    }
+    if (g != v->refined) return (cmd){OP_RENDER, 0, !quad || g3 != v->refined3, g, g3, 1};
+    bv_view_server_wait(v->srv, g, 50);
   }
 }
 
@@ -222,31 +220,6 @@ static int make_token(const bv_view_opts *o, char *tok, size_t cap) {
   return 0;
 }
 
-/* One viewer session's state, on every rank (the server, the encoder and
- * the figures on rank 0 only). */
-typedef struct view_run {
-  bv_store *s, *coarse; /* brickrender's store (its step), and a coarse level's */
-  bv_series *ser;       /* the steps' stores */
-  bv_store *cur, *rs;   /* the step shown's store; the frame's (cur, or a blend of two steps) */
-  int forward;          /* the last step change was to the next step (playing) */
-  uint32_t steps;
-  const bv_view_opts *o;
-  const bv_header *h;
-  bv_header series; /* the step's header with the range over every step */
-  int rank, size, auto_lod;
-  double budget, scale;
-  bv_view_server *srv;
-  char tok[80];
-  tjhandle tj;
-  MPI_Win win;
-  uint64_t *genp;
-  bv_scene_doc *doc;
-  rank_fig *figs;
-  float *img;
-  size_t img_cap; /* pixels */
-  uint64_t shown, refined, frame_no;
-} view_run;
-
 static void catch_signals(void) {
   struct sigaction sa;
   memset(&sa, 0, sizeof sa);
@@ -260,7 +233,13 @@ static void catch_signals(void) {
 static int start_server(view_run *v, const bv_scene_doc *doc0, bv_diag *d) {
   const bv_view_opts *o = v->o;
   char *hello = hello_json(v->h, o, doc0, v->size, v->steps);
-  bv_view_server_opts so = {o->addr, o->port, v->tok, o->max_clients, hello, v->steps};
+  bv_view_server_opts so = {o->addr,
+                            o->port,
+                            v->tok,
+                            o->max_clients,
+                            hello,
+                            v->steps,
+                            {(double)v->h->dims[0], (double)v->h->dims[1], (double)v->h->dims[2]}};
   int rc;
   if (make_token(o, v->tok, sizeof v->tok) != 0)
     rc = bv_diag_set(d, BV_EIO, "cannot make a token (getrandom)");
@@ -347,39 +326,37 @@ static int grow_image(view_run *v, const bv_scene *sc, bv_diag *d) {
   return rc;
 }
 
-/* Rank 0: a frame no rank dropped, encoded and posted; the next
- * interactive frame's size from this one's time. */
-static void post(view_run *v, const cmd *c, const bv_scene *sc, const bv_frame_stats *st,
-                 bv_store *rs, double t0) {
+/* Rank 0: a 3-D frame no rank dropped, encoded and posted; the next
+ * interactive frame's size from this one's time. Returns 1 when dropped. */
+static int post(view_run *v, const cmd *c, const bv_scene *sc, const bv_frame_stats *st,
+                bv_store *rs, double t0) {
   int dropped = 0;
   for (int r = 0; r < v->size; r++) dropped |= v->figs[r].cancelled > 0;
   if (dropped) { /* stale: the next command has its successor */
     if (c->interactive) v->scale = fmax(MIN_SCALE, v->scale * 0.7); /* it overran: smaller next */
-    return;
+    return 1;
   }
   const double t1 = bv_now();
   uint8_t *enc = NULL;
   size_t n = 0;
   bv_diag e = {0};
-  if (encode(v->img, sc->width, sc->height, c->interactive, v->tj, &enc, &n, &e) != 0) {
+  if (bv__view_encode(v->img, sc->width, sc->height, c->interactive, v->tj, &enc, &n, &e) != 0) {
     fprintf(stderr, "brickrender: viewer: %s\n", e.msg); /* this frame only */
-    return;
+    return 0;
   }
   const double enc_s = bv_now() - t1;
   uint32_t level = bv_store_level(rs); /* the finest level sampled */
   while (level < 15 && st->bricks_at_level[level] == 0 && st->bricks_visible > 0) level++;
   char *meta = frame_meta(++v->frame_no, c, sc->width, sc->height, level, enc_s, v->figs, v->size,
                           rs, v->doc);
-  if (meta) bv_view_server_post(v->srv, enc, n, meta);
+  if (meta) bv_view_server_post(v->srv, 0, enc, n, meta);
   free(meta);
   free(enc);
-  v->shown = c->gen;
-  if (!c->interactive) {
-    v->refined = c->gen;
-  } else {
+  if (c->interactive) {
     const double t = bv_now() - t0, f = sqrt(v->budget / fmax(t, 1e-4));
     v->scale = fmin(1, fmax(MIN_SCALE, v->scale * fmin(1.4, fmax(0.7, f))));
   }
+  return 0;
 }
 
 /* The time the scene asks for, on every rank (collective): its step's
@@ -402,15 +379,9 @@ static int use_time(view_run *v, bv_diag *d) {
   return 0;
 }
 
-/* The frame of command c on every rank, posted by rank 0. */
-static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
-  bv_progress_arm(1); /* a frame: every rank must move on (brickrender's watchdog) */
-  MPI_Bcast(v->doc, sizeof *v->doc, MPI_BYTE, 0, MPI_COMM_WORLD);
-  int rc = use_time(v, d);
-  if (rc != 0) return rc;
-  bv_scene sc = frame_scene(v, c);
-  rc = grow_image(v, &sc, d);
-  if (rc != 0) return rc;
+/* The 3-D frame of command c on every rank, posted by rank 0 (*dropped:
+ * a newer scene cancelled it). */
+static int frame_3d(view_run *v, const cmd *c, const bv_scene *sc, int *dropped, bv_diag *d) {
   bv_camera cam;
   bv_scene_doc_camera(v->doc, v->h, 0, &cam);
   cancel_ctx cc = {v->srv,   v->win,   c->gen, c->interactive, c->scale <= MIN_SCALE,
@@ -418,7 +389,7 @@ static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
   bv_frame_stats st;
   memset(&st, 0, sizeof st);
   bv_store *rs = c->interactive && v->coarse && v->rs == v->cur ? v->coarse : v->rs;
-  rc = bv_render_frame_cancellable(rs, &sc, &cam, v->img, NULL, &st, cancelled, &cc, d);
+  int rc = bv_render_frame_cancellable(rs, sc, &cam, v->img, NULL, &st, cancelled, &cc, d);
   if (rc != 0) return rc; /* agreed inside the frame */
   rank_fig mine = {st.render_s,
                    (double)st.samples,
@@ -429,8 +400,32 @@ static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
                    (double)st.tiles_cancelled};
   MPI_Gather(&mine, sizeof mine / sizeof(double), MPI_DOUBLE, v->figs, sizeof mine / sizeof(double),
              MPI_DOUBLE, 0, MPI_COMM_WORLD);
+  if (v->rank == 0) *dropped = post(v, c, sc, &st, rs, cc.t0);
+  return 0;
+}
+
+/* The frame of command c on every rank, posted by rank 0: the 3-D view
+ * (with the quad layout, only when something it shows changed since it
+ * was last posted at this quality) and the slices. */
+static int one_frame(view_run *v, const cmd *c, bv_diag *d) {
+  bv_progress_arm(1); /* a frame: every rank must move on (brickrender's watchdog) */
+  MPI_Bcast(v->doc, sizeof *v->doc, MPI_BYTE, 0, MPI_COMM_WORLD);
+  int rc = use_time(v, d);
+  if (rc != 0) return rc;
+  bv_scene sc = frame_scene(v, c);
+  rc = grow_image(v, &sc, d);
+  if (rc != 0) return rc;
+  const int quad = v->doc->layout == BV_LAYOUT_QUAD, want3 = c->want3;
+  int dropped = 0;
+  if (want3 && (rc = frame_3d(v, c, &sc, &dropped, d)) != 0) return rc;
+  if (quad && (rc = bv__view_slices(v, c, &sc, d)) != 0) return rc;
   bv_progress_arm(0);
-  if (v->rank == 0) post(v, c, &sc, &st, rs, cc.t0);
+  if (v->rank == 0 && !dropped) {
+    v->shown = c->gen;
+    if (!c->interactive) v->refined = c->gen;
+    if (want3) v->shown3 = c->gen3;
+    if (want3 && !c->interactive) v->refined3 = c->gen3;
+  }
   bv_series_done(v->ser);
   /* Playing: the next step's changed bricks fetched while the page asks for it. */
   if (!v->forward || v->rs != v->cur || v->o->no_ahead) return 0;
@@ -467,7 +462,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
   v.rank = bv_store_rank(s), v.size = bv_store_size(s);
   v.budget = o->budget_s > 0 ? o->budget_s : 0.05;
   v.win = MPI_WIN_NULL;
-  v.shown = v.refined = UINT64_MAX;
+  v.shown = v.refined = v.shown3 = v.refined3 = UINT64_MAX;
   v.scale = 0.5;
   catch_signals();
   int rc = start(&v, doc0, d);
@@ -476,7 +471,7 @@ int bv_view_run(bv_store *s, const bv_scene_doc *doc0, const bv_view_opts *o, bv
   while (rc == 0) {
     cmd c;
     if (v.rank == 0) {
-      c = next_cmd(v.srv, v.doc, v.shown, v.refined, v.scale);
+      c = next_cmd(&v);
       MPI_Request rq;
       MPI_Ibcast(&c, sizeof c, MPI_BYTE, 0, MPI_COMM_WORLD, &rq);
       MPI_Wait(&rq, MPI_STATUS_IGNORE);

@@ -1,6 +1,7 @@
 /* bv_view_msg.c - checking and applying a viewer client's message. */
 #include "bv_view_msg.h"
 
+#include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -59,8 +60,22 @@ static int depth_of(const char *s, size_t len) {
   return worst;
 }
 
+/* A probe's point: three finite numbers. */
+static int probe_point(const cJSON *a, double p[3], bv_diag *d) {
+  if (!cJSON_IsArray(a) || cJSON_GetArraySize(a) != 3)
+    return bv_diag_set(d, BV_EINVAL, "field 'probe' must be an array of 3 numbers (a voxel point)");
+  for (int k = 0; k < 3; k++) {
+    const cJSON *v = cJSON_GetArrayItem(a, k);
+    if (!cJSON_IsNumber(v) || !isfinite(v->valuedouble))
+      return bv_diag_set(d, BV_EINVAL, "field 'probe': item %d is not a finite number", k);
+    p[k] = v->valuedouble;
+  }
+  return 0;
+}
+
 /* Fields of a scene document that belong to a run, not a view. */
-int bv_view_message(const char *buf, size_t len, bv_scene_doc *doc, bv_diag *d) {
+int bv_view_message(const char *buf, size_t len, bv_scene_doc *doc, double probe[3], int *is_probe,
+                    bv_diag *d) {
   if (len > BV_VIEW_MSG_MAX)
     return bv_diag_set(d, BV_EINVAL, "message of %zu bytes is over the %u-byte limit", len,
                        BV_VIEW_MSG_MAX);
@@ -74,15 +89,23 @@ int bv_view_message(const char *buf, size_t len, bv_scene_doc *doc, bv_diag *d) 
     return bv_diag_set(d, BV_EINVAL, "message is not a JSON object");
   }
   int rc = 0;
-  const cJSON *it, *scene = NULL;
+  const cJSON *it, *scene = NULL, *pr = NULL;
+  *is_probe = 0;
   cJSON_ArrayForEach(it, j) {
-    if (it->string != NULL && !strcmp(it->string, "scene") && scene == NULL) {
-      scene = it;
+    const int is_scene = it->string != NULL && !strcmp(it->string, "scene");
+    if ((is_scene || (it->string != NULL && !strcmp(it->string, "probe"))) && !scene && !pr) {
+      *(is_scene ? &scene : &pr) = it;
       continue;
     }
-    rc = bv_diag_set(d, BV_EINVAL, "unknown message field '%s' (expected \"scene\")",
+    rc = bv_diag_set(d, BV_EINVAL, "unknown message field '%s' (expected \"scene\" or \"probe\")",
                      it->string ? it->string : "");
     break;
+  }
+  if (rc == 0 && pr != NULL) {
+    rc = probe_point(pr, probe, d);
+    *is_probe = rc == 0;
+    cJSON_Delete(j);
+    return rc;
   }
   if (rc == 0 && scene == NULL) rc = bv_diag_set(d, BV_EINVAL, "message has no \"scene\" field");
   if (rc == 0 && !cJSON_IsObject(scene))

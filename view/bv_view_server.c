@@ -28,9 +28,10 @@ typedef struct session {
   int refused; /* over the client limit: told so, then closed */
   int hello_sent;
   int fatal_sent;
-  uint64_t sent; /* the last frame sent (its number) */
-  blob meta;     /* the text that follows the image just sent */
-  blob q[OUTQ];  /* text messages to send */
+  uint64_t sent[BV_VIEW_SLOTS]; /* the last frame sent in each slot (its number) */
+  uint64_t replied;             /* the last probe answer sent */
+  blob meta;                    /* the text that follows the image just sent */
+  blob q[OUTQ];                 /* text messages to send */
   int nq;
   char *rx; /* the message being received */
   size_t rxn;
@@ -56,8 +57,15 @@ struct bv_view_server {
   bv_scene_doc doc;
   _Atomic uint64_t gen;
   volatile uint64_t *mirror;
-  blob img, meta;    /* the newest frame */
-  uint64_t frame_no; /* its number (0: none yet) */
+  blob img[BV_VIEW_SLOTS], meta[BV_VIEW_SLOTS]; /* each view's newest frame */
+  uint64_t frame_no[BV_VIEW_SLOTS];             /* its number (0: none yet) */
+  uint64_t posted;                              /* frames posted, in every slot */
+  uint64_t gen3;   /* the generation of the last change the 3-D view shows */
+  double probe[3]; /* a point asked about (bv_view_server_take_probe) */
+  int probe_on;
+  blob reply; /* the newest probe's answer, to every client */
+  uint64_t reply_no;
+  double dims[3]; /* level 0's: where cursor and probes may lie */
   _Atomic int nclients;
   char fatal[512]; /* why the job ends (bv_view_server_fatal) */
   _Atomic int fatal_on;
@@ -136,16 +144,49 @@ static int send_text(struct lws *wsi, blob *b) {
   return n < 0 ? -1 : 0;
 }
 
+/* Whether b differs from a in anything the 3-D view shows (the slice
+ * views' own fields aside). */
+static int view3d_differs(const bv_scene_doc *a, const bv_scene_doc *b) {
+  bv_scene_doc *x = malloc(sizeof *x);
+  if (x == NULL) return 1;
+  *x = *b;
+  x->layout = a->layout, x->cursor_set = a->cursor_set;
+  memcpy(x->cursor, a->cursor, sizeof x->cursor);
+  x->sc.slice.zoom = a->sc.slice.zoom, x->sc.slice.window_set = a->sc.slice.window_set;
+  memcpy(x->sc.slice.window, a->sc.slice.window, sizeof x->sc.slice.window);
+  const int r = memcmp(a, x, sizeof *x) != 0;
+  free(x);
+  return r;
+}
+
+/* A point inside the volume (voxels of level 0, to the voxels' outer faces). */
+static int check_point(const bv_view_server *s, const char *what, const double p[3], bv_diag *d) {
+  for (int a = 0; a < 3; a++)
+    if (!(p[a] >= -0.5 && p[a] <= s->dims[a] - 0.5))
+      return bv_diag_set(d, BV_EINVAL, "%s %g,%g,%g: outside the volume (0 .. %g, %g, %g)", what,
+                         p[0], p[1], p[2], s->dims[0] - 1, s->dims[1] - 1, s->dims[2] - 1);
+  return 0;
+}
+
 /* A whole text message from a client. */
 static void on_message(bv_view_server *s, session *ss) {
   bv_diag d = {0};
+  double probe[3];
+  int is_probe = 0;
   pthread_mutex_lock(&s->lock);
   bv_scene_doc next = s->doc;
-  int rc = bv_view_message(ss->rx, ss->rxn, &next, &d);
+  int rc = bv_view_message(ss->rx, ss->rxn, &next, probe, &is_probe, &d);
   if (rc == 0 && next.sc.time > s->steps - 1.0)
     rc = bv_diag_set(&d, BV_EINVAL, "time %g: the store holds time steps 0 .. %u", next.sc.time,
                      s->steps - 1);
-  if (rc == 0) {
+  if (rc == 0 && next.cursor_set) rc = check_point(s, "cursor", next.cursor, &d);
+  if (rc == 0 && is_probe) rc = check_point(s, "probe", probe, &d);
+  if (rc == 0 && is_probe) {
+    memcpy(s->probe, probe, sizeof probe);
+    s->probe_on = 1;
+    pthread_cond_broadcast(&s->changed);
+  } else if (rc == 0) {
+    if (view3d_differs(&s->doc, &next)) s->gen3 = s->gen + 1;
     s->doc = next;
     const uint64_t g = atomic_fetch_add(&s->gen, 1) + 1;
     if (s->mirror) *s->mirror = g;
@@ -244,11 +285,21 @@ static int ws_writeable(struct lws *wsi, bv_view_server *s, session *ss) {
     return 0;
   }
   pthread_mutex_lock(&s->lock);
-  int rc = 0;
-  if (s->frame_no > ss->sent && s->img.p) {
-    ss->sent = s->frame_no;
-    ss->meta = blob_make(s->meta.p + LWS_PRE, s->meta.n);
-    rc = lws_write(wsi, s->img.p + LWS_PRE, s->img.n, LWS_WRITE_BINARY) < 0;
+  int rc = 0, k = -1;                            /* the slot whose unsent frame is oldest */
+  if (s->reply.p && s->reply_no > ss->replied) { /* a probe's answer first: it is small */
+    ss->replied = s->reply_no;
+    rc = lws_write(wsi, s->reply.p + LWS_PRE, s->reply.n, LWS_WRITE_TEXT) < 0;
+    lws_callback_on_writable(wsi);
+    pthread_mutex_unlock(&s->lock);
+    return rc ? -1 : 0;
+  }
+  for (int i = 0; i < BV_VIEW_SLOTS; i++)
+    if (s->img[i].p && s->frame_no[i] > ss->sent[i] && (k < 0 || s->frame_no[i] < s->frame_no[k]))
+      k = i;
+  if (k >= 0) {
+    ss->sent[k] = s->frame_no[k];
+    ss->meta = blob_make(s->meta[k].p + LWS_PRE, s->meta[k].n);
+    rc = lws_write(wsi, s->img[k].p + LWS_PRE, s->img[k].n, LWS_WRITE_BINARY) < 0;
     lws_callback_on_writable(wsi);
   }
   pthread_mutex_unlock(&s->lock);
@@ -376,6 +427,7 @@ int bv_view_server_start(const bv_view_server_opts *o, const bv_scene_doc *doc,
   snprintf(s->token, sizeof s->token, "%s", o->token);
   s->max_clients = o->max_clients > 0 ? o->max_clients : 4;
   s->steps = o->steps > 0 ? o->steps : 1;
+  memcpy(s->dims, o->dims, sizeof s->dims);
   s->hello = strdup(o->hello ? o->hello : "{}");
   s->doc = *doc;
   pthread_mutex_init(&s->lock, NULL);
@@ -422,10 +474,11 @@ void bv_view_server_set_gen_mirror(bv_view_server *s, volatile uint64_t *mirror)
   pthread_mutex_unlock(&s->lock);
 }
 
-uint64_t bv_view_server_scene(bv_view_server *s, bv_scene_doc *doc) {
+uint64_t bv_view_server_scene(bv_view_server *s, bv_scene_doc *doc, uint64_t *gen3) {
   pthread_mutex_lock(&s->lock);
   *doc = s->doc;
   const uint64_t g = s->gen;
+  if (gen3) *gen3 = s->gen3;
   pthread_mutex_unlock(&s->lock);
   return g;
 }
@@ -437,13 +490,16 @@ uint64_t bv_view_server_wait(bv_view_server *s, uint64_t seen, int ms) {
   t.tv_sec += t.tv_nsec / 1000000000L;
   t.tv_nsec %= 1000000000L;
   pthread_mutex_lock(&s->lock);
-  while (s->gen == seen && pthread_cond_timedwait(&s->changed, &s->lock, &t) == 0) {}
+  while (s->gen == seen && !s->probe_on && pthread_cond_timedwait(&s->changed, &s->lock, &t) == 0) {
+  }
   const uint64_t g = s->gen;
   pthread_mutex_unlock(&s->lock);
   return g;
 }
 
-int bv_view_server_post(bv_view_server *s, const uint8_t *img, size_t n, const char *meta) {
+int bv_view_server_post(bv_view_server *s, int slot, const uint8_t *img, size_t n,
+                        const char *meta) {
+  if (slot < 0 || slot >= BV_VIEW_SLOTS) return BV_EINVAL;
   blob bi = blob_make(img, n), bm = blob_make(meta, strlen(meta));
   if (bi.p == NULL || bm.p == NULL) {
     free(bi.p);
@@ -451,11 +507,32 @@ int bv_view_server_post(bv_view_server *s, const uint8_t *img, size_t n, const c
     return BV_ENOMEM;
   }
   pthread_mutex_lock(&s->lock);
-  free(s->img.p);
-  free(s->meta.p);
-  s->img = bi;
-  s->meta = bm;
-  s->frame_no++;
+  free(s->img[slot].p);
+  free(s->meta[slot].p);
+  s->img[slot] = bi;
+  s->meta[slot] = bm;
+  s->frame_no[slot] = ++s->posted;
+  pthread_mutex_unlock(&s->lock);
+  lws_cancel_service(s->ctx);
+  return 0;
+}
+
+int bv_view_server_take_probe(bv_view_server *s, double p[3]) {
+  pthread_mutex_lock(&s->lock);
+  const int on = s->probe_on;
+  if (on) memcpy(p, s->probe, sizeof s->probe);
+  s->probe_on = 0;
+  pthread_mutex_unlock(&s->lock);
+  return on;
+}
+
+int bv_view_server_reply(bv_view_server *s, const char *text) {
+  blob b = blob_make(text, strlen(text));
+  if (b.p == NULL) return BV_ENOMEM;
+  pthread_mutex_lock(&s->lock);
+  free(s->reply.p);
+  s->reply = b;
+  s->reply_no++;
   pthread_mutex_unlock(&s->lock);
   lws_cancel_service(s->ctx);
   return 0;
@@ -474,8 +551,11 @@ void bv_view_server_stop(bv_view_server *s) {
   lws_cancel_service(s->ctx);
   pthread_join(s->thread, NULL);
   lws_context_destroy(s->ctx);
-  free(s->img.p);
-  free(s->meta.p);
+  for (int i = 0; i < BV_VIEW_SLOTS; i++) {
+    free(s->img[i].p);
+    free(s->meta[i].p);
+  }
+  free(s->reply.p);
   free(s->hello);
   pthread_mutex_destroy(&s->lock);
   pthread_cond_destroy(&s->changed);

@@ -1,7 +1,7 @@
 /* fuzz_view.c - a viewer client's message (bv_view_message). An accepted
- * message must leave a scene the renderer and the viewer accept, and the
- * scene's JSON (what the page's "copy scene" and every refined frame carry)
- * must read back to the same scene: its JSON again, byte for byte. */
+ * probe is a finite point; an accepted scene message must leave a scene the
+ * renderer and the viewer accept, and the scene's JSON (what the page's "copy scene" and every
+ * refined frame carry) must read back to the same scene: its JSON again, byte for byte. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -16,14 +16,21 @@ int bv_fuzz_run(const uint8_t *data, size_t size, bv_diag *d) {
   bv_scene_doc_defaults(&doc);
   doc.sc.tf.ncolor = 1; /* what bv_scene_doc_resolve gives a store: a transfer function */
   doc.sc.tf.nalpha = 1;
-  int rc = bv_view_message((const char *)data, size, &doc, d);
+  double probe[3];
+  int is_probe = 0;
+  int rc = bv_view_message((const char *)data, size, &doc, probe, &is_probe, d);
   if (rc != 0) return rc;
+  if (is_probe && !(isfinite(probe[0]) && isfinite(probe[1]) && isfinite(probe[2]))) {
+    fprintf(stderr, "accepted probe is not a finite point\n");
+    abort();
+  }
   const bv_scene *sc = &doc.sc;
   if ((uint64_t)sc->width * sc->height > BV_VIEW_MAX_PIXELS || sc->tile < 1 || !(sc->step > 0) ||
       !(sc->ert > 0 && sc->ert <= 1) || !(sc->jitter >= 0 && sc->jitter <= 1) ||
       !isfinite(sc->iso) || !(doc.fov > 0 && doc.fov < 179) || doc.frames != 1 ||
       sc->threads != 0 || doc.tf_path[0] != '\0' || !isfinite(doc.pan[0]) ||
-      !isfinite(doc.pan[1])) {
+      !isfinite(doc.pan[1]) || !isfinite(doc.cursor[0]) || !isfinite(doc.cursor[1]) ||
+      !isfinite(doc.cursor[2]) || (unsigned)doc.layout > BV_LAYOUT_QUAD) {
     fprintf(stderr, "accepted message leaves a value out of range\n");
     abort();
   }

@@ -1,0 +1,143 @@
+/* bv_view_slices.c - the viewer's slice views (the quad layout) and probes.
+ *
+ * Three slices across x, y and z go through the scene's cursor, each
+ * centred on it (as Neuroglancer's views are on its position), the volume's
+ * extent in the plane fitted to the view at zoom 1; their frames follow the
+ * 3-D view's progressive scheme (an interactive frame at its scale, so a
+ * coarser level, then a refined one) and carry their geometry, so a page
+ * maps a pixel to a voxel without asking. */
+#include <cjson/cJSON.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bv_view_run.h"
+
+/* The cursor (voxels of level 0): the scene's, or the volume's centre. */
+static void cursor_of(const view_run *v, double p[3]) {
+  for (int a = 0; a < 3; a++)
+    p[a] = v->doc->cursor_set ? v->doc->cursor[a] : 0.5 * ((double)v->h->dims[a] - 1);
+}
+
+/* The slice across axis a through p, centred on it, sc's size. */
+static void slice_at(const view_run *v, const bv_scene *sc, int a, const double p[3],
+                     bv_slice_view *view) {
+  bv_scene_doc *doc = malloc(sizeof *doc);
+  if (doc == NULL) { /* (nothing sensible to show: an empty plane) */
+    memset(view, 0, sizeof *view);
+    return;
+  }
+  *doc = *v->doc;
+  doc->sc = *sc;
+  doc->sc.slice.on = 1, doc->sc.slice.axis = a, doc->sc.slice.pos = p[a];
+  doc->sc.slice.world = 0;
+  const bv_header *h = v->h;
+  const int au = a == 0 ? 1 : 0, av = a == 2 ? 1 : 2; /* as bv_scene_doc_slice_view lays them */
+  doc->pan[0] = (p[au] - 0.5 * ((double)h->dims[au] - 1)) * h->spacing[au];
+  doc->pan[1] = -(p[av] - 0.5 * ((double)h->dims[av] - 1)) * h->spacing[av];
+  bv_scene_doc_slice_view(doc, h, view);
+  free(doc);
+}
+
+static cJSON *vec(const double *x, int n) { return cJSON_CreateDoubleArray(x, n); }
+
+/* Rank 0: slice a's frame posted in slot a + 1. */
+static void post_slice(view_run *v, const cmd *c, const bv_scene *sc, int a, const double p[3],
+                       const bv_slice_view *view, const bv_frame_stats *st, double render_s) {
+  uint8_t *enc = NULL;
+  size_t n = 0;
+  bv_diag e = {0};
+  if (bv__view_encode(v->img, sc->width, sc->height, c->interactive, v->tj, &enc, &n, &e) != 0) {
+    fprintf(stderr, "brickrender: viewer: %s\n", e.msg); /* this frame only */
+    return;
+  }
+  uint32_t level = 0;
+  while (level < 15 && st->bricks_at_level[level] == 0) level++;
+  cJSON *j = cJSON_CreateObject(), *g = cJSON_CreateObject(), *fs = cJSON_CreateObject();
+  cJSON_AddNumberToObject(j, "frame", (double)++v->frame_no);
+  cJSON_AddStringToObject(j, "view", (const char *[]){"x", "y", "z"}[a]);
+  cJSON_AddStringToObject(j, "quality", c->interactive ? "interactive" : "refined");
+  cJSON_AddStringToObject(j, "format", c->interactive ? "jpeg" : "png");
+  cJSON_AddNumberToObject(j, "gen", (double)c->gen);
+  cJSON_AddNumberToObject(j, "width", sc->width);
+  cJSON_AddNumberToObject(j, "height", sc->height);
+  cJSON_AddNumberToObject(j, "level", level > 15 ? 0 : level);
+  cJSON_AddNumberToObject(j, "time", v->doc->sc.time);
+  cJSON_AddItemToObject(j, "cursor", vec(p, 3));
+  /* pixel (i, j)'s centre at o + i du + j dv (voxels of level 0) */
+  cJSON_AddItemToObject(g, "o", vec(view->o, 3));
+  cJSON_AddItemToObject(g, "du", vec(view->du, 3));
+  cJSON_AddItemToObject(g, "dv", vec(view->dv, 3));
+  cJSON_AddNumberToObject(g, "pixel", view->pixel);
+  cJSON_AddItemToObject(j, "slice", g);
+  cJSON_AddNumberToObject(fs, "render_s", render_s);
+  cJSON_AddNumberToObject(fs, "bricks_acquired", (double)st->bricks_acquired);
+  cJSON_AddNumberToObject(fs, "bricks_fetched", (double)st->remote_fetches);
+  cJSON_AddNumberToObject(fs, "bytes_fetched", (double)st->bytes_fetched);
+  cJSON_AddItemToObject(j, "stats", fs);
+  char *meta = cJSON_PrintUnformatted(j);
+  cJSON_Delete(j);
+  if (meta) bv_view_server_post(v->srv, 1 + a, enc, n, meta);
+  free(meta);
+  free(enc);
+}
+
+int bv__view_slices(view_run *v, const cmd *c, const bv_scene *sc, bv_diag *d) {
+  double p[3];
+  cursor_of(v, p);
+  for (int a = 0; a < 3; a++) {
+    bv_slice_view view;
+    slice_at(v, sc, a, p, &view);
+    bv_scene s = *sc;
+    s.slice.on = 1, s.slice.axis = a, s.slice.pos = p[a], s.slice.world = 0;
+    bv_frame_stats st;
+    memset(&st, 0, sizeof st);
+    const int rc = bv_render_slice(v->rs, &s, &view, v->img, NULL, &st, d);
+    if (rc != 0) return rc; /* agreed inside */
+    double worst = st.render_s;
+    MPI_Reduce(v->rank == 0 ? MPI_IN_PLACE : &worst, &worst, 1, MPI_DOUBLE, MPI_MAX, 0,
+               MPI_COMM_WORLD);
+    if (v->rank == 0) post_slice(v, c, &s, a, p, &view, &st, worst);
+  }
+  return 0;
+}
+
+void bv__view_probe(view_run *v, const double p[3]) {
+  bv_store *s = v->rs;
+  const uint32_t l = bv_store_level(s); /* a forced level's voxel holds 2^l of level 0's */
+  const bv_header *h0 = v->h, *hl = bv_file_header(bv_store_file(s));
+  uint64_t ijk[3];
+  double vox[3], w[3];
+  for (int a = 0; a < 3; a++) {
+    vox[a] = fmin(fmax(floor(p[a] + 0.5), 0), (double)h0->dims[a] - 1); /* the nearest voxel */
+    const double q = floor((vox[a] + 0.5) / (double)(1u << l));
+    ijk[a] = (uint64_t)fmin(q, (double)hl->dims[a] - 1);
+  }
+  for (int a = 0; a < 3; a++) { /* voxel i's centre: origin + direction (spacing i) */
+    w[a] = h0->origin[a];
+    for (int b = 0; b < 3; b++) {
+      const double dir = (h0->flags & BV_HDR_DIRECTION) ? h0->direction[3 * a + b] : (a == b);
+      w[a] += dir * h0->spacing[b] * vox[b];
+    }
+  }
+  double value = NAN;
+  bv_diag e = {0};
+  const int rc = bv_store_voxel(s, ijk, &value, &e);
+  cJSON *j = cJSON_CreateObject(), *r = cJSON_CreateObject();
+  cJSON_AddItemToObject(r, "at", vec(p, 3));
+  cJSON_AddItemToObject(r, "voxel", vec(vox, 3));
+  cJSON_AddItemToObject(r, "world", vec(w, 3));
+  cJSON_AddNumberToObject(r, "level", l);
+  cJSON_AddNumberToObject(r, "time", v->doc->sc.time);
+  if (rc == 0 && isfinite(value))
+    cJSON_AddNumberToObject(r, "value", value);
+  else
+    cJSON_AddNullToObject(r, "value"); /* missing, or unreadable (said in "error") */
+  if (rc != 0) cJSON_AddStringToObject(r, "error", e.msg);
+  cJSON_AddItemToObject(j, "probe", r);
+  char *t = cJSON_PrintUnformatted(j);
+  cJSON_Delete(j);
+  if (t) bv_view_server_reply(v->srv, t);
+  free(t);
+}
