@@ -435,6 +435,7 @@ static cJSON *put_plane(const bv_scene_doc *doc) {
 static const bv_field_ops plane_ops = {check_plane, set_plane, put_plane, text_vec};
 
 static int check_window(const bv_field *f, const cJSON *it, const char *name, bv_diag *d) {
+  if (cJSON_IsNull(it)) return 0; /* back to the transfer function's colours */
   int rc = check_vec(f, it, name, d);
   if (rc == 0 && !(cJSON_GetArrayItem(it, 1)->valuedouble > 0))
     rc = bv_diag_set(d, BV_EINVAL, "%s: field 'window': the width must be positive", name);
@@ -443,8 +444,8 @@ static int check_window(const bv_field *f, const cJSON *it, const char *name, bv
 
 static int set_window(const bv_field *f, bv_scene_doc *doc, const cJSON *it, const char *name,
                       unsigned from, bv_diag *d) {
-  doc->sc.slice.window_set = 1;
-  return set_vec(f, doc, it, name, from, d);
+  doc->sc.slice.window_set = !cJSON_IsNull(it);
+  return doc->sc.slice.window_set ? set_vec(f, doc, it, name, from, d) : 0;
 }
 
 static cJSON *put_window(const bv_scene_doc *doc) {
@@ -573,7 +574,7 @@ const bv_field bv__scene_fields[] = {
 {"slice", ANY, 0, 0, 0, NULL, NONE, 0, NULL, "slice", NULL, "x=|y=|z=POS", RUN, ALWAYS, &slice_ops, "render a slice instead of a 3-D view: the plane at POS along an axis (voxels of level 0; world units with --slice-world)"},
 {"slice_world", BOOL, 0, 0, 0, NULL, I, S(slice.world), "false", "slice-world", "true", NULL, RUN, CHANGED, NULL, "--slice's position in world units"},
 {"slice_plane", ANY, 4, 0, 0, NULL, NONE, S(slice.plane), NULL, "slice-plane", NULL, "nx,ny,nz,d", RUN, ALWAYS, &plane_ops, "render an oblique slice: the plane n.p = d (voxel coordinates of level 0)"},
-{"window", ANY, 2, 0, 0, NULL, NONE, S(slice.window), NULL, "window", NULL, "C,W", ALL, ALWAYS, &window_ops, "slices in grey from C - W/2 to C + W/2 (default: the transfer function's colours)"},
+{"window", ANY, 2, 0, 0, NULL, NONE, S(slice.window), NULL, "window", NULL, "C,W", ALL, ALWAYS, &window_ops, "slices in grey from C - W/2 to C + W/2 (default, or null in a document: the transfer function's colours)"},
 {"zoom", NUM, 0, 1e6, 1, NULL, DBL, S(slice.zoom), "1", "zoom", NULL, "Z", ALL, CHANGED, NULL, "slices: magnification of the plane's extent over the volume"},
 {"layout", NAME, 0, 0, 0, layout_names, ENUM, D(layout), "3d", "layout", NULL, "L", ALL, CHANGED, NULL, "the viewer (--serve): 3d, the 3-D view alone, or quad, beside three slices across x, y and z through the cursor, linked"},
 {"cursor", ANY, 3, 0, 0, NULL, NONE, D(cursor), NULL, "cursor", NULL, "X,Y,Z", ALL, ALWAYS, &cursor_ops, "the viewer's slices: the point they go through (voxels of level 0; default: the volume's centre)"},

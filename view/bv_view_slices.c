@@ -6,6 +6,7 @@
  * 3-D view's progressive scheme (an interactive frame at its scale, so a
  * coarser level, then a refined one) and carry their geometry, so a page
  * maps a pixel to a voxel without asking. */
+#define _GNU_SOURCE /* M_PI */
 #include <cjson/cJSON.h>
 #include <math.h>
 #include <stdio.h>
@@ -42,6 +43,42 @@ static void slice_at(const view_run *v, const bv_scene *sc, int a, const double 
 
 static cJSON *vec(const double *x, int n) { return cJSON_CreateDoubleArray(x, n); }
 
+/* The plane across axis a through p, where the 3-D view shows it: its four
+ * corners on the volume's faces in the 3-D image's pixels (of the scene's
+ * full size, x right, y down), as the frame's rays see them (the camera in
+ * the index frame: origin + spacing i); NULL when a corner is behind the
+ * eye. */
+static cJSON *outline(const view_run *v, int a, const double p[3]) {
+  bv_camera cam;
+  bv_scene_doc_camera(v->doc, v->h, 0, &cam);
+  double f[3], r[3], u[3];
+  bv_camera_basis(&cam, f, r, u);
+  const bv_header *h = v->h;
+  const double W = v->doc->sc.width, H = v->doc->sc.height, aspect = W / H;
+  const double th = tan(cam.fov_deg * M_PI / 360.0), hh = 0.5 * cam.ortho_height;
+  const int au = a == 0 ? 1 : 0, av = a == 2 ? 1 : 2;
+  cJSON *pts = cJSON_CreateArray();
+  for (int k = 0; k < 4; k++) {
+    double i[3], d[3];
+    i[a] = p[a];
+    i[au] = (k == 1 || k == 2) ? (double)h->dims[au] - 0.5 : -0.5;
+    i[av] = k >= 2 ? (double)h->dims[av] - 0.5 : -0.5;
+    for (int b = 0; b < 3; b++) d[b] = h->origin[b] + h->spacing[b] * i[b] - cam.eye[b];
+    const double z = d[0] * f[0] + d[1] * f[1] + d[2] * f[2];
+    const double x = d[0] * r[0] + d[1] * r[1] + d[2] * r[2],
+                 y = d[0] * u[0] + d[1] * u[1] + d[2] * u[2];
+    if (!cam.ortho && !(z > 0)) {
+      cJSON_Delete(pts);
+      return NULL;
+    }
+    const double sx = cam.ortho ? x / (hh * aspect) : x / (z * th * aspect);
+    const double sy = cam.ortho ? y / hh : y / (z * th);
+    const double px[2] = {(sx + 1) * 0.5 * W - 0.5, (1 - sy) * 0.5 * H - 0.5};
+    cJSON_AddItemToArray(pts, vec(px, 2));
+  }
+  return pts;
+}
+
 /* Rank 0: slice a's frame posted in slot a + 1. */
 static void post_slice(view_run *v, const cmd *c, const bv_scene *sc, int a, const double p[3],
                        const bv_slice_view *view, const bv_frame_stats *st, double render_s) {
@@ -71,6 +108,8 @@ static void post_slice(view_run *v, const cmd *c, const bv_scene *sc, int a, con
   cJSON_AddItemToObject(g, "dv", vec(view->dv, 3));
   cJSON_AddNumberToObject(g, "pixel", view->pixel);
   cJSON_AddItemToObject(j, "slice", g);
+  cJSON *ol = outline(v, a, p);
+  if (ol) cJSON_AddItemToObject(j, "outline", ol);
   cJSON_AddNumberToObject(fs, "render_s", render_s);
   cJSON_AddNumberToObject(fs, "bricks_acquired", (double)st->bricks_acquired);
   cJSON_AddNumberToObject(fs, "bricks_fetched", (double)st->remote_fetches);

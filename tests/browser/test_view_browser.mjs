@@ -4,7 +4,10 @@
 // picture, with interactive frames while dragging and a refined one after;
 // the colour map and the mode change the picture; on a store of time steps
 // the slider shows another step and play advances the steps, pause refines
-// the step shown; "copy scene" gives the
+// the step shown; with the quad layout, three slices show the volume, a
+// click in one moves the others' planes there, the wheel scrolls a plane, a
+// drag pans, the value under the pointer is read out, and the planes show in
+// the 3-D view; "copy scene" gives the
 // scene of the refined frame; "save PNG" downloads a PNG; a screenshot of
 // the page shows the volume. Exits 1 on the first failed check.
 import { spawn } from 'node:child_process';
@@ -229,6 +232,76 @@ try {
     return n / (d.length / 4);
   }, b64);
   check(lit > 0.05, `the screenshot shows the volume (${(100 * lit).toFixed(1)} % of the image area lit)`);
+
+  // slices: the quad layout, linked views
+  await page.click('#quad');
+  const sliceDone = (want) => until(page, (w) => 'xyz'.split('').every((a) => {
+    const m = window.bv.slices[a];
+    return m && m.quality === 'refined' && m.width === document.getElementById('image').width &&
+      (!w || m.cursor.every((c, k) => Math.abs(c - w[k]) < 1e-6));
+  }), want, 'refined slices' + (want ? ' through ' + want.map((c) => c.toFixed(2)).join(',') : ''));
+  await sliceDone(null);
+  const litOf = (id) => page.evaluate((i) => {
+    const c = document.getElementById(i), d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let k = 0; k < d.length; k += 4) n += d[k] + d[k + 1] + d[k + 2] > 30;
+    return n / (d.length / 4);
+  }, id);
+  for (const a of 'xyz') {
+    const l = await litOf('slice-' + a);
+    check(l > 0.05, `the slice across ${a} shows the volume (${(100 * l).toFixed(1)} % lit)`);
+  }
+  const planesInk = await litOf('planes');
+  check(planesInk > 0.001, `the planes' outlines show in the 3-D view (${(100 * planesInk).toFixed(2)} %)`);
+  const d0 = await page.evaluate(() => ({ drawn: window.bv.drawn.z, w: document.getElementById('slice-z').width,
+    h: document.getElementById('slice-z').height }));
+  check(Math.abs(d0.drawn.crosshair[0] - d0.w / 2) < 2 && Math.abs(d0.drawn.crosshair[1] - d0.h / 2) < 2 &&
+    d0.drawn.scaleBar.pixels > 5 && d0.drawn.scaleBar.pixels < d0.w,
+  `the z view: the crosshair at its centre, a scale bar of ${d0.drawn.scaleBar.length} (${d0.drawn.scaleBar.pixels.toFixed(0)} px)`);
+  // a click in the z view moves the x and y planes to that point
+  const zb = await (await page.$('#slice-z')).boundingBox();
+  const want = await page.evaluate((fr) => {
+    const m = window.bv.slices.z, c = document.getElementById('slice-z');
+    const i = fr[0] * m.width - 0.5, j = fr[1] * m.height - 0.5;
+    return [0, 1, 2].map((k) => Math.max(0, Math.min(window.bv.info.dims[k] - 1,
+      Math.round((m.slice.o[k] + i * m.slice.du[k] + j * m.slice.dv[k]) * 1000) / 1000)));
+  }, [0.3, 0.35]);
+  await page.mouse.click(zb.x + 0.3 * zb.width, zb.y + 0.35 * zb.height);
+  await sliceDone(want);
+  const xs = await page.evaluate(() => [window.bv.slices.x.cursor[0], window.bv.slices.y.cursor[1]]);
+  check(Math.abs(xs[0] - want[0]) < 1e-6 && Math.abs(xs[1] - want[1]) < 1e-6,
+    `a click in the z view moved the x and y planes to x=${want[0]}, y=${want[1]}`);
+  // the wheel scrolls the z plane by a voxel per notch
+  await page.mouse.move(zb.x + 0.5 * zb.width, zb.y + 0.5 * zb.height);
+  const z0 = want[2];
+  for (let k = 0; k < 3; k++) {
+    await page.mouse.wheel({ deltaY: 100 });
+    await new Promise((r) => setTimeout(r, 60));
+  }
+  const wz = [want[0], want[1], Math.min(z0 + 3, (await page.evaluate(() => window.bv.info.dims[2])) - 1)];
+  await sliceDone(wz);
+  check(true, `the wheel scrolled the z plane from ${z0} to ${wz[2]}`);
+  // the value, voxel and world point under the pointer
+  await page.mouse.move(zb.x + 0.45 * zb.width, zb.y + 0.55 * zb.height);
+  await until(page, () => window.bv.probe !== null, null, 'a probe answer');
+  const pr = await page.evaluate(() => [window.bv.probe, document.getElementById('probe').textContent]);
+  check(pr[0].voxel.length === 3 && pr[0].voxel[2] === Math.round(wz[2]) && /voxel .*\nworld .*\nvalue /.test(pr[1]),
+    `the readout under the pointer: ${pr[1].replace(/\n/g, '; ')}`);
+  // a drag in the y view pans: the cursor moves within the y plane
+  const yb = await (await page.$('#slice-y')).boundingBox();
+  const c0 = await page.evaluate(() => window.bv.cursor.slice());
+  await page.mouse.move(yb.x + 0.5 * yb.width, yb.y + 0.5 * yb.height);
+  await page.mouse.down();
+  for (let k = 1; k <= 10; k++) {
+    await page.mouse.move(yb.x + 0.5 * yb.width + 3 * k, yb.y + 0.5 * yb.height);
+    await new Promise((r) => setTimeout(r, 20));
+  }
+  await page.mouse.up();
+  const c1 = await page.evaluate(() => window.bv.cursor.slice());
+  await sliceDone(c1);
+  check(c1[0] < c0[0] && Math.abs(c1[1] - c0[1]) < 1e-9, `a drag in the y view panned (x ${c0[0]} -> ${c1[0]})`);
+  await page.screenshot({ path: path.join(outDir, 'viewer-slices.png') });
+  await page.click('#quad');
   check(errors.length === 0, 'no script errors on the page' + (errors.length ? ': ' + errors.join('; ') : ''));
 } catch (e) {
   console.error('not ok - ' + e.message);

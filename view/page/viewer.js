@@ -6,6 +6,7 @@
 const bv = {
   ws: null, info: null, scene: null, frames: 0, lastMeta: null, lastRefined: null, lastPng: null,
   errors: [], counts: { interactive: 0, refined: 0 }, pending: {}, sendQueued: false, zoom: 1, fpsTimes: [], gotImage: null,
+  slices: {}, sliceImages: {}, sliceCounts: { interactive: 0, refined: 0 }, probe: null,
 };
 window.bv = bv; // for scripts and tests
 window.queueSceneForTests = (fields) => { queueScene(fields); drawAxes(); };
@@ -54,18 +55,21 @@ function imageType(bytes) {
   return null;
 }
 
+// An image, decoded; drawn when its text (which names its view) follows.
 async function onImage(buf) {
   const bytes = new Uint8Array(buf);
   const type = imageType(bytes);
   if (!type) return;
   const blob = new Blob([bytes], { type });
-  bv.gotImage = { blob, type };
-  const bmp = await createImageBitmap(blob);
-  ctx2d.imageSmoothingEnabled = true;
-  ctx2d.fillStyle = '#000';
-  ctx2d.fillRect(0, 0, canvas.width, canvas.height);
-  ctx2d.drawImage(bmp, 0, 0, canvas.width, canvas.height);
-  bmp.close();
+  bv.gotImage = { blob, type, bmp: await createImageBitmap(blob) };
+}
+
+function drawImage(c, bmp) {
+  const g = c.getContext('2d');
+  g.imageSmoothingEnabled = true;
+  g.fillStyle = '#000';
+  g.fillRect(0, 0, c.width, c.height);
+  g.drawImage(bmp, 0, 0, c.width, c.height);
 }
 
 // ---- the world's axes as the frame shows them ----
@@ -115,6 +119,18 @@ function drawAxes() {
 }
 
 function onMeta(m) {
+  const view = m.view || '3d', got = bv.gotImage;
+  if (got && got.bmp) {
+    if (view === '3d') {
+      drawImage(canvas, got.bmp);
+      got.bmp.close();
+    } else { // kept: the overlays redraw over it
+      if (bv.sliceImages[view]) bv.sliceImages[view].close();
+      bv.sliceImages[view] = got.bmp;
+    }
+    got.bmp = null;
+  }
+  if (view !== '3d') return onSliceMeta(m);
   bv.frames++;
   bv.counts[m.quality] = (bv.counts[m.quality] || 0) + 1;
   bv.lastMeta = m;
@@ -139,6 +155,7 @@ function onMeta(m) {
   $('f-fps').textContent = (bv.fpsTimes.length / 2).toFixed(1);
   setStatus(m.quality === 'refined' ? 'refined' : 'moving');
   drawAxes();
+  drawPlanes();
 }
 
 function connect() {
@@ -155,6 +172,7 @@ function connect() {
     }
     const m = JSON.parse(ev.data);
     if (m.hello) chain = chain.then(() => onHello(m.hello, m.scene));
+    else if (m.probe) chain = chain.then(() => onProbe(m.probe));
     else if (m.error) {
       bv.errors.push(m.error);
       chain = chain.then(() => setStatus(m.error, true));
@@ -187,12 +205,26 @@ function onHello(info, scene) {
   $('time-out').textContent = (scene.time || 0) + ' / ' + (steps - 1);
   bv.tf = { colors: scene.tf.colors.map((p) => p.slice()), opacity: scene.tf.opacity.map((p) => p.slice()) };
   if (scene.distance > 0 && bv.autoDistance > 0) bv.zoom = scene.distance / bv.autoDistance;
+  $('quad').checked = scene.layout === 'quad';
+  $('grey').checked = !!scene.window;
+  bv.cursor = scene.cursor || info.dims.map((n) => (n - 1) / 2);
+  setLayout(scene.layout === 'quad', false);
   drawTf();
   drawAxes();
   resize();
 }
 
 function resize() {
+  for (const a of 'xyz') { // the slice views: the 3-D view's size (the server renders them so)
+    const c = $('slice-' + a), r = c.getBoundingClientRect();
+    c.width = Math.max(16, Math.round(r.width));
+    c.height = Math.max(16, Math.round(r.height));
+    drawSlice(a);
+  }
+  const pc = $('planes'), pr = pc.getBoundingClientRect();
+  pc.width = Math.max(16, Math.round(pr.width));
+  pc.height = Math.max(16, Math.round(pr.height));
+  drawPlanes();
   const dpr = Math.min(window.devicePixelRatio || 1, 2);
   const r = canvas.getBoundingClientRect();
   let w = Math.max(16, Math.round(r.width * dpr)), h = Math.max(16, Math.round(r.height * dpr));
@@ -413,5 +445,197 @@ tfCanvas.addEventListener('pointermove', (e) => {
   sendTf();
 });
 tfCanvas.addEventListener('pointerup', () => { tfDrag = -1; });
+
+// ---- slices: three views through the cursor beside the 3-D view ----
+
+const AXES = 'xyz';
+function inPlane(a) { return a === 0 ? [1, 2] : a === 1 ? [0, 2] : [0, 1]; } // rows, columns
+function axisName(k) {
+  const codes = bv.info && bv.info.axes;
+  return 'xyz'[k] + (codes && codes.length === 3 ? ' (' + codes[k] + ')' : '');
+}
+
+function setLayout(quad, send) {
+  $('view').classList.toggle('quad', quad);
+  for (const a of AXES) $('cell-' + a).hidden = !quad;
+  $('slice-controls').hidden = !quad;
+  $('planes').hidden = !quad;
+  if (send) queueScene({ layout: quad ? 'quad' : '3d' });
+  requestAnimationFrame(resize);
+}
+$('quad').addEventListener('change', (e) => setLayout(e.target.checked, true));
+$('szoom').addEventListener('input', (e) => {
+  const z = Math.pow(2, +e.target.value);
+  $('szoom-out').textContent = z.toFixed(2);
+  queueScene({ zoom: z });
+});
+$('grey').addEventListener('change', (e) => {
+  const lo = bv.info.vmin, hi = bv.info.vmax;
+  queueScene({ window: e.target.checked ? [(lo + hi) / 2, hi - lo || 1] : null });
+});
+
+// Pixel (i, j) of a slice image (its centre at o + i du + j dv) and back.
+function sliceVoxel(m, i, j) { return [0, 1, 2].map((k) => m.slice.o[k] + i * m.slice.du[k] + j * m.slice.dv[k]); }
+function slicePixel(m, p) {
+  const a = AXES.indexOf(m.view), [u, v] = inPlane(a);
+  return [(p[u] - m.slice.o[u]) / m.slice.du[u], (p[v] - m.slice.o[v]) / m.slice.dv[v]];
+}
+// A pointer event's position as a pixel of view a's image.
+function eventPixel(a, e) {
+  const m = bv.slices[a], c = $('slice-' + a), r = c.getBoundingClientRect();
+  return [((e.clientX - r.left) / r.width) * m.width - 0.5, ((e.clientY - r.top) / r.height) * m.height - 0.5];
+}
+function clampCursor(p) { return p.map((x, k) => Math.max(0, Math.min(bv.info.dims[k] - 1, x))); }
+function setCursor(p) {
+  bv.cursor = clampCursor(p).map((x) => Math.round(x * 1000) / 1000);
+  queueScene({ cursor: bv.cursor });
+}
+
+function onSliceMeta(m) {
+  bv.slices[m.view] = m;
+  bv.sliceCounts[m.quality] = (bv.sliceCounts[m.quality] || 0) + 1;
+  drawSlice(m.view);
+  drawPlanes();
+}
+
+// Text on a dark box, legible over any image.
+function label(g, text, x, y) {
+  const w = g.measureText(text).width, x0 = g.textAlign === 'right' ? x - w : x;
+  const fill = g.fillStyle;
+  g.fillStyle = 'rgba(0, 0, 0, 0.6)';
+  g.fillRect(x0 - 2, y - 1, w + 4, 14);
+  g.fillStyle = fill;
+  g.fillText(text, x, y);
+}
+
+// A "nice" length (1, 2 or 5 times a power of ten) near x.
+function niceLength(x) {
+  const p = Math.pow(10, Math.floor(Math.log10(x))), f = x / p;
+  return (f < 1.5 ? 1 : f < 3.5 ? 2 : f < 7.5 ? 5 : 10) * p;
+}
+
+function drawSlice(name) {
+  const m = bv.slices[name], bmp = bv.sliceImages[name], c = $('slice-' + name);
+  if (!m || !bmp || !c) return;
+  drawImage(c, bmp);
+  const g = c.getContext('2d'), sx = c.width / m.width, sy = c.height / m.height;
+  const a = AXES.indexOf(name), [u, v] = inPlane(a);
+  const [ci, cj] = slicePixel(m, m.cursor);
+  const x = (ci + 0.5) * sx, y = (cj + 0.5) * sy;
+  g.strokeStyle = ['#ef5350', '#66bb6a', '#42a5f5'][u]; // the crosshair: the other views' planes
+  g.lineWidth = 1;
+  g.beginPath(); g.moveTo(x, 0); g.lineTo(x, c.height); g.stroke();
+  g.strokeStyle = ['#ef5350', '#66bb6a', '#42a5f5'][v];
+  g.beginPath(); g.moveTo(0, y); g.lineTo(c.width, y); g.stroke();
+  g.font = '11px system-ui, sans-serif';
+  g.fillStyle = '#ddd';
+  g.textBaseline = 'top';
+  label(g, name + ' = ' + (+m.cursor[a]).toFixed(1) + '  (level ' + m.level + ')', 6, 4);
+  g.textAlign = 'right';
+  label(g, axisName(u) + ' →', c.width - 6, c.height - 16);
+  g.textAlign = 'left';
+  g.save(); g.translate(c.width - 4, 44); g.rotate(Math.PI / 2); label(g, axisName(v) + ' →', 0, 0); g.restore();
+  // the scale bar: world units per screen pixel from the slice's pixel size
+  const wpp = m.slice.pixel / sx, len = niceLength(wpp * c.width / 5), px = len / wpp;
+  g.fillRect(8, c.height - 12, px, 3);
+  label(g, len.toPrecision(3).replace(/\.?0+$/, '') + (bv.info.space ? ' mm' : ''), 8, c.height - 26);
+  drawColourBar(g, c.width - 130, 6, 100, 8);
+  bv.drawn = bv.drawn || {};
+  bv.drawn[name] = { crosshair: [x, y], scaleBar: { length: len, pixels: px } };
+}
+
+// The transfer function's colours (or the grey window) as a bar, with its range.
+function drawColourBar(g, x, y, w, h) {
+  if (!bv.tf || !bv.info) return;
+  const win = bv.scene && bv.scene.window;
+  const lo = win ? win[0] - win[1] / 2 : bv.info.vmin, hi = win ? win[0] + win[1] / 2 : bv.info.vmax;
+  const grad = g.createLinearGradient(x, 0, x + w, 0);
+  if (win) { grad.addColorStop(0, '#000'); grad.addColorStop(1, '#fff'); }
+  else for (const [val, r, gg, b] of bv.tf.colors)
+    grad.addColorStop(Math.max(0, Math.min(1, (val - lo) / (hi - lo || 1))), `rgb(${255 * r},${255 * gg},${255 * b})`);
+  g.fillStyle = grad;
+  g.fillRect(x, y, w, h);
+  g.fillStyle = '#ddd';
+  label(g, (+lo).toPrecision(3), x, y + h + 2);
+  g.textAlign = 'right';
+  label(g, (+hi).toPrecision(3), x + w, y + h + 2);
+  g.textAlign = 'left';
+}
+
+// The planes' outlines over the 3-D view, where the server projected them.
+function drawPlanes() {
+  const c = $('planes');
+  if (!c) return;
+  const g = c.getContext('2d');
+  g.clearRect(0, 0, c.width, c.height);
+  if (!bv.scene || bv.scene.layout !== 'quad') return;
+  const sx = c.width / bv.scene.width, sy = c.height / bv.scene.height;
+  AXES.split('').forEach((name, k) => {
+    const m = bv.slices[name];
+    if (!m || !m.outline) return;
+    g.strokeStyle = ['#ef5350', '#66bb6a', '#42a5f5'][k];
+    g.lineWidth = 1.5;
+    g.beginPath();
+    m.outline.forEach(([px, py], i) => (i ? g.lineTo : g.moveTo).call(g, (px + 0.5) * sx, (py + 0.5) * sy));
+    g.closePath();
+    g.stroke();
+  });
+}
+
+function onProbe(r) {
+  bv.probe = r;
+  const f = (v) => v.map((x) => (+x).toPrecision(5)).join(', ');
+  $('probe').textContent = 'voxel ' + r.voxel.join(', ') + '\nworld ' + f(r.world) +
+    '\nvalue ' + (r.value === null ? 'missing' : (+r.value).toPrecision(6));
+}
+
+let probeQueued = null;
+function queueProbe(p) { // at most one probe per display frame
+  const first = probeQueued === null;
+  probeQueued = p;
+  if (!first) return;
+  requestAnimationFrame(() => {
+    if (bv.ws && bv.ws.readyState === WebSocket.OPEN) bv.ws.send(JSON.stringify({ probe: probeQueued }));
+    probeQueued = null;
+  });
+}
+
+for (const name of AXES) {
+  const c = $('slice-' + name), a = AXES.indexOf(name);
+  let sdrag = null;
+  c.addEventListener('pointerdown', (e) => {
+    if (!bv.slices[name]) return;
+    sdrag = { start: eventPixel(name, e), last: eventPixel(name, e), moved: false, cursor: bv.cursor.slice() };
+    c.setPointerCapture(e.pointerId);
+  });
+  c.addEventListener('pointermove', (e) => {
+    const m = bv.slices[name];
+    if (!m) return;
+    const [i, j] = eventPixel(name, e);
+    const p = sliceVoxel(m, i, j);
+    if (p.every((x, k) => x >= -0.5 && x <= bv.info.dims[k] - 0.5)) queueProbe(p);
+    if (!sdrag) return;
+    if (Math.hypot(i - sdrag.start[0], j - sdrag.start[1]) > 3) sdrag.moved = true;
+    if (!sdrag.moved) return;
+    const di = i - sdrag.last[0], dj = j - sdrag.last[1];
+    sdrag.last = [i, j];
+    // the content follows the pointer: the cursor (the views' centre) moves the other way
+    setCursor(bv.cursor.map((x, k) => x - di * m.slice.du[k] - dj * m.slice.dv[k]));
+  });
+  c.addEventListener('pointerup', (e) => {
+    if (sdrag && !sdrag.moved && bv.slices[name]) { // a click: the planes go through that point
+      const [i, j] = eventPixel(name, e);
+      setCursor(sliceVoxel(bv.slices[name], i, j));
+    }
+    sdrag = null;
+  });
+  c.addEventListener('wheel', (e) => { // a voxel of level 0 per notch along the view's axis
+    e.preventDefault();
+    if (!bv.info) return;
+    const p = bv.cursor.slice();
+    p[a] += e.deltaY > 0 ? 1 : -1;
+    setCursor(p);
+  }, { passive: false });
+}
 
 connect();
