@@ -21,7 +21,8 @@
 #include "bv_view_run.h"
 
 enum { OP_RENDER = 1, OP_STOP = 2, TAG_STOP = 4711 };
-#define MIN_SCALE 0.125 /* the interactive image's smallest edge, of the scene's */
+#define MIN_SCALE      0.125 /* the interactive image's smallest edge, of the scene's */
+#define REFINE_WAIT_MS 25    /* after an interactive frame, the pause that makes a refined one */
 
 static volatile sig_atomic_t stop_asked = 0;
 static bv_view_server *_Atomic running; /* rank 0's, while bv_view_run serves */
@@ -188,7 +189,12 @@ static cmd next_cmd(view_run *v) {
       return (cmd){OP_RENDER, inter, !quad || g3 != (inter ? v->shown3 : v->refined3),
                    g,         g3,    v->scale};
     }
-    if (g != v->refined) return (cmd){OP_RENDER, 0, !quad || g3 != v->refined3, g, g3, 1};
+    if (g != v->refined) {
+      /* Still moving? A refined frame waits a moment for the next input
+       * first (work a newer scene would only abandon). */
+      if (v->shown != v->refined && bv_view_server_wait(v->srv, g, REFINE_WAIT_MS) != g) continue;
+      return (cmd){OP_RENDER, 0, !quad || g3 != v->refined3, g, g3, 1};
+    }
     bv_view_server_wait(v->srv, g, 50);
   }
 }
@@ -447,6 +453,7 @@ static void finish(view_run *v) {
   bv_view_server_stop(v->srv);
   if (v->tj) tjDestroy(v->tj);
   free(v->doc);
+  free(v->slice_doc);
   free(v->img);
   free(v->figs);
 }

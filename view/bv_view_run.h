@@ -51,6 +51,7 @@ typedef struct view_run {
   size_t img_cap; /* pixels */
   uint64_t shown, refined, frame_no;
   uint64_t shown3, refined3; /* the 3-D view's: the gen3 of the last frame posted, refined */
+  bv_scene_doc *slice_doc;   /* the scene the slices were last rendered from (every rank) */
 } view_run;
 
 /* The image premultiplied over black, as JPEG (interactive frames) or PNG. */

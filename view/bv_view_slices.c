@@ -13,6 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "bv_par.h"
 #include "bv_view_run.h"
 
 /* The cursor (voxels of level 0): the scene's, or the volume's centre. */
@@ -122,10 +123,41 @@ static void post_slice(view_run *v, const cmd *c, const bv_scene *sc, int a, con
   free(enc);
 }
 
+/* Which views command c renders (bit a: the view across axis a). While
+ * the cursor moves along one axis only, an interactive command renders that
+ * axis' view alone (the others only re-centre by the move; the refined
+ * frame after it renders all three); anything else renders all three. */
+static int views_to_render(const view_run *v, const cmd *c) {
+  if (!c->interactive || v->slice_doc == NULL) return 7;
+  bv_scene_doc *x = malloc(sizeof *x);
+  if (x == NULL) return 7;
+  *x = *v->doc;
+  int moved = -1, n = 0;
+  for (int a = 0; a < 3; a++)
+    if (x->cursor[a] != v->slice_doc->cursor[a]) moved = a, n++;
+  memcpy(x->cursor, v->slice_doc->cursor, sizeof x->cursor);
+  x->cursor_set = v->slice_doc->cursor_set;
+  const int same = memcmp(x, v->slice_doc, sizeof *x) == 0;
+  free(x);
+  return same && n == 1 ? 1 << moved : 7;
+}
+
+/* Rank 0 tells every rank whether a newer scene has come (a refined
+ * frame's remaining slices are then left undone). Collective. */
+static int stale(const view_run *v, const cmd *c) {
+  int s = v->rank == 0 && !c->interactive && bv_view_server_gen(v->srv) != c->gen;
+  MPI_Bcast(&s, 1, MPI_INT, 0, MPI_COMM_WORLD);
+  return s;
+}
+
 int bv__view_slices(view_run *v, const cmd *c, const bv_scene *sc, bv_diag *d) {
   double p[3];
   cursor_of(v, p);
+  const int which = views_to_render(v, c);
+  int done = 0;
   for (int a = 0; a < 3; a++) {
+    if (!(which >> a & 1)) continue;
+    if (stale(v, c)) break;
     bv_slice_view view;
     slice_at(v, sc, a, p, &view);
     bv_scene s = *sc;
@@ -138,7 +170,11 @@ int bv__view_slices(view_run *v, const cmd *c, const bv_scene *sc, bv_diag *d) {
     MPI_Reduce(v->rank == 0 ? MPI_IN_PLACE : &worst, &worst, 1, MPI_DOUBLE, MPI_MAX, 0,
                MPI_COMM_WORLD);
     if (v->rank == 0) post_slice(v, c, &s, a, p, &view, &st, worst);
+    done |= 1 << a;
   }
+  if (v->slice_doc == NULL && (v->slice_doc = malloc(sizeof *v->slice_doc)) == NULL)
+    return bv_mpi_agree(MPI_COMM_WORLD, bv_diag_set(d, BV_ENOMEM, "out of memory"), d);
+  if (done) *v->slice_doc = *v->doc;
   return 0;
 }
 
