@@ -56,7 +56,8 @@ if(BV_FUZZ)
   endif()
   target_compile_options(bv_warnings INTERFACE
     -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
-  target_link_options(bv_warnings INTERFACE -fsanitize=address,undefined)
+  # (the C++ importers' UBSan checks need clang's C++ runtime in C programs too)
+  target_link_options(bv_warnings INTERFACE -fsanitize=address,undefined -fsanitize-link-c++-runtime)
 endif()
 
 add_subdirectory(common)
