@@ -509,3 +509,44 @@ def test_slice_views(tmp_path, ranks):
         ws.close()
     finally:
         assert s.stop() == 0
+
+
+def test_slice_outline_where_the_3d_view_shows_the_plane(tmp_path):
+    """The outline a slice frame gives for its plane lies where the 3-D view
+    shows that plane: a volume bright on the plane x = 12 alone, seen in MIP
+    from an oblique camera, lights the pixels inside the x view's outline."""
+    vol = np.zeros((30, 36, 40), np.uint8)
+    vol[:, :, 12] = 255
+    raw = tmp_path / "p_40x36x30_uint8.raw"
+    vol.tofile(raw)
+    bv = tmp_path / "p.bv"
+    subprocess.run([BT, "build", str(raw), "--brick", "16", "--quiet", "-o", str(bv)], check=True)
+    s = Server(bv, "--mode", "mip", "--interp", "nearest", "--azimuth", "35", "--elevation", "20")
+    try:
+        ws = s.ws()
+        hello(ws)
+        next_frame(ws)
+        ws.send(json.dumps({"scene": {"layout": "quad", "cursor": [12, 17.5, 14.5], "azimuth": 36}}))
+        img3, meta3, ol = None, None, None
+        for _ in range(400):
+            m = ws.recv()
+            if isinstance(m, bytes):
+                img = m
+                continue
+            j = json.loads(m)
+            if j.get("gen") != 1 or j.get("quality") != "refined":
+                continue
+            if j["view"] == "3d":
+                img3, meta3 = img, j
+            elif j["view"] == "x":
+                ol = np.array(j["outline"])
+            if img3 is not None and ol is not None:
+                break
+        lit = np.argwhere(pixels(img3).max(axis=2) > 60)  # (row, col)
+        assert len(lit) > 50
+        lo, hi = ol.min(axis=0), ol.max(axis=0)  # (x, y) pixels
+        assert abs(lit[:, 1].min() - lo[0]) <= 2 and abs(lit[:, 1].max() - hi[0]) <= 2, (lit.min(0), lit.max(0), ol)
+        assert abs(lit[:, 0].min() - lo[1]) <= 2 and abs(lit[:, 0].max() - hi[1]) <= 2, (lit.min(0), lit.max(0), ol)
+        ws.close()
+    finally:
+        assert s.stop() == 0
