@@ -3,7 +3,9 @@ tests/test_nodes.sh inside node1's namespace (where rank 0 serves on
 127.0.0.1): brickrender --serve on node1 with a rank on node2; a scene sent
 over the WebSocket comes back as a refined frame equal to brickrender's
 picture of it, with both ranks' figures, two nodes and the two-sided
-transport in them; another time step of the store, equal too; then node2's link goes down, the client is told why
+transport in them; another time step of the store, equal too; the quad
+layout's slices equal brickrender --slice, and a probe reads a brick node2
+owns; then node2's link goes down, the client is told why
 (an error naming rank 1 and node2) and the job ends within 30 s."""
 import json
 import os
@@ -56,6 +58,29 @@ try:
     want = brickrender_png(store, meta["scene"], work)
     assert np.array_equal(pixels(img), pixels(want)), "step 2's refined frame differs from brickrender's"
     print("ok: time step 2 across 2 nodes: the refined frame equals brickrender --time 2")
+
+    # the quad layout: slices across the nodes, and a probe whose brick node2 owns
+    from test_view_protocol import slice_frames  # noqa: E402
+    g = meta["gen"] + 1
+    ws.send(json.dumps({"scene": {"layout": "quad", "cursor": [10, 20, 15]}}))
+    got, _ = slice_frames(ws, g)
+    img, sm = got["z"]
+    d = h["hello"]["dims"]
+    sp = h["hello"]["spacing"]
+    pan = ((10 - (d[0] - 1) / 2) * sp[0], -(20 - (d[1] - 1) / 2) * sp[1])
+    out = os.path.join(work, "slice.png")
+    subprocess.run([BR, store, "--time", "2", "--slice", "z=15", "--width", str(sm["width"]), "--height",
+                    str(sm["height"]), "--pan", "%r,%r" % pan, "-o", out, "--quiet"], check=True)
+    assert np.array_equal(pixels(img), pixels(open(out, "rb").read())), "the z slice differs from brickrender's"
+    far = [d[0] - 1, d[1] - 1, d[2] - 1]  # the last brick: the last rank's
+    ws.send(json.dumps({"probe": far}))
+    j = json.loads(ws.recv())
+    while "probe" not in j:
+        j = ws.recv()
+        j = json.loads(j) if isinstance(j, str) else {}
+    assert j["probe"]["voxel"] == far and "error" not in j["probe"], j
+    print("ok: slices across 2 nodes equal brickrender --slice; a probe read node2's brick (%r)"
+          % j["probe"]["value"])
 
     # node2 cut off: the next frame cannot finish; the client hears why.
     subprocess.run(["ip", "-n", os.environ["SIMNODES_NS"] + "-node2", "link", "set", "eth0", "down"], check=True)
