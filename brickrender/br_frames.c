@@ -148,6 +148,7 @@ static int write_text(const char *path, const char *txt, bv_diag *d) {
   bv_outfile of;
   int rc = bv_outfile_open(&of, path, d);
   if (rc) return rc;
+  of.light = 1; /* figures: renamed into place whole, not fsync'd (bv_io.h) */
   if ((rc = bv_pwrite_full(of.fd, txt, strlen(txt), 0)) != 0) {
     bv_outfile_abort(&of);
     return bv_diag_set(d, rc, "%s: cannot write stats", path);

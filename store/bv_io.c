@@ -134,7 +134,7 @@ int bv_outfile_open(bv_outfile *o, const char *path, bv_diag *d) {
 }
 
 int bv_outfile_commit(bv_outfile *o, bv_diag *d) {
-  if (fsync(o->fd) != 0) {
+  if (!o->light && fsync(o->fd) != 0) {
     int e = errno;
     bv_outfile_abort(o);
     return bv_diag_set(d, BV_EIO, "%s: fsync failed: %s", o->path, strerror(e));
@@ -154,7 +154,7 @@ int bv_outfile_commit(bv_outfile *o, bv_diag *d) {
   bv_tmp_release(o->slot);
   o->slot = -1;
   /* Make the rename durable. */
-  char *dirc = strdup(o->path);
+  char *dirc = o->light ? NULL : strdup(o->path);
   if (dirc != NULL) {
     int dfd = open(dirname(dirc), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     if (dfd >= 0) {

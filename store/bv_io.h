@@ -32,17 +32,23 @@ void bv_swap_bytes(void *p, uint64_t n, unsigned ts);
 
 /* An output file that appears under its final name only when complete:
  * written to a temporary file in the same directory, fsync'd, renamed.
- * Until bv_outfile_commit succeeds nothing exists under the final name. */
+ * Until bv_outfile_commit succeeds nothing exists under the final name.
+ * light (set after open): no fsync, only the rename, for outputs a run makes
+ * again cheaply (pictures, figures): a frame's picture must not wait for the
+ * disk to write back everything else (on a busy disk an fsync takes seconds,
+ * and every other rank waits for rank 0's picture). */
 typedef struct bv_outfile {
   int fd;
   char *path;     /* final name */
   char *tmp_path; /* temporary name */
   int slot;       /* bv_tmp_register's */
+  int light;
 } bv_outfile;
 
 /* Creates the temporary file. On failure nothing is left behind. */
 int bv_outfile_open(bv_outfile *o, const char *path, bv_diag *d);
-/* fsyncs, renames over path and fsyncs the directory; closes the file. */
+/* fsyncs (unless light), renames over path and fsyncs the directory (unless
+ * light); closes the file. */
 int bv_outfile_commit(bv_outfile *o, bv_diag *d);
 /* Closes and removes the temporary file; safe after a failed commit and on a
  * zeroed or already finished bv_outfile. */

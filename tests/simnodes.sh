@@ -138,7 +138,12 @@ done
 
 MPIEXEC=${MPIEXEC:-mpirun}
 export SIMNODES_NS="$SN_PREFIX" SIMNODES_HOSTS="$SN_HOSTS" SIMNODES_SUBNET="$SN_SUBNET.0/24"
-export SIMNODES_MPIRUN="$MPIEXEC --mca plm_rsh_agent $SELF --mca plm_rsh_no_tree_spawn 1 --mca oob_tcp_if_include $SN_SUBNET.0/24 --mca btl_tcp_if_include $SN_SUBNET.0/24 --mca oob_tcp_keepalive_time 10 --mca oob_tcp_keepalive_intvl 2 --mca oob_tcp_keepalive_probes 3 --oversubscribe"
+# mpi_yield_when_idle: the simulated nodes share this machine's cores while
+# each believes it has them all, so a rank waiting in MPI must yield its core
+# (Open MPI otherwise spins, and on two cores a frame waits seconds for a
+# rank that cannot run: 4 ranks on 2 nodes of 2 cores, --steps 0:3, 2-82 s
+# per run with spinning, 1.4-3.2 s yielding). Real nodes have their own cores.
+export SIMNODES_MPIRUN="$MPIEXEC --mca plm_rsh_agent $SELF --mca plm_rsh_no_tree_spawn 1 --mca oob_tcp_if_include $SN_SUBNET.0/24 --mca btl_tcp_if_include $SN_SUBNET.0/24 --mca oob_tcp_keepalive_time 10 --mca oob_tcp_keepalive_intvl 2 --mca oob_tcp_keepalive_probes 3 --mca mpi_yield_when_idle 1 --oversubscribe"
 [ "$(id -u)" -eq 0 ] && SIMNODES_MPIRUN="$SIMNODES_MPIRUN --allow-run-as-root"
 "$@"
 exit $?

@@ -19,6 +19,7 @@ int bv_png_write(const char *path, uint32_t w, uint32_t h, int channels, const u
   bv_outfile o;
   int rc = bv_outfile_open(&o, path, d);
   if (rc != 0) return rc;
+  o.light = 1; /* a picture: renamed into place whole, not fsync'd (bv_io.h) */
   FILE *f = fdopen(dup(o.fd), "wb");
   if (f == NULL) {
     bv_outfile_abort(&o);
@@ -73,6 +74,7 @@ int bv_npy_write(const char *path, uint32_t w, uint32_t h, int channels, const f
   bv_outfile o;
   int rc = bv_outfile_open(&o, path, d);
   if (rc != 0) return rc;
+  o.light = 1; /* a picture: renamed into place whole, not fsync'd (bv_io.h) */
   size_t bytes = (size_t)w * h * (size_t)channels * sizeof(float);
   if (bv_pwrite_full(o.fd, pre, 10, 0) != 0 || bv_pwrite_full(o.fd, full, (size_t)hl, 10) != 0 ||
       bv_pwrite_full(o.fd, px, bytes, 10 + (uint64_t)hl) != 0) {
