@@ -38,14 +38,5 @@ int bv_launch_init(int *argc, char ***argv, int *provided) {
     setenv("OMPI_MCA_ess_singleton_isolated", "1", 0);
     setenv("OMPI_MCA_pml", "ob1", 0);
   }
-  /* A job of up to 64 ranks connects every pair inside MPI_Init, one
-   * thread at a time, rather than on first use from several threads at
-   * once: bricks travel between any two ranks anyway, and Open MPI 4.1's TCP
-   * transport, connecting lazily from busy threads on loaded nodes, gave up
-   * on a connect still in progress (EINPROGRESS) and the job hung (1 run of
-   * the cross-node tests under stress-ng). Larger jobs keep lazy connects
-   * (all pairs would be too many sockets); the environment's setting wins. */
-  const char *np = getenv("OMPI_COMM_WORLD_SIZE");
-  if (np != NULL && atoi(np) > 1 && atoi(np) <= 64) setenv("OMPI_MCA_mpi_preconnect_mpi", "1", 0);
   return MPI_Init_thread(argc, argv, MPI_THREAD_MULTIPLE, provided);
 }
