@@ -124,10 +124,11 @@ int bv_store_open_blend(bv_store *a, bv_store *b, double w, bv_store **out, bv_d
     bv_store_close(s);
     return rc;
   }
+  s->blend_wd = w;
   *out = s;
   return 0;
 }
 
 double bv_store_time(const bv_store *s) {
-  return s->blend_a ? s->blend_a->opt.step + (double)s->blend_w : (double)s->opt.step;
+  return s->blend_a ? s->blend_a->opt.step + s->blend_wd : (double)s->opt.step;
 }

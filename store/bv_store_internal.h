@@ -108,6 +108,7 @@ struct bv_store {
    * owned by the store of the blend's own level (NULL for its levels'). */
   struct bv_store *blend_a, *blend_b;
   float blend_w;
+  double blend_wd; /* blend_w as asked (bv_store_time) */
   bv_file *blend_file;
 };
 

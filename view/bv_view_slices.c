@@ -100,7 +100,7 @@ static void post_slice(view_run *v, const cmd *c, const bv_scene *sc, int a, con
   cJSON_AddNumberToObject(j, "gen", (double)c->gen);
   cJSON_AddNumberToObject(j, "width", sc->width);
   cJSON_AddNumberToObject(j, "height", sc->height);
-  cJSON_AddNumberToObject(j, "level", level > 15 ? 0 : level);
+  cJSON_AddNumberToObject(j, "level", level >= 15 ? 0 : level); /* (15: nothing sampled) */
   cJSON_AddNumberToObject(j, "time", v->doc->sc.time);
   cJSON_AddItemToObject(j, "cursor", vec(p, 3));
   /* pixel (i, j)'s centre at o + i du + j dv (voxels of level 0) */
