@@ -138,12 +138,14 @@ done
 
 MPIEXEC=${MPIEXEC:-mpirun}
 export SIMNODES_NS="$SN_PREFIX" SIMNODES_HOSTS="$SN_HOSTS" SIMNODES_SUBNET="$SN_SUBNET.0/24"
-# mpi_yield_when_idle: the simulated nodes share this machine's cores while
-# each believes it has them all, so a rank waiting in MPI must yield its core
-# (Open MPI otherwise spins, and on two cores a frame waits seconds for a
-# rank that cannot run: 4 ranks on 2 nodes of 2 cores, --steps 0:3, 2-82 s
-# per run with spinning, 1.4-3.2 s yielding). Real nodes have their own cores.
-export SIMNODES_MPIRUN="$MPIEXEC --mca plm_rsh_agent $SELF --mca plm_rsh_no_tree_spawn 1 --mca oob_tcp_if_include $SN_SUBNET.0/24 --mca btl_tcp_if_include $SN_SUBNET.0/24 --mca oob_tcp_keepalive_time 10 --mca oob_tcp_keepalive_intvl 2 --mca oob_tcp_keepalive_probes 3 --mca mpi_yield_when_idle 1 --oversubscribe"
+# SIMNODES_YIELD=1 adds mpi_yield_when_idle: the simulated nodes share this
+# machine's cores while each believes it has them all, so ranks waiting in
+# MPI spin on cores others need (4 ranks on 2 nodes of a 2-core VM, --steps
+# 0:3, idle otherwise: 2-82 s a run spinning, 1.4-3.2 s yielding). Not the
+# default: under stress-ng yielding ranks lose their cores to the load and
+# Open MPI's TCP connects time out (the cli part: 4 of 8 runs failed
+# yielding, 4 of 4 passed spinning). Real nodes have their own cores.
+export SIMNODES_MPIRUN="$MPIEXEC --mca plm_rsh_agent $SELF --mca plm_rsh_no_tree_spawn 1 --mca oob_tcp_if_include $SN_SUBNET.0/24 --mca btl_tcp_if_include $SN_SUBNET.0/24 --mca oob_tcp_keepalive_time 10 --mca oob_tcp_keepalive_intvl 2 --mca oob_tcp_keepalive_probes 3 --oversubscribe${SIMNODES_YIELD:+ --mca mpi_yield_when_idle 1}"
 [ "$(id -u)" -eq 0 ] && SIMNODES_MPIRUN="$SIMNODES_MPIRUN --allow-run-as-root"
 "$@"
 exit $?

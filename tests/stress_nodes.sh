@@ -24,6 +24,7 @@ for i in $(seq "$N"); do
   [ $dt -gt $longest ] && longest=$dt
   if [ $rc -eq 124 ]; then hangs=$((hangs + 1)); echo "run $i: HANG"; tail -n 20 "$LOG"
   elif [ $rc -ne 0 ]; then fails=$((fails + 1)); echo "run $i: FAIL (exit $rc)"; grep -E -A 30 "FAIL" "$LOG" | head -n 120
+  else echo "run $i: ok (${dt} s)"
   fi
 done
 rm -f "$LOG"
