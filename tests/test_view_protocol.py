@@ -92,8 +92,8 @@ def recv_json(ws):
             return json.loads(m)
 
 
-def next_frame(ws, gen=None, quality="refined", limit=400):
-    """The next (image, meta) of the given quality (None: any) and generation."""
+def frames(ws, limit=400):
+    """Each frame's (image, meta) as they come (at most limit messages read)."""
     img = None
     for _ in range(limit):
         m = ws.recv()
@@ -101,7 +101,14 @@ def next_frame(ws, gen=None, quality="refined", limit=400):
             img = m
             continue
         j = json.loads(m)
-        if "frame" in j and quality in (None, j["quality"]) and (gen is None or j["gen"] == gen) and img is not None:
+        if "frame" in j and img is not None:
+            yield img, j
+
+
+def next_frame(ws, gen=None, quality="refined", limit=400):
+    """The next (image, meta) of the given quality (None: any) and generation."""
+    for img, j in frames(ws, limit):
+        if quality in (None, j["quality"]) and (gen is None or j["gen"] == gen):
             return img, j
     raise AssertionError("no %s frame%s" % (quality, "" if gen is None else " of generation %d" % gen))
 
@@ -431,14 +438,9 @@ def test_time_steps(tmp_path, ranks):
 def slice_frames(ws, gen, views=("x", "y", "z")):
     """The refined frames of the slice views of generation gen: {view: (image, meta)},
     and the views of every frame of that generation seen on the way."""
-    got, seen, img = {}, [], None
-    for _ in range(400):
-        m = ws.recv()
-        if isinstance(m, bytes):
-            img = m
-            continue
-        j = json.loads(m)
-        if "frame" not in j or j["gen"] != gen:
+    got, seen = {}, []
+    for img, j in frames(ws):
+        if j["gen"] != gen:
             continue
         seen.append(j["view"])
         if j["quality"] == "refined" and j["view"] in views:
@@ -527,17 +529,12 @@ def test_slice_outline_where_the_3d_view_shows_the_plane(tmp_path):
         hello(ws)
         next_frame(ws)
         ws.send(json.dumps({"scene": {"layout": "quad", "cursor": [12, 17.5, 14.5], "azimuth": 36}}))
-        img3, meta3, ol = None, None, None
-        for _ in range(400):
-            m = ws.recv()
-            if isinstance(m, bytes):
-                img = m
-                continue
-            j = json.loads(m)
-            if j.get("gen") != 1 or j.get("quality") != "refined":
+        img3, ol = None, None
+        for img, j in frames(ws):
+            if j["gen"] != 1 or j["quality"] != "refined":
                 continue
             if j["view"] == "3d":
-                img3, meta3 = img, j
+                img3 = img
             elif j["view"] == "x":
                 ol = np.array(j["outline"])
             if img3 is not None and ol is not None:
