@@ -14,6 +14,10 @@
 # mapped, the cache, the image). Then one fetch's latency and throughput per
 # transport (bench_store) on one node and across two.
 #
+# The ranks yield in MPI (SIMNODES_YIELD=1, unless set otherwise): the
+# simulated nodes share this machine's cores, and ranks spinning on them
+# starve the rank the others wait for (docs/cluster.md).
+#
 # This machine has 2 cores: 4 nodes share them, so time per frame cannot
 # fall below 2 cores' worth; bricks, bytes, hits, waits and imbalance are
 # what the network changes. Cache: large enough for the volume (the paper's
@@ -29,6 +33,7 @@ BT=$BUILD/bricktool/bricktool BR=$BUILD/brickrender/brickrender
 W=${BV_BENCH_DIR:-$(mktemp -d "${TMPDIR:-/tmp}/bvnodes.XXXXXX")}
 trap 'rm -rf "$W"' EXIT
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 W BR FRAMES
+export SIMNODES_YIELD=${SIMNODES_YIELD-1}
 
 echo "bench_nodes.sh: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ *//'), $(nproc) cores," \
   "$(grep -o 'avx512f' /proc/cpuinfo | head -1 || echo no avx512f); $FRAMES frames per rotation"

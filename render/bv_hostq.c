@@ -48,11 +48,15 @@ static int claim_local(frame *fr, uint32_t t) {
   return atomic_compare_exchange_strong(&fr->sched.claimed[t], &zero, 1);
 }
 
-/* The next tile in cost order nobody has claimed, or -1. */
-static int64_t take_local(frame *fr) {
+/* For another rank: the next tile in cost order worth its round trip, or
+ * -1. Tiles whose rays all miss the volume come last and stay rank 0's:
+ * each would cost the asking rank a reply's wait, and rank 0 a moment. */
+static int64_t take_remote(frame *fr) {
   for (;;) {
-    uint64_t k = atomic_fetch_add(&fr->sched.local_next, 1);
-    if (k >= fr->screen.ntiles) return -1;
+    uint64_t k = atomic_load(&fr->sched.local_next);
+    if (k >= fr->screen.ntiles || fr->sched.cost[fr->sched.order[k]] <= fr->sched.min_cost)
+      return -1;
+    if (!atomic_compare_exchange_weak(&fr->sched.local_next, &k, k + 1)) continue;
     if (claim_local(fr, fr->sched.order[k])) return fr->sched.order[k];
   }
 }
@@ -94,7 +98,7 @@ static int64_t take_neighbour(frame *fr, uint64_t prev) {
 static void answer(frame *fr, const uint64_t msg[3], int source) {
   fr_sched *q = &fr->sched;
   int64_t reply[2] = {-1, 0};
-  if (msg[0] == Q_NEXT && (reply[0] = take_neighbour(fr, msg[1])) < 0) reply[0] = take_local(fr);
+  if (msg[0] == Q_NEXT && (reply[0] = take_neighbour(fr, msg[1])) < 0) reply[0] = take_remote(fr);
   if (!q->stop && q->cancelled != NULL && q->cancelled(q->cancel_ctx)) q->stop = 1;
   reply[1] = q->stop;
   if (msg[2] < TAG_FIRST_REPLY || msg[2] >= TAG_FIRST_REPLY + TAG_SPAN) {
@@ -215,35 +219,49 @@ void bv__hostq_finish(frame *fr) {
     bv__frame_fail(fr, BV_EMPI, "telling rank 0 the tiles sent failed");
 }
 
-/* Sends a's request for the tile after prev. */
+/* Sends a request for the tile after prev, behind those a has in flight. */
 static void post(frame *fr, hostq_ask *a, int64_t prev) {
+  hostq_req *q = &a->q[(a->head + a->pending) % HOSTQ_AHEAD];
   const int tag = TAG_FIRST_REPLY + (int)(atomic_fetch_add(&fr->sched.qtag, 1u) % TAG_SPAN);
-  a->msg[0] = Q_NEXT;
-  a->msg[1] = prev >= 0 ? (uint64_t)prev : UINT64_MAX;
-  a->msg[2] = (uint64_t)tag;
-  a->reply[0] = -1, a->reply[1] = 1;
+  q->msg[0] = Q_NEXT;
+  q->msg[1] = prev >= 0 ? (uint64_t)prev : UINT64_MAX;
+  q->msg[2] = (uint64_t)tag;
+  q->reply[0] = -1, q->reply[1] = 1;
   MPI_Comm comm = fr->keep->qcomm;
   bv_mpi_lock();
-  a->pending = MPI_Irecv(a->reply, 2, MPI_INT64_T, 0, tag, comm, &a->r[1]) == MPI_SUCCESS &&
-               MPI_Isend(a->msg, 3, MPI_UINT64_T, 0, TAG_REQ, comm, &a->r[0]) == MPI_SUCCESS;
+  const int ok = MPI_Irecv(q->reply, 2, MPI_INT64_T, 0, tag, comm, &q->r[1]) == MPI_SUCCESS &&
+                 MPI_Isend(q->msg, 3, MPI_UINT64_T, 0, TAG_REQ, comm, &q->r[0]) == MPI_SUCCESS;
   bv_mpi_unlock();
-  if (!a->pending) bv__frame_fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
+  if (ok)
+    a->pending++;
+  else
+    bv__frame_fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
+}
+
+/* The oldest request's answer: a tile, or -1 (also when it failed). */
+static int64_t answer_of(frame *fr, hostq_ask *a) {
+  hostq_req *q = &a->q[a->head];
+  a->head = (a->head + 1) % HOSTQ_AHEAD;
+  a->pending--;
+  if (bv_mpi_poll_wait(2, q->r, NULL) != MPI_SUCCESS) {
+    bv__frame_fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
+    return -1;
+  }
+  if (q->reply[1]) fr->sched.stop = 1;
+  return q->reply[0] >= 0 && q->reply[0] < (int64_t)fr->screen.ntiles ? q->reply[0] : -1;
 }
 
 int64_t bv__hostq_next(frame *fr, hostq_ask *a, int64_t prev) {
   const double t0 = bv_now();
-  if (!a->pending) post(fr, a, prev);
-  if (!a->pending) return -1;
+  if (a->pending == 0) post(fr, a, prev);
+  int64_t t = -1;
   bv_progress_waiting("a tile from the tile queue", 0);
-  a->pending = 0;
-  if (bv_mpi_poll_wait(2, a->r, NULL) != MPI_SUCCESS) {
-    bv__frame_fail(fr, BV_EMPI, "asking rank 0 for a tile failed");
-    return -1;
-  }
+  while (a->pending > 0 && (t = answer_of(fr, a)) < 0) {}
   bv_progress();
-  if (a->reply[1]) fr->sched.stop = 1;
-  const int64_t t = a->reply[0] < (int64_t)fr->screen.ntiles ? a->reply[0] : -1;
-  if (t >= 0) post(fr, a, t); /* the next one travels while this one renders */
+  /* The next ones travel while this one renders, each asking for a
+   * neighbour of it: answers come a tile or more before they are needed,
+   * even behind the bricks on the same connection. */
+  while (t >= 0 && a->pending < HOSTQ_AHEAD && !fr->sched.err) post(fr, a, t);
   bv__add_comm(fr, bv_now() - t0);
   return t;
 }

@@ -9,16 +9,21 @@
  * start: rank 0 starts the frame's server (BV_ENOMEM when it cannot);
  * finish: after the workers, the other ranks say how many tiles they sent
  * and rank 0 waits until every tile is in its image; next: another rank's
- * next tile after prev (-1: none left), asking at once for the one after
- * it (a worker's a starts zeroed; it is idle again once next returns -1);
+ * next tile after prev (-1: none left), with HOSTQ_AHEAD requests kept in
+ * flight for the ones after it (a worker's a starts zeroed; it is idle
+ * again once next returns -1);
  * send_tile: another rank's finished tile to rank 0, sent while the next
  * renders (the previous one's message completed first); flush: completes
  * a worker's last tile message before it ends. */
-typedef struct hostq_ask { /* a worker's messages in flight */
-  MPI_Request r[2];        /* the request for its next tile */
+enum { HOSTQ_AHEAD = 2 };
+typedef struct hostq_req { /* a request for a tile and its answer */
+  MPI_Request r[2];
   uint64_t msg[3];
   int64_t reply[2];
-  int pending;
+} hostq_req;
+typedef struct hostq_ask {  /* a worker's messages in flight */
+  hostq_req q[HOSTQ_AHEAD]; /* requests for its next tiles, the oldest at head */
+  unsigned head, pending;
   MPI_Request sreq;    /* its last finished tile, on its way to rank 0 */
   unsigned char *sbuf; /* (NULL: none) */
 } hostq_ask;

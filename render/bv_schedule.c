@@ -64,29 +64,56 @@ static int64_t next_tile(frame *fr, int64_t prev, hostq_ask *q) {
   }
 }
 
+/* Whether the frame stops now: a claimed tile is then counted, not rendered. */
+static int stopping(frame *fr) {
+  if (!fr->sched.stop &&
+      (fr->sched.cancelled == NULL || !fr->sched.cancelled(fr->sched.cancel_ctx)))
+    return 0;
+  fr->sched.stop = 1;
+  return 1;
+}
+
+/* Tile cur (prepared in ws[0], or prepared now) rendered, with the next
+ * tile claimed and prepared in ws[1] first, so the next tile's remote
+ * bricks travel while cur's rays march (the paper's requests sent while a
+ * node would wait). Returns the next tile, or -1. */
+static int64_t one_tile(frame *fr, const bv_camera *cam, int64_t cur, tile_ws *ws[2], hostq_ask *q,
+                        int *rc, double *busy, bv_diag *d) {
+  double t = bv_now();
+  const int live = *rc == 0 && !stopping(fr);
+  if (live) *rc = bv__tile_prepare(fr, cam, (uint32_t)cur, ws[0], d);
+  *busy += bv_now() - t;
+  const int64_t nxt = next_tile(fr, cur, q);
+  t = bv_now();
+  if (live && *rc == 0 && nxt >= 0 && !stopping(fr))
+    *rc = bv__tile_prepare(fr, cam, (uint32_t)nxt, ws[1], d);
+  if (live && *rc == 0) {
+    *rc = bv__tile_finish(fr, ws[0], d);
+    if (*rc == 0 && fr->sched.msg && bv_store_rank(fr->s) != 0)
+      bv__hostq_send_tile(fr, q, (uint32_t)cur);
+    atomic_fetch_add(&fr->count.tiles_done, 1);
+    bv_progress();
+  } else if (*rc == 0) {
+    bv__tile_drop(fr, ws[0]);
+    atomic_fetch_add(&fr->sched.tiles_cancelled, 1);
+  }
+  *busy += bv_now() - t;
+  tile_ws *w = ws[0];
+  ws[0] = ws[1], ws[1] = w;
+  return nxt;
+}
+
 static void *worker(void *p) {
   worker_arg *a = p;
   frame *fr = a->fr;
   double busy = 0;
   bv_diag d = {0};
-  tile_ws *ws = bv__tile_ws_new(fr);
-  int rc = ws != NULL ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
+  tile_ws *ws[2] = {bv__tile_ws_new(fr), bv__tile_ws_new(fr)};
+  int rc = ws[0] && ws[1] ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
   hostq_ask q = {0};
-  for (int64_t prev = -1, k; rc == 0 && (k = next_tile(fr, prev, &q)) >= 0; prev = k) {
-    if (fr->sched.stop ||
-        (fr->sched.cancelled != NULL && fr->sched.cancelled(fr->sched.cancel_ctx))) {
-      fr->sched.stop = 1; /* claimed, not rendered: the counter still runs out */
-      atomic_fetch_add(&fr->sched.tiles_cancelled, 1);
-      continue;
-    }
-    double t = bv_now();
-    rc = bv__render_tile(fr, a->cam, (uint32_t)k, ws, &d);
-    if (rc == 0 && fr->sched.msg && bv_store_rank(fr->s) != 0)
-      bv__hostq_send_tile(fr, &q, (uint32_t)k);
-    atomic_fetch_add(&fr->count.tiles_done, 1);
-    bv_progress();
-    busy += bv_now() - t;
-    if (fr->sched.err) break;
+  for (int64_t k = rc == 0 ? next_tile(fr, -1, &q) : -1; k >= 0;) {
+    k = one_tile(fr, a->cam, k, ws, &q, &rc, &busy, &d);
+    if (rc != 0 || fr->sched.err) break;
   }
   bv__add_busy(fr, busy);
   if (rc != 0) bv__frame_fail(fr, rc, d.msg);
@@ -94,7 +121,10 @@ static void *worker(void *p) {
   if (rc != 0 || q.pending)
     while (next_tile(fr, -1, &q) >= 0) {}
   if (fr->sched.msg) bv__hostq_flush(fr, &q);
-  bv__tile_ws_free(ws);
+  for (int i = 0; i < 2; i++) {
+    if (ws[i] != NULL) bv__tile_drop(fr, ws[i]);
+    bv__tile_ws_free(ws[i]);
+  }
   return NULL;
 }
 

@@ -32,6 +32,14 @@ struct tile_ws { /* a thread's, reused from tile to tile */
   int32_t *next;  /* per ray: next ray waiting at the same brick */
   int32_t *batch; /* the rays at the held brick, for the wide kernels */
   size_t head_cap;
+  uint32_t tile; /* the tile prepared (when prepared): its rays and bricks */
+  uint32_t nr;
+  size_t nl;
+  int prepared;
+  int track;        /* whether bricks may be remote: then each is asked for once, ahead */
+  uint8_t *asked;   /* per list entry: asked for */
+  uint64_t *want;   /* entries to ask for at the next flush */
+  size_t nwant, pf; /* pf: the window has asked for entries [0, pf) */
 };
 
 tile_ws *bv__tile_ws_new(const frame *fr) {
@@ -43,6 +51,7 @@ tile_ws *bv__tile_ws_new(const frame *fr) {
   ws->slot = malloc(sizeof *ws->slot * fr->nb);
   ws->next = malloc(sizeof *ws->next * T * T);
   ws->batch = malloc(sizeof *ws->batch * T * T);
+  ws->track = bv_store_size(fr->s) > 1;
   if (ws->rays && ws->seen && ws->slot && ws->next && ws->batch) return ws;
   bv__tile_ws_free(ws);
   return NULL;
@@ -56,6 +65,8 @@ void bv__tile_ws_free(tile_ws *ws) {
   free(ws->next);
   free(ws->batch);
   free(ws->head);
+  free(ws->asked);
+  free(ws->want);
   free(ws->list);
   free(ws->ids);
   free(ws);
@@ -108,6 +119,31 @@ typedef struct tile_box {
   uint32_t x0, y0, x1, y1;
 } tile_box;
 
+/* List entry q to be asked for at the next flush, unless it was. */
+static inline void want(tile_ws *ws, size_t q) {
+  if (ws->asked[q]) return;
+  ws->asked[q] = 1;
+  ws->want[ws->nwant++] = (uint64_t)ws->list[q].id;
+}
+
+/* Entries a tile will need ahead of its march, asked for together. A ray
+ * that waits at an entry means the entry will be acquired; the window asks
+ * for the next entries in list order beside them, so a brick is on its way
+ * some bricks before the march reaches it, while a tile whose rays end early
+ * asks for at most a window's bricks it never uses (asking for the whole list
+ * at once fetched four times the bricks a cold frame needs). Measured across
+ * two simulated nodes at 1 Gbit/s (bench/RESULTS.md): a window of 8, 16, 32
+ * and 64 entries hid 44, 61, 69 and 78 % of the waiting, with 1.9, 1.6, 2.2
+ * and 2.6 times the bricks the first frame needs. */
+enum { PF_WINDOW = 32 };
+static void ask_ahead(const frame *fr, tile_ws *ws, size_t upto) {
+  if (!ws->track) return;
+  upto += PF_WINDOW;
+  for (; ws->pf < ws->nl && ws->pf < upto; ws->pf++) want(ws, ws->pf);
+  if (ws->nwant > 0) each_level(fr, ws->want, ws->nwant, 0);
+  ws->nwant = 0;
+}
+
 /* Ray i on to the brick it now stands in, later in the list; a brick not in
  * the list is a bug (unlisted). */
 static inline int requeue(tile_ws *ws, int32_t i, uint32_t tile, bv_diag *d) {
@@ -115,6 +151,7 @@ static inline int requeue(tile_ws *ws, int32_t i, uint32_t tile, bv_diag *d) {
   if (r->cur < 0) return 0;
   if (ws->seen[r->cur] != ws->gen) return unlisted(d, r->cur, tile);
   uint32_t q = ws->slot[r->cur];
+  if (ws->track && ws->head[q] < 0) want(ws, q);
   ws->next[i] = ws->head[q];
   ws->head[q] = i;
   return 0;
@@ -155,27 +192,38 @@ static int gather(frame *fr, const bv_camera *cam, uint32_t tile, const tile_box
   return 0;
 }
 
-/* The remote bricks asked for now, so transfers overlap the first bricks'
- * work; then the rays in per-brick buckets, so each brick's rays are found
- * at once. */
+/* Per-entry room for n list entries. */
+static int entries_reserve(tile_ws *ws, size_t n, bv_diag *d) {
+  if (n <= ws->head_cap) return 0;
+  int32_t *nh = realloc(ws->head, n * sizeof *nh);
+  if (nh != NULL) ws->head = nh;
+  uint8_t *na = nh ? realloc(ws->asked, n) : NULL;
+  if (na != NULL) ws->asked = na;
+  uint64_t *nw = na ? realloc(ws->want, n * sizeof *nw) : NULL;
+  if (nw == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
+  ws->want = nw;
+  ws->head_cap = n;
+  return 0;
+}
+
+/* The rays in per-brick buckets, so each brick's rays are found at once;
+ * the bricks they wait at and the window's asked for now, so transfers
+ * overlap the work before them. */
 static int bucket(frame *fr, tile_ws *ws, size_t nu, uint32_t nr, uint32_t tile, bv_diag *d) {
   uint64_t *ids = realloc(ws->ids, (nu ? nu : 1) * sizeof *ids);
   if (ids == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
   ws->ids = ids;
   for (size_t i = 0; i < nu; i++) ids[i] = (uint64_t)ws->list[i].id;
-  each_level(fr, ids, nu, 0);
-  if (nu > ws->head_cap) {
-    int32_t *nh = realloc(ws->head, nu * sizeof *nh);
-    if (nh == NULL) return bv_diag_set(d, BV_ENOMEM, "out of memory");
-    ws->head = nh;
-    ws->head_cap = nu;
-  }
+  if (entries_reserve(ws, nu, d) != 0) return BV_ENOMEM;
   for (size_t i = 0; i < nu; i++) {
     ws->slot[ws->list[i].id] = (uint32_t)i;
     ws->head[i] = -1;
+    ws->asked[i] = 0;
   }
+  ws->nwant = ws->pf = 0;
   int rc = 0;
   for (uint32_t i = 0; i < nr && rc == 0; i++) rc = requeue(ws, (int32_t)i, tile, d);
+  ask_ahead(fr, ws, 0);
   return rc;
 }
 
@@ -256,6 +304,7 @@ static int march_all(frame *fr, tile_ws *ws, size_t nu, uint32_t tile, uint64_t 
     brick_context(fr, &v, id, &bc);
     rc = march_bucket(fr, ws, bi, &bc, tile, &samples, &leapt, d);
     bv_store_release(ls, &v);
+    ask_ahead(fr, ws, bi + 1);
   }
   atomic_fetch_add(&fr->count.samples, samples);
   atomic_fetch_add(&fr->count.leapt, leapt);
@@ -310,24 +359,48 @@ static void write_tile(frame *fr, const tile_ws *ws, const tile_box *b) {
   bv__add_comm(fr, bv_now() - t0);
 }
 
-int bv__render_tile(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d) {
+/* The tile's box. */
+static tile_box box_of(const frame *fr, uint32_t tile) {
   const bv_scene *sc = fr->sc;
   const uint32_t T = sc->tile, x0 = (tile % fr->screen.tx) * T, y0 = (tile / fr->screen.tx) * T;
-  const tile_box box = {x0, y0, x0 + T < sc->width ? x0 + T : sc->width,
-                        y0 + T < sc->height ? y0 + T : sc->height};
-  uint32_t nr = 0;
-  size_t nl = 0;
-  uint64_t acquired = 0;
+  return (tile_box){x0, y0, x0 + T < sc->width ? x0 + T : sc->width,
+                    y0 + T < sc->height ? y0 + T : sc->height};
+}
+
+int bv__tile_prepare(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d) {
+  if (ws->prepared && ws->tile == tile) return 0;
+  bv__tile_drop(fr, ws);
+  const tile_box box = box_of(fr, tile);
   if (++ws->gen == 0) { /* generation wrapped: forget all marks */
     memset(ws->seen, 0, sizeof *ws->seen * fr->nb);
     ws->gen = 1;
   }
-  int rc = gather(fr, cam, tile, &box, ws, &nr, &nl, d);
+  ws->tile = tile;
+  ws->nr = 0;
+  ws->nl = 0;
+  int rc = gather(fr, cam, tile, &box, ws, &ws->nr, &ws->nl, d);
   if (rc) return rc;
-  if (nl > 1) qsort(ws->list, nl, sizeof *ws->list, cmp_kb);
-  if ((rc = bucket(fr, ws, nl, nr, tile, d)) != 0) return rc;
-  if ((rc = march_all(fr, ws, nl, tile, &acquired, d)) != 0) return rc;
-  each_level(fr, ws->ids, nl, 1);   /* bricks no live ray reached */
+  if (ws->nl > 1) qsort(ws->list, ws->nl, sizeof *ws->list, cmp_kb);
+  if ((rc = bucket(fr, ws, ws->nl, ws->nr, tile, d)) != 0) return rc;
+  ws->prepared = 1;
+  return 0;
+}
+
+void bv__tile_drop(frame *fr, tile_ws *ws) {
+  if (!ws->prepared) return;
+  each_level(fr, ws->ids, ws->nl, 1);
+  ws->prepared = 0;
+}
+
+int bv__tile_finish(frame *fr, tile_ws *ws, bv_diag *d) {
+  const uint32_t tile = ws->tile, nr = ws->nr;
+  const size_t nl = ws->nl;
+  const tile_box box = box_of(fr, tile);
+  uint64_t acquired = 0;
+  ws->prepared = 0;
+  int rc = march_all(fr, ws, nl, tile, &acquired, d);
+  each_level(fr, ws->ids, nl, 1); /* bricks no live ray reached */
+  if (rc != 0) return rc;
   for (uint32_t i = 0; i < nr; i++) /* a ray put back at a brick already done: a bug */
     if (ws->rays[i].cur >= 0)
       return bv_diag_set(d, BV_EINTERNAL, "tile %u: a ray reached brick %lld after it was done",
