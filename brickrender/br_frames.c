@@ -16,7 +16,7 @@
 /* One rank's figures of a frame, gathered as doubles. */
 typedef struct rank_stats {
   double render_s, busy_s, comm_s, fetch_wait_s, samples, tiles, acquired, skipped, fetches, bytes,
-      idle_s, samples_leapt, cache_hits;
+      idle_s, samples_leapt, cache_hits, cpu_s, tiles_end_s;
 } rank_stats;
 #define NSTAT (int)(sizeof(rank_stats) / sizeof(double))
 
@@ -65,6 +65,8 @@ static cJSON *rank_json(int r, const rank_stats *q) {
   cJSON_AddNumberToObject(o, "rank", r);
   cJSON_AddNumberToObject(o, "render_s", q->render_s);
   cJSON_AddNumberToObject(o, "busy_s", q->busy_s);
+  cJSON_AddNumberToObject(o, "cpu_s", q->cpu_s);
+  cJSON_AddNumberToObject(o, "tiles_end_s", q->tiles_end_s);
   cJSON_AddNumberToObject(o, "comm_s", q->comm_s);
   cJSON_AddNumberToObject(o, "fetch_wait_s", q->fetch_wait_s);
   cJSON_AddNumberToObject(o, "idle_s", q->idle_s);
@@ -93,13 +95,20 @@ static void frame_json(run *r, int fi, const bv_frame_stats *st) {
   cJSON *jl = cJSON_AddArrayToObject(jf, "bricks_at_level");
   for (int l = 0; l < top; l++)
     cJSON_AddItemToArray(jl, cJSON_CreateNumber((double)st->bricks_at_level[l]));
-  double maxb = 0, sumb = 0;
+  double mx[3] = {0, 0, 0}, sum[3] = {0, 0, 0};
   for (int k = 0; k < r->size; k++) {
     cJSON_AddItemToArray(jr, rank_json(k, &r->all[k]));
-    maxb = fmax(maxb, r->all[k].busy_s);
-    sumb += r->all[k].busy_s;
+    const double v[3] = {r->all[k].busy_s, r->all[k].cpu_s, r->all[k].tiles_end_s};
+    for (int i = 0; i < 3; i++) mx[i] = fmax(mx[i], v[i]), sum[i] += v[i];
   }
-  cJSON_AddNumberToObject(jf, "load_imbalance", sumb > 0 ? maxb / (sumb / r->size) : 1.0);
+  /* The largest over the mean of the ranks': time in tiles by the wall
+   * clock; by CPU time (where ranks share cores, the wall clock also counts
+   * time a rank was not running); and the time until the last tile ended
+   * (the ranks' idle at the frame's end, which a queue of tiles in order of
+   * cost keeps short, the paper's load balancing). */
+  static const char *name[3] = {"load_imbalance", "load_imbalance_cpu", "load_imbalance_end"};
+  for (int i = 0; i < 3; i++)
+    cJSON_AddNumberToObject(jf, name[i], sum[i] > 0 ? mx[i] / (sum[i] / r->size) : 1.0);
   cJSON_AddItemToArray(r->frames, jf);
 }
 
@@ -132,7 +141,9 @@ static int one_frame(run *r, int fi, bv_diag *d) {
                      (double)st.bytes_fetched,
                      st.idle_s,
                      (double)st.samples_leapt,
-                     (double)st.cache_hits};
+                     (double)st.cache_hits,
+                     st.cpu_s,
+                     st.tiles_end_s};
   MPI_Gather(&mine, NSTAT, MPI_DOUBLE, r->all, NSTAT, MPI_DOUBLE, 0, MPI_COMM_WORLD);
   if (br_rank == 0) {
     if (strchr(r->o->out, '%') || fi == r->o->doc.frames - 1)

@@ -13,6 +13,12 @@ double bv_now(void) {
   return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
+double bv_thread_cpu(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
 int bv_run_threads(int n, void *(*fn)(void *), void *args, size_t stride) {
   char *a = args;
   pthread_t *tids = n > 1 ? malloc(sizeof *tids * (size_t)n) : NULL;

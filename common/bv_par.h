@@ -14,6 +14,8 @@ extern "C" {
 
 /* Seconds on the monotonic clock. */
 double bv_now(void);
+/* The calling thread's CPU seconds. */
+double bv_thread_cpu(void);
 
 /* Runs fn on n threads (n >= 1): thread t gets (char *)args + t * stride
  * (stride 0: every thread the same args). The caller runs t = 0 itself;

@@ -6,10 +6,10 @@
 #include "bv_frame_state.h"
 
 /* bv_figures.c: the frame's figures added to from any thread (count.lock):
- * time spent communicating, time busy rendering; and its first error (the
+ * time spent communicating, time busy rendering (wall clock and CPU); and its first error (the
  * later ones are dropped). */
 void bv__add_comm(frame *fr, double t);
-void bv__add_busy(frame *fr, double t);
+void bv__add_busy(frame *fr, double t, double cpu);
 void bv__frame_fail(frame *fr, int rc, const char *msg);
 
 #endif /* BV_FIGURES_H */

@@ -197,6 +197,8 @@ static void fill_stats(const frame *fr, double t_start, int nthreads, const bv_s
   memset(st, 0, sizeof *st);
   st->render_s = bv_now() - t_start;
   st->busy_s = fr->count.busy_s;
+  st->cpu_s = fr->count.cpu_s;
+  st->tiles_end_s = fr->count.tiles_end > 0 ? fr->count.tiles_end - t_start : 0;
   st->threads = nthreads;
   st->idle_s = fmax(0.0, st->render_s * nthreads - fr->count.busy_s);
   st->comm_s = fr->count.comm_s;

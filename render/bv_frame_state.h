@@ -272,8 +272,9 @@ typedef struct fr_count {
   _Atomic uint64_t tile_remote, tile_bricks;
   _Atomic uint64_t samples, bricks_acquired, tiles_done;
   _Atomic uint64_t leapt; /* samples the wide kernel leapt over in dark cells */
-  pthread_mutex_t lock;   /* busy_s, comm_s, sched.err */
-  double busy_s, comm_s;
+  pthread_mutex_t lock;   /* busy_s, cpu_s, comm_s, tiles_end, sched.err */
+  double busy_s, cpu_s, comm_s;
+  double tiles_end; /* when this rank's last worker ended (bv_now) */
 } fr_count;
 
 typedef struct frame {

@@ -18,7 +18,7 @@
  * Messages on the kept communicator (fr_keep.qcomm):
  *   TAG_REQ   uint64 {op, arg, reply tag}   op: Q_NEXT (arg: the previous tile, or UINT64_MAX),
  *                                           Q_DONE (arg: tiles sent)
- *   reply     int64 {tile or -1, stop} on the reply tag (none for Q_DONE)
+ *   reply     int64 {tile or -1, stop, tiles not yet handed out} on the reply tag (none for Q_DONE)
  *   TAG_TILE  uint32 {tile, 0, 0, 0} then the tile's pixels row by row (NCH floats each);
  *             the header alone when the tile could not be packed (the sender fails the frame) */
 #include <limits.h>
@@ -97,8 +97,10 @@ static int64_t take_neighbour(frame *fr, uint64_t prev) {
 
 static void answer(frame *fr, const uint64_t msg[3], int source) {
   fr_sched *q = &fr->sched;
-  int64_t reply[2] = {-1, 0};
+  int64_t reply[3] = {-1, 0, 0};
   if (msg[0] == Q_NEXT && (reply[0] = take_neighbour(fr, msg[1])) < 0) reply[0] = take_remote(fr);
+  const uint64_t next = atomic_load(&fr->sched.local_next);
+  reply[2] = next < fr->screen.ntiles ? (int64_t)(fr->screen.ntiles - next) : 0;
   if (!q->stop && q->cancelled != NULL && q->cancelled(q->cancel_ctx)) q->stop = 1;
   reply[1] = q->stop;
   if (msg[2] < TAG_FIRST_REPLY || msg[2] >= TAG_FIRST_REPLY + TAG_SPAN) {
@@ -107,7 +109,7 @@ static void answer(frame *fr, const uint64_t msg[3], int source) {
   }
   MPI_Request r;
   bv_mpi_lock();
-  int rc = MPI_Isend(reply, 2, MPI_INT64_T, source, (int)msg[2], fr->keep->qcomm, &r);
+  int rc = MPI_Isend(reply, 3, MPI_INT64_T, source, (int)msg[2], fr->keep->qcomm, &r);
   bv_mpi_unlock();
   if (rc != MPI_SUCCESS || bv_mpi_poll_wait(1, &r, NULL) != MPI_SUCCESS)
     bv__frame_fail(fr, BV_EMPI, "answering a tile request failed");
@@ -226,10 +228,10 @@ static void post(frame *fr, hostq_ask *a, int64_t prev) {
   q->msg[0] = Q_NEXT;
   q->msg[1] = prev >= 0 ? (uint64_t)prev : UINT64_MAX;
   q->msg[2] = (uint64_t)tag;
-  q->reply[0] = -1, q->reply[1] = 1;
+  q->reply[0] = -1, q->reply[1] = 1, q->reply[2] = 0;
   MPI_Comm comm = fr->keep->qcomm;
   bv_mpi_lock();
-  const int ok = MPI_Irecv(q->reply, 2, MPI_INT64_T, 0, tag, comm, &q->r[1]) == MPI_SUCCESS &&
+  const int ok = MPI_Irecv(q->reply, 3, MPI_INT64_T, 0, tag, comm, &q->r[1]) == MPI_SUCCESS &&
                  MPI_Isend(q->msg, 3, MPI_UINT64_T, 0, TAG_REQ, comm, &q->r[0]) == MPI_SUCCESS;
   bv_mpi_unlock();
   if (ok)
@@ -248,6 +250,7 @@ static int64_t answer_of(frame *fr, hostq_ask *a) {
     return -1;
   }
   if (q->reply[1]) fr->sched.stop = 1;
+  a->left = q->reply[2];
   return q->reply[0] >= 0 && q->reply[0] < (int64_t)fr->screen.ntiles ? q->reply[0] : -1;
 }
 
@@ -260,8 +263,11 @@ int64_t bv__hostq_next(frame *fr, hostq_ask *a, int64_t prev) {
   bv_progress();
   /* The next ones travel while this one renders, each asking for a
    * neighbour of it: answers come a tile or more before they are needed,
-   * even behind the bricks on the same connection. */
-  while (t >= 0 && a->pending < HOSTQ_AHEAD && !fr->sched.err) post(fr, a, t);
+   * even behind the bricks on the same connection. Near the frame's end
+   * one: a tile held ahead then is one the ranks without work wait for. */
+  const unsigned ahead =
+      a->left > (int64_t)HOSTQ_AHEAD * 4 * bv_store_size(fr->s) ? HOSTQ_AHEAD : 1;
+  while (t >= 0 && a->pending < ahead && !fr->sched.err) post(fr, a, t);
   bv__add_comm(fr, bv_now() - t0);
   return t;
 }

@@ -19,11 +19,12 @@ enum { HOSTQ_AHEAD = 2 };
 typedef struct hostq_req { /* a request for a tile and its answer */
   MPI_Request r[2];
   uint64_t msg[3];
-  int64_t reply[2];
+  int64_t reply[3]; /* tile or -1, stop, tiles rank 0 had not handed out */
 } hostq_req;
 typedef struct hostq_ask {  /* a worker's messages in flight */
   hostq_req q[HOSTQ_AHEAD]; /* requests for its next tiles, the oldest at head */
   unsigned head, pending;
+  int64_t left;        /* the last answer's tiles not handed out */
   MPI_Request sreq;    /* its last finished tile, on its way to rank 0 */
   unsigned char *sbuf; /* (NULL: none) */
 } hostq_ask;

@@ -31,9 +31,12 @@ extern "C" {
 #endif
 
 typedef struct bv_frame_stats {
-  double render_s; /* wall time of the frame on this rank */
-  double busy_s;   /* thread-seconds this rank's threads spent in tiles */
-  double idle_s;   /* thread-seconds they did not (waiting for others, setup, gather) */
+  double render_s;    /* wall time of the frame on this rank */
+  double busy_s;      /* thread-seconds this rank's threads spent in tiles */
+  double cpu_s;       /* the CPU time they spent there (busy_s without waits and time
+                       * the threads were not running, as on cores several ranks share) */
+  double tiles_end_s; /* from the frame's start until this rank's last tile ended */
+  double idle_s;      /* thread-seconds they did not (waiting for others, setup, gather) */
   int threads;
   double comm_s;                 /* work counter and gather */
   double fetch_wait_s;           /* from the store's counters, this frame */
