@@ -9,7 +9,8 @@
 # unlimited and at 10 Gbit/s and 1 Gbit/s per node. Per case: seconds per
 # frame after the first (median), the first frame, bricks and MB fetched per
 # rank and frame, cache hits per rank and frame, the waiting for bricks with
-# and without prefetching (--no-prefetch), the load imbalance (largest busy
+# and without prefetching (--no-prefetch; per rank and frame, over every frame
+# and over the frames after the first), the load imbalance (largest busy
 # time over the mean, by the wall clock and by CPU time: where simulated
 # nodes share cores, a rank's wall time in tiles also holds the time it was
 # not running; and the largest time until a rank's last tile ended over the
@@ -63,18 +64,19 @@ per = lambda key, fs: sum(r[key] for f in fs for r in f["ranks"]) / (len(fs) * n
 fetched, mb = per("remote_fetches", later), per("bytes_fetched", later) / 1e6
 fetched0 = per("remote_fetches", fr[:1])
 hits, wait = per("cache_hits", later), per("fetch_wait_s", fr)
+wait1 = per("fetch_wait_s", later)
 imb = statistics.median(f["load_imbalance"] for f in later)
 imc = statistics.median(f["load_imbalance_cpu"] for f in later)
 ime = statistics.median(f["load_imbalance_end"] for f in later)
 rss = [int(open(p).read().split()[-1]) / 1024 for p in sorted(glob.glob(w + "/rss.*"))]
 print(f"{res}^3 {img}^2 {n} {tag:>9} {d['transport']:>3} {frame_s:7.3f} {first_s:7.3f} {fetched0:7.0f} "
-      f"{fetched:7.1f} {mb:8.2f} {hits:7.0f} {wait:7.3f} {imb:5.3f} {imc:5.3f} {ime:5.3f} {max(rss):7.0f}")
+      f"{fetched:7.1f} {mb:8.2f} {hits:7.0f} {wait:7.3f} {wait1:7.3f} {imb:5.3f} {imc:5.3f} {ime:5.3f} {max(rss):7.0f}")
 PY
 }
 EOF
 
-printf '%-7s %-6s %5s %9s %3s %7s %7s %7s %7s %8s %7s %7s %5s %5s %5s %7s\n' case image nodes link tr \
-  frame_s first_s fetch0 fetch/f MB/f hits/f wait_s imbal imcpu imend RSS_MiB
+printf '%-7s %-6s %5s %9s %3s %7s %7s %7s %7s %8s %7s %7s %7s %5s %5s %5s %7s\n' case image nodes link tr \
+  frame_s first_s fetch0 fetch/f MB/f hits/f wait_s wait1_s imbal imcpu imend RSS_MiB
 for res in 512 1024; do
   "$BT" gen marschner-lobb --dims "${res}x${res}x${res}" --type u8 -o "$W/v.raw" > /dev/null
   "$BT" build "$W/v.raw" --dims "${res}x${res}x${res}" --type u8 --brick 32 --levels 1 --quiet -o "$W/ml$res.bv"
