@@ -110,7 +110,8 @@ typedef uint64_t (*bv__wide_fn)(const struct frame *, const brick_ctx *, ray *, 
                                 uint32_t, uint64_t *);
 
 /* What the renderer keeps with a store across frames (bv_keep.c). */
-#define FR_KEEP_WINDOWS 2 /* 0: the work counter, 1: the image */
+#define FR_KEEP_WINDOWS 2  /* 0: the work counter, 1: the image */
+#define FR_KEEP_WS      64 /* tile workspaces kept */
 typedef struct fr_keep {
   MPI_Win win[FR_KEEP_WINDOWS];
   void *win_base[FR_KEEP_WINDOWS];
@@ -124,6 +125,12 @@ typedef struct fr_keep {
                         * queue's messages (bv_hostq.c); MPI_COMM_NULL otherwise */
   float *img;          /* request/reply transport, rank 0: the image */
   size_t img_bytes;
+  /* Tile workspaces between frames (bv_tile.c's, opaque here): a fresh one
+   * per thread and frame faulted in its rays' pages every frame. */
+  pthread_mutex_t ws_lock;
+  void *ws[FR_KEEP_WS];
+  int nws;
+  void (*ws_free)(void *ws);
 } fr_keep;
 
 typedef struct fr_vox {

@@ -17,6 +17,8 @@ static void keep_free(void *p) {
   if (k->qcomm != MPI_COMM_NULL) MPI_Comm_free(&k->qcomm);
   bv_big_free(k->scratch, k->scratch_bytes);
   free(k->img);
+  for (int i = 0; i < k->nws; i++) k->ws_free(k->ws[i]);
+  pthread_mutex_destroy(&k->ws_lock);
   free(k);
 }
 
@@ -30,10 +32,14 @@ fr_keep *bv__keep(bv_store *s, bv_diag *d) {
   int rc = 0;
   if (k == NULL) {
     k = calloc(1, sizeof *k);
-    if (k != NULL) k->qcomm = MPI_COMM_NULL;
+    if (k != NULL) {
+      k->qcomm = MPI_COMM_NULL;
+      pthread_mutex_init(&k->ws_lock, NULL);
+    }
     rc = k != NULL ? bv_store_attach(s, &keep_key, k, keep_free, d)
                    : bv_diag_set(d, BV_ENOMEM, "out of memory");
     if (rc != 0) {
+      pthread_mutex_destroy(&k->ws_lock);
       free(k);
       k = NULL;
     }

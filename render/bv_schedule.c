@@ -77,22 +77,14 @@ static int stopping(frame *fr) {
  * tile claimed and prepared in ws[1] first, so the next tile's remote
  * bricks travel while cur's rays march (the paper's requests sent while a
  * node would wait). Returns the next tile, or -1. */
-typedef struct spent { /* a worker's time in tiles: wall clock, CPU */
-  double busy, cpu;
-} spent;
-static void spend(spent *sp, double t0, double c0) {
-  sp->busy += bv_now() - t0;
-  sp->cpu += bv_thread_cpu() - c0;
-}
-
 static int64_t one_tile(frame *fr, const bv_camera *cam, int64_t cur, tile_ws *ws[2], hostq_ask *q,
-                        int *rc, spent *sp, bv_diag *d) {
-  double t = bv_now(), c = bv_thread_cpu();
+                        int *rc, double *busy, bv_diag *d) {
+  double t = bv_now();
   const int live = *rc == 0 && !stopping(fr);
   if (live) *rc = bv__tile_prepare(fr, cam, (uint32_t)cur, ws[0], d);
-  spend(sp, t, c);
+  *busy += bv_now() - t;
   const int64_t nxt = next_tile(fr, cur, q);
-  t = bv_now(), c = bv_thread_cpu();
+  t = bv_now();
   if (live && *rc == 0 && nxt >= 0 && !stopping(fr))
     *rc = bv__tile_prepare(fr, cam, (uint32_t)nxt, ws[1], d);
   if (live && *rc == 0) {
@@ -105,7 +97,7 @@ static int64_t one_tile(frame *fr, const bv_camera *cam, int64_t cur, tile_ws *w
     bv__tile_drop(fr, ws[0]);
     atomic_fetch_add(&fr->sched.tiles_cancelled, 1);
   }
-  spend(sp, t, c);
+  *busy += bv_now() - t;
   tile_ws *w = ws[0];
   ws[0] = ws[1], ws[1] = w;
   return nxt;
@@ -114,25 +106,23 @@ static int64_t one_tile(frame *fr, const bv_camera *cam, int64_t cur, tile_ws *w
 static void *worker(void *p) {
   worker_arg *a = p;
   frame *fr = a->fr;
-  spent sp = {0, 0};
+  const double cpu0 = bv_thread_cpu(); /* polling for tiles costs little CPU: counted */
+  double busy = 0;
   bv_diag d = {0};
-  tile_ws *ws[2] = {bv__tile_ws_new(fr), bv__tile_ws_new(fr)};
+  tile_ws *ws[2] = {bv__tile_ws_take(fr), bv__tile_ws_take(fr)};
   int rc = ws[0] && ws[1] ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
   hostq_ask q = {0};
   for (int64_t k = rc == 0 ? next_tile(fr, -1, &q) : -1; k >= 0;) {
-    k = one_tile(fr, a->cam, k, ws, &q, &rc, &sp, &d);
+    k = one_tile(fr, a->cam, k, ws, &q, &rc, &busy, &d);
     if (rc != 0 || fr->sched.err) break;
   }
-  bv__add_busy(fr, sp.busy, sp.cpu);
+  bv__add_busy(fr, busy, bv_thread_cpu() - cpu0);
   if (rc != 0) bv__frame_fail(fr, rc, d.msg);
   /* After an error keep taking tiles so the shared counter still runs out. */
   if (rc != 0 || q.pending)
     while (next_tile(fr, -1, &q) >= 0) {}
   if (fr->sched.msg) bv__hostq_flush(fr, &q);
-  for (int i = 0; i < 2; i++) {
-    if (ws[i] != NULL) bv__tile_drop(fr, ws[i]);
-    bv__tile_ws_free(ws[i]);
-  }
+  for (int i = 0; i < 2; i++) bv__tile_ws_give(fr, ws[i]);
   return NULL;
 }
 

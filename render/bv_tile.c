@@ -36,13 +36,18 @@ struct tile_ws { /* a thread's, reused from tile to tile */
   uint32_t nr;
   size_t nl;
   int prepared;
-  int track;        /* whether bricks may be remote: then each is asked for once, ahead */
+  int track;          /* whether bricks may be remote: then each is asked for once, ahead */
+  uint32_t tile_edge; /* what it was made for: the tiles' edge, the bricks (seen, slot) */
+  uint64_t nb;
   uint8_t *asked;   /* per list entry: asked for */
   uint64_t *want;   /* entries to ask for at the next flush */
   size_t nwant, pf; /* pf: the window has asked for entries [0, pf) */
 };
 
-tile_ws *bv__tile_ws_new(const frame *fr) {
+static void ws_free(void *p);
+
+/* A new workspace for fr's tiles. */
+static tile_ws *ws_new(const frame *fr) {
   tile_ws *ws = calloc(1, sizeof *ws);
   if (ws == NULL) return NULL;
   const size_t T = fr->sc->tile;
@@ -51,13 +56,15 @@ tile_ws *bv__tile_ws_new(const frame *fr) {
   ws->slot = malloc(sizeof *ws->slot * fr->nb);
   ws->next = malloc(sizeof *ws->next * T * T);
   ws->batch = malloc(sizeof *ws->batch * T * T);
-  ws->track = bv_store_size(fr->s) > 1;
+  ws->tile_edge = fr->sc->tile;
+  ws->nb = fr->nb;
   if (ws->rays && ws->seen && ws->slot && ws->next && ws->batch) return ws;
-  bv__tile_ws_free(ws);
+  ws_free(ws);
   return NULL;
 }
 
-void bv__tile_ws_free(tile_ws *ws) {
+static void ws_free(void *p) {
+  tile_ws *ws = p;
   if (ws == NULL) return;
   free(ws->rays);
   free(ws->seen);
@@ -70,6 +77,37 @@ void bv__tile_ws_free(tile_ws *ws) {
   free(ws->list);
   free(ws->ids);
   free(ws);
+}
+
+tile_ws *bv__tile_ws_take(const frame *fr) {
+  fr_keep *k = fr->keep;
+  tile_ws *ws = NULL;
+  pthread_mutex_lock(&k->ws_lock);
+  while (ws == NULL && k->nws > 0) { /* one made for this frame's tiles and bricks, or none */
+    ws = k->ws[--k->nws];
+    if (ws->tile_edge != fr->sc->tile || ws->nb != fr->nb) {
+      ws_free(ws);
+      ws = NULL;
+    }
+  }
+  pthread_mutex_unlock(&k->ws_lock);
+  if (ws == NULL) ws = ws_new(fr);
+  if (ws != NULL) ws->track = bv_store_size(fr->s) > 1;
+  return ws;
+}
+
+void bv__tile_ws_give(const frame *fr, tile_ws *ws) {
+  if (ws == NULL) return;
+  bv__tile_drop(fr, ws);
+  fr_keep *k = fr->keep;
+  pthread_mutex_lock(&k->ws_lock);
+  k->ws_free = ws_free;
+  if (k->nws < FR_KEEP_WS) {
+    k->ws[k->nws++] = ws;
+    ws = NULL;
+  }
+  pthread_mutex_unlock(&k->ws_lock);
+  ws_free(ws);
 }
 
 /* Room for n entries in the tile's brick list. */
@@ -386,7 +424,7 @@ int bv__tile_prepare(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws
   return 0;
 }
 
-void bv__tile_drop(frame *fr, tile_ws *ws) {
+void bv__tile_drop(const frame *fr, tile_ws *ws) {
   if (!ws->prepared) return;
   each_level(fr, ws->ids, ws->nl, 1);
   ws->prepared = 0;

@@ -10,12 +10,13 @@
  * ones asked for now (so they travel while the thread still works on the
  * tile before; nothing when ws holds the tile prepared already); finish: the prepared tile's rays
  * through its bricks, into the frame's image; drop: a prepared tile not to be finished (its bricks'
- * reservations released). */
+ * reservations released). Workspaces are taken from and given back to the
+ * ones the store keeps between frames (fr->keep), or made new. */
 typedef struct tile_ws tile_ws;
-tile_ws *bv__tile_ws_new(const frame *fr);
-void bv__tile_ws_free(tile_ws *ws);
+tile_ws *bv__tile_ws_take(const frame *fr);
+void bv__tile_ws_give(const frame *fr, tile_ws *ws);
 int bv__tile_prepare(frame *fr, const bv_camera *cam, uint32_t tile, tile_ws *ws, bv_diag *d);
 int bv__tile_finish(frame *fr, tile_ws *ws, bv_diag *d);
-void bv__tile_drop(frame *fr, tile_ws *ws);
+void bv__tile_drop(const frame *fr, tile_ws *ws);
 
 #endif /* BV_TILE_H */
