@@ -299,6 +299,14 @@ static int frame_setup(frame *fr, const bv_camera *cam, int rank, int size, bv_d
   return bv_mpi_agree(bv_store_comm(fr->s), rc, d);
 }
 
+/* Whether some brick of the frame's stores is outside this rank's mapping. */
+static int some_remote(const frame *fr) {
+  if (!bv_store_maps_all(fr->s)) return 1;
+  for (uint32_t l = 0; fr->lod.on && l < fr->lod.nl; l++)
+    if (!bv_store_maps_all(fr->lod.ls[l])) return 1;
+  return 0;
+}
+
 /* The shadow grid, the tile order (every rank holds every estimate; tiles
  * go most expensive first), the tile lists of one rank, and the counter. */
 static int frame_schedule(frame *fr, const bv_camera *cam, int rank, int size, bv_diag *d) {
@@ -307,7 +315,10 @@ static int frame_schedule(frame *fr, const bv_camera *cam, int rank, int size, b
   if (fr->light.shadows && (rc = bv__shadow_build(fr, cam, comm, rank, size, 0, d)) != 0) return rc;
   if ((rc = bv__order_tiles(fr, comm, size)) != 0)
     return bv_diag_set(d, rc, "sharing the tile estimates failed");
-  if (size == 1 && !fr->sc->walk_tiles && bv__tile_lists(fr, cam) != 0)
+  /* Tile lists from projected boxes, unless bricks travel: then each tile
+   * walks its rays first, so that only bricks some ray may need are fetched. */
+  fr->sched.remote = some_remote(fr);
+  if (!fr->sched.remote && !fr->sc->walk_tiles && bv__tile_lists(fr, cam) != 0)
     fr->screen.tl_off = fr->screen.tl_id = NULL;
   return open_counter(fr, comm, rank, size, d);
 }

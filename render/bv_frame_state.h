@@ -265,6 +265,7 @@ typedef struct fr_sched {
   _Atomic unsigned qtag;      /* other ranks: the next reply tag */
   _Atomic uint64_t tiles_sent;
   _Atomic uint64_t local_next;
+  int remote;               /* some brick may be another rank's, not in this rank's mapping */
   _Atomic uint8_t *claimed; /* single rank: claim flags */
   _Atomic int err;
   bv_diag err_diag;

@@ -92,7 +92,7 @@ tile_ws *bv__tile_ws_take(const frame *fr) {
   }
   pthread_mutex_unlock(&k->ws_lock);
   if (ws == NULL) ws = ws_new(fr);
-  if (ws != NULL) ws->track = bv_store_size(fr->s) > 1;
+  if (ws != NULL) ws->track = fr->sched.remote;
   return ws;
 }
 

@@ -45,6 +45,12 @@ int bv_store_mapped(const bv_store *s, uint64_t id) {
   if (s->blend_a) return bv_store_mapped(s->blend_a, id) && bv_store_mapped(s->blend_b, id);
   return s->near[s->owner[id]];
 }
+int bv_store_maps_all(const bv_store *s) {
+  if (s->blend_a) return bv_store_maps_all(s->blend_a) && bv_store_maps_all(s->blend_b);
+  for (int r = 0; r < s->size; r++)
+    if (!s->near[r]) return 0;
+  return 1;
+}
 int bv_store_shares_node(const bv_store *s) { return s->opt.share_node; }
 
 void bv_store_local(const bv_store *s, uint64_t *first, uint64_t *last, uint64_t *map_off,

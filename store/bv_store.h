@@ -177,6 +177,9 @@ int bv_store_owner(const bv_store *s, uint64_t id);
 /* 1 when brick id's owner's range is in this rank's mapping (the rank itself,
  * or with share_node a rank on its node): its payload is never fetched. */
 int bv_store_mapped(const bv_store *s, uint64_t id);
+/* 1 when every rank's range is in this rank's mapping (one rank, or ranks
+ * on one node with share_node): no brick is ever fetched. */
+int bv_store_maps_all(const bv_store *s);
 /* Whether the store was opened with share_node. */
 int bv_store_shares_node(const bv_store *s);
 /* This rank's Morton range [first, last) of positions in bv_file_morton_order,
