@@ -15,6 +15,16 @@ bad() { echo "FAIL: $*"; fails=$((fails+1)); }
 "$BR" "$W/s.bv" -o "$W/ok.png" --width 64 --height 48 --float "$W/ok.npy" --stats "$W/ok.json" --quiet \
   && [ -s "$W/ok.png" ] && [ -s "$W/ok.npy" ] && grep -q '"load_imbalance"' "$W/ok.json" && ok || bad "good render"
 head -c 8 "$W/ok.png" | od -An -tx1 | grep -q "89 50 4e 47 0d 0a 1a 0a" && ok || bad "PNG signature"
+# Each rank's CPU time in tiles and when its last tile ended, and the imbalances from them.
+python3 - "$W/ok.json" <<'PY' && ok || bad "stats: cpu_s, tiles_end_s and the imbalances"
+import json, sys
+f = json.load(open(sys.argv[1]))["frames"][0]
+r = f["ranks"][0]
+assert r["tiles"] > 0 and r["cpu_s"] > 0, r
+assert 0 < r["tiles_end_s"] <= r["render_s"], r
+for k in ("load_imbalance", "load_imbalance_cpu", "load_imbalance_end"):
+    assert f[k] == 1.0, (k, f[k])  # one rank: the largest is the mean
+PY
 printf '{"width": 32, "height": 32, "mode": "iso", "iso": 100, "tf": {"colors": [[0,1,1,1]], "opacity": [[0,0],[255,1]]}}' > "$W/scene.json"
 "$BR" "$W/s.bv" -o "$W/sc.png" --scene "$W/scene.json" --quiet && [ -s "$W/sc.png" ] && ok || bad "scene file"
 # Presets and knobs: a scene's preset, then its fields, then flags.

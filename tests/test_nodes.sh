@@ -100,6 +100,9 @@ fetched = sum(r["remote_fetches"] for f in j["frames"] for r in f["ranks"])
 tiles = [sum(r["tiles"] for r in f["ranks"]) for f in j["frames"]]
 assert len(set(tiles)) == 1 and tiles[0] > 0, tiles
 assert fetched > 0, "no brick crossed the network"
+for f in j["frames"]:  # every rank's last tile ends within its frame; the ratios are at least 1
+    assert all(0 < r["tiles_end_s"] <= r["render_s"] for r in f["ranks"] if r["tiles"] > 0), f["ranks"]
+    assert all(f[k] >= 1 for k in ("load_imbalance", "load_imbalance_cpu", "load_imbalance_end")), f
 PY
     then echo "FAIL: '$sc' on $1 nodes x $2 ranks: stats"; fails=$((fails + 1)); continue; fi
     echo "ok: '$sc' on $1 nodes x $2 ranks, the same image as one rank"
