@@ -73,10 +73,12 @@ static int stopping(frame *fr) {
   return 1;
 }
 
-/* Tile cur (prepared in ws[0], or prepared now) rendered, with the next
- * tile claimed and prepared in ws[1] first, so the next tile's remote
- * bricks travel while cur's rays march (the paper's requests sent while a
- * node would wait). Returns the next tile, or -1. */
+/* Tile cur (prepared in ws[0], or prepared now) rendered; where bricks may
+ * travel, with the next tile claimed and prepared in ws[1] first, so its
+ * remote bricks travel while cur's rays march (the paper's requests sent
+ * while a node would wait). Where none travels, one workspace serves every
+ * tile: a second tile's rays would only push the first's out of the cache.
+ * Returns the next tile, or -1. */
 static int64_t one_tile(frame *fr, const bv_camera *cam, int64_t cur, tile_ws *ws[2], hostq_ask *q,
                         int *rc, double *busy, bv_diag *d) {
   double t = bv_now();
@@ -85,8 +87,8 @@ static int64_t one_tile(frame *fr, const bv_camera *cam, int64_t cur, tile_ws *w
   *busy += bv_now() - t;
   const int64_t nxt = next_tile(fr, cur, q);
   t = bv_now();
-  if (live && *rc == 0 && nxt >= 0 && !stopping(fr))
-    *rc = bv__tile_prepare(fr, cam, (uint32_t)nxt, ws[1], d);
+  const int ahead = live && *rc == 0 && nxt >= 0 && fr->sched.remote && !stopping(fr);
+  if (ahead) *rc = bv__tile_prepare(fr, cam, (uint32_t)nxt, ws[1], d);
   if (live && *rc == 0) {
     *rc = bv__tile_finish(fr, ws[0], d);
     if (*rc == 0 && fr->sched.msg && bv_store_rank(fr->s) != 0)
@@ -98,8 +100,10 @@ static int64_t one_tile(frame *fr, const bv_camera *cam, int64_t cur, tile_ws *w
     atomic_fetch_add(&fr->sched.tiles_cancelled, 1);
   }
   *busy += bv_now() - t;
-  tile_ws *w = ws[0];
-  ws[0] = ws[1], ws[1] = w;
+  if (ahead) {
+    tile_ws *w = ws[0];
+    ws[0] = ws[1], ws[1] = w;
+  }
   return nxt;
 }
 
@@ -109,8 +113,10 @@ static void *worker(void *p) {
   const double cpu0 = bv_thread_cpu(); /* polling for tiles costs little CPU: counted */
   double busy = 0;
   bv_diag d = {0};
-  tile_ws *ws[2] = {bv__tile_ws_take(fr), bv__tile_ws_take(fr)};
-  int rc = ws[0] && ws[1] ? 0 : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
+  tile_ws *ws[2] = {bv__tile_ws_take(fr), fr->sched.remote ? bv__tile_ws_take(fr) : NULL};
+  int rc = ws[0] && (ws[1] || !fr->sched.remote)
+               ? 0
+               : bv_diag_set(&d, BV_ENOMEM, "out of memory for a tile");
   hostq_ask q = {0};
   for (int64_t k = rc == 0 ? next_tile(fr, -1, &q) : -1; k >= 0;) {
     k = one_tile(fr, a->cam, k, ws, &q, &rc, &busy, &d);
