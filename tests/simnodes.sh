@@ -107,9 +107,16 @@ teardown() {
   [ $made_br -eq 1 ] && ip link del "$SN_BR" 2> /dev/null
 }
 trap teardown EXIT
-trap 'exit 130' INT
-trap 'exit 143' TERM
-trap 'exit 129' HUP
+# A signal ends the command at once (it runs in the background, waited for:
+# a foreground one would defer the trap until it ended), then the teardown.
+child=""
+forward() {
+  [ -n "$child" ] && kill -"$1" "$child" 2> /dev/null
+  exit "$2"
+}
+trap 'forward INT 130' INT
+trap 'forward TERM 143' TERM
+trap 'forward HUP 129' HUP
 
 ip link add "$SN_BR" type bridge || die "cannot make bridge $SN_BR"
 made_br=1
@@ -147,5 +154,6 @@ export SIMNODES_NS="$SN_PREFIX" SIMNODES_HOSTS="$SN_HOSTS" SIMNODES_SUBNET="$SN_
 # yielding, 4 of 4 passed spinning). Real nodes have their own cores.
 export SIMNODES_MPIRUN="$MPIEXEC --mca plm_rsh_agent $SELF --mca plm_rsh_no_tree_spawn 1 --mca oob_tcp_if_include $SN_SUBNET.0/24 --mca btl_tcp_if_include $SN_SUBNET.0/24 --mca oob_tcp_keepalive_time 10 --mca oob_tcp_keepalive_intvl 2 --mca oob_tcp_keepalive_probes 3 --oversubscribe${SIMNODES_YIELD:+ --mca mpi_yield_when_idle 1}"
 [ "$(id -u)" -eq 0 ] && SIMNODES_MPIRUN="$SIMNODES_MPIRUN --allow-run-as-root"
-"$@"
-exit $?
+"$@" <&0 &
+child=$!
+wait "$child"
