@@ -308,7 +308,8 @@ static int some_remote(const frame *fr) {
 }
 
 /* The shadow grid, the tile order (every rank holds every estimate; tiles
- * go most expensive first), the tile lists of one rank, and the counter. */
+ * go most expensive first), the tile lists where no brick travels, and the
+ * counter. */
 static int frame_schedule(frame *fr, const bv_camera *cam, int rank, int size, bv_diag *d) {
   MPI_Comm comm = bv_store_comm(fr->s);
   int rc = 0;

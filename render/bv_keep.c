@@ -39,7 +39,7 @@ fr_keep *bv__keep(bv_store *s, bv_diag *d) {
     rc = k != NULL ? bv_store_attach(s, &keep_key, k, keep_free, d)
                    : bv_diag_set(d, BV_ENOMEM, "out of memory");
     if (rc != 0) {
-      pthread_mutex_destroy(&k->ws_lock);
+      if (k != NULL) pthread_mutex_destroy(&k->ws_lock);
       free(k);
       k = NULL;
     }
