@@ -1,5 +1,5 @@
 add_library(bv_store STATIC
-  bv_format.c bv_io.c bv_codec.c bv_file.c bv_writer.c bv_writer_level.c bv_levels.c bv_steps.c
+  bv_format.c bv_io.c bv_codec.c bv_file.c bv_writer.c bv_writer_level.c bv_reduce.c bv_levels.c bv_steps.c
   bv_store.c bv_blend.c bv_series.c bv_fetch_rma.c bv_fetch_rr.c)
 target_include_directories(bv_store PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # Linked into the shared OpenVDB importer too.

@@ -3,18 +3,16 @@
  *
  * Every level is written in the one pass over the input: level 0 by the
  * one-level writer (bv_writer.c) into a temporary file beside the output,
- * which hands each slice of its main pass on as it reads it; level l + 1's
- * writer, on a thread of its own, takes its slices from a small queue
- * where each pair of level l's slices is reduced as it comes (memory: a
- * slab per level, each a quarter of the one below's, and the queues). Then
+ * whose workers also reduce each brick they make into level 1's slices
+ * (bv_reduce.c); level l + 1's writer, on a thread of its own, takes them
+ * from a ring of slices and makes level l + 2's in turn (memory: a slab
+ * per level, each a quarter of the one below's, and the rings). Then
  * each level's table, pyramid and payloads are appended
  * to level 0's file (payload offsets moved, checksums recomputed), its
  * header rewritten as version 2 and the file renamed over the output. On
  * any error every temporary file is removed and nothing is left under the
  * output's name. */
 #define _GNU_SOURCE
-#include <float.h>
-#include <math.h>
 #include <errno.h>
 #include <pthread.h>
 #include <fcntl.h>
@@ -40,28 +38,25 @@ uint32_t bv_levels_auto(const uint64_t dims[3], uint32_t brick) {
 
 /* ---- the next level's slices, as the level below streams ---- */
 
-/* Level l >= 1 of the build: the level below hands its main pass's slices
- * to stage_push in order; each pair of them (the last alone at an odd end)
- * becomes one of this level's slices in a small queue, which this level's
- * writer, on a thread of its own, takes through stage_slices. Either side
- * failing ends the other: the producer's push and the consumer's take
- * return an error instead of waiting. */
+/* Level l >= 1 of the build: the workers of the level below put this
+ * level's voxels into a ring of B slices as they make each brick (half a
+ * layer of this level's slices per layer below: two layers' worth, so the
+ * level below goes on with a layer while this level's writer, on a thread
+ * of its own, makes its bricks); this writer takes them in order through
+ * stage_slices. Either side failing ends the other: the producer's wait
+ * for room and the consumer's take return an error instead of waiting. */
 
 typedef struct stage {
   uint32_t l;
-  unsigned ts;
-  bv_type type;
-  uint64_t nx, ny, nz; /* the level below */
-  uint64_t mx, my, mz; /* this level */
-  size_t in_slice, out_slice;
-  unsigned char *even;          /* the level below's pending slice 2z, when it was not kept */
-  const unsigned char *even_at; /* where that slice is */
-  unsigned char *queue;         /* nq slices; slice z in slot z % nq */
+  uint64_t mz;      /* this level's slices */
+  uint64_t half;    /* this level's slices per layer below: B / 2 */
+  size_t out_slice; /* bytes */
+  unsigned char *queue; /* nq slices; slice z in slot z % nq */
   uint64_t nq;
   unsigned char *last; /* the slice taken last, for the writer's repeat of the border */
   uint64_t head, tail; /* slices taken, made */
   int up_failed, down_failed;
-  int stopped_above; /* a push failed: this level's writer had failed (the producer's error) */
+  int stopped_above; /* waiting for room failed: this level's writer had failed (the producer's error) */
   int failed_below;  /* a take failed: the level below had failed (this writer's error) */
   pthread_mutex_t m;
   pthread_cond_t cv;
@@ -77,93 +72,6 @@ typedef struct stage {
   int started;
 } stage;
 
-/* Output row y of the new level from the rows of slices a and b below (b
- * the slice after a, or a again at an odd end): each voxel the mean of its
- * 2x2x2 children, a coordinate past the edge repeating its neighbour;
- * integers rounded to nearest with ties up, floor(mean + 1/2). The columns
- * whose children all lie inside go through a loop of plain sums the
- * compiler vectorizes; the last, at an odd width, repeats its edge. */
-#define REDUCE_INLINE static inline __attribute__((always_inline))
-
-/* A f32 child's value in a mean: 0 for a missing one (NaN; an infinity
- * unless inf_values, else +-FLT_MAX), counting those present in *n. */
-static double value_of(float v, int inf_values, int *n) {
-  if (isnan(v) || (isinf(v) && !inf_values)) return 0;
-  ++*n;
-  return isinf(v) ? (v > 0 ? FLT_MAX : -FLT_MAX) : v;
-}
-
-REDUCE_INLINE void store_mean(void *o, int type, uint64_t i, double s) {
-  switch (type) { /* s: the sum of eight, exact for the integer types */
-  case BV_TYPE_U8: ((uint8_t *)o)[i] = (uint8_t)(((int32_t)s + 4) >> 3); break;
-  case BV_TYPE_U16: ((uint16_t *)o)[i] = (uint16_t)(((int32_t)s + 4) >> 3); break;
-  case BV_TYPE_I16:
-    ((int16_t *)o)[i] = (int16_t)(((int32_t)s + 4) >> 3);
-    break; /* floors negatives too */
-  default: ((float *)o)[i] = (float)(s / 8); break;
-  }
-}
-
-/* The interior columns of row y for u8: sums in 16 bits, which the
- * compiler vectorizes. */
-static void reduce_row_u8(const uint8_t *const r[4], uint8_t *o, uint64_t n) {
-  for (uint64_t x = 0; x < n; x++) {
-    uint16_t s = 4;
-    for (int k = 0; k < 4; k++) s = (uint16_t)(s + r[k][2 * x] + r[k][2 * x + 1]);
-    o[x] = (uint8_t)(s >> 3);
-  }
-}
-
-REDUCE_INLINE void reduce_slice(const stage *sg, const void *a, const void *b, void *o, int type) {
-  const unsigned ts = sg->ts;
-  const uint64_t inner = sg->nx / 2; /* columns whose two children both exist */
-  for (uint64_t y = 0; y < sg->my; y++) {
-    const uint64_t y0 = 2 * y, y1 = 2 * y + 1 < sg->ny ? 2 * y + 1 : sg->ny - 1;
-    const uint64_t rows[4] = {y0 * sg->nx, y1 * sg->nx, y0 * sg->nx, y1 * sg->nx};
-    const void *src[4] = {a, a, b, b};
-    uint64_t x = 0;
-    if (type == BV_TYPE_U8) {
-      const uint8_t *r[4];
-      for (int k = 0; k < 4; k++) r[k] = (const uint8_t *)src[k] + rows[k];
-      reduce_row_u8(r, (uint8_t *)o + y * sg->mx, inner);
-      x = inner;
-    }
-    for (; x < sg->mx; x++) {
-      const uint64_t c0 = 2 * x, c1 = 2 * x + 1 < sg->nx ? 2 * x + 1 : sg->nx - 1;
-      double s = 0;
-      if (type == BV_TYPE_F32) { /* the mean of the children present; NaN if none is */
-        int n = 0;
-        for (int k = 0; k < 4; k++) {
-          const float *r = (const float *)src[k] + rows[k];
-          n += isfinite(r[c0]) + isfinite(r[c1]);
-        }
-        if (n < 8) {
-          n = 0;
-          for (int k = 0; k < 4; k++) {
-            const float *r = (const float *)src[k] + rows[k];
-            s += value_of(r[c0], sg->q.inf_values, &n) + value_of(r[c1], sg->q.inf_values, &n);
-          }
-          ((float *)o)[y * sg->mx + x] = n ? (float)(s / n) : NAN;
-          continue;
-        }
-      }
-      for (int k = 0; k < 4; k++)
-        s += bv_voxel_get(src[k], type, rows[k] + c0) + bv_voxel_get(src[k], type, rows[k] + c1);
-      store_mean(o, type, y * sg->mx + x, s);
-    }
-  }
-  (void)ts;
-}
-
-static void reduce(const stage *sg, const void *a, const void *b, void *o) {
-  switch (sg->type) { /* one copy per type: the branches on it fold away */
-  case BV_TYPE_U8: reduce_slice(sg, a, b, o, BV_TYPE_U8); break;
-  case BV_TYPE_U16: reduce_slice(sg, a, b, o, BV_TYPE_U16); break;
-  case BV_TYPE_I16: reduce_slice(sg, a, b, o, BV_TYPE_I16); break;
-  default: reduce_slice(sg, a, b, o, BV_TYPE_F32); break;
-  }
-}
-
 static void stage_fail(stage *sg, int up) {
   pthread_mutex_lock(&sg->m);
   if (up)
@@ -174,35 +82,32 @@ static void stage_fail(stage *sg, int up) {
   pthread_mutex_unlock(&sg->m);
 }
 
-/* The level below's slice z (in order). */
-static int stage_push(void *ctx, uint64_t z, const unsigned char *v, int kept, bv_diag *d) {
+/* Where layer bz of the level below puts this level's slices bz * half ..:
+ * once the slices there before have been taken. */
+static unsigned char *stage_layer(void *ctx, uint32_t bz, bv_diag *d) {
   stage *sg = ctx;
-  if (z % 2 == 0 && z + 1 < sg->nz) { /* wait for its pair: kept where it is, or copied */
-    if (kept) {
-      sg->even_at = v;
-    } else {
-      memcpy(sg->even, v, sg->in_slice);
-      sg->even_at = sg->even;
-    }
-    return 0;
-  }
-  const unsigned char *a = z % 2 == 0 ? v : sg->even_at;
+  const uint64_t z0 = (uint64_t)bz * sg->half, need = z0 + sg->half;
   pthread_mutex_lock(&sg->m);
-  while (sg->tail - sg->head >= sg->nq && !sg->down_failed) pthread_cond_wait(&sg->cv, &sg->m);
+  while (need > sg->nq && sg->head < need - sg->nq && !sg->down_failed)
+    pthread_cond_wait(&sg->cv, &sg->m);
   const int failed = sg->down_failed;
   pthread_mutex_unlock(&sg->m);
   if (failed) {
     sg->stopped_above = 1;
-    return bv_diag_set(d, BV_EIO, "stopped: level of detail %u failed", sg->l);
+    bv_diag_set(d, BV_EIO, "stopped: level of detail %u failed", sg->l);
+    return NULL;
   }
-  unsigned char *o =
-      sg->queue + (sg->tail % sg->nq) * sg->out_slice; /* a free slot: only we fill it */
-  reduce(sg, a, v, o);
+  return sg->queue + (z0 % sg->nq) * sg->out_slice;
+}
+
+/* Layer bz's slices are made. */
+static void stage_made(void *ctx, uint32_t bz) {
+  stage *sg = ctx;
+  const uint64_t end = ((uint64_t)bz + 1) * sg->half;
   pthread_mutex_lock(&sg->m);
-  sg->tail++;
+  sg->tail = end < sg->mz ? end : sg->mz;
   pthread_cond_broadcast(&sg->cv);
   pthread_mutex_unlock(&sg->m);
-  return 0;
 }
 
 /* This level's slices z0 .. z0 + n - 1 for its writer: the next ones in
@@ -319,19 +224,15 @@ static int stage_init(stage *sg, uint32_t l, uint32_t L, const bv_build_params *
   stage *g = &sg[l];
   const unsigned ts = bv_type_size(p->type);
   g->l = l;
-  g->ts = ts;
-  g->type = p->type;
-  g->nx = dims[0], g->ny = dims[1], g->nz = dims[2];
   for (int a = 0; a < 3; a++) {
     dims[a] = (dims[a] + 1) / 2;
     origin[a] += 0.5 * spacing[a];
     spacing[a] *= 2;
   }
-  g->mx = dims[0], g->my = dims[1], g->mz = dims[2];
-  g->in_slice = (size_t)(g->nx * g->ny * ts);
-  g->out_slice = (size_t)(g->mx * g->my * ts);
-  g->even = malloc(g->in_slice);
-  g->nq = 4; /* measured: a whole layer's worth (B + 4) made the build slower on 2 cores */
+  g->mz = dims[2];
+  g->half = p->brick / 2;
+  g->out_slice = (size_t)(dims[0] * dims[1] * ts);
+  g->nq = 2 * g->half; /* measured: one layer's worth left the level below waiting */
   g->queue = malloc(g->nq * g->out_slice);
   g->last = malloc(g->out_slice);
   pthread_mutex_init(&g->m, NULL);
@@ -346,8 +247,8 @@ static int stage_init(stage *sg, uint32_t l, uint32_t L, const bv_build_params *
   memcpy(g->q.spacing, spacing, sizeof g->q.spacing);
   memcpy(g->q.origin, origin, sizeof g->q.origin);
   g->tmp = tmp;
-  g->tee = (bv__level_tee){g->next ? stage_push : NULL, g->next, 1};
-  return g->even && g->queue && g->last ? 0 : BV_ENOMEM;
+  g->tee = (bv__level_tee){g->next ? stage_layer : NULL, stage_made, g->next, 1};
+  return g->queue && g->last ? 0 : BV_ENOMEM;
 }
 
 /* The stages of levels 1 .. L - 1, each writer on a thread of its own. */
@@ -389,7 +290,6 @@ static int stages_end(stage *sg, uint32_t L, int rc, char (*tmp)[4200], const ch
       all->homogeneous += g->st.homogeneous, all->stored += g->st.stored;
       all->payload_bytes += g->st.payload_bytes;
     }
-    free(g->even);
     free(g->queue);
     free(g->last);
     if (g->l) {
@@ -450,7 +350,7 @@ static int build_levels(const bv_build_params *p, uint32_t L, bv_slice_fn fn, vo
   uint64_t size = 0;
   int rc = stages_start(sg, L, p, tmp, out_path, d);
   if (rc == 0) {
-    const bv__level_tee tee0 = {stage_push, &sg[1], 0};
+    const bv__level_tee tee0 = {stage_layer, stage_made, &sg[1], 0};
     if ((rc = bv__build_level(p, fn, ctx, tmp[0], &all, &tee0, d)) != 0)
       bv_diag_rename(d, tmp[0], out_path);
   }

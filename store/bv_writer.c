@@ -324,6 +324,20 @@ static void store_payload(worker *w, uint64_t id, uint64_t planned) {
   }
 }
 
+/* The next level's voxels that brick c's interior makes, into the layer's
+ * slices there (while the brick is in the cache: the level below's slices
+ * are not read twice). */
+static void reduce_brick(const build *b, const uint64_t c[3], const unsigned char *buf) {
+  const uint64_t h = b->B / 2, mx = (b->nx + 1) / 2, my = (b->ny + 1) / 2,
+                 m[3] = {mx, my, (b->nz + 1) / 2};
+  uint64_t n[3];
+  for (int a = 0; a < 3; a++) n[a] = m[a] - c[a] * h < h ? m[a] - c[a] * h : h;
+  const size_t row = (size_t)(mx * b->ts);
+  const bv__reduce_out out = {(unsigned char *)b->tee_at + c[1] * h * row + c[0] * h * b->ts, row,
+                              row * my, b->p->type, b->p->inf_values};
+  bv__reduce_brick(&out, buf, b->E, n);
+}
+
 static void process_brick(worker *w, uint32_t bx, uint32_t by) {
   build *b = w->b;
   const uint32_t bz = b->bz;
@@ -342,6 +356,7 @@ static void process_brick(worker *w, uint32_t bx, uint32_t by) {
   }
   assemble(b, bx, by, w->buf);
   if (b->nan_aware) bv__w_canon_missing(w->buf, (size_t)b->E * b->E * b->E, b->p->inf_values);
+  if (b->tee_at != NULL) reduce_brick(b, c, w->buf);
   const unsigned ts = b->ts;
   int constant = memcmp(w->buf, w->buf + ts, b->brick_bytes - ts) == 0;
   if (b->direct && constant != (b->kmin[id] == b->kmax[id])) {
@@ -631,22 +646,9 @@ out:
 }
 
 static int load_slab(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d);
-
-/* Reads the slab of brick layer bz; in the main pass hands its slices not
- * handed on before to the tee. */
+/* Reads the slab of brick layer bz. */
 int bv__w_load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d) {
-  int rc = load_slab(b, bz, fn, ctx, d);
-  if (rc != 0 || b->tee == NULL || b->tee->slice == NULL || b->scanning) return rc;
-  const int64_t z0 = (int64_t)bz * b->B - BV_GHOST;
-  for (uint64_t s = 0; s < b->E && rc == 0; s++) {
-    const int64_t z = z0 + (int64_t)s;
-    if (z < 0 || (uint64_t)z >= b->nz || (uint64_t)z < b->tee_next) continue;
-    /* The layer's slices stay in place until the next layer's load, and z + 1,
-     * if there is one, is handed on in this call unless z is its last. */
-    rc = b->tee->slice(b->tee->ctx, (uint64_t)z, b->sp[s], s + 1 < b->E, d);
-    b->tee_next = (uint64_t)z + 1;
-  }
-  return rc;
+  return load_slab(b, bz, fn, ctx, d);
 }
 
 /* Reads the slab of brick layer bz, reusing the 4 slices shared with the

@@ -8,6 +8,7 @@
 #include <stdatomic.h>
 
 #include "bv_format_internal.h"
+#include "bv_reduce.h"
 #include "bv_writer.h"
 #include "bv_writer_internal.h"
 
@@ -51,8 +52,8 @@ typedef struct build {
   size_t fine_bins;              /* histogram bins per worker */
   /* per-layer work */
   int scanning;             /* workers only find constant bricks (scan_brick) */
-  const bv__level_tee *tee; /* the main pass's slices handed on (NULL: none) */
-  uint64_t tee_next;        /* the next slice to hand on */
+  const bv__level_tee *tee; /* the next level made from this one's bricks (NULL: none) */
+  unsigned char *tee_at;    /* main pass: where the layer's bricks put the next level's voxels */
   uint32_t bz;
   _Atomic uint64_t next;
   pthread_mutex_t err_lock;

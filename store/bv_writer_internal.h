@@ -7,11 +7,13 @@
 
 /* What one level's writer hands on, and how it is fed (NULL: nothing). */
 typedef struct bv__level_tee {
-  /* The main pass's slices, each once in order z = 0 .. nz - 1, as read
-   * (v: nx * ny voxels); kept: v stays valid until the next slice has been
-   * handed on (else only during the call). Non-zero stops the build with
-   * that error. */
-  int (*slice)(void *ctx, uint64_t z, const unsigned char *v, int kept, bv_diag *d);
+  /* The next level's slices, made by the workers from each brick they
+   * assemble in the main pass (bv_reduce.h). Before layer bz's bricks,
+   * layer(ctx, bz) says where the next level's slices bz * B / 2 .. go, one
+   * after the other (NULL: stop with d's error); made(ctx, bz) after them
+   * hands them on. NULL layer: nothing handed on. */
+  unsigned char *(*layer)(void *ctx, uint32_t bz, bv_diag *d);
+  void (*made)(void *ctx, uint32_t bz);
   void *ctx;
   /* A level made from the one below as it streams: its slices come once, so
    * no scan pass (payloads go through the spill file whatever the codec;

@@ -198,7 +198,12 @@ static int job_layers(level_job *j, bv_slice_fn fn, void *ctx, bv_diag *d) {
     int rc = bv__w_load_layer(b, bz, fn, ctx, d);
     if (rc != 0) return rc;
     b->bz = bz;
+    const bv__level_tee *tee = b->tee;
+    if (tee != NULL && tee->layer != NULL && (b->tee_at = tee->layer(tee->ctx, bz, d)) == NULL)
+      return d->code;
     if ((rc = bv__w_run_layer(b, j->nthreads, j->ws, d)) != 0) return rc;
+    if (b->tee_at != NULL) tee->made(tee->ctx, bz);
+    b->tee_at = NULL;
       /* Start writeback of what this layer wrote now, so the disk works while
        * the next layers are assembled and the final fsync is short. */
 #ifdef SYNC_FILE_RANGE_WRITE
