@@ -46,7 +46,7 @@ uint32_t bv_levels_auto(const uint64_t dims[3], uint32_t brick) {
  * stage_slices. Either side failing ends the other: the producer's wait
  * for room and the consumer's take return an error instead of waiting. */
 
-typedef struct stage {
+typedef struct stage { /* sg[0]: level 0's, only next, fd and end */
   uint32_t l;
   uint64_t mz;      /* this level's slices */
   uint64_t half;    /* this level's slices per layer below: B / 2 */
@@ -58,6 +58,12 @@ typedef struct stage {
   int up_failed, down_failed;
   int stopped_above; /* waiting for room failed: this level's writer had failed (the producer's error) */
   int failed_below;  /* a take failed: the level below had failed (this writer's error) */
+  /* where this level's section may start in the file the levels are joined
+   * in (-1: the level below has not placed its own yet), and that file */
+  int64_t start;
+  int fd;
+  struct bv_level_rec rec; /* where this level's section lies, once placed */
+  uint64_t end;            /* ... and where it ends */
   pthread_mutex_t m;
   pthread_cond_t cv;
   struct stage *next; /* the level above (NULL: none) */
@@ -85,7 +91,7 @@ static void stage_fail(stage *sg, int up) {
 /* Where layer bz of the level below puts this level's slices bz * half ..:
  * once the slices there before have been taken. */
 static unsigned char *stage_layer(void *ctx, uint32_t bz, bv_diag *d) {
-  stage *sg = ctx;
+  stage *sg = ((stage *)ctx)->next;
   const uint64_t z0 = (uint64_t)bz * sg->half, need = z0 + sg->half;
   pthread_mutex_lock(&sg->m);
   while (need > sg->nq && sg->head < need - sg->nq && !sg->down_failed)
@@ -102,12 +108,55 @@ static unsigned char *stage_layer(void *ctx, uint32_t bz, bv_diag *d) {
 
 /* Layer bz's slices are made. */
 static void stage_made(void *ctx, uint32_t bz) {
-  stage *sg = ctx;
+  stage *sg = ((stage *)ctx)->next;
   const uint64_t end = ((uint64_t)bz + 1) * sg->half;
   pthread_mutex_lock(&sg->m);
   sg->tail = end < sg->mz ? end : sg->mz;
   pthread_cond_broadcast(&sg->cv);
   pthread_mutex_unlock(&sg->m);
+}
+
+/* The level above may place its section from end on, in fd. */
+static void stage_open_above(stage *sg, int fd, uint64_t end) {
+  stage *up = sg->next;
+  if (up == NULL) return;
+  pthread_mutex_lock(&up->m);
+  up->fd = fd;
+  up->start = (int64_t)end;
+  pthread_cond_broadcast(&up->cv);
+  pthread_mutex_unlock(&up->m);
+}
+
+/* Level 0 is written (its output fd, open until it is committed, ends at
+ * end): the levels are joined in a copy of fd that stays open. */
+static void stage_joined(void *ctx, int fd, uint64_t end) {
+  stage *sg = ctx;
+  sg->fd = dup(fd); /* -1: the level above fails to place its section */
+  sg->end = end;
+  stage_open_above(sg, sg->fd, end);
+}
+
+/* Where this level's section may start: once the level below has placed its own. */
+static int64_t stage_section(void *ctx, int *fd, bv_diag *d) {
+  stage *sg = ctx;
+  pthread_mutex_lock(&sg->m);
+  while (sg->start < 0 && !sg->up_failed) pthread_cond_wait(&sg->cv, &sg->m);
+  const int64_t at = sg->start;
+  pthread_mutex_unlock(&sg->m);
+  *fd = sg->fd;
+  if (at >= 0 && sg->fd >= 0) return at;
+  sg->failed_below = at < 0;
+  bv_diag_set(d, BV_EIO, at < 0 ? "level of detail %u: the level below failed"
+                                : "level of detail %u: cannot reopen level 0: %s",
+              sg->l, strerror(errno));
+  return -1;
+}
+
+static void stage_placed(void *ctx, const struct bv_level_rec *rec, uint64_t end) {
+  stage *sg = ctx;
+  sg->rec = *rec;
+  sg->end = end;
+  stage_open_above(sg, sg->fd, end);
 }
 
 /* This level's slices z0 .. z0 + n - 1 for its writer: the next ones in
@@ -151,71 +200,6 @@ static void *stage_run(void *arg) {
   return NULL;
 }
 
-/* ---- joining the levels ---- */
-
-/* n bytes of in at from to out at to, through a buffer of 8 MiB: on tmpfs
- * copy_file_range splices page by page and took four times as long
- * (bench/RESULTS.md, "Building levels of detail"). */
-static int copy_range(int in, uint64_t from, int out, uint64_t to, uint64_t n) {
-  static const size_t chunk = 8u << 20;
-  unsigned char *buf = malloc(n < chunk ? (size_t)n : chunk);
-  if (buf == NULL) return BV_ENOMEM;
-  int rc = 0;
-  while (rc == 0 && n > 0) {
-    const size_t m = n < chunk ? (size_t)n : chunk;
-    if (bv_pread_full(in, buf, m, from) != 0 || bv_pwrite_full(out, buf, m, to) != 0) rc = BV_EIO;
-    from += m, to += m, n -= m;
-  }
-  free(buf);
-  return rc;
-}
-
-/* Appends level l (the version 1 file at path) to the file fd whose content
- * ends at *end, filling record r; *end moves past it. */
-static int append_level(int fd, const char *path, const char *out, uint64_t *end,
-                        struct bv_level_rec *r, bv_diag *d) {
-  bv_file *f;
-  int rc = bv_file_open(path, &f, d);
-  if (rc != 0) return rc;
-  const bv_header *h = bv_file_header(f);
-  const uint64_t start = (*end + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
-  memcpy(r->dims, h->dims, sizeof r->dims);
-  memcpy(r->grid, h->grid, sizeof r->grid);
-  r->pyramid_levels = h->pyramid_levels;
-  r->nbricks = h->nbricks;
-  r->table_offset = start;
-  r->table_size = h->table_size;
-  r->pyramid_offset = start + h->table_size;
-  r->pyramid_size = h->pyramid_size;
-  r->data_offset =
-      (r->pyramid_offset + r->pyramid_size + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
-  const uint64_t delta = r->data_offset - h->data_offset, pend = bv_file_payload_end(f);
-  const size_t tb = (size_t)(h->table_size + h->pyramid_size);
-  unsigned char *buf = malloc(tb);
-  if (buf == NULL) {
-    bv_file_close(f);
-    return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for a level's tables", out);
-  }
-  if (bv_pread_full(bv_file_fd(f), buf, tb, h->table_offset) != 0) rc = BV_EIO;
-  for (uint64_t i = 0; rc == 0 && i < h->nbricks; i++) {
-    bv_brick_entry e = *bv_file_entry(f, i);
-    if (e.stored_size) e.offset += delta;
-    bv__entry_encode(&e, buf + i * BV_ENTRY_SIZE);
-  }
-  if (rc == 0) {
-    r->table_checksum = bv__hash(buf, tb);
-    if (bv_pwrite_full(fd, buf, tb, r->table_offset) != 0) rc = BV_EIO;
-  }
-  const uint64_t doff = h->data_offset; /* h dies with f */
-  if (rc == 0 && pend > doff) rc = copy_range(bv_file_fd(f), doff, fd, r->data_offset, pend - doff);
-  free(buf);
-  bv_file_close(f);
-  if (rc != 0)
-    return bv_diag_set(d, rc, "%s: cannot write a level of detail: %s", out, strerror(errno));
-  *end = r->data_offset + (pend - doff);
-  return 0;
-}
-
 /* Level l's stage (l >= 1), reading level l - 1 of dims as it is written:
  * its sizes, buffers and build parameters (dims, spacing and origin become
  * level l's). */
@@ -247,7 +231,10 @@ static int stage_init(stage *sg, uint32_t l, uint32_t L, const bv_build_params *
   memcpy(g->q.spacing, spacing, sizeof g->q.spacing);
   memcpy(g->q.origin, origin, sizeof g->q.origin);
   g->tmp = tmp;
-  g->tee = (bv__level_tee){g->next ? stage_layer : NULL, stage_made, g->next, 1};
+  g->start = -1;
+  g->fd = -1;
+  g->tee = (bv__level_tee){g->next ? stage_layer : NULL, stage_made, g, NULL, stage_section,
+                           stage_placed, 1};
   return g->queue && g->last ? 0 : BV_ENOMEM;
 }
 
@@ -300,67 +287,61 @@ static int stages_end(stage *sg, uint32_t L, int rc, char (*tmp)[4200], const ch
   return rc;
 }
 
-/* Join: level 0's file grows by each level's section, then becomes
+/* Join: level 0's file, which holds every level's section, becomes
  * version 2 (its size in *size). */
-static int join_levels(char (*tmp)[4200], uint32_t L, const char *out_path, uint64_t *size,
+static int join_levels(const stage *sg, uint32_t L, const char *out_path, uint64_t *size,
                        bv_diag *d) {
-  int fd = open(tmp[0], O_RDWR | O_CLOEXEC), rc = 0;
-  if (fd < 0)
-    return bv_diag_set(d, BV_EIO, "%s: cannot reopen level 0: %s", out_path, strerror(errno));
+  const int fd = sg[0].fd;
   unsigned char hb[BV_HEADER_SIZE];
   bv_header h;
-  bv_file *f0;
   if (bv_pread_full(fd, hb, BV_HEADER_SIZE, 0) != 0)
-    rc = bv_diag_set(d, BV_EIO, "%s: cannot read level 0's header", out_path);
-  if (rc == 0) bv__header_decode(hb, &h);
-  if (rc == 0 && (rc = bv_file_open(tmp[0], &f0, d)) == 0) {
-    uint64_t end = bv_file_payload_end(f0);
-    bv_file_close(f0);
-    for (uint32_t l = 1; rc == 0 && l < L; l++)
-      rc = append_level(fd, tmp[l], out_path, &end, &h.level[l], d);
-    h.version = BV_FORMAT_VERSION_LEVELS;
-    h.levels = L;
-    h.file_size = *size = end;
-    bv__header_encode(&h, hb);
-    if (rc == 0 && (ftruncate(fd, (off_t)end) != 0 ||
-                    bv_pwrite_full(fd, hb, BV_HEADER_SIZE, 0) != 0 || fsync(fd) != 0))
-      rc = bv_diag_set(d, BV_EIO, "%s: cannot write: %s", out_path, strerror(errno));
-  }
-  close(fd);
-  return rc;
+    return bv_diag_set(d, BV_EIO, "%s: cannot read level 0's header", out_path);
+  bv__header_decode(hb, &h);
+  for (uint32_t l = 1; l < L; l++) h.level[l] = sg[l].rec;
+  const uint64_t end = sg[L - 1].end;
+  h.version = BV_FORMAT_VERSION_LEVELS;
+  h.levels = L;
+  h.file_size = *size = end;
+  bv__header_encode(&h, hb);
+  if (ftruncate(fd, (off_t)end) != 0 || bv_pwrite_full(fd, hb, BV_HEADER_SIZE, 0) != 0 ||
+      fsync(fd) != 0)
+    return bv_diag_set(d, BV_EIO, "%s: cannot write: %s", out_path, strerror(errno));
+  return 0;
 }
 
 /* Every level in the one pass over the input: level l's writer, on its own
- * thread, takes the slices level l - 1's hands on as it reads them. */
+ * thread, takes the slices level l - 1's workers make from their bricks,
+ * and writes its section into level 0's file after level l - 1's. */
 static int build_levels(const bv_build_params *p, uint32_t L, bv_slice_fn fn, void *ctx,
                         const char *out_path, bv_build_stats *stats, bv_diag *d) {
   stage *sg = calloc(L, sizeof *sg);
-  char(*tmp)[4200] = malloc(sizeof *tmp * L);
-  int slot[BV_MAX_LEVELS]; /* the levels' files, removed by a signal too */
+  char(*tmp)[4200] = malloc(sizeof *tmp * L); /* level l's name in messages; level 0's file */
   if (sg == NULL || tmp == NULL) {
     free(sg);
     free(tmp);
     return bv_diag_set(d, BV_ENOMEM, "%s: out of memory for the levels of detail", out_path);
   }
-  for (uint32_t l = 0; l < L; l++) {
+  for (uint32_t l = 0; l < L; l++)
     snprintf(tmp[l], sizeof tmp[l], "%s.tmp.%d.l%u", out_path, (int)getpid(), l);
-    slot[l] = bv_tmp_register(tmp[l]);
-  }
+  const int slot = bv_tmp_register(tmp[0]); /* removed by a signal too */
+  sg[0].next = &sg[1];
+  sg[0].fd = -1;
   bv_build_stats all = {0};
   uint64_t size = 0;
   int rc = stages_start(sg, L, p, tmp, out_path, d);
   if (rc == 0) {
-    const bv__level_tee tee0 = {stage_layer, stage_made, &sg[1], 0};
+    const bv__level_tee tee0 = {stage_layer, stage_made, &sg[0], stage_joined, NULL, NULL, 0};
     if ((rc = bv__build_level(p, fn, ctx, tmp[0], &all, &tee0, d)) != 0)
       bv_diag_rename(d, tmp[0], out_path);
   }
   rc = stages_end(sg, L, rc, tmp, out_path, &all, d);
+  if (rc == 0) rc = join_levels(sg, L, out_path, &size, d);
+  if (sg[0].fd >= 0) close(sg[0].fd);
   free(sg);
-  if (rc == 0) rc = join_levels(tmp, L, out_path, &size, d);
   if (rc == 0 && rename(tmp[0], out_path) != 0)
     rc = bv_diag_set(d, BV_EIO, "%s: cannot rename into place: %s", out_path, strerror(errno));
-  for (uint32_t l = rc == 0 ? 1 : 0; l < L; l++) unlink(tmp[l]); /* names of this process */
-  for (uint32_t l = 0; l < L; l++) bv_tmp_release(slot[l]);
+  if (rc != 0) unlink(tmp[0]); /* a name of this process */
+  bv_tmp_release(slot);
   free(tmp);
   if (rc == 0 && stats) {
     *stats = all;

@@ -760,14 +760,14 @@ uint64_t bv__w_place_payloads(build *b, const uint64_t *order, uint64_t data_off
 /* Reserves the output's blocks before the payloads are written, so a full
  * disk fails the build at once rather than after the work. On tmpfs that
  * would fill the file with zeroed memory that the writes then overwrite (a
- * tenth of a 1 GiB build), so there only the free space is checked. Returns
- * 0, or -1 when there is no room. */
-int bv__w_reserve_space(int fd, uint64_t size) {
+ * tenth of a 1 GiB build), so there only the free space is checked. Bytes
+ * [from, size) of the file; returns 0, or -1 when there is no room. */
+int bv__w_reserve_space(int fd, uint64_t from, uint64_t size) {
   struct statfs sf;
   if (fstatfs(fd, &sf) == 0 && sf.f_type == TMPFS_MAGIC)
-    return (uint64_t)sf.f_bavail * (uint64_t)sf.f_bsize >= size ? 0 : -1;
+    return (uint64_t)sf.f_bavail * (uint64_t)sf.f_bsize >= size - from ? 0 : -1;
   /* Where fallocate is unsupported the writes find out instead. */
-  return fallocate(fd, 0, 0, (off_t)size) != 0 && errno == ENOSPC ? -1 : 0;
+  return fallocate(fd, 0, (off_t)from, (off_t)(size - from)) != 0 && errno == ENOSPC ? -1 : 0;
 }
 
 int bv__w_check_params(const bv_build_params *p, const char *out, bv_diag *d) {

@@ -91,6 +91,6 @@ void bv__w_flush_pairs(worker *w);
  * spill file's payloads copied there; size bytes reserved on fd. */
 uint64_t bv__w_place_payloads(build *b, const uint64_t *order, uint64_t data_offset);
 int bv__w_copy_spill(build *b, const uint64_t *order, int out_fd);
-int bv__w_reserve_space(int fd, uint64_t size);
+int bv__w_reserve_space(int fd, uint64_t from, uint64_t size);
 
 #endif /* BV_WRITER_BRICKS_H */

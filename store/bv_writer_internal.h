@@ -3,6 +3,7 @@
 #ifndef BV_WRITER_INTERNAL_H
 #define BV_WRITER_INTERNAL_H
 
+#include "bv_format.h"
 #include "bv_writer.h"
 
 /* What one level's writer hands on, and how it is fed (NULL: nothing). */
@@ -15,6 +16,17 @@ typedef struct bv__level_tee {
   unsigned char *(*layer)(void *ctx, uint32_t bz, bv_diag *d);
   void (*made)(void *ctx, uint32_t bz);
   void *ctx;
+  /* The file the levels are joined in: level 0's writer hands it on once
+   * its own part is written (fd: its output, open until the build ends;
+   * end: where that part ends) by joined(ctx, fd, end). A derived level
+   * writes no file of its own but its section into that one: section(ctx,
+   * &fd, d) waits for the level below's and returns where this one may
+   * start (< 0: stop with d's error); placed(ctx, rec, end) says where it
+   * lies (the table's checksum in rec included) before its bytes are
+   * written, so the level above need not wait for them. */
+  void (*joined)(void *ctx, int fd, uint64_t end);
+  int64_t (*section)(void *ctx, int *fd, bv_diag *d);
+  void (*placed)(void *ctx, const struct bv_level_rec *rec, uint64_t end);
   /* A level made from the one below as it streams: its slices come once, so
    * no scan pass (payloads go through the spill file whatever the codec;
    * the header's histogram, which a level does not keep, is not binned). */

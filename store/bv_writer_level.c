@@ -148,10 +148,11 @@ static void job_header(level_job *j) {
 
 /* The spill file for compressed payloads: beside the output, unlinked at once. */
 static int open_spill(level_job *j, bv_diag *d) {
-  size_t n = strlen(j->out.tmp_path) + 8;
+  const char *beside = j->derived ? j->out_path : j->out.tmp_path;
+  size_t n = strlen(beside) + 8;
   char *sp = malloc(n);
   if (sp == NULL) return bv_diag_set(d, BV_ENOMEM, "%s: out of memory", j->out_path);
-  snprintf(sp, n, "%s.spill", j->out.tmp_path);
+  snprintf(sp, n, "%s.spill", beside);
   j->b.spill_fd = open(sp, O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
   int e = errno;
   if (j->b.spill_fd >= 0) unlink(sp);
@@ -173,9 +174,11 @@ static int job_open(level_job *j, bv_slice_fn fn, void *ctx, bv_diag *d) {
     rc = bv__w_scan_lent(b, j->nthreads, j->ws, d);
   else if (b->direct || type == BV_TYPE_F32)
     rc = bv__w_scan(b, j->nthreads, fn, ctx, d);
-  if (rc != 0 || (rc = bv_outfile_open(&j->out, j->out_path, d)) != 0) return rc;
   /* A level made from the one below has no scan: it may hold missing values. */
   b->nan_aware = type == BV_TYPE_F32 && (b->nonfinite > 0 || j->derived);
+  if (rc != 0) return rc;
+  if (j->derived) return open_spill(j, d); /* no file of its own */
+  if ((rc = bv_outfile_open(&j->out, j->out_path, d)) != 0) return rc;
   b->out_fd = j->out.fd;
   if (!b->direct) return open_spill(j, d);
   for (uint64_t i = 0; i < b->nbricks; i++) { /* every non-constant brick stored raw */
@@ -183,7 +186,7 @@ static int job_open(level_job *j, bv_slice_fn fn, void *ctx, bv_diag *d) {
     b->recs[i].e.stored_size = b->brick_bytes;
   }
   j->h.file_size = bv__w_place_payloads(b, j->order, j->h.data_offset);
-  if (bv__w_reserve_space(j->out.fd, j->h.file_size) != 0)
+  if (bv__w_reserve_space(j->out.fd, 0, j->h.file_size) != 0)
     return bv_diag_set(d, BV_EIO, "%s: no space for %llu bytes", j->out_path,
                        (unsigned long long)j->h.file_size);
   return 0;
@@ -293,17 +296,61 @@ static int job_tables(level_job *j, unsigned char *tbuf, bv_diag *d) {
   return 0;
 }
 
-/* Header, tables and (compressed) payloads written, then the file in place. */
+/* A derived level's table, pyramid and payloads, in their place in the file
+ * the levels are joined in (after the level below's section). */
+static int job_write_section(level_job *j, bv_diag *d) {
+  build *b = &j->b;
+  bv_header *h = &j->h;
+  const bv__level_tee *tee = b->tee;
+  int fd = -1;
+  const int64_t at = tee->section(tee->ctx, &fd, d);
+  if (at < 0) return d->code;
+  h->table_offset = ((uint64_t)at + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
+  h->pyramid_offset = h->table_offset + h->table_size;
+  h->data_offset =
+      (h->pyramid_offset + h->pyramid_size + BV_PAGE_ALIGN - 1) / BV_PAGE_ALIGN * BV_PAGE_ALIGN;
+  h->file_size = bv__w_place_payloads(b, j->order, h->data_offset);
+  const size_t tbytes = (size_t)(h->table_size + h->pyramid_size);
+  unsigned char *tbuf = malloc(tbytes);
+  int rc =
+      tbuf ? job_tables(j, tbuf, d) : bv_diag_set(d, BV_ENOMEM, "%s: out of memory", j->out_path);
+  if (rc == 0) {
+    struct bv_level_rec r;
+    memcpy(r.dims, h->dims, sizeof r.dims);
+    memcpy(r.grid, h->grid, sizeof r.grid);
+    r.pyramid_levels = h->pyramid_levels;
+    r.nbricks = h->nbricks;
+    r.table_offset = h->table_offset;
+    r.table_size = h->table_size;
+    r.pyramid_offset = h->pyramid_offset;
+    r.pyramid_size = h->pyramid_size;
+    r.data_offset = h->data_offset;
+    r.table_checksum = h->table_checksum;
+    tee->placed(tee->ctx, &r, h->file_size);
+  }
+  if (rc == 0 && bv__w_reserve_space(fd, h->table_offset, h->file_size) != 0)
+    rc = bv_diag_set(d, BV_EIO, "%s: no space for %llu bytes", j->out_path,
+                     (unsigned long long)(h->file_size - h->table_offset));
+  if (rc == 0 && (bv_pwrite_full(fd, tbuf, tbytes, h->table_offset) != 0 ||
+                  bv__w_copy_spill(b, j->order, fd) != 0))
+    rc = bv_diag_set(d, BV_EIO, "%s: write failed: %s", j->out_path, strerror(errno));
+  free(tbuf);
+  return rc;
+}
+
+/* Header, tables and (compressed) payloads written, then the file in place
+ * (a derived level: its section in the file the levels are joined in). */
 static int job_write(level_job *j, bv_diag *d) {
   build *b = &j->b;
   bv_header *h = &j->h;
+  if (j->derived) return job_write_section(j, d);
   if (!b->direct) h->file_size = bv__w_place_payloads(b, j->order, h->data_offset);
   size_t tbytes = (size_t)(h->table_size + h->pyramid_size);
   unsigned char *tbuf = malloc(tbytes), hb[BV_HEADER_SIZE];
   int rc =
       tbuf ? job_tables(j, tbuf, d) : bv_diag_set(d, BV_ENOMEM, "%s: out of memory", j->out_path);
   if (rc == 0) bv__header_encode(h, hb);
-  if (rc == 0 && !b->direct && bv__w_reserve_space(j->out.fd, h->file_size) != 0)
+  if (rc == 0 && !b->direct && bv__w_reserve_space(j->out.fd, 0, h->file_size) != 0)
     rc = bv_diag_set(d, BV_EIO, "%s: no space for %llu bytes", j->out_path,
                      (unsigned long long)h->file_size);
   if (rc == 0 && (ftruncate(j->out.fd, (off_t)h->file_size) != 0 ||
@@ -312,6 +359,7 @@ static int job_write(level_job *j, bv_diag *d) {
                   (!b->direct && bv__w_copy_spill(b, j->order, j->out.fd) != 0)))
     rc = bv_diag_set(d, BV_EIO, "%s: write failed: %s", j->out_path, strerror(errno));
   free(tbuf);
+  if (rc == 0 && b->tee != NULL) b->tee->joined(b->tee->ctx, j->out.fd, h->file_size);
   return rc ? rc : bv_outfile_commit(&j->out, d);
 }
 
