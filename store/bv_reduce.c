@@ -3,12 +3,31 @@
 
 #include <float.h>
 #include <math.h>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
 
 #include "bv_format.h"
 
-/* u8: sums in 16 bits, which the compiler vectorizes. */
+/* u8: sums in 16 bits; with SSE2 sixteen voxels at a time, each pair of
+ * a row's children added as the low and high byte of a 16-bit lane. */
 static void row_u8(const uint8_t *const r[4], uint8_t *o, uint64_t n) {
-  for (uint64_t x = 0; x < n; x++) {
+  uint64_t x = 0;
+#ifdef __SSE2__
+  const __m128i lo = _mm_set1_epi16(0x00ff), four = _mm_set1_epi16(4);
+  for (; x + 16 <= n; x += 16) {
+    __m128i s0 = four, s1 = four; /* voxels x .. x + 7, x + 8 .. x + 15 */
+    for (int k = 0; k < 4; k++) {
+      const __m128i a = _mm_loadu_si128((const __m128i *)(const void *)(r[k] + 2 * x)),
+                    b = _mm_loadu_si128((const __m128i *)(const void *)(r[k] + 2 * x + 16));
+      s0 = _mm_add_epi16(s0, _mm_add_epi16(_mm_and_si128(a, lo), _mm_srli_epi16(a, 8)));
+      s1 = _mm_add_epi16(s1, _mm_add_epi16(_mm_and_si128(b, lo), _mm_srli_epi16(b, 8)));
+    }
+    _mm_storeu_si128((__m128i *)(void *)(o + x),
+                     _mm_packus_epi16(_mm_srli_epi16(s0, 3), _mm_srli_epi16(s1, 3)));
+  }
+#endif
+  for (; x < n; x++) {
     uint16_t s = 4;
     for (int k = 0; k < 4; k++) s = (uint16_t)(s + r[k][2 * x] + r[k][2 * x + 1]);
     o[x] = (uint8_t)(s >> 3);
