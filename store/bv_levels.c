@@ -6,12 +6,12 @@
  * whose workers also reduce each brick they make into level 1's slices
  * (bv_reduce.c); level l + 1's writer, on a thread of its own, takes them
  * from a ring of slices and makes level l + 2's in turn (memory: a slab
- * per level, each a quarter of the one below's, and the rings). Then
- * each level's table, pyramid and payloads are appended
- * to level 0's file (payload offsets moved, checksums recomputed), its
- * header rewritten as version 2 and the file renamed over the output. On
- * any error every temporary file is removed and nothing is left under the
- * output's name. */
+ * per level, each a quarter of the one below's, and the rings). Each
+ * level writes its table, pyramid and payloads into level 0's file, after
+ * the section of the level below once that one is placed; then the
+ * header is rewritten as version 2 and the file renamed over the output.
+ * On any error the temporary file is removed and nothing is left under
+ * the output's name. */
 #define _GNU_SOURCE
 #include <errno.h>
 #include <pthread.h>
@@ -146,9 +146,10 @@ static int64_t stage_section(void *ctx, int *fd, bv_diag *d) {
   *fd = sg->fd;
   if (at >= 0 && sg->fd >= 0) return at;
   sg->failed_below = at < 0;
-  bv_diag_set(d, BV_EIO, at < 0 ? "level of detail %u: the level below failed"
-                                : "level of detail %u: cannot reopen level 0: %s",
-              sg->l, strerror(errno));
+  bv_diag_set(d, BV_EIO,
+              at < 0 ? "level of detail %u: the level below failed"
+                     : "level of detail %u: cannot keep level 0's file open",
+              sg->l);
   return -1;
 }
 
