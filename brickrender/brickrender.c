@@ -5,6 +5,7 @@
  * Exit status 0 on success, 2 on any error (bad arguments, bad input, a
  * failure on any rank). */
 #include <mpi.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -88,6 +89,11 @@ int main(int argc, char **argv) {
   bv_diag d = {0};
   int rc = br_opts_parse(argc, argv, &o, &d), size;
   if (rc != 0) return rc == 1 ? 0 : 2;
+  /* A write to the socket of a rank that died (its node lost mid-frame)
+   * fails instead of killing this rank with SIGPIPE: the job then reports
+   * the rank that was lost, not this one (seen once in 16 runs of
+   * test_nodes_faults under load). */
+  signal(SIGPIPE, SIG_IGN);
   if (start_mpi(&argc, &argv, &o, &size) != 0) return 2;
   bv_store *s = NULL;
   br_node *nodes = NULL;
