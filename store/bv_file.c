@@ -740,7 +740,7 @@ int bv_file_decode_payload(const bv_file *f, uint64_t id, const void *src, void 
     return bv_diag_set(d, rc, "%s: brick %llu: %s payload does not decode (%llu bytes at %llu)",
                        f->path, (unsigned long long)id, bv_codec_name((int)e->codec),
                        (unsigned long long)e->stored_size, (unsigned long long)e->offset);
-  if (verify && bv__hash(dst, f->brick_bytes) != e->checksum)
+  if (verify && bv__hash_check(dst, f->brick_bytes) != e->checksum)
     return bv_diag_set(d, BV_ECHECKSUM,
                        "%s: brick %llu: checksum mismatch (payload at byte %llu "
                        "damaged)",
@@ -760,7 +760,7 @@ int bv_file_read_brick(const bv_file *f, uint64_t id, void *dst, void *scratch, 
     if ((rc = bv_pread_full(f->fd, dst, (size_t)e->stored_size, e->offset)) != 0)
       return bv_diag_set(d, rc, "%s: brick %llu: cannot read payload", f->path,
                          (unsigned long long)id);
-    if (verify && bv__hash(dst, f->brick_bytes) != e->checksum)
+    if (verify && bv__hash_check(dst, f->brick_bytes) != e->checksum)
       return bv_diag_set(d, BV_ECHECKSUM,
                          "%s: brick %llu: checksum mismatch (payload at byte "
                          "%llu damaged)",

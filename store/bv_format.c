@@ -5,6 +5,11 @@
 #include <math.h>
 #include <string.h>
 #include <xxhash.h>
+#if defined(__x86_64__) && __has_include(<xxh_x86dispatch.h>)
+#define XXH_DISPATCH_DISABLE_REPLACE /* only where asked for: bv__hash_check */
+#include <xxh_x86dispatch.h>
+#define BV_HAVE_XXH_DISPATCH 1
+#endif
 
 #include "bv_error.h"
 #include "bv_format_internal.h"
@@ -117,6 +122,14 @@ uint64_t bv_pyramid_nodes(const uint32_t grid[3]) {
 }
 
 uint64_t bv__hash(const void *p, size_t n) { return (uint64_t)XXH3_64bits(p, n); }
+
+uint64_t bv__hash_check(const void *p, size_t n) {
+#ifdef BV_HAVE_XXH_DISPATCH
+  return (uint64_t)XXH3_64bits_dispatch(p, n);
+#else
+  return (uint64_t)XXH3_64bits(p, n);
+#endif
+}
 
 void bv__header_encode(const bv_header *h, unsigned char *b) {
   memset(b, 0, BV_HEADER_SIZE);

@@ -98,6 +98,10 @@ void bv__entry_decode(const unsigned char *buf, bv_brick_entry *e);
 
 /* XXH3-64 of n bytes. */
 uint64_t bv__hash(const void *p, size_t n);
+/* The same hash for a brick's payload as a reader checks it: the widest
+ * SIMD path the CPU has (the builder keeps bv__hash: its two workers ran
+ * slower with the wide one, bench/RESULTS.md). */
+uint64_t bv__hash_check(const void *p, size_t n);
 
 /* Recomputes the header checksum of an n-byte file image, and the table
  * checksum where the table and pyramid the header claims lie inside it:

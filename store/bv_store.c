@@ -502,7 +502,7 @@ static int finish_load(bv_store *s, uint64_t id, bv_slot *sl, int started, bv_di
       double t1 = bv_now();
       rc = bv_file_decode_payload(s->f, id, sl->stored, sl->data, s->opt.verify, d);
       tz = bv_now() - t1;
-    } else if (s->opt.verify && bv__hash(sl->data, s->brick_bytes) != e->checksum) {
+    } else if (s->opt.verify && bv__hash_check(sl->data, s->brick_bytes) != e->checksum) {
       rc = BV_ECHECKSUM;
     }
     if (rc == BV_ECHECKSUM || rc == BV_ECODEC)
@@ -561,7 +561,7 @@ static int acquire_mapped(bv_store *s, const bv_brick_entry *e, uint64_t id, bv_
   v->data = mapped(s, e);
   uint8_t st = s->opt.verify ? atomic_load(&s->checked[id]) : 1;
   if (st == 0) {
-    st = bv__hash(v->data, s->brick_bytes) == e->checksum ? 1 : 2;
+    st = bv__hash_check(v->data, s->brick_bytes) == e->checksum ? 1 : 2;
     atomic_store(&s->checked[id], st);
   }
   if (st == 2) {
