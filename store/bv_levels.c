@@ -48,15 +48,15 @@ uint32_t bv_levels_auto(const uint64_t dims[3], uint32_t brick) {
 
 typedef struct stage { /* sg[0]: level 0's, only next, fd and end */
   uint32_t l;
-  uint64_t mz;      /* this level's slices */
-  uint64_t half;    /* this level's slices per layer below: B / 2 */
-  size_t out_slice; /* bytes */
+  uint64_t mz;          /* this level's slices */
+  uint64_t half;        /* this level's slices per layer below: B / 2 */
+  size_t out_slice;     /* bytes */
   unsigned char *queue; /* nq slices; slice z in slot z % nq */
   uint64_t nq;
   unsigned char *last; /* the slice taken last, for the writer's repeat of the border */
   uint64_t head, tail; /* slices taken, made */
   int up_failed, down_failed;
-  int stopped_above; /* waiting for room failed: this level's writer had failed (the producer's error) */
+  int stopped_above; /* no room came: this level's writer had failed (the producer's error) */
   int failed_below;  /* a take failed: the level below had failed (this writer's error) */
   /* where this level's section may start in the file the levels are joined
    * in (-1: the level below has not placed its own yet), and that file */
@@ -234,8 +234,8 @@ static int stage_init(stage *sg, uint32_t l, uint32_t L, const bv_build_params *
   g->tmp = tmp;
   g->start = -1;
   g->fd = -1;
-  g->tee = (bv__level_tee){g->next ? stage_layer : NULL, stage_made, g, NULL, stage_section,
-                           stage_placed, 1};
+  g->tee = (bv__level_tee){
+      g->next ? stage_layer : NULL, stage_made, g, NULL, stage_section, stage_placed, 1};
   return g->queue && g->last ? 0 : BV_ENOMEM;
 }
 

@@ -37,7 +37,7 @@ static void row_u8(const uint8_t *const r[4], uint8_t *o, uint64_t n) {
 /* u16 and i16: exact sums in 32 bits, rounded by the shift (which floors
  * negatives too). */
 #define DEFINE_ROW_INT(NAME, T)                                                                    \
-  static void NAME(const T *const r[4], T *o, uint64_t n) {                                       \
+  static void NAME(const T *const r[4], T *o, uint64_t n) {                                        \
     for (uint64_t x = 0; x < n; x++) {                                                             \
       int32_t s = 4;                                                                               \
       for (int k = 0; k < 4; k++) s += (int32_t)r[k][2 * x] + (int32_t)r[k][2 * x + 1];            \

@@ -207,8 +207,8 @@ static int job_layers(level_job *j, bv_slice_fn fn, void *ctx, bv_diag *d) {
     if ((rc = bv__w_run_layer(b, j->nthreads, j->ws, d)) != 0) return rc;
     if (b->tee_at != NULL) tee->made(tee->ctx, bz);
     b->tee_at = NULL;
-      /* Start writeback of what this layer wrote now, so the disk works while
-       * the next layers are assembled and the final fsync is short. */
+    /* Start writeback of what this layer wrote now, so the disk works while
+     * the next layers are assembled and the final fsync is short. */
 #ifdef SYNC_FILE_RANGE_WRITE
     if (b->direct) (void)sync_file_range(j->out.fd, 0, 0, SYNC_FILE_RANGE_WRITE);
 #endif
