@@ -645,15 +645,9 @@ out:
   return rc;
 }
 
-static int load_slab(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d);
-/* Reads the slab of brick layer bz. */
-int bv__w_load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d) {
-  return load_slab(b, bz, fn, ctx, d);
-}
-
 /* Reads the slab of brick layer bz, reusing the 4 slices shared with the
  * previous layer. */
-static int load_slab(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d) {
+int bv__w_load_layer(build *b, uint32_t bz, bv_slice_fn fn, void *ctx, bv_diag *d) {
   const size_t slice = (size_t)(b->nx * b->ny * b->ts);
   const int64_t z0 = (int64_t)bz * b->B - BV_GHOST;
   if (b->view != NULL) {
